@@ -1,0 +1,164 @@
+//! The one codec of the protocol (DESIGN.md invariant 5): a fixed header, then a bincode 2
+//! body with fixed-width little-endian integers and a size limit. Decoding is total: any byte
+//! string yields either a message or a typed [`CodecError`], never a panic.
+
+use bincode::config::{Configuration, Fixint, LittleEndian, Limit};
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use thiserror::Error;
+
+/// Frame magic: "MMAS".
+pub const MAGIC: [u8; 4] = *b"MMAS";
+/// Bumped on any incompatible change of a message or the header.
+pub const PROTOCOL_VERSION: u16 = 1;
+/// Largest frame accepted (header + body), in bytes.
+pub const MAX_FRAME: usize = 1 << 20;
+
+type Cfg = Configuration<LittleEndian, Fixint, Limit<MAX_FRAME>>;
+
+fn cfg() -> Cfg {
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<MAX_FRAME>()
+}
+
+/// The header every frame starts with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    pub magic: [u8; 4],
+    pub version: u16,
+    pub run_id: u64,
+    pub sender: u32,
+    pub kind: u16,
+    pub mission: u64,
+    pub step: u32,
+}
+
+/// Encoded size of [`Header`]: 4 + 2 + 8 + 4 + 2 + 8 + 4.
+pub const HEADER_LEN: usize = 32;
+
+impl Header {
+    pub fn new(run_id: u64, sender: u32, kind: u16, mission: u64, step: u32) -> Self {
+        Header {
+            magic: MAGIC,
+            version: PROTOCOL_VERSION,
+            run_id,
+            sender,
+            kind,
+            mission,
+            step,
+        }
+    }
+}
+
+/// Why a frame was refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum CodecError {
+    #[error("frame of {0} bytes is shorter than the header")]
+    Short(usize),
+    #[error("frame of {0} bytes exceeds the limit of {MAX_FRAME}")]
+    TooLarge(usize),
+    #[error("wrong magic {0:02x?}")]
+    Magic([u8; 4]),
+    #[error("protocol version {0}, expected {PROTOCOL_VERSION}")]
+    Version(u16),
+    #[error("body does not decode: {0}")]
+    Body(String),
+    #[error("{0} trailing bytes after the body")]
+    Trailing(usize),
+    #[error("encoding failed: {0}")]
+    Encode(String),
+}
+
+/// Encode `body` behind `header`.
+pub fn encode<T: Serialize>(header: &Header, body: &T) -> Result<Vec<u8>, CodecError> {
+    let mut out = bincode::serde::encode_to_vec(header, cfg())
+        .map_err(|e| CodecError::Encode(e.to_string()))?;
+    debug_assert_eq!(out.len(), HEADER_LEN);
+    let b = bincode::serde::encode_to_vec(body, cfg())
+        .map_err(|e| CodecError::Encode(e.to_string()))?;
+    out.extend_from_slice(&b);
+    if out.len() > MAX_FRAME {
+        return Err(CodecError::TooLarge(out.len()));
+    }
+    Ok(out)
+}
+
+/// Decode only the header (to route or reject a frame before decoding its body).
+pub fn decode_header(bytes: &[u8]) -> Result<Header, CodecError> {
+    if bytes.len() < HEADER_LEN {
+        return Err(CodecError::Short(bytes.len()));
+    }
+    if bytes.len() > MAX_FRAME {
+        return Err(CodecError::TooLarge(bytes.len()));
+    }
+    let (h, _): (Header, usize) =
+        bincode::serde::decode_from_slice(&bytes[..HEADER_LEN], cfg())
+            .map_err(|e| CodecError::Body(e.to_string()))?;
+    if h.magic != MAGIC {
+        return Err(CodecError::Magic(h.magic));
+    }
+    if h.version != PROTOCOL_VERSION {
+        return Err(CodecError::Version(h.version));
+    }
+    Ok(h)
+}
+
+/// Decode a whole frame; the body must use every remaining byte.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), CodecError> {
+    let h = decode_header(bytes)?;
+    let rest = &bytes[HEADER_LEN..];
+    let (body, used): (T, usize) = bincode::serde::decode_from_slice(rest, cfg())
+        .map_err(|e| CodecError::Body(e.to_string()))?;
+    if used != rest.len() {
+        return Err(CodecError::Trailing(rest.len() - used));
+    }
+    Ok((h, body))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    struct Probe {
+        a: u8,
+        v: Vec<f64>,
+    }
+
+    #[test]
+    fn round_trip_and_header_size() {
+        let h = Header::new(42, 3, 7, 9, 11);
+        let p = Probe {
+            a: 5,
+            v: vec![0.5, 1.0],
+        };
+        let f = encode(&h, &p).unwrap();
+        let (h2, p2): (Header, Probe) = decode(&f).unwrap();
+        assert_eq!((h, p), (h2, p2));
+    }
+
+    #[test]
+    fn rejects_wrong_magic_version_trailing_and_short() {
+        let h = Header::new(1, 0, 0, 0, 0);
+        let mut f = encode(&h, &Probe { a: 1, v: vec![] }).unwrap();
+        assert_eq!(decode::<Probe>(&f[..10]), Err(CodecError::Short(10)));
+        let mut g = f.clone();
+        g.push(0);
+        assert_eq!(decode::<Probe>(&g), Err(CodecError::Trailing(1)));
+        f[4] = 99;
+        assert!(matches!(decode::<Probe>(&f), Err(CodecError::Version(_))));
+        f[0] = b'X';
+        assert!(matches!(decode::<Probe>(&f), Err(CodecError::Magic(_))));
+    }
+
+    #[test]
+    fn a_huge_length_prefix_is_an_error_not_an_allocation() {
+        let h = Header::new(1, 0, 0, 0, 0);
+        let mut f = encode(&h, &Probe { a: 1, v: vec![] }).unwrap();
+        // the Vec length (u64 LE) follows the u8 field
+        let at = HEADER_LEN + 1;
+        f[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(matches!(decode::<Probe>(&f), Err(CodecError::Body(_))));
+    }
+}
