@@ -1,1 +1,185 @@
-fn main() {}
+//! `memas`: the command-line entry point (CONTRACT.md).
+#![forbid(unsafe_code)]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use memas_agents::LearnerKind;
+use memas_launch::classic::{self, ClassicConfig, LearnerConfig};
+use memas_launch::progress::Progress;
+use memas_launch::{bench, output, Failure};
+use memas_world::RewardMode;
+
+#[derive(Parser)]
+#[command(
+    name = "memas",
+    version,
+    about = "MeMAS-P: memetic multi-agent demonstration learning with behaviour prediction"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The classic minefield task in one process (spec/algorithms.md §8.1).
+    Classic(ClassicArgs),
+    /// Micro and macro benchmarks; JSON on standard output with --json.
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct ClassicArgs {
+    /// Field side (cells).
+    #[arg(long, default_value_t = 16)]
+    field: i32,
+    #[arg(long, default_value_t = 10)]
+    mines: usize,
+    /// Navigators on the field.
+    #[arg(long, default_value_t = 1)]
+    agents: usize,
+    #[arg(long, default_value_t = 3000)]
+    trials: u32,
+    /// Number of seeds.
+    #[arg(long, default_value_t = 30)]
+    seeds: u32,
+    /// The first root seed; the seeds are SEED, SEED+1, …
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Seeds run in parallel (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// TD discount γ (default 0.1 for TD-FALCON as in Table 1, 0.9 for BP-Q).
+    #[arg(long)]
+    discount: Option<f64>,
+    /// Learner(s): falcon, mlp, or both as "falcon,mlp".
+    #[arg(long, value_delimiter = ',', default_value = "falcon")]
+    learner: Vec<String>,
+    /// Reward scheme: delayed (terminal only) or immediate (1/(1+d) per step).
+    #[arg(long, default_value = "delayed")]
+    reward: String,
+    /// Steps per trial.
+    #[arg(long, default_value_t = 30)]
+    max_steps: u32,
+    /// Give navigators the AV sonar (other agents) in their state.
+    #[arg(long)]
+    av_sonar: bool,
+    /// Trials per reported block.
+    #[arg(long, default_value_t = 100)]
+    block: u32,
+    /// Output folder (default runs/classic-<UTC timestamp>/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput).
+    what: String,
+    /// Print JSON on standard output.
+    #[arg(long)]
+    json: bool,
+    /// Scale the measuring time (1.0 ≈ a few seconds per point).
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f64,
+}
+
+fn classic_config(a: &ClassicArgs) -> Result<ClassicConfig, Failure> {
+    let mut learners = Vec::new();
+    for l in &a.learner {
+        let kind = LearnerKind::parse(l)
+            .ok_or_else(|| Failure::Config(format!("--learner: unknown learner '{l}' (falcon, mlp)")))?;
+        if learners.iter().any(|x: &LearnerConfig| x.kind == kind) {
+            continue;
+        }
+        learners.push(LearnerConfig::defaults(kind, a.discount));
+    }
+    let reward = match a.reward.as_str() {
+        "delayed" => RewardMode::Delayed,
+        "immediate" => RewardMode::Immediate,
+        r => return Err(Failure::Config(format!("--reward: unknown scheme '{r}' (delayed, immediate)"))),
+    };
+    if let Some(d) = a.discount {
+        if !(0.0..=1.0).contains(&d) {
+            return Err(Failure::Config(format!("--discount: {d} is outside [0, 1]")));
+        }
+    }
+    if a.seeds == 0 || a.trials == 0 || a.block == 0 {
+        return Err(Failure::Config("--seeds, --trials and --block must be at least 1".into()));
+    }
+    if reward == RewardMode::Immediate {
+        for l in &mut learners {
+            l.td.rule = memas_agents::td::QRule::Immediate;
+        }
+    }
+    let cfg = ClassicConfig {
+        field: a.field,
+        mines: a.mines,
+        agents: a.agents,
+        max_steps: a.max_steps,
+        trials: a.trials,
+        seeds: a.seeds,
+        first_seed: a.seed,
+        block: a.block,
+        av_sonar: a.av_sonar,
+        reward,
+        learners,
+    };
+    let task = classic::task_of(&cfg);
+    task.validate().map_err(|e| {
+        let flag = match e.key.as_str() {
+            "field.width" | "field.height" => "--field",
+            "field.mines" => "--mines",
+            "navigators" => "--agents",
+            "max_steps" => "--max-steps",
+            k => k,
+        };
+        Failure::Config(format!("{flag}: {}", e.message))
+    })?;
+    Ok(cfg)
+}
+
+fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
+    let cfg = classic_config(&a)?;
+    let dir = output::out_dir(a.out.clone(), "classic").map_err(|e| Failure::Io(e.to_string()))?;
+    eprintln!("memas classic: writing {}", dir.display());
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let total = cfg.trials as u64 * cfg.seeds as u64 * cfg.learners.len() as u64;
+    let progress = Progress::new(total, "classic");
+    let t0 = Instant::now();
+    let rs = classic::run_all(&cfg, jobs, &progress);
+    progress.finish();
+    let summary = classic::write_outputs(&dir, &cfg, &rs, classic::since(t0)).map_err(Failure::Io)?;
+    for (name, v) in summary["learners"].as_object().into_iter().flatten() {
+        println!(
+            "{name}: final success rate {:.1} % ± {:.1} (95 % CI over {} seeds), {:.0} codes",
+            v["final_success_rate"].as_f64().unwrap_or(f64::NAN),
+            v["ci95"].as_f64().unwrap_or(f64::NAN),
+            cfg.seeds,
+            v["f2_nodes"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+    println!("digest {}", summary["digest"].as_str().unwrap_or(""));
+    println!("results in {}", dir.display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Classic(a) => run_classic(a),
+        Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -457,6 +457,36 @@ impl Mission {
         out
     }
 
+    /// One whole step for an in-process driver: both phases, each with its decisions taken on
+    /// the same snapshot (`decide` is called once per observation, in agent order, before any
+    /// move of the phase is applied), then [`Mission::end_step`]. Returns the refused actions
+    /// and the actions applied (for the digest).
+    pub fn run_step(
+        &mut self,
+        mut decide: impl FnMut(Observation) -> Option<Action>,
+    ) -> (Vec<RuleError>, Vec<Option<Action>>) {
+        let mut errors = Vec::new();
+        for phase in [Phase::Navigators, Phase::Predators] {
+            let mut acts = Vec::new();
+            for i in self.begin_phase(phase) {
+                let obs = self.observe(i);
+                if let Some(a) = decide(obs) {
+                    acts.push((i, a));
+                }
+            }
+            errors.extend(self.apply(phase, &acts));
+        }
+        self.end_step();
+        (errors, self.take_step_actions())
+    }
+
+    /// Tell every agent not yet told that its mission is over (their last observation).
+    pub fn close(&mut self, mut tell: impl FnMut(Observation)) {
+        for i in self.closing_observers() {
+            tell(self.observe(i));
+        }
+    }
+
     /// The navigators' results once the mission is over, in navigator order.
     pub fn navigator_results(&self) -> Vec<NavigatorResult> {
         self.snap

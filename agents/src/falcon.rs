@@ -1,0 +1,514 @@
+//! FALCON, the three-channel fusion-ART network, exactly as the 2008 NTU simulator runs it
+//! (spec/algorithms.md §1).
+//!
+//! Layout: the committed F2 nodes are rows of one contiguous `Vec<f64>`
+//! (`[state | action | reward]`, stride `state_len + 5 + 2`) with their channel norms cached
+//! beside them, so a decision scores all five actions in **one pass** over the nodes
+//! ([`Falcon::q_values`]). The uncommitted node (all weights 1) is not stored: it is the
+//! virtual last node, index `committed()`, and it takes part in every competition (§1.3).
+
+use memas_world::{Action, ACTIONS};
+use serde::{Deserialize, Serialize};
+
+/// Entries of the action channel (one-hot over the 5 actions).
+pub const ACTION_LEN: usize = ACTIONS;
+/// Entries of the reward channel (Q, 1 − Q).
+pub const REWARD_LEN: usize = 2;
+
+/// FALCON parameters, Table 1 of the seed by default. Channel index 0 = state, 1 = action,
+/// 2 = reward.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FalconParams {
+    /// Choice parameters α^k (§1.3).
+    pub choice: [f64; 3],
+    /// Learning rates β^k (§1.6); 1 = fast learning.
+    pub learning_rate: [f64; 3],
+    /// Contribution parameters γ^k (§1.3). Code selection uses the state and action channels
+    /// only (the 2008 code's `computeChoice(type, 2)`), so `contribution[2]` never enters it.
+    pub contribution: [f64; 3],
+    /// Baseline vigilance ρ^k of LEARN mode (§1.5).
+    pub vigilance: [f64; 3],
+    /// Match-tracking step ψ (§1.5).
+    pub match_tracking: f64,
+    /// Q returned when the uncommitted node wins a prediction (§1.7).
+    pub q_init: f64,
+    /// Capacity cap of F2 (committed nodes).
+    pub max_nodes: usize,
+    /// The "perfect mismatch" overwrite of §1.5 (on in the reference behaviour).
+    pub perfect_mismatch_overwrite: bool,
+}
+
+impl Default for FalconParams {
+    fn default() -> Self {
+        FalconParams {
+            choice: [0.1, 0.1, 0.1],
+            learning_rate: [1.0, 1.0, 1.0],
+            contribution: [0.5, 0.5, 0.0],
+            vigilance: [0.2, 0.2, 0.5],
+            match_tracking: 0.001,
+            q_init: 0.5,
+            max_nodes: 9999,
+            perfect_mismatch_overwrite: true,
+        }
+    }
+}
+
+/// What a learning presentation did to F2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnOutcome {
+    /// The uncommitted node won and was committed as node `j`.
+    Committed(usize),
+    /// Node `j` resonated and was updated by the learning rule.
+    Resonance(usize),
+    /// Node `j` was a perfect mismatch and was overwritten with the input.
+    Overwritten(usize),
+    /// F2 is full and no committed node resonated: nothing was learned.
+    Full,
+}
+
+/// A read-only view of one committed node's weights.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeView<'a> {
+    pub state: &'a [f64],
+    pub action: &'a [f64],
+    pub reward: &'a [f64],
+}
+
+/// A FALCON network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Falcon {
+    params: FalconParams,
+    state_len: usize,
+    stride: usize,
+    /// Committed nodes, row-major.
+    weights: Vec<f64>,
+    /// Cached |w^k| per committed node.
+    norms: Vec<[f64; 3]>,
+}
+
+/// Vigilance tests compare with this tolerance, so that a match that is exactly ρ in exact
+/// arithmetic (spec §11: 0.3 against the interval [0.6, 0.8] gives 0.5) passes although
+/// 1 − 0.8 is 0.19999999999999996 in f64. Sonar values are discrete, Q values continuous: only
+/// boundary cases are affected.
+pub const MATCH_TOLERANCE: f64 = 1e-9;
+
+/// Σ_i min(x_i, w_i) — the fuzzy AND's norm |x ∧ w|.
+#[inline]
+fn overlap(x: &[f64], w: &[f64]) -> f64 {
+    x.iter().zip(w).map(|(a, b)| a.min(*b)).sum()
+}
+
+impl Falcon {
+    /// An empty network (one uncommitted node) for states of `state_len` entries.
+    pub fn new(state_len: usize, params: FalconParams) -> Falcon {
+        Falcon {
+            params,
+            state_len,
+            stride: state_len + ACTION_LEN + REWARD_LEN,
+            weights: Vec::new(),
+            norms: Vec::new(),
+        }
+    }
+
+    pub fn params(&self) -> &FalconParams {
+        &self.params
+    }
+
+    pub fn state_len(&self) -> usize {
+        self.state_len
+    }
+
+    /// Committed F2 nodes.
+    pub fn committed(&self) -> usize {
+        self.norms.len()
+    }
+
+    /// All F2 nodes, the uncommitted one included (always `committed() + 1`).
+    pub fn node_count(&self) -> usize {
+        self.committed() + 1
+    }
+
+    /// Node `j`'s weights; `j == committed()` is the uncommitted node (`None`: all ones).
+    pub fn node(&self, j: usize) -> Option<NodeView<'_>> {
+        (j < self.committed()).then(|| {
+            let row = &self.weights[j * self.stride..(j + 1) * self.stride];
+            let (s, rest) = row.split_at(self.state_len);
+            let (a, r) = rest.split_at(ACTION_LEN);
+            NodeView {
+                state: s,
+                action: a,
+                reward: r,
+            }
+        })
+    }
+
+    #[inline]
+    fn row(&self, j: usize) -> &[f64] {
+        &self.weights[j * self.stride..(j + 1) * self.stride]
+    }
+
+    /// T of the uncommitted node for an input whose state norm is `nx1` and whose action input
+    /// is one-hot (§1.3): γ¹·|x¹|/(α¹ + n1) + γ²·1/(α² + 5).
+    fn uncommitted_choice(&self, nx1: f64) -> f64 {
+        let p = &self.params;
+        p.contribution[0] * nx1 / (p.choice[0] + self.state_len as f64)
+            + p.contribution[1] / (p.choice[1] + ACTION_LEN as f64)
+    }
+
+    /// Q(s, a) for all five actions in one pass over F2 (PERFORM mode, ρ = 0: the winner of
+    /// the choice is accepted; §1.7). Ties go to the lowest node index (§1.4). Equal to
+    /// calling [`Falcon::predict_q`] for each action.
+    pub fn q_values(&self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        debug_assert_eq!(state.len(), self.state_len);
+        let p = &self.params;
+        let (g1, g2, a1, a2) = (
+            p.contribution[0],
+            p.contribution[1],
+            p.choice[0],
+            p.choice[1],
+        );
+        let mut best = [-1.0f64; ACTIONS];
+        let mut q = [p.q_init; ACTIONS];
+        let sl = self.state_len;
+        for (j, n) in self.norms.iter().enumerate() {
+            let row = self.row(j);
+            let st = g1 * overlap(state, &row[..sl]) / (a1 + n[0]);
+            let scale = g2 / (a2 + n[1]);
+            let act = &row[sl..sl + ACTION_LEN];
+            for k in 0..ACTIONS {
+                let t = st + scale * act[k];
+                if t > best[k] {
+                    best[k] = t;
+                    q[k] = row[sl + ACTION_LEN];
+                }
+            }
+        }
+        let tu = self.uncommitted_choice(state.iter().sum());
+        for k in 0..ACTIONS {
+            if tu > best[k] {
+                q[k] = p.q_init;
+            }
+        }
+        *out = q;
+    }
+
+    /// Q(s, a) for one action with its own scan over F2 — the 2008 code's way, kept as the
+    /// baseline of the benchmarks and as the reference of the one-pass readout.
+    pub fn predict_q(&self, state: &[f64], a: Action) -> f64 {
+        let p = &self.params;
+        let sl = self.state_len;
+        let mut best = -1.0;
+        let mut q = p.q_init;
+        for (j, n) in self.norms.iter().enumerate() {
+            let row = self.row(j);
+            let t = p.contribution[0] * overlap(state, &row[..sl]) / (p.choice[0] + n[0])
+                + p.contribution[1] * row[sl + a.index()] / (p.choice[1] + n[1]);
+            if t > best {
+                best = t;
+                q = row[sl + ACTION_LEN];
+            }
+        }
+        if self.uncommitted_choice(state.iter().sum()) > best {
+            q = p.q_init;
+        }
+        q
+    }
+
+    /// Direct code access (§1.7): choice on the state alone; the winner's largest action
+    /// weight is the action (ties to the first). `None` when the uncommitted node wins.
+    pub fn direct_access(&self, state: &[f64]) -> Option<Action> {
+        let p = &self.params;
+        let sl = self.state_len;
+        let mut best = -1.0;
+        let mut win = None;
+        for (j, n) in self.norms.iter().enumerate() {
+            let t = p.contribution[0] * overlap(state, &self.row(j)[..sl]) / (p.choice[0] + n[0]);
+            if t > best {
+                best = t;
+                win = Some(j);
+            }
+        }
+        let tu = p.contribution[0] * state.iter().sum::<f64>() / (p.choice[0] + sl as f64);
+        if tu > best {
+            return None;
+        }
+        let act = &self.row(win?)[sl..sl + ACTION_LEN];
+        let mut k = 0;
+        for i in 1..ACTIONS {
+            if act[i] > act[k] {
+                k = i;
+            }
+        }
+        Action::new(k as u8)
+    }
+
+    /// Learn (s, a, Q) in LEARN mode with the baseline vigilance (§1.5–1.6).
+    pub fn learn(&mut self, state: &[f64], a: Action, q: f64) -> LearnOutcome {
+        let rho = self.params.vigilance;
+        self.present(state, a, q, rho)
+    }
+
+    /// Insert (s, a, Q) as a rule, INSERT mode ρ = (1, 1, 1) (§1.5).
+    pub fn insert(&mut self, state: &[f64], a: Action, q: f64) -> LearnOutcome {
+        self.present(state, a, q, [1.0, 1.0, 1.0])
+    }
+
+    /// One presentation: code competition, template matching with resets, match tracking on
+    /// the state channel only, the perfect-mismatch overwrite, and template learning.
+    ///
+    /// Match tracking never changes a choice value, so the search visits nodes in decreasing
+    /// T order (ties by index). Only nodes with T ≥ T(uncommitted) can win before the
+    /// uncommitted node, which always resonates, so only those are ranked.
+    fn present(&mut self, state: &[f64], a: Action, q: f64, rho0: [f64; 3]) -> LearnOutcome {
+        debug_assert_eq!(state.len(), self.state_len);
+        let q = q.clamp(0.0, 1.0);
+        let p = &self.params;
+        let sl = self.state_len;
+        let ai = a.index();
+        let nx1: f64 = state.iter().sum();
+        let tu = self.uncommitted_choice(nx1);
+        let mut cands: Vec<(f64, usize, f64)> = Vec::new();
+        for (j, n) in self.norms.iter().enumerate() {
+            let row = self.row(j);
+            let s1 = overlap(state, &row[..sl]);
+            let t = p.contribution[0] * s1 / (p.choice[0] + n[0])
+                + p.contribution[1] * row[sl + ai] / (p.choice[1] + n[1]);
+            if t >= tu {
+                cands.push((t, j, s1));
+            }
+        }
+        // decreasing T, ties to the lowest index (the sort is stable and cands is in index order)
+        cands.sort_by(|x, y| y.0.total_cmp(&x.0));
+        let mut rho = rho0;
+        let x3 = [q, 1.0 - q];
+        for &(_, j, s1) in &cands {
+            let row = self.row(j);
+            let m1 = if nx1 == 0.0 { 1.0 } else { s1 / nx1 };
+            let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|
+            let m3 = x3[0].min(row[sl + ACTION_LEN]) + x3[1].min(row[sl + ACTION_LEN + 1]);
+            if m1 >= rho[0] - MATCH_TOLERANCE
+                && m2 >= rho[1] - MATCH_TOLERANCE
+                && m3 >= rho[2] - MATCH_TOLERANCE
+            {
+                self.update(j, state, ai, x3);
+                return LearnOutcome::Resonance(j);
+            }
+            if m1 >= 1.0 - MATCH_TOLERANCE && self.params.perfect_mismatch_overwrite {
+                self.overwrite(j, state, ai, x3);
+                return LearnOutcome::Overwritten(j);
+            }
+            if m1 > rho[0] {
+                rho[0] = (m1 + self.params.match_tracking).min(1.0);
+            }
+        }
+        if self.committed() >= self.params.max_nodes {
+            return LearnOutcome::Full;
+        }
+        let j = self.committed();
+        self.weights.extend(std::iter::repeat_n(0.0, self.stride));
+        self.norms.push([0.0; 3]);
+        self.overwrite(j, state, ai, x3);
+        LearnOutcome::Committed(j)
+    }
+
+    fn overwrite(&mut self, j: usize, state: &[f64], ai: usize, x3: [f64; 2]) {
+        let sl = self.state_len;
+        let row = &mut self.weights[j * self.stride..(j + 1) * self.stride];
+        row[..sl].copy_from_slice(state);
+        for k in 0..ACTION_LEN {
+            row[sl + k] = if k == ai { 1.0 } else { 0.0 };
+        }
+        row[sl + ACTION_LEN..].copy_from_slice(&x3);
+        self.refresh_norms(j);
+    }
+
+    /// w^k := (1 − β^k)·w^k + β^k·(x^k ∧ w^k) (§1.6).
+    fn update(&mut self, j: usize, state: &[f64], ai: usize, x3: [f64; 2]) {
+        let sl = self.state_len;
+        let beta = self.params.learning_rate;
+        let row = &mut self.weights[j * self.stride..(j + 1) * self.stride];
+        let blend = |w: &mut f64, x: f64, b: f64| *w = (1.0 - b) * *w + b * x.min(*w);
+        for (w, &x) in row[..sl].iter_mut().zip(state) {
+            blend(w, x, beta[0]);
+        }
+        for k in 0..ACTION_LEN {
+            blend(&mut row[sl + k], if k == ai { 1.0 } else { 0.0 }, beta[1]);
+        }
+        for k in 0..REWARD_LEN {
+            blend(&mut row[sl + ACTION_LEN + k], x3[k], beta[2]);
+        }
+        self.refresh_norms(j);
+    }
+
+    fn refresh_norms(&mut self, j: usize) {
+        let sl = self.state_len;
+        let row = self.row(j);
+        let n = [
+            row[..sl].iter().sum(),
+            row[sl..sl + ACTION_LEN].iter().sum(),
+            row[sl + ACTION_LEN..].iter().sum(),
+        ];
+        self.norms[j] = n;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A classic 18-entry state: 5 sonar values complement coded + bearing one-hot.
+    fn state(sonar: [f64; 5], bearing: usize) -> Vec<f64> {
+        let mut v: Vec<f64> = sonar.to_vec();
+        v.extend(sonar.iter().map(|s| 1.0 - s));
+        let mut b = [0.0; 8];
+        b[bearing] = 1.0;
+        v.extend_from_slice(&b);
+        v
+    }
+
+    fn s0() -> Vec<f64> {
+        state([0.2, 1.0, 0.5, 1.0 / 3.0, 0.25], 1)
+    }
+
+    #[test]
+    fn choice_values_of_spec_11() {
+        let mut f = Falcon::new(18, FalconParams::default());
+        let tu = f.uncommitted_choice(6.0);
+        assert!((tu - 0.2638).abs() < 5e-5, "{tu}");
+        f.learn(&s0(), Action::FRONT, 0.7);
+        // same state, same action: 0.5·6/6.1 + 0.5·1/1.1
+        let p = &f.params;
+        let n = f.norms[0];
+        let same = p.contribution[0] * 6.0 / (p.choice[0] + n[0])
+            + p.contribution[1] * 1.0 / (p.choice[1] + n[1]);
+        assert!((same - 0.9463).abs() < 5e-5, "{same}");
+        let other = p.contribution[0] * 6.0 / (p.choice[0] + n[0]);
+        assert!((other - 0.4918).abs() < 5e-5, "{other}");
+    }
+
+    #[test]
+    fn empty_network_predicts_initial_q_and_commits() {
+        let mut f = Falcon::new(18, FalconParams::default());
+        let mut q = [0.0; 5];
+        f.q_values(&s0(), &mut q);
+        assert_eq!(q, [0.5; 5]);
+        assert_eq!(
+            f.learn(&s0(), Action::LEFT, 0.9),
+            LearnOutcome::Committed(0)
+        );
+        assert_eq!(f.node_count(), 2);
+        f.q_values(&s0(), &mut q);
+        assert_eq!(q[0], 0.9);
+        // another action on the same state: the committed node's state term (0.49) is
+        // above the novelty threshold (0.26), so it wins and its Q is read out
+        assert_eq!(q[2], 0.9);
+    }
+
+    #[test]
+    fn reward_vigilance_vectors_of_spec_11() {
+        // a node with w³ = (0.6, 0.2): Q interval [0.6, 0.8]
+        let mut f = Falcon::new(18, FalconParams::default());
+        f.learn(&s0(), Action::FRONT, 0.6);
+        f.learn(&s0(), Action::FRONT, 0.8);
+        let r = f.node(0).unwrap().reward;
+        assert!((r[0] - 0.6).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
+        // Q = 0.3: match 0.5 passes, the interval grows to [0.3, 0.8]
+        let mut g = f.clone();
+        assert_eq!(g.learn(&s0(), Action::FRONT, 0.3), LearnOutcome::Resonance(0));
+        let r = g.node(0).unwrap().reward;
+        assert!((r[0] - 0.3).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
+        // Q = 0.25: match 0.45 fails; the state match is 1, so the node is overwritten
+        let mut h = f.clone();
+        assert_eq!(h.learn(&s0(), Action::FRONT, 0.25), LearnOutcome::Overwritten(0));
+        assert_eq!(h.node(0).unwrap().reward, &[0.25, 0.75]);
+        assert_eq!(h.committed(), 1);
+    }
+
+    #[test]
+    fn perfect_mismatch_can_take_over_another_actions_node() {
+        // Exact-state node with action LEFT; learning (s, RIGHT) finds it first (state term
+        // 0.49 beats the uncommitted 0.26), its action match is 0, its state match is 1:
+        // the node is overwritten and (s, LEFT) is forgotten (spec §1.5, the rarer case).
+        let mut f = Falcon::new(18, FalconParams::default());
+        f.learn(&s0(), Action::LEFT, 0.9);
+        assert_eq!(f.learn(&s0(), Action::RIGHT, 0.1), LearnOutcome::Overwritten(0));
+        assert_eq!(f.node(0).unwrap().action, &[0.0, 0.0, 0.0, 0.0, 1.0]);
+        // with the overwrite disabled, the node is reset and a new one is committed
+        let mut p = FalconParams::default();
+        p.perfect_mismatch_overwrite = false;
+        let mut g = Falcon::new(18, p);
+        g.learn(&s0(), Action::LEFT, 0.9);
+        assert_eq!(g.learn(&s0(), Action::RIGHT, 0.1), LearnOutcome::Committed(1));
+    }
+
+    #[test]
+    fn a_box_that_merely_contains_the_state_is_reset_not_overwritten() {
+        let mut f = Falcon::new(18, FalconParams::default());
+        let a = state([0.2, 0.2, 0.2, 0.2, 0.2], 0);
+        let b = state([0.25, 0.25, 0.25, 0.25, 0.25], 0);
+        f.learn(&a, Action::FRONT, 0.9);
+        assert_eq!(f.learn(&b, Action::FRONT, 0.9), LearnOutcome::Resonance(0));
+        // the box spans [0.2, 0.25] and contains c, but with complement coding x ≤ w only
+        // holds for a point box equal to x (spec §1.5): c's state match is below 1, so a Q far
+        // from the node's interval resets the node and commits a new one
+        let c = state([0.22, 0.22, 0.22, 0.22, 0.22], 0);
+        assert_eq!(f.learn(&c, Action::FRONT, 0.1), LearnOutcome::Committed(1));
+    }
+
+    #[test]
+    fn match_tracking_raises_state_vigilance_above_the_failed_match() {
+        let x = state([0.5; 5], 0);
+        let a = state([0.5, 0.5, 0.5, 0.5, 1.0], 0); // m¹(x) = 5.5/6
+        let b = state([0.5, 0.5, 0.5, 1.0, 1.0], 0); // m¹(x) = 5/6
+        let mut only_b = Falcon::new(18, FalconParams::default());
+        only_b.learn(&b, Action::FRONT, 0.1);
+        assert_eq!(only_b.learn(&x, Action::FRONT, 0.1), LearnOutcome::Resonance(0));
+        let mut f = Falcon::new(18, FalconParams::default());
+        f.learn(&a, Action::FRONT, 0.9);
+        assert_eq!(f.learn(&b, Action::FRONT, 0.1), LearnOutcome::Committed(1));
+        // a wins the choice, fails on reward, raises ρ¹ to 5.5/6 + ψ; b (5/6) then fails on
+        // state although it passes the baseline 0.2 and its Q matches: a new node is made
+        assert_eq!(f.learn(&x, Action::FRONT, 0.1), LearnOutcome::Committed(2));
+    }
+
+    #[test]
+    fn ties_go_to_the_lowest_index() {
+        // two nodes with identical templates: insert forces the second one
+        let mut f = Falcon::new(18, FalconParams::default());
+        let s = s0();
+        f.insert(&s, Action::FRONT, 0.3);
+        // same state different Q in INSERT mode: reward match < 1, state match 1 → overwrite,
+        // so force a twin through the weights directly
+        f.weights.extend_from_within(0..f.stride);
+        f.norms.push(f.norms[0]);
+        let sl = f.state_len;
+        f.weights[f.stride + sl + ACTION_LEN] = 0.8;
+        f.refresh_norms(1);
+        let mut q = [0.0; 5];
+        f.q_values(&s, &mut q);
+        assert_eq!(q[2], 0.3);
+        assert_eq!(f.predict_q(&s, Action::FRONT), 0.3);
+    }
+
+    #[test]
+    fn direct_access_reads_the_winners_action() {
+        let mut f = Falcon::new(18, FalconParams::default());
+        assert_eq!(f.direct_access(&s0()), None);
+        f.learn(&s0(), Action::RIGHT_FRONT, 0.9);
+        assert_eq!(f.direct_access(&s0()), Some(Action::RIGHT_FRONT));
+    }
+
+    #[test]
+    fn capacity_cap_stops_commitment() {
+        let p = FalconParams {
+            max_nodes: 1,
+            ..FalconParams::default()
+        };
+        let mut f = Falcon::new(18, p);
+        f.learn(&s0(), Action::LEFT, 0.9);
+        let far = state([1.0, 1.0, 1.0, 1.0, 1.0], 5);
+        assert_eq!(f.learn(&far, Action::RIGHT, 0.1), LearnOutcome::Full);
+        assert_eq!(f.committed(), 1);
+    }
+}

@@ -1,0 +1,130 @@
+//! Line charts with 95 % bands, as SVG and PNG (plotters). Text is drawn with a TrueType
+//! font found on the machine (DejaVu Sans or Liberation Sans, or the file named by
+//! `MEMAS_FONT`); without one the PNG cannot carry text and an error says what to install.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One curve: mean and its band, at each x.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub name: String,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// A chart: title, axis labels, y range and curves.
+#[derive(Debug, Clone)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub y_range: (f64, f64),
+    pub series: Vec<Series>,
+}
+
+const FONT_CANDIDATES: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+/// Register the font once per process; the error says what is missing.
+fn ensure_font() -> Result<(), String> {
+    static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+    FONT.get_or_init(|| {
+        let mut paths: Vec<PathBuf> = Vec::new();
+        if let Ok(p) = std::env::var("MEMAS_FONT") {
+            paths.push(p.into());
+        }
+        paths.extend(FONT_CANDIDATES.iter().map(PathBuf::from));
+        for p in &paths {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return Ok(());
+                }
+            }
+        }
+        Err("no TrueType font found for plot text: install fonts-dejavu-core or set MEMAS_FONT=/path/to/font.ttf".into())
+    })
+    .clone()
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let xmax = c
+        .series
+        .iter()
+        .flat_map(|s| s.x.iter().copied())
+        .fold(1.0, f64::max);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(&c.title, ("sans-serif", 22))
+        .margin(18)
+        .x_label_area_size(48)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..xmax, c.y_range.0..c.y_range.1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(c.x_label.as_str())
+        .y_desc(c.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    for (k, s) in c.series.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        let mut band: Vec<(f64, f64)> = s.x.iter().copied().zip(s.hi.iter().copied()).collect();
+        band.extend(s.x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18).filled())))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                s.x.iter().copied().zip(s.mean.iter().copied()),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(s.name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3)));
+        chart
+            .draw_series(
+                s.x.iter()
+                    .zip(&s.mean)
+                    .map(|(x, y)| Circle::new((*x, *y), 3, color.filled())),
+            )
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Write `<stem>.svg` and `<stem>.png` in `dir`, each atomically.
+pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
+    ensure_font()?;
+    let size = (900u32, 560u32);
+    let mut svg = String::new();
+    draw(SVGBackend::with_string(&mut svg, size).into_drawing_area(), c)?;
+    crate::output::write_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())
+        .map_err(|e| e.to_string())?;
+    let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));
+    draw(BitMapBackend::new(&tmp, size).into_drawing_area(), c)?;
+    std::fs::rename(&tmp, dir.join(format!("{stem}.png"))).map_err(|e| e.to_string())?;
+    Ok(())
+}

@@ -1,0 +1,72 @@
+//! Progress reporting: an indicatif bar on standard error when it is a terminal
+//! (CONTRACT.md), otherwise a plain line at every tenth of the work.
+
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    total: u64,
+    done: AtomicU64,
+    label: String,
+    last_note: Mutex<String>,
+}
+
+impl Progress {
+    pub fn new(total: u64, label: &str) -> Progress {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} ({eta} left) {msg}",
+                )
+                .expect("valid template"),
+            );
+            b.set_prefix(label.to_string());
+            b
+        });
+        Progress {
+            bar,
+            total,
+            done: AtomicU64::new(0),
+            label: label.into(),
+            last_note: Mutex::new(String::new()),
+        }
+    }
+
+    pub fn inc(&self, n: u64) {
+        let before = self.done.fetch_add(n, Ordering::Relaxed);
+        match &self.bar {
+            Some(b) => b.inc(n),
+            None => {
+                let tenth = (self.total / 10).max(1);
+                if (before + n) / tenth > before / tenth {
+                    eprintln!(
+                        "{}: {}/{} {}",
+                        self.label,
+                        before + n,
+                        self.total,
+                        self.last_note.lock().unwrap()
+                    );
+                }
+            }
+        }
+    }
+
+    /// A short status shown beside the bar (e.g. the latest success rate).
+    pub fn note(&self, msg: &str) {
+        match &self.bar {
+            Some(b) => b.set_message(msg.to_string()),
+            None => *self.last_note.lock().unwrap() = msg.to_string(),
+        }
+    }
+
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
