@@ -7,6 +7,9 @@
 //! ([`Falcon::q_values`]). The uncommitted node (all weights 1) is not stored: it is the
 //! virtual last node, index `committed()`, and it takes part in every competition (§1.3).
 
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
 use memas_world::{Action, ACTIONS};
 use serde::{Deserialize, Serialize};
 
@@ -67,6 +70,31 @@ pub enum LearnOutcome {
     Full,
 }
 
+/// A node in the learning search, ordered by T, ties to the lower index.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    t: f64,
+    j: usize,
+    s1: f64,
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Candidate {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.t.total_cmp(&o.t).then_with(|| o.j.cmp(&self.j))
+    }
+}
+
 /// A read-only view of one committed node's weights.
 #[derive(Debug, Clone, Copy)]
 pub struct NodeView<'a> {
@@ -96,7 +124,22 @@ pub const MATCH_TOLERANCE: f64 = 1e-9;
 /// Σ_i min(x_i, w_i) — the fuzzy AND's norm |x ∧ w|.
 #[inline]
 fn overlap(x: &[f64], w: &[f64]) -> f64 {
-    x.iter().zip(w).map(|(a, b)| a.min(*b)).sum()
+    // `if a < b` (not f64::min, whose NaN rule blocks vectorisation); inputs are never NaN.
+    // Four partial sums let the compiler keep several lanes busy.
+    let mut acc = [0.0f64; 4];
+    let n = x.len().min(w.len());
+    let (xc, xr) = x[..n].split_at(n - n % 4);
+    let (wc, wr) = w[..n].split_at(n - n % 4);
+    for (xs, ws) in xc.chunks_exact(4).zip(wc.chunks_exact(4)) {
+        for k in 0..4 {
+            acc[k] += if xs[k] < ws[k] { xs[k] } else { ws[k] };
+        }
+    }
+    let mut tail = 0.0;
+    for (a, b) in xr.iter().zip(wr) {
+        tail += if a < b { *a } else { *b };
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 impl Falcon {
@@ -184,7 +227,7 @@ impl Falcon {
                 }
             }
         }
-        let tu = self.uncommitted_choice(state.iter().sum());
+        let tu = self.uncommitted_choice(overlap(state, state));
         for k in 0..ACTIONS {
             if tu > best[k] {
                 q[k] = p.q_init;
@@ -209,7 +252,7 @@ impl Falcon {
                 q = row[sl + ACTION_LEN];
             }
         }
-        if self.uncommitted_choice(state.iter().sum()) > best {
+        if self.uncommitted_choice(overlap(state, state)) > best {
             q = p.q_init;
         }
         q
@@ -266,23 +309,24 @@ impl Falcon {
         let p = &self.params;
         let sl = self.state_len;
         let ai = a.index();
-        let nx1: f64 = state.iter().sum();
+        let nx1 = overlap(state, state); // summed like the overlaps, so x ≤ w gives m¹ = 1
         let tu = self.uncommitted_choice(nx1);
-        let mut cands: Vec<(f64, usize, f64)> = Vec::new();
+        let mut cands: Vec<Candidate> = Vec::new();
         for (j, n) in self.norms.iter().enumerate() {
             let row = self.row(j);
             let s1 = overlap(state, &row[..sl]);
             let t = p.contribution[0] * s1 / (p.choice[0] + n[0])
                 + p.contribution[1] * row[sl + ai] / (p.choice[1] + n[1]);
             if t >= tu {
-                cands.push((t, j, s1));
+                cands.push(Candidate { t, j, s1 });
             }
         }
-        // decreasing T, ties to the lowest index (the sort is stable and cands is in index order)
-        cands.sort_by(|x, y| y.0.total_cmp(&x.0));
+        // pop in decreasing T, ties to the lowest index; heapify is O(n) and the search
+        // usually stops after a few pops
+        let mut heap = BinaryHeap::from(cands);
         let mut rho = rho0;
         let x3 = [q, 1.0 - q];
-        for &(_, j, s1) in &cands {
+        while let Some(Candidate { j, s1, .. }) = heap.pop() {
             let row = self.row(j);
             let m1 = if nx1 == 0.0 { 1.0 } else { s1 / nx1 };
             let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|

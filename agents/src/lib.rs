@@ -5,6 +5,8 @@
 //! state vectors and actions, the state machine sees the world crate's observations.
 #![forbid(unsafe_code)]
 
+#[doc(hidden)]
+pub mod bench_support;
 pub mod falcon;
 pub mod learner;
 pub mod mlp;

@@ -1,6 +1,201 @@
-//! `memas bench`.
+//! `memas bench`: macro benchmarks with a baseline measured in the same run, so that the
+//! figures that matter are ratios, not bare times (DEVELOPERS.md "Fast where it matters").
+//!
+//! `falcon`: decisions per second (Q readout of all five actions + one learn) at 100, 1 000 and
+//! 5 000 committed F2 nodes, with the one-pass readout against the 2008 code's five scans;
+//! and whole-trial throughput of the classic task against the bare world with a random policy.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use memas_agents::bench_support::{falcon_with_nodes, random_classic_state};
+use memas_agents::{Falcon, LearnerKind};
+use memas_world::rng::stream;
+use memas_world::{Action, Mission, TaskConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{json, Value};
+
+use crate::classic::{run_seed, ClassicConfig, LearnerConfig};
 use crate::Failure;
 
-pub fn run(what: &str, _json: bool, _scale: f64) -> Result<(), Failure> {
-    Err(Failure::Config(format!("bench: unknown benchmark '{what}'")))
+pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
+    let report = match what {
+        "falcon" => falcon(scale),
+        other => {
+            return Err(Failure::Config(format!(
+                "bench: unknown benchmark '{other}' (available: falcon)"
+            )))
+        }
+    };
+    if json_out {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| Failure::Io(e.to_string()))?
+        );
+    } else {
+        print_human(&report);
+    }
+    Ok(())
+}
+
+/// The machine the figures come from.
+pub fn machine() -> Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into());
+    json!({
+        "cpu": cpu,
+        "cores": std::thread::available_parallelism().map_or(1, |n| n.get()),
+        "kernel": kernel,
+        "os": std::env::consts::OS,
+        "arch": std::env::consts::ARCH,
+        "build": if cfg!(debug_assertions) { "debug" } else { "release" },
+    })
+}
+
+/// Run `f` in growing batches until `min` has passed; returns calls per second.
+fn rate(min: Duration, mut f: impl FnMut()) -> f64 {
+    let mut n = 0u64;
+    let mut batch = 16u64;
+    let t0 = Instant::now();
+    loop {
+        for _ in 0..batch {
+            f();
+        }
+        n += batch;
+        let el = t0.elapsed();
+        if el >= min {
+            return n as f64 / el.as_secs_f64();
+        }
+        batch = (batch * 2).min(1 << 16);
+    }
+}
+
+fn decisions(base: &Falcon, states: &[Vec<f64>], one_pass: bool, min: Duration) -> (f64, usize) {
+    let mut f = base.clone();
+    let mut k = 0usize;
+    let r = rate(min, || {
+        let s = &states[k % states.len()];
+        let mut q = [0.0; 5];
+        if one_pass {
+            f.q_values(s, &mut q);
+        } else {
+            for a in Action::all() {
+                q[a.index()] = f.predict_q(s, a);
+            }
+        }
+        let a = Action::new((k % 5) as u8).expect("in range");
+        // learn the value just read: keeps the network near its size while exercising the
+        // whole search (competition, matching, resets)
+        f.learn(s, a, black_box(q)[a.index()]);
+        k += 1;
+    });
+    (r, f.committed())
+}
+
+fn falcon(scale: f64) -> Value {
+    let min = Duration::from_secs_f64((1.5 * scale).max(0.05));
+    let mut points = Vec::new();
+    for &n in &[100usize, 1000, 5000] {
+        let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+        let net = falcon_with_nodes(n, &mut rng);
+        let states: Vec<Vec<f64>> = (0..4096).map(|_| random_classic_state(&mut rng)).collect();
+        let (one, after_one) = decisions(&net, &states, true, min);
+        let (five, after_five) = decisions(&net, &states, false, min);
+        points.push(json!({
+            "nodes": n,
+            "decisions_per_s": one,
+            "us_per_decision": 1e6 / one,
+            "baseline_five_scans_decisions_per_s": five,
+            "speedup_vs_five_scans": one / five,
+            "nodes_after": after_one.max(after_five),
+        }));
+    }
+    // whole trials: the learning agent against the bare world with a random policy
+    let cfg = ClassicConfig {
+        field: 16,
+        mines: 10,
+        agents: 1,
+        max_steps: 30,
+        trials: (3000.0 * scale).clamp(200.0, 3000.0) as u32,
+        seeds: 1,
+        first_seed: 1,
+        block: 100,
+        av_sonar: false,
+        reward: memas_world::RewardMode::Delayed,
+        learners: vec![LearnerConfig::defaults(LearnerKind::Falcon, None)],
+    };
+    let t0 = Instant::now();
+    let r = run_seed(&cfg, &cfg.learners[0], 1, |_| {});
+    let learn_s = t0.elapsed().as_secs_f64();
+    let task = TaskConfig::classic(16, 10, 1, false);
+    let mut wr = stream(1, "world", 0, "missions");
+    let mut pr = stream(1, "navigator", 0, "policy");
+    let mut world_steps = 0u64;
+    let t1 = Instant::now();
+    while t1.elapsed() < min {
+        let mut m = Mission::new(&task, &mut wr);
+        while !m.is_over() {
+            m.run_step(|o| o.valid.nth(pr.random_range(0..o.valid.len().max(1))));
+            world_steps += 1;
+        }
+    }
+    let world_rate = world_steps as f64 / t1.elapsed().as_secs_f64();
+    let learn_rate = r.steps as f64 / learn_s;
+    json!({
+        "benchmark": "falcon",
+        "machine": machine(),
+        "decision": "Q readout of all 5 actions + one learn (LEARN mode search and template update)",
+        "points": points,
+        "trial": {
+            "task": "classic 16x16, 10 mines, 1 TD-FALCON agent, delayed reward, discount 0.1",
+            "trials": cfg.trials,
+            "steps": r.steps,
+            "codes_at_end": r.codes,
+            "steps_per_s": learn_rate,
+            "trials_per_s": cfg.trials as f64 / learn_s,
+            "baseline_random_policy_world_steps_per_s": world_rate,
+            "learning_step_cost_vs_world_step": world_rate / learn_rate,
+        }
+    })
+}
+
+fn print_human(r: &Value) {
+    let m = &r["machine"];
+    println!(
+        "machine: {} ({} cores, {} build, kernel {})",
+        m["cpu"].as_str().unwrap_or("?"),
+        m["cores"],
+        m["build"].as_str().unwrap_or("?"),
+        m["kernel"].as_str().unwrap_or("?")
+    );
+    println!("nodes  decisions/s  µs/decision  five-scan baseline/s  speed-up");
+    for p in r["points"].as_array().into_iter().flatten() {
+        println!(
+            "{:>5}  {:>11.0}  {:>11.2}  {:>20.0}  {:>7.2}×",
+            p["nodes"],
+            p["decisions_per_s"].as_f64().unwrap_or(0.0),
+            p["us_per_decision"].as_f64().unwrap_or(0.0),
+            p["baseline_five_scans_decisions_per_s"].as_f64().unwrap_or(0.0),
+            p["speedup_vs_five_scans"].as_f64().unwrap_or(0.0)
+        );
+    }
+    let t = &r["trial"];
+    println!(
+        "whole trials: {:.0} steps/s, {:.0} trials/s ({} codes at the end); a learning step costs {:.1}× a bare world step",
+        t["steps_per_s"].as_f64().unwrap_or(0.0),
+        t["trials_per_s"].as_f64().unwrap_or(0.0),
+        t["codes_at_end"],
+        t["learning_step_cost_vs_world_step"].as_f64().unwrap_or(0.0)
+    );
 }
