@@ -9,7 +9,9 @@ use crate::falcon::{Falcon, FalconParams};
 /// A random 18-entry classic state: sonar readings 1/k (k = 1..=16) complement coded, and a
 /// one-hot bearing.
 pub fn random_classic_state(rng: &mut impl Rng) -> Vec<f64> {
-    let sonar: Vec<f64> = (0..5).map(|_| 1.0 / rng.random_range(1..=16) as f64).collect();
+    let sonar: Vec<f64> = (0..5)
+        .map(|_| 1.0 / rng.random_range(1..=16) as f64)
+        .collect();
     let mut v = sonar.clone();
     v.extend(sonar.iter().map(|s| 1.0 - s));
     let mut b = [0.0; 8];

@@ -459,12 +459,18 @@ mod tests {
         assert!((r[0] - 0.6).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
         // Q = 0.3: match 0.5 passes, the interval grows to [0.3, 0.8]
         let mut g = f.clone();
-        assert_eq!(g.learn(&s0(), Action::FRONT, 0.3), LearnOutcome::Resonance(0));
+        assert_eq!(
+            g.learn(&s0(), Action::FRONT, 0.3),
+            LearnOutcome::Resonance(0)
+        );
         let r = g.node(0).unwrap().reward;
         assert!((r[0] - 0.3).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
         // Q = 0.25: match 0.45 fails; the state match is 1, so the node is overwritten
         let mut h = f.clone();
-        assert_eq!(h.learn(&s0(), Action::FRONT, 0.25), LearnOutcome::Overwritten(0));
+        assert_eq!(
+            h.learn(&s0(), Action::FRONT, 0.25),
+            LearnOutcome::Overwritten(0)
+        );
         assert_eq!(h.node(0).unwrap().reward, &[0.25, 0.75]);
         assert_eq!(h.committed(), 1);
     }
@@ -476,14 +482,22 @@ mod tests {
         // the node is overwritten and (s, LEFT) is forgotten (spec §1.5, the rarer case).
         let mut f = Falcon::new(18, FalconParams::default());
         f.learn(&s0(), Action::LEFT, 0.9);
-        assert_eq!(f.learn(&s0(), Action::RIGHT, 0.1), LearnOutcome::Overwritten(0));
+        assert_eq!(
+            f.learn(&s0(), Action::RIGHT, 0.1),
+            LearnOutcome::Overwritten(0)
+        );
         assert_eq!(f.node(0).unwrap().action, &[0.0, 0.0, 0.0, 0.0, 1.0]);
         // with the overwrite disabled, the node is reset and a new one is committed
-        let mut p = FalconParams::default();
-        p.perfect_mismatch_overwrite = false;
+        let p = FalconParams {
+            perfect_mismatch_overwrite: false,
+            ..FalconParams::default()
+        };
         let mut g = Falcon::new(18, p);
         g.learn(&s0(), Action::LEFT, 0.9);
-        assert_eq!(g.learn(&s0(), Action::RIGHT, 0.1), LearnOutcome::Committed(1));
+        assert_eq!(
+            g.learn(&s0(), Action::RIGHT, 0.1),
+            LearnOutcome::Committed(1)
+        );
     }
 
     #[test]
@@ -507,7 +521,10 @@ mod tests {
         let b = state([0.5, 0.5, 0.5, 1.0, 1.0], 0); // m¹(x) = 5/6
         let mut only_b = Falcon::new(18, FalconParams::default());
         only_b.learn(&b, Action::FRONT, 0.1);
-        assert_eq!(only_b.learn(&x, Action::FRONT, 0.1), LearnOutcome::Resonance(0));
+        assert_eq!(
+            only_b.learn(&x, Action::FRONT, 0.1),
+            LearnOutcome::Resonance(0)
+        );
         let mut f = Falcon::new(18, FalconParams::default());
         f.learn(&a, Action::FRONT, 0.9);
         assert_eq!(f.learn(&b, Action::FRONT, 0.1), LearnOutcome::Committed(1));

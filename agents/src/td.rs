@@ -91,9 +91,7 @@ pub fn bounded_q(q: f64, reward: f64, max_next: f64, td_rate: f64, discount: f64
 pub fn q_target(p: &TdParams, q: f64, reward: f64, max_next: f64) -> f64 {
     match p.rule {
         QRule::Bounded => bounded_q(q, reward, max_next, p.td_rate, p.discount),
-        QRule::Unbounded => {
-            (q + p.td_rate * (reward + p.discount * max_next - q)).clamp(0.0, 1.0)
-        }
+        QRule::Unbounded => (q + p.td_rate * (reward + p.discount * max_next - q)).clamp(0.0, 1.0),
         QRule::Immediate => reward.clamp(0.0, 1.0),
     }
 }

@@ -2,7 +2,7 @@
 //! body with fixed-width little-endian integers and a size limit. Decoding is total: any byte
 //! string yields either a message or a typed [`CodecError`], never a panic.
 
-use bincode::config::{Configuration, Fixint, LittleEndian, Limit};
+use bincode::config::{Configuration, Fixint, Limit, LittleEndian};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use thiserror::Error;
 
@@ -92,9 +92,8 @@ pub fn decode_header(bytes: &[u8]) -> Result<Header, CodecError> {
     if bytes.len() > MAX_FRAME {
         return Err(CodecError::TooLarge(bytes.len()));
     }
-    let (h, _): (Header, usize) =
-        bincode::serde::decode_from_slice(&bytes[..HEADER_LEN], cfg())
-            .map_err(|e| CodecError::Body(e.to_string()))?;
+    let (h, _): (Header, usize) = bincode::serde::decode_from_slice(&bytes[..HEADER_LEN], cfg())
+        .map_err(|e| CodecError::Body(e.to_string()))?;
     if h.magic != MAGIC {
         return Err(CodecError::Magic(h.magic));
     }

@@ -186,7 +186,9 @@ fn print_human(r: &Value) {
             p["nodes"],
             p["decisions_per_s"].as_f64().unwrap_or(0.0),
             p["us_per_decision"].as_f64().unwrap_or(0.0),
-            p["baseline_five_scans_decisions_per_s"].as_f64().unwrap_or(0.0),
+            p["baseline_five_scans_decisions_per_s"]
+                .as_f64()
+                .unwrap_or(0.0),
             p["speedup_vs_five_scans"].as_f64().unwrap_or(0.0)
         );
     }

@@ -234,7 +234,11 @@ pub fn run_all(cfg: &ClassicConfig, jobs: usize, progress: &Progress) -> Vec<See
                 let lc = &cfg.learners[l];
                 let r = run_seed(cfg, lc, seed, |_| progress.inc(1));
                 if let Some(b) = r.blocks.last() {
-                    progress.note(&format!("{} seed {seed}: {:.1} %", lc.kind.name(), b.success));
+                    progress.note(&format!(
+                        "{} seed {seed}: {:.1} %",
+                        lc.kind.name(),
+                        b.success
+                    ));
                 }
                 results.lock().unwrap()[k] = Some(r);
             });

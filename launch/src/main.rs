@@ -90,8 +90,9 @@ struct BenchArgs {
 fn classic_config(a: &ClassicArgs) -> Result<ClassicConfig, Failure> {
     let mut learners = Vec::new();
     for l in &a.learner {
-        let kind = LearnerKind::parse(l)
-            .ok_or_else(|| Failure::Config(format!("--learner: unknown learner '{l}' (falcon, mlp)")))?;
+        let kind = LearnerKind::parse(l).ok_or_else(|| {
+            Failure::Config(format!("--learner: unknown learner '{l}' (falcon, mlp)"))
+        })?;
         if learners.iter().any(|x: &LearnerConfig| x.kind == kind) {
             continue;
         }
@@ -100,15 +101,23 @@ fn classic_config(a: &ClassicArgs) -> Result<ClassicConfig, Failure> {
     let reward = match a.reward.as_str() {
         "delayed" => RewardMode::Delayed,
         "immediate" => RewardMode::Immediate,
-        r => return Err(Failure::Config(format!("--reward: unknown scheme '{r}' (delayed, immediate)"))),
+        r => {
+            return Err(Failure::Config(format!(
+                "--reward: unknown scheme '{r}' (delayed, immediate)"
+            )))
+        }
     };
     if let Some(d) = a.discount {
         if !(0.0..=1.0).contains(&d) {
-            return Err(Failure::Config(format!("--discount: {d} is outside [0, 1]")));
+            return Err(Failure::Config(format!(
+                "--discount: {d} is outside [0, 1]"
+            )));
         }
     }
     if a.seeds == 0 || a.trials == 0 || a.block == 0 {
-        return Err(Failure::Config("--seeds, --trials and --block must be at least 1".into()));
+        return Err(Failure::Config(
+            "--seeds, --trials and --block must be at least 1".into(),
+        ));
     }
     if reward == RewardMode::Immediate {
         for l in &mut learners {
@@ -154,7 +163,8 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     let t0 = Instant::now();
     let rs = classic::run_all(&cfg, jobs, &progress);
     progress.finish();
-    let summary = classic::write_outputs(&dir, &cfg, &rs, classic::since(t0)).map_err(Failure::Io)?;
+    let summary =
+        classic::write_outputs(&dir, &cfg, &rs, classic::since(t0)).map_err(Failure::Io)?;
     for (name, v) in summary["learners"].as_object().into_iter().flatten() {
         println!(
             "{name}: final success rate {:.1} % ± {:.1} (95 % CI over {} seeds), {:.0} codes",

@@ -8,7 +8,10 @@ use std::time::{SystemTime, UNIX_EPOCH};
 /// Write `bytes` to `path` atomically: a temp file in the same folder, fsync, rename, fsync
 /// the folder. A crash leaves either the old file or the new one, never a mix.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let name = path
         .file_name()
         .ok_or_else(|| std::io::Error::other(format!("{} has no file name", path.display())))?;
@@ -53,7 +56,8 @@ pub fn utc_stamp() -> String {
 
 /// The output folder: `--out` if given, else `runs/<command>-<UTC timestamp>/`; created.
 pub fn out_dir(out: Option<PathBuf>, command: &str) -> std::io::Result<PathBuf> {
-    let dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{command}-{}", utc_stamp())));
+    let dir =
+        out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{command}-{}", utc_stamp())));
     fs::create_dir_all(&dir)?;
     Ok(dir)
 }

@@ -85,7 +85,10 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         let mut band: Vec<(f64, f64)> = s.x.iter().copied().zip(s.hi.iter().copied()).collect();
         band.extend(s.x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
         chart
-            .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18).filled())))
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                color.mix(0.18).filled(),
+            )))
             .map_err(e)?;
         chart
             .draw_series(LineSeries::new(
@@ -94,7 +97,9 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
             ))
             .map_err(e)?
             .label(s.name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3))
+            });
         chart
             .draw_series(
                 s.x.iter()
@@ -120,7 +125,10 @@ pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
     ensure_font()?;
     let size = (900u32, 560u32);
     let mut svg = String::new();
-    draw(SVGBackend::with_string(&mut svg, size).into_drawing_area(), c)?;
+    draw(
+        SVGBackend::with_string(&mut svg, size).into_drawing_area(),
+        c,
+    )?;
     crate::output::write_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())
         .map_err(|e| e.to_string())?;
     let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));

@@ -1,1 +1,56 @@
-//! Helpers for the whole-system tests.
+//! Helpers for the whole-system tests: locate (and if needed build) the workspace binaries,
+//! make scratch folders, read JSON outputs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Once;
+
+/// The target profile folder the test binary itself was built into (`target/debug`, …).
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test-binary>
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .to_path_buf()
+}
+
+/// Path of the workspace binary `name`, built with the same profile as the tests when
+/// missing or stale (cargo decides). Building happens once per test process.
+pub fn bin(name: &str) -> PathBuf {
+    static BUILD: Once = Once::new();
+    let dir = profile_dir();
+    BUILD.call_once(|| {
+        let profile = dir.file_name().and_then(|s| s.to_str()).unwrap_or("debug");
+        let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+        c.args(["build", "--quiet", "-p", "memas-launch", "--bins"]);
+        if profile == "release" {
+            c.arg("--release");
+        }
+        let st = c.status().expect("run cargo build");
+        assert!(st.success(), "building the binaries failed");
+    });
+    dir.join(name)
+}
+
+/// Run `memas` with `args`.
+pub fn memas(args: &[&str]) -> Output {
+    Command::new(bin("memas"))
+        .args(args)
+        .output()
+        .expect("run memas")
+}
+
+/// A fresh, empty scratch folder named after the test.
+pub fn scratch(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("memas-test-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// Parse `dir/summary.json`.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let b = std::fs::read(dir.join("summary.json")).expect("summary.json exists");
+    serde_json::from_slice(&b).expect("summary.json is JSON")
+}

@@ -234,14 +234,26 @@ mod tests {
     #[test]
     fn actions_turn_then_move() {
         let c = Cell::new(3, 3);
-        assert_eq!(Action::FRONT.apply(c, Heading::N), (Cell::new(3, 2), Heading::N));
-        assert_eq!(Action::LEFT.apply(c, Heading::N), (Cell::new(2, 3), Heading::W));
+        assert_eq!(
+            Action::FRONT.apply(c, Heading::N),
+            (Cell::new(3, 2), Heading::N)
+        );
+        assert_eq!(
+            Action::LEFT.apply(c, Heading::N),
+            (Cell::new(2, 3), Heading::W)
+        );
         assert_eq!(
             Action::RIGHT_FRONT.apply(c, Heading::N),
             (Cell::new(4, 2), Heading::NE)
         );
-        assert_eq!(Action::LEFT_FRONT.apply(c, Heading::N), (Cell::new(2, 2), Heading::NW));
-        assert_eq!(Action::RIGHT.apply(c, Heading::W), (Cell::new(3, 2), Heading::N));
+        assert_eq!(
+            Action::LEFT_FRONT.apply(c, Heading::N),
+            (Cell::new(2, 2), Heading::NW)
+        );
+        assert_eq!(
+            Action::RIGHT.apply(c, Heading::W),
+            (Cell::new(3, 2), Heading::N)
+        );
     }
 
     #[test]

@@ -94,7 +94,10 @@ impl TaskConfig {
             return Err(ConfigError::new("field.height", "must be within 2..=4096"));
         }
         if self.navigators == 0 {
-            return Err(ConfigError::new("navigators", "at least one navigator is needed"));
+            return Err(ConfigError::new(
+                "navigators",
+                "at least one navigator is needed",
+            ));
         }
         if self.max_steps == 0 {
             return Err(ConfigError::new("max_steps", "must be at least 1"));
@@ -201,6 +204,8 @@ pub struct Mission {
     told_end: Vec<bool>,
     /// Action applied to each body in the current step (`None` = did not move).
     last_action: Vec<Option<Action>>,
+    /// Agents that were active when the current phase began (their actions are expected).
+    in_phase: Vec<bool>,
     over: bool,
 }
 
@@ -268,6 +273,31 @@ impl Mission {
             transition: vec![Transition::Continue; n],
             told_end: vec![false; n],
             last_action: vec![None; n],
+            in_phase: vec![false; n],
+            over: false,
+        }
+    }
+
+    /// A mission in a given physical state at step 0 (tests, replay, rendering). Start
+    /// distances are measured from the bodies' cells.
+    pub fn from_snapshot(cfg: &TaskConfig, snap: Snapshot) -> Mission {
+        let n = snap.bodies.len();
+        let start_distance = snap
+            .bodies
+            .iter()
+            .map(|b| b.cell.chebyshev(snap.field.flag))
+            .collect();
+        Mission {
+            cfg: cfg.clone(),
+            snap,
+            step: 0,
+            start_distance,
+            steps_taken: vec![0; n],
+            reward: vec![0.0; n],
+            transition: vec![Transition::Continue; n],
+            told_end: vec![false; n],
+            last_action: vec![None; n],
+            in_phase: vec![false; n],
             over: false,
         }
     }
@@ -299,10 +329,12 @@ impl Mission {
         let role = phase.role();
         let mut out = Vec::new();
         for i in 0..self.snap.bodies.len() {
+            self.in_phase[i] = false;
             if self.snap.bodies[i].role != role {
                 continue;
             }
             if self.acting(i) {
+                self.in_phase[i] = true;
                 if self.snap.valid_actions(i).is_empty() {
                     let b = &mut self.snap.bodies[i];
                     b.heading = b.heading.turn(4);
@@ -378,10 +410,13 @@ impl Mission {
         let mut sorted: Vec<(usize, Action)> = actions.to_vec();
         sorted.sort_by_key(|(i, _)| *i);
         for (i, a) in sorted {
-            if i >= self.snap.bodies.len() || self.snap.bodies[i].role != role || !self.acting(i)
+            if i >= self.snap.bodies.len() || self.snap.bodies[i].role != role || !self.in_phase[i]
             {
                 errors.push(RuleError::NotActing { agent: i });
                 continue;
+            }
+            if !self.acting(i) {
+                continue; // ended earlier in this phase (collision, capture): the move is void
             }
             if !self.snap.valid_actions(i).contains(a) {
                 errors.push(RuleError::InvalidAction {

@@ -118,7 +118,11 @@ impl StateLayout {
     /// The seed's adapted MNT state: mines, navigators, predators, bearing; 38 entries (§3.6).
     pub fn adapted() -> Self {
         StateLayout {
-            sonars: vec![SonarKind::Mines, SonarKind::Navigators, SonarKind::Predators],
+            sonars: vec![
+                SonarKind::Mines,
+                SonarKind::Navigators,
+                SonarKind::Predators,
+            ],
         }
     }
 
@@ -230,9 +234,9 @@ impl Snapshot {
             *o = match kind {
                 SonarKind::Mines => self.ray(cell, dir, |c| self.field.is_mine(c)),
                 SonarKind::Agents => self.ray(cell, dir, |c| self.occupied_by(me, c, None)),
-                SonarKind::Navigators => {
-                    self.ray(cell, dir, |c| self.occupied_by(me, c, Some(Role::Navigator)))
-                }
+                SonarKind::Navigators => self.ray(cell, dir, |c| {
+                    self.occupied_by(me, c, Some(Role::Navigator))
+                }),
                 SonarKind::Predators => {
                     self.ray(cell, dir, |c| self.occupied_by(me, c, Some(Role::Predator)))
                 }
@@ -347,7 +351,10 @@ mod tests {
         let mut f = empty_field(8, 8);
         f.mines[(3 * 8 + 3) as usize] = true;
         let s = one_agent(f, Cell::new(3, 3), Heading::N);
-        assert_eq!(s.sonar(0, Cell::new(3, 3), Heading::N, SonarKind::Mines), [0.0; 5]);
+        assert_eq!(
+            s.sonar(0, Cell::new(3, 3), Heading::N, SonarKind::Mines),
+            [0.0; 5]
+        );
     }
 
     #[test]
