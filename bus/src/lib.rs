@@ -1,5 +1,16 @@
-//! The MeMAS-P protocol crate (DESIGN.md "Layout"): plain message types, the one codec module,
-//! and — in the runtime issue — the `Transport` trait with its iceoryx2 and in-memory
-//! transports. It depends on no other crate of the workspace.
+//! The MeMAS-P protocol crate (DESIGN.md "Layout"): plain message types, the one codec
+//! module, the `Transport` trait with its iceoryx2 and in-memory transports, and the service
+//! names with their QoS. It depends on no other crate of the workspace, and it is the only
+//! crate that knows iceoryx2.
 
 pub mod codec;
+pub mod ipc;
+pub mod memory;
+pub mod messages;
+pub mod topic;
+pub mod transport;
+
+pub use codec::{decode, decode_header, encode, CodecError, Header};
+pub use messages::Kind;
+pub use topic::Topic;
+pub use transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};

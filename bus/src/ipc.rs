@@ -1,0 +1,351 @@
+//! The iceoryx2 transport (the product): every topic is a `[u8]` publish–subscribe service
+//! paired with a same-named event service; a node blocks in a WaitSet on the listeners of its
+//! subscriptions, with a tick so that deadlines are measured by a clock (a wake-up that drains
+//! nothing is not a timeout; spec/iceoryx2-0.10.md §2.3).
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::topic::Topic;
+use crate::transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};
+
+type PubSub =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
+type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+fn ipc_err(what: &str, e: impl std::fmt::Debug) -> BusError {
+    BusError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// Check every key of an iceoryx2 TOML file against the keys iceoryx2 0.10 knows (it ignores
+/// unknown keys silently, which would hide a misspelt setting). The error names the key.
+pub fn validate_config_text(text: &str) -> Result<(), String> {
+    let file: toml::Table = text.parse().map_err(|e: toml::de::Error| e.to_string())?;
+    let known_text = toml::to_string(&Config::default()).map_err(|e| e.to_string())?;
+    let known: toml::Table = known_text
+        .parse()
+        .map_err(|e: toml::de::Error| e.to_string())?;
+    fn walk(file: &toml::Table, known: &toml::Table, path: &str) -> Result<(), String> {
+        for (k, v) in file {
+            let full = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            match known.get(k) {
+                None => return Err(format!("unknown key `{full}`")),
+                Some(toml::Value::Table(kt)) => match v {
+                    toml::Value::Table(ft) => walk(ft, kt, &full)?,
+                    _ => return Err(format!("`{full}` must be a table")),
+                },
+                Some(_) => {
+                    if v.is_table() {
+                        return Err(format!("`{full}` must not be a table"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+    walk(&file, &known, "")
+}
+
+/// Load `path` (validated), and give it the run's prefix `iox2_<run>_`.
+pub fn load_config(path: &Path, run: &str) -> Result<Config, BusError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+    validate_config_text(&text)
+        .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+    let fp = FilePath::new(path.to_string_lossy().as_bytes())
+        .map_err(|e| BusError::Config(format!("{}: {e:?}", path.display())))?;
+    let mut cfg = Config::from_file(&fp)
+        .map_err(|e| BusError::Config(format!("{}: {e:?}", path.display())))?;
+    set_prefix(&mut cfg, run)?;
+    Ok(cfg)
+}
+
+/// The prefix of a run: `iox2_<run>_`.
+pub fn prefix_of(run: &str) -> String {
+    format!("iox2_{run}_")
+}
+
+pub fn set_prefix(cfg: &mut Config, run: &str) -> Result<(), BusError> {
+    cfg.global.prefix = FileName::new(prefix_of(run).as_bytes())
+        .map_err(|e| BusError::Config(format!("run id {run:?} is not a valid prefix: {e:?}")))?;
+    Ok(())
+}
+
+/// The resolved config as TOML (written to `<run dir>/config/iceoryx2.toml` for `iox2`).
+pub fn config_toml(cfg: &Config) -> Result<String, BusError> {
+    toml::to_string(cfg).map_err(|e| BusError::Config(e.to_string()))
+}
+
+/// A process known to iceoryx2 in a run's prefix.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    pub name: String,
+    pub pid: Option<u32>,
+    pub alive: bool,
+}
+
+/// Every node of the config's prefix; dead ones are listed (and, with `clean`, their stale
+/// resources removed).
+pub fn list_nodes(cfg: &Config, clean: bool) -> Result<Vec<NodeInfo>, BusError> {
+    let mut out = Vec::new();
+    iceoryx2::node::Node::<ipc::Service>::list(cfg, |state| {
+        match state {
+            NodeState::Alive(v) => {
+                let (name, pid) = describe(v.details());
+                out.push(NodeInfo {
+                    name,
+                    pid,
+                    alive: true,
+                });
+            }
+            NodeState::Dead(v) => {
+                let (name, pid) = describe(v.details());
+                out.push(NodeInfo {
+                    name,
+                    pid,
+                    alive: false,
+                });
+                if clean {
+                    let _ = v.try_remove_stale_resources();
+                }
+            }
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ipc_err("node list", e))?;
+    Ok(out)
+}
+
+fn describe(d: &Option<iceoryx2::node::NodeDetails>) -> (String, Option<u32>) {
+    match d {
+        Some(d) => (
+            d.name().as_str().to_string(),
+            Some(d.process_id().value() as u32),
+        ),
+        None => ("?".into(), None),
+    }
+}
+
+/// One process's iceoryx2 endpoint.
+pub struct IpcTransport {
+    node: iceoryx2::node::Node<ipc::Service>,
+    agents: usize,
+    timing: LoopTiming,
+    /// Services kept open for the whole run (a service vanishes with its last owner).
+    services: HashMap<Topic, (PubSub, Event)>,
+    pubs: HashMap<Topic, (Publisher<ipc::Service, [u8], ()>, Notifier<ipc::Service>)>,
+}
+
+impl IpcTransport {
+    /// A node named `label` in the run of `cfg`, for a run with `agents` agents.
+    pub fn new(
+        cfg: &Config,
+        label: &str,
+        agents: usize,
+        timing: LoopTiming,
+    ) -> Result<Self, BusError> {
+        let name = NodeName::new(label).map_err(|e| ipc_err("node name", e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(cfg)
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<ipc::Service>()
+            .map_err(|e| ipc_err("node", e))?;
+        Ok(IpcTransport {
+            node,
+            agents,
+            timing,
+            services: HashMap::new(),
+            pubs: HashMap::new(),
+        })
+    }
+
+    /// Open (or create, with the QoS of [`Topic::qos`]) the service pair of `t`. Transient
+    /// states during another process's creation or cleanup are retried.
+    fn service(&mut self, t: Topic) -> Result<&(PubSub, Event), BusError> {
+        if !self.services.contains_key(&t) {
+            let q = t.qos(self.agents);
+            let name = ServiceName::new(&t.name()).map_err(|e| ipc_err("service name", e))?;
+            let mut last = String::new();
+            for attempt in 0..50 {
+                if attempt > 0 {
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let ps = self
+                    .node
+                    .service_builder(&name)
+                    .publish_subscribe::<[u8]>()
+                    .max_publishers(q.max_publishers)
+                    .max_subscribers(q.max_subscribers)
+                    .max_nodes(q.max_nodes)
+                    .subscriber_max_buffer_size(q.buffer)
+                    .subscriber_max_borrowed_samples(2)
+                    .history_size(q.history)
+                    .enable_safe_overflow(true)
+                    .open_or_create();
+                let ps = match ps {
+                    Ok(p) => p,
+                    Err(e) => {
+                        last = format!("{e:?}");
+                        continue;
+                    }
+                };
+                let ev = self
+                    .node
+                    .service_builder(&name)
+                    .event()
+                    .max_notifiers(q.max_publishers)
+                    .max_listeners(q.max_subscribers)
+                    .max_nodes(q.max_nodes)
+                    .open_or_create();
+                match ev {
+                    Ok(ev) => {
+                        self.services.insert(t, (ps, ev));
+                        break;
+                    }
+                    Err(e) => last = format!("{e:?}"),
+                }
+            }
+            if !self.services.contains_key(&t) {
+                return Err(BusError::Ipc(format!("service {}: {last}", t.name())));
+            }
+        }
+        Ok(&self.services[&t])
+    }
+
+    /// Create every service of the run with its QoS (the world does this first, so that no
+    /// agent fixes a service's QoS).
+    pub fn create_all(&mut self) -> Result<(), BusError> {
+        for t in Topic::all(self.agents) {
+            self.service(t)?;
+        }
+        Ok(())
+    }
+
+    fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<(), BusError> {
+        if !self.pubs.contains_key(&t) {
+            let q = t.qos(self.agents);
+            let (ps, ev) = self.service(t)?;
+            let p = ps
+                .publisher_builder()
+                .initial_max_slice_len(q.initial_slice)
+                .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                .max_loaned_samples(2)
+                .create()
+                .map_err(|e| ipc_err("publisher", e))?;
+            let n = ev
+                .notifier_builder()
+                .create()
+                .map_err(|e| ipc_err("notifier", e))?;
+            self.pubs.insert(t, (p, n));
+        }
+        let (p, n) = &self.pubs[&t];
+        let s = p
+            .loan_slice_uninit(frame.len())
+            .map_err(|e| ipc_err("loan", e))?;
+        s.write_from_slice(frame)
+            .send()
+            .map_err(|e| ipc_err("send", e))?;
+        n.notify().map_err(|e| ipc_err("notify", e))?;
+        Ok(())
+    }
+
+    fn flush(&mut self, out: &mut Outbox) -> Result<(), BusError> {
+        for (t, f) in out.take() {
+            self.publish(t, &f)?;
+        }
+        Ok(())
+    }
+
+    pub fn config(&self) -> &Config {
+        self.node.config()
+    }
+}
+
+impl Transport for IpcTransport {
+    fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
+        let mut subs = Vec::new();
+        for t in node.subscriptions() {
+            let q = t.qos(self.agents);
+            let (ps, ev) = self.service(t)?;
+            let s = ps
+                .subscriber_builder()
+                .buffer_size(q.buffer)
+                .create()
+                .map_err(|e| ipc_err("subscriber", e))?;
+            let l = ev
+                .listener_builder()
+                .create()
+                .map_err(|e| ipc_err("listener", e))?;
+            subs.push((t, s, l));
+        }
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| ipc_err("waitset", e))?;
+        let mut guards = Vec::new();
+        for (_, _, l) in &subs {
+            guards.push(
+                ws.attach_notification(l)
+                    .map_err(|e| ipc_err("attach", e))?,
+            );
+        }
+        let mut out = Outbox::default();
+        node.start(&mut out);
+        self.flush(&mut out)?;
+        let mut last_frame = Instant::now();
+        let mut last_status: Option<Instant> = None;
+        while !node.done() {
+            let r = ws
+                .wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    self.timing.tick,
+                )
+                .map_err(|e| ipc_err("wait", e))?;
+            if matches!(
+                r,
+                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+            ) {
+                return Ok(RunEnd::Interrupted);
+            }
+            for (_, _, l) in &subs {
+                let _ = l.try_wait(|_| {});
+            }
+            for (t, s, _) in &subs {
+                loop {
+                    let sample = match s.receive() {
+                        Ok(Some(x)) => x,
+                        Ok(None) => break,
+                        Err(e) => return Err(ipc_err("receive", e)),
+                    };
+                    last_frame = Instant::now();
+                    node.on_frame(*t, sample.payload(), &mut out);
+                    drop(sample);
+                    self.flush(&mut out)?;
+                }
+            }
+            node.on_idle(last_frame.elapsed(), &mut out)
+                .map_err(BusError::Node)?;
+            self.flush(&mut out)?;
+            if last_status.is_none_or(|t| t.elapsed() >= self.timing.status_every) || node.done() {
+                if let Some((t, f)) = node.status() {
+                    self.publish(t, &f)?;
+                }
+                last_status = Some(Instant::now());
+            }
+        }
+        drop(guards);
+        Ok(RunEnd::Done)
+    }
+}

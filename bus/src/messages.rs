@@ -1,0 +1,158 @@
+//! The protocol's messages: plain data, converted to and from the world and agent types by
+//! their process loops (docs/protocol.md). Every frame is a [`crate::codec::Header`] followed by
+//! one of these bodies; the header's `kind` says which.
+
+use serde::{Deserialize, Serialize};
+
+/// The header `sender` of the world process.
+pub const WORLD: u32 = u32::MAX;
+
+/// Message kinds (the header's `kind` field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[repr(u16)]
+pub enum Kind {
+    Hello = 1,
+    Obs = 2,
+    Act = 3,
+    Report = 4,
+    DemoRequest = 5,
+    Demo = 6,
+    Control = 7,
+    Status = 8,
+}
+
+impl Kind {
+    pub fn from_u16(k: u16) -> Option<Kind> {
+        Some(match k {
+            1 => Kind::Hello,
+            2 => Kind::Obs,
+            3 => Kind::Act,
+            4 => Kind::Report,
+            5 => Kind::DemoRequest,
+            6 => Kind::Demo,
+            7 => Kind::Control,
+            8 => Kind::Status,
+            _ => return None,
+        })
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Hello => "hello",
+            Kind::Obs => "obs",
+            Kind::Act => "act",
+            Kind::Report => "report",
+            Kind::DemoRequest => "demo_request",
+            Kind::Demo => "demo",
+            Kind::Control => "control",
+            Kind::Status => "status",
+        }
+    }
+}
+
+/// Agent → world, once, after every port of the agent exists: the start barrier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    /// 0 = navigator, 1 = predator.
+    pub role: u8,
+    pub pid: u32,
+}
+
+/// One body of a snapshot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BodyMsg {
+    pub role: u8,
+    pub x: i32,
+    pub y: i32,
+    pub heading: u8,
+    /// 0 = active, else the outcome code.
+    pub ended: u8,
+}
+
+/// The physical state an agent needs for virtual moves (behaviour prediction).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SnapshotMsg {
+    pub width: i32,
+    pub height: i32,
+    pub mines: Vec<(i32, i32)>,
+    pub flag: (i32, i32),
+    pub bodies: Vec<BodyMsg>,
+}
+
+/// World → agent: its observation for (mission, step) of the header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Obs {
+    pub active: bool,
+    pub reward: f64,
+    /// 0 = continue, 1 = terminal success, 2 = terminal failure.
+    pub transition: u8,
+    /// 0 = none, else the outcome code.
+    pub outcome: u8,
+    pub state: Vec<f64>,
+    /// Valid actions as a 5-bit mask.
+    pub valid: u8,
+    /// Fitness of every navigator fixed for this mission (sent at step 0; empty otherwise).
+    pub fitness: Vec<f64>,
+    pub snapshot: Option<SnapshotMsg>,
+}
+
+/// Agent → world: the action for (mission, step) of the header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Act {
+    pub action: u8,
+}
+
+/// Agent → world and every agent, at each mission end: the fitness advert and the counters the
+/// summary reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// Success rate over the last 100 missions, in [0, 1].
+    pub fitness: f64,
+    pub codes: u32,
+    pub demos_requested: u64,
+    pub demos_received: u64,
+    pub demos_served: u64,
+    pub rejected_frames: u64,
+    pub eps_action: f64,
+}
+
+/// Student → teacher: "what would you do in my state?"
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DemoRequest {
+    /// Correlation id, echoed in the answer.
+    pub corr: u64,
+    pub teacher: u32,
+    pub state: Vec<f64>,
+    pub valid: u8,
+    pub snapshot: Option<SnapshotMsg>,
+}
+
+/// Teacher → student: the demonstrated action for the request `corr`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Demo {
+    pub corr: u64,
+    pub action: u8,
+}
+
+/// World → all agents.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// The run is over: exit cleanly.
+    Shutdown,
+}
+
+/// Any process → inspectors (`memas ps`): what it is doing now.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub role: String,
+    pub id: u32,
+    pub pid: u32,
+    pub mission: u64,
+    pub step: u32,
+    pub success_rate: f64,
+    pub codes: u32,
+    pub demos_served: u64,
+    pub demos_received: u64,
+    pub rejected_frames: u64,
+    pub done: bool,
+}

@@ -1,0 +1,114 @@
+//! Service names and their QoS, sized from the number of agents (DESIGN.md: the iceoryx2
+//! defaults fail past ~15 agents). Every publish–subscribe service has an event service of the
+//! same name that its publishers notify after each send.
+
+use serde::{Deserialize, Serialize};
+
+/// One publish–subscribe service of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Topic {
+    /// World → agent i: observations.
+    Obs(u32),
+    /// Agent i → world: actions (and the Hello of the start barrier).
+    Act(u32),
+    /// Students → teacher i: demonstration requests.
+    DemoReq(u32),
+    /// Teachers → student i: demonstrations.
+    Demo(u32),
+    /// Agent i → inspectors: status (history 1).
+    Status(u32),
+    /// Every agent → world and every agent: mission reports (fitness adverts).
+    Reports,
+    /// World → every agent: control (shutdown).
+    Control,
+    /// World → inspectors: status (history 1).
+    WorldStatus,
+}
+
+/// Subscriber and node slots left free for inspectors (`memas ps`, `iox2`, tests).
+pub const SPARE: usize = 4;
+
+/// QoS of one service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    /// Per-subscriber queue depth.
+    pub buffer: usize,
+    pub history: usize,
+    /// Initial slice length of a publisher, bytes (grows by powers of two).
+    pub initial_slice: usize,
+}
+
+impl Topic {
+    /// The service name, e.g. `sim/agent/3/obs`.
+    pub fn name(&self) -> String {
+        match self {
+            Topic::Obs(i) => format!("sim/agent/{i}/obs"),
+            Topic::Act(i) => format!("sim/agent/{i}/act"),
+            Topic::DemoReq(i) => format!("sim/agent/{i}/demo_req"),
+            Topic::Demo(i) => format!("sim/agent/{i}/demo"),
+            Topic::Status(i) => format!("sim/agent/{i}/status"),
+            Topic::Reports => "sim/reports".into(),
+            Topic::Control => "sim/control".into(),
+            Topic::WorldStatus => "sim/world/status".into(),
+        }
+    }
+
+    /// Every service of a run with `agents` agents.
+    pub fn all(agents: usize) -> Vec<Topic> {
+        let mut v = Vec::new();
+        for i in 0..agents as u32 {
+            v.extend([
+                Topic::Obs(i),
+                Topic::Act(i),
+                Topic::DemoReq(i),
+                Topic::Demo(i),
+                Topic::Status(i),
+            ]);
+        }
+        v.extend([Topic::Reports, Topic::Control, Topic::WorldStatus]);
+        v
+    }
+
+    /// QoS for a run with `agents` agents. Point-to-point services leave room for a foreign
+    /// publisher (tests) and inspectors; many-to-one services take a publisher per agent.
+    pub fn qos(&self, agents: usize) -> Qos {
+        let n = agents.max(1);
+        let nodes = n + 1 + SPARE;
+        let (max_publishers, max_subscribers, buffer, history, initial_slice) = match self {
+            Topic::Obs(_) => (2, 1 + SPARE, 8, 0, 1024),
+            Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 128),
+            Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, n + 8, 0, 1024),
+            Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 128),
+            Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 256),
+            Topic::Reports => (n + SPARE, n + 1 + SPARE, 2 * n + 8, 0, 256),
+            Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 128),
+        };
+        Qos {
+            max_publishers,
+            max_subscribers,
+            max_nodes: nodes,
+            buffer,
+            history,
+            initial_slice,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_distinct_and_qos_grows_with_agents() {
+        let all = Topic::all(6);
+        let mut names: Vec<String> = all.iter().map(Topic::name).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), all.len());
+        assert!(Topic::Reports.qos(96).max_publishers >= 96);
+        assert!(Topic::Reports.qos(96).max_nodes > 96);
+    }
+}
