@@ -9,7 +9,11 @@
 pub mod bench_support;
 pub mod falcon;
 pub mod learner;
+pub mod machine;
+pub mod memetic;
 pub mod mlp;
+pub mod process;
+pub mod scenario;
 pub mod td;
 
 pub use falcon::{Falcon, FalconParams, LearnOutcome};

@@ -19,6 +19,8 @@ use crate::transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};
 type PubSub =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+/// A lazily opened publisher with the notifier of its paired event service.
+type Sender = (Publisher<ipc::Service, [u8], ()>, Notifier<ipc::Service>);
 
 fn ipc_err(what: &str, e: impl std::fmt::Debug) -> BusError {
     BusError::Ipc(format!("{what}: {e:?}"))
@@ -145,7 +147,7 @@ pub struct IpcTransport {
     timing: LoopTiming,
     /// Services kept open for the whole run (a service vanishes with its last owner).
     services: HashMap<Topic, (PubSub, Event)>,
-    pubs: HashMap<Topic, (Publisher<ipc::Service, [u8], ()>, Notifier<ipc::Service>)>,
+    pubs: HashMap<Topic, Sender>,
 }
 
 impl IpcTransport {

@@ -4,9 +4,11 @@
 //! crate that knows iceoryx2.
 
 pub mod codec;
+pub mod files;
 pub mod ipc;
 pub mod memory;
 pub mod messages;
+pub mod process;
 pub mod topic;
 pub mod transport;
 

@@ -4,9 +4,12 @@
 
 pub mod bench;
 pub mod classic;
+pub mod live;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod scenario;
+pub mod signals;
 pub mod stats;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").
@@ -15,6 +18,9 @@ pub enum Failure {
     /// Bad arguments or config: exit 2; the message names the key.
     #[error("{0}")]
     Config(String),
+    /// An agent process died and the policy was to stop: exit 3; the message names it.
+    #[error("{0}")]
+    AgentDied(String),
     /// Anything else: exit 1.
     #[error("{0}")]
     Io(String),
@@ -24,6 +30,7 @@ impl Failure {
     pub fn exit_code(&self) -> u8 {
         match self {
             Failure::Config(_) => 2,
+            Failure::AgentDied(_) => 3,
             Failure::Io(_) => 1,
         }
     }

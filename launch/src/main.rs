@@ -27,8 +27,31 @@ struct Cli {
 enum Cmd {
     /// The classic minefield task in one process (spec/algorithms.md §8.1).
     Classic(ClassicArgs),
+    /// The live system: one world process and one process per navigator and predator over
+    /// iceoryx2.
+    Launch(LiveArgs),
+    /// The same scenario with the same code in one process (in-memory transport).
+    Run(LiveArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct LiveArgs {
+    /// Scenario file (default: the shipped default scenario).
+    config: Option<PathBuf>,
+    /// Root seed (overrides the scenario's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Missions (overrides the scenario's `missions`).
+    #[arg(long)]
+    missions: Option<u64>,
+    /// Override any scenario key: KEY=VALUE, dotted for nested tables (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output folder (default runs/<command>-<UTC timestamp>/).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -179,9 +202,70 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
+    use memas_launch::live;
+    let mut set = a.set.clone();
+    if let Some(s) = a.seed {
+        set.push(format!("seed={s}"));
+    }
+    if let Some(m) = a.missions {
+        set.push(format!("missions={m}"));
+    }
+    let sc = memas_launch::scenario::resolve(a.config.as_deref(), &set)?;
+    let command = if multi_process { "launch" } else { "run" };
+    let dir = output::out_dir(a.out.clone(), command).map_err(|e| Failure::Io(e.to_string()))?;
+    let run_id = live::new_run_id();
+    eprintln!(
+        "memas {command}: {} navigators + {} predators, {} missions, seed {}, run {run_id}; writing {}",
+        sc.navigators,
+        sc.predators,
+        sc.missions,
+        sc.seed,
+        dir.display()
+    );
+    let progress = Progress::new(sc.missions, command);
+    let t0 = Instant::now();
+    let result = if multi_process {
+        match live::launch(&sc, &dir, &run_id, &progress)? {
+            live::LaunchEnd::Finished(r) => r,
+            live::LaunchEnd::AgentDied(msg) => {
+                progress.finish();
+                return Err(Failure::AgentDied(msg));
+            }
+            live::LaunchEnd::Failed(msg) => {
+                progress.finish();
+                return Err(Failure::Io(msg));
+            }
+            live::LaunchEnd::Interrupted => {
+                progress.finish();
+                return Err(Failure::Io("interrupted: every process was stopped".into()));
+            }
+        }
+    } else {
+        let id =
+            memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
+        live::run_in_process(&sc, id, Some(&progress))?
+    };
+    progress.finish();
+    let summary = live::write_run_outputs(&dir, &sc, &result, t0.elapsed().as_secs_f64(), command)?;
+    println!(
+        "final success rate {:.1} % (last {} missions), {} steps, {} demonstrations served, {} frames rejected",
+        summary["final_success_rate"].as_f64().unwrap_or(f64::NAN),
+        live::BLOCK,
+        summary["steps"],
+        summary["demos_served"],
+        summary["rejected_frames_total"],
+    );
+    println!("digest {}", summary["digest"].as_str().unwrap_or(""));
+    println!("results in {}", dir.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.cmd {
+        Cmd::Launch(a) => run_live(a, true),
+        Cmd::Run(a) => run_live(a, false),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
     };

@@ -64,6 +64,12 @@ impl Progress {
         }
     }
 
+    /// A handle other threads can move the bar with (hidden when standard error is not a
+    /// terminal).
+    pub fn handle(&self) -> ProgressBar {
+        self.bar.clone().unwrap_or_else(ProgressBar::hidden)
+    }
+
     pub fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();

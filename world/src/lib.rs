@@ -1,13 +1,16 @@
 //! The minefield navigation task as pure, deterministic rules (spec/algorithms.md §3).
 //!
-//! Architecture invariant: nothing here does I/O, reads a clock or starts a thread. A mission
-//! is a function of its config, the actions it is given and the RNG passed in.
+//! Architecture invariant: the rules (everything but `process`) do no I/O, read no clock and
+//! start no thread; a mission is a function of its config, the actions it is given and the RNG
+//! passed in. `process` is the world's process loop: the only module that imports the bus.
 #![forbid(unsafe_code)]
 
 pub mod digest;
 pub mod geom;
 pub mod mission;
+pub mod process;
 pub mod rng;
+pub mod scenario;
 pub mod snapshot;
 
 pub use geom::{Action, ActionSet, Cell, Heading, ACTIONS};

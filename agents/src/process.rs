@@ -1,0 +1,417 @@
+//! The agents' process loop: a navigator or predator as a [`memas_bus::Node`]. This is the
+//! one module of the crate that imports the bus; it decodes frames, feeds the state machines
+//! of `machine`, and serves teacher requests from other agents at any time — a request for
+//! (mission m, step t) is answered as soon as this agent has learned from its own step-t
+//! observation (or its mission is over), so an answer never depends on timing.
+
+use std::time::Duration;
+
+use memas_bus::codec::{decode, decode_header, Header};
+use memas_bus::messages::{self, Control, Kind, WORLD};
+use memas_bus::{Node, Outbox, Topic};
+use memas_world::process::{agent_label, frame, observation_from_msg};
+use memas_world::{Action, ActionSet, Observation, StateLayout};
+
+use crate::machine::{Decision, Navigator, Predator};
+use crate::scenario::{AgentScenario, Social};
+
+enum Brain {
+    Navigator(Box<Navigator>),
+    Predator(Predator),
+}
+
+/// One agent process's node.
+pub struct AgentNode {
+    index: usize,
+    navigators: usize,
+    run_id: u64,
+    brain: Brain,
+    social: Social,
+    /// Mission and step of the last observation processed.
+    at: Option<(u64, u32)>,
+    finished: bool,
+    queued: Vec<(Header, messages::DemoRequest)>,
+    awaiting: Option<(u64, Header)>,
+    next_corr: u64,
+    rejected: u64,
+    shutdown: bool,
+    idle_ticks: u64,
+}
+
+impl AgentNode {
+    /// Agent `index` (global: navigators first, then predators) of the scenario.
+    pub fn new(sc: &AgentScenario, index: usize, run_id: u64) -> AgentNode {
+        let brain = if index < sc.navigators {
+            Brain::Navigator(Box::new(Navigator::new(
+                index,
+                sc.seed,
+                &StateLayout::adapted(),
+                sc.navigator.clone(),
+            )))
+        } else {
+            Brain::Predator(Predator {
+                policy: sc.predator.policy,
+            })
+        };
+        AgentNode {
+            index,
+            navigators: sc.navigators,
+            run_id,
+            brain,
+            social: sc.navigator.social,
+            at: None,
+            finished: false,
+            queued: Vec::new(),
+            awaiting: None,
+            next_corr: 1,
+            rejected: 0,
+            shutdown: false,
+            idle_ticks: 0,
+        }
+    }
+
+    fn header(&self, kind: Kind, mission: u64, step: u32) -> Header {
+        Header::new(self.run_id, self.index as u32, kind as u16, mission, step)
+    }
+
+    fn is_navigator(&self) -> bool {
+        matches!(self.brain, Brain::Navigator(_))
+    }
+
+    fn hello(&self, out: &mut Outbox) {
+        let body = messages::Hello {
+            role: (!self.is_navigator()) as u8,
+            pid: std::process::id(),
+        };
+        out.send(
+            Topic::Act(self.index as u32),
+            frame(self.header(Kind::Hello, 0, 0), &body),
+        );
+    }
+
+    fn act(&self, mission: u64, step: u32, a: Action, out: &mut Outbox) {
+        out.send(
+            Topic::Act(self.index as u32),
+            frame(
+                self.header(Kind::Act, mission, step),
+                &messages::Act {
+                    action: a.index() as u8,
+                },
+            ),
+        );
+    }
+
+    fn report(&self, mission: u64, out: &mut Outbox) {
+        let body = match &self.brain {
+            Brain::Navigator(n) => messages::Report {
+                fitness: n.fitness(),
+                codes: n.codes() as u32,
+                demos_requested: n.counters.demos_requested,
+                demos_received: n.counters.demos_received,
+                demos_served: n.counters.demos_served,
+                rejected_frames: self.rejected,
+                eps_action: n.td.eps_action(),
+            },
+            Brain::Predator(_) => messages::Report {
+                fitness: 0.0,
+                codes: 0,
+                demos_requested: 0,
+                demos_received: 0,
+                demos_served: 0,
+                rejected_frames: self.rejected,
+                eps_action: 0.0,
+            },
+        };
+        out.send(
+            Topic::Reports,
+            frame(self.header(Kind::Report, mission, 0), &body),
+        );
+    }
+
+    fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let Ok((h, m)) = decode::<messages::Obs>(bytes) else {
+            self.rejected += 1;
+            return;
+        };
+        if h.run_id != self.run_id || h.sender != WORLD || h.kind != Kind::Obs as u16 {
+            self.rejected += 1;
+            return;
+        }
+        if self.at.is_some_and(|at| (h.mission, h.step) <= at) {
+            self.rejected += 1; // duplicate or from the past
+            return;
+        }
+        let Some(obs) = observation_from_msg(self.index, h.step, &m) else {
+            self.rejected += 1;
+            return;
+        };
+        if self.at.is_none_or(|(mission, _)| mission != h.mission) {
+            self.finished = false;
+        }
+        self.at = Some((h.mission, h.step));
+        self.decide(h, &obs, &m.fitness, out);
+        self.serve_queued(out);
+    }
+
+    fn decide(&mut self, h: Header, obs: &Observation, fitness: &[f64], out: &mut Outbox) {
+        match &mut self.brain {
+            Brain::Predator(p) => {
+                if obs.active {
+                    if let Some(a) = p.act(obs) {
+                        self.act(h.mission, h.step, a, out);
+                    }
+                } else {
+                    self.finished = true;
+                    self.report(h.mission, out);
+                }
+            }
+            Brain::Navigator(n) => match n.observe(obs, fitness) {
+                Decision::Act(a) => self.act(h.mission, h.step, a, out),
+                Decision::Finished => {
+                    self.finished = true;
+                    self.report(h.mission, out);
+                }
+                Decision::Ask { teacher } => {
+                    let corr = self.next_corr;
+                    self.next_corr += 1;
+                    let req = messages::DemoRequest {
+                        corr,
+                        teacher: teacher as u32,
+                        state: obs.state.clone(),
+                        valid: obs.valid.bits(),
+                        snapshot: None,
+                    };
+                    out.send(
+                        Topic::DemoReq(teacher as u32),
+                        frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
+                    );
+                    self.awaiting = Some((corr, h));
+                }
+            },
+        }
+    }
+
+    /// Can a request for (mission, step) be answered now?
+    fn answerable(&self, mission: u64, step: u32) -> Option<bool> {
+        let (m, t) = self.at?;
+        if mission < m {
+            return None; // from the past: drop
+        }
+        Some(mission == m && (self.finished || t >= step))
+    }
+
+    fn answer(&mut self, h: Header, req: &messages::DemoRequest, out: &mut Outbox) {
+        let Brain::Navigator(n) = &mut self.brain else {
+            return;
+        };
+        let Some(a) = n.demonstrate(&req.state, ActionSet::from_bits(req.valid)) else {
+            return;
+        };
+        let body = messages::Demo {
+            corr: req.corr,
+            action: a.index() as u8,
+        };
+        let student = h.sender;
+        out.send(
+            Topic::Demo(student),
+            frame(self.header(Kind::Demo, h.mission, h.step), &body),
+        );
+    }
+
+    fn serve_queued(&mut self, out: &mut Outbox) {
+        let queued = std::mem::take(&mut self.queued);
+        for (h, r) in queued {
+            match self.answerable(h.mission, h.step) {
+                Some(true) => self.answer(h, &r, out),
+                Some(false) => self.queued.push((h, r)),
+                None => self.rejected += 1,
+            }
+        }
+    }
+
+    fn on_demo_request(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let Ok((h, r)) = decode::<messages::DemoRequest>(bytes) else {
+            self.rejected += 1;
+            return;
+        };
+        let sender = h.sender as usize;
+        if h.run_id != self.run_id
+            || h.kind != Kind::DemoRequest as u16
+            || r.teacher as usize != self.index
+            || sender >= self.navigators
+            || sender == self.index
+            || r.state.len() != StateLayout::adapted().len()
+        {
+            self.rejected += 1;
+            return;
+        }
+        match self.answerable(h.mission, h.step) {
+            Some(true) => self.answer(h, &r, out),
+            Some(false) | None if self.at.is_none() => self.queued.push((h, r)),
+            Some(false) => self.queued.push((h, r)),
+            None => self.rejected += 1,
+        }
+    }
+
+    fn on_demo(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let Ok((h, d)) = decode::<messages::Demo>(bytes) else {
+            self.rejected += 1;
+            return;
+        };
+        let Some((corr, asked)) = self.awaiting else {
+            self.rejected += 1;
+            return;
+        };
+        if h.run_id != self.run_id || h.kind != Kind::Demo as u16 || d.corr != corr {
+            self.rejected += 1;
+            return;
+        }
+        let Brain::Navigator(n) = &mut self.brain else {
+            return;
+        };
+        let a = Action::new(d.action).unwrap_or(Action::FRONT);
+        if let Some(a) = n.on_demo(a) {
+            self.awaiting = None;
+            self.act(asked.mission, asked.step, a, out);
+        }
+    }
+
+    fn on_control(&mut self, bytes: &[u8]) {
+        match decode::<Control>(bytes) {
+            Ok((h, Control::Shutdown)) if h.run_id == self.run_id && h.sender == WORLD => {
+                self.shutdown = true
+            }
+            _ => self.rejected += 1,
+        }
+    }
+}
+
+impl Node for AgentNode {
+    fn label(&self) -> String {
+        agent_label(self.navigators, self.index)
+    }
+
+    fn subscriptions(&self) -> Vec<Topic> {
+        let i = self.index as u32;
+        let mut v = vec![Topic::Obs(i), Topic::Control];
+        if self.is_navigator() && self.social != Social::None {
+            v.extend([Topic::DemoReq(i), Topic::Demo(i)]);
+        }
+        v
+    }
+
+    fn start(&mut self, out: &mut Outbox) {
+        self.hello(out);
+    }
+
+    fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
+        if decode_header(bytes).is_err() {
+            self.rejected += 1;
+            return;
+        }
+        match topic {
+            Topic::Obs(_) => self.on_obs(bytes, out),
+            Topic::DemoReq(_) => self.on_demo_request(bytes, out),
+            Topic::Demo(_) => self.on_demo(bytes, out),
+            Topic::Control => self.on_control(bytes),
+            _ => self.rejected += 1,
+        }
+    }
+
+    fn on_idle(&mut self, _idle: Duration, out: &mut Outbox) -> Result<(), String> {
+        // the hello is repeated until the first observation: the world may not have been
+        // subscribed yet when this agent started
+        self.idle_ticks += 1;
+        if self.at.is_none() && self.idle_ticks % 4 == 0 {
+            self.hello(out);
+        }
+        Ok(())
+    }
+
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        let (mission, step) = self.at.unwrap_or((0, 0));
+        let (role, id, sr, codes, served, received) = match &self.brain {
+            Brain::Navigator(n) => (
+                "navigator",
+                self.index,
+                n.fitness(),
+                n.codes() as u32,
+                n.counters.demos_served,
+                n.counters.demos_received,
+            ),
+            Brain::Predator(_) => ("predator", self.index - self.navigators, 0.0, 0, 0, 0),
+        };
+        let st = messages::Status {
+            role: role.into(),
+            id: id as u32,
+            pid: std::process::id(),
+            mission,
+            step,
+            success_rate: sr,
+            codes,
+            demos_served: served,
+            demos_received: received,
+            rejected_frames: self.rejected,
+            done: self.shutdown,
+        };
+        Some((
+            Topic::Status(self.index as u32),
+            frame(self.header(Kind::Status, mission, step), &st),
+        ))
+    }
+
+    fn done(&self) -> bool {
+        self.shutdown
+    }
+}
+
+/// The `navigator` and `predator` binaries: run agent `--index` of a scenario over iceoryx2.
+pub fn main(role: &str) -> std::process::ExitCode {
+    use clap::Parser;
+    #[derive(Parser)]
+    #[command(about = "A MeMAS-P agent process (started by `memas launch`)")]
+    struct Args {
+        #[command(flatten)]
+        common: memas_bus::process::ProcessArgs,
+        /// The agent's index among its role (navigator 0.., predator 0..).
+        #[arg(long)]
+        index: usize,
+    }
+    let args = Args::parse();
+    memas_bus::process::die_with_parent();
+    let fail = |msg: String| {
+        eprintln!("error: {role} {}: {msg}", args.index);
+        std::process::ExitCode::from(1)
+    };
+    let sc = match load_scenario(&args.common.scenario) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let run_id = match args.common.run_id_u64() {
+        Ok(r) => r,
+        Err(e) => return fail(e.to_string()),
+    };
+    let global = if role == "predator" {
+        if args.index >= sc.predators {
+            return fail(format!("only {} predators", sc.predators));
+        }
+        sc.navigators + args.index
+    } else {
+        if args.index >= sc.navigators {
+            return fail(format!("only {} navigators", sc.navigators));
+        }
+        args.index
+    };
+    let mut node = AgentNode::new(&sc, global, run_id);
+    match memas_bus::process::run_ipc(&mut node, &args.common, sc.agents(), false) {
+        Ok(memas_bus::RunEnd::Done) => std::process::ExitCode::SUCCESS,
+        Ok(memas_bus::RunEnd::Interrupted) => fail("interrupted".into()),
+        Err(e) => fail(e.to_string()),
+    }
+}
+
+/// Read the agents' part of a scenario file.
+pub fn load_scenario(path: &std::path::Path) -> Result<AgentScenario, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}

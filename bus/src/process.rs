@@ -1,0 +1,81 @@
+//! What every process binary (`world`, `navigator`, `predator`) shares: its arguments, dying
+//! with the launcher, and running a node over iceoryx2.
+
+use std::path::PathBuf;
+
+use crate::ipc::{load_config, IpcTransport};
+use crate::transport::{BusError, LoopTiming, Node, RunEnd, Transport};
+
+/// Arguments of a process binary; `memas launch` passes them.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProcessArgs {
+    /// The resolved scenario file of the run.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// The run id (hex): header field and iceoryx2 prefix `iox2_<run>_`.
+    #[arg(long)]
+    pub run_id: String,
+    /// The iceoryx2 config template (broker-config/iceoryx2.toml or the run's copy).
+    #[arg(long)]
+    pub iox_config: PathBuf,
+}
+
+impl ProcessArgs {
+    pub fn run_id_u64(&self) -> Result<u64, BusError> {
+        parse_run_id(&self.run_id)
+    }
+}
+
+/// A run id is 1–16 hex digits.
+pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
+    if s.is_empty() || s.len() > 16 {
+        return Err(BusError::Config(format!(
+            "run id {s:?}: 1 to 16 hex digits"
+        )));
+    }
+    u64::from_str_radix(s, 16).map_err(|_| BusError::Config(format!("run id {s:?}: not hex")))
+}
+
+/// Ask the kernel to send SIGTERM to this process when its parent (the launcher) dies, so no
+/// process of a run outlives it; exits at once if the parent is already gone.
+pub fn die_with_parent() {
+    // SAFETY: prctl(PR_SET_PDEATHSIG, sig) takes two integers and touches no memory of ours;
+    // getppid has no preconditions.
+    let parent_gone = unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
+        libc::getppid() == 1
+    };
+    if parent_gone {
+        std::process::exit(3);
+    }
+}
+
+/// Run `node` over iceoryx2 in the run of `args`, for a run with `agents` agents. The world
+/// (`create_services`) creates every service first, with QoS sized for `agents`.
+pub fn run_ipc(
+    node: &mut dyn Node,
+    args: &ProcessArgs,
+    agents: usize,
+    create_services: bool,
+) -> Result<RunEnd, BusError> {
+    let cfg = load_config(&args.iox_config, &args.run_id)?;
+    let mut t = IpcTransport::new(&cfg, &node.label(), agents, LoopTiming::default())?;
+    if create_services {
+        t.create_all()?;
+    }
+    t.run(node)
+}
+
+/// Ask process `pid` to terminate (SIGTERM); a clean shutdown for iceoryx2 nodes.
+pub fn terminate(pid: u32) {
+    // SAFETY: kill(2) takes a pid and a signal number and touches no memory of ours.
+    unsafe {
+        libc::kill(pid as libc::pid_t, libc::SIGTERM);
+    }
+}

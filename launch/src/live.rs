@@ -1,0 +1,500 @@
+//! `memas run` (every node in one process over the in-memory transport) and `memas launch`
+//! (one OS process per node over iceoryx2), and the summary both write from the world's
+//! result — so the same scenario and seed give the same figures and digest either way.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use memas_agents::process::AgentNode;
+use memas_bus::memory::Hub;
+use memas_bus::{Node, Transport};
+use memas_world::process::{agent_label, WorldNode, WorldResult};
+use memas_world::{NavigatorResult, Outcome};
+use serde_json::json;
+
+use crate::output::write_atomic;
+use crate::plot::{write_chart, Chart, Series};
+use crate::progress::Progress;
+use crate::scenario::Scenario;
+use crate::Failure;
+
+/// Missions per reported block.
+pub const BLOCK: usize = 100;
+
+/// A fresh run id: 12 hex digits from the clock and the pid.
+pub fn new_run_id() -> String {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let mixed = t ^ ((std::process::id() as u64) << 40) ^ t.rotate_left(17);
+    format!("{:012x}", mixed & 0xffff_ffff_ffff)
+}
+
+/// Run every node of `sc` in this process over the in-memory transport (one thread each).
+pub fn run_in_process(
+    sc: &Scenario,
+    run_id: u64,
+    progress: Option<&Progress>,
+) -> Result<WorldResult, Failure> {
+    let hub = Hub::new();
+    let agents_view = sc.agents_view();
+    let mut agents: Vec<AgentNode> = (0..sc.agents())
+        .map(|i| AgentNode::new(&agents_view, i, run_id))
+        .collect();
+    let mut world = WorldNode::new(sc.world(), run_id);
+    if let Some(p) = progress {
+        let h = p.handle();
+        world = world.on_progress(move |pr| {
+            h.set_position(pr.missions_done);
+            h.set_message(format!("success {:.1} %", pr.recent_success));
+        });
+    }
+    let mut world_t = hub.endpoint(&world.subscriptions());
+    let mut agent_t: Vec<_> = agents
+        .iter()
+        .map(|a| hub.endpoint(&a.subscriptions()))
+        .collect();
+    let failure: std::sync::Mutex<Option<String>> = Default::default();
+    std::thread::scope(|s| {
+        for (a, t) in agents.iter_mut().zip(agent_t.iter_mut()) {
+            let failure = &failure;
+            s.spawn(move || {
+                if let Err(e) = t.run(a) {
+                    *failure.lock().unwrap() = Some(format!("{}: {e}", a.label()));
+                }
+            });
+        }
+        if let Err(e) = world_t.run(&mut world) {
+            *failure.lock().unwrap() = Some(format!("world: {e}"));
+            // unblock the agents: they exit on a shutdown
+            hub.publish(
+                memas_bus::Topic::Control,
+                &memas_world::process::frame(
+                    memas_bus::Header::new(
+                        run_id,
+                        memas_bus::messages::WORLD,
+                        memas_bus::Kind::Control as u16,
+                        0,
+                        0,
+                    ),
+                    &memas_bus::messages::Control::Shutdown,
+                ),
+            );
+        }
+    });
+    if let Some(f) = failure.into_inner().unwrap() {
+        return Err(Failure::Io(f));
+    }
+    Ok(world.result())
+}
+
+fn pct(results: &[Vec<NavigatorResult>], o: Outcome) -> f64 {
+    let all: Vec<&NavigatorResult> = results.iter().flatten().collect();
+    100.0 * all.iter().filter(|r| r.outcome == o).count() as f64 / all.len().max(1) as f64
+}
+
+/// Per-block percentages of each outcome, over the navigators.
+pub fn blocks(results: &[Vec<NavigatorResult>]) -> Vec<(usize, [f64; 5])> {
+    results
+        .chunks(BLOCK)
+        .enumerate()
+        .map(|(b, c)| {
+            let mut v = [0.0; 5];
+            for (k, o) in Outcome::ALL.iter().enumerate() {
+                v[k] = pct(c, *o);
+            }
+            (b * BLOCK + c.len(), v)
+        })
+        .collect()
+}
+
+/// Write `summary.json`, `blocks.csv` and `success.svg/png` of a run into `dir`.
+pub fn write_run_outputs(
+    dir: &Path,
+    sc: &Scenario,
+    r: &WorldResult,
+    wall_s: f64,
+    transport: &str,
+) -> Result<serde_json::Value, Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let bl = blocks(&r.results);
+    let sr: Vec<f64> = bl.iter().map(|(_, v)| v[0]).collect();
+    let nav_reports: Vec<&memas_bus::messages::Report> =
+        r.reports[..sc.navigators].iter().flatten().collect();
+    let f2 =
+        nav_reports.iter().map(|x| x.codes as f64).sum::<f64>() / nav_reports.len().max(1) as f64;
+    let per_agent: Vec<serde_json::Value> = r
+        .reports
+        .iter()
+        .enumerate()
+        .map(|(i, rep)| {
+            let rep = rep.as_ref();
+            json!({
+                "agent": agent_label(sc.navigators, i),
+                "pid": r.pids.get(i).copied().unwrap_or(0),
+                "fitness": rep.map(|x| x.fitness),
+                "f2_nodes": rep.map(|x| x.codes),
+                "demos_requested": rep.map(|x| x.demos_requested),
+                "demos_received": rep.map(|x| x.demos_received),
+                "demos_served": rep.map(|x| x.demos_served),
+                "rejected_frames": rep.map(|x| x.rejected_frames),
+            })
+        })
+        .collect();
+    let last = bl.last().map(|(_, v)| *v).unwrap_or([f64::NAN; 5]);
+    let summary = json!({
+        "command": transport,
+        "seed": r.seed,
+        "missions": r.missions,
+        "config": sc,
+        "success_rate_by_block": sr,
+        "block": BLOCK,
+        "final_success_rate": last[0],
+        "ci95": 0.0,
+        "final_outcomes": {
+            "success": last[0], "collision": last[1], "captured": last[2], "mine": last[3], "timeout": last[4],
+        },
+        "f2_nodes": f2,
+        "steps": r.steps,
+        "digest": r.digest,
+        "wall_s": wall_s,
+        "agents": per_agent,
+        "demos_served": r.reports.iter().flatten().map(|x| x.demos_served).sum::<u64>(),
+        "rejected_frames": r.rejected,
+        "rejected_frames_total": r.rejected.values().sum::<u64>(),
+        "refused_actions": r.refused_actions,
+        "run_id": format!("{:012x}", r.run_id),
+    });
+    write_atomic(
+        &dir.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
+    )
+    .map_err(io)?;
+    let mut csv = String::from("seed,block_end,success,collision,captured,mine,timeout\n");
+    for (end, v) in &bl {
+        csv.push_str(&format!(
+            "{},{end},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
+            r.seed, v[0], v[1], v[2], v[3], v[4]
+        ));
+    }
+    write_atomic(&dir.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
+    let chart = Chart {
+        title: format!(
+            "{}: {} navigators vs {} predators, {}×{}, seed {}",
+            sc.name, sc.navigators, sc.predators, sc.field.size, sc.field.size, sc.seed
+        ),
+        x_label: "missions".into(),
+        y_label: format!("navigator success rate per {BLOCK} missions (%)"),
+        y_range: (0.0, 100.0),
+        series: vec![Series {
+            name: "navigators".into(),
+            x: bl.iter().map(|(e, _)| *e as f64).collect(),
+            mean: sr.clone(),
+            lo: sr.clone(),
+            hi: sr.clone(),
+        }],
+    };
+    if let Err(e) = write_chart(dir, "success", &chart) {
+        eprintln!("warning: plot not written: {e}");
+    }
+    Ok(summary)
+}
+
+/// One spawned process of a launch.
+struct Proc {
+    label: String,
+    role: &'static str,
+    id: usize,
+    child: Child,
+    exited: Option<std::process::ExitStatus>,
+}
+
+fn bin_dir() -> Result<PathBuf, Failure> {
+    let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+/// Outcome of a launch.
+pub enum LaunchEnd {
+    Finished(WorldResult),
+    /// An agent died (exit 3): the message names it.
+    AgentDied(String),
+    /// Another failure.
+    Failed(String),
+    Interrupted,
+}
+
+/// Files of a run whose name starts with the run's iceoryx2 prefix, below `/dev/shm` and the
+/// iceoryx2 root path; removed once no process of the run is alive.
+pub fn stale_files(prefix: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with(prefix) {
+                out.push(p);
+            } else if p.is_dir() && !p.is_symlink() {
+                stack.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn remove_stale(prefix: &str) -> usize {
+    let files = stale_files(prefix);
+    for f in &files {
+        if f.is_dir() {
+            let _ = std::fs::remove_dir_all(f);
+        } else {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+    files.len()
+}
+
+/// Launch every node of `sc` as its own process and supervise them (issue 3 item 4).
+pub fn launch(
+    sc: &Scenario,
+    dir: &Path,
+    run_id: &str,
+    progress: &Progress,
+) -> Result<LaunchEnd, Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let cfg_dir = dir.join("config");
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&cfg_dir).map_err(io)?;
+    std::fs::create_dir_all(&logs).map_err(io)?;
+    let scenario_path = cfg_dir.join("scenario.toml");
+    write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
+    // the run's iceoryx2 config: the template with this run's prefix (what `iox2` reads when
+    // started from the run folder)
+    let template = broker_config()?;
+    let cfg = memas_bus::ipc::load_config(&template, run_id)
+        .map_err(|e| Failure::Config(e.to_string()))?;
+    let iox_path = cfg_dir.join("iceoryx2.toml");
+    let text = memas_bus::ipc::config_toml(&cfg).map_err(|e| Failure::Io(e.to_string()))?;
+    write_atomic(&iox_path, text.as_bytes()).map_err(io)?;
+    let prefix = memas_bus::ipc::prefix_of(run_id);
+    let bins = bin_dir()?;
+    let common = |c: &mut Command| {
+        c.arg("--scenario")
+            .arg(&scenario_path)
+            .arg("--run-id")
+            .arg(run_id)
+            .arg("--iox-config")
+            .arg(&iox_path);
+    };
+    let log_file = |name: &str| std::fs::File::create(logs.join(format!("{name}.log")));
+    let result_path = dir.join("world-result.json");
+    let mut procs: Vec<Proc> = Vec::new();
+    // the world first: it creates every service with QoS sized for the run
+    let mut wc = Command::new(bins.join("world"));
+    common(&mut wc);
+    wc.arg("--result").arg(&result_path);
+    wc.stdout(Stdio::piped())
+        .stderr(log_file("world").map_err(io)?);
+    let mut world = wc
+        .spawn()
+        .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join("world").display())))?;
+    let world_out = world.stdout.take().expect("piped");
+    procs.push(Proc {
+        label: "world".into(),
+        role: "world",
+        id: 0,
+        child: world,
+        exited: None,
+    });
+    for i in 0..sc.agents() {
+        let (role, id) = if i < sc.navigators {
+            ("navigator", i)
+        } else {
+            ("predator", i - sc.navigators)
+        };
+        let label = agent_label(sc.navigators, i);
+        let mut c = Command::new(bins.join(role));
+        common(&mut c);
+        c.arg("--index").arg(id.to_string());
+        let f = log_file(&label).map_err(io)?;
+        c.stdout(f.try_clone().map_err(io)?).stderr(f);
+        let child = c
+            .spawn()
+            .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join(role).display())))?;
+        procs.push(Proc {
+            label,
+            role,
+            id,
+            child,
+            exited: None,
+        });
+    }
+    let listing: Vec<serde_json::Value> = procs
+        .iter()
+        .map(|p| json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id()}))
+        .collect();
+    write_atomic(
+        &dir.join("processes.json"),
+        &serde_json::to_vec_pretty(
+            &json!({"run_id": run_id, "prefix": prefix, "processes": listing}),
+        )
+        .map_err(|e| Failure::Io(e.to_string()))?,
+    )
+    .map_err(io)?;
+    // the world's progress lines drive the bar
+    {
+        let p = progress.handle();
+        std::thread::spawn(move || {
+            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+                let f: Vec<&str> = line.split_whitespace().collect();
+                if f.len() == 4 && f[0] == "progress" {
+                    p.set_position(f[1].parse().unwrap_or(0));
+                    p.set_message(format!("success {} %", f[3]));
+                }
+            }
+        });
+    }
+    let interrupted = crate::signals::interrupted();
+    let end = loop {
+        std::thread::sleep(Duration::from_millis(20));
+        if interrupted.load(Ordering::Relaxed) {
+            break LaunchEnd::Interrupted;
+        }
+        for p in procs.iter_mut() {
+            if p.exited.is_none() {
+                if let Ok(Some(st)) = p.child.try_wait() {
+                    p.exited = Some(st);
+                }
+            }
+        }
+        let world_st = procs[0].exited;
+        // an agent that died before the world finished
+        if let Some(dead) = procs[1..]
+            .iter()
+            .find(|p| p.exited.is_some_and(|s| !s.success()))
+        {
+            let st = dead.exited.expect("exited");
+            break LaunchEnd::AgentDied(format!(
+                "{} {} (pid {}) died: {}",
+                dead.role,
+                dead.id,
+                dead.child.id(),
+                describe_status(st)
+            ));
+        }
+        match world_st {
+            Some(st) if st.success() => {
+                // wait for the agents to read the shutdown
+                let t0 = Instant::now();
+                while procs[1..].iter().any(|p| p.exited.is_none())
+                    && t0.elapsed() < Duration::from_secs(10)
+                {
+                    for p in procs.iter_mut().skip(1) {
+                        if p.exited.is_none() {
+                            if let Ok(Some(st)) = p.child.try_wait() {
+                                p.exited = Some(st);
+                            }
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let bytes = std::fs::read(&result_path)
+                    .map_err(|e| Failure::Io(format!("{}: {e}", result_path.display())))?;
+                let r: WorldResult =
+                    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(e.to_string()))?;
+                break LaunchEnd::Finished(r);
+            }
+            Some(st) => {
+                // the world failed (a missed deadline): find out whether an agent died
+                let dead: Vec<String> = memas_bus::ipc::list_nodes(&cfg, false)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .filter(|n| !n.alive)
+                    .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
+                    .collect();
+                let last = last_line(&logs.join("world.log"));
+                if dead.is_empty() {
+                    break LaunchEnd::Failed(format!(
+                        "world exited with {}: {last}",
+                        describe_status(st)
+                    ));
+                }
+                break LaunchEnd::AgentDied(format!("dead: {} ({last})", dead.join(", ")));
+            }
+            None => {}
+        }
+    };
+    // stop whatever still runs, reap everything
+    for p in procs.iter_mut() {
+        if p.exited.is_none() {
+            memas_bus::process::terminate(p.child.id());
+        }
+    }
+    let t0 = Instant::now();
+    for p in procs.iter_mut() {
+        while p.exited.is_none() {
+            match p.child.try_wait() {
+                Ok(Some(st)) => p.exited = Some(st),
+                Ok(None) if t0.elapsed() > Duration::from_secs(3) => {
+                    let _ = p.child.kill();
+                    p.exited = p.child.wait().ok();
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+                Err(_) => break,
+            }
+        }
+    }
+    let _ = memas_bus::ipc::list_nodes(&cfg, true);
+    let removed = remove_stale(&prefix);
+    if removed > 0 {
+        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+    }
+    Ok(end)
+}
+
+fn describe_status(st: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+fn last_line(p: &Path) -> String {
+    std::fs::read_to_string(p)
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_default()
+}
+
+/// The iceoryx2 config template: `broker-config/iceoryx2.toml` of the source tree, or next to
+/// the binaries, or `$MEMAS_BROKER_CONFIG`.
+pub fn broker_config() -> Result<PathBuf, Failure> {
+    if let Ok(p) = std::env::var("MEMAS_BROKER_CONFIG") {
+        return Ok(PathBuf::from(p));
+    }
+    let mut candidates = vec![PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../broker-config/iceoryx2.toml"
+    ))];
+    if let Ok(b) = bin_dir() {
+        candidates.push(b.join("broker-config/iceoryx2.toml"));
+    }
+    candidates.push(PathBuf::from("broker-config/iceoryx2.toml"));
+    candidates.into_iter().find(|p| p.exists()).ok_or_else(|| {
+        Failure::Config("broker-config/iceoryx2.toml not found (set MEMAS_BROKER_CONFIG)".into())
+    })
+}

@@ -1,0 +1,183 @@
+//! Scenario files (`launch/scenarios/*.toml`): strict parsing (an unknown key is an error
+//! naming it), `--set KEY=VALUE` overrides, and the resolved file every process reads.
+
+use std::path::Path;
+
+use memas_agents::scenario::{NavigatorSpec, PredatorSpec};
+use memas_world::scenario::{FieldSpec, RuntimeSpec, WorldScenario};
+use serde::{Deserialize, Serialize};
+
+use crate::Failure;
+
+/// What the launcher does when an agent process dies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CrashPolicy {
+    #[default]
+    Stop,
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub name: String,
+    pub seed: u64,
+    pub missions: u64,
+    pub navigators: usize,
+    pub predators: usize,
+    pub snapshot_in_obs: bool,
+    pub on_agent_crash: CrashPolicy,
+    pub field: FieldSpec,
+    pub runtime: RuntimeSpec,
+    pub navigator: NavigatorSpec,
+    pub predator: PredatorSpec,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        let w = WorldScenario::default();
+        Scenario {
+            name: "default".into(),
+            seed: w.seed,
+            missions: w.missions,
+            navigators: w.navigators,
+            predators: w.predators,
+            snapshot_in_obs: false,
+            on_agent_crash: CrashPolicy::Stop,
+            field: w.field,
+            runtime: w.runtime,
+            navigator: NavigatorSpec::default(),
+            predator: PredatorSpec::default(),
+        }
+    }
+}
+
+/// The shipped default scenario.
+pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/default.toml");
+
+fn parse_value(raw: &str) -> toml::Value {
+    match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(raw.into())),
+        Err(_) => toml::Value::String(raw.into()),
+    }
+}
+
+/// Load `path` (or the default), apply `overrides` (`KEY=VALUE`, dotted keys), check it.
+pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Failure> {
+    let (text, origin) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .map_err(|e| Failure::Config(format!("{}: {e}", p.display())))?,
+            p.display().to_string(),
+        ),
+        None => (DEFAULT_SCENARIO.to_string(), "default scenario".to_string()),
+    };
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| Failure::Config(format!("{origin}: {}", e.message())))?;
+    // every key the schema knows, to name an unknown --set key before anything else
+    let known: toml::Table = toml::to_string(&Scenario::default())
+        .expect("defaults serialise")
+        .parse()
+        .expect("defaults parse");
+    for o in overrides {
+        let (key, raw) = o
+            .split_once('=')
+            .ok_or_else(|| Failure::Config(format!("--set {o}: expected KEY=VALUE")))?;
+        let parts: Vec<&str> = key.trim().split('.').collect();
+        let mut k = &known;
+        for (d, p) in parts.iter().enumerate() {
+            match k.get(*p) {
+                Some(toml::Value::Table(t)) if d + 1 < parts.len() => k = t,
+                Some(v) if d + 1 == parts.len() && !v.is_table() => {}
+                _ => return Err(Failure::Config(format!("--set {key}: unknown key `{key}`"))),
+            }
+        }
+        let mut t = &mut table;
+        for p in &parts[..parts.len() - 1] {
+            t = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| Failure::Config(format!("--set {key}: `{p}` is not a table")))?;
+        }
+        t.insert(parts[parts.len() - 1].to_string(), parse_value(raw.trim()));
+    }
+    let sc: Scenario = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| Failure::Config(format!("{origin}: {}", e.message())))?;
+    sc.world()
+        .validate()
+        .map_err(|e| Failure::Config(format!("{}: {}", e.key, e.message)))?;
+    if !(0.0..=1.0).contains(&sc.navigator.variation_prob) {
+        return Err(Failure::Config(
+            "navigator.variation_prob: must be within [0, 1]".into(),
+        ));
+    }
+    Ok(sc)
+}
+
+impl Scenario {
+    /// The resolved file every process of the run reads.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("scenario serialises")
+    }
+
+    /// The world's view, parsed from the resolved file exactly as the world process does.
+    pub fn world(&self) -> WorldScenario {
+        toml::from_str(&self.to_toml()).expect("resolved scenario parses")
+    }
+
+    /// The agents' view, likewise.
+    pub fn agents_view(&self) -> memas_agents::scenario::AgentScenario {
+        toml::from_str(&self.to_toml()).expect("resolved scenario parses")
+    }
+
+    pub fn agents(&self) -> usize {
+        self.navigators + self.predators
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_scenario_parses_and_overrides_apply() {
+        let s = resolve(None, &[]).unwrap();
+        assert_eq!((s.navigators, s.predators, s.field.size), (3, 3, 12));
+        let s = resolve(
+            None,
+            &[
+                "navigators=5".into(),
+                "field.size=20".into(),
+                "navigator.social=none".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!((s.navigators, s.field.size), (5, 20));
+        assert_eq!(s.world().navigators, 5);
+        assert_eq!(s.agents_view().field.size, 20);
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let e = resolve(None, &["field.sise=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("field.sise"), "{e}");
+        let dir = std::env::temp_dir().join(format!("memas-sc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, "missions = 3\n[field]\nmiens = 4\n").unwrap();
+        let e = resolve(Some(&p), &[]).unwrap_err().to_string();
+        assert!(e.contains("miens"), "{e}");
+        let e = resolve(None, &["navigators=500".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("navigators"), "{e}");
+    }
+}

@@ -1,0 +1,612 @@
+//! The world's process loop: the lockstep coordinator of DESIGN.md "Process model and
+//! protocol", as a [`memas_bus::Node`] that any transport can carry. This is the one module of
+//! the crate that imports the bus; it converts between the rules' types and the messages.
+//!
+//! Sequence per run: every agent's hello (the start barrier: each agent says hello only after
+//! all its subscriptions exist) → per mission: per step, the navigators' phase then the
+//! predators' phase (observations out, every active agent's action in, moves applied) → the
+//! closing observations → every agent's report (fitness advert) → the next mission. At the
+//! end, a shutdown to every agent.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use memas_bus::codec::{decode, decode_header, encode, CodecError, Header};
+use memas_bus::messages::{self, BodyMsg, Control, Kind, SnapshotMsg, WORLD};
+use memas_bus::{Node, Outbox, Topic};
+use serde::{Deserialize, Serialize};
+
+use crate::digest::RunDigest;
+use crate::geom::{Action, ActionSet, Cell, Heading};
+use crate::mission::{Mission, NavigatorResult, Observation, Phase, TaskConfig, Transition};
+use crate::rng::{stream, StreamRng};
+use crate::scenario::WorldScenario;
+use crate::snapshot::{Body, Field, Outcome, Role, Snapshot};
+
+/// The name of agent `i` (global index) in logs, the node list and messages to users.
+pub fn agent_label(navigators: usize, i: usize) -> String {
+    if i < navigators {
+        format!("navigator-{i}")
+    } else {
+        format!("predator-{}", i - navigators)
+    }
+}
+
+/// Encode a frame; our own messages are far below the size limit.
+pub fn frame<T: Serialize>(h: Header, body: &T) -> Vec<u8> {
+    encode(&h, body).expect("own message encodes")
+}
+
+pub fn snapshot_to_msg(s: &Snapshot) -> SnapshotMsg {
+    SnapshotMsg {
+        width: s.field.width,
+        height: s.field.height,
+        mines: s.field.mine_cells().map(|c| (c.x, c.y)).collect(),
+        flag: (s.field.flag.x, s.field.flag.y),
+        bodies: s
+            .bodies
+            .iter()
+            .map(|b| BodyMsg {
+                role: (b.role == Role::Predator) as u8,
+                x: b.cell.x,
+                y: b.cell.y,
+                heading: b.heading.index(),
+                ended: b.ended.map_or(0, |o| o.code()),
+            })
+            .collect(),
+    }
+}
+
+fn outcome_from_code(c: u8) -> Option<Outcome> {
+    Outcome::ALL.into_iter().find(|o| o.code() == c)
+}
+
+/// Rebuild a snapshot from its message; `None` if it is inconsistent (untrusted input).
+pub fn snapshot_from_msg(m: &SnapshotMsg) -> Option<Snapshot> {
+    if m.width < 1 || m.height < 1 || m.width > 4096 || m.height > 4096 {
+        return None;
+    }
+    let mut mines = vec![false; (m.width * m.height) as usize];
+    let field_inside = |x: i32, y: i32| x >= 0 && y >= 0 && x < m.width && y < m.height;
+    for &(x, y) in &m.mines {
+        if !field_inside(x, y) {
+            return None;
+        }
+        mines[(y * m.width + x) as usize] = true;
+    }
+    if !field_inside(m.flag.0, m.flag.1) {
+        return None;
+    }
+    let mut bodies = Vec::with_capacity(m.bodies.len());
+    for b in &m.bodies {
+        if !field_inside(b.x, b.y) || b.heading > 7 || b.role > 1 {
+            return None;
+        }
+        bodies.push(Body {
+            role: if b.role == 1 {
+                Role::Predator
+            } else {
+                Role::Navigator
+            },
+            cell: Cell::new(b.x, b.y),
+            heading: Heading::new(b.heading),
+            ended: if b.ended == 0 {
+                None
+            } else {
+                Some(outcome_from_code(b.ended)?)
+            },
+        });
+    }
+    Some(Snapshot {
+        field: Field {
+            width: m.width,
+            height: m.height,
+            mines,
+            flag: Cell::new(m.flag.0, m.flag.1),
+        },
+        bodies,
+    })
+}
+
+fn transition_code(t: Transition) -> u8 {
+    match t {
+        Transition::Continue => 0,
+        Transition::Success => 1,
+        Transition::Failure => 2,
+    }
+}
+
+/// Rebuild an observation for agent `agent` from its message; `None` if inconsistent.
+pub fn observation_from_msg(agent: usize, step: u32, m: &messages::Obs) -> Option<Observation> {
+    Some(Observation {
+        agent,
+        step,
+        active: m.active,
+        reward: m.reward,
+        transition: match m.transition {
+            0 => Transition::Continue,
+            1 => Transition::Success,
+            2 => Transition::Failure,
+            _ => return None,
+        },
+        outcome: if m.outcome == 0 {
+            None
+        } else {
+            Some(outcome_from_code(m.outcome)?)
+        },
+        state: m.state.clone(),
+        valid: ActionSet::from_bits(m.valid),
+    })
+}
+
+/// Why a received frame was dropped.
+fn reject_reason(e: &CodecError) -> &'static str {
+    match e {
+        CodecError::Short(_) => "short",
+        CodecError::TooLarge(_) => "too_large",
+        CodecError::Magic(_) => "magic",
+        CodecError::Version(_) => "version",
+        CodecError::Body(_) => "body",
+        CodecError::Trailing(_) => "trailing",
+        CodecError::Encode(_) => "encode",
+    }
+}
+
+/// What the world hands back when the run is over (the summary is computed from it).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WorldResult {
+    pub run_id: u64,
+    pub seed: u64,
+    pub missions: u64,
+    pub steps: u64,
+    pub digest: String,
+    /// Per mission, per navigator.
+    pub results: Vec<Vec<NavigatorResult>>,
+    /// Each agent's last report.
+    pub reports: Vec<Option<messages::Report>>,
+    /// Pids from the hellos.
+    pub pids: Vec<u32>,
+    /// Frames dropped, per service and reason ("sim/agent/0/act: magic").
+    pub rejected: BTreeMap<String, u64>,
+    /// Actions the rules refused (should stay 0).
+    pub refused_actions: u64,
+}
+
+/// Progress at each mission end, for a launcher's progress bar.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub missions_done: u64,
+    pub missions: u64,
+    /// Success rate of the navigators over the last (up to) 100 missions, %.
+    pub recent_success: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    Hello,
+    Phase(Phase),
+    Reports,
+    Done,
+}
+
+/// The world process's node.
+pub struct WorldNode {
+    sc: WorldScenario,
+    task: TaskConfig,
+    run_id: u64,
+    rng: StreamRng,
+    state: State,
+    mission_index: u64,
+    mission: Option<Mission>,
+    awaiting: Vec<bool>,
+    acts: Vec<(usize, Action)>,
+    reports: Vec<Option<messages::Report>>,
+    last_reports: Vec<Option<messages::Report>>,
+    fitness: Vec<f64>,
+    hello: Vec<Option<u32>>,
+    digest: RunDigest,
+    results: Vec<Vec<NavigatorResult>>,
+    rejected: BTreeMap<String, u64>,
+    refused: u64,
+    on_progress: Option<Box<dyn FnMut(Progress) + Send>>,
+}
+
+impl WorldNode {
+    pub fn new(sc: WorldScenario, run_id: u64) -> WorldNode {
+        let task = sc.task();
+        let n = task.agents();
+        WorldNode {
+            rng: stream(sc.seed, "world", 0, "missions"),
+            task,
+            run_id,
+            state: State::Hello,
+            mission_index: 0,
+            mission: None,
+            awaiting: vec![false; n],
+            acts: Vec::new(),
+            reports: vec![None; n],
+            last_reports: vec![None; n],
+            fitness: vec![0.0; sc.navigators],
+            hello: vec![None; n],
+            digest: RunDigest::new(),
+            results: Vec::new(),
+            rejected: BTreeMap::new(),
+            refused: 0,
+            on_progress: None,
+            sc,
+        }
+    }
+
+    /// Called at each mission end (the binary prints it for the launcher).
+    pub fn on_progress(mut self, f: impl FnMut(Progress) + Send + 'static) -> Self {
+        self.on_progress = Some(Box::new(f));
+        self
+    }
+
+    fn n(&self) -> usize {
+        self.task.agents()
+    }
+
+    fn label(&self, i: usize) -> String {
+        agent_label(self.sc.navigators, i)
+    }
+
+    fn header(&self, kind: Kind, step: u32) -> Header {
+        Header::new(self.run_id, WORLD, kind as u16, self.mission_index, step)
+    }
+
+    fn reject(&mut self, topic: Topic, why: &str) {
+        *self
+            .rejected
+            .entry(format!("{}: {why}", topic.name()))
+            .or_default() += 1;
+    }
+
+    /// The result once the run is over.
+    pub fn result(&self) -> WorldResult {
+        WorldResult {
+            run_id: self.run_id,
+            seed: self.sc.seed,
+            missions: self.results.len() as u64,
+            steps: self.digest.steps(),
+            digest: self.digest.clone().finish_hex(),
+            results: self.results.clone(),
+            reports: self.last_reports.clone(),
+            pids: self.hello.iter().map(|p| p.unwrap_or(0)).collect(),
+            rejected: self.rejected.clone(),
+            refused_actions: self.refused,
+        }
+    }
+
+    fn send_obs(&mut self, obs: Observation, out: &mut Outbox) {
+        let m = self.mission.as_ref().expect("mission running");
+        let first = obs.step == 0;
+        let body = messages::Obs {
+            active: obs.active,
+            reward: obs.reward,
+            transition: transition_code(obs.transition),
+            outcome: obs.outcome.map_or(0, |o| o.code()),
+            state: obs.state,
+            valid: obs.valid.bits(),
+            fitness: if first {
+                self.fitness.clone()
+            } else {
+                Vec::new()
+            },
+            snapshot: self
+                .sc
+                .snapshot_in_obs
+                .then(|| snapshot_to_msg(m.snapshot())),
+        };
+        let i = obs.agent;
+        out.send(
+            Topic::Obs(i as u32),
+            frame(self.header(Kind::Obs, obs.step), &body),
+        );
+    }
+
+    fn begin_mission(&mut self, out: &mut Outbox) {
+        self.mission = Some(Mission::new(&self.task, &mut self.rng));
+        self.reports = vec![None; self.n()];
+        self.run_phase(Phase::Navigators, out);
+    }
+
+    fn run_phase(&mut self, phase: Phase, out: &mut Outbox) {
+        self.state = State::Phase(phase);
+        let m = self.mission.as_mut().expect("mission running");
+        let ids = m.begin_phase(phase);
+        let obs: Vec<Observation> = ids.into_iter().map(|i| m.observe(i)).collect();
+        for o in obs {
+            self.awaiting[o.agent] = o.active;
+            self.send_obs(o, out);
+        }
+        if !self.awaiting.iter().any(|a| *a) {
+            self.finish_phase(phase, out);
+        }
+    }
+
+    fn finish_phase(&mut self, phase: Phase, out: &mut Outbox) {
+        let acts = std::mem::take(&mut self.acts);
+        let m = self.mission.as_mut().expect("mission running");
+        self.refused += m.apply(phase, &acts).len() as u64;
+        match phase {
+            Phase::Navigators => self.run_phase(Phase::Predators, out),
+            Phase::Predators => {
+                m.end_step();
+                let a = m.take_step_actions();
+                self.digest.absorb_step(self.mission_index, m, &a);
+                if m.is_over() {
+                    let mut closing = Vec::new();
+                    m.close(|o| closing.push(o));
+                    for o in closing {
+                        self.send_obs(o, out);
+                    }
+                    self.state = State::Reports;
+                    self.maybe_next_mission(out);
+                } else {
+                    self.run_phase(Phase::Navigators, out);
+                }
+            }
+        }
+    }
+
+    fn maybe_next_mission(&mut self, out: &mut Outbox) {
+        if self.state != State::Reports || self.reports.iter().any(|r| r.is_none()) {
+            return;
+        }
+        let m = self.mission.take().expect("mission over");
+        self.results.push(m.navigator_results());
+        self.last_reports = std::mem::take(&mut self.reports);
+        self.fitness = self.last_reports[..self.sc.navigators]
+            .iter()
+            .map(|r| r.as_ref().map_or(0.0, |r| r.fitness))
+            .collect();
+        self.mission_index += 1;
+        if let Some(f) = self.on_progress.as_mut() {
+            let recent: Vec<&Vec<NavigatorResult>> = self.results.iter().rev().take(100).collect();
+            let (ok, all) = recent
+                .iter()
+                .flat_map(|v| v.iter())
+                .fold((0u64, 0u64), |(s, n), r| {
+                    (s + (r.outcome == Outcome::Success) as u64, n + 1)
+                });
+            f(Progress {
+                missions_done: self.mission_index,
+                missions: self.sc.missions,
+                recent_success: 100.0 * ok as f64 / all.max(1) as f64,
+            });
+        }
+        if self.mission_index >= self.sc.missions {
+            out.send(
+                Topic::Control,
+                frame(self.header(Kind::Control, 0), &Control::Shutdown),
+            );
+            self.state = State::Done;
+        } else {
+            self.begin_mission(out);
+        }
+    }
+
+    fn on_act_topic(&mut self, i: usize, bytes: &[u8], out: &mut Outbox) {
+        let topic = Topic::Act(i as u32);
+        let h = match decode_header(bytes) {
+            Ok(h) => h,
+            Err(e) => return self.reject(topic, reject_reason(&e)),
+        };
+        if h.run_id != self.run_id {
+            return self.reject(topic, "run_id");
+        }
+        if h.sender as usize != i {
+            return self.reject(topic, "sender");
+        }
+        match Kind::from_u16(h.kind) {
+            Some(Kind::Hello) => {
+                let Ok((_, hello)) = decode::<messages::Hello>(bytes) else {
+                    return self.reject(topic, "body");
+                };
+                if self.hello[i].is_none() {
+                    self.hello[i] = Some(hello.pid);
+                    if self.state == State::Hello && self.hello.iter().all(|h| h.is_some()) {
+                        self.begin_mission(out);
+                    }
+                }
+            }
+            Some(Kind::Act) => {
+                let Ok((_, act)) = decode::<messages::Act>(bytes) else {
+                    return self.reject(topic, "body");
+                };
+                let State::Phase(phase) = self.state else {
+                    return self.reject(topic, "unexpected");
+                };
+                let step = self.mission.as_ref().map_or(0, |m| m.step());
+                if h.mission != self.mission_index || h.step != step {
+                    return self.reject(topic, "stale");
+                }
+                if !self.awaiting[i] {
+                    return self.reject(topic, "unexpected");
+                }
+                let Some(a) = Action::new(act.action) else {
+                    return self.reject(topic, "action");
+                };
+                self.awaiting[i] = false;
+                self.acts.push((i, a));
+                if !self.awaiting.iter().any(|a| *a) {
+                    self.finish_phase(phase, out);
+                }
+            }
+            _ => self.reject(topic, "kind"),
+        }
+    }
+
+    fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let topic = Topic::Reports;
+        let (h, r) = match decode::<messages::Report>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, reject_reason(&e)),
+        };
+        if h.run_id != self.run_id {
+            return self.reject(topic, "run_id");
+        }
+        if h.kind != Kind::Report as u16 {
+            return self.reject(topic, "kind");
+        }
+        let i = h.sender as usize;
+        if i >= self.n() || h.mission != self.mission_index || self.mission.is_none() {
+            return self.reject(topic, "stale");
+        }
+        self.reports[i] = Some(r);
+        self.maybe_next_mission(out);
+    }
+
+    fn waiting_for(&self) -> Vec<String> {
+        match self.state {
+            State::Hello => (0..self.n())
+                .filter(|&i| self.hello[i].is_none())
+                .map(|i| self.label(i))
+                .collect(),
+            State::Phase(_) => (0..self.n())
+                .filter(|&i| self.awaiting[i])
+                .map(|i| self.label(i))
+                .collect(),
+            State::Reports => (0..self.n())
+                .filter(|&i| self.reports[i].is_none())
+                .map(|i| self.label(i))
+                .collect(),
+            State::Done => vec![],
+        }
+    }
+}
+
+impl Node for WorldNode {
+    fn label(&self) -> String {
+        "world".into()
+    }
+
+    fn subscriptions(&self) -> Vec<Topic> {
+        let mut v: Vec<Topic> = (0..self.n() as u32).map(Topic::Act).collect();
+        v.push(Topic::Reports);
+        v
+    }
+
+    fn start(&mut self, _out: &mut Outbox) {}
+
+    fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
+        match topic {
+            Topic::Act(i) if (i as usize) < self.n() => self.on_act_topic(i as usize, bytes, out),
+            Topic::Reports => self.on_report(bytes, out),
+            t => self.reject(t, "topic"),
+        }
+    }
+
+    fn on_idle(&mut self, idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+        let limit = if self.state == State::Hello {
+            self.sc.runtime.startup_s
+        } else {
+            self.sc.runtime.deadline_s
+        };
+        if self.state != State::Done && idle.as_secs_f64() > limit {
+            let step = self.mission.as_ref().map_or(0, |m| m.step());
+            return Err(format!(
+                "deadline of {limit} s missed at mission {} step {step} ({:?}): waiting for {}",
+                self.mission_index,
+                self.state,
+                self.waiting_for().join(", ")
+            ));
+        }
+        Ok(())
+    }
+
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        let recent: Vec<&NavigatorResult> = self.results.iter().rev().take(100).flatten().collect();
+        let ok = recent
+            .iter()
+            .filter(|r| r.outcome == Outcome::Success)
+            .count();
+        let st = messages::Status {
+            role: "world".into(),
+            id: 0,
+            pid: std::process::id(),
+            mission: self.mission_index,
+            step: self.mission.as_ref().map_or(0, |m| m.step()),
+            success_rate: ok as f64 / recent.len().max(1) as f64,
+            codes: 0,
+            demos_served: 0,
+            demos_received: 0,
+            rejected_frames: self.rejected.values().sum(),
+            done: self.state == State::Done,
+        };
+        Some((
+            Topic::WorldStatus,
+            frame(self.header(Kind::Status, st.step), &st),
+        ))
+    }
+
+    fn done(&self) -> bool {
+        self.state == State::Done
+    }
+}
+
+/// The `world` binary: run the world node of a scenario over iceoryx2, print progress lines
+/// (`progress <done> <total> <recent success %>`) for the launcher, write the result JSON.
+pub fn main() -> std::process::ExitCode {
+    use clap::Parser;
+    #[derive(Parser)]
+    #[command(
+        name = "world",
+        about = "The MeMAS-P world process (started by `memas launch`)"
+    )]
+    struct Args {
+        #[command(flatten)]
+        common: memas_bus::process::ProcessArgs,
+        /// Where to write the result (JSON).
+        #[arg(long)]
+        result: std::path::PathBuf,
+    }
+    let args = Args::parse();
+    memas_bus::process::die_with_parent();
+    let fail = |msg: String| {
+        eprintln!("error: {msg}");
+        std::process::ExitCode::from(1)
+    };
+    let sc = match load_scenario(&args.common.scenario) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let run_id = match args.common.run_id_u64() {
+        Ok(r) => r,
+        Err(e) => return fail(e.to_string()),
+    };
+    let agents = sc.agents();
+    let mut node = WorldNode::new(sc, run_id).on_progress(|p| {
+        use std::io::Write;
+        let mut o = std::io::stdout().lock();
+        let _ = writeln!(
+            o,
+            "progress {} {} {:.2}",
+            p.missions_done, p.missions, p.recent_success
+        );
+        let _ = o.flush();
+    });
+    match memas_bus::process::run_ipc(&mut node, &args.common, agents, true) {
+        Ok(memas_bus::RunEnd::Done) => {}
+        Ok(memas_bus::RunEnd::Interrupted) => return fail("interrupted".into()),
+        Err(e) => return fail(e.to_string()),
+    }
+    let json = serde_json::to_vec_pretty(&node.result()).expect("result serialises");
+    if let Err(e) = memas_bus::files::write_atomic(&args.result, &json) {
+        return fail(format!("{}: {e}", args.result.display()));
+    }
+    // give the agents a moment to read the shutdown before this process's services go away
+    std::thread::sleep(Duration::from_millis(200));
+    std::process::ExitCode::SUCCESS
+}
+
+/// Read the world's part of a scenario file.
+pub fn load_scenario(path: &std::path::Path) -> Result<WorldScenario, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let sc: WorldScenario =
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    sc.validate()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(sc)
+}

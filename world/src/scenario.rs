@@ -1,0 +1,109 @@
+//! The world's part of a scenario file (`launch/scenarios/*.toml`): seed, missions, the
+//! population, the field and the runtime deadlines. Other sections of the file belong to the
+//! agents and are ignored here; `memas` validates the whole file strictly.
+
+use serde::{Deserialize, Serialize};
+
+use crate::mission::{ConfigError, RewardMode, TaskConfig};
+use crate::snapshot::StateLayout;
+
+/// `[field]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldSpec {
+    pub size: i32,
+    pub mines: usize,
+    pub max_steps: u32,
+    pub reward: RewardMode,
+}
+
+impl Default for FieldSpec {
+    fn default() -> Self {
+        FieldSpec {
+            size: 12,
+            mines: 6,
+            max_steps: 30,
+            reward: RewardMode::Delayed,
+        }
+    }
+}
+
+/// `[runtime]`: waits, in seconds (never part of any result).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSpec {
+    /// Longest wait for an expected message once the run has started.
+    pub deadline_s: f64,
+    /// Longest wait for every agent's hello at start.
+    pub startup_s: f64,
+}
+
+impl Default for RuntimeSpec {
+    fn default() -> Self {
+        RuntimeSpec {
+            deadline_s: 10.0,
+            startup_s: 60.0,
+        }
+    }
+}
+
+/// What the world reads of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct WorldScenario {
+    pub seed: u64,
+    pub missions: u64,
+    pub navigators: usize,
+    pub predators: usize,
+    pub field: FieldSpec,
+    pub runtime: RuntimeSpec,
+    /// Send every agent the snapshot with its observation (behaviour prediction needs it).
+    pub snapshot_in_obs: bool,
+}
+
+impl Default for WorldScenario {
+    fn default() -> Self {
+        WorldScenario {
+            seed: 1,
+            missions: 300,
+            navigators: 3,
+            predators: 3,
+            field: FieldSpec::default(),
+            runtime: RuntimeSpec::default(),
+            snapshot_in_obs: false,
+        }
+    }
+}
+
+impl WorldScenario {
+    /// The task: the adapted MNT state (38 entries) on `field.size`².
+    pub fn task(&self) -> TaskConfig {
+        TaskConfig {
+            width: self.field.size,
+            height: self.field.size,
+            mines: self.field.mines,
+            max_steps: self.field.max_steps,
+            navigators: self.navigators,
+            predators: self.predators,
+            layout: StateLayout::adapted(),
+            reward: self.field.reward,
+        }
+    }
+
+    pub fn agents(&self) -> usize {
+        self.navigators + self.predators
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.missions == 0 {
+            return Err(ConfigError::new("missions", "must be at least 1"));
+        }
+        if self.runtime.deadline_s.is_nan() || self.runtime.deadline_s <= 0.0 {
+            return Err(ConfigError::new("runtime.deadline_s", "must be positive"));
+        }
+        self.task().validate().map_err(|e| match e.key.as_str() {
+            "field.width" | "field.height" => ConfigError::new("field.size", e.message),
+            _ => e,
+        })
+    }
+}
