@@ -276,10 +276,14 @@ impl AgentNode {
         }
     }
 
-    fn on_control(&mut self, bytes: &[u8]) {
+    fn on_control(&mut self, bytes: &[u8], out: &mut Outbox) {
         match decode::<Control>(bytes) {
             Ok((h, Control::Shutdown)) if h.run_id == self.run_id && h.sender == WORLD => {
-                self.shutdown = true
+                self.shutdown = true;
+                out.send(
+                    Topic::Act(self.index as u32),
+                    frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
+                );
             }
             _ => self.rejected += 1,
         }
@@ -313,7 +317,7 @@ impl Node for AgentNode {
             Topic::Obs(_) => self.on_obs(bytes, out),
             Topic::DemoReq(_) => self.on_demo_request(bytes, out),
             Topic::Demo(_) => self.on_demo(bytes, out),
-            Topic::Control => self.on_control(bytes),
+            Topic::Control => self.on_control(bytes, out),
             _ => self.rejected += 1,
         }
     }
@@ -404,7 +408,11 @@ pub fn main(role: &str) -> std::process::ExitCode {
     };
     let mut node = AgentNode::new(&sc, global, run_id);
     match memas_bus::process::run_ipc(&mut node, &args.common, sc.agents(), false) {
-        Ok(memas_bus::RunEnd::Done) => std::process::ExitCode::SUCCESS,
+        Ok(memas_bus::RunEnd::Done) => {
+            // keep the bye's data segment mapped until the world has read it
+            std::thread::sleep(Duration::from_millis(100));
+            std::process::ExitCode::SUCCESS
+        }
         Ok(memas_bus::RunEnd::Interrupted) => fail("interrupted".into()),
         Err(e) => fail(e.to_string()),
     }

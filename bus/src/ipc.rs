@@ -236,7 +236,7 @@ impl IpcTransport {
         Ok(())
     }
 
-    fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<(), BusError> {
+    fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
         if !self.pubs.contains_key(&t) {
             let q = t.qos(self.agents);
             let (ps, ev) = self.service(t)?;
@@ -257,11 +257,18 @@ impl IpcTransport {
         let s = p
             .loan_slice_uninit(frame.len())
             .map_err(|e| ipc_err("loan", e))?;
-        s.write_from_slice(frame)
+        let reached = s
+            .write_from_slice(frame)
             .send()
             .map_err(|e| ipc_err("send", e))?;
         n.notify().map_err(|e| ipc_err("notify", e))?;
-        Ok(())
+        Ok(reached)
+    }
+
+    /// Publish raw bytes on `t` (inspection and fault-injection tools); returns the number of
+    /// subscribers reached.
+    pub fn send_raw(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+        self.publish(t, frame)
     }
 
     fn flush(&mut self, out: &mut Outbox) -> Result<(), BusError> {

@@ -137,8 +137,11 @@ pub struct Demo {
 /// World → all agents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
-    /// The run is over: exit cleanly.
+    /// World → agents: the run is over, exit cleanly.
     Shutdown,
+    /// Agent → world (on its action service): shutdown received; the world exits once every
+    /// agent has said it, so no agent misses the shutdown because the world left first.
+    Bye,
 }
 
 /// Any process → inspectors (`memas ps`): what it is doing now.

@@ -451,6 +451,20 @@ pub fn launch(
             }
         }
     }
+    let statuses: Vec<serde_json::Value> = procs
+        .iter()
+        .map(|p| {
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
+                   "exit": p.exited.map(describe_status)})
+        })
+        .collect();
+    let _ = write_atomic(
+        &dir.join("processes.json"),
+        &serde_json::to_vec_pretty(
+            &json!({"run_id": run_id, "prefix": prefix, "processes": statuses}),
+        )
+        .unwrap_or_default(),
+    );
     let _ = memas_bus::ipc::list_nodes(&cfg, true);
     let removed = remove_stale(&prefix);
     if removed > 0 {

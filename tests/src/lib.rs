@@ -23,7 +23,19 @@ pub fn bin(name: &str) -> PathBuf {
     BUILD.call_once(|| {
         let profile = dir.file_name().and_then(|s| s.to_str()).unwrap_or("debug");
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        c.args(["build", "--quiet", "-p", "memas-launch", "--bins"]);
+        c.args([
+            "build",
+            "--quiet",
+            "--bins",
+            "-p",
+            "memas-launch",
+            "-p",
+            "memas-world",
+            "-p",
+            "memas-agents",
+            "-p",
+            "memas-tests",
+        ]);
         if profile == "release" {
             c.arg("--release");
         }
@@ -53,4 +65,49 @@ pub fn scratch(test: &str) -> PathBuf {
 pub fn summary(dir: &Path) -> serde_json::Value {
     let b = std::fs::read(dir.join("summary.json")).expect("summary.json exists");
     serde_json::from_slice(&b).expect("summary.json is JSON")
+}
+
+/// Start `memas` with `args` in the background (stdout and stderr piped).
+pub fn memas_spawn(args: &[&str]) -> std::process::Child {
+    Command::new(bin("memas"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn memas")
+}
+
+/// Wait for `path` to exist (a launch writes `processes.json` once every process is spawned).
+pub fn wait_for_file(path: &Path, secs: u64) -> bool {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < std::time::Duration::from_secs(secs) {
+        if path.exists() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    false
+}
+
+/// Is process `pid` still alive (and not a zombie)?
+pub fn alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// `/dev/shm` entries whose name starts with `prefix`.
+pub fn shm_entries(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
+        .unwrap_or_default()
 }

@@ -186,6 +186,8 @@ enum State {
     Hello,
     Phase(Phase),
     Reports,
+    /// Shutdown sent; waiting for every agent's bye.
+    Draining,
     Done,
 }
 
@@ -201,6 +203,7 @@ pub struct WorldNode {
     awaiting: Vec<bool>,
     acts: Vec<(usize, Action)>,
     reports: Vec<Option<messages::Report>>,
+    byes: Vec<bool>,
     last_reports: Vec<Option<messages::Report>>,
     fitness: Vec<f64>,
     hello: Vec<Option<u32>>,
@@ -225,6 +228,7 @@ impl WorldNode {
             awaiting: vec![false; n],
             acts: Vec::new(),
             reports: vec![None; n],
+            byes: vec![false; n],
             last_reports: vec![None; n],
             fitness: vec![0.0; sc.navigators],
             hello: vec![None; n],
@@ -411,6 +415,18 @@ impl WorldNode {
                     }
                 }
             }
+            Some(Kind::Control) => {
+                let Ok((_, Control::Bye)) = decode::<Control>(bytes) else {
+                    return self.reject(topic, "body");
+                };
+                if self.state != State::Draining {
+                    return self.reject(topic, "unexpected");
+                }
+                self.byes[i] = true;
+                if self.byes.iter().all(|b| *b) {
+                    self.state = State::Done;
+                }
+            }
             Some(Kind::Act) => {
                 let Ok((_, act)) = decode::<messages::Act>(bytes) else {
                     return self.reject(topic, "body");
@@ -472,6 +488,10 @@ impl WorldNode {
                 .filter(|&i| self.reports[i].is_none())
                 .map(|i| self.label(i))
                 .collect(),
+            State::Draining => (0..self.n())
+                .filter(|&i| !self.byes[i])
+                .map(|i| self.label(i))
+                .collect(),
             State::Done => vec![],
         }
     }
@@ -499,6 +519,13 @@ impl Node for WorldNode {
     }
 
     fn on_idle(&mut self, idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+        if self.state == State::Draining {
+            // a lost bye must not fail a finished run: stop waiting after a while
+            if idle > Duration::from_secs(2) {
+                self.state = State::Done;
+            }
+            return Ok(());
+        }
         let limit = if self.state == State::Hello {
             self.sc.runtime.startup_s
         } else {
@@ -533,7 +560,7 @@ impl Node for WorldNode {
             demos_served: 0,
             demos_received: 0,
             rejected_frames: self.rejected.values().sum(),
-            done: self.state == State::Done,
+            done: matches!(self.state, State::Draining | State::Done),
         };
         Some((
             Topic::WorldStatus,

@@ -1,0 +1,240 @@
+//! The live system over real processes (issue 3): determinism against the in-process run,
+//! a killed agent, two runs side by side, a foreign publisher, teacher exchanges. No test
+//! depends on timing for its verdict; waits only bound how long a failure takes to show.
+
+use std::io::Read;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use memas_tests::{alive, bin, memas, memas_spawn, scratch, shm_entries, summary, wait_for_file};
+
+fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
+    let a = scratch(&format!("{name}-launch"));
+    let b = scratch(&format!("{name}-run"));
+    let mut la = vec!["launch", "--out", a.to_str().unwrap()];
+    la.extend(extra);
+    let out = memas(&la);
+    assert!(
+        out.status.success(),
+        "launch: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut lb = vec!["run", "--out", b.to_str().unwrap()];
+    lb.extend(extra);
+    let out = memas(&lb);
+    assert!(
+        out.status.success(),
+        "run: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("processes.json")).unwrap()).unwrap();
+    for p in procs["processes"].as_array().unwrap() {
+        assert_eq!(p["exit"], "exit code 0", "{p}");
+    }
+    (summary(&a), summary(&b))
+}
+
+#[test]
+fn launch_and_run_give_the_same_digest_over_2000_steps() {
+    let (l, r) = run_pair("digest", &["--missions", "400", "--seed", "7"]);
+    let steps = l["steps"].as_u64().unwrap();
+    assert!(steps >= 2000, "compared only {steps} steps");
+    assert_eq!(l["steps"], r["steps"]);
+    assert_eq!(l["digest"], r["digest"]);
+    assert_eq!(l["success_rate_by_block"], r["success_rate_by_block"]);
+    assert_eq!(l["f2_nodes"], r["f2_nodes"]);
+    assert_eq!(l["rejected_frames_total"], 0);
+    // teacher exchanges happened over IPC, every request answered
+    let agents = l["agents"].as_array().unwrap();
+    let sum = |k: &str| {
+        agents
+            .iter()
+            .map(|a| a[k].as_u64().unwrap_or(0))
+            .sum::<u64>()
+    };
+    // (the counters are each agent's last mission report: a teacher whose mission ended early
+    // reports before it serves the rest of that mission's requests, so served ≤ requested)
+    assert!(sum("demos_served") > 0);
+    assert!(sum("demos_served") <= sum("demos_requested"));
+    assert_eq!(sum("demos_received"), sum("demos_requested"));
+    assert_eq!(l["demos_served"], r["demos_served"]);
+}
+
+#[test]
+fn two_launches_at_once_keep_to_themselves() {
+    let a = scratch("twin-a");
+    let b = scratch("twin-b");
+    let pa = memas_spawn(&[
+        "launch",
+        "--missions",
+        "150",
+        "--seed",
+        "3",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    let pb = memas_spawn(&[
+        "launch",
+        "--missions",
+        "150",
+        "--seed",
+        "4",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    let (oa, ob) = (
+        pa.wait_with_output().unwrap(),
+        pb.wait_with_output().unwrap(),
+    );
+    assert!(
+        oa.status.success(),
+        "{}",
+        String::from_utf8_lossy(&oa.stderr)
+    );
+    assert!(
+        ob.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ob.stderr)
+    );
+    for (d, seed) in [(&a, "3"), (&b, "4")] {
+        let r = scratch(&format!("twin-run-{seed}"));
+        let out = memas(&[
+            "run",
+            "--missions",
+            "150",
+            "--seed",
+            seed,
+            "--out",
+            r.to_str().unwrap(),
+        ]);
+        assert!(out.status.success());
+        assert_eq!(summary(d)["digest"], summary(&r)["digest"], "seed {seed}");
+    }
+    assert_ne!(summary(&a)["digest"], summary(&b)["digest"]);
+}
+
+#[test]
+fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
+    let d = scratch("kill");
+    let mut child = memas_spawn(&[
+        "launch",
+        "--missions",
+        "1000000",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(
+        wait_for_file(&d.join("processes.json"), 60),
+        "no processes.json"
+    );
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    let prefix = procs["prefix"].as_str().unwrap().to_string();
+    let list = procs["processes"].as_array().unwrap().clone();
+    assert_eq!(list.len(), 7);
+    let victim = list.iter().find(|p| p["name"] == "navigator-1").unwrap();
+    let pid = victim["pid"].as_u64().unwrap();
+    // let it run a little, then kill -9
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "launcher did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("error: ")
+            && last.contains("navigator 1")
+            && last.contains(&pid.to_string()),
+        "{err}"
+    );
+    for p in &list {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(shm_entries(&prefix), Vec::<String>::new());
+}
+
+#[test]
+fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
+    let d = scratch("spray");
+    let child = memas_spawn(&[
+        "launch",
+        "--missions",
+        "1500",
+        "--seed",
+        "5",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    // wait until the world is running missions (its result file does not exist yet)
+    std::thread::sleep(Duration::from_millis(200));
+    let spray = Command::new(bin("memas-spray"))
+        .args([
+            "--iox-config",
+            d.join("config/iceoryx2.toml").to_str().unwrap(),
+        ])
+        .args([
+            "--run-id", &run_id, "--agents", "6", "--agent", "0", "--frames", "40",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        spray.status.success(),
+        "{}",
+        String::from_utf8_lossy(&spray.stderr)
+    );
+    let delivered: u64 = String::from_utf8_lossy(&spray.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&d);
+    assert!(delivered > 0, "the spray reached no subscriber");
+    assert_eq!(
+        s["rejected_frames_total"].as_u64().unwrap(),
+        delivered,
+        "{}",
+        s["rejected_frames"]
+    );
+    let r = scratch("spray-run");
+    let o = memas(&[
+        "run",
+        "--missions",
+        "1500",
+        "--seed",
+        "5",
+        "--out",
+        r.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert_eq!(s["digest"], summary(&r)["digest"]);
+}
