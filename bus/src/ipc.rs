@@ -59,6 +59,13 @@ pub fn validate_config_text(text: &str) -> Result<(), String> {
     walk(&file, &known, "")
 }
 
+/// Load a run's resolved config (`<run dir>/config/iceoryx2.toml`) as it is.
+pub fn load_run_config(path: &Path) -> Result<Config, BusError> {
+    let fp = FilePath::new(path.to_string_lossy().as_bytes())
+        .map_err(|e| BusError::Config(format!("{}: {e:?}", path.display())))?;
+    Config::from_file(&fp).map_err(|e| BusError::Config(format!("{}: {e:?}", path.display())))
+}
+
 /// Load `path` (validated), and give it the run's prefix `iox2_<run>_`.
 pub fn load_config(path: &Path, run: &str) -> Result<Config, BusError> {
     let text = std::fs::read_to_string(path)
@@ -263,6 +270,48 @@ impl IpcTransport {
             .map_err(|e| ipc_err("send", e))?;
         n.notify().map_err(|e| ipc_err("notify", e))?;
         Ok(reached)
+    }
+
+    /// Read the latest frame of each existing service in `topics` (status services keep one
+    /// sample of history), waiting up to `wait` for publishers to deliver it. Services that do
+    /// not exist are skipped and never created.
+    pub fn peek(&mut self, topics: &[Topic], wait: Duration) -> Vec<(Topic, Vec<u8>)> {
+        let mut subs = Vec::new();
+        for &t in topics {
+            let Ok(name) = ServiceName::new(&t.name()) else {
+                continue;
+            };
+            let Ok(ps) = self
+                .node
+                .service_builder(&name)
+                .publish_subscribe::<[u8]>()
+                .open()
+            else {
+                continue;
+            };
+            let Ok(s) = ps
+                .subscriber_builder()
+                .history_request(1)
+                .buffer_size(1)
+                .create()
+            else {
+                continue;
+            };
+            subs.push((t, ps, s));
+        }
+        let mut latest: HashMap<Topic, Vec<u8>> = HashMap::new();
+        let t0 = Instant::now();
+        while t0.elapsed() < wait && latest.len() < subs.len() {
+            for (t, _, s) in &subs {
+                while let Ok(Some(sample)) = s.receive() {
+                    latest.insert(*t, sample.payload().to_vec());
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut v: Vec<(Topic, Vec<u8>)> = latest.into_iter().collect();
+        v.sort_by_key(|(t, _)| *t);
+        v
     }
 
     /// Publish raw bytes on `t` (inspection and fault-injection tools); returns the number of

@@ -8,6 +8,7 @@ pub mod live;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod ps;
 pub mod scenario;
 pub mod signals;
 pub mod stats;

@@ -32,8 +32,19 @@ enum Cmd {
     Launch(LiveArgs),
     /// The same scenario with the same code in one process (in-memory transport).
     Run(LiveArgs),
+    /// One line per process of a live (or finished) launch.
+    Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct PsArgs {
+    /// The run folder of a `memas launch`.
+    run_dir: PathBuf,
+    /// A JSON array instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -266,6 +277,13 @@ fn main() -> ExitCode {
     let r = match cli.cmd {
         Cmd::Launch(a) => run_live(a, true),
         Cmd::Run(a) => run_live(a, false),
+        Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
+            if a.json {
+                println!("{}", serde_json::Value::Array(rows));
+            } else {
+                memas_launch::ps::print(&rows);
+            }
+        }),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
     };

@@ -1,0 +1,128 @@
+//! `memas ps RUN_DIR`: one line per process of a live or finished run, from the processes'
+//! status services (each keeps its latest sample), iceoryx2's node list and /proc.
+
+use std::path::Path;
+use std::time::Duration;
+
+use memas_bus::codec::decode;
+use memas_bus::ipc::{list_nodes, load_run_config, IpcTransport};
+use memas_bus::messages::Status;
+use memas_bus::{LoopTiming, Topic};
+use serde_json::{json, Value};
+
+use crate::Failure;
+
+fn pid_alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s
+            .rsplit(')')
+            .next()
+            .is_some_and(|r| r.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// The rows of `memas ps` as JSON objects.
+pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
+    let procs: Value =
+        serde_json::from_slice(&std::fs::read(dir.join("processes.json")).map_err(|e| {
+            Failure::Config(format!("{}: not a launch folder ({e})", dir.display()))
+        })?)
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let list = procs["processes"].as_array().cloned().unwrap_or_default();
+    let agents = list.len().saturating_sub(1);
+    let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let nodes = list_nodes(&cfg, false).unwrap_or_default();
+    let any_alive = list
+        .iter()
+        .any(|p| p["pid"].as_u64().is_some_and(pid_alive));
+    let mut status: std::collections::HashMap<String, Status> = Default::default();
+    if any_alive {
+        if let Ok(mut t) = IpcTransport::new(
+            &cfg,
+            &format!("ps-{}", std::process::id()),
+            agents,
+            LoopTiming::default(),
+        ) {
+            let mut topics: Vec<Topic> = (0..agents as u32).map(Topic::Status).collect();
+            topics.push(Topic::WorldStatus);
+            for (_, f) in t.peek(&topics, Duration::from_millis(800)) {
+                if let Ok((_, st)) = decode::<Status>(&f) {
+                    let name = if st.role == "world" {
+                        "world".to_string()
+                    } else {
+                        format!("{}-{}", st.role, st.id)
+                    };
+                    status.insert(name, st);
+                }
+            }
+        }
+    }
+    let summary: Option<Value> = std::fs::read(dir.join("summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
+    let mut out = Vec::new();
+    for p in &list {
+        let name = p["name"].as_str().unwrap_or("?").to_string();
+        let pid = p["pid"].as_u64().unwrap_or(0);
+        let in_iox = nodes.iter().find(|n| n.name == name);
+        let alive = pid_alive(pid) && in_iox.is_none_or(|n| n.alive);
+        let st = status.get(&name);
+        let finished = summary.as_ref().and_then(|s| {
+            s["agents"]
+                .as_array()?
+                .iter()
+                .find(|a| a["agent"] == name.as_str())
+                .cloned()
+        });
+        out.push(json!({
+            "name": name,
+            "pid": pid,
+            "role": p["role"],
+            "id": p["id"],
+            "state": if alive { "alive" } else { "dead" },
+            "iceoryx2": in_iox.map(|n| if n.alive { "alive" } else { "dead" }),
+            "exit": p["exit"],
+            "mission": st.map(|s| s.mission),
+            "step": st.map(|s| s.step),
+            "success_rate": st.map(|s| s.success_rate).or_else(|| finished.as_ref().and_then(|f| f["fitness"].as_f64())),
+            "f2_nodes": st.map(|s| s.codes as u64).or_else(|| finished.as_ref().and_then(|f| f["f2_nodes"].as_u64())),
+            "demos_served": st.map(|s| s.demos_served).or_else(|| finished.as_ref().and_then(|f| f["demos_served"].as_u64())),
+            "demos_received": st.map(|s| s.demos_received).or_else(|| finished.as_ref().and_then(|f| f["demos_received"].as_u64())),
+            "rejected_frames": st.map(|s| s.rejected_frames),
+        }));
+    }
+    Ok(out)
+}
+
+/// Print the rows as a table.
+pub fn print(rows: &[Value]) {
+    println!(
+        "{:<12} {:>7} {:<9} {:>3} {:<6} {:>8} {:>5} {:>8} {:>6} {:>7} {:>7}",
+        "NAME", "PID", "ROLE", "ID", "STATE", "MISSION", "STEP", "SUCCESS", "F2", "SERVED", "GOT"
+    );
+    let s = |v: &Value| match v {
+        Value::Null => "-".to_string(),
+        Value::String(x) => x.clone(),
+        x => x.to_string(),
+    };
+    for r in rows {
+        println!(
+            "{:<12} {:>7} {:<9} {:>3} {:<6} {:>8} {:>5} {:>8} {:>6} {:>7} {:>7}",
+            s(&r["name"]),
+            s(&r["pid"]),
+            s(&r["role"]),
+            s(&r["id"]),
+            s(&r["state"]),
+            s(&r["mission"]),
+            s(&r["step"]),
+            r["success_rate"]
+                .as_f64()
+                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
+            s(&r["f2_nodes"]),
+            s(&r["demos_served"]),
+            s(&r["demos_received"]),
+        );
+    }
+}
