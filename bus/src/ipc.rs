@@ -7,6 +7,8 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// The iceoryx2 configuration type, for crates that must not name iceoryx2.
+pub use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -405,5 +407,25 @@ impl Transport for IpcTransport {
         }
         drop(guards);
         Ok(RunEnd::Done)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_is_valid_and_misspelt_keys_are_named() {
+        let shipped = include_str!("../../broker-config/iceoryx2.toml");
+        validate_config_text(shipped).unwrap();
+        let e = validate_config_text("[global]\nprefx = \"x\"\n").unwrap_err();
+        assert!(e.contains("global.prefx"), "{e}");
+        let e =
+            validate_config_text("[defaults.publish-subscribe]\nhistory-size = 7\n").unwrap_err();
+        assert!(e.contains("defaults.publish-subscribe.history-size"), "{e}");
+        assert!(
+            validate_config_text("[defaults.publish-subscribe]\npublisher-history-size = 7\n")
+                .is_ok()
+        );
     }
 }

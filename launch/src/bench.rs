@@ -22,9 +22,10 @@ use crate::Failure;
 pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
     let report = match what {
         "falcon" => falcon(scale),
+        "ipc" => crate::bench_ipc::ipc(scale)?,
         other => {
             return Err(Failure::Config(format!(
-                "bench: unknown benchmark '{other}' (available: falcon)"
+                "bench: unknown benchmark '{other}' (available: falcon, ipc)"
             )))
         }
     };
@@ -171,6 +172,23 @@ fn falcon(scale: f64) -> Value {
 }
 
 fn print_human(r: &Value) {
+    if r["benchmark"] == "ipc" {
+        println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
+        for p in r["points"].as_array().into_iter().flatten() {
+            let f = |a: &str, b: &str| p[a][b].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "{:>6}  {:>6.1} / {:>6.1}   {:>7.1} / {:>7.1}   {:>7.2}   {:>6.2}",
+                p["agents"],
+                f("raw_pingpong_us", "p50"),
+                f("raw_pingpong_us", "p99"),
+                f("system_step_us", "p50"),
+                f("system_step_us", "p99"),
+                p["step_p50_vs_raw"].as_f64().unwrap_or(f64::NAN),
+                p["multi_vs_in_process_wall"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        return;
+    }
     let m = &r["machine"];
     println!(
         "machine: {} ({} cores, {} build, kernel {})",

@@ -3,6 +3,7 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
+pub mod bench_ipc;
 pub mod classic;
 pub mod live;
 pub mod output;

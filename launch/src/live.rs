@@ -212,7 +212,7 @@ struct Proc {
     exited: Option<std::process::ExitStatus>,
 }
 
-fn bin_dir() -> Result<PathBuf, Failure> {
+pub fn bin_dir() -> Result<PathBuf, Failure> {
     let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
     Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
@@ -249,7 +249,7 @@ pub fn stale_files(prefix: &str) -> Vec<PathBuf> {
     out
 }
 
-fn remove_stale(prefix: &str) -> usize {
+pub fn remove_stale(prefix: &str) -> usize {
     let files = stale_files(prefix);
     for f in &files {
         if f.is_dir() {
@@ -259,6 +259,23 @@ fn remove_stale(prefix: &str) -> usize {
         }
     }
     files.len()
+}
+
+/// Write `<dir>/config/iceoryx2.toml`: the template with the run's prefix (what `iox2` reads
+/// when started from the run folder). Returns the config and the file.
+pub fn write_run_config(
+    dir: &Path,
+    run_id: &str,
+) -> Result<(memas_bus::ipc::Config, PathBuf), Failure> {
+    let cfg_dir = dir.join("config");
+    std::fs::create_dir_all(&cfg_dir).map_err(|e| Failure::Io(e.to_string()))?;
+    let template = broker_config()?;
+    let cfg = memas_bus::ipc::load_config(&template, run_id)
+        .map_err(|e| Failure::Config(e.to_string()))?;
+    let iox_path = cfg_dir.join("iceoryx2.toml");
+    let text = memas_bus::ipc::config_toml(&cfg).map_err(|e| Failure::Io(e.to_string()))?;
+    write_atomic(&iox_path, text.as_bytes()).map_err(|e| Failure::Io(e.to_string()))?;
+    Ok((cfg, iox_path))
 }
 
 /// Launch every node of `sc` as its own process and supervise them (issue 3 item 4).
@@ -275,14 +292,7 @@ pub fn launch(
     std::fs::create_dir_all(&logs).map_err(io)?;
     let scenario_path = cfg_dir.join("scenario.toml");
     write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
-    // the run's iceoryx2 config: the template with this run's prefix (what `iox2` reads when
-    // started from the run folder)
-    let template = broker_config()?;
-    let cfg = memas_bus::ipc::load_config(&template, run_id)
-        .map_err(|e| Failure::Config(e.to_string()))?;
-    let iox_path = cfg_dir.join("iceoryx2.toml");
-    let text = memas_bus::ipc::config_toml(&cfg).map_err(|e| Failure::Io(e.to_string()))?;
-    write_atomic(&iox_path, text.as_bytes()).map_err(io)?;
+    let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
     let bins = bin_dir()?;
     let common = |c: &mut Command| {

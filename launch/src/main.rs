@@ -36,6 +36,40 @@ enum Cmd {
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
+    /// The echo process of `memas bench ipc` (internal).
+    #[command(hide = true)]
+    BenchEcho(EchoArgs),
+}
+
+#[derive(clap::Args)]
+struct EchoArgs {
+    #[arg(long)]
+    run_id: String,
+    #[arg(long)]
+    iox_config: PathBuf,
+    #[arg(long)]
+    agents: usize,
+    #[arg(long)]
+    index: u32,
+}
+
+fn run_echo(a: EchoArgs) -> Result<(), Failure> {
+    use memas_bus::Transport;
+    memas_bus::process::die_with_parent();
+    let e = |e: memas_bus::BusError| Failure::Io(e.to_string());
+    let cfg = memas_bus::ipc::load_run_config(&a.iox_config).map_err(e)?;
+    let run = memas_bus::process::parse_run_id(&a.run_id).map_err(e)?;
+    let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);
+    let mut t = memas_bus::ipc::IpcTransport::new(
+        &cfg,
+        &format!("bench-echo-{}", a.index),
+        a.agents,
+        memas_bus::LoopTiming::default(),
+    )
+    .map_err(e)?;
+    t.run(&mut node).map_err(e)?;
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -286,6 +320,7 @@ fn main() -> ExitCode {
         }),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
+        Cmd::BenchEcho(a) => run_echo(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -56,6 +56,17 @@ impl Progress {
         }
     }
 
+    /// A progress that shows nothing (nested runs inside benchmarks).
+    pub fn hidden() -> Progress {
+        Progress {
+            bar: Some(ProgressBar::hidden()),
+            total: 0,
+            done: AtomicU64::new(0),
+            label: String::new(),
+            last_note: Mutex::new(String::new()),
+        }
+    }
+
     /// A short status shown beside the bar (e.g. the latest success rate).
     pub fn note(&self, msg: &str) {
         match &self.bar {

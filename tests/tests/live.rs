@@ -135,8 +135,18 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     assert_eq!(list.len(), 7);
     let victim = list.iter().find(|p| p["name"] == "navigator-1").unwrap();
     let pid = victim["pid"].as_u64().unwrap();
-    // let it run a little, then kill -9
+    // let it run a little; `memas ps` sees all seven processes alive
     std::thread::sleep(Duration::from_millis(500));
+    let ps = memas(&["ps", d.to_str().unwrap(), "--json"]);
+    assert!(
+        ps.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ps.stderr)
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 7);
+    assert!(rows.iter().all(|r| r["state"] == "alive"), "{rows:?}");
     assert!(Command::new("kill")
         .args(["-9", &pid.to_string()])
         .status()

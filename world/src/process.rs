@@ -139,6 +139,17 @@ pub fn observation_from_msg(agent: usize, step: u32, m: &messages::Obs) -> Optio
     })
 }
 
+/// p50, p90, p99, max and count of `v`.
+pub fn percentiles(v: &[f32]) -> [f64; 5] {
+    if v.is_empty() {
+        return [f64::NAN, f64::NAN, f64::NAN, f64::NAN, 0.0];
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f32::total_cmp);
+    let at = |q: f64| s[((s.len() - 1) as f64 * q).round() as usize] as f64;
+    [at(0.5), at(0.9), at(0.99), at(1.0), s.len() as f64]
+}
+
 /// Why a received frame was dropped.
 fn reject_reason(e: &CodecError) -> &'static str {
     match e {
@@ -170,6 +181,8 @@ pub struct WorldResult {
     pub rejected: BTreeMap<String, u64>,
     /// Actions the rules refused (should stay 0).
     pub refused_actions: u64,
+    /// Step wall times in µs (p50, p90, p99, max, count) when `runtime.measure_steps` is on.
+    pub step_us: Option<[f64; 5]>,
 }
 
 /// Progress at each mission end, for a launcher's progress bar.
@@ -212,6 +225,8 @@ pub struct WorldNode {
     rejected: BTreeMap<String, u64>,
     refused: u64,
     on_progress: Option<Box<dyn FnMut(Progress) + Send>>,
+    /// Start of the current step and the durations so far (only with `measure_steps`).
+    step_clock: Option<(std::time::Instant, Vec<f32>)>,
 }
 
 impl WorldNode {
@@ -237,6 +252,10 @@ impl WorldNode {
             rejected: BTreeMap::new(),
             refused: 0,
             on_progress: None,
+            step_clock: sc
+                .runtime
+                .measure_steps
+                .then(|| (std::time::Instant::now(), Vec::new())),
             sc,
         }
     }
@@ -279,6 +298,7 @@ impl WorldNode {
             pids: self.hello.iter().map(|p| p.unwrap_or(0)).collect(),
             rejected: self.rejected.clone(),
             refused_actions: self.refused,
+            step_us: self.step_clock.as_ref().map(|(_, v)| percentiles(v)),
         }
     }
 
@@ -317,6 +337,11 @@ impl WorldNode {
 
     fn run_phase(&mut self, phase: Phase, out: &mut Outbox) {
         self.state = State::Phase(phase);
+        if phase == Phase::Navigators {
+            if let Some((t, _)) = self.step_clock.as_mut() {
+                *t = std::time::Instant::now();
+            }
+        }
         let m = self.mission.as_mut().expect("mission running");
         let ids = m.begin_phase(phase);
         let obs: Vec<Observation> = ids.into_iter().map(|i| m.observe(i)).collect();
@@ -336,6 +361,9 @@ impl WorldNode {
         match phase {
             Phase::Navigators => self.run_phase(Phase::Predators, out),
             Phase::Predators => {
+                if let Some((t, v)) = self.step_clock.as_mut() {
+                    v.push(t.elapsed().as_secs_f32() * 1e6);
+                }
                 m.end_step();
                 let a = m.take_step_actions();
                 self.digest.absorb_step(self.mission_index, m, &a);

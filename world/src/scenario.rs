@@ -36,6 +36,8 @@ pub struct RuntimeSpec {
     pub deadline_s: f64,
     /// Longest wait for every agent's hello at start.
     pub startup_s: f64,
+    /// Record the wall time of every step (benchmarks; never changes a result).
+    pub measure_steps: bool,
 }
 
 impl Default for RuntimeSpec {
@@ -43,6 +45,7 @@ impl Default for RuntimeSpec {
         RuntimeSpec {
             deadline_s: 10.0,
             startup_s: 60.0,
+            measure_steps: false,
         }
     }
 }

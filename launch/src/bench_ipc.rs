@@ -1,0 +1,276 @@
+//! `memas bench ipc`: per-step round-trip latency of the live system with 1, 2, 4 and 8 agent
+//! processes, against a bare ping-pong over the same iceoryx2 transport between the same
+//! number of processes (no protocol, no learning), and the wall time of the multi-process run
+//! against the in-process run of the same scenario — all measured in the same run.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use memas_bus::codec::{decode_header, encode, Header};
+use memas_bus::ipc::IpcTransport;
+use memas_bus::messages::{Act, Control, Kind, WORLD};
+use memas_bus::{LoopTiming, Node, Outbox, Topic, Transport};
+use memas_world::process::percentiles;
+use serde_json::{json, Value};
+
+use crate::live::{
+    bin_dir, launch, new_run_id, remove_stale, run_in_process, write_run_config, LaunchEnd,
+};
+use crate::progress::Progress;
+use crate::scenario::resolve;
+use crate::Failure;
+
+/// The leader of the bare ping-pong: one "step" = a ping to every echo process, then every
+/// pong back — the shape of one phase of the world's step.
+struct Leader {
+    n: usize,
+    rounds: usize,
+    run: u64,
+    hello: Vec<bool>,
+    got: usize,
+    round: usize,
+    t0: Instant,
+    lat: Vec<f32>,
+    done: bool,
+}
+
+impl Leader {
+    fn ping(&mut self, out: &mut Outbox) {
+        self.got = 0;
+        self.t0 = Instant::now();
+        for i in 0..self.n {
+            let h = Header::new(self.run, WORLD, Kind::Obs as u16, 0, self.round as u32);
+            out.send(
+                Topic::Obs(i as u32),
+                encode(&h, &Act { action: 0 }).expect("encodes"),
+            );
+        }
+    }
+}
+
+impl Node for Leader {
+    fn label(&self) -> String {
+        "bench-leader".into()
+    }
+    fn subscriptions(&self) -> Vec<Topic> {
+        (0..self.n as u32).map(Topic::Act).collect()
+    }
+    fn start(&mut self, _out: &mut Outbox) {}
+    fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox) {
+        let (Topic::Act(i), Ok(h)) = (topic, decode_header(frame)) else {
+            return;
+        };
+        if h.kind == Kind::Hello as u16 {
+            if !self.hello[i as usize] {
+                self.hello[i as usize] = true;
+                if self.hello.iter().all(|x| *x) {
+                    self.ping(out);
+                }
+            }
+            return;
+        }
+        if h.step as usize != self.round {
+            return;
+        }
+        self.got += 1;
+        if self.got == self.n {
+            self.lat.push(self.t0.elapsed().as_secs_f32() * 1e6);
+            self.round += 1;
+            if self.round == self.rounds {
+                let h = Header::new(self.run, WORLD, Kind::Control as u16, 0, 0);
+                out.send(
+                    Topic::Control,
+                    encode(&h, &Control::Shutdown).expect("encodes"),
+                );
+                self.done = true;
+            } else {
+                self.ping(out);
+            }
+        }
+    }
+    fn on_idle(&mut self, idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+        if idle > Duration::from_secs(30) {
+            return Err("bench ping-pong stalled".into());
+        }
+        Ok(())
+    }
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        None
+    }
+    fn done(&self) -> bool {
+        self.done
+    }
+}
+
+/// The echo side (`memas bench-echo`): answer every ping on the own action service.
+pub struct Echo {
+    pub index: u32,
+    pub run: u64,
+    pinged: bool,
+    done: bool,
+    ticks: u64,
+}
+
+impl Echo {
+    pub fn new(index: u32, run: u64) -> Echo {
+        Echo {
+            index,
+            run,
+            pinged: false,
+            done: false,
+            ticks: 0,
+        }
+    }
+    fn hello(&self, out: &mut Outbox) {
+        let h = Header::new(self.run, self.index, Kind::Hello as u16, 0, 0);
+        out.send(
+            Topic::Act(self.index),
+            encode(&h, &Act { action: 0 }).expect("encodes"),
+        );
+    }
+}
+
+impl Node for Echo {
+    fn label(&self) -> String {
+        format!("bench-echo-{}", self.index)
+    }
+    fn subscriptions(&self) -> Vec<Topic> {
+        vec![Topic::Obs(self.index), Topic::Control]
+    }
+    fn start(&mut self, out: &mut Outbox) {
+        self.hello(out);
+    }
+    fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox) {
+        let Ok(h) = decode_header(frame) else { return };
+        match topic {
+            Topic::Control => self.done = true,
+            _ => {
+                self.pinged = true;
+                let r = Header::new(self.run, self.index, Kind::Act as u16, 0, h.step);
+                out.send(
+                    Topic::Act(self.index),
+                    encode(&r, &Act { action: 0 }).expect("encodes"),
+                );
+            }
+        }
+    }
+    fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
+        self.ticks += 1;
+        if !self.pinged && self.ticks % 4 == 0 {
+            self.hello(out);
+        }
+        if idle > Duration::from_secs(60) {
+            return Err("no ping for a minute".into());
+        }
+        Ok(())
+    }
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        None
+    }
+    fn done(&self) -> bool {
+        self.done
+    }
+}
+
+fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5], Failure> {
+    let run_id = new_run_id();
+    let dir = tmp.join(format!("pingpong-{n}"));
+    let (cfg, iox) = write_run_config(&dir, &run_id)?;
+    let run = memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
+    let mut t = IpcTransport::new(&cfg, "bench-leader", n, LoopTiming::default())
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    t.create_all().map_err(|e| Failure::Io(e.to_string()))?;
+    let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
+    let mut kids: Vec<Child> = (0..n)
+        .map(|i| {
+            Command::new(&me)
+                .args(["bench-echo", "--run-id", &run_id, "--iox-config"])
+                .arg(&iox)
+                .args(["--agents", &n.to_string(), "--index", &i.to_string()])
+                .stdout(Stdio::null())
+                .spawn()
+                .map_err(|e| Failure::Io(format!("spawn echo: {e}")))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut leader = Leader {
+        n,
+        rounds,
+        run,
+        hello: vec![false; n],
+        got: 0,
+        round: 0,
+        t0: Instant::now(),
+        lat: Vec::new(),
+        done: false,
+    };
+    let r = t.run(&mut leader);
+    for k in kids.iter_mut() {
+        let _ = k.wait();
+    }
+    drop(t);
+    remove_stale(&memas_bus::ipc::prefix_of(&run_id));
+    r.map_err(|e| Failure::Io(e.to_string()))?;
+    // drop the first rounds (page faults, connection set-up)
+    let skip = (leader.lat.len() / 20).min(100);
+    Ok(percentiles(&leader.lat[skip..]))
+}
+
+/// Run the benchmark; `scale` shortens it (tests).
+pub fn ipc(scale: f64) -> Result<Value, Failure> {
+    let tmp = std::env::temp_dir().join(format!("memas-bench-ipc-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).map_err(|e| Failure::Io(e.to_string()))?;
+    let rounds = ((3000.0 * scale) as usize).max(50);
+    let missions = ((400.0 * scale) as u64).max(10);
+    let mut points = Vec::new();
+    let _ = bin_dir()?;
+    for &n in &[1usize, 2, 4, 8] {
+        let raw = ping_pong(n, rounds, &tmp)?;
+        let sc = resolve(
+            None,
+            &[
+                format!("navigators={n}"),
+                "predators=0".into(),
+                "navigator.social=none".into(),
+                format!("missions={missions}"),
+                "runtime.measure_steps=true".into(),
+            ],
+        )?;
+        let dir = tmp.join(format!("launch-{n}"));
+        std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
+        let quiet = Progress::hidden();
+        let t0 = Instant::now();
+        let multi = match launch(&sc, &dir, &new_run_id(), &quiet)? {
+            LaunchEnd::Finished(r) => r,
+            LaunchEnd::AgentDied(m) | LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
+            LaunchEnd::Interrupted => return Err(Failure::Io("interrupted".into())),
+        };
+        let multi_s = t0.elapsed().as_secs_f64();
+        let mut in_sc = sc.clone();
+        in_sc.runtime.measure_steps = true;
+        let t1 = Instant::now();
+        let single = run_in_process(&in_sc, 1, None)?;
+        let single_s = t1.elapsed().as_secs_f64();
+        let step = multi.step_us.unwrap_or([f64::NAN; 5]);
+        let step_in = single.step_us.unwrap_or([f64::NAN; 5]);
+        points.push(json!({
+            "agents": n,
+            "raw_pingpong_us": {"p50": raw[0], "p90": raw[1], "p99": raw[2], "max": raw[3], "rounds": raw[4]},
+            "system_step_us": {"p50": step[0], "p90": step[1], "p99": step[2], "max": step[3], "steps": step[4]},
+            "in_process_step_us": {"p50": step_in[0], "p99": step_in[2]},
+            "step_p50_vs_raw": step[0] / raw[0],
+            "step_p99_vs_raw": step[2] / raw[2],
+            "wall_multi_process_s": multi_s,
+            "wall_in_process_s": single_s,
+            "multi_vs_in_process_wall": multi_s / single_s,
+            "same_digest": multi.digest == single.digest,
+        }));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(json!({
+        "benchmark": "ipc",
+        "machine": crate::bench::machine(),
+        "step": "one world step of N navigators (no predators, no demonstrations): observations out, every action in, moves applied",
+        "raw": "ping to N echo processes over the same iceoryx2 services and events, every pong back; no decoding beyond the header, no learning",
+        "points": points,
+    }))
+}
