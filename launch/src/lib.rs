@@ -23,6 +23,9 @@ pub enum Failure {
     /// An agent process died and the policy was to stop: exit 3; the message names it.
     #[error("{0}")]
     AgentDied(String),
+    /// Ctrl-C or SIGTERM: every process was stopped; exit 130.
+    #[error("{0}")]
+    Interrupted(String),
     /// Anything else: exit 1.
     #[error("{0}")]
     Io(String),
@@ -33,6 +36,7 @@ impl Failure {
         match self {
             Failure::Config(_) => 2,
             Failure::AgentDied(_) => 3,
+            Failure::Interrupted(_) => 130,
             Failure::Io(_) => 1,
         }
     }

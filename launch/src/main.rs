@@ -283,7 +283,9 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
             }
             live::LaunchEnd::Interrupted => {
                 progress.finish();
-                return Err(Failure::Io("interrupted: every process was stopped".into()));
+                return Err(Failure::Interrupted(
+                    "interrupted: every process of the run was stopped".into(),
+                ));
             }
         }
     } else {
