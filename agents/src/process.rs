@@ -4,6 +4,7 @@
 //! (mission m, step t) is answered as soon as this agent has learned from its own step-t
 //! observation (or its mission is over), so an answer never depends on timing.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use memas_bus::codec::{decode, decode_header, Header};
@@ -12,7 +13,7 @@ use memas_bus::{Node, Outbox, Topic};
 use memas_world::process::{agent_label, frame, observation_from_msg};
 use memas_world::{Action, ActionSet, Observation, StateLayout};
 
-use crate::machine::{Decision, Navigator, Predator};
+use crate::machine::{Decision, Navigator, Peer, Predator};
 use crate::scenario::{AgentScenario, Social};
 
 enum Brain {
@@ -36,6 +37,13 @@ pub struct AgentNode {
     rejected: u64,
     shutdown: bool,
     idle_ticks: u64,
+    /// An observation waiting for what must come first: the other navigators' reports of the
+    /// previous mission (at a mission start), and their PTL tuples of the previous round.
+    waiting: Option<(Header, messages::Obs)>,
+    /// Navigators' reports by mission.
+    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
+    /// PTL tuples by round (mission, step), then sender.
+    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
 }
 
 impl AgentNode {
@@ -67,6 +75,9 @@ impl AgentNode {
             rejected: 0,
             shutdown: false,
             idle_ticks: 0,
+            waiting: None,
+            reports: BTreeMap::new(),
+            tuples: BTreeMap::new(),
         }
     }
 
@@ -111,6 +122,10 @@ impl AgentNode {
                 demos_served: n.counters.demos_served,
                 rejected_frames: self.rejected,
                 eps_action: n.td.eps_action(),
+                cq: n.ae.cq,
+                aq: n.ae.aq,
+                bq: n.ae.bq,
+                tuples_merged: n.counters.tuples_merged,
             },
             Brain::Predator(_) => messages::Report {
                 fitness: 0.0,
@@ -120,6 +135,10 @@ impl AgentNode {
                 demos_served: 0,
                 rejected_frames: self.rejected,
                 eps_action: 0.0,
+                cq: 0.0,
+                aq: 0.0,
+                bq: 0.0,
+                tuples_merged: 0,
             },
         };
         out.send(
@@ -137,23 +156,103 @@ impl AgentNode {
             self.rejected += 1;
             return;
         }
-        if self.at.is_some_and(|at| (h.mission, h.step) <= at) {
-            self.rejected += 1; // duplicate or from the past
+        let last = self
+            .waiting
+            .as_ref()
+            .map(|(w, _)| (w.mission, w.step))
+            .or(self.at);
+        if last.is_some_and(|at| (h.mission, h.step) <= at) || self.waiting.is_some() {
+            self.rejected += 1; // duplicate, from the past, or ahead of the lockstep
             return;
         }
-        let Some(obs) = observation_from_msg(self.index, h.step, &m) else {
+        if observation_from_msg(self.index, h.step, &m).is_none() {
             self.rejected += 1;
             return;
+        }
+        self.waiting = Some((h, m));
+        self.progress(out);
+    }
+
+    /// Is everything the waiting observation depends on in?
+    fn ready(&self, h: &Header, m: &messages::Obs) -> bool {
+        let Brain::Navigator(n) = &self.brain else {
+            return true;
         };
+        let others = |ids: &mut dyn Iterator<Item = u32>| -> Vec<u32> {
+            ids.filter(|&j| j as usize != self.index).collect()
+        };
+        if h.step == 0 && h.mission > 0 {
+            let Some(rs) = self.reports.get(&(h.mission - 1)) else {
+                return false;
+            };
+            let need = others(&mut (0..self.navigators as u32));
+            if need.iter().any(|&j| rs[j as usize].is_none()) {
+                return false;
+            }
+        }
+        if n.social() == Social::Ptl {
+            for r in &m.prev_rounds {
+                let got = self.tuples.get(&(r.mission, r.step));
+                let need = others(&mut r.navigators.iter().copied());
+                if need.iter().any(|j| got.is_none_or(|g| !g.contains_key(j))) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Process the waiting observation once it is ready.
+    fn progress(&mut self, out: &mut Outbox) {
+        let Some((h, m)) = self.waiting.take() else {
+            return;
+        };
+        if !self.ready(&h, &m) {
+            self.waiting = Some((h, m));
+            return;
+        }
+        let obs = observation_from_msg(self.index, h.step, &m).expect("checked on arrival");
         if self.at.is_none_or(|(mission, _)| mission != h.mission) {
             self.finished = false;
         }
         self.at = Some((h.mission, h.step));
-        self.decide(h, &obs, &m.fitness, out);
+        if let Brain::Navigator(n) = &mut self.brain {
+            // PTL: merge the others' tuples of every round since the last observation, in
+            // round order, then sender order
+            for r in &m.prev_rounds {
+                if let Some(got) = self.tuples.remove(&(r.mission, r.step)) {
+                    for t in got.values().flatten() {
+                        if let Some(a) = Action::new(t.action) {
+                            n.merge(&t.state, a, t.q);
+                        }
+                    }
+                }
+            }
+            if h.step == 0 {
+                let mut peers: Vec<Peer> = vec![Peer::default(); self.navigators];
+                if h.mission > 0 {
+                    if let Some(rs) = self.reports.get(&(h.mission - 1)) {
+                        for (j, r) in rs.iter().enumerate() {
+                            if let Some(r) = r {
+                                peers[j] = Peer {
+                                    fitness: r.fitness,
+                                    aq: r.aq,
+                                    bq: r.bq,
+                                };
+                            }
+                        }
+                    }
+                }
+                peers[self.index] = n.as_peer();
+                n.begin_mission(h.mission, &peers);
+                self.reports.retain(|k, _| *k + 1 >= h.mission);
+            }
+        }
+        self.decide(h, &obs, out);
         self.serve_queued(out);
     }
 
-    fn decide(&mut self, h: Header, obs: &Observation, fitness: &[f64], out: &mut Outbox) {
+    fn decide(&mut self, h: Header, obs: &Observation, out: &mut Outbox) {
         match &mut self.brain {
             Brain::Predator(p) => {
                 if obs.active {
@@ -165,30 +264,94 @@ impl AgentNode {
                     self.report(h.mission, out);
                 }
             }
-            Brain::Navigator(n) => match n.observe(obs, fitness) {
-                Decision::Act(a) => self.act(h.mission, h.step, a, out),
-                Decision::Finished => {
-                    self.finished = true;
-                    self.report(h.mission, out);
-                }
-                Decision::Ask { teacher } => {
-                    let corr = self.next_corr;
-                    self.next_corr += 1;
-                    let req = messages::DemoRequest {
-                        corr,
-                        teacher: teacher as u32,
-                        state: obs.state.clone(),
-                        valid: obs.valid.bits(),
-                        snapshot: None,
-                    };
+            Brain::Navigator(n) => {
+                let (decision, learned) = n.observe(obs);
+                if n.social() == Social::Ptl {
+                    let tuples = learned
+                        .into_iter()
+                        .map(|(state, a, q)| messages::Tuple {
+                            state,
+                            action: a.index() as u8,
+                            q,
+                        })
+                        .collect();
                     out.send(
-                        Topic::DemoReq(teacher as u32),
-                        frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
+                        Topic::Ptl,
+                        frame(
+                            self.header(Kind::Tuples, h.mission, h.step),
+                            &messages::Tuples { tuples },
+                        ),
                     );
-                    self.awaiting = Some((corr, h));
                 }
-            },
+                match decision {
+                    Decision::Act(a) => self.act(h.mission, h.step, a, out),
+                    Decision::Finished => {
+                        self.finished = true;
+                        self.report(h.mission, out);
+                    }
+                    Decision::Ask { teacher } => {
+                        let corr = self.next_corr;
+                        self.next_corr += 1;
+                        let req = messages::DemoRequest {
+                            corr,
+                            teacher: teacher as u32,
+                            state: obs.state.clone(),
+                            valid: obs.valid.bits(),
+                            snapshot: None,
+                        };
+                        out.send(
+                            Topic::DemoReq(teacher as u32),
+                            frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
+                        );
+                        self.awaiting = Some((corr, h));
+                    }
+                }
+            }
         }
+    }
+
+    fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let Ok((h, r)) = decode::<messages::Report>(bytes) else {
+            self.rejected += 1;
+            return;
+        };
+        if h.run_id != self.run_id || h.kind != Kind::Report as u16 {
+            self.rejected += 1;
+            return;
+        }
+        let j = h.sender as usize;
+        if j >= self.navigators + 1000 {
+            self.rejected += 1;
+            return;
+        }
+        if j < self.navigators {
+            let n = self.navigators;
+            self.reports
+                .entry(h.mission)
+                .or_insert_with(|| vec![None; n])[j] = Some(r);
+            self.progress(out);
+        }
+    }
+
+    fn on_tuples(&mut self, bytes: &[u8], out: &mut Outbox) {
+        let Ok((h, t)) = decode::<messages::Tuples>(bytes) else {
+            self.rejected += 1;
+            return;
+        };
+        let j = h.sender;
+        if h.run_id != self.run_id || h.kind != Kind::Tuples as u16 || j as usize >= self.navigators
+        {
+            self.rejected += 1;
+            return;
+        }
+        if j as usize == self.index {
+            return; // our own broadcast
+        }
+        self.tuples
+            .entry((h.mission, h.step))
+            .or_default()
+            .insert(j, t.tuples);
+        self.progress(out);
     }
 
     /// Can a request for (mission, step) be answered now?
@@ -298,8 +461,23 @@ impl Node for AgentNode {
     fn subscriptions(&self) -> Vec<Topic> {
         let i = self.index as u32;
         let mut v = vec![Topic::Obs(i), Topic::Control];
-        if self.is_navigator() && self.social != Social::None {
-            v.extend([Topic::DemoReq(i), Topic::Demo(i)]);
+        if self.is_navigator() {
+            v.push(Topic::Reports);
+            if self.social.asks() {
+                v.extend([Topic::DemoReq(i), Topic::Demo(i)]);
+            }
+            if self.social == Social::Ptl {
+                v.push(Topic::Ptl);
+            }
+        }
+        v
+    }
+
+    fn publications(&self) -> Vec<Topic> {
+        let i = self.index as u32;
+        let mut v = vec![Topic::Act(i), Topic::Reports, Topic::Status(i)];
+        if self.is_navigator() && self.social == Social::Ptl {
+            v.push(Topic::Ptl);
         }
         v
     }
@@ -318,6 +496,8 @@ impl Node for AgentNode {
             Topic::DemoReq(_) => self.on_demo_request(bytes, out),
             Topic::Demo(_) => self.on_demo(bytes, out),
             Topic::Control => self.on_control(bytes, out),
+            Topic::Reports => self.on_report(bytes, out),
+            Topic::Ptl => self.on_tuples(bytes, out),
             _ => self.rejected += 1,
         }
     }

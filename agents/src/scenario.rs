@@ -19,6 +19,51 @@ pub enum Social {
     /// MeMAS: meme selection, expression, variation, transmission (spec §4).
     #[default]
     Memas,
+    /// Advice Exchange (spec §6): an advisor per epoch, chosen by quality, advice every step.
+    Ae,
+    /// Parallel Transfer Learning (spec §7): every learning tuple broadcast and merged.
+    Ptl,
+}
+
+impl Social {
+    pub fn name(self) -> &'static str {
+        match self {
+            Social::None => "none",
+            Social::Memas => "memas",
+            Social::Ae => "ae",
+            Social::Ptl => "ptl",
+        }
+    }
+
+    /// Does this mode ask other agents for actions?
+    pub fn asks(self) -> bool {
+        matches!(self, Social::Memas | Social::Ae)
+    }
+}
+
+/// `[navigator.ae]`: Advice Exchange parameters (spec §6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AeSpec {
+    /// Missions per epoch E.
+    pub epoch: u64,
+    /// η of the average quality aq := η·aq + (1 − η)·cq.
+    pub eta: f64,
+    /// ρ_b of the best quality bq := max(cq, ρ_b·bq).
+    pub best_decay: f64,
+    /// δ of the acceptance rule cq_i < (1 − δ)·aq_j.
+    pub delta: f64,
+}
+
+impl Default for AeSpec {
+    fn default() -> Self {
+        AeSpec {
+            epoch: 10,
+            eta: 0.7,
+            best_decay: 0.99,
+            delta: 0.3,
+        }
+    }
 }
 
 /// `[navigator]`.
@@ -31,6 +76,7 @@ pub struct NavigatorSpec {
     pub variation_prob: f64,
     /// Missions in the fitness window (spec §4: success rate over the last 100).
     pub fitness_window: usize,
+    pub ae: AeSpec,
     pub td: TdParams,
     pub falcon: FalconParams,
     pub mlp: MlpParams,
@@ -43,6 +89,7 @@ impl Default for NavigatorSpec {
             social: Social::Memas,
             variation_prob: 0.1,
             fitness_window: 100,
+            ae: AeSpec::default(),
             td: TdParams::default(),
             falcon: FalconParams::default(),
             mlp: MlpParams::default(),

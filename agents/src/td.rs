@@ -174,10 +174,9 @@ impl<L: QLearner> TdAgent<L> {
     /// Learn the pending transition from `obs` (spec §2 steps 5–6): Qsa is read now, maxQ′ is
     /// 1 after a terminal success, 0 after a terminal failure, otherwise the max over all five
     /// actions of Q(s′, ·).
-    pub fn learn_from(&mut self, obs: &Observation) {
-        let Some(p) = self.pending.take() else {
-            return;
-        };
+    /// Returns the tuple (s, a, Qnew) it presented to the learner, if any.
+    pub fn learn_from(&mut self, obs: &Observation) -> Option<(Vec<f64>, Action, f64)> {
+        let p = self.pending.take()?;
         let mut q = [0.0; ACTIONS];
         self.learner.q_values(&p.state, &mut q);
         let q_sa = q[p.action.index()];
@@ -191,6 +190,7 @@ impl<L: QLearner> TdAgent<L> {
         };
         let target = q_target(&self.params, q_sa, obs.reward, max_next);
         self.learner.learn(&p.state, p.action, target);
+        Some((p.state, p.action, target))
     }
 
     /// The agent's own ε-greedy choice for `state` over `valid` (self learning).

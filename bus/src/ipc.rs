@@ -245,14 +245,18 @@ impl IpcTransport {
         Ok(())
     }
 
-    fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+    fn open_publisher(&mut self, t: Topic) -> Result<(), BusError> {
         if !self.pubs.contains_key(&t) {
             let q = t.qos(self.agents);
             let (ps, ev) = self.service(t)?;
             let p = ps
                 .publisher_builder()
                 .initial_max_slice_len(q.initial_slice)
-                .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                .allocation_strategy(if q.grows {
+                    AllocationStrategy::PowerOfTwo
+                } else {
+                    AllocationStrategy::Static
+                })
                 .max_loaned_samples(2)
                 .create()
                 .map_err(|e| ipc_err("publisher", e))?;
@@ -262,6 +266,11 @@ impl IpcTransport {
                 .map_err(|e| ipc_err("notifier", e))?;
             self.pubs.insert(t, (p, n));
         }
+        Ok(())
+    }
+
+    fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+        self.open_publisher(t)?;
         let (p, n) = &self.pubs[&t];
         let s = p
             .loan_slice_uninit(frame.len())
@@ -360,6 +369,9 @@ impl Transport for IpcTransport {
                 ws.attach_notification(l)
                     .map_err(|e| ipc_err("attach", e))?,
             );
+        }
+        for t in node.publications() {
+            self.open_publisher(t)?;
         }
         let mut out = Outbox::default();
         node.start(&mut out);

@@ -19,6 +19,7 @@ pub enum Kind {
     Demo = 6,
     Control = 7,
     Status = 8,
+    Tuples = 9,
 }
 
 impl Kind {
@@ -32,6 +33,7 @@ impl Kind {
             6 => Kind::Demo,
             7 => Kind::Control,
             8 => Kind::Status,
+            9 => Kind::Tuples,
             _ => return None,
         })
     }
@@ -46,6 +48,7 @@ impl Kind {
             Kind::Demo => "demo",
             Kind::Control => "control",
             Kind::Status => "status",
+            Kind::Tuples => "tuples",
         }
     }
 }
@@ -91,9 +94,34 @@ pub struct Obs {
     pub state: Vec<f64>,
     /// Valid actions as a 5-bit mask.
     pub valid: u8,
-    /// Fitness of every navigator fixed for this mission (sent at step 0; empty otherwise).
-    pub fitness: Vec<f64>,
+    /// Every round of navigator observations since this agent's previous observation (which
+    /// navigators were observed at which mission and step): Parallel Transfer Learning merges
+    /// their tuples, in order, before this observation.
+    pub prev_rounds: Vec<Round>,
     pub snapshot: Option<SnapshotMsg>,
+}
+
+/// One round of navigator observations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Round {
+    pub mission: u64,
+    pub step: u32,
+    pub navigators: Vec<u32>,
+}
+
+/// Navigator → every navigator (PTL, spec §7): the learning tuples it presented to its own
+/// FALCON at the observation (mission, step) of the header — possibly none.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tuples {
+    pub tuples: Vec<Tuple>,
+}
+
+/// One learning tuple (s, a, Qnew).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tuple {
+    pub state: Vec<f64>,
+    pub action: u8,
+    pub q: f64,
 }
 
 /// Agent → world: the action for (mission, step) of the header.
@@ -114,6 +142,12 @@ pub struct Report {
     pub demos_served: u64,
     pub rejected_frames: u64,
     pub eps_action: f64,
+    /// Advice Exchange qualities (spec §6): current, average and best; 0 outside AE.
+    pub cq: f64,
+    pub aq: f64,
+    pub bq: f64,
+    /// Learning tuples received and merged (PTL).
+    pub tuples_merged: u64,
 }
 
 /// Student → teacher: "what would you do in my state?"

@@ -36,9 +36,22 @@ pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
     u64::from_str_radix(s, 16).map_err(|_| BusError::Config(format!("run id {s:?}: not hex")))
 }
 
+/// Log to standard error (the process's log file under a launch), `warn` and above unless
+/// `RUST_LOG` says otherwise; iceoryx2's own warnings arrive through `tracing` too.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+}
+
 /// Ask the kernel to send SIGTERM to this process when its parent (the launcher) dies, so no
 /// process of a run outlives it; exits at once if the parent is already gone.
 pub fn die_with_parent() {
+    init_logging();
     // SAFETY: prctl(PR_SET_PDEATHSIG, sig) takes two integers and touches no memory of ours;
     // getppid has no preconditions.
     let parent_gone = unsafe {

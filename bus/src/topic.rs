@@ -23,6 +23,8 @@ pub enum Topic {
     Control,
     /// World → inspectors: status (history 1).
     WorldStatus,
+    /// Every navigator → every navigator: PTL learning tuples.
+    Ptl,
 }
 
 /// Subscriber and node slots left free for inspectors (`memas ps`, `iox2`, tests).
@@ -37,8 +39,12 @@ pub struct Qos {
     /// Per-subscriber queue depth.
     pub buffer: usize,
     pub history: usize,
-    /// Initial slice length of a publisher, bytes (grows by powers of two).
+    /// Slice length a publisher is created with, bytes.
     pub initial_slice: usize,
+    /// Whether the publisher's data segment may grow (powers of two) for larger frames.
+    /// Fixed-size services use a static segment: iceoryx2 0.10 can lose a chunk of a
+    /// dynamic segment that a receiver had not mapped yet (seen here on `sim/control`).
+    pub grows: bool,
 }
 
 impl Topic {
@@ -53,6 +59,7 @@ impl Topic {
             Topic::Reports => "sim/reports".into(),
             Topic::Control => "sim/control".into(),
             Topic::WorldStatus => "sim/world/status".into(),
+            Topic::Ptl => "sim/ptl".into(),
         }
     }
 
@@ -68,7 +75,12 @@ impl Topic {
                 Topic::Status(i),
             ]);
         }
-        v.extend([Topic::Reports, Topic::Control, Topic::WorldStatus]);
+        v.extend([
+            Topic::Reports,
+            Topic::Control,
+            Topic::WorldStatus,
+            Topic::Ptl,
+        ]);
         v
     }
 
@@ -77,14 +89,17 @@ impl Topic {
     pub fn qos(&self, agents: usize) -> Qos {
         let n = agents.max(1);
         let nodes = n + 1 + SPARE;
-        let (max_publishers, max_subscribers, buffer, history, initial_slice) = match self {
-            Topic::Obs(_) => (2, 1 + SPARE, 8, 0, 1024),
-            Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 128),
-            Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, n + 8, 0, 1024),
-            Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 128),
-            Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 256),
-            Topic::Reports => (n + SPARE, n + 1 + SPARE, 2 * n + 8, 0, 256),
-            Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 128),
+        // frames of fixed size (header + a few fields) fit in a static slice; observations,
+        // requests and tuples grow with the field, the population and the snapshot
+        let (max_publishers, max_subscribers, buffer, history, initial_slice, grows) = match self {
+            Topic::Obs(_) => (2, 1 + SPARE, 8, 0, 4096, true),
+            Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 256, false),
+            Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, n + 8, 0, 4096, true),
+            Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 256, false),
+            Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 512, false),
+            Topic::Reports => (n + SPARE, n + 1 + SPARE, 4 * n + 8, 0, 512, false),
+            Topic::Ptl => (n + SPARE, n + SPARE, 4 * n + 8, 0, 2048, true),
+            Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 256, false),
         };
         Qos {
             max_publishers,
@@ -93,6 +108,7 @@ impl Topic {
             buffer,
             history,
             initial_slice,
+            grows,
         }
     }
 }

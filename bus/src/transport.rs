@@ -35,6 +35,11 @@ pub trait Node {
     fn label(&self) -> String;
     /// The services it receives from (fixed for the run).
     fn subscriptions(&self) -> Vec<Topic>;
+    /// The services it will publish on, opened before `start` so that no first message
+    /// races the connection set-up of a new publisher. Others are opened on first use.
+    fn publications(&self) -> Vec<Topic> {
+        Vec::new()
+    }
     /// Called once, after every subscription exists.
     fn start(&mut self, out: &mut Outbox);
     /// One received frame (untrusted bytes).

@@ -141,6 +141,8 @@ pub fn write_run_outputs(
                 "demos_received": rep.map(|x| x.demos_received),
                 "demos_served": rep.map(|x| x.demos_served),
                 "rejected_frames": rep.map(|x| x.rejected_frames),
+                "tuples_merged": rep.map(|x| x.tuples_merged),
+                "aq": rep.map(|x| x.aq),
             })
         })
         .collect();

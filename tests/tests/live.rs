@@ -248,3 +248,49 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
     assert!(o.status.success());
     assert_eq!(s["digest"], summary(&r)["digest"]);
 }
+
+#[test]
+fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
+    for mode in ["none", "memas", "ae", "ptl"] {
+        let set = format!("navigator.social={mode}");
+        let (l, r) = run_pair(
+            &format!("mode-{mode}"),
+            &[
+                "--missions",
+                "120",
+                "--set",
+                "navigators=6",
+                "--set",
+                "predators=0",
+                "--set",
+                &set,
+            ],
+        );
+        let steps = l["steps"].as_u64().unwrap();
+        assert!(steps >= 2000, "{mode}: compared only {steps} steps");
+        assert_eq!(l["digest"], r["digest"], "{mode}");
+        assert_eq!(
+            l["success_rate_by_block"], r["success_rate_by_block"],
+            "{mode}"
+        );
+        let served: u64 = l["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["demos_served"].as_u64().unwrap_or(0))
+            .sum();
+        match mode {
+            "memas" | "ae" => assert!(served > 0, "{mode}: no demonstrations"),
+            _ => assert_eq!(served, 0, "{mode}"),
+        }
+        if mode == "ptl" {
+            let merged = l["agents"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|a| a["tuples_merged"].as_u64())
+                .sum::<u64>();
+            assert!(merged > 0, "ptl: no tuples merged");
+        }
+    }
+}

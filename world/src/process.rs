@@ -217,9 +217,11 @@ pub struct WorldNode {
     acts: Vec<(usize, Action)>,
     reports: Vec<Option<messages::Report>>,
     byes: Vec<bool>,
+    drain_ticks: u64,
     last_reports: Vec<Option<messages::Report>>,
-    fitness: Vec<f64>,
     hello: Vec<Option<u32>>,
+    /// Per navigator, the rounds of navigator observations since its last observation (PTL).
+    rounds_since: Vec<Vec<messages::Round>>,
     digest: RunDigest,
     results: Vec<Vec<NavigatorResult>>,
     rejected: BTreeMap<String, u64>,
@@ -244,8 +246,9 @@ impl WorldNode {
             acts: Vec::new(),
             reports: vec![None; n],
             byes: vec![false; n],
+            drain_ticks: 0,
             last_reports: vec![None; n],
-            fitness: vec![0.0; sc.navigators],
+            rounds_since: vec![Vec::new(); sc.navigators],
             hello: vec![None; n],
             digest: RunDigest::new(),
             results: Vec::new(),
@@ -303,8 +306,12 @@ impl WorldNode {
     }
 
     fn send_obs(&mut self, obs: Observation, out: &mut Outbox) {
+        let prev = if obs.agent < self.sc.navigators {
+            std::mem::take(&mut self.rounds_since[obs.agent])
+        } else {
+            Vec::new()
+        };
         let m = self.mission.as_ref().expect("mission running");
-        let first = obs.step == 0;
         let body = messages::Obs {
             active: obs.active,
             reward: obs.reward,
@@ -312,11 +319,7 @@ impl WorldNode {
             outcome: obs.outcome.map_or(0, |o| o.code()),
             state: obs.state,
             valid: obs.valid.bits(),
-            fitness: if first {
-                self.fitness.clone()
-            } else {
-                Vec::new()
-            },
+            prev_rounds: prev,
             snapshot: self
                 .sc
                 .snapshot_in_obs
@@ -327,6 +330,29 @@ impl WorldNode {
             Topic::Obs(i as u32),
             frame(self.header(Kind::Obs, obs.step), &body),
         );
+    }
+
+    /// The round of navigator observations `obs` forms (none for a predator phase).
+    fn navigator_round(&self, phase: Phase, obs: &[Observation]) -> Option<messages::Round> {
+        let navs: Vec<u32> = obs
+            .iter()
+            .filter(|o| o.agent < self.sc.navigators)
+            .map(|o| o.agent as u32)
+            .collect();
+        (phase == Phase::Navigators && !navs.is_empty()).then(|| messages::Round {
+            mission: self.mission_index,
+            step: obs[0].step,
+            navigators: navs,
+        })
+    }
+
+    /// Announce `round` with every navigator's next observation.
+    fn push_round(&mut self, round: Option<messages::Round>) {
+        if let Some(r) = round {
+            for l in &mut self.rounds_since {
+                l.push(r.clone());
+            }
+        }
     }
 
     fn begin_mission(&mut self, out: &mut Outbox) {
@@ -345,10 +371,12 @@ impl WorldNode {
         let m = self.mission.as_mut().expect("mission running");
         let ids = m.begin_phase(phase);
         let obs: Vec<Observation> = ids.into_iter().map(|i| m.observe(i)).collect();
+        let round = self.navigator_round(phase, &obs);
         for o in obs {
             self.awaiting[o.agent] = o.active;
             self.send_obs(o, out);
         }
+        self.push_round(round);
         if !self.awaiting.iter().any(|a| *a) {
             self.finish_phase(phase, out);
         }
@@ -370,9 +398,11 @@ impl WorldNode {
                 if m.is_over() {
                     let mut closing = Vec::new();
                     m.close(|o| closing.push(o));
+                    let round = self.navigator_round(Phase::Navigators, &closing);
                     for o in closing {
                         self.send_obs(o, out);
                     }
+                    self.push_round(round);
                     self.state = State::Reports;
                     self.maybe_next_mission(out);
                 } else {
@@ -389,10 +419,6 @@ impl WorldNode {
         let m = self.mission.take().expect("mission over");
         self.results.push(m.navigator_results());
         self.last_reports = std::mem::take(&mut self.reports);
-        self.fitness = self.last_reports[..self.sc.navigators]
-            .iter()
-            .map(|r| r.as_ref().map_or(0.0, |r| r.fitness))
-            .collect();
         self.mission_index += 1;
         if let Some(f) = self.on_progress.as_mut() {
             let recent: Vec<&Vec<NavigatorResult>> = self.results.iter().rev().take(100).collect();
@@ -536,6 +562,12 @@ impl Node for WorldNode {
         v
     }
 
+    fn publications(&self) -> Vec<Topic> {
+        let mut v: Vec<Topic> = (0..self.n() as u32).map(Topic::Obs).collect();
+        v.extend([Topic::Control, Topic::WorldStatus]);
+        v
+    }
+
     fn start(&mut self, _out: &mut Outbox) {}
 
     fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
@@ -546,10 +578,18 @@ impl Node for WorldNode {
         }
     }
 
-    fn on_idle(&mut self, idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+    fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
         if self.state == State::Draining {
-            // a lost bye must not fail a finished run: stop waiting after a while
-            if idle > Duration::from_secs(2) {
+            // repeat the shutdown for agents that have not said bye; a lost bye must not fail
+            // a finished run, so stop waiting after a while
+            self.drain_ticks += 1;
+            if self.drain_ticks % 5 == 0 {
+                out.send(
+                    Topic::Control,
+                    frame(self.header(Kind::Control, 0), &Control::Shutdown),
+                );
+            }
+            if idle > Duration::from_secs(3) {
                 self.state = State::Done;
             }
             return Ok(());
