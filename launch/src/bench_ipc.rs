@@ -16,7 +16,6 @@ use serde_json::{json, Value};
 use crate::live::{
     bin_dir, launch, new_run_id, remove_stale, run_in_process, write_run_config, LaunchEnd,
 };
-use crate::progress::Progress;
 use crate::scenario::resolve;
 use crate::Failure;
 
@@ -237,9 +236,8 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         )?;
         let dir = tmp.join(format!("launch-{n}"));
         std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
-        let quiet = Progress::hidden();
         let t0 = Instant::now();
-        let multi = match launch(&sc, &dir, &new_run_id(), &quiet)? {
+        let multi = match launch(&sc, &dir, &new_run_id(), None)? {
             LaunchEnd::Finished(r) => r,
             LaunchEnd::AgentDied(m) | LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
             LaunchEnd::Interrupted => return Err(Failure::Io("interrupted".into())),

@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod bench_ipc;
 pub mod classic;
+pub mod experiment;
 pub mod live;
 pub mod output;
 pub mod plot;

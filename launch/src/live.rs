@@ -33,11 +33,23 @@ pub fn new_run_id() -> String {
     format!("{:012x}", mixed & 0xffff_ffff_ffff)
 }
 
+/// Called at every mission end with (missions done, recent success %).
+pub type OnMission = std::sync::Arc<dyn Fn(u64, f64) + Send + Sync>;
+
+/// A mission callback that moves `p`'s bar.
+pub fn bar_callback(p: &Progress) -> OnMission {
+    let h = p.handle();
+    std::sync::Arc::new(move |done, sr| {
+        h.set_position(done);
+        h.set_message(format!("success {sr:.1} %"));
+    })
+}
+
 /// Run every node of `sc` in this process over the in-memory transport (one thread each).
 pub fn run_in_process(
     sc: &Scenario,
     run_id: u64,
-    progress: Option<&Progress>,
+    on_mission: Option<OnMission>,
 ) -> Result<WorldResult, Failure> {
     let hub = Hub::new();
     let agents_view = sc.agents_view();
@@ -45,12 +57,8 @@ pub fn run_in_process(
         .map(|i| AgentNode::new(&agents_view, i, run_id))
         .collect();
     let mut world = WorldNode::new(sc.world(), run_id);
-    if let Some(p) = progress {
-        let h = p.handle();
-        world = world.on_progress(move |pr| {
-            h.set_position(pr.missions_done);
-            h.set_message(format!("success {:.1} %", pr.recent_success));
-        });
+    if let Some(f) = on_mission {
+        world = world.on_progress(move |pr| f(pr.missions_done, pr.recent_success));
     }
     let mut world_t = hub.endpoint(&world.subscriptions());
     let mut agent_t: Vec<_> = agents
@@ -285,7 +293,7 @@ pub fn launch(
     sc: &Scenario,
     dir: &Path,
     run_id: &str,
-    progress: &Progress,
+    on_mission: Option<OnMission>,
 ) -> Result<LaunchEnd, Failure> {
     let io = |e: std::io::Error| Failure::Io(e.to_string());
     let cfg_dir = dir.join("config");
@@ -361,18 +369,16 @@ pub fn launch(
     )
     .map_err(io)?;
     // the world's progress lines drive the bar
-    {
-        let p = progress.handle();
-        std::thread::spawn(move || {
-            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
-                let f: Vec<&str> = line.split_whitespace().collect();
-                if f.len() == 4 && f[0] == "progress" {
-                    p.set_position(f[1].parse().unwrap_or(0));
-                    p.set_message(format!("success {} %", f[3]));
+    std::thread::spawn(move || {
+        for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            if f.len() == 4 && f[0] == "progress" {
+                if let Some(cb) = &on_mission {
+                    cb(f[1].parse().unwrap_or(0), f[3].parse().unwrap_or(0.0));
                 }
             }
-        });
-    }
+        }
+    });
     let interrupted = crate::signals::interrupted();
     let end = loop {
         std::thread::sleep(Duration::from_millis(20));

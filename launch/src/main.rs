@@ -32,6 +32,8 @@ enum Cmd {
     Launch(LiveArgs),
     /// The same scenario with the same code in one process (in-memory transport).
     Run(LiveArgs),
+    /// The paper's experiments over many seeds (fig4; the others as they are built).
+    Experiment(ExperimentArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
@@ -69,6 +71,76 @@ fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     .map_err(e)?;
     t.run(&mut node).map_err(e)?;
     std::thread::sleep(std::time::Duration::from_millis(50));
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct ExperimentArgs {
+    /// fig4, fig5, table2, table3, fig6, fig7, scaling.
+    name: String,
+    #[arg(long, default_value_t = 30)]
+    seeds: u64,
+    /// The first root seed; the seeds are SEED, SEED+1, …
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value_t = 3000)]
+    missions: u64,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run every node in one process (in-memory transport) instead of one process each.
+    #[arg(long)]
+    in_process: bool,
+    /// Override any scenario key of every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
+    use memas_launch::experiment;
+    let e = experiment::by_name(&a.name)?;
+    if a.seeds == 0 || a.missions == 0 {
+        return Err(Failure::Config("--seeds and --missions must be at least 1".into()));
+    }
+    // check the overrides once, before anything runs
+    memas_launch::scenario::resolve(None, &a.set)?;
+    let out = output::out_dir(a.out.clone(), &format!("experiment-{}", a.name))
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    eprintln!(
+        "memas experiment {}: {} methods × {} seeds × {} missions, {}, {} jobs; writing {}",
+        e.name,
+        e.methods.len(),
+        a.seeds,
+        a.missions,
+        if a.in_process { "in-process" } else { "multi-process" },
+        jobs,
+        out.display()
+    );
+    let o = experiment::Options {
+        seeds: a.seeds,
+        first_seed: a.seed,
+        missions: a.missions,
+        jobs,
+        in_process: a.in_process,
+        set: a.set.clone(),
+        out: out.clone(),
+    };
+    let s = experiment::run(&e, &o)?;
+    for (name, v) in s["methods"].as_object().into_iter().flatten() {
+        println!(
+            "{name}: final success rate {:.1} % ± {:.1}",
+            v["final_success_rate"].as_f64().unwrap_or(f64::NAN),
+            v["ci95"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    println!("digest {}", s["digest"].as_str().unwrap_or(""));
+    println!("results in {}", out.display());
     Ok(())
 }
 
@@ -271,7 +343,7 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     let progress = Progress::new(sc.missions, command);
     let t0 = Instant::now();
     let result = if multi_process {
-        match live::launch(&sc, &dir, &run_id, &progress)? {
+        match live::launch(&sc, &dir, &run_id, Some(live::bar_callback(&progress)))? {
             live::LaunchEnd::Finished(r) => r,
             live::LaunchEnd::AgentDied(msg) => {
                 progress.finish();
@@ -291,7 +363,7 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     } else {
         let id =
             memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-        live::run_in_process(&sc, id, Some(&progress))?
+        live::run_in_process(&sc, id, Some(live::bar_callback(&progress)))?
     };
     progress.finish();
     let summary = live::write_run_outputs(&dir, &sc, &result, t0.elapsed().as_secs_f64(), command)?;
@@ -313,6 +385,7 @@ fn main() -> ExitCode {
     let r = match cli.cmd {
         Cmd::Launch(a) => run_live(a, true),
         Cmd::Run(a) => run_live(a, false),
+        Cmd::Experiment(a) => run_experiment(a),
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));
