@@ -119,15 +119,22 @@ fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
     Some((r, done["wall_s"].as_f64().unwrap_or(0.0)))
 }
 
-fn run_one(sc: &Scenario, dir: &Path, in_process: bool, on: live::OnMission) -> Result<(WorldResult, f64), Failure> {
+fn run_one(
+    sc: &Scenario,
+    dir: &Path,
+    in_process: bool,
+    on: live::OnMission,
+) -> Result<(WorldResult, f64), Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
     let t0 = Instant::now();
     let run_id = live::new_run_id();
     let r = if in_process {
-        let id = memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
+        let id =
+            memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
         let r = live::run_in_process(sc, id, Some(on))?;
         let bytes = serde_json::to_vec(&r).map_err(|e| Failure::Io(e.to_string()))?;
-        write_atomic(&dir.join("world-result.json"), &bytes).map_err(|e| Failure::Io(e.to_string()))?;
+        write_atomic(&dir.join("world-result.json"), &bytes)
+            .map_err(|e| Failure::Io(e.to_string()))?;
         r
     } else {
         match live::launch(sc, dir, &run_id, Some(on))? {
@@ -139,7 +146,8 @@ fn run_one(sc: &Scenario, dir: &Path, in_process: bool, on: live::OnMission) -> 
     };
     let wall = t0.elapsed().as_secs_f64();
     let done = json!({"scenario": sc.to_toml(), "wall_s": wall, "transport": if in_process { "in-process" } else { "multi-process" }});
-    write_atomic(&dir.join("done.json"), done.to_string().as_bytes()).map_err(|e| Failure::Io(e.to_string()))?;
+    write_atomic(&dir.join("done.json"), done.to_string().as_bytes())
+        .map_err(|e| Failure::Io(e.to_string()))?;
     Ok((r, wall))
 }
 
@@ -165,7 +173,9 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                     break;
                 }
                 let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(mi, seed)) = tasks.get(k) else { break };
+                let Some(&(mi, seed)) = tasks.get(k) else {
+                    break;
+                };
                 let m = &e.methods[mi];
                 let out = (|| -> Result<RunDone, Failure> {
                     let sc = scenario_for(e, m, o, seed)?;
@@ -182,7 +192,12 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                             run_one(&sc, &dir, o.in_process, on)?
                         }
                     };
-                    Ok(RunDone { method: mi, seed, result, wall_s })
+                    Ok(RunDone {
+                        method: mi,
+                        seed,
+                        result,
+                        wall_s,
+                    })
                 })();
                 match out {
                     Ok(r) => {
@@ -206,12 +221,20 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     rs.sort_by_key(|r| (r.method, r.seed));
     let n_resumed = resumed.load(Ordering::Relaxed);
     if n_resumed > 0 {
-        eprintln!("resumed {n_resumed} finished run(s) from {}", o.out.display());
+        eprintln!(
+            "resumed {n_resumed} finished run(s) from {}",
+            o.out.display()
+        );
     }
     write_outputs(e, o, &rs, t0.elapsed().as_secs_f64())
 }
 
-fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Result<Value, Failure> {
+fn write_outputs(
+    e: &Experiment,
+    o: &Options,
+    rs: &[RunDone],
+    wall_s: f64,
+) -> Result<Value, Failure> {
     let io = |err: std::io::Error| Failure::Io(err.to_string());
     let mut by_method = serde_json::Map::new();
     let mut series = Vec::new();
@@ -221,7 +244,8 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
     let mut rows = Vec::new();
     for (mi, m) in e.methods.iter().enumerate() {
         let mine: Vec<&RunDone> = rs.iter().filter(|r| r.method == mi).collect();
-        let per_seed: Vec<Vec<(usize, [f64; 5])>> = mine.iter().map(|r| blocks(&r.result.results)).collect();
+        let per_seed: Vec<Vec<(usize, [f64; 5])>> =
+            mine.iter().map(|r| blocks(&r.result.results)).collect();
         for (r, b) in mine.iter().zip(&per_seed) {
             digest.absorb_bytes(m.name.as_bytes(), r.result.digest.as_bytes());
             steps += r.result.steps;
@@ -233,7 +257,8 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
             }
         }
         let nb = per_seed.iter().map(|b| b.len()).min().unwrap_or(0);
-        let stat = |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
+        let stat =
+            |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
         let sr: Vec<_> = (0..nb).map(|b| stat(0, b)).collect();
         let x: Vec<f64> = (0..nb).map(|b| per_seed[0][b].0 as f64).collect();
         series.push(Series {
@@ -249,7 +274,10 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
         let sum_over = |f: &dyn Fn(&memas_bus::messages::Report) -> u64| -> f64 {
             let per_run: Vec<f64> = mine
                 .iter()
-                .map(|r| r.result.reports.iter().flatten().map(f).sum::<u64>() as f64 / r.result.missions.max(1) as f64)
+                .map(|r| {
+                    r.result.reports.iter().flatten().map(f).sum::<u64>() as f64
+                        / r.result.missions.max(1) as f64
+                })
                 .collect();
             summarize(&per_run).mean
         };
@@ -259,7 +287,13 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
             &mine
                 .iter()
                 .map(|r| {
-                    let navs: Vec<f64> = r.result.reports.iter().flatten().map(|x| x.codes as f64).collect();
+                    let navs: Vec<f64> = r
+                        .result
+                        .reports
+                        .iter()
+                        .flatten()
+                        .map(|x| x.codes as f64)
+                        .collect();
                     navs.iter().sum::<f64>() / navs.len().max(1) as f64
                 })
                 .collect::<Vec<_>>(),
@@ -287,9 +321,25 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
                 "digests": mine.iter().map(|r| r.result.digest.clone()).collect::<Vec<_>>(),
             }),
         );
-        rows.push((m, final_sr, outcome(1), outcome(3), outcome(4), demos, tuples, wall));
+        rows.push((
+            m,
+            final_sr,
+            outcome(1),
+            outcome(3),
+            outcome(4),
+            demos,
+            tuples,
+            wall,
+        ));
     }
-    let pick = |k: &str| Value::Object(by_method.iter().map(|(n, v)| (n.clone(), v[k].clone())).collect());
+    let pick = |k: &str| {
+        Value::Object(
+            by_method
+                .iter()
+                .map(|(n, v)| (n.clone(), v[k].clone()))
+                .collect(),
+        )
+    };
     let summary = json!({
         "experiment": e.name,
         "transport": if o.in_process { "in-process" } else { "multi-process" },
@@ -305,7 +355,11 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
         "digest": digest.finish_hex(),
         "wall_s": wall_s,
     });
-    write_atomic(&o.out.join("summary.json"), &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?).map_err(io)?;
+    write_atomic(
+        &o.out.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
+    )
+    .map_err(io)?;
     write_atomic(&o.out.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let mut md = format!(
         "# {}\n\n{} seeds × {} missions per method, {} transport, {:.0} s in all.\n\n| method | final success % (± 95 % CI) | collision % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|\n",
@@ -333,7 +387,10 @@ fn write_outputs(e: &Experiment, o: &Options, rs: &[RunDone], wall_s: f64) -> Re
     let chart = Chart {
         title: format!("{} ({} seeds)", e.title, o.seeds),
         x_label: "missions".into(),
-        y_label: format!("success rate per {} missions (%), mean ± 95 % CI", live::BLOCK),
+        y_label: format!(
+            "success rate per {} missions (%), mean ± 95 % CI",
+            live::BLOCK
+        ),
         y_range: (0.0, 100.0),
         series,
     };

@@ -103,7 +103,9 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     use memas_launch::experiment;
     let e = experiment::by_name(&a.name)?;
     if a.seeds == 0 || a.missions == 0 {
-        return Err(Failure::Config("--seeds and --missions must be at least 1".into()));
+        return Err(Failure::Config(
+            "--seeds and --missions must be at least 1".into(),
+        ));
     }
     // check the overrides once, before anything runs
     memas_launch::scenario::resolve(None, &a.set)?;
@@ -118,7 +120,11 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         e.methods.len(),
         a.seeds,
         a.missions,
-        if a.in_process { "in-process" } else { "multi-process" },
+        if a.in_process {
+            "in-process"
+        } else {
+            "multi-process"
+        },
         jobs,
         out.display()
     );

@@ -1,0 +1,109 @@
+//! `memas experiment` end to end: outputs, resumption, clear errors.
+
+use memas_tests::{memas, scratch, summary};
+
+#[test]
+fn fig4_writes_its_outputs_and_resumes_without_rerunning() {
+    let d = scratch("fig4");
+    let args = [
+        "experiment",
+        "fig4",
+        "--seeds",
+        "2",
+        "--missions",
+        "60",
+        "--in-process",
+        "--out",
+        d.to_str().unwrap(),
+    ];
+    let out = memas(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "summary.json",
+        "blocks.csv",
+        "report.md",
+        "fig4.svg",
+        "fig4.png",
+    ] {
+        assert!(d.join(f).exists(), "{f} missing");
+    }
+    let s = summary(&d);
+    for m in ["conv", "ae", "ptl", "memas"] {
+        assert!(s["final_success_rate"][m].is_number(), "{m}");
+        assert!(s["ci95"][m].is_number(), "{m}");
+    }
+    assert!(
+        s["methods"]["memas"]["demonstrations_per_mission"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert!(
+        s["methods"]["ptl"]["tuples_merged_per_mission"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    assert_eq!(
+        s["methods"]["conv"]["demonstrations_per_mission"]
+            .as_f64()
+            .unwrap(),
+        0.0
+    );
+    // the same command again resumes every run and gives the same figures
+    let again = memas(&args);
+    assert!(again.status.success());
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("resumed 8 finished run(s)"), "{err}");
+    let s2 = summary(&d);
+    assert_eq!(s["digest"], s2["digest"]);
+    assert_eq!(s["success_rate_by_block"], s2["success_rate_by_block"]);
+    // a changed scenario does not reuse the old runs
+    let changed = memas(&[
+        "experiment",
+        "fig4",
+        "--seeds",
+        "2",
+        "--missions",
+        "60",
+        "--in-process",
+        "--set",
+        "field.mines=3",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(changed.status.success());
+    assert!(!String::from_utf8_lossy(&changed.stderr).contains("resumed"));
+    assert_ne!(summary(&d)["digest"], s["digest"]);
+}
+
+#[test]
+fn unknown_experiments_and_keys_fail_with_exit_2() {
+    let d = scratch("exp-bad");
+    let out = memas(&["experiment", "fig99", "--out", d.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fig99"));
+    let out = memas(&[
+        "experiment",
+        "fig4",
+        "--set",
+        "field.nope=1",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("field.nope"));
+    let out = memas(&[
+        "launch",
+        "--set",
+        "navigator.socail=none",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("navigator.socail"));
+}
