@@ -28,6 +28,16 @@ pub struct Chart {
     pub series: Vec<Series>,
 }
 
+/// Curve colours, distinct in colour and in lightness.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(200, 40, 40),
+    RGBColor(30, 110, 190),
+    RGBColor(40, 150, 70),
+    RGBColor(230, 130, 0),
+    RGBColor(120, 60, 160),
+    RGBColor(90, 90, 90),
+];
+
 const FONT_CANDIDATES: [&str; 4] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
@@ -77,11 +87,13 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         .x_desc(c.x_label.as_str())
         .y_desc(c.y_label.as_str())
         .label_style(("sans-serif", 15))
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(e)?;
     for (k, s) in c.series.iter().enumerate() {
-        let color = Palette99::pick(k).to_rgba();
+        let color = PALETTE[k % PALETTE.len()].to_rgba();
         let mut band: Vec<(f64, f64)> = s.x.iter().copied().zip(s.hi.iter().copied()).collect();
         band.extend(s.x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
         chart
