@@ -562,18 +562,13 @@ pub fn main(role: &str) -> std::process::ExitCode {
         index: usize,
     }
     let args = Args::parse();
-    memas_bus::process::die_with_parent();
     let fail = |msg: String| {
         eprintln!("error: {role} {}: {msg}", args.index);
         std::process::ExitCode::from(1)
     };
-    let sc = match load_scenario(&args.common.scenario) {
-        Ok(s) => s,
+    let (sc, run_id) = match memas_bus::process::start(&args.common, load_scenario) {
+        Ok(x) => x,
         Err(e) => return fail(e),
-    };
-    let run_id = match args.common.run_id_u64() {
-        Ok(r) => r,
-        Err(e) => return fail(e.to_string()),
     };
     let global = if role == "predator" {
         if args.index >= sc.predators {

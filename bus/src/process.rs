@@ -26,6 +26,18 @@ impl ProcessArgs {
     }
 }
 
+/// The common start of every process binary: die with the launcher, log to stderr, read the
+/// process's view of the scenario with `load`, parse the run id.
+pub fn start<T>(
+    args: &ProcessArgs,
+    load: impl Fn(&std::path::Path) -> Result<T, String>,
+) -> Result<(T, u64), String> {
+    die_with_parent();
+    let sc = load(&args.scenario)?;
+    let run_id = args.run_id_u64().map_err(|e| e.to_string())?;
+    Ok((sc, run_id))
+}
+
 /// A run id is 1–16 hex digits.
 pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
     if s.is_empty() || s.len() > 16 {

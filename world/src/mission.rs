@@ -262,20 +262,7 @@ impl Mission {
                 .map_or(Heading::N, Heading::adjusted);
             snap.bodies[i].heading = h;
         }
-        let start_distance = agent_cells.iter().map(|c| c.chebyshev(flag)).collect();
-        Mission {
-            cfg: cfg.clone(),
-            snap,
-            step: 0,
-            start_distance,
-            steps_taken: vec![0; n],
-            reward: vec![0.0; n],
-            transition: vec![Transition::Continue; n],
-            told_end: vec![false; n],
-            last_action: vec![None; n],
-            in_phase: vec![false; n],
-            over: false,
-        }
+        Mission::from_snapshot(cfg, snap)
     }
 
     /// A mission in a given physical state at step 0 (tests, replay, rendering). Start

@@ -658,18 +658,13 @@ pub fn main() -> std::process::ExitCode {
         result: std::path::PathBuf,
     }
     let args = Args::parse();
-    memas_bus::process::die_with_parent();
     let fail = |msg: String| {
         eprintln!("error: {msg}");
         std::process::ExitCode::from(1)
     };
-    let sc = match load_scenario(&args.common.scenario) {
-        Ok(s) => s,
+    let (sc, run_id) = match memas_bus::process::start(&args.common, load_scenario) {
+        Ok(x) => x,
         Err(e) => return fail(e),
-    };
-    let run_id = match args.common.run_id_u64() {
-        Ok(r) => r,
-        Err(e) => return fail(e.to_string()),
     };
     let agents = sc.agents();
     let mut node = WorldNode::new(sc, run_id).on_progress(|p| {
