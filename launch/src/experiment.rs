@@ -92,7 +92,9 @@ struct RunDone {
     method: usize,
     seed: u64,
     result: WorldResult,
+    /// The run's own wall time (recorded when it ran, also when resumed).
     wall_s: f64,
+    resumed: bool,
 }
 
 fn run_dir(out: &Path, m: &Method, seed: u64) -> PathBuf {
@@ -180,16 +182,17 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                 let out = (|| -> Result<RunDone, Failure> {
                     let sc = scenario_for(e, m, o, seed)?;
                     let dir = run_dir(&o.out, m, seed);
-                    let (result, wall_s) = match finished(&dir, &sc) {
-                        Some(x) => {
+                    let (result, wall_s, was_resumed) = match finished(&dir, &sc) {
+                        Some((r, w)) => {
                             resumed.fetch_add(1, Ordering::Relaxed);
                             bar.inc(o.missions);
-                            x
+                            (r, w, true)
                         }
                         None => {
                             let b = bar.clone();
                             let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
-                            run_one(&sc, &dir, o.in_process, on)?
+                            let (r, w) = run_one(&sc, &dir, o.in_process, on)?;
+                            (r, w, false)
                         }
                     };
                     Ok(RunDone {
@@ -197,6 +200,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         seed,
                         result,
                         wall_s,
+                        resumed: was_resumed,
                     })
                 })();
                 match out {
@@ -354,6 +358,8 @@ fn write_outputs(
         "steps": steps,
         "digest": digest.finish_hex(),
         "wall_s": wall_s,
+        "runs_wall_s_total": rs.iter().map(|r| r.wall_s).sum::<f64>(),
+        "resumed_runs": rs.iter().filter(|r| r.resumed).count(),
     });
     write_atomic(
         &o.out.join("summary.json"),
@@ -362,11 +368,13 @@ fn write_outputs(
     .map_err(io)?;
     write_atomic(&o.out.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let mut md = format!(
-        "# {}\n\n{} seeds × {} missions per method, {} transport, {:.0} s in all.\n\n| method | final success % (± 95 % CI) | collision % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|\n",
+        "# {}\n\n{} seeds × {} missions per method, {} transport; the runs took {:.0} s of wall time added up ({} resumed from an earlier invocation, this one took {:.0} s).\n\n| method | final success % (± 95 % CI) | collision % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|\n",
         e.title,
         o.seeds,
         o.missions,
         if o.in_process { "in-process" } else { "multi-process" },
+        rs.iter().map(|r| r.wall_s).sum::<f64>(),
+        rs.iter().filter(|r| r.resumed).count(),
         wall_s
     );
     for (m, f, col, mine, to, demos, tuples, wall) in rows {
