@@ -259,6 +259,61 @@ pub fn stale_files(prefix: &str) -> Vec<PathBuf> {
     out
 }
 
+/// Remove the iceoryx2 files of earlier runs that have no live process left (a launcher that
+/// was killed could not clean up). A run with any live node is left alone, and so is a run
+/// whose newest file is younger than [`STALE_AFTER`] (it may be starting up). Returns the run
+/// ids cleaned and the number of files removed.
+pub const STALE_AFTER: Duration = Duration::from_secs(3);
+
+pub fn clean_dead_runs(own: &str) -> (Vec<String>, usize) {
+    let mut runs: std::collections::BTreeSet<String> = Default::default();
+    for f in stale_files("iox2_") {
+        let name = f
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        // iox2_<12 hex>_…: the prefix of a memas run
+        let Some(rest) = name.strip_prefix("iox2_") else {
+            continue;
+        };
+        let run: String = rest.chars().take_while(|c| *c != '_').collect();
+        if run.len() == 12 && run.chars().all(|c| c.is_ascii_hexdigit()) && run != own {
+            runs.insert(run);
+        }
+    }
+    let Ok(template) = broker_config() else {
+        return (Vec::new(), 0);
+    };
+    let mut cleaned = Vec::new();
+    let mut files = 0;
+    for run in runs {
+        let Ok(cfg) = memas_bus::ipc::load_config(&template, &run) else {
+            continue;
+        };
+        let nodes = memas_bus::ipc::list_nodes(&cfg, false).unwrap_or_default();
+        if nodes.iter().any(|n| n.alive) {
+            continue;
+        }
+        let prefix = memas_bus::ipc::prefix_of(&run);
+        let found = stale_files(&prefix);
+        let young = found.iter().any(|f| {
+            std::fs::metadata(f)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_none_or(|age| age < STALE_AFTER)
+        });
+        if young {
+            continue;
+        }
+        files += found.len();
+        let _ = memas_bus::ipc::list_nodes(&cfg, true);
+        remove_stale(&prefix);
+        cleaned.push(run);
+    }
+    (cleaned, files)
+}
+
 pub fn remove_stale(prefix: &str) -> usize {
     let files = stale_files(prefix);
     for f in &files {
@@ -302,6 +357,14 @@ pub fn launch(
     std::fs::create_dir_all(&logs).map_err(io)?;
     let scenario_path = cfg_dir.join("scenario.toml");
     write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
+    let (cleaned, files) = clean_dead_runs(run_id);
+    if !cleaned.is_empty() {
+        eprintln!(
+            "removed {files} stale iceoryx2 files of {} dead run(s): {}",
+            cleaned.len(),
+            cleaned.join(", ")
+        );
+    }
     let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
     let bins = bin_dir()?;

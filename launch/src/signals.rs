@@ -1,4 +1,4 @@
-//! Ctrl-C (SIGINT) and SIGTERM for the launcher: caught on a small tokio runtime in its own
+//! Ctrl-C (SIGINT), SIGTERM and SIGHUP (a closed terminal) for the launcher: caught on a small tokio runtime in its own
 //! thread, turned into a flag the supervision loop polls, so the launcher can stop every child
 //! and clean up instead of dying first.
 
@@ -22,9 +22,10 @@ pub fn interrupted() -> Arc<AtomicBool> {
             };
             rt.block_on(async move {
                 use tokio::signal::unix::{signal, SignalKind};
-                let (Ok(mut int), Ok(mut term)) = (
+                let (Ok(mut int), Ok(mut term), Ok(mut hup)) = (
                     signal(SignalKind::interrupt()),
                     signal(SignalKind::terminate()),
+                    signal(SignalKind::hangup()),
                 ) else {
                     let _ = ready_tx.send(());
                     return;
@@ -33,6 +34,7 @@ pub fn interrupted() -> Arc<AtomicBool> {
                 tokio::select! {
                     _ = int.recv() => {}
                     _ = term.recv() => {}
+                    _ = hup.recv() => {}
                 }
                 f.store(true, Ordering::SeqCst);
             });
