@@ -25,6 +25,7 @@ enum Brain {
 pub struct AgentNode {
     index: usize,
     navigators: usize,
+    agents: usize,
     run_id: u64,
     brain: Brain,
     social: Social,
@@ -64,6 +65,7 @@ impl AgentNode {
         AgentNode {
             index,
             navigators: sc.navigators,
+            agents: sc.agents(),
             run_id,
             brain,
             social: sc.navigator.social,
@@ -320,10 +322,11 @@ impl AgentNode {
             return;
         }
         let j = h.sender as usize;
-        if j >= self.navigators + 1000 {
+        if j >= self.agents {
             self.rejected += 1;
             return;
         }
+        // predators' reports are for the world only
         if j < self.navigators {
             let n = self.navigators;
             self.reports

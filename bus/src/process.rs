@@ -97,6 +97,17 @@ pub fn run_ipc(
     t.run(node)
 }
 
+/// Is process `pid` alive (and not a zombie)?
+pub fn pid_alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
 /// Ask process `pid` to terminate (SIGTERM); a clean shutdown for iceoryx2 nodes.
 pub fn terminate(pid: u32) {
     // SAFETY: kill(2) takes a pid and a signal number and touches no memory of ours.

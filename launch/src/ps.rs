@@ -7,20 +7,11 @@ use std::time::Duration;
 use memas_bus::codec::decode;
 use memas_bus::ipc::{list_nodes, load_run_config, IpcTransport};
 use memas_bus::messages::Status;
+use memas_bus::process::pid_alive;
 use memas_bus::{LoopTiming, Topic};
 use serde_json::{json, Value};
 
 use crate::Failure;
-
-fn pid_alive(pid: u64) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(s) => !s
-            .rsplit(')')
-            .next()
-            .is_some_and(|r| r.trim_start().starts_with('Z')),
-        Err(_) => false,
-    }
-}
 
 /// The rows of `memas ps` as JSON objects.
 pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {

@@ -89,16 +89,7 @@ pub fn wait_for_file(path: &Path, secs: u64) -> bool {
     false
 }
 
-/// Is process `pid` still alive (and not a zombie)?
-pub fn alive(pid: u64) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(s) => !s
-            .rsplit(')')
-            .next()
-            .is_some_and(|rest| rest.trim_start().starts_with('Z')),
-        Err(_) => false,
-    }
-}
+pub use memas_bus::process::pid_alive as alive;
 
 /// `/dev/shm` entries whose name starts with `prefix`.
 pub fn shm_entries(prefix: &str) -> Vec<String> {
