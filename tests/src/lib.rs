@@ -102,3 +102,24 @@ pub fn shm_entries(prefix: &str) -> Vec<String> {
         })
         .unwrap_or_default()
 }
+
+/// Start `memas launch` with `args` in the background and return it with the run's
+/// `processes.json` once every process is spawned.
+pub fn launch_in_background(args: &[&str]) -> (std::process::Child, serde_json::Value) {
+    let out = args
+        .windows(2)
+        .find(|w| w[0] == "--out")
+        .map(|w| PathBuf::from(w[1]))
+        .expect("an --out folder");
+    let mut a = vec!["launch"];
+    a.extend_from_slice(args);
+    let child = memas_spawn(&a);
+    assert!(
+        wait_for_file(&out.join("processes.json"), 60),
+        "no processes.json in {}",
+        out.display()
+    );
+    let procs = serde_json::from_slice(&std::fs::read(out.join("processes.json")).expect("read"))
+        .expect("processes.json is JSON");
+    (child, procs)
+}

@@ -6,7 +6,9 @@ use std::io::Read;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use memas_tests::{alive, bin, memas, memas_spawn, scratch, shm_entries, summary, wait_for_file};
+use memas_tests::{
+    alive, bin, launch_in_background, memas, memas_spawn, scratch, shm_entries, summary,
+};
 
 fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
     let a = scratch(&format!("{name}-launch"));
@@ -117,19 +119,8 @@ fn two_launches_at_once_keep_to_themselves() {
 #[test]
 fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     let d = scratch("kill");
-    let mut child = memas_spawn(&[
-        "launch",
-        "--missions",
-        "1000000",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(
-        wait_for_file(&d.join("processes.json"), 60),
-        "no processes.json"
-    );
-    let procs: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    let (mut child, procs) =
+        launch_in_background(&["--missions", "1000000", "--out", d.to_str().unwrap()]);
     let prefix = procs["prefix"].as_str().unwrap().to_string();
     let list = procs["processes"].as_array().unwrap().clone();
     assert_eq!(list.len(), 7);
@@ -187,8 +178,7 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
 #[test]
 fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
     let d = scratch("spray");
-    let child = memas_spawn(&[
-        "launch",
+    let (child, procs) = launch_in_background(&[
         "--missions",
         "1500",
         "--seed",
@@ -196,9 +186,6 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(wait_for_file(&d.join("processes.json"), 60));
-    let procs: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
     let run_id = procs["run_id"].as_str().unwrap().to_string();
     // wait until the world is running missions (its result file does not exist yet)
     std::thread::sleep(Duration::from_millis(200));
@@ -298,16 +285,8 @@ fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
 #[test]
 fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_launch_cleans_up() {
     let d = scratch("sigkill");
-    let mut child = memas_spawn(&[
-        "launch",
-        "--missions",
-        "1000000",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(wait_for_file(&d.join("processes.json"), 60));
-    let procs: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    let (mut child, procs) =
+        launch_in_background(&["--missions", "1000000", "--out", d.to_str().unwrap()]);
     let prefix = procs["prefix"].as_str().unwrap().to_string();
     let run_id = procs["run_id"].as_str().unwrap().to_string();
     std::thread::sleep(Duration::from_millis(300));
