@@ -357,9 +357,12 @@ impl AgentNode {
         self.progress(out);
     }
 
-    /// Can a request for (mission, step) be answered now?
+    /// Can a request for (mission, step) be answered now? `Some(false)`: not yet (also before
+    /// this agent's first observation); `None`: it is from a past mission, drop it.
     fn answerable(&self, mission: u64, step: u32) -> Option<bool> {
-        let (m, t) = self.at?;
+        let Some((m, t)) = self.at else {
+            return Some(false);
+        };
         if mission < m {
             return None; // from the past: drop
         }
@@ -411,12 +414,8 @@ impl AgentNode {
             self.rejected += 1;
             return;
         }
-        match self.answerable(h.mission, h.step) {
-            Some(true) => self.answer(h, &r, out),
-            Some(false) | None if self.at.is_none() => self.queued.push((h, r)),
-            Some(false) => self.queued.push((h, r)),
-            None => self.rejected += 1,
-        }
+        self.queued.push((h, r));
+        self.serve_queued(out);
     }
 
     fn on_demo(&mut self, bytes: &[u8], out: &mut Outbox) {

@@ -111,27 +111,15 @@ pub struct NodeInfo {
 pub fn list_nodes(cfg: &Config, clean: bool) -> Result<Vec<NodeInfo>, BusError> {
     let mut out = Vec::new();
     iceoryx2::node::Node::<ipc::Service>::list(cfg, |state| {
-        match state {
-            NodeState::Alive(v) => {
-                let (name, pid) = describe(v.details());
-                out.push(NodeInfo {
-                    name,
-                    pid,
-                    alive: true,
-                });
-            }
-            NodeState::Dead(v) => {
-                let (name, pid) = describe(v.details());
-                out.push(NodeInfo {
-                    name,
-                    pid,
-                    alive: false,
-                });
-                if clean {
-                    let _ = v.try_remove_stale_resources();
-                }
-            }
-            _ => {}
+        let (details, alive) = match &state {
+            NodeState::Alive(v) => (v.details(), true),
+            NodeState::Dead(v) => (v.details(), false),
+            _ => return CallbackProgression::Continue,
+        };
+        let (name, pid) = describe(details);
+        out.push(NodeInfo { name, pid, alive });
+        if let (NodeState::Dead(v), true) = (state, clean) {
+            let _ = v.try_remove_stale_resources();
         }
         CallbackProgression::Continue
     })

@@ -448,13 +448,7 @@ pub fn launch(
         if interrupted.load(Ordering::Relaxed) {
             break LaunchEnd::Interrupted;
         }
-        for p in procs.iter_mut() {
-            if p.exited.is_none() {
-                if let Ok(Some(st)) = p.child.try_wait() {
-                    p.exited = Some(st);
-                }
-            }
-        }
+        reap(&mut procs);
         let world_st = procs[0].exited;
         // an agent that died before the world finished
         if let Some(dead) = procs[1..]
@@ -477,13 +471,7 @@ pub fn launch(
                 while procs[1..].iter().any(|p| p.exited.is_none())
                     && t0.elapsed() < Duration::from_secs(10)
                 {
-                    for p in procs.iter_mut().skip(1) {
-                        if p.exited.is_none() {
-                            if let Ok(Some(st)) = p.child.try_wait() {
-                                p.exited = Some(st);
-                            }
-                        }
-                    }
+                    reap(&mut procs);
                     std::thread::sleep(Duration::from_millis(10));
                 }
                 let bytes = std::fs::read(&result_path)
@@ -552,6 +540,15 @@ pub fn launch(
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
     Ok(end)
+}
+
+/// Record the exit status of every child that has exited (reaping it).
+fn reap(procs: &mut [Proc]) {
+    for p in procs.iter_mut().filter(|p| p.exited.is_none()) {
+        if let Ok(Some(st)) = p.child.try_wait() {
+            p.exited = Some(st);
+        }
+    }
 }
 
 fn describe_status(st: std::process::ExitStatus) -> String {

@@ -420,18 +420,12 @@ impl WorldNode {
         self.results.push(m.navigator_results());
         self.last_reports = std::mem::take(&mut self.reports);
         self.mission_index += 1;
+        let recent_success = 100.0 * self.recent_success();
         if let Some(f) = self.on_progress.as_mut() {
-            let recent: Vec<&Vec<NavigatorResult>> = self.results.iter().rev().take(100).collect();
-            let (ok, all) = recent
-                .iter()
-                .flat_map(|v| v.iter())
-                .fold((0u64, 0u64), |(s, n), r| {
-                    (s + (r.outcome == Outcome::Success) as u64, n + 1)
-                });
             f(Progress {
                 missions_done: self.mission_index,
                 missions: self.sc.missions,
-                recent_success: 100.0 * ok as f64 / all.max(1) as f64,
+                recent_success,
             });
         }
         if self.mission_index >= self.sc.missions {
@@ -528,6 +522,16 @@ impl WorldNode {
         self.maybe_next_mission(out);
     }
 
+    /// The navigators' success rate over the last (up to) 100 missions, in [0, 1].
+    fn recent_success(&self) -> f64 {
+        let recent: Vec<&NavigatorResult> = self.results.iter().rev().take(100).flatten().collect();
+        let ok = recent
+            .iter()
+            .filter(|r| r.outcome == Outcome::Success)
+            .count();
+        ok as f64 / recent.len().max(1) as f64
+    }
+
     fn waiting_for(&self) -> Vec<String> {
         match self.state {
             State::Hello => (0..self.n())
@@ -612,18 +616,13 @@ impl Node for WorldNode {
     }
 
     fn status(&self) -> Option<(Topic, Vec<u8>)> {
-        let recent: Vec<&NavigatorResult> = self.results.iter().rev().take(100).flatten().collect();
-        let ok = recent
-            .iter()
-            .filter(|r| r.outcome == Outcome::Success)
-            .count();
         let st = messages::Status {
             role: "world".into(),
             id: 0,
             pid: std::process::id(),
             mission: self.mission_index,
             step: self.mission.as_ref().map_or(0, |m| m.step()),
-            success_rate: ok as f64 / recent.len().max(1) as f64,
+            success_rate: self.recent_success(),
             codes: 0,
             demos_served: 0,
             demos_received: 0,
