@@ -1,8 +1,9 @@
-//! The agents of MeMAS-P: learners (FALCON, BP-Q), TD learning, and — in later issues —
-//! behaviour prediction, memetic operators and the agent state machine.
+//! The agents of MeMAS-P: learners (FALCON, BP-Q), TD learning, predators, behaviour
+//! prediction with candidate opponent models, memetic operators and the agent state machine.
 //!
-//! Architecture invariant: nothing here imports the bus or does I/O; the learners see
-//! state vectors and actions, the state machine sees the world crate's observations.
+//! Architecture invariant: only `process` (the process loop) and `store` (checkpoint and
+//! opponent-data files) import the bus or do I/O; the learners see state vectors and actions,
+//! the state machines see the world crate's observations and snapshots.
 #![forbid(unsafe_code)]
 
 #[doc(hidden)]
@@ -12,8 +13,11 @@ pub mod learner;
 pub mod machine;
 pub mod memetic;
 pub mod mlp;
+pub mod predator;
+pub mod prediction;
 pub mod process;
 pub mod scenario;
+pub mod store;
 pub mod td;
 
 pub use falcon::{Falcon, FalconParams, LearnOutcome};

@@ -5,13 +5,14 @@
 use std::collections::VecDeque;
 
 use memas_world::rng::{stream, StreamRng};
-use memas_world::{Action, ActionSet, Observation, Outcome, StateLayout, ACTIONS};
+use memas_world::{Action, ActionSet, Observation, Outcome, Snapshot, StateLayout, ACTIONS};
 
 use crate::falcon::Falcon;
 use crate::learner::{Learner, LearnerKind, QLearner};
 use crate::memetic::{fitness, meme_selection, meme_variation};
 use crate::mlp::BpQ;
-use crate::scenario::{NavigatorSpec, PredatorPolicy, Social};
+use crate::prediction::{Asker, Predictor};
+use crate::scenario::{NavigatorSpec, Social};
 use crate::td::{greedy, TdAgent};
 
 /// What a navigator does with an observation.
@@ -81,6 +82,8 @@ pub struct Navigator {
     asked: Option<(Vec<f64>, ActionSet)>,
     pub ae: AeState,
     pub counters: Counters,
+    /// Behaviour prediction (spec §5.2), when the navigator has candidate models.
+    pub predictor: Option<Predictor>,
 }
 
 impl Navigator {
@@ -109,7 +112,14 @@ impl Navigator {
             asked: None,
             ae: AeState::default(),
             counters: Counters::default(),
+            predictor: None,
         }
+    }
+
+    /// Give the navigator its behaviour predictor (its candidate models).
+    pub fn with_predictor(mut self, p: Predictor) -> Navigator {
+        self.predictor = Some(p);
+        self
     }
 
     pub fn social(&self) -> Social {
@@ -161,12 +171,23 @@ impl Navigator {
         }
         self.td.end_mission();
         self.asked = None;
+        if let Some(p) = &mut self.predictor {
+            p.end_mission();
+        }
     }
 
-    /// Learn from `obs`, then decide (spec §2, Alg. 1; §6 for AE). Returns the decision and the
-    /// tuple just learned (PTL broadcasts it).
-    pub fn observe(&mut self, obs: &Observation) -> (Decision, Option<Tuple>) {
+    /// Learn from `obs`, then decide (spec §2, Alg. 1; §6 for AE; Alg. 2 when the navigator
+    /// predicts, with `snap` the world's snapshot of the observation). Returns the decision
+    /// and the tuple just learned (PTL broadcasts it).
+    pub fn observe(
+        &mut self,
+        obs: &Observation,
+        snap: Option<&Snapshot>,
+    ) -> (Decision, Option<Tuple>) {
         let learned = self.td.learn_from(obs);
+        if let (Some(p), Some(s)) = (&mut self.predictor, snap) {
+            p.begin_step(s);
+        }
         if !obs.active {
             self.end_mission(obs.outcome == Some(Outcome::Success));
             return (Decision::Finished, learned);
@@ -182,24 +203,45 @@ impl Navigator {
             return (Decision::Ask { teacher: t }, learned);
         }
         let a = self
-            .td
-            .choose(&obs.state, obs.valid)
+            .choose_own(&obs.state, obs.valid, snap)
             .expect("an active agent has a valid action");
         self.td.executed(obs.state.clone(), a);
         (Decision::Act(a), learned)
     }
 
-    /// The teacher's answer arrived (meme transmission): vary it (MeMAS only), execute it, and
-    /// learn it at the next observation. An answer outside the valid set falls back to self
-    /// learning.
-    pub fn on_demo(&mut self, demo: Action) -> Option<Action> {
+    /// Self learning's ε-greedy choice, over the actions behaviour prediction keeps when an
+    /// opponent is near (Alg. 2 lines 11–23).
+    fn choose_own(
+        &mut self,
+        state: &[f64],
+        valid: ActionSet,
+        snap: Option<&Snapshot>,
+    ) -> Option<Action> {
+        let filtered = match (&mut self.predictor, snap) {
+            (Some(p), Some(s)) => p.filter(s, self.index, valid, Asker::Own),
+            _ => None,
+        };
+        let allowed = filtered.as_ref().map_or(valid, |f| f.allowed);
+        let a = self.td.choose(state, allowed)?;
+        if let (Some(p), Some(f)) = (&mut self.predictor, filtered) {
+            p.commit(f, Asker::Own, a);
+        }
+        Some(a)
+    }
+
+    /// The teacher's answer arrived (meme transmission): vary it (MeMAS only) over the actions
+    /// the teacher allowed (Alg. 3: uniform over A′), execute it, and learn it at the next
+    /// observation. An answer outside the valid set falls back to self learning.
+    pub fn on_demo(&mut self, demo: Action, allowed: ActionSet) -> Option<Action> {
         let (state, valid) = self.asked.take()?;
         let a = if valid.contains(demo) {
             self.counters.demos_received += 1;
             if self.spec.social == Social::Memas {
+                let within = ActionSet::from_bits(allowed.bits() & valid.bits());
+                let pool = if within.contains(demo) { within } else { valid };
                 meme_variation(
                     demo,
-                    valid,
+                    pool,
                     self.spec.variation_prob,
                     &mut self.variation_rng,
                 )
@@ -214,15 +256,30 @@ impl Navigator {
     }
 
     /// Meme expression: this agent's greedy action for a student's state over the student's
-    /// valid actions (spec §4; no exploration, no random state).
-    pub fn demonstrate(&mut self, state: &[f64], valid: ActionSet) -> Option<Action> {
+    /// valid actions (spec §4; no exploration, no random state) — over the actions its own
+    /// behaviour prediction keeps for the student (Alg. 3, §5.3) when it predicts and the
+    /// request carries the snapshot. Returns the action and the allowed set.
+    pub fn demonstrate(
+        &mut self,
+        state: &[f64],
+        valid: ActionSet,
+        request: Option<(&Snapshot, Asker)>,
+    ) -> Option<(Action, ActionSet)> {
+        let filtered = match (&mut self.predictor, request) {
+            (Some(p), Some((s, asker @ Asker::Student { index, .. }))) => {
+                p.filter(s, index, valid, asker)
+            }
+            _ => None,
+        };
+        let allowed = filtered.as_ref().map_or(valid, |f| f.allowed);
         let mut q = [0.0; ACTIONS];
         self.td.learner.q_values(state, &mut q);
-        let a = greedy(&q, valid);
-        if a.is_some() {
-            self.counters.demos_served += 1;
+        let a = greedy(&q, allowed)?;
+        self.counters.demos_served += 1;
+        if let (Some(p), Some(f), Some((_, asker))) = (&mut self.predictor, filtered, request) {
+            p.commit(f, asker, a);
         }
-        a
+        Some((a, allowed))
     }
 
     /// PTL (spec §7): present another agent's learning tuple to this agent's learner with the
@@ -234,30 +291,6 @@ impl Navigator {
 
     pub fn codes(&self) -> usize {
         self.td.learner.codes()
-    }
-}
-
-/// A predator with a fixed policy.
-pub struct Predator {
-    pub policy: PredatorPolicy,
-}
-
-impl Predator {
-    /// The chase policy: the action whose new heading points closest to the relative bearing
-    /// of the nearest active navigator (the bearing one-hot at the end of the state), among the
-    /// valid ones; ties to the lowest index.
-    pub fn act(&self, obs: &Observation) -> Option<Action> {
-        match self.policy {
-            PredatorPolicy::Chase => {
-                let b = obs.state.len().checked_sub(8)?;
-                let bearing = obs.state[b..].iter().position(|v| *v == 1.0)? as i32;
-                // relative bearing 0..8 → signed eighths in −3..=4; action a turns by a − 2
-                let want = if bearing > 4 { bearing - 8 } else { bearing };
-                obs.valid
-                    .iter()
-                    .min_by_key(|a| ((a.index() as i32 - 2) - want).abs())
-            }
-        }
     }
 }
 
@@ -282,18 +315,6 @@ mod tests {
     }
 
     #[test]
-    fn chase_turns_towards_the_bearing() {
-        let p = Predator {
-            policy: PredatorPolicy::Chase,
-        };
-        assert_eq!(p.act(&obs(true, ActionSet::ALL)), Some(Action::RIGHT));
-        assert_eq!(
-            p.act(&obs(true, ActionSet::from_bits(0b00111))),
-            Some(Action::FRONT)
-        );
-    }
-
-    #[test]
     fn the_fittest_navigator_learns_alone_and_a_weaker_one_asks() {
         let spec = NavigatorSpec::default();
         let peers = |f: [f64; 3]| {
@@ -306,16 +327,16 @@ mod tests {
         n0.history.push_back(true);
         n0.begin_mission(1, &peers([0.5, 0.2, 0.1]));
         assert!(matches!(
-            n0.observe(&obs(true, ActionSet::ALL)).0,
+            n0.observe(&obs(true, ActionSet::ALL), None).0,
             Decision::Act(_)
         ));
         let mut n2 = Navigator::new(2, 1, &StateLayout::adapted(), spec);
         n2.begin_mission(1, &peers([0.5, 0.2, 0.1]));
         assert_eq!(
-            n2.observe(&obs(true, ActionSet::ALL)).0,
+            n2.observe(&obs(true, ActionSet::ALL), None).0,
             Decision::Ask { teacher: 0 }
         );
-        let a = n2.on_demo(Action::LEFT).unwrap();
+        let a = n2.on_demo(Action::LEFT, ActionSet::ALL).unwrap();
         assert!(ActionSet::ALL.contains(a));
         assert_eq!(n2.counters.demos_received, 1);
     }
@@ -329,20 +350,20 @@ mod tests {
         let mut a = Navigator::new(0, 3, &StateLayout::adapted(), spec.clone());
         let mut b = Navigator::new(0, 3, &StateLayout::adapted(), spec);
         let o0 = obs(true, ActionSet::ALL);
-        a.observe(&o0);
-        b.observe(&o0);
+        a.observe(&o0, None);
+        b.observe(&o0, None);
         let mut o1 = obs(true, ActionSet::ALL);
         o1.state[0] = 1.0;
         o1.state[5] = 0.0;
         let mut req = obs(true, ActionSet::from_bits(0b10110));
         req.state[1] = 0.2;
         a.td.learn_from(&o1);
-        let before = a.demonstrate(&req.state, req.valid);
+        let before = a.demonstrate(&req.state, req.valid, None);
         let _own = a.td.choose(&o1.state, o1.valid);
-        b.observe(&o1);
-        let after = b.demonstrate(&req.state, req.valid);
+        b.observe(&o1, None);
+        let after = b.demonstrate(&req.state, req.valid, None);
         assert_eq!(before, after);
-        assert!(before.is_some_and(|x| req.valid.contains(x)));
+        assert!(before.is_some_and(|(x, _)| req.valid.contains(x)));
     }
 }
 

@@ -10,11 +10,14 @@ use std::time::Duration;
 use memas_bus::codec::{decode, decode_header, Header};
 use memas_bus::messages::{self, Control, Kind, WORLD};
 use memas_bus::{Node, Outbox, Topic};
-use memas_world::process::{agent_label, frame, observation_from_msg};
-use memas_world::{Action, ActionSet, Observation, StateLayout};
+use memas_world::process::{agent_label, frame, observation_from_msg, snapshot_from_msg};
+use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 
-use crate::machine::{Decision, Navigator, Peer, Predator};
-use crate::scenario::{AgentScenario, Social};
+use crate::machine::{Decision, Navigator, Peer};
+use crate::predator::Predator;
+use crate::prediction::{build_models, Asker, Predictor};
+use crate::scenario::{AgentScenario, PredatorPolicy, Social};
+use crate::store;
 
 enum Brain {
     Navigator(Box<Navigator>),
@@ -45,24 +48,93 @@ pub struct AgentNode {
     reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
     /// PTL tuples by round (mission, step), then sender.
     tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+    /// The snapshot of the observation being decided (behaviour prediction).
+    snapshot: Option<messages::SnapshotMsg>,
+    seed: u64,
+    /// Where the predator's files go at shutdown (checkpoint folder, recording folder).
+    predator_files: (String, String),
+    /// A failure that must end this process with an error (e.g. a file it could not write).
+    fatal: Option<String>,
+    saved: bool,
+}
+
+/// Build navigator `index`'s behaviour predictor from the scenario: load D and/or the
+/// predators' checkpoints, train the candidates (spec §5.1).
+fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, String> {
+    let spec = &sc.navigator.prediction;
+    if !spec.enabled {
+        return Ok(None);
+    }
+    let names = spec.models_of(index);
+    let parsed: Vec<_> = names
+        .iter()
+        .map(|n| crate::prediction::ModelName::parse(n).ok_or(format!("unknown model `{n}`")))
+        .collect::<Result<_, _>>()?;
+    let data = if parsed.iter().any(|m| m.needs_data()) {
+        if spec.data.is_empty() {
+            return Err(
+                "navigator.prediction.data: the candidate models need opponent data".into(),
+            );
+        }
+        store::load_opponent_data(std::path::Path::new(&spec.data))?.instances
+    } else {
+        Vec::new()
+    };
+    let actual = if parsed.contains(&crate::prediction::ModelName::Actual) {
+        if sc.predator.checkpoints.is_empty() {
+            return Err(
+                "predator.checkpoints: the `actual` model needs the predators' checkpoints".into(),
+            );
+        }
+        let cks =
+            store::load_predators(std::path::Path::new(&sc.predator.checkpoints), sc.predators)?;
+        Some(cks.into_iter().map(|c| c.falcon).collect::<Vec<_>>())
+    } else {
+        None
+    };
+    let (models, train) = build_models(
+        names,
+        &data,
+        actual.as_deref(),
+        &sc.navigator.mlp,
+        spec.mlp_epochs,
+        sc.seed,
+        index,
+    )?;
+    Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))
 }
 
 impl AgentNode {
-    /// Agent `index` (global: navigators first, then predators) of the scenario.
-    pub fn new(sc: &AgentScenario, index: usize, run_id: u64) -> AgentNode {
+    /// Agent `index` (global: navigators first, then predators) of the scenario. Fails when a
+    /// file it needs (predator checkpoint, opponent data) is missing or damaged.
+    pub fn new(sc: &AgentScenario, index: usize, run_id: u64) -> Result<AgentNode, String> {
         let brain = if index < sc.navigators {
-            Brain::Navigator(Box::new(Navigator::new(
+            let mut n = Navigator::new(
                 index,
                 sc.seed,
                 &StateLayout::adapted(),
                 sc.navigator.clone(),
-            )))
+            );
+            if let Some(p) = predictor(sc, index)? {
+                n = n.with_predictor(p);
+            }
+            Brain::Navigator(Box::new(n))
         } else {
-            Brain::Predator(Predator {
-                policy: sc.predator.policy,
-            })
+            let id = index - sc.navigators;
+            let frozen = if sc.predator.policy == PredatorPolicy::Frozen {
+                if sc.predator.checkpoints.is_empty() {
+                    return Err(
+                        "predator.checkpoints: a frozen predator needs its checkpoint".into(),
+                    );
+                }
+                let dir = std::path::Path::new(&sc.predator.checkpoints);
+                Some(store::load_predator(&store::predator_path(dir, id), id)?.falcon)
+            } else {
+                None
+            };
+            Brain::Predator(Predator::new(id, sc.seed, &sc.predator, frozen))
         };
-        AgentNode {
+        Ok(AgentNode {
             index,
             navigators: sc.navigators,
             agents: sc.agents(),
@@ -80,7 +152,38 @@ impl AgentNode {
             waiting: None,
             reports: BTreeMap::new(),
             tuples: BTreeMap::new(),
+            snapshot: None,
+            seed: sc.seed,
+            predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
+            fatal: None,
+            saved: false,
+        })
+    }
+
+    /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.
+    fn save_files(&mut self) -> Result<(), String> {
+        let Brain::Predator(p) = &self.brain else {
+            return Ok(());
+        };
+        let (ck_dir, rec_dir) = &self.predator_files;
+        if let Some(ck) = p.checkpoint(self.seed) {
+            store::save_predator(
+                &store::predator_path(std::path::Path::new(ck_dir), p.id),
+                &ck,
+            )?;
         }
+        if let Some(rec) = p.recorded() {
+            let (mission, _) = self.at.unwrap_or((0, 0));
+            store::save_opponent_data(
+                &store::instances_path(std::path::Path::new(rec_dir), p.id),
+                &store::OpponentData {
+                    seed: self.seed,
+                    missions: mission + 1,
+                    instances: rec.to_vec(),
+                },
+            )?;
+        }
+        Ok(())
     }
 
     fn header(&self, kind: Kind, mission: u64, step: u32) -> Header {
@@ -128,10 +231,25 @@ impl AgentNode {
                 aq: n.ae.aq,
                 bq: n.ae.bq,
                 tuples_merged: n.counters.tuples_merged,
+                predictions: n.predictor.as_ref().map_or(0, |p| p.counters.predictions),
+                prediction_s: n
+                    .predictor
+                    .as_ref()
+                    .map_or(0.0, |p| p.counters.time.as_secs_f64()),
+                train_s: n
+                    .predictor
+                    .as_ref()
+                    .map_or(0.0, |p| p.counters.train.as_secs_f64()),
+                prediction_hits: n.predictor.as_ref().map_or(0, |p| p.counters.hits),
+                prediction_misses: n.predictor.as_ref().map_or(0, |p| p.counters.misses),
+                confidences: n
+                    .predictor
+                    .as_ref()
+                    .map_or(Vec::new(), |p| p.confidences().to_vec()),
             },
-            Brain::Predator(_) => messages::Report {
+            Brain::Predator(p) => messages::Report {
                 fitness: 0.0,
-                codes: 0,
+                codes: p.codes() as u32,
                 demos_requested: 0,
                 demos_received: 0,
                 demos_served: 0,
@@ -141,6 +259,12 @@ impl AgentNode {
                 aq: 0.0,
                 bq: 0.0,
                 tuples_merged: 0,
+                predictions: 0,
+                prediction_s: 0.0,
+                train_s: 0.0,
+                prediction_hits: 0,
+                prediction_misses: 0,
+                confidences: Vec::new(),
             },
         };
         out.send(
@@ -167,7 +291,11 @@ impl AgentNode {
             self.rejected += 1; // duplicate, from the past, or ahead of the lockstep
             return;
         }
-        if observation_from_msg(self.index, h.step, &m).is_none() {
+        if observation_from_msg(self.index, h.step, &m).is_none()
+            || m.snapshot
+                .as_ref()
+                .is_some_and(|s| snapshot_from_msg(s).is_none())
+        {
             self.rejected += 1;
             return;
         }
@@ -250,6 +378,7 @@ impl AgentNode {
                 self.reports.retain(|k, _| *k + 1 >= h.mission);
             }
         }
+        self.snapshot = m.snapshot;
         self.decide(h, &obs, out);
         self.serve_queued(out);
     }
@@ -257,8 +386,9 @@ impl AgentNode {
     fn decide(&mut self, h: Header, obs: &Observation, out: &mut Outbox) {
         match &mut self.brain {
             Brain::Predator(p) => {
+                let a = p.observe(obs);
                 if obs.active {
-                    if let Some(a) = p.act(obs) {
+                    if let Some(a) = a {
                         self.act(h.mission, h.step, a, out);
                     }
                 } else {
@@ -267,7 +397,8 @@ impl AgentNode {
                 }
             }
             Brain::Navigator(n) => {
-                let (decision, learned) = n.observe(obs);
+                let snap = self.snapshot.as_ref().and_then(snapshot_from_msg);
+                let (decision, learned) = n.observe(obs, snap.as_ref());
                 if n.social() == Social::Ptl {
                     let tuples = learned
                         .into_iter()
@@ -299,7 +430,7 @@ impl AgentNode {
                             teacher: teacher as u32,
                             state: obs.state.clone(),
                             valid: obs.valid.bits(),
-                            snapshot: None,
+                            snapshot: self.snapshot.clone(),
                         };
                         out.send(
                             Topic::DemoReq(teacher as u32),
@@ -373,14 +504,24 @@ impl AgentNode {
         let Brain::Navigator(n) = &mut self.brain else {
             return;
         };
-        let Some(a) = n.demonstrate(&req.state, ActionSet::from_bits(req.valid)) else {
+        let student = h.sender;
+        let snap: Option<Snapshot> = req.snapshot.as_ref().and_then(snapshot_from_msg);
+        let asker = Asker::Student {
+            index: student as usize,
+            mission: h.mission,
+            step: h.step,
+        };
+        let valid = ActionSet::from_bits(req.valid);
+        let Some((a, allowed)) =
+            n.demonstrate(&req.state, valid, snap.as_ref().map(|s| (s, asker)))
+        else {
             return;
         };
         let body = messages::Demo {
             corr: req.corr,
             action: a.index() as u8,
+            allowed: allowed.bits(),
         };
-        let student = h.sender;
         out.send(
             Topic::Demo(student),
             frame(self.header(Kind::Demo, h.mission, h.step), &body),
@@ -435,7 +576,7 @@ impl AgentNode {
             return;
         };
         let a = Action::new(d.action).unwrap_or(Action::FRONT);
-        if let Some(a) = n.on_demo(a) {
+        if let Some(a) = n.on_demo(a, ActionSet::from_bits(d.allowed)) {
             self.awaiting = None;
             self.act(asked.mission, asked.step, a, out);
         }
@@ -445,6 +586,12 @@ impl AgentNode {
         match decode::<Control>(bytes) {
             Ok((h, Control::Shutdown)) if h.run_id == self.run_id && h.sender == WORLD => {
                 self.shutdown = true;
+                if !self.saved {
+                    self.saved = true;
+                    if let Err(e) = self.save_files() {
+                        self.fatal = Some(e);
+                    }
+                }
                 out.send(
                     Topic::Act(self.index as u32),
                     frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
@@ -507,6 +654,9 @@ impl Node for AgentNode {
     fn on_idle(&mut self, _idle: Duration, out: &mut Outbox) -> Result<(), String> {
         // the hello is repeated until the first observation: the world may not have been
         // subscribed yet when this agent started
+        if let Some(e) = &self.fatal {
+            return Err(e.clone());
+        }
         self.idle_ticks += 1;
         if self.at.is_none() && self.idle_ticks % 4 == 0 {
             self.hello(out);
@@ -547,7 +697,7 @@ impl Node for AgentNode {
     }
 
     fn done(&self) -> bool {
-        self.shutdown
+        self.shutdown && self.fatal.is_none()
     }
 }
 
@@ -583,7 +733,10 @@ pub fn main(role: &str) -> std::process::ExitCode {
         }
         args.index
     };
-    let mut node = AgentNode::new(&sc, global, run_id);
+    let mut node = match AgentNode::new(&sc, global, run_id) {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
     match memas_bus::process::run_ipc(&mut node, &args.common, sc.agents(), false) {
         Ok(memas_bus::RunEnd::Done) => {
             // keep the bye's data segment mapped until the world has read it

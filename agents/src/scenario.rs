@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::falcon::FalconParams;
 use crate::learner::LearnerKind;
 use crate::mlp::MlpParams;
-use crate::td::TdParams;
+use crate::td::{EpsSchedule, TdParams};
 
 /// How navigators learn from each other (spec §4, §6, §7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -80,6 +80,7 @@ pub struct NavigatorSpec {
     pub td: TdParams,
     pub falcon: FalconParams,
     pub mlp: MlpParams,
+    pub prediction: PredictionSpec,
 }
 
 impl Default for NavigatorSpec {
@@ -93,25 +94,155 @@ impl Default for NavigatorSpec {
             td: TdParams::default(),
             falcon: FalconParams::default(),
             mlp: MlpParams::default(),
+            prediction: PredictionSpec::default(),
         }
     }
 }
 
-/// How predators act.
+/// How predators act (spec §3.6, §5.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PredatorPolicy {
-    /// Scripted: turn towards the nearest active navigator's bearing (a stand-in until the
-    /// pre-trained FALCON predators of issue 5 exist).
+    /// Scripted: turn towards the nearest active navigator's bearing.
     #[default]
     Chase,
+    /// TD-FALCON learning (pre-training, `memas train-predators`); saves a checkpoint into
+    /// `predator.checkpoints` at the end of the run.
+    Learn,
+    /// A pre-trained predator loaded from `predator.checkpoints`, greedy, ties to the lowest
+    /// index, learning nothing.
+    Frozen,
 }
 
 /// `[predator]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredatorSpec {
     pub policy: PredatorPolicy,
+    /// Folder of the predators' checkpoints `predator-<k>.ckpt` (written by `learn`, read by
+    /// `frozen` and by the navigators' `actual` model).
+    pub checkpoints: String,
+    /// Folder a frozen predator writes its recorded ⟨S, A, R⟩ instances to at the end of the
+    /// run (`predator-<k>.instances`); empty = no recording.
+    pub record: String,
+    pub td: TdParams,
+    /// FALCON of a learning predator: ρ = (0.2, 0.2, 0.5) (spec §5.1), Table 1 otherwise.
+    pub falcon: FalconParams,
+}
+
+impl Default for PredatorSpec {
+    fn default() -> Self {
+        PredatorSpec {
+            policy: PredatorPolicy::Chase,
+            checkpoints: String::new(),
+            record: String::new(),
+            td: TdParams::default(),
+            falcon: FalconParams {
+                vigilance: [0.2, 0.2, 0.5],
+                ..FalconParams::default()
+            },
+        }
+    }
+}
+
+/// What a confidence update scores (spec §9 #2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictionScore {
+    /// The opponent's actual new cell equals the predicted one.
+    #[default]
+    Cell,
+    /// The navigator survived the encounter (was not caught).
+    Survival,
+}
+
+/// `[navigator.prediction]`: behaviour prediction (spec §5.2) and its candidate models (§5.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PredictionSpec {
+    pub enabled: bool,
+    /// An opponent is detected within this Chebyshev distance (spec §9 #1).
+    pub radius: i32,
+    /// The opponent data D (written by `memas train-predators`); needed by every model but
+    /// `actual`.
+    pub data: String,
+    /// Candidate models per navigator: one list for all navigators, or one list per navigator
+    /// (partitioned model sets, spec §5.3). Names: `L1` ρ=(0.05,0.05,0.05), `L2`
+    /// (0.05,0.05,0.1), `M1` (0.2,0.2,0.5), `M2` (0.5,0.5,0.5), `H1` (0.5,0.5,0.9), `H2`
+    /// (0.9,0.9,0.9) — Table 2's FALCON candidates —, `mlp` (BP-Q, §2.1), and `actual` (the
+    /// predators' own checkpoints from `predator.checkpoints`).
+    pub models: Vec<Vec<String>>,
+    /// Model exploration `eps_model`: 1.0, −0.0005 per prediction, floor 0 (spec §9 #4).
+    pub eps_model: EpsSchedule,
+    /// Confidences are clamped to [−conf_limit, conf_limit] (spec §9 #3).
+    pub conf_limit: i32,
+    pub score: PredictionScore,
+    /// Online passes over D when training the MLP candidate (spec §10 #17).
+    pub mlp_epochs: usize,
+}
+
+impl Default for PredictionSpec {
+    fn default() -> Self {
+        PredictionSpec {
+            enabled: false,
+            radius: 2,
+            data: String::new(),
+            models: Vec::new(),
+            eps_model: EpsSchedule::EPS_MODEL,
+            conf_limit: 100,
+            score: PredictionScore::Cell,
+            mlp_epochs: 1,
+        }
+    }
+}
+
+impl PredictionSpec {
+    /// The model names navigator `i` of `n` holds.
+    pub fn models_of(&self, i: usize) -> &[String] {
+        match self.models.len() {
+            0 => &[],
+            1 => &self.models[0],
+            _ => self.models.get(i).map_or(&[], |v| v.as_slice()),
+        }
+    }
+
+    /// Check the section; errors name the key.
+    pub fn validate(&self, navigators: usize) -> Result<(), (String, String)> {
+        if !self.enabled {
+            return Ok(());
+        }
+        let key = |k: &str| format!("navigator.prediction.{k}");
+        if self.models.is_empty() || self.models.iter().any(|m| m.is_empty()) {
+            return Err((
+                key("models"),
+                "every navigator needs at least one model".into(),
+            ));
+        }
+        if self.models.len() != 1 && self.models.len() != navigators {
+            return Err((
+                key("models"),
+                format!(
+                    "{} lists for {navigators} navigators: give one list for all or one per navigator",
+                    self.models.len()
+                ),
+            ));
+        }
+        for m in self.models.iter().flatten() {
+            if crate::prediction::ModelName::parse(m).is_none() {
+                return Err((
+                    key("models"),
+                    format!("unknown model `{m}` (L1 L2 M1 M2 H1 H2 mlp actual)"),
+                ));
+            }
+        }
+        if self.radius < 0 {
+            return Err((key("radius"), "must not be negative".into()));
+        }
+        if self.conf_limit < 0 {
+            return Err((key("conf_limit"), "must not be negative".into()));
+        }
+        Ok(())
+    }
 }
 
 /// What an agent reads of a scenario.

@@ -34,6 +34,14 @@ impl EpsSchedule {
         min: 0.005,
     };
 
+    /// Model exploration of behaviour prediction: 1.0, −0.0005 per prediction, floor 0
+    /// (spec §9 #4).
+    pub const EPS_MODEL: EpsSchedule = EpsSchedule {
+        initial: 1.0,
+        decay: 0.0005,
+        min: 0.0,
+    };
+
     /// The next value after `eps`.
     pub fn next(&self, eps: f64) -> f64 {
         if eps > self.min {

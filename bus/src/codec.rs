@@ -9,7 +9,7 @@ use thiserror::Error;
 /// Frame magic: "MMAS".
 pub const MAGIC: [u8; 4] = *b"MMAS";
 /// Bumped on any incompatible change of a message or the header.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 /// Largest frame accepted (header + body), in bytes.
 pub const MAX_FRAME: usize = 1 << 20;
 
@@ -115,6 +115,120 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<(Header, T), CodecErr
     Ok((h, body))
 }
 
+/// Sealed-file magic: "MMCK".
+pub const FILE_MAGIC: [u8; 4] = *b"MMCK";
+/// Bytes before a sealed file's payload: magic, tag, version (u16), payload length (u64),
+/// SHA-256 of the payload.
+pub const FILE_HEADER_LEN: usize = 4 + 4 + 2 + 8 + 32;
+/// Largest sealed payload accepted (opponent data of long recordings is tens of MiB).
+pub const MAX_FILE: usize = 1 << 30;
+
+type FileCfg = Configuration<LittleEndian, Fixint, Limit<MAX_FILE>>;
+
+fn file_cfg() -> FileCfg {
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<MAX_FILE>()
+}
+
+/// Why a sealed file was refused: each names what is wrong, so a caller can say
+/// "`path`: truncated" or "`path`: not a predator checkpoint".
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum FileError {
+    #[error("truncated ({have} bytes, expected {want})")]
+    Truncated { have: usize, want: usize },
+    #[error("not a MeMAS-P file (magic {0:02x?})")]
+    Magic([u8; 4]),
+    #[error("a {found} file, expected a {want} file")]
+    Tag { found: String, want: String },
+    #[error("format version {found}, this build reads version {want}")]
+    Version { found: u16, want: u16 },
+    #[error("checksum mismatch: the file is corrupt")]
+    Checksum,
+    #[error("{0} trailing bytes after the payload")]
+    Trailing(usize),
+    #[error("payload does not decode: {0}")]
+    Body(String),
+    #[error("encoding failed: {0}")]
+    Encode(String),
+}
+
+fn checksum(bytes: &[u8]) -> [u8; 32] {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(bytes).into()
+}
+
+/// Seal `body` as a versioned file of kind `tag` (checkpoints, opponent data): a header with
+/// the payload's length and SHA-256, then the bincode payload. Write it with
+/// [`crate::files::write_atomic`].
+pub fn seal<T: Serialize>(tag: [u8; 4], version: u16, body: &T) -> Result<Vec<u8>, FileError> {
+    let payload = bincode::serde::encode_to_vec(body, file_cfg())
+        .map_err(|e| FileError::Encode(e.to_string()))?;
+    let mut out = Vec::with_capacity(FILE_HEADER_LEN + payload.len());
+    out.extend_from_slice(&FILE_MAGIC);
+    out.extend_from_slice(&tag);
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&checksum(&payload));
+    out.extend_from_slice(&payload);
+    Ok(out)
+}
+
+/// Open a sealed file of kind `tag` and `version`; total: any byte string gives the body or a
+/// [`FileError`].
+pub fn unseal<T: DeserializeOwned>(
+    tag: [u8; 4],
+    version: u16,
+    bytes: &[u8],
+) -> Result<T, FileError> {
+    if bytes.len() < FILE_HEADER_LEN {
+        return Err(FileError::Truncated {
+            have: bytes.len(),
+            want: FILE_HEADER_LEN,
+        });
+    }
+    let magic: [u8; 4] = bytes[0..4].try_into().expect("4 bytes");
+    if magic != FILE_MAGIC {
+        return Err(FileError::Magic(magic));
+    }
+    let found: [u8; 4] = bytes[4..8].try_into().expect("4 bytes");
+    if found != tag {
+        return Err(FileError::Tag {
+            found: String::from_utf8_lossy(&found).into_owned(),
+            want: String::from_utf8_lossy(&tag).into_owned(),
+        });
+    }
+    let v = u16::from_le_bytes(bytes[8..10].try_into().expect("2 bytes"));
+    if v != version {
+        return Err(FileError::Version {
+            found: v,
+            want: version,
+        });
+    }
+    let len = u64::from_le_bytes(bytes[10..18].try_into().expect("8 bytes"));
+    let payload = &bytes[FILE_HEADER_LEN..];
+    let want = FILE_HEADER_LEN as u64 + len;
+    if (bytes.len() as u64) < want {
+        return Err(FileError::Truncated {
+            have: bytes.len(),
+            want: want.min(usize::MAX as u64) as usize,
+        });
+    }
+    if payload.len() as u64 > len {
+        return Err(FileError::Trailing(payload.len() - len as usize));
+    }
+    if checksum(payload) != bytes[18..50] {
+        return Err(FileError::Checksum);
+    }
+    let (body, used): (T, usize) = bincode::serde::decode_from_slice(payload, file_cfg())
+        .map_err(|e| FileError::Body(e.to_string()))?;
+    if used != payload.len() {
+        return Err(FileError::Trailing(payload.len() - used));
+    }
+    Ok(body)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,5 +273,42 @@ mod tests {
         let at = HEADER_LEN + 1;
         f[at..at + 8].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(matches!(decode::<Probe>(&f), Err(CodecError::Body(_))));
+    }
+
+    #[test]
+    fn sealed_files_refuse_truncation_corruption_and_foreign_files() {
+        let p = Probe {
+            a: 3,
+            v: vec![0.25; 10],
+        };
+        let f = seal(*b"TEST", 2, &p).unwrap();
+        assert_eq!(unseal::<Probe>(*b"TEST", 2, &f).unwrap(), p);
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 2, &f[..f.len() - 1]),
+            Err(FileError::Truncated { .. })
+        ));
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 2, &f[..20]),
+            Err(FileError::Truncated { .. })
+        ));
+        let mut g = f.clone();
+        *g.last_mut().unwrap() ^= 1;
+        assert_eq!(unseal::<Probe>(*b"TEST", 2, &g), Err(FileError::Checksum));
+        assert!(matches!(
+            unseal::<Probe>(*b"OTHR", 2, &f),
+            Err(FileError::Tag { .. })
+        ));
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 3, &f),
+            Err(FileError::Version { found: 2, want: 3 })
+        ));
+        assert!(matches!(
+            unseal::<Probe>(
+                *b"TEST",
+                2,
+                b"hello world, this is not a sealed file at all......"
+            ),
+            Err(FileError::Magic(_))
+        ));
     }
 }

@@ -12,7 +12,7 @@ pub mod process;
 pub mod topic;
 pub mod transport;
 
-pub use codec::{decode, decode_header, encode, CodecError, Header};
+pub use codec::{decode, decode_header, encode, seal, unseal, CodecError, FileError, Header};
 pub use messages::Kind;
 pub use topic::Topic;
 pub use transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};

@@ -148,6 +148,15 @@ pub struct Report {
     pub bq: f64,
     /// Learning tuples received and merged (PTL).
     pub tuples_merged: u64,
+    /// Behaviour prediction (Table 3): prediction events (PN), seconds in the prediction loop
+    /// (PT), seconds of candidate training (MT), scored hits and misses, and each candidate
+    /// model's confidence; zero / empty without prediction.
+    pub predictions: u64,
+    pub prediction_s: f64,
+    pub train_s: f64,
+    pub prediction_hits: u64,
+    pub prediction_misses: u64,
+    pub confidences: Vec<i32>,
 }
 
 /// Student → teacher: "what would you do in my state?"
@@ -166,6 +175,9 @@ pub struct DemoRequest {
 pub struct Demo {
     pub corr: u64,
     pub action: u8,
+    /// The actions the teacher's behaviour prediction kept for the student (5-bit mask; all
+    /// of the student's valid actions without prediction): variation draws from these.
+    pub allowed: u8,
 }
 
 /// World → all agents.

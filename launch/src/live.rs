@@ -55,7 +55,8 @@ pub fn run_in_process(
     let agents_view = sc.agents_view();
     let mut agents: Vec<AgentNode> = (0..sc.agents())
         .map(|i| AgentNode::new(&agents_view, i, run_id))
-        .collect();
+        .collect::<Result<_, _>>()
+        .map_err(Failure::Config)?;
     let mut world = WorldNode::new(sc.world(), run_id);
     if let Some(f) = on_mission {
         world = world.on_progress(move |pr| f(pr.missions_done, pr.recent_success));
@@ -151,6 +152,12 @@ pub fn write_run_outputs(
                 "rejected_frames": rep.map(|x| x.rejected_frames),
                 "tuples_merged": rep.map(|x| x.tuples_merged),
                 "aq": rep.map(|x| x.aq),
+                "predictions": rep.map(|x| x.predictions),
+                "prediction_s": rep.map(|x| x.prediction_s),
+                "train_s": rep.map(|x| x.train_s),
+                "prediction_hits": rep.map(|x| x.prediction_hits),
+                "prediction_misses": rep.map(|x| x.prediction_misses),
+                "confidences": rep.map(|x| x.confidences.clone()),
             })
         })
         .collect();

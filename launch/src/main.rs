@@ -335,6 +335,7 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
         set.push(format!("missions={m}"));
     }
     let sc = memas_launch::scenario::resolve(a.config.as_deref(), &set)?;
+    memas_launch::scenario::check_files(&sc)?;
     let command = if multi_process { "launch" } else { "run" };
     let dir = output::out_dir(a.out.clone(), command).map_err(|e| Failure::Io(e.to_string()))?;
     let run_id = live::new_run_id();

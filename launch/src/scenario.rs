@@ -112,12 +112,59 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
     sc.world()
         .validate()
         .map_err(|e| Failure::Config(format!("{}: {}", e.key, e.message)))?;
+    let mut sc = sc;
+    if sc.navigator.prediction.enabled {
+        // behaviour prediction reads the world's snapshot (spec §5.2)
+        sc.snapshot_in_obs = true;
+    }
+    sc.navigator
+        .prediction
+        .validate(sc.navigators)
+        .map_err(|(k, m)| Failure::Config(format!("{k}: {m}")))?;
     if !(0.0..=1.0).contains(&sc.navigator.variation_prob) {
         return Err(Failure::Config(
             "navigator.variation_prob: must be within [0, 1]".into(),
         ));
     }
     Ok(sc)
+}
+
+/// Check the files a scenario reads (predator checkpoints, opponent data) before anything is
+/// written: a missing, truncated, corrupt or foreign file is a config error naming the key and
+/// the file.
+pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
+    use memas_agents::prediction::ModelName;
+    use memas_agents::scenario::PredatorPolicy;
+    use memas_agents::store;
+    let p = &sc.navigator.prediction;
+    let names: Vec<ModelName> = if p.enabled {
+        (0..sc.navigators)
+            .flat_map(|i| p.models_of(i).iter().filter_map(|n| ModelName::parse(n)))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let needs_ck =
+        sc.predator.policy == PredatorPolicy::Frozen || names.contains(&ModelName::Actual);
+    if needs_ck {
+        if sc.predator.checkpoints.is_empty() {
+            return Err(Failure::Config(
+                "predator.checkpoints: needed by frozen predators and the `actual` model".into(),
+            ));
+        }
+        store::load_predators(Path::new(&sc.predator.checkpoints), sc.predators)
+            .map_err(|e| Failure::Config(format!("predator.checkpoints: {e}")))?;
+    }
+    if names.iter().any(|m| m.needs_data()) {
+        if p.data.is_empty() {
+            return Err(Failure::Config(
+                "navigator.prediction.data: the candidate models need opponent data".into(),
+            ));
+        }
+        store::load_opponent_data(Path::new(&p.data))
+            .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
+    }
+    Ok(())
 }
 
 impl Scenario {

@@ -18,4 +18,4 @@ pub use mission::{
     ConfigError, Mission, NavigatorResult, Observation, Phase, RewardMode, RuleError, TaskConfig,
     Transition,
 };
-pub use snapshot::{Body, Field, Outcome, Role, Snapshot, SonarKind, StateLayout};
+pub use snapshot::{Body, Field, Outcome, PhaseView, Role, Snapshot, SonarKind, StateLayout};

@@ -322,10 +322,7 @@ impl Mission {
             }
             if self.acting(i) {
                 self.in_phase[i] = true;
-                if self.snap.valid_actions(i).is_empty() {
-                    let b = &mut self.snap.bodies[i];
-                    b.heading = b.heading.turn(4);
-                }
+                self.snap.bodies[i].heading = self.snap.phase_heading(i);
                 out.push(i);
             } else if !self.told_end[i] {
                 out.push(i);

@@ -152,6 +152,22 @@ impl StateLayout {
     }
 }
 
+/// One body's view at the start of its phase ([`Snapshot::phase_view`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseView {
+    pub state: Vec<f64>,
+    pub valid: ActionSet,
+    pub cell: Cell,
+    pub heading: Heading,
+}
+
+impl PhaseView {
+    /// The cell action `a` leads to.
+    pub fn destination(&self, a: Action) -> Cell {
+        a.apply(self.cell, self.heading).0
+    }
+}
+
 /// Field geometry: width × height cells, mines and the flag.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Field {
@@ -289,6 +305,45 @@ impl Snapshot {
             bearing[0] = 1.0;
         }
         out.extend_from_slice(&bearing);
+    }
+
+    /// The heading body `i` acts with in its next phase: turned 180° when it faces a dead end
+    /// (spec §2, "dead end"; the same rule [`crate::Mission::begin_phase`] applies).
+    pub fn phase_heading(&self, i: usize) -> Heading {
+        let b = &self.bodies[i];
+        if self.valid_actions_at(b.cell, b.heading).is_empty() {
+            b.heading.turn(4)
+        } else {
+            b.heading
+        }
+    }
+
+    /// What body `i` will see and may do at the start of its next phase: its state and valid
+    /// actions after any dead-end turn, with the cell and heading its action applies to.
+    /// Behaviour prediction (spec §5.2) reads an opponent through this, so the agents never
+    /// restate the world's rules.
+    pub fn phase_view(&self, i: usize, layout: &StateLayout) -> PhaseView {
+        let h = self.phase_heading(i);
+        let cell = self.bodies[i].cell;
+        let mut state = Vec::with_capacity(layout.len());
+        self.sense_at_into(i, cell, h, layout, &mut state);
+        PhaseView {
+            state,
+            valid: self.valid_actions_at(cell, h),
+            cell,
+            heading: h,
+        }
+    }
+
+    /// A copy with body `i` moved by action `a` (a virtual move, spec §5.2: the other bodies
+    /// unchanged, no outcome applied).
+    pub fn with_move(&self, i: usize, a: Action) -> Snapshot {
+        let mut s = self.clone();
+        let b = &mut s.bodies[i];
+        let (c, h) = a.apply(b.cell, b.heading);
+        b.cell = c;
+        b.heading = h;
+        s
     }
 
     /// Convenience: the state vector of body `i` as a new vector.

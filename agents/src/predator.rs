@@ -1,0 +1,224 @@
+//! Predators (spec §3.6, §5.1): the scripted `chase` stand-in, TD-FALCON predators learning
+//! during pre-training, and frozen pre-trained predators that act greedily with ties to the
+//! lowest index — so the navigators' "actual model" predicts them exactly — and can record
+//! their ⟨S, A, R⟩ instances (R = their own Q estimate) as the opponent data D.
+
+use memas_world::rng::stream;
+use memas_world::{Action, Observation, ACTIONS};
+use serde::{Deserialize, Serialize};
+
+use crate::falcon::Falcon;
+use crate::scenario::{PredatorPolicy, PredatorSpec};
+use crate::td::{greedy, TdAgent};
+
+/// One recorded opponent instance ⟨S, A, R⟩ (spec §5.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Instance {
+    pub state: Vec<f64>,
+    pub action: u8,
+    /// The predator's own Q estimate for (S, A).
+    pub q: f64,
+}
+
+/// A pre-trained predator's learning state, as saved by `memas train-predators`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredatorCheckpoint {
+    /// The predator's index among the predators.
+    pub id: usize,
+    /// Root seed and missions of the training run.
+    pub seed: u64,
+    pub missions: u64,
+    pub falcon: Falcon,
+}
+
+enum Brain {
+    Chase,
+    Learn(Box<TdAgent<Falcon>>),
+    Frozen {
+        falcon: Box<Falcon>,
+        record: Option<Vec<Instance>>,
+    },
+}
+
+/// A predator's decision maker.
+pub struct Predator {
+    /// Index among the predators.
+    pub id: usize,
+    brain: Brain,
+    missions: u64,
+}
+
+impl Predator {
+    /// Predator `id` of a run with root seed `seed`. A frozen predator needs its checkpoint
+    /// (`frozen`), loaded by the caller.
+    pub fn new(id: usize, seed: u64, spec: &PredatorSpec, frozen: Option<Falcon>) -> Predator {
+        let brain = match spec.policy {
+            PredatorPolicy::Chase => Brain::Chase,
+            PredatorPolicy::Learn => Brain::Learn(Box::new(TdAgent::new(
+                Falcon::new(
+                    memas_world::StateLayout::adapted().len(),
+                    spec.falcon.clone(),
+                ),
+                spec.td,
+                stream(seed, "predator", id as u64, "policy"),
+            ))),
+            PredatorPolicy::Frozen => Brain::Frozen {
+                falcon: Box::new(frozen.expect("a frozen predator is given its checkpoint")),
+                record: (!spec.record.is_empty()).then(Vec::new),
+            },
+        };
+        Predator {
+            id,
+            brain,
+            missions: 0,
+        }
+    }
+
+    /// Act on an observation (and, when learning, learn the previous transition first). The
+    /// last observation of a mission returns `None`.
+    pub fn observe(&mut self, obs: &Observation) -> Option<Action> {
+        if !obs.active {
+            self.missions += 1;
+        }
+        match &mut self.brain {
+            Brain::Chase => obs.active.then(|| chase(obs)).flatten(),
+            Brain::Learn(td) => {
+                let a = td.step(obs);
+                if !obs.active {
+                    td.end_mission();
+                }
+                a
+            }
+            Brain::Frozen { falcon, record } => {
+                if !obs.active {
+                    return None;
+                }
+                let mut q = [0.0; ACTIONS];
+                falcon.q_values(&obs.state, &mut q);
+                let a = greedy(&q, obs.valid)?;
+                if let Some(r) = record {
+                    r.push(Instance {
+                        state: obs.state.clone(),
+                        action: a.index() as u8,
+                        q: q[a.index()],
+                    });
+                }
+                Some(a)
+            }
+        }
+    }
+
+    /// Committed F2 nodes (0 for the scripted policy).
+    pub fn codes(&self) -> usize {
+        match &self.brain {
+            Brain::Chase => 0,
+            Brain::Learn(td) => td.learner.committed(),
+            Brain::Frozen { falcon, .. } => falcon.committed(),
+        }
+    }
+
+    /// The learning state to save after pre-training (a learning predator only).
+    pub fn checkpoint(&self, seed: u64) -> Option<PredatorCheckpoint> {
+        match &self.brain {
+            Brain::Learn(td) => Some(PredatorCheckpoint {
+                id: self.id,
+                seed,
+                missions: self.missions,
+                falcon: td.learner.clone(),
+            }),
+            _ => None,
+        }
+    }
+
+    /// The instances recorded so far (a recording frozen predator only).
+    pub fn recorded(&self) -> Option<&[Instance]> {
+        match &self.brain {
+            Brain::Frozen {
+                record: Some(r), ..
+            } => Some(r),
+            _ => None,
+        }
+    }
+}
+
+/// The chase policy: the action whose new heading points closest to the relative bearing of
+/// the nearest active navigator (the bearing one-hot at the end of the state), among the valid
+/// ones; ties to the lowest index.
+pub fn chase(obs: &Observation) -> Option<Action> {
+    let b = obs.state.len().checked_sub(8)?;
+    let bearing = obs.state[b..].iter().position(|v| *v == 1.0)? as i32;
+    // relative bearing 0..8 → signed eighths in −3..=4; action a turns by a − 2
+    let want = if bearing > 4 { bearing - 8 } else { bearing };
+    obs.valid
+        .iter()
+        .min_by_key(|a| ((a.index() as i32 - 2) - want).abs())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use memas_world::{ActionSet, Transition};
+
+    fn obs(active: bool, valid: ActionSet, reward: f64, transition: Transition) -> Observation {
+        let mut state = vec![0.5; 30];
+        state.extend([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]); // target to the right
+        Observation {
+            agent: 3,
+            step: 0,
+            active,
+            reward,
+            transition,
+            outcome: None,
+            state,
+            valid,
+        }
+    }
+
+    #[test]
+    fn chase_turns_towards_the_bearing() {
+        let o = obs(true, ActionSet::ALL, 0.0, Transition::Continue);
+        assert_eq!(chase(&o), Some(Action::RIGHT));
+        let o = obs(
+            true,
+            ActionSet::from_bits(0b00111),
+            0.0,
+            Transition::Continue,
+        );
+        assert_eq!(chase(&o), Some(Action::FRONT));
+    }
+
+    #[test]
+    fn a_learning_predator_learns_a_capture_and_its_frozen_copy_replays_it_greedily() {
+        let spec = PredatorSpec {
+            policy: PredatorPolicy::Learn,
+            ..PredatorSpec::default()
+        };
+        let mut p = Predator::new(0, 5, &spec, None);
+        let a = p
+            .observe(&obs(true, ActionSet::ALL, 0.0, Transition::Continue))
+            .unwrap();
+        // the capture: reward 1, terminal success, then the mission's last observation
+        p.observe(&obs(false, ActionSet::EMPTY, 1.0, Transition::Success));
+        assert_eq!(p.codes(), 1);
+        let ck = p.checkpoint(5).unwrap();
+        assert_eq!((ck.id, ck.missions), (0, 1));
+        let frozen = PredatorSpec {
+            policy: PredatorPolicy::Frozen,
+            record: "data".into(),
+            ..PredatorSpec::default()
+        };
+        let mut f = Predator::new(0, 5, &frozen, Some(ck.falcon));
+        let o = obs(true, ActionSet::ALL, 0.0, Transition::Continue);
+        assert_eq!(f.observe(&o), Some(a));
+        assert_eq!(f.observe(&o), Some(a), "frozen and greedy: no exploration");
+        let rec = f.recorded().unwrap();
+        assert_eq!(rec.len(), 2);
+        assert_eq!(rec[0].action, a.index() as u8);
+        assert!(
+            rec[0].q > 0.5,
+            "R is the predator's Q estimate, {}",
+            rec[0].q
+        );
+        assert!(f.checkpoint(5).is_none());
+    }
+}

@@ -1,0 +1,683 @@
+//! Behaviour prediction (spec §5): candidate opponent models behind one trait, trained on the
+//! recorded opponent data D (§5.1), and the per-step prediction of Alg. 2 (§5.2) — detect
+//! the predators within the radius, choose a model ε-greedily by confidence, predict each
+//! detected predator's reply to each of the navigator's virtual moves, discard the moves that
+//! get it caught, and score the model when the predators have actually moved.
+//!
+//! Architecture invariant: the virtual moves go through the world crate's own rules
+//! ([`Snapshot::with_move`], [`Snapshot::phase_view`]); nothing here restates them.
+//!
+//! Determinism: a teacher may serve several students' requests for one step in any arrival
+//! order, so everything a prediction reads is fixed per step — the confidences and `eps_model`
+//! are frozen when the agent's own observation of the step arrives ([`Predictor::begin_step`]),
+//! a request's random model choice draws from a stream named after (mission, step, student),
+//! and the scores are applied at the next step in a canonical order (own first, then by
+//! student).
+
+use std::time::{Duration, Instant};
+
+use memas_world::rng::{stream, StreamRng};
+use memas_world::{Action, ActionSet, Cell, Outcome, Role, Snapshot, StateLayout, ACTIONS};
+use rand::Rng;
+
+use crate::falcon::{Falcon, FalconParams};
+use crate::mlp::{BpQ, MlpParams};
+use crate::predator::Instance;
+use crate::scenario::{PredictionScore, PredictionSpec};
+use crate::td::{greedy, EpsSchedule};
+
+/// A candidate model's name, as written in `navigator.prediction.models`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ModelName {
+    /// A FALCON candidate trained on D with this vigilance (Table 2).
+    Falcon(&'static str, [f64; 3]),
+    /// The BP-Q candidate (spec §2.1).
+    Mlp,
+    /// The predators' own pre-trained networks (Fig. 5's "actual model").
+    Actual,
+}
+
+/// Table 2's six FALCON candidates: Low, Medium and High pairs.
+pub const FALCON_CANDIDATES: [(&str, [f64; 3]); 6] = [
+    ("L1", [0.05, 0.05, 0.05]),
+    ("L2", [0.05, 0.05, 0.1]),
+    ("M1", [0.2, 0.2, 0.5]),
+    ("M2", [0.5, 0.5, 0.5]),
+    ("H1", [0.5, 0.5, 0.9]),
+    ("H2", [0.9, 0.9, 0.9]),
+];
+
+impl ModelName {
+    pub fn parse(s: &str) -> Option<ModelName> {
+        match s {
+            "mlp" => Some(ModelName::Mlp),
+            "actual" => Some(ModelName::Actual),
+            _ => FALCON_CANDIDATES
+                .iter()
+                .find(|(n, _)| *n == s)
+                .map(|(n, v)| ModelName::Falcon(n, *v)),
+        }
+    }
+
+    /// Does this model need the opponent data D?
+    pub fn needs_data(self) -> bool {
+        !matches!(self, ModelName::Actual)
+    }
+}
+
+/// A model of the opponents' policy (spec §5.1).
+pub trait OpponentModel: Send {
+    fn name(&self) -> &str;
+    /// The action predator `opponent` (its index among the predators) takes in `state` among
+    /// `valid`: the model's greedy choice, ties to the lowest index.
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action>;
+    /// The model's size (committed F2 nodes, or hidden units).
+    fn codes(&self) -> usize;
+}
+
+/// A FALCON candidate: one LEARN-mode presentation of every ⟨S, A, R⟩ with its own vigilance.
+pub struct FalconModel {
+    name: String,
+    falcon: Falcon,
+}
+
+impl FalconModel {
+    pub fn train(name: &str, vigilance: [f64; 3], data: &[Instance]) -> FalconModel {
+        let params = FalconParams {
+            vigilance,
+            ..FalconParams::default()
+        };
+        let mut falcon = Falcon::new(StateLayout::adapted().len(), params);
+        for d in data {
+            if let Some(a) = Action::new(d.action) {
+                falcon.learn(&d.state, a, d.q);
+            }
+        }
+        FalconModel {
+            name: name.into(),
+            falcon,
+        }
+    }
+}
+
+impl OpponentModel for FalconModel {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let mut q = [0.0; ACTIONS];
+        self.falcon.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.falcon.committed()
+    }
+}
+
+/// The BP-Q candidate: `epochs` online passes of backpropagation over D.
+pub struct MlpModel {
+    net: BpQ,
+}
+
+impl MlpModel {
+    pub fn train(
+        params: MlpParams,
+        data: &[Instance],
+        epochs: usize,
+        rng: &mut impl Rng,
+    ) -> MlpModel {
+        let mut net = BpQ::new(StateLayout::adapted(), params, rng);
+        for _ in 0..epochs {
+            for d in data {
+                if let Some(a) = Action::new(d.action) {
+                    net.learn(&d.state, a, d.q);
+                }
+            }
+        }
+        MlpModel { net }
+    }
+}
+
+impl OpponentModel for MlpModel {
+    fn name(&self) -> &str {
+        "mlp"
+    }
+    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let mut q = [0.0; ACTIONS];
+        self.net.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.net.hidden()
+    }
+}
+
+/// The actual model: each predator's own frozen network, played exactly as the predator plays
+/// it (greedy, ties to the lowest index).
+pub struct ActualModel {
+    predators: Vec<Falcon>,
+}
+
+impl ActualModel {
+    pub fn new(predators: Vec<Falcon>) -> ActualModel {
+        ActualModel { predators }
+    }
+}
+
+impl OpponentModel for ActualModel {
+    fn name(&self) -> &str {
+        "actual"
+    }
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let f = self.predators.get(opponent)?;
+        let mut q = [0.0; ACTIONS];
+        f.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.predators.iter().map(|f| f.committed()).sum()
+    }
+}
+
+/// Build navigator `index`'s candidate models from their names, training each on `data`;
+/// returns the models and the training wall time (MT, Table 3).
+pub fn build_models(
+    names: &[String],
+    data: &[Instance],
+    actual: Option<&[Falcon]>,
+    mlp: &MlpParams,
+    mlp_epochs: usize,
+    seed: u64,
+    index: usize,
+) -> Result<(Vec<Box<dyn OpponentModel>>, Duration), String> {
+    let t0 = Instant::now();
+    let mut out: Vec<Box<dyn OpponentModel>> = Vec::new();
+    for n in names {
+        let m: Box<dyn OpponentModel> = match ModelName::parse(n) {
+            Some(ModelName::Falcon(name, v)) => Box::new(FalconModel::train(name, v, data)),
+            Some(ModelName::Mlp) => Box::new(MlpModel::train(
+                mlp.clone(),
+                data,
+                mlp_epochs,
+                &mut stream(seed, "navigator", index as u64, "candidate-mlp"),
+            )),
+            Some(ModelName::Actual) => Box::new(ActualModel::new(
+                actual
+                    .ok_or("the `actual` model needs predator.checkpoints")?
+                    .to_vec(),
+            )),
+            None => return Err(format!("unknown model `{n}`")),
+        };
+        out.push(m);
+    }
+    Ok((out, t0.elapsed()))
+}
+
+/// Behaviour prediction counters (Table 3).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PredictionCounters {
+    /// PN: prediction events, own and as a teacher.
+    pub predictions: u64,
+    /// PT: wall time in the prediction loop.
+    pub time: Duration,
+    /// MT: wall time of candidate training.
+    pub train: Duration,
+    /// Scored predictions that were right / wrong.
+    pub hits: u64,
+    pub misses: u64,
+    /// Actions discarded as failing.
+    pub discarded: u64,
+}
+
+/// Who a prediction is made for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Asker {
+    /// The agent itself.
+    Own,
+    /// A student's request for (mission, step).
+    Student {
+        index: usize,
+        mission: u64,
+        step: u32,
+    },
+}
+
+/// The result of one prediction event: the allowed actions, and for each action the
+/// predicted cells of the detected opponents (body index, cell).
+#[derive(Debug, Clone)]
+pub struct Filtered {
+    pub allowed: ActionSet,
+    model: usize,
+    subject: usize,
+    predicted: [Vec<(usize, Cell)>; ACTIONS],
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    asker: Asker,
+    model: usize,
+    subject: usize,
+    predicted: Vec<(usize, Cell)>,
+}
+
+/// One agent's behaviour prediction state: its models, their confidences, `eps_model`.
+pub struct Predictor {
+    models: Vec<Box<dyn OpponentModel>>,
+    conf: Vec<i32>,
+    /// `eps_model` as frozen for the current step, and the prediction events since.
+    eps_model: f64,
+    events: u64,
+    schedule: EpsSchedule,
+    radius: i32,
+    limit: i32,
+    score: PredictionScore,
+    seed: u64,
+    index: usize,
+    rng: StreamRng,
+    pending: Vec<Pending>,
+    layout: StateLayout,
+    pub counters: PredictionCounters,
+}
+
+impl Predictor {
+    /// Navigator `index`'s predictor over `models` (trained in `train` wall time).
+    pub fn new(
+        index: usize,
+        seed: u64,
+        spec: &PredictionSpec,
+        models: Vec<Box<dyn OpponentModel>>,
+        train: Duration,
+    ) -> Predictor {
+        Predictor {
+            conf: vec![0; models.len()],
+            models,
+            eps_model: spec.eps_model.initial,
+            events: 0,
+            schedule: spec.eps_model,
+            radius: spec.radius,
+            limit: spec.conf_limit,
+            score: spec.score,
+            seed,
+            index,
+            rng: stream(seed, "navigator", index as u64, "model-choice"),
+            pending: Vec::new(),
+            layout: StateLayout::adapted(),
+            counters: PredictionCounters {
+                train,
+                ..PredictionCounters::default()
+            },
+        }
+    }
+
+    pub fn confidences(&self) -> &[i32] {
+        &self.conf
+    }
+
+    pub fn eps_model(&self) -> f64 {
+        self.eps_model
+    }
+
+    pub fn model_names(&self) -> Vec<String> {
+        self.models.iter().map(|m| m.name().to_string()).collect()
+    }
+
+    pub fn codes(&self) -> Vec<usize> {
+        self.models.iter().map(|m| m.codes()).collect()
+    }
+
+    /// The agent's observation of a new step arrived with `snap` (the predators have moved):
+    /// score the pending predictions (own first, then by student), then freeze the
+    /// confidences and `eps_model` for this step.
+    pub fn begin_step(&mut self, snap: &Snapshot) {
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.sort_by_key(|p| p.asker);
+        for p in pending {
+            let outcomes: Vec<bool> = match self.score {
+                PredictionScore::Cell => p
+                    .predicted
+                    .iter()
+                    .map(|&(o, c)| snap.bodies.get(o).is_some_and(|b| b.cell == c))
+                    .collect(),
+                PredictionScore::Survival => vec![snap
+                    .bodies
+                    .get(p.subject)
+                    .is_some_and(|b| b.ended != Some(Outcome::Captured))],
+            };
+            for ok in outcomes {
+                let c = &mut self.conf[p.model];
+                *c = (*c + if ok { 1 } else { -1 }).clamp(-self.limit, self.limit);
+                if ok {
+                    self.counters.hits += 1;
+                } else {
+                    self.counters.misses += 1;
+                }
+            }
+        }
+        for _ in 0..self.events {
+            self.eps_model = self.schedule.next(self.eps_model);
+        }
+        self.events = 0;
+    }
+
+    /// A mission ended: predictions that could not be scored are dropped.
+    pub fn end_mission(&mut self) {
+        self.pending.clear();
+    }
+
+    /// The detected opponents of body `subject`: predators within the radius (spec §9 #1).
+    fn detected(&self, snap: &Snapshot, subject: usize) -> Vec<usize> {
+        let me = snap.bodies[subject].cell;
+        snap.bodies
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.role == Role::Predator && b.cell.chebyshev(me) <= self.radius)
+            .map(|(o, _)| o)
+            .collect()
+    }
+
+    /// Alg. 2 lines 11–22 for body `subject` of `snap` with `valid` actions: `None` when no
+    /// opponent is detected, else the allowed actions (all of `valid` if every one fails).
+    pub fn filter(
+        &mut self,
+        snap: &Snapshot,
+        subject: usize,
+        valid: ActionSet,
+        asker: Asker,
+    ) -> Option<Filtered> {
+        if subject >= snap.bodies.len() || valid.is_empty() {
+            return None;
+        }
+        let opponents = self.detected(snap, subject);
+        if opponents.is_empty() {
+            return None;
+        }
+        let t0 = Instant::now();
+        let first_predator = snap
+            .bodies
+            .iter()
+            .position(|b| b.role == Role::Predator)
+            .unwrap_or(0);
+        let model = self.choose_model(asker);
+        self.events += 1;
+        self.counters.predictions += 1;
+        let m = &self.models[model];
+        let mut allowed = ActionSet::EMPTY;
+        let mut predicted: [Vec<(usize, Cell)>; ACTIONS] = Default::default();
+        for a in valid.iter() {
+            let moved = snap.with_move(subject, a);
+            let p = moved.bodies[subject].cell;
+            let mut ok = true;
+            for &o in &opponents {
+                let view = moved.phase_view(o, &self.layout);
+                let q = m
+                    .predict(o - first_predator, &view.state, view.valid)
+                    .map_or(view.cell, |ao| view.destination(ao));
+                if q == p || p == view.cell {
+                    ok = false;
+                }
+                predicted[a.index()].push((o, q));
+            }
+            if ok {
+                allowed.insert(a);
+            } else {
+                self.counters.discarded += 1;
+            }
+        }
+        if allowed.is_empty() {
+            allowed = valid;
+        }
+        self.counters.time += t0.elapsed();
+        Some(Filtered {
+            allowed,
+            model,
+            subject,
+            predicted,
+        })
+    }
+
+    /// Keep the predictions for the action actually chosen, to be scored next step.
+    pub fn commit(&mut self, f: Filtered, asker: Asker, chosen: Action) {
+        let Filtered {
+            model,
+            subject,
+            mut predicted,
+            ..
+        } = f;
+        self.pending.push(Pending {
+            asker,
+            model,
+            subject,
+            predicted: std::mem::take(&mut predicted[chosen.index()]),
+        });
+    }
+
+    /// Model choice (spec §5.2, §10 #1): with probability `eps_model` a uniform model, else
+    /// the most confident (ties to the lowest index).
+    fn choose_model(&mut self, asker: Asker) -> usize {
+        let n = self.models.len();
+        if n == 1 {
+            return 0;
+        }
+        let mut best = 0;
+        for k in 1..n {
+            if self.conf[k] > self.conf[best] {
+                best = k;
+            }
+        }
+        let eps = self.eps_model;
+        let mut request;
+        let rng = match asker {
+            Asker::Own => &mut self.rng,
+            Asker::Student {
+                index,
+                mission,
+                step,
+            } => {
+                request = stream(
+                    self.seed,
+                    "navigator",
+                    self.index as u64,
+                    &format!("model-choice/{mission}/{step}/{index}"),
+                );
+                &mut request
+            }
+        };
+        if rng.random::<f64>() < eps {
+            rng.random_range(0..n)
+        } else {
+            best
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use memas_world::{Body, Field, Heading};
+
+    /// Always predicts one fixed action.
+    struct Fixed(Action);
+    impl OpponentModel for Fixed {
+        fn name(&self) -> &str {
+            "fixed"
+        }
+        fn predict(&self, _: usize, _: &[f64], valid: ActionSet) -> Option<Action> {
+            valid.contains(self.0).then_some(self.0).or(valid.nth(0))
+        }
+        fn codes(&self) -> usize {
+            0
+        }
+    }
+
+    fn field() -> Field {
+        Field {
+            width: 8,
+            height: 8,
+            mines: vec![false; 64],
+            flag: Cell::new(7, 7),
+        }
+    }
+
+    /// A navigator at (3,3) facing north, a predator at (3,1) facing south.
+    fn snap() -> Snapshot {
+        Snapshot {
+            field: field(),
+            bodies: vec![
+                Body {
+                    role: Role::Navigator,
+                    cell: Cell::new(3, 3),
+                    heading: Heading::new(0),
+                    ended: None,
+                },
+                Body {
+                    role: Role::Predator,
+                    cell: Cell::new(3, 1),
+                    heading: Heading::new(4),
+                    ended: None,
+                },
+            ],
+        }
+    }
+
+    fn spec() -> PredictionSpec {
+        PredictionSpec {
+            enabled: true,
+            ..PredictionSpec::default()
+        }
+    }
+
+    #[test]
+    fn the_move_into_the_predicted_cell_is_discarded() {
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec(),
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let s = snap();
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        // the predator steps south to (3,2): moving front (north) to (3,2) is caught
+        let front = Action::FRONT;
+        assert!(!f.allowed.contains(front), "{:?}", f.allowed);
+        assert_eq!(f.allowed.len(), 4);
+        assert_eq!(p.counters.predictions, 1);
+        assert_eq!(p.counters.discarded, 1);
+    }
+
+    #[test]
+    fn no_opponent_in_radius_means_no_prediction() {
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec(),
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let mut s = snap();
+        s.bodies[1].cell = Cell::new(3, 0); // distance 3
+        assert!(p.filter(&s, 0, ActionSet::ALL, Asker::Own).is_none());
+        assert_eq!(p.counters.predictions, 0);
+    }
+
+    #[test]
+    fn when_every_move_fails_all_valid_moves_stay() {
+        // a model that always predicts the navigator's destination is impossible to dodge
+        // with only one valid action into the predator's path
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec(),
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let s = snap();
+        let only_front = ActionSet::from_bits(1 << Action::FRONT.index());
+        let f = p.filter(&s, 0, only_front, Asker::Own).unwrap();
+        assert_eq!(f.allowed, only_front);
+    }
+
+    #[test]
+    fn confidence_follows_the_outcome_and_is_clamped() {
+        let spec = PredictionSpec {
+            conf_limit: 2,
+            ..spec()
+        };
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec,
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let s = snap();
+        for k in 0..4 {
+            let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+            p.commit(f, Asker::Own, Action::LEFT);
+            // the predator did step south as predicted
+            let mut next = s.clone();
+            next.bodies[1].cell = Cell::new(3, 2);
+            p.begin_step(&next);
+            assert_eq!(p.confidences()[0], (k + 1).min(2));
+        }
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::LEFT);
+        p.begin_step(&s); // it stayed: a miss
+        assert_eq!(p.confidences()[0], 1);
+        assert_eq!((p.counters.hits, p.counters.misses), (4, 1));
+    }
+
+    #[test]
+    fn eps_model_decays_per_prediction_at_the_next_step() {
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec(),
+            vec![
+                Box::new(Fixed(Action::FRONT)),
+                Box::new(Fixed(Action::LEFT)),
+            ],
+            Duration::ZERO,
+        );
+        let s = snap();
+        for _ in 0..3 {
+            p.filter(&s, 0, ActionSet::ALL, Asker::Own);
+        }
+        assert_eq!(p.eps_model(), 1.0, "frozen within the step");
+        p.begin_step(&s);
+        assert!((p.eps_model() - (1.0 - 3.0 * 0.0005)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_students_request_gets_the_same_model_whatever_else_happened_in_the_step() {
+        let models = || -> Vec<Box<dyn OpponentModel>> {
+            vec![
+                Box::new(Fixed(Action::FRONT)),
+                Box::new(Fixed(Action::LEFT)),
+                Box::new(Fixed(Action::RIGHT)),
+            ]
+        };
+        let s = snap();
+        let ask = |p: &mut Predictor, student| {
+            p.filter(
+                &s,
+                0,
+                ActionSet::ALL,
+                Asker::Student {
+                    index: student,
+                    mission: 4,
+                    step: 2,
+                },
+            )
+            .unwrap()
+            .model
+        };
+        let mut a = Predictor::new(2, 9, &spec(), models(), Duration::ZERO);
+        let mut b = Predictor::new(2, 9, &spec(), models(), Duration::ZERO);
+        let a0 = ask(&mut a, 0);
+        let a1 = ask(&mut a, 1);
+        let b1 = ask(&mut b, 1);
+        let b0 = ask(&mut b, 0);
+        assert_eq!((a0, a1), (b0, b1));
+    }
+}

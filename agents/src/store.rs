@@ -1,0 +1,126 @@
+//! The agents' files (spec §5.1): predator checkpoints and the opponent data D, sealed by the
+//! bus codec (versioned, checksummed; DESIGN.md invariant 5) and written atomically. A
+//! truncated, corrupt or foreign file is refused with an error naming the file.
+
+use std::path::{Path, PathBuf};
+
+use memas_bus::files::write_atomic;
+use memas_bus::{seal, unseal};
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use crate::predator::{Instance, PredatorCheckpoint};
+
+/// Sealed-file tag and version of a predator checkpoint.
+pub const PREDATOR_TAG: [u8; 4] = *b"PRED";
+pub const PREDATOR_VERSION: u16 = 1;
+/// Sealed-file tag and version of opponent data.
+pub const OPPONENT_TAG: [u8; 4] = *b"OPPD";
+pub const OPPONENT_VERSION: u16 = 1;
+
+/// The opponent data D: every recorded ⟨S, A, R⟩, predators in index order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OpponentData {
+    pub seed: u64,
+    /// Recording missions.
+    pub missions: u64,
+    pub instances: Vec<Instance>,
+}
+
+/// Predator `id`'s checkpoint file in `dir`.
+pub fn predator_path(dir: &Path, id: usize) -> PathBuf {
+    dir.join(format!("predator-{id}.ckpt"))
+}
+
+/// Predator `id`'s recorded instances in `dir`.
+pub fn instances_path(dir: &Path, id: usize) -> PathBuf {
+    dir.join(format!("predator-{id}.instances"))
+}
+
+fn save<T: Serialize>(path: &Path, tag: [u8; 4], version: u16, body: &T) -> Result<(), String> {
+    let bytes = seal(tag, version, body).map_err(|e| format!("{}: {e}", path.display()))?;
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    write_atomic(path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn load<T: DeserializeOwned>(path: &Path, tag: [u8; 4], version: u16) -> Result<T, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    unseal(tag, version, &bytes).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+pub fn save_predator(path: &Path, ck: &PredatorCheckpoint) -> Result<(), String> {
+    save(path, PREDATOR_TAG, PREDATOR_VERSION, ck)
+}
+
+/// Load a predator checkpoint; it must be predator `id`'s.
+pub fn load_predator(path: &Path, id: usize) -> Result<PredatorCheckpoint, String> {
+    let ck: PredatorCheckpoint = load(path, PREDATOR_TAG, PREDATOR_VERSION)?;
+    if ck.id != id {
+        return Err(format!(
+            "{}: the checkpoint of predator {}, expected predator {id}",
+            path.display(),
+            ck.id
+        ));
+    }
+    Ok(ck)
+}
+
+/// Every predator's network from `dir` (the navigators' actual model).
+pub fn load_predators(dir: &Path, predators: usize) -> Result<Vec<PredatorCheckpoint>, String> {
+    (0..predators)
+        .map(|k| load_predator(&predator_path(dir, k), k))
+        .collect()
+}
+
+pub fn save_opponent_data(path: &Path, d: &OpponentData) -> Result<(), String> {
+    save(path, OPPONENT_TAG, OPPONENT_VERSION, d)
+}
+
+pub fn load_opponent_data(path: &Path) -> Result<OpponentData, String> {
+    load(path, OPPONENT_TAG, OPPONENT_VERSION)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::falcon::{Falcon, FalconParams};
+
+    #[test]
+    fn a_checkpoint_round_trips_and_a_damaged_one_names_its_file() {
+        let dir = std::env::temp_dir().join(format!("memas-store-{}", std::process::id()));
+        let ck = PredatorCheckpoint {
+            id: 1,
+            seed: 7,
+            missions: 3,
+            falcon: Falcon::new(38, FalconParams::default()),
+        };
+        let p = predator_path(&dir, 1);
+        save_predator(&p, &ck).unwrap();
+        assert_eq!(load_predator(&p, 1).unwrap(), ck);
+        assert!(load_predator(&p, 0)
+            .unwrap_err()
+            .contains("expected predator 0"));
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+        let e = load_predator(&p, 1).unwrap_err();
+        assert!(
+            e.contains("predator-1.ckpt") && e.contains("truncated"),
+            "{e}"
+        );
+        // opponent data is not a checkpoint
+        let d = dir.join("d.bin");
+        save_opponent_data(
+            &d,
+            &OpponentData {
+                seed: 1,
+                missions: 0,
+                instances: vec![],
+            },
+        )
+        .unwrap();
+        let e = load_predator(&d, 1).unwrap_err();
+        assert!(e.contains("expected a PRED file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
