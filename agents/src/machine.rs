@@ -82,6 +82,8 @@ pub struct Navigator {
     asked: Option<(Vec<f64>, ActionSet)>,
     pub ae: AeState,
     pub counters: Counters,
+    /// The current mission (set by [`Navigator::begin_mission`]).
+    mission: u64,
     /// Behaviour prediction (spec §5.2), when the navigator has candidate models.
     pub predictor: Option<Predictor>,
 }
@@ -113,6 +115,7 @@ impl Navigator {
             ae: AeState::default(),
             counters: Counters::default(),
             predictor: None,
+            mission: 0,
         }
     }
 
@@ -143,6 +146,7 @@ impl Navigator {
     /// A mission starts: fix the fitness table for it (spec §4), and at an epoch boundary
     /// re-evaluate the AE advisor (spec §6). `peers[i]` is navigator i's last report.
     pub fn begin_mission(&mut self, mission: u64, peers: &[Peer]) {
+        self.mission = mission;
         self.fitness_table = peers.iter().map(|p| p.fitness).collect();
         let own = self.fitness();
         if let Some(me) = self.fitness_table.get_mut(self.index) {
@@ -171,9 +175,6 @@ impl Navigator {
         }
         self.td.end_mission();
         self.asked = None;
-        if let Some(p) = &mut self.predictor {
-            p.end_mission();
-        }
     }
 
     /// Learn from `obs`, then decide (spec §2, Alg. 1; §6 for AE; Alg. 2 when the navigator
@@ -186,7 +187,7 @@ impl Navigator {
     ) -> (Decision, Option<Tuple>) {
         let learned = self.td.learn_from(obs);
         if let (Some(p), Some(s)) = (&mut self.predictor, snap) {
-            p.begin_step(s);
+            p.begin_step(s, self.mission, obs.step);
         }
         if !obs.active {
             self.end_mission(obs.outcome == Some(Outcome::Success));

@@ -23,7 +23,7 @@ use rand::Rng;
 use crate::falcon::{Falcon, FalconParams};
 use crate::mlp::{BpQ, MlpParams};
 use crate::predator::Instance;
-use crate::scenario::{PredictionScore, PredictionSpec};
+use crate::scenario::{PredictionScore, PredictionSpec, Readout};
 use crate::td::{greedy, EpsSchedule};
 
 /// A candidate model's name, as written in `navigator.prediction.models`.
@@ -79,10 +79,16 @@ pub trait OpponentModel: Send {
 pub struct FalconModel {
     name: String,
     falcon: Falcon,
+    readout: Readout,
 }
 
 impl FalconModel {
-    pub fn train(name: &str, vigilance: [f64; 3], data: &[Instance]) -> FalconModel {
+    pub fn train(
+        name: &str,
+        vigilance: [f64; 3],
+        data: &[Instance],
+        readout: Readout,
+    ) -> FalconModel {
         let params = FalconParams {
             vigilance,
             ..FalconParams::default()
@@ -96,6 +102,7 @@ impl FalconModel {
         FalconModel {
             name: name.into(),
             falcon,
+            readout,
         }
     }
 }
@@ -105,6 +112,15 @@ impl OpponentModel for FalconModel {
         &self.name
     }
     fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        if self.readout == Readout::Direct {
+            if let Some(a) = self
+                .falcon
+                .direct_access(state)
+                .filter(|a| valid.contains(*a))
+            {
+                return Some(a);
+            }
+        }
         let mut q = [0.0; ACTIONS];
         self.falcon.q_values(state, &mut q);
         greedy(&q, valid)
@@ -181,9 +197,11 @@ impl OpponentModel for ActualModel {
 
 /// Build navigator `index`'s candidate models from their names, training each on `data`;
 /// returns the models and the training wall time (MT, Table 3).
+#[allow(clippy::too_many_arguments)]
 pub fn build_models(
     names: &[String],
     data: &[Instance],
+    readout: Readout,
     actual: Option<&[Falcon]>,
     mlp: &MlpParams,
     mlp_epochs: usize,
@@ -194,7 +212,9 @@ pub fn build_models(
     let mut out: Vec<Box<dyn OpponentModel>> = Vec::new();
     for n in names {
         let m: Box<dyn OpponentModel> = match ModelName::parse(n) {
-            Some(ModelName::Falcon(name, v)) => Box::new(FalconModel::train(name, v, data)),
+            Some(ModelName::Falcon(name, v)) => {
+                Box::new(FalconModel::train(name, v, data, readout))
+            }
             Some(ModelName::Mlp) => Box::new(MlpModel::train(
                 mlp.clone(),
                 data,
@@ -254,6 +274,8 @@ pub struct Filtered {
 
 #[derive(Debug, Clone)]
 struct Pending {
+    /// The (mission, step) the prediction was made for.
+    at: (u64, u32),
     asker: Asker,
     model: usize,
     subject: usize,
@@ -275,6 +297,8 @@ pub struct Predictor {
     index: usize,
     rng: StreamRng,
     pending: Vec<Pending>,
+    /// (mission, step) of the agent's own current observation.
+    now: (u64, u32),
     layout: StateLayout,
     pub counters: PredictionCounters,
 }
@@ -301,6 +325,7 @@ impl Predictor {
             index,
             rng: stream(seed, "navigator", index as u64, "model-choice"),
             pending: Vec::new(),
+            now: (0, 0),
             layout: StateLayout::adapted(),
             counters: PredictionCounters {
                 train,
@@ -325,11 +350,14 @@ impl Predictor {
         self.models.iter().map(|m| m.codes()).collect()
     }
 
-    /// The agent's observation of a new step arrived with `snap` (the predators have moved):
-    /// score the pending predictions (own first, then by student), then freeze the
-    /// confidences and `eps_model` for this step.
-    pub fn begin_step(&mut self, snap: &Snapshot) {
+    /// The agent's observation of (mission, step) arrived with `snap` (the predators have
+    /// moved): score the predictions made for the previous step (own first, then by student;
+    /// older ones — made while this agent's own mission was over — cannot be scored and are
+    /// dropped), then freeze the confidences and `eps_model` for this step.
+    pub fn begin_step(&mut self, snap: &Snapshot, mission: u64, step: u32) {
+        self.now = (mission, step);
         let mut pending = std::mem::take(&mut self.pending);
+        pending.retain(|p| step > 0 && p.at == (mission, step - 1));
         pending.sort_by_key(|p| p.asker);
         for p in pending {
             let outcomes: Vec<bool> = match self.score {
@@ -357,11 +385,6 @@ impl Predictor {
             self.eps_model = self.schedule.next(self.eps_model);
         }
         self.events = 0;
-    }
-
-    /// A mission ended: predictions that could not be scored are dropped.
-    pub fn end_mission(&mut self) {
-        self.pending.clear();
     }
 
     /// The detected opponents of body `subject`: predators within the radius (spec §9 #1).
@@ -443,7 +466,12 @@ impl Predictor {
             mut predicted,
             ..
         } = f;
+        let at = match asker {
+            Asker::Own => self.now,
+            Asker::Student { mission, step, .. } => (mission, step),
+        };
         self.pending.push(Pending {
+            at,
             asker,
             model,
             subject,
@@ -617,14 +645,38 @@ mod tests {
             // the predator did step south as predicted
             let mut next = s.clone();
             next.bodies[1].cell = Cell::new(3, 2);
-            p.begin_step(&next);
+            p.begin_step(&next, 0, k as u32 + 1);
             assert_eq!(p.confidences()[0], (k + 1).min(2));
         }
         let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
         p.commit(f, Asker::Own, Action::LEFT);
-        p.begin_step(&s); // it stayed: a miss
+        p.begin_step(&s, 0, 5); // it stayed: a miss
         assert_eq!(p.confidences()[0], 1);
         assert_eq!((p.counters.hits, p.counters.misses), (4, 1));
+    }
+
+    #[test]
+    fn predictions_older_than_the_previous_step_are_dropped_unscored() {
+        let mut p = Predictor::new(
+            1,
+            1,
+            &spec(),
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let s = snap();
+        p.begin_step(&s, 0, 3);
+        // served while this teacher's own mission was over: step 7 of mission 0
+        let asker = Asker::Student {
+            index: 0,
+            mission: 0,
+            step: 7,
+        };
+        let f = p.filter(&s, 0, ActionSet::ALL, asker).unwrap();
+        p.commit(f, asker, Action::LEFT);
+        p.begin_step(&s, 1, 0);
+        assert_eq!((p.counters.hits, p.counters.misses), (0, 0));
+        assert_eq!(p.confidences()[0], 0);
     }
 
     #[test]
@@ -644,7 +696,7 @@ mod tests {
             p.filter(&s, 0, ActionSet::ALL, Asker::Own);
         }
         assert_eq!(p.eps_model(), 1.0, "frozen within the step");
-        p.begin_step(&s);
+        p.begin_step(&s, 0, 1);
         assert!((p.eps_model() - (1.0 - 3.0 * 0.0005)).abs() < 1e-12);
     }
 

@@ -66,6 +66,9 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
         return Ok(None);
     }
     let names = spec.models_of(index);
+    if names.is_empty() {
+        return Ok(None); // this navigator holds no model (e.g. Fig. 7's Navigator-Conv)
+    }
     let parsed: Vec<_> = names
         .iter()
         .map(|n| crate::prediction::ModelName::parse(n).ok_or(format!("unknown model `{n}`")))
@@ -95,6 +98,7 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     let (models, train) = build_models(
         names,
         &data,
+        spec.readout,
         actual.as_deref(),
         &sc.navigator.mlp,
         spec.mlp_epochs,

@@ -156,6 +156,18 @@ pub enum PredictionScore {
     Survival,
 }
 
+/// How a FALCON candidate reads out the opponent's action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Readout {
+    /// argmax over the opponent's valid actions of the model's Q(s, a) (spec §5.2).
+    #[default]
+    Q,
+    /// FALCON's direct code access (spec §1.7): the action of the node that best matches the
+    /// state; the Q readout when the uncommitted node wins or the action is not valid.
+    Direct,
+}
+
 /// `[navigator.prediction]`: behaviour prediction (spec §5.2) and its candidate models (§5.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -179,6 +191,8 @@ pub struct PredictionSpec {
     pub score: PredictionScore,
     /// Online passes over D when training the MLP candidate (spec §10 #17).
     pub mlp_epochs: usize,
+    /// How FALCON candidates read out the predicted action.
+    pub readout: Readout,
 }
 
 impl Default for PredictionSpec {
@@ -192,6 +206,7 @@ impl Default for PredictionSpec {
             conf_limit: 100,
             score: PredictionScore::Cell,
             mlp_epochs: 1,
+            readout: Readout::Q,
         }
     }
 }
@@ -212,10 +227,11 @@ impl PredictionSpec {
             return Ok(());
         }
         let key = |k: &str| format!("navigator.prediction.{k}");
-        if self.models.is_empty() || self.models.iter().any(|m| m.is_empty()) {
+        if self.models.iter().all(|m| m.is_empty()) {
             return Err((
                 key("models"),
-                "every navigator needs at least one model".into(),
+                "no candidate model (an empty list leaves that navigator without prediction)"
+                    .into(),
             ));
         }
         if self.models.len() != 1 && self.models.len() != navigators {

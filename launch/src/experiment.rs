@@ -18,57 +18,246 @@ use serde_json::{json, Value};
 use crate::live::{self, blocks, LaunchEnd};
 use crate::output::write_atomic;
 use crate::plot::{write_chart, Chart, Series};
+use crate::predators::{self, PredatorSet, Recipe};
 use crate::progress::Progress;
 use crate::scenario::{resolve, Scenario};
 use crate::stats::summarize;
 use crate::Failure;
 
-/// One method of an experiment: a name and the scenario overrides that make it.
+/// One scenario variant of an experiment, run once per seed.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub name: &'static str,
+    pub set: Vec<String>,
+}
+
+/// One curve / table row of an experiment: the navigators `navigators` (all if `None`) of
+/// run `run`, or the per-seed mean of other methods (`combine`, e.g. Fig. 6's AVG).
 #[derive(Debug, Clone)]
 pub struct Method {
     pub name: &'static str,
     pub label: &'static str,
-    pub set: Vec<String>,
+    pub run: &'static str,
+    pub navigators: Option<Vec<usize>>,
+    pub combine: Vec<&'static str>,
 }
 
-/// An experiment: its methods and base overrides.
+impl Method {
+    fn of_run(name: &'static str, label: &'static str) -> Method {
+        Method {
+            name,
+            label,
+            run: name,
+            navigators: None,
+            combine: Vec::new(),
+        }
+    }
+}
+
+/// An experiment: base overrides, its runs and the methods it reports.
 #[derive(Debug, Clone)]
 pub struct Experiment {
     pub name: &'static str,
     pub title: &'static str,
     pub base: Vec<String>,
+    pub runs: Vec<Run>,
     pub methods: Vec<Method>,
+    /// Frozen pre-trained predators and opponent data, made per seed (spec §5.1).
+    pub predators: bool,
+}
+
+fn variant(name: &'static str, set: &[&str]) -> Run {
+    Run {
+        name,
+        set: set.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+/// Overrides for behaviour prediction with these model lists (one for all navigators, or one
+/// per navigator; an empty list = no prediction for that navigator).
+fn models(lists: &[&[&str]]) -> String {
+    let inner: Vec<String> = lists
+        .iter()
+        .map(|l| {
+            format!(
+                "[{}]",
+                l.iter()
+                    .map(|m| format!("\"{m}\""))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        })
+        .collect();
+    format!("navigator.prediction.models=[{}]", inner.join(","))
+}
+
+const PREDICT: &str = "navigator.prediction.enabled=true";
+const ALONE: &str = "navigator.social=\"none\"";
+const DEMO: &str = "navigator.social=\"memas\"";
+
+fn predator_base(name: &str) -> Vec<String> {
+    vec![
+        format!("name=\"{name}\""),
+        "navigators=3".into(),
+        "predators=3".into(),
+        "field.size=12".into(),
+        "field.mines=6".into(),
+    ]
 }
 
 /// The experiments this build knows.
 pub fn by_name(name: &str) -> Result<Experiment, Failure> {
+    let all6: &[&str] = &["L1", "L2", "M1", "M2", "H1", "H2"];
+    let (l, m, h): (&[&str], &[&str], &[&str]) = (&["L1", "L2"], &["M1", "M2"], &["H1", "H2"]);
+    let simple = |runs: Vec<Run>, labels: &[&'static str]| -> Vec<Method> {
+        runs.iter()
+            .zip(labels)
+            .map(|(r, l)| Method::of_run(r.name, l))
+            .collect()
+    };
     match name {
-        "fig4" => Ok(Experiment {
-            name: "fig4",
-            title: "Fig. 4: six navigators, 12×12, 6 mines, no predators",
-            base: vec![
-                "name=\"fig4\"".into(),
-                "navigators=6".into(),
-                "predators=0".into(),
-                "field.size=12".into(),
-                "field.mines=6".into(),
-            ],
-            methods: [
-                ("conv", "Conventional MAS", "none"),
-                ("ae", "AE", "ae"),
-                ("ptl", "PTL", "ptl"),
-                ("memas", "MeMAS", "memas"),
+        "fig4" => {
+            let runs: Vec<Run> = [
+                ("conv", "none"),
+                ("ae", "ae"),
+                ("ptl", "ptl"),
+                ("memas", "memas"),
             ]
             .into_iter()
-            .map(|(name, label, social)| Method {
+            .map(|(name, social)| Run {
                 name,
-                label,
                 set: vec![format!("navigator.social={social}")],
             })
-            .collect(),
-        }),
-        "fig5" | "table2" | "table3" | "fig6" | "fig7" | "scaling" => Err(Failure::Config(format!(
-            "experiment {name}: not built yet (it needs the pre-trained predators and behaviour prediction of issue 5, or the scaling work of issue 6)"
+            .collect();
+            Ok(Experiment {
+                name: "fig4",
+                title: "Fig. 4: six navigators, 12×12, 6 mines, no predators",
+                base: vec![
+                    "name=\"fig4\"".into(),
+                    "navigators=6".into(),
+                    "predators=0".into(),
+                    "field.size=12".into(),
+                    "field.mines=6".into(),
+                ],
+                methods: simple(runs.clone(), &["Conventional MAS", "AE", "PTL", "MeMAS"]),
+                runs,
+                predators: false,
+            })
+        }
+        "fig5" => {
+            let actual = models(&[&["actual"]]);
+            let runs = vec![
+                variant("conv", &[ALONE]),
+                variant("bp", &[ALONE, PREDICT, &actual]),
+                variant("dl", &[DEMO]),
+                variant("bd", &[DEMO, PREDICT, &actual]),
+            ];
+            Ok(Experiment {
+                name: "fig5",
+                title: "Fig. 5: 3 navigators vs 3 pre-trained predators, actual predator model",
+                base: predator_base("fig5"),
+                methods: simple(
+                    runs.clone(),
+                    &["Navigator-Conv", "Navigator-BP", "Navigator-DL", "Navigator-BD"],
+                ),
+                runs,
+                predators: true,
+            })
+        }
+        "table2" | "fig6" | "table3" => {
+            let mut runs = Vec::new();
+            let mut methods = Vec::new();
+            if name == "table2" {
+                for (k, mname) in all6.iter().enumerate() {
+                    let r = ["s-l1", "s-l2", "s-m1", "s-m2", "s-h1", "s-h2"][k];
+                    let label = [
+                        "S (0.05,0.05,0.05)",
+                        "S (0.05,0.05,0.1)",
+                        "S (0.2,0.2,0.5)",
+                        "S (0.5,0.5,0.5)",
+                        "S (0.5,0.5,0.9)",
+                        "S (0.9,0.9,0.9)",
+                    ][k];
+                    runs.push(variant(r, &[ALONE, PREDICT, &models(&[&[mname]])]));
+                    methods.push(Method::of_run(r, label));
+                }
+            }
+            if name != "table3" {
+                for (r, label, set) in [("l", "Navigator-L", l), ("m", "Navigator-M", m), ("h", "Navigator-H", h)] {
+                    runs.push(variant(r, &[ALONE, PREDICT, &models(&[set])]));
+                    methods.push(Method::of_run(r, label));
+                }
+                methods.push(Method {
+                    name: "avg",
+                    label: "Navigator-AVG",
+                    run: "",
+                    navigators: None,
+                    combine: vec!["l", "m", "h"],
+                });
+            }
+            runs.push(variant("all", &[ALONE, PREDICT, &models(&[all6])]));
+            methods.push(Method::of_run("all", "Navigator-All"));
+            if name != "table2" {
+                runs.push(variant("dl", &[DEMO, PREDICT, &models(&[l, m, h])]));
+                methods.push(Method::of_run("dl", "Navigator-DL"));
+            }
+            let title = match name {
+                "table2" => "Table 2: single, per-set and all FALCON candidate models",
+                "fig6" => "Fig. 6: Navigator-L, M, H, AVG, All and DL",
+                _ => "Table 3: model training and prediction cost, Navigator-DL vs Navigator-All",
+            };
+            Ok(Experiment {
+                name: match name {
+                    "table2" => "table2",
+                    "fig6" => "fig6",
+                    _ => "table3",
+                },
+                title,
+                base: predator_base(name),
+                runs,
+                methods,
+                predators: true,
+            })
+        }
+        "fig7" => {
+            // one run per panel: navigator 0 predicts with FALCON (ρ of the predators), 1 with
+            // the MLP, 2 without models; and a run where every navigator holds both
+            let mixed = models(&[&["M1"], &["mlp"], &[]]);
+            let both = models(&[&["M1", "mlp"]]);
+            let runs = vec![
+                variant("mixed", &[ALONE, PREDICT, &mixed]),
+                variant("all", &[ALONE, PREDICT, &both]),
+                variant("mixed-dl", &[DEMO, PREDICT, &mixed]),
+                variant("all-dl", &[DEMO, PREDICT, &both]),
+            ];
+            let pick = |name, label, run, k: usize| Method {
+                name,
+                label,
+                run,
+                navigators: Some(vec![k]),
+                combine: Vec::new(),
+            };
+            let methods = vec![
+                pick("falcon", "Navigator-FALCON", "mixed", 0),
+                pick("mlp", "Navigator-MLP", "mixed", 1),
+                Method::of_run("all", "Navigator-All"),
+                pick("conv", "Navigator-Conv", "mixed", 2),
+                pick("falcon-dl", "Navigator-FALCON + DL", "mixed-dl", 0),
+                pick("mlp-dl", "Navigator-MLP + DL", "mixed-dl", 1),
+                Method::of_run("all-dl", "Navigator-All + DL"),
+                pick("conv-dl", "Navigator-Conv + DL", "mixed-dl", 2),
+            ];
+            Ok(Experiment {
+                name: "fig7",
+                title: "Fig. 7: FALCON and/or MLP candidate models, without and with demonstration learning",
+                base: predator_base("fig7"),
+                runs,
+                methods,
+                predators: true,
+            })
+        }
+        "scaling" => Err(Failure::Config(format!(
+            "experiment {name}: not built yet (the scaling work of issue 6)"
         ))),
         other => Err(Failure::Config(format!(
             "experiment: unknown experiment '{other}' (fig4, fig5, table2, table3, fig6, fig7, scaling)"
@@ -85,11 +274,14 @@ pub struct Options {
     pub in_process: bool,
     pub set: Vec<String>,
     pub out: PathBuf,
+    /// Predator pre-training and recording missions per seed (predator experiments).
+    pub train_missions: u64,
+    pub record_missions: u64,
 }
 
-/// One finished (method, seed) run.
+/// One finished (run, seed) run.
 struct RunDone {
-    method: usize,
+    run: usize,
     seed: u64,
     result: WorldResult,
     /// The run's own wall time (recorded when it ran, also when resumed).
@@ -97,12 +289,21 @@ struct RunDone {
     resumed: bool,
 }
 
-fn run_dir(out: &Path, m: &Method, seed: u64) -> PathBuf {
+fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
     out.join("runs").join(m.name).join(format!("seed-{seed}"))
 }
 
-fn scenario_for(e: &Experiment, m: &Method, o: &Options, seed: u64) -> Result<Scenario, Failure> {
+fn scenario_for(
+    e: &Experiment,
+    m: &Run,
+    o: &Options,
+    seed: u64,
+    predators: Option<&PredatorSet>,
+) -> Result<Scenario, Failure> {
     let mut set = e.base.clone();
+    if let Some(p) = predators {
+        set.extend(p.overrides());
+    }
     set.extend(m.set.iter().cloned());
     set.extend(o.set.iter().cloned());
     set.push(format!("seed={seed}"));
@@ -111,7 +312,7 @@ fn scenario_for(e: &Experiment, m: &Method, o: &Options, seed: u64) -> Result<Sc
 }
 
 /// A run already finished under `dir` with this scenario (resumption), if any.
-fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
+pub(crate) fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
     let done: Value = serde_json::from_slice(&std::fs::read(dir.join("done.json")).ok()?).ok()?;
     if done["scenario"] != Value::String(sc.to_toml()) {
         return None;
@@ -121,7 +322,7 @@ fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
     Some((r, done["wall_s"].as_f64().unwrap_or(0.0)))
 }
 
-fn run_one(
+pub(crate) fn run_one(
     sc: &Scenario,
     dir: &Path,
     in_process: bool,
@@ -153,16 +354,37 @@ fn run_one(
     Ok((r, wall))
 }
 
+/// The predator recipe of seed `seed` of an experiment.
+fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
+    let mut set = e.base.clone();
+    set.extend(o.set.iter().cloned());
+    Recipe {
+        seed,
+        train_missions: o.train_missions,
+        record_missions: o.record_missions,
+        in_process: o.in_process,
+        set,
+    }
+}
+
 /// Run (or resume) experiment `e`; write its outputs; return the summary.
 pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     std::fs::create_dir_all(&o.out).map_err(|e| Failure::Io(e.to_string()))?;
     let seeds: Vec<u64> = (0..o.seeds).map(|k| o.first_seed + k).collect();
-    let tasks: Vec<(usize, u64)> = (0..e.methods.len())
+    let tasks: Vec<(usize, u64)> = (0..e.runs.len())
         .flat_map(|m| seeds.iter().map(move |&s| (m, s)))
         .collect();
-    let total = tasks.len() as u64 * o.missions;
+    let per_seed_prep = if e.predators {
+        o.train_missions + o.record_missions
+    } else {
+        0
+    };
+    let total = tasks.len() as u64 * o.missions + seeds.len() as u64 * per_seed_prep;
     let progress = Progress::new(total, &format!("experiment {}", e.name));
     let bar = progress.handle();
+    // one predator set per seed, made by whichever run of the seed needs it first
+    let prepared: Vec<Mutex<Option<PredatorSet>>> =
+        seeds.iter().map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<RunDone>> = Mutex::new(Vec::new());
     let failure: Mutex<Option<Failure>> = Mutex::new(None);
@@ -178,9 +400,27 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                 let Some(&(mi, seed)) = tasks.get(k) else {
                     break;
                 };
-                let m = &e.methods[mi];
+                let m = &e.runs[mi];
                 let out = (|| -> Result<RunDone, Failure> {
-                    let sc = scenario_for(e, m, o, seed)?;
+                    let pset = if e.predators {
+                        let mut slot = prepared[(seed - o.first_seed) as usize].lock().unwrap();
+                        if slot.is_none() {
+                            let b = bar.clone();
+                            let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
+                            let dir = o.out.join("predators").join(format!("seed-{seed}"));
+                            let p = predators::prepare(&dir, &recipe(e, o, seed), on)?;
+                            progress.note(&format!(
+                                "predators of seed {seed}: {} F2 nodes, {} instances",
+                                p.summary["predator_f2_nodes"], p.summary["instances"]
+                            ));
+                            *slot = Some(p);
+                        }
+                        slot.clone()
+                    } else {
+                        None
+                    };
+                    let sc = scenario_for(e, m, o, seed, pset.as_ref())?;
+                    crate::scenario::check_files(&sc)?;
                     let dir = run_dir(&o.out, m, seed);
                     let (result, wall_s, was_resumed) = match finished(&dir, &sc) {
                         Some((r, w)) => {
@@ -196,7 +436,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         }
                     };
                     Ok(RunDone {
-                        method: mi,
+                        run: mi,
                         seed,
                         result,
                         wall_s,
@@ -222,7 +462,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
         return Err(f);
     }
     let mut rs = results.into_inner().unwrap();
-    rs.sort_by_key(|r| (r.method, r.seed));
+    rs.sort_by_key(|r| (r.run, r.seed));
     let n_resumed = resumed.load(Ordering::Relaxed);
     if n_resumed > 0 {
         eprintln!(
@@ -231,6 +471,35 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
         );
     }
     write_outputs(e, o, &rs, t0.elapsed().as_secs_f64())
+}
+
+/// The per-mission results of the navigators a method reports.
+fn method_results(m: &Method, r: &WorldResult) -> Vec<Vec<memas_world::NavigatorResult>> {
+    match &m.navigators {
+        None => r.results.clone(),
+        Some(ks) => r
+            .results
+            .iter()
+            .map(|mission| ks.iter().filter_map(|&k| mission.get(k).copied()).collect())
+            .collect(),
+    }
+}
+
+/// Mean, over seeds, of a per-navigator report field (Table 3's MT, PN, PT).
+fn per_navigator(
+    runs: &[&RunDone],
+    navigators: usize,
+    f: &dyn Fn(&memas_bus::messages::Report) -> f64,
+) -> Vec<f64> {
+    (0..navigators)
+        .map(|k| {
+            let v: Vec<f64> = runs
+                .iter()
+                .filter_map(|r| r.result.reports.get(k).and_then(|x| x.as_ref()).map(f))
+                .collect();
+            summarize(&v).mean
+        })
+        .collect()
 }
 
 fn write_outputs(
@@ -246,20 +515,70 @@ fn write_outputs(
     let mut digest = memas_world::digest::RunDigest::new();
     let mut steps = 0u64;
     let mut rows = Vec::new();
-    for (mi, m) in e.methods.iter().enumerate() {
-        let mine: Vec<&RunDone> = rs.iter().filter(|r| r.method == mi).collect();
-        let per_seed: Vec<Vec<(usize, [f64; 5])>> =
-            mine.iter().map(|r| blocks(&r.result.results)).collect();
-        for (r, b) in mine.iter().zip(&per_seed) {
-            digest.absorb_bytes(m.name.as_bytes(), r.result.digest.as_bytes());
+    for (ri, run) in e.runs.iter().enumerate() {
+        for r in rs.iter().filter(|r| r.run == ri) {
+            digest.absorb_bytes(run.name.as_bytes(), r.result.digest.as_bytes());
             steps += r.result.steps;
+        }
+    }
+    let mut per_method: std::collections::HashMap<&str, Vec<Vec<(usize, [f64; 5])>>> =
+        Default::default();
+    let mut prediction_rows = Vec::new();
+    for m in e.methods.iter() {
+        let ri = e.runs.iter().position(|r| r.name == m.run);
+        let mine: Vec<&RunDone> = rs.iter().filter(|r| Some(r.run) == ri).collect();
+        let per_seed: Vec<Vec<(usize, [f64; 5])>> = if m.combine.is_empty() {
+            mine.iter()
+                .map(|r| blocks(&method_results(m, &r.result)))
+                .collect()
+        } else {
+            let parts: Vec<&Vec<Vec<(usize, [f64; 5])>>> =
+                m.combine.iter().filter_map(|c| per_method.get(c)).collect();
+            let n_seeds = parts.iter().map(|p| p.len()).min().unwrap_or(0);
+            (0..n_seeds)
+                .map(|k| {
+                    let nb = parts.iter().map(|p| p[k].len()).min().unwrap_or(0);
+                    (0..nb)
+                        .map(|b| {
+                            let mut v = [0.0; 5];
+                            for p in &parts {
+                                for (j, x) in p[k][b].1.iter().enumerate() {
+                                    v[j] += x / parts.len() as f64;
+                                }
+                            }
+                            (parts[0][k][b].0, v)
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        for (k, b) in per_seed.iter().enumerate() {
+            let seed = mine.get(k).map_or(o.first_seed + k as u64, |r| r.seed);
             for (end, v) in b {
                 csv.push_str(&format!(
                     "{},{},{end},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
-                    m.name, r.seed, v[0], v[1], v[2], v[3], v[4]
+                    m.name, seed, v[0], v[1], v[2], v[3], v[4]
                 ));
             }
         }
+        let navs = mine
+            .first()
+            .map_or(0, |r| r.result.results.first().map_or(0, |x| x.len()));
+        let prediction = if mine
+            .iter()
+            .any(|r| r.result.reports.iter().flatten().any(|x| x.predictions > 0))
+        {
+            let pn = per_navigator(&mine, navs, &|x| x.predictions as f64);
+            let pt = per_navigator(&mine, navs, &|x| x.prediction_s);
+            let mt = per_navigator(&mine, navs, &|x| x.train_s);
+            let hit = per_navigator(&mine, navs, &|x| {
+                x.prediction_hits as f64 / (x.prediction_hits + x.prediction_misses).max(1) as f64
+            });
+            prediction_rows.push((m.label, mt.clone(), pn.clone(), pt.clone(), hit.clone()));
+            json!({"mt_s": mt, "pn": pn, "pt_s": pt, "hit_rate": hit})
+        } else {
+            Value::Null
+        };
         let nb = per_seed.iter().map(|b| b.len()).min().unwrap_or(0);
         let stat =
             |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
@@ -323,8 +642,13 @@ fn write_outputs(
                 "wall_s_per_run": wall,
                 "seeds": mine.iter().map(|r| r.seed).collect::<Vec<_>>(),
                 "digests": mine.iter().map(|r| r.result.digest.clone()).collect::<Vec<_>>(),
+                "run": m.run,
+                "navigators": m.navigators,
+                "combine": m.combine,
+                "prediction_per_navigator": prediction,
             }),
         );
+        per_method.insert(m.name, per_seed.clone());
         rows.push((
             m,
             final_sr,
@@ -349,7 +673,8 @@ fn write_outputs(
         "transport": if o.in_process { "in-process" } else { "multi-process" },
         "seeds": (0..o.seeds).map(|k| o.first_seed + k).collect::<Vec<_>>(),
         "missions": o.missions,
-        "config": {"base": e.base, "set": o.set, "methods": e.methods.iter().map(|m| json!({"name": m.name, "set": m.set})).collect::<Vec<_>>()},
+        "config": {"base": e.base, "set": o.set, "runs": e.runs.iter().map(|m| json!({"name": m.name, "set": m.set})).collect::<Vec<_>>(),
+                   "predators": e.predators.then(|| json!({"train_missions": o.train_missions, "record_missions": o.record_missions}))},
         "success_rate_by_block": pick("success_rate_by_block"),
         "final_success_rate": pick("final_success_rate"),
         "ci95": pick("ci95"),
@@ -389,6 +714,20 @@ fn write_outputs(
             tuples,
             wall
         ));
+    }
+    if !prediction_rows.is_empty() {
+        md.push_str("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that were right.\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
+        for (label, mt, pn, pt, hit) in &prediction_rows {
+            for k in 0..mt.len() {
+                md.push_str(&format!(
+                    "| {label} | {k} | {:.3} | {:.0} | {:.3} | {:.1} |\n",
+                    mt[k],
+                    pn[k],
+                    pt[k],
+                    100.0 * hit[k]
+                ));
+            }
+        }
     }
     md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t).\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
     write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;

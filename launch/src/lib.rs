@@ -9,6 +9,7 @@ pub mod experiment;
 pub mod live;
 pub mod output;
 pub mod plot;
+pub mod predators;
 pub mod progress;
 pub mod ps;
 pub mod scenario;

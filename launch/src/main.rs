@@ -34,6 +34,9 @@ enum Cmd {
     Run(LiveArgs),
     /// The paper's experiments over many seeds (fig4; the others as they are built).
     Experiment(ExperimentArgs),
+    /// Pre-train the FALCON predators against conventional navigators, freeze them, and record
+    /// their ⟨S, A, R⟩ instances as the opponent data D (spec §5.1).
+    TrainPredators(TrainArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
@@ -94,9 +97,83 @@ struct ExperimentArgs {
     /// Override any scenario key of every run (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+    /// Predator experiments: pre-training missions of each seed's predators.
+    #[arg(long, default_value_t = 3000)]
+    train_missions: u64,
+    /// Predator experiments: recording missions of the opponent data D.
+    #[arg(long, default_value_t = 500)]
+    record_missions: u64,
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Training missions.
+    #[arg(long, default_value_t = 3000)]
+    missions: u64,
+    /// Recording missions of the frozen predators.
+    #[arg(long, default_value_t = 500)]
+    record_missions: u64,
+    /// Run every node in one process (in-memory transport) instead of one process each.
+    #[arg(long)]
+    in_process: bool,
+    /// Override any scenario key of both runs (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output folder: predator-<k>.ckpt, opponent-data.bin, summary.json, train/, record/.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn run_train(a: TrainArgs) -> Result<(), Failure> {
+    use memas_launch::predators;
+    if a.missions == 0 || a.record_missions == 0 {
+        return Err(Failure::Config(
+            "--missions and --record-missions must be at least 1".into(),
+        ));
+    }
+    memas_launch::scenario::resolve(None, &a.set)?;
+    let out = output::out_dir(a.out.clone(), "train-predators")
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let r = predators::Recipe {
+        seed: a.seed,
+        train_missions: a.missions,
+        record_missions: a.record_missions,
+        in_process: a.in_process,
+        set: a.set.clone(),
+    };
+    eprintln!(
+        "memas train-predators: seed {}, {} training + {} recording missions, {}; writing {}",
+        a.seed,
+        a.missions,
+        a.record_missions,
+        if a.in_process {
+            "in-process"
+        } else {
+            "multi-process"
+        },
+        out.display()
+    );
+    let progress = Progress::new(predators::missions(&r), "train-predators");
+    let bar = progress.handle();
+    let on: memas_launch::live::OnMission = std::sync::Arc::new(move |_, _| bar.inc(1));
+    let set = predators::prepare(&out, &r, on)?;
+    progress.finish();
+    let s = &set.summary;
+    println!(
+        "predators: {} F2 nodes; captured {:.1} % of navigators at the end of training, {:.1} % while recording; {} instances in {}",
+        s["predator_f2_nodes"],
+        s["train"]["final_captured"].as_f64().unwrap_or(f64::NAN),
+        s["record"]["final_captured"].as_f64().unwrap_or(f64::NAN),
+        s["instances"],
+        set.data().display()
+    );
+    println!("results in {}", out.display());
+    Ok(())
 }
 
 fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
@@ -115,9 +192,9 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     eprintln!(
-        "memas experiment {}: {} methods × {} seeds × {} missions, {}, {} jobs; writing {}",
+        "memas experiment {}: {} runs × {} seeds × {} missions, {}, {} jobs; writing {}",
         e.name,
-        e.methods.len(),
+        e.runs.len(),
         a.seeds,
         a.missions,
         if a.in_process {
@@ -136,6 +213,8 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         in_process: a.in_process,
         set: a.set.clone(),
         out: out.clone(),
+        train_missions: a.train_missions,
+        record_missions: a.record_missions,
     };
     let s = experiment::run(&e, &o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
@@ -393,6 +472,7 @@ fn main() -> ExitCode {
         Cmd::Launch(a) => run_live(a, true),
         Cmd::Run(a) => run_live(a, false),
         Cmd::Experiment(a) => run_experiment(a),
+        Cmd::TrainPredators(a) => run_train(a),
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));

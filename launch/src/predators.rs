@@ -1,0 +1,184 @@
+//! Pre-trained predators and the opponent data D (spec §5.1), made by running the system
+//! itself: a training run where TD-FALCON predators (ρ = (0.2, 0.2, 0.5)) learn against
+//! conventional TD-FALCON navigators and save their checkpoints, then a recording run where
+//! the frozen predators play greedily and record their ⟨S, A, R⟩. `memas train-predators`
+//! and the predator experiments (fig5, table2, …) both come here; a finished set is reused
+//! when its recipe is unchanged.
+
+use std::path::{Path, PathBuf};
+
+use memas_agents::store;
+use serde_json::{json, Value};
+
+use crate::experiment::{finished, run_one};
+use crate::live::{self, blocks};
+use crate::output::write_atomic;
+use crate::scenario::{resolve, Scenario};
+use crate::Failure;
+
+/// How a predator set is made.
+#[derive(Debug, Clone)]
+pub struct Recipe {
+    pub seed: u64,
+    /// Training missions (spec §5.1 suggests 3000).
+    pub train_missions: u64,
+    /// Recording missions (spec §5.1 suggests 500).
+    pub record_missions: u64,
+    pub in_process: bool,
+    /// Extra scenario overrides for both runs (e.g. field size).
+    pub set: Vec<String>,
+}
+
+/// A finished predator set in a folder.
+#[derive(Debug, Clone)]
+pub struct PredatorSet {
+    pub dir: PathBuf,
+    pub summary: Value,
+}
+
+impl PredatorSet {
+    pub fn checkpoints(&self) -> PathBuf {
+        self.dir.clone()
+    }
+
+    pub fn data(&self) -> PathBuf {
+        self.dir.join("opponent-data.bin")
+    }
+
+    /// The overrides that make a scenario use this set: frozen predators and D.
+    pub fn overrides(&self) -> Vec<String> {
+        vec![
+            "predator.policy=\"frozen\"".into(),
+            format!(
+                "predator.checkpoints={:?}",
+                self.checkpoints().display().to_string()
+            ),
+            format!(
+                "navigator.prediction.data={:?}",
+                self.data().display().to_string()
+            ),
+        ]
+    }
+}
+
+fn scenario(r: &Recipe, phase: &[String], missions: u64) -> Result<Scenario, Failure> {
+    let mut set = vec![
+        "name=\"train-predators\"".to_string(),
+        "navigators=3".into(),
+        "predators=3".into(),
+        "navigator.social=\"none\"".into(),
+        "navigator.prediction.enabled=false".into(),
+    ];
+    set.extend(r.set.iter().cloned());
+    set.extend(phase.iter().cloned());
+    set.push(format!("seed={}", r.seed));
+    set.push(format!("missions={missions}"));
+    resolve(None, &set)
+}
+
+/// Missions a recipe simulates (for progress bars).
+pub fn missions(r: &Recipe) -> u64 {
+    r.train_missions + r.record_missions
+}
+
+/// Make (or reuse) the predator set of `r` in `dir`. `on` is called once per mission (also
+/// for the missions of reused runs).
+pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSet, Failure> {
+    let io = |e: std::io::Error| Failure::Io(format!("{}: {e}", dir.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    let dir = dir.canonicalize().map_err(io)?;
+    let s = |p: &Path| format!("{:?}", p.display().to_string());
+    let train = scenario(
+        r,
+        &[
+            "predator.policy=\"learn\"".into(),
+            format!("predator.checkpoints={}", s(&dir)),
+        ],
+        r.train_missions,
+    )?;
+    let rec_dir = dir.join("instances");
+    let record = scenario(
+        r,
+        &[
+            "predator.policy=\"frozen\"".into(),
+            format!("predator.checkpoints={}", s(&dir)),
+            format!("predator.record={}", s(&rec_dir)),
+        ],
+        r.record_missions,
+    )?;
+    let set = PredatorSet {
+        dir: dir.clone(),
+        summary: Value::Null,
+    };
+    let recipe = format!("{}\n---\n{}", train.to_toml(), record.to_toml());
+    if let Ok(done) = std::fs::read(dir.join("summary.json")) {
+        if let Ok(v) = serde_json::from_slice::<Value>(&done) {
+            if v["recipe"] == Value::String(recipe.clone())
+                && crate::scenario::check_files(&record).is_ok()
+                && store::load_opponent_data(&set.data()).is_ok()
+            {
+                for _ in 0..missions(r) {
+                    (on)(0, 0.0);
+                }
+                return Ok(PredatorSet { summary: v, ..set });
+            }
+        }
+    }
+    let (tr, train_wall) = match finished(&dir.join("train"), &train) {
+        Some(x) if crate::scenario::check_files(&record).is_ok() => {
+            for _ in 0..r.train_missions {
+                (on)(0, 0.0);
+            }
+            x
+        }
+        _ => run_one(&train, &dir.join("train"), r.in_process, on.clone())?,
+    };
+    let (rr, record_wall) = run_one(&record, &dir.join("record"), r.in_process, on)?;
+    // D = every predator's instances, in predator order
+    let mut instances = Vec::new();
+    for k in 0..record.predators {
+        let d =
+            store::load_opponent_data(&store::instances_path(&rec_dir, k)).map_err(Failure::Io)?;
+        instances.extend(d.instances);
+    }
+    let n_instances = instances.len();
+    store::save_opponent_data(
+        &set.data(),
+        &store::OpponentData {
+            seed: r.seed,
+            missions: r.record_missions,
+            instances,
+        },
+    )
+    .map_err(Failure::Io)?;
+    let last = |res: &memas_world::process::WorldResult| {
+        blocks(&res.results)
+            .last()
+            .map(|(_, v)| *v)
+            .unwrap_or([f64::NAN; 5])
+    };
+    let codes: Vec<u32> = tr.reports[train.navigators..]
+        .iter()
+        .map(|x| x.as_ref().map_or(0, |x| x.codes))
+        .collect();
+    let (lt, lr) = (last(&tr), last(&rr));
+    let summary = json!({
+        "recipe": recipe,
+        "seed": r.seed,
+        "train_missions": r.train_missions,
+        "record_missions": r.record_missions,
+        "transport": if r.in_process { "in-process" } else { "multi-process" },
+        "predator_f2_nodes": codes,
+        "instances": n_instances,
+        "train": {"digest": tr.digest, "steps": tr.steps, "wall_s": train_wall,
+                  "final_navigator_success": lt[0], "final_captured": lt[2]},
+        "record": {"digest": rr.digest, "steps": rr.steps, "wall_s": record_wall,
+                   "final_navigator_success": lr[0], "final_captured": lr[2]},
+    });
+    write_atomic(
+        &dir.join("summary.json"),
+        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
+    )
+    .map_err(io)?;
+    Ok(PredatorSet { summary, ..set })
+}
