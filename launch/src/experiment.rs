@@ -473,6 +473,9 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     write_outputs(e, o, &rs, t0.elapsed().as_secs_f64())
 }
 
+/// Per seed, per block: (block end, outcome percentages).
+type SeedBlocks = Vec<Vec<(usize, [f64; 5])>>;
+
 /// The per-mission results of the navigators a method reports.
 fn method_results(m: &Method, r: &WorldResult) -> Vec<Vec<memas_world::NavigatorResult>> {
     match &m.navigators {
@@ -521,8 +524,7 @@ fn write_outputs(
             steps += r.result.steps;
         }
     }
-    let mut per_method: std::collections::HashMap<&str, Vec<Vec<(usize, [f64; 5])>>> =
-        Default::default();
+    let mut per_method: std::collections::HashMap<&str, SeedBlocks> = Default::default();
     let mut prediction_rows = Vec::new();
     for m in e.methods.iter() {
         let ri = e.runs.iter().position(|r| r.name == m.run);
@@ -532,7 +534,7 @@ fn write_outputs(
                 .map(|r| blocks(&method_results(m, &r.result)))
                 .collect()
         } else {
-            let parts: Vec<&Vec<Vec<(usize, [f64; 5])>>> =
+            let parts: Vec<&SeedBlocks> =
                 m.combine.iter().filter_map(|c| per_method.get(c)).collect();
             let n_seeds = parts.iter().map(|p| p.len()).min().unwrap_or(0);
             (0..n_seeds)

@@ -1,0 +1,229 @@
+//! Pre-trained predators, opponent data and behaviour prediction end to end (issue 5): the
+//! files `memas train-predators` writes, runs that read them over both transports, and the
+//! clear refusal of damaged files.
+
+use std::path::{Path, PathBuf};
+
+use memas_tests::{memas, scratch, summary};
+
+fn ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn train(out: &Path) -> std::process::Output {
+    memas(&[
+        "train-predators",
+        "--seed",
+        "3",
+        "--missions",
+        "60",
+        "--record-missions",
+        "20",
+        "--in-process",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+/// A small predator set (in-process, seeded), made for each test of this file.
+fn predators(test: &str) -> PathBuf {
+    let d = scratch(&format!("{test}-predators")).join("predators");
+    ok(&train(&d));
+    d
+}
+
+fn uses(p: &Path) -> Vec<String> {
+    vec![
+        "--set".into(),
+        "predator.policy=frozen".into(),
+        "--set".into(),
+        format!("predator.checkpoints={}", p.display()),
+        "--set".into(),
+        format!(
+            "navigator.prediction.data={}",
+            p.join("opponent-data.bin").display()
+        ),
+    ]
+}
+
+#[test]
+fn train_predators_writes_checkpoints_and_opponent_data() {
+    let p = predators("train");
+    for f in [
+        "predator-0.ckpt",
+        "predator-1.ckpt",
+        "predator-2.ckpt",
+        "opponent-data.bin",
+        "summary.json",
+    ] {
+        assert!(p.join(f).exists(), "{f} missing");
+    }
+    let s = summary(&p);
+    // 20 recording missions × up to 30 steps × 3 predators, one instance per decision
+    let n = s["instances"].as_u64().unwrap();
+    assert!((3 * 20..=3 * 20 * 30).contains(&n), "{n} instances");
+    let nodes = s["predator_f2_nodes"].as_array().unwrap();
+    assert!(nodes.iter().all(|k| k.as_u64().unwrap() > 0), "{nodes:?}");
+    // the same recipe again is reused, not retrained
+    ok(&train(&p));
+    assert_eq!(summary(&p)["train"]["digest"], s["train"]["digest"]);
+}
+
+#[test]
+fn demonstration_learning_with_partitioned_models_is_the_same_in_and_across_processes() {
+    let p = predators("bd-digest");
+    let d = scratch("bd-digest");
+    let mut common: Vec<String> = uses(&p);
+    common.extend(
+        [
+            "--missions",
+            "80",
+            "--seed",
+            "5",
+            "--set",
+            "navigator.social=memas",
+            "--set",
+            "navigator.prediction.enabled=true",
+            "--set",
+            r#"navigator.prediction.models=[["L1","L2"],["M1","M2","mlp"],["H1","H2","actual"]]"#,
+        ]
+        .map(String::from),
+    );
+    let mut runs = Vec::new();
+    for cmd in ["run", "launch"] {
+        let out_dir = d.join(cmd);
+        let mut args: Vec<String> = vec![cmd.into()];
+        args.extend(common.iter().cloned());
+        args.extend(["--out".into(), out_dir.display().to_string()]);
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        ok(&memas(&a));
+        runs.push(summary(&out_dir));
+    }
+    let (i, m) = (&runs[0], &runs[1]);
+    assert_eq!(i["digest"], m["digest"], "in-process vs multi-process");
+    let steps = i["steps"].as_u64().unwrap();
+    assert_eq!(steps, m["steps"].as_u64().unwrap());
+    assert!(steps >= 1000, "only {steps} steps compared");
+    let agents = i["agents"].as_array().unwrap();
+    let pn: u64 = agents[..3]
+        .iter()
+        .map(|a| a["predictions"].as_u64().unwrap())
+        .sum();
+    assert!(pn > 0, "no prediction was made");
+    assert!(i["demos_served"].as_u64().unwrap() > 0);
+    // every navigator trained its own models and reports one confidence per model
+    for (k, want) in [2usize, 3, 3].into_iter().enumerate() {
+        assert_eq!(
+            agents[k]["confidences"].as_array().unwrap().len(),
+            want,
+            "navigator {k}"
+        );
+    }
+}
+
+fn run_with(p: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args: Vec<String> = vec!["run".into(), "--missions".into(), "5".into()];
+    args.extend(uses(p));
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args.extend(["--out".into(), out.display().to_string()]);
+    let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    memas(&a)
+}
+
+#[test]
+fn a_damaged_checkpoint_or_opponent_data_is_exit_2_naming_the_file_and_writes_nothing() {
+    let p = predators("damaged");
+    let d = scratch("damaged");
+    // a copy with a truncated checkpoint
+    let bad = d.join("bad-ckpt");
+    std::fs::create_dir_all(&bad).unwrap();
+    for f in [
+        "predator-0.ckpt",
+        "predator-1.ckpt",
+        "predator-2.ckpt",
+        "opponent-data.bin",
+    ] {
+        std::fs::copy(p.join(f), bad.join(f)).unwrap();
+    }
+    let ck = std::fs::read(bad.join("predator-1.ckpt")).unwrap();
+    std::fs::write(bad.join("predator-1.ckpt"), &ck[..ck.len() - 7]).unwrap();
+    let out = d.join("out-ckpt");
+    let r = run_with(&bad, &out, &[]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("predator-1.ckpt") && err.contains("truncated"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing may be written");
+    // a flipped byte in the opponent data
+    std::fs::write(bad.join("predator-1.ckpt"), &ck).unwrap();
+    let mut data = std::fs::read(bad.join("opponent-data.bin")).unwrap();
+    let k = data.len() - 3;
+    data[k] ^= 0x40;
+    std::fs::write(bad.join("opponent-data.bin"), &data).unwrap();
+    let out = d.join("out-data");
+    let r = run_with(
+        &bad,
+        &out,
+        &[
+            "--set",
+            "navigator.prediction.enabled=true",
+            "--set",
+            r#"navigator.prediction.models=[["M1"]]"#,
+        ],
+    );
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("opponent-data.bin") && err.contains("checksum"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing may be written");
+    // a file of another kind where a checkpoint belongs
+    std::fs::copy(bad.join("opponent-data.bin"), bad.join("predator-0.ckpt")).unwrap();
+    let r = run_with(&bad, &d.join("out-foreign"), &[]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("predator-0.ckpt"), "{err}");
+}
+
+#[test]
+fn every_predator_experiment_gives_the_same_digest_in_and_across_processes() {
+    let d = scratch("pred-experiments");
+    for e in ["fig5", "table2", "table3", "fig6", "fig7"] {
+        let mut digests = Vec::new();
+        for mode in ["--in-process", ""] {
+            let out = d.join(format!("{e}{mode}"));
+            let mut args = vec![
+                "experiment",
+                e,
+                "--seeds",
+                "1",
+                "--missions",
+                "12",
+                "--train-missions",
+                "12",
+                "--record-missions",
+                "4",
+                "--jobs",
+                "2",
+            ];
+            if !mode.is_empty() {
+                args.push(mode);
+            }
+            let o = out.display().to_string();
+            args.extend(["--out", &o]);
+            ok(&memas(&args));
+            let s = summary(&out);
+            assert!(s["steps"].as_u64().unwrap() > 0);
+            digests.push((s["digest"].clone(), s["steps"].clone()));
+        }
+        assert_eq!(digests[0], digests[1], "{e}: in-process vs multi-process");
+    }
+}
