@@ -194,7 +194,9 @@ impl Navigator {
             return (Decision::Finished, learned);
         }
         let teacher = match self.spec.social {
-            Social::Memas => meme_selection(&self.fitness_table, self.index),
+            Social::Memas => {
+                meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
+            }
             Social::Ae => self.ae.advisor,
             Social::None | Social::Ptl => None,
         };

@@ -4,8 +4,9 @@ use memas_world::{Action, ActionSet};
 use rand::Rng;
 
 /// Meme selection: the teacher of navigator `me` is the fittest other navigator, only if it
-/// is strictly fitter than `me`; ties go to the lowest index (spec §4).
-pub fn meme_selection(fitness: &[f64], me: usize) -> Option<usize> {
+/// is strictly fitter than `me` by more than `margin` (spec §4: `margin` = 0); ties go to the
+/// lowest index.
+pub fn meme_selection(fitness: &[f64], me: usize, margin: f64) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (j, &f) in fitness.iter().enumerate() {
         if j == me {
@@ -15,7 +16,11 @@ pub fn meme_selection(fitness: &[f64], me: usize) -> Option<usize> {
             best = Some(j);
         }
     }
-    best.filter(|&b| fitness.get(me).is_some_and(|&mine| fitness[b] > mine))
+    best.filter(|&b| {
+        fitness
+            .get(me)
+            .is_some_and(|&mine| fitness[b] > mine + margin)
+    })
 }
 
 /// Meme variation: with probability `variation_prob`, replace the demonstrated action by one
@@ -51,15 +56,18 @@ mod tests {
 
     #[test]
     fn no_teacher_for_the_fittest_or_on_ties_with_self() {
-        assert_eq!(meme_selection(&[0.5, 0.2, 0.1], 0), None);
-        assert_eq!(meme_selection(&[0.5, 0.5, 0.1], 1), None);
-        assert_eq!(meme_selection(&[0.0, 0.0, 0.0], 2), None);
+        assert_eq!(meme_selection(&[0.5, 0.2, 0.1], 0, 0.0), None);
+        assert_eq!(meme_selection(&[0.5, 0.5, 0.1], 1, 0.0), None);
+        assert_eq!(meme_selection(&[0.0, 0.0, 0.0], 2, 0.0), None);
     }
 
     #[test]
     fn the_teacher_is_the_fittest_other_lowest_index_on_ties() {
-        assert_eq!(meme_selection(&[0.1, 0.4, 0.4], 0), Some(1));
-        assert_eq!(meme_selection(&[0.3, 0.2, 0.9], 1), Some(2));
+        assert_eq!(meme_selection(&[0.1, 0.4, 0.4], 0, 0.0), Some(1));
+        assert_eq!(meme_selection(&[0.3, 0.2, 0.9], 1, 0.0), Some(2));
+        // a margin: only a clearly fitter navigator teaches
+        assert_eq!(meme_selection(&[0.3, 0.25, 0.33], 1, 0.1), None);
+        assert_eq!(meme_selection(&[0.3, 0.25, 0.36], 1, 0.1), Some(2));
     }
 
     #[test]

@@ -76,6 +76,9 @@ pub struct NavigatorSpec {
     pub variation_prob: f64,
     /// Missions in the fitness window (spec §4: success rate over the last 100).
     pub fitness_window: usize,
+    /// A teacher must be fitter than the student by more than this (spec §4: 0, strictly
+    /// fitter); a variant for when fitness differences are mostly sampling noise.
+    pub teacher_margin: f64,
     pub ae: AeSpec,
     pub td: TdParams,
     pub falcon: FalconParams,
@@ -90,6 +93,7 @@ impl Default for NavigatorSpec {
             social: Social::Memas,
             variation_prob: 0.1,
             fitness_window: 100,
+            teacher_margin: 0.0,
             ae: AeSpec::default(),
             td: TdParams::default(),
             falcon: FalconParams::default(),

@@ -277,6 +277,9 @@ pub struct Options {
     /// Predator pre-training and recording missions per seed (predator experiments).
     pub train_missions: u64,
     pub record_missions: u64,
+    /// Where the per-seed predator sets live (default `<out>/predators`); experiments with
+    /// the same recipe can share one folder.
+    pub predators: Option<PathBuf>,
 }
 
 /// One finished (run, seed) run.
@@ -356,7 +359,13 @@ pub(crate) fn run_one(
 
 /// The predator recipe of seed `seed` of an experiment.
 fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
-    let mut set = e.base.clone();
+    // the experiment's name is not part of the predators: one set serves every experiment
+    let mut set: Vec<String> = e
+        .base
+        .iter()
+        .filter(|s| !s.starts_with("name="))
+        .cloned()
+        .collect();
     set.extend(o.set.iter().cloned());
     Recipe {
         seed,
@@ -407,7 +416,11 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         if slot.is_none() {
                             let b = bar.clone();
                             let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
-                            let dir = o.out.join("predators").join(format!("seed-{seed}"));
+                            let dir = o
+                                .predators
+                                .clone()
+                                .unwrap_or_else(|| o.out.join("predators"))
+                                .join(format!("seed-{seed}"));
                             let p = predators::prepare(&dir, &recipe(e, o, seed), on)?;
                             progress.note(&format!(
                                 "predators of seed {seed}: {} F2 nodes, {} instances",
@@ -470,7 +483,11 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
             o.out.display()
         );
     }
-    write_outputs(e, o, &rs, t0.elapsed().as_secs_f64())
+    let sets: Vec<PredatorSet> = prepared
+        .into_iter()
+        .filter_map(|m| m.into_inner().unwrap())
+        .collect();
+    write_outputs(e, o, &rs, &sets, t0.elapsed().as_secs_f64())
 }
 
 /// Per seed, per block: (block end, outcome percentages).
@@ -509,13 +526,35 @@ fn write_outputs(
     e: &Experiment,
     o: &Options,
     rs: &[RunDone],
+    sets: &[PredatorSet],
     wall_s: f64,
 ) -> Result<Value, Failure> {
     let io = |err: std::io::Error| Failure::Io(err.to_string());
     let mut by_method = serde_json::Map::new();
+    let mut digest = memas_world::digest::RunDigest::new();
+    // the predators are part of the result: their training and recording runs enter the digest
+    let mut predator_rows = Vec::new();
+    for p in sets {
+        let s = &p.summary;
+        for phase in ["train", "record"] {
+            digest.absorb_bytes(
+                phase.as_bytes(),
+                s[phase]["digest"].as_str().unwrap_or("").as_bytes(),
+            );
+        }
+        predator_rows.push(json!({
+            "seed": s["seed"],
+            "predator_f2_nodes": s["predator_f2_nodes"],
+            "instances": s["instances"],
+            "train_captured": s["train"]["final_captured"],
+            "train_navigator_success": s["train"]["final_navigator_success"],
+            "record_captured": s["record"]["final_captured"],
+            "train_digest": s["train"]["digest"],
+            "record_digest": s["record"]["digest"],
+        }));
+    }
     let mut series = Vec::new();
     let mut csv = String::from("method,seed,block_end,success,collision,captured,mine,timeout\n");
-    let mut digest = memas_world::digest::RunDigest::new();
     let mut steps = 0u64;
     let mut rows = Vec::new();
     for (ri, run) in e.runs.iter().enumerate() {
@@ -687,6 +726,7 @@ fn write_outputs(
         "wall_s": wall_s,
         "runs_wall_s_total": rs.iter().map(|r| r.wall_s).sum::<f64>(),
         "resumed_runs": rs.iter().filter(|r| r.resumed).count(),
+        "predators": predator_rows,
     });
     write_atomic(
         &o.out.join("summary.json"),
@@ -715,6 +755,38 @@ fn write_outputs(
             demos,
             tuples,
             wall
+        ));
+    }
+    if !predator_rows.is_empty() {
+        let mean = |k: &str| {
+            summarize(
+                &predator_rows
+                    .iter()
+                    .filter_map(|r| r[k].as_f64())
+                    .collect::<Vec<_>>(),
+            )
+        };
+        let nodes = summarize(
+            &predator_rows
+                .iter()
+                .flat_map(|r| {
+                    r["predator_f2_nodes"]
+                        .as_array()
+                        .cloned()
+                        .unwrap_or_default()
+                })
+                .filter_map(|v| v.as_f64())
+                .collect::<Vec<_>>(),
+        );
+        let (tc, ts, rc, inst) = (
+            mean("train_captured"),
+            mean("train_navigator_success"),
+            mean("record_captured"),
+            mean("instances"),
+        );
+        md.push_str(&format!(
+            "\nPredators (one set per seed, {} training + {} recording missions): {:.0} ± {:.0} F2 nodes each; in the last 100 training missions they caught {:.1} % of the conventional navigators (which succeeded {:.1} %); {:.1} % while recording against fresh navigators; D holds {:.0} instances.\n",
+            o.train_missions, o.record_missions, nodes.mean, nodes.ci95, tc.mean, ts.mean, rc.mean, inst.mean
         ));
     }
     if !prediction_rows.is_empty() {

@@ -103,6 +103,10 @@ struct ExperimentArgs {
     /// Predator experiments: recording missions of the opponent data D.
     #[arg(long, default_value_t = 500)]
     record_missions: u64,
+    /// Predator experiments: folder of the per-seed predator sets (default OUT/predators);
+    /// experiments with the same field and missions can share one, a set is made only once.
+    #[arg(long)]
+    predators: Option<PathBuf>,
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -215,6 +219,7 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         out: out.clone(),
         train_missions: a.train_missions,
         record_missions: a.record_missions,
+        predators: a.predators.clone(),
     };
     let s = experiment::run(&e, &o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
