@@ -4,11 +4,11 @@
 //! their ⟨S, A, R⟩ instances (R = their own Q estimate) as the opponent data D.
 
 use memas_world::rng::stream;
-use memas_world::{Action, Observation, ACTIONS};
+use memas_world::{Action, ActionSet, Observation, ACTIONS};
 use serde::{Deserialize, Serialize};
 
 use crate::falcon::Falcon;
-use crate::scenario::{PredatorPolicy, PredatorSpec};
+use crate::scenario::{PredatorPolicy, PredatorSpec, RecordActions};
 use crate::td::{greedy, TdAgent};
 
 /// One recorded opponent instance ⟨S, A, R⟩ (spec §5.1).
@@ -37,6 +37,7 @@ enum Brain {
     Frozen {
         falcon: Box<Falcon>,
         record: Option<Vec<Instance>>,
+        all_actions: bool,
     },
 }
 
@@ -65,6 +66,7 @@ impl Predator {
             PredatorPolicy::Frozen => Brain::Frozen {
                 falcon: Box::new(frozen.expect("a frozen predator is given its checkpoint")),
                 record: (!spec.record.is_empty()).then(Vec::new),
+                all_actions: spec.record_actions == RecordActions::Valid,
             },
         };
         Predator {
@@ -89,7 +91,11 @@ impl Predator {
                 }
                 a
             }
-            Brain::Frozen { falcon, record } => {
+            Brain::Frozen {
+                falcon,
+                record,
+                all_actions,
+            } => {
                 if !obs.active {
                     return None;
                 }
@@ -97,11 +103,14 @@ impl Predator {
                 falcon.q_values(&obs.state, &mut q);
                 let a = greedy(&q, obs.valid)?;
                 if let Some(r) = record {
-                    r.push(Instance {
-                        state: obs.state.clone(),
-                        action: a.index() as u8,
-                        q: q[a.index()],
-                    });
+                    let chosen = ActionSet::from_bits(1 << a.index());
+                    for b in if *all_actions { obs.valid } else { chosen }.iter() {
+                        r.push(Instance {
+                            state: obs.state.clone(),
+                            action: b.index() as u8,
+                            q: q[b.index()],
+                        });
+                    }
                 }
                 Some(a)
             }
@@ -207,12 +216,27 @@ mod tests {
             record: "data".into(),
             ..PredatorSpec::default()
         };
-        let mut f = Predator::new(0, 5, &frozen, Some(ck.falcon));
+        let mut f = Predator::new(0, 5, &frozen, Some(ck.falcon.clone()));
         let o = obs(true, ActionSet::ALL, 0.0, Transition::Continue);
         assert_eq!(f.observe(&o), Some(a));
         assert_eq!(f.observe(&o), Some(a), "frozen and greedy: no exploration");
         let rec = f.recorded().unwrap();
         assert_eq!(rec.len(), 2);
+        let mut all = Predator::new(
+            0,
+            5,
+            &PredatorSpec {
+                record_actions: RecordActions::Valid,
+                ..frozen.clone()
+            },
+            Some(ck.falcon.clone()),
+        );
+        all.observe(&o);
+        assert_eq!(
+            all.recorded().unwrap().len(),
+            5,
+            "one instance per valid action"
+        );
         assert_eq!(rec[0].action, a.index() as u8);
         assert!(
             rec[0].q > 0.5,

@@ -233,6 +233,24 @@ pub fn build_models(
     Ok((out, t0.elapsed()))
 }
 
+/// The share of `data` whose recorded action `model` predicts (every action taken as valid;
+/// meaningful for data recorded with `record_actions = "chosen"`).
+pub fn accuracy(model: &dyn OpponentModel, data: &[Instance]) -> f64 {
+    if data.is_empty() {
+        return f64::NAN;
+    }
+    let hits = data
+        .iter()
+        .filter(|d| {
+            model
+                .predict(0, &d.state, ActionSet::ALL)
+                .map(|a| a.index() as u8)
+                == Some(d.action)
+        })
+        .count();
+    hits as f64 / data.len() as f64
+}
+
 /// Behaviour prediction counters (Table 3).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PredictionCounters {

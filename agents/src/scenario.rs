@@ -118,6 +118,15 @@ pub enum PredatorPolicy {
     Frozen,
 }
 
+/// What a recording predator stores per decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordActions {
+    #[default]
+    Chosen,
+    Valid,
+}
+
 /// `[predator]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -129,6 +138,10 @@ pub struct PredatorSpec {
     /// Folder a frozen predator writes its recorded ⟨S, A, R⟩ instances to at the end of the
     /// run (`predator-<k>.instances`); empty = no recording.
     pub record: String,
+    /// Which ⟨S, A, R⟩ a recording predator stores per decision: `chosen` — the action it
+    /// took with its Q estimate (spec §5.1) — or `valid` — every valid action with its Q
+    /// estimate (a variant: the candidates then see the predator's whole Q slice).
+    pub record_actions: RecordActions,
     pub td: TdParams,
     /// FALCON of a learning predator: ρ = (0.2, 0.2, 0.5) (spec §5.1), Table 1 otherwise.
     pub falcon: FalconParams,
@@ -140,6 +153,7 @@ impl Default for PredatorSpec {
             policy: PredatorPolicy::Chase,
             checkpoints: String::new(),
             record: String::new(),
+            record_actions: RecordActions::Chosen,
             td: TdParams::default(),
             falcon: FalconParams {
                 vigilance: [0.2, 0.2, 0.5],

@@ -508,11 +508,12 @@ fn method_results(m: &Method, r: &WorldResult) -> Vec<Vec<memas_world::Navigator
 /// Mean, over seeds, of a per-navigator report field (Table 3's MT, PN, PT).
 fn per_navigator(
     runs: &[&RunDone],
-    navigators: usize,
+    navigators: &[usize],
     f: &dyn Fn(&memas_bus::messages::Report) -> f64,
 ) -> Vec<f64> {
-    (0..navigators)
-        .map(|k| {
+    navigators
+        .iter()
+        .map(|&k| {
             let v: Vec<f64> = runs
                 .iter()
                 .filter_map(|r| r.result.reports.get(k).and_then(|x| x.as_ref()).map(f))
@@ -602,20 +603,30 @@ fn write_outputs(
                 ));
             }
         }
-        let navs = mine
-            .first()
-            .map_or(0, |r| r.result.results.first().map_or(0, |x| x.len()));
+        let navs: Vec<usize> = m.navigators.clone().unwrap_or_else(|| {
+            (0..mine
+                .first()
+                .map_or(0, |r| r.result.results.first().map_or(0, |x| x.len())))
+                .collect()
+        });
         let prediction = if mine
             .iter()
             .any(|r| r.result.reports.iter().flatten().any(|x| x.predictions > 0))
         {
-            let pn = per_navigator(&mine, navs, &|x| x.predictions as f64);
-            let pt = per_navigator(&mine, navs, &|x| x.prediction_s);
-            let mt = per_navigator(&mine, navs, &|x| x.train_s);
-            let hit = per_navigator(&mine, navs, &|x| {
+            let pn = per_navigator(&mine, &navs, &|x| x.predictions as f64);
+            let pt = per_navigator(&mine, &navs, &|x| x.prediction_s);
+            let mt = per_navigator(&mine, &navs, &|x| x.train_s);
+            let hit = per_navigator(&mine, &navs, &|x| {
                 x.prediction_hits as f64 / (x.prediction_hits + x.prediction_misses).max(1) as f64
             });
-            prediction_rows.push((m.label, mt.clone(), pn.clone(), pt.clone(), hit.clone()));
+            prediction_rows.push((
+                m.label,
+                navs.clone(),
+                mt.clone(),
+                pn.clone(),
+                pt.clone(),
+                hit.clone(),
+            ));
             json!({"mt_s": mt, "pn": pn, "pt_s": pt, "hit_rate": hit})
         } else {
             Value::Null
@@ -634,6 +645,15 @@ fn write_outputs(
         });
         let last = nb.saturating_sub(1);
         let final_sr = sr.last().copied();
+        // learning speed: each seed's success rate averaged over all its blocks
+        let mean_sr = (nb > 0).then(|| {
+            summarize(
+                &per_seed
+                    .iter()
+                    .map(|s| s[..nb].iter().map(|b| b.1[0]).sum::<f64>() / nb as f64)
+                    .collect::<Vec<_>>(),
+            )
+        });
         let outcome = |k: usize| if nb > 0 { stat(k, last).mean } else { f64::NAN };
         let sum_over = |f: &dyn Fn(&memas_bus::messages::Report) -> u64| -> f64 {
             let per_run: Vec<f64> = mine
@@ -672,6 +692,8 @@ fn write_outputs(
                 "success_rate_by_block": sr.iter().map(|s| s.mean).collect::<Vec<_>>(),
                 "ci95_by_block": sr.iter().map(|s| s.ci95).collect::<Vec<_>>(),
                 "final_success_rate": final_sr.map(|s| s.mean),
+                "mean_success_rate": mean_sr.map(|s| s.mean),
+                "mean_success_rate_ci95": mean_sr.map(|s| s.ci95),
                 "ci95": final_sr.map(|s| s.ci95),
                 "final_collision": outcome(1),
                 "final_captured": outcome(2),
@@ -693,7 +715,9 @@ fn write_outputs(
         rows.push((
             m,
             final_sr,
+            mean_sr,
             outcome(1),
+            outcome(2),
             outcome(3),
             outcome(4),
             demos,
@@ -735,7 +759,7 @@ fn write_outputs(
     .map_err(io)?;
     write_atomic(&o.out.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let mut md = format!(
-        "# {}\n\n{} seeds × {} missions per method, {} transport; the runs took {:.0} s of wall time added up ({} resumed from an earlier invocation, this one took {:.0} s).\n\n| method | final success % (± 95 % CI) | collision % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|\n",
+        "# {}\n\n{} seeds × {} missions per method, {} transport; the runs took {:.0} s of wall time added up ({} resumed from an earlier invocation, this one took {:.0} s).\n\n| method | final success % (± 95 % CI) | mean over all missions % | collision % | captured % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|---|---|\n",
         e.title,
         o.seeds,
         o.missions,
@@ -744,12 +768,17 @@ fn write_outputs(
         rs.iter().filter(|r| r.resumed).count(),
         wall_s
     );
-    for (m, f, col, mine, to, demos, tuples, wall) in rows {
+    let pm = |f: Option<crate::stats::Summary>| {
+        f.map_or("-".into(), |s| format!("{:.1} ± {:.1}", s.mean, s.ci95))
+    };
+    for (m, f, avg, col, cap, mine, to, demos, tuples, wall) in rows {
         md.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.1} |\n",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.1} |\n",
             m.label,
-            f.map_or("-".into(), |s| format!("{:.1} ± {:.1}", s.mean, s.ci95)),
+            pm(f),
+            pm(avg),
             col,
+            cap,
             mine,
             to,
             demos,
@@ -791,10 +820,11 @@ fn write_outputs(
     }
     if !prediction_rows.is_empty() {
         md.push_str("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that were right.\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
-        for (label, mt, pn, pt, hit) in &prediction_rows {
+        for (label, navs, mt, pn, pt, hit) in &prediction_rows {
             for k in 0..mt.len() {
                 md.push_str(&format!(
-                    "| {label} | {k} | {:.3} | {:.0} | {:.3} | {:.1} |\n",
+                    "| {label} | {} | {:.3} | {:.0} | {:.3} | {:.1} |\n",
+                    navs[k],
                     mt[k],
                     pn[k],
                     pt[k],
@@ -803,7 +833,7 @@ fn write_outputs(
             }
         }
     }
-    md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t).\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
+    md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
     write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;
     let chart = Chart {
         title: format!("{} ({} seeds)", e.title, o.seeds),

@@ -37,6 +37,10 @@ enum Cmd {
     /// Pre-train the FALCON predators against conventional navigators, freeze them, and record
     /// their ⟨S, A, R⟩ instances as the opponent data D (spec §5.1).
     TrainPredators(TrainArgs),
+    /// Train candidate opponent models on opponent data D and report, per model, the training
+    /// time (MT), its size and how often it predicts the recorded action, on D and on a
+    /// held-out tail of D.
+    Models(ModelsArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
@@ -131,6 +135,106 @@ struct TrainArgs {
     /// Output folder: predator-<k>.ckpt, opponent-data.bin, summary.json, train/, record/.
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct ModelsArgs {
+    /// The opponent data file (opponent-data.bin of `memas train-predators`).
+    data: PathBuf,
+    /// Comma-separated model names.
+    #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
+    models: String,
+    /// FALCON readout: q (spec §5.2) or direct (direct code access).
+    #[arg(long, default_value = "q")]
+    readout: String,
+    /// Share of D (its last instances) held out of training.
+    #[arg(long, default_value_t = 0.2)]
+    holdout: f64,
+    /// Train on all of DATA and measure the held-out accuracy on this file instead (e.g. D of
+    /// the same seed recorded with `record_actions = "chosen"`).
+    #[arg(long)]
+    test: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+fn run_models(a: ModelsArgs) -> Result<(), Failure> {
+    use memas_agents::prediction::{accuracy, build_models};
+    use memas_agents::scenario::Readout;
+    let readout = match a.readout.as_str() {
+        "q" => Readout::Q,
+        "direct" => Readout::Direct,
+        other => {
+            return Err(Failure::Config(format!(
+                "--readout: `{other}` is not q or direct"
+            )))
+        }
+    };
+    if !(0.0..1.0).contains(&a.holdout) {
+        return Err(Failure::Config("--holdout: must be within [0, 1)".into()));
+    }
+    let d = memas_agents::store::load_opponent_data(&a.data).map_err(Failure::Config)?;
+    let other = match &a.test {
+        Some(p) => Some(memas_agents::store::load_opponent_data(p).map_err(Failure::Config)?),
+        None => None,
+    };
+    let (train, test) = match &other {
+        Some(t) => (&d.instances[..], &t.instances[..]),
+        None => {
+            let cut = ((1.0 - a.holdout) * d.instances.len() as f64).round() as usize;
+            d.instances.split_at(cut)
+        }
+    };
+    let mut rows = Vec::new();
+    for name in a.models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if memas_agents::prediction::ModelName::parse(name).is_none() {
+            return Err(Failure::Config(format!(
+                "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp)"
+            )));
+        }
+        let (models, mt) = build_models(
+            &[name.to_string()],
+            train,
+            readout,
+            None,
+            &memas_agents::MlpParams::default(),
+            1,
+            d.seed,
+            0,
+        )
+        .map_err(Failure::Config)?;
+        let m = models[0].as_ref();
+        rows.push(serde_json::json!({
+            "model": name,
+            "mt_s": mt.as_secs_f64(),
+            "codes": m.codes(),
+            "train_accuracy": accuracy(m, train),
+            "holdout_accuracy": accuracy(m, test),
+        }));
+    }
+    if a.json {
+        println!("{}", serde_json::Value::Array(rows));
+    } else {
+        println!(
+            "{} instances ({} for training, {} held out), readout {}",
+            d.instances.len(),
+            train.len(),
+            test.len(),
+            a.readout
+        );
+        println!("model   MT s     size   train acc %   held-out acc %");
+        for r in rows {
+            println!(
+                "{:<6} {:>6.3} {:>8} {:>13.1} {:>16.1}",
+                r["model"].as_str().unwrap_or(""),
+                r["mt_s"].as_f64().unwrap_or(f64::NAN),
+                r["codes"],
+                100.0 * r["train_accuracy"].as_f64().unwrap_or(f64::NAN),
+                100.0 * r["holdout_accuracy"].as_f64().unwrap_or(f64::NAN),
+            );
+        }
+    }
+    Ok(())
 }
 
 fn run_train(a: TrainArgs) -> Result<(), Failure> {
@@ -478,6 +582,7 @@ fn main() -> ExitCode {
         Cmd::Run(a) => run_live(a, false),
         Cmd::Experiment(a) => run_experiment(a),
         Cmd::TrainPredators(a) => run_train(a),
+        Cmd::Models(a) => run_models(a),
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));
