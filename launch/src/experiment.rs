@@ -317,7 +317,7 @@ fn scenario_for(
 /// A run already finished under `dir` with this scenario (resumption), if any.
 pub(crate) fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
     let done: Value = serde_json::from_slice(&std::fs::read(dir.join("done.json")).ok()?).ok()?;
-    if done["scenario"] != Value::String(sc.to_toml()) {
+    if !crate::scenario::same_scenario(done["scenario"].as_str()?, sc) {
         return None;
     }
     let r: WorldResult =

@@ -113,7 +113,14 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     let recipe = format!("{}\n---\n{}", train.to_toml(), record.to_toml());
     if let Ok(done) = std::fs::read(dir.join("summary.json")) {
         if let Ok(v) = serde_json::from_slice::<Value>(&done) {
-            if v["recipe"] == Value::String(recipe.clone())
+            let same = v["recipe"]
+                .as_str()
+                .and_then(|r| r.split_once("\n---\n"))
+                .is_some_and(|(t, rec)| {
+                    crate::scenario::same_scenario(t, &train)
+                        && crate::scenario::same_scenario(rec, &record)
+                });
+            if same
                 && crate::scenario::check_files(&record).is_ok()
                 && store::load_opponent_data(&set.data()).is_ok()
             {

@@ -167,6 +167,19 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Is `stored` (a resolved scenario file written by this or an earlier build) the same
+/// scenario as `sc`? Keys added since take their defaults, and the scenario's `name` (a label)
+/// does not count: a finished run is reused when only those differ.
+pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
+    match toml::from_str::<Scenario>(stored) {
+        Ok(mut old) => {
+            old.name.clone_from(&sc.name);
+            old == *sc
+        }
+        Err(_) => false,
+    }
+}
+
 impl Scenario {
     /// The resolved file every process of the run reads.
     pub fn to_toml(&self) -> String {
