@@ -64,6 +64,25 @@ pub struct Experiment {
     pub methods: Vec<Method>,
     /// Frozen pre-trained predators and opponent data, made per seed (spec §5.1).
     pub predators: bool,
+    /// Extra plots `<name>-<suffix>.svg/png`, each with some of the methods (the paper's
+    /// panels (a), (b)).
+    pub panels: Vec<Panel>,
+}
+
+/// One extra plot of an experiment.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    pub suffix: &'static str,
+    pub title: &'static str,
+    pub methods: Vec<&'static str>,
+}
+
+fn panel(suffix: &'static str, title: &'static str, methods: &[&'static str]) -> Panel {
+    Panel {
+        suffix,
+        title,
+        methods: methods.to_vec(),
+    }
 }
 
 fn variant(name: &'static str, set: &[&str]) -> Run {
@@ -142,6 +161,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 methods: simple(runs.clone(), &["Conventional MAS", "AE", "PTL", "MeMAS"]),
                 runs,
                 predators: false,
+                panels: Vec::new(),
             })
         }
         "fig5" => {
@@ -162,6 +182,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 ),
                 runs,
                 predators: true,
+                panels: Vec::new(),
             })
         }
         "table2" | "fig6" | "table3" => {
@@ -217,6 +238,14 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 runs,
                 methods,
                 predators: true,
+                panels: if name == "fig6" {
+                    vec![
+                        panel("a", "Fig. 6(a): Navigator-L, M, H and AVG", &["l", "m", "h", "avg"]),
+                        panel("b", "Fig. 6(b): Navigator-All, AVG and DL", &["all", "avg", "dl"]),
+                    ]
+                } else {
+                    Vec::new()
+                },
             })
         }
         "fig7" => {
@@ -254,6 +283,18 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 runs,
                 methods,
                 predators: true,
+                panels: vec![
+                    panel(
+                        "a",
+                        "Fig. 7(a): no demonstration learning",
+                        &["falcon", "mlp", "all", "conv"],
+                    ),
+                    panel(
+                        "b",
+                        "Fig. 7(b): with demonstration learning",
+                        &["falcon-dl", "mlp-dl", "all-dl", "conv-dl"],
+                    ),
+                ],
             })
         }
         "scaling" => Err(Failure::Config(format!(
@@ -847,6 +888,24 @@ fn write_outputs(
     };
     if let Err(err) = write_chart(&o.out, e.name, &chart) {
         eprintln!("warning: plot not written: {err}");
+    }
+    for p in &e.panels {
+        let series: Vec<Series> = p
+            .methods
+            .iter()
+            .filter_map(|n| {
+                let k = e.methods.iter().position(|m| m.name == *n)?;
+                chart.series.get(k).cloned()
+            })
+            .collect();
+        let c = Chart {
+            title: format!("{} ({} seeds)", p.title, o.seeds),
+            series,
+            ..chart.clone()
+        };
+        if let Err(err) = write_chart(&o.out, &format!("{}-{}", e.name, p.suffix), &c) {
+            eprintln!("warning: plot not written: {err}");
+        }
     }
     Ok(summary)
 }

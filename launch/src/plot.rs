@@ -29,13 +29,17 @@ pub struct Chart {
 }
 
 /// Curve colours, distinct in colour and in lightness.
-const PALETTE: [RGBColor; 6] = [
+const PALETTE: [RGBColor; 10] = [
     RGBColor(200, 40, 40),
     RGBColor(30, 110, 190),
     RGBColor(40, 150, 70),
     RGBColor(230, 130, 0),
     RGBColor(120, 60, 160),
     RGBColor(90, 90, 90),
+    RGBColor(0, 160, 160),
+    RGBColor(140, 90, 40),
+    RGBColor(220, 90, 170),
+    RGBColor(150, 150, 0),
 ];
 
 const FONT_CANDIDATES: [&str; 4] = [
@@ -76,7 +80,13 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         .flat_map(|s| s.x.iter().copied())
         .fold(1.0, f64::max);
     let mut chart = ChartBuilder::on(&root)
-        .caption(&c.title, ("sans-serif", 22))
+        .caption(
+            &c.title,
+            (
+                "sans-serif",
+                if c.title.chars().count() > 70 { 16 } else { 22 },
+            ),
+        )
         .margin(18)
         .x_label_area_size(48)
         .y_label_area_size(60)
