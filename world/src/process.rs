@@ -453,8 +453,9 @@ impl WorldNode {
         }
         match Kind::from_u16(h.kind) {
             Some(Kind::Hello) => {
-                let Ok((_, hello)) = decode::<messages::Hello>(bytes) else {
-                    return self.reject(topic, "body");
+                let hello = match decode::<messages::Hello>(bytes) {
+                    Ok((_, x)) => x,
+                    Err(e) => return self.reject(topic, reject_reason(&e)),
                 };
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
@@ -476,8 +477,9 @@ impl WorldNode {
                 }
             }
             Some(Kind::Act) => {
-                let Ok((_, act)) = decode::<messages::Act>(bytes) else {
-                    return self.reject(topic, "body");
+                let act = match decode::<messages::Act>(bytes) {
+                    Ok((_, x)) => x,
+                    Err(e) => return self.reject(topic, reject_reason(&e)),
                 };
                 let State::Phase(phase) = self.state else {
                     return self.reject(topic, "unexpected");
