@@ -252,23 +252,9 @@ impl AgentNode {
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
             },
             Brain::Predator(p) => messages::Report {
-                fitness: 0.0,
                 codes: p.codes() as u32,
-                demos_requested: 0,
-                demos_received: 0,
-                demos_served: 0,
                 rejected_frames: self.rejected,
-                eps_action: 0.0,
-                cq: 0.0,
-                aq: 0.0,
-                bq: 0.0,
-                tuples_merged: 0,
-                predictions: 0,
-                prediction_s: 0.0,
-                train_s: 0.0,
-                prediction_hits: 0,
-                prediction_misses: 0,
-                confidences: Vec::new(),
+                ..messages::Report::default()
             },
         };
         out.send(

@@ -132,7 +132,7 @@ pub struct Act {
 
 /// Agent → world and every agent, at each mission end: the fitness advert and the counters the
 /// summary reports.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Report {
     /// Success rate over the last 100 missions, in [0, 1].
     pub fitness: f64,

@@ -99,25 +99,7 @@ fn shorter_than_the_header() {
 #[test]
 fn length_larger_than_the_input() {
     // a report whose last field, a Vec, has a length prefix promising more than the frame holds
-    let report = messages::Report {
-        fitness: 0.0,
-        codes: 0,
-        demos_requested: 0,
-        demos_received: 0,
-        demos_served: 0,
-        rejected_frames: 0,
-        eps_action: 0.0,
-        cq: 0.0,
-        aq: 0.0,
-        bq: 0.0,
-        tuples_merged: 0,
-        predictions: 0,
-        prediction_s: 0.0,
-        train_s: 0.0,
-        prediction_hits: 0,
-        prediction_misses: 0,
-        confidences: vec![],
-    };
+    let report = messages::Report::default();
     let mut f = encode(&Header::new(RUN, 0, Kind::Report as u16, 0, 0), &report).unwrap();
     let n = f.len();
     f[n - 8..].copy_from_slice(&1_000_000u64.to_le_bytes());
