@@ -809,12 +809,20 @@ fn write_outputs(
         rs.iter().filter(|r| r.resumed).count(),
         wall_s
     );
+    // a derived method (AVG) has no runs of its own: no counts, no wall time
+    let num = |x: f64, digits: usize| {
+        if x.is_finite() {
+            format!("{x:.digits$}")
+        } else {
+            "-".to_string()
+        }
+    };
     let pm = |f: Option<crate::stats::Summary>| {
         f.map_or("-".into(), |s| format!("{:.1} ± {:.1}", s.mean, s.ci95))
     };
     for (m, f, avg, col, cap, mine, to, demos, tuples, wall) in rows {
         md.push_str(&format!(
-            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.1} |\n",
+            "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} |\n",
             m.label,
             pm(f),
             pm(avg),
@@ -822,9 +830,9 @@ fn write_outputs(
             cap,
             mine,
             to,
-            demos,
-            tuples,
-            wall
+            num(demos, 2),
+            num(tuples, 2),
+            num(wall, 1)
         ));
     }
     if !predator_rows.is_empty() {
