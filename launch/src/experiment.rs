@@ -124,6 +124,49 @@ fn predator_base(name: &str) -> Vec<String> {
     ]
 }
 
+impl Experiment {
+    /// Keep only the runs named in `only` (and the methods that can still be computed).
+    pub fn only(mut self, only: &[String]) -> Result<Experiment, Failure> {
+        if only.is_empty() {
+            return Ok(self);
+        }
+        for o in only {
+            if !self.runs.iter().any(|r| r.name == o) {
+                return Err(Failure::Config(format!(
+                    "--only: experiment {} has no run `{o}` (runs: {})",
+                    self.name,
+                    self.runs
+                        .iter()
+                        .map(|r| r.name)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )));
+            }
+        }
+        self.runs.retain(|r| only.iter().any(|o| o == r.name));
+        let kept: Vec<&str> = self.runs.iter().map(|r| r.name).collect();
+        let mut methods: Vec<Method> = Vec::new();
+        for m in self.methods {
+            let ok = if m.combine.is_empty() {
+                kept.contains(&m.run)
+            } else {
+                m.combine
+                    .iter()
+                    .all(|c| methods.iter().any(|k| k.name == *c))
+            };
+            if ok {
+                methods.push(m);
+            }
+        }
+        self.methods = methods;
+        let names: Vec<&str> = self.methods.iter().map(|m| m.name).collect();
+        for p in &mut self.panels {
+            p.methods.retain(|m| names.contains(m));
+        }
+        Ok(self)
+    }
+}
+
 /// The experiments this build knows.
 pub fn by_name(name: &str) -> Result<Experiment, Failure> {
     let all6: &[&str] = &["L1", "L2", "M1", "M2", "H1", "H2"];

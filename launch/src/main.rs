@@ -107,6 +107,9 @@ struct ExperimentArgs {
     /// Predator experiments: recording missions of the opponent data D.
     #[arg(long, default_value_t = 500)]
     record_missions: u64,
+    /// Run only these runs of the experiment (comma-separated, e.g. `conv,memas`).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
     /// Predator experiments: folder of the per-seed predator sets (default OUT/predators);
     /// experiments with the same field and missions can share one, a set is made only once.
     #[arg(long)]
@@ -286,7 +289,7 @@ fn run_train(a: TrainArgs) -> Result<(), Failure> {
 
 fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     use memas_launch::experiment;
-    let e = experiment::by_name(&a.name)?;
+    let e = experiment::by_name(&a.name)?.only(&a.only)?;
     if a.seeds == 0 || a.missions == 0 {
         return Err(Failure::Config(
             "--seeds and --missions must be at least 1".into(),
