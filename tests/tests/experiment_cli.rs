@@ -107,3 +107,40 @@ fn unknown_experiments_and_keys_fail_with_exit_2() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("navigator.socail"));
 }
+
+#[test]
+fn only_runs_the_named_runs_and_names_an_unknown_one() {
+    let d = scratch("exp-only");
+    let out = memas(&[
+        "experiment",
+        "fig4",
+        "--only",
+        "conv,memas",
+        "--seeds",
+        "1",
+        "--missions",
+        "30",
+        "--in-process",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&d);
+    let methods: Vec<&String> = s["methods"].as_object().unwrap().keys().collect();
+    assert_eq!(methods, ["conv", "memas"]);
+    assert!(!d.join("runs").join("ptl").exists());
+    let out = memas(&[
+        "experiment",
+        "fig4",
+        "--only",
+        "pttl",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pttl"));
+}
