@@ -144,6 +144,17 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     } else {
         Vec::new()
     };
+    if sc.predator.policy == PredatorPolicy::Learn && sc.predator.checkpoints.is_empty() {
+        return Err(Failure::Config(
+            "predator.checkpoints: learning predators need a folder to save their checkpoints in"
+                .into(),
+        ));
+    }
+    if !sc.predator.record.is_empty() && sc.predator.policy != PredatorPolicy::Frozen {
+        return Err(Failure::Config(
+            "predator.record: only frozen predators record their instances".into(),
+        ));
+    }
     let needs_ck =
         sc.predator.policy == PredatorPolicy::Frozen || names.contains(&ModelName::Actual);
     if needs_ck {
@@ -221,6 +232,29 @@ mod tests {
         assert_eq!((s.navigators, s.field.size), (5, 20));
         assert_eq!(s.world().navigators, 5);
         assert_eq!(s.agents_view().field.size, 20);
+    }
+
+    #[test]
+    fn predator_files_a_scenario_needs_are_named() {
+        let e = |set: &[&str]| {
+            let sc = resolve(None, &set.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
+            check_files(&sc).unwrap_err().to_string()
+        };
+        assert!(e(&["predator.policy=learn"]).starts_with("predator.checkpoints"));
+        assert!(e(&["predator.policy=frozen"]).starts_with("predator.checkpoints"));
+        assert!(e(&["predator.record=x"]).starts_with("predator.record"));
+        let m = e(&[
+            "navigator.prediction.enabled=true",
+            "navigator.prediction.models=[[\"M1\"]]",
+        ]);
+        assert!(m.starts_with("navigator.prediction.data"), "{m}");
+        let m = e(&[
+            "predator.policy=frozen",
+            "predator.checkpoints=/nonexistent/memas",
+        ]);
+        assert!(m.contains("/nonexistent/memas/predator-0.ckpt"), "{m}");
+        // the default scenario needs no file
+        check_files(&resolve(None, &[]).unwrap()).unwrap();
     }
 
     #[test]
