@@ -12,6 +12,7 @@ pub mod plot;
 pub mod predators;
 pub mod progress;
 pub mod ps;
+pub mod render;
 pub mod scenario;
 pub mod signals;
 pub mod stats;

@@ -51,6 +51,16 @@ pub fn run_in_process(
     run_id: u64,
     on_mission: Option<OnMission>,
 ) -> Result<WorldResult, Failure> {
+    run_in_process_with(sc, run_id, on_mission, None)
+}
+
+/// [`run_in_process`] with a hook that sees every mission's field after each step.
+pub fn run_in_process_with(
+    sc: &Scenario,
+    run_id: u64,
+    on_mission: Option<OnMission>,
+    on_step: Option<memas_world::process::StepHook>,
+) -> Result<WorldResult, Failure> {
     let hub = Hub::new();
     let agents_view = sc.agents_view();
     let mut agents: Vec<AgentNode> = (0..sc.agents())
@@ -60,6 +70,9 @@ pub fn run_in_process(
     let mut world = WorldNode::new(sc.world(), run_id);
     if let Some(f) = on_mission {
         world = world.on_progress(move |pr| f(pr.missions_done, pr.recent_success));
+    }
+    if let Some(f) = on_step {
+        world = world.on_step(f);
     }
     let mut world_t = hub.endpoint(&world.subscriptions());
     let mut agent_t: Vec<_> = agents

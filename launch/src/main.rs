@@ -41,6 +41,9 @@ enum Cmd {
     /// time (MT), its size and how often it predicts the recorded action, on D and on a
     /// held-out tail of D.
     Models(ModelsArgs),
+    /// A picture of one mission of a run (grid, mines, flag, paths, headings, outcomes),
+    /// re-simulated from the run's scenario and seed.
+    Render(RenderArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
@@ -138,6 +141,18 @@ struct TrainArgs {
     /// Output folder: predator-<k>.ckpt, opponent-data.bin, summary.json, train/, record/.
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// A run folder of `memas launch` or `memas run` (or an experiment's runs/<run>/seed-<k>).
+    run_dir: PathBuf,
+    /// The mission to draw (0-based).
+    #[arg(long)]
+    mission: u64,
+    /// The picture: FILE.svg or FILE.png.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -586,6 +601,9 @@ fn main() -> ExitCode {
         Cmd::Experiment(a) => run_experiment(a),
         Cmd::TrainPredators(a) => run_train(a),
         Cmd::Models(a) => run_models(a),
+        Cmd::Render(a) => memas_launch::render::render(&a.run_dir, a.mission, &a.out).map(|o| {
+            println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
+        }),
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));

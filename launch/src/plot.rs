@@ -50,7 +50,7 @@ const FONT_CANDIDATES: [&str; 4] = [
 ];
 
 /// Register the font once per process; the error says what is missing.
-fn ensure_font() -> Result<(), String> {
+pub(crate) fn ensure_font() -> Result<(), String> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let mut paths: Vec<PathBuf> = Vec::new();

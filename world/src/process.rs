@@ -227,9 +227,13 @@ pub struct WorldNode {
     rejected: BTreeMap<String, u64>,
     refused: u64,
     on_progress: Option<Box<dyn FnMut(Progress) + Send>>,
+    on_step: Option<StepHook>,
     /// Start of the current step and the durations so far (only with `measure_steps`).
     step_clock: Option<(std::time::Instant, Vec<f32>)>,
 }
+
+/// Sees the field of every mission at its start and after every step (`memas render`).
+pub type StepHook = Box<dyn FnMut(u64, &Snapshot) + Send>;
 
 impl WorldNode {
     pub fn new(sc: WorldScenario, run_id: u64) -> WorldNode {
@@ -255,12 +259,19 @@ impl WorldNode {
             rejected: BTreeMap::new(),
             refused: 0,
             on_progress: None,
+            on_step: None,
             step_clock: sc
                 .runtime
                 .measure_steps
                 .then(|| (std::time::Instant::now(), Vec::new())),
             sc,
         }
+    }
+
+    /// Called with (mission, snapshot) when a mission starts and after each of its steps.
+    pub fn on_step(mut self, f: StepHook) -> Self {
+        self.on_step = Some(f);
+        self
     }
 
     /// Called at each mission end (the binary prints it for the launcher).
@@ -356,7 +367,11 @@ impl WorldNode {
     }
 
     fn begin_mission(&mut self, out: &mut Outbox) {
-        self.mission = Some(Mission::new(&self.task, &mut self.rng));
+        let m = Mission::new(&self.task, &mut self.rng);
+        if let Some(f) = self.on_step.as_mut() {
+            f(self.mission_index, m.snapshot());
+        }
+        self.mission = Some(m);
         self.reports = vec![None; self.n()];
         self.run_phase(Phase::Navigators, out);
     }
@@ -393,6 +408,9 @@ impl WorldNode {
                     v.push(t.elapsed().as_secs_f32() * 1e6);
                 }
                 m.end_step();
+                if let Some(f) = self.on_step.as_mut() {
+                    f(self.mission_index, m.snapshot());
+                }
                 let a = m.take_step_actions();
                 self.digest.absorb_step(self.mission_index, m, &a);
                 if m.is_over() {

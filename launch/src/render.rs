@@ -1,0 +1,276 @@
+//! `memas render RUN_DIR --mission K --out FILE.svg|png`: a picture of one mission, like the
+//! seed's Fig. 3 — the grid, mines, the flag, every navigator's and predator's path with its
+//! start and its final heading, and how each navigator's mission ended.
+//!
+//! Runs are deterministic (DESIGN.md), so the mission is re-simulated in one process from the
+//! run's resolved scenario (`config/scenario.toml`) and seed up to mission K, and the world's
+//! step hook hands over the field after every step; no recording is needed.
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use memas_world::{Cell, Role, Snapshot};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::scenario::{check_files, Scenario};
+use crate::Failure;
+
+/// The field after each step of `mission` of the run in `run_dir` (the first entry is the
+/// start), and the run's scenario.
+pub fn mission_frames(run_dir: &Path, mission: u64) -> Result<(Scenario, Vec<Snapshot>), Failure> {
+    // a launch keeps its resolved scenario in config/, an experiment's run in done.json
+    let cfg = run_dir.join("config").join("scenario.toml");
+    let text = if cfg.exists() {
+        std::fs::read_to_string(&cfg).map_err(|e| Failure::Io(format!("{}: {e}", cfg.display())))?
+    } else {
+        let done = run_dir.join("done.json");
+        let v: serde_json::Value = std::fs::read(&done)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .ok_or_else(|| {
+                Failure::Config(format!(
+                    "{}: not a run folder (no config/scenario.toml or done.json)",
+                    run_dir.display()
+                ))
+            })?;
+        v["scenario"]
+            .as_str()
+            .ok_or_else(|| Failure::Config(format!("{}: no scenario", done.display())))?
+            .to_string()
+    };
+    let sc: Scenario = toml::from_str(&text)
+        .map_err(|e| Failure::Config(format!("{}: {}", run_dir.display(), e.message())))?;
+    if mission >= sc.missions {
+        return Err(Failure::Config(format!(
+            "--mission {mission}: the run has missions 0 … {}",
+            sc.missions - 1
+        )));
+    }
+    check_files(&sc)?;
+    let mut short = sc.clone();
+    short.missions = mission + 1;
+    let frames: Arc<Mutex<Vec<Snapshot>>> = Arc::default();
+    let sink = frames.clone();
+    let hook: memas_world::process::StepHook = Box::new(move |m, s: &Snapshot| {
+        if m == mission {
+            sink.lock().unwrap().push(s.clone());
+        }
+    });
+    crate::live::run_in_process_with(&short, 1, None, Some(hook))?;
+    let frames = std::mem::take(&mut *frames.lock().unwrap());
+    Ok((sc, frames))
+}
+
+const NAVIGATOR_COLORS: [RGBColor; 6] = [
+    RGBColor(30, 110, 190),
+    RGBColor(40, 150, 70),
+    RGBColor(120, 60, 160),
+    RGBColor(0, 160, 160),
+    RGBColor(230, 130, 0),
+    RGBColor(140, 90, 40),
+];
+const PREDATOR_COLORS: [RGBColor; 3] = [
+    RGBColor(200, 40, 40),
+    RGBColor(220, 90, 170),
+    RGBColor(150, 30, 30),
+];
+
+const CELL: i32 = 44;
+const MARGIN: i32 = 40;
+const LEGEND: i32 = 360;
+
+fn center(c: Cell) -> (i32, i32) {
+    (
+        MARGIN + c.x * CELL + CELL / 2,
+        MARGIN + 30 + c.y * CELL + CELL / 2,
+    )
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    frames: &[Snapshot],
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let first = &frames[0];
+    let last = frames.last().expect("at least the start");
+    let (w, h) = (first.field.width, first.field.height);
+    root.draw(&Text::new(title, (MARGIN, 10), ("sans-serif", 20)))
+        .map_err(e)?;
+    // grid
+    for y in 0..h {
+        for x in 0..w {
+            let (cx, cy) = center(Cell::new(x, y));
+            let r = [
+                (cx - CELL / 2, cy - CELL / 2),
+                (cx + CELL / 2, cy + CELL / 2),
+            ];
+            root.draw(&Rectangle::new(r, RGBColor(248, 248, 248).filled()))
+                .map_err(e)?;
+            root.draw(&Rectangle::new(r, RGBColor(210, 210, 210)))
+                .map_err(e)?;
+        }
+    }
+    // mines (the flag is drawn over the paths)
+    for c in first.field.mine_cells() {
+        let (cx, cy) = center(c);
+        root.draw(&Circle::new((cx, cy), CELL / 3, BLACK.filled()))
+            .map_err(e)?;
+    }
+    // paths: a navigator's ends where its mission ended; a predator walks the whole mission
+    let mut legend = Vec::new();
+    let (mut nav, mut pred) = (0usize, 0usize);
+    for i in 0..first.bodies.len() {
+        let role = first.bodies[i].role;
+        let color = match role {
+            Role::Navigator => {
+                nav += 1;
+                NAVIGATOR_COLORS[(nav - 1) % NAVIGATOR_COLORS.len()]
+            }
+            Role::Predator => {
+                pred += 1;
+                PREDATOR_COLORS[(pred - 1) % PREDATOR_COLORS.len()]
+            }
+        };
+        let mut path = Vec::new();
+        let mut steps = 0;
+        for (t, f) in frames.iter().enumerate() {
+            path.push(center(f.bodies[i].cell));
+            if t > 0 {
+                steps = t;
+            }
+            if !f.bodies[i].is_active() {
+                break;
+            }
+        }
+        // spread overlapping paths a little so each stays visible
+        let off = (i as i32 % 5 - 2) * 3;
+        let path: Vec<(i32, i32)> = path.into_iter().map(|(x, y)| (x + off, y + off)).collect();
+        root.draw(&PathElement::new(path.clone(), color.stroke_width(3)))
+            .map_err(e)?;
+        let start = path[0];
+        root.draw(&Rectangle::new(
+            [(start.0 - 6, start.1 - 6), (start.0 + 6, start.1 + 6)],
+            color.stroke_width(2),
+        ))
+        .map_err(e)?;
+        let end = *path.last().expect("non-empty");
+        let end_frame = frames
+            .iter()
+            .position(|f| !f.bodies[i].is_active())
+            .unwrap_or(frames.len() - 1);
+        let body = &frames[end_frame].bodies[i];
+        let (dx, dy) = body.heading.delta();
+        root.draw(&Circle::new(end, 9, color.filled())).map_err(e)?;
+        root.draw(&PathElement::new(
+            vec![end, (end.0 + dx * 18, end.1 + dy * 18)],
+            color.stroke_width(3),
+        ))
+        .map_err(e)?;
+        let how = match (role, last.bodies[i].ended) {
+            (Role::Navigator, Some(o)) => format!("{} after {steps} steps", o.name()),
+            (Role::Navigator, None) => format!("active after {steps} steps"),
+            (Role::Predator, _) => format!("{steps} steps"),
+        };
+        let id = match role {
+            Role::Navigator => nav - 1,
+            Role::Predator => pred - 1,
+        };
+        legend.push((color, format!("{} {id}: {how}", role.name())));
+    }
+    let (fx, fy) = center(first.field.flag);
+    root.draw(&Polygon::new(
+        vec![(fx - 10, fy + 14), (fx - 10, fy - 14), (fx + 14, fy - 6)],
+        RGBColor(250, 200, 0).filled(),
+    ))
+    .map_err(e)?;
+    root.draw(&PathElement::new(
+        vec![(fx - 10, fy + 16), (fx - 10, fy - 16)],
+        BLACK.stroke_width(2),
+    ))
+    .map_err(e)?;
+    let lx = MARGIN + w * CELL + 30;
+    for (k, (color, text)) in legend.iter().enumerate() {
+        let y = MARGIN + 40 + k as i32 * 26;
+        root.draw(&Rectangle::new(
+            [(lx, y), (lx + 18, y + 14)],
+            color.filled(),
+        ))
+        .map_err(e)?;
+        root.draw(&Text::new(text.as_str(), (lx + 26, y), ("sans-serif", 16)))
+            .map_err(e)?;
+    }
+    let ky = MARGIN + 60 + legend.len() as i32 * 26;
+    for (k, t) in [
+        "hollow square: start; disc with a stroke: end and heading",
+        "black disc: mine; yellow flag: the target",
+    ]
+    .iter()
+    .enumerate()
+    {
+        root.draw(&Text::new(*t, (lx, ky + k as i32 * 22), ("sans-serif", 13)))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Render mission `mission` of the run in `run_dir` to `out` (`.svg` or `.png`).
+pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failure> {
+    let ext = out
+        .extension()
+        .and_then(|x| x.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ext != "svg" && ext != "png" {
+        return Err(Failure::Config(format!(
+            "--out {}: the file must end in .svg or .png",
+            out.display()
+        )));
+    }
+    let (sc, frames) = mission_frames(run_dir, mission)?;
+    if frames.is_empty() {
+        return Err(Failure::Io(format!("mission {mission} produced no field")));
+    }
+    crate::plot::ensure_font().map_err(Failure::Io)?;
+    let title = format!(
+        "{}: mission {mission} of seed {} ({}×{}, {} navigators, {} predators)",
+        sc.name, sc.seed, sc.field.size, sc.field.size, sc.navigators, sc.predators
+    );
+    let w = frames[0].field.width;
+    let h = frames[0].field.height;
+    let size = (
+        (2 * MARGIN + w * CELL + LEGEND) as u32,
+        (2 * MARGIN + 40 + h * CELL) as u32,
+    );
+    if ext == "svg" {
+        let mut svg = String::new();
+        draw(
+            SVGBackend::with_string(&mut svg, size).into_drawing_area(),
+            &title,
+            &frames,
+        )
+        .map_err(Failure::Io)?;
+        crate::output::write_atomic(out, svg.as_bytes()).map_err(|e| Failure::Io(e.to_string()))?;
+    } else {
+        let tmp = out.with_extension(format!("{}.tmp.png", std::process::id()));
+        draw(
+            BitMapBackend::new(&tmp, size).into_drawing_area(),
+            &title,
+            &frames,
+        )
+        .map_err(Failure::Io)?;
+        std::fs::rename(&tmp, out).map_err(|e| Failure::Io(e.to_string()))?;
+    }
+    let outcomes: Vec<String> = frames
+        .last()
+        .expect("non-empty")
+        .bodies
+        .iter()
+        .filter(|b| b.role == Role::Navigator)
+        .map(|b| b.ended.map_or("active".into(), |o| o.name().to_string()))
+        .collect();
+    Ok(outcomes.join(", "))
+}

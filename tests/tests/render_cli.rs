@@ -1,0 +1,68 @@
+//! `memas render`: the re-simulated mission is the run's own mission.
+
+use memas_tests::{memas, scratch};
+
+#[test]
+fn a_rendered_mission_ends_as_it_ended_in_the_run() {
+    let d = scratch("render");
+    let out = memas(&[
+        "experiment",
+        "fig4",
+        "--only",
+        "memas",
+        "--seeds",
+        "1",
+        "--missions",
+        "25",
+        "--in-process",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = d.join("runs").join("memas").join("seed-1");
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("world-result.json")).unwrap()).unwrap();
+    for k in [0u64, 24] {
+        let pic = d.join(format!("m{k}.svg"));
+        let out = memas(&[
+            "render",
+            run.to_str().unwrap(),
+            "--mission",
+            &k.to_string(),
+            "--out",
+            pic.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let said = String::from_utf8_lossy(&out.stdout).to_lowercase();
+        let want: Vec<String> = r["results"][k as usize]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x["outcome"].as_str().unwrap().to_lowercase())
+            .collect();
+        assert!(said.contains(&want.join(", ")), "{said} vs {want:?}");
+        let svg = std::fs::read_to_string(&pic).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("navigator 5"),
+            "an SVG with every navigator"
+        );
+    }
+    let bad = memas(&[
+        "render",
+        run.to_str().unwrap(),
+        "--mission",
+        "25",
+        "--out",
+        "x.svg",
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--mission 25"));
+}
