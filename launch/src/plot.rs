@@ -29,7 +29,7 @@ pub struct Chart {
 }
 
 /// Curve colours, distinct in colour and in lightness.
-const PALETTE: [RGBColor; 10] = [
+pub(crate) const PALETTE: [RGBColor; 10] = [
     RGBColor(200, 40, 40),
     RGBColor(30, 110, 190),
     RGBColor(40, 150, 70),

@@ -62,14 +62,11 @@ pub fn mission_frames(run_dir: &Path, mission: u64) -> Result<(Scenario, Vec<Sna
     Ok((sc, frames))
 }
 
-const NAVIGATOR_COLORS: [RGBColor; 6] = [
-    RGBColor(30, 110, 190),
-    RGBColor(40, 150, 70),
-    RGBColor(120, 60, 160),
-    RGBColor(0, 160, 160),
-    RGBColor(230, 130, 0),
-    RGBColor(140, 90, 40),
-];
+/// Navigators take the plot palette's colours after its first (red), predators reds.
+fn navigator_color(k: usize) -> RGBColor {
+    let p = &crate::plot::PALETTE[1..];
+    p[k % p.len()]
+}
 const PREDATOR_COLORS: [RGBColor; 3] = [
     RGBColor(200, 40, 40),
     RGBColor(220, 90, 170),
@@ -127,7 +124,7 @@ fn draw<DB: DrawingBackend>(
         let color = match role {
             Role::Navigator => {
                 nav += 1;
-                NAVIGATOR_COLORS[(nav - 1) % NAVIGATOR_COLORS.len()]
+                navigator_color(nav - 1)
             }
             Role::Predator => {
                 pred += 1;

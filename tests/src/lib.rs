@@ -53,6 +53,18 @@ pub fn memas(args: &[&str]) -> Output {
         .expect("run memas")
 }
 
+/// `memas ARGS` that must succeed; its standard error is the failure message.
+pub fn memas_ok(args: &[&str]) -> Output {
+    let out = memas(args);
+    assert!(
+        out.status.success(),
+        "memas {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// A fresh, empty scratch folder named after the test.
 pub fn scratch(test: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("memas-test-{test}-{}", std::process::id()));

@@ -4,18 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use memas_tests::{memas, scratch, summary};
-
-fn ok(out: &std::process::Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+use memas_tests::{memas, memas_ok, scratch, summary};
 
 fn train(out: &Path) -> std::process::Output {
-    memas(&[
+    memas_ok(&[
         "train-predators",
         "--seed",
         "3",
@@ -32,7 +24,7 @@ fn train(out: &Path) -> std::process::Output {
 /// A small predator set (in-process, seeded), made for each test of this file.
 fn predators(test: &str) -> PathBuf {
     let d = scratch(&format!("{test}-predators")).join("predators");
-    ok(&train(&d));
+    train(&d);
     d
 }
 
@@ -69,7 +61,7 @@ fn train_predators_writes_checkpoints_and_opponent_data() {
     let nodes = s["predator_f2_nodes"].as_array().unwrap();
     assert!(nodes.iter().all(|k| k.as_u64().unwrap() > 0), "{nodes:?}");
     // the same recipe again is reused, not retrained
-    ok(&train(&p));
+    train(&p);
     assert_eq!(summary(&p)["train"]["digest"], s["train"]["digest"]);
 }
 
@@ -100,7 +92,7 @@ fn demonstration_learning_with_partitioned_models_is_the_same_in_and_across_proc
         args.extend(common.iter().cloned());
         args.extend(["--out".into(), out_dir.display().to_string()]);
         let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
-        ok(&memas(&a));
+        memas_ok(&a);
         runs.push(summary(&out_dir));
     }
     let (i, m) = (&runs[0], &runs[1]);
@@ -219,7 +211,7 @@ fn every_predator_experiment_gives_the_same_digest_in_and_across_processes() {
             }
             let o = out.display().to_string();
             args.extend(["--out", &o]);
-            ok(&memas(&args));
+            memas_ok(&args);
             let s = summary(&out);
             assert!(s["steps"].as_u64().unwrap() > 0);
             digests.push((s["digest"].clone(), s["steps"].clone()));

@@ -1,11 +1,11 @@
 //! `memas render`: the re-simulated mission is the run's own mission.
 
-use memas_tests::{memas, scratch};
+use memas_tests::{memas, memas_ok, scratch};
 
 #[test]
 fn a_rendered_mission_ends_as_it_ended_in_the_run() {
     let d = scratch("render");
-    let out = memas(&[
+    memas_ok(&[
         "experiment",
         "fig4",
         "--only",
@@ -18,17 +18,12 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let run = d.join("runs").join("memas").join("seed-1");
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("world-result.json")).unwrap()).unwrap();
     for k in [0u64, 24] {
         let pic = d.join(format!("m{k}.svg"));
-        let out = memas(&[
+        let out = memas_ok(&[
             "render",
             run.to_str().unwrap(),
             "--mission",
@@ -36,11 +31,6 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
             "--out",
             pic.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         let said = String::from_utf8_lossy(&out.stdout).to_lowercase();
         let want: Vec<String> = r["results"][k as usize]
             .as_array()
