@@ -1,4 +1,4 @@
-//! `memas render RUN_DIR --mission K --out FILE.svg|png`: a picture of one mission, like the
+//! `memas render RUN_DIR --mission K --out FILE.svg|png|html`: a picture of one mission, like the
 //! seed's Fig. 3 — the grid, mines, the flag, every navigator's and predator's path with its
 //! start and its final heading, and how each navigator's mission ended.
 //!
@@ -214,16 +214,53 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Render mission `mission` of the run in `run_dir` to `out` (`.svg` or `.png`).
+/// A page with one picture per step (the paths so far) and a slider and a play button that
+/// step through them.
+fn page(
+    title: &str,
+    frames: &[Snapshot],
+    svg_of: &dyn Fn(&[Snapshot]) -> Result<String, Failure>,
+) -> Result<String, Failure> {
+    let last = frames.len() - 1;
+    let mut body = String::new();
+    for t in 0..frames.len() {
+        let hidden = if t == last { "" } else { " hidden" };
+        body.push_str(&format!(
+            "<div class=\"f\" id=\"f{t}\"{hidden}>{}</div>\n",
+            svg_of(&frames[..=t])?
+        ));
+    }
+    Ok(format!(
+        r#"<!doctype html>
+<html><head><meta charset="utf-8"><title>{title}</title></head>
+<body style="font-family:sans-serif">
+<p><button id="play">play</button> step <input id="t" type="range" min="0" max="{last}" value="{last}"> <span id="n">{last}</span> / {last}</p>
+{body}<script>
+const t = document.getElementById('t'), n = document.getElementById('n');
+function show(k) {{ document.querySelectorAll('.f').forEach((d, i) => d.hidden = i != k); t.value = k; n.textContent = k; }}
+t.oninput = () => show(+t.value);
+let timer = null;
+document.getElementById('play').onclick = () => {{
+  if (timer) {{ clearInterval(timer); timer = null; return; }}
+  let k = 0; show(0);
+  timer = setInterval(() => {{ k += 1; if (k > {last}) {{ clearInterval(timer); timer = null; }} else show(k); }}, 500);
+}};
+</script></body></html>
+"#
+    ))
+}
+
+/// Render mission `mission` of the run in `run_dir` to `out`: `.svg` or `.png`, or `.html`
+/// (a page that steps through the mission).
 pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failure> {
     let ext = out
         .extension()
         .and_then(|x| x.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    if ext != "svg" && ext != "png" {
+    if ext != "svg" && ext != "png" && ext != "html" {
         return Err(Failure::Config(format!(
-            "--out {}: the file must end in .svg or .png",
+            "--out {}: the file must end in .svg, .png or .html",
             out.display()
         )));
     }
@@ -242,15 +279,23 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failur
         (2 * MARGIN + w * CELL + LEGEND) as u32,
         (2 * MARGIN + 40 + h * CELL) as u32,
     );
-    if ext == "svg" {
+    let svg_of = |frames: &[Snapshot]| -> Result<String, Failure> {
         let mut svg = String::new();
         draw(
             SVGBackend::with_string(&mut svg, size).into_drawing_area(),
             &title,
-            &frames,
+            frames,
         )
         .map_err(Failure::Io)?;
+        Ok(svg)
+    };
+    if ext == "svg" {
+        let svg = svg_of(&frames)?;
         crate::output::write_atomic(out, svg.as_bytes()).map_err(|e| Failure::Io(e.to_string()))?;
+    } else if ext == "html" {
+        let html = page(&title, &frames, &svg_of)?;
+        crate::output::write_atomic(out, html.as_bytes())
+            .map_err(|e| Failure::Io(e.to_string()))?;
     } else {
         let tmp = out.with_extension(format!("{}.tmp.png", std::process::id()));
         draw(

@@ -45,6 +45,30 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
             "an SVG with every navigator"
         );
     }
+    let page = d.join("m24.html");
+    memas_ok(&[
+        "render",
+        run.to_str().unwrap(),
+        "--mission",
+        "24",
+        "--out",
+        page.to_str().unwrap(),
+    ]);
+    let html = std::fs::read_to_string(&page).unwrap();
+    let frames = html.matches("<svg").count();
+    let steps = r["results"][24]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["steps"].as_u64().unwrap())
+        .max()
+        .unwrap();
+    // the start, then one picture per step of the mission
+    assert_eq!(
+        frames as u64,
+        steps + 1,
+        "{frames} pictures for {steps} steps"
+    );
     let bad = memas(&[
         "render",
         run.to_str().unwrap(),
