@@ -114,7 +114,8 @@ struct ExperimentArgs {
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
     /// Predator experiments: folder of the per-seed predator sets (default OUT/predators);
-    /// experiments with the same field and missions can share one, a set is made only once.
+    /// experiments with the same field and missions can share one, a set is made only once
+    /// (one experiment at a time: two running at once would both make a missing set).
     #[arg(long)]
     predators: Option<PathBuf>,
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
