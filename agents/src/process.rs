@@ -69,21 +69,13 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     if names.is_empty() {
         return Ok(None); // this navigator holds no model (e.g. Fig. 7's Navigator-Conv)
     }
-    let parsed: Vec<_> = names
-        .iter()
-        .map(|n| crate::prediction::ModelName::parse(n).ok_or(format!("unknown model `{n}`")))
-        .collect::<Result<_, _>>()?;
-    let data = if parsed.iter().any(|m| m.needs_data()) {
-        if spec.data.is_empty() {
-            return Err(
-                "navigator.prediction.data: the candidate models need opponent data".into(),
-            );
-        }
-        store::load_opponent_data(std::path::Path::new(&spec.data))?.instances
+    let need = spec.needs([index]);
+    let data = if need.data {
+        store::load_opponent_data(spec.data_path()?)?.instances
     } else {
         Vec::new()
     };
-    let actual = if parsed.contains(&crate::prediction::ModelName::Actual) {
+    let actual = if need.checkpoints {
         if sc.predator.checkpoints.is_empty() {
             return Err(
                 "predator.checkpoints: the `actual` model needs the predators' checkpoints".into(),

@@ -186,6 +186,15 @@ pub enum Readout {
     Direct,
 }
 
+/// Files candidate models are trained from ([`PredictionSpec::needs`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ModelFiles {
+    /// The opponent data D (every model but `actual`).
+    pub data: bool,
+    /// The predators' checkpoints (the `actual` model).
+    pub checkpoints: bool,
+}
+
 /// `[navigator.prediction]`: behaviour prediction (spec §5.2) and its candidate models (§5.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -237,6 +246,33 @@ impl PredictionSpec {
             1 => &self.models[0],
             _ => self.models.get(i).map_or(&[], |v| v.as_slice()),
         }
+    }
+
+    /// What navigators `navigators` need from disk for their models (unknown names are
+    /// [`PredictionSpec::validate`]'s to report): nothing when prediction is off.
+    pub fn needs(&self, navigators: impl IntoIterator<Item = usize>) -> ModelFiles {
+        use crate::prediction::ModelName;
+        let mut need = ModelFiles::default();
+        if !self.enabled {
+            return need;
+        }
+        for i in navigators {
+            for m in self.models_of(i).iter().filter_map(|n| ModelName::parse(n)) {
+                need.data |= m.needs_data();
+                need.checkpoints |= m == ModelName::Actual;
+            }
+        }
+        need
+    }
+
+    /// The opponent data file, or the error naming the key when it is not set.
+    pub fn data_path(&self) -> Result<&std::path::Path, String> {
+        if self.data.is_empty() {
+            return Err(
+                "navigator.prediction.data: the candidate models need opponent data".into(),
+            );
+        }
+        Ok(std::path::Path::new(&self.data))
     }
 
     /// Check the section; errors name the key.

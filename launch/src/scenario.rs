@@ -133,17 +133,10 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
 /// written: a missing, truncated, corrupt or foreign file is a config error naming the key and
 /// the file.
 pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
-    use memas_agents::prediction::ModelName;
     use memas_agents::scenario::PredatorPolicy;
     use memas_agents::store;
     let p = &sc.navigator.prediction;
-    let names: Vec<ModelName> = if p.enabled {
-        (0..sc.navigators)
-            .flat_map(|i| p.models_of(i).iter().filter_map(|n| ModelName::parse(n)))
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let need = p.needs(0..sc.navigators);
     if sc.predator.policy == PredatorPolicy::Learn && sc.predator.checkpoints.is_empty() {
         return Err(Failure::Config(
             "predator.checkpoints: learning predators need a folder to save their checkpoints in"
@@ -155,9 +148,7 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
             "predator.record: only frozen predators record their instances".into(),
         ));
     }
-    let needs_ck =
-        sc.predator.policy == PredatorPolicy::Frozen || names.contains(&ModelName::Actual);
-    if needs_ck {
+    if sc.predator.policy == PredatorPolicy::Frozen || need.checkpoints {
         if sc.predator.checkpoints.is_empty() {
             return Err(Failure::Config(
                 "predator.checkpoints: needed by frozen predators and the `actual` model".into(),
@@ -166,13 +157,8 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
         store::load_predators(Path::new(&sc.predator.checkpoints), sc.predators)
             .map_err(|e| Failure::Config(format!("predator.checkpoints: {e}")))?;
     }
-    if names.iter().any(|m| m.needs_data()) {
-        if p.data.is_empty() {
-            return Err(Failure::Config(
-                "navigator.prediction.data: the candidate models need opponent data".into(),
-            ));
-        }
-        store::load_opponent_data(Path::new(&p.data))
+    if need.data {
+        store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
             .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
     }
     Ok(())
