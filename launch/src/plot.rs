@@ -142,19 +142,37 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
     Ok(())
 }
 
+/// A picture drawn by `f` on an SVG canvas of `size`, as SVG text.
+pub(crate) fn svg_string(
+    size: (u32, u32),
+    f: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<String, String> {
+    let mut svg = String::new();
+    f(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
+    Ok(svg)
+}
+
+/// A picture drawn by `f` on a bitmap of `size`, written to `path` as PNG atomically (a temp
+/// file beside it, then a rename).
+pub(crate) fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    f: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), String> {
+    let name = path
+        .file_name()
+        .map_or("plot".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
+    f(BitMapBackend::new(&tmp, size).into_drawing_area())?;
+    std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+}
+
 /// Write `<stem>.svg` and `<stem>.png` in `dir`, each atomically.
 pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
     ensure_font()?;
     let size = (900u32, 560u32);
-    let mut svg = String::new();
-    draw(
-        SVGBackend::with_string(&mut svg, size).into_drawing_area(),
-        c,
-    )?;
+    let svg = svg_string(size, |root| draw(root, c))?;
     crate::output::write_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())
         .map_err(|e| e.to_string())?;
-    let tmp = dir.join(format!(".{stem}.{}.tmp.png", std::process::id()));
-    draw(BitMapBackend::new(&tmp, size).into_drawing_area(), c)?;
-    std::fs::rename(&tmp, dir.join(format!("{stem}.png"))).map_err(|e| e.to_string())?;
-    Ok(())
+    write_png(&dir.join(format!("{stem}.png")), size, |root| draw(root, c))
 }

@@ -13,6 +13,7 @@ use memas_world::{Cell, Role, Snapshot};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::plot::{svg_string, write_png};
 use crate::scenario::{check_files, Scenario};
 use crate::Failure;
 
@@ -280,14 +281,7 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failur
         (2 * MARGIN + 40 + h * CELL) as u32,
     );
     let svg_of = |frames: &[Snapshot]| -> Result<String, Failure> {
-        let mut svg = String::new();
-        draw(
-            SVGBackend::with_string(&mut svg, size).into_drawing_area(),
-            &title,
-            frames,
-        )
-        .map_err(Failure::Io)?;
-        Ok(svg)
+        svg_string(size, |root| draw(root, &title, frames)).map_err(Failure::Io)
     };
     if ext == "svg" {
         let svg = svg_of(&frames)?;
@@ -297,14 +291,7 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failur
         crate::output::write_atomic(out, html.as_bytes())
             .map_err(|e| Failure::Io(e.to_string()))?;
     } else {
-        let tmp = out.with_extension(format!("{}.tmp.png", std::process::id()));
-        draw(
-            BitMapBackend::new(&tmp, size).into_drawing_area(),
-            &title,
-            &frames,
-        )
-        .map_err(Failure::Io)?;
-        std::fs::rename(&tmp, out).map_err(|e| Failure::Io(e.to_string()))?;
+        write_png(out, size, |root| draw(root, &title, &frames)).map_err(Failure::Io)?;
     }
     let outcomes: Vec<String> = frames
         .last()
