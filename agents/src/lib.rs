@@ -20,6 +20,9 @@ pub mod scenario;
 pub mod store;
 pub mod td;
 
+#[cfg(test)]
+mod fixtures;
+
 pub use falcon::{Falcon, FalconParams, LearnOutcome};
 pub use learner::{Learner, LearnerKind, QLearner};
 pub use mlp::{BpQ, MlpParams};

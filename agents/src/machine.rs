@@ -303,18 +303,7 @@ mod tests {
     use memas_world::{StateLayout, Transition};
 
     fn obs(active: bool, valid: ActionSet) -> Observation {
-        let mut state = vec![0.5; 30];
-        state.extend([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]); // target to the right
-        Observation {
-            agent: 0,
-            step: 0,
-            active,
-            reward: 0.0,
-            transition: Transition::Continue,
-            outcome: None,
-            state,
-            valid,
-        }
+        crate::fixtures::obs(0, active, valid, 0.0, Transition::Continue)
     }
 
     #[test]

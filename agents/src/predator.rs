@@ -169,18 +169,7 @@ mod tests {
     use memas_world::{ActionSet, Transition};
 
     fn obs(active: bool, valid: ActionSet, reward: f64, transition: Transition) -> Observation {
-        let mut state = vec![0.5; 30];
-        state.extend([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]); // target to the right
-        Observation {
-            agent: 3,
-            step: 0,
-            active,
-            reward,
-            transition,
-            outcome: None,
-            state,
-            valid,
-        }
+        crate::fixtures::obs(3, active, valid, reward, transition)
     }
 
     #[test]

@@ -1,12 +1,12 @@
 //! `memas classic` end to end, as CONTRACT.md specifies it: files, fields, determinism across
 //! job counts, and clear errors that name the flag.
 
-use memas_tests::{memas, scratch, summary};
+use memas_tests::{memas, memas_ok, scratch, summary};
 
 #[test]
 fn classic_writes_every_promised_file_and_field() {
     let d = scratch("classic-files");
-    let out = memas(&[
+    memas_ok(&[
         "classic",
         "--seeds",
         "3",
@@ -17,11 +17,6 @@ fn classic_writes_every_promised_file_and_field() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for f in [
         "summary.json",
         "blocks.csv",
@@ -57,7 +52,7 @@ fn the_digest_does_not_depend_on_the_number_of_jobs() {
     let a = scratch("classic-jobs1");
     let b = scratch("classic-jobs2");
     for (d, j) in [(&a, "1"), (&b, "2")] {
-        let out = memas(&[
+        memas_ok(&[
             "classic",
             "--seeds",
             "2",
@@ -74,11 +69,6 @@ fn the_digest_does_not_depend_on_the_number_of_jobs() {
             "--out",
             d.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
     }
     let (sa, sb) = (summary(&a), summary(&b));
     assert_eq!(sa["digest"], sb["digest"]);
@@ -109,7 +99,7 @@ fn the_digest_does_not_depend_on_the_number_of_jobs() {
 #[test]
 fn both_learners_are_keyed_by_name() {
     let d = scratch("classic-both");
-    let out = memas(&[
+    memas_ok(&[
         "classic",
         "--seeds",
         "2",
@@ -120,11 +110,6 @@ fn both_learners_are_keyed_by_name() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let s = summary(&d);
     assert!(s["final_success_rate"]["falcon"].is_number());
     assert!(s["final_success_rate"]["mlp"].is_number());
@@ -155,12 +140,7 @@ fn bad_arguments_fail_with_exit_2_and_name_the_flag() {
 
 #[test]
 fn bench_falcon_reports_json_with_the_machine() {
-    let out = memas(&["bench", "falcon", "--json", "--time-scale", "0.02"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = memas_ok(&["bench", "falcon", "--json", "--time-scale", "0.02"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["machine"]["cores"].as_u64().unwrap() >= 1);
     let pts = v["points"].as_array().unwrap();

@@ -1,6 +1,6 @@
 //! `memas experiment` end to end: outputs, resumption, clear errors.
 
-use memas_tests::{memas, scratch, summary};
+use memas_tests::{memas, memas_ok, scratch, summary};
 
 #[test]
 fn fig4_writes_its_outputs_and_resumes_without_rerunning() {
@@ -16,12 +16,7 @@ fn fig4_writes_its_outputs_and_resumes_without_rerunning() {
         "--out",
         d.to_str().unwrap(),
     ];
-    let out = memas(&args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    memas_ok(&args);
     for f in [
         "summary.json",
         "blocks.csv",
@@ -111,7 +106,7 @@ fn unknown_experiments_and_keys_fail_with_exit_2() {
 #[test]
 fn only_runs_the_named_runs_and_names_an_unknown_one() {
     let d = scratch("exp-only");
-    let out = memas(&[
+    memas_ok(&[
         "experiment",
         "fig4",
         "--only",
@@ -124,11 +119,6 @@ fn only_runs_the_named_runs_and_names_an_unknown_one() {
         "--out",
         d.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let s = summary(&d);
     let methods: Vec<&String> = s["methods"].as_object().unwrap().keys().collect();
     assert_eq!(methods, ["conv", "memas"]);

@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use memas_tests::{
-    alive, bin, launch_in_background, memas, memas_spawn, scratch, shm_entries, summary,
+    alive, bin, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
 };
 
 fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
@@ -128,12 +128,7 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     let pid = victim["pid"].as_u64().unwrap();
     // let it run a little; `memas ps` sees all seven processes alive
     std::thread::sleep(Duration::from_millis(500));
-    let ps = memas(&["ps", d.to_str().unwrap(), "--json"]);
-    assert!(
-        ps.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ps.stderr)
-    );
+    let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
     let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
     let rows = rows.as_array().unwrap();
     assert_eq!(rows.len(), 7);
@@ -310,12 +305,7 @@ fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_launch_cleans_up(
     let left = shm_entries(&prefix).len();
     std::thread::sleep(Duration::from_millis(3500));
     let next = scratch("sigkill-next");
-    let out = memas(&["launch", "--missions", "5", "--out", next.to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = memas_ok(&["launch", "--missions", "5", "--out", next.to_str().unwrap()]);
     if left > 0 {
         assert!(
             String::from_utf8_lossy(&out.stderr).contains(&run_id),
