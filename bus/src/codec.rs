@@ -64,10 +64,28 @@ pub enum CodecError {
     Version(u16),
     #[error("body does not decode: {0}")]
     Body(String),
+    #[error("unknown message kind {0}")]
+    Kind(u16),
     #[error("{0} trailing bytes after the body")]
     Trailing(usize),
     #[error("encoding failed: {0}")]
     Encode(String),
+}
+
+impl CodecError {
+    /// A short name for per-service rejection counters (`sim/agent/0/act: magic`).
+    pub fn reason(&self) -> &'static str {
+        match self {
+            CodecError::Short(_) => "short",
+            CodecError::TooLarge(_) => "too_large",
+            CodecError::Magic(_) => "magic",
+            CodecError::Version(_) => "version",
+            CodecError::Body(_) => "body",
+            CodecError::Kind(_) => "kind",
+            CodecError::Trailing(_) => "trailing",
+            CodecError::Encode(_) => "encode",
+        }
+    }
 }
 
 /// Encode `body` behind `header`.

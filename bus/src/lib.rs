@@ -9,6 +9,7 @@ pub mod ipc;
 pub mod memory;
 pub mod messages;
 pub mod process;
+pub mod record;
 pub mod topic;
 pub mod transport;
 

@@ -205,3 +205,51 @@ pub struct Status {
     pub rejected_frames: u64,
     pub done: bool,
 }
+
+/// Any message body, for tools that read frames of every kind (`memas replay`, fuzzing).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    Hello(Hello),
+    Obs(Obs),
+    Act(Act),
+    Report(Report),
+    DemoRequest(DemoRequest),
+    Demo(Demo),
+    Control(Control),
+    Status(Status),
+    Tuples(Tuples),
+}
+
+/// Fields whose value depends on the machine or the moment, not on the config and seed
+/// (a pid, a wall-clock duration): a replay does not compare them. As `(kind, field)`.
+pub const VOLATILE_FIELDS: &[(Kind, &str)] = &[
+    (Kind::Hello, "pid"),
+    (Kind::Status, "pid"),
+    (Kind::Report, "prediction_s"),
+    (Kind::Report, "train_s"),
+];
+
+/// Kinds whose number of frames depends on timing (the start barrier's hello retries, the
+/// shutdown the world repeats until every agent said bye, the inspectors' status): a replay
+/// skips them.
+pub const TIMING_KINDS: &[Kind] = &[Kind::Hello, Kind::Control, Kind::Status];
+
+/// Decode a frame of any kind: the header says which body follows. Total, like
+/// [`crate::codec::decode`].
+pub fn decode_any(bytes: &[u8]) -> Result<(crate::codec::Header, Body), crate::codec::CodecError> {
+    use crate::codec::{decode, decode_header, CodecError};
+    let h = decode_header(bytes)?;
+    let kind = Kind::from_u16(h.kind).ok_or(CodecError::Kind(h.kind))?;
+    let body = match kind {
+        Kind::Hello => Body::Hello(decode(bytes)?.1),
+        Kind::Obs => Body::Obs(decode(bytes)?.1),
+        Kind::Act => Body::Act(decode(bytes)?.1),
+        Kind::Report => Body::Report(decode(bytes)?.1),
+        Kind::DemoRequest => Body::DemoRequest(decode(bytes)?.1),
+        Kind::Demo => Body::Demo(decode(bytes)?.1),
+        Kind::Control => Body::Control(decode(bytes)?.1),
+        Kind::Status => Body::Status(decode(bytes)?.1),
+        Kind::Tuples => Body::Tuples(decode(bytes)?.1),
+    };
+    Ok((h, body))
+}

@@ -18,6 +18,9 @@ pub struct ProcessArgs {
     /// The iceoryx2 config template (broker-config/iceoryx2.toml or the run's copy).
     #[arg(long)]
     pub iox_config: PathBuf,
+    /// Write every frame this process publishes to this message log (`memas launch --record`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
 }
 
 impl ProcessArgs {
@@ -94,7 +97,15 @@ pub fn run_ipc(
     if create_services {
         t.create_all()?;
     }
-    t.run(node)
+    match &args.record {
+        None => t.run(node),
+        Some(path) => {
+            let header = crate::record::LogHeader::new(&args.run_id, &node.label());
+            let mut log = crate::record::LogWriter::create(path, &header)
+                .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+            t.run(&mut crate::record::Recorded::new(node, &mut log))
+        }
+    }
 }
 
 /// Is process `pid` alive (and not a zombie)?

@@ -63,6 +63,37 @@ impl Topic {
         }
     }
 
+    /// A compact code for logs: (variant, agent index or 0). Inverse of [`Topic::from_code`].
+    pub fn code(&self) -> (u8, u32) {
+        match *self {
+            Topic::Obs(i) => (0, i),
+            Topic::Act(i) => (1, i),
+            Topic::DemoReq(i) => (2, i),
+            Topic::Demo(i) => (3, i),
+            Topic::Status(i) => (4, i),
+            Topic::Reports => (5, 0),
+            Topic::Control => (6, 0),
+            Topic::WorldStatus => (7, 0),
+            Topic::Ptl => (8, 0),
+        }
+    }
+
+    /// The topic of a [`Topic::code`]; `None` for a code no topic has.
+    pub fn from_code(variant: u8, index: u32) -> Option<Topic> {
+        Some(match (variant, index) {
+            (0, i) => Topic::Obs(i),
+            (1, i) => Topic::Act(i),
+            (2, i) => Topic::DemoReq(i),
+            (3, i) => Topic::Demo(i),
+            (4, i) => Topic::Status(i),
+            (5, 0) => Topic::Reports,
+            (6, 0) => Topic::Control,
+            (7, 0) => Topic::WorldStatus,
+            (8, 0) => Topic::Ptl,
+            _ => return None,
+        })
+    }
+
     /// Every service of a run with `agents` agents.
     pub fn all(agents: usize) -> Vec<Topic> {
         let mut v = Vec::new();

@@ -24,6 +24,11 @@ impl Outbox {
         std::mem::take(&mut self.frames)
     }
 
+    /// The frames queued so far, oldest first.
+    pub fn frames(&self) -> &[(Topic, Vec<u8>)] {
+        &self.frames
+    }
+
     pub fn is_empty(&self) -> bool {
         self.frames.is_empty()
     }

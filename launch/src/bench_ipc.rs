@@ -237,7 +237,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         let dir = tmp.join(format!("launch-{n}"));
         std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
         let t0 = Instant::now();
-        let multi = match launch(&sc, &dir, &new_run_id(), None)? {
+        let multi = match launch(&sc, &dir, &new_run_id(), None, false)? {
             LaunchEnd::Finished(r) => r,
             LaunchEnd::AgentDied(m) | LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
             LaunchEnd::Interrupted => return Err(Failure::Io("interrupted".into())),

@@ -427,7 +427,7 @@ pub(crate) fn run_one(
             .map_err(|e| Failure::Io(e.to_string()))?;
         r
     } else {
-        match live::launch(sc, dir, &run_id, Some(on))? {
+        match live::launch(sc, dir, &run_id, Some(on), false)? {
             LaunchEnd::Finished(r) => r,
             LaunchEnd::AgentDied(m) => return Err(Failure::AgentDied(m)),
             LaunchEnd::Failed(m) => return Err(Failure::Io(m)),

@@ -13,6 +13,7 @@ pub mod predators;
 pub mod progress;
 pub mod ps;
 pub mod render;
+pub mod replay;
 pub mod scenario;
 pub mod signals;
 pub mod stats;
@@ -29,6 +30,9 @@ pub enum Failure {
     /// Ctrl-C or SIGTERM: every process was stopped; exit 130.
     #[error("{0}")]
     Interrupted(String),
+    /// A replay found a message that differs from the run's log: exit 4.
+    #[error("{0}")]
+    Mismatch(String),
     /// Anything else: exit 1.
     #[error("{0}")]
     Io(String),
@@ -40,6 +44,7 @@ impl Failure {
             Failure::Config(_) => 2,
             Failure::AgentDied(_) => 3,
             Failure::Interrupted(_) => 130,
+            Failure::Mismatch(_) => 4,
             Failure::Io(_) => 1,
         }
     }

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use memas_agents::process::AgentNode;
 use memas_bus::memory::Hub;
+use memas_bus::record::{FrameSink, Recorded};
 use memas_bus::{Node, Transport};
 use memas_world::process::{agent_label, WorldNode, WorldResult};
 use memas_world::{NavigatorResult, Outcome};
@@ -61,6 +62,28 @@ pub fn run_in_process_with(
     on_mission: Option<OnMission>,
     on_step: Option<memas_world::process::StepHook>,
 ) -> Result<WorldResult, Failure> {
+    run_nodes::<Vec<(memas_bus::Topic, Vec<u8>)>>(sc, run_id, on_mission, on_step, None)
+}
+
+/// [`run_in_process`] with every node's published frames given to its sink: `sinks[0]` the
+/// world's, `sinks[1 + i]` agent i's (`memas run --record`, `memas replay`).
+pub fn run_in_process_recorded<S: FrameSink + Send>(
+    sc: &Scenario,
+    run_id: u64,
+    on_mission: Option<OnMission>,
+    sinks: &mut [S],
+) -> Result<WorldResult, Failure> {
+    assert_eq!(sinks.len(), 1 + sc.agents(), "one sink per node");
+    run_nodes(sc, run_id, on_mission, None, Some(sinks))
+}
+
+fn run_nodes<S: FrameSink + Send>(
+    sc: &Scenario,
+    run_id: u64,
+    on_mission: Option<OnMission>,
+    on_step: Option<memas_world::process::StepHook>,
+    sinks: Option<&mut [S]>,
+) -> Result<WorldResult, Failure> {
     let hub = Hub::new();
     let agents_view = sc.agents_view();
     let mut agents: Vec<AgentNode> = (0..sc.agents())
@@ -79,17 +102,40 @@ pub fn run_in_process_with(
         .iter()
         .map(|a| hub.endpoint(&a.subscriptions()))
         .collect();
+    let (world_sink, mut agent_sinks): (Option<&mut S>, Vec<Option<&mut S>>) = match sinks {
+        Some(s) => {
+            let (w, rest) = s.split_first_mut().expect("one sink per node");
+            (Some(w), rest.iter_mut().map(Some).collect())
+        }
+        None => (None, agents.iter().map(|_| None).collect()),
+    };
+    /// Run `node` over `t`, through its sink when it has one.
+    fn run_one<S: FrameSink>(
+        t: &mut memas_bus::memory::MemoryTransport,
+        node: &mut dyn memas_bus::Node,
+        sink: Option<&mut S>,
+    ) -> Result<memas_bus::RunEnd, memas_bus::BusError> {
+        match sink {
+            Some(s) => t.run(&mut Recorded::new(node, s)),
+            None => t.run(node),
+        }
+    }
     let failure: std::sync::Mutex<Option<String>> = Default::default();
     std::thread::scope(|s| {
-        for (a, t) in agents.iter_mut().zip(agent_t.iter_mut()) {
+        for ((a, t), sink) in agents
+            .iter_mut()
+            .zip(agent_t.iter_mut())
+            .zip(agent_sinks.drain(..))
+        {
             let failure = &failure;
             s.spawn(move || {
-                if let Err(e) = t.run(a) {
-                    *failure.lock().unwrap() = Some(format!("{}: {e}", a.label()));
+                let label = a.label();
+                if let Err(e) = run_one(t, a, sink) {
+                    *failure.lock().unwrap() = Some(format!("{label}: {e}"));
                 }
             });
         }
-        if let Err(e) = world_t.run(&mut world) {
+        if let Err(e) = run_one(&mut world_t, &mut world, world_sink) {
             *failure.lock().unwrap() = Some(format!("world: {e}"));
             // unblock the agents: they exit on a shutdown
             hub.publish(
@@ -364,17 +410,28 @@ pub fn write_run_config(
 }
 
 /// Launch every node of `sc` as its own process and supervise them (issue 3 item 4).
+/// The message log of process `label` in a run folder (`memas launch --record`).
+pub fn log_path(dir: &Path, label: &str) -> PathBuf {
+    dir.join("record").join(format!("{label}.log"))
+}
+
+/// Run `sc` as one OS process per node in `dir`; with `record`, every process writes the
+/// frames it publishes to [`log_path`].
 pub fn launch(
     sc: &Scenario,
     dir: &Path,
     run_id: &str,
     on_mission: Option<OnMission>,
+    record: bool,
 ) -> Result<LaunchEnd, Failure> {
     let io = |e: std::io::Error| Failure::Io(e.to_string());
     let cfg_dir = dir.join("config");
     let logs = dir.join("logs");
     std::fs::create_dir_all(&cfg_dir).map_err(io)?;
     std::fs::create_dir_all(&logs).map_err(io)?;
+    if record {
+        std::fs::create_dir_all(dir.join("record")).map_err(io)?;
+    }
     let scenario_path = cfg_dir.join("scenario.toml");
     write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
     let (cleaned, files) = clean_dead_runs(run_id);
@@ -388,20 +445,23 @@ pub fn launch(
     let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
     let bins = bin_dir()?;
-    let common = |c: &mut Command| {
+    let common = |c: &mut Command, label: &str| {
         c.arg("--scenario")
             .arg(&scenario_path)
             .arg("--run-id")
             .arg(run_id)
             .arg("--iox-config")
             .arg(&iox_path);
+        if record {
+            c.arg("--record").arg(log_path(dir, label));
+        }
     };
     let log_file = |name: &str| std::fs::File::create(logs.join(format!("{name}.log")));
     let result_path = dir.join("world-result.json");
     let mut procs: Vec<Proc> = Vec::new();
     // the world first: it creates every service with QoS sized for the run
     let mut wc = Command::new(bins.join("world"));
-    common(&mut wc);
+    common(&mut wc, "world");
     wc.arg("--result").arg(&result_path);
     wc.stdout(Stdio::piped())
         .stderr(log_file("world").map_err(io)?);
@@ -424,7 +484,7 @@ pub fn launch(
         };
         let label = agent_label(sc.navigators, i);
         let mut c = Command::new(bins.join(role));
-        common(&mut c);
+        common(&mut c, &label);
         c.arg("--index").arg(id.to_string());
         let f = log_file(&label).map_err(io)?;
         c.stdout(f.try_clone().map_err(io)?).stderr(f);

@@ -44,6 +44,9 @@ enum Cmd {
     /// A picture of one mission of a run (grid, mines, flag, paths, headings, outcomes),
     /// re-simulated from the run's scenario and seed.
     Render(RenderArgs),
+    /// Re-run a recorded run (`launch --record` or `run --record`) in one process and check
+    /// that every message equals its log; recompute its metrics from the log.
+    Replay(ReplayArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
@@ -154,6 +157,12 @@ struct RenderArgs {
     /// The picture: FILE.svg or FILE.png.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// A run folder with record/*.log.
+    run_dir: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -382,6 +391,10 @@ struct LiveArgs {
     /// Output folder (default runs/<command>-<UTC timestamp>/).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write every protocol message of the run to record/<process>.log in the output folder
+    /// (`memas replay` checks a run against it).
+    #[arg(long)]
+    record: bool,
 }
 
 #[derive(clap::Args)]
@@ -557,7 +570,13 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     let progress = Progress::new(sc.missions, command);
     let t0 = Instant::now();
     let result = if multi_process {
-        match live::launch(&sc, &dir, &run_id, Some(live::bar_callback(&progress)))? {
+        match live::launch(
+            &sc,
+            &dir,
+            &run_id,
+            Some(live::bar_callback(&progress)),
+            a.record,
+        )? {
             live::LaunchEnd::Finished(r) => r,
             live::LaunchEnd::AgentDied(msg) => {
                 progress.finish();
@@ -577,7 +596,32 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     } else {
         let id =
             memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-        live::run_in_process(&sc, id, Some(live::bar_callback(&progress)))?
+        // the resolved scenario, as a launch keeps it (memas render / replay read it)
+        let cfg = dir.join("config");
+        std::fs::create_dir_all(&cfg).map_err(|e| Failure::Io(e.to_string()))?;
+        memas_launch::output::write_atomic(&cfg.join("scenario.toml"), sc.to_toml().as_bytes())
+            .map_err(|e| Failure::Io(e.to_string()))?;
+        let bar = Some(live::bar_callback(&progress));
+        if a.record {
+            std::fs::create_dir_all(dir.join("record")).map_err(|e| Failure::Io(e.to_string()))?;
+            let mut sinks = (0..=sc.agents())
+                .map(|k| {
+                    let label = match k {
+                        0 => "world".to_string(),
+                        k => memas_world::process::agent_label(sc.navigators, k - 1),
+                    };
+                    let p = live::log_path(&dir, &label);
+                    memas_bus::record::LogWriter::create(
+                        &p,
+                        &memas_bus::record::LogHeader::new(&run_id, &label),
+                    )
+                    .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            live::run_in_process_recorded(&sc, id, bar, &mut sinks)?
+        } else {
+            live::run_in_process(&sc, id, bar)?
+        }
     };
     progress.finish();
     let summary = live::write_run_outputs(&dir, &sc, &result, t0.elapsed().as_secs_f64(), command)?;
@@ -594,6 +638,53 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_replay(dir: &std::path::Path) -> Result<(), Failure> {
+    let r = memas_launch::replay::replay(dir)?;
+    for t in &r.truncated {
+        println!(
+            "{}.log: truncated tail recovered: {} frames kept, {} bytes dropped ({})",
+            t.node, t.frames_kept, t.dropped_bytes, t.why
+        );
+    }
+    println!(
+        "replayed {} missions: {} frames compared on {} services of {} processes",
+        r.missions, r.frames, r.streams, r.logs
+    );
+    for m in &r.metrics {
+        println!(
+            "{} from the log: {} ({} summary.json)",
+            m.name,
+            m.from_log,
+            if m.equal { "equals" } else { "DIFFERS from" }
+        );
+    }
+    match &r.digest {
+        (d, Some(s)) if r.truncated.is_empty() => println!(
+            "digest of the replay {d}: {} summary.json",
+            if d == s { "equals" } else { "DIFFERS from" }
+        ),
+        (d, Some(_)) => println!("digest of the replay {d} (not compared: a log was truncated)"),
+        (d, None) => println!("digest of the replay {d} (no summary.json to compare)"),
+    }
+    if let Some(m) = &r.mismatch {
+        return Err(Failure::Mismatch(format!("first mismatch: {m}")));
+    }
+    if !r.identical() {
+        return Err(Failure::Mismatch(
+            "messages identical, but the metrics differ from summary.json".into(),
+        ));
+    }
+    println!(
+        "identical{}",
+        if r.truncated.is_empty() {
+            ""
+        } else {
+            " (up to where the truncated logs end)"
+        }
+    );
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.cmd {
@@ -605,6 +696,7 @@ fn main() -> ExitCode {
         Cmd::Render(a) => memas_launch::render::render(&a.run_dir, a.mission, &a.out).map(|o| {
             println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
         }),
+        Cmd::Replay(a) => run_replay(&a.run_dir),
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));

@@ -20,28 +20,7 @@ use crate::Failure;
 /// The field after each step of `mission` of the run in `run_dir` (the first entry is the
 /// start), and the run's scenario.
 pub fn mission_frames(run_dir: &Path, mission: u64) -> Result<(Scenario, Vec<Snapshot>), Failure> {
-    // a launch keeps its resolved scenario in config/, an experiment's run in done.json
-    let cfg = run_dir.join("config").join("scenario.toml");
-    let text = if cfg.exists() {
-        std::fs::read_to_string(&cfg).map_err(|e| Failure::Io(format!("{}: {e}", cfg.display())))?
-    } else {
-        let done = run_dir.join("done.json");
-        let v: serde_json::Value = std::fs::read(&done)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .ok_or_else(|| {
-                Failure::Config(format!(
-                    "{}: not a run folder (no config/scenario.toml or done.json)",
-                    run_dir.display()
-                ))
-            })?;
-        v["scenario"]
-            .as_str()
-            .ok_or_else(|| Failure::Config(format!("{}: no scenario", done.display())))?
-            .to_string()
-    };
-    let sc: Scenario = toml::from_str(&text)
-        .map_err(|e| Failure::Config(format!("{}: {}", run_dir.display(), e.message())))?;
+    let sc = crate::scenario::load_run_scenario(run_dir)?;
     if mission >= sc.missions {
         return Err(Failure::Config(format!(
             "--mission {mission}: the run has missions 0 … {}",

@@ -198,6 +198,32 @@ impl Scenario {
     }
 }
 
+/// The resolved scenario of a run folder: a launch or run keeps it in `config/scenario.toml`,
+/// an experiment's run in `done.json`.
+pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
+    let cfg = run_dir.join("config").join("scenario.toml");
+    let text = if cfg.exists() {
+        std::fs::read_to_string(&cfg).map_err(|e| Failure::Io(format!("{}: {e}", cfg.display())))?
+    } else {
+        let done = run_dir.join("done.json");
+        let v: serde_json::Value = std::fs::read(&done)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .ok_or_else(|| {
+                Failure::Config(format!(
+                    "{}: not a run folder (no config/scenario.toml or done.json)",
+                    run_dir.display()
+                ))
+            })?;
+        v["scenario"]
+            .as_str()
+            .ok_or_else(|| Failure::Config(format!("{}: no scenario", done.display())))?
+            .to_string()
+    };
+    toml::from_str(&text)
+        .map_err(|e| Failure::Config(format!("{}: {}", run_dir.display(), e.message())))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

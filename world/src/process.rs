@@ -11,7 +11,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use memas_bus::codec::{decode, decode_header, encode, CodecError, Header};
+use memas_bus::codec::{decode, decode_header, encode, Header};
 use memas_bus::messages::{self, BodyMsg, Control, Kind, SnapshotMsg, WORLD};
 use memas_bus::{Node, Outbox, Topic};
 use serde::{Deserialize, Serialize};
@@ -148,19 +148,6 @@ pub fn percentiles(v: &[f32]) -> [f64; 5] {
     s.sort_by(f32::total_cmp);
     let at = |q: f64| s[((s.len() - 1) as f64 * q).round() as usize] as f64;
     [at(0.5), at(0.9), at(0.99), at(1.0), s.len() as f64]
-}
-
-/// Why a received frame was dropped.
-fn reject_reason(e: &CodecError) -> &'static str {
-    match e {
-        CodecError::Short(_) => "short",
-        CodecError::TooLarge(_) => "too_large",
-        CodecError::Magic(_) => "magic",
-        CodecError::Version(_) => "version",
-        CodecError::Body(_) => "body",
-        CodecError::Trailing(_) => "trailing",
-        CodecError::Encode(_) => "encode",
-    }
 }
 
 /// What the world hands back when the run is over (the summary is computed from it).
@@ -461,7 +448,7 @@ impl WorldNode {
         let topic = Topic::Act(i as u32);
         let h = match decode_header(bytes) {
             Ok(h) => h,
-            Err(e) => return self.reject(topic, reject_reason(&e)),
+            Err(e) => return self.reject(topic, e.reason()),
         };
         if h.run_id != self.run_id {
             return self.reject(topic, "run_id");
@@ -473,7 +460,7 @@ impl WorldNode {
             Some(Kind::Hello) => {
                 let hello = match decode::<messages::Hello>(bytes) {
                     Ok((_, x)) => x,
-                    Err(e) => return self.reject(topic, reject_reason(&e)),
+                    Err(e) => return self.reject(topic, e.reason()),
                 };
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
@@ -497,7 +484,7 @@ impl WorldNode {
             Some(Kind::Act) => {
                 let act = match decode::<messages::Act>(bytes) {
                     Ok((_, x)) => x,
-                    Err(e) => return self.reject(topic, reject_reason(&e)),
+                    Err(e) => return self.reject(topic, e.reason()),
                 };
                 let State::Phase(phase) = self.state else {
                     return self.reject(topic, "unexpected");
@@ -526,7 +513,7 @@ impl WorldNode {
         let topic = Topic::Reports;
         let (h, r) = match decode::<messages::Report>(bytes) {
             Ok(x) => x,
-            Err(e) => return self.reject(topic, reject_reason(&e)),
+            Err(e) => return self.reject(topic, e.reason()),
         };
         if h.run_id != self.run_id {
             return self.reject(topic, "run_id");
