@@ -291,8 +291,13 @@ fn first_difference(log: &[u8], replay: &[u8]) -> Option<(String, String, String
             ))
         }
     };
-    let lv = serde_json::json!({"header": lh, "body": lb});
-    let rv = serde_json::json!({"header": rh, "body": rb});
+    let value = |v: Result<Value, serde_json::Error>| v.unwrap_or(Value::Null);
+    let header = diff(
+        &value(serde_json::to_value(lh)),
+        &value(serde_json::to_value(rh)),
+        "header".into(),
+        &[],
+    );
     let volatile: Vec<&str> = Kind::from_u16(rh.kind)
         .map(|k| {
             VOLATILE_FIELDS
@@ -302,7 +307,14 @@ fn first_difference(log: &[u8], replay: &[u8]) -> Option<(String, String, String
                 .collect()
         })
         .unwrap_or_default();
-    diff(&lv, &rv, String::new(), &volatile)
+    header.or_else(|| {
+        diff(
+            &value(serde_json::to_value(lb)),
+            &value(serde_json::to_value(rb)),
+            "body".into(),
+            &volatile,
+        )
+    })
 }
 
 fn kind_name(kind: u16) -> &'static str {
