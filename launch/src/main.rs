@@ -664,7 +664,10 @@ fn run_replay(dir: &std::path::Path) -> Result<(), Failure> {
             if d == s { "equals" } else { "DIFFERS from" }
         ),
         (d, Some(_)) => println!("digest of the replay {d} (not compared: a log was truncated)"),
-        (d, None) => println!("digest of the replay {d} (no summary.json to compare)"),
+        (d, None) => println!(
+            "digest of the replay {d} (no summary.json: the run stopped early, each log is \
+             compared up to where it ends)"
+        ),
     }
     if let Some(m) = &r.mismatch {
         return Err(Failure::Mismatch(format!("first mismatch: {m}")));
@@ -676,10 +679,10 @@ fn run_replay(dir: &std::path::Path) -> Result<(), Failure> {
     }
     println!(
         "identical{}",
-        if r.truncated.is_empty() {
+        if r.truncated.is_empty() && r.finished {
             ""
         } else {
-            " (up to where the truncated logs end)"
+            " (up to where the logs end)"
         }
     );
     Ok(())

@@ -67,6 +67,8 @@ pub struct MetricCheck {
 pub struct ReplayReport {
     pub logs: usize,
     pub missions: u64,
+    /// The run wrote its summary (it was not stopped early).
+    pub finished: bool,
     /// Frames compared (both sides present), and the services they were on.
     pub frames: u64,
     pub streams: usize,
@@ -149,13 +151,19 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     let mut sinks: Vec<Vec<(Topic, Vec<u8>)>> = vec![Vec::new(); labels.len()];
     let result = run_in_process_recorded(&short, id, None, &mut sinks)?;
 
+    // a run that stopped early (a killed process) wrote no summary; its logs end where each
+    // process stopped, which is no mismatch
+    let summary: Option<Value> = std::fs::read(run_dir.join("summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
+    let finished = summary.is_some();
     let mut frames = 0u64;
     let mut streams = 0usize;
     let mut first: Option<Mismatch> = None;
     for ((label, log), replayed) in labels.iter().zip(&logs).zip(&sinks) {
         let want = by_service(replayed);
         let got = by_service(&log.frames);
-        let cut = log.tail.is_some();
+        let cut = log.tail.is_some() || !finished;
         for topic in want
             .keys()
             .chain(got.keys().filter(|t| !want.contains_key(t)))
@@ -178,9 +186,6 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
         }
     }
 
-    let summary: Option<Value> = std::fs::read(run_dir.join("summary.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok());
     let metrics = match (&summary, truncated.is_empty()) {
         (Some(s), true) => metrics_from_logs(&sc, &logs, s),
         _ => Vec::new(),
@@ -188,6 +193,7 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     Ok(ReplayReport {
         logs: logs.len(),
         missions: short.missions,
+        finished,
         frames,
         streams,
         truncated,

@@ -119,8 +119,13 @@ fn two_launches_at_once_keep_to_themselves() {
 #[test]
 fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     let d = scratch("kill");
-    let (mut child, procs) =
-        launch_in_background(&["--missions", "1000000", "--out", d.to_str().unwrap()]);
+    let (mut child, procs) = launch_in_background(&[
+        "--missions",
+        "1000000",
+        "--record",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
     let prefix = procs["prefix"].as_str().unwrap().to_string();
     let list = procs["processes"].as_array().unwrap().clone();
     assert_eq!(list.len(), 7);
@@ -168,6 +173,14 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
         assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
     }
     assert_eq!(shm_entries(&prefix), Vec::<String>::new());
+    // every process's message log is readable up to where it stopped, and replays identical
+    let out = memas_ok(&["replay", d.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        said.trim_end()
+            .ends_with("identical (up to where the logs end)"),
+        "{said}"
+    );
 }
 
 #[test]
