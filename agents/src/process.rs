@@ -648,7 +648,7 @@ impl Node for AgentNode {
 
     fn status(&self) -> Option<(Topic, Vec<u8>)> {
         let (mission, step) = self.at.unwrap_or((0, 0));
-        let (role, id, sr, codes, served, received) = match &self.brain {
+        let (role, id, sr, codes, served, received, confidences) = match &self.brain {
             Brain::Navigator(n) => (
                 "navigator",
                 self.index,
@@ -656,8 +656,19 @@ impl Node for AgentNode {
                 n.codes() as u32,
                 n.counters.demos_served,
                 n.counters.demos_received,
+                n.predictor
+                    .as_ref()
+                    .map_or(Vec::new(), |p| p.confidences().to_vec()),
             ),
-            Brain::Predator(_) => ("predator", self.index - self.navigators, 0.0, 0, 0, 0),
+            Brain::Predator(p) => (
+                "predator",
+                self.index - self.navigators,
+                0.0,
+                p.codes() as u32,
+                0,
+                0,
+                Vec::new(),
+            ),
         };
         let st = messages::Status {
             role: role.into(),
@@ -671,6 +682,7 @@ impl Node for AgentNode {
             demos_received: received,
             rejected_frames: self.rejected,
             done: self.shutdown,
+            confidences,
         };
         Some((
             Topic::Status(self.index as u32),

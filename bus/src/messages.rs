@@ -204,6 +204,8 @@ pub struct Status {
     pub demos_received: u64,
     pub rejected_frames: u64,
     pub done: bool,
+    /// Each candidate opponent model's confidence (behaviour prediction); empty without.
+    pub confidences: Vec<i32>,
 }
 
 /// Any message body, for tools that read frames of every kind (`memas replay`, fuzzing).

@@ -119,10 +119,67 @@ pub fn pid_alive(pid: u64) -> bool {
     }
 }
 
+/// What /proc says about a process: CPU time and memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ProcStats {
+    /// User + system CPU time, in clock ticks ([`clock_ticks_per_second`]).
+    pub cpu_ticks: u64,
+    /// Resident memory now and at its peak (VmRSS, VmHWM), KiB.
+    pub rss_kib: u64,
+    pub peak_rss_kib: u64,
+}
+
+/// Read `/proc/<pid>/stat` and `/proc/<pid>/status`; `None` once the process is gone.
+pub fn proc_stats(pid: u64) -> Option<ProcStats> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // fields after the command name "(…)": state is field 3, utime 14, stime 15
+    let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = |k: usize| rest.get(k - 3).and_then(|v| v.parse::<u64>().ok());
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kib = |key: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
+            .unwrap_or(0)
+    };
+    Some(ProcStats {
+        cpu_ticks: ticks(14)? + ticks(15)?,
+        rss_kib: kib("VmRSS:"),
+        peak_rss_kib: kib("VmHWM:"),
+    })
+}
+
+/// The kernel's clock ticks per second (`_SC_CLK_TCK`, the unit of [`ProcStats::cpu_ticks`]).
+pub fn clock_ticks_per_second() -> u64 {
+    // SAFETY: sysconf takes an integer name and touches no memory of ours.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 {
+        t as u64
+    } else {
+        100
+    }
+}
+
 /// Ask process `pid` to terminate (SIGTERM); a clean shutdown for iceoryx2 nodes.
 pub fn terminate(pid: u32) {
     // SAFETY: kill(2) takes a pid and a signal number and touches no memory of ours.
     unsafe {
         libc::kill(pid as libc::pid_t, libc::SIGTERM);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn this_process_has_cpu_time_and_resident_memory() {
+        let busy: u64 = (0..20_000_000u64).fold(0, |a, x| a ^ x.wrapping_mul(31));
+        assert_ne!(busy, 1);
+        let s = proc_stats(std::process::id() as u64).expect("/proc of this process");
+        assert!(s.rss_kib > 0 && s.peak_rss_kib >= s.rss_kib, "{s:?}");
+        assert!(clock_ticks_per_second() >= 10);
+        assert_eq!(proc_stats(u32::MAX as u64), None);
     }
 }

@@ -134,6 +134,7 @@ proptest! {
             demos_received: n / 9,
             rejected_frames: n / 11,
             done,
+            confidences: vec![k as i32 % 201 - 100; (k % 4) as usize],
         });
     }
 

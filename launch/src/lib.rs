@@ -17,6 +17,7 @@ pub mod replay;
 pub mod scenario;
 pub mod signals;
 pub mod stats;
+pub mod top;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").
 #[derive(Debug, thiserror::Error)]

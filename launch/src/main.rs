@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand};
 use memas_agents::LearnerKind;
@@ -49,6 +49,9 @@ enum Cmd {
     Replay(ReplayArgs),
     /// One line per process of a live (or finished) launch.
     Ps(PsArgs),
+    /// A live view of a launch, refreshed every second: per process CPU %, memory, mission,
+    /// step, success rate, F2 nodes, demonstrations and model confidences.
+    Top(TopArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
     /// The echo process of `memas bench ipc` (internal).
@@ -157,6 +160,18 @@ struct RenderArgs {
     /// The picture: FILE.svg or FILE.png.
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct TopArgs {
+    /// A folder of `memas launch` (live or finished).
+    run_dir: PathBuf,
+    /// Seconds between refreshes.
+    #[arg(long, default_value_t = 1.0)]
+    every: f64,
+    /// Stop after this many refreshes (default: until the run's processes have exited).
+    #[arg(long)]
+    frames: Option<u64>,
 }
 
 #[derive(clap::Args)]
@@ -700,6 +715,16 @@ fn main() -> ExitCode {
             println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
         }),
         Cmd::Replay(a) => run_replay(&a.run_dir),
+        Cmd::Top(a) => {
+            if !(a.every.is_finite() && a.every > 0.0) {
+                Err(Failure::Config(format!(
+                    "--every {}: a positive number of seconds",
+                    a.every
+                )))
+            } else {
+                memas_launch::top::top(&a.run_dir, Duration::from_secs_f64(a.every), a.frames)
+            }
+        }
         Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));

@@ -7,7 +7,7 @@ use std::time::Duration;
 use memas_bus::codec::decode;
 use memas_bus::ipc::{list_nodes, load_run_config, IpcTransport};
 use memas_bus::messages::Status;
-use memas_bus::process::pid_alive;
+use memas_bus::process::{pid_alive, proc_stats};
 use memas_bus::{LoopTiming, Topic};
 use serde_json::{json, Value};
 
@@ -60,6 +60,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
         let in_iox = nodes.iter().find(|n| n.name == name);
         let alive = pid_alive(pid) && in_iox.is_none_or(|n| n.alive);
         let st = status.get(&name);
+        let stats = if alive { proc_stats(pid) } else { None };
         let finished = summary.as_ref().and_then(|s| {
             s["agents"]
                 .as_array()?
@@ -82,38 +83,96 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             "demos_served": st.map(|s| s.demos_served).or_else(|| finished.as_ref().and_then(|f| f["demos_served"].as_u64())),
             "demos_received": st.map(|s| s.demos_received).or_else(|| finished.as_ref().and_then(|f| f["demos_received"].as_u64())),
             "rejected_frames": st.map(|s| s.rejected_frames),
+            "confidences": st.map(|s| json!(s.confidences)).or_else(|| finished.as_ref().map(|f| f["confidences"].clone())),
+            "cpu_ticks": stats.map(|s| s.cpu_ticks),
+            "rss_kib": stats.map(|s| s.rss_kib),
+            "peak_rss_kib": stats.map(|s| s.peak_rss_kib),
         }));
     }
     Ok(out)
 }
 
-/// Print the rows as a table.
-pub fn print(rows: &[Value]) {
-    println!(
-        "{:<12} {:>7} {:<9} {:>3} {:<6} {:>8} {:>5} {:>8} {:>6} {:>7} {:>7}",
-        "NAME", "PID", "ROLE", "ID", "STATE", "MISSION", "STEP", "SUCCESS", "F2", "SERVED", "GOT"
-    );
-    let s = |v: &Value| match v {
+/// One column of a process table: header, width, and how a row shows in it.
+pub struct Column {
+    pub header: &'static str,
+    pub width: usize,
+    pub left: bool,
+    pub cell: fn(&Value) -> String,
+}
+
+/// A JSON value as a table cell: `-` for null, strings unquoted.
+pub fn plain(v: &Value) -> String {
+    match v {
         Value::Null => "-".to_string(),
         Value::String(x) => x.clone(),
         x => x.to_string(),
-    };
-    for r in rows {
-        println!(
-            "{:<12} {:>7} {:<9} {:>3} {:<6} {:>8} {:>5} {:>8} {:>6} {:>7} {:>7}",
-            s(&r["name"]),
-            s(&r["pid"]),
-            s(&r["role"]),
-            s(&r["id"]),
-            s(&r["state"]),
-            s(&r["mission"]),
-            s(&r["step"]),
-            r["success_rate"]
-                .as_f64()
-                .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v)),
-            s(&r["f2_nodes"]),
-            s(&r["demos_served"]),
-            s(&r["demos_received"]),
-        );
     }
+}
+
+/// A column (usable in constants).
+pub const fn col(
+    header: &'static str,
+    width: usize,
+    left: bool,
+    cell: fn(&Value) -> String,
+) -> Column {
+    Column {
+        header,
+        width,
+        left,
+        cell,
+    }
+}
+
+/// The columns of `memas ps`.
+pub const PS_COLUMNS: &[Column] = &[
+    col("NAME", 12, true, |r| plain(&r["name"])),
+    col("PID", 7, false, |r| plain(&r["pid"])),
+    col("ROLE", 9, true, |r| plain(&r["role"])),
+    col("ID", 3, false, |r| plain(&r["id"])),
+    col("STATE", 6, true, |r| plain(&r["state"])),
+    col("MISSION", 8, false, |r| plain(&r["mission"])),
+    col("STEP", 5, false, |r| plain(&r["step"])),
+    col("SUCCESS", 8, false, success),
+    col("F2", 6, false, |r| plain(&r["f2_nodes"])),
+    col("SERVED", 7, false, |r| plain(&r["demos_served"])),
+    col("GOT", 7, false, |r| plain(&r["demos_received"])),
+];
+
+/// The success rate over the last 100 missions, in percent.
+pub fn success(r: &Value) -> String {
+    if r["role"] == "predator" {
+        return "-".into();
+    }
+    r["success_rate"]
+        .as_f64()
+        .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
+}
+
+/// `rows` as a table with `columns`, one line per row after the header line.
+pub fn table(rows: &[Value], columns: &[Column]) -> String {
+    let line = |cells: Vec<String>| {
+        let mut l = String::new();
+        for (c, v) in columns.iter().zip(cells) {
+            if !l.is_empty() {
+                l.push(' ');
+            }
+            if c.left {
+                l.push_str(&format!("{v:<w$}", w = c.width));
+            } else {
+                l.push_str(&format!("{v:>w$}", w = c.width));
+            }
+        }
+        l.trim_end().to_string() + "\n"
+    };
+    let mut out = line(columns.iter().map(|c| c.header.to_string()).collect());
+    for r in rows {
+        out.push_str(&line(columns.iter().map(|c| (c.cell)(r)).collect()));
+    }
+    out
+}
+
+/// Print the rows as a table.
+pub fn print(rows: &[Value]) {
+    print!("{}", table(rows, PS_COLUMNS));
 }

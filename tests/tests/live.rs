@@ -138,6 +138,28 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     let rows = rows.as_array().unwrap();
     assert_eq!(rows.len(), 7);
     assert!(rows.iter().all(|r| r["state"] == "alive"), "{rows:?}");
+    assert!(
+        rows.iter()
+            .all(|r| r["rss_kib"].as_u64().is_some_and(|k| k > 0)),
+        "{rows:?}"
+    );
+    // `memas top`: two refreshes, the second with every process's CPU share
+    let top = memas_ok(&[
+        "top",
+        d.to_str().unwrap(),
+        "--every",
+        "0.3",
+        "--frames",
+        "2",
+    ]);
+    let screen = String::from_utf8_lossy(&top.stdout);
+    let second = screen.rsplit("memas top").next().unwrap();
+    let lines: Vec<&str> = second.lines().filter(|l| l.contains(" alive ")).collect();
+    assert_eq!(lines.len(), 7, "{screen}");
+    for l in &lines {
+        let cpu = l.split_whitespace().nth(3).unwrap();
+        assert!(cpu.parse::<f64>().is_ok(), "no CPU % in {l:?}");
+    }
     assert!(Command::new("kill")
         .args(["-9", &pid.to_string()])
         .status()

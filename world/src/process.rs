@@ -635,6 +635,7 @@ impl Node for WorldNode {
             demos_received: 0,
             rejected_frames: self.rejected.values().sum(),
             done: matches!(self.state, State::Draining | State::Done),
+            confidences: Vec::new(),
         };
         Some((
             Topic::WorldStatus,
