@@ -214,6 +214,8 @@ impl AgentNode {
     }
 
     fn report(&self, mission: u64, out: &mut Outbox) {
+        let peak_rss_kib =
+            memas_bus::process::proc_stats(std::process::id() as u64).map_or(0, |s| s.peak_rss_kib);
         let body = match &self.brain {
             Brain::Navigator(n) => messages::Report {
                 fitness: n.fitness(),
@@ -242,10 +244,12 @@ impl AgentNode {
                     .predictor
                     .as_ref()
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
+                peak_rss_kib,
             },
             Brain::Predator(p) => messages::Report {
                 codes: p.codes() as u32,
                 rejected_frames: self.rejected,
+                peak_rss_kib,
                 ..messages::Report::default()
             },
         };

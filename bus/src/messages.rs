@@ -157,6 +157,8 @@ pub struct Report {
     pub prediction_hits: u64,
     pub prediction_misses: u64,
     pub confidences: Vec<i32>,
+    /// Peak resident memory of the agent's process (VmHWM), KiB.
+    pub peak_rss_kib: u64,
 }
 
 /// Student → teacher: "what would you do in my state?"
@@ -229,6 +231,7 @@ pub const VOLATILE_FIELDS: &[(Kind, &str)] = &[
     (Kind::Status, "pid"),
     (Kind::Report, "prediction_s"),
     (Kind::Report, "train_s"),
+    (Kind::Report, "peak_rss_kib"),
 ];
 
 /// Kinds whose number of frames depends on timing (the start barrier's hello retries, the

@@ -36,6 +36,7 @@ pub fn start<T>(
     load: impl Fn(&std::path::Path) -> Result<T, String>,
 ) -> Result<(T, u64), String> {
     die_with_parent();
+    raise_open_files_limit();
     let sc = load(&args.scenario)?;
     let run_id = args.run_id_u64().map_err(|e| e.to_string())?;
     Ok((sc, run_id))
@@ -61,6 +62,33 @@ pub fn init_logging() {
         .with_writer(std::io::stderr)
         .with_ansi(false)
         .try_init();
+}
+
+/// Raise this process's soft limit of open files to its hard limit: the world opens ~40 file
+/// descriptors per agent (iceoryx2 segments and event sockets of every service), so the
+/// common soft limit of 1 024 would stop a launch near 25 agents. Returns the new soft limit.
+pub fn raise_open_files_limit() -> u64 {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit/setrlimit read and write the one `rlimit` we own and pass by pointer;
+    // it lives across both calls.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) != 0 {
+            return 0;
+        }
+        if lim.rlim_cur < lim.rlim_max {
+            let want = libc::rlimit {
+                rlim_cur: lim.rlim_max,
+                rlim_max: lim.rlim_max,
+            };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &want) == 0 {
+                lim = want;
+            }
+        }
+    }
+    lim.rlim_cur as u64
 }
 
 /// Ask the kernel to send SIGTERM to this process when its parent (the launcher) dies, so no
@@ -181,5 +209,12 @@ mod tests {
         assert!(s.rss_kib > 0 && s.peak_rss_kib >= s.rss_kib, "{s:?}");
         assert!(clock_ticks_per_second() >= 10);
         assert_eq!(proc_stats(u32::MAX as u64), None);
+    }
+
+    #[test]
+    fn the_open_files_limit_ends_at_the_hard_limit() {
+        let soft = raise_open_files_limit();
+        assert!(soft >= 64, "{soft}");
+        assert_eq!(raise_open_files_limit(), soft);
     }
 }

@@ -121,6 +121,7 @@ proptest! {
             prediction_hits: n / 17,
             prediction_misses: n / 19,
             confidences: conf,
+            peak_rss_kib: n / 23,
         });
         round_trip(h, Status {
             role,

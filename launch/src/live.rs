@@ -217,6 +217,7 @@ pub fn write_run_outputs(
                 "prediction_hits": rep.map(|x| x.prediction_hits),
                 "prediction_misses": rep.map(|x| x.prediction_misses),
                 "confidences": rep.map(|x| x.confidences.clone()),
+                "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
             })
         })
         .collect();
@@ -235,6 +236,10 @@ pub fn write_run_outputs(
         },
         "f2_nodes": f2,
         "steps": r.steps,
+        "agent_steps": r.agent_steps,
+        "loop_s": r.loop_s,
+        "step_us": r.step_us.map(|p| json!({"p50": p[0], "p90": p[1], "p99": p[2], "max": p[3], "count": p[4]})),
+        "world_peak_rss_kib": r.peak_rss_kib,
         "digest": r.digest,
         "wall_s": wall_s,
         "agents": per_agent,

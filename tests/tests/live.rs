@@ -350,3 +350,28 @@ fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_launch_cleans_up(
     }
     assert_eq!(shm_entries(&prefix), Vec::<String>::new());
 }
+
+#[test]
+fn a_48_agent_launch_runs_under_a_soft_limit_of_1024_open_files() {
+    // the world holds ~40 descriptors per agent; each process raises its soft limit
+    let d = scratch("nofile");
+    let memas = memas_tests::bin("memas");
+    let out = Command::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "ulimit -S -n 1024 && exec {} launch --missions 3 --set navigators=24 \
+             --set predators=24 --set field.size=34 --set field.mines=48 --out {}",
+            memas.display(),
+            d.display()
+        ))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&d);
+    assert_eq!(s["agents"].as_array().unwrap().len(), 48);
+    assert!(s["steps"].as_u64().unwrap() >= 3);
+}

@@ -168,6 +168,16 @@ pub struct WorldResult {
     pub rejected: BTreeMap<String, u64>,
     /// Actions the rules refused (should stay 0).
     pub refused_actions: u64,
+    /// Agent actions applied (an agent-step is one agent's decision in one step).
+    #[serde(default)]
+    pub agent_steps: u64,
+    /// Wall seconds from the first mission's start to the last one's end (start-up and
+    /// shutdown excluded: the rate of the step loop is steps / loop_s).
+    #[serde(default)]
+    pub loop_s: f64,
+    /// Peak resident memory of the process that ran the world (VmHWM), KiB.
+    #[serde(default)]
+    pub peak_rss_kib: u64,
     /// Step wall times in µs (p50, p90, p99, max, count) when `runtime.measure_steps` is on.
     pub step_us: Option<[f64; 5]>,
 }
@@ -217,6 +227,9 @@ pub struct WorldNode {
     on_step: Option<StepHook>,
     /// Start of the current step and the durations so far (only with `measure_steps`).
     step_clock: Option<(std::time::Instant, Vec<f32>)>,
+    /// When the first mission began and the last one ended (never part of a result's digest).
+    loop_clock: (Option<std::time::Instant>, Option<std::time::Instant>),
+    agent_steps: u64,
 }
 
 /// Sees the field of every mission at its start and after every step (`memas render`).
@@ -251,6 +264,8 @@ impl WorldNode {
                 .runtime
                 .measure_steps
                 .then(|| (std::time::Instant::now(), Vec::new())),
+            loop_clock: (None, None),
+            agent_steps: 0,
             sc,
         }
     }
@@ -300,6 +315,14 @@ impl WorldNode {
             rejected: self.rejected.clone(),
             refused_actions: self.refused,
             step_us: self.step_clock.as_ref().map(|(_, v)| percentiles(v)),
+            agent_steps: self.agent_steps,
+            loop_s: match self.loop_clock {
+                (Some(a), Some(b)) => (b - a).as_secs_f64(),
+                (Some(a), None) => a.elapsed().as_secs_f64(),
+                _ => 0.0,
+            },
+            peak_rss_kib: memas_bus::process::proc_stats(std::process::id() as u64)
+                .map_or(0, |s| s.peak_rss_kib),
         }
     }
 
@@ -354,6 +377,9 @@ impl WorldNode {
     }
 
     fn begin_mission(&mut self, out: &mut Outbox) {
+        self.loop_clock
+            .0
+            .get_or_insert_with(std::time::Instant::now);
         let m = Mission::new(&self.task, &mut self.rng);
         if let Some(f) = self.on_step.as_mut() {
             f(self.mission_index, m.snapshot());
@@ -386,6 +412,7 @@ impl WorldNode {
 
     fn finish_phase(&mut self, phase: Phase, out: &mut Outbox) {
         let acts = std::mem::take(&mut self.acts);
+        self.agent_steps += acts.len() as u64;
         let m = self.mission.as_mut().expect("mission running");
         self.refused += m.apply(phase, &acts).len() as u64;
         match phase {
@@ -434,6 +461,7 @@ impl WorldNode {
             });
         }
         if self.mission_index >= self.sc.missions {
+            self.loop_clock.1 = Some(std::time::Instant::now());
             out.send(
                 Topic::Control,
                 frame(self.header(Kind::Control, 0), &Control::Shutdown),
