@@ -88,7 +88,7 @@ pub fn raise_open_files_limit() -> u64 {
             }
         }
     }
-    lim.rlim_cur as u64
+    lim.rlim_cur
 }
 
 /// Ask the kernel to send SIGTERM to this process when its parent (the launcher) dies, so no
