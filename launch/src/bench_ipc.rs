@@ -238,7 +238,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
         let t0 = Instant::now();
         let multi = match launch(&sc, &dir, &new_run_id(), None, false)? {
-            LaunchEnd::Finished(r) => r,
+            LaunchEnd::Finished(r) => *r,
             LaunchEnd::AgentDied(m) | LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
             LaunchEnd::Interrupted => return Err(Failure::Io("interrupted".into())),
         };

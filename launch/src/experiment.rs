@@ -428,7 +428,7 @@ pub(crate) fn run_one(
         r
     } else {
         match live::launch(sc, dir, &run_id, Some(on), false)? {
-            LaunchEnd::Finished(r) => r,
+            LaunchEnd::Finished(r) => *r,
             LaunchEnd::AgentDied(m) => return Err(Failure::AgentDied(m)),
             LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
             LaunchEnd::Interrupted => return Err(Failure::Interrupted("interrupted".into())),

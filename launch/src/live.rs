@@ -300,7 +300,7 @@ pub fn bin_dir() -> Result<PathBuf, Failure> {
 
 /// Outcome of a launch.
 pub enum LaunchEnd {
-    Finished(WorldResult),
+    Finished(Box<WorldResult>),
     /// An agent died (exit 3): the message names it.
     AgentDied(String),
     /// Another failure.
@@ -563,7 +563,7 @@ pub fn launch(
                     .map_err(|e| Failure::Io(format!("{}: {e}", result_path.display())))?;
                 let r: WorldResult =
                     serde_json::from_slice(&bytes).map_err(|e| Failure::Io(e.to_string()))?;
-                break LaunchEnd::Finished(r);
+                break LaunchEnd::Finished(Box::new(r));
             }
             Some(st) => {
                 // the world failed (a missed deadline): find out whether an agent died

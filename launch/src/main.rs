@@ -592,7 +592,7 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
             Some(live::bar_callback(&progress)),
             a.record,
         )? {
-            live::LaunchEnd::Finished(r) => r,
+            live::LaunchEnd::Finished(r) => *r,
             live::LaunchEnd::AgentDied(msg) => {
                 progress.finish();
                 return Err(Failure::AgentDied(msg));
