@@ -397,6 +397,7 @@ pub fn write_outputs(
         y_label: format!("success rate per {} trials (%), mean ± 95 % CI", cfg.block),
         y_range: (0.0, 100.0),
         series,
+        log_x: false,
     };
     if let Err(e) = write_chart(dir, "success", &chart) {
         eprintln!("warning: plot not written: {e}");

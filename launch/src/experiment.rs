@@ -936,6 +936,7 @@ fn write_outputs(
         ),
         y_range: (0.0, 100.0),
         series,
+        log_x: false,
     };
     if let Err(err) = write_chart(&o.out, e.name, &chart) {
         eprintln!("warning: plot not written: {err}");

@@ -14,6 +14,7 @@ pub mod progress;
 pub mod ps;
 pub mod render;
 pub mod replay;
+pub mod scaling;
 pub mod scenario;
 pub mod signals;
 pub mod stats;

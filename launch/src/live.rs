@@ -277,6 +277,7 @@ pub fn write_run_outputs(
             lo: sr.clone(),
             hi: sr.clone(),
         }],
+        log_x: false,
     };
     if let Err(e) = write_chart(dir, "success", &chart) {
         eprintln!("warning: plot not written: {e}");

@@ -99,8 +99,12 @@ struct ExperimentArgs {
     /// The first root seed; the seeds are SEED, SEED+1, …
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    #[arg(long, default_value_t = 3000)]
-    missions: u64,
+    /// Missions per run (default 3000; scaling: 200).
+    #[arg(long)]
+    missions: Option<u64>,
+    /// Scaling: the agent counts to run (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    agents: Vec<usize>,
     /// Runs in parallel (default: the number of cores).
     #[arg(long)]
     jobs: Option<usize>,
@@ -327,10 +331,62 @@ fn run_train(a: TrainArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
+    use memas_launch::scaling;
+    let missions = a.missions.unwrap_or(scaling::DEFAULT_MISSIONS);
+    if missions == 0 {
+        return Err(Failure::Config("--missions must be at least 1".into()));
+    }
+    memas_launch::scenario::resolve(None, &a.set)?;
+    let out = output::out_dir(a.out.clone(), "experiment-scaling")
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let agents = if a.agents.is_empty() {
+        scaling::DEFAULT_AGENTS.to_vec()
+    } else {
+        a.agents.clone()
+    };
+    eprintln!(
+        "memas experiment scaling: {agents:?} agents × {}, {missions} missions, seed {}; writing {}",
+        if a.in_process { "in-process" } else { "multi-process and in-process" },
+        a.seed,
+        out.display()
+    );
+    let s = scaling::run(&scaling::Options {
+        agents,
+        missions,
+        seed: a.seed,
+        in_process_only: a.in_process,
+        set: a.set.clone(),
+        out: out.clone(),
+    })?;
+    for r in s["rows"].as_array().into_iter().flatten() {
+        println!(
+            "{:>4} agents {:<13} {:>9.0} agent-steps/s  step p99 {:>8.0} µs  peak RSS {:>7.1} MiB",
+            r["agents"],
+            r["transport"].as_str().unwrap_or(""),
+            r["agent_steps_per_s"].as_f64().unwrap_or(f64::NAN),
+            r["step_p99_us"].as_f64().unwrap_or(f64::NAN),
+            r["peak_rss_total_mib"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+    println!("results in {}", out.display());
+    Ok(())
+}
+
 fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     use memas_launch::experiment;
+    if a.name == "scaling" {
+        return run_scaling(a);
+    }
+    if !a.agents.is_empty() {
+        return Err(Failure::Config(format!(
+            "--agents: only for the scaling experiment, not {}",
+            a.name
+        )));
+    }
+    let missions = a.missions.unwrap_or(3000);
     let e = experiment::by_name(&a.name)?.only(&a.only)?;
-    if a.seeds == 0 || a.missions == 0 {
+    if a.seeds == 0 || missions == 0 {
         return Err(Failure::Config(
             "--seeds and --missions must be at least 1".into(),
         ));
@@ -347,7 +403,7 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         e.name,
         e.runs.len(),
         a.seeds,
-        a.missions,
+        missions,
         if a.in_process {
             "in-process"
         } else {
@@ -359,7 +415,7 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     let o = experiment::Options {
         seeds: a.seeds,
         first_seed: a.seed,
-        missions: a.missions,
+        missions,
         jobs,
         in_process: a.in_process,
         set: a.set.clone(),

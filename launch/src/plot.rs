@@ -26,6 +26,8 @@ pub struct Chart {
     pub y_label: String,
     pub y_range: (f64, f64),
     pub series: Vec<Series>,
+    /// Draw x on a base-2 logarithmic axis (agent counts 6, 12, 24, …).
+    pub log_x: bool,
 }
 
 /// Curve colours, distinct in colour and in lightness.
@@ -74,11 +76,15 @@ pub(crate) fn ensure_font() -> Result<(), String> {
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let xmax = c
-        .series
-        .iter()
-        .flat_map(|s| s.x.iter().copied())
-        .fold(1.0, f64::max);
+    let fx = |x: f64| if c.log_x { x.max(1e-9).log2() } else { x };
+    let xs = || c.series.iter().flat_map(|s| s.x.iter().copied()).map(fx);
+    let (xmin, xmax) = if c.log_x {
+        let lo = xs().fold(f64::INFINITY, f64::min);
+        let hi = xs().fold(f64::NEG_INFINITY, f64::max);
+        (lo - 0.25, hi + 0.25)
+    } else {
+        (0.0, xs().fold(1.0, f64::max))
+    };
     let mut chart = ChartBuilder::on(&root)
         .caption(
             &c.title,
@@ -90,22 +96,29 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         .margin(18)
         .x_label_area_size(48)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..xmax, c.y_range.0..c.y_range.1)
+        .build_cartesian_2d(xmin..xmax, c.y_range.0..c.y_range.1)
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc(c.x_label.as_str())
         .y_desc(c.y_label.as_str())
         .label_style(("sans-serif", 15))
-        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_label_formatter(&|x| {
+            if c.log_x {
+                format!("{:.0}", 2f64.powf(*x))
+            } else {
+                format!("{x:.0}")
+            }
+        })
         .y_label_formatter(&|y| format!("{y:.0}"))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(e)?;
     for (k, s) in c.series.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()].to_rgba();
-        let mut band: Vec<(f64, f64)> = s.x.iter().copied().zip(s.hi.iter().copied()).collect();
-        band.extend(s.x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
+        let x: Vec<f64> = s.x.iter().copied().map(fx).collect();
+        let mut band: Vec<(f64, f64)> = x.iter().copied().zip(s.hi.iter().copied()).collect();
+        band.extend(x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
         chart
             .draw_series(std::iter::once(Polygon::new(
                 band,
@@ -114,7 +127,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
             .map_err(e)?;
         chart
             .draw_series(LineSeries::new(
-                s.x.iter().copied().zip(s.mean.iter().copied()),
+                x.iter().copied().zip(s.mean.iter().copied()),
                 color.stroke_width(2),
             ))
             .map_err(e)?
@@ -124,7 +137,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
             });
         chart
             .draw_series(
-                s.x.iter()
+                x.iter()
                     .zip(&s.mean)
                     .map(|(x, y)| Circle::new((*x, *y), 3, color.filled())),
             )

@@ -134,3 +134,65 @@ fn only_runs_the_named_runs_and_names_an_unknown_one() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("pttl"));
 }
+
+#[test]
+fn the_scaling_experiment_measures_both_transports_per_size() {
+    let d = scratch("scaling");
+    let args = [
+        "experiment",
+        "scaling",
+        "--agents",
+        "2,4",
+        "--missions",
+        "5",
+        "--out",
+        d.to_str().unwrap(),
+    ];
+    memas_ok(&args);
+    let csv = std::fs::read_to_string(d.join("scaling.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    let head: Vec<&str> = lines[0].split(',').collect();
+    assert_eq!(lines.len(), 5, "{csv}");
+    let col = |row: &str, name: &str| -> String {
+        let k = head.iter().position(|h| *h == name).unwrap();
+        row.split(',').nth(k).unwrap().to_string()
+    };
+    for row in &lines[1..] {
+        assert!(
+            col(row, "agent_steps_per_s").parse::<f64>().unwrap() > 0.0,
+            "{row}"
+        );
+        assert!(
+            col(row, "peak_rss_total_mib").parse::<f64>().unwrap() > 1.0,
+            "{row}"
+        );
+        assert_eq!(col(row, "same_digest"), "true", "{row}");
+    }
+    assert_eq!(
+        lines[1..]
+            .iter()
+            .map(|r| col(r, "transport"))
+            .collect::<Vec<_>>(),
+        ["multi-process", "in-process", "multi-process", "in-process"]
+    );
+    for f in [
+        "scaling.svg",
+        "scaling-latency.svg",
+        "report.md",
+        "summary.json",
+    ] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    // a repeated command reuses every finished size
+    let before = std::fs::metadata(d.join("runs/4-agents/multi-process/summary.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    memas_ok(&args);
+    let after = std::fs::metadata(d.join("runs/4-agents/multi-process/summary.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after);
+    let _ = std::fs::remove_dir_all(&d);
+}
