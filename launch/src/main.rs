@@ -161,9 +161,13 @@ struct RenderArgs {
     /// The mission to draw (0-based).
     #[arg(long)]
     mission: u64,
-    /// The picture: FILE.svg or FILE.png.
+    /// The picture: FILE.svg, FILE.png, or FILE.html (a page that steps through the mission).
     #[arg(long)]
     out: PathBuf,
+    /// Draw each active navigator's five mine-sonar rays at its last position (each step's
+    /// position in the .html page).
+    #[arg(long)]
+    sonar: bool,
 }
 
 #[derive(clap::Args)]
@@ -767,9 +771,11 @@ fn main() -> ExitCode {
         Cmd::Experiment(a) => run_experiment(a),
         Cmd::TrainPredators(a) => run_train(a),
         Cmd::Models(a) => run_models(a),
-        Cmd::Render(a) => memas_launch::render::render(&a.run_dir, a.mission, &a.out).map(|o| {
-            println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
-        }),
+        Cmd::Render(a) => {
+            memas_launch::render::render(&a.run_dir, a.mission, &a.out, a.sonar).map(|o| {
+                println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
+            })
+        }
         Cmd::Replay(a) => run_replay(&a.run_dir),
         Cmd::Top(a) => {
             if !(a.every.is_finite() && a.every > 0.0) {

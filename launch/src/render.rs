@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-use memas_world::{Cell, Role, Snapshot};
+use memas_world::{Cell, Role, Snapshot, SonarKind};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -68,6 +68,7 @@ fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     frames: &[Snapshot],
+    sonar: bool,
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
@@ -98,6 +99,7 @@ fn draw<DB: DrawingBackend>(
     }
     // paths: a navigator's ends where its mission ended; a predator walks the whole mission
     let mut legend = Vec::new();
+    let mut navigator_colors = Vec::new();
     let (mut nav, mut pred) = (0usize, 0usize);
     for i in 0..first.bodies.len() {
         let role = first.bodies[i].role;
@@ -146,6 +148,9 @@ fn draw<DB: DrawingBackend>(
             color.stroke_width(3),
         ))
         .map_err(e)?;
+        if role == Role::Navigator {
+            navigator_colors.push(color);
+        }
         let how = match (role, last.bodies[i].ended) {
             (Role::Navigator, Some(o)) => format!("{} after {steps} steps", o.name()),
             (Role::Navigator, None) => format!("active after {steps} steps"),
@@ -156,6 +161,11 @@ fn draw<DB: DrawingBackend>(
             Role::Predator => pred - 1,
         };
         legend.push((color, format!("{} {id}: {how}", role.name())));
+    }
+    if sonar {
+        for (i, color) in navigator_colors.iter().enumerate() {
+            draw_sonar(&root, frames, i, *color).map_err(e)?;
+        }
     }
     let (fx, fy) = center(first.field.flag);
     root.draw(&Polygon::new(
@@ -183,6 +193,11 @@ fn draw<DB: DrawingBackend>(
     for (k, t) in [
         "hollow square: start; disc with a stroke: end and heading",
         "black disc: mine; yellow flag: the target",
+        if sonar {
+            "thin rays: mine sonar, left … right, to the first mine or the edge"
+        } else {
+            ""
+        },
     ]
     .iter()
     .enumerate()
@@ -191,6 +206,39 @@ fn draw<DB: DrawingBackend>(
             .map_err(e)?;
     }
     root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The five mine-sonar rays (spec §3.2: headings h−2 … h+2) of navigator `i` where it last
+/// stood active, each as far as its reading says (1/r: r free cells from its own), ending
+/// in a cross at the mine or the edge that stops it.
+fn draw_sonar<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    frames: &[Snapshot],
+    i: usize,
+    color: RGBColor,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let Some(s) = frames.iter().rev().find(|f| f.bodies[i].is_active()) else {
+        return Ok(());
+    };
+    let b = &s.bodies[i];
+    let readings = s.sonar(i, b.cell, b.heading, SonarKind::Mines);
+    let (x0, y0) = center(b.cell);
+    for (k, r) in readings.iter().enumerate() {
+        let dir = b.heading.turn(k as i32 - 2);
+        // the ray covers r cells from the agent's own; it stops at cell r
+        let free = if *r > 0.0 {
+            (1.0 / r).round() as i32
+        } else {
+            0
+        };
+        let (x1, y1) = center(b.cell.step(dir, free));
+        root.draw(&PathElement::new(
+            vec![(x0, y0), (x1, y1)],
+            color.mix(0.7).stroke_width(1),
+        ))?;
+        root.draw(&Cross::new((x1, y1), 5, color.stroke_width(2)))?;
+    }
     Ok(())
 }
 
@@ -232,7 +280,10 @@ document.getElementById('play').onclick = () => {{
 
 /// Render mission `mission` of the run in `run_dir` to `out`: `.svg` or `.png`, or `.html`
 /// (a page that steps through the mission).
-pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failure> {
+/// Draw `mission` of the run in `run_dir` into `out` (.svg, .png or .html); with `sonar`, each
+/// active navigator's five mine-sonar rays at its last position. Returns the navigators'
+/// outcomes, comma-separated.
+pub fn render(run_dir: &Path, mission: u64, out: &Path, sonar: bool) -> Result<String, Failure> {
     let ext = out
         .extension()
         .and_then(|x| x.to_str())
@@ -260,7 +311,7 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failur
         (2 * MARGIN + 40 + h * CELL) as u32,
     );
     let svg_of = |frames: &[Snapshot]| -> Result<String, Failure> {
-        svg_string(size, |root| draw(root, &title, frames)).map_err(Failure::Io)
+        svg_string(size, |root| draw(root, &title, frames, sonar)).map_err(Failure::Io)
     };
     if ext == "svg" {
         let svg = svg_of(&frames)?;
@@ -270,7 +321,7 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path) -> Result<String, Failur
         crate::output::write_atomic(out, html.as_bytes())
             .map_err(|e| Failure::Io(e.to_string()))?;
     } else {
-        write_png(out, size, |root| draw(root, &title, &frames)).map_err(Failure::Io)?;
+        write_png(out, size, |root| draw(root, &title, &frames, sonar)).map_err(Failure::Io)?;
     }
     let outcomes: Vec<String> = frames
         .last()

@@ -45,6 +45,27 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
             "an SVG with every navigator"
         );
     }
+    // --sonar adds five rays and five crosses for each navigator still active at its end
+    let plain = std::fs::read_to_string(d.join("m0.svg")).unwrap();
+    let rays = d.join("m0-sonar.svg");
+    memas_ok(&[
+        "render",
+        run.to_str().unwrap(),
+        "--mission",
+        "0",
+        "--sonar",
+        "--out",
+        rays.to_str().unwrap(),
+    ]);
+    let rays = std::fs::read_to_string(&rays).unwrap();
+    let shapes = |svg: &str| svg.matches("<polyline").count() + svg.matches("<line").count();
+    let navigators = r["results"][0].as_array().unwrap().len();
+    assert!(
+        shapes(&rays) >= shapes(&plain) + 5 * navigators,
+        "{} shapes with sonar, {} without",
+        shapes(&rays),
+        shapes(&plain)
+    );
     let page = d.join("m24.html");
     memas_ok(&[
         "render",

@@ -235,10 +235,37 @@ impl Snapshot {
         }
     }
 
-    fn occupied_by(&self, me: usize, c: Cell, role: Option<Role>) -> bool {
-        self.bodies.iter().enumerate().any(|(j, b)| {
-            j != me && b.is_active() && b.cell == c && role.is_none_or(|r| r == b.role)
-        })
+    /// One agent-sonar ray: [`Self::ray`] with the active bodies other than `me` (of `role`,
+    /// or of any role) as obstacles, found from the bodies in one pass instead of cell by
+    /// cell (the world senses every agent every step: O(bodies) per ray, not O(bodies × range)).
+    fn agent_ray(&self, me: usize, cell: Cell, dir: Heading, role: Option<Role>) -> f64 {
+        let (dx, dy) = dir.delta();
+        // the first k at which the ray leaves the field
+        let room = |p: i32, d: i32, size: i32| match d {
+            1 => size - p,
+            -1 => p + 1,
+            _ => i32::MAX,
+        };
+        let mut r = if self.field.inside(cell) {
+            room(cell.x, dx, self.field.width).min(room(cell.y, dy, self.field.height))
+        } else {
+            0
+        };
+        for (j, b) in self.bodies.iter().enumerate() {
+            if j == me || !b.is_active() || role.is_some_and(|r| r != b.role) {
+                continue;
+            }
+            let (ox, oy) = (b.cell.x - cell.x, b.cell.y - cell.y);
+            let k = if dx != 0 { ox * dx } else { oy * dy };
+            if k >= 0 && k < r && ox == k * dx && oy == k * dy {
+                r = k;
+            }
+        }
+        if r == 0 {
+            0.0
+        } else {
+            1.0 / r as f64
+        }
     }
 
     /// The five relative readings (left … right, i.e. headings h−2 … h+2) of one sonar kind for
@@ -249,13 +276,9 @@ impl Snapshot {
             let dir = h.turn(k as i32 - 2);
             *o = match kind {
                 SonarKind::Mines => self.ray(cell, dir, |c| self.field.is_mine(c)),
-                SonarKind::Agents => self.ray(cell, dir, |c| self.occupied_by(me, c, None)),
-                SonarKind::Navigators => self.ray(cell, dir, |c| {
-                    self.occupied_by(me, c, Some(Role::Navigator))
-                }),
-                SonarKind::Predators => {
-                    self.ray(cell, dir, |c| self.occupied_by(me, c, Some(Role::Predator)))
-                }
+                SonarKind::Agents => self.agent_ray(me, cell, dir, None),
+                SonarKind::Navigators => self.agent_ray(me, cell, dir, Some(Role::Navigator)),
+                SonarKind::Predators => self.agent_ray(me, cell, dir, Some(Role::Predator)),
             };
         }
         out
@@ -381,6 +404,69 @@ mod tests {
                 heading: h,
                 ended: None,
             }],
+        }
+    }
+
+    /// The agent sonar by its definition (spec §3.2): walk the ray cell by cell.
+    fn agent_ray_by_cells(
+        s: &Snapshot,
+        me: usize,
+        cell: Cell,
+        dir: Heading,
+        role: Option<Role>,
+    ) -> f64 {
+        let occupied = |c: Cell| {
+            s.bodies.iter().enumerate().any(|(j, b)| {
+                j != me && b.is_active() && b.cell == c && role.is_none_or(|r| r == b.role)
+            })
+        };
+        s.ray(cell, dir, occupied)
+    }
+
+    #[test]
+    fn agent_sonar_from_the_bodies_equals_walking_the_ray() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = |n: i32| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % n as u64) as i32
+        };
+        for _ in 0..2000 {
+            let (w, h) = (2 + next(14), 2 + next(14));
+            let bodies = (0..1 + next(12))
+                .map(|k| Body {
+                    role: if k % 2 == 0 {
+                        Role::Navigator
+                    } else {
+                        Role::Predator
+                    },
+                    cell: Cell::new(next(w), next(h)),
+                    heading: Heading::N.turn(next(8)),
+                    ended: (next(4) == 0).then_some(Outcome::Mine),
+                })
+                .collect();
+            let s = Snapshot {
+                field: empty_field(w, h),
+                bodies,
+            };
+            let me = next(s.bodies.len() as i32) as usize;
+            // the agent's own cell, or a virtual one (inside or just outside the field)
+            let cell = if next(2) == 0 {
+                s.bodies[me].cell
+            } else {
+                Cell::new(next(w + 2) - 1, next(h + 2) - 1)
+            };
+            for d in 0..8 {
+                let dir = Heading::N.turn(d);
+                for role in [None, Some(Role::Navigator), Some(Role::Predator)] {
+                    assert_eq!(
+                        s.agent_ray(me, cell, dir, role),
+                        agent_ray_by_cells(&s, me, cell, dir, role),
+                        "{s:?} me {me} at {cell:?} towards {dir:?} role {role:?}"
+                    );
+                }
+            }
         }
     }
 
