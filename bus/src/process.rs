@@ -178,6 +178,16 @@ pub fn proc_stats(pid: u64) -> Option<ProcStats> {
     })
 }
 
+/// The proportional set size of process `pid` (`Pss` of /proc/<pid>/smaps_rollup), KiB: its
+/// resident memory with every shared page divided among the processes that map it, so the
+/// sum over the processes of a run is the memory the run really holds.
+pub fn pss_kib(pid: u64) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("Pss:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+}
+
 /// The kernel's clock ticks per second (`_SC_CLK_TCK`, the unit of [`ProcStats::cpu_ticks`]).
 pub fn clock_ticks_per_second() -> u64 {
     // SAFETY: sysconf takes an integer name and touches no memory of ours.
@@ -209,6 +219,8 @@ mod tests {
         assert!(s.rss_kib > 0 && s.peak_rss_kib >= s.rss_kib, "{s:?}");
         assert!(clock_ticks_per_second() >= 10);
         assert_eq!(proc_stats(u32::MAX as u64), None);
+        let pss = pss_kib(std::process::id() as u64).expect("smaps_rollup of this process");
+        assert!(pss > 0 && pss <= s.peak_rss_kib, "{pss} vs {s:?}");
     }
 
     #[test]

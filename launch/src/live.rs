@@ -529,8 +529,12 @@ pub fn launch(
         }
     });
     let interrupted = crate::signals::interrupted();
+    // the run's memory: every second, each process's PSS (shared segments divided among
+    // their mappers) and their sum; the peaks go into processes.json
+    let mut pss = PssPeaks::new(procs.len());
     let end = loop {
         std::thread::sleep(Duration::from_millis(20));
+        pss.sample(&procs);
         if interrupted.load(Ordering::Relaxed) {
             break LaunchEnd::Interrupted;
         }
@@ -608,16 +612,16 @@ pub fn launch(
     }
     let statuses: Vec<serde_json::Value> = procs
         .iter()
-        .map(|p| {
+        .zip(&pss.each)
+        .map(|(p, peak)| {
             json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
-                   "exit": p.exited.map(describe_status)})
+                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
         })
         .collect();
     let _ = write_atomic(
         &dir.join("processes.json"),
-        &serde_json::to_vec_pretty(
-            &json!({"run_id": run_id, "prefix": prefix, "processes": statuses}),
-        )
+        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+            "peak_pss_total_kib": pss.total, "processes": statuses}))
         .unwrap_or_default(),
     );
     let _ = memas_bus::ipc::list_nodes(&cfg, true);
@@ -626,6 +630,39 @@ pub fn launch(
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
     Ok(end)
+}
+
+/// Peaks of the processes' proportional set sizes, sampled about once a second.
+struct PssPeaks {
+    each: Vec<u64>,
+    total: u64,
+    last: Option<Instant>,
+}
+
+impl PssPeaks {
+    fn new(n: usize) -> PssPeaks {
+        PssPeaks {
+            each: vec![0; n],
+            total: 0,
+            last: None,
+        }
+    }
+
+    fn sample(&mut self, procs: &[Proc]) {
+        if self.last.is_some_and(|t| t.elapsed() < Duration::from_secs(1)) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let mut sum = 0;
+        for (p, peak) in procs.iter().zip(self.each.iter_mut()) {
+            if p.exited.is_none() {
+                let v = memas_bus::process::pss_kib(p.child.id() as u64).unwrap_or(0);
+                *peak = (*peak).max(v);
+                sum += v;
+            }
+        }
+        self.total = self.total.max(sum);
+    }
 }
 
 /// Record the exit status of every child that has exited (reaping it).

@@ -90,8 +90,22 @@ pub fn run(o: &Options) -> Result<Value, Failure> {
 }
 
 fn reusable(dir: &Path, missions: u64, seed: u64) -> Option<Value> {
-    let s: Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).ok()?).ok()?;
+    let s = load_summary(dir).ok()?;
     (s["missions"].as_u64() == Some(missions) && s["seed"].as_u64() == Some(seed)).then_some(s)
+}
+
+/// A run's summary, with a launch's sampled memory (PSS: shared segments counted once) from
+/// its processes.json.
+fn load_summary(dir: &Path) -> Result<Value, Failure> {
+    let b = std::fs::read(dir.join("summary.json")).map_err(|e| Failure::Io(e.to_string()))?;
+    let mut s: Value = serde_json::from_slice(&b).map_err(|e| Failure::Io(e.to_string()))?;
+    if let Some(p) = std::fs::read(dir.join("processes.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
+    {
+        s["peak_pss_total_kib"] = p["peak_pss_total_kib"].clone();
+    }
+    Ok(s)
 }
 
 fn run_one(exe: &Path, cmd: &str, n: usize, o: &Options, dir: &Path) -> Result<Value, Failure> {
@@ -125,8 +139,7 @@ fn run_one(exe: &Path, cmd: &str, n: usize, o: &Options, dir: &Path) -> Result<V
             log.display()
         )));
     }
-    let b = std::fs::read(dir.join("summary.json")).map_err(io)?;
-    serde_json::from_slice(&b).map_err(|e| Failure::Io(e.to_string()))
+    load_summary(dir)
 }
 
 /// One line of `scaling.csv` from a run's summary.
@@ -145,6 +158,12 @@ fn row(n: usize, transport: &str, s: &Value) -> Value {
         })
         .unwrap_or_default();
     let world = f("world_peak_rss_kib");
+    // one process holds everything in-process: its peak RSS is the run's memory
+    let pss_total = if transport == "in-process" {
+        world
+    } else {
+        f("peak_pss_total_kib")
+    };
     let agent_max = agents.iter().copied().fold(0.0, f64::max);
     // one process holds everything in-process; a launch sums its processes
     let total = if transport == "in-process" {
@@ -172,6 +191,7 @@ fn row(n: usize, transport: &str, s: &Value) -> Value {
         "peak_rss_world_mib": mib(world),
         "peak_rss_agent_max_mib": mib(agent_max),
         "peak_rss_total_mib": mib(total),
+        "peak_pss_total_mib": mib(pss_total),
         "startup_s": f("wall_s") - loop_s,
         "digest": s["digest"],
     })
@@ -219,6 +239,7 @@ const CSV_COLUMNS: &[&str] = &[
     "peak_rss_world_mib",
     "peak_rss_agent_max_mib",
     "peak_rss_total_mib",
+    "peak_pss_total_mib",
     "ratio_multi_in_process",
     "same_digest",
 ];
@@ -321,14 +342,14 @@ fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
     .map_err(io)?;
     let mut md = format!(
         "# Scaling ({} missions per run, seed {})\n\n\
-         | agents | field | transport | steps | agent-steps/s | µs per agent-step | step p50 µs | step p99 µs | peak RSS world MiB | peak RSS agent MiB | total MiB | start-up s | multi / in-process |\n\
-         |---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+         | agents | field | transport | steps | agent-steps/s | µs per agent-step | step p50 µs | step p99 µs | peak RSS world MiB | peak RSS agent MiB | Σ RSS MiB | Σ PSS MiB | start-up s | multi / in-process |\n\
+         |---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         o.missions, o.seed
     );
     for r in rows {
         let g = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
         md.push_str(&format!(
-            "| {} | {}×{} | {} | {} | {:.0} | {:.1} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} |\n",
+            "| {} | {}×{} | {} | {} | {:.0} | {:.1} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |\n",
             r["agents"],
             r["field"],
             r["field"],
@@ -341,6 +362,7 @@ fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
             g("peak_rss_world_mib"),
             g("peak_rss_agent_max_mib"),
             g("peak_rss_total_mib"),
+            g("peak_pss_total_mib"),
             g("startup_s"),
             r["ratio_multi_in_process"]
                 .as_f64()
