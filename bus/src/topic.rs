@@ -121,15 +121,21 @@ impl Topic {
         let n = agents.max(1);
         let nodes = n + 1 + SPARE;
         // frames of fixed size (header + a few fields) fit in a static slice; observations,
-        // requests and tuples grow with the field, the population and the snapshot
+        // requests and tuples grow with the field, the population and the snapshot.
+        // `buffer` is the queue of one publisher–subscriber connection, and iceoryx2
+        // preallocates subscribers × buffer × slice per publisher: a many-to-many service
+        // sized with a buffer that grows with n holds O(n³) memory (5.7 GB at 192 agents).
+        // Lockstep bounds what one publisher has in flight to one subscriber to a frame or
+        // two per step (a request, a tuple set) or per mission (a report), so the queues are
+        // constants with room to spare.
         let (max_publishers, max_subscribers, buffer, history, initial_slice, grows) = match self {
             Topic::Obs(_) => (2, 1 + SPARE, 8, 0, 4096, true),
             Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 256, false),
-            Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, n + 8, 0, 4096, true),
+            Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, 8, 0, 4096, true),
             Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 256, false),
             Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 512, false),
-            Topic::Reports => (n + SPARE, n + 1 + SPARE, 4 * n + 8, 0, 512, false),
-            Topic::Ptl => (n + SPARE, n + SPARE, 4 * n + 8, 0, 2048, true),
+            Topic::Reports => (n + SPARE, n + 1 + SPARE, 8, 0, 512, false),
+            Topic::Ptl => (n + SPARE, n + SPARE, 16, 0, 2048, true),
             Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 256, false),
         };
         Qos {
@@ -157,5 +163,13 @@ mod tests {
         assert_eq!(names.len(), all.len());
         assert!(Topic::Reports.qos(96).max_publishers >= 96);
         assert!(Topic::Reports.qos(96).max_nodes > 96);
+    }
+
+    #[test]
+    fn per_connection_queues_do_not_grow_with_the_agents() {
+        // iceoryx2 preallocates subscribers × buffer × slice per publisher
+        for t in [Topic::Reports, Topic::Ptl, Topic::DemoReq(0), Topic::Obs(0)] {
+            assert_eq!(t.qos(6).buffer, t.qos(192).buffer, "{t:?}");
+        }
     }
 }
