@@ -76,7 +76,21 @@ pub(crate) fn ensure_font() -> Result<(), String> {
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let fx = |x: f64| if c.log_x { x.max(1e-9).log2() } else { x };
+    // a log axis counts doublings from the smallest x, so 6, 12, 24, … fall on the ticks
+    let base = c
+        .series
+        .iter()
+        .flat_map(|s| s.x.iter().copied())
+        .filter(|x| *x > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let base = if base.is_finite() { base } else { 1.0 };
+    let fx = |x: f64| {
+        if c.log_x {
+            (x.max(1e-9) / base).log2()
+        } else {
+            x
+        }
+    };
     let xs = || c.series.iter().flat_map(|s| s.x.iter().copied()).map(fx);
     let (xmin, xmax) = if c.log_x {
         let lo = xs().fold(f64::INFINITY, f64::min);
@@ -103,9 +117,14 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         .x_desc(c.x_label.as_str())
         .y_desc(c.y_label.as_str())
         .label_style(("sans-serif", 15))
+        .x_labels(if c.log_x {
+            ((xmax - xmin).ceil() as usize + 1).max(2)
+        } else {
+            10
+        })
         .x_label_formatter(&|x| {
             if c.log_x {
-                format!("{:.0}", 2f64.powf(*x))
+                format!("{:.0}", base * 2f64.powf(*x))
             } else {
                 format!("{x:.0}")
             }
