@@ -649,7 +649,10 @@ impl PssPeaks {
     }
 
     fn sample(&mut self, procs: &[Proc]) {
-        if self.last.is_some_and(|t| t.elapsed() < Duration::from_secs(1)) {
+        if self
+            .last
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
             return;
         }
         self.last = Some(Instant::now());

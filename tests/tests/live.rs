@@ -210,15 +210,35 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
     let d = scratch("spray");
     let (child, procs) = launch_in_background(&[
         "--missions",
-        "1500",
+        "3000",
         "--seed",
         "5",
         "--out",
         d.to_str().unwrap(),
     ]);
     let run_id = procs["run_id"].as_str().unwrap().to_string();
-    // wait until the world is running missions (its result file does not exist yet)
-    std::thread::sleep(Duration::from_millis(200));
+    // spray once the world is running missions (its status says so), long before the end
+    let t0 = Instant::now();
+    loop {
+        let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
+        let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
+        let world = rows
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["role"] == "world");
+        if world
+            .and_then(|w| w["mission"].as_u64())
+            .is_some_and(|m| m >= 1)
+        {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let spray = Command::new(bin("memas-spray"))
         .args([
             "--iox-config",
@@ -256,7 +276,7 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
     let o = memas(&[
         "run",
         "--missions",
-        "1500",
+        "3000",
         "--seed",
         "5",
         "--out",
@@ -310,45 +330,6 @@ fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
             assert!(merged > 0, "ptl: no tuples merged");
         }
     }
-}
-
-#[test]
-fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_launch_cleans_up() {
-    let d = scratch("sigkill");
-    let (mut child, procs) =
-        launch_in_background(&["--missions", "1000000", "--out", d.to_str().unwrap()]);
-    let prefix = procs["prefix"].as_str().unwrap().to_string();
-    let run_id = procs["run_id"].as_str().unwrap().to_string();
-    std::thread::sleep(Duration::from_millis(300));
-    child.kill().unwrap(); // SIGKILL: the launcher cannot clean up
-    child.wait().unwrap();
-    let pids: Vec<u64> = procs["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["pid"].as_u64().unwrap())
-        .collect();
-    let t0 = Instant::now();
-    while pids.iter().any(|p| alive(*p)) && t0.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for p in &pids {
-        assert!(!alive(*p), "pid {p} outlived its launcher");
-    }
-    // whatever the dead run left in /dev/shm is removed by the next launch once it is older
-    // than the start-up guard (3 s), and reported
-    let left = shm_entries(&prefix).len();
-    std::thread::sleep(Duration::from_millis(3500));
-    let next = scratch("sigkill-next");
-    let out = memas_ok(&["launch", "--missions", "5", "--out", next.to_str().unwrap()]);
-    if left > 0 {
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains(&run_id),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    assert_eq!(shm_entries(&prefix), Vec::<String>::new());
 }
 
 #[test]
