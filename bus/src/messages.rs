@@ -156,9 +156,9 @@ pub struct Report {
     pub train_s: f64,
     pub prediction_hits: u64,
     pub prediction_misses: u64,
-    pub confidences: Vec<i32>,
     /// Peak resident memory of the agent's process (VmHWM), KiB.
     pub peak_rss_kib: u64,
+    pub confidences: Vec<i32>,
 }
 
 /// Student → teacher: "what would you do in my state?"
