@@ -5,6 +5,16 @@ use std::fs::{self, File};
 use std::io::Write;
 use std::path::Path;
 
+/// Fault injection for the crash tests (docs/reliability.md): with
+/// `MEMAS_FAILPOINT=write_atomic:NAME`, a process writing a file named NAME dies (abort)
+/// halfway through the temp file, as if killed during the write.
+fn failpoint(name: &std::ffi::OsStr) -> bool {
+    std::env::var("MEMAS_FAILPOINT")
+        .ok()
+        .and_then(|v| v.strip_prefix("write_atomic:").map(str::to_string))
+        .is_some_and(|n| name.to_str() == Some(n.as_str()))
+}
+
 /// Write `bytes` to `path` atomically: a temp file in the same folder, fsync, rename, fsync
 /// the folder. A crash leaves either the old file or the new one, never a mix.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -22,6 +32,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     ));
     {
         let mut f = File::create(&tmp)?;
+        if failpoint(name) {
+            // a crash in the middle of the write: half the bytes reach the temp file
+            f.write_all(&bytes[..bytes.len() / 2])?;
+            f.sync_all()?;
+            std::process::abort();
+        }
         f.write_all(bytes)?;
         f.sync_all()?;
     }

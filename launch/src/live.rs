@@ -532,9 +532,13 @@ pub fn launch(
     // the run's memory: every second, each process's PSS (shared segments divided among
     // their mappers) and their sum; the peaks go into processes.json
     let mut pss = PssPeaks::new(procs.len());
+    let mut tightened = false;
     let end = loop {
         std::thread::sleep(Duration::from_millis(20));
         pss.sample(&procs);
+        if !tightened {
+            tightened = owner_only(&prefix) > 0;
+        }
         if interrupted.load(Ordering::Relaxed) {
             break LaunchEnd::Interrupted;
         }
@@ -630,6 +634,26 @@ pub fn launch(
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
     Ok(end)
+}
+
+/// Make the run's iceoryx2 node-id counter (`<prefix>…global_mgmt` in /dev/shm) owner-only.
+/// iceoryx2 0.10 creates it 0666, explicitly (a umask does not change it); every other file
+/// of the run it makes 0600 or 0400. Returns how many files were found (0 until the world
+/// has created it).
+pub fn owner_only(prefix: &str) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    let mut found = 0;
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if name.starts_with(prefix) && name.ends_with("global_mgmt") {
+            found += 1;
+            let _ = std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
+    found
 }
 
 /// Peaks of the processes' proportional set sizes, sampled about once a second.

@@ -356,3 +356,47 @@ fn a_48_agent_launch_runs_under_a_soft_limit_of_1024_open_files() {
     assert_eq!(s["agents"].as_array().unwrap().len(), 48);
     assert!(s["steps"].as_u64().unwrap() >= 3);
 }
+
+#[test]
+fn no_file_of_a_run_is_writable_by_other_users() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = scratch("perms");
+    let (child, procs) = launch_in_background(&["--missions", "400", "--out", d.to_str().unwrap()]);
+    let prefix = procs["prefix"].as_str().unwrap().to_string();
+    // once the run is stepping, every file of its prefix exists
+    let t0 = Instant::now();
+    loop {
+        let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
+        let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
+        let world = rows
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["role"] == "world");
+        if world
+            .and_then(|w| w["mission"].as_u64())
+            .is_some_and(|m| m >= 1)
+        {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut files = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                files.push(e.path());
+            }
+        }
+    }
+    assert!(files.len() > 20, "only {} files of the run", files.len());
+    for f in &files {
+        let mode = std::fs::metadata(f).unwrap().permissions().mode();
+        assert_eq!(mode & 0o022, 0, "{} is {:o}", f.display(), mode & 0o777);
+    }
+    assert!(child.wait_with_output().unwrap().status.success());
+}
