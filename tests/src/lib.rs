@@ -135,3 +135,28 @@ pub fn launch_in_background(args: &[&str]) -> (std::process::Child, serde_json::
         .expect("processes.json is JSON");
     (child, procs)
 }
+
+/// Wait until the world of the launch in `dir` has reached mission `m` (its status service
+/// says so; `memas ps --json`), failing after a minute.
+pub fn wait_for_mission(dir: &Path, m: u64) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let ps = memas_ok(&["ps", dir.to_str().expect("utf-8 path"), "--json"]);
+        let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).expect("ps JSON");
+        let world = rows
+            .as_array()
+            .and_then(|r| r.iter().find(|r| r["role"] == "world").cloned());
+        if world
+            .and_then(|w| w["mission"].as_u64())
+            .is_some_and(|x| x >= m)
+        {
+            return;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "the run in {} never reached mission {m}",
+            dir.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}

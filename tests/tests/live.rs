@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use memas_tests::{
     alive, bin, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
+    wait_for_mission,
 };
 
 fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
@@ -218,27 +219,7 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
     ]);
     let run_id = procs["run_id"].as_str().unwrap().to_string();
     // spray once the world is running missions (its status says so), long before the end
-    let t0 = Instant::now();
-    loop {
-        let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
-        let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
-        let world = rows
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["role"] == "world");
-        if world
-            .and_then(|w| w["mission"].as_u64())
-            .is_some_and(|m| m >= 1)
-        {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_mission(&d, 1);
     let spray = Command::new(bin("memas-spray"))
         .args([
             "--iox-config",
@@ -364,27 +345,7 @@ fn no_file_of_a_run_is_writable_by_other_users() {
     let (child, procs) = launch_in_background(&["--missions", "400", "--out", d.to_str().unwrap()]);
     let prefix = procs["prefix"].as_str().unwrap().to_string();
     // once the run is stepping, every file of its prefix exists
-    let t0 = Instant::now();
-    loop {
-        let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
-        let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
-        let world = rows
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r["role"] == "world");
-        if world
-            .and_then(|w| w["mission"].as_u64())
-            .is_some_and(|m| m >= 1)
-        {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_mission(&d, 1);
     let mut files = Vec::new();
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
         for e in std::fs::read_dir(dir).unwrap().flatten() {
