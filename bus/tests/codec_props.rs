@@ -175,6 +175,7 @@ proptest! {
         let _ = decode::<Control>(&bytes);
         let _ = decode::<Status>(&bytes);
         let _ = decode::<Tuples>(&bytes);
+        let _ = memas_bus::messages::decode_any(&bytes);
         let obs = Obs {
             active: true,
             reward: 0.0,
@@ -189,5 +190,6 @@ proptest! {
         let k = flip.0 % f.len();
         f[k] ^= flip.1 | 1;
         let _ = decode::<Obs>(&f);
+        let _ = memas_bus::messages::decode_any(&f);
     }
 }

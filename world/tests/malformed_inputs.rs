@@ -152,3 +152,25 @@ fn an_action_that_does_not_exist() {
     .unwrap();
     rejected_as(&f, "action");
 }
+
+#[test]
+fn step_from_the_past() {
+    let mut w = world();
+    let mut out = Outbox::default();
+    // the good step-0 action: the world steps and observes navigator 0 at step 1
+    w.on_frame(
+        Topic::Act(0),
+        &act(RUN, 0, Kind::Act as u16, 0, 0),
+        &mut out,
+    );
+    assert!(out.take().iter().any(|(t, _)| *t == Topic::Obs(0)));
+    // the same action again, now from the past
+    w.on_frame(
+        Topic::Act(0),
+        &act(RUN, 0, Kind::Act as u16, 0, 0),
+        &mut out,
+    );
+    let r = w.result().rejected;
+    assert_eq!(r.get("sim/agent/0/act: stale"), Some(&1), "{r:?}");
+    assert_eq!(r.values().sum::<u64>(), 1, "{r:?}");
+}
