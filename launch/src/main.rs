@@ -365,12 +365,12 @@ fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
     })?;
     for r in s["rows"].as_array().into_iter().flatten() {
         println!(
-            "{:>4} agents {:<13} {:>9.0} agent-steps/s  step p99 {:>8.0} µs  peak RSS {:>7.1} MiB",
+            "{:>4} agents {:<13} {:>9.0} agent-steps/s  step p99 {:>8.0} µs  memory (Σ PSS) {:>7.1} MiB",
             r["agents"],
             r["transport"].as_str().unwrap_or(""),
             r["agent_steps_per_s"].as_f64().unwrap_or(f64::NAN),
             r["step_p99_us"].as_f64().unwrap_or(f64::NAN),
-            r["peak_rss_total_mib"].as_f64().unwrap_or(f64::NAN),
+            r["peak_pss_total_mib"].as_f64().unwrap_or(f64::NAN),
         );
     }
     println!("results in {}", out.display());
