@@ -38,7 +38,8 @@ pub struct AgentNode {
     queued: Vec<(Header, messages::DemoRequest)>,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
-    rejected: u64,
+    /// Frames dropped, per service and reason (`sim/agent/0/obs: stale`).
+    rejected: BTreeMap<String, u64>,
     shutdown: bool,
     idle_ticks: u64,
     /// An observation waiting for what must come first: the other navigators' reports of the
@@ -142,7 +143,7 @@ impl AgentNode {
             queued: Vec::new(),
             awaiting: None,
             next_corr: 1,
-            rejected: 0,
+            rejected: BTreeMap::new(),
             shutdown: false,
             idle_ticks: 0,
             waiting: None,
@@ -223,7 +224,8 @@ impl AgentNode {
                 demos_requested: n.counters.demos_requested,
                 demos_received: n.counters.demos_received,
                 demos_served: n.counters.demos_served,
-                rejected_frames: self.rejected,
+                rejected_frames: self.rejected_total(),
+                rejected_by: self.rejected_list(),
                 eps_action: n.td.eps_action(),
                 cq: n.ae.cq,
                 aq: n.ae.aq,
@@ -248,7 +250,8 @@ impl AgentNode {
             },
             Brain::Predator(p) => messages::Report {
                 codes: p.codes() as u32,
-                rejected_frames: self.rejected,
+                rejected_frames: self.rejected_total(),
+                rejected_by: self.rejected_list(),
                 peak_rss_kib,
                 ..messages::Report::default()
             },
@@ -260,13 +263,13 @@ impl AgentNode {
     }
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let Ok((h, m)) = decode::<messages::Obs>(bytes) else {
-            self.rejected += 1;
-            return;
+        let topic = Topic::Obs(self.index as u32);
+        let (h, m) = match decode::<messages::Obs>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, e.reason()),
         };
-        if h.run_id != self.run_id || h.sender != WORLD || h.kind != Kind::Obs as u16 {
-            self.rejected += 1;
-            return;
+        if let Some(why) = foreign(&h, self.run_id, Kind::Obs, |s| s == WORLD) {
+            return self.reject(topic, why);
         }
         let last = self
             .waiting
@@ -274,16 +277,15 @@ impl AgentNode {
             .map(|(w, _)| (w.mission, w.step))
             .or(self.at);
         if last.is_some_and(|at| (h.mission, h.step) <= at) || self.waiting.is_some() {
-            self.rejected += 1; // duplicate, from the past, or ahead of the lockstep
-            return;
+            // a duplicate, from the past, or ahead of the lockstep
+            return self.reject(topic, "stale");
         }
         if observation_from_msg(self.index, h.step, &m).is_none()
             || m.snapshot
                 .as_ref()
                 .is_some_and(|s| snapshot_from_msg(s).is_none())
         {
-            self.rejected += 1;
-            return;
+            return self.reject(topic, "invalid");
         }
         self.waiting = Some((h, m));
         self.progress(out);
@@ -430,19 +432,16 @@ impl AgentNode {
     }
 
     fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let Ok((h, r)) = decode::<messages::Report>(bytes) else {
-            self.rejected += 1;
-            return;
+        let topic = Topic::Reports;
+        let (h, r) = match decode::<messages::Report>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, e.reason()),
         };
-        if h.run_id != self.run_id || h.kind != Kind::Report as u16 {
-            self.rejected += 1;
-            return;
+        let agents = self.agents;
+        if let Some(why) = foreign(&h, self.run_id, Kind::Report, |s| (s as usize) < agents) {
+            return self.reject(topic, why);
         }
         let j = h.sender as usize;
-        if j >= self.agents {
-            self.rejected += 1;
-            return;
-        }
         // predators' reports are for the world only
         if j < self.navigators {
             let n = self.navigators;
@@ -454,16 +453,16 @@ impl AgentNode {
     }
 
     fn on_tuples(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let Ok((h, t)) = decode::<messages::Tuples>(bytes) else {
-            self.rejected += 1;
-            return;
+        let topic = Topic::Ptl;
+        let (h, t) = match decode::<messages::Tuples>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, e.reason()),
         };
-        let j = h.sender;
-        if h.run_id != self.run_id || h.kind != Kind::Tuples as u16 || j as usize >= self.navigators
-        {
-            self.rejected += 1;
-            return;
+        let navigators = self.navigators;
+        if let Some(why) = foreign(&h, self.run_id, Kind::Tuples, |s| (s as usize) < navigators) {
+            return self.reject(topic, why);
         }
+        let j = h.sender;
         if j as usize == self.index {
             return; // our own broadcast
         }
@@ -520,43 +519,44 @@ impl AgentNode {
             match self.answerable(h.mission, h.step) {
                 Some(true) => self.answer(h, &r, out),
                 Some(false) => self.queued.push((h, r)),
-                None => self.rejected += 1,
+                None => self.reject(Topic::DemoReq(self.index as u32), "stale"),
             }
         }
     }
 
     fn on_demo_request(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let Ok((h, r)) = decode::<messages::DemoRequest>(bytes) else {
-            self.rejected += 1;
-            return;
+        let topic = Topic::DemoReq(self.index as u32);
+        let (h, r) = match decode::<messages::DemoRequest>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, e.reason()),
         };
-        let sender = h.sender as usize;
-        if h.run_id != self.run_id
-            || h.kind != Kind::DemoRequest as u16
-            || r.teacher as usize != self.index
-            || sender >= self.navigators
-            || sender == self.index
-            || r.state.len() != StateLayout::adapted().len()
-        {
-            self.rejected += 1;
-            return;
+        let (navigators, me) = (self.navigators, self.index);
+        let student = |s: u32| (s as usize) < navigators && s as usize != me;
+        if let Some(why) = foreign(&h, self.run_id, Kind::DemoRequest, student) {
+            return self.reject(topic, why);
+        }
+        if r.teacher as usize != self.index || r.state.len() != StateLayout::adapted().len() {
+            return self.reject(topic, "invalid");
         }
         self.queued.push((h, r));
         self.serve_queued(out);
     }
 
     fn on_demo(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let Ok((h, d)) = decode::<messages::Demo>(bytes) else {
-            self.rejected += 1;
-            return;
+        let topic = Topic::Demo(self.index as u32);
+        let (h, d) = match decode::<messages::Demo>(bytes) {
+            Ok(x) => x,
+            Err(e) => return self.reject(topic, e.reason()),
         };
+        let navigators = self.navigators;
+        if let Some(why) = foreign(&h, self.run_id, Kind::Demo, |s| (s as usize) < navigators) {
+            return self.reject(topic, why);
+        }
         let Some((corr, asked)) = self.awaiting else {
-            self.rejected += 1;
-            return;
+            return self.reject(topic, "unexpected");
         };
-        if h.run_id != self.run_id || h.kind != Kind::Demo as u16 || d.corr != corr {
-            self.rejected += 1;
-            return;
+        if d.corr != corr {
+            return self.reject(topic, "stale");
         }
         let Brain::Navigator(n) = &mut self.brain else {
             return;
@@ -583,8 +583,45 @@ impl AgentNode {
                     frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
                 );
             }
-            _ => self.rejected += 1,
+            Ok((h, _)) if h.run_id != self.run_id => self.reject(Topic::Control, "run_id"),
+            Ok(_) => self.reject(Topic::Control, "sender"),
+            Err(e) => self.reject(Topic::Control, e.reason()),
         }
+    }
+
+    /// Count a dropped frame under its service and reason (DESIGN.md invariant 5).
+    fn reject(&mut self, topic: Topic, reason: &str) {
+        *self
+            .rejected
+            .entry(format!("{}: {reason}", topic.name()))
+            .or_default() += 1;
+    }
+
+    fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+
+    fn rejected_list(&self) -> Vec<(String, u64)> {
+        messages::rejected_entries(&self.rejected)
+    }
+}
+
+/// Why a frame of a known kind is not for this agent: a foreign run, the wrong kind for the
+/// service, or a sender that may not publish on it; `None` when it may be acted on.
+fn foreign(
+    h: &Header,
+    run_id: u64,
+    kind: Kind,
+    sender_ok: impl Fn(u32) -> bool,
+) -> Option<&'static str> {
+    if h.run_id != run_id {
+        Some("run_id")
+    } else if h.kind != kind as u16 {
+        Some("kind")
+    } else if !sender_ok(h.sender) {
+        Some("sender")
+    } else {
+        None
     }
 }
 
@@ -622,9 +659,8 @@ impl Node for AgentNode {
     }
 
     fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
-        if decode_header(bytes).is_err() {
-            self.rejected += 1;
-            return;
+        if let Err(e) = decode_header(bytes) {
+            return self.reject(topic, e.reason());
         }
         match topic {
             Topic::Obs(_) => self.on_obs(bytes, out),
@@ -633,7 +669,7 @@ impl Node for AgentNode {
             Topic::Control => self.on_control(bytes, out),
             Topic::Reports => self.on_report(bytes, out),
             Topic::Ptl => self.on_tuples(bytes, out),
-            _ => self.rejected += 1,
+            _ => self.reject(topic, "service"),
         }
     }
 
@@ -684,7 +720,8 @@ impl Node for AgentNode {
             codes,
             demos_served: served,
             demos_received: received,
-            rejected_frames: self.rejected,
+            rejected_frames: self.rejected_total(),
+            rejected_by: self.rejected_list(),
             done: self.shutdown,
             confidences,
         };

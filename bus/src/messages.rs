@@ -158,6 +158,8 @@ pub struct Report {
     pub prediction_misses: u64,
     /// Peak resident memory of the agent's process (VmHWM), KiB.
     pub peak_rss_kib: u64,
+    /// `rejected_frames` per service and reason (`("sim/agent/0/obs: stale", 2)`).
+    pub rejected_by: Vec<(String, u64)>,
     pub confidences: Vec<i32>,
 }
 
@@ -206,6 +208,8 @@ pub struct Status {
     pub demos_received: u64,
     pub rejected_frames: u64,
     pub done: bool,
+    /// `rejected_frames` per service and reason.
+    pub rejected_by: Vec<(String, u64)>,
     /// Each candidate opponent model's confidence (behaviour prediction); empty without.
     pub confidences: Vec<i32>,
 }
@@ -222,6 +226,26 @@ pub enum Body {
     Control(Control),
     Status(Status),
     Tuples(Tuples),
+}
+
+/// Most `(service: reason, count)` entries a report or status carries; the rest are summed
+/// under [`REJECTED_OTHER`], so the frame stays within its service's fixed slice.
+pub const MAX_REJECTED_ENTRIES: usize = 48;
+/// The key of the summed remainder.
+pub const REJECTED_OTHER: &str = "other";
+
+/// `counts` as at most [`MAX_REJECTED_ENTRIES`] entries, sorted by key: the largest counts
+/// (ties to the first key) and the sum of the rest under [`REJECTED_OTHER`].
+pub fn rejected_entries(counts: &std::collections::BTreeMap<String, u64>) -> Vec<(String, u64)> {
+    let mut v: Vec<(String, u64)> = counts.iter().map(|(k, c)| (k.clone(), *c)).collect();
+    if v.len() > MAX_REJECTED_ENTRIES {
+        v.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+        let rest: u64 = v[MAX_REJECTED_ENTRIES - 1..].iter().map(|e| e.1).sum();
+        v.truncate(MAX_REJECTED_ENTRIES - 1);
+        v.push((REJECTED_OTHER.to_string(), rest));
+        v.sort();
+    }
+    v
 }
 
 /// Fields whose value depends on the machine or the moment, not on the config and seed

@@ -133,8 +133,8 @@ impl Topic {
             Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 256, false),
             Topic::DemoReq(_) => (n + SPARE, 1 + SPARE, 8, 0, 4096, true),
             Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 256, false),
-            Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 512, false),
-            Topic::Reports => (n + SPARE, n + 1 + SPARE, 8, 0, 512, false),
+            Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 4096, false),
+            Topic::Reports => (n + SPARE, n + 1 + SPARE, 8, 0, 4096, false),
             Topic::Ptl => (n + SPARE, n + SPARE, 16, 0, 2048, true),
             Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 256, false),
         };
@@ -163,6 +163,64 @@ mod tests {
         assert_eq!(names.len(), all.len());
         assert!(Topic::Reports.qos(96).max_publishers >= 96);
         assert!(Topic::Reports.qos(96).max_nodes > 96);
+    }
+
+    #[test]
+    fn the_largest_report_and_status_fit_their_fixed_slices() {
+        use crate::messages::{Report, Status, MAX_REJECTED_ENTRIES};
+        let rejected: Vec<(String, u64)> = (0..MAX_REJECTED_ENTRIES)
+            .map(|k| (format!("sim/agent/{:04}/demo_req: unexpected", k), u64::MAX))
+            .collect();
+        let h = crate::codec::Header::new(1, 2, 3, 4, 5);
+        let report = Report {
+            rejected_by: rejected.clone(),
+            confidences: vec![-100; 16],
+            ..Report::default()
+        };
+        let status = Status {
+            role: "navigator".into(),
+            id: 4095,
+            pid: u32::MAX,
+            mission: u64::MAX,
+            step: u32::MAX,
+            success_rate: 1.0,
+            codes: u32::MAX,
+            demos_served: u64::MAX,
+            demos_received: u64::MAX,
+            rejected_frames: u64::MAX,
+            done: true,
+            rejected_by: rejected,
+            confidences: vec![-100; 16],
+        };
+        let r = crate::codec::encode(&h, &report).unwrap().len();
+        let s = crate::codec::encode(&h, &status).unwrap().len();
+        assert!(
+            r <= Topic::Reports.qos(4096).initial_slice,
+            "report of {r} bytes"
+        );
+        assert!(
+            s <= Topic::Status(0).qos(4096).initial_slice,
+            "status of {s} bytes"
+        );
+    }
+
+    #[test]
+    fn rejection_entries_beyond_the_limit_are_summed_under_other() {
+        use crate::messages::{rejected_entries, MAX_REJECTED_ENTRIES, REJECTED_OTHER};
+        let counts: std::collections::BTreeMap<String, u64> = (0..60u64)
+            .map(|k| (format!("s{k:02}: magic"), k + 1))
+            .collect();
+        let v = rejected_entries(&counts);
+        assert_eq!(v.len(), MAX_REJECTED_ENTRIES);
+        assert_eq!(
+            v.iter().map(|e| e.1).sum::<u64>(),
+            counts.values().sum::<u64>()
+        );
+        // the largest counts are kept by name, the 13 smallest summed: 1 + … + 13
+        assert!(v.contains(&("s59: magic".into(), 60)));
+        assert!(v.contains(&(REJECTED_OTHER.into(), 91)));
+        let few: std::collections::BTreeMap<String, u64> = [("a: x".to_string(), 2)].into();
+        assert_eq!(rejected_entries(&few), vec![("a: x".to_string(), 2)]);
     }
 
     #[test]

@@ -122,6 +122,7 @@ proptest! {
             prediction_misses: n / 19,
             confidences: conf,
             peak_rss_kib: n / 23,
+            rejected_by: vec![(format!("sim/agent/{k}/obs: stale"), n / 29)],
         });
         round_trip(h, Status {
             role,
@@ -135,6 +136,7 @@ proptest! {
             demos_received: n / 9,
             rejected_frames: n / 11,
             done,
+            rejected_by: vec![("sim/reports: body".into(), n / 31)],
             confidences: vec![k as i32 % 201 - 100; (k % 4) as usize],
         });
     }

@@ -209,6 +209,7 @@ pub fn write_run_outputs(
                 "demos_received": rep.map(|x| x.demos_received),
                 "demos_served": rep.map(|x| x.demos_served),
                 "rejected_frames": rep.map(|x| x.rejected_frames),
+                "rejected_by": rep.map(|x| x.rejected_by.iter().cloned().collect::<std::collections::BTreeMap<String, u64>>()),
                 "tuples_merged": rep.map(|x| x.tuples_merged),
                 "aq": rep.map(|x| x.aq),
                 "predictions": rep.map(|x| x.predictions),
@@ -245,7 +246,8 @@ pub fn write_run_outputs(
         "agents": per_agent,
         "demos_served": r.reports.iter().flatten().map(|x| x.demos_served).sum::<u64>(),
         "rejected_frames": r.rejected,
-        "rejected_frames_total": r.rejected.values().sum::<u64>(),
+        "rejected_frames_total": r.rejected.values().sum::<u64>()
+            + r.reports.iter().flatten().map(|x| x.rejected_frames).sum::<u64>(),
         "refused_actions": r.refused_actions,
         "run_id": format!("{:012x}", r.run_id),
     });

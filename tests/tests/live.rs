@@ -206,12 +206,14 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     );
 }
 
-#[test]
-fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
-    let d = scratch("spray");
+/// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
+/// `missions` missions; every delivery is counted as a rejection by the process it reached,
+/// under its service, and the digest is that of the undisturbed run.
+fn spray_every_service(name: &str, missions: &str, frames: usize) {
+    let d = scratch(name);
     let (child, procs) = launch_in_background(&[
         "--missions",
-        "3000",
+        missions,
         "--seed",
         "5",
         "--out",
@@ -225,9 +227,8 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
             "--iox-config",
             d.join("config/iceoryx2.toml").to_str().unwrap(),
         ])
-        .args([
-            "--run-id", &run_id, "--agents", "6", "--agent", "0", "--frames", "40",
-        ])
+        .args(["--run-id", &run_id, "--agents", "6", "--all"])
+        .args(["--frames", &frames.to_string(), "--pace-us", "2000"])
         .output()
         .unwrap();
     assert!(
@@ -239,6 +240,7 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
         .trim()
         .parse()
         .unwrap();
+    eprintln!("{frames} frames sprayed on every service: {delivered} deliveries");
     let out = child.wait_with_output().unwrap();
     assert!(
         out.status.success(),
@@ -246,25 +248,69 @@ fn a_foreign_publisher_is_counted_and_dropped_and_changes_nothing() {
         String::from_utf8_lossy(&out.stderr)
     );
     let s = summary(&d);
-    assert!(delivered > 0, "the spray reached no subscriber");
+    assert!(
+        delivered > frames as u64 / 2,
+        "only {delivered} deliveries of {frames} frames"
+    );
     assert_eq!(
         s["rejected_frames_total"].as_u64().unwrap(),
         delivered,
-        "{}",
-        s["rejected_frames"]
+        "world {} agents {:?}",
+        s["rejected_frames"],
+        s["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| &a["rejected_by"])
+            .collect::<Vec<_>>()
     );
-    let r = scratch("spray-run");
-    let o = memas(&[
+    // counted where they arrived: the world's action services, the agents' own services
+    let mut services: Vec<String> = s["rejected_frames"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    for a in s["agents"].as_array().unwrap() {
+        services.extend(a["rejected_by"].as_object().unwrap().keys().cloned());
+    }
+    for want in [
+        "sim/agent/0/act",
+        "sim/agent/5/obs",
+        "sim/agent/1/demo_req",
+        "sim/agent/2/demo",
+        "sim/reports",
+        "sim/control",
+    ] {
+        assert!(
+            services.iter().any(|k| k.starts_with(want)),
+            "nothing counted on {want}: {services:?}"
+        );
+    }
+    let r = scratch(&format!("{name}-run"));
+    memas_ok(&[
         "run",
         "--missions",
-        "3000",
+        missions,
         "--seed",
         "5",
         "--out",
         r.to_str().unwrap(),
     ]);
-    assert!(o.status.success());
     assert_eq!(s["digest"], summary(&r)["digest"]);
+}
+
+#[test]
+fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothing() {
+    spray_every_service("spray", "3000", 5_000);
+}
+
+/// The figure: 100 000 frames (≈ 6 s of spraying). `cargo test --release -p
+/// memas-tests --test live -- --ignored`.
+#[test]
+#[ignore = "a stress run of ≈ 30 s; run with --ignored"]
+fn a_hundred_thousand_foreign_frames_change_nothing() {
+    spray_every_service("spray-100k", "12000", 100_000);
 }
 
 #[test]

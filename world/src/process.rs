@@ -663,6 +663,7 @@ impl Node for WorldNode {
             demos_received: 0,
             rejected_frames: self.rejected.values().sum(),
             done: matches!(self.state, State::Draining | State::Done),
+            rejected_by: messages::rejected_entries(&self.rejected),
             confidences: Vec::new(),
         };
         Some((

@@ -1,6 +1,9 @@
 //! A foreign process for the fault tests: joins a live run's iceoryx2 prefix and publishes
 //! malformed frames (random bytes, truncated frames, a wrong protocol version, a wrong run id)
-//! on one service. Prints how many frames reached a subscriber.
+//! on one service or on every service of the run, in rounds (one frame per service per round,
+//! `--pace-us` apart, so no per-connection queue overflows). Prints how many frame deliveries
+//! reached a subscriber (a frame on a service with k subscribers counts k times): every one
+//! must come back as a counted rejection.
 
 use std::time::Duration;
 
@@ -20,11 +23,18 @@ struct Args {
     /// Agents in the run (for the services' QoS).
     #[arg(long)]
     agents: usize,
-    /// The agent whose action service is sprayed.
+    /// The agent whose action service is sprayed (without --all).
     #[arg(long, default_value_t = 0)]
     agent: u32,
+    /// Spray every service of the run, not only one action service.
+    #[arg(long)]
+    all: bool,
+    /// Frames in all.
     #[arg(long, default_value_t = 40)]
     frames: usize,
+    /// Pause between rounds, µs.
+    #[arg(long, default_value_t = 3000)]
+    pace_us: u64,
 }
 
 fn main() {
@@ -32,6 +42,11 @@ fn main() {
     let cfg = load_config(&a.iox_config, &a.run_id).expect("config");
     let mut t = IpcTransport::new(&cfg, "intruder", a.agents, LoopTiming::default()).expect("node");
     let run = u64::from_str_radix(&a.run_id, 16).expect("hex run id");
+    let topics = if a.all {
+        Topic::all(a.agents)
+    } else {
+        vec![Topic::Act(a.agent)]
+    };
     let good = encode(
         &Header::new(run, a.agent, Kind::Act as u16, 0, 0),
         &Act { action: 2 },
@@ -39,33 +54,39 @@ fn main() {
     .unwrap();
     let mut delivered = 0usize;
     let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
-    for k in 0..a.frames {
-        let frame: Vec<u8> = match k % 4 {
-            0 => (0..40)
-                .map(|_| {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    x as u8
-                })
-                .collect(),
-            1 => good[..20].to_vec(),
-            2 => {
-                let mut f = good.clone();
-                f[4] = 0xee;
-                f
+    let mut k = 0usize;
+    'rounds: loop {
+        for &topic in &topics {
+            if k == a.frames {
+                break 'rounds;
             }
-            _ => encode(
-                &Header::new(run ^ 1, a.agent, Kind::Act as u16, 0, 0),
-                &Act { action: 2 },
-            )
-            .unwrap(),
-        };
-        match t.send_raw(Topic::Act(a.agent), &frame) {
-            Ok(n) if n > 0 => delivered += 1,
-            _ => {}
+            let frame: Vec<u8> = match k % 4 {
+                0 => (0..40)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        x as u8
+                    })
+                    .collect(),
+                1 => good[..20].to_vec(),
+                2 => {
+                    let mut f = good.clone();
+                    f[4] = 0xee;
+                    f
+                }
+                _ => encode(
+                    &Header::new(run ^ 1, a.agent, Kind::Act as u16, 0, 0),
+                    &Act { action: 2 },
+                )
+                .unwrap(),
+            };
+            if let Ok(n) = t.send_raw(topic, &frame) {
+                delivered += n;
+            }
+            k += 1;
         }
-        std::thread::sleep(Duration::from_millis(3));
+        std::thread::sleep(Duration::from_micros(a.pace_us));
     }
     println!("{delivered}");
 }
