@@ -27,7 +27,7 @@ pub enum Decision {
 }
 
 /// Counters reported at each mission end.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
     pub demos_requested: u64,
     pub demos_received: u64,
@@ -44,7 +44,7 @@ pub struct Peer {
 }
 
 /// Advice Exchange bookkeeping (spec §6).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AeState {
     epoch_successes: u64,
     epoch_missions: u64,
@@ -71,7 +71,10 @@ pub fn ae_advisor(me: usize, mine: &AeState, peers: &[Peer], delta: f64) -> Opti
 pub type Tuple = (Vec<f64>, Action, f64);
 
 /// A navigator: TD learning with its own learner, plus the social learning of its mode
-/// (MeMAS's memetic operators, Advice Exchange, or Parallel Transfer Learning).
+/// (MeMAS's memetic operators, Advice Exchange, or Parallel Transfer Learning). Serialisable
+/// for checkpoints, but for the predictor (its state goes beside it, see
+/// [`crate::prediction::PredictorState`]).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Navigator {
     pub index: usize,
     pub td: TdAgent<Learner>,
@@ -85,6 +88,7 @@ pub struct Navigator {
     /// The current mission (set by [`Navigator::begin_mission`]).
     mission: u64,
     /// Behaviour prediction (spec §5.2), when the navigator has candidate models.
+    #[serde(skip)]
     pub predictor: Option<Predictor>,
 }
 

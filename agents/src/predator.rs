@@ -31,6 +31,7 @@ pub struct PredatorCheckpoint {
     pub falcon: Falcon,
 }
 
+#[derive(Serialize, Deserialize)]
 enum Brain {
     Chase,
     Learn(Box<TdAgent<Falcon>>),
@@ -41,7 +42,8 @@ enum Brain {
     },
 }
 
-/// A predator's decision maker.
+/// A predator's decision maker (serialisable whole: a checkpoint holds it).
+#[derive(Serialize, Deserialize)]
 pub struct Predator {
     /// Index among the predators.
     pub id: usize,

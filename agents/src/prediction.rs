@@ -252,7 +252,7 @@ pub fn accuracy(model: &dyn OpponentModel, data: &[Instance]) -> f64 {
 }
 
 /// Behaviour prediction counters (Table 3).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PredictionCounters {
     /// PN: prediction events, own and as a teacher.
     pub predictions: u64,
@@ -268,7 +268,9 @@ pub struct PredictionCounters {
 }
 
 /// Who a prediction is made for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub enum Asker {
     /// The agent itself.
     Own,
@@ -290,7 +292,7 @@ pub struct Filtered {
     predicted: [Vec<(usize, Cell)>; ACTIONS],
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Pending {
     /// The (mission, step) the prediction was made for.
     at: (u64, u32),
@@ -298,6 +300,19 @@ struct Pending {
     model: usize,
     subject: usize,
     predicted: Vec<(usize, Cell)>,
+}
+
+/// What of a [`Predictor`] changes during a run (a checkpoint holds it; the models are a
+/// function of D and the seed, rebuilt on restore).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct PredictorState {
+    conf: Vec<i32>,
+    eps_model: f64,
+    events: u64,
+    rng: StreamRng,
+    pending: Vec<Pending>,
+    now: (u64, u32),
+    counters: PredictionCounters,
 }
 
 /// One agent's behaviour prediction state: its models, their confidences, `eps_model`.
@@ -322,6 +337,40 @@ pub struct Predictor {
 }
 
 impl Predictor {
+    /// Its state for a checkpoint.
+    pub fn state(&self) -> PredictorState {
+        PredictorState {
+            conf: self.conf.clone(),
+            eps_model: self.eps_model,
+            events: self.events,
+            rng: self.rng.clone(),
+            pending: self.pending.clone(),
+            now: self.now,
+            counters: self.counters,
+        }
+    }
+
+    /// Go on from a checkpoint's state; refused when it holds another number of models.
+    pub fn set_state(&mut self, s: PredictorState) -> Result<(), String> {
+        if s.conf.len() != self.models.len() {
+            return Err(format!(
+                "checkpoint has {} model confidences, this navigator {} models",
+                s.conf.len(),
+                self.models.len()
+            ));
+        }
+        let train = self.counters.train;
+        self.conf = s.conf;
+        self.eps_model = s.eps_model;
+        self.events = s.events;
+        self.rng = s.rng;
+        self.pending = s.pending;
+        self.now = s.now;
+        self.counters = s.counters;
+        self.counters.train = train;
+        Ok(())
+    }
+
     /// Navigator `index`'s predictor over `models` (trained in `train` wall time).
     pub fn new(
         index: usize,

@@ -15,7 +15,7 @@ use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 
 use crate::machine::{Decision, Navigator, Peer};
 use crate::predator::Predator;
-use crate::prediction::{build_models, Asker, Predictor};
+use crate::prediction::{build_models, Asker, Predictor, PredictorState};
 use crate::scenario::{AgentScenario, PredatorPolicy, Social};
 use crate::store;
 
@@ -57,6 +57,56 @@ pub struct AgentNode {
     /// A failure that must end this process with an error (e.g. a file it could not write).
     fatal: Option<String>,
     saved: bool,
+    /// Where and how often to checkpoint, and the mission restored from (not written again).
+    checkpoints: Option<(std::path::PathBuf, u64)>,
+    restored_at: Option<u64>,
+    /// An observation has come since this process started: the world has its hello (until
+    /// then the hello is repeated; a restored agent has an `at` but no observation yet).
+    greeted: bool,
+}
+
+/// Sealed-file tag of an agent checkpoint, and its format version.
+pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
+pub const AGENT_CKPT_VERSION: u16 = 1;
+
+/// An agent's checkpoint as written: its state at the start of mission `mission`, before the
+/// mission's first observation (nothing of that mission in it; the world and the other
+/// agents, restored at the same point, send it all again).
+#[derive(serde::Serialize)]
+struct CheckpointOut<'a> {
+    mission: u64,
+    index: usize,
+    brain: BrainOut<'a>,
+    at: Option<(u64, u32)>,
+    next_corr: u64,
+    rejected: &'a BTreeMap<String, u64>,
+    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
+    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+}
+
+#[derive(serde::Serialize)]
+enum BrainOut<'a> {
+    Navigator(&'a Navigator, Option<Box<PredictorState>>),
+    Predator(&'a Predator),
+}
+
+/// [`CheckpointOut`] as read back (the same layout, owned).
+#[derive(serde::Deserialize)]
+struct CheckpointIn {
+    mission: u64,
+    index: usize,
+    brain: BrainIn,
+    at: Option<(u64, u32)>,
+    next_corr: u64,
+    rejected: BTreeMap<String, u64>,
+    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
+    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+}
+
+#[derive(serde::Deserialize)]
+enum BrainIn {
+    Navigator(Box<Navigator>, Option<Box<PredictorState>>),
+    Predator(Predator),
 }
 
 /// Build navigator `index`'s behaviour predictor from the scenario: load D and/or the
@@ -154,7 +204,103 @@ impl AgentNode {
             predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
             fatal: None,
             saved: false,
+            checkpoints: None,
+            restored_at: None,
+            greeted: false,
         })
+    }
+
+    /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
+    pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
+        if every > 0 {
+            self.checkpoints = Some((dir, every));
+        }
+        self
+    }
+
+    /// Go on from a checkpoint of this agent instead of mission 0. The candidate models are
+    /// the ones [`AgentNode::new`] trained (a function of D and the seed); everything that
+    /// changes during a run comes from the checkpoint.
+    pub fn restore(mut self, bytes: &[u8]) -> Result<AgentNode, String> {
+        let c: CheckpointIn = memas_bus::unseal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, bytes)
+            .map_err(|e| e.to_string())?;
+        if c.index != self.index {
+            return Err(format!(
+                "the checkpoint of agent {}, not of agent {}",
+                c.index, self.index
+            ));
+        }
+        let fresh = self.brain;
+        self.brain =
+            match (fresh, c.brain) {
+                (Brain::Navigator(fresh), BrainIn::Navigator(mut n, state)) => {
+                    n.predictor = fresh.predictor;
+                    match (n.predictor.as_mut(), state) {
+                        (Some(p), Some(s)) => p.set_state(*s)?,
+                        (None, None) => {}
+                        _ => return Err(
+                            "the checkpoint's behaviour prediction does not match the scenario's"
+                                .into(),
+                        ),
+                    }
+                    Brain::Navigator(n)
+                }
+                (Brain::Predator(_), BrainIn::Predator(p)) => Brain::Predator(p),
+                _ => return Err("a checkpoint of the other role".into()),
+            };
+        self.at = c.at;
+        self.next_corr = c.next_corr;
+        self.rejected = c.rejected;
+        self.reports = c.reports;
+        self.tuples = c.tuples;
+        self.restored_at = Some(c.mission);
+        Ok(self)
+    }
+
+    /// Write the checkpoint of mission `m` (about to start) when one is due.
+    fn checkpoint(&mut self, m: u64) {
+        let Some((dir, every)) = self.checkpoints.clone() else {
+            return;
+        };
+        if m == 0 || m % every != 0 || self.restored_at == Some(m) {
+            return;
+        }
+        let brain = match &self.brain {
+            Brain::Navigator(n) => {
+                BrainOut::Navigator(n, n.predictor.as_ref().map(|p| Box::new(p.state())))
+            }
+            Brain::Predator(p) => BrainOut::Predator(p),
+        };
+        let c = CheckpointOut {
+            mission: m,
+            index: self.index,
+            brain,
+            at: self.at,
+            next_corr: self.next_corr,
+            rejected: &self.rejected,
+            reports: self
+                .reports
+                .iter()
+                .filter(|(k, _)| **k < m)
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+            tuples: self
+                .tuples
+                .iter()
+                .filter(|(k, _)| **k < (m, 0))
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+        };
+        let label = agent_label(self.navigators, self.index);
+        let r = memas_bus::seal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c)
+            .map_err(|e| e.to_string())
+            .and_then(|b| {
+                memas_bus::files::write_checkpoint(&dir, &label, m, m.saturating_sub(every), &b)
+                    .map_err(|e| format!("{}: {e}", dir.display()))
+            });
+        if let Err(e) = r {
+            self.fatal = Some(format!("checkpoint of mission {m}: {e}"));
+        }
     }
 
     /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.
@@ -287,6 +433,7 @@ impl AgentNode {
         {
             return self.reject(topic, "invalid");
         }
+        self.greeted = true;
         self.waiting = Some((h, m));
         self.progress(out);
     }
@@ -328,6 +475,9 @@ impl AgentNode {
         if !self.ready(&h, &m) {
             self.waiting = Some((h, m));
             return;
+        }
+        if h.step == 0 {
+            self.checkpoint(h.mission);
         }
         let obs = observation_from_msg(self.index, h.step, &m).expect("checked on arrival");
         if self.at.is_none_or(|(mission, _)| mission != h.mission) {
@@ -680,7 +830,7 @@ impl Node for AgentNode {
             return Err(e.clone());
         }
         self.idle_ticks += 1;
-        if self.at.is_none() && self.idle_ticks % 4 == 0 {
+        if !self.greeted && self.idle_ticks % 4 == 0 {
             self.hello(out);
         }
         Ok(())
@@ -768,7 +918,17 @@ pub fn main(role: &str) -> std::process::ExitCode {
         }
         args.index
     };
-    let mut node = match AgentNode::new(&sc, global, run_id) {
+    let node = match AgentNode::new(&sc, global, run_id) {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
+    let label = node.label();
+    let mut node = match args.common.checkpointed(
+        node,
+        &label,
+        AgentNode::with_checkpoints,
+        AgentNode::restore,
+    ) {
         Ok(n) => n,
         Err(e) => return fail(e),
     };

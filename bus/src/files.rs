@@ -45,3 +45,38 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     File::open(dir)?.sync_all()?;
     Ok(())
 }
+
+/// The checkpoint of process `label` at the start of mission `mission` in `dir`
+/// (`world-00000100.ckpt`, `navigator-2-00000100.ckpt`).
+pub fn checkpoint_path(dir: &Path, label: &str, mission: u64) -> std::path::PathBuf {
+    dir.join(format!("{label}-{mission:08}.ckpt"))
+}
+
+/// Write a process's checkpoint of mission `mission` atomically and remove its checkpoints
+/// older than `keep_from` (the set before the newest is kept: a crash between two processes'
+/// writes leaves the older complete set to restart from).
+pub fn write_checkpoint(
+    dir: &Path,
+    label: &str,
+    mission: u64,
+    keep_from: u64,
+    bytes: &[u8],
+) -> std::io::Result<()> {
+    fs::create_dir_all(dir)?;
+    write_atomic(&checkpoint_path(dir, label, mission), bytes)?;
+    let prefix = format!("{label}-");
+    for e in fs::read_dir(dir)?.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(m) = name
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(".ckpt"))
+            .and_then(|m| m.parse::<u64>().ok())
+        else {
+            continue;
+        };
+        if m < keep_from {
+            let _ = fs::remove_file(e.path());
+        }
+    }
+    Ok(())
+}

@@ -21,6 +21,49 @@ pub struct ProcessArgs {
     /// Write every frame this process publishes to this message log (`memas launch --record`).
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Folder of the run's checkpoints.
+    #[arg(long)]
+    pub checkpoints: Option<PathBuf>,
+    /// Checkpoint every this many missions (0: never).
+    #[arg(long, default_value_t = 0)]
+    pub checkpoint_every: u64,
+    /// Go on from this process's checkpoint of this mission (a restart).
+    #[arg(long)]
+    pub resume: Option<u64>,
+}
+
+impl ProcessArgs {
+    /// `node` set up to checkpoint (`with`) when the run has a checkpoint folder, and restored
+    /// (`restore`) from this process's checkpoint when it resumes. The one place the process
+    /// binaries read `--checkpoints`, `--checkpoint-every` and `--resume`.
+    pub fn checkpointed<N>(
+        &self,
+        node: N,
+        label: &str,
+        with: impl FnOnce(N, PathBuf, u64) -> N,
+        restore: impl FnOnce(N, &[u8]) -> Result<N, String>,
+    ) -> Result<N, String> {
+        let node = match &self.checkpoints {
+            Some(dir) => with(node, dir.clone(), self.checkpoint_every),
+            None => node,
+        };
+        match self.resume_bytes(label)? {
+            Some(b) => restore(node, &b)
+                .map_err(|e| format!("checkpoint of mission {}: {e}", self.resume.unwrap_or(0))),
+            None => Ok(node),
+        }
+    }
+
+    /// The bytes of this process's checkpoint to resume from, if it resumes.
+    pub fn resume_bytes(&self, label: &str) -> Result<Option<Vec<u8>>, String> {
+        let (Some(m), Some(dir)) = (self.resume, self.checkpoints.as_ref()) else {
+            return Ok(None);
+        };
+        let p = crate::files::checkpoint_path(dir, label, m);
+        std::fs::read(&p)
+            .map(Some)
+            .map_err(|e| format!("{}: {e}", p.display()))
+    }
 }
 
 impl ProcessArgs {

@@ -464,87 +464,186 @@ pub fn launch(
             c.arg("--record").arg(log_path(dir, label));
         }
     };
-    let log_file = |name: &str| std::fs::File::create(logs.join(format!("{name}.log")));
+    // a restart appends to the logs, so the crash stays readable
+    let log_file = |name: &str| {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(logs.join(format!("{name}.log")))
+    };
     let result_path = dir.join("world-result.json");
-    let mut procs: Vec<Proc> = Vec::new();
-    // the world first: it creates every service with QoS sized for the run
-    let mut wc = Command::new(bins.join("world"));
-    common(&mut wc, "world");
-    wc.arg("--result").arg(&result_path);
-    wc.stdout(Stdio::piped())
-        .stderr(log_file("world").map_err(io)?);
-    let mut world = wc
-        .spawn()
-        .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join("world").display())))?;
-    let world_out = world.stdout.take().expect("piped");
-    procs.push(Proc {
-        label: "world".into(),
-        role: "world",
-        id: 0,
-        child: world,
-        exited: None,
-    });
-    for i in 0..sc.agents() {
-        let (role, id) = if i < sc.navigators {
-            ("navigator", i)
-        } else {
-            ("predator", i - sc.navigators)
-        };
-        let label = agent_label(sc.navigators, i);
-        let mut c = Command::new(bins.join(role));
-        common(&mut c, &label);
-        c.arg("--index").arg(id.to_string());
-        let f = log_file(&label).map_err(io)?;
-        c.stdout(f.try_clone().map_err(io)?).stderr(f);
-        let child = c
-            .spawn()
-            .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join(role).display())))?;
-        procs.push(Proc {
-            label,
-            role,
-            id,
-            child,
-            exited: None,
-        });
-    }
-    let listing: Vec<serde_json::Value> = procs
-        .iter()
-        .map(|p| json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id()}))
+    let ckpt_dir = dir.join("ckpt");
+    let every = sc.runtime.checkpoint_every;
+    let labels: Vec<String> = std::iter::once("world".to_string())
+        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
         .collect();
-    write_atomic(
-        &dir.join("processes.json"),
-        &serde_json::to_vec_pretty(
-            &json!({"run_id": run_id, "prefix": prefix, "processes": listing}),
+    // every process of the run, going on from the checkpoints of mission `resume` if given
+    let spawn_all =
+        |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
+            let with_ckpt = |c: &mut Command| {
+                if every > 0 {
+                    c.arg("--checkpoints")
+                        .arg(&ckpt_dir)
+                        .arg("--checkpoint-every")
+                        .arg(every.to_string());
+                }
+                if let Some(m) = resume {
+                    c.arg("--resume").arg(m.to_string());
+                }
+            };
+            let mut procs: Vec<Proc> = Vec::new();
+            // the world first: it creates every service with QoS sized for the run
+            let mut wc = Command::new(bins.join("world"));
+            common(&mut wc, "world");
+            with_ckpt(&mut wc);
+            wc.arg("--result").arg(&result_path);
+            wc.stdout(Stdio::piped())
+                .stderr(log_file("world").map_err(io)?);
+            let mut world = wc
+                .spawn()
+                .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join("world").display())))?;
+            let world_out = world.stdout.take().expect("piped");
+            procs.push(Proc {
+                label: "world".into(),
+                role: "world",
+                id: 0,
+                child: world,
+                exited: None,
+            });
+            for i in 0..sc.agents() {
+                let (role, id) = if i < sc.navigators {
+                    ("navigator", i)
+                } else {
+                    ("predator", i - sc.navigators)
+                };
+                let label = agent_label(sc.navigators, i);
+                let mut c = Command::new(bins.join(role));
+                common(&mut c, &label);
+                with_ckpt(&mut c);
+                c.arg("--index").arg(id.to_string());
+                let f = log_file(&label).map_err(io)?;
+                c.stdout(f.try_clone().map_err(io)?).stderr(f);
+                let child = c.spawn().map_err(|e| {
+                    Failure::Io(format!("spawn {}: {e}", bins.join(role).display()))
+                })?;
+                procs.push(Proc {
+                    label,
+                    role,
+                    id,
+                    child,
+                    exited: None,
+                });
+            }
+            Ok((procs, world_out))
+        };
+    let interrupted = crate::signals::interrupted();
+    let mut restarts = 0u32;
+    let mut resume: Option<u64> = None;
+    let mut pss = PssPeaks::new(1 + sc.agents());
+    let (end, mut procs) = loop {
+        let (mut procs, world_out) = spawn_all(resume)?;
+        let listing: Vec<serde_json::Value> = procs
+            .iter()
+            .map(|p| json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id()}))
+            .collect();
+        write_atomic(
+            &dir.join("processes.json"),
+            &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+                "restarts": restarts, "processes": listing}))
+            .map_err(|e| Failure::Io(e.to_string()))?,
         )
-        .map_err(|e| Failure::Io(e.to_string()))?,
-    )
-    .map_err(io)?;
-    // the world's progress lines drive the bar
-    std::thread::spawn(move || {
-        for line in BufReader::new(world_out).lines().map_while(Result::ok) {
-            let f: Vec<&str> = line.split_whitespace().collect();
-            if f.len() == 4 && f[0] == "progress" {
-                if let Some(cb) = &on_mission {
-                    cb(f[1].parse().unwrap_or(0), f[3].parse().unwrap_or(0.0));
+        .map_err(io)?;
+        // the world's progress lines drive the bar
+        let bar = on_mission.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+                let f: Vec<&str> = line.split_whitespace().collect();
+                if f.len() == 4 && f[0] == "progress" {
+                    if let Some(cb) = &bar {
+                        cb(f[1].parse().unwrap_or(0), f[3].parse().unwrap_or(0.0));
+                    }
                 }
             }
+        });
+        let end = supervise(
+            &mut procs,
+            &mut pss,
+            &interrupted,
+            &prefix,
+            &result_path,
+            &cfg,
+            &logs,
+        )?;
+        if let LaunchEnd::AgentDied(why) = &end {
+            if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
+                if restarts < sc.max_restarts {
+                    stop_all(&mut procs);
+                    let _ = memas_bus::ipc::list_nodes(&cfg, true);
+                    remove_stale(&prefix);
+                    resume = latest_checkpoint(&ckpt_dir, &labels);
+                    restarts += 1;
+                    eprintln!(
+                        "{why}: restarting every process from {} (restart {restarts} of at most {})",
+                        resume.map_or("the start".to_string(), |m| format!("the checkpoint of mission {m}")),
+                        sc.max_restarts
+                    );
+                    continue;
+                }
+                let msg = format!(
+                    "{why}; no restart left (max_restarts = {})",
+                    sc.max_restarts
+                );
+                break (LaunchEnd::AgentDied(msg), procs);
+            }
         }
-    });
-    let interrupted = crate::signals::interrupted();
-    // the run's memory: every second, each process's PSS (shared segments divided among
-    // their mappers) and their sum; the peaks go into processes.json
-    let mut pss = PssPeaks::new(procs.len());
+        break (end, procs);
+    };
+    stop_all(&mut procs);
+    let statuses: Vec<serde_json::Value> = procs
+        .iter()
+        .zip(&pss.each)
+        .map(|(p, peak)| {
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
+                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
+        })
+        .collect();
+    let _ = write_atomic(
+        &dir.join("processes.json"),
+        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses}))
+        .unwrap_or_default(),
+    );
+    let _ = memas_bus::ipc::list_nodes(&cfg, true);
+    let removed = remove_stale(&prefix);
+    if removed > 0 {
+        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+    }
+    Ok(end)
+}
+
+/// Watch the processes of one start of a launch until the run ends, a process dies, or
+/// Ctrl-C; samples memory and tightens file modes on the way.
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    procs: &mut [Proc],
+    pss: &mut PssPeaks,
+    interrupted: &std::sync::atomic::AtomicBool,
+    prefix: &str,
+    result_path: &Path,
+    cfg: &memas_bus::ipc::Config,
+    logs: &Path,
+) -> Result<LaunchEnd, Failure> {
     let mut tightened = false;
-    let end = loop {
+    loop {
         std::thread::sleep(Duration::from_millis(20));
-        pss.sample(&procs);
+        pss.sample(procs);
         if !tightened {
-            tightened = owner_only(&prefix) > 0;
+            tightened = owner_only(prefix) > 0;
         }
         if interrupted.load(Ordering::Relaxed) {
-            break LaunchEnd::Interrupted;
+            return Ok(LaunchEnd::Interrupted);
         }
-        reap(&mut procs);
+        reap(procs);
         let world_st = procs[0].exited;
         // an agent that died before the world finished
         if let Some(dead) = procs[1..]
@@ -552,13 +651,13 @@ pub fn launch(
             .find(|p| p.exited.is_some_and(|s| !s.success()))
         {
             let st = dead.exited.expect("exited");
-            break LaunchEnd::AgentDied(format!(
+            return Ok(LaunchEnd::AgentDied(format!(
                 "{} {} (pid {}) died: {}",
                 dead.role,
                 dead.id,
                 dead.child.id(),
                 describe_status(st)
-            ));
+            )));
         }
         match world_st {
             Some(st) if st.success() => {
@@ -567,36 +666,47 @@ pub fn launch(
                 while procs[1..].iter().any(|p| p.exited.is_none())
                     && t0.elapsed() < Duration::from_secs(10)
                 {
-                    reap(&mut procs);
+                    reap(procs);
                     std::thread::sleep(Duration::from_millis(10));
                 }
-                let bytes = std::fs::read(&result_path)
+                let bytes = std::fs::read(result_path)
                     .map_err(|e| Failure::Io(format!("{}: {e}", result_path.display())))?;
                 let r: WorldResult =
                     serde_json::from_slice(&bytes).map_err(|e| Failure::Io(e.to_string()))?;
-                break LaunchEnd::Finished(Box::new(r));
+                return Ok(LaunchEnd::Finished(Box::new(r)));
             }
             Some(st) => {
-                // the world failed (a missed deadline): find out whether an agent died
-                let dead: Vec<String> = memas_bus::ipc::list_nodes(&cfg, false)
+                // the world failed (a missed deadline, or it was killed): find out whether a
+                // process of the run died
+                let mut dead: Vec<String> = memas_bus::ipc::list_nodes(cfg, false)
                     .unwrap_or_default()
                     .into_iter()
                     .filter(|n| !n.alive)
                     .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
                     .collect();
+                use std::os::unix::process::ExitStatusExt;
+                if st.signal().is_some() && dead.is_empty() {
+                    dead.push(format!("world (pid {})", procs[0].child.id()));
+                }
                 let last = last_line(&logs.join("world.log"));
                 if dead.is_empty() {
-                    break LaunchEnd::Failed(format!(
+                    return Ok(LaunchEnd::Failed(format!(
                         "world exited with {}: {last}",
                         describe_status(st)
-                    ));
+                    )));
                 }
-                break LaunchEnd::AgentDied(format!("dead: {} ({last})", dead.join(", ")));
+                return Ok(LaunchEnd::AgentDied(format!(
+                    "dead: {} ({last})",
+                    dead.join(", ")
+                )));
             }
             None => {}
         }
-    };
-    // stop whatever still runs, reap everything
+    }
+}
+
+/// Stop whatever still runs (SIGTERM, then SIGKILL after 3 s) and reap everything.
+fn stop_all(procs: &mut [Proc]) {
     for p in procs.iter_mut() {
         if p.exited.is_none() {
             memas_bus::process::terminate(p.child.id());
@@ -616,26 +726,32 @@ pub fn launch(
             }
         }
     }
-    let statuses: Vec<serde_json::Value> = procs
-        .iter()
-        .zip(&pss.each)
-        .map(|(p, peak)| {
-            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
-                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
-        })
-        .collect();
-    let _ = write_atomic(
-        &dir.join("processes.json"),
-        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
-            "peak_pss_total_kib": pss.total, "processes": statuses}))
-        .unwrap_or_default(),
-    );
-    let _ = memas_bus::ipc::list_nodes(&cfg, true);
-    let removed = remove_stale(&prefix);
-    if removed > 0 {
-        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+}
+
+/// The newest mission for which every process of the run (`labels`) has a checkpoint in
+/// `dir`: a crash between two processes' writes leaves an incomplete newest set.
+pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
+    let missions = |label: &str| -> std::collections::BTreeSet<u64> {
+        let prefix = format!("{label}-");
+        std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().to_string();
+                name.strip_prefix(&prefix)?
+                    .strip_suffix(".ckpt")?
+                    .parse::<u64>()
+                    .ok()
+            })
+            .collect()
+    };
+    let mut common = missions(&labels[0]);
+    for l in &labels[1..] {
+        let m = missions(l);
+        common.retain(|x| m.contains(x));
     }
-    Ok(end)
+    common.into_iter().next_back()
 }
 
 /// Make the run's iceoryx2 node-id counter (`<prefix>…global_mgmt` in /dev/shm) owner-only.

@@ -631,6 +631,13 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     }
     let sc = memas_launch::scenario::resolve(a.config.as_deref(), &set)?;
     memas_launch::scenario::check_files(&sc)?;
+    if a.record && sc.on_agent_crash == memas_launch::scenario::CrashPolicy::Restart {
+        return Err(Failure::Config(
+            "--record with on_agent_crash = \"restart\": not supported (a restart would cut the \
+             message logs at its checkpoint)"
+                .into(),
+        ));
+    }
     let command = if multi_process { "launch" } else { "run" };
     let dir = output::out_dir(a.out.clone(), command).map_err(|e| Failure::Io(e.to_string()))?;
     let run_id = live::new_run_id();

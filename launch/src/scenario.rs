@@ -13,8 +13,13 @@ use crate::Failure;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum CrashPolicy {
+    /// Stop every process and exit 3, naming the dead one.
     #[default]
     Stop,
+    /// Stop every process and start them all again from the last complete set of
+    /// checkpoints (`runtime.checkpoint_every`), at most `max_restarts` times; the run's
+    /// results and digest are those of a run without the crash.
+    Restart,
 }
 
 /// A whole scenario.
@@ -28,6 +33,8 @@ pub struct Scenario {
     pub predators: usize,
     pub snapshot_in_obs: bool,
     pub on_agent_crash: CrashPolicy,
+    /// Restarts allowed with `on_agent_crash = "restart"` before the run stops with exit 3.
+    pub max_restarts: u32,
     pub field: FieldSpec,
     pub runtime: RuntimeSpec,
     pub navigator: NavigatorSpec,
@@ -45,6 +52,7 @@ impl Default for Scenario {
             predators: w.predators,
             snapshot_in_obs: false,
             on_agent_crash: CrashPolicy::Stop,
+            max_restarts: 3,
             field: w.field,
             runtime: w.runtime,
             navigator: NavigatorSpec::default(),

@@ -10,11 +10,45 @@ use crate::mission::Mission;
 pub struct RunDigest {
     h: Sha256,
     steps: u64,
+    /// Every byte absorbed, when kept ([`RunDigest::keeping_log`]): a checkpoint stores it, so
+    /// a restored run's digest continues as if it had never stopped.
+    log: Option<Vec<u8>>,
 }
 
 impl RunDigest {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A digest that also keeps the bytes it absorbs (for checkpoints).
+    pub fn keeping_log() -> Self {
+        RunDigest {
+            log: Some(Vec::new()),
+            ..Self::default()
+        }
+    }
+
+    /// The bytes absorbed so far, when kept.
+    pub fn log(&self) -> Option<&[u8]> {
+        self.log.as_deref()
+    }
+
+    /// The digest after absorbing `log` over `steps` steps (a checkpoint's), still keeping it.
+    pub fn from_log(log: Vec<u8>, steps: u64) -> Self {
+        let mut h = Sha256::new();
+        h.update(&log);
+        RunDigest {
+            h,
+            steps,
+            log: Some(log),
+        }
+    }
+
+    fn update(&mut self, bytes: &[u8]) {
+        self.h.update(bytes);
+        if let Some(l) = self.log.as_mut() {
+            l.extend_from_slice(bytes);
+        }
     }
 
     /// Absorb one closed step of mission `mission_index`: for every body, the action applied
@@ -26,26 +60,28 @@ impl RunDigest {
         m: &Mission,
         actions: &[Option<crate::geom::Action>],
     ) {
-        self.h.update(b"S");
-        self.h.update(mission_index.to_le_bytes());
-        self.h.update(m.step().to_le_bytes());
+        let mut buf = Vec::with_capacity(13 + 11 * m.snapshot().bodies.len());
+        buf.push(b'S');
+        buf.extend_from_slice(&mission_index.to_le_bytes());
+        buf.extend_from_slice(&m.step().to_le_bytes());
         for (b, a) in m.snapshot().bodies.iter().zip(actions) {
-            self.h.update([
+            buf.extend_from_slice(&[
                 a.map_or(255, |a| a.index() as u8),
                 b.heading.index(),
                 b.ended.map_or(0, |o| o.code()),
             ]);
-            self.h.update(b.cell.x.to_le_bytes());
-            self.h.update(b.cell.y.to_le_bytes());
+            buf.extend_from_slice(&b.cell.x.to_le_bytes());
+            buf.extend_from_slice(&b.cell.y.to_le_bytes());
         }
+        self.update(&buf);
         self.steps += 1;
     }
 
     /// Absorb arbitrary bytes (e.g. the per-seed digests of a multi-seed run, in seed order).
     pub fn absorb_bytes(&mut self, tag: &[u8], bytes: &[u8]) {
-        self.h.update(tag);
-        self.h.update((bytes.len() as u64).to_le_bytes());
-        self.h.update(bytes);
+        self.update(tag);
+        self.update(&(bytes.len() as u64).to_le_bytes());
+        self.update(bytes);
     }
 
     /// Steps absorbed so far.

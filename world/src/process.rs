@@ -230,6 +230,31 @@ pub struct WorldNode {
     /// When the first mission began and the last one ended (never part of a result's digest).
     loop_clock: (Option<std::time::Instant>, Option<std::time::Instant>),
     agent_steps: u64,
+    /// Where and how often to checkpoint, and the mission restored from (not written again).
+    checkpoints: Option<(std::path::PathBuf, u64)>,
+    restored_at: Option<u64>,
+    fatal: Option<String>,
+}
+
+/// Sealed-file tag of a world checkpoint.
+pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
+/// Its format version.
+pub const WORLD_CKPT_VERSION: u16 = 1;
+
+/// The world's whole state at the start of a mission (before the mission is drawn): what it
+/// needs to go on from there as if it had never stopped (issue 7).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WorldCheckpoint {
+    pub mission_index: u64,
+    rng: StreamRng,
+    last_reports: Vec<Option<messages::Report>>,
+    rounds_since: Vec<Vec<messages::Round>>,
+    digest_log: Vec<u8>,
+    digest_steps: u64,
+    results: Vec<Vec<NavigatorResult>>,
+    rejected: BTreeMap<String, u64>,
+    refused: u64,
+    agent_steps: u64,
 }
 
 /// Sees the field of every mission at its start and after every step (`memas render`).
@@ -266,7 +291,81 @@ impl WorldNode {
                 .then(|| (std::time::Instant::now(), Vec::new())),
             loop_clock: (None, None),
             agent_steps: 0,
+            checkpoints: None,
+            restored_at: None,
+            fatal: None,
             sc,
+        }
+    }
+
+    /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
+    pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
+        if every > 0 {
+            if self.digest.log().is_none() && self.digest.steps() == 0 {
+                self.digest = RunDigest::keeping_log();
+            }
+            self.checkpoints = Some((dir, every));
+        }
+        self
+    }
+
+    /// Go on from a checkpoint (a sealed [`WorldCheckpoint`]) instead of mission 0.
+    pub fn restore(mut self, bytes: &[u8]) -> Result<Self, String> {
+        let c: WorldCheckpoint = memas_bus::unseal(WORLD_CKPT_TAG, WORLD_CKPT_VERSION, bytes)
+            .map_err(|e| e.to_string())?;
+        let n = self.n();
+        if c.last_reports.len() != n
+            || c.rounds_since.len() != self.sc.navigators
+            || c.mission_index >= self.sc.missions
+        {
+            return Err(format!(
+                "a checkpoint of another scenario ({} agents, mission {})",
+                c.last_reports.len(),
+                c.mission_index
+            ));
+        }
+        self.mission_index = c.mission_index;
+        self.rng = c.rng;
+        self.last_reports = c.last_reports;
+        self.rounds_since = c.rounds_since;
+        self.digest = RunDigest::from_log(c.digest_log, c.digest_steps);
+        self.results = c.results;
+        self.rejected = c.rejected;
+        self.refused = c.refused;
+        self.agent_steps = c.agent_steps;
+        self.restored_at = Some(c.mission_index);
+        Ok(self)
+    }
+
+    /// Write the checkpoint of the mission about to begin, when one is due.
+    fn checkpoint(&mut self) {
+        let Some((dir, every)) = self.checkpoints.clone() else {
+            return;
+        };
+        let m = self.mission_index;
+        if m == 0 || m % every != 0 || self.restored_at == Some(m) {
+            return;
+        }
+        let c = WorldCheckpoint {
+            mission_index: m,
+            rng: self.rng.clone(),
+            last_reports: self.last_reports.clone(),
+            rounds_since: self.rounds_since.clone(),
+            digest_log: self.digest.log().unwrap_or_default().to_vec(),
+            digest_steps: self.digest.steps(),
+            results: self.results.clone(),
+            rejected: self.rejected.clone(),
+            refused: self.refused,
+            agent_steps: self.agent_steps,
+        };
+        let r = memas_bus::seal(WORLD_CKPT_TAG, WORLD_CKPT_VERSION, &c)
+            .map_err(|e| e.to_string())
+            .and_then(|b| {
+                memas_bus::files::write_checkpoint(&dir, "world", m, m.saturating_sub(every), &b)
+                    .map_err(|e| format!("{}: {e}", dir.display()))
+            });
+        if let Err(e) = r {
+            self.fatal = Some(format!("checkpoint of mission {m}: {e}"));
         }
     }
 
@@ -377,6 +476,7 @@ impl WorldNode {
     }
 
     fn begin_mission(&mut self, out: &mut Outbox) {
+        self.checkpoint();
         self.loop_clock
             .0
             .get_or_insert_with(std::time::Instant::now);
@@ -618,6 +718,9 @@ impl Node for WorldNode {
     }
 
     fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
+        if let Some(e) = &self.fatal {
+            return Err(e.clone());
+        }
         if self.state == State::Draining {
             // repeat the shutdown for agents that have not said bye; a lost bye must not fail
             // a finished run, so stop waiting after a while
@@ -703,7 +806,16 @@ pub fn main() -> std::process::ExitCode {
         Err(e) => return fail(e),
     };
     let agents = sc.agents();
-    let mut node = WorldNode::new(sc, run_id).on_progress(|p| {
+    let node = match args.common.checkpointed(
+        WorldNode::new(sc, run_id),
+        "world",
+        WorldNode::with_checkpoints,
+        WorldNode::restore,
+    ) {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
+    let mut node = node.on_progress(|p| {
         use std::io::Write;
         let mut o = std::io::stdout().lock();
         let _ = writeln!(

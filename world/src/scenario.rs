@@ -38,6 +38,9 @@ pub struct RuntimeSpec {
     pub startup_s: f64,
     /// Record the wall time of every step (benchmarks; never changes a result).
     pub measure_steps: bool,
+    /// A launch's processes checkpoint their whole state every this many missions (0: never);
+    /// `on_agent_crash = "restart"` rolls back to the last complete set.
+    pub checkpoint_every: u64,
 }
 
 impl Default for RuntimeSpec {
@@ -46,6 +49,7 @@ impl Default for RuntimeSpec {
             deadline_s: 10.0,
             startup_s: 60.0,
             measure_steps: false,
+            checkpoint_every: 100,
         }
     }
 }

@@ -1,0 +1,101 @@
+//! `on_agent_crash = "restart"` (issue 7): a process of a live run killed with SIGKILL, the
+//! launcher starts every process again from the last complete set of checkpoints, and the
+//! run ends with the digest of a run that was never interrupted. With no restart left, the
+//! run stops with exit 3 naming the dead process.
+
+use std::process::Command;
+
+use memas_tests::{launch_in_background, memas_ok, scratch, summary, wait_for_mission};
+
+const MISSIONS: &str = "600";
+
+fn kill9(pid: u64) {
+    assert!(Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success());
+}
+
+/// Launch with restarts and checkpoints every 50 missions, kill `victim` after mission 120,
+/// and return the launcher's output and the run folder.
+fn kill_mid_run(
+    name: &str,
+    victim: &str,
+    extra: &[&str],
+) -> (std::process::Output, std::path::PathBuf) {
+    let d = scratch(name);
+    let mut args = vec![
+        "--missions",
+        MISSIONS,
+        "--set",
+        "on_agent_crash=restart",
+        "--set",
+        "runtime.checkpoint_every=50",
+    ];
+    args.extend_from_slice(extra);
+    args.extend(["--out", d.to_str().unwrap()]);
+    let (child, procs) = launch_in_background(&args);
+    wait_for_mission(&d, 120);
+    let pid = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == victim)
+        .unwrap()["pid"]
+        .as_u64()
+        .unwrap();
+    kill9(pid);
+    (child.wait_with_output().unwrap(), d)
+}
+
+fn restarted_with_the_same_digest(name: &str, victim: &str) {
+    let (out, d) = kill_mid_run(name, victim, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("restarting every process from the checkpoint of mission"),
+        "{err}"
+    );
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    assert_eq!(procs["restarts"], 1);
+    let s = summary(&d);
+    assert_eq!(s["missions"].as_u64(), Some(MISSIONS.parse().unwrap()));
+    let r = scratch(&format!("{name}-uninterrupted"));
+    memas_ok(&["run", "--missions", MISSIONS, "--out", r.to_str().unwrap()]);
+    let u = summary(&r);
+    assert_eq!(s["digest"], u["digest"], "{err}");
+    assert_eq!(s["steps"], u["steps"]);
+    assert_eq!(s["success_rate_by_block"], u["success_rate_by_block"]);
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&r);
+}
+
+#[test]
+fn a_killed_navigator_is_restarted_and_the_digest_is_unchanged() {
+    restarted_with_the_same_digest("restart-navigator", "navigator-1");
+}
+
+#[test]
+fn a_killed_predator_is_restarted_and_the_digest_is_unchanged() {
+    restarted_with_the_same_digest("restart-predator", "predator-0");
+}
+
+#[test]
+fn a_killed_world_is_restarted_and_the_digest_is_unchanged() {
+    restarted_with_the_same_digest("restart-world", "world");
+}
+
+#[test]
+fn with_no_restart_left_the_run_stops_with_exit_3() {
+    let (out, d) = kill_mid_run("restart-none", "navigator-2", &["--set", "max_restarts=0"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("navigator 2") && last.contains("max_restarts = 0"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
