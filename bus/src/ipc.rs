@@ -13,6 +13,7 @@ use iceoryx2::node::NodeView;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::waitset::WaitSetRunResult;
 
 use crate::topic::Topic;
@@ -145,16 +146,44 @@ pub struct IpcTransport {
     /// Services kept open for the whole run (a service vanishes with its last owner).
     services: HashMap<Topic, (PubSub, Event)>,
     pubs: HashMap<Topic, Sender>,
+    /// Every service carries the run id and protocol version as attributes; a service is
+    /// opened only with the same, so a process of another run cannot join this one's
+    /// services even with its prefix.
+    attributes: AttributeVerifier,
+}
+
+/// The attribute keys of a run's services.
+pub const RUN_ATTRIBUTE: &str = "memas-run";
+pub const PROTOCOL_ATTRIBUTE: &str = "memas-protocol";
+
+fn run_attributes(run_id: &str) -> Result<AttributeVerifier, BusError> {
+    let kv = |k: &str, v: &str| -> Result<(AttributeKey, AttributeValue), BusError> {
+        Ok((
+            k.try_into().map_err(|e| ipc_err("attribute key", e))?,
+            v.try_into().map_err(|e| ipc_err("attribute value", e))?,
+        ))
+    };
+    let (rk, rv) = kv(RUN_ATTRIBUTE, run_id)?;
+    let (pk, pv) = kv(
+        PROTOCOL_ATTRIBUTE,
+        &crate::codec::PROTOCOL_VERSION.to_string(),
+    )?;
+    AttributeVerifier::new()
+        .require(&rk, &rv)
+        .and_then(|v| v.require(&pk, &pv))
+        .map_err(|e| ipc_err("attributes", e))
 }
 
 impl IpcTransport {
     /// A node named `label` in the run of `cfg`, for a run with `agents` agents.
     pub fn new(
         cfg: &Config,
+        run_id: &str,
         label: &str,
         agents: usize,
         timing: LoopTiming,
     ) -> Result<Self, BusError> {
+        let attributes = run_attributes(run_id)?;
         let name = NodeName::new(label).map_err(|e| ipc_err("node name", e))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -168,6 +197,7 @@ impl IpcTransport {
             timing,
             services: HashMap::new(),
             pubs: HashMap::new(),
+            attributes,
         })
     }
 
@@ -193,11 +223,15 @@ impl IpcTransport {
                     .subscriber_max_borrowed_samples(2)
                     .history_size(q.history)
                     .enable_safe_overflow(true)
-                    .open_or_create();
+                    .open_or_create_with_attributes(&self.attributes);
                 let ps = match ps {
                     Ok(p) => p,
                     Err(e) => {
                         last = format!("{e:?}");
+                        // another run's service (or another protocol): retrying cannot help
+                        if last.contains("IncompatibleAttributes") {
+                            break;
+                        }
                         continue;
                     }
                 };
@@ -208,7 +242,7 @@ impl IpcTransport {
                     .max_notifiers(q.max_publishers)
                     .max_listeners(q.max_subscribers)
                     .max_nodes(q.max_nodes)
-                    .open_or_create();
+                    .open_or_create_with_attributes(&self.attributes);
                 match ev {
                     Ok(ev) => {
                         self.services.insert(t, (ps, ev));
@@ -284,7 +318,7 @@ impl IpcTransport {
                 .node
                 .service_builder(&name)
                 .publish_subscribe::<[u8]>()
-                .open()
+                .open_with_attributes(&self.attributes)
             else {
                 continue;
             };

@@ -164,7 +164,13 @@ pub fn run_ipc(
     create_services: bool,
 ) -> Result<RunEnd, BusError> {
     let cfg = load_config(&args.iox_config, &args.run_id)?;
-    let mut t = IpcTransport::new(&cfg, &node.label(), agents, LoopTiming::default())?;
+    let mut t = IpcTransport::new(
+        &cfg,
+        &args.run_id,
+        &node.label(),
+        agents,
+        LoopTiming::default(),
+    )?;
     if create_services {
         t.create_all()?;
     }

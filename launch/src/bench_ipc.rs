@@ -176,7 +176,7 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     let dir = tmp.join(format!("pingpong-{n}"));
     let (cfg, iox) = write_run_config(&dir, &run_id)?;
     let run = memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-    let mut t = IpcTransport::new(&cfg, "bench-leader", n, LoopTiming::default())
+    let mut t = IpcTransport::new(&cfg, &run_id, "bench-leader", n, LoopTiming::default())
         .map_err(|e| Failure::Io(e.to_string()))?;
     t.create_all().map_err(|e| Failure::Io(e.to_string()))?;
     let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;

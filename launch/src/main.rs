@@ -80,6 +80,7 @@ fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);
     let mut t = memas_bus::ipc::IpcTransport::new(
         &cfg,
+        &a.run_id,
         &format!("bench-echo-{}", a.index),
         a.agents,
         memas_bus::LoopTiming::default(),

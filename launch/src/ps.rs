@@ -32,6 +32,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
     if any_alive {
         if let Ok(mut t) = IpcTransport::new(
             &cfg,
+            procs["run_id"].as_str().unwrap_or(""),
             &format!("ps-{}", std::process::id()),
             agents,
             LoopTiming::default(),

@@ -407,3 +407,38 @@ fn no_file_of_a_run_is_writable_by_other_users() {
     }
     assert!(child.wait_with_output().unwrap().status.success());
 }
+
+#[test]
+fn a_process_of_another_run_cannot_open_its_services() {
+    // it has the run's config (and so its prefix) but another run id: the services' attributes
+    // (run id, protocol version) refuse it
+    let d = scratch("other-run");
+    let (child, procs) =
+        launch_in_background(&["--missions", "3000", "--out", d.to_str().unwrap()]);
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    wait_for_mission(&d, 1);
+    let spray = Command::new(bin("memas-spray"))
+        .args([
+            "--iox-config",
+            d.join("config/iceoryx2.toml").to_str().unwrap(),
+        ])
+        .args([
+            "--run-id", &run_id, "--as-run", "deadbeef", "--agents", "6", "--all",
+        ])
+        .args(["--frames", "68", "--pace-us", "0"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&spray.stderr);
+    assert_eq!(String::from_utf8_lossy(&spray.stdout).trim(), "0", "{err}");
+    assert!(
+        err.contains("68 sends refused") && err.contains("ncompatible"),
+        "{err}"
+    );
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&d)["rejected_frames_total"], 0);
+}

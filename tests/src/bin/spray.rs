@@ -35,12 +35,27 @@ struct Args {
     /// Pause between rounds, µs.
     #[arg(long, default_value_t = 3000)]
     pace_us: u64,
+    /// Pose as a process of another run that has this run's config and prefix: its services
+    /// then carry run id ID in their attributes.
+    #[arg(long, value_name = "ID")]
+    as_run: Option<String>,
 }
 
 fn main() {
     let a = Args::parse();
-    let cfg = load_config(&a.iox_config, &a.run_id).expect("config");
-    let mut t = IpcTransport::new(&cfg, "intruder", a.agents, LoopTiming::default()).expect("node");
+    let (cfg, claimed) = match &a.as_run {
+        Some(other) => (
+            memas_bus::ipc::load_run_config(&a.iox_config).expect("config"),
+            other.clone(),
+        ),
+        None => (
+            load_config(&a.iox_config, &a.run_id).expect("config"),
+            a.run_id.clone(),
+        ),
+    };
+    let mut t = IpcTransport::new(&cfg, &claimed, "intruder", a.agents, LoopTiming::default())
+        .expect("node");
+    let mut refused: Option<(usize, String)> = None;
     let run = u64::from_str_radix(&a.run_id, 16).expect("hex run id");
     let topics = if a.all {
         Topic::all(a.agents)
@@ -81,12 +96,19 @@ fn main() {
                 )
                 .unwrap(),
             };
-            if let Ok(n) = t.send_raw(topic, &frame) {
-                delivered += n;
+            match t.send_raw(topic, &frame) {
+                Ok(n) => delivered += n,
+                Err(e) => {
+                    let r = refused.get_or_insert((0, e.to_string()));
+                    r.0 += 1;
+                }
             }
             k += 1;
         }
         std::thread::sleep(Duration::from_micros(a.pace_us));
+    }
+    if let Some((n, first)) = refused {
+        eprintln!("{n} sends refused, the first: {first}");
     }
     println!("{delivered}");
 }
