@@ -30,6 +30,14 @@ pub enum Topic {
 /// Subscriber and node slots left free for inspectors (`memas ps`, `iox2`, tests).
 pub const SPARE: usize = 4;
 
+/// Queue of one PTL connection. Unlike the other services, lockstep does not bound it by a
+/// step: a navigator whose mission is over is not waited for, so the others may send it a
+/// tuple set every step until the mission ends — at most `max_steps` + 2 in flight. So a PTL
+/// scenario's `field.max_steps` must stay below this less 4 ([`PTL_MAX_STEPS`]).
+pub const PTL_QUEUE: usize = 64;
+/// The longest mission a PTL run allows (its queue holds every step of one).
+pub const PTL_MAX_STEPS: u32 = (PTL_QUEUE - 4) as u32;
+
 /// QoS of one service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Qos {
@@ -127,7 +135,7 @@ impl Topic {
         // sized with a buffer that grows with n holds O(n³) memory (5.7 GB at 192 agents).
         // Lockstep bounds what one publisher has in flight to one subscriber to a frame or
         // two per step (a request, a tuple set) or per mission (a report), so the queues are
-        // constants with room to spare.
+        // constants with room to spare (PTL's bound is a mission, see PTL_QUEUE).
         let (max_publishers, max_subscribers, buffer, history, initial_slice, grows) = match self {
             Topic::Obs(_) => (2, 1 + SPARE, 8, 0, 4096, true),
             Topic::Act(_) => (2 + SPARE, 1 + SPARE, 64, 0, 256, false),
@@ -135,7 +143,7 @@ impl Topic {
             Topic::Demo(_) => (n + SPARE, 1 + SPARE, 8, 0, 256, false),
             Topic::Status(_) | Topic::WorldStatus => (1 + SPARE, 2 * SPARE, 1, 1, 4096, false),
             Topic::Reports => (n + SPARE, n + 1 + SPARE, 8, 0, 4096, false),
-            Topic::Ptl => (n + SPARE, n + SPARE, 16, 0, 2048, true),
+            Topic::Ptl => (n + SPARE, n + SPARE, PTL_QUEUE, 0, 2048, true),
             Topic::Control => (1 + SPARE, n + SPARE, 8, 0, 256, false),
         };
         Qos {

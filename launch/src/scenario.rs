@@ -129,6 +129,16 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
         .prediction
         .validate(sc.navigators)
         .map_err(|(k, m)| Failure::Config(format!("{k}: {m}")))?;
+    if sc.navigator.social == memas_agents::scenario::Social::Ptl
+        && sc.field.max_steps > memas_bus::topic::PTL_MAX_STEPS
+    {
+        return Err(Failure::Config(format!(
+            "field.max_steps: at most {} with navigator.social = \"ptl\" (its per-connection \
+             queue holds one mission's tuples), not {}",
+            memas_bus::topic::PTL_MAX_STEPS,
+            sc.field.max_steps
+        )));
+    }
     if !(0.0..=1.0).contains(&sc.navigator.variation_prob) {
         return Err(Failure::Config(
             "navigator.variation_prob: must be within [0, 1]".into(),

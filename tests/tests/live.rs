@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use memas_tests::{
-    alive, bin, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
+    alive, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
     wait_for_mission,
 };
 
@@ -206,113 +206,6 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     );
 }
 
-/// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
-/// `missions` missions; every delivery is counted as a rejection by the process it reached,
-/// under its service, and the digest is that of the undisturbed run.
-fn spray_every_service(name: &str, missions: &str, frames: usize) {
-    let d = scratch(name);
-    let (child, procs) = launch_in_background(&[
-        "--missions",
-        missions,
-        "--seed",
-        "5",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    let run_id = procs["run_id"].as_str().unwrap().to_string();
-    // spray once the world is running missions (its status says so), long before the end
-    wait_for_mission(&d, 1);
-    let spray = Command::new(bin("memas-spray"))
-        .args([
-            "--iox-config",
-            d.join("config/iceoryx2.toml").to_str().unwrap(),
-        ])
-        .args(["--run-id", &run_id, "--agents", "6", "--all"])
-        .args(["--frames", &frames.to_string(), "--pace-us", "2000"])
-        .output()
-        .unwrap();
-    assert!(
-        spray.status.success(),
-        "{}",
-        String::from_utf8_lossy(&spray.stderr)
-    );
-    let delivered: u64 = String::from_utf8_lossy(&spray.stdout)
-        .trim()
-        .parse()
-        .unwrap();
-    eprintln!("{frames} frames sprayed on every service: {delivered} deliveries");
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let s = summary(&d);
-    assert!(
-        delivered > frames as u64 / 2,
-        "only {delivered} deliveries of {frames} frames"
-    );
-    assert_eq!(
-        s["rejected_frames_total"].as_u64().unwrap(),
-        delivered,
-        "world {} agents {:?}",
-        s["rejected_frames"],
-        s["agents"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|a| &a["rejected_by"])
-            .collect::<Vec<_>>()
-    );
-    // counted where they arrived: the world's action services, the agents' own services
-    let mut services: Vec<String> = s["rejected_frames"]
-        .as_object()
-        .unwrap()
-        .keys()
-        .cloned()
-        .collect();
-    for a in s["agents"].as_array().unwrap() {
-        services.extend(a["rejected_by"].as_object().unwrap().keys().cloned());
-    }
-    for want in [
-        "sim/agent/0/act",
-        "sim/agent/5/obs",
-        "sim/agent/1/demo_req",
-        "sim/agent/2/demo",
-        "sim/reports",
-        "sim/control",
-    ] {
-        assert!(
-            services.iter().any(|k| k.starts_with(want)),
-            "nothing counted on {want}: {services:?}"
-        );
-    }
-    let r = scratch(&format!("{name}-run"));
-    memas_ok(&[
-        "run",
-        "--missions",
-        missions,
-        "--seed",
-        "5",
-        "--out",
-        r.to_str().unwrap(),
-    ]);
-    assert_eq!(s["digest"], summary(&r)["digest"]);
-}
-
-#[test]
-fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothing() {
-    spray_every_service("spray", "3000", 5_000);
-}
-
-/// The figure: 100 000 frames (≈ 6 s of spraying). `cargo test --release -p
-/// memas-tests --test live -- --ignored`.
-#[test]
-#[ignore = "a stress run of ≈ 30 s; run with --ignored"]
-fn a_hundred_thousand_foreign_frames_change_nothing() {
-    spray_every_service("spray-100k", "12000", 100_000);
-}
-
 #[test]
 fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
     for mode in ["none", "memas", "ae", "ptl"] {
@@ -406,39 +299,4 @@ fn no_file_of_a_run_is_writable_by_other_users() {
         assert_eq!(mode & 0o022, 0, "{} is {:o}", f.display(), mode & 0o777);
     }
     assert!(child.wait_with_output().unwrap().status.success());
-}
-
-#[test]
-fn a_process_of_another_run_cannot_open_its_services() {
-    // it has the run's config (and so its prefix) but another run id: the services' attributes
-    // (run id, protocol version) refuse it
-    let d = scratch("other-run");
-    let (child, procs) =
-        launch_in_background(&["--missions", "3000", "--out", d.to_str().unwrap()]);
-    let run_id = procs["run_id"].as_str().unwrap().to_string();
-    wait_for_mission(&d, 1);
-    let spray = Command::new(bin("memas-spray"))
-        .args([
-            "--iox-config",
-            d.join("config/iceoryx2.toml").to_str().unwrap(),
-        ])
-        .args([
-            "--run-id", &run_id, "--as-run", "deadbeef", "--agents", "6", "--all",
-        ])
-        .args(["--frames", "68", "--pace-us", "0"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&spray.stderr);
-    assert_eq!(String::from_utf8_lossy(&spray.stdout).trim(), "0", "{err}");
-    assert!(
-        err.contains("68 sends refused") && err.contains("ncompatible"),
-        "{err}"
-    );
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(summary(&d)["rejected_frames_total"], 0);
 }

@@ -1,11 +1,14 @@
 //! `on_agent_crash = "restart"` (issue 7): a process of a live run killed with SIGKILL, the
 //! launcher starts every process again from the last complete set of checkpoints, and the
 //! run ends with the digest of a run that was never interrupted. With no restart left, the
-//! run stops with exit 3 naming the dead process.
+//! run stops with exit 3 naming the dead process; so does the default policy, `stop`, leaving
+//! nothing running and no shared memory behind.
 
 use std::process::Command;
 
-use memas_tests::{launch_in_background, memas_ok, scratch, summary, wait_for_mission};
+use memas_tests::{
+    alive, launch_in_background, memas_ok, scratch, shm_entries, summary, wait_for_mission,
+};
 
 const MISSIONS: &str = "600";
 
@@ -98,4 +101,42 @@ fn with_no_restart_left_the_run_stops_with_exit_3() {
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&d);
+}
+
+/// With the default policy (`stop`): exit 3, the message names the dead process and its pid,
+/// nothing of the run is left running and no `/dev/shm` entry of the run remains.
+fn stopped_naming(name: &str, victim: &str, named: &str) {
+    let d = scratch(name);
+    let (child, procs) =
+        launch_in_background(&["--missions", "1000000", "--out", d.to_str().unwrap()]);
+    let prefix = procs["prefix"].as_str().unwrap().to_string();
+    let list = procs["processes"].as_array().unwrap().clone();
+    wait_for_mission(&d, 5);
+    let pid = list.iter().find(|p| p["name"] == victim).unwrap()["pid"]
+        .as_u64()
+        .unwrap();
+    kill9(pid);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("error: ") && last.contains(named) && last.contains(&pid.to_string()),
+        "{err}"
+    );
+    for p in &list {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(shm_entries(&prefix), Vec::<String>::new());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_killed_predator_stops_the_run_with_exit_3_naming_it() {
+    stopped_naming("stop-predator", "predator-2", "predator 2");
+}
+
+#[test]
+fn a_killed_world_stops_the_run_with_exit_3_naming_it() {
+    stopped_naming("stop-world", "world", "world");
 }

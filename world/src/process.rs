@@ -848,3 +848,44 @@ pub fn load_scenario(path: &std::path::Path) -> Result<WorldScenario, String> {
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(sc)
 }
+
+#[cfg(test)]
+mod checkpoint_tests {
+    use super::*;
+
+    fn world() -> WorldNode {
+        let sc = WorldScenario {
+            navigators: 2,
+            predators: 1,
+            missions: 500,
+            ..WorldScenario::default()
+        };
+        WorldNode::new(sc, 7)
+    }
+
+    #[test]
+    fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
+        let dir = std::env::temp_dir().join(format!("memas-wckpt-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut w = world().with_checkpoints(dir.clone(), 100);
+        w.mission_index = 200;
+        w.refused = 3;
+        w.checkpoint();
+        assert!(w.fatal.is_none(), "{:?}", w.fatal);
+        let path = memas_bus::files::checkpoint_path(&dir, "world", 200);
+        let good = std::fs::read(&path).unwrap();
+        let r = world().restore(&good).unwrap();
+        assert_eq!(
+            (r.mission_index, r.refused, r.restored_at),
+            (200, 3, Some(200))
+        );
+        let mut bad = good.clone();
+        let k = bad.len() - 3;
+        bad[k] ^= 0x20;
+        let e = world().restore(&bad).err().unwrap();
+        assert!(e.contains("checksum"), "{e}");
+        let e = world().restore(&good[..good.len() / 2]).err().unwrap();
+        assert!(e.contains("truncated"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

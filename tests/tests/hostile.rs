@@ -1,0 +1,155 @@
+//! Hostile processes on a live run (issue 7): a stranger spraying malformed frames on every
+//! service, and a process of another run trying to open the run's services. In their own test
+//! binary, so that no other test's processes compete for the cores: the spray's count is exact
+//! only while every subscriber drains its queue between two rounds (see docs/reliability.md).
+
+use std::process::Command;
+
+use memas_tests::{bin, launch_in_background, memas_ok, scratch, summary, wait_for_mission};
+
+/// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
+/// `missions` missions; every delivery is counted as a rejection by the process it reached,
+/// under its service, and the digest is that of the undisturbed run.
+fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) {
+    let d = scratch(name);
+    let (child, procs) = launch_in_background(&[
+        "--missions",
+        missions,
+        "--seed",
+        "5",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    // spray once the world is running missions (its status says so), long before the end
+    wait_for_mission(&d, 1);
+    let spray = Command::new(bin("memas-spray"))
+        .args([
+            "--iox-config",
+            d.join("config/iceoryx2.toml").to_str().unwrap(),
+        ])
+        .args(["--run-id", &run_id, "--agents", "6", "--all"])
+        .args([
+            "--frames",
+            &frames.to_string(),
+            "--pace-us",
+            &pace_us.to_string(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        spray.status.success(),
+        "{}",
+        String::from_utf8_lossy(&spray.stderr)
+    );
+    let delivered: u64 = String::from_utf8_lossy(&spray.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    eprintln!("{frames} frames sprayed on every service: {delivered} deliveries");
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&d);
+    assert!(
+        delivered > frames as u64 / 2,
+        "only {delivered} deliveries of {frames} frames"
+    );
+    assert_eq!(
+        s["rejected_frames_total"].as_u64().unwrap(),
+        delivered,
+        "world {} agents {:?}",
+        s["rejected_frames"],
+        s["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| &a["rejected_by"])
+            .collect::<Vec<_>>()
+    );
+    // counted where they arrived: the world's action services, the agents' own services
+    let mut services: Vec<String> = s["rejected_frames"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    for a in s["agents"].as_array().unwrap() {
+        services.extend(a["rejected_by"].as_object().unwrap().keys().cloned());
+    }
+    for want in [
+        "sim/agent/0/act",
+        "sim/agent/5/obs",
+        "sim/agent/1/demo_req",
+        "sim/agent/2/demo",
+        "sim/reports",
+        "sim/control",
+    ] {
+        assert!(
+            services.iter().any(|k| k.starts_with(want)),
+            "nothing counted on {want}: {services:?}"
+        );
+    }
+    let r = scratch(&format!("{name}-run"));
+    memas_ok(&[
+        "run",
+        "--missions",
+        missions,
+        "--seed",
+        "5",
+        "--out",
+        r.to_str().unwrap(),
+    ]);
+    assert_eq!(s["digest"], summary(&r)["digest"]);
+}
+
+#[test]
+fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothing() {
+    spray_every_service("spray", "3000", 1_700, 10_000);
+}
+
+/// The issue's figure: 100 000 frames (≈ 6 s of spraying). `cargo test --release -p
+/// memas-tests --test hostile -- --ignored`.
+#[test]
+#[ignore = "a stress run of ≈ 30 s; run with --ignored"]
+fn a_hundred_thousand_foreign_frames_change_nothing() {
+    spray_every_service("spray-100k", "12000", 100_000, 2_000);
+}
+
+#[test]
+fn a_process_of_another_run_cannot_open_its_services() {
+    // it has the run's config (and so its prefix) but another run id: the services' attributes
+    // (run id, protocol version) refuse it
+    let d = scratch("other-run");
+    let (child, procs) =
+        launch_in_background(&["--missions", "3000", "--out", d.to_str().unwrap()]);
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    wait_for_mission(&d, 1);
+    let spray = Command::new(bin("memas-spray"))
+        .args([
+            "--iox-config",
+            d.join("config/iceoryx2.toml").to_str().unwrap(),
+        ])
+        .args([
+            "--run-id", &run_id, "--as-run", "deadbeef", "--agents", "6", "--all",
+        ])
+        .args(["--frames", "68", "--pace-us", "0"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&spray.stderr);
+    assert_eq!(String::from_utf8_lossy(&spray.stdout).trim(), "0", "{err}");
+    assert!(
+        err.contains("68 sends refused") && err.contains("ncompatible"),
+        "{err}"
+    );
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&d)["rejected_frames_total"], 0);
+}
