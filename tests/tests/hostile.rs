@@ -7,6 +7,16 @@ use std::process::Command;
 
 use memas_tests::{bin, launch_in_background, memas_ok, scratch, summary, wait_for_mission};
 
+/// `memas-spray` on every service of the 6-agent launch in `d` (its `processes.json` is `procs`).
+fn sprayer(d: &std::path::Path, procs: &serde_json::Value) -> Command {
+    let mut c = Command::new(bin("memas-spray"));
+    c.arg("--iox-config")
+        .arg(d.join("config/iceoryx2.toml"))
+        .args(["--run-id", procs["run_id"].as_str().unwrap()])
+        .args(["--agents", "6", "--all"]);
+    c
+}
+
 /// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
 /// `missions` missions; every delivery is counted as a rejection by the process it reached,
 /// under its service, and the digest is that of the undisturbed run.
@@ -20,21 +30,11 @@ fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) 
         "--out",
         d.to_str().unwrap(),
     ]);
-    let run_id = procs["run_id"].as_str().unwrap().to_string();
     // spray once the world is running missions (its status says so), long before the end
     wait_for_mission(&d, 1);
-    let spray = Command::new(bin("memas-spray"))
-        .args([
-            "--iox-config",
-            d.join("config/iceoryx2.toml").to_str().unwrap(),
-        ])
-        .args(["--run-id", &run_id, "--agents", "6", "--all"])
-        .args([
-            "--frames",
-            &frames.to_string(),
-            "--pace-us",
-            &pace_us.to_string(),
-        ])
+    let spray = sprayer(&d, &procs)
+        .args(["--frames", &frames.to_string()])
+        .args(["--pace-us", &pace_us.to_string()])
         .output()
         .unwrap();
     assert!(
@@ -126,17 +126,9 @@ fn a_process_of_another_run_cannot_open_its_services() {
     let d = scratch("other-run");
     let (child, procs) =
         launch_in_background(&["--missions", "3000", "--out", d.to_str().unwrap()]);
-    let run_id = procs["run_id"].as_str().unwrap().to_string();
     wait_for_mission(&d, 1);
-    let spray = Command::new(bin("memas-spray"))
-        .args([
-            "--iox-config",
-            d.join("config/iceoryx2.toml").to_str().unwrap(),
-        ])
-        .args([
-            "--run-id", &run_id, "--as-run", "deadbeef", "--agents", "6", "--all",
-        ])
-        .args(["--frames", "68", "--pace-us", "0"])
+    let spray = sprayer(&d, &procs)
+        .args(["--as-run", "deadbeef", "--frames", "68", "--pace-us", "0"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&spray.stderr);
