@@ -27,6 +27,11 @@ fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) 
         missions,
         "--seed",
         "5",
+        // a checkpoint's fsync can hold a process for tens of ms, long enough for the spray
+        // to fill a connection's queue and displace its own frames unread (never a genuine
+        // frame): the count is exact only without that pause
+        "--set",
+        "runtime.checkpoint_every=0",
         "--out",
         d.to_str().unwrap(),
     ]);
@@ -111,12 +116,12 @@ fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothi
     spray_every_service("spray", "3000", 1_700, 10_000);
 }
 
-/// The figure: 100 000 frames (≈ 6 s of spraying). `cargo test --release -p
+/// The figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round). `cargo test --release -p
 /// memas-tests --test hostile -- --ignored`.
 #[test]
-#[ignore = "a stress run of ≈ 30 s; run with --ignored"]
+#[ignore = "a stress run of ≈ 2 min; run with --ignored"]
 fn a_hundred_thousand_foreign_frames_change_nothing() {
-    spray_every_service("spray-100k", "12000", 100_000, 2_000);
+    spray_every_service("spray-100k", "25000", 100_000, 5_000);
 }
 
 #[test]
