@@ -91,28 +91,22 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
         .expect("defaults serialise")
         .parse()
         .expect("defaults parse");
+    // apply the overrides one by one, so that a value of the wrong type or an unknown
+    // variant is reported with the key that brought it
+    let base_ok = toml::Value::Table(table.clone())
+        .try_into::<Scenario>()
+        .is_ok();
     for o in overrides {
-        let (key, raw) = o
-            .split_once('=')
-            .ok_or_else(|| Failure::Config(format!("--set {o}: expected KEY=VALUE")))?;
-        let parts: Vec<&str> = key.trim().split('.').collect();
-        let mut k = &known;
-        for (d, p) in parts.iter().enumerate() {
-            match k.get(*p) {
-                Some(toml::Value::Table(t)) if d + 1 < parts.len() => k = t,
-                Some(v) if d + 1 == parts.len() && !v.is_table() => {}
-                _ => return Err(Failure::Config(format!("--set {key}: unknown key `{key}`"))),
+        apply_override(&mut table, &known, o)?;
+        if base_ok {
+            if let Err(e) = toml::Value::Table(table.clone()).try_into::<Scenario>() {
+                let key = o.split_once('=').map_or(o.as_str(), |(k, _)| k.trim());
+                return Err(Failure::Config(format!(
+                    "--set {o}: `{key}`: {}",
+                    e.message()
+                )));
             }
         }
-        let mut t = &mut table;
-        for p in &parts[..parts.len() - 1] {
-            t = t
-                .entry(p.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-                .as_table_mut()
-                .ok_or_else(|| Failure::Config(format!("--set {key}: `{p}` is not a table")))?;
-        }
-        t.insert(parts[parts.len() - 1].to_string(), parse_value(raw.trim()));
     }
     let sc: Scenario = toml::Value::Table(table)
         .try_into()
@@ -216,6 +210,32 @@ impl Scenario {
     }
 }
 
+/// Apply one `--set KEY=VALUE` to `table`; `known` is the schema's every key.
+fn apply_override(table: &mut toml::Table, known: &toml::Table, o: &str) -> Result<(), Failure> {
+    let (key, raw) = o
+        .split_once('=')
+        .ok_or_else(|| Failure::Config(format!("--set {o}: expected KEY=VALUE")))?;
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let mut k = known;
+    for (d, p) in parts.iter().enumerate() {
+        match k.get(*p) {
+            Some(toml::Value::Table(t)) if d + 1 < parts.len() => k = t,
+            Some(v) if d + 1 == parts.len() && !v.is_table() => {}
+            _ => return Err(Failure::Config(format!("--set {key}: unknown key `{key}`"))),
+        }
+    }
+    let mut t = table;
+    for p in &parts[..parts.len() - 1] {
+        t = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| Failure::Config(format!("--set {key}: `{p}` is not a table")))?;
+    }
+    t.insert(parts[parts.len() - 1].to_string(), parse_value(raw.trim()));
+    Ok(())
+}
+
 /// The resolved scenario of a run folder: a launch or run keeps it in `config/scenario.toml`,
 /// an experiment's run in `done.json`.
 pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
@@ -245,6 +265,22 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_set_value_the_schema_refuses_names_its_key() {
+        for (set, key) in [
+            ("navigator.social=foo", "`navigator.social`"),
+            ("field.size=x", "`field.size`"),
+            ("on_agent_crash=rstart", "`on_agent_crash`"),
+        ] {
+            let e = resolve(None, &["navigators=4".to_string(), set.to_string()])
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.starts_with(&format!("--set {set}: {key}: ")), "{e}");
+        }
+        assert!(resolve(None, &["on_agent_crash=restart".to_string()]).is_ok());
+    }
 
     #[test]
     fn the_default_scenario_parses_and_overrides_apply() {
