@@ -410,13 +410,10 @@ impl AgentNode {
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Obs(self.index as u32);
-        let (h, m) = match decode::<messages::Obs>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
+        let Some((h, m)) = self.admit::<messages::Obs>(topic, Kind::Obs, bytes, |s| s == WORLD)
+        else {
+            return;
         };
-        if let Some(why) = foreign(&h, self.run_id, Kind::Obs, |s| s == WORLD) {
-            return self.reject(topic, why);
-        }
         let last = self
             .waiting
             .as_ref()
@@ -582,15 +579,14 @@ impl AgentNode {
     }
 
     fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let topic = Topic::Reports;
-        let (h, r) = match decode::<messages::Report>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
-        };
         let agents = self.agents;
-        if let Some(why) = foreign(&h, self.run_id, Kind::Report, |s| (s as usize) < agents) {
-            return self.reject(topic, why);
-        }
+        let Some((h, r)) =
+            self.admit::<messages::Report>(Topic::Reports, Kind::Report, bytes, |s| {
+                (s as usize) < agents
+            })
+        else {
+            return;
+        };
         let j = h.sender as usize;
         // predators' reports are for the world only
         if j < self.navigators {
@@ -603,15 +599,12 @@ impl AgentNode {
     }
 
     fn on_tuples(&mut self, bytes: &[u8], out: &mut Outbox) {
-        let topic = Topic::Ptl;
-        let (h, t) = match decode::<messages::Tuples>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
-        };
         let navigators = self.navigators;
-        if let Some(why) = foreign(&h, self.run_id, Kind::Tuples, |s| (s as usize) < navigators) {
-            return self.reject(topic, why);
-        }
+        let Some((h, t)) = self.admit::<messages::Tuples>(Topic::Ptl, Kind::Tuples, bytes, |s| {
+            (s as usize) < navigators
+        }) else {
+            return;
+        };
         let j = h.sender;
         if j as usize == self.index {
             return; // our own broadcast
@@ -676,15 +669,13 @@ impl AgentNode {
 
     fn on_demo_request(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::DemoReq(self.index as u32);
-        let (h, r) = match decode::<messages::DemoRequest>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
-        };
         let (navigators, me) = (self.navigators, self.index);
         let student = |s: u32| (s as usize) < navigators && s as usize != me;
-        if let Some(why) = foreign(&h, self.run_id, Kind::DemoRequest, student) {
-            return self.reject(topic, why);
-        }
+        let Some((h, r)) =
+            self.admit::<messages::DemoRequest>(topic, Kind::DemoRequest, bytes, student)
+        else {
+            return;
+        };
         if r.teacher as usize != self.index || r.state.len() != StateLayout::adapted().len() {
             return self.reject(topic, "invalid");
         }
@@ -694,14 +685,12 @@ impl AgentNode {
 
     fn on_demo(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Demo(self.index as u32);
-        let (h, d) = match decode::<messages::Demo>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
-        };
         let navigators = self.navigators;
-        if let Some(why) = foreign(&h, self.run_id, Kind::Demo, |s| (s as usize) < navigators) {
-            return self.reject(topic, why);
-        }
+        let Some((_, d)) =
+            self.admit::<messages::Demo>(topic, Kind::Demo, bytes, |s| (s as usize) < navigators)
+        else {
+            return;
+        };
         let Some((corr, asked)) = self.awaiting else {
             return self.reject(topic, "unexpected");
         };
@@ -737,6 +726,30 @@ impl AgentNode {
             Ok(_) => self.reject(Topic::Control, "sender"),
             Err(e) => self.reject(Topic::Control, e.reason()),
         }
+    }
+
+    /// Decode a frame of `kind` received on `topic` and check it is for this agent (this run,
+    /// that kind, a sender allowed on the service); otherwise count it under its reason and
+    /// give `None`.
+    fn admit<T: serde::de::DeserializeOwned>(
+        &mut self,
+        topic: Topic,
+        kind: Kind,
+        bytes: &[u8],
+        sender_ok: impl Fn(u32) -> bool,
+    ) -> Option<(Header, T)> {
+        let (h, body) = match decode::<T>(bytes) {
+            Ok(x) => x,
+            Err(e) => {
+                self.reject(topic, e.reason());
+                return None;
+            }
+        };
+        if let Some(why) = foreign(&h, self.run_id, kind, sender_ok) {
+            self.reject(topic, why);
+            return None;
+        }
+        Some((h, body))
     }
 
     /// Count a dropped frame under its service and reason (DESIGN.md invariant 5).
