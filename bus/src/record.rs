@@ -287,9 +287,12 @@ mod tests {
     }
 
     fn written(frames: &[(Topic, Vec<u8>)]) -> Vec<u8> {
-        let dir = std::env::temp_dir().join(format!("memas-log-{}", std::process::id()));
+        // one folder per call: the tests run in parallel, and each removes its folder
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let k = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("memas-log-{}-{k}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join(format!("{}.log", frames.len()));
+        let p = dir.join("test.log");
         {
             let mut w = LogWriter::create(&p, &LogHeader::new("7", "navigator-1")).unwrap();
             for (t, f) in frames {
