@@ -64,19 +64,28 @@ pub fn write_checkpoint(
 ) -> std::io::Result<()> {
     fs::create_dir_all(dir)?;
     write_atomic(&checkpoint_path(dir, label, mission), bytes)?;
-    let prefix = format!("{label}-");
-    for e in fs::read_dir(dir)?.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        let Some(m) = name
-            .strip_prefix(&prefix)
-            .and_then(|r| r.strip_suffix(".ckpt"))
-            .and_then(|m| m.parse::<u64>().ok())
-        else {
-            continue;
-        };
+    for m in checkpoint_missions(dir, label) {
         if m < keep_from {
-            let _ = fs::remove_file(e.path());
+            let _ = fs::remove_file(checkpoint_path(dir, label, m));
         }
     }
     Ok(())
+}
+
+/// The missions process `label` has a checkpoint of in `dir` (the inverse of
+/// [`checkpoint_path`]); empty when there is no such folder.
+pub fn checkpoint_missions(dir: &Path, label: &str) -> std::collections::BTreeSet<u64> {
+    let prefix = format!("{label}-");
+    fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            name.strip_prefix(&prefix)?
+                .strip_suffix(".ckpt")?
+                .parse::<u64>()
+                .ok()
+        })
+        .collect()
 }

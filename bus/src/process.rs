@@ -55,7 +55,7 @@ impl ProcessArgs {
     }
 
     /// The bytes of this process's checkpoint to resume from, if it resumes.
-    pub fn resume_bytes(&self, label: &str) -> Result<Option<Vec<u8>>, String> {
+    fn resume_bytes(&self, label: &str) -> Result<Option<Vec<u8>>, String> {
         let (Some(m), Some(dir)) = (self.resume, self.checkpoints.as_ref()) else {
             return Ok(None);
         };
@@ -64,9 +64,7 @@ impl ProcessArgs {
             .map(Some)
             .map_err(|e| format!("{}: {e}", p.display()))
     }
-}
 
-impl ProcessArgs {
     pub fn run_id_u64(&self) -> Result<u64, BusError> {
         parse_run_id(&self.run_id)
     }

@@ -417,14 +417,22 @@ pub fn write_run_config(
     Ok((cfg, iox_path))
 }
 
-/// Launch every node of `sc` as its own process and supervise them (issue 3 item 4).
+/// The labels of a run's processes, in node order: `world`, then every agent
+/// (`navigator-0`, …, `predator-0`, …) — the names of their logs, message logs and
+/// checkpoints.
+pub fn process_labels(sc: &Scenario) -> Vec<String> {
+    std::iter::once("world".to_string())
+        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
+        .collect()
+}
+
 /// The message log of process `label` in a run folder (`memas launch --record`).
 pub fn log_path(dir: &Path, label: &str) -> PathBuf {
     dir.join("record").join(format!("{label}.log"))
 }
 
-/// Run `sc` as one OS process per node in `dir`; with `record`, every process writes the
-/// frames it publishes to [`log_path`].
+/// Launch every node of `sc` as its own process in `dir` and supervise them (issue 3 item 4);
+/// with `record`, every process writes the frames it publishes to [`log_path`].
 pub fn launch(
     sc: &Scenario,
     dir: &Path,
@@ -474,9 +482,7 @@ pub fn launch(
     let result_path = dir.join("world-result.json");
     let ckpt_dir = dir.join("ckpt");
     let every = sc.runtime.checkpoint_every;
-    let labels: Vec<String> = std::iter::once("world".to_string())
-        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
-        .collect();
+    let labels = process_labels(sc);
     // every process of the run, going on from the checkpoints of mission `resume` if given
     let spawn_all =
         |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
@@ -731,24 +737,9 @@ fn stop_all(procs: &mut [Proc]) {
 /// The newest mission for which every process of the run (`labels`) has a checkpoint in
 /// `dir`: a crash between two processes' writes leaves an incomplete newest set.
 pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
-    let missions = |label: &str| -> std::collections::BTreeSet<u64> {
-        let prefix = format!("{label}-");
-        std::fs::read_dir(dir)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .filter_map(|e| {
-                let name = e.file_name().to_string_lossy().to_string();
-                name.strip_prefix(&prefix)?
-                    .strip_suffix(".ckpt")?
-                    .parse::<u64>()
-                    .ok()
-            })
-            .collect()
-    };
-    let mut common = missions(&labels[0]);
+    let mut common = memas_bus::files::checkpoint_missions(dir, &labels[0]);
     for l in &labels[1..] {
-        let m = missions(l);
+        let m = memas_bus::files::checkpoint_missions(dir, l);
         common.retain(|x| m.contains(x));
     }
     common.into_iter().next_back()

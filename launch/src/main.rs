@@ -687,16 +687,13 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
         let bar = Some(live::bar_callback(&progress));
         if a.record {
             std::fs::create_dir_all(dir.join("record")).map_err(|e| Failure::Io(e.to_string()))?;
-            let mut sinks = (0..=sc.agents())
-                .map(|k| {
-                    let label = match k {
-                        0 => "world".to_string(),
-                        k => memas_world::process::agent_label(sc.navigators, k - 1),
-                    };
-                    let p = live::log_path(&dir, &label);
+            let mut sinks = live::process_labels(&sc)
+                .iter()
+                .map(|label| {
+                    let p = live::log_path(&dir, label);
                     memas_bus::record::LogWriter::create(
                         &p,
-                        &memas_bus::record::LogHeader::new(&run_id, &label),
+                        &memas_bus::record::LogHeader::new(&run_id, label),
                     )
                     .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
                 })

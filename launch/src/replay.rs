@@ -13,11 +13,10 @@ use std::path::Path;
 use memas_bus::messages::{decode_any, Kind, TIMING_KINDS, VOLATILE_FIELDS};
 use memas_bus::record::{read_log, Log};
 use memas_bus::{decode_header, Topic};
-use memas_world::process::agent_label;
 use memas_world::{NavigatorResult, Outcome};
 use serde_json::Value;
 
-use crate::live::{blocks, log_path, run_in_process_recorded};
+use crate::live::{blocks, log_path, process_labels, run_in_process_recorded};
 use crate::scenario::{check_files, load_run_scenario};
 use crate::Failure;
 
@@ -95,9 +94,7 @@ impl ReplayReport {
 pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     let sc = load_run_scenario(run_dir)?;
     check_files(&sc)?;
-    let labels: Vec<String> = std::iter::once("world".to_string())
-        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
-        .collect();
+    let labels = process_labels(&sc);
     let mut logs: Vec<Log> = Vec::new();
     for l in &labels {
         let p = log_path(run_dir, l);
