@@ -361,8 +361,7 @@ impl AgentNode {
     }
 
     fn report(&self, mission: u64, out: &mut Outbox) {
-        let peak_rss_kib =
-            memas_bus::process::proc_stats(std::process::id() as u64).map_or(0, |s| s.peak_rss_kib);
+        let peak_rss_kib = memas_bus::process::own_peak_rss_kib();
         let body = match &self.brain {
             Brain::Navigator(n) => messages::Report {
                 fitness: n.fitness(),

@@ -211,18 +211,27 @@ pub fn proc_stats(pid: u64) -> Option<ProcStats> {
     let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
     let ticks = |k: usize| rest.get(k - 3).and_then(|v| v.parse::<u64>().ok());
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kib = |key: &str| {
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix(key))
-            .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
-            .unwrap_or(0)
-    };
     Some(ProcStats {
         cpu_ticks: ticks(14)? + ticks(15)?,
-        rss_kib: kib("VmRSS:"),
-        peak_rss_kib: kib("VmHWM:"),
+        rss_kib: kib_field(&status, "VmRSS:").unwrap_or(0),
+        peak_rss_kib: kib_field(&status, "VmHWM:").unwrap_or(0),
     })
+}
+
+/// The peak resident memory of this process (VmHWM), KiB; 0 if /proc cannot say. Cheaper than
+/// [`proc_stats`] (one file): the agents report it at every mission end.
+pub fn own_peak_rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| kib_field(&s, "VmHWM:"))
+        .unwrap_or(0)
+}
+
+/// The value of the `key` line (`VmHWM:   1234 kB`) of a /proc key-value file, KiB.
+fn kib_field(text: &str, key: &str) -> Option<u64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
 }
 
 /// The proportional set size of process `pid` (`Pss` of /proc/<pid>/smaps_rollup), KiB: its
@@ -230,9 +239,7 @@ pub fn proc_stats(pid: u64) -> Option<ProcStats> {
 /// sum over the processes of a run is the memory the run really holds.
 pub fn pss_kib(pid: u64) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-    s.lines()
-        .find_map(|l| l.strip_prefix("Pss:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+    kib_field(&s, "Pss:")
 }
 
 /// The kernel's clock ticks per second (`_SC_CLK_TCK`, the unit of [`ProcStats::cpu_ticks`]).
@@ -264,6 +271,7 @@ mod tests {
         assert_ne!(busy, 1);
         let s = proc_stats(std::process::id() as u64).expect("/proc of this process");
         assert!(s.rss_kib > 0 && s.peak_rss_kib >= s.rss_kib, "{s:?}");
+        assert!(own_peak_rss_kib() >= s.peak_rss_kib, "{s:?}");
         assert!(clock_ticks_per_second() >= 10);
         assert_eq!(proc_stats(u32::MAX as u64), None);
         let pss = pss_kib(std::process::id() as u64).expect("smaps_rollup of this process");

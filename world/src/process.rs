@@ -420,8 +420,7 @@ impl WorldNode {
                 (Some(a), None) => a.elapsed().as_secs_f64(),
                 _ => 0.0,
             },
-            peak_rss_kib: memas_bus::process::proc_stats(std::process::id() as u64)
-                .map_or(0, |s| s.peak_rss_kib),
+            peak_rss_kib: memas_bus::process::own_peak_rss_kib(),
         }
     }
 
