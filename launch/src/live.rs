@@ -179,6 +179,15 @@ pub fn blocks(results: &[Vec<NavigatorResult>]) -> Vec<(usize, [f64; 5])> {
         .collect()
 }
 
+/// Per-service rejection counts (`Report/Status.rejected_by`) as a JSON object.
+pub fn rejected_json(entries: &[(String, u64)]) -> serde_json::Value {
+    entries
+        .iter()
+        .map(|(k, v)| (k.clone(), json!(v)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
 /// Write `summary.json`, `blocks.csv` and `success.svg/png` of a run into `dir`.
 pub fn write_run_outputs(
     dir: &Path,
@@ -209,7 +218,7 @@ pub fn write_run_outputs(
                 "demos_received": rep.map(|x| x.demos_received),
                 "demos_served": rep.map(|x| x.demos_served),
                 "rejected_frames": rep.map(|x| x.rejected_frames),
-                "rejected_by": rep.map(|x| x.rejected_by.iter().cloned().collect::<std::collections::BTreeMap<String, u64>>()),
+                "rejected_by": rep.map(|x| rejected_json(&x.rejected_by)),
                 "tuples_merged": rep.map(|x| x.tuples_merged),
                 "aq": rep.map(|x| x.aq),
                 "predictions": rep.map(|x| x.predictions),
@@ -819,7 +828,8 @@ fn describe_status(st: std::process::ExitStatus) -> String {
     }
 }
 
-fn last_line(p: &Path) -> String {
+/// The last non-empty line of the file at `p` (a process's log), or "".
+pub(crate) fn last_line(p: &Path) -> String {
     std::fs::read_to_string(p)
         .ok()
         .and_then(|s| {

@@ -84,7 +84,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             "demos_served": st.map(|s| s.demos_served).or_else(|| finished.as_ref().and_then(|f| f["demos_served"].as_u64())),
             "demos_received": st.map(|s| s.demos_received).or_else(|| finished.as_ref().and_then(|f| f["demos_received"].as_u64())),
             "rejected_frames": st.map(|s| s.rejected_frames),
-            "rejected_by": st.map(|s| json!(s.rejected_by.iter().cloned().collect::<std::collections::BTreeMap<String, u64>>())),
+            "rejected_by": st.map(|s| crate::live::rejected_json(&s.rejected_by)),
             "confidences": st.map(|s| json!(s.confidences)).or_else(|| finished.as_ref().map(|f| f["confidences"].clone())),
             "cpu_ticks": stats.map(|s| s.cpu_ticks),
             "rss_kib": stats.map(|s| s.rss_kib),

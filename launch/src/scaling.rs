@@ -127,13 +127,7 @@ fn run_one(exe: &Path, cmd: &str, n: usize, o: &Options, dir: &Path) -> Result<V
         .status()
         .map_err(io)?;
     if !st.success() {
-        let last = std::fs::read_to_string(&log)
-            .unwrap_or_default()
-            .lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
-            .unwrap_or("")
-            .to_string();
+        let last = crate::live::last_line(&log);
         return Err(Failure::Io(format!(
             "memas {cmd} with {n} agents failed ({st}): {last} (log {})",
             log.display()
