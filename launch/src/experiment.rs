@@ -400,7 +400,7 @@ fn scenario_for(
 
 /// A run already finished under `dir` with this scenario (resumption), if any.
 pub(crate) fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
-    let done: Value = serde_json::from_slice(&std::fs::read(dir.join("done.json")).ok()?).ok()?;
+    let done = crate::output::read_json(&dir.join("done.json"))?;
     if !crate::scenario::same_scenario(done["scenario"].as_str()?, sc) {
         return None;
     }

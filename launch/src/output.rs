@@ -6,6 +6,12 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 pub use memas_bus::files::write_atomic;
 
+/// The JSON file at `path`, or `None` when it is missing or not JSON (a run that has not
+/// written it yet, or was stopped before).
+pub fn read_json(path: &std::path::Path) -> Option<serde_json::Value> {
+    serde_json::from_slice(&fs::read(path).ok()?).ok()
+}
+
 /// `YYYYMMDDTHHMMSSZ` for the current UTC time.
 pub fn utc_stamp() -> String {
     let secs = SystemTime::now()

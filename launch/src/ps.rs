@@ -51,9 +51,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             }
         }
     }
-    let summary: Option<Value> = std::fs::read(dir.join("summary.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok());
+    let summary = crate::output::read_json(&dir.join("summary.json"));
     let mut out = Vec::new();
     for p in &list {
         let name = p["name"].as_str().unwrap_or("?").to_string();

@@ -150,9 +150,7 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
 
     // a run that stopped early (a killed process) wrote no summary; its logs end where each
     // process stopped, which is no mismatch
-    let summary: Option<Value> = std::fs::read(run_dir.join("summary.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok());
+    let summary = crate::output::read_json(&run_dir.join("summary.json"));
     let finished = summary.is_some();
     let mut frames = 0u64;
     let mut streams = 0usize;

@@ -99,10 +99,7 @@ fn reusable(dir: &Path, missions: u64, seed: u64) -> Option<Value> {
 fn load_summary(dir: &Path) -> Result<Value, Failure> {
     let b = std::fs::read(dir.join("summary.json")).map_err(|e| Failure::Io(e.to_string()))?;
     let mut s: Value = serde_json::from_slice(&b).map_err(|e| Failure::Io(e.to_string()))?;
-    if let Some(p) = std::fs::read(dir.join("processes.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
-    {
+    if let Some(p) = crate::output::read_json(&dir.join("processes.json")) {
         s["peak_pss_total_kib"] = p["peak_pss_total_kib"].clone();
     }
     Ok(s)

@@ -244,15 +244,12 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
         std::fs::read_to_string(&cfg).map_err(|e| Failure::Io(format!("{}: {e}", cfg.display())))?
     } else {
         let done = run_dir.join("done.json");
-        let v: serde_json::Value = std::fs::read(&done)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .ok_or_else(|| {
-                Failure::Config(format!(
-                    "{}: not a run folder (no config/scenario.toml or done.json)",
-                    run_dir.display()
-                ))
-            })?;
+        let v = crate::output::read_json(&done).ok_or_else(|| {
+            Failure::Config(format!(
+                "{}: not a run folder (no config/scenario.toml or done.json)",
+                run_dir.display()
+            ))
+        })?;
         v["scenario"]
             .as_str()
             .ok_or_else(|| Failure::Config(format!("{}: no scenario", done.display())))?
