@@ -58,7 +58,7 @@ pub struct AgentNode {
     fatal: Option<String>,
     saved: bool,
     /// Where and how often to checkpoint, and the mission restored from (not written again).
-    checkpoints: Option<(std::path::PathBuf, u64)>,
+    checkpoints: Option<memas_bus::files::CheckpointPlan>,
     restored_at: Option<u64>,
     /// An observation has come since this process started: the world has its hello (until
     /// then the hello is repeated; a restored agent has an `at` but no observation yet).
@@ -212,9 +212,7 @@ impl AgentNode {
 
     /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
     pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
-        if every > 0 {
-            self.checkpoints = Some((dir, every));
-        }
+        self.checkpoints = memas_bus::files::CheckpointPlan::new(dir, every);
         self
     }
 
@@ -259,12 +257,13 @@ impl AgentNode {
 
     /// Write the checkpoint of mission `m` (about to start) when one is due.
     fn checkpoint(&mut self, m: u64) {
-        let Some((dir, every)) = self.checkpoints.clone() else {
+        let Some(plan) = self
+            .checkpoints
+            .as_ref()
+            .filter(|p| p.due(m, self.restored_at))
+        else {
             return;
         };
-        if m == 0 || m % every != 0 || self.restored_at == Some(m) {
-            return;
-        }
         let brain = match &self.brain {
             Brain::Navigator(n) => {
                 BrainOut::Navigator(n, n.predictor.as_ref().map(|p| Box::new(p.state())))
@@ -292,14 +291,8 @@ impl AgentNode {
                 .collect(),
         };
         let label = agent_label(self.navigators, self.index);
-        let r = memas_bus::seal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c)
-            .map_err(|e| e.to_string())
-            .and_then(|b| {
-                memas_bus::files::write_checkpoint(&dir, &label, m, m.saturating_sub(every), &b)
-                    .map_err(|e| format!("{}: {e}", dir.display()))
-            });
-        if let Err(e) = r {
-            self.fatal = Some(format!("checkpoint of mission {m}: {e}"));
+        if let Err(e) = plan.write(&label, m, AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c) {
+            self.fatal = Some(e);
         }
     }
 

@@ -89,3 +89,40 @@ pub fn checkpoint_missions(dir: &Path, label: &str) -> std::collections::BTreeSe
         })
         .collect()
 }
+
+/// Where and how often a process checkpoints: the schedule and the write both nodes share.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CheckpointPlan {
+    pub dir: std::path::PathBuf,
+    /// Every this many missions (> 0).
+    pub every: u64,
+}
+
+impl CheckpointPlan {
+    /// `None` for `every` = 0 (never).
+    pub fn new(dir: std::path::PathBuf, every: u64) -> Option<CheckpointPlan> {
+        (every > 0).then_some(CheckpointPlan { dir, every })
+    }
+
+    /// Is a checkpoint due at the start of mission `m`? Not at 0, and not again at the
+    /// mission the process was restored from.
+    pub fn due(&self, m: u64, restored_at: Option<u64>) -> bool {
+        m > 0 && m % self.every == 0 && restored_at != Some(m)
+    }
+
+    /// Seal `state` (tag, version) and write it as `label`'s checkpoint of mission `m`,
+    /// keeping the set before it.
+    pub fn write<T: serde::Serialize>(
+        &self,
+        label: &str,
+        m: u64,
+        tag: [u8; 4],
+        version: u16,
+        state: &T,
+    ) -> Result<(), String> {
+        let b = crate::codec::seal(tag, version, state)
+            .map_err(|e| format!("checkpoint of mission {m}: {e}"))?;
+        write_checkpoint(&self.dir, label, m, m.saturating_sub(self.every), &b)
+            .map_err(|e| format!("checkpoint of mission {m}: {}: {e}", self.dir.display()))
+    }
+}

@@ -231,7 +231,7 @@ pub struct WorldNode {
     loop_clock: (Option<std::time::Instant>, Option<std::time::Instant>),
     agent_steps: u64,
     /// Where and how often to checkpoint, and the mission restored from (not written again).
-    checkpoints: Option<(std::path::PathBuf, u64)>,
+    checkpoints: Option<memas_bus::files::CheckpointPlan>,
     restored_at: Option<u64>,
     fatal: Option<String>,
 }
@@ -300,11 +300,9 @@ impl WorldNode {
 
     /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
     pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
-        if every > 0 {
-            if self.digest.log().is_none() && self.digest.steps() == 0 {
-                self.digest = RunDigest::keeping_log();
-            }
-            self.checkpoints = Some((dir, every));
+        self.checkpoints = memas_bus::files::CheckpointPlan::new(dir, every);
+        if self.checkpoints.is_some() && self.digest.log().is_none() && self.digest.steps() == 0 {
+            self.digest = RunDigest::keeping_log();
         }
         self
     }
@@ -339,13 +337,14 @@ impl WorldNode {
 
     /// Write the checkpoint of the mission about to begin, when one is due.
     fn checkpoint(&mut self) {
-        let Some((dir, every)) = self.checkpoints.clone() else {
+        let m = self.mission_index;
+        let Some(plan) = self
+            .checkpoints
+            .as_ref()
+            .filter(|p| p.due(m, self.restored_at))
+        else {
             return;
         };
-        let m = self.mission_index;
-        if m == 0 || m % every != 0 || self.restored_at == Some(m) {
-            return;
-        }
         let c = WorldCheckpoint {
             mission_index: m,
             rng: self.rng.clone(),
@@ -358,14 +357,8 @@ impl WorldNode {
             refused: self.refused,
             agent_steps: self.agent_steps,
         };
-        let r = memas_bus::seal(WORLD_CKPT_TAG, WORLD_CKPT_VERSION, &c)
-            .map_err(|e| e.to_string())
-            .and_then(|b| {
-                memas_bus::files::write_checkpoint(&dir, "world", m, m.saturating_sub(every), &b)
-                    .map_err(|e| format!("{}: {e}", dir.display()))
-            });
-        if let Err(e) = r {
-            self.fatal = Some(format!("checkpoint of mission {m}: {e}"));
+        if let Err(e) = plan.write("world", m, WORLD_CKPT_TAG, WORLD_CKPT_VERSION, &c) {
+            self.fatal = Some(e);
         }
     }
 
