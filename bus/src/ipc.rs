@@ -227,9 +227,17 @@ impl IpcTransport {
                 let ps = match ps {
                     Ok(p) => p,
                     Err(e) => {
+                        use iceoryx2::service::builder::publish_subscribe::{
+                            PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+                        };
                         last = format!("{e:?}");
                         // another run's service (or another protocol): retrying cannot help
-                        if last.contains("IncompatibleAttributes") {
+                        if matches!(
+                            e,
+                            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                                PublishSubscribeOpenError::IncompatibleAttributes
+                            )
+                        ) {
                             break;
                         }
                         continue;
