@@ -9,10 +9,10 @@ use memas_world::{Action, ActionSet, Observation, Outcome, Snapshot, StateLayout
 
 use crate::falcon::Falcon;
 use crate::learner::{Learner, LearnerKind, QLearner};
-use crate::memetic::{fitness, meme_selection, meme_variation};
+use crate::memetic::{fitness, meme_selection, meme_variation, meme_varies};
 use crate::mlp::BpQ;
 use crate::prediction::{Asker, Predictor};
-use crate::scenario::{NavigatorSpec, Social};
+use crate::scenario::{NavigatorSpec, Social, Variation};
 use crate::td::{greedy, TdAgent};
 
 /// What a navigator does with an observation.
@@ -246,12 +246,21 @@ impl Navigator {
             if self.spec.social == Social::Memas {
                 let within = ActionSet::from_bits(allowed.bits() & valid.bits());
                 let pool = if within.contains(demo) { within } else { valid };
-                meme_variation(
-                    demo,
-                    pool,
-                    self.spec.variation_prob,
-                    &mut self.variation_rng,
-                )
+                match self.spec.variation {
+                    Variation::Uniform => meme_variation(
+                        demo,
+                        pool,
+                        self.spec.variation_prob,
+                        &mut self.variation_rng,
+                    ),
+                    Variation::Own => {
+                        if meme_varies(self.spec.variation_prob, &mut self.variation_rng) {
+                            self.td.choose(&state, pool).unwrap_or(demo)
+                        } else {
+                            demo
+                        }
+                    }
+                }
             } else {
                 demo
             }
@@ -335,6 +344,39 @@ mod tests {
         let a = n2.on_demo(Action::LEFT, ActionSet::ALL).unwrap();
         assert!(ActionSet::ALL.contains(a));
         assert_eq!(n2.counters.demos_received, 1);
+    }
+
+    #[test]
+    fn own_variation_hands_the_step_to_the_students_own_choice() {
+        let peers = [0.5, 0.2, 0.1].map(|fitness| Peer {
+            fitness,
+            ..Peer::default()
+        });
+        let ask = |seed: u64, spec: NavigatorSpec| {
+            let mut n = Navigator::new(2, seed, &StateLayout::adapted(), spec);
+            n.begin_mission(1, &peers);
+            let o = obs(true, ActionSet::ALL);
+            assert_eq!(n.observe(&o, None).0, Decision::Ask { teacher: 0 });
+            (n, o)
+        };
+        for seed in 0..50 {
+            let spec = NavigatorSpec {
+                variation: Variation::Own,
+                variation_prob: 1.0,
+                ..NavigatorSpec::default()
+            };
+            let (mut n, o) = ask(seed, spec);
+            let own = n.td.clone().choose(&o.state, ActionSet::ALL);
+            assert_eq!(n.on_demo(Action::LEFT, ActionSet::ALL), own);
+        }
+        // never varied: the demonstration itself
+        let spec = NavigatorSpec {
+            variation: Variation::Own,
+            variation_prob: 0.0,
+            ..NavigatorSpec::default()
+        };
+        let (mut n, _) = ask(1, spec);
+        assert_eq!(n.on_demo(Action::LEFT, ActionSet::ALL), Some(Action::LEFT));
     }
 
     #[test]

@@ -31,13 +31,19 @@ pub fn meme_variation(
     variation_prob: f64,
     rng: &mut impl Rng,
 ) -> Action {
-    if !valid.is_empty() && rng.random::<f64>() < variation_prob {
+    if !valid.is_empty() && meme_varies(variation_prob, rng) {
         valid
             .nth(rng.random_range(0..valid.len()))
             .unwrap_or(action)
     } else {
         action
     }
+}
+
+/// Whether a demonstration is varied this time: one draw from the student's variation
+/// stream, true with probability `variation_prob`.
+pub fn meme_varies(variation_prob: f64, rng: &mut impl Rng) -> bool {
+    rng.random::<f64>() < variation_prob
 }
 
 /// Fitness: the success rate over the window of recent missions (or since the start).

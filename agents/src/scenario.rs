@@ -25,6 +25,23 @@ pub enum Social {
     Ptl,
 }
 
+/// What meme variation replaces a demonstrated action with (Alg. 1 line 8, Alg. 3 line 12;
+/// docs/results/fig4.md "Meme variation" for the evidence behind the default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Variation {
+    /// The student's own ε-greedy choice over the actions the teacher's prediction kept:
+    /// Alg. 1 performs the student's internal evolution at every step (line 5) and Alg. 3
+    /// line 13 names the student's own self-learning choice as the alternative to the
+    /// teacher's action. A departure from spec §4's reading, made with evidence.
+    #[default]
+    Own,
+    /// Spec §4's reading: an action drawn uniformly from the same actions. It keeps a random
+    /// action on `variation_prob` of every demonstrated step for the whole run, long after
+    /// ε has reached its floor.
+    Uniform,
+}
+
 impl Social {
     pub fn name(self) -> &'static str {
         match self {
@@ -74,6 +91,8 @@ pub struct NavigatorSpec {
     pub social: Social,
     /// Probability that a demonstrated action is replaced by a uniform valid one (spec §4).
     pub variation_prob: f64,
+    /// What a variation replaces the demonstrated action with (`own`; spec §4: `uniform`).
+    pub variation: Variation,
     /// Missions in the fitness window (spec §4: success rate over the last 100).
     pub fitness_window: usize,
     /// A teacher must be fitter than the student by more than this (spec §4: 0, strictly
@@ -92,6 +111,7 @@ impl Default for NavigatorSpec {
             learner: LearnerKind::Falcon,
             social: Social::Memas,
             variation_prob: 0.1,
+            variation: Variation::Own,
             fitness_window: 100,
             teacher_margin: 0.0,
             ae: AeSpec::default(),

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use memas_agents::scenario::{NavigatorSpec, PredatorSpec};
+use memas_agents::scenario::{NavigatorSpec, PredatorSpec, Social};
 use memas_world::scenario::{FieldSpec, RuntimeSpec, WorldScenario};
 use serde::{Deserialize, Serialize};
 
@@ -176,20 +176,51 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Keys whose *default* changed after runs were stored: `(table, key, the value a stored
+/// scenario without the key ran with)`. A stored file that lacks one of them is read with that
+/// value, not today's default, so an old run never passes for a new one.
+const CHANGED_DEFAULTS: &[(&str, &str, &str)] = &[
+    // meme variation hands the step to the student's own choice since results version 2
+    ("navigator", "variation", "uniform"),
+];
+
 /// Is `stored` (a resolved scenario file written by this or an earlier build) the same
-/// scenario as `sc`? Keys added since take their defaults, and the scenario's `name` (a label)
-/// does not count: a finished run is reused when only those differ.
+/// scenario as `sc`? Keys added since take their defaults (or, for [`CHANGED_DEFAULTS`], the
+/// value the stored run had), settings that cannot change the run are ignored (meme variation
+/// without MeMAS), and the scenario's `name` (a label) does not count: a finished run is reused
+/// when only those differ.
 pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
-    match toml::from_str::<Scenario>(stored) {
+    let Ok(mut table) = stored.parse::<toml::Table>() else {
+        return false;
+    };
+    for (section, key, was) in CHANGED_DEFAULTS {
+        if let Some(toml::Value::Table(t)) = table.get_mut(*section) {
+            t.entry(*key)
+                .or_insert_with(|| toml::Value::String((*was).into()));
+        }
+    }
+    match Scenario::deserialize(table) {
         Ok(mut old) => {
             old.name.clone_from(&sc.name);
-            old == *sc
+            old.without_inert_settings() == sc.clone().without_inert_settings()
         }
         Err(_) => false,
     }
 }
 
 impl Scenario {
+    /// The scenario with settings that have no effect on this run reset to their defaults
+    /// (meme variation and the teacher margin when the navigators do not use MeMAS).
+    fn without_inert_settings(mut self) -> Scenario {
+        if self.navigator.social != Social::Memas {
+            let d = NavigatorSpec::default();
+            self.navigator.variation = d.variation;
+            self.navigator.variation_prob = d.variation_prob;
+            self.navigator.teacher_margin = d.teacher_margin;
+        }
+        self
+    }
+
     /// The resolved file every process of the run reads.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("scenario serialises")
@@ -262,6 +293,33 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run stored before `navigator.variation` existed ran with uniform variation: it must
+    /// not be reused for today's MeMAS default, but still is for a run without MeMAS, where
+    /// variation does nothing.
+    #[test]
+    fn a_stored_run_from_before_a_default_changed_is_not_reused_where_it_matters() {
+        let strip = |sc: &Scenario| {
+            let toml = sc.to_toml();
+            let kept: Vec<&str> = toml
+                .lines()
+                .filter(|l| !l.starts_with("variation ="))
+                .collect();
+            assert_eq!(kept.len() + 1, toml.lines().count(), "one key removed");
+            kept.join("\n")
+        };
+        let memas = resolve(None, &[]).unwrap();
+        assert_eq!(memas.navigator.social, Social::Memas);
+        assert!(same_scenario(&memas.to_toml(), &memas));
+        assert!(!same_scenario(&strip(&memas), &memas));
+        let uniform = resolve(None, &["navigator.variation=uniform".into()]).unwrap();
+        assert!(same_scenario(&strip(&memas), &uniform));
+
+        let conv = resolve(None, &["navigator.social=none".into()]).unwrap();
+        assert!(same_scenario(&strip(&conv), &conv));
+        let other = resolve(None, &["navigator.social=none".into(), "seed=2".into()]).unwrap();
+        assert!(!same_scenario(&strip(&conv), &other));
+    }
 
     #[test]
     fn a_set_value_the_schema_refuses_names_its_key() {
