@@ -696,6 +696,7 @@ mod tests {
     fn confidence_follows_the_outcome_and_is_clamped() {
         let spec = PredictionSpec {
             conf_limit: 2,
+            score: PredictionScore::Cell,
             ..spec()
         };
         let mut p = Predictor::new(
@@ -720,6 +721,32 @@ mod tests {
         p.begin_step(&s, 0, 5); // it stayed: a miss
         assert_eq!(p.confidences()[0], 1);
         assert_eq!((p.counters.hits, p.counters.misses), (4, 1));
+    }
+
+    /// The default score: +1 when the navigator was not caught at the next step, whatever cell
+    /// the predator went to; −1 when it was.
+    #[test]
+    fn the_survival_score_follows_the_navigators_fate_not_the_predicted_cell() {
+        assert_eq!(spec().score, PredictionScore::Survival);
+        let mut p = Predictor::new(
+            0,
+            1,
+            &spec(),
+            vec![Box::new(Fixed(Action::FRONT))],
+            Duration::ZERO,
+        );
+        let s = snap();
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::LEFT);
+        p.begin_step(&s, 0, 1); // the predator stayed (a wrong cell), the navigator lives
+        assert_eq!(p.confidences()[0], 1);
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::LEFT);
+        let mut caught = s.clone();
+        caught.bodies[0].ended = Some(Outcome::Captured);
+        p.begin_step(&caught, 0, 2);
+        assert_eq!(p.confidences()[0], 0);
+        assert_eq!((p.counters.hits, p.counters.misses), (1, 1));
     }
 
     #[test]

@@ -183,15 +183,21 @@ impl Default for PredatorSpec {
     }
 }
 
-/// What a confidence update scores (spec §9 #2).
+/// What a confidence update scores (spec §9 #2; docs/results/table3.md "The confidence score"
+/// for the evidence behind the default).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PredictionScore {
-    /// The opponent's actual new cell equals the predicted one.
+    /// The navigator survived the encounter (was not caught): the paper's "success
+    /// interaction" (§4.2, eq. of line 25), the opposite of the "fail interaction" for which
+    /// an action is discarded. A departure from spec §9 #2's default, which the spec keeps
+    /// selectable.
     #[default]
-    Cell,
-    /// The navigator survived the encounter (was not caught).
     Survival,
+    /// Spec §9 #2's default: the opponent's actual new cell equals the predicted one. No
+    /// candidate is right half the time, so every confidence sinks to −conf_limit and the
+    /// model choice degenerates to the lowest index.
+    Cell,
 }
 
 /// How a FALCON candidate reads out the opponent's action.
@@ -251,7 +257,7 @@ impl Default for PredictionSpec {
             models: Vec::new(),
             eps_model: EpsSchedule::EPS_MODEL,
             conf_limit: 100,
-            score: PredictionScore::Cell,
+            score: PredictionScore::Survival,
             mlp_epochs: 1,
             readout: Readout::Q,
         }

@@ -131,8 +131,11 @@ pub struct Act {
 }
 
 /// Agent → world and every agent, at each mission end: the fitness advert and the counters the
-/// summary reports.
+/// summary reports. Fields added since a stored result was written read as their defaults in
+/// self-describing formats (a finished experiment run's JSON); the wire format (bincode, by
+/// position) is unchanged by the attribute.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default)]
 pub struct Report {
     /// Success rate over the last 100 missions, in [0, 1].
     pub fitness: f64,

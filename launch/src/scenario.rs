@@ -179,9 +179,11 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
 /// Keys whose *default* changed after runs were stored: `(table, key, the value a stored
 /// scenario without the key ran with)`. A stored file that lacks one of them is read with that
 /// value, not today's default, so an old run never passes for a new one.
-const CHANGED_DEFAULTS: &[(&str, &str, &str)] = &[
-    // meme variation hands the step to the student's own choice since results version 2
-    ("navigator", "variation", "uniform"),
+const CHANGED_DEFAULTS: &[(&[&str], &str, &str)] = &[
+    // meme variation hands the step to the student's own choice (was spec §4's uniform draw)
+    (&["navigator"], "variation", "uniform"),
+    // a prediction scores whether the navigator survived (was spec §9 #2's predicted cell)
+    (&["navigator", "prediction"], "score", "cell"),
 ];
 
 /// Is `stored` (a resolved scenario file written by this or an earlier build) the same
@@ -193,8 +195,15 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
     let Ok(mut table) = stored.parse::<toml::Table>() else {
         return false;
     };
-    for (section, key, was) in CHANGED_DEFAULTS {
-        if let Some(toml::Value::Table(t)) = table.get_mut(*section) {
+    for (path, key, was) in CHANGED_DEFAULTS {
+        let mut t = Some(&mut table);
+        for section in *path {
+            t = match t.and_then(|t| t.get_mut(*section)) {
+                Some(toml::Value::Table(inner)) => Some(inner),
+                _ => None,
+            };
+        }
+        if let Some(t) = t {
             t.entry(*key)
                 .or_insert_with(|| toml::Value::String((*was).into()));
         }
@@ -210,13 +219,17 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
 
 impl Scenario {
     /// The scenario with settings that have no effect on this run reset to their defaults
-    /// (meme variation and the teacher margin when the navigators do not use MeMAS).
+    /// (meme variation and the teacher margin when the navigators do not use MeMAS, the
+    /// confidence score when no navigator predicts).
     fn without_inert_settings(mut self) -> Scenario {
+        let d = NavigatorSpec::default();
         if self.navigator.social != Social::Memas {
-            let d = NavigatorSpec::default();
             self.navigator.variation = d.variation;
             self.navigator.variation_prob = d.variation_prob;
             self.navigator.teacher_margin = d.teacher_margin;
+        }
+        if self.navigator.prediction.models.iter().all(Vec::is_empty) {
+            self.navigator.prediction.score = d.prediction.score;
         }
         self
     }
@@ -319,6 +332,32 @@ mod tests {
         assert!(same_scenario(&strip(&conv), &conv));
         let other = resolve(None, &["navigator.social=none".into(), "seed=2".into()]).unwrap();
         assert!(!same_scenario(&strip(&conv), &other));
+    }
+
+    /// The same for `navigator.prediction.score` (was `cell`): it counts only where a
+    /// navigator predicts.
+    #[test]
+    fn a_stored_run_from_before_the_score_default_changed_is_not_reused_where_it_predicts() {
+        let strip = |sc: &Scenario| {
+            let toml = sc.to_toml();
+            assert!(toml.contains("\nscore = \"survival\""));
+            toml.replace("\nscore = \"survival\"", "")
+        };
+        let predicting =
+            resolve(None, &[r#"navigator.prediction.models=[["L1"]]"#.into()]).unwrap();
+        assert!(same_scenario(&predicting.to_toml(), &predicting));
+        assert!(!same_scenario(&strip(&predicting), &predicting));
+        let cell = resolve(
+            None,
+            &[
+                r#"navigator.prediction.models=[["L1"]]"#.into(),
+                "navigator.prediction.score=cell".into(),
+            ],
+        )
+        .unwrap();
+        assert!(same_scenario(&strip(&predicting), &cell));
+        let blind = resolve(None, &[]).unwrap();
+        assert!(same_scenario(&strip(&blind), &blind));
     }
 
     #[test]
