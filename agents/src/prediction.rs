@@ -641,15 +641,20 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_move_into_the_predicted_cell_is_discarded() {
-        let mut p = Predictor::new(
-            0,
+    /// Agent `index`'s predictor (seed 1) with one candidate: "the predator steps FRONT".
+    fn front_predictor(index: usize, spec: &PredictionSpec) -> Predictor {
+        Predictor::new(
+            index,
             1,
-            &spec(),
+            spec,
             vec![Box::new(Fixed(Action::FRONT))],
             Duration::ZERO,
-        );
+        )
+    }
+
+    #[test]
+    fn the_move_into_the_predicted_cell_is_discarded() {
+        let mut p = front_predictor(0, &spec());
         let s = snap();
         let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
         // the predator steps south to (3,2): moving front (north) to (3,2) is caught
@@ -662,13 +667,7 @@ mod tests {
 
     #[test]
     fn no_opponent_in_radius_means_no_prediction() {
-        let mut p = Predictor::new(
-            0,
-            1,
-            &spec(),
-            vec![Box::new(Fixed(Action::FRONT))],
-            Duration::ZERO,
-        );
+        let mut p = front_predictor(0, &spec());
         let mut s = snap();
         s.bodies[1].cell = Cell::new(3, 0); // distance 3
         assert!(p.filter(&s, 0, ActionSet::ALL, Asker::Own).is_none());
@@ -679,13 +678,7 @@ mod tests {
     fn when_every_move_fails_all_valid_moves_stay() {
         // a model that always predicts the navigator's destination is impossible to dodge
         // with only one valid action into the predator's path
-        let mut p = Predictor::new(
-            0,
-            1,
-            &spec(),
-            vec![Box::new(Fixed(Action::FRONT))],
-            Duration::ZERO,
-        );
+        let mut p = front_predictor(0, &spec());
         let s = snap();
         let only_front = ActionSet::from_bits(1 << Action::FRONT.index());
         let f = p.filter(&s, 0, only_front, Asker::Own).unwrap();
@@ -699,13 +692,7 @@ mod tests {
             score: PredictionScore::Cell,
             ..spec()
         };
-        let mut p = Predictor::new(
-            0,
-            1,
-            &spec,
-            vec![Box::new(Fixed(Action::FRONT))],
-            Duration::ZERO,
-        );
+        let mut p = front_predictor(0, &spec);
         let s = snap();
         for k in 0..4 {
             let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
@@ -728,13 +715,7 @@ mod tests {
     #[test]
     fn the_survival_score_follows_the_navigators_fate_not_the_predicted_cell() {
         assert_eq!(spec().score, PredictionScore::Survival);
-        let mut p = Predictor::new(
-            0,
-            1,
-            &spec(),
-            vec![Box::new(Fixed(Action::FRONT))],
-            Duration::ZERO,
-        );
+        let mut p = front_predictor(0, &spec());
         let s = snap();
         let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
         p.commit(f, Asker::Own, Action::LEFT);
@@ -751,13 +732,7 @@ mod tests {
 
     #[test]
     fn predictions_older_than_the_previous_step_are_dropped_unscored() {
-        let mut p = Predictor::new(
-            1,
-            1,
-            &spec(),
-            vec![Box::new(Fixed(Action::FRONT))],
-            Duration::ZERO,
-        );
+        let mut p = front_predictor(1, &spec());
         let s = snap();
         p.begin_step(&s, 0, 3);
         // served while this teacher's own mission was over: step 7 of mission 0
