@@ -186,15 +186,11 @@ const CHANGED_DEFAULTS: &[(&[&str], &str, &str)] = &[
     (&["navigator", "prediction"], "score", "cell"),
 ];
 
-/// Is `stored` (a resolved scenario file written by this or an earlier build) the same
-/// scenario as `sc`? Keys added since take their defaults (or, for [`CHANGED_DEFAULTS`], the
-/// value the stored run had), settings that cannot change the run are ignored (meme variation
-/// without MeMAS), and the scenario's `name` (a label) does not count: a finished run is reused
-/// when only those differ.
-pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
-    let Ok(mut table) = stored.parse::<toml::Table>() else {
-        return false;
-    };
+/// Parse a resolved scenario file written by this or an earlier build: keys added since take
+/// their defaults, but a key of [`CHANGED_DEFAULTS`] that the file lacks takes the value the
+/// stored run had.
+pub fn parse_stored(stored: &str) -> Result<Scenario, toml::de::Error> {
+    let mut table = stored.parse::<toml::Table>()?;
     for (path, key, was) in CHANGED_DEFAULTS {
         let mut t = Some(&mut table);
         for section in *path {
@@ -208,7 +204,14 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
                 .or_insert_with(|| toml::Value::String((*was).into()));
         }
     }
-    match Scenario::deserialize(table) {
+    Scenario::deserialize(table)
+}
+
+/// Is `stored` (see [`parse_stored`]) the same scenario as `sc`? Settings that cannot change
+/// the run are ignored (meme variation without MeMAS, the score without prediction), and so is
+/// the scenario's `name` (a label): a finished run is reused when only those differ.
+pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
+    match parse_stored(stored) {
         Ok(mut old) => {
             old.name.clone_from(&sc.name);
             old.without_inert_settings() == sc.clone().without_inert_settings()
@@ -299,7 +302,7 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
             .ok_or_else(|| Failure::Config(format!("{}: no scenario", done.display())))?
             .to_string()
     };
-    toml::from_str(&text)
+    parse_stored(&text)
         .map_err(|e| Failure::Config(format!("{}: {}", run_dir.display(), e.message())))
 }
 
@@ -325,6 +328,11 @@ mod tests {
         assert_eq!(memas.navigator.social, Social::Memas);
         assert!(same_scenario(&memas.to_toml(), &memas));
         assert!(!same_scenario(&strip(&memas), &memas));
+        // what `memas render` and `memas replay` re-simulate an old run folder with
+        assert_eq!(
+            parse_stored(&strip(&memas)).unwrap().navigator.variation,
+            memas_agents::scenario::Variation::Uniform
+        );
         let uniform = resolve(None, &["navigator.variation=uniform".into()]).unwrap();
         assert!(same_scenario(&strip(&memas), &uniform));
 
