@@ -911,7 +911,7 @@ fn write_outputs(
         ));
     }
     if !prediction_rows.is_empty() {
-        md.push_str("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that were right.\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
+        md.push_str("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that came true (`navigator.prediction.score`: with `survival` the navigator was not caught at the next step, with `cell` the predator went to the predicted cell).\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
         for (label, navs, mt, pn, pt, hit) in &prediction_rows {
             for k in 0..mt.len() {
                 md.push_str(&format!(
