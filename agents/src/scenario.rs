@@ -89,7 +89,7 @@ impl Default for AeSpec {
 pub struct NavigatorSpec {
     pub learner: LearnerKind,
     pub social: Social,
-    /// Probability that a demonstrated action is replaced by a uniform valid one (spec §4).
+    /// Probability that a demonstrated action is varied (spec §4's γ; `variation` says how).
     pub variation_prob: f64,
     /// What a variation replaces the demonstrated action with (`own`; spec §4: `uniform`).
     pub variation: Variation,

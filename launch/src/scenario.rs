@@ -176,8 +176,8 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Keys whose *default* changed after runs were stored: `(table, key, the value a stored
-/// scenario without the key ran with)`. A stored file that lacks one of them is read with that
+/// Keys whose *default* changed after runs were stored: `(path of tables, key, the value a
+/// stored scenario without the key ran with)`. A stored file that lacks one of them is read with that
 /// value, not today's default, so an old run never passes for a new one.
 const CHANGED_DEFAULTS: &[(&[&str], &str, &str)] = &[
     // meme variation hands the step to the student's own choice (was spec §4's uniform draw)
