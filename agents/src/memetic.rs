@@ -97,6 +97,18 @@ mod tests {
         );
     }
 
+    /// The draw both variation readings share (`own` hands the step back on it).
+    #[test]
+    fn a_variation_happens_within_binomial_bounds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let n = 10_000;
+        let varied = (0..n).filter(|_| meme_varies(0.1, &mut rng)).count();
+        // expected 1000; sd = sqrt(n · 0.1 · 0.9) = 30; 4 sd bounds
+        assert!((880..=1120).contains(&varied), "{varied}");
+        assert!(!(0..1000).any(|_| meme_varies(0.0, &mut rng)));
+        assert!((0..1000).all(|_| meme_varies(1.0, &mut rng)));
+    }
+
     #[test]
     fn fitness_is_the_success_rate() {
         assert_eq!(fitness([true, false, true, true].into_iter()), 0.75);
