@@ -319,15 +319,17 @@ mod tests {
         crate::fixtures::obs(0, active, valid, 0.0, Transition::Continue)
     }
 
+    /// A peer table of these fitnesses (AE qualities at their defaults).
+    fn peers(fitness: [f64; 3]) -> [Peer; 3] {
+        fitness.map(|fitness| Peer {
+            fitness,
+            ..Peer::default()
+        })
+    }
+
     #[test]
     fn the_fittest_navigator_learns_alone_and_a_weaker_one_asks() {
         let spec = NavigatorSpec::default();
-        let peers = |f: [f64; 3]| {
-            f.map(|fitness| Peer {
-                fitness,
-                ..Peer::default()
-            })
-        };
         let mut n0 = Navigator::new(0, 1, &StateLayout::adapted(), spec.clone());
         n0.history.push_back(true);
         n0.begin_mission(1, &peers([0.5, 0.2, 0.1]));
@@ -348,10 +350,7 @@ mod tests {
 
     #[test]
     fn own_variation_hands_the_step_to_the_students_own_choice() {
-        let peers = [0.5, 0.2, 0.1].map(|fitness| Peer {
-            fitness,
-            ..Peer::default()
-        });
+        let peers = peers([0.5, 0.2, 0.1]);
         let ask = |seed: u64, spec: NavigatorSpec| {
             let mut n = Navigator::new(2, seed, &StateLayout::adapted(), spec);
             n.begin_mission(1, &peers);
