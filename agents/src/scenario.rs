@@ -123,6 +123,25 @@ impl Default for NavigatorSpec {
     }
 }
 
+impl NavigatorSpec {
+    /// This spec with the settings that cannot change what a navigator does reset to their
+    /// defaults: meme variation and the teacher margin without MeMAS (only
+    /// [`crate::machine::Navigator::on_demo`] and meme selection read them), the confidence
+    /// score without candidate models. Two specs equal after this run the same.
+    pub fn without_inert_settings(mut self) -> NavigatorSpec {
+        let d = NavigatorSpec::default();
+        if self.social != Social::Memas {
+            self.variation = d.variation;
+            self.variation_prob = d.variation_prob;
+            self.teacher_margin = d.teacher_margin;
+        }
+        if self.prediction.models.iter().all(Vec::is_empty) {
+            self.prediction.score = d.prediction.score;
+        }
+        self
+    }
+}
+
 /// How predators act (spec §3.6, §5.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]

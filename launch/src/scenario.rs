@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use memas_agents::scenario::{NavigatorSpec, PredatorSpec, Social};
+use memas_agents::scenario::{NavigatorSpec, PredatorSpec};
 use memas_world::scenario::{FieldSpec, RuntimeSpec, WorldScenario};
 use serde::{Deserialize, Serialize};
 
@@ -221,19 +221,10 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
 }
 
 impl Scenario {
-    /// The scenario with settings that have no effect on this run reset to their defaults
-    /// (meme variation and the teacher margin when the navigators do not use MeMAS, the
-    /// confidence score when no navigator predicts).
+    /// The scenario with the navigator settings that have no effect on this run reset to
+    /// their defaults ([`NavigatorSpec::without_inert_settings`]).
     fn without_inert_settings(mut self) -> Scenario {
-        let d = NavigatorSpec::default();
-        if self.navigator.social != Social::Memas {
-            self.navigator.variation = d.variation;
-            self.navigator.variation_prob = d.variation_prob;
-            self.navigator.teacher_margin = d.teacher_margin;
-        }
-        if self.navigator.prediction.models.iter().all(Vec::is_empty) {
-            self.navigator.prediction.score = d.prediction.score;
-        }
+        self.navigator = self.navigator.without_inert_settings();
         self
     }
 
@@ -325,7 +316,10 @@ mod tests {
             kept.join("\n")
         };
         let memas = resolve(None, &[]).unwrap();
-        assert_eq!(memas.navigator.social, Social::Memas);
+        assert_eq!(
+            memas.navigator.social,
+            memas_agents::scenario::Social::Memas
+        );
         assert!(same_scenario(&memas.to_toml(), &memas));
         assert!(!same_scenario(&strip(&memas), &memas));
         // what `memas render` and `memas replay` re-simulate an old run folder with
