@@ -937,7 +937,13 @@ pub fn main(role: &str) -> std::process::ExitCode {
         Ok(n) => n,
         Err(e) => return fail(e),
     };
-    match memas_bus::process::run_ipc(&mut node, &args.common, sc.agents(), false) {
+    match memas_bus::process::run_ipc(
+        &mut node,
+        &args.common,
+        sc.agents(),
+        false,
+        sc.runtime.loop_timing(),
+    ) {
         Ok(memas_bus::RunEnd::Done) => {
             // keep the bye's data segment mapped until the world has read it
             std::thread::sleep(Duration::from_millis(100));

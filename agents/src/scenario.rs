@@ -2,7 +2,7 @@
 //! field they need. Other keys belong to the world and are ignored here; `memas` validates the
 //! whole file strictly.
 
-use memas_world::scenario::FieldSpec;
+use memas_world::scenario::{FieldSpec, RuntimeSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::falcon::FalconParams;
@@ -370,6 +370,7 @@ pub struct AgentScenario {
     pub field: FieldSpec,
     pub navigator: NavigatorSpec,
     pub predator: PredatorSpec,
+    pub runtime: RuntimeSpec,
 }
 
 impl Default for AgentScenario {
@@ -381,6 +382,7 @@ impl Default for AgentScenario {
             field: FieldSpec::default(),
             navigator: NavigatorSpec::default(),
             predator: PredatorSpec::default(),
+            runtime: RuntimeSpec::default(),
         }
     }
 }

@@ -12,6 +12,7 @@ pub use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::waitset::WaitSetRunResult;
@@ -24,6 +25,7 @@ type PubSub =
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 /// A lazily opened publisher with the notifier of its paired event service.
 type Sender = (Publisher<ipc::Service, [u8], ()>, Notifier<ipc::Service>);
+type Receiver = Subscriber<ipc::Service, [u8], ()>;
 
 fn ipc_err(what: &str, e: impl std::fmt::Debug) -> BusError {
     BusError::Ipc(format!("{what}: {e:?}"))
@@ -174,6 +176,31 @@ fn run_attributes(run_id: &str) -> Result<AttributeVerifier, BusError> {
         .map_err(|e| ipc_err("attributes", e))
 }
 
+/// Subscribers kept on some services, each holding the latest frame it has seen
+/// ([`IpcTransport::watch`]).
+pub struct Latest {
+    /// Each with its service's port factory, which keeps the service open.
+    subs: Vec<(Topic, PubSub, Receiver)>,
+    latest: HashMap<Topic, Vec<u8>>,
+}
+
+impl Latest {
+    /// Take what has arrived; the latest frame of every service that has sent one.
+    pub fn poll(&mut self) -> &HashMap<Topic, Vec<u8>> {
+        for (t, _, s) in &self.subs {
+            while let Ok(Some(sample)) = s.receive() {
+                self.latest.insert(*t, sample.payload().to_vec());
+            }
+        }
+        &self.latest
+    }
+
+    /// How many of the asked-for services exist and are watched.
+    pub fn watched(&self) -> usize {
+        self.subs.len()
+    }
+}
+
 impl IpcTransport {
     /// A node named `label` in the run of `cfg`, for a run with `agents` agents.
     pub fn new(
@@ -317,6 +344,20 @@ impl IpcTransport {
     /// sample of history), waiting up to `wait` for publishers to deliver it. Services that do
     /// not exist are skipped and never created.
     pub fn peek(&mut self, topics: &[Topic], wait: Duration) -> Vec<(Topic, Vec<u8>)> {
+        let mut w = self.watch(topics);
+        let t0 = Instant::now();
+        while t0.elapsed() < wait && w.poll().len() < w.watched() {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut v: Vec<(Topic, Vec<u8>)> = w.latest.into_iter().collect();
+        v.sort_by_key(|(t, _)| *t);
+        v
+    }
+
+    /// Keep a subscriber on each existing service in `topics` (skipping, never creating, the
+    /// others), for reading their latest frames again and again (an inspector or a test
+    /// following a live run's status services).
+    pub fn watch(&mut self, topics: &[Topic]) -> Latest {
         let mut subs = Vec::new();
         for &t in topics {
             let Ok(name) = ServiceName::new(&t.name()) else {
@@ -340,19 +381,10 @@ impl IpcTransport {
             };
             subs.push((t, ps, s));
         }
-        let mut latest: HashMap<Topic, Vec<u8>> = HashMap::new();
-        let t0 = Instant::now();
-        while t0.elapsed() < wait && latest.len() < subs.len() {
-            for (t, _, s) in &subs {
-                while let Ok(Some(sample)) = s.receive() {
-                    latest.insert(*t, sample.payload().to_vec());
-                }
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        Latest {
+            subs,
+            latest: HashMap::new(),
         }
-        let mut v: Vec<(Topic, Vec<u8>)> = latest.into_iter().collect();
-        v.sort_by_key(|(t, _)| *t);
-        v
     }
 
     /// Publish raw bytes on `t` (inspection and fault-injection tools); returns the number of

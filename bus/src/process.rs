@@ -160,15 +160,10 @@ pub fn run_ipc(
     args: &ProcessArgs,
     agents: usize,
     create_services: bool,
+    timing: LoopTiming,
 ) -> Result<RunEnd, BusError> {
     let cfg = load_config(&args.iox_config, &args.run_id)?;
-    let mut t = IpcTransport::new(
-        &cfg,
-        &args.run_id,
-        &node.label(),
-        agents,
-        LoopTiming::default(),
-    )?;
+    let mut t = IpcTransport::new(&cfg, &args.run_id, &node.label(), agents, timing)?;
     if create_services {
         t.create_all()?;
     }

@@ -436,4 +436,21 @@ mod tests {
             .to_string();
         assert!(e.contains("navigators"), "{e}");
     }
+
+    #[test]
+    fn runtime_values_out_of_range_are_named() {
+        for (set, key) in [
+            ("runtime.status_ms=0", "runtime.status_ms"),
+            ("runtime.status_ms=100000", "runtime.status_ms"),
+            ("runtime.deadline_s=-1.0", "runtime.deadline_s"),
+        ] {
+            let e = resolve(None, &[set.to_string()]).unwrap_err().to_string();
+            assert!(e.starts_with(key), "{set}: {e}");
+        }
+        let sc = resolve(None, &["runtime.status_ms=20".to_string()]).unwrap();
+        assert_eq!(
+            sc.agents_view().runtime.loop_timing().status_every,
+            std::time::Duration::from_millis(20)
+        );
+    }
 }

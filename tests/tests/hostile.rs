@@ -1,11 +1,16 @@
 //! Hostile processes on a live run (issue 7): a stranger spraying malformed frames on every
 //! service, and a process of another run trying to open the run's services. In their own test
 //! binary, so that no other test's processes compete for the cores: the spray's count is exact
-//! only while every subscriber drains its queue between two rounds (see docs/reliability.md).
+//! because the spray waits, every few rounds, until the run has counted what it delivered (see
+//! docs/reliability.md); and the tests take turns, so that two live runs never compete either.
 
 use std::process::Command;
+use std::sync::Mutex;
 
 use memas_tests::{bin, launch_in_background, memas_ok, scratch, summary, wait_for_mission};
+
+/// Held by each test for its whole length: one live run at a time on the machine's cores.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// `memas-spray` on every service of the 6-agent launch in `d` (its `processes.json` is `procs`).
 fn sprayer(d: &std::path::Path, procs: &serde_json::Value) -> Command {
@@ -18,28 +23,36 @@ fn sprayer(d: &std::path::Path, procs: &serde_json::Value) -> Command {
 }
 
 /// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
-/// `missions` missions; every delivery is counted as a rejection by the process it reached,
-/// under its service, and the digest is that of the undisturbed run.
-fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) {
+/// `missions` missions, `pace_us` between rounds, waiting for the run to count them every
+/// `confirm_every` rounds (statuses every 20 ms); every delivery is counted as a rejection by
+/// the process it reached, under its service, and the digest is that of the undisturbed run.
+fn spray_every_service(
+    name: &str,
+    missions: &str,
+    frames: usize,
+    pace_us: u64,
+    confirm_every: u32,
+) {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = scratch(name);
     let (child, procs) = launch_in_background(&[
         "--missions",
         missions,
         "--seed",
         "5",
-        // a checkpoint's fsync can hold a process for tens of ms, long enough for the spray
-        // to fill a connection's queue and displace its own frames unread (never a genuine
-        // frame): the count is exact only without that pause
         "--set",
-        "runtime.checkpoint_every=0",
+        "runtime.status_ms=20",
         "--out",
         d.to_str().unwrap(),
     ]);
     // spray once the world is running missions (its status says so), long before the end
     wait_for_mission(&d, 1);
+    let t0 = std::time::Instant::now();
     let spray = sprayer(&d, &procs)
         .args(["--frames", &frames.to_string()])
         .args(["--pace-us", &pace_us.to_string()])
+        // at most `confirm_every` of its frames unread on a connection (the smallest queue: 8)
+        .args(["--confirm-every", &confirm_every.to_string()])
         .output()
         .unwrap();
     assert!(
@@ -51,7 +64,10 @@ fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) 
         .trim()
         .parse()
         .unwrap();
-    eprintln!("{frames} frames sprayed on every service: {delivered} deliveries");
+    eprintln!(
+        "{frames} frames sprayed on every service in {:.1} s: {delivered} deliveries",
+        t0.elapsed().as_secs_f64()
+    );
     let out = child.wait_with_output().unwrap();
     assert!(
         out.status.success(),
@@ -59,6 +75,7 @@ fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) 
         String::from_utf8_lossy(&out.stderr)
     );
     let s = summary(&d);
+    eprintln!("the sprayed run took {} s", s["wall_s"]);
     assert!(
         delivered > frames as u64 / 2,
         "only {delivered} deliveries of {frames} frames"
@@ -113,7 +130,7 @@ fn spray_every_service(name: &str, missions: &str, frames: usize, pace_us: u64) 
 
 #[test]
 fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothing() {
-    spray_every_service("spray", "3000", 1_700, 10_000);
+    spray_every_service("spray", "3000", 1_700, 10_000, 4);
 }
 
 /// The issue's figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round). `cargo test --release -p
@@ -121,13 +138,14 @@ fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothi
 #[test]
 #[ignore = "a stress run of ≈ 2 min; run with --ignored"]
 fn a_hundred_thousand_foreign_frames_change_nothing() {
-    spray_every_service("spray-100k", "25000", 100_000, 5_000);
+    spray_every_service("spray-100k", "25000", 100_000, 5_000, 6);
 }
 
 #[test]
 fn a_process_of_another_run_cannot_open_its_services() {
     // it has the run's config (and so its prefix) but another run id: the services' attributes
     // (run id, protocol version) refuse it
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = scratch("other-run");
     let (child, procs) =
         launch_in_background(&["--missions", "3000", "--out", d.to_str().unwrap()]);

@@ -798,6 +798,7 @@ pub fn main() -> std::process::ExitCode {
         Err(e) => return fail(e),
     };
     let agents = sc.agents();
+    let timing = sc.runtime.loop_timing();
     let node = match args.common.checkpointed(
         WorldNode::new(sc, run_id),
         "world",
@@ -817,7 +818,7 @@ pub fn main() -> std::process::ExitCode {
         );
         let _ = o.flush();
     });
-    match memas_bus::process::run_ipc(&mut node, &args.common, agents, true) {
+    match memas_bus::process::run_ipc(&mut node, &args.common, agents, true, timing) {
         Ok(memas_bus::RunEnd::Done) => {}
         Ok(memas_bus::RunEnd::Interrupted) => return fail("interrupted".into()),
         Err(e) => return fail(e.to_string()),

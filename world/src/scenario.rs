@@ -28,7 +28,7 @@ impl Default for FieldSpec {
     }
 }
 
-/// `[runtime]`: waits, in seconds (never part of any result).
+/// `[runtime]`: waits and cadences of the processes (never part of any result).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RuntimeSpec {
@@ -41,6 +41,9 @@ pub struct RuntimeSpec {
     /// A launch's processes checkpoint their whole state every this many missions (0: never);
     /// `on_agent_crash = "restart"` rolls back to the last complete set.
     pub checkpoint_every: u64,
+    /// Each process publishes its status (for `memas ps` / `memas top`) about every this many
+    /// milliseconds.
+    pub status_ms: u64,
 }
 
 impl Default for RuntimeSpec {
@@ -50,6 +53,31 @@ impl Default for RuntimeSpec {
             startup_s: 60.0,
             measure_steps: false,
             checkpoint_every: 100,
+            status_ms: 250,
+        }
+    }
+}
+
+impl RuntimeSpec {
+    /// The checks of the settings every process reads.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.deadline_s.is_nan() || self.deadline_s <= 0.0 {
+            return Err(ConfigError::new("runtime.deadline_s", "must be positive"));
+        }
+        if !(10..=60_000).contains(&self.status_ms) {
+            return Err(ConfigError::new(
+                "runtime.status_ms",
+                "must be between 10 and 60000",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The loop timing of a process's transport.
+    pub fn loop_timing(&self) -> memas_bus::LoopTiming {
+        memas_bus::LoopTiming {
+            status_every: std::time::Duration::from_millis(self.status_ms),
+            ..Default::default()
         }
     }
 }
@@ -105,9 +133,7 @@ impl WorldScenario {
         if self.missions == 0 {
             return Err(ConfigError::new("missions", "must be at least 1"));
         }
-        if self.runtime.deadline_s.is_nan() || self.runtime.deadline_s <= 0.0 {
-            return Err(ConfigError::new("runtime.deadline_s", "must be positive"));
-        }
+        self.runtime.validate()?;
         self.task().validate().map_err(|e| match e.key.as_str() {
             "field.width" | "field.height" => ConfigError::new("field.size", e.message),
             _ => e,

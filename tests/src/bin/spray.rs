@@ -1,16 +1,25 @@
 //! A foreign process for the fault tests: joins a live run's iceoryx2 prefix and publishes
 //! malformed frames (random bytes, truncated frames, a wrong protocol version, a wrong run id)
 //! on one service or on every service of the run, in rounds (one frame per service per round,
-//! `--pace-us` apart, so no per-connection queue overflows). Prints how many frame deliveries
-//! reached a subscriber (a frame on a service with k subscribers counts k times): every one
-//! must come back as a counted rejection.
+//! `--pace-us` apart). Prints how many frame deliveries reached a subscriber (a frame on a
+//! service with k subscribers counts k times): every one must come back as a counted rejection.
+//!
+//! A frame is only counted if its subscriber reads it, and iceoryx2's queue of one
+//! publisher–subscriber connection overflows safely: a subscriber that stalls for more rounds
+//! than its queue holds (8 on the smallest) loses the spray's oldest frames on that connection,
+//! "delivered" but never read. Pacing alone cannot rule that out on a loaded machine, so with
+//! `--confirm-every N` the spray stops after every N rounds (N < 8) until the run's processes
+//! report, on their status services, as many rejections as it has delivered: no connection
+//! then ever holds more than N of its frames, and the count is exact however the processes are
+//! scheduled. The status services themselves are then not sprayed (their latest sample is what
+//! the spray reads; nothing in a run subscribes to them).
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clap::Parser;
-use memas_bus::codec::{encode, Header};
-use memas_bus::ipc::{load_config, IpcTransport};
-use memas_bus::messages::{Act, Kind};
+use memas_bus::codec::{decode, encode, Header};
+use memas_bus::ipc::{load_config, IpcTransport, Latest};
+use memas_bus::messages::{Act, Kind, Status};
 use memas_bus::{LoopTiming, Topic};
 
 #[derive(Parser)]
@@ -39,6 +48,63 @@ struct Args {
     /// then carry run id ID in their attributes.
     #[arg(long, value_name = "ID")]
     as_run: Option<String>,
+    /// Wait after every N rounds (and at the end) until the run has counted every delivery so
+    /// far; 0 = never. At most 7 (the smallest queue is 8).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..8))]
+    confirm_every: u32,
+    /// Longest wait for one confirmation, s: past it the spray fails, naming the counts.
+    #[arg(long, default_value_t = 60)]
+    confirm_timeout_s: u64,
+}
+
+/// The run's counted rejections, from the latest sample of each process's status service.
+struct Counted {
+    statuses: Latest,
+    processes: usize,
+}
+
+impl Counted {
+    fn new(t: &mut IpcTransport, agents: usize) -> Self {
+        let mut topics: Vec<Topic> = (0..agents as u32).map(Topic::Status).collect();
+        topics.push(Topic::WorldStatus);
+        Counted {
+            statuses: t.watch(&topics),
+            processes: topics.len(),
+        }
+    }
+
+    /// The rejections counted so far; `None` until every process (the world and each agent)
+    /// has published a status.
+    fn now(&mut self) -> Option<u64> {
+        let latest = self.statuses.poll();
+        if latest.len() < self.processes {
+            return None;
+        }
+        let mut sum = 0;
+        for f in latest.values() {
+            sum += decode::<Status>(f).ok()?.1.rejected_frames;
+        }
+        Some(sum)
+    }
+
+    /// Wait until the run has counted `delivered` rejections (counts only grow); past
+    /// `timeout`, fail naming the counts.
+    fn wait_for(&mut self, delivered: usize, timeout: Duration) {
+        let t0 = Instant::now();
+        let mut last = None;
+        while t0.elapsed() < timeout {
+            last = self.now();
+            if last.is_some_and(|n| n >= delivered as u64) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        eprintln!(
+            "the run counted {last:?} rejections of {delivered} deliveries after {} s",
+            timeout.as_secs()
+        );
+        std::process::exit(1);
+    }
 }
 
 fn main() {
@@ -57,8 +123,14 @@ fn main() {
         .expect("node");
     let mut refused: Option<(usize, String)> = None;
     let run = u64::from_str_radix(&a.run_id, 16).expect("hex run id");
+    let mut confirm = (a.confirm_every > 0).then(|| Counted::new(&mut t, a.agents));
+    let timeout = Duration::from_secs(a.confirm_timeout_s);
     let topics = if a.all {
-        Topic::all(a.agents)
+        let mut v = Topic::all(a.agents);
+        if confirm.is_some() {
+            v.retain(|t| !matches!(t, Topic::Status(_) | Topic::WorldStatus));
+        }
+        v
     } else {
         vec![Topic::Act(a.agent)]
     };
@@ -70,6 +142,7 @@ fn main() {
     let mut delivered = 0usize;
     let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut k = 0usize;
+    let mut rounds = 0u32;
     'rounds: loop {
         for &topic in &topics {
             if k == a.frames {
@@ -105,7 +178,14 @@ fn main() {
             }
             k += 1;
         }
+        rounds += 1;
+        if let Some(c) = confirm.as_mut().filter(|_| rounds % a.confirm_every == 0) {
+            c.wait_for(delivered, timeout);
+        }
         std::thread::sleep(Duration::from_micros(a.pace_us));
+    }
+    if let Some(c) = confirm.as_mut() {
+        c.wait_for(delivered, timeout);
     }
     if let Some((n, first)) = refused {
         eprintln!("{n} sends refused, the first: {first}");
