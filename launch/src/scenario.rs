@@ -208,8 +208,9 @@ pub fn parse_stored(stored: &str) -> Result<Scenario, toml::de::Error> {
 }
 
 /// Is `stored` (see [`parse_stored`]) the same scenario as `sc`? Settings that cannot change
-/// the run are ignored (meme variation without MeMAS, the score without prediction), and so is
-/// the scenario's `name` (a label): a finished run is reused when only those differ.
+/// the run are ignored (meme variation without MeMAS, the score without prediction, the
+/// processes' waits and cadences), and so is the scenario's `name` (a label): a finished run
+/// is reused when only those differ.
 pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
     match parse_stored(stored) {
         Ok(mut old) => {
@@ -221,10 +222,16 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
 }
 
 impl Scenario {
-    /// The scenario with the navigator settings that have no effect on this run reset to
-    /// their defaults ([`NavigatorSpec::without_inert_settings`]).
+    /// The scenario with the settings that have no effect on this run's result reset to their
+    /// defaults: the navigator's ([`NavigatorSpec::without_inert_settings`]) and the runtime's
+    /// waits, cadences and checkpoints — but not `runtime.measure_steps`, which adds the step
+    /// times to what the run reports.
     fn without_inert_settings(mut self) -> Scenario {
         self.navigator = self.navigator.without_inert_settings();
+        self.runtime = RuntimeSpec {
+            measure_steps: self.runtime.measure_steps,
+            ..RuntimeSpec::default()
+        };
         self
     }
 
@@ -435,6 +442,26 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("navigators"), "{e}");
+    }
+
+    /// Waits and cadences never change a result, so a finished run is reused under others;
+    /// the step times are part of what a run reports, so a run without them is not.
+    #[test]
+    fn a_stored_run_is_reused_under_other_waits_but_not_without_its_step_times() {
+        let stored = resolve(None, &[]).unwrap().to_toml();
+        for set in [
+            "runtime.deadline_s=30.0",
+            "runtime.startup_s=5.0",
+            "runtime.checkpoint_every=0",
+            "runtime.status_ms=20",
+        ] {
+            assert!(
+                same_scenario(&stored, &resolve(None, &[set.into()]).unwrap()),
+                "{set}"
+            );
+        }
+        let timed = resolve(None, &["runtime.measure_steps=true".into()]).unwrap();
+        assert!(!same_scenario(&stored, &timed));
     }
 
     #[test]
