@@ -116,14 +116,16 @@ pub fn shm_entries(prefix: &str) -> Vec<String> {
 }
 
 /// Start `memas launch` with `args` in the background and return it with the run's
-/// `processes.json` once every process is spawned.
+/// `processes.json` once every process is spawned. Its processes publish their status every
+/// 20 ms (unless `args` say otherwise), so that [`wait_for_mission`] sees a mission soon after
+/// it starts, not up to a quarter of a second (hundreds of missions) later.
 pub fn launch_in_background(args: &[&str]) -> (std::process::Child, serde_json::Value) {
     let out = args
         .windows(2)
         .find(|w| w[0] == "--out")
         .map(|w| PathBuf::from(w[1]))
         .expect("an --out folder");
-    let mut a = vec!["launch"];
+    let mut a = vec!["launch", "--set", "runtime.status_ms=20"];
     a.extend_from_slice(args);
     let child = memas_spawn(&a);
     assert!(
@@ -137,10 +139,15 @@ pub fn launch_in_background(args: &[&str]) -> (std::process::Child, serde_json::
 }
 
 /// Wait until the world of the launch in `dir` has reached mission `m` (its status service
-/// says so; `memas ps --json`), failing after a minute.
+/// says so; `memas ps --json`), failing after a minute, or at once if the run has ended.
 pub fn wait_for_mission(dir: &Path, m: u64) {
     let t0 = std::time::Instant::now();
     loop {
+        assert!(
+            !dir.join("summary.json").exists(),
+            "the run in {} ended before mission {m} was seen: make it longer",
+            dir.display()
+        );
         let ps = memas_ok(&["ps", dir.to_str().expect("utf-8 path"), "--json"]);
         let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).expect("ps JSON");
         let world = rows

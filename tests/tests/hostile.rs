@@ -24,7 +24,7 @@ fn sprayer(d: &std::path::Path, procs: &serde_json::Value) -> Command {
 
 /// Spray `frames` malformed frames on every service of a live 3-navigator, 3-predator run of
 /// `missions` missions, `pace_us` between rounds, waiting for the run to count them every
-/// `confirm_every` rounds (statuses every 20 ms); every delivery is counted as a rejection by
+/// `confirm_every` rounds (statuses every 20 ms: [`launch_in_background`]); every delivery is counted as a rejection by
 /// the process it reached, under its service, and the digest is that of the undisturbed run.
 fn spray_every_service(
     name: &str,
@@ -40,8 +40,6 @@ fn spray_every_service(
         missions,
         "--seed",
         "5",
-        "--set",
-        "runtime.status_ms=20",
         "--out",
         d.to_str().unwrap(),
     ]);
