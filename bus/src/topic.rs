@@ -102,6 +102,13 @@ impl Topic {
         })
     }
 
+    /// The status services of a run with `agents` agents: each agent's, then the world's.
+    pub fn statuses(agents: usize) -> Vec<Topic> {
+        let mut v: Vec<Topic> = (0..agents as u32).map(Topic::Status).collect();
+        v.push(Topic::WorldStatus);
+        v
+    }
+
     /// Every service of a run with `agents` agents.
     pub fn all(agents: usize) -> Vec<Topic> {
         let mut v = Vec::new();

@@ -37,9 +37,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             agents,
             LoopTiming::default(),
         ) {
-            let mut topics: Vec<Topic> = (0..agents as u32).map(Topic::Status).collect();
-            topics.push(Topic::WorldStatus);
-            for (_, f) in t.peek(&topics, Duration::from_millis(800)) {
+            for (_, f) in t.peek(&Topic::statuses(agents), Duration::from_millis(800)) {
                 if let Ok((_, st)) = decode::<Status>(&f) {
                     let name = if st.role == "world" {
                         "world".to_string()

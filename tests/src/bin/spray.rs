@@ -65,8 +65,7 @@ struct Counted {
 
 impl Counted {
     fn new(t: &mut IpcTransport, agents: usize) -> Self {
-        let mut topics: Vec<Topic> = (0..agents as u32).map(Topic::Status).collect();
-        topics.push(Topic::WorldStatus);
+        let topics = Topic::statuses(agents);
         Counted {
             statuses: t.watch(&topics),
             processes: topics.len(),
