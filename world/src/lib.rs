@@ -8,6 +8,7 @@
 pub mod digest;
 pub mod geom;
 pub mod mission;
+pub mod observed;
 pub mod process;
 pub mod rng;
 pub mod scenario;
