@@ -10,7 +10,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use memas_world::{Action, ACTIONS};
+use memas_world::{Action, ActionSet, ACTIONS};
 use serde::{Deserialize, Serialize};
 
 /// Entries of the action channel (one-hot over the 5 actions).
@@ -140,6 +140,18 @@ fn overlap(x: &[f64], w: &[f64]) -> f64 {
         tail += if a < b { *a } else { *b };
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// The action a node's action weights stand for: the largest entry (ties to the first), `None`
+/// for an all-zero channel.
+fn label(act: &[f64]) -> Option<Action> {
+    let mut k = 0;
+    for i in 1..act.len() {
+        if act[i] > act[k] {
+            k = i;
+        }
+    }
+    (act[k] > 0.0).then(|| Action::new(k as u8)).flatten()
 }
 
 impl Falcon {
@@ -276,14 +288,31 @@ impl Falcon {
         if tu > best {
             return None;
         }
-        let act = &self.row(win?)[sl..sl + ACTION_LEN];
-        let mut k = 0;
-        for i in 1..ACTIONS {
-            if act[i] > act[k] {
-                k = i;
+        // an all-zero action channel (never seen in a committed node) reads as the first action
+        label(&self.row(win?)[sl..sl + ACTION_LEN]).or(Action::new(0))
+    }
+
+    /// The readout of supervised ART (fuzzy ARTMAP / ARAM): the state is presented with the
+    /// action channel as don't-care, the committed node of highest state choice whose action
+    /// is in `valid` wins (ties to the lowest index; the uncommitted node predicts nothing),
+    /// and its action is the answer. `None` when no committed node carries a valid action.
+    pub fn label_within(&self, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let p = &self.params;
+        let sl = self.state_len;
+        let mut best = f64::NEG_INFINITY;
+        let mut win = None;
+        for (j, n) in self.norms.iter().enumerate() {
+            let row = self.row(j);
+            let Some(a) = label(&row[sl..sl + ACTION_LEN]).filter(|a| valid.contains(*a)) else {
+                continue;
+            };
+            let t = p.contribution[0] * overlap(state, &row[..sl]) / (p.choice[0] + n[0]);
+            if t > best {
+                best = t;
+                win = Some(a);
             }
         }
-        Action::new(k as u8)
+        win
     }
 
     /// Learn (s, a, Q) in LEARN mode with the baseline vigilance (§1.5–1.6).

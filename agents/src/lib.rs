@@ -8,11 +8,13 @@
 
 #[doc(hidden)]
 pub mod bench_support;
+pub mod candidates;
 pub mod falcon;
 pub mod learner;
 pub mod machine;
 pub mod memetic;
 pub mod mlp;
+pub mod online;
 pub mod predator;
 pub mod prediction;
 pub mod process;

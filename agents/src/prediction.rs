@@ -1,5 +1,5 @@
-//! Behaviour prediction (spec §5): candidate opponent models behind one trait, trained on the
-//! recorded opponent data D (§5.1), and the per-step prediction of Alg. 2 (§5.2) — detect
+//! Behaviour prediction (spec §5): the per-step prediction of Alg. 2 (§5.2) over a navigator's
+//! candidate models ([`crate::candidates`], and the online model of [`crate::online`]) — detect
 //! the predators within the radius, choose a model ε-greedily by confidence, predict each
 //! detected predator's reply to each of the navigator's virtual moves, discard the moves that
 //! get it caught, and score the model when the predators have actually moved.
@@ -16,240 +16,18 @@
 
 use std::time::{Duration, Instant};
 
+use memas_world::observed::observed_moves;
 use memas_world::rng::{stream, StreamRng};
 use memas_world::{Action, ActionSet, Cell, Outcome, Role, Snapshot, StateLayout, ACTIONS};
 use rand::Rng;
 
-use crate::falcon::{Falcon, FalconParams};
-use crate::mlp::{BpQ, MlpParams};
-use crate::predator::Instance;
-use crate::scenario::{PredictionScore, PredictionSpec, Readout};
-use crate::td::{greedy, EpsSchedule};
-
-/// A candidate model's name, as written in `navigator.prediction.models`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ModelName {
-    /// A FALCON candidate trained on D with this vigilance (Table 2).
-    Falcon(&'static str, [f64; 3]),
-    /// The BP-Q candidate (spec §2.1).
-    Mlp,
-    /// The predators' own pre-trained networks (Fig. 5's "actual model").
-    Actual,
-}
-
-/// Table 2's six FALCON candidates: Low, Medium and High pairs.
-pub const FALCON_CANDIDATES: [(&str, [f64; 3]); 6] = [
-    ("L1", [0.05, 0.05, 0.05]),
-    ("L2", [0.05, 0.05, 0.1]),
-    ("M1", [0.2, 0.2, 0.5]),
-    ("M2", [0.5, 0.5, 0.5]),
-    ("H1", [0.5, 0.5, 0.9]),
-    ("H2", [0.9, 0.9, 0.9]),
-];
-
-impl ModelName {
-    pub fn parse(s: &str) -> Option<ModelName> {
-        match s {
-            "mlp" => Some(ModelName::Mlp),
-            "actual" => Some(ModelName::Actual),
-            _ => FALCON_CANDIDATES
-                .iter()
-                .find(|(n, _)| *n == s)
-                .map(|(n, v)| ModelName::Falcon(n, *v)),
-        }
-    }
-
-    /// Does this model need the opponent data D?
-    pub fn needs_data(self) -> bool {
-        !matches!(self, ModelName::Actual)
-    }
-}
-
-/// A model of the opponents' policy (spec §5.1).
-pub trait OpponentModel: Send {
-    fn name(&self) -> &str;
-    /// The action predator `opponent` (its index among the predators) takes in `state` among
-    /// `valid`: the model's greedy choice, ties to the lowest index.
-    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action>;
-    /// The model's size (committed F2 nodes, or hidden units).
-    fn codes(&self) -> usize;
-}
-
-/// A FALCON candidate: one LEARN-mode presentation of every ⟨S, A, R⟩ with its own vigilance.
-pub struct FalconModel {
-    name: String,
-    falcon: Falcon,
-    readout: Readout,
-}
-
-impl FalconModel {
-    pub fn train(
-        name: &str,
-        vigilance: [f64; 3],
-        data: &[Instance],
-        readout: Readout,
-    ) -> FalconModel {
-        let params = FalconParams {
-            vigilance,
-            ..FalconParams::default()
-        };
-        let mut falcon = Falcon::new(StateLayout::adapted().len(), params);
-        for d in data {
-            if let Some(a) = Action::new(d.action) {
-                falcon.learn(&d.state, a, d.q);
-            }
-        }
-        FalconModel {
-            name: name.into(),
-            falcon,
-            readout,
-        }
-    }
-}
-
-impl OpponentModel for FalconModel {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
-        if self.readout == Readout::Direct {
-            if let Some(a) = self
-                .falcon
-                .direct_access(state)
-                .filter(|a| valid.contains(*a))
-            {
-                return Some(a);
-            }
-        }
-        let mut q = [0.0; ACTIONS];
-        self.falcon.q_values(state, &mut q);
-        greedy(&q, valid)
-    }
-    fn codes(&self) -> usize {
-        self.falcon.committed()
-    }
-}
-
-/// The BP-Q candidate: `epochs` online passes of backpropagation over D.
-pub struct MlpModel {
-    net: BpQ,
-}
-
-impl MlpModel {
-    pub fn train(
-        params: MlpParams,
-        data: &[Instance],
-        epochs: usize,
-        rng: &mut impl Rng,
-    ) -> MlpModel {
-        let mut net = BpQ::new(StateLayout::adapted(), params, rng);
-        for _ in 0..epochs {
-            for d in data {
-                if let Some(a) = Action::new(d.action) {
-                    net.learn(&d.state, a, d.q);
-                }
-            }
-        }
-        MlpModel { net }
-    }
-}
-
-impl OpponentModel for MlpModel {
-    fn name(&self) -> &str {
-        "mlp"
-    }
-    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
-        let mut q = [0.0; ACTIONS];
-        self.net.q_values(state, &mut q);
-        greedy(&q, valid)
-    }
-    fn codes(&self) -> usize {
-        self.net.hidden()
-    }
-}
-
-/// The actual model: each predator's own frozen network, played exactly as the predator plays
-/// it (greedy, ties to the lowest index).
-pub struct ActualModel {
-    predators: Vec<Falcon>,
-}
-
-impl ActualModel {
-    pub fn new(predators: Vec<Falcon>) -> ActualModel {
-        ActualModel { predators }
-    }
-}
-
-impl OpponentModel for ActualModel {
-    fn name(&self) -> &str {
-        "actual"
-    }
-    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
-        let f = self.predators.get(opponent)?;
-        let mut q = [0.0; ACTIONS];
-        f.q_values(state, &mut q);
-        greedy(&q, valid)
-    }
-    fn codes(&self) -> usize {
-        self.predators.iter().map(|f| f.committed()).sum()
-    }
-}
-
-/// Build navigator `index`'s candidate models from their names, training each on `data`;
-/// returns the models and the training wall time (MT, Table 3).
-#[allow(clippy::too_many_arguments)]
-pub fn build_models(
-    names: &[String],
-    data: &[Instance],
-    readout: Readout,
-    actual: Option<&[Falcon]>,
-    mlp: &MlpParams,
-    mlp_epochs: usize,
-    seed: u64,
-    index: usize,
-) -> Result<(Vec<Box<dyn OpponentModel>>, Duration), String> {
-    let t0 = Instant::now();
-    let mut out: Vec<Box<dyn OpponentModel>> = Vec::new();
-    for n in names {
-        let m: Box<dyn OpponentModel> = match ModelName::parse(n) {
-            Some(ModelName::Falcon(name, v)) => {
-                Box::new(FalconModel::train(name, v, data, readout))
-            }
-            Some(ModelName::Mlp) => Box::new(MlpModel::train(
-                mlp.clone(),
-                data,
-                mlp_epochs,
-                &mut stream(seed, "navigator", index as u64, "candidate-mlp"),
-            )),
-            Some(ModelName::Actual) => Box::new(ActualModel::new(
-                actual
-                    .ok_or("the `actual` model needs predator.checkpoints")?
-                    .to_vec(),
-            )),
-            None => return Err(format!("unknown model `{n}`")),
-        };
-        out.push(m);
-    }
-    Ok((out, t0.elapsed()))
-}
-
-/// The share of `data` whose recorded action `model` predicts (every action taken as valid;
-/// meaningful for data recorded with `record_actions = "chosen"`).
-pub fn accuracy(model: &dyn OpponentModel, data: &[Instance]) -> f64 {
-    if data.is_empty() {
-        return f64::NAN;
-    }
-    let hits = data
-        .iter()
-        .filter(|d| {
-            model
-                .predict(0, &d.state, ActionSet::ALL)
-                .map(|a| a.index() as u8)
-                == Some(d.action)
-        })
-        .count();
-    hits as f64 / data.len() as f64
-}
+pub use crate::candidates::{
+    accuracy, build_models, ActualModel, FalconModel, MlpModel, ModelName, OpponentModel, Training,
+    FALCON_CANDIDATES,
+};
+use crate::online::OnlineModel;
+use crate::scenario::{PredictionScore, PredictionSpec};
+use crate::td::EpsSchedule;
 
 /// Behaviour prediction counters (Table 3).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -265,6 +43,18 @@ pub struct PredictionCounters {
     pub misses: u64,
     /// Actions discarded as failing.
     pub discarded: u64,
+    /// Exact-move accuracy (predict-then-score): predictions of a predator's move checked
+    /// against the move it made, and those that named it; `confusion[predicted][actual]`.
+    /// Separate from the confidence score, whatever `navigator.prediction.score` is.
+    pub moves_checked: u64,
+    pub moves_hit: u64,
+    pub confusion: [[u64; ACTIONS]; ACTIONS],
+    /// Predator moves reconstructed from consecutive snapshots, and those that could not be.
+    pub observed_moves: u64,
+    pub skipped_moves: u64,
+    /// The online model's predict-then-update accuracy over every observed predator move.
+    pub online_checked: u64,
+    pub online_hits: u64,
 }
 
 /// Who a prediction is made for.
@@ -289,7 +79,16 @@ pub struct Filtered {
     pub allowed: ActionSet,
     model: usize,
     subject: usize,
-    predicted: [Vec<(usize, Cell)>; ACTIONS],
+    predicted: [Vec<Predicted>; ACTIONS],
+}
+
+/// One detected opponent's predicted move: its body index, its move (`None`: the model had
+/// none, the opponent is taken to stay) and the cell it leads to.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Predicted {
+    body: usize,
+    action: Option<Action>,
+    cell: Cell,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -299,7 +98,7 @@ struct Pending {
     asker: Asker,
     model: usize,
     subject: usize,
-    predicted: Vec<(usize, Cell)>,
+    predicted: Vec<Predicted>,
 }
 
 /// What of a [`Predictor`] changes during a run (a checkpoint holds it; the models are a
@@ -313,11 +112,21 @@ pub struct PredictorState {
     pending: Vec<Pending>,
     now: (u64, u32),
     counters: PredictionCounters,
+    model_moves: Vec<(u64, u64)>,
+    online: Option<OnlineModel>,
 }
 
 /// One agent's behaviour prediction state: its models, their confidences, `eps_model`.
 pub struct Predictor {
+    /// The offline candidates; the online model, when there is one, is model `models.len()`.
     models: Vec<Box<dyn OpponentModel>>,
+    online: Option<OnlineModel>,
+    /// Per model (online last): exact-move predictions checked, and hit.
+    model_moves: Vec<(u64, u64)>,
+    /// The agent's previous snapshot and its (mission, step): the predators' moves since are
+    /// reconstructed from it. Never in a checkpoint: one is taken at a mission's start, when
+    /// the previous snapshot is of another mission.
+    last: Option<((u64, u32), Snapshot)>,
     conf: Vec<i32>,
     /// `eps_model` as frozen for the current step, and the prediction events since.
     eps_model: f64,
@@ -347,16 +156,28 @@ impl Predictor {
             pending: self.pending.clone(),
             now: self.now,
             counters: self.counters,
+            model_moves: self.model_moves.clone(),
+            online: self.online.clone(),
         }
     }
 
     /// Go on from a checkpoint's state; refused when it holds another number of models.
     pub fn set_state(&mut self, s: PredictorState) -> Result<(), String> {
-        if s.conf.len() != self.models.len() {
+        if s.conf.len() != self.conf.len() || s.online.is_some() != self.online.is_some() {
             return Err(format!(
-                "checkpoint has {} model confidences, this navigator {} models",
+                "checkpoint has {} model confidences{}, this navigator {} models{}",
                 s.conf.len(),
-                self.models.len()
+                if s.online.is_some() {
+                    " (online included)"
+                } else {
+                    ""
+                },
+                self.conf.len(),
+                if self.online.is_some() {
+                    " (online included)"
+                } else {
+                    ""
+                },
             ));
         }
         let train = self.counters.train;
@@ -368,10 +189,13 @@ impl Predictor {
         self.now = s.now;
         self.counters = s.counters;
         self.counters.train = train;
+        self.model_moves = s.model_moves;
+        self.online = s.online;
         Ok(())
     }
 
-    /// Navigator `index`'s predictor over `models` (trained in `train` wall time).
+    /// Navigator `index`'s predictor over `models` (trained in `train` wall time), and the
+    /// online model after them when `spec.online`.
     pub fn new(
         index: usize,
         seed: u64,
@@ -379,9 +203,17 @@ impl Predictor {
         models: Vec<Box<dyn OpponentModel>>,
         train: Duration,
     ) -> Predictor {
+        let layout = StateLayout::adapted();
+        let online = spec
+            .online
+            .then(|| OnlineModel::new(layout.len(), spec.online_decay, spec.online_vigilance));
+        let n = models.len() + online.is_some() as usize;
         Predictor {
-            conf: vec![0; models.len()],
+            conf: vec![0; n],
+            model_moves: vec![(0, 0); n],
             models,
+            online,
+            last: None,
             eps_model: spec.eps_model.initial,
             events: 0,
             schedule: spec.eps_model,
@@ -393,7 +225,7 @@ impl Predictor {
             rng: stream(seed, "navigator", index as u64, "model-choice"),
             pending: Vec::new(),
             now: (0, 0),
-            layout: StateLayout::adapted(),
+            layout,
             counters: PredictionCounters {
                 train,
                 ..PredictionCounters::default()
@@ -409,20 +241,59 @@ impl Predictor {
         self.eps_model
     }
 
+    /// Model `k`: an offline candidate, or the online model after them.
+    fn model(&self, k: usize) -> &dyn OpponentModel {
+        match self.models.get(k) {
+            Some(m) => m.as_ref(),
+            None => self
+                .online
+                .as_ref()
+                .expect("model index within the candidates"),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.conf.len()
+    }
+
     pub fn model_names(&self) -> Vec<String> {
-        self.models.iter().map(|m| m.name().to_string()).collect()
+        (0..self.len())
+            .map(|k| self.model(k).name().to_string())
+            .collect()
     }
 
     pub fn codes(&self) -> Vec<usize> {
-        self.models.iter().map(|m| m.codes()).collect()
+        (0..self.len()).map(|k| self.model(k).codes()).collect()
+    }
+
+    /// Per model (online last): exact-move predictions checked, and hit.
+    pub fn model_moves(&self) -> &[(u64, u64)] {
+        &self.model_moves
+    }
+
+    pub fn online(&self) -> Option<&OnlineModel> {
+        self.online.as_ref()
     }
 
     /// The agent's observation of (mission, step) arrived with `snap` (the predators have
-    /// moved): score the predictions made for the previous step (own first, then by student;
-    /// older ones — made while this agent's own mission was over — cannot be scored and are
-    /// dropped), then freeze the confidences and `eps_model` for this step.
+    /// moved): reconstruct the predators' moves since the previous step's snapshot; score the
+    /// predictions made for the previous step (own first, then by student; older ones — made
+    /// while this agent's own mission was over — cannot be scored and are dropped), by the
+    /// confidence score and by the exact move; let the online model learn the moves (after it
+    /// was scored on them: predict, then update); then freeze the confidences and
+    /// `eps_model` for this step.
     pub fn begin_step(&mut self, snap: &Snapshot, mission: u64, step: u32) {
         self.now = (mission, step);
+        let moves = match self.last.take() {
+            Some((at, before)) if step > 0 && at == (mission, step - 1) => {
+                let o = observed_moves(&before, snap, &self.layout);
+                self.counters.observed_moves += o.moves.len() as u64;
+                self.counters.skipped_moves += o.skipped;
+                o.moves
+            }
+            _ => Vec::new(),
+        };
+        let actual = |body: usize| moves.iter().find(|m| m.body == body).map(|m| m.action);
         let mut pending = std::mem::take(&mut self.pending);
         pending.retain(|p| step > 0 && p.at == (mission, step - 1));
         pending.sort_by_key(|p| p.asker);
@@ -431,7 +302,7 @@ impl Predictor {
                 PredictionScore::Cell => p
                     .predicted
                     .iter()
-                    .map(|&(o, c)| snap.bodies.get(o).is_some_and(|b| b.cell == c))
+                    .map(|q| snap.bodies.get(q.body).is_some_and(|b| b.cell == q.cell))
                     .collect(),
                 PredictionScore::Survival => vec![snap
                     .bodies
@@ -447,7 +318,33 @@ impl Predictor {
                     self.counters.misses += 1;
                 }
             }
+            for q in &p.predicted {
+                let Some(a) = actual(q.body) else { continue };
+                let hit = q.action == Some(a);
+                self.counters.moves_checked += 1;
+                self.counters.moves_hit += hit as u64;
+                self.model_moves[p.model].0 += 1;
+                self.model_moves[p.model].1 += hit as u64;
+                if let Some(pa) = q.action {
+                    self.counters.confusion[pa.index()][a.index()] += 1;
+                }
+            }
         }
+        if let Some(online) = self.online.as_mut() {
+            let first_predator = snap
+                .bodies
+                .iter()
+                .position(|b| b.role == Role::Predator)
+                .unwrap_or(0);
+            for m in &moves {
+                let o = m.body - first_predator;
+                let hit = online.predict(o, &m.view.state, m.view.valid) == Some(m.action);
+                self.counters.online_checked += 1;
+                self.counters.online_hits += hit as u64;
+                online.learn(o, &m.view.state, m.action);
+            }
+        }
+        self.last = Some(((mission, step), snap.clone()));
         for _ in 0..self.events {
             self.eps_model = self.schedule.next(self.eps_model);
         }
@@ -490,22 +387,31 @@ impl Predictor {
         let model = self.choose_model(asker);
         self.events += 1;
         self.counters.predictions += 1;
-        let m = &self.models[model];
         let mut allowed = ActionSet::EMPTY;
-        let mut predicted: [Vec<(usize, Cell)>; ACTIONS] = Default::default();
+        let mut predicted: [Vec<Predicted>; ACTIONS] = Default::default();
         for a in valid.iter() {
             let moved = snap.with_move(subject, a);
             let p = moved.bodies[subject].cell;
             let mut ok = true;
             for &o in &opponents {
                 let view = moved.phase_view(o, &self.layout);
-                let q = m
-                    .predict(o - first_predator, &view.state, view.valid)
-                    .map_or(view.cell, |ao| view.destination(ao));
+                let action = match (model == self.models.len(), self.online.as_mut()) {
+                    (true, Some(online)) => {
+                        online.predict_counted(o - first_predator, &view.state, view.valid)
+                    }
+                    _ => self
+                        .model(model)
+                        .predict(o - first_predator, &view.state, view.valid),
+                };
+                let q = action.map_or(view.cell, |ao| view.destination(ao));
                 if q == p || p == view.cell {
                     ok = false;
                 }
-                predicted[a.index()].push((o, q));
+                predicted[a.index()].push(Predicted {
+                    body: o,
+                    action,
+                    cell: q,
+                });
             }
             if ok {
                 allowed.insert(a);
@@ -549,7 +455,7 @@ impl Predictor {
     /// Model choice (spec §5.2, §10 #1): with probability `eps_model` a uniform model, else
     /// the most confident (ties to the lowest index).
     fn choose_model(&mut self, asker: Asker) -> usize {
-        let n = self.models.len();
+        let n = self.len();
         if n == 1 {
             return 0;
         }
@@ -663,6 +569,69 @@ mod tests {
         assert_eq!(f.allowed.len(), 4);
         assert_eq!(p.counters.predictions, 1);
         assert_eq!(p.counters.discarded, 1);
+    }
+
+    /// `s` after the navigator's `nav` move and predator body 1's `pred` move.
+    fn after(s: &Snapshot, nav: Action, pred: Action) -> Snapshot {
+        s.with_move(0, nav).with_move(1, pred)
+    }
+
+    #[test]
+    fn exact_move_accuracy_counts_the_predicted_move_whatever_the_score() {
+        let mut p = front_predictor(0, &spec());
+        let s = snap();
+        p.begin_step(&s, 0, 0);
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::LEFT);
+        // the predator stepped front, as predicted
+        let s1 = after(&s, Action::LEFT, Action::FRONT);
+        p.begin_step(&s1, 0, 1);
+        assert_eq!((p.counters.moves_checked, p.counters.moves_hit), (1, 1));
+        assert_eq!(p.counters.confusion[2][2], 1);
+        assert_eq!(p.counters.observed_moves, 1);
+        // next it turns left: the survival score is a hit, the move a miss
+        let f = p.filter(&s1, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::RIGHT);
+        let s2 = after(&s1, Action::RIGHT, Action::LEFT);
+        p.begin_step(&s2, 0, 2);
+        assert_eq!((p.counters.hits, p.counters.misses), (2, 0));
+        assert_eq!((p.counters.moves_checked, p.counters.moves_hit), (2, 1));
+        assert_eq!(p.counters.confusion[2][0], 1);
+        assert_eq!(p.model_moves(), &[(2, 1)]);
+        // a snapshot of another mission: nothing observed, nothing checked
+        let f = p.filter(&s2, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::RIGHT);
+        p.begin_step(&s, 1, 0);
+        assert_eq!(p.counters.observed_moves, 2);
+        assert_eq!(p.counters.moves_checked, 2);
+    }
+
+    #[test]
+    fn the_online_model_learns_each_observed_move_after_predicting_it() {
+        let spec = PredictionSpec {
+            online: true,
+            ..spec()
+        };
+        let mut p = Predictor::new(0, 1, &spec, Vec::new(), Duration::ZERO);
+        assert_eq!(p.model_names(), vec!["online"]);
+        let s = snap();
+        p.begin_step(&s, 0, 0);
+        let s1 = after(&s, Action::LEFT, Action::RIGHT_FRONT);
+        p.begin_step(&s1, 0, 1);
+        // it knew nothing before the first move
+        assert_eq!((p.counters.online_checked, p.counters.online_hits), (1, 0));
+        assert_eq!(p.online().unwrap().counters.updates, 1);
+        // the predator's view at that step, asked again, gets the move it made
+        let view = s
+            .with_move(0, Action::LEFT)
+            .phase_view(1, &StateLayout::adapted());
+        assert_eq!(
+            p.model(0).predict(0, &view.state, view.valid),
+            Some(Action::RIGHT_FRONT)
+        );
+        // and a prediction with it is the online model's
+        let f = p.filter(&s1, 0, ActionSet::ALL, Asker::Own);
+        assert!(f.is_some_and(|f| f.model == 0));
     }
 
     #[test]

@@ -15,8 +15,8 @@ use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 
 use crate::machine::{Decision, Navigator, Peer};
 use crate::predator::Predator;
-use crate::prediction::{build_models, Asker, Predictor, PredictorState};
-use crate::scenario::{AgentScenario, PredatorPolicy, Social};
+use crate::prediction::{build_models, Asker, Predictor, PredictorState, Training};
+use crate::scenario::{AgentScenario, Opponents, PredatorPolicy, Social};
 use crate::store;
 
 enum Brain {
@@ -117,14 +117,24 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
         return Ok(None);
     }
     let names = spec.models_of(index);
-    if names.is_empty() {
+    if names.is_empty() && !spec.online {
         return Ok(None); // this navigator holds no model (e.g. Fig. 7's Navigator-Conv)
     }
     let need = spec.needs([index]);
     let data = if need.data {
-        store::load_opponent_data(spec.data_path()?)?.instances
+        Some(store::load_opponent_data(spec.data_path()?)?)
     } else {
-        Vec::new()
+        None
+    };
+    let segments = match (&data, spec.opponents) {
+        (None, _) => Vec::new(),
+        (Some(d), Opponents::Pooled) => vec![&d.instances[..]],
+        (Some(d), Opponents::Apart) => d.by_predator().ok_or_else(|| {
+            format!(
+                "navigator.prediction.opponents = \"apart\": {} does not say which instances are whose (recorded by an earlier build: run `memas train-predators` again)",
+                spec.data
+            )
+        })?,
     };
     let actual = if need.checkpoints {
         if sc.predator.checkpoints.is_empty() {
@@ -138,16 +148,15 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     } else {
         None
     };
-    let (models, train) = build_models(
-        names,
-        &data,
-        spec.readout,
-        actual.as_deref(),
-        &sc.navigator.mlp,
-        spec.mlp_epochs,
-        sc.seed,
-        index,
-    )?;
+    let training = Training {
+        segments,
+        readout: spec.readout,
+        actual: actual.as_deref(),
+        mlp: &sc.navigator.mlp,
+        mlp_epochs: spec.mlp_epochs,
+        seed: sc.seed,
+    };
+    let (models, train) = build_models(names, &training, index)?;
     Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))
 }
 
@@ -316,6 +325,7 @@ impl AgentNode {
                     seed: self.seed,
                     missions: mission + 1,
                     instances: rec.to_vec(),
+                    per_predator: vec![rec.len() as u64],
                 },
             )?;
         }

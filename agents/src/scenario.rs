@@ -229,6 +229,25 @@ pub enum Readout {
     /// FALCON's direct code access (spec §1.7): the action of the node that best matches the
     /// state; the Q readout when the uncommitted node wins or the action is not valid.
     Direct,
+    /// Supervised ART (ARAM / fuzzy ARTMAP): trained with the state and action channels, a
+    /// category's action label must match (action vigilance 1, match tracking on a conflict;
+    /// the state vigilance is the candidate's ρ^1), and read out by presenting the state with
+    /// the action channel as don't-care: the label of the best committed node among the valid
+    /// actions. Reads behaviour, not values (docs/results/opponents.md). FALCON candidates
+    /// only; the MLP keeps its Q readout.
+    Aram,
+}
+
+/// How a candidate models the several predators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Opponents {
+    /// One network for all predators, trained on all of D (the spec's reading of §5.1).
+    #[default]
+    Pooled,
+    /// One network per predator, each trained on that predator's instances only, asked about
+    /// that predator only: the predators learned different policies.
+    Apart,
 }
 
 /// Files candidate models are trained from ([`PredictionSpec::needs`]).
@@ -265,6 +284,16 @@ pub struct PredictionSpec {
     pub mlp_epochs: usize,
     /// How FALCON candidates read out the predicted action.
     pub readout: Readout,
+    /// One network for all predators (`pooled`) or one per predator (`apart`).
+    pub opponents: Opponents,
+    /// Add the online model ([`crate::online`]) to every navigator's candidates: learnt from
+    /// the predator moves the navigator observes, alone when `models` is empty.
+    pub online: bool,
+    /// Per update, an online table entry's counts are multiplied by this before the observed
+    /// action is counted (1 = plain counts; lower forgets faster, for predators that change).
+    pub online_decay: f64,
+    /// State vigilance of the online model's supervised-ART fallback for unseen states.
+    pub online_vigilance: f64,
 }
 
 impl Default for PredictionSpec {
@@ -279,6 +308,10 @@ impl Default for PredictionSpec {
             score: PredictionScore::Survival,
             mlp_epochs: 1,
             readout: Readout::Q,
+            opponents: Opponents::Pooled,
+            online: false,
+            online_decay: 0.5,
+            online_vigilance: 0.95,
         }
     }
 }
@@ -326,14 +359,14 @@ impl PredictionSpec {
             return Ok(());
         }
         let key = |k: &str| format!("navigator.prediction.{k}");
-        if self.models.iter().all(|m| m.is_empty()) {
+        if self.models.iter().all(|m| m.is_empty()) && !self.online {
             return Err((
                 key("models"),
                 "no candidate model (an empty list leaves that navigator without prediction)"
                     .into(),
             ));
         }
-        if self.models.len() != 1 && self.models.len() != navigators {
+        if self.models.len() > 1 && self.models.len() != navigators {
             return Err((
                 key("models"),
                 format!(
@@ -355,6 +388,12 @@ impl PredictionSpec {
         }
         if self.conf_limit < 0 {
             return Err((key("conf_limit"), "must not be negative".into()));
+        }
+        if !(self.online_decay > 0.0 && self.online_decay <= 1.0) {
+            return Err((key("online_decay"), "must be within (0, 1]".into()));
+        }
+        if !(0.0..=1.0).contains(&self.online_vigilance) {
+            return Err((key("online_vigilance"), "must be within [0, 1]".into()));
         }
         Ok(())
     }

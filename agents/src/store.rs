@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use memas_bus::files::write_atomic;
-use memas_bus::{seal, unseal};
+use memas_bus::{seal, unseal, FileError};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::predator::{Instance, PredatorCheckpoint};
@@ -15,7 +15,7 @@ pub const PREDATOR_TAG: [u8; 4] = *b"PRED";
 pub const PREDATOR_VERSION: u16 = 1;
 /// Sealed-file tag and version of opponent data.
 pub const OPPONENT_TAG: [u8; 4] = *b"OPPD";
-pub const OPPONENT_VERSION: u16 = 1;
+pub const OPPONENT_VERSION: u16 = 2;
 
 /// The opponent data D: every recorded ⟨S, A, R⟩, predators in index order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,6 +24,34 @@ pub struct OpponentData {
     /// Recording missions.
     pub missions: u64,
     pub instances: Vec<Instance>,
+    /// How many of `instances` each predator recorded, in predator order (they are stored one
+    /// predator after the other); empty when not known (files of version 1, before predators
+    /// were told apart).
+    pub per_predator: Vec<u64>,
+}
+
+/// Version 1 of the opponent data: no `per_predator`.
+#[derive(Deserialize)]
+struct OpponentDataV1 {
+    seed: u64,
+    missions: u64,
+    instances: Vec<Instance>,
+}
+
+impl OpponentData {
+    /// The instances of predator `k`, or `None` when the file does not say which are whose.
+    pub fn of_predator(&self, k: usize) -> Option<&[Instance]> {
+        let start: u64 = self.per_predator.get(..k)?.iter().sum();
+        let n = *self.per_predator.get(k)?;
+        self.instances.get(start as usize..(start + n) as usize)
+    }
+
+    /// The instances per predator, in predator order (`None` as [`Self::of_predator`]).
+    pub fn by_predator(&self) -> Option<Vec<&[Instance]>> {
+        (0..self.per_predator.len())
+            .map(|k| self.of_predator(k))
+            .collect()
+    }
 }
 
 /// Predator `id`'s checkpoint file in `dir`.
@@ -77,8 +105,32 @@ pub fn save_opponent_data(path: &Path, d: &OpponentData) -> Result<(), String> {
     save(path, OPPONENT_TAG, OPPONENT_VERSION, d)
 }
 
+/// Load opponent data of this version or of version 1 (read with `per_predator` empty). The
+/// segments must add up to the instances.
 pub fn load_opponent_data(path: &Path) -> Result<OpponentData, String> {
-    load(path, OPPONENT_TAG, OPPONENT_VERSION)
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let d = match unseal::<OpponentData>(OPPONENT_TAG, OPPONENT_VERSION, &bytes) {
+        Err(FileError::Version { found: 1, .. }) => {
+            let v1: OpponentDataV1 =
+                unseal(OPPONENT_TAG, 1, &bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+            OpponentData {
+                seed: v1.seed,
+                missions: v1.missions,
+                instances: v1.instances,
+                per_predator: Vec::new(),
+            }
+        }
+        r => r.map_err(|e| format!("{}: {e}", path.display()))?,
+    };
+    let sum: u64 = d.per_predator.iter().sum();
+    if !d.per_predator.is_empty() && sum != d.instances.len() as u64 {
+        return Err(format!(
+            "{}: the predators' segments hold {sum} instances, the file {}",
+            path.display(),
+            d.instances.len()
+        ));
+    }
+    Ok(d)
 }
 
 #[cfg(test)]
@@ -116,6 +168,7 @@ mod tests {
                 seed: 1,
                 missions: 0,
                 instances: vec![],
+                per_predator: vec![],
             },
         )
         .unwrap();

@@ -7,6 +7,7 @@ pub mod bench_ipc;
 pub mod classic;
 pub mod experiment;
 pub mod live;
+pub mod models;
 pub mod output;
 pub mod plot;
 pub mod predators;

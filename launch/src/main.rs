@@ -196,10 +196,19 @@ struct ModelsArgs {
     /// Comma-separated model names.
     #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
     models: String,
-    /// FALCON readout: q (spec §5.2) or direct (direct code access).
+    /// FALCON readouts, comma-separated: q (spec §5.2), direct (direct code access), aram
+    /// (supervised ART).
     #[arg(long, default_value = "q")]
     readout: String,
-    /// Share of D (its last instances) held out of training.
+    /// How candidates model the predators, comma-separated: pooled (one network for all, the
+    /// spec's reading), apart (one per predator).
+    #[arg(long, default_value = "pooled")]
+    opponents: String,
+    /// Also the online model learning the same instances in order (predict, then update),
+    /// for each DECAY:VIGILANCE given, comma-separated (e.g. 0.5:0.9).
+    #[arg(long)]
+    online: Option<String>,
+    /// Share of each predator's instances (its last) held out of training.
     #[arg(long, default_value_t = 0.2)]
     holdout: f64,
     /// Train on all of DATA and measure the held-out accuracy on this file instead (e.g. D of
@@ -210,81 +219,54 @@ struct ModelsArgs {
     json: bool,
 }
 
+/// A comma-separated flag's values, each parsed by `parse` or named in the error.
+fn list<T>(flag: &str, v: &str, parse: impl Fn(&str) -> Option<T>) -> Result<Vec<T>, Failure> {
+    v.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|x| {
+            parse(x).ok_or_else(|| Failure::Config(format!("{flag}: `{x}` is not understood")))
+        })
+        .collect()
+}
+
 fn run_models(a: ModelsArgs) -> Result<(), Failure> {
-    use memas_agents::prediction::{accuracy, build_models};
-    use memas_agents::scenario::Readout;
-    let readout = match a.readout.as_str() {
-        "q" => Readout::Q,
-        "direct" => Readout::Direct,
-        other => {
-            return Err(Failure::Config(format!(
-                "--readout: `{other}` is not q or direct"
-            )))
-        }
-    };
+    use memas_agents::scenario::{Opponents, Readout};
     if !(0.0..1.0).contains(&a.holdout) {
         return Err(Failure::Config("--holdout: must be within [0, 1)".into()));
     }
-    let d = memas_agents::store::load_opponent_data(&a.data).map_err(Failure::Config)?;
-    let other = match &a.test {
-        Some(p) => Some(memas_agents::store::load_opponent_data(p).map_err(Failure::Config)?),
-        None => None,
+    let o = memas_launch::models::Options {
+        data: a.data,
+        models: list("--models", &a.models, |s| Some(s.to_string()))?,
+        readouts: list("--readout", &a.readout, |s| match s {
+            "q" => Some(Readout::Q),
+            "direct" => Some(Readout::Direct),
+            "aram" => Some(Readout::Aram),
+            _ => None,
+        })?,
+        opponents: list("--opponents", &a.opponents, |s| match s {
+            "pooled" => Some(Opponents::Pooled),
+            "apart" => Some(Opponents::Apart),
+            _ => None,
+        })?,
+        holdout: a.holdout,
+        test: a.test,
+        online: list("--online", a.online.as_deref().unwrap_or(""), |s| {
+            let (d, v) = s.split_once(':')?;
+            let (d, v) = (d.parse::<f64>().ok()?, v.parse::<f64>().ok()?);
+            (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v))
+        })?,
     };
-    let (train, test) = match &other {
-        Some(t) => (&d.instances[..], &t.instances[..]),
-        None => {
-            let cut = ((1.0 - a.holdout) * d.instances.len() as f64).round() as usize;
-            d.instances.split_at(cut)
-        }
-    };
-    let mut rows = Vec::new();
-    for name in a.models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-        if memas_agents::prediction::ModelName::parse(name).is_none() {
-            return Err(Failure::Config(format!(
-                "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp)"
-            )));
-        }
-        let (models, mt) = build_models(
-            &[name.to_string()],
-            train,
-            readout,
-            None,
-            &memas_agents::MlpParams::default(),
-            1,
-            d.seed,
-            0,
-        )
-        .map_err(Failure::Config)?;
-        let m = models[0].as_ref();
-        rows.push(serde_json::json!({
-            "model": name,
-            "mt_s": mt.as_secs_f64(),
-            "codes": m.codes(),
-            "train_accuracy": accuracy(m, train),
-            "holdout_accuracy": accuracy(m, test),
-        }));
+    if o.readouts.is_empty() || o.opponents.is_empty() {
+        return Err(Failure::Config(
+            "--readout and --opponents need at least one value".into(),
+        ));
     }
+    let v = memas_launch::models::evaluate(&o)?;
     if a.json {
-        println!("{}", serde_json::Value::Array(rows));
+        println!("{v}");
     } else {
-        println!(
-            "{} instances ({} for training, {} held out), readout {}",
-            d.instances.len(),
-            train.len(),
-            test.len(),
-            a.readout
-        );
-        println!("model   MT s     size   train acc %   held-out acc %");
-        for r in rows {
-            println!(
-                "{:<6} {:>6.3} {:>8} {:>13.1} {:>16.1}",
-                r["model"].as_str().unwrap_or(""),
-                r["mt_s"].as_f64().unwrap_or(f64::NAN),
-                r["codes"],
-                100.0 * r["train_accuracy"].as_f64().unwrap_or(f64::NAN),
-                100.0 * r["holdout_accuracy"].as_f64().unwrap_or(f64::NAN),
-            );
-        }
+        print!("{}", memas_launch::models::table(&v));
     }
     Ok(())
 }

@@ -120,10 +120,12 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
                     crate::scenario::same_scenario(t, &train)
                         && crate::scenario::same_scenario(rec, &record)
                 });
-            if same
-                && crate::scenario::check_files(&record).is_ok()
-                && store::load_opponent_data(&set.data()).is_ok()
-            {
+            let data = store::load_opponent_data(&set.data());
+            if same && crate::scenario::check_files(&record).is_ok() && data.is_ok() {
+                // D from before the predators were told apart: rebuilt from their own files
+                if data.is_ok_and(|d| d.per_predator.is_empty()) {
+                    assemble_data(&set.data(), &rec_dir, r, record.predators)?;
+                }
                 for _ in 0..missions(r) {
                     (on)(0, 0.0);
                 }
@@ -141,23 +143,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
         _ => run_one(&train, &dir.join("train"), r.in_process, on.clone())?,
     };
     let (rr, record_wall) = run_one(&record, &dir.join("record"), r.in_process, on)?;
-    // D = every predator's instances, in predator order
-    let mut instances = Vec::new();
-    for k in 0..record.predators {
-        let d =
-            store::load_opponent_data(&store::instances_path(&rec_dir, k)).map_err(Failure::Io)?;
-        instances.extend(d.instances);
-    }
-    let n_instances = instances.len();
-    store::save_opponent_data(
-        &set.data(),
-        &store::OpponentData {
-            seed: r.seed,
-            missions: r.record_missions,
-            instances,
-        },
-    )
-    .map_err(Failure::Io)?;
+    let n_instances = assemble_data(&set.data(), &rec_dir, r, record.predators)?;
     let last = |res: &memas_world::process::WorldResult| {
         blocks(&res.results)
             .last()
@@ -188,4 +174,34 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     )
     .map_err(io)?;
     Ok(PredatorSet { summary, ..set })
+}
+
+/// Write D: every predator's recorded instances (`rec_dir/predator-<k>.instances`), in predator
+/// order, with how many are whose. Returns the number of instances.
+fn assemble_data(
+    path: &Path,
+    rec_dir: &Path,
+    r: &Recipe,
+    predators: usize,
+) -> Result<usize, Failure> {
+    let mut instances = Vec::new();
+    let mut per_predator = Vec::new();
+    for k in 0..predators {
+        let d =
+            store::load_opponent_data(&store::instances_path(rec_dir, k)).map_err(Failure::Io)?;
+        per_predator.push(d.instances.len() as u64);
+        instances.extend(d.instances);
+    }
+    let n = instances.len();
+    store::save_opponent_data(
+        path,
+        &store::OpponentData {
+            seed: r.seed,
+            missions: r.record_missions,
+            instances,
+            per_predator,
+        },
+    )
+    .map_err(Failure::Io)?;
+    Ok(n)
 }

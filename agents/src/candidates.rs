@@ -1,0 +1,307 @@
+//! Candidate opponent models (spec §5.1): one trait, and the models a navigator holds — FALCON
+//! candidates trained on the recorded opponent data D with Table 2's vigilances, read out by
+//! value (spec §5.2's Q readout), by direct code access, or as supervised ART (ARAM), the BP-Q
+//! candidate, and the predators' own networks (the actual model). A candidate models all
+//! predators with one network (`pooled`, the spec's reading) or each predator with its own,
+//! trained on that predator's instances only (`apart`).
+
+use std::time::{Duration, Instant};
+
+use memas_world::rng::stream;
+use memas_world::{Action, ActionSet, StateLayout, ACTIONS};
+use rand::Rng;
+
+use crate::falcon::{Falcon, FalconParams};
+use crate::mlp::{BpQ, MlpParams};
+use crate::predator::Instance;
+use crate::scenario::Readout;
+use crate::td::greedy;
+
+/// A candidate model's name, as written in `navigator.prediction.models`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ModelName {
+    /// A FALCON candidate trained on D with this vigilance (Table 2).
+    Falcon(&'static str, [f64; 3]),
+    /// The BP-Q candidate (spec §2.1).
+    Mlp,
+    /// The predators' own pre-trained networks (Fig. 5's "actual model").
+    Actual,
+}
+
+/// Table 2's six FALCON candidates: Low, Medium and High pairs.
+pub const FALCON_CANDIDATES: [(&str, [f64; 3]); 6] = [
+    ("L1", [0.05, 0.05, 0.05]),
+    ("L2", [0.05, 0.05, 0.1]),
+    ("M1", [0.2, 0.2, 0.5]),
+    ("M2", [0.5, 0.5, 0.5]),
+    ("H1", [0.5, 0.5, 0.9]),
+    ("H2", [0.9, 0.9, 0.9]),
+];
+
+impl ModelName {
+    pub fn parse(s: &str) -> Option<ModelName> {
+        match s {
+            "mlp" => Some(ModelName::Mlp),
+            "actual" => Some(ModelName::Actual),
+            _ => FALCON_CANDIDATES
+                .iter()
+                .find(|(n, _)| *n == s)
+                .map(|(n, v)| ModelName::Falcon(n, *v)),
+        }
+    }
+
+    /// Does this model need the opponent data D?
+    pub fn needs_data(self) -> bool {
+        !matches!(self, ModelName::Actual)
+    }
+}
+
+/// A model of the opponents' policy (spec §5.1).
+pub trait OpponentModel: Send {
+    fn name(&self) -> &str;
+    /// The action predator `opponent` (its index among the predators) takes in `state` among
+    /// `valid`: the model's greedy choice, ties to the lowest index.
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action>;
+    /// The model's size (committed F2 nodes, or hidden units).
+    fn codes(&self) -> usize;
+}
+
+/// A FALCON candidate: one LEARN-mode presentation of every ⟨S, A, R⟩ with its own vigilance.
+pub struct FalconModel {
+    name: String,
+    falcon: Falcon,
+    readout: Readout,
+}
+
+impl FalconModel {
+    pub fn train(
+        name: &str,
+        vigilance: [f64; 3],
+        data: &[Instance],
+        readout: Readout,
+    ) -> FalconModel {
+        let params = FalconParams {
+            vigilance: match readout {
+                // supervised ART: a category's action label must match (match tracking raises
+                // the state vigilance on a label conflict); the reward channel plays no part
+                Readout::Aram => [vigilance[0], 1.0, 0.0],
+                Readout::Q | Readout::Direct => vigilance,
+            },
+            ..FalconParams::default()
+        };
+        let mut falcon = Falcon::new(StateLayout::adapted().len(), params);
+        for d in data {
+            if let Some(a) = Action::new(d.action) {
+                falcon.learn(&d.state, a, d.q);
+            }
+        }
+        FalconModel {
+            name: name.into(),
+            falcon,
+            readout,
+        }
+    }
+}
+
+impl OpponentModel for FalconModel {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        if self.readout == Readout::Aram {
+            return self.falcon.label_within(state, valid);
+        }
+        if self.readout == Readout::Direct {
+            if let Some(a) = self
+                .falcon
+                .direct_access(state)
+                .filter(|a| valid.contains(*a))
+            {
+                return Some(a);
+            }
+        }
+        let mut q = [0.0; ACTIONS];
+        self.falcon.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.falcon.committed()
+    }
+}
+
+/// The BP-Q candidate: `epochs` online passes of backpropagation over D.
+pub struct MlpModel {
+    net: BpQ,
+}
+
+impl MlpModel {
+    pub fn train(
+        params: MlpParams,
+        data: &[Instance],
+        epochs: usize,
+        rng: &mut impl Rng,
+    ) -> MlpModel {
+        let mut net = BpQ::new(StateLayout::adapted(), params, rng);
+        for _ in 0..epochs {
+            for d in data {
+                if let Some(a) = Action::new(d.action) {
+                    net.learn(&d.state, a, d.q);
+                }
+            }
+        }
+        MlpModel { net }
+    }
+}
+
+impl OpponentModel for MlpModel {
+    fn name(&self) -> &str {
+        "mlp"
+    }
+    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let mut q = [0.0; ACTIONS];
+        self.net.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.net.hidden()
+    }
+}
+
+/// The actual model: each predator's own frozen network, played exactly as the predator plays
+/// it (greedy, ties to the lowest index).
+pub struct ActualModel {
+    predators: Vec<Falcon>,
+}
+
+impl ActualModel {
+    pub fn new(predators: Vec<Falcon>) -> ActualModel {
+        ActualModel { predators }
+    }
+}
+
+impl OpponentModel for ActualModel {
+    fn name(&self) -> &str {
+        "actual"
+    }
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let f = self.predators.get(opponent)?;
+        let mut q = [0.0; ACTIONS];
+        f.q_values(state, &mut q);
+        greedy(&q, valid)
+    }
+    fn codes(&self) -> usize {
+        self.predators.iter().map(|f| f.committed()).sum()
+    }
+}
+
+/// One model per predator, each trained on that predator's instances only and asked about that
+/// predator only (`navigator.prediction.opponents = "apart"`).
+pub struct Apart {
+    models: Vec<Box<dyn OpponentModel>>,
+}
+
+impl OpponentModel for Apart {
+    fn name(&self) -> &str {
+        self.models.first().map_or("", |m| m.name())
+    }
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        self.models.get(opponent)?.predict(0, state, valid)
+    }
+    fn codes(&self) -> usize {
+        self.models.iter().map(|m| m.codes()).sum()
+    }
+}
+
+/// What candidate models are trained from.
+pub struct Training<'a> {
+    /// D as one slice for all predators (`pooled`), or one slice per predator (`apart`).
+    pub segments: Vec<&'a [Instance]>,
+    pub readout: Readout,
+    /// The predators' own networks (the `actual` model).
+    pub actual: Option<&'a [Falcon]>,
+    pub mlp: &'a MlpParams,
+    pub mlp_epochs: usize,
+    pub seed: u64,
+}
+
+impl Training<'_> {
+    /// Model `name` trained on one segment (`k` of `n`) of D.
+    fn one(
+        &self,
+        name: ModelName,
+        data: &[Instance],
+        k: usize,
+        index: usize,
+    ) -> Box<dyn OpponentModel> {
+        match name {
+            ModelName::Falcon(n, v) => Box::new(FalconModel::train(n, v, data, self.readout)),
+            ModelName::Mlp => {
+                // the pooled candidate keeps the stream it always had
+                let s = if k == 0 {
+                    "candidate-mlp".to_string()
+                } else {
+                    format!("candidate-mlp/{k}")
+                };
+                Box::new(MlpModel::train(
+                    self.mlp.clone(),
+                    data,
+                    self.mlp_epochs,
+                    &mut stream(self.seed, "navigator", index as u64, &s),
+                ))
+            }
+            ModelName::Actual => unreachable!("the actual model is not trained"),
+        }
+    }
+}
+
+/// Build navigator `index`'s candidate models from their names, training each on `t`; returns
+/// the models and the training wall time (MT, Table 3).
+pub fn build_models(
+    names: &[String],
+    t: &Training,
+    index: usize,
+) -> Result<(Vec<Box<dyn OpponentModel>>, Duration), String> {
+    let t0 = Instant::now();
+    let mut out: Vec<Box<dyn OpponentModel>> = Vec::new();
+    for n in names {
+        let m: Box<dyn OpponentModel> = match ModelName::parse(n) {
+            Some(ModelName::Actual) => Box::new(ActualModel::new(
+                t.actual
+                    .ok_or("the `actual` model needs predator.checkpoints")?
+                    .to_vec(),
+            )),
+            Some(name) => match t.segments.as_slice() {
+                [all] => t.one(name, all, 0, index),
+                parts => Box::new(Apart {
+                    models: parts
+                        .iter()
+                        .enumerate()
+                        .map(|(k, d)| t.one(name, d, k, index))
+                        .collect(),
+                }),
+            },
+            None => return Err(format!("unknown model `{n}`")),
+        };
+        out.push(m);
+    }
+    Ok((out, t0.elapsed()))
+}
+
+/// The share of `data` — instances of predator `opponent` — whose recorded action `model`
+/// predicts (every action taken as valid; meaningful for data recorded with
+/// `record_actions = "chosen"`).
+pub fn accuracy(model: &dyn OpponentModel, opponent: usize, data: &[Instance]) -> f64 {
+    if data.is_empty() {
+        return f64::NAN;
+    }
+    let hits = data
+        .iter()
+        .filter(|d| {
+            model
+                .predict(opponent, &d.state, ActionSet::ALL)
+                .map(|a| a.index() as u8)
+                == Some(d.action)
+        })
+        .count();
+    hits as f64 / data.len() as f64
+}

@@ -1,0 +1,265 @@
+//! The online opponent model (the paper's future work, §6: "incremental approaches for
+//! predicting opponents' behavior from online data"): a navigator learns each predator's policy
+//! from the predator moves it observes — the predator's view when it decided and the move it
+//! made, reconstructed from consecutive snapshots by [`memas_world::observed`] — never from the
+//! predators' networks or D.
+//!
+//! Per predator it keeps
+//! - an exact-state table of decayed action counts (a frozen predator's recorded behaviour is a
+//!   function of its view: every view seen twice had one action), answering with the most
+//!   counted valid action of the state;
+//! - for states the table has not seen, supervised ART (ARAM: state and action channels, the
+//!   action label must match, match tracking on a conflict) over the observed moves, read out
+//!   as the label of the best committed node among the valid actions;
+//! - last, the predator's decayed action frequencies.
+//!
+//! Predict-then-update: a prediction made at a step uses only the moves observed before it.
+
+use std::collections::BTreeMap;
+
+use memas_world::{Action, ActionSet, ACTIONS};
+use serde::{Deserialize, Serialize};
+
+use crate::candidates::OpponentModel;
+use crate::falcon::{Falcon, FalconParams};
+
+/// The name the online model goes by among a navigator's candidates.
+pub const ONLINE: &str = "online";
+
+/// A stable 64-bit key of a state vector (FNV-1a over the values' bits): the table compares
+/// states exactly. Two different states share a key with probability ~n²/2⁶⁵ for n states
+/// (10⁻⁹ at 10⁵), and the key is the same on every machine and run.
+fn state_key(state: &[f64]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for v in state {
+        for b in v.to_bits().to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// The valid action with the largest positive count (ties to the lowest index).
+fn most_counted(counts: &[f64; ACTIONS], valid: ActionSet) -> Option<Action> {
+    let mut best: Option<Action> = None;
+    for a in valid.iter() {
+        if counts[a.index()] > 0.0 && best.is_none_or(|b| counts[a.index()] > counts[b.index()]) {
+            best = Some(a);
+        }
+    }
+    best
+}
+
+/// What the online model has of one predator.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Opponent {
+    /// State key → decayed action counts.
+    table: BTreeMap<u64, [f64; ACTIONS]>,
+    /// Supervised ART over the observed (state, action) pairs, for unseen states.
+    fallback: Falcon,
+    /// Decayed counts of all the predator's actions.
+    prior: [f64; ACTIONS],
+}
+
+/// Counters of what the online model learned.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OnlineCounters {
+    /// Observed predator moves learned.
+    pub updates: u64,
+    /// Predictions answered by the table / by the ART fallback / by the frequencies.
+    pub from_table: u64,
+    pub from_fallback: u64,
+    pub from_prior: u64,
+}
+
+/// A navigator's online model of the predators, one part per predator.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct OnlineModel {
+    decay: f64,
+    vigilance: f64,
+    state_len: usize,
+    opponents: Vec<Opponent>,
+    pub counters: OnlineCounters,
+}
+
+impl OnlineModel {
+    /// An empty model of predators whose views have `state_len` entries.
+    pub fn new(state_len: usize, decay: f64, vigilance: f64) -> OnlineModel {
+        OnlineModel {
+            decay,
+            vigilance,
+            state_len,
+            opponents: Vec::new(),
+            counters: OnlineCounters::default(),
+        }
+    }
+
+    /// Learn that predator `opponent`, seeing `state`, made `action`.
+    pub fn learn(&mut self, opponent: usize, state: &[f64], action: Action) {
+        if state.len() != self.state_len {
+            return;
+        }
+        while self.opponents.len() <= opponent {
+            let params = FalconParams {
+                vigilance: [self.vigilance, 1.0, 0.0],
+                ..FalconParams::default()
+            };
+            self.opponents.push(Opponent {
+                table: BTreeMap::new(),
+                fallback: Falcon::new(self.state_len, params),
+                prior: [0.0; ACTIONS],
+            });
+        }
+        let o = &mut self.opponents[opponent];
+        let counts = o.table.entry(state_key(state)).or_insert([0.0; ACTIONS]);
+        let before = most_counted(counts, ActionSet::ALL);
+        for c in counts.iter_mut() {
+            *c *= self.decay;
+        }
+        counts[action.index()] += 1.0;
+        // the fallback answers for states the table has not seen: it needs to learn a state
+        // only when the table's answer for it is new or has changed
+        if before != most_counted(counts, ActionSet::ALL) {
+            o.fallback.learn(state, action, 0.0);
+        }
+        for c in o.prior.iter_mut() {
+            *c *= self.decay;
+        }
+        o.prior[action.index()] += 1.0;
+        self.counters.updates += 1;
+    }
+
+    /// Which part answers, for the counters: 0 table, 1 fallback, 2 frequencies.
+    fn answer(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<(Action, u8)> {
+        let o = self.opponents.get(opponent)?;
+        if let Some(a) = o
+            .table
+            .get(&state_key(state))
+            .and_then(|c| most_counted(c, valid))
+        {
+            return Some((a, 0));
+        }
+        if let Some(a) = o.fallback.label_within(state, valid) {
+            return Some((a, 1));
+        }
+        most_counted(&o.prior, valid).map(|a| (a, 2))
+    }
+
+    /// [`OpponentModel::predict`], counting which part answered.
+    pub fn predict_counted(
+        &mut self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+    ) -> Option<Action> {
+        let (a, part) = self.answer(opponent, state, valid)?;
+        match part {
+            0 => self.counters.from_table += 1,
+            1 => self.counters.from_fallback += 1,
+            _ => self.counters.from_prior += 1,
+        }
+        Some(a)
+    }
+
+    /// Distinct states in the tables.
+    pub fn states(&self) -> usize {
+        self.opponents.iter().map(|o| o.table.len()).sum()
+    }
+}
+
+impl OpponentModel for OnlineModel {
+    fn name(&self) -> &str {
+        ONLINE
+    }
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        self.answer(opponent, state, valid).map(|(a, _)| a)
+    }
+    /// Table entries plus the fallback's committed nodes.
+    fn codes(&self) -> usize {
+        self.states()
+            + self
+                .opponents
+                .iter()
+                .map(|o| o.fallback.committed())
+                .sum::<usize>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(k: usize) -> Vec<f64> {
+        let mut s = vec![0.0; 18];
+        s[k % 5] = 1.0 / (1 + k) as f64;
+        s[10 + k % 8] = 1.0;
+        s
+    }
+
+    #[test]
+    fn a_seen_state_is_answered_from_the_table_an_unseen_one_by_the_fallback() {
+        let mut m = OnlineModel::new(18, 0.5, 0.9);
+        assert_eq!(
+            m.predict(0, &state(1), ActionSet::ALL),
+            None,
+            "knows nothing yet"
+        );
+        m.learn(0, &state(1), Action::LEFT);
+        m.learn(0, &state(2), Action::RIGHT);
+        assert_eq!(
+            m.predict_counted(0, &state(1), ActionSet::ALL),
+            Some(Action::LEFT)
+        );
+        assert_eq!(
+            m.predict_counted(0, &state(2), ActionSet::ALL),
+            Some(Action::RIGHT)
+        );
+        assert_eq!(m.counters.from_table, 2);
+        // an unseen state: the fallback's nearest label
+        assert!(m.predict_counted(0, &state(7), ActionSet::ALL).is_some());
+        assert_eq!(m.counters.from_fallback, 1);
+        // another predator is modelled apart
+        assert_eq!(m.predict(1, &state(1), ActionSet::ALL), None);
+        m.learn(1, &state(1), Action::FRONT);
+        assert_eq!(m.predict(1, &state(1), ActionSet::ALL), Some(Action::FRONT));
+        assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
+    }
+
+    #[test]
+    fn only_valid_actions_are_answered() {
+        let mut m = OnlineModel::new(18, 1.0, 0.9);
+        m.learn(0, &state(1), Action::LEFT);
+        m.learn(0, &state(1), Action::LEFT);
+        m.learn(0, &state(1), Action::FRONT);
+        let no_left = ActionSet::from_bits(ActionSet::ALL.bits() & !1);
+        assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
+        assert_eq!(m.predict(0, &state(1), no_left), Some(Action::FRONT));
+    }
+
+    #[test]
+    fn decayed_counts_follow_a_predator_that_changes() {
+        // with plain counts three old moves outvote two new ones; decayed by 0.5 they do not
+        for (decay, after_two) in [(1.0, Action::LEFT), (0.5, Action::RIGHT)] {
+            let mut m = OnlineModel::new(18, decay, 0.9);
+            for _ in 0..3 {
+                m.learn(0, &state(3), Action::LEFT);
+            }
+            m.learn(0, &state(3), Action::RIGHT);
+            m.learn(0, &state(3), Action::RIGHT);
+            assert_eq!(
+                m.predict(0, &state(3), ActionSet::ALL),
+                Some(after_two),
+                "decay {decay}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_state_of_the_wrong_length_is_ignored() {
+        let mut m = OnlineModel::new(18, 0.5, 0.9);
+        m.learn(0, &[0.5; 7], Action::LEFT);
+        assert_eq!(m.counters.updates, 0);
+        assert_eq!(m.predict(0, &[0.5; 7], ActionSet::ALL), None);
+    }
+}

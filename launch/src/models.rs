@@ -1,0 +1,249 @@
+//! `memas models`: how well each candidate opponent model predicts the predators' recorded
+//! moves, per predator and pooled, trained on the first part of each predator's instances in
+//! D and tested on the rest — for every readout (the spec's Q readout, direct access, supervised
+//! ART), pooled or one network per predator, and the online model learning the same instances
+//! in their recorded order (predict, then update).
+
+use std::path::PathBuf;
+
+use memas_agents::online::{OnlineModel, ONLINE};
+use memas_agents::predator::Instance;
+use memas_agents::prediction::{accuracy, build_models, ModelName, OpponentModel, Training};
+use memas_agents::scenario::{Opponents, Readout};
+use memas_agents::store::{load_opponent_data, OpponentData};
+use memas_world::{Action, ActionSet, StateLayout};
+use serde_json::{json, Value};
+
+use crate::Failure;
+
+/// What to evaluate.
+pub struct Options {
+    pub data: PathBuf,
+    pub models: Vec<String>,
+    pub readouts: Vec<Readout>,
+    pub opponents: Vec<Opponents>,
+    /// Share of each predator's instances (its last) held out of training.
+    pub holdout: f64,
+    /// Train on all of `data`, test on this file instead.
+    pub test: Option<PathBuf>,
+    /// The online model's (decay, vigilance) settings to evaluate.
+    pub online: Vec<(f64, f64)>,
+}
+
+/// Each predator's instances of `d` (all of D as one when the file does not say whose).
+fn segments(d: &OpponentData) -> Vec<&[Instance]> {
+    d.by_predator()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| vec![&d.instances[..]])
+}
+
+/// The share of `test[k]` (predator k's instances) that `predict` names, per predator, and
+/// over all of them.
+fn scored(test: &[&[Instance]], mut predict: impl FnMut(usize, &Instance) -> bool) -> Value {
+    let mut by = Vec::new();
+    let (mut hits, mut n) = (0usize, 0usize);
+    for (k, part) in test.iter().enumerate() {
+        let h = part.iter().filter(|d| predict(k, d)).count();
+        by.push(h as f64 / part.len().max(1) as f64);
+        hits += h;
+        n += part.len();
+    }
+    json!({"all": hits as f64 / n.max(1) as f64, "by_predator": by})
+}
+
+fn readout_name(r: Readout) -> &'static str {
+    match r {
+        Readout::Q => "q",
+        Readout::Direct => "direct",
+        Readout::Aram => "aram",
+    }
+}
+
+fn opponents_name(o: Opponents) -> &'static str {
+    match o {
+        Opponents::Pooled => "pooled",
+        Opponents::Apart => "apart",
+    }
+}
+
+/// Evaluate every requested model; one JSON row each.
+pub fn evaluate(o: &Options) -> Result<Value, Failure> {
+    let d = load_opponent_data(&o.data).map_err(Failure::Config)?;
+    let other = match &o.test {
+        Some(p) => Some(load_opponent_data(p).map_err(Failure::Config)?),
+        None => None,
+    };
+    let (train, test): (Vec<&[Instance]>, Vec<&[Instance]>) = match &other {
+        Some(t) => (segments(&d), segments(t)),
+        None => segments(&d)
+            .into_iter()
+            .map(|s| s.split_at(((1.0 - o.holdout) * s.len() as f64).round() as usize))
+            .unzip(),
+    };
+    if train.len() != test.len() {
+        return Err(Failure::Config(format!(
+            "--test: {} predators, the data {}",
+            test.len(),
+            train.len()
+        )));
+    }
+    let pooled: Vec<Instance> = train.iter().flat_map(|s| s.iter().cloned()).collect();
+    let mut rows = Vec::new();
+    for name in &o.models {
+        let kind = ModelName::parse(name)
+            .filter(|m| m.needs_data())
+            .ok_or_else(|| {
+                Failure::Config(format!(
+                    "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp)"
+                ))
+            })?;
+        for &readout in &o.readouts {
+            // the MLP has one readout
+            if kind == ModelName::Mlp && readout != o.readouts[0] {
+                continue;
+            }
+            for &opponents in &o.opponents {
+                let segments = match opponents {
+                    Opponents::Pooled => vec![&pooled[..]],
+                    Opponents::Apart => train.clone(),
+                };
+                let t = Training {
+                    segments,
+                    readout,
+                    actual: None,
+                    mlp: &memas_agents::MlpParams::default(),
+                    mlp_epochs: 1,
+                    seed: d.seed,
+                };
+                let (models, mt) =
+                    build_models(std::slice::from_ref(name), &t, 0).map_err(Failure::Config)?;
+                let m: &dyn OpponentModel = models[0].as_ref();
+                let hit = |k: usize, d: &Instance| {
+                    m.predict(k, &d.state, ActionSet::ALL)
+                        .map(|a| a.index() as u8)
+                        == Some(d.action)
+                };
+                let train_acc: f64 = {
+                    let n: usize = train.iter().map(|s| s.len()).sum();
+                    train
+                        .iter()
+                        .enumerate()
+                        .map(|(k, s)| accuracy(m, k, s) * s.len() as f64)
+                        .sum::<f64>()
+                        / n.max(1) as f64
+                };
+                rows.push(json!({
+                    "model": name,
+                    "readout": if kind == ModelName::Mlp { "q" } else { readout_name(readout) },
+                    "opponents": opponents_name(opponents),
+                    "mt_s": mt.as_secs_f64(),
+                    "codes": m.codes(),
+                    "train_accuracy": train_acc,
+                    "holdout": scored(&test, hit),
+                }));
+            }
+        }
+    }
+    for &(decay, vigilance) in &o.online {
+        let t0 = std::time::Instant::now();
+        let mut m = OnlineModel::new(StateLayout::adapted().len(), decay, vigilance);
+        for (k, s) in train.iter().enumerate() {
+            for d in s.iter() {
+                if let Some(a) = Action::new(d.action) {
+                    m.learn(k, &d.state, a);
+                }
+            }
+        }
+        let mt = t0.elapsed().as_secs_f64();
+        let codes = m.codes();
+        // as trained, without learning the held-out part: an offline table + ART classifier
+        let frozen = scored(&test, |k, d| {
+            m.predict(k, &d.state, ActionSet::ALL)
+                .map(|a| a.index() as u8)
+                == Some(d.action)
+        });
+        // as a navigator uses it: every move predicted, then learnt
+        let holdout = scored(&test, |k, d| {
+            let hit = m
+                .predict(k, &d.state, ActionSet::ALL)
+                .map(|a| a.index() as u8)
+                == Some(d.action);
+            if let Some(a) = Action::new(d.action) {
+                m.learn(k, &d.state, a);
+            }
+            hit
+        });
+        for (mode, acc) in [("frozen", frozen), ("learning", holdout)] {
+            rows.push(json!({
+                "model": ONLINE,
+                "readout": format!("{mode}: table + aram, decay {decay}, vigilance {vigilance}"),
+                "opponents": "apart",
+                "mt_s": mt,
+                "codes": codes,
+                "train_accuracy": Value::Null,
+                "holdout": acc,
+            }));
+        }
+    }
+    Ok(json!({
+        "data": o.data.display().to_string(),
+        "instances": d.instances.len(),
+        "predators": train.len(),
+        "train_instances": pooled.len(),
+        "test_instances": test.iter().map(|s| s.len()).sum::<usize>(),
+        "told_apart": !d.per_predator.is_empty(),
+        "rows": rows,
+    }))
+}
+
+/// The table `memas models` prints.
+pub fn table(v: &Value) -> String {
+    let pct = |x: &Value| {
+        x.as_f64()
+            .map_or("-".to_string(), |f| format!("{:.1}", 100.0 * f))
+    };
+    let mut s = format!(
+        "{} instances of {} predator(s) ({} for training, {} held out: the last part of each predator's){}\n",
+        v["instances"],
+        v["predators"],
+        v["train_instances"],
+        v["test_instances"],
+        if v["told_apart"].as_bool() == Some(true) {
+            ""
+        } else {
+            "; the file does not say which instances are whose: one segment"
+        }
+    );
+    s.push_str("model   readout  opponents    MT s     size  train %  held-out %  by predator %\n");
+    for r in v["rows"].as_array().into_iter().flatten() {
+        let by: Vec<String> = r["holdout"]["by_predator"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(pct)
+            .collect();
+        s.push_str(&format!(
+            "{:<7} {:<8} {:<9} {:>7.3} {:>8} {:>8} {:>11}  {}\n",
+            r["model"].as_str().unwrap_or(""),
+            r["readout"]
+                .as_str()
+                .unwrap_or("")
+                .split(':')
+                .next()
+                .unwrap_or(""),
+            r["opponents"].as_str().unwrap_or(""),
+            r["mt_s"].as_f64().unwrap_or(f64::NAN),
+            r["codes"],
+            pct(&r["train_accuracy"]),
+            pct(&r["holdout"]["all"]),
+            by.join(" / ")
+        ));
+        if r["model"] == ONLINE {
+            s.push_str(&format!(
+                "        ({})\n",
+                r["readout"].as_str().unwrap_or("")
+            ));
+        }
+    }
+    s
+}
