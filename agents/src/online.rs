@@ -62,6 +62,29 @@ struct Opponent {
     prior: [f64; ACTIONS],
 }
 
+/// Which part of the online model answered a prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Part {
+    /// The exact-state table: the state was seen before.
+    Table,
+    /// The supervised-ART fallback: an unseen state.
+    Fallback,
+    /// The predator's action frequencies.
+    Prior,
+}
+
+impl Part {
+    pub const ALL: [Part; 3] = [Part::Table, Part::Fallback, Part::Prior];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Part::Table => "table",
+            Part::Fallback => "fallback",
+            Part::Prior => "frequencies",
+        }
+    }
+}
+
 /// Counters of what the online model learned.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct OnlineCounters {
@@ -146,20 +169,30 @@ impl OnlineModel {
         most_counted(&o.prior, valid).map(|a| (a, 2))
     }
 
-    /// [`OpponentModel::predict`], counting which part answered.
+    /// [`OpponentModel::predict`], counting which part answered; returns the action and the
+    /// part ([`Part`]).
     pub fn predict_counted(
         &mut self,
         opponent: usize,
         state: &[f64],
         valid: ActionSet,
-    ) -> Option<Action> {
+    ) -> Option<(Action, Part)> {
         let (a, part) = self.answer(opponent, state, valid)?;
-        match part {
-            0 => self.counters.from_table += 1,
-            1 => self.counters.from_fallback += 1,
-            _ => self.counters.from_prior += 1,
-        }
-        Some(a)
+        let part = match part {
+            0 => {
+                self.counters.from_table += 1;
+                Part::Table
+            }
+            1 => {
+                self.counters.from_fallback += 1;
+                Part::Fallback
+            }
+            _ => {
+                self.counters.from_prior += 1;
+                Part::Prior
+            }
+        };
+        Some((a, part))
     }
 
     /// Distinct states in the tables.

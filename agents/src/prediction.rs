@@ -25,7 +25,7 @@ pub use crate::candidates::{
     accuracy, build_models, ActualModel, FalconModel, MlpModel, ModelName, OpponentModel, Training,
     FALCON_CANDIDATES,
 };
-use crate::online::OnlineModel;
+use crate::online::{OnlineModel, Part};
 use crate::scenario::{PredictionScore, PredictionSpec};
 use crate::td::EpsSchedule;
 
@@ -55,6 +55,9 @@ pub struct PredictionCounters {
     /// The online model's predict-then-update accuracy over every observed predator move.
     pub online_checked: u64,
     pub online_hits: u64,
+    /// The online model's checked predictions by the part that answered ([`Part::ALL`]'s
+    /// order): (checked, hit).
+    pub online_parts: [(u64, u64); 3],
 }
 
 /// Who a prediction is made for.
@@ -89,6 +92,8 @@ struct Predicted {
     body: usize,
     action: Option<Action>,
     cell: Cell,
+    /// The part of the online model that answered (`None` for an offline model).
+    part: Option<Part>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -328,6 +333,11 @@ impl Predictor {
                 if let Some(pa) = q.action {
                     self.counters.confusion[pa.index()][a.index()] += 1;
                 }
+                if let Some(part) = q.part {
+                    let k = Part::ALL.iter().position(|x| *x == part).unwrap_or(0);
+                    self.counters.online_parts[k].0 += 1;
+                    self.counters.online_parts[k].1 += hit as u64;
+                }
             }
         }
         if let Some(online) = self.online.as_mut() {
@@ -395,13 +405,18 @@ impl Predictor {
             let mut ok = true;
             for &o in &opponents {
                 let view = moved.phase_view(o, &self.layout);
-                let action = match (model == self.models.len(), self.online.as_mut()) {
+                let (action, part) = match (model == self.models.len(), self.online.as_mut()) {
                     (true, Some(online)) => {
-                        online.predict_counted(o - first_predator, &view.state, view.valid)
+                        match online.predict_counted(o - first_predator, &view.state, view.valid) {
+                            Some((a, part)) => (Some(a), Some(part)),
+                            None => (None, None),
+                        }
                     }
-                    _ => self
-                        .model(model)
-                        .predict(o - first_predator, &view.state, view.valid),
+                    _ => (
+                        self.model(model)
+                            .predict(o - first_predator, &view.state, view.valid),
+                        None,
+                    ),
                 };
                 let q = action.map_or(view.cell, |ao| view.destination(ao));
                 if q == p || p == view.cell {
@@ -411,6 +426,7 @@ impl Predictor {
                     body: o,
                     action,
                     cell: q,
+                    part,
                 });
             }
             if ok {

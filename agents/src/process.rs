@@ -160,6 +160,25 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))
 }
 
+/// The exact-move accuracy fields of a navigator's report.
+fn accuracy_report(p: &Predictor) -> messages::Report {
+    let c = &p.counters;
+    messages::Report {
+        moves_checked: c.moves_checked,
+        moves_hit: c.moves_hit,
+        model_moves_checked: p.model_moves().iter().map(|m| m.0).collect(),
+        model_moves_hit: p.model_moves().iter().map(|m| m.1).collect(),
+        confusion: c.confusion.iter().flatten().copied().collect(),
+        observed_moves: c.observed_moves,
+        skipped_moves: c.skipped_moves,
+        online_checked: c.online_checked,
+        online_hits: c.online_hits,
+        online_part_checked: c.online_parts.iter().map(|x| x.0).collect(),
+        online_part_hit: c.online_parts.iter().map(|x| x.1).collect(),
+        ..messages::Report::default()
+    }
+}
+
 impl AgentNode {
     /// Agent `index` (global: navigators first, then predators) of the scenario. Fails when a
     /// file it needs (predator checkpoint, opponent data) is missing or damaged.
@@ -395,6 +414,9 @@ impl AgentNode {
                     .as_ref()
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
                 peak_rss_kib,
+                ..n.predictor
+                    .as_ref()
+                    .map_or_else(Default::default, accuracy_report)
             },
             Brain::Predator(p) => messages::Report {
                 codes: p.codes() as u32,
@@ -853,7 +875,7 @@ impl Node for AgentNode {
 
     fn status(&self) -> Option<(Topic, Vec<u8>)> {
         let (mission, step) = self.at.unwrap_or((0, 0));
-        let (role, id, sr, codes, served, received, confidences) = match &self.brain {
+        let (role, id, sr, codes, served, received, confidences, moves) = match &self.brain {
             Brain::Navigator(n) => (
                 "navigator",
                 self.index,
@@ -864,6 +886,9 @@ impl Node for AgentNode {
                 n.predictor
                     .as_ref()
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
+                n.predictor
+                    .as_ref()
+                    .map_or((0, 0), |p| (p.counters.moves_checked, p.counters.moves_hit)),
             ),
             Brain::Predator(p) => (
                 "predator",
@@ -873,6 +898,7 @@ impl Node for AgentNode {
                 0,
                 0,
                 Vec::new(),
+                (0, 0),
             ),
         };
         let st = messages::Status {
@@ -889,6 +915,8 @@ impl Node for AgentNode {
             rejected_by: self.rejected_list(),
             done: self.shutdown,
             confidences,
+            moves_checked: moves.0,
+            moves_hit: moves.1,
         };
         Some((
             Topic::Status(self.index as u32),

@@ -326,6 +326,19 @@ impl PredictionSpec {
         }
     }
 
+    /// The names of navigator `i`'s candidates in the order its predictor holds them: its
+    /// offline models, then the online model; empty when prediction is off.
+    pub fn candidates_of(&self, i: usize) -> Vec<String> {
+        if !self.enabled {
+            return Vec::new();
+        }
+        let mut v = self.models_of(i).to_vec();
+        if self.online {
+            v.push(crate::online::ONLINE.to_string());
+        }
+        v
+    }
+
     /// What navigators `navigators` need from disk for their models (unknown names are
     /// [`PredictionSpec::validate`]'s to report): nothing when prediction is off.
     pub fn needs(&self, navigators: impl IntoIterator<Item = usize>) -> ModelFiles {

@@ -164,6 +164,26 @@ pub struct Report {
     /// `rejected_frames` per service and reason (`("sim/agent/0/obs: stale", 2)`).
     pub rejected_by: Vec<(String, u64)>,
     pub confidences: Vec<i32>,
+    /// Exact-move accuracy of behaviour prediction (predict-then-score, whatever the
+    /// confidence score): predictions of a predator's move checked against the move it made,
+    /// and those that named it; in total and per model (in `confidences`' order).
+    pub moves_checked: u64,
+    pub moves_hit: u64,
+    pub model_moves_checked: Vec<u64>,
+    pub model_moves_hit: Vec<u64>,
+    /// `confusion[5 · predicted + actual]`: the checked predictions by predicted and actual
+    /// move (actions 0–4, LEFT … RIGHT); empty without prediction.
+    pub confusion: Vec<u64>,
+    /// Predator moves reconstructed from consecutive snapshots, and those that could not be.
+    pub observed_moves: u64,
+    pub skipped_moves: u64,
+    /// The online model's predict-then-update accuracy over every observed predator move.
+    pub online_checked: u64,
+    pub online_hits: u64,
+    /// The online model's checked predictions and hits by the part that answered: the
+    /// exact-state table, the supervised-ART fallback, the action frequencies.
+    pub online_part_checked: Vec<u64>,
+    pub online_part_hit: Vec<u64>,
 }
 
 /// Student → teacher: "what would you do in my state?"
@@ -215,6 +235,9 @@ pub struct Status {
     pub rejected_by: Vec<(String, u64)>,
     /// Each candidate opponent model's confidence (behaviour prediction); empty without.
     pub confidences: Vec<i32>,
+    /// Exact-move predictions checked and hit so far (`Report::moves_checked`).
+    pub moves_checked: u64,
+    pub moves_hit: u64,
 }
 
 /// Any message body, for tools that read frames of every kind (`memas replay`, fuzzing).

@@ -374,6 +374,8 @@ struct RunDone {
     /// The run's own wall time (recorded when it ran, also when resumed).
     wall_s: f64,
     resumed: bool,
+    /// Each navigator's candidate model names.
+    models: Vec<Vec<String>>,
 }
 
 fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
@@ -538,6 +540,9 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         result,
                         wall_s,
                         resumed: was_resumed,
+                        models: (0..sc.navigators)
+                            .map(|i| sc.navigator.prediction.candidates_of(i))
+                            .collect(),
                     })
                 })();
                 match out {
@@ -607,6 +612,15 @@ fn per_navigator(
         .collect()
 }
 
+/// The name of the method labelled `label`.
+fn method_name(e: &Experiment, label: &str) -> String {
+    e.methods
+        .iter()
+        .find(|m| m.label == label)
+        .map_or(label, |m| m.name)
+        .to_string()
+}
+
 fn write_outputs(
     e: &Experiment,
     o: &Options,
@@ -650,6 +664,7 @@ fn write_outputs(
     }
     let mut per_method: std::collections::HashMap<&str, SeedBlocks> = Default::default();
     let mut prediction_rows = Vec::new();
+    let mut accuracy_rows: Vec<(&str, Value)> = Vec::new();
     for m in e.methods.iter() {
         let ri = e.runs.iter().position(|r| r.name == m.run);
         let mine: Vec<&RunDone> = rs.iter().filter(|r| Some(r.run) == ri).collect();
@@ -768,6 +783,15 @@ fn write_outputs(
         )
         .mean;
         let wall = summarize(&mine.iter().map(|r| r.wall_s).collect::<Vec<_>>()).mean;
+        let accuracy: Vec<crate::accuracy::RunAccuracy> = mine
+            .iter()
+            .map(|r| crate::accuracy::RunAccuracy::of(&r.result, &navs, &r.models))
+            .collect();
+        let accuracy = (m.combine.is_empty() && accuracy.iter().any(|a| a.any()))
+            .then(|| crate::accuracy::method_json(&accuracy, live::BLOCK, o.missions as usize / 3));
+        if let Some(a) = &accuracy {
+            accuracy_rows.push((m.label, a.clone()));
+        }
         by_method.insert(
             m.name.into(),
             json!({
@@ -793,6 +817,7 @@ fn write_outputs(
                 "navigators": m.navigators,
                 "combine": m.combine,
                 "prediction_per_navigator": prediction,
+                "prediction_accuracy": accuracy,
             }),
         );
         per_method.insert(m.name, per_seed.clone());
@@ -828,6 +853,18 @@ fn write_outputs(
         "final_success_rate": pick("final_success_rate"),
         "ci95": pick("ci95"),
         "f2_nodes": pick("f2_nodes"),
+        "prediction_accuracy": Value::Object(
+            accuracy_rows
+                .iter()
+                .map(|(l, v)| (method_name(e, l), v["all"]["mean"].clone()))
+                .collect(),
+        ),
+        "prediction_accuracy_ci95": Value::Object(
+            accuracy_rows
+                .iter()
+                .map(|(l, v)| (method_name(e, l), v["all"]["ci95"].clone()))
+                .collect(),
+        ),
         "methods": by_method,
         "steps": steps,
         "digest": digest.finish_hex(),
@@ -925,6 +962,7 @@ fn write_outputs(
             }
         }
     }
+    md.push_str(&crate::accuracy::report_section(&accuracy_rows));
     md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
     write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;
     let chart = Chart {

@@ -2,6 +2,7 @@
 //! Only this crate spawns processes (DESIGN.md invariant 4).
 #![forbid(unsafe_code)]
 
+pub mod accuracy;
 pub mod bench;
 pub mod bench_ipc;
 pub mod classic;

@@ -227,11 +227,19 @@ pub fn write_run_outputs(
                 "prediction_hits": rep.map(|x| x.prediction_hits),
                 "prediction_misses": rep.map(|x| x.prediction_misses),
                 "confidences": rep.map(|x| x.confidences.clone()),
+                "models": (i < sc.navigators).then(|| sc.navigator.prediction.candidates_of(i)),
+                "moves_checked": rep.map(|x| x.moves_checked),
+                "moves_hit": rep.map(|x| x.moves_hit),
                 "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
             })
         })
         .collect();
     let last = bl.last().map(|(_, v)| *v).unwrap_or([f64::NAN; 5]);
+    let names: Vec<Vec<String>> = (0..sc.navigators)
+        .map(|i| sc.navigator.prediction.candidates_of(i))
+        .collect();
+    let accuracy =
+        crate::accuracy::RunAccuracy::of(r, &(0..sc.navigators).collect::<Vec<_>>(), &names);
     let summary = json!({
         "command": transport,
         "seed": r.seed,
@@ -245,6 +253,8 @@ pub fn write_run_outputs(
             "success": last[0], "collision": last[1], "captured": last[2], "mine": last[3], "timeout": last[4],
         },
         "f2_nodes": f2,
+        "prediction_accuracy": crate::accuracy::pct(accuracy.hit, accuracy.checked),
+        "prediction": accuracy.any().then(|| accuracy.json(BLOCK)),
         "steps": r.steps,
         "agent_steps": r.agent_steps,
         "loop_s": r.loop_s,

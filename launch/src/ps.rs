@@ -82,6 +82,8 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             "rejected_frames": st.map(|s| s.rejected_frames),
             "rejected_by": st.map(|s| crate::live::rejected_json(&s.rejected_by)),
             "confidences": st.map(|s| json!(s.confidences)).or_else(|| finished.as_ref().map(|f| f["confidences"].clone())),
+            "prediction_accuracy": st.map(|s| crate::accuracy::pct(s.moves_hit, s.moves_checked))
+                .unwrap_or_else(|| finished.as_ref().and_then(|f| crate::accuracy::pct(f["moves_hit"].as_u64()?, f["moves_checked"].as_u64()?))),
             "cpu_ticks": stats.map(|s| s.cpu_ticks),
             "rss_kib": stats.map(|s| s.rss_kib),
             "peak_rss_kib": stats.map(|s| s.peak_rss_kib),
@@ -135,7 +137,15 @@ pub const PS_COLUMNS: &[Column] = &[
     col("F2", 6, false, |r| plain(&r["f2_nodes"])),
     col("SERVED", 7, false, |r| plain(&r["demos_served"])),
     col("GOT", 7, false, |r| plain(&r["demos_received"])),
+    col("PRED%", 6, false, accuracy),
 ];
+
+/// The exact-move prediction accuracy so far, in percent (`-` without prediction).
+pub fn accuracy(r: &Value) -> String {
+    r["prediction_accuracy"]
+        .as_f64()
+        .map_or("-".into(), |v| format!("{v:.1}%"))
+}
 
 /// The success rate over the last 100 missions, in percent.
 pub fn success(r: &Value) -> String {

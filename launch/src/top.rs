@@ -33,6 +33,7 @@ pub const TOP_COLUMNS: &[Column] = &[
     col("SERVED", 6, false, |r| text(&r["demos_served"])),
     col("GOT", 6, false, |r| text(&r["demos_received"])),
     col("REJ", 4, false, |r| text(&r["rejected_frames"])),
+    col("PRED%", 6, false, ps::accuracy),
     col("CONFIDENCES", 11, true, |r| {
         match r["confidences"].as_array() {
             Some(v) if !v.is_empty() => v.iter().map(text).collect::<Vec<_>>().join(" "),

@@ -252,6 +252,45 @@ fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
     }
 }
 
+/// Online opponent models (learnt from the predator moves each navigator observes, and used by
+/// teachers for their students) keep the lockstep's promise: the same digest and the same
+/// prediction accuracy in every process as in one.
+#[test]
+fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
+    let (l, r) = run_pair(
+        "online",
+        &[
+            "--missions",
+            "400",
+            "--seed",
+            "3",
+            "--set",
+            "navigator.prediction.enabled=true",
+            "--set",
+            "navigator.prediction.online=true",
+            "--set",
+            "navigator.prediction.models=[]",
+        ],
+    );
+    let steps = l["steps"].as_u64().unwrap();
+    assert!(steps >= 2000, "compared only {steps} steps");
+    assert_eq!(l["digest"], r["digest"]);
+    assert_eq!(l["prediction"], r["prediction"]);
+    let p = &l["prediction"];
+    assert_eq!(p["skipped_moves"], 0, "{p}");
+    assert!(p["observed_moves"].as_u64().unwrap() > 1000, "{p}");
+    // the scripted chase predators turn towards the nearest navigator: easy to learn
+    let acc = l["prediction_accuracy"].as_f64().unwrap();
+    assert!(acc > 50.0, "online accuracy {acc} %");
+    let served: u64 = l["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|a| a["demos_served"].as_u64())
+        .sum();
+    assert!(served > 0, "no teacher answered with its online model");
+}
+
 #[test]
 fn a_48_agent_launch_runs_under_a_soft_limit_of_1024_open_files() {
     // the world holds ~40 descriptors per agent; each process raises its soft limit

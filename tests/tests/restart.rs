@@ -52,8 +52,8 @@ fn kill_mid_run(
     (child.wait_with_output().unwrap(), d)
 }
 
-fn restarted_with_the_same_digest(name: &str, victim: &str) {
-    let (out, d) = kill_mid_run(name, victim, &[]);
+fn restarted_with_the_same_digest(name: &str, victim: &str, extra: &[&str]) {
+    let (out, d) = kill_mid_run(name, victim, extra);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(
@@ -66,9 +66,12 @@ fn restarted_with_the_same_digest(name: &str, victim: &str) {
     let s = summary(&d);
     assert_eq!(s["missions"].as_u64(), Some(MISSIONS.parse().unwrap()));
     let r = scratch(&format!("{name}-uninterrupted"));
-    memas_ok(&["run", "--missions", MISSIONS, "--out", r.to_str().unwrap()]);
+    let mut args = vec!["run", "--missions", MISSIONS, "--out", r.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    memas_ok(&args);
     let u = summary(&r);
     assert_eq!(s["digest"], u["digest"], "{err}");
+    assert_eq!(s["prediction"], u["prediction"]);
     assert_eq!(s["steps"], u["steps"]);
     assert_eq!(s["success_rate_by_block"], u["success_rate_by_block"]);
     let _ = std::fs::remove_dir_all(&d);
@@ -77,17 +80,34 @@ fn restarted_with_the_same_digest(name: &str, victim: &str) {
 
 #[test]
 fn a_killed_navigator_is_restarted_and_the_digest_is_unchanged() {
-    restarted_with_the_same_digest("restart-navigator", "navigator-1");
+    restarted_with_the_same_digest("restart-navigator", "navigator-1", &[]);
+}
+
+/// The online opponent model is part of a navigator's checkpoint.
+#[test]
+fn a_killed_navigator_with_an_online_model_is_restarted_and_the_digest_is_unchanged() {
+    restarted_with_the_same_digest(
+        "restart-online",
+        "navigator-0",
+        &[
+            "--set",
+            "navigator.prediction.enabled=true",
+            "--set",
+            "navigator.prediction.online=true",
+            "--set",
+            "navigator.prediction.models=[]",
+        ],
+    );
 }
 
 #[test]
 fn a_killed_predator_is_restarted_and_the_digest_is_unchanged() {
-    restarted_with_the_same_digest("restart-predator", "predator-0");
+    restarted_with_the_same_digest("restart-predator", "predator-0", &[]);
 }
 
 #[test]
 fn a_killed_world_is_restarted_and_the_digest_is_unchanged() {
-    restarted_with_the_same_digest("restart-world", "world");
+    restarted_with_the_same_digest("restart-world", "world", &[]);
 }
 
 #[test]

@@ -160,6 +160,10 @@ pub struct WorldResult {
     pub digest: String,
     /// Per mission, per navigator.
     pub results: Vec<Vec<NavigatorResult>>,
+    /// Per mission, per navigator: the exact-move predictions checked in that mission and
+    /// those that hit (from consecutive reports; empty for runs of earlier builds).
+    #[serde(default)]
+    pub moves: Vec<Vec<(u64, u64)>>,
     /// Each agent's last report.
     pub reports: Vec<Option<messages::Report>>,
     /// Pids from the hellos.
@@ -221,6 +225,7 @@ pub struct WorldNode {
     rounds_since: Vec<Vec<messages::Round>>,
     digest: RunDigest,
     results: Vec<Vec<NavigatorResult>>,
+    moves: Vec<Vec<(u64, u64)>>,
     rejected: BTreeMap<String, u64>,
     refused: u64,
     on_progress: Option<Box<dyn FnMut(Progress) + Send>>,
@@ -239,7 +244,7 @@ pub struct WorldNode {
 /// Sealed-file tag of a world checkpoint.
 pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
 /// Its format version.
-pub const WORLD_CKPT_VERSION: u16 = 1;
+pub const WORLD_CKPT_VERSION: u16 = 2;
 
 /// The world's whole state at the start of a mission (before the mission is drawn): what it
 /// needs to go on from there as if it had never stopped (issue 7).
@@ -252,6 +257,7 @@ pub struct WorldCheckpoint {
     digest_log: Vec<u8>,
     digest_steps: u64,
     results: Vec<Vec<NavigatorResult>>,
+    moves: Vec<Vec<(u64, u64)>>,
     rejected: BTreeMap<String, u64>,
     refused: u64,
     agent_steps: u64,
@@ -281,6 +287,7 @@ impl WorldNode {
             hello: vec![None; n],
             digest: RunDigest::new(),
             results: Vec::new(),
+            moves: Vec::new(),
             rejected: BTreeMap::new(),
             refused: 0,
             on_progress: None,
@@ -328,6 +335,7 @@ impl WorldNode {
         self.rounds_since = c.rounds_since;
         self.digest = RunDigest::from_log(c.digest_log, c.digest_steps);
         self.results = c.results;
+        self.moves = c.moves;
         self.rejected = c.rejected;
         self.refused = c.refused;
         self.agent_steps = c.agent_steps;
@@ -353,6 +361,7 @@ impl WorldNode {
             digest_log: self.digest.log().unwrap_or_default().to_vec(),
             digest_steps: self.digest.steps(),
             results: self.results.clone(),
+            moves: self.moves.clone(),
             rejected: self.rejected.clone(),
             refused: self.refused,
             agent_steps: self.agent_steps,
@@ -402,6 +411,7 @@ impl WorldNode {
             steps: self.digest.steps(),
             digest: self.digest.clone().finish_hex(),
             results: self.results.clone(),
+            moves: self.moves.clone(),
             reports: self.last_reports.clone(),
             pids: self.hello.iter().map(|p| p.unwrap_or(0)).collect(),
             rejected: self.rejected.clone(),
@@ -542,6 +552,20 @@ impl WorldNode {
         }
         let m = self.mission.take().expect("mission over");
         self.results.push(m.navigator_results());
+        let moves = |r: &Option<messages::Report>| {
+            r.as_ref()
+                .map_or((0, 0), |r| (r.moves_checked, r.moves_hit))
+        };
+        let mission_moves = (0..self.sc.navigators)
+            .map(|i| {
+                let (now, before) = (moves(&self.reports[i]), moves(&self.last_reports[i]));
+                (
+                    now.0.saturating_sub(before.0),
+                    now.1.saturating_sub(before.1),
+                )
+            })
+            .collect();
+        self.moves.push(mission_moves);
         self.last_reports = std::mem::take(&mut self.reports);
         self.mission_index += 1;
         let recent_success = 100.0 * self.recent_success();
@@ -760,6 +784,18 @@ impl Node for WorldNode {
             done: matches!(self.state, State::Draining | State::Done),
             rejected_by: messages::rejected_entries(&self.rejected),
             confidences: Vec::new(),
+            moves_checked: self
+                .last_reports
+                .iter()
+                .flatten()
+                .map(|r| r.moves_checked)
+                .sum(),
+            moves_hit: self
+                .last_reports
+                .iter()
+                .flatten()
+                .map(|r| r.moves_hit)
+                .sum(),
         };
         Some((
             Topic::WorldStatus,
