@@ -8,36 +8,77 @@
 //! - an exact-state table of decayed action counts (a frozen predator's recorded behaviour is a
 //!   function of its view: every view seen twice had one action), answering with the most
 //!   counted valid action of the state;
-//! - for states the table has not seen, supervised ART (ARAM: state and action channels, the
-//!   action label must match, match tracking on a conflict) over the observed moves, read out
-//!   as the label of the best committed node among the valid actions;
+//! - for states the table has not seen (`online_fallback`): supervised ART (ARAM: state and
+//!   action channels, the action label must match, match tracking on a conflict) over the
+//!   observed moves, read out as the label of the best committed node among the valid
+//!   actions (`aram`); or tables of coarser views of the state, each leaving out one more
+//!   sonar group, down to the bearing alone (`backoff`);
 //! - last, the predator's decayed action frequencies.
 //!
 //! Predict-then-update: a prediction made at a step uses only the moves observed before it.
 
 use std::collections::BTreeMap;
 
-use memas_world::{Action, ActionSet, ACTIONS};
+use memas_world::snapshot::{BEARING_LEN, SONAR_GROUP_LEN};
+use memas_world::{Action, ActionSet, SonarKind, StateLayout, ACTIONS};
 use serde::{Deserialize, Serialize};
 
 use crate::candidates::OpponentModel;
 use crate::falcon::{Falcon, FalconParams};
+use crate::scenario::OnlineFallback;
 
 /// The name the online model goes by among a navigator's candidates.
 pub const ONLINE: &str = "online";
 
-/// A stable 64-bit key of a state vector (FNV-1a over the values' bits): the table compares
-/// states exactly. Two different states share a key with probability ~n²/2⁶⁵ for n states
-/// (10⁻⁹ at 10⁵), and the key is the same on every machine and run.
-fn state_key(state: &[f64]) -> u64 {
+/// A stable 64-bit key of the entries `parts` of a state vector (FNV-1a over the values'
+/// bits): a table compares states exactly. Two different states share a key with probability
+/// ~n²/2⁶⁵ for n states (10⁻⁹ at 10⁵), and the key is the same on every machine and run.
+fn state_key(state: &[f64], parts: &[(usize, usize)]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in state {
-        for b in v.to_bits().to_le_bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
+    for &(from, to) in parts {
+        for v in state.get(from..to).unwrap_or(&[]) {
+            for b in v.to_bits().to_le_bytes() {
+                h ^= b as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
         }
     }
     h
+}
+
+/// The back-off levels of a layout's state: the whole state, then the state with sonar groups
+/// left out one after another — mines, then the other predators, then any-agent sonar, then
+/// the navigators — down to the bearing alone. Each level is the entry ranges it keeps.
+fn levels(layout: &StateLayout) -> Vec<Vec<(usize, usize)>> {
+    let groups: Vec<(SonarKind, (usize, usize))> = layout
+        .sonars
+        .iter()
+        .enumerate()
+        .map(|(g, k)| (*k, (g * SONAR_GROUP_LEN, (g + 1) * SONAR_GROUP_LEN)))
+        .collect();
+    let b = layout.sonars.len() * SONAR_GROUP_LEN;
+    let bearing = (b, b + BEARING_LEN);
+    let mut kept: Vec<SonarKind> = layout.sonars.clone();
+    let mut out = vec![vec![(0, layout.len())]];
+    for drop in [
+        SonarKind::Mines,
+        SonarKind::Predators,
+        SonarKind::Agents,
+        SonarKind::Navigators,
+    ] {
+        if !kept.contains(&drop) {
+            continue;
+        }
+        kept.retain(|k| *k != drop);
+        let mut level: Vec<(usize, usize)> = groups
+            .iter()
+            .filter(|(k, _)| kept.contains(k))
+            .map(|(_, r)| *r)
+            .collect();
+        level.push(bearing);
+        out.push(level);
+    }
+    out
 }
 
 /// The valid action with the largest positive count (ties to the lowest index).
@@ -56,6 +97,9 @@ fn most_counted(counts: &[f64; ACTIONS], valid: ActionSet) -> Option<Action> {
 struct Opponent {
     /// State key → decayed action counts.
     table: BTreeMap<u64, [f64; ACTIONS]>,
+    /// Per back-off level after the whole state (`fallback = "backoff"`): key of the kept
+    /// entries → decayed action counts.
+    backoff: Vec<BTreeMap<u64, [f64; ACTIONS]>>,
     /// Supervised ART over the observed (state, action) pairs, for unseen states.
     fallback: Falcon,
     /// Decayed counts of all the predator's actions.
@@ -101,18 +145,28 @@ pub struct OnlineCounters {
 pub struct OnlineModel {
     decay: f64,
     vigilance: f64,
+    fallback: OnlineFallback,
     state_len: usize,
+    /// The key ranges of each table level: the whole state first.
+    levels: Vec<Vec<(usize, usize)>>,
     opponents: Vec<Opponent>,
     pub counters: OnlineCounters,
 }
 
 impl OnlineModel {
-    /// An empty model of predators whose views have `state_len` entries.
-    pub fn new(state_len: usize, decay: f64, vigilance: f64) -> OnlineModel {
+    /// An empty model of predators whose views have `layout`.
+    pub fn new(
+        layout: &StateLayout,
+        decay: f64,
+        vigilance: f64,
+        fallback: OnlineFallback,
+    ) -> OnlineModel {
         OnlineModel {
             decay,
             vigilance,
-            state_len,
+            fallback,
+            state_len: layout.len(),
+            levels: levels(layout),
             opponents: Vec::new(),
             counters: OnlineCounters::default(),
         }
@@ -130,26 +184,43 @@ impl OnlineModel {
             };
             self.opponents.push(Opponent {
                 table: BTreeMap::new(),
+                backoff: match self.fallback {
+                    OnlineFallback::Aram => Vec::new(),
+                    OnlineFallback::Backoff => vec![BTreeMap::new(); self.levels.len() - 1],
+                },
                 fallback: Falcon::new(self.state_len, params),
                 prior: [0.0; ACTIONS],
             });
         }
+        let decay = self.decay;
+        let count = |counts: &mut [f64; ACTIONS]| {
+            for c in counts.iter_mut() {
+                *c *= decay;
+            }
+            counts[action.index()] += 1.0;
+        };
         let o = &mut self.opponents[opponent];
-        let counts = o.table.entry(state_key(state)).or_insert([0.0; ACTIONS]);
+        let counts = o
+            .table
+            .entry(state_key(state, &self.levels[0]))
+            .or_insert([0.0; ACTIONS]);
         let before = most_counted(counts, ActionSet::ALL);
-        for c in counts.iter_mut() {
-            *c *= self.decay;
+        count(counts);
+        let changed = before != most_counted(counts, ActionSet::ALL);
+        match self.fallback {
+            // the ART fallback answers for states the table has not seen: it needs to learn
+            // a state only when the table's answer for it is new or has changed
+            OnlineFallback::Aram if changed => {
+                o.fallback.learn(state, action, 0.0);
+            }
+            OnlineFallback::Aram => {}
+            OnlineFallback::Backoff => {
+                for (t, parts) in o.backoff.iter_mut().zip(&self.levels[1..]) {
+                    count(t.entry(state_key(state, parts)).or_insert([0.0; ACTIONS]));
+                }
+            }
         }
-        counts[action.index()] += 1.0;
-        // the fallback answers for states the table has not seen: it needs to learn a state
-        // only when the table's answer for it is new or has changed
-        if before != most_counted(counts, ActionSet::ALL) {
-            o.fallback.learn(state, action, 0.0);
-        }
-        for c in o.prior.iter_mut() {
-            *c *= self.decay;
-        }
-        o.prior[action.index()] += 1.0;
+        count(&mut o.prior);
         self.counters.updates += 1;
     }
 
@@ -158,10 +229,18 @@ impl OnlineModel {
         let o = self.opponents.get(opponent)?;
         if let Some(a) = o
             .table
-            .get(&state_key(state))
+            .get(&state_key(state, &self.levels[0]))
             .and_then(|c| most_counted(c, valid))
         {
             return Some((a, 0));
+        }
+        for (t, parts) in o.backoff.iter().zip(&self.levels[1..]) {
+            if let Some(a) = t
+                .get(&state_key(state, parts))
+                .and_then(|c| most_counted(c, valid))
+            {
+                return Some((a, 1));
+            }
         }
         if let Some(a) = o.fallback.label_within(state, valid) {
             return Some((a, 1));
@@ -232,7 +311,7 @@ mod tests {
 
     #[test]
     fn a_seen_state_is_answered_from_the_table_an_unseen_one_by_the_fallback() {
-        let mut m = OnlineModel::new(18, 0.5, 0.9);
+        let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
         assert_eq!(
             m.predict(0, &state(1), ActionSet::ALL),
             None,
@@ -261,7 +340,7 @@ mod tests {
 
     #[test]
     fn only_valid_actions_are_answered() {
-        let mut m = OnlineModel::new(18, 1.0, 0.9);
+        let mut m = OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram);
         m.learn(0, &state(1), Action::LEFT);
         m.learn(0, &state(1), Action::LEFT);
         m.learn(0, &state(1), Action::FRONT);
@@ -274,7 +353,7 @@ mod tests {
     fn decayed_counts_follow_a_predator_that_changes() {
         // with plain counts three old moves outvote two new ones; decayed by 0.5 they do not
         for (decay, after_two) in [(1.0, Action::LEFT), (0.5, Action::RIGHT)] {
-            let mut m = OnlineModel::new(18, decay, 0.9);
+            let mut m = OnlineModel::new(&StateLayout::classic(), decay, 0.9, OnlineFallback::Aram);
             for _ in 0..3 {
                 m.learn(0, &state(3), Action::LEFT);
             }
@@ -290,7 +369,7 @@ mod tests {
 
     #[test]
     fn a_state_of_the_wrong_length_is_ignored() {
-        let mut m = OnlineModel::new(18, 0.5, 0.9);
+        let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
         m.learn(0, &[0.5; 7], Action::LEFT);
         assert_eq!(m.counters.updates, 0);
         assert_eq!(m.predict(0, &[0.5; 7], ActionSet::ALL), None);

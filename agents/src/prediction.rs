@@ -209,9 +209,14 @@ impl Predictor {
         train: Duration,
     ) -> Predictor {
         let layout = StateLayout::adapted();
-        let online = spec
-            .online
-            .then(|| OnlineModel::new(layout.len(), spec.online_decay, spec.online_vigilance));
+        let online = spec.online.then(|| {
+            OnlineModel::new(
+                &layout,
+                spec.online_decay,
+                spec.online_vigilance,
+                spec.online_fallback,
+            )
+        });
         let n = models.len() + online.is_some() as usize;
         Predictor {
             conf: vec![0; n],

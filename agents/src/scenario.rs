@@ -238,6 +238,18 @@ pub enum Readout {
     Aram,
 }
 
+/// What the online model answers for a state it has not seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnlineFallback {
+    /// Supervised ART over every observed move (state vigilance `online_vigilance`).
+    #[default]
+    Aram,
+    /// Tables of coarser views: the state without the mine sonar, then without the other
+    /// predators' sonar, then the bearing alone.
+    Backoff,
+}
+
 /// How a candidate models the several predators.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -294,6 +306,8 @@ pub struct PredictionSpec {
     pub online_decay: f64,
     /// State vigilance of the online model's supervised-ART fallback for unseen states.
     pub online_vigilance: f64,
+    /// What the online model answers for an unseen state.
+    pub online_fallback: OnlineFallback,
 }
 
 impl Default for PredictionSpec {
@@ -312,6 +326,7 @@ impl Default for PredictionSpec {
             online: false,
             online_decay: 0.5,
             online_vigilance: 0.95,
+            online_fallback: OnlineFallback::Aram,
         }
     }
 }

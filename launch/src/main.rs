@@ -205,7 +205,8 @@ struct ModelsArgs {
     #[arg(long, default_value = "pooled")]
     opponents: String,
     /// Also the online model learning the same instances in order (predict, then update),
-    /// for each DECAY:VIGILANCE given, comma-separated (e.g. 0.5:0.9).
+    /// for each DECAY:VIGILANCE[:FALLBACK] given, comma-separated (e.g. 0.5:0.95,1:0.95:backoff;
+    /// FALLBACK aram, the default, or backoff).
     #[arg(long)]
     online: Option<String>,
     /// Share of each predator's instances (its last) held out of training.
@@ -252,9 +253,17 @@ fn run_models(a: ModelsArgs) -> Result<(), Failure> {
         holdout: a.holdout,
         test: a.test,
         online: list("--online", a.online.as_deref().unwrap_or(""), |s| {
-            let (d, v) = s.split_once(':')?;
-            let (d, v) = (d.parse::<f64>().ok()?, v.parse::<f64>().ok()?);
-            (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v))
+            let mut it = s.split(':');
+            let (d, v) = (
+                it.next()?.parse::<f64>().ok()?,
+                it.next()?.parse::<f64>().ok()?,
+            );
+            let f = match it.next() {
+                None | Some("aram") => memas_agents::scenario::OnlineFallback::Aram,
+                Some("backoff") => memas_agents::scenario::OnlineFallback::Backoff,
+                Some(_) => return None,
+            };
+            (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v, f))
         })?,
     };
     if o.readouts.is_empty() || o.opponents.is_empty() {

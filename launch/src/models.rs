@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use memas_agents::online::{OnlineModel, ONLINE};
 use memas_agents::predator::Instance;
 use memas_agents::prediction::{accuracy, build_models, ModelName, OpponentModel, Training};
-use memas_agents::scenario::{Opponents, Readout};
+use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, OpponentData};
 use memas_world::{Action, ActionSet, StateLayout};
 use serde_json::{json, Value};
@@ -26,8 +26,8 @@ pub struct Options {
     pub holdout: f64,
     /// Train on all of `data`, test on this file instead.
     pub test: Option<PathBuf>,
-    /// The online model's (decay, vigilance) settings to evaluate.
-    pub online: Vec<(f64, f64)>,
+    /// The online model's (decay, vigilance, fallback) settings to evaluate.
+    pub online: Vec<(f64, f64, OnlineFallback)>,
 }
 
 /// Each predator's instances of `d` (all of D as one when the file does not say whose).
@@ -144,9 +144,9 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
             }
         }
     }
-    for &(decay, vigilance) in &o.online {
+    for &(decay, vigilance, fallback) in &o.online {
         let t0 = std::time::Instant::now();
-        let mut m = OnlineModel::new(StateLayout::adapted().len(), decay, vigilance);
+        let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback);
         for (k, s) in train.iter().enumerate() {
             for d in s.iter() {
                 if let Some(a) = Action::new(d.action) {
@@ -176,7 +176,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         for (mode, acc) in [("frozen", frozen), ("learning", holdout)] {
             rows.push(json!({
                 "model": ONLINE,
-                "readout": format!("{mode}: table + aram, decay {decay}, vigilance {vigilance}"),
+                "readout": format!("{mode}: table + {}, decay {decay}, vigilance {vigilance}", match fallback { OnlineFallback::Aram => "aram", OnlineFallback::Backoff => "backoff" }),
                 "opponents": "apart",
                 "mt_s": mt,
                 "codes": codes,
