@@ -321,15 +321,18 @@ mod tests {
         m.learn(0, &state(2), Action::RIGHT);
         assert_eq!(
             m.predict_counted(0, &state(1), ActionSet::ALL),
-            Some(Action::LEFT)
+            Some((Action::LEFT, Part::Table))
         );
         assert_eq!(
             m.predict_counted(0, &state(2), ActionSet::ALL),
-            Some(Action::RIGHT)
+            Some((Action::RIGHT, Part::Table))
         );
         assert_eq!(m.counters.from_table, 2);
         // an unseen state: the fallback's nearest label
-        assert!(m.predict_counted(0, &state(7), ActionSet::ALL).is_some());
+        assert_eq!(
+            m.predict_counted(0, &state(7), ActionSet::ALL).map(|x| x.1),
+            Some(Part::Fallback)
+        );
         assert_eq!(m.counters.from_fallback, 1);
         // another predator is modelled apart
         assert_eq!(m.predict(1, &state(1), ActionSet::ALL), None);
@@ -365,6 +368,31 @@ mod tests {
                 "decay {decay}"
             );
         }
+    }
+
+    #[test]
+    fn the_backoff_answers_an_unseen_state_from_a_coarser_view() {
+        let layout = StateLayout::adapted();
+        let mut m = OnlineModel::new(&layout, 1.0, 0.95, OnlineFallback::Backoff);
+        let mut s = vec![0.0; layout.len()];
+        s[0] = 0.5; // a mine reading
+        s[layout.len() - 8] = 1.0; // bearing 0
+        m.learn(0, &s, Action::RIGHT);
+        // the same view but another mine reading: unseen, answered without the mine sonar
+        let mut t = s.clone();
+        t[0] = 0.25;
+        assert_eq!(
+            m.predict_counted(0, &t, ActionSet::ALL),
+            Some((Action::RIGHT, Part::Fallback))
+        );
+        // another bearing: nothing at any level but the frequencies
+        let mut u = t.clone();
+        u[layout.len() - 8] = 0.0;
+        u[layout.len() - 7] = 1.0;
+        assert_eq!(
+            m.predict_counted(0, &u, ActionSet::ALL),
+            Some((Action::RIGHT, Part::Prior))
+        );
     }
 
     #[test]
