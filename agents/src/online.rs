@@ -92,11 +92,18 @@ fn most_counted(counts: &[f64; ACTIONS], valid: ActionSet) -> Option<Action> {
     best
 }
 
+/// One state of the exact table.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct Entry {
+    counts: [f64; ACTIONS],
+    taught: Option<Action>,
+}
+
 /// What the online model has of one predator.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Opponent {
-    /// State key → decayed action counts.
-    table: BTreeMap<u64, [f64; ACTIONS]>,
+    /// State key → decayed action counts, and the answer the ART fallback was taught for it.
+    table: BTreeMap<u64, Entry>,
     /// Per back-off level after the whole state (`fallback = "backoff"`): key of the kept
     /// entries → decayed action counts.
     backoff: Vec<BTreeMap<u64, [f64; ACTIONS]>>,
@@ -172,8 +179,11 @@ impl OnlineModel {
         }
     }
 
-    /// Learn that predator `opponent`, seeing `state`, made `action`.
-    pub fn learn(&mut self, opponent: usize, state: &[f64], action: Action) {
+    /// Learn that predator `opponent`, seeing `state`, made `action`; `near`: a navigator
+    /// was close enough to the predator for its move to be asked about (only such moves
+    /// train the ART fallback: predictions are only ever made near a navigator, and the
+    /// fallback's cost grows with its nodes).
+    pub fn learn(&mut self, opponent: usize, state: &[f64], action: Action, near: bool) {
         if state.len() != self.state_len {
             return;
         }
@@ -200,18 +210,20 @@ impl OnlineModel {
             counts[action.index()] += 1.0;
         };
         let o = &mut self.opponents[opponent];
-        let counts = o
+        let e = o
             .table
             .entry(state_key(state, &self.levels[0]))
-            .or_insert([0.0; ACTIONS]);
-        let before = most_counted(counts, ActionSet::ALL);
-        count(counts);
-        let changed = before != most_counted(counts, ActionSet::ALL);
+            .or_default();
+        count(&mut e.counts);
+        let answer = most_counted(&e.counts, ActionSet::ALL);
         match self.fallback {
-            // the ART fallback answers for states the table has not seen: it needs to learn
-            // a state only when the table's answer for it is new or has changed
-            OnlineFallback::Aram if changed => {
-                o.fallback.learn(state, action, 0.0);
+            // the ART fallback answers for states the table has not seen: it learns a state
+            // once its answer is new to it (or has changed), and only near a navigator
+            OnlineFallback::Aram if near && e.taught != answer => {
+                e.taught = answer;
+                if let Some(a) = answer {
+                    o.fallback.learn(state, a, 0.0);
+                }
             }
             OnlineFallback::Aram => {}
             OnlineFallback::Backoff => {
@@ -230,7 +242,7 @@ impl OnlineModel {
         if let Some(a) = o
             .table
             .get(&state_key(state, &self.levels[0]))
-            .and_then(|c| most_counted(c, valid))
+            .and_then(|e| most_counted(&e.counts, valid))
         {
             return Some((a, 0));
         }
@@ -317,8 +329,8 @@ mod tests {
             None,
             "knows nothing yet"
         );
-        m.learn(0, &state(1), Action::LEFT);
-        m.learn(0, &state(2), Action::RIGHT);
+        m.learn(0, &state(1), Action::LEFT, true);
+        m.learn(0, &state(2), Action::RIGHT, true);
         assert_eq!(
             m.predict_counted(0, &state(1), ActionSet::ALL),
             Some((Action::LEFT, Part::Table))
@@ -336,7 +348,7 @@ mod tests {
         assert_eq!(m.counters.from_fallback, 1);
         // another predator is modelled apart
         assert_eq!(m.predict(1, &state(1), ActionSet::ALL), None);
-        m.learn(1, &state(1), Action::FRONT);
+        m.learn(1, &state(1), Action::FRONT, true);
         assert_eq!(m.predict(1, &state(1), ActionSet::ALL), Some(Action::FRONT));
         assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
     }
@@ -344,9 +356,9 @@ mod tests {
     #[test]
     fn only_valid_actions_are_answered() {
         let mut m = OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram);
-        m.learn(0, &state(1), Action::LEFT);
-        m.learn(0, &state(1), Action::LEFT);
-        m.learn(0, &state(1), Action::FRONT);
+        m.learn(0, &state(1), Action::LEFT, true);
+        m.learn(0, &state(1), Action::LEFT, true);
+        m.learn(0, &state(1), Action::FRONT, true);
         let no_left = ActionSet::from_bits(ActionSet::ALL.bits() & !1);
         assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
         assert_eq!(m.predict(0, &state(1), no_left), Some(Action::FRONT));
@@ -358,10 +370,10 @@ mod tests {
         for (decay, after_two) in [(1.0, Action::LEFT), (0.5, Action::RIGHT)] {
             let mut m = OnlineModel::new(&StateLayout::classic(), decay, 0.9, OnlineFallback::Aram);
             for _ in 0..3 {
-                m.learn(0, &state(3), Action::LEFT);
+                m.learn(0, &state(3), Action::LEFT, true);
             }
-            m.learn(0, &state(3), Action::RIGHT);
-            m.learn(0, &state(3), Action::RIGHT);
+            m.learn(0, &state(3), Action::RIGHT, true);
+            m.learn(0, &state(3), Action::RIGHT, true);
             assert_eq!(
                 m.predict(0, &state(3), ActionSet::ALL),
                 Some(after_two),
@@ -377,7 +389,7 @@ mod tests {
         let mut s = vec![0.0; layout.len()];
         s[0] = 0.5; // a mine reading
         s[layout.len() - 8] = 1.0; // bearing 0
-        m.learn(0, &s, Action::RIGHT);
+        m.learn(0, &s, Action::RIGHT, true);
         // the same view but another mine reading: unseen, answered without the mine sonar
         let mut t = s.clone();
         t[0] = 0.25;
@@ -398,7 +410,7 @@ mod tests {
     #[test]
     fn a_state_of_the_wrong_length_is_ignored() {
         let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
-        m.learn(0, &[0.5; 7], Action::LEFT);
+        m.learn(0, &[0.5; 7], Action::LEFT, true);
         assert_eq!(m.counters.updates, 0);
         assert_eq!(m.predict(0, &[0.5; 7], ActionSet::ALL), None);
     }

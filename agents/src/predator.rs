@@ -49,13 +49,31 @@ pub struct Predator {
     pub id: usize,
     brain: Brain,
     missions: u64,
+    /// The policy it plays from a mission on (`predator.switch_at`, `switch_to`).
+    switch: Option<(u64, Box<Falcon>)>,
 }
 
 impl Predator {
     /// Predator `id` of a run with root seed `seed`. A frozen predator needs its checkpoint
-    /// (`frozen`), loaded by the caller.
-    pub fn new(id: usize, seed: u64, spec: &PredatorSpec, frozen: Option<Falcon>) -> Predator {
+    /// (`frozen`), and the policy it switches to (`next`) with `spec.switch_at`, loaded by the
+    /// caller.
+    pub fn new(
+        id: usize,
+        seed: u64,
+        spec: &PredatorSpec,
+        frozen: Option<Falcon>,
+        next: Option<Falcon>,
+    ) -> Predator {
         let brain = match spec.policy {
+            PredatorPolicy::Frozen if spec.keep_learning => {
+                let mut td = spec.td;
+                td.eps_action.initial = td.eps_action.min;
+                Brain::Learn(Box::new(TdAgent::new(
+                    frozen.expect("a frozen predator is given its checkpoint"),
+                    td,
+                    stream(seed, "predator", id as u64, "policy-continued"),
+                )))
+            }
             PredatorPolicy::Chase => Brain::Chase,
             PredatorPolicy::Learn => Brain::Learn(Box::new(TdAgent::new(
                 Falcon::new(
@@ -75,6 +93,26 @@ impl Predator {
             id,
             brain,
             missions: 0,
+            switch: next
+                .filter(|_| spec.switch_at > 0)
+                .map(|f| (spec.switch_at, Box::new(f))),
+        }
+    }
+
+    /// At the first observation of mission `switch_at`, take up the other policy.
+    fn maybe_switch(&mut self) {
+        if self
+            .switch
+            .as_ref()
+            .is_none_or(|(at, _)| self.missions < *at)
+        {
+            return;
+        }
+        let (_, next) = self.switch.take().expect("checked");
+        match &mut self.brain {
+            Brain::Frozen { falcon, .. } => *falcon = next,
+            Brain::Learn(td) => td.learner = *next,
+            Brain::Chase => {}
         }
     }
 
@@ -83,6 +121,8 @@ impl Predator {
     pub fn observe(&mut self, obs: &Observation) -> Option<Action> {
         if !obs.active {
             self.missions += 1;
+        } else {
+            self.maybe_switch();
         }
         match &mut self.brain {
             Brain::Chase => obs.active.then(|| chase(obs)).flatten(),
@@ -193,7 +233,7 @@ mod tests {
             policy: PredatorPolicy::Learn,
             ..PredatorSpec::default()
         };
-        let mut p = Predator::new(0, 5, &spec, None);
+        let mut p = Predator::new(0, 5, &spec, None, None);
         let a = p
             .observe(&obs(true, ActionSet::ALL, 0.0, Transition::Continue))
             .unwrap();
@@ -207,7 +247,7 @@ mod tests {
             record: "data".into(),
             ..PredatorSpec::default()
         };
-        let mut f = Predator::new(0, 5, &frozen, Some(ck.falcon.clone()));
+        let mut f = Predator::new(0, 5, &frozen, Some(ck.falcon.clone()), None);
         let o = obs(true, ActionSet::ALL, 0.0, Transition::Continue);
         assert_eq!(f.observe(&o), Some(a));
         assert_eq!(f.observe(&o), Some(a), "frozen and greedy: no exploration");
@@ -221,6 +261,7 @@ mod tests {
                 ..frozen.clone()
             },
             Some(ck.falcon.clone()),
+            None,
         );
         all.observe(&o);
         assert_eq!(

@@ -356,7 +356,10 @@ impl Predictor {
                 let hit = online.predict(o, &m.view.state, m.view.valid) == Some(m.action);
                 self.counters.online_checked += 1;
                 self.counters.online_hits += hit as u64;
-                online.learn(o, &m.view.state, m.action);
+                // a prediction is asked for when a navigator is within the radius and moves
+                // one cell: the predator's view then has a navigator within radius + 1
+                let near = m.nearest_navigator.is_some_and(|d| d <= self.radius + 1);
+                online.learn(o, &m.view.state, m.action, near);
             }
         }
         self.last = Some(((mission, step), snap.clone()));

@@ -196,18 +196,27 @@ impl AgentNode {
             Brain::Navigator(Box::new(n))
         } else {
             let id = index - sc.navigators;
-            let frozen = if sc.predator.policy == PredatorPolicy::Frozen {
-                if sc.predator.checkpoints.is_empty() {
-                    return Err(
-                        "predator.checkpoints: a frozen predator needs its checkpoint".into(),
-                    );
+            let frozen = sc.predator.policy == PredatorPolicy::Frozen;
+            let load = |key: &str, dir: &str| -> Result<Option<crate::Falcon>, String> {
+                if dir.is_empty() {
+                    return Err(format!("{key}: a frozen predator needs its checkpoint"));
                 }
-                let dir = std::path::Path::new(&sc.predator.checkpoints);
-                Some(store::load_predator(&store::predator_path(dir, id), id)?.falcon)
+                let dir = std::path::Path::new(dir);
+                Ok(Some(
+                    store::load_predator(&store::predator_path(dir, id), id)?.falcon,
+                ))
+            };
+            let now = if frozen {
+                load("predator.checkpoints", &sc.predator.checkpoints)?
             } else {
                 None
             };
-            Brain::Predator(Predator::new(id, sc.seed, &sc.predator, frozen))
+            let next = if frozen && sc.predator.switch_at > 0 {
+                load("predator.switch_to", &sc.predator.switch_to)?
+            } else {
+                None
+            };
+            Brain::Predator(Predator::new(id, sc.seed, &sc.predator, now, next))
         };
         Ok(AgentNode {
             index,

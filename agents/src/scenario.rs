@@ -184,6 +184,14 @@ pub struct PredatorSpec {
     pub td: TdParams,
     /// FALCON of a learning predator: ρ = (0.2, 0.2, 0.5) (spec §5.1), Table 1 otherwise.
     pub falcon: FalconParams,
+    /// A frozen predator keeps learning during the run (TD-FALCON from its checkpoint, with
+    /// `td`, its exploration at the floor `td.eps_action.min`): an opponent that changes, which
+    /// the paper never tested.
+    pub keep_learning: bool,
+    /// From mission `switch_at` on (0: never), each frozen predator plays another pre-trained
+    /// policy: its own index's checkpoint in `switch_to` (e.g. another seed's predator set).
+    pub switch_at: u64,
+    pub switch_to: String,
 }
 
 impl Default for PredatorSpec {
@@ -198,6 +206,9 @@ impl Default for PredatorSpec {
                 vigilance: [0.2, 0.2, 0.5],
                 ..FalconParams::default()
             },
+            keep_learning: false,
+            switch_at: 0,
+            switch_to: String::new(),
         }
     }
 }

@@ -190,6 +190,11 @@ mod tests {
         let report = Report {
             rejected_by: rejected.clone(),
             confidences: vec![-100; 16],
+            model_moves_checked: vec![u64::MAX; 16],
+            model_moves_hit: vec![u64::MAX; 16],
+            confusion: vec![u64::MAX; 25],
+            online_part_checked: vec![u64::MAX; 3],
+            online_part_hit: vec![u64::MAX; 3],
             ..Report::default()
         };
         let status = Status {
@@ -206,6 +211,8 @@ mod tests {
             done: true,
             rejected_by: rejected,
             confidences: vec![-100; 16],
+            moves_checked: u64::MAX,
+            moves_hit: u64::MAX,
         };
         let r = crate::codec::encode(&h, &report).unwrap().len();
         let s = crate::codec::encode(&h, &status).unwrap().len();

@@ -123,6 +123,17 @@ proptest! {
             confidences: conf,
             peak_rss_kib: n / 23,
             rejected_by: vec![(format!("sim/agent/{k}/obs: stale"), n / 29)],
+            moves_checked: n / 37,
+            moves_hit: n / 41,
+            model_moves_checked: vec![n / 43; (k % 7) as usize],
+            model_moves_hit: vec![n / 47; (k % 7) as usize],
+            confusion: (0..25).map(|i| n / (i + 1)).collect(),
+            observed_moves: n / 53,
+            skipped_moves: n / 59,
+            online_checked: n / 61,
+            online_hits: n / 67,
+            online_part_checked: vec![n / 71; 3],
+            online_part_hit: vec![n / 73; 3],
         });
         round_trip(h, Status {
             role,
@@ -138,6 +149,8 @@ proptest! {
             done,
             rejected_by: vec![("sim/reports: body".into(), n / 31)],
             confidences: vec![k as i32 % 201 - 100; (k % 4) as usize],
+            moves_checked: n / 3,
+            moves_hit: n / 5,
         });
     }
 

@@ -43,7 +43,7 @@ pub struct Method {
 }
 
 impl Method {
-    fn of_run(name: &'static str, label: &'static str) -> Method {
+    pub(crate) fn of_run(name: &'static str, label: &'static str) -> Method {
         Method {
             name,
             label,
@@ -64,6 +64,9 @@ pub struct Experiment {
     pub methods: Vec<Method>,
     /// Frozen pre-trained predators and opponent data, made per seed (spec §5.1).
     pub predators: bool,
+    /// At half the missions every predator switches to the policy of another predator set,
+    /// pre-trained with seed + [`SWITCH_SEED`] (`memas experiment drift`).
+    pub switch: bool,
     /// Extra plots `<name>-<suffix>.svg/png`, each with some of the methods (the paper's
     /// panels (a), (b)).
     pub panels: Vec<Panel>,
@@ -77,7 +80,7 @@ pub struct Panel {
     pub methods: Vec<&'static str>,
 }
 
-fn panel(suffix: &'static str, title: &'static str, methods: &[&'static str]) -> Panel {
+pub(crate) fn panel(suffix: &'static str, title: &'static str, methods: &[&'static str]) -> Panel {
     Panel {
         suffix,
         title,
@@ -85,7 +88,7 @@ fn panel(suffix: &'static str, title: &'static str, methods: &[&'static str]) ->
     }
 }
 
-fn variant(name: &'static str, set: &[&str]) -> Run {
+pub(crate) fn variant(name: &'static str, set: &[&str]) -> Run {
     Run {
         name,
         set: set.iter().map(|s| s.to_string()).collect(),
@@ -94,7 +97,7 @@ fn variant(name: &'static str, set: &[&str]) -> Run {
 
 /// Overrides for behaviour prediction with these model lists (one for all navigators, or one
 /// per navigator; an empty list = no prediction for that navigator).
-fn models(lists: &[&[&str]]) -> String {
+pub(crate) fn models(lists: &[&[&str]]) -> String {
     let inner: Vec<String> = lists
         .iter()
         .map(|l| {
@@ -110,11 +113,11 @@ fn models(lists: &[&[&str]]) -> String {
     format!("navigator.prediction.models=[{}]", inner.join(","))
 }
 
-const PREDICT: &str = "navigator.prediction.enabled=true";
-const ALONE: &str = "navigator.social=\"none\"";
-const DEMO: &str = "navigator.social=\"memas\"";
+pub(crate) const PREDICT: &str = "navigator.prediction.enabled=true";
+pub(crate) const ALONE: &str = "navigator.social=\"none\"";
+pub(crate) const DEMO: &str = "navigator.social=\"memas\"";
 
-fn predator_base(name: &str) -> Vec<String> {
+pub(crate) fn predator_base(name: &str) -> Vec<String> {
     vec![
         format!("name=\"{name}\""),
         "navigators=3".into(),
@@ -204,6 +207,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 methods: simple(runs.clone(), &["Conventional MAS", "AE", "PTL", "MeMAS"]),
                 runs,
                 predators: false,
+                switch: false,
                 panels: Vec::new(),
             })
         }
@@ -225,6 +229,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 ),
                 runs,
                 predators: true,
+                switch: false,
                 panels: Vec::new(),
             })
         }
@@ -281,6 +286,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 runs,
                 methods,
                 predators: true,
+                switch: false,
                 panels: if name == "fig6" {
                     vec![
                         panel("a", "Fig. 6(a): Navigator-L, M, H and AVG", &["l", "m", "h", "avg"]),
@@ -326,6 +332,7 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 runs,
                 methods,
                 predators: true,
+                switch: false,
                 panels: vec![
                     panel(
                         "a",
@@ -340,11 +347,13 @@ pub fn by_name(name: &str) -> Result<Experiment, Failure> {
                 ],
             })
         }
+        "opponents" => Ok(crate::opponents::opponents()),
+        "drift" => Ok(crate::opponents::drift()),
         "scaling" => Err(Failure::Config(format!(
             "experiment {name}: not built yet (the scaling work of issue 6)"
         ))),
         other => Err(Failure::Config(format!(
-            "experiment: unknown experiment '{other}' (fig4, fig5, table2, table3, fig6, fig7, scaling)"
+            "experiment: unknown experiment '{other}' (fig4, fig5, table2, table3, fig6, fig7, opponents, drift, scaling)"
         ))),
     }
 }
@@ -382,16 +391,29 @@ fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
     out.join("runs").join(m.name).join(format!("seed-{seed}"))
 }
 
+/// A seed's predator set, and the one its predators switch to (`Experiment::switch`).
+type SeedPredators = (PredatorSet, Option<PredatorSet>);
+
+/// The seed offset of the predator set the predators of a `switch` experiment change to.
+pub const SWITCH_SEED: u64 = 1000;
+
 fn scenario_for(
     e: &Experiment,
     m: &Run,
     o: &Options,
     seed: u64,
-    predators: Option<&PredatorSet>,
+    predators: Option<&SeedPredators>,
 ) -> Result<Scenario, Failure> {
     let mut set = e.base.clone();
-    if let Some(p) = predators {
+    if let Some((p, next)) = predators {
         set.extend(p.overrides());
+        if let Some(n) = next {
+            set.push(format!("predator.switch_at={}", (o.missions / 2).max(1)));
+            set.push(format!(
+                "predator.switch_to={:?}",
+                n.checkpoints().display().to_string()
+            ));
+        }
     }
     set.extend(m.set.iter().cloned());
     set.extend(o.set.iter().cloned());
@@ -470,7 +492,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
         .flat_map(|m| seeds.iter().map(move |&s| (m, s)))
         .collect();
     let per_seed_prep = if e.predators {
-        o.train_missions + o.record_missions
+        (o.train_missions + o.record_missions) * (1 + e.switch as u64)
     } else {
         0
     };
@@ -478,7 +500,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     let progress = Progress::new(total, &format!("experiment {}", e.name));
     let bar = progress.handle();
     // one predator set per seed, made by whichever run of the seed needs it first
-    let prepared: Vec<Mutex<Option<PredatorSet>>> =
+    let prepared: Vec<Mutex<Option<SeedPredators>>> =
         seeds.iter().map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<RunDone>> = Mutex::new(Vec::new());
@@ -502,17 +524,29 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         if slot.is_none() {
                             let b = bar.clone();
                             let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
-                            let dir = o
+                            let folder = o
                                 .predators
                                 .clone()
-                                .unwrap_or_else(|| o.out.join("predators"))
-                                .join(format!("seed-{seed}"));
-                            let p = predators::prepare(&dir, &recipe(e, o, seed), on)?;
-                            progress.note(&format!(
-                                "predators of seed {seed}: {} F2 nodes, {} instances",
-                                p.summary["predator_f2_nodes"], p.summary["instances"]
-                            ));
-                            *slot = Some(p);
+                                .unwrap_or_else(|| o.out.join("predators"));
+                            let make = |s: u64| -> Result<PredatorSet, Failure> {
+                                let p = predators::prepare(
+                                    &folder.join(format!("seed-{s}")),
+                                    &recipe(e, o, s),
+                                    on.clone(),
+                                )?;
+                                progress.note(&format!(
+                                    "predators of seed {s}: {} F2 nodes, {} instances",
+                                    p.summary["predator_f2_nodes"], p.summary["instances"]
+                                ));
+                                Ok(p)
+                            };
+                            let p = make(seed)?;
+                            let next = if e.switch {
+                                Some(make(seed + SWITCH_SEED)?)
+                            } else {
+                                None
+                            };
+                            *slot = Some((p, next));
                         }
                         slot.clone()
                     } else {
@@ -575,6 +609,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     let sets: Vec<PredatorSet> = prepared
         .into_iter()
         .filter_map(|m| m.into_inner().unwrap())
+        .flat_map(|(p, next)| std::iter::once(p).chain(next))
         .collect();
     write_outputs(e, o, &rs, &sets, t0.elapsed().as_secs_f64())
 }
@@ -842,6 +877,9 @@ fn write_outputs(
                 .collect(),
         )
     };
+    let drift = e
+        .switch
+        .then(|| crate::opponents::drift_json(&by_method, (o.missions / 2).max(1)));
     let summary = json!({
         "experiment": e.name,
         "transport": if o.in_process { "in-process" } else { "multi-process" },
@@ -865,6 +903,7 @@ fn write_outputs(
                 .map(|(l, v)| (method_name(e, l), v["all"]["ci95"].clone()))
                 .collect(),
         ),
+        "drift": drift,
         "methods": by_method,
         "steps": steps,
         "digest": digest.finish_hex(),
@@ -963,6 +1002,9 @@ fn write_outputs(
         }
     }
     md.push_str(&crate::accuracy::report_section(&accuracy_rows));
+    if let Some(d) = &drift {
+        md.push_str(&crate::opponents::drift_section(d));
+    }
     md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
     write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;
     let chart = Chart {

@@ -9,6 +9,7 @@ pub mod classic;
 pub mod experiment;
 pub mod live;
 pub mod models;
+pub mod opponents;
 pub mod output;
 pub mod plot;
 pub mod predators;

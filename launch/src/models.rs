@@ -150,7 +150,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         for (k, s) in train.iter().enumerate() {
             for d in s.iter() {
                 if let Some(a) = Action::new(d.action) {
-                    m.learn(k, &d.state, a);
+                    m.learn(k, &d.state, a, true);
                 }
             }
         }
@@ -169,7 +169,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
                 .map(|a| a.index() as u8)
                 == Some(d.action);
             if let Some(a) = Action::new(d.action) {
-                m.learn(k, &d.state, a);
+                m.learn(k, &d.state, a, true);
             }
             hit
         });

@@ -169,9 +169,34 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
         store::load_predators(Path::new(&sc.predator.checkpoints), sc.predators)
             .map_err(|e| Failure::Config(format!("predator.checkpoints: {e}")))?;
     }
+    if sc.predator.switch_at > 0 {
+        if sc.predator.policy != PredatorPolicy::Frozen {
+            return Err(Failure::Config(
+                "predator.switch_at: only frozen predators switch to another policy".into(),
+            ));
+        }
+        store::load_predators(Path::new(&sc.predator.switch_to), sc.predators)
+            .map_err(|e| Failure::Config(format!("predator.switch_to: {e}")))?;
+    }
+    if sc.predator.keep_learning && sc.predator.policy != PredatorPolicy::Frozen {
+        return Err(Failure::Config(
+            "predator.keep_learning: only pre-trained (frozen) predators go on learning".into(),
+        ));
+    }
+    if sc.predator.keep_learning && !sc.predator.record.is_empty() {
+        return Err(Failure::Config(
+            "predator.keep_learning: a learning predator records nothing (predator.record)".into(),
+        ));
+    }
     if need.data {
-        store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
+        let d = store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
             .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
+        if p.opponents == memas_agents::scenario::Opponents::Apart && d.per_predator.is_empty() {
+            return Err(Failure::Config(format!(
+                "navigator.prediction.opponents: `apart` needs D that says which instances are whose; {} was recorded by an earlier build (run `memas train-predators` again)",
+                p.data
+            )));
+        }
     }
     Ok(())
 }

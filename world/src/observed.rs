@@ -25,6 +25,8 @@ pub struct ObservedMove {
     pub view: PhaseView,
     /// The move it made.
     pub action: Action,
+    /// Chebyshev distance to the nearest navigator active when it decided (`None`: none was).
+    pub nearest_navigator: Option<i32>,
 }
 
 /// The predators' decisions of one step that could be reconstructed, and how many could not.
@@ -100,6 +102,12 @@ pub fn observed_moves(before: &Snapshot, after: &Snapshot, layout: &StateLayout)
         {
             Some(action) => out.moves.push(ObservedMove {
                 body: i,
+                nearest_navigator: field
+                    .bodies
+                    .iter()
+                    .filter(|b| b.role == Role::Navigator && b.is_active())
+                    .map(|b| b.cell.chebyshev(view.cell))
+                    .min(),
                 view,
                 action,
             }),
