@@ -20,6 +20,23 @@ pub fn random_classic_state(rng: &mut impl Rng) -> Vec<f64> {
     v
 }
 
+/// A random 38-entry adapted-task view (mine, navigator and predator sonar, bearing), built as
+/// [`random_classic_state`]'s.
+pub fn random_adapted_state(rng: &mut impl Rng) -> Vec<f64> {
+    let mut v = Vec::with_capacity(38);
+    for _ in 0..3 {
+        let sonar: Vec<f64> = (0..5)
+            .map(|_| 1.0 / rng.random_range(1..=12) as f64)
+            .collect();
+        v.extend_from_slice(&sonar);
+        v.extend(sonar.iter().map(|s| 1.0 - s));
+    }
+    let mut b = [0.0; 8];
+    b[rng.random_range(0..8)] = 1.0;
+    v.extend_from_slice(&b);
+    v
+}
+
 /// A FALCON with exactly `nodes` committed nodes, inserted as rules from random states.
 pub fn falcon_with_nodes(nodes: usize, rng: &mut impl Rng) -> Falcon {
     let mut f = Falcon::new(18, FalconParams::default());

@@ -23,9 +23,10 @@ pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
     let report = match what {
         "falcon" => falcon(scale),
         "ipc" => crate::bench_ipc::ipc(scale)?,
+        "opponents" => crate::bench_opponents::opponents(scale),
         other => {
             return Err(Failure::Config(format!(
-                "bench: unknown benchmark '{other}' (available: falcon, ipc)"
+                "bench: unknown benchmark '{other}' (available: falcon, ipc, opponents)"
             )))
         }
     };
@@ -65,7 +66,7 @@ pub fn machine() -> Value {
 }
 
 /// Run `f` in growing batches until `min` has passed; returns calls per second.
-fn rate(min: Duration, mut f: impl FnMut()) -> f64 {
+pub(crate) fn rate(min: Duration, mut f: impl FnMut()) -> f64 {
     let mut n = 0u64;
     let mut batch = 16u64;
     let t0 = Instant::now();
@@ -172,6 +173,9 @@ fn falcon(scale: f64) -> Value {
 }
 
 fn print_human(r: &Value) {
+    if r["benchmark"] == "opponents" {
+        return crate::bench_opponents::print(r);
+    }
     if r["benchmark"] == "ipc" {
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
         for p in r["points"].as_array().into_iter().flatten() {

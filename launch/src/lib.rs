@@ -5,6 +5,7 @@
 pub mod accuracy;
 pub mod bench;
 pub mod bench_ipc;
+pub mod bench_opponents;
 pub mod classic;
 pub mod experiment;
 pub mod live;

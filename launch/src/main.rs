@@ -510,7 +510,9 @@ struct ClassicArgs {
 
 #[derive(clap::Args)]
 struct BenchArgs {
-    /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput).
+    /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput), ipc (step
+    /// latency against a raw ping-pong), opponents (the online opponent model per update and
+    /// prediction against the actual model's readout).
     what: String,
     /// Print JSON on standard output.
     #[arg(long)]
