@@ -135,8 +135,30 @@ impl NavigatorSpec {
             self.variation_prob = d.variation_prob;
             self.teacher_margin = d.teacher_margin;
         }
-        if self.prediction.models.iter().all(Vec::is_empty) {
+        if self.prediction.models.iter().all(Vec::is_empty) && !self.prediction.online {
             self.prediction.score = d.prediction.score;
+        }
+        // how candidates are trained on D matters only where one is; the readout only for
+        // FALCON candidates
+        use crate::prediction::ModelName;
+        let named = |f: &dyn Fn(ModelName) -> bool| {
+            self.prediction
+                .models
+                .iter()
+                .flatten()
+                .filter_map(|n| ModelName::parse(n))
+                .any(f)
+        };
+        if !named(&|m| m.needs_data()) {
+            self.prediction.opponents = d.prediction.opponents;
+        }
+        if !named(&|m| matches!(m, ModelName::Falcon(..))) {
+            self.prediction.readout = d.prediction.readout;
+        }
+        if !self.prediction.online {
+            self.prediction.online_decay = d.prediction.online_decay;
+            self.prediction.online_vigilance = d.prediction.online_vigilance;
+            self.prediction.online_fallback = d.prediction.online_fallback;
         }
         self
     }
@@ -234,8 +256,8 @@ pub enum PredictionScore {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Readout {
-    /// argmax over the opponent's valid actions of the model's Q(s, a) (spec §5.2).
-    #[default]
+    /// argmax over the opponent's valid actions of the model's Q(s, a) (spec §5.2): the
+    /// recorded values hardly rank actions (docs/results/predators.md).
     Q,
     /// FALCON's direct code access (spec §1.7): the action of the node that best matches the
     /// state; the Q readout when the uncommitted node wins or the action is not valid.
@@ -245,7 +267,9 @@ pub enum Readout {
     /// the state vigilance is the candidate's ρ^1), and read out by presenting the state with
     /// the action channel as don't-care: the label of the best committed node among the valid
     /// actions. Reads behaviour, not values (docs/results/opponents.md). FALCON candidates
-    /// only; the MLP keeps its Q readout.
+    /// only; the MLP keeps its Q readout. A departure from the spec's readout, made with
+    /// evidence (docs/readings.md).
+    #[default]
     Aram,
 }
 
@@ -266,10 +290,11 @@ pub enum OnlineFallback {
 #[serde(rename_all = "snake_case")]
 pub enum Opponents {
     /// One network for all predators, trained on all of D (the spec's reading of §5.1).
-    #[default]
     Pooled,
     /// One network per predator, each trained on that predator's instances only, asked about
-    /// that predator only: the predators learned different policies.
+    /// that predator only: the predators learned different policies (a departure from the
+    /// spec's reading, made with evidence: docs/readings.md).
+    #[default]
     Apart,
 }
 
@@ -332,8 +357,8 @@ impl Default for PredictionSpec {
             conf_limit: 100,
             score: PredictionScore::Survival,
             mlp_epochs: 1,
-            readout: Readout::Q,
-            opponents: Opponents::Pooled,
+            readout: Readout::Aram,
+            opponents: Opponents::Apart,
             online: false,
             online_decay: 0.5,
             online_vigilance: 0.95,

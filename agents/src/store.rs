@@ -48,6 +48,9 @@ impl OpponentData {
 
     /// The instances per predator, in predator order (`None` as [`Self::of_predator`]).
     pub fn by_predator(&self) -> Option<Vec<&[Instance]>> {
+        if self.per_predator.is_empty() {
+            return None;
+        }
         (0..self.per_predator.len())
             .map(|k| self.of_predator(k))
             .collect()
@@ -137,6 +140,53 @@ pub fn load_opponent_data(path: &Path) -> Result<OpponentData, String> {
 mod tests {
     use super::*;
     use crate::falcon::{Falcon, FalconParams};
+
+    /// Opponent data of version 1 (before predators were told apart) still loads, with no
+    /// segments; segments that do not add up are refused naming the file.
+    #[test]
+    fn opponent_data_of_version_1_loads_and_bad_segments_are_refused() {
+        #[derive(Serialize)]
+        struct V1 {
+            seed: u64,
+            missions: u64,
+            instances: Vec<Instance>,
+        }
+        let dir = std::env::temp_dir().join(format!("memas-oppd-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let inst = |a: u8| Instance {
+            state: vec![0.5; 4],
+            action: a,
+            q: 0.1,
+        };
+        let old = dir.join("v1.bin");
+        let bytes = seal(
+            OPPONENT_TAG,
+            1,
+            &V1 {
+                seed: 3,
+                missions: 2,
+                instances: vec![inst(1), inst(2)],
+            },
+        )
+        .unwrap();
+        std::fs::write(&old, bytes).unwrap();
+        let d = load_opponent_data(&old).unwrap();
+        assert_eq!((d.seed, d.instances.len()), (3, 2));
+        assert!(d.per_predator.is_empty() && d.by_predator().is_none());
+        let new = dir.join("v2.bin");
+        let mut d2 = OpponentData {
+            per_predator: vec![1, 1],
+            ..d
+        };
+        save_opponent_data(&new, &d2).unwrap();
+        let back = load_opponent_data(&new).unwrap();
+        assert_eq!(back.of_predator(1).unwrap()[0].action, 2);
+        d2.per_predator = vec![1, 5];
+        save_opponent_data(&new, &d2).unwrap();
+        let e = load_opponent_data(&new).unwrap_err();
+        assert!(e.contains("v2.bin") && e.contains("segments"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_checkpoint_round_trips_and_a_damaged_one_names_its_file() {

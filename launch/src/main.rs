@@ -197,12 +197,13 @@ struct ModelsArgs {
     #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
     models: String,
     /// FALCON readouts, comma-separated: q (spec §5.2), direct (direct code access), aram
-    /// (supervised ART).
-    #[arg(long, default_value = "q")]
+    /// (supervised ART, the default of `navigator.prediction.readout`).
+    #[arg(long, default_value = "q,aram")]
     readout: String,
     /// How candidates model the predators, comma-separated: pooled (one network for all, the
-    /// spec's reading), apart (one per predator).
-    #[arg(long, default_value = "pooled")]
+    /// spec's reading), apart (one per predator, the default of
+    /// `navigator.prediction.opponents`).
+    #[arg(long, default_value = "pooled,apart")]
     opponents: String,
     /// Also the online model learning the same instances in order (predict, then update),
     /// for each DECAY:VIGILANCE[:FALLBACK] given, comma-separated (e.g. 0.5:0.95,1:0.95:backoff;

@@ -32,9 +32,7 @@ pub struct Options {
 
 /// Each predator's instances of `d` (all of D as one when the file does not say whose).
 fn segments(d: &OpponentData) -> Vec<&[Instance]> {
-    d.by_predator()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| vec![&d.instances[..]])
+    d.by_predator().unwrap_or_else(|| vec![&d.instances[..]])
 }
 
 /// The share of `test[k]` (predator k's instances) that `predict` names, per predator, and

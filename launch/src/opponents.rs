@@ -12,6 +12,8 @@ use crate::experiment::{models, predator_base, variant, Experiment, Method, ALON
 /// Table 2's six FALCON candidates.
 const ALL6: &[&str] = &["L1", "L2", "M1", "M2", "H1", "H2"];
 const ARAM: &str = "navigator.prediction.readout=\"aram\"";
+const Q: &str = "navigator.prediction.readout=\"q\"";
+const POOLED: &str = "navigator.prediction.opponents=\"pooled\"";
 const APART: &str = "navigator.prediction.opponents=\"apart\"";
 const ONLINE: &str = "navigator.prediction.online=true";
 
@@ -41,7 +43,7 @@ fn settings() -> Vec<Setting> {
             "Offline-Q",
             "offline-q-dl",
             "Offline-Q + DL",
-            s(&[PREDICT, &models(&[ALL6])]),
+            s(&[PREDICT, &models(&[ALL6]), Q, POOLED]),
         ),
         (
             "offline-aram",

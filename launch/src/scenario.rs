@@ -209,6 +209,10 @@ const CHANGED_DEFAULTS: &[(&[&str], &str, &str)] = &[
     (&["navigator"], "variation", "uniform"),
     // a prediction scores whether the navigator survived (was spec §9 #2's predicted cell)
     (&["navigator", "prediction"], "score", "cell"),
+    // FALCON candidates read behaviour as supervised ART (was spec §5.2's Q readout) and
+    // model each predator apart (was one network for all, the spec's reading of §5.1)
+    (&["navigator", "prediction"], "readout", "q"),
+    (&["navigator", "prediction"], "opponents", "pooled"),
 ];
 
 /// Parse a resolved scenario file written by this or an earlier build: keys added since take
@@ -392,6 +396,38 @@ mod tests {
         assert!(same_scenario(&strip(&predicting), &cell));
         let blind = resolve(None, &[]).unwrap();
         assert!(same_scenario(&strip(&blind), &blind));
+    }
+
+    /// The same for the candidates' readout (was `q`) and how they model the predators (was
+    /// `pooled`): they count only where a navigator holds a candidate trained on D.
+    #[test]
+    fn a_stored_run_from_before_the_candidates_changed_is_not_reused_where_they_predict() {
+        let strip = |sc: &Scenario| {
+            let toml = sc.to_toml();
+            assert!(
+                toml.contains("\nreadout = \"aram\"") && toml.contains("\nopponents = \"apart\"")
+            );
+            toml.replace("\nreadout = \"aram\"", "")
+                .replace("\nopponents = \"apart\"", "")
+        };
+        let h2 = resolve(None, &[r#"navigator.prediction.models=[["H2"]]"#.into()]).unwrap();
+        assert!(same_scenario(&h2.to_toml(), &h2));
+        assert!(!same_scenario(&strip(&h2), &h2));
+        let spec_reading = resolve(
+            None,
+            &[
+                r#"navigator.prediction.models=[["H2"]]"#.into(),
+                "navigator.prediction.readout=q".into(),
+                "navigator.prediction.opponents=pooled".into(),
+            ],
+        )
+        .unwrap();
+        assert!(same_scenario(&strip(&h2), &spec_reading));
+        // Fig. 5's actual model and runs without prediction are untouched by the change
+        for set in [r#"navigator.prediction.models=[["actual"]]"#, "seed=1"] {
+            let sc = resolve(None, &[set.into()]).unwrap();
+            assert!(same_scenario(&strip(&sc), &sc), "{set}");
+        }
     }
 
     #[test]

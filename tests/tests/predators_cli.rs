@@ -219,3 +219,66 @@ fn every_predator_experiment_gives_the_same_digest_in_and_across_processes() {
         assert_eq!(digests[0], digests[1], "{e}: in-process vs multi-process");
     }
 }
+
+/// `memas models` trains on the first part of each predator's instances and tests on the
+/// rest, per predator: the behavioural readout with one network per predator predicts the
+/// recorded moves better than the spec's Q readout pooled over the predators, and the online
+/// model (trained on the same part, then predicting and learning the rest) at least as well
+/// as when it stops learning.
+#[test]
+fn memas_models_scores_each_predator_apart_and_the_behavioural_readout_beats_the_q_readout() {
+    let d = scratch("models-predators").join("predators");
+    memas_ok(&[
+        "train-predators",
+        "--seed",
+        "4",
+        "--missions",
+        "300",
+        "--record-missions",
+        "200",
+        "--in-process",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let out = memas_ok(&[
+        "models",
+        d.join("opponent-data.bin").to_str().unwrap(),
+        "--models",
+        "H2",
+        "--readout",
+        "q,aram",
+        "--opponents",
+        "pooled,apart",
+        "--online",
+        "1:0.95",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["predators"], 3);
+    assert_eq!(v["told_apart"], true);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4 + 2, "{v}");
+    let acc = |readout: &str, opponents: &str| {
+        let r = rows
+            .iter()
+            .find(|r| r["readout"] == readout && r["opponents"] == opponents)
+            .unwrap();
+        let by = r["holdout"]["by_predator"].as_array().unwrap();
+        assert_eq!(by.len(), 3);
+        assert!(by
+            .iter()
+            .all(|x| (0.0..=1.0).contains(&x.as_f64().unwrap())));
+        r["holdout"]["all"].as_f64().unwrap()
+    };
+    let (q, aram) = (acc("q", "pooled"), acc("aram", "apart"));
+    assert!(aram > q + 0.1, "ARAM apart {aram}, Q pooled {q}");
+    let online = |mode: &str| {
+        rows.iter()
+            .find(|r| r["model"] == "online" && r["readout"].as_str().unwrap().starts_with(mode))
+            .unwrap()["holdout"]["all"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(online("learning") >= online("frozen"));
+    let _ = std::fs::remove_dir_all(d.parent().unwrap());
+}
