@@ -32,7 +32,8 @@ enum Cmd {
     Launch(LiveArgs),
     /// The same scenario with the same code in one process (in-memory transport).
     Run(LiveArgs),
-    /// The paper's experiments over many seeds (fig4; the others as they are built).
+    /// The paper's experiments over many seeds (fig4, fig5, table2, table3, fig6, fig7), the
+    /// opponent-model experiments (opponents, drift) and scaling.
     Experiment(ExperimentArgs),
     /// Pre-train the FALCON predators against conventional navigators, freeze them, and record
     /// their ⟨S, A, R⟩ instances as the opponent data D (spec §5.1).
@@ -93,7 +94,7 @@ fn run_echo(a: EchoArgs) -> Result<(), Failure> {
 
 #[derive(clap::Args)]
 struct ExperimentArgs {
-    /// fig4, fig5, table2, table3, fig6, fig7, scaling.
+    /// fig4, fig5, table2, table3, fig6, fig7, opponents, drift, scaling.
     name: String,
     #[arg(long, default_value_t = 30)]
     seeds: u64,
@@ -610,6 +611,12 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
             v["f2_nodes"].as_f64().unwrap_or(f64::NAN),
         );
     }
+    if let Some(acc) = summary["prediction_accuracy"].as_f64() {
+        println!(
+            "prediction accuracy {acc:.1} % of {} predator moves predicted",
+            summary["prediction"]["checked"]
+        );
+    }
     println!("digest {}", summary["digest"].as_str().unwrap_or(""));
     println!("results in {}", dir.display());
     Ok(())
@@ -636,8 +643,13 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
     let command = if multi_process { "launch" } else { "run" };
     let dir = output::out_dir(a.out.clone(), command).map_err(|e| Failure::Io(e.to_string()))?;
     let run_id = live::new_run_id();
+    let predators = match sc.predator.policy {
+        memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
+        memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
+        memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
+    };
     eprintln!(
-        "memas {command}: {} navigators + {} predators, {} missions, seed {}, run {run_id}; writing {}",
+        "memas {command}: {} navigators + {} {predators}, {} missions, seed {}, run {run_id}; writing {}",
         sc.navigators,
         sc.predators,
         sc.missions,
@@ -707,6 +719,12 @@ fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
         summary["demos_served"],
         summary["rejected_frames_total"],
     );
+    if let Some(acc) = summary["prediction_accuracy"].as_f64() {
+        println!(
+            "prediction accuracy {acc:.1} % of {} predator moves predicted",
+            summary["prediction"]["checked"]
+        );
+    }
     println!("digest {}", summary["digest"].as_str().unwrap_or(""));
     println!("results in {}", dir.display());
     Ok(())

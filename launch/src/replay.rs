@@ -105,6 +105,14 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
             ))
         })?;
         let log = read_log(&bytes).map_err(|e| Failure::Config(format!("{}: {e}", p.display())))?;
+        if log.header.protocol != memas_bus::codec::PROTOCOL_VERSION {
+            return Err(Failure::Config(format!(
+                "{}: recorded with protocol version {}, this build speaks version {}: replay it with the build that recorded it",
+                p.display(),
+                log.header.protocol,
+                memas_bus::codec::PROTOCOL_VERSION
+            )));
+        }
         if log.header.node != *l {
             return Err(Failure::Config(format!(
                 "{}: the log of {}, not of {l}",

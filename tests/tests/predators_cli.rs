@@ -188,7 +188,15 @@ fn a_damaged_checkpoint_or_opponent_data_is_exit_2_naming_the_file_and_writes_no
 #[test]
 fn every_predator_experiment_gives_the_same_digest_in_and_across_processes() {
     let d = scratch("pred-experiments");
-    for e in ["fig5", "table2", "table3", "fig6", "fig7"] {
+    for e in [
+        "fig5",
+        "table2",
+        "table3",
+        "fig6",
+        "fig7",
+        "opponents",
+        "drift",
+    ] {
         let mut digests = Vec::new();
         for mode in ["--in-process", ""] {
             let out = d.join(format!("{e}{mode}"));
@@ -214,7 +222,15 @@ fn every_predator_experiment_gives_the_same_digest_in_and_across_processes() {
             memas_ok(&args);
             let s = summary(&out);
             assert!(s["steps"].as_u64().unwrap() > 0);
-            digests.push((s["digest"].clone(), s["steps"].clone()));
+            if e == "drift" {
+                assert_eq!(s["drift"]["switch_at"], 6, "{}", s["drift"]);
+                assert!(out.join("predators/seed-1001/predator-0.ckpt").exists());
+            }
+            digests.push((
+                s["digest"].clone(),
+                s["steps"].clone(),
+                s["prediction_accuracy"].clone(),
+            ));
         }
         assert_eq!(digests[0], digests[1], "{e}: in-process vs multi-process");
     }
