@@ -117,7 +117,7 @@ struct Opponent {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Part {
     /// The exact-state table: the state was seen before.
-    Table,
+    Table = 0,
     /// The supervised-ART fallback: an unseen state.
     Fallback,
     /// The predator's action frequencies.

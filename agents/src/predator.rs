@@ -51,6 +51,9 @@ pub struct Predator {
     missions: u64,
     /// The policy it plays from a mission on (`predator.switch_at`, `switch_to`).
     switch: Option<(u64, Box<Falcon>)>,
+    /// Pre-training (`policy = "learn"`): it saves its network at the end. A pre-trained
+    /// predator that keeps learning never does: its set is shared by other runs.
+    saves: bool,
 }
 
 impl Predator {
@@ -96,6 +99,7 @@ impl Predator {
             switch: next
                 .filter(|_| spec.switch_at > 0)
                 .map(|f| (spec.switch_at, Box::new(f))),
+            saves: spec.policy == PredatorPolicy::Learn,
         }
     }
 
@@ -168,10 +172,10 @@ impl Predator {
         }
     }
 
-    /// The learning state to save after pre-training (a learning predator only).
+    /// The learning state to save after pre-training (a pre-training predator only).
     pub fn checkpoint(&self, seed: u64) -> Option<PredatorCheckpoint> {
         match &self.brain {
-            Brain::Learn(td) => Some(PredatorCheckpoint {
+            Brain::Learn(td) if self.saves => Some(PredatorCheckpoint {
                 id: self.id,
                 seed,
                 missions: self.missions,
@@ -208,6 +212,7 @@ pub fn chase(obs: &Observation) -> Option<Action> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::falcon::FalconParams;
     use memas_world::{ActionSet, Transition};
 
     fn obs(active: bool, valid: ActionSet, reward: f64, transition: Transition) -> Observation {
@@ -225,6 +230,48 @@ mod tests {
             Transition::Continue,
         );
         assert_eq!(chase(&o), Some(Action::FRONT));
+    }
+
+    /// A pre-trained predator that keeps learning changes its own network, never its set's
+    /// file; one that switches plays the other policy from the switch on.
+    #[test]
+    fn a_predator_that_keeps_learning_saves_nothing_and_one_that_switches_changes_policy() {
+        let learner = PredatorSpec {
+            policy: PredatorPolicy::Learn,
+            ..PredatorSpec::default()
+        };
+        let mut p = Predator::new(0, 5, &learner, None, None);
+        let a = p
+            .observe(&obs(true, ActionSet::ALL, 0.0, Transition::Continue))
+            .unwrap();
+        p.observe(&obs(false, ActionSet::EMPTY, 1.0, Transition::Success));
+        let trained = p.checkpoint(5).unwrap().falcon;
+        let keep = PredatorSpec {
+            policy: PredatorPolicy::Frozen,
+            keep_learning: true,
+            ..PredatorSpec::default()
+        };
+        let mut k = Predator::new(0, 5, &keep, Some(trained.clone()), None);
+        k.observe(&obs(true, ActionSet::ALL, 0.0, Transition::Continue));
+        k.observe(&obs(false, ActionSet::EMPTY, 0.0, Transition::Failure));
+        assert!(
+            k.checkpoint(5).is_none(),
+            "a shared set is never overwritten"
+        );
+        // switching at mission 1 to an empty network: mission 0 plays the trained one
+        let switch = PredatorSpec {
+            policy: PredatorPolicy::Frozen,
+            switch_at: 1,
+            ..PredatorSpec::default()
+        };
+        let blank = Falcon::new(trained.state_len(), FalconParams::default());
+        let mut s = Predator::new(0, 5, &switch, Some(trained), Some(blank));
+        let o = obs(true, ActionSet::ALL, 0.0, Transition::Continue);
+        assert_eq!(s.observe(&o), Some(a));
+        assert_eq!(s.codes(), 1);
+        s.observe(&obs(false, ActionSet::EMPTY, 0.0, Transition::Failure));
+        s.observe(&o);
+        assert_eq!(s.codes(), 0, "the other policy from mission 1 on");
     }
 
     #[test]

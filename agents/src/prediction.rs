@@ -60,6 +60,14 @@ pub struct PredictionCounters {
     pub online_parts: [(u64, u64); 3],
 }
 
+/// The body index of a snapshot's first predator: predator k is body `first_predator + k`.
+fn first_predator(snap: &Snapshot) -> usize {
+    snap.bodies
+        .iter()
+        .position(|b| b.role == Role::Predator)
+        .unwrap_or(0)
+}
+
 /// Who a prediction is made for.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
@@ -82,6 +90,8 @@ pub struct Filtered {
     pub allowed: ActionSet,
     model: usize,
     subject: usize,
+    /// The subject's cell and heading before its move.
+    from: (Cell, memas_world::Heading),
     predicted: [Vec<Predicted>; ACTIONS],
 }
 
@@ -103,6 +113,9 @@ struct Pending {
     asker: Asker,
     model: usize,
     subject: usize,
+    /// Where the chosen action takes the subject: a student may vary a demonstration, and a
+    /// prediction made for a move it did not make is not checked against the predator's.
+    destination: Cell,
     predicted: Vec<Predicted>,
 }
 
@@ -168,21 +181,18 @@ impl Predictor {
 
     /// Go on from a checkpoint's state; refused when it holds another number of models.
     pub fn set_state(&mut self, s: PredictorState) -> Result<(), String> {
-        if s.conf.len() != self.conf.len() || s.online.is_some() != self.online.is_some() {
+        if s.conf.len() != self.conf.len()
+            || s.model_moves.len() != self.conf.len()
+            || s.pending.iter().any(|p| p.model >= self.conf.len())
+            || s.online.is_some() != self.online.is_some()
+        {
+            let online = |o: bool| if o { " (online included)" } else { "" };
             return Err(format!(
                 "checkpoint has {} model confidences{}, this navigator {} models{}",
                 s.conf.len(),
-                if s.online.is_some() {
-                    " (online included)"
-                } else {
-                    ""
-                },
+                online(s.online.is_some()),
                 self.conf.len(),
-                if self.online.is_some() {
-                    " (online included)"
-                } else {
-                    ""
-                },
+                online(self.online.is_some()),
             ));
         }
         let train = self.counters.train;
@@ -328,7 +338,11 @@ impl Predictor {
                     self.counters.misses += 1;
                 }
             }
-            for q in &p.predicted {
+            let moved_as_predicted = snap
+                .bodies
+                .get(p.subject)
+                .is_some_and(|b| b.cell == p.destination);
+            for q in p.predicted.iter().filter(|_| moved_as_predicted) {
                 let Some(a) = actual(q.body) else { continue };
                 let hit = q.action == Some(a);
                 self.counters.moves_checked += 1;
@@ -339,20 +353,16 @@ impl Predictor {
                     self.counters.confusion[pa.index()][a.index()] += 1;
                 }
                 if let Some(part) = q.part {
-                    let k = Part::ALL.iter().position(|x| *x == part).unwrap_or(0);
+                    let k = part as usize;
                     self.counters.online_parts[k].0 += 1;
                     self.counters.online_parts[k].1 += hit as u64;
                 }
             }
         }
         if let Some(online) = self.online.as_mut() {
-            let first_predator = snap
-                .bodies
-                .iter()
-                .position(|b| b.role == Role::Predator)
-                .unwrap_or(0);
+            let first = first_predator(snap);
             for m in &moves {
-                let o = m.body - first_predator;
+                let o = m.body - first;
                 let hit = online.predict(o, &m.view.state, m.view.valid) == Some(m.action);
                 self.counters.online_checked += 1;
                 self.counters.online_hits += hit as u64;
@@ -397,11 +407,7 @@ impl Predictor {
             return None;
         }
         let t0 = Instant::now();
-        let first_predator = snap
-            .bodies
-            .iter()
-            .position(|b| b.role == Role::Predator)
-            .unwrap_or(0);
+        let first = first_predator(snap);
         let model = self.choose_model(asker);
         self.events += 1;
         self.counters.predictions += 1;
@@ -415,14 +421,14 @@ impl Predictor {
                 let view = moved.phase_view(o, &self.layout);
                 let (action, part) = match (model == self.models.len(), self.online.as_mut()) {
                     (true, Some(online)) => {
-                        match online.predict_counted(o - first_predator, &view.state, view.valid) {
+                        match online.predict_counted(o - first, &view.state, view.valid) {
                             Some((a, part)) => (Some(a), Some(part)),
                             None => (None, None),
                         }
                     }
                     _ => (
                         self.model(model)
-                            .predict(o - first_predator, &view.state, view.valid),
+                            .predict(o - first, &view.state, view.valid),
                         None,
                     ),
                 };
@@ -447,10 +453,12 @@ impl Predictor {
             allowed = valid;
         }
         self.counters.time += t0.elapsed();
+        let me = &snap.bodies[subject];
         Some(Filtered {
             allowed,
             model,
             subject,
+            from: (me.cell, me.heading),
             predicted,
         })
     }
@@ -460,6 +468,7 @@ impl Predictor {
         let Filtered {
             model,
             subject,
+            from,
             mut predicted,
             ..
         } = f;
@@ -472,6 +481,7 @@ impl Predictor {
             asker,
             model,
             subject,
+            destination: chosen.apply(from.0, from.1).0,
             predicted: std::mem::take(&mut predicted[chosen.index()]),
         });
     }
@@ -628,6 +638,26 @@ mod tests {
         p.begin_step(&s, 1, 0);
         assert_eq!(p.counters.observed_moves, 2);
         assert_eq!(p.counters.moves_checked, 2);
+    }
+
+    /// A student may vary its teacher's demonstration: the teacher's prediction, made for
+    /// the demonstrated move, is not checked against a predator that answered another move.
+    #[test]
+    fn a_prediction_for_a_move_the_subject_did_not_make_is_not_checked() {
+        let mut p = front_predictor(1, &spec());
+        let s = snap();
+        p.begin_step(&s, 0, 0);
+        let asker = Asker::Student {
+            index: 0,
+            mission: 0,
+            step: 0,
+        };
+        let f = p.filter(&s, 0, ActionSet::ALL, asker).unwrap();
+        p.commit(f, asker, Action::LEFT);
+        // the student went right instead
+        p.begin_step(&after(&s, Action::RIGHT, Action::FRONT), 0, 1);
+        assert_eq!(p.counters.moves_checked, 0);
+        assert_eq!(p.counters.observed_moves, 1);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 use crate::machine::{Decision, Navigator, Peer};
 use crate::predator::Predator;
 use crate::prediction::{build_models, Asker, Predictor, PredictorState, Training};
-use crate::scenario::{AgentScenario, Opponents, PredatorPolicy, Social};
+use crate::scenario::{AgentScenario, PredatorPolicy, Social};
 use crate::store;
 
 enum Brain {
@@ -67,7 +67,7 @@ pub struct AgentNode {
 
 /// Sealed-file tag of an agent checkpoint, and its format version.
 pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
-pub const AGENT_CKPT_VERSION: u16 = 1;
+pub const AGENT_CKPT_VERSION: u16 = 2;
 
 /// An agent's checkpoint as written: its state at the start of mission `mission`, before the
 /// mission's first observation (nothing of that mission in it; the world and the other
@@ -126,15 +126,9 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     } else {
         None
     };
-    let segments = match (&data, spec.opponents) {
-        (None, _) => Vec::new(),
-        (Some(d), Opponents::Pooled) => vec![&d.instances[..]],
-        (Some(d), Opponents::Apart) => d.by_predator().ok_or_else(|| {
-            format!(
-                "navigator.prediction.opponents = \"apart\": {} does not say which instances are whose (recorded by an earlier build: run `memas train-predators` again)",
-                spec.data
-            )
-        })?,
+    let segments = match &data {
+        None => Vec::new(),
+        Some(d) => d.segments(spec.opponents, sc.predators, &spec.data)?,
     };
     let actual = if need.checkpoints {
         if sc.predator.checkpoints.is_empty() {

@@ -9,6 +9,7 @@ use memas_bus::{seal, unseal, FileError};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::predator::{Instance, PredatorCheckpoint};
+use crate::scenario::Opponents;
 
 /// Sealed-file tag and version of a predator checkpoint.
 pub const PREDATOR_TAG: [u8; 4] = *b"PRED";
@@ -41,9 +42,36 @@ struct OpponentDataV1 {
 impl OpponentData {
     /// The instances of predator `k`, or `None` when the file does not say which are whose.
     pub fn of_predator(&self, k: usize) -> Option<&[Instance]> {
-        let start: u64 = self.per_predator.get(..k)?.iter().sum();
-        let n = *self.per_predator.get(k)?;
-        self.instances.get(start as usize..(start + n) as usize)
+        let start = self
+            .per_predator
+            .get(..k)?
+            .iter()
+            .try_fold(0usize, |s, n| s.checked_add(usize::try_from(*n).ok()?))?;
+        let end = start.checked_add(usize::try_from(*self.per_predator.get(k)?).ok()?)?;
+        self.instances.get(start..end)
+    }
+
+    /// What candidates of `opponents` are trained on: all of D, or each of `predators`
+    /// predators' instances; the error says why D cannot be told apart (`path` names it).
+    pub fn segments(
+        &self,
+        opponents: Opponents,
+        predators: usize,
+        path: &str,
+    ) -> Result<Vec<&[Instance]>, String> {
+        match opponents {
+            Opponents::Pooled => Ok(vec![&self.instances[..]]),
+            Opponents::Apart => match self.by_predator() {
+                Some(s) if s.len() == predators => Ok(s),
+                Some(s) => Err(format!(
+                    "navigator.prediction.opponents = \"apart\": {path} holds the instances of {} predators, the scenario has {predators}",
+                    s.len()
+                )),
+                None => Err(format!(
+                    "navigator.prediction.opponents = \"apart\": {path} does not say which instances are whose (recorded by an earlier build: run `memas train-predators` again)"
+                )),
+            },
+        }
     }
 
     /// The instances per predator, in predator order (`None` as [`Self::of_predator`]).
@@ -125,11 +153,15 @@ pub fn load_opponent_data(path: &Path) -> Result<OpponentData, String> {
         }
         r => r.map_err(|e| format!("{}: {e}", path.display()))?,
     };
-    let sum: u64 = d.per_predator.iter().sum();
-    if !d.per_predator.is_empty() && sum != d.instances.len() as u64 {
+    let sum = d
+        .per_predator
+        .iter()
+        .try_fold(0u64, |s, n| s.checked_add(*n));
+    if !d.per_predator.is_empty() && sum != Some(d.instances.len() as u64) {
         return Err(format!(
-            "{}: the predators' segments hold {sum} instances, the file {}",
+            "{}: the predators' segments hold {} instances, the file {}",
             path.display(),
+            sum.map_or("more than 2^64".to_string(), |s| s.to_string()),
             d.instances.len()
         ));
     }
@@ -181,6 +213,13 @@ mod tests {
         save_opponent_data(&new, &d2).unwrap();
         let back = load_opponent_data(&new).unwrap();
         assert_eq!(back.of_predator(1).unwrap()[0].action, 2);
+        assert_eq!(back.segments(Opponents::Apart, 2, "D").unwrap().len(), 2);
+        assert_eq!(
+            back.segments(Opponents::Pooled, 2, "D").unwrap()[0].len(),
+            2
+        );
+        let e = back.segments(Opponents::Apart, 3, "D").unwrap_err();
+        assert!(e.contains("2 predators") && e.contains("has 3"), "{e}");
         d2.per_predator = vec![1, 5];
         save_opponent_data(&new, &d2).unwrap();
         let e = load_opponent_data(&new).unwrap_err();

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 
+use memas_agents::online::Part;
 use memas_world::process::WorldResult;
 use memas_world::ACTIONS;
 use serde_json::{json, Value};
@@ -51,26 +52,33 @@ impl RunAccuracy {
                 a.by_navigator.push((0, 0));
                 continue;
             };
-            a.checked += rep.moves_checked;
-            a.hit += rep.moves_hit;
+            a.checked = a.checked.saturating_add(rep.moves_checked);
+            a.hit = a.hit.saturating_add(rep.moves_hit);
             a.by_navigator.push((rep.moves_checked, rep.moves_hit));
             let models = names.get(i).map_or(&[][..], |v| v.as_slice());
             for (k, n) in models.iter().enumerate() {
                 let e = a.by_model.entry(n.clone()).or_default();
-                e.0 += rep.model_moves_checked.get(k).copied().unwrap_or(0);
-                e.1 += rep.model_moves_hit.get(k).copied().unwrap_or(0);
+                e.0 =
+                    e.0.saturating_add(rep.model_moves_checked.get(k).copied().unwrap_or(0));
+                e.1 =
+                    e.1.saturating_add(rep.model_moves_hit.get(k).copied().unwrap_or(0));
             }
             for (k, c) in rep.confusion.iter().enumerate().take(ACTIONS * ACTIONS) {
-                a.confusion[k / ACTIONS][k % ACTIONS] += c;
+                a.confusion[k / ACTIONS][k % ACTIONS] =
+                    a.confusion[k / ACTIONS][k % ACTIONS].saturating_add(*c);
             }
-            a.online.0 += rep.online_checked;
-            a.online.1 += rep.online_hits;
+            a.online.0 = a.online.0.saturating_add(rep.online_checked);
+            a.online.1 = a.online.1.saturating_add(rep.online_hits);
             for k in 0..3 {
-                a.online_parts[k].0 += rep.online_part_checked.get(k).copied().unwrap_or(0);
-                a.online_parts[k].1 += rep.online_part_hit.get(k).copied().unwrap_or(0);
+                a.online_parts[k].0 = a.online_parts[k]
+                    .0
+                    .saturating_add(rep.online_part_checked.get(k).copied().unwrap_or(0));
+                a.online_parts[k].1 = a.online_parts[k]
+                    .1
+                    .saturating_add(rep.online_part_hit.get(k).copied().unwrap_or(0));
             }
-            a.observed_moves += rep.observed_moves;
-            a.skipped_moves += rep.skipped_moves;
+            a.observed_moves = a.observed_moves.saturating_add(rep.observed_moves);
+            a.skipped_moves = a.skipped_moves.saturating_add(rep.skipped_moves);
         }
         a.by_mission = r
             .moves
@@ -78,7 +86,9 @@ impl RunAccuracy {
             .map(|m| {
                 navs.iter()
                     .filter_map(|&i| m.get(i))
-                    .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1))
+                    .fold((0u64, 0u64), |s, x| {
+                        (s.0.saturating_add(x.0), s.1.saturating_add(x.1))
+                    })
             })
             .collect();
         a
@@ -96,7 +106,9 @@ impl RunAccuracy {
             .iter()
             .take(to)
             .skip(from)
-            .fold((0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
+            .fold((0u64, 0u64), |s, x| {
+                (s.0.saturating_add(x.0), s.1.saturating_add(x.1))
+            });
         pct(s.1, s.0)
     }
 
@@ -139,8 +151,9 @@ fn parts_json(runs: &[&RunAccuracy]) -> Value {
     if total == 0 {
         return Value::Null;
     }
-    ["table", "fallback", "frequencies"]
+    Part::ALL
         .iter()
+        .map(|p| p.name())
         .zip(sum)
         .map(|(n, (c, h))| {
             (

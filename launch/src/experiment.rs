@@ -394,6 +394,16 @@ fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
 /// A seed's predator set, and the one its predators switch to (`Experiment::switch`).
 type SeedPredators = (PredatorSet, Option<PredatorSet>);
 
+/// The mission at which the predators of a `switch` experiment change: half the missions, or
+/// what `--set predator.switch_at=K` says (the later override wins in the scenario too).
+fn switch_mission(o: &Options) -> u64 {
+    o.set
+        .iter()
+        .rev()
+        .find_map(|s| s.strip_prefix("predator.switch_at=")?.trim().parse().ok())
+        .unwrap_or((o.missions / 2).max(1))
+}
+
 /// The seed offset of the predator set the predators of a `switch` experiment change to.
 pub const SWITCH_SEED: u64 = 1000;
 
@@ -408,7 +418,7 @@ fn scenario_for(
     if let Some((p, next)) = predators {
         set.extend(p.overrides());
         if let Some(n) = next {
-            set.push(format!("predator.switch_at={}", (o.missions / 2).max(1)));
+            set.push(format!("predator.switch_at={}", switch_mission(o)));
             set.push(format!(
                 "predator.switch_to={:?}",
                 n.checkpoints().display().to_string()
@@ -879,7 +889,7 @@ fn write_outputs(
     };
     let drift = e
         .switch
-        .then(|| crate::opponents::drift_json(&by_method, (o.missions / 2).max(1)));
+        .then(|| crate::opponents::drift_json(&by_method, switch_mission(o)));
     let summary = json!({
         "experiment": e.name,
         "transport": if o.in_process { "in-process" } else { "multi-process" },

@@ -611,12 +611,6 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
             v["f2_nodes"].as_f64().unwrap_or(f64::NAN),
         );
     }
-    if let Some(acc) = summary["prediction_accuracy"].as_f64() {
-        println!(
-            "prediction accuracy {acc:.1} % of {} predator moves predicted",
-            summary["prediction"]["checked"]
-        );
-    }
     println!("digest {}", summary["digest"].as_str().unwrap_or(""));
     println!("results in {}", dir.display());
     Ok(())

@@ -123,13 +123,15 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
             let data = store::load_opponent_data(&set.data());
             if same && crate::scenario::check_files(&record).is_ok() && data.is_ok() {
                 // D from before the predators were told apart: rebuilt from their own files
-                if data.is_ok_and(|d| d.per_predator.is_empty()) {
-                    assemble_data(&set.data(), &rec_dir, r, record.predators)?;
+                // (or recorded again below when they are gone)
+                let told_apart = data.is_ok_and(|d| !d.per_predator.is_empty())
+                    || assemble_data(&set.data(), &rec_dir, r, record.predators).is_ok();
+                if told_apart {
+                    for _ in 0..missions(r) {
+                        (on)(0, 0.0);
+                    }
+                    return Ok(PredatorSet { summary: v, ..set });
                 }
-                for _ in 0..missions(r) {
-                    (on)(0, 0.0);
-                }
-                return Ok(PredatorSet { summary: v, ..set });
             }
         }
     }

@@ -191,12 +191,8 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     if need.data {
         let d = store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
             .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
-        if p.opponents == memas_agents::scenario::Opponents::Apart && d.per_predator.is_empty() {
-            return Err(Failure::Config(format!(
-                "navigator.prediction.opponents: `apart` needs D that says which instances are whose; {} was recorded by an earlier build (run `memas train-predators` again)",
-                p.data
-            )));
-        }
+        d.segments(p.opponents, sc.predators, &p.data)
+            .map_err(Failure::Config)?;
     }
     Ok(())
 }

@@ -546,6 +546,14 @@ impl WorldNode {
         }
     }
 
+    /// A count summed over the agents' last reports (saturating: reports are untrusted).
+    fn sum_reports(&self, f: impl Fn(&messages::Report) -> u64) -> u64 {
+        self.last_reports
+            .iter()
+            .flatten()
+            .fold(0u64, |s, r| s.saturating_add(f(r)))
+    }
+
     fn maybe_next_mission(&mut self, out: &mut Outbox) {
         if self.state != State::Reports || self.reports.iter().any(|r| r.is_none()) {
             return;
@@ -784,18 +792,8 @@ impl Node for WorldNode {
             done: matches!(self.state, State::Draining | State::Done),
             rejected_by: messages::rejected_entries(&self.rejected),
             confidences: Vec::new(),
-            moves_checked: self
-                .last_reports
-                .iter()
-                .flatten()
-                .map(|r| r.moves_checked)
-                .sum(),
-            moves_hit: self
-                .last_reports
-                .iter()
-                .flatten()
-                .map(|r| r.moves_hit)
-                .sum(),
+            moves_checked: self.sum_reports(|r| r.moves_checked),
+            moves_hit: self.sum_reports(|r| r.moves_hit),
         };
         Some((
             Topic::WorldStatus,
