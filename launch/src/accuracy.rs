@@ -11,6 +11,7 @@ use memas_world::process::WorldResult;
 use memas_world::ACTIONS;
 use serde_json::{json, Value};
 
+use crate::plot::{Chart, Series};
 use crate::stats::summarize;
 
 /// Action names in index order, for the confusion table.
@@ -207,6 +208,45 @@ pub fn method_json(runs: &[RunAccuracy], block: usize, from: usize) -> Value {
         "confusion": confusion,
         "skipped_moves": runs.iter().map(|r| r.skipped_moves).sum::<u64>(),
         "observed_moves": runs.iter().map(|r| r.observed_moves).sum::<u64>(),
+    })
+}
+
+/// The accuracy per block of each method that predicted, mean over seeds ± 95 % interval
+/// (`rows` as in [`report_section`]); blocks without a checked prediction are left out.
+pub fn chart(title: &str, rows: &[(&str, Value)], block: usize) -> Option<Chart> {
+    let series: Vec<Series> = rows
+        .iter()
+        .map(|(label, v)| {
+            let points: Vec<(f64, f64, f64)> = v["by_block"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .enumerate()
+                .filter_map(|(b, x)| {
+                    Some((
+                        ((b + 1) * block) as f64,
+                        x["mean"].as_f64()?,
+                        x["ci95"].as_f64()?,
+                    ))
+                })
+                .collect();
+            Series {
+                name: label.to_string(),
+                x: points.iter().map(|p| p.0).collect(),
+                mean: points.iter().map(|p| p.1).collect(),
+                lo: points.iter().map(|p| (p.1 - p.2).max(0.0)).collect(),
+                hi: points.iter().map(|p| (p.1 + p.2).min(100.0)).collect(),
+            }
+        })
+        .filter(|s| !s.x.is_empty())
+        .collect();
+    (!series.is_empty()).then(|| Chart {
+        title: title.to_string(),
+        x_label: "missions".into(),
+        y_label: format!("exact-move prediction accuracy per {block} missions (%)"),
+        y_range: (0.0, 100.0),
+        series,
+        log_x: false,
     })
 }
 

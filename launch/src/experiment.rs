@@ -1012,6 +1012,12 @@ fn write_outputs(
         }
     }
     md.push_str(&crate::accuracy::report_section(&accuracy_rows));
+    if !accuracy_rows.is_empty() {
+        md.push_str(&format!(
+            "\n![prediction accuracy]({}-accuracy.png)\n",
+            e.name
+        ));
+    }
     if let Some(d) = &drift {
         md.push_str(&crate::opponents::drift_section(d));
     }
@@ -1030,6 +1036,15 @@ fn write_outputs(
     };
     if let Err(err) = write_chart(&o.out, e.name, &chart) {
         eprintln!("warning: plot not written: {err}");
+    }
+    if let Some(c) = crate::accuracy::chart(
+        &format!("{}: prediction accuracy ({} seeds)", e.name, o.seeds),
+        &accuracy_rows,
+        live::BLOCK,
+    ) {
+        if let Err(err) = write_chart(&o.out, &format!("{}-accuracy", e.name), &c) {
+            eprintln!("warning: plot not written: {err}");
+        }
     }
     for p in &e.panels {
         let series: Vec<Series> = p
