@@ -167,3 +167,13 @@ pub fn wait_for_mission(dir: &Path, m: u64) {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+/// The `--set` flags of a run whose navigators predict with the online opponent model alone.
+pub const ONLINE_ALONE: &[&str] = &[
+    "--set",
+    "navigator.prediction.enabled=true",
+    "--set",
+    "navigator.prediction.online=true",
+    "--set",
+    "navigator.prediction.models=[]",
+];

@@ -260,17 +260,10 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
     let (l, r) = run_pair(
         "online",
         &[
-            "--missions",
-            "400",
-            "--seed",
-            "3",
-            "--set",
-            "navigator.prediction.enabled=true",
-            "--set",
-            "navigator.prediction.online=true",
-            "--set",
-            "navigator.prediction.models=[]",
-        ],
+            &["--missions", "400", "--seed", "3"],
+            memas_tests::ONLINE_ALONE,
+        ]
+        .concat(),
     );
     let steps = l["steps"].as_u64().unwrap();
     assert!(steps >= 2000, "compared only {steps} steps");

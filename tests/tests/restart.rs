@@ -86,18 +86,7 @@ fn a_killed_navigator_is_restarted_and_the_digest_is_unchanged() {
 /// The online opponent model is part of a navigator's checkpoint.
 #[test]
 fn a_killed_navigator_with_an_online_model_is_restarted_and_the_digest_is_unchanged() {
-    restarted_with_the_same_digest(
-        "restart-online",
-        "navigator-0",
-        &[
-            "--set",
-            "navigator.prediction.enabled=true",
-            "--set",
-            "navigator.prediction.online=true",
-            "--set",
-            "navigator.prediction.models=[]",
-        ],
-    );
+    restarted_with_the_same_digest("restart-online", "navigator-0", memas_tests::ONLINE_ALONE);
 }
 
 #[test]
