@@ -13,8 +13,9 @@ use rand::Rng;
 
 use crate::falcon::{Falcon, FalconParams};
 use crate::mlp::{BpQ, MlpParams};
+use crate::online::OnlineModel;
 use crate::predator::Instance;
-use crate::scenario::Readout;
+use crate::scenario::{OnlineFallback, Readout};
 use crate::td::greedy;
 
 /// A candidate model's name, as written in `navigator.prediction.models`.
@@ -26,6 +27,10 @@ pub enum ModelName {
     Mlp,
     /// The predators' own pre-trained networks (Fig. 5's "actual model").
     Actual,
+    /// The online model's structure (an exact-state table of D's recorded moves, supervised ART
+    /// for unseen views) trained on D and frozen: what D can teach at best
+    /// (docs/results/opponents.md).
+    Table,
 }
 
 /// Table 2's six FALCON candidates: Low, Medium and High pairs.
@@ -43,6 +48,7 @@ impl ModelName {
         match s {
             "mlp" => Some(ModelName::Mlp),
             "actual" => Some(ModelName::Actual),
+            "table" => Some(ModelName::Table),
             _ => FALCON_CANDIDATES
                 .iter()
                 .find(|(n, _)| *n == s)
@@ -212,6 +218,41 @@ impl OpponentModel for Apart {
     }
 }
 
+/// The `table` candidate: the online model's structure trained on D, frozen.
+pub struct TableModel {
+    model: OnlineModel,
+}
+
+impl TableModel {
+    /// Every instance of `data` learnt in order (plain counts: D does not change).
+    pub fn train(data: &[Instance], vigilance: f64) -> TableModel {
+        let mut model = OnlineModel::new(
+            &StateLayout::adapted(),
+            1.0,
+            vigilance,
+            OnlineFallback::Aram,
+        );
+        for d in data {
+            if let Some(a) = Action::new(d.action) {
+                model.learn(0, &d.state, a, true);
+            }
+        }
+        TableModel { model }
+    }
+}
+
+impl OpponentModel for TableModel {
+    fn name(&self) -> &str {
+        "table"
+    }
+    fn predict(&self, _opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        self.model.predict(0, state, valid)
+    }
+    fn codes(&self) -> usize {
+        self.model.codes()
+    }
+}
+
 /// What candidate models are trained from.
 pub struct Training<'a> {
     /// D as one slice for all predators (`pooled`), or one slice per predator (`apart`).
@@ -222,6 +263,8 @@ pub struct Training<'a> {
     pub mlp: &'a MlpParams,
     pub mlp_epochs: usize,
     pub seed: u64,
+    /// State vigilance of the `table` candidate's ART (`navigator.prediction.online_vigilance`).
+    pub table_vigilance: f64,
 }
 
 impl Training<'_> {
@@ -249,6 +292,7 @@ impl Training<'_> {
                     &mut stream(self.seed, "navigator", index as u64, &s),
                 ))
             }
+            ModelName::Table => Box::new(TableModel::train(data, self.table_vigilance)),
             ModelName::Actual => unreachable!("the actual model is not trained"),
         }
     }

@@ -149,6 +149,7 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
         mlp: &sc.navigator.mlp,
         mlp_epochs: spec.mlp_epochs,
         seed: sc.seed,
+        table_vigilance: spec.online_vigilance,
     };
     let (models, train) = build_models(names, &training, index)?;
     Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))

@@ -157,8 +157,11 @@ impl NavigatorSpec {
         }
         if !self.prediction.online {
             self.prediction.online_decay = d.prediction.online_decay;
-            self.prediction.online_vigilance = d.prediction.online_vigilance;
             self.prediction.online_fallback = d.prediction.online_fallback;
+            // the `table` candidate's ART has the online model's vigilance
+            if !named(&|m| m == ModelName::Table) {
+                self.prediction.online_vigilance = d.prediction.online_vigilance;
+            }
         }
         self
     }
@@ -320,8 +323,9 @@ pub struct PredictionSpec {
     /// Candidate models per navigator: one list for all navigators, or one list per navigator
     /// (partitioned model sets, spec §5.3). Names: `L1` ρ=(0.05,0.05,0.05), `L2`
     /// (0.05,0.05,0.1), `M1` (0.2,0.2,0.5), `M2` (0.5,0.5,0.5), `H1` (0.5,0.5,0.9), `H2`
-    /// (0.9,0.9,0.9) — Table 2's FALCON candidates —, `mlp` (BP-Q, §2.1), and `actual` (the
-    /// predators' own checkpoints from `predator.checkpoints`).
+    /// (0.9,0.9,0.9) — Table 2's FALCON candidates —, `mlp` (BP-Q, §2.1), `table` (the online
+    /// model's structure trained on D), and `actual` (the predators' own checkpoints from
+    /// `predator.checkpoints`).
     pub models: Vec<Vec<String>>,
     /// Model exploration `eps_model`: 1.0, −0.0005 per prediction, floor 0 (spec §9 #4).
     pub eps_model: EpsSchedule,
@@ -443,7 +447,7 @@ impl PredictionSpec {
             if crate::prediction::ModelName::parse(m).is_none() {
                 return Err((
                     key("models"),
-                    format!("unknown model `{m}` (L1 L2 M1 M2 H1 H2 mlp actual)"),
+                    format!("unknown model `{m}` (L1 L2 M1 M2 H1 H2 mlp table actual)"),
                 ));
             }
         }

@@ -92,12 +92,12 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
             .filter(|m| m.needs_data())
             .ok_or_else(|| {
                 Failure::Config(format!(
-                    "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp)"
+                    "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp table)"
                 ))
             })?;
         for &readout in &o.readouts {
             // the MLP has one readout
-            if kind == ModelName::Mlp && readout != o.readouts[0] {
+            if matches!(kind, ModelName::Mlp | ModelName::Table) && readout != o.readouts[0] {
                 continue;
             }
             for &opponents in &o.opponents {
@@ -112,6 +112,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
                     mlp: &memas_agents::MlpParams::default(),
                     mlp_epochs: 1,
                     seed: d.seed,
+                    table_vigilance: 0.95,
                 };
                 let (models, mt) =
                     build_models(std::slice::from_ref(name), &t, 0).map_err(Failure::Config)?;
@@ -132,7 +133,11 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
                 };
                 rows.push(json!({
                     "model": name,
-                    "readout": if kind == ModelName::Mlp { "q" } else { readout_name(readout) },
+                    "readout": match kind {
+                        ModelName::Mlp => "q",
+                        ModelName::Table => "table",
+                        _ => readout_name(readout),
+                    },
                     "opponents": opponents_name(opponents),
                     "mt_s": mt.as_secs_f64(),
                     "codes": m.codes(),

@@ -260,7 +260,7 @@ fn memas_models_scores_each_predator_apart_and_the_behavioural_readout_beats_the
         "models",
         d.join("opponent-data.bin").to_str().unwrap(),
         "--models",
-        "H2",
+        "H2,table",
         "--readout",
         "q,aram",
         "--opponents",
@@ -273,7 +273,8 @@ fn memas_models_scores_each_predator_apart_and_the_behavioural_readout_beats_the
     assert_eq!(v["predators"], 3);
     assert_eq!(v["told_apart"], true);
     let rows = v["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 4 + 2, "{v}");
+    // H2 under two readouts × two ways, the table candidate both ways, the online model twice
+    assert_eq!(rows.len(), 4 + 2 + 2, "{v}");
     let acc = |readout: &str, opponents: &str| {
         let r = rows
             .iter()
@@ -288,6 +289,8 @@ fn memas_models_scores_each_predator_apart_and_the_behavioural_readout_beats_the
     };
     let (q, aram) = (acc("q", "pooled"), acc("aram", "apart"));
     assert!(aram > q + 0.1, "ARAM apart {aram}, Q pooled {q}");
+    let table = acc("table", "apart");
+    assert!(table > q + 0.1, "table apart {table}, Q pooled {q}");
     let online = |mode: &str| {
         rows.iter()
             .find(|r| r["model"] == "online" && r["readout"].as_str().unwrap().starts_with(mode))
