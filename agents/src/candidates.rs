@@ -268,7 +268,7 @@ pub struct Training<'a> {
 }
 
 impl Training<'_> {
-    /// Model `name` trained on one segment (`k` of `n`) of D.
+    /// Model `name` trained on segment `k` of D (for navigator `index`).
     fn one(
         &self,
         name: ModelName,

@@ -275,21 +275,13 @@ impl Falcon {
     pub fn direct_access(&self, state: &[f64]) -> Option<Action> {
         let p = &self.params;
         let sl = self.state_len;
-        let mut best = -1.0;
-        let mut win = None;
-        for (j, n) in self.norms.iter().enumerate() {
-            let t = p.contribution[0] * overlap(state, &self.row(j)[..sl]) / (p.choice[0] + n[0]);
-            if t > best {
-                best = t;
-                win = Some(j);
-            }
-        }
+        let (win, best) = self.best_state_choice(state, |_| true)?;
         let tu = p.contribution[0] * state.iter().sum::<f64>() / (p.choice[0] + sl as f64);
         if tu > best {
             return None;
         }
         // an all-zero action channel (never seen in a committed node) reads as the first action
-        label(&self.row(win?)[sl..sl + ACTION_LEN]).or(Action::new(0))
+        label(self.action_weights(win)).or(Action::new(0))
     }
 
     /// The readout of supervised ART (fuzzy ARTMAP / ARAM): the state is presented with the
@@ -297,22 +289,37 @@ impl Falcon {
     /// is in `valid` wins (ties to the lowest index; the uncommitted node predicts nothing),
     /// and its action is the answer. `None` when no committed node carries a valid action.
     pub fn label_within(&self, state: &[f64], valid: ActionSet) -> Option<Action> {
+        let valid_label = |act: &[f64]| label(act).is_some_and(|a| valid.contains(a));
+        let (win, _) = self.best_state_choice(state, valid_label)?;
+        label(self.action_weights(win))
+    }
+
+    /// The committed node of highest choice on the state channel alone (direct access's T_j)
+    /// among those whose action weights `keep` accepts, and its choice value; ties to the
+    /// lowest index.
+    fn best_state_choice(
+        &self,
+        state: &[f64],
+        keep: impl Fn(&[f64]) -> bool,
+    ) -> Option<(usize, f64)> {
         let p = &self.params;
         let sl = self.state_len;
-        let mut best = f64::NEG_INFINITY;
-        let mut win = None;
+        let (mut win, mut best) = (None, f64::NEG_INFINITY);
         for (j, n) in self.norms.iter().enumerate() {
-            let row = self.row(j);
-            let Some(a) = label(&row[sl..sl + ACTION_LEN]).filter(|a| valid.contains(*a)) else {
+            if !keep(self.action_weights(j)) {
                 continue;
-            };
-            let t = p.contribution[0] * overlap(state, &row[..sl]) / (p.choice[0] + n[0]);
+            }
+            let t = p.contribution[0] * overlap(state, &self.row(j)[..sl]) / (p.choice[0] + n[0]);
             if t > best {
-                best = t;
-                win = Some(a);
+                (win, best) = (Some(j), t);
             }
         }
-        win
+        Some((win?, best))
+    }
+
+    /// Committed node `j`'s action weights.
+    fn action_weights(&self, j: usize) -> &[f64] {
+        &self.row(j)[self.state_len..self.state_len + ACTION_LEN]
     }
 
     /// Learn (s, a, Q) in LEARN mode with the baseline vigilance (§1.5–1.6).
