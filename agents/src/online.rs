@@ -141,10 +141,6 @@ impl Part {
 pub struct OnlineCounters {
     /// Observed predator moves learned.
     pub updates: u64,
-    /// Predictions answered by the table / by the ART fallback / by the frequencies.
-    pub from_table: u64,
-    pub from_fallback: u64,
-    pub from_prior: u64,
 }
 
 /// A navigator's online model of the predators, one part per predator.
@@ -236,54 +232,33 @@ impl OnlineModel {
         self.counters.updates += 1;
     }
 
-    /// Which part answers, for the counters: 0 table, 1 fallback, 2 frequencies.
-    fn answer(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<(Action, u8)> {
+    /// [`OpponentModel::predict`], with the part of the model that answered.
+    pub fn predict_part(
+        &self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+    ) -> Option<(Action, Part)> {
         let o = self.opponents.get(opponent)?;
         if let Some(a) = o
             .table
             .get(&state_key(state, &self.levels[0]))
             .and_then(|e| most_counted(&e.counts, valid))
         {
-            return Some((a, 0));
+            return Some((a, Part::Table));
         }
         for (t, parts) in o.backoff.iter().zip(&self.levels[1..]) {
             if let Some(a) = t
                 .get(&state_key(state, parts))
                 .and_then(|c| most_counted(c, valid))
             {
-                return Some((a, 1));
+                return Some((a, Part::Fallback));
             }
         }
         if let Some(a) = o.fallback.label_within(state, valid) {
-            return Some((a, 1));
+            return Some((a, Part::Fallback));
         }
-        most_counted(&o.prior, valid).map(|a| (a, 2))
-    }
-
-    /// [`OpponentModel::predict`], counting which part answered; returns the action and the
-    /// part ([`Part`]).
-    pub fn predict_counted(
-        &mut self,
-        opponent: usize,
-        state: &[f64],
-        valid: ActionSet,
-    ) -> Option<(Action, Part)> {
-        let (a, part) = self.answer(opponent, state, valid)?;
-        let part = match part {
-            0 => {
-                self.counters.from_table += 1;
-                Part::Table
-            }
-            1 => {
-                self.counters.from_fallback += 1;
-                Part::Fallback
-            }
-            _ => {
-                self.counters.from_prior += 1;
-                Part::Prior
-            }
-        };
-        Some((a, part))
+        most_counted(&o.prior, valid).map(|a| (a, Part::Prior))
     }
 
     /// Distinct states in the tables.
@@ -297,7 +272,7 @@ impl OpponentModel for OnlineModel {
         ONLINE
     }
     fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
-        self.answer(opponent, state, valid).map(|(a, _)| a)
+        self.predict_part(opponent, state, valid).map(|(a, _)| a)
     }
     /// Table entries plus the fallback's committed nodes.
     fn codes(&self) -> usize {
@@ -332,20 +307,18 @@ mod tests {
         m.learn(0, &state(1), Action::LEFT, true);
         m.learn(0, &state(2), Action::RIGHT, true);
         assert_eq!(
-            m.predict_counted(0, &state(1), ActionSet::ALL),
+            m.predict_part(0, &state(1), ActionSet::ALL),
             Some((Action::LEFT, Part::Table))
         );
         assert_eq!(
-            m.predict_counted(0, &state(2), ActionSet::ALL),
+            m.predict_part(0, &state(2), ActionSet::ALL),
             Some((Action::RIGHT, Part::Table))
         );
-        assert_eq!(m.counters.from_table, 2);
         // an unseen state: the fallback's nearest label
         assert_eq!(
-            m.predict_counted(0, &state(7), ActionSet::ALL).map(|x| x.1),
+            m.predict_part(0, &state(7), ActionSet::ALL).map(|x| x.1),
             Some(Part::Fallback)
         );
-        assert_eq!(m.counters.from_fallback, 1);
         // another predator is modelled apart
         assert_eq!(m.predict(1, &state(1), ActionSet::ALL), None);
         m.learn(1, &state(1), Action::FRONT, true);
@@ -394,7 +367,7 @@ mod tests {
         let mut t = s.clone();
         t[0] = 0.25;
         assert_eq!(
-            m.predict_counted(0, &t, ActionSet::ALL),
+            m.predict_part(0, &t, ActionSet::ALL),
             Some((Action::RIGHT, Part::Fallback))
         );
         // another bearing: nothing at any level but the frequencies
@@ -402,7 +375,7 @@ mod tests {
         u[layout.len() - 8] = 0.0;
         u[layout.len() - 7] = 1.0;
         assert_eq!(
-            m.predict_counted(0, &u, ActionSet::ALL),
+            m.predict_part(0, &u, ActionSet::ALL),
             Some((Action::RIGHT, Part::Prior))
         );
     }

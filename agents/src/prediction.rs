@@ -43,11 +43,10 @@ pub struct PredictionCounters {
     pub misses: u64,
     /// Actions discarded as failing.
     pub discarded: u64,
-    /// Exact-move accuracy (predict-then-score): predictions of a predator's move checked
-    /// against the move it made, and those that named it; `confusion[predicted][actual]`.
-    /// Separate from the confidence score, whatever `navigator.prediction.score` is.
-    pub moves_checked: u64,
-    pub moves_hit: u64,
+    /// Exact-move accuracy (predict-then-score; per model in [`Predictor::model_moves`],
+    /// in total [`Predictor::moves`]), separate from the confidence score whatever
+    /// `navigator.prediction.score` is: the checked predictions by predicted and actual move,
+    /// `confusion[predicted][actual]`.
     pub confusion: [[u64; ACTIONS]; ACTIONS],
     /// Predator moves reconstructed from consecutive snapshots, and those that could not be.
     pub observed_moves: u64,
@@ -291,6 +290,13 @@ impl Predictor {
         &self.model_moves
     }
 
+    /// Exact-move predictions checked, and hit, over all models.
+    pub fn moves(&self) -> (u64, u64) {
+        self.model_moves
+            .iter()
+            .fold((0, 0), |s, m| (s.0 + m.0, s.1 + m.1))
+    }
+
     pub fn online(&self) -> Option<&OnlineModel> {
         self.online.as_ref()
     }
@@ -345,8 +351,6 @@ impl Predictor {
             for q in p.predicted.iter().filter(|_| moved_as_predicted) {
                 let Some(a) = actual(q.body) else { continue };
                 let hit = q.action == Some(a);
-                self.counters.moves_checked += 1;
-                self.counters.moves_hit += hit as u64;
                 self.model_moves[p.model].0 += 1;
                 self.model_moves[p.model].1 += hit as u64;
                 if let Some(pa) = q.action {
@@ -419,13 +423,10 @@ impl Predictor {
             let mut ok = true;
             for &o in &opponents {
                 let view = moved.phase_view(o, &self.layout);
-                let (action, part) = match (model == self.models.len(), self.online.as_mut()) {
-                    (true, Some(online)) => {
-                        match online.predict_counted(o - first, &view.state, view.valid) {
-                            Some((a, part)) => (Some(a), Some(part)),
-                            None => (None, None),
-                        }
-                    }
+                let (action, part) = match (model == self.models.len(), &self.online) {
+                    (true, Some(online)) => online
+                        .predict_part(o - first, &view.state, view.valid)
+                        .map_or((None, None), |(a, part)| (Some(a), Some(part))),
                     _ => (
                         self.model(model)
                             .predict(o - first, &view.state, view.valid),
@@ -620,7 +621,7 @@ mod tests {
         // the predator stepped front, as predicted
         let s1 = after(&s, Action::LEFT, Action::FRONT);
         p.begin_step(&s1, 0, 1);
-        assert_eq!((p.counters.moves_checked, p.counters.moves_hit), (1, 1));
+        assert_eq!(p.moves(), (1, 1));
         assert_eq!(p.counters.confusion[2][2], 1);
         assert_eq!(p.counters.observed_moves, 1);
         // next it turns left: the survival score is a hit, the move a miss
@@ -629,7 +630,7 @@ mod tests {
         let s2 = after(&s1, Action::RIGHT, Action::LEFT);
         p.begin_step(&s2, 0, 2);
         assert_eq!((p.counters.hits, p.counters.misses), (2, 0));
-        assert_eq!((p.counters.moves_checked, p.counters.moves_hit), (2, 1));
+        assert_eq!(p.moves(), (2, 1));
         assert_eq!(p.counters.confusion[2][0], 1);
         assert_eq!(p.model_moves(), &[(2, 1)]);
         // a snapshot of another mission: nothing observed, nothing checked
@@ -637,7 +638,7 @@ mod tests {
         p.commit(f, Asker::Own, Action::RIGHT);
         p.begin_step(&s, 1, 0);
         assert_eq!(p.counters.observed_moves, 2);
-        assert_eq!(p.counters.moves_checked, 2);
+        assert_eq!(p.moves().0, 2);
     }
 
     /// A student may vary its teacher's demonstration: the teacher's prediction, made for
@@ -656,7 +657,7 @@ mod tests {
         p.commit(f, asker, Action::LEFT);
         // the student went right instead
         p.begin_step(&after(&s, Action::RIGHT, Action::FRONT), 0, 1);
-        assert_eq!(p.counters.moves_checked, 0);
+        assert_eq!(p.moves().0, 0);
         assert_eq!(p.counters.observed_moves, 1);
     }
 

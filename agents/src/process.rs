@@ -159,8 +159,8 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
 fn accuracy_report(p: &Predictor) -> messages::Report {
     let c = &p.counters;
     messages::Report {
-        moves_checked: c.moves_checked,
-        moves_hit: c.moves_hit,
+        moves_checked: p.moves().0,
+        moves_hit: p.moves().1,
         model_moves_checked: p.model_moves().iter().map(|m| m.0).collect(),
         model_moves_hit: p.model_moves().iter().map(|m| m.1).collect(),
         confusion: c.confusion.iter().flatten().copied().collect(),
@@ -890,9 +890,7 @@ impl Node for AgentNode {
                 n.predictor
                     .as_ref()
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
-                n.predictor
-                    .as_ref()
-                    .map_or((0, 0), |p| (p.counters.moves_checked, p.counters.moves_hit)),
+                n.predictor.as_ref().map_or((0, 0), Predictor::moves),
             ),
             Brain::Predator(p) => (
                 "predator",

@@ -73,12 +73,12 @@ pub fn opponents(scale: f64) -> Value {
         });
         let mut k = 0usize;
         let predict_seen = rate(min, || {
-            black_box(m.predict_counted(0, &seen[k % seen.len()], ActionSet::ALL));
+            black_box(m.predict_part(0, &seen[k % seen.len()], ActionSet::ALL));
             k += 1;
         });
         let mut k = 0usize;
         let predict_new = rate(min, || {
-            black_box(m.predict_counted(0, &fresh[k % fresh.len()], ActionSet::ALL));
+            black_box(m.predict_part(0, &fresh[k % fresh.len()], ActionSet::ALL));
             k += 1;
         });
         points.push(json!({
