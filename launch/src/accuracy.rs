@@ -22,11 +22,22 @@ pub fn pct(hit: u64, checked: u64) -> Option<f64> {
     (checked > 0).then(|| 100.0 * hit as f64 / checked as f64)
 }
 
+/// (checked, hit) + (checked, hit), saturating: the counts come from other processes.
+fn add(a: (u64, u64), b: (u64, u64)) -> (u64, u64) {
+    (a.0.saturating_add(b.0), a.1.saturating_add(b.1))
+}
+
+/// The (checked, hit) pair `k` of two per-part lists of a report (0 where missing).
+fn pair(checked: &[u64], hit: &[u64], k: usize) -> (u64, u64) {
+    (
+        checked.get(k).copied().unwrap_or(0),
+        hit.get(k).copied().unwrap_or(0),
+    )
+}
+
 /// What one run's navigators `navs` predicted.
 #[derive(Debug, Clone, Default)]
 pub struct RunAccuracy {
-    pub checked: u64,
-    pub hit: u64,
     /// Per navigator of `navs`: (checked, hit).
     pub by_navigator: Vec<(u64, u64)>,
     /// Per model name (summed over the navigators holding it): (checked, hit).
@@ -53,30 +64,20 @@ impl RunAccuracy {
                 a.by_navigator.push((0, 0));
                 continue;
             };
-            a.checked = a.checked.saturating_add(rep.moves_checked);
-            a.hit = a.hit.saturating_add(rep.moves_hit);
             a.by_navigator.push((rep.moves_checked, rep.moves_hit));
             let models = names.get(i).map_or(&[][..], |v| v.as_slice());
             for (k, n) in models.iter().enumerate() {
                 let e = a.by_model.entry(n.clone()).or_default();
-                e.0 =
-                    e.0.saturating_add(rep.model_moves_checked.get(k).copied().unwrap_or(0));
-                e.1 =
-                    e.1.saturating_add(rep.model_moves_hit.get(k).copied().unwrap_or(0));
+                *e = add(*e, pair(&rep.model_moves_checked, &rep.model_moves_hit, k));
             }
             for (k, c) in rep.confusion.iter().enumerate().take(ACTIONS * ACTIONS) {
                 a.confusion[k / ACTIONS][k % ACTIONS] =
                     a.confusion[k / ACTIONS][k % ACTIONS].saturating_add(*c);
             }
-            a.online.0 = a.online.0.saturating_add(rep.online_checked);
-            a.online.1 = a.online.1.saturating_add(rep.online_hits);
+            a.online = add(a.online, (rep.online_checked, rep.online_hits));
             for k in 0..3 {
-                a.online_parts[k].0 = a.online_parts[k]
-                    .0
-                    .saturating_add(rep.online_part_checked.get(k).copied().unwrap_or(0));
-                a.online_parts[k].1 = a.online_parts[k]
-                    .1
-                    .saturating_add(rep.online_part_hit.get(k).copied().unwrap_or(0));
+                let p = pair(&rep.online_part_checked, &rep.online_part_hit, k);
+                a.online_parts[k] = add(a.online_parts[k], p);
             }
             a.observed_moves = a.observed_moves.saturating_add(rep.observed_moves);
             a.skipped_moves = a.skipped_moves.saturating_add(rep.skipped_moves);
@@ -87,17 +88,26 @@ impl RunAccuracy {
             .map(|m| {
                 navs.iter()
                     .filter_map(|&i| m.get(i))
-                    .fold((0u64, 0u64), |s, x| {
-                        (s.0.saturating_add(x.0), s.1.saturating_add(x.1))
-                    })
+                    .fold((0, 0), |s, x| add(s, *x))
             })
             .collect();
         a
     }
 
+    /// (checked, hit) over the navigators.
+    pub fn total(&self) -> (u64, u64) {
+        self.by_navigator.iter().fold((0, 0), |s, x| add(s, *x))
+    }
+
+    /// The accuracy over the navigators and the run, in percent.
+    pub fn all(&self) -> Option<f64> {
+        let (c, h) = self.total();
+        pct(h, c)
+    }
+
     /// Whether anything was predicted.
     pub fn any(&self) -> bool {
-        self.checked > 0 || self.online.0 > 0
+        self.total().0 > 0 || self.online.0 > 0
     }
 
     /// The accuracy over missions `from..to` (from the world's per-mission counts).
@@ -107,9 +117,7 @@ impl RunAccuracy {
             .iter()
             .take(to)
             .skip(from)
-            .fold((0u64, 0u64), |s, x| {
-                (s.0.saturating_add(x.0), s.1.saturating_add(x.1))
-            });
+            .fold((0, 0), |s, x| add(s, *x));
         pct(s.1, s.0)
     }
 
@@ -123,9 +131,9 @@ impl RunAccuracy {
     /// The JSON of one run (`memas launch` / `memas run`).
     pub fn json(&self, block: usize) -> Value {
         json!({
-            "all": pct(self.hit, self.checked),
-            "checked": self.checked,
-            "hit": self.hit,
+            "all": self.all(),
+            "checked": self.total().0,
+            "hit": self.total().1,
             "by_navigator": self.by_navigator.iter().map(|x| pct(x.1, x.0)).collect::<Vec<_>>(),
             "by_model": self.by_model.iter().map(|(n, x)| (n.clone(), json!(pct(x.1, x.0)))).collect::<serde_json::Map<_, _>>(),
             "by_block": self.by_block(block),
@@ -144,11 +152,10 @@ fn parts_json(runs: &[&RunAccuracy]) -> Value {
     let mut sum = [(0u64, 0u64); 3];
     for r in runs {
         for k in 0..3 {
-            sum[k].0 += r.online_parts[k].0;
-            sum[k].1 += r.online_parts[k].1;
+            sum[k] = add(sum[k], r.online_parts[k]);
         }
     }
-    let total: u64 = sum.iter().map(|x| x.0).sum();
+    let total = sum.iter().fold(0u64, |t, x| t.saturating_add(x.0));
     if total == 0 {
         return Value::Null;
     }
@@ -180,7 +187,7 @@ pub fn method_json(runs: &[RunAccuracy], block: usize, from: usize) -> Value {
     for r in runs {
         for (p, row) in r.confusion.iter().enumerate() {
             for (a, c) in row.iter().enumerate() {
-                confusion[p][a] += c;
+                confusion[p][a] = confusion[p][a].saturating_add(*c);
             }
         }
         for m in r.by_model.keys() {
@@ -196,7 +203,7 @@ pub fn method_json(runs: &[RunAccuracy], block: usize, from: usize) -> Value {
         })
         .collect();
     json!({
-        "all": over(&|r: &RunAccuracy| pct(r.hit, r.checked)),
+        "all": over(&|r: &RunAccuracy| r.all()),
         "from_mission": from,
         "late": over(&|r: &RunAccuracy| r.window(from, usize::MAX)),
         "by_model": models.iter().map(|m| {
@@ -370,7 +377,7 @@ mod tests {
         );
         let names = vec![vec!["H2".to_string(), "online".into()]; 2];
         let a = RunAccuracy::of(&r, &[0, 1], &names);
-        assert_eq!((a.checked, a.hit), (40, 11));
+        assert_eq!(a.total(), (40, 11));
         assert_eq!(a.by_model["H2"], (4, 4));
         assert_eq!(a.by_model["online"], (36, 7));
         assert_eq!(a.confusion[2][2], 11);
@@ -380,7 +387,7 @@ mod tests {
         // navigator 1 alone
         let b = RunAccuracy::of(&r, &[1], &names);
         assert_eq!(b.window(0, 1), None, "nothing checked in its first mission");
-        assert_eq!(pct(b.hit, b.checked), Some(20.0));
+        assert_eq!(b.all(), Some(20.0));
         let m = method_json(&[a, b], 1, 1);
         assert_eq!(m["all"]["seeds"], 2);
         assert!((m["all"]["mean"].as_f64().unwrap() - (27.5 + 20.0) / 2.0).abs() < 1e-9);

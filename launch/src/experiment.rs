@@ -657,15 +657,6 @@ fn per_navigator(
         .collect()
 }
 
-/// The name of the method labelled `label`.
-fn method_name(e: &Experiment, label: &str) -> String {
-    e.methods
-        .iter()
-        .find(|m| m.label == label)
-        .map_or(label, |m| m.name)
-        .to_string()
-}
-
 fn write_outputs(
     e: &Experiment,
     o: &Options,
@@ -887,6 +878,16 @@ fn write_outputs(
                 .collect(),
         )
     };
+    // keyed like `final_success_rate`: the methods that predicted
+    let accuracy_of = |k: &str| {
+        Value::Object(
+            by_method
+                .iter()
+                .filter(|(_, v)| !v["prediction_accuracy"].is_null())
+                .map(|(n, v)| (n.clone(), v["prediction_accuracy"]["all"][k].clone()))
+                .collect(),
+        )
+    };
     let drift = e
         .switch
         .then(|| crate::opponents::drift_json(&by_method, switch_mission(o)));
@@ -901,18 +902,8 @@ fn write_outputs(
         "final_success_rate": pick("final_success_rate"),
         "ci95": pick("ci95"),
         "f2_nodes": pick("f2_nodes"),
-        "prediction_accuracy": Value::Object(
-            accuracy_rows
-                .iter()
-                .map(|(l, v)| (method_name(e, l), v["all"]["mean"].clone()))
-                .collect(),
-        ),
-        "prediction_accuracy_ci95": Value::Object(
-            accuracy_rows
-                .iter()
-                .map(|(l, v)| (method_name(e, l), v["all"]["ci95"].clone()))
-                .collect(),
-        ),
+        "prediction_accuracy": accuracy_of("mean"),
+        "prediction_accuracy_ci95": accuracy_of("ci95"),
         "drift": drift,
         "methods": by_method,
         "steps": steps,

@@ -253,7 +253,7 @@ pub fn write_run_outputs(
             "success": last[0], "collision": last[1], "captured": last[2], "mine": last[3], "timeout": last[4],
         },
         "f2_nodes": f2,
-        "prediction_accuracy": crate::accuracy::pct(accuracy.hit, accuracy.checked),
+        "prediction_accuracy": accuracy.all(),
         "prediction": accuracy.any().then(|| accuracy.json(BLOCK)),
         "steps": r.steps,
         "agent_steps": r.agent_steps,
