@@ -234,24 +234,15 @@ fn list<T>(flag: &str, v: &str, parse: impl Fn(&str) -> Option<T>) -> Result<Vec
 }
 
 fn run_models(a: ModelsArgs) -> Result<(), Failure> {
-    use memas_agents::scenario::{Opponents, Readout};
+    use memas_launch::models::parse_spelled;
     if !(0.0..1.0).contains(&a.holdout) {
         return Err(Failure::Config("--holdout: must be within [0, 1)".into()));
     }
     let o = memas_launch::models::Options {
         data: a.data,
         models: list("--models", &a.models, |s| Some(s.to_string()))?,
-        readouts: list("--readout", &a.readout, |s| match s {
-            "q" => Some(Readout::Q),
-            "direct" => Some(Readout::Direct),
-            "aram" => Some(Readout::Aram),
-            _ => None,
-        })?,
-        opponents: list("--opponents", &a.opponents, |s| match s {
-            "pooled" => Some(Opponents::Pooled),
-            "apart" => Some(Opponents::Apart),
-            _ => None,
-        })?,
+        readouts: list("--readout", &a.readout, parse_spelled)?,
+        opponents: list("--opponents", &a.opponents, parse_spelled)?,
         holdout: a.holdout,
         test: a.test,
         online: list("--online", a.online.as_deref().unwrap_or(""), |s| {
@@ -260,11 +251,7 @@ fn run_models(a: ModelsArgs) -> Result<(), Failure> {
                 it.next()?.parse::<f64>().ok()?,
                 it.next()?.parse::<f64>().ok()?,
             );
-            let f = match it.next() {
-                None | Some("aram") => memas_agents::scenario::OnlineFallback::Aram,
-                Some("backoff") => memas_agents::scenario::OnlineFallback::Backoff,
-                Some(_) => return None,
-            };
+            let f = it.next().map_or(Some(Default::default()), parse_spelled)?;
             (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v, f))
         })?,
     };

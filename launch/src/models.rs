@@ -49,19 +49,17 @@ fn scored(test: &[&[Instance]], mut predict: impl FnMut(usize, &Instance) -> boo
     json!({"all": hits as f64 / n.max(1) as f64, "by_predator": by})
 }
 
-fn readout_name(r: Readout) -> &'static str {
-    match r {
-        Readout::Q => "q",
-        Readout::Direct => "direct",
-        Readout::Aram => "aram",
-    }
+/// A scenario setting's value as a scenario file spells it (its serde name, e.g. `aram`).
+pub fn spelled<T: serde::Serialize>(v: T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|x| x.as_str().map(String::from))
+        .unwrap_or_default()
 }
 
-fn opponents_name(o: Opponents) -> &'static str {
-    match o {
-        Opponents::Pooled => "pooled",
-        Opponents::Apart => "apart",
-    }
+/// The scenario setting's value spelled `s` as in a scenario file, if it is one.
+pub fn parse_spelled<T: serde::de::DeserializeOwned>(s: &str) -> Option<T> {
+    serde_json::from_value(Value::String(s.into())).ok()
 }
 
 /// Evaluate every requested model; one JSON row each.
@@ -134,11 +132,11 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
                 rows.push(json!({
                     "model": name,
                     "readout": match kind {
-                        ModelName::Mlp => "q",
-                        ModelName::Table => "table",
-                        _ => readout_name(readout),
+                        ModelName::Mlp => "q".to_string(),
+                        ModelName::Table => "table".to_string(),
+                        _ => spelled(readout),
                     },
-                    "opponents": opponents_name(opponents),
+                    "opponents": spelled(opponents),
                     "mt_s": mt.as_secs_f64(),
                     "codes": m.codes(),
                     "train_accuracy": train_acc,
@@ -179,7 +177,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         for (mode, acc) in [("frozen", frozen), ("learning", holdout)] {
             rows.push(json!({
                 "model": ONLINE,
-                "readout": format!("{mode}: table + {}, decay {decay}, vigilance {vigilance}", match fallback { OnlineFallback::Aram => "aram", OnlineFallback::Backoff => "backoff" }),
+                "readout": format!("{mode}: table + {}, decay {decay}, vigilance {vigilance}", spelled(fallback)),
                 "opponents": "apart",
                 "mt_s": mt,
                 "codes": codes,
