@@ -61,13 +61,26 @@ impl PredatorSet {
     }
 }
 
-fn scenario(r: &Recipe, phase: &[String], missions: u64) -> Result<Scenario, Failure> {
+/// The world streams that lay out the training and the recording missions: each its own, and
+/// neither the evaluation's (`missions`), so no evaluated mission was seen in pre-training or
+/// recorded in D. A recipe's `set` may override them (`field.stream="missions"` makes the sets
+/// of the builds before, which trained and recorded on the evaluation's own layouts).
+pub const TRAIN_STREAM: &str = "predator-set/train";
+pub const RECORD_STREAM: &str = "predator-set/record";
+
+fn scenario(
+    r: &Recipe,
+    stream: &str,
+    phase: &[String],
+    missions: u64,
+) -> Result<Scenario, Failure> {
     let mut set = vec![
         "name=\"train-predators\"".to_string(),
         "navigators=3".into(),
         "predators=3".into(),
         "navigator.social=\"none\"".into(),
         "navigator.prediction.enabled=false".into(),
+        format!("field.stream={stream:?}"),
     ];
     set.extend(r.set.iter().cloned());
     set.extend(phase.iter().cloned());
@@ -90,6 +103,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     let s = |p: &Path| format!("{:?}", p.display().to_string());
     let train = scenario(
         r,
+        TRAIN_STREAM,
         &[
             "predator.policy=\"learn\"".into(),
             format!("predator.checkpoints={}", s(&dir)),
@@ -99,6 +113,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     let rec_dir = dir.join("instances");
     let record = scenario(
         r,
+        RECORD_STREAM,
         &[
             "predator.policy=\"frozen\"".into(),
             format!("predator.checkpoints={}", s(&dir)),
@@ -120,6 +135,21 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
                     crate::scenario::same_scenario(t, &train)
                         && crate::scenario::same_scenario(rec, &record)
                 });
+            if !same {
+                // runs finished against these predators would be mixed with new ones
+                return Err(Failure::Config(format!(
+                    "{}: holds a predator set of another recipe ({}); its runs would no \
+                     longer match it. Use another folder, or remove this one to retrain{}",
+                    dir.display(),
+                    recipe_difference(&v, &train, &record),
+                    if v["recipe"].as_str().is_some_and(|t| !t.contains("stream =")) {
+                        "; a set made before the predators had streams of their own is \
+                         reused with --set field.stream=\\\"missions\\\""
+                    } else {
+                        ""
+                    }
+                )));
+            }
             let data = store::load_opponent_data(&set.data());
             if same && crate::scenario::check_files(&record).is_ok() && data.is_ok() {
                 // D from before the predators were told apart: rebuilt from their own files
@@ -176,6 +206,30 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     )
     .map_err(io)?;
     Ok(PredatorSet { summary, ..set })
+}
+
+/// What differs between a stored set's summary and the recipe's scenarios, for the message.
+fn recipe_difference(stored: &Value, train: &Scenario, record: &Scenario) -> String {
+    let Some((t, rec)) = stored["recipe"].as_str().and_then(|r| r.split_once("\n---\n")) else {
+        return "its summary.json has no recipe".into();
+    };
+    let lines = |a: &str, b: &Scenario| -> Vec<String> {
+        let old: Vec<&str> = a.lines().collect();
+        let new = b.to_toml();
+        new.lines()
+            .filter(|l| !old.contains(l) && !l.starts_with('['))
+            .map(|l| l.trim().to_string())
+            .collect()
+    };
+    let mut d = lines(t, train);
+    d.extend(lines(rec, record));
+    d.sort();
+    d.dedup();
+    if d.is_empty() {
+        "the same settings, other files".into()
+    } else {
+        format!("this recipe has {}", d.join(", "))
+    }
 }
 
 /// Write D: every predator's recorded instances (`rec_dir/predator-<k>.instances`), in predator

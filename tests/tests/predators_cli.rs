@@ -63,6 +63,57 @@ fn train_predators_writes_checkpoints_and_opponent_data() {
     // the same recipe again is reused, not retrained
     train(&p);
     assert_eq!(summary(&p)["train"]["digest"], s["train"]["digest"]);
+    // another recipe into the same folder is refused, naming the folder and what differs,
+    // and nothing in it changes (runs made against these predators would be mixed)
+    let before = std::fs::read(p.join("predator-0.ckpt")).unwrap();
+    let o = memas(&[
+        "train-predators",
+        "--seed",
+        "3",
+        "--missions",
+        "60",
+        "--record-missions",
+        "20",
+        "--in-process",
+        "--set",
+        "field.stream=\"missions\"",
+        "--out",
+        p.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&p.display().to_string()), "{err}");
+    assert!(err.contains("stream = \"missions\""), "{err}");
+    assert_eq!(std::fs::read(p.join("predator-0.ckpt")).unwrap(), before);
+    assert_eq!(summary(&p)["train"]["digest"], s["train"]["digest"]);
+}
+
+#[test]
+fn a_predator_set_never_trains_or_records_on_the_evaluations_missions() {
+    // the first mission's layout of the training, the recording and an evaluation run of the
+    // same seed: three different fields
+    let p = predators("streams");
+    let s = summary(&p);
+    let recipe = s["recipe"].as_str().unwrap();
+    assert!(recipe.contains("stream = \"predator-set/train\""), "{recipe}");
+    assert!(recipe.contains("stream = \"predator-set/record\""), "{recipe}");
+    let out = scratch("streams-eval");
+    let first = |dir: &Path, stream: Option<&str>| {
+        let d = dir.to_str().unwrap();
+        let mut args = vec!["run", "--seed", "3", "--missions", "1", "--out", d];
+        let set = stream.map(|s| format!("field.stream=\"{s}\""));
+        if let Some(set) = &set {
+            args.extend(["--set", set]);
+        }
+        memas_ok(&args);
+        summary(dir)["digest"].as_str().unwrap().to_string()
+    };
+    let eval = first(&out.join("eval"), None);
+    let tr = first(&out.join("train"), Some("predator-set/train"));
+    let rec = first(&out.join("record"), Some("predator-set/record"));
+    assert!(eval != tr && eval != rec && tr != rec, "{eval} {tr} {rec}");
+    // the evaluation's stream is the one every build before used
+    assert_eq!(first(&out.join("missions"), Some("missions")), eval);
 }
 
 #[test]

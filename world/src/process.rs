@@ -271,7 +271,7 @@ impl WorldNode {
         let task = sc.task();
         let n = task.agents();
         WorldNode {
-            rng: stream(sc.seed, "world", 0, "missions"),
+            rng: stream(sc.seed, "world", 0, &sc.field.stream),
             task,
             run_id,
             state: State::Hello,

@@ -15,6 +15,11 @@ pub struct FieldSpec {
     pub mines: usize,
     pub max_steps: u32,
     pub reward: RewardMode,
+    /// The name of the world's random stream that lays out each mission (mines, flag, starts).
+    /// A run's evaluation uses `missions`; the runs that make a predator set lay out theirs on
+    /// streams of their own (`launch/src/predators.rs`), so the predators never meet the
+    /// evaluation's missions before it.
+    pub stream: String,
 }
 
 impl Default for FieldSpec {
@@ -24,6 +29,7 @@ impl Default for FieldSpec {
             mines: 6,
             max_steps: 30,
             reward: RewardMode::Delayed,
+            stream: "missions".into(),
         }
     }
 }
@@ -130,6 +136,9 @@ impl WorldScenario {
     }
 
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.field.stream.is_empty() {
+            return Err(ConfigError::new("field.stream", "must not be empty"));
+        }
         if self.missions == 0 {
             return Err(ConfigError::new("missions", "must be at least 1"));
         }
