@@ -298,6 +298,14 @@ impl Navigator {
         Some((a, allowed))
     }
 
+    /// A student's snapshot of (mission, step) arrived: the outcome of this teacher's
+    /// predictions for its previous step ([`Predictor::student_outcome`]).
+    pub fn student_outcome(&mut self, student: usize, mission: u64, step: u32, snap: &Snapshot) {
+        if let Some(p) = &mut self.predictor {
+            p.student_outcome(student, mission, step, snap);
+        }
+    }
+
     /// PTL (spec §7): present another agent's learning tuple to this agent's learner with the
     /// ordinary learning rule; nothing is executed.
     pub fn merge(&mut self, state: &[f64], action: Action, q: f64) {

@@ -16,7 +16,7 @@
 
 use std::time::{Duration, Instant};
 
-use memas_world::observed::observed_moves;
+use memas_world::observed::{observed_moves, ObservedMove};
 use memas_world::rng::{stream, StreamRng};
 use memas_world::{Action, ActionSet, Cell, Outcome, Role, Snapshot, StateLayout, ACTIONS};
 use rand::Rng;
@@ -26,7 +26,7 @@ pub use crate::candidates::{
     FALCON_CANDIDATES,
 };
 use crate::online::{OnlineModel, Part};
-use crate::scenario::{PredictionScore, PredictionSpec};
+use crate::scenario::{AfterEnd, PredictionScore, PredictionSpec, TeacherChoice};
 use crate::td::EpsSchedule;
 
 /// Behaviour prediction counters (Table 3).
@@ -92,6 +92,8 @@ pub struct Filtered {
     /// The subject's cell and heading before its move.
     from: (Cell, memas_world::Heading),
     predicted: [Vec<Predicted>; ACTIONS],
+    /// The snapshot predicted from, kept for a student's prediction (see [`Pending::before`]).
+    before: Option<Snapshot>,
 }
 
 /// One detected opponent's predicted move: its body index, its move (`None`: the model had
@@ -116,6 +118,12 @@ struct Pending {
     /// prediction made for a move it did not make is not checked against the predator's.
     destination: Cell,
     predicted: Vec<Predicted>,
+    /// For a student's prediction: the snapshot it was made from, and the one after the step
+    /// when the student sent it ([`Predictor::student_outcome`]) — a teacher whose own mission
+    /// has ended scores its predictions on these, the predators' moves reconstructed from the
+    /// pair.
+    before: Option<Snapshot>,
+    outcome: Option<Snapshot>,
 }
 
 /// What of a [`Predictor`] changes during a run (a checkpoint holds it; the models are a
@@ -159,6 +167,8 @@ pub struct Predictor {
     /// (mission, step) of the agent's own current observation.
     now: (u64, u32),
     layout: StateLayout,
+    teacher_choice: TeacherChoice,
+    after_end: AfterEnd,
     pub counters: PredictionCounters,
 }
 
@@ -245,6 +255,8 @@ impl Predictor {
             pending: Vec::new(),
             now: (0, 0),
             layout,
+            teacher_choice: spec.teacher_choice,
+            after_end: spec.after_end,
             counters: PredictionCounters {
                 train,
                 ..PredictionCounters::default()
@@ -303,9 +315,10 @@ impl Predictor {
 
     /// The agent's observation of (mission, step) arrived with `snap` (the predators have
     /// moved): reconstruct the predators' moves since the previous step's snapshot; score the
-    /// predictions made for the previous step (own first, then by student; older ones — made
-    /// while this agent's own mission was over — cannot be scored and are dropped), by the
-    /// confidence score and by the exact move; let the online model learn the moves (after it
+    /// predictions made for the previous step (own first, then by student), by the
+    /// confidence score and by the exact move — and those made for a student while this
+    /// agent's own mission was over, on the outcome the student sent
+    /// ([`Predictor::student_outcome`]; without one they are dropped); let the online model learn the moves (after it
     /// was scored on them: predict, then update); then freeze the confidences and
     /// `eps_model` for this step.
     pub fn begin_step(&mut self, snap: &Snapshot, mission: u64, step: u32) {
@@ -319,48 +332,19 @@ impl Predictor {
             }
             _ => Vec::new(),
         };
-        let actual = |body: usize| moves.iter().find(|m| m.body == body).map(|m| m.action);
         let mut pending = std::mem::take(&mut self.pending);
-        pending.retain(|p| step > 0 && p.at == (mission, step - 1));
+        // the previous step's predictions, and those of an earlier step whose outcome a
+        // student sent (made after this agent's own mission had ended); the others cannot be
+        // scored and are dropped
+        let previous = |p: &Pending| step > 0 && p.at == (mission, step - 1);
+        pending.retain(|p| previous(p) || p.outcome.is_some());
         pending.sort_by_key(|p| p.asker);
-        for p in pending {
-            let outcomes: Vec<bool> = match self.score {
-                PredictionScore::Cell => p
-                    .predicted
-                    .iter()
-                    .map(|q| snap.bodies.get(q.body).is_some_and(|b| b.cell == q.cell))
-                    .collect(),
-                PredictionScore::Survival => vec![snap
-                    .bodies
-                    .get(p.subject)
-                    .is_some_and(|b| b.ended != Some(Outcome::Captured))],
-            };
-            for ok in outcomes {
-                let c = &mut self.conf[p.model];
-                *c = (*c + if ok { 1 } else { -1 }).clamp(-self.limit, self.limit);
-                if ok {
-                    self.counters.hits += 1;
-                } else {
-                    self.counters.misses += 1;
-                }
-            }
-            let moved_as_predicted = snap
-                .bodies
-                .get(p.subject)
-                .is_some_and(|b| b.cell == p.destination);
-            for q in p.predicted.iter().filter(|_| moved_as_predicted) {
-                let Some(a) = actual(q.body) else { continue };
-                let hit = q.action == Some(a);
-                self.model_moves[p.model].0 += 1;
-                self.model_moves[p.model].1 += hit as u64;
-                if let Some(pa) = q.action {
-                    self.counters.confusion[pa.index()][a.index()] += 1;
-                }
-                if let Some(part) = q.part {
-                    let k = part as usize;
-                    self.counters.online_parts[k].0 += 1;
-                    self.counters.online_parts[k].1 += hit as u64;
-                }
+        for mut p in pending {
+            if previous(&p) {
+                self.score(&p, snap, &moves);
+            } else if let (Some(before), Some(after)) = (p.before.take(), p.outcome.take()) {
+                let late = observed_moves(&before, &after, &self.layout).moves;
+                self.score(&p, &after, &late);
             }
         }
         if let Some(online) = self.online.as_mut() {
@@ -381,6 +365,70 @@ impl Predictor {
             self.eps_model = self.schedule.next(self.eps_model);
         }
         self.events = 0;
+    }
+
+    /// Score prediction `p` on `snap`, the snapshot after its step, with `moves` the predators'
+    /// moves into it: by the confidence score, and by the exact move.
+    fn score(&mut self, p: &Pending, snap: &Snapshot, moves: &[ObservedMove]) {
+        let outcomes: Vec<bool> = match self.score {
+            PredictionScore::Cell => p
+                .predicted
+                .iter()
+                .map(|q| snap.bodies.get(q.body).is_some_and(|b| b.cell == q.cell))
+                .collect(),
+            PredictionScore::Survival => vec![snap
+                .bodies
+                .get(p.subject)
+                .is_some_and(|b| b.ended != Some(Outcome::Captured))],
+        };
+        for ok in outcomes {
+            let c = &mut self.conf[p.model];
+            *c = (*c + if ok { 1 } else { -1 }).clamp(-self.limit, self.limit);
+            if ok {
+                self.counters.hits += 1;
+            } else {
+                self.counters.misses += 1;
+            }
+        }
+        let moved_as_predicted = snap
+            .bodies
+            .get(p.subject)
+            .is_some_and(|b| b.cell == p.destination);
+        for q in p.predicted.iter().filter(|_| moved_as_predicted) {
+            let Some(a) = moves.iter().find(|m| m.body == q.body).map(|m| m.action) else {
+                continue;
+            };
+            let hit = q.action == Some(a);
+            self.model_moves[p.model].0 += 1;
+            self.model_moves[p.model].1 += hit as u64;
+            if let Some(pa) = q.action {
+                self.counters.confusion[pa.index()][a.index()] += 1;
+            }
+            if let Some(part) = q.part {
+                let k = part as usize;
+                self.counters.online_parts[k].0 += 1;
+                self.counters.online_parts[k].1 += hit as u64;
+            }
+        }
+    }
+
+    /// Student `student`'s snapshot of (mission, step) arrived, with its next request or with
+    /// its report when its mission ended there: the outcome of the predictions made for its
+    /// previous step. Kept with them, and scored at this agent's next step — where this agent
+    /// still observes the mission its own snapshot scores them, so the outcome is used only for
+    /// the predictions its own observations cannot reach (`after_end = "score"`).
+    pub fn student_outcome(&mut self, student: usize, mission: u64, step: u32, snap: &Snapshot) {
+        if self.after_end == AfterEnd::Drop || step == 0 {
+            return;
+        }
+        let asker = Asker::Student {
+            index: student,
+            mission,
+            step: step - 1,
+        };
+        for p in self.pending.iter_mut().filter(|p| p.asker == asker) {
+            p.outcome.get_or_insert_with(|| snap.clone());
+        }
     }
 
     /// The detected opponents of body `subject`: predators within the radius (spec §9 #1).
@@ -461,6 +509,8 @@ impl Predictor {
             subject,
             from: (me.cell, me.heading),
             predicted,
+            before: (matches!(asker, Asker::Student { .. }) && self.after_end == AfterEnd::Score)
+                .then(|| snap.clone()),
         })
     }
 
@@ -471,6 +521,7 @@ impl Predictor {
             subject,
             from,
             mut predicted,
+            before,
             ..
         } = f;
         let at = match asker {
@@ -484,6 +535,8 @@ impl Predictor {
             subject,
             destination: chosen.apply(from.0, from.1).0,
             predicted: std::mem::take(&mut predicted[chosen.index()]),
+            before,
+            outcome: None,
         });
     }
 
@@ -501,6 +554,9 @@ impl Predictor {
             }
         }
         let eps = self.eps_model;
+        if self.teacher_choice == TeacherChoice::Greedy && asker != Asker::Own {
+            return best;
+        }
         let mut request;
         let rng = match asker {
             Asker::Own => &mut self.rng,
@@ -824,5 +880,108 @@ mod tests {
         let b1 = ask(&mut b, 1);
         let b0 = ask(&mut b, 0);
         assert_eq!((a0, a1), (b0, b1));
+    }
+
+    /// A teacher whose own mission ended observes no more steps of it: its predictions for a
+    /// student are scored at its next step on the outcome the student sent, in the same
+    /// canonical order whatever order the outcomes came in — or dropped with `after_end =
+    /// "drop"`, as before.
+    #[test]
+    fn a_finished_teachers_predictions_are_scored_on_the_students_outcome() {
+        let s = snap();
+        let teach = |after_end: AfterEnd, outcome_first: bool| {
+            let spec = PredictionSpec {
+                after_end,
+                ..spec()
+            };
+            let mut p = front_predictor(1, &spec);
+            // the teacher's own mission ended at step 0 of mission 0
+            p.begin_step(&s, 0, 0);
+            let mut s_now = s.clone();
+            let mut next = Vec::new();
+            for step in 0..2u32 {
+                let asker = Asker::Student {
+                    index: 0,
+                    mission: 0,
+                    step,
+                };
+                let f = p.filter(&s_now, 0, ActionSet::ALL, asker).unwrap();
+                // the student goes left; the predator steps front (as predicted), then left
+                p.commit(f, asker, Action::LEFT);
+                let pred = if step == 0 { Action::FRONT } else { Action::LEFT };
+                let s_next = after(&s_now, Action::LEFT, pred);
+                next.push((step + 1, s_next.clone()));
+                s_now = s_next;
+            }
+            if !outcome_first {
+                next.reverse();
+            }
+            for (step, snap) in &next {
+                p.student_outcome(0, 0, *step, snap);
+            }
+            // nothing is scored before the teacher's next step
+            assert_eq!(p.moves(), (0, 0));
+            p.begin_step(&s, 1, 0);
+            (p.moves(), p.counters.hits, p.confidences().to_vec())
+        };
+        assert_eq!(teach(AfterEnd::Score, true), ((2, 1), 2, vec![2]));
+        assert_eq!(teach(AfterEnd::Score, false), teach(AfterEnd::Score, true));
+        assert_eq!(teach(AfterEnd::Drop, true), ((0, 0), 0, vec![0]));
+    }
+
+    /// While the teacher still observes the mission, its own snapshot scores its predictions
+    /// for the student; an outcome the student sends changes nothing.
+    #[test]
+    fn a_teacher_still_in_its_mission_scores_on_its_own_snapshot() {
+        let s = snap();
+        let asker = Asker::Student {
+            index: 0,
+            mission: 0,
+            step: 0,
+        };
+        let run = |outcome: Option<&Snapshot>| {
+            let mut p = front_predictor(1, &spec());
+            p.begin_step(&s, 0, 0);
+            let f = p.filter(&s, 0, ActionSet::ALL, asker).unwrap();
+            p.commit(f, asker, Action::LEFT);
+            if let Some(o) = outcome {
+                p.student_outcome(0, 0, 1, o);
+            }
+            p.begin_step(&after(&s, Action::LEFT, Action::FRONT), 0, 1);
+            (p.moves(), p.counters.hits)
+        };
+        // a forged outcome (the predator turned left instead) is not used
+        let other = after(&s, Action::LEFT, Action::LEFT);
+        assert_eq!(run(None), ((1, 1), 1));
+        assert_eq!(run(Some(&other)), run(None));
+    }
+
+    #[test]
+    fn a_greedy_teacher_predicts_for_students_with_its_most_confident_model() {
+        let models = || -> Vec<Box<dyn OpponentModel>> {
+            vec![Box::new(Fixed(Action::FRONT)), Box::new(Fixed(Action::LEFT))]
+        };
+        let s = snap();
+        let chosen = |choice: TeacherChoice| {
+            let spec = PredictionSpec {
+                teacher_choice: choice,
+                ..spec()
+            };
+            let mut p = Predictor::new(2, 9, &spec, models(), Duration::ZERO);
+            p.conf = vec![0, 5];
+            (0..40)
+                .map(|step| {
+                    let asker = Asker::Student {
+                        index: 0,
+                        mission: 0,
+                        step,
+                    };
+                    p.filter(&s, 0, ActionSet::ALL, asker).unwrap().model
+                })
+                .collect::<Vec<_>>()
+        };
+        // eps_model is 1 at the start: exploring, the teacher picks both models
+        assert!(chosen(TeacherChoice::Explore).contains(&0));
+        assert!(chosen(TeacherChoice::Greedy).iter().all(|&m| m == 1));
     }
 }

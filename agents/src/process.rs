@@ -38,6 +38,9 @@ pub struct AgentNode {
     queued: Vec<(Header, messages::DemoRequest)>,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
+    /// The (mission, step) this navigator last asked a teacher for (its report then carries
+    /// its last snapshot when the teacher demonstrated its last move).
+    last_asked: Option<(u64, u32)>,
     /// Frames dropped, per service and reason (`sim/agent/0/obs: stale`).
     rejected: BTreeMap<String, u64>,
     shutdown: bool,
@@ -67,7 +70,7 @@ pub struct AgentNode {
 
 /// Sealed-file tag of an agent checkpoint, and its format version.
 pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
-pub const AGENT_CKPT_VERSION: u16 = 2;
+pub const AGENT_CKPT_VERSION: u16 = 3;
 
 /// An agent's checkpoint as written: its state at the start of mission `mission`, before the
 /// mission's first observation (nothing of that mission in it; the world and the other
@@ -225,6 +228,7 @@ impl AgentNode {
             queued: Vec::new(),
             awaiting: None,
             next_corr: 1,
+            last_asked: None,
             rejected: BTreeMap::new(),
             shutdown: false,
             idle_ticks: 0,
@@ -418,6 +422,12 @@ impl AgentNode {
                     .as_ref()
                     .map_or(Vec::new(), |p| p.confidences().to_vec()),
                 peak_rss_kib,
+                last_step: self.at.map_or(0, |(_, step)| step),
+                // the outcome of a demonstrated last move, for a teacher whose mission ended
+                last_snapshot: self
+                    .at
+                    .filter(|&(m, step)| step > 0 && self.last_asked == Some((m, step - 1)))
+                    .and(self.snapshot.clone()),
                 ..n.predictor
                     .as_ref()
                     .map_or_else(Default::default, accuracy_report)
@@ -430,10 +440,17 @@ impl AgentNode {
                 ..messages::Report::default()
             },
         };
-        out.send(
-            Topic::Reports,
-            frame(self.header(Kind::Report, mission, 0), &body),
-        );
+        let mut bytes = frame(self.header(Kind::Report, mission, 0), &body);
+        if bytes.len() > Topic::Reports.qos(self.agents).initial_slice {
+            // a field too large for the report's slice: the teacher goes without the outcome
+            // (and drops those predictions unscored)
+            let body = messages::Report {
+                last_snapshot: None,
+                ..body
+            };
+            bytes = frame(self.header(Kind::Report, mission, 0), &body);
+        }
+        out.send(Topic::Reports, bytes);
     }
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
@@ -600,6 +617,7 @@ impl AgentNode {
                             frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
                         );
                         self.awaiting = Some((corr, h));
+                        self.last_asked = Some((h.mission, h.step));
                     }
                 }
             }
@@ -618,6 +636,12 @@ impl AgentNode {
         let j = h.sender as usize;
         // predators' reports are for the world only
         if j < self.navigators {
+            if let (Brain::Navigator(n), Some(snap)) = (
+                &mut self.brain,
+                r.last_snapshot.as_ref().and_then(snapshot_from_msg),
+            ) {
+                n.student_outcome(j, h.mission, r.last_step, &snap);
+            }
             let n = self.navigators;
             self.reports
                 .entry(h.mission)
@@ -668,6 +692,9 @@ impl AgentNode {
             step: h.step,
         };
         let valid = ActionSet::from_bits(req.valid);
+        if let Some(s) = &snap {
+            n.student_outcome(student as usize, h.mission, h.step, s);
+        }
         let Some((a, allowed)) =
             n.demonstrate(&req.state, valid, snap.as_ref().map(|s| (s, asker)))
         else {

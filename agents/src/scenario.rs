@@ -135,8 +135,14 @@ impl NavigatorSpec {
             self.variation_prob = d.variation_prob;
             self.teacher_margin = d.teacher_margin;
         }
-        if self.prediction.models.iter().all(Vec::is_empty) && !self.prediction.online {
+        let no_models = self.prediction.models.iter().all(Vec::is_empty) && !self.prediction.online;
+        if no_models {
             self.prediction.score = d.prediction.score;
+        }
+        // how a teacher predicts for its students: only teachers that predict have students
+        if no_models || !self.prediction.enabled || self.social != Social::Memas {
+            self.prediction.teacher_choice = d.prediction.teacher_choice;
+            self.prediction.after_end = d.prediction.after_end;
         }
         // how candidates are trained on D matters only where one is; the readout only for
         // FALCON candidates
@@ -276,6 +282,31 @@ pub enum Readout {
     Aram,
 }
 
+/// How a teacher chooses the model it predicts with for a student (Alg. 3 line 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherChoice {
+    /// As for itself: ε-greedy by confidence, with its own `eps_model` (spec §5.3 step 2),
+    /// drawing from a stream named after (mission, step, student).
+    #[default]
+    Explore,
+    /// Its most confident model, always.
+    Greedy,
+}
+
+/// What becomes of a teacher's predictions for a student made after the teacher's own mission
+/// ended (it then observes no more steps of the mission).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AfterEnd {
+    /// Scored at the teacher's next step, on the outcome the student's next request or its
+    /// report carries (spec §5.3 step 6 scores every prediction made for a student).
+    #[default]
+    Score,
+    /// Dropped unscored (the builds before).
+    Drop,
+}
+
 /// What the online model answers for a state it has not seen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -348,6 +379,10 @@ pub struct PredictionSpec {
     pub online_vigilance: f64,
     /// What the online model answers for an unseen state.
     pub online_fallback: OnlineFallback,
+    /// How a teacher chooses its model for a student's prediction.
+    pub teacher_choice: TeacherChoice,
+    /// A teacher's predictions for a student after its own mission ended: scored or dropped.
+    pub after_end: AfterEnd,
 }
 
 impl Default for PredictionSpec {
@@ -367,6 +402,8 @@ impl Default for PredictionSpec {
             online_decay: 0.5,
             online_vigilance: 0.95,
             online_fallback: OnlineFallback::Aram,
+            teacher_choice: TeacherChoice::Explore,
+            after_end: AfterEnd::Score,
         }
     }
 }

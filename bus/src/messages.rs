@@ -184,6 +184,11 @@ pub struct Report {
     /// exact-state table, the supervised-ART fallback, the action frequencies.
     pub online_part_checked: Vec<u64>,
     pub online_part_hit: Vec<u64>,
+    /// A navigator that may be a student (MeMAS with prediction): the snapshot of its last
+    /// observation of the mission and that observation's step. A teacher whose own mission
+    /// ended earlier scores its predictions for the student's last move on it.
+    pub last_step: u32,
+    pub last_snapshot: Option<SnapshotMsg>,
 }
 
 /// Student → teacher: "what would you do in my state?"

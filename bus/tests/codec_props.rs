@@ -102,6 +102,7 @@ proptest! {
         conf in prop::collection::vec(-100i32..=100, 0..8),
         role in "[a-z]{0,12}",
         done in any::<bool>(),
+        snap in snapshot(),
     ) {
         round_trip(h, Report {
             fitness: x,
@@ -134,6 +135,8 @@ proptest! {
             online_hits: n / 67,
             online_part_checked: vec![n / 71; 3],
             online_part_hit: vec![n / 73; 3],
+            last_step: k / 7,
+            last_snapshot: done.then_some(snap),
         });
         round_trip(h, Status {
             role,

@@ -209,6 +209,9 @@ const CHANGED_DEFAULTS: &[(&[&str], &str, &str)] = &[
     // model each predator apart (was one network for all, the spec's reading of §5.1)
     (&["navigator", "prediction"], "readout", "q"),
     (&["navigator", "prediction"], "opponents", "pooled"),
+    // a teacher's predictions for a student after its own mission ended are scored (were
+    // dropped unscored)
+    (&["navigator", "prediction"], "after_end", "drop"),
 ];
 
 /// Parse a resolved scenario file written by this or an earlier build: keys added since take

@@ -158,6 +158,14 @@ fn demonstration_learning_with_partitioned_models_is_the_same_in_and_across_proc
         .sum();
     assert!(pn > 0, "no prediction was made");
     assert!(i["demos_served"].as_u64().unwrap() > 0);
+    // every prediction is scored (spec §5.3 step 6), a teacher's for a student after its own
+    // mission ended too — but those of the last mission, scored only at a next one: at most
+    // 30 steps × 2 students (dropped unscored, as before `after_end`, they were 23–27 % here)
+    for (k, a) in agents[..3].iter().enumerate() {
+        let n = |key: &str| a[key].as_u64().unwrap();
+        let unscored = n("predictions") - n("prediction_hits") - n("prediction_misses");
+        assert!(unscored <= 60, "navigator {k}: {unscored} of {} unscored", n("predictions"));
+    }
     // every navigator trained its own models and reports one confidence per model
     for (k, want) in [2usize, 3, 3].into_iter().enumerate() {
         assert_eq!(
