@@ -95,7 +95,11 @@ impl FalconModel {
             },
             ..FalconParams::default()
         };
-        let mut falcon = Falcon::new(StateLayout::adapted().len(), params);
+        // the predator's view, with its index appended when the candidate is `indexed`
+        let len = data
+            .first()
+            .map_or(StateLayout::adapted().len(), |d| d.state.len());
+        let mut falcon = Falcon::new(len, params);
         for d in data {
             if let Some(a) = Action::new(d.action) {
                 falcon.learn(&d.state, a, d.q);
@@ -218,6 +222,40 @@ impl OpponentModel for Apart {
     }
 }
 
+/// One model for all predators with the predator's index in its input: each instance's state
+/// is the predator's view followed by a one-hot of its index among the `predators`
+/// (`navigator.prediction.opponents = "indexed"`).
+pub struct Indexed {
+    model: Box<dyn OpponentModel>,
+    predators: usize,
+}
+
+impl Indexed {
+    /// `state` with predator `opponent`'s one-hot index appended.
+    fn input(state: &[f64], opponent: usize, predators: usize) -> Vec<f64> {
+        let mut v = Vec::with_capacity(state.len() + predators);
+        v.extend_from_slice(state);
+        v.extend((0..predators).map(|k| f64::from(u8::from(k == opponent))));
+        v
+    }
+}
+
+impl OpponentModel for Indexed {
+    fn name(&self) -> &str {
+        self.model.name()
+    }
+    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
+        if opponent >= self.predators {
+            return None;
+        }
+        let x = Indexed::input(state, opponent, self.predators);
+        self.model.predict(0, &x, valid)
+    }
+    fn codes(&self) -> usize {
+        self.model.codes()
+    }
+}
+
 /// The `table` candidate: the online model's structure trained on D, frozen.
 pub struct TableModel {
     model: OnlineModel,
@@ -255,8 +293,12 @@ impl OpponentModel for TableModel {
 
 /// What candidate models are trained from.
 pub struct Training<'a> {
-    /// D as one slice for all predators (`pooled`), or one slice per predator (`apart`).
+    /// D as one slice for all predators (`pooled`), or one slice per predator (`apart`,
+    /// `indexed`).
     pub segments: Vec<&'a [Instance]>,
+    /// FALCON candidates learn all predators' slices in one network, the predator's index
+    /// appended to its view (`indexed`).
+    pub indexed: bool,
     pub readout: Readout,
     /// The predators' own networks (the `actual` model).
     pub actual: Option<&'a [Falcon]>,
@@ -314,6 +356,24 @@ pub fn build_models(
                     .ok_or("the `actual` model needs predator.checkpoints")?
                     .to_vec(),
             )),
+            Some(name @ ModelName::Falcon(..)) if t.indexed => {
+                let predators = t.segments.len();
+                let data: Vec<Instance> = t
+                    .segments
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(k, seg)| {
+                        seg.iter().map(move |d| Instance {
+                            state: Indexed::input(&d.state, k, predators),
+                            ..d.clone()
+                        })
+                    })
+                    .collect();
+                Box::new(Indexed {
+                    model: t.one(name, &data, 0, index),
+                    predators,
+                })
+            }
             Some(name) => match t.segments.as_slice() {
                 [all] => t.one(name, all, 0, index),
                 parts => Box::new(Apart {
@@ -348,4 +408,54 @@ pub fn accuracy(model: &dyn OpponentModel, opponent: usize, data: &[Instance]) -
         })
         .count();
     hits as f64 / data.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two predators that answer one view with different moves: one network pooled over both
+    /// can give only one answer; one per predator, or one with the predator's index in its
+    /// input, gives each its own.
+    #[test]
+    fn a_candidate_with_the_predators_index_tells_two_policies_apart() {
+        let n = StateLayout::adapted().len();
+        let view: Vec<f64> = (0..n).map(|i| (i % 3) as f64 / 2.0).collect();
+        let moves = [Action::LEFT, Action::RIGHT];
+        let d: Vec<Vec<Instance>> = moves
+            .iter()
+            .map(|a| {
+                (0..5)
+                    .map(|_| Instance {
+                        state: view.clone(),
+                        action: a.index() as u8,
+                        q: 0.5,
+                    })
+                    .collect()
+            })
+            .collect();
+        let all: Vec<Instance> = d.concat();
+        let mlp = MlpParams::default();
+        let answers = |segments: Vec<&[Instance]>, indexed: bool| {
+            let t = Training {
+                segments,
+                indexed,
+                readout: Readout::Aram,
+                actual: None,
+                mlp: &mlp,
+                mlp_epochs: 1,
+                seed: 1,
+                table_vigilance: 0.95,
+            };
+            let (m, _) = build_models(&["H2".to_string()], &t, 0).unwrap();
+            [0, 1].map(|k| m[0].predict(k, &view, ActionSet::ALL))
+        };
+        let pooled = answers(vec![&all[..]], false);
+        assert_eq!(pooled[0], pooled[1], "{pooled:?}");
+        let want = moves.map(Some);
+        assert_eq!(answers(vec![&d[0][..], &d[1][..]], false), want);
+        assert_eq!(answers(vec![&d[0][..], &d[1][..]], true), want);
+        // the index goes in as a one-hot after the view
+        assert_eq!(Indexed::input(&view, 1, 2)[n..], [0.0, 1.0]);
+    }
 }

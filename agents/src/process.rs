@@ -16,7 +16,7 @@ use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 use crate::machine::{Decision, Navigator, Peer};
 use crate::predator::Predator;
 use crate::prediction::{build_models, Asker, Predictor, PredictorState, Training};
-use crate::scenario::{AgentScenario, PredatorPolicy, Social};
+use crate::scenario::{AgentScenario, Opponents, PredatorPolicy, Social};
 use crate::store;
 
 enum Brain {
@@ -147,6 +147,7 @@ fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, Stri
     };
     let training = Training {
         segments,
+        indexed: spec.opponents == Opponents::Indexed,
         readout: spec.readout,
         actual: actual.as_deref(),
         mlp: &sc.navigator.mlp,

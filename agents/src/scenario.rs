@@ -330,6 +330,10 @@ pub enum Opponents {
     /// spec's reading, made with evidence: docs/readings.md).
     #[default]
     Apart,
+    /// One network for all predators, trained on all of D with the predator's index appended
+    /// to its view (one-hot), asked with the index of the predator it predicts. FALCON
+    /// candidates only: `mlp` and `table` are one per predator under it, as with `apart`.
+    Indexed,
 }
 
 /// Files candidate models are trained from ([`PredictionSpec::needs`]).

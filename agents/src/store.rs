@@ -11,6 +11,15 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use crate::predator::{Instance, PredatorCheckpoint};
 use crate::scenario::Opponents;
 
+/// How a setting that trains on each predator's instances is spelled (error messages).
+fn split_name(o: Opponents) -> &'static str {
+    if o == Opponents::Indexed {
+        "indexed"
+    } else {
+        "apart"
+    }
+}
+
 /// Sealed-file tag and version of a predator checkpoint.
 pub const PREDATOR_TAG: [u8; 4] = *b"PRED";
 pub const PREDATOR_VERSION: u16 = 1;
@@ -61,14 +70,16 @@ impl OpponentData {
     ) -> Result<Vec<&[Instance]>, String> {
         match opponents {
             Opponents::Pooled => Ok(vec![&self.instances[..]]),
-            Opponents::Apart => match self.by_predator() {
+            Opponents::Apart | Opponents::Indexed => match self.by_predator() {
                 Some(s) if s.len() == predators => Ok(s),
                 Some(s) => Err(format!(
-                    "navigator.prediction.opponents = \"apart\": {path} holds the instances of {} predators, the scenario has {predators}",
+                    "navigator.prediction.opponents = {:?}: {path} holds the instances of {} predators, the scenario has {predators}",
+                    split_name(opponents),
                     s.len()
                 )),
                 None => Err(format!(
-                    "navigator.prediction.opponents = \"apart\": {path} does not say which instances are whose (recorded by an earlier build: run `memas train-predators` again)"
+                    "navigator.prediction.opponents = {:?}: {path} does not say which instances are whose (recorded by an earlier build: run `memas train-predators` again)",
+                    split_name(opponents),
                 )),
             },
         }

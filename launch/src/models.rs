@@ -101,10 +101,11 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
             for &opponents in &o.opponents {
                 let segments = match opponents {
                     Opponents::Pooled => vec![&pooled[..]],
-                    Opponents::Apart => train.clone(),
+                    Opponents::Apart | Opponents::Indexed => train.clone(),
                 };
                 let t = Training {
                     segments,
+                    indexed: opponents == Opponents::Indexed,
                     readout,
                     actual: None,
                     mlp: &memas_agents::MlpParams::default(),
