@@ -298,6 +298,33 @@ impl Navigator {
         Some((a, allowed))
     }
 
+    /// With `teach_models`: the moves this teacher's model predicted for `asker`'s predators
+    /// after its last demonstration for it, to go with the demonstration.
+    pub fn demonstrated_moves(&self, asker: Asker) -> Vec<(u32, u8)> {
+        match &self.predictor {
+            Some(p) if self.spec.prediction.teach_models => p
+                .committed_moves(asker)
+                .into_iter()
+                .map(|(b, a)| (b as u32, a.index() as u8))
+                .take(memas_bus::messages::MAX_TAUGHT_MOVES)
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The demonstration of `demo` for this navigator on `snap` came with the teacher's
+    /// predicted moves (`teach_models`): its online model learns them.
+    pub fn learn_taught(&mut self, snap: &Snapshot, demo: Action, moves: &[(u32, u8)]) {
+        let asked_valid = self.asked.as_ref().is_some_and(|(_, v)| v.contains(demo));
+        if let Some(p) = self
+            .predictor
+            .as_mut()
+            .filter(|_| self.spec.prediction.teach_models && asked_valid)
+        {
+            p.learn_taught(snap, self.index, demo, moves);
+        }
+    }
+
     /// A student's snapshot of (mission, step) arrived: the outcome of this teacher's
     /// predictions for its previous step ([`Predictor::student_outcome`]).
     pub fn student_outcome(&mut self, student: usize, mission: u64, step: u32, snap: &Snapshot) {

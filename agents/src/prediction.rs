@@ -57,6 +57,9 @@ pub struct PredictionCounters {
     /// The online model's checked predictions by the part that answered ([`Part::ALL`]'s
     /// order): (checked, hit).
     pub online_parts: [(u64, u64); 3],
+    /// Predator moves taught by teachers' demonstrations and learnt, and refused.
+    pub taught_moves: u64,
+    pub taught_refused: u64,
 }
 
 /// The body index of a snapshot's first predator: predator k is body `first_predator + k`.
@@ -428,6 +431,54 @@ impl Predictor {
         };
         for p in self.pending.iter_mut().filter(|p| p.asker == asker) {
             p.outcome.get_or_insert_with(|| snap.clone());
+        }
+    }
+
+    /// The moves this agent's model predicted for `asker`'s detected predators after the move
+    /// it chose (its last committed prediction for `asker`): (body, action) each.
+    pub fn committed_moves(&self, asker: Asker) -> Vec<(usize, Action)> {
+        self.pending
+            .iter()
+            .rev()
+            .find(|p| p.asker == asker)
+            .map_or(Vec::new(), |p| {
+                p.predicted
+                    .iter()
+                    .filter_map(|q| Some((q.body, q.action?)))
+                    .collect()
+            })
+    }
+
+    /// A teacher's demonstration of `demo` for body `subject` of `snap` came with its model's
+    /// predicted moves of the detected predators (`teach_models`): the online model learns
+    /// each on the predator's view after the demonstrated move, as if observed. A body that
+    /// is not a predator, or a move its view does not allow, is refused and counted.
+    pub fn learn_taught(
+        &mut self,
+        snap: &Snapshot,
+        subject: usize,
+        demo: Action,
+        moves: &[(u32, u8)],
+    ) {
+        let Some(online) = self.online.as_mut() else {
+            return;
+        };
+        if subject >= snap.bodies.len() {
+            return;
+        }
+        let first = first_predator(snap);
+        let moved = snap.with_move(subject, demo);
+        for &(body, a) in moves {
+            let body = body as usize;
+            let ok = snap.bodies.get(body).is_some_and(|b| b.role == Role::Predator);
+            let view = ok.then(|| moved.phase_view(body, &self.layout));
+            match (view, Action::new(a)) {
+                (Some(v), Some(a)) if v.valid.contains(a) => {
+                    online.learn(body - first, &v.state, a, true);
+                    self.counters.taught_moves += 1;
+                }
+                _ => self.counters.taught_refused += 1,
+            }
         }
     }
 
@@ -983,5 +1034,26 @@ mod tests {
         // eps_model is 1 at the start: exploring, the teacher picks both models
         assert!(chosen(TeacherChoice::Explore).contains(&0));
         assert!(chosen(TeacherChoice::Greedy).iter().all(|&m| m == 1));
+    }
+
+    /// With `teach_models` a demonstration's predicted moves teach the student's online
+    /// model, on the predator's view after the demonstrated move; what is not a predator's
+    /// valid move is refused.
+    #[test]
+    fn a_demonstrations_predicted_moves_teach_the_students_online_model() {
+        let spec = PredictionSpec {
+            online: true,
+            models: vec![],
+            ..spec()
+        };
+        let mut p = Predictor::new(0, 1, &spec, Vec::new(), Duration::ZERO);
+        let s = snap();
+        let view = s.with_move(0, Action::LEFT).phase_view(1, &StateLayout::adapted());
+        let online = |p: &Predictor| p.online().unwrap().predict(0, &view.state, view.valid);
+        assert_eq!(online(&p), None, "nothing learnt yet");
+        let front = Action::FRONT.index() as u8;
+        p.learn_taught(&s, 0, Action::LEFT, &[(1, front), (0, front), (1, 9), (7, front)]);
+        assert_eq!((p.counters.taught_moves, p.counters.taught_refused), (1, 3));
+        assert_eq!(online(&p), Some(Action::FRONT));
     }
 }

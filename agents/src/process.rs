@@ -174,6 +174,8 @@ fn accuracy_report(p: &Predictor) -> messages::Report {
         online_hits: c.online_hits,
         online_part_checked: c.online_parts.iter().map(|x| x.0).collect(),
         online_part_hit: c.online_parts.iter().map(|x| x.1).collect(),
+        taught_moves: c.taught_moves,
+        taught_refused: c.taught_refused,
         ..messages::Report::default()
     }
 }
@@ -705,6 +707,7 @@ impl AgentNode {
             corr: req.corr,
             action: a.index() as u8,
             allowed: allowed.bits(),
+            predicted: n.demonstrated_moves(asker),
         };
         out.send(
             Topic::Demo(student),
@@ -757,6 +760,11 @@ impl AgentNode {
             return;
         };
         let a = Action::new(d.action).unwrap_or(Action::FRONT);
+        if !d.predicted.is_empty() {
+            if let Some(snap) = self.snapshot.as_ref().and_then(snapshot_from_msg) {
+                n.learn_taught(&snap, a, &d.predicted);
+            }
+        }
         if let Some(a) = n.on_demo(a, ActionSet::from_bits(d.allowed)) {
             self.awaiting = None;
             self.act(asked.mission, asked.step, a, out);

@@ -144,6 +144,10 @@ impl NavigatorSpec {
             self.prediction.teacher_choice = d.prediction.teacher_choice;
             self.prediction.after_end = d.prediction.after_end;
         }
+        // only an online model learns from what it is taught
+        if !self.prediction.enabled || !self.prediction.online || self.social != Social::Memas {
+            self.prediction.teach_models = d.prediction.teach_models;
+        }
         // how candidates are trained on D matters only where one is; the readout only for
         // FALCON candidates
         use crate::prediction::ModelName;
@@ -387,6 +391,10 @@ pub struct PredictionSpec {
     pub teacher_choice: TeacherChoice,
     /// A teacher's predictions for a student after its own mission ended: scored or dropped.
     pub after_end: AfterEnd,
+    /// A teacher's demonstration also teaches the student's online model: the moves the
+    /// teacher's model predicted for the detected predators after the demonstrated move go
+    /// with the demonstration, and the student's online model learns them as if observed.
+    pub teach_models: bool,
 }
 
 impl Default for PredictionSpec {
@@ -408,6 +416,7 @@ impl Default for PredictionSpec {
             online_fallback: OnlineFallback::Aram,
             teacher_choice: TeacherChoice::Explore,
             after_end: AfterEnd::Score,
+            teach_models: false,
         }
     }
 }

@@ -189,6 +189,10 @@ pub struct Report {
     /// ended earlier scores its predictions for the student's last move on it.
     pub last_step: u32,
     pub last_snapshot: Option<SnapshotMsg>,
+    /// Predator moves the online model learnt from teachers' demonstrations
+    /// (`teach_models`), and those refused (a body that is not a predator, an invalid move).
+    pub taught_moves: u64,
+    pub taught_refused: u64,
 }
 
 /// Student → teacher: "what would you do in my state?"
@@ -210,7 +214,13 @@ pub struct Demo {
     /// The actions the teacher's behaviour prediction kept for the student (5-bit mask; all
     /// of the student's valid actions without prediction): variation draws from these.
     pub allowed: u8,
+    /// With `navigator.prediction.teach_models`: the teacher's predicted move of each detected
+    /// predator (body index, action) after the demonstrated move; empty otherwise.
+    pub predicted: Vec<(u32, u8)>,
 }
+
+/// At most this many taught moves go with a demonstration (its slice is fixed).
+pub const MAX_TAUGHT_MOVES: usize = 16;
 
 /// World → all agents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -67,7 +67,7 @@ proptest! {
     ) {
         round_trip(h, Hello { role, pid });
         round_trip(h, Act { action: a });
-        round_trip(h, Demo { corr, action: a, allowed: role });
+        round_trip(h, Demo { corr, action: a, allowed: role, predicted: vec![(corr as u32, a); (role % 17) as usize] });
         round_trip(h, if bye { Control::Bye } else { Control::Shutdown });
     }
 
@@ -137,6 +137,8 @@ proptest! {
             online_part_hit: vec![n / 73; 3],
             last_step: k / 7,
             last_snapshot: done.then_some(snap),
+            taught_moves: n / 79,
+            taught_refused: n / 83,
         });
         round_trip(h, Status {
             role,

@@ -230,6 +230,7 @@ pub fn write_run_outputs(
                 "models": (i < sc.navigators).then(|| sc.navigator.prediction.candidates_of(i)),
                 "moves_checked": rep.map(|x| x.moves_checked),
                 "moves_hit": rep.map(|x| x.moves_hit),
+                "taught_moves": rep.map(|x| x.taught_moves),
                 "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
             })
         })

@@ -252,8 +252,9 @@ fn every_social_mode_gives_the_same_digest_multi_process_and_in_process() {
     }
 }
 
-/// Online opponent models (learnt from the predator moves each navigator observes, and used by
-/// teachers for their students) keep the lockstep's promise: the same digest and the same
+/// Online opponent models (learnt from the predator moves each navigator observes, used by
+/// teachers for their students, and taught by the teachers' demonstrations) keep the
+/// lockstep's promise: the same digest and the same
 /// prediction accuracy in every process as in one.
 #[test]
 fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
@@ -262,6 +263,8 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
         &[
             &["--missions", "400", "--seed", "3"],
             memas_tests::ONLINE_ALONE,
+            // the teachers' demonstrations also teach the students' online models
+            &["--set", "navigator.prediction.teach_models=true"],
         ]
         .concat(),
     );
@@ -282,6 +285,13 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
         .filter_map(|a| a["demos_served"].as_u64())
         .sum();
     assert!(served > 0, "no teacher answered with its online model");
+    let taught: u64 = l["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|a| a["taught_moves"].as_u64())
+        .sum();
+    assert!(taught > 0, "no demonstration taught a student's model");
 }
 
 #[test]
