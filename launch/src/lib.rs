@@ -8,6 +8,7 @@ pub mod bench_ipc;
 pub mod bench_opponents;
 pub mod classic;
 pub mod experiment;
+pub mod experiment_report;
 pub mod live;
 pub mod models;
 pub mod opponents;
