@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::candidates::OpponentModel;
 use crate::falcon::{Falcon, FalconParams};
-use crate::scenario::OnlineFallback;
+use crate::scenario::{OnlineFallback, OnlineForget};
 
 /// The name the online model goes by among a navigator's candidates.
 pub const ONLINE: &str = "online";
@@ -111,6 +111,46 @@ struct Opponent {
     fallback: Falcon,
     /// Decayed counts of all the predator's actions.
     prior: [f64; ACTIONS],
+    /// The drift detector over its predict-then-update outcomes (`online_forget = "ddm"`).
+    drift: Drift,
+}
+
+/// A drift detector over one predator's predict-then-update outcomes (DDM: Gama, Medas,
+/// Castillo, Rodrigues 2004): the error rate p since the predator's model was last reset and
+/// its deviation s = √(p(1 − p)/n); once n ≥ [`Drift::MIN_MOVES`], the lowest p + s so far is
+/// kept, and a drift is when p + s exceeds that lowest p by three of its deviations.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct Drift {
+    n: u64,
+    errors: u64,
+    /// (p, s) where p + s was lowest.
+    lowest: Option<(f64, f64)>,
+}
+
+impl Drift {
+    const MIN_MOVES: u64 = 30;
+
+    /// Count one outcome; whether it completes a drift.
+    fn push(&mut self, hit: bool) -> bool {
+        self.n += 1;
+        self.errors += u64::from(!hit);
+        if self.n < Drift::MIN_MOVES {
+            return false;
+        }
+        let n = self.n as f64;
+        let p = self.errors as f64 / n;
+        // a run of hits would give s = 0, and one miss a drift: p is kept off 0 and 1 by 1/n
+        let q = p.clamp(1.0 / n, 1.0 - 1.0 / n);
+        let s = (q * (1.0 - q) / n).sqrt();
+        match self.lowest {
+            Some((pm, sm)) if p + s > pm + 3.0 * sm => true,
+            Some((pm, sm)) if p + s >= pm + sm => false,
+            _ => {
+                self.lowest = Some((p, s));
+                false
+            }
+        }
+    }
 }
 
 /// Which part of the online model answered a prediction.
@@ -141,6 +181,8 @@ impl Part {
 pub struct OnlineCounters {
     /// Observed predator moves learned.
     pub updates: u64,
+    /// Predator models reset by the drift detector.
+    pub resets: u64,
 }
 
 /// A navigator's online model of the predators, one part per predator.
@@ -153,6 +195,7 @@ pub struct OnlineModel {
     /// The key ranges of each table level: the whole state first.
     levels: Vec<Vec<(usize, usize)>>,
     opponents: Vec<Opponent>,
+    forget: OnlineForget,
     pub counters: OnlineCounters,
 }
 
@@ -171,7 +214,50 @@ impl OnlineModel {
             state_len: layout.len(),
             levels: levels(layout),
             opponents: Vec::new(),
+            forget: OnlineForget::None,
             counters: OnlineCounters::default(),
+        }
+    }
+
+    /// The same model, forgetting a predator that changed as `forget` says.
+    pub fn with_forget(mut self, forget: OnlineForget) -> OnlineModel {
+        self.forget = forget;
+        self
+    }
+
+    /// The outcome of predicting predator `opponent`'s observed move, before learning it
+    /// (predict, then update): with `online_forget = "ddm"`, a drift resets what the model
+    /// has of the predator, which then learns anew from this move on. Whether it was reset.
+    pub fn track(&mut self, opponent: usize, hit: bool) -> bool {
+        if self.forget != OnlineForget::Ddm {
+            return false;
+        }
+        let Some(o) = self.opponents.get_mut(opponent) else {
+            return false;
+        };
+        if !o.drift.push(hit) {
+            return false;
+        }
+        self.opponents[opponent] = self.fresh();
+        self.counters.resets += 1;
+        true
+    }
+
+    /// What the model has of a predator it has not seen.
+    fn fresh(&self) -> Opponent {
+        let params = FalconParams {
+            vigilance: [self.vigilance, 1.0, 0.0],
+            ..FalconParams::default()
+        };
+        Opponent {
+            table: BTreeMap::new(),
+            backoff: match self.fallback {
+                OnlineFallback::Aram => Vec::new(),
+                OnlineFallback::Backoff => vec![BTreeMap::new(); self.levels.len() - 1],
+            },
+            fallback: Falcon::new(self.state_len, params),
+            prior: [0.0; ACTIONS],
+            drift: Drift::default(),
         }
     }
 
@@ -184,19 +270,8 @@ impl OnlineModel {
             return;
         }
         while self.opponents.len() <= opponent {
-            let params = FalconParams {
-                vigilance: [self.vigilance, 1.0, 0.0],
-                ..FalconParams::default()
-            };
-            self.opponents.push(Opponent {
-                table: BTreeMap::new(),
-                backoff: match self.fallback {
-                    OnlineFallback::Aram => Vec::new(),
-                    OnlineFallback::Backoff => vec![BTreeMap::new(); self.levels.len() - 1],
-                },
-                fallback: Falcon::new(self.state_len, params),
-                prior: [0.0; ACTIONS],
-            });
+            let o = self.fresh();
+            self.opponents.push(o);
         }
         let decay = self.decay;
         let count = |counts: &mut [f64; ACTIONS]| {
@@ -386,5 +461,39 @@ mod tests {
         m.learn(0, &[0.5; 7], Action::LEFT, true);
         assert_eq!(m.counters.updates, 0);
         assert_eq!(m.predict(0, &[0.5; 7], ActionSet::ALL), None);
+    }
+
+    /// A predator that answers 40 views one way, again and again, then the other way: the
+    /// drift detector resets its model soon after the change (and never before it), after
+    /// which the new answers are learnt; without forgetting, the old answers linger.
+    #[test]
+    fn a_predator_that_changes_is_forgotten_and_learnt_anew() {
+        let run = |forget: OnlineForget| {
+            let mut m = OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram)
+                .with_forget(forget);
+            let mut reset_at = Vec::new();
+            let mut hits_late = 0;
+            for t in 0..4000usize {
+                let k = t % 40;
+                let a = if t < 2000 { Action::LEFT } else { Action::RIGHT };
+                let hit = m.predict(0, &state(k), ActionSet::ALL) == Some(a);
+                if m.track(0, hit) {
+                    reset_at.push(t);
+                }
+                if t >= 3000 {
+                    hits_late += hit as usize;
+                }
+                m.learn(0, &state(k), a, true);
+            }
+            (reset_at, hits_late, m.counters.resets)
+        };
+        let (at, late, resets) = run(OnlineForget::Ddm);
+        assert_eq!(at.len(), 1, "resets at {at:?}");
+        assert!((2000..2100).contains(&at[0]), "reset at {}", at[0]);
+        assert_eq!((late, resets), (1000, 1));
+        // plain counts (decay 1) never forget 2000 LEFTs in 2000 RIGHTs
+        let (at, late, _) = run(OnlineForget::None);
+        assert!(at.is_empty());
+        assert_eq!(late, 0);
     }
 }

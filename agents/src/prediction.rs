@@ -238,6 +238,7 @@ impl Predictor {
                 spec.online_vigilance,
                 spec.online_fallback,
             )
+            .with_forget(spec.online_forget)
         });
         let n = models.len() + online.is_some() as usize;
         Predictor {
@@ -357,6 +358,7 @@ impl Predictor {
                 let hit = online.predict(o, &m.view.state, m.view.valid) == Some(m.action);
                 self.counters.online_checked += 1;
                 self.counters.online_hits += hit as u64;
+                online.track(o, hit);
                 // a prediction is asked for when a navigator is within the radius and moves
                 // one cell: the predator's view then has a navigator within radius + 1
                 let near = m.nearest_navigator.is_some_and(|d| d <= self.radius + 1);

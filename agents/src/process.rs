@@ -176,6 +176,7 @@ fn accuracy_report(p: &Predictor) -> messages::Report {
         online_part_hit: c.online_parts.iter().map(|x| x.1).collect(),
         taught_moves: c.taught_moves,
         taught_refused: c.taught_refused,
+        online_resets: p.online().map_or(0, |o| o.counters.resets),
         ..messages::Report::default()
     }
 }

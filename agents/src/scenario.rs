@@ -168,6 +168,7 @@ impl NavigatorSpec {
         if !self.prediction.online {
             self.prediction.online_decay = d.prediction.online_decay;
             self.prediction.online_fallback = d.prediction.online_fallback;
+            self.prediction.online_forget = d.prediction.online_forget;
             // the `table` candidate's ART has the online model's vigilance
             if !named(&|m| m == ModelName::Table) {
                 self.prediction.online_vigilance = d.prediction.online_vigilance;
@@ -323,6 +324,19 @@ pub enum OnlineFallback {
     Backoff,
 }
 
+/// Whether the online model forgets a predator that changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnlineForget {
+    /// Never: decayed table counts are all that follows a change.
+    #[default]
+    None,
+    /// A drift detector (DDM) over each predator's predict-then-update outcomes: when the
+    /// error rate since the predator's model was last reset rises well above its lowest
+    /// level, the model of that predator is reset and learns anew.
+    Ddm,
+}
+
 /// How a candidate models the several predators.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -387,6 +401,8 @@ pub struct PredictionSpec {
     pub online_vigilance: f64,
     /// What the online model answers for an unseen state.
     pub online_fallback: OnlineFallback,
+    /// Whether the online model forgets a predator that changed.
+    pub online_forget: OnlineForget,
     /// How a teacher chooses its model for a student's prediction.
     pub teacher_choice: TeacherChoice,
     /// A teacher's predictions for a student after its own mission ended: scored or dropped.
@@ -414,6 +430,7 @@ impl Default for PredictionSpec {
             online_decay: 0.5,
             online_vigilance: 0.95,
             online_fallback: OnlineFallback::Aram,
+            online_forget: OnlineForget::None,
             teacher_choice: TeacherChoice::Explore,
             after_end: AfterEnd::Score,
             teach_models: false,

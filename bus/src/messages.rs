@@ -193,6 +193,8 @@ pub struct Report {
     /// (`teach_models`), and those refused (a body that is not a predator, an invalid move).
     pub taught_moves: u64,
     pub taught_refused: u64,
+    /// Predator models the online model's drift detector reset (`online_forget = "ddm"`).
+    pub online_resets: u64,
 }
 
 /// Student → teacher: "what would you do in my state?"

@@ -139,6 +139,7 @@ proptest! {
             last_snapshot: done.then_some(snap),
             taught_moves: n / 79,
             taught_refused: n / 83,
+            online_resets: n / 89,
         });
         round_trip(h, Status {
             role,

@@ -231,6 +231,7 @@ pub fn write_run_outputs(
                 "moves_checked": rep.map(|x| x.moves_checked),
                 "moves_hit": rep.map(|x| x.moves_hit),
                 "taught_moves": rep.map(|x| x.taught_moves),
+                "online_resets": rep.map(|x| x.online_resets),
                 "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
             })
         })
