@@ -278,20 +278,12 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
     // the scripted chase predators turn towards the nearest navigator: easy to learn
     let acc = l["prediction_accuracy"].as_f64().unwrap();
     assert!(acc > 50.0, "online accuracy {acc} %");
-    let served: u64 = l["agents"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|a| a["demos_served"].as_u64())
-        .sum();
-    assert!(served > 0, "no teacher answered with its online model");
-    let taught: u64 = l["agents"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|a| a["taught_moves"].as_u64())
-        .sum();
-    assert!(taught > 0, "no demonstration taught a student's model");
+    let total = |key: &str| -> u64 {
+        let agents = l["agents"].as_array().unwrap();
+        agents.iter().filter_map(|a| a[key].as_u64()).sum()
+    };
+    assert!(total("demos_served") > 0, "no teacher answered with its online model");
+    assert!(total("taught_moves") > 0, "no demonstration taught a student's model");
 }
 
 #[test]

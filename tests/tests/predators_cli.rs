@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 
 use memas_tests::{memas, memas_ok, scratch, summary};
 
-fn train(out: &Path) -> std::process::Output {
-    memas_ok(&[
+/// `memas train-predators` of the small seeded set into `out`, with `extra` flags.
+fn train_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
         "train-predators",
         "--seed",
         "3",
@@ -18,7 +19,13 @@ fn train(out: &Path) -> std::process::Output {
         "--in-process",
         "--out",
         out.to_str().unwrap(),
-    ])
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+fn train(out: &Path) -> std::process::Output {
+    memas_ok(&train_args(out, &[]))
 }
 
 /// A small predator set (in-process, seeded), made for each test of this file.
@@ -66,20 +73,7 @@ fn train_predators_writes_checkpoints_and_opponent_data() {
     // another recipe into the same folder is refused, naming the folder and what differs,
     // and nothing in it changes (runs made against these predators would be mixed)
     let before = std::fs::read(p.join("predator-0.ckpt")).unwrap();
-    let o = memas(&[
-        "train-predators",
-        "--seed",
-        "3",
-        "--missions",
-        "60",
-        "--record-missions",
-        "20",
-        "--in-process",
-        "--set",
-        "field.stream=\"missions\"",
-        "--out",
-        p.to_str().unwrap(),
-    ]);
+    let o = memas(&train_args(&p, &["--set", "field.stream=\"missions\""]));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains(&p.display().to_string()), "{err}");
