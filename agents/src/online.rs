@@ -475,7 +475,11 @@ mod tests {
             let mut hits_late = 0;
             for t in 0..4000usize {
                 let k = t % 40;
-                let a = if t < 2000 { Action::LEFT } else { Action::RIGHT };
+                let a = if t < 2000 {
+                    Action::LEFT
+                } else {
+                    Action::RIGHT
+                };
                 let hit = m.predict(0, &state(k), ActionSet::ALL) == Some(a);
                 if m.track(0, hit) {
                     reset_at.push(t);

@@ -472,7 +472,10 @@ impl Predictor {
         let moved = snap.with_move(subject, demo);
         for &(body, a) in moves {
             let body = body as usize;
-            let ok = snap.bodies.get(body).is_some_and(|b| b.role == Role::Predator);
+            let ok = snap
+                .bodies
+                .get(body)
+                .is_some_and(|b| b.role == Role::Predator);
             let view = ok.then(|| moved.phase_view(body, &self.layout));
             match (view, Action::new(a)) {
                 (Some(v), Some(a)) if v.valid.contains(a) => {
@@ -961,7 +964,11 @@ mod tests {
                 let f = p.filter(&s_now, 0, ActionSet::ALL, asker).unwrap();
                 // the student goes left; the predator steps front (as predicted), then left
                 p.commit(f, asker, Action::LEFT);
-                let pred = if step == 0 { Action::FRONT } else { Action::LEFT };
+                let pred = if step == 0 {
+                    Action::FRONT
+                } else {
+                    Action::LEFT
+                };
                 let s_next = after(&s_now, Action::LEFT, pred);
                 next.push((step + 1, s_next.clone()));
                 s_now = s_next;
@@ -1012,7 +1019,10 @@ mod tests {
     #[test]
     fn a_greedy_teacher_predicts_for_students_with_its_most_confident_model() {
         let models = || -> Vec<Box<dyn OpponentModel>> {
-            vec![Box::new(Fixed(Action::FRONT)), Box::new(Fixed(Action::LEFT))]
+            vec![
+                Box::new(Fixed(Action::FRONT)),
+                Box::new(Fixed(Action::LEFT)),
+            ]
         };
         let s = snap();
         let chosen = |choice: TeacherChoice| {
@@ -1050,11 +1060,18 @@ mod tests {
         };
         let mut p = Predictor::new(0, 1, &spec, Vec::new(), Duration::ZERO);
         let s = snap();
-        let view = s.with_move(0, Action::LEFT).phase_view(1, &StateLayout::adapted());
+        let view = s
+            .with_move(0, Action::LEFT)
+            .phase_view(1, &StateLayout::adapted());
         let online = |p: &Predictor| p.online().unwrap().predict(0, &view.state, view.valid);
         assert_eq!(online(&p), None, "nothing learnt yet");
         let front = Action::FRONT.index() as u8;
-        p.learn_taught(&s, 0, Action::LEFT, &[(1, front), (0, front), (1, 9), (7, front)]);
+        p.learn_taught(
+            &s,
+            0,
+            Action::LEFT,
+            &[(1, front), (0, front), (1, 9), (7, front)],
+        );
         assert_eq!((p.counters.taught_moves, p.counters.taught_refused), (1, 3));
         assert_eq!(online(&p), Some(Action::FRONT));
     }

@@ -263,7 +263,8 @@ pub enum Body {
     Hello(Hello),
     Obs(Obs),
     Act(Act),
-    Report(Report),
+    /// Boxed: a report is far larger than the other bodies (the encoding is the same).
+    Report(Box<Report>),
     DemoRequest(DemoRequest),
     Demo(Demo),
     Control(Control),
@@ -316,7 +317,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<(crate::codec::Header, Body), crate::c
         Kind::Hello => Body::Hello(decode(bytes)?.1),
         Kind::Obs => Body::Obs(decode(bytes)?.1),
         Kind::Act => Body::Act(decode(bytes)?.1),
-        Kind::Report => Body::Report(decode(bytes)?.1),
+        Kind::Report => Body::Report(Box::new(decode(bytes)?.1)),
         Kind::DemoRequest => Body::DemoRequest(decode(bytes)?.1),
         Kind::Demo => Body::Demo(decode(bytes)?.1),
         Kind::Control => Body::Control(decode(bytes)?.1),

@@ -221,7 +221,10 @@ mod tests {
             predicted: vec![(u32::MAX, 4); crate::messages::MAX_TAUGHT_MOVES],
         };
         let d = crate::codec::encode(&h, &demo).unwrap().len();
-        assert!(d <= Topic::Demo(0).qos(4096).initial_slice, "demo of {d} bytes");
+        assert!(
+            d <= Topic::Demo(0).qos(4096).initial_slice,
+            "demo of {d} bytes"
+        );
         let r = crate::codec::encode(&h, &report).unwrap().len();
         let s = crate::codec::encode(&h, &status).unwrap().len();
         assert!(

@@ -142,7 +142,10 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
                      longer match it. Use another folder, or remove this one to retrain{}",
                     dir.display(),
                     recipe_difference(&v, &train, &record),
-                    if v["recipe"].as_str().is_some_and(|t| !t.contains("stream =")) {
+                    if v["recipe"]
+                        .as_str()
+                        .is_some_and(|t| !t.contains("stream ="))
+                    {
                         "; a set made before the predators had streams of their own is \
                          reused with --set field.stream=\\\"missions\\\""
                     } else {
@@ -210,7 +213,10 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
 
 /// What differs between a stored set's summary and the recipe's scenarios, for the message.
 fn recipe_difference(stored: &Value, train: &Scenario, record: &Scenario) -> String {
-    let Some((t, rec)) = stored["recipe"].as_str().and_then(|r| r.split_once("\n---\n")) else {
+    let Some((t, rec)) = stored["recipe"]
+        .as_str()
+        .and_then(|r| r.split_once("\n---\n"))
+    else {
         return "its summary.json has no recipe".into();
     };
     let lines = |a: &str, b: &Scenario| -> Vec<String> {

@@ -282,8 +282,14 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
         let agents = l["agents"].as_array().unwrap();
         agents.iter().filter_map(|a| a[key].as_u64()).sum()
     };
-    assert!(total("demos_served") > 0, "no teacher answered with its online model");
-    assert!(total("taught_moves") > 0, "no demonstration taught a student's model");
+    assert!(
+        total("demos_served") > 0,
+        "no teacher answered with its online model"
+    );
+    assert!(
+        total("taught_moves") > 0,
+        "no demonstration taught a student's model"
+    );
 }
 
 #[test]

@@ -89,8 +89,14 @@ fn a_predator_set_never_trains_or_records_on_the_evaluations_missions() {
     let p = predators("streams");
     let s = summary(&p);
     let recipe = s["recipe"].as_str().unwrap();
-    assert!(recipe.contains("stream = \"predator-set/train\""), "{recipe}");
-    assert!(recipe.contains("stream = \"predator-set/record\""), "{recipe}");
+    assert!(
+        recipe.contains("stream = \"predator-set/train\""),
+        "{recipe}"
+    );
+    assert!(
+        recipe.contains("stream = \"predator-set/record\""),
+        "{recipe}"
+    );
     let out = scratch("streams-eval");
     let first = |dir: &Path, stream: Option<&str>| {
         let d = dir.to_str().unwrap();
@@ -158,7 +164,11 @@ fn demonstration_learning_with_partitioned_models_is_the_same_in_and_across_proc
     for (k, a) in agents[..3].iter().enumerate() {
         let n = |key: &str| a[key].as_u64().unwrap();
         let unscored = n("predictions") - n("prediction_hits") - n("prediction_misses");
-        assert!(unscored <= 60, "navigator {k}: {unscored} of {} unscored", n("predictions"));
+        assert!(
+            unscored <= 60,
+            "navigator {k}: {unscored} of {} unscored",
+            n("predictions")
+        );
     }
     // every navigator trained its own models and reports one confidence per model
     for (k, want) in [2usize, 3, 3].into_iter().enumerate() {
