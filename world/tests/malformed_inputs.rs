@@ -98,11 +98,17 @@ fn shorter_than_the_header() {
 
 #[test]
 fn length_larger_than_the_input() {
-    // a report whose last field, a Vec, has a length prefix promising more than the frame holds
-    let report = messages::Report::default();
-    let mut f = encode(&Header::new(RUN, 0, Kind::Report as u16, 0, 0), &report).unwrap();
-    let n = f.len();
-    f[n - 8..].copy_from_slice(&1_000_000u64.to_le_bytes());
+    // a report whose Vec `online_part_hit` has a length prefix promising more than the frame
+    // holds; the prefix is found where an empty and a one-entry Vec encode differently
+    let h = Header::new(RUN, 0, Kind::Report as u16, 0, 0);
+    let mut f = encode(&h, &messages::Report::default()).unwrap();
+    let one = messages::Report {
+        online_part_hit: vec![0],
+        ..messages::Report::default()
+    };
+    let g = encode(&h, &one).unwrap();
+    let at = f.iter().zip(&g).position(|(a, b)| a != b).unwrap();
+    f[at..at + 8].copy_from_slice(&1_000_000u64.to_le_bytes());
     rejected_on(Topic::Reports, &f, "body");
 }
 
