@@ -263,8 +263,10 @@ fn online_opponent_models_give_the_same_digest_multi_process_and_in_process() {
         &[
             &["--missions", "400", "--seed", "3"],
             memas_tests::ONLINE_ALONE,
-            // the teachers' demonstrations also teach the students' online models
+            // the teachers' demonstrations also teach the students' online models, and a drift
+            // detector watches each predator
             &["--set", "navigator.prediction.teach_models=true"],
+            &["--set", "navigator.prediction.online_forget=ddm"],
         ]
         .concat(),
     );

@@ -133,6 +133,12 @@ fn demonstration_learning_with_partitioned_models_is_the_same_in_and_across_proc
             "navigator.prediction.enabled=true",
             "--set",
             r#"navigator.prediction.models=[["L1","L2"],["M1","M2","mlp"],["H1","H2","actual"]]"#,
+            // the other ways of this change: one network with the predator's index, and a
+            // teacher that predicts for its students with its most confident model
+            "--set",
+            "navigator.prediction.opponents=indexed",
+            "--set",
+            "navigator.prediction.teacher_choice=greedy",
         ]
         .map(String::from),
     );
