@@ -80,11 +80,14 @@ pub struct FalconModel {
 }
 
 impl FalconModel {
+    /// Trained on the instances of `data` whose state has `state_len` entries (the others
+    /// cannot be the predators' views of this layout, and are left out).
     pub fn train(
         name: &str,
         vigilance: [f64; 3],
         data: &[Instance],
         readout: Readout,
+        state_len: usize,
     ) -> FalconModel {
         let params = FalconParams {
             vigilance: match readout {
@@ -95,12 +98,8 @@ impl FalconModel {
             },
             ..FalconParams::default()
         };
-        // the predator's view, with its index appended when the candidate is `indexed`
-        let len = data
-            .first()
-            .map_or(StateLayout::adapted().len(), |d| d.state.len());
-        let mut falcon = Falcon::new(len, params);
-        for d in data {
+        let mut falcon = Falcon::new(state_len, params);
+        for d in data.iter().filter(|d| d.state.len() == state_len) {
             if let Some(a) = Action::new(d.action) {
                 falcon.learn(&d.state, a, d.q);
             }
@@ -318,8 +317,23 @@ impl Training<'_> {
         k: usize,
         index: usize,
     ) -> Box<dyn OpponentModel> {
+        self.one_of(name, data, k, index, StateLayout::adapted().len())
+    }
+
+    /// [`Training::one`] for FALCON inputs of `state_len` entries (the view, and the
+    /// predator's index when `indexed`).
+    fn one_of(
+        &self,
+        name: ModelName,
+        data: &[Instance],
+        k: usize,
+        index: usize,
+        state_len: usize,
+    ) -> Box<dyn OpponentModel> {
         match name {
-            ModelName::Falcon(n, v) => Box::new(FalconModel::train(n, v, data, self.readout)),
+            ModelName::Falcon(n, v) => {
+                Box::new(FalconModel::train(n, v, data, self.readout, state_len))
+            }
             ModelName::Mlp => {
                 // the pooled candidate keeps the stream it always had
                 let s = if k == 0 {
@@ -370,7 +384,13 @@ pub fn build_models(
                     })
                     .collect();
                 Box::new(Indexed {
-                    model: t.one(name, &data, 0, index),
+                    model: t.one_of(
+                        name,
+                        &data,
+                        0,
+                        index,
+                        StateLayout::adapted().len() + predators,
+                    ),
                     predators,
                 })
             }

@@ -142,6 +142,15 @@ pub struct PredictorState {
     counters: PredictionCounters,
     model_moves: Vec<(u64, u64)>,
     online: Option<OnlineModel>,
+    taught: Vec<Taught>,
+}
+
+/// A predator move a teacher's demonstration taught, waiting for the agent's next step.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Taught {
+    opponent: usize,
+    state: Vec<f64>,
+    action: Action,
 }
 
 /// One agent's behaviour prediction state: its models, their confidences, `eps_model`.
@@ -167,6 +176,8 @@ pub struct Predictor {
     index: usize,
     rng: StreamRng,
     pending: Vec<Pending>,
+    /// Moves taught by demonstrations since the agent's last step, learnt at its next.
+    taught: Vec<Taught>,
     /// (mission, step) of the agent's own current observation.
     now: (u64, u32),
     layout: StateLayout,
@@ -188,6 +199,7 @@ impl Predictor {
             counters: self.counters,
             model_moves: self.model_moves.clone(),
             online: self.online.clone(),
+            taught: self.taught.clone(),
         }
     }
 
@@ -218,6 +230,7 @@ impl Predictor {
         self.counters.train = train;
         self.model_moves = s.model_moves;
         self.online = s.online;
+        self.taught = s.taught;
         Ok(())
     }
 
@@ -257,6 +270,7 @@ impl Predictor {
             index,
             rng: stream(seed, "navigator", index as u64, "model-choice"),
             pending: Vec::new(),
+            taught: Vec::new(),
             now: (0, 0),
             layout,
             teacher_choice: spec.teacher_choice,
@@ -352,6 +366,11 @@ impl Predictor {
             }
         }
         if let Some(online) = self.online.as_mut() {
+            // the moves demonstrations taught since the last step, in the order they came
+            // (a student gets one demonstration per step)
+            for t in std::mem::take(&mut self.taught) {
+                online.learn(t.opponent, &t.state, t.action, true);
+            }
             let first = first_predator(snap);
             for m in &moves {
                 let o = m.body - first;
@@ -453,8 +472,10 @@ impl Predictor {
 
     /// A teacher's demonstration of `demo` for body `subject` of `snap` came with its model's
     /// predicted moves of the detected predators (`teach_models`): the online model learns
-    /// each on the predator's view after the demonstrated move, as if observed. A body that
-    /// is not a predator, or a move its view does not allow, is refused and counted.
+    /// each on the predator's view after the demonstrated move, as if observed, at this
+    /// agent's next step — so that what it answers its own students within this step never
+    /// depends on when the demonstration came. A body that is not a predator, or a move its
+    /// view does not allow, is refused and counted.
     pub fn learn_taught(
         &mut self,
         snap: &Snapshot,
@@ -462,10 +483,7 @@ impl Predictor {
         demo: Action,
         moves: &[(u32, u8)],
     ) {
-        let Some(online) = self.online.as_mut() else {
-            return;
-        };
-        if subject >= snap.bodies.len() {
+        if self.online.is_none() || subject >= snap.bodies.len() {
             return;
         }
         let first = first_predator(snap);
@@ -479,7 +497,11 @@ impl Predictor {
             let view = ok.then(|| moved.phase_view(body, &self.layout));
             match (view, Action::new(a)) {
                 (Some(v), Some(a)) if v.valid.contains(a) => {
-                    online.learn(body - first, &v.state, a, true);
+                    self.taught.push(Taught {
+                        opponent: body - first,
+                        state: v.state,
+                        action: a,
+                    });
                     self.counters.taught_moves += 1;
                 }
                 _ => self.counters.taught_refused += 1,
@@ -1073,6 +1095,9 @@ mod tests {
             &[(1, front), (0, front), (1, 9), (7, front)],
         );
         assert_eq!((p.counters.taught_moves, p.counters.taught_refused), (1, 3));
+        // learnt at the agent's next step, not when the demonstration came
+        assert_eq!(online(&p), None, "nothing learnt within the step");
+        p.begin_step(&s, 1, 0);
         assert_eq!(online(&p), Some(Action::FRONT));
     }
 }

@@ -428,10 +428,15 @@ impl AgentNode {
                 peak_rss_kib,
                 last_step: self.at.map_or(0, |(_, step)| step),
                 // the outcome of a demonstrated last move, for a teacher whose mission ended
+                // (when the field is small enough: decided by the field alone)
                 last_snapshot: self
                     .at
                     .filter(|&(m, step)| step > 0 && self.last_asked == Some((m, step - 1)))
-                    .and(self.snapshot.clone()),
+                    .and(self.snapshot.clone())
+                    .filter(|s| {
+                        frame(self.header(Kind::Report, mission, 0), s).len()
+                            <= memas_bus::codec::HEADER_LEN + messages::MAX_REPORT_SNAPSHOT
+                    }),
                 ..n.predictor
                     .as_ref()
                     .map_or_else(Default::default, accuracy_report)
@@ -444,17 +449,10 @@ impl AgentNode {
                 ..messages::Report::default()
             },
         };
-        let mut bytes = frame(self.header(Kind::Report, mission, 0), &body);
-        if bytes.len() > Topic::Reports.qos(self.agents).initial_slice {
-            // a field too large for the report's slice: the teacher goes without the outcome
-            // (and drops those predictions unscored)
-            let body = messages::Report {
-                last_snapshot: None,
-                ..body
-            };
-            bytes = frame(self.header(Kind::Report, mission, 0), &body);
-        }
-        out.send(Topic::Reports, bytes);
+        out.send(
+            Topic::Reports,
+            frame(self.header(Kind::Report, mission, 0), &body),
+        );
     }
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {

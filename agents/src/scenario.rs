@@ -140,12 +140,13 @@ impl NavigatorSpec {
             self.prediction.score = d.prediction.score;
         }
         // how a teacher predicts for its students: only teachers that predict have students
-        if no_models || !self.prediction.enabled || self.social != Social::Memas {
+        // (MeMAS and Advice Exchange both ask)
+        if no_models || !self.prediction.enabled || !self.social.asks() {
             self.prediction.teacher_choice = d.prediction.teacher_choice;
             self.prediction.after_end = d.prediction.after_end;
         }
         // only an online model learns from what it is taught
-        if !self.prediction.enabled || !self.prediction.online || self.social != Social::Memas {
+        if !self.prediction.enabled || !self.prediction.online || !self.social.asks() {
             self.prediction.teach_models = d.prediction.teach_models;
         }
         // how candidates are trained on D matters only where one is; the readout only for

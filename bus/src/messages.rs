@@ -221,6 +221,12 @@ pub struct Demo {
     pub predicted: Vec<(u32, u8)>,
 }
 
+/// A report carries its navigator's last snapshot only when the snapshot's body encodes in at
+/// most this many bytes: the largest report without it stays within the report's fixed
+/// slice with this much to spare (checked in `topic.rs`), and whether a snapshot goes with
+/// a report depends on the field alone, never on how many frames were rejected.
+pub const MAX_REPORT_SNAPSHOT: usize = 768;
+
 /// At most this many taught moves go with a demonstration (its slice is fixed).
 pub const MAX_TAUGHT_MOVES: usize = 16;
 

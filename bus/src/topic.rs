@@ -227,6 +227,8 @@ mod tests {
         );
         let r = crate::codec::encode(&h, &report).unwrap().len();
         let s = crate::codec::encode(&h, &status).unwrap().len();
+        // and with the largest snapshot a report may carry (its Option tag and body)
+        let r = r + 1 + crate::messages::MAX_REPORT_SNAPSHOT;
         assert!(
             r <= Topic::Reports.qos(4096).initial_slice,
             "report of {r} bytes"

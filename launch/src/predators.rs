@@ -219,11 +219,15 @@ fn recipe_difference(stored: &Value, train: &Scenario, record: &Scenario) -> Str
     else {
         return "its summary.json has no recipe".into();
     };
+    // the settings whose value differs; keys added since the set was made are left out
+    // (they take their defaults), but for the streams, which the hint below names
     let lines = |a: &str, b: &Scenario| -> Vec<String> {
         let old: Vec<&str> = a.lines().collect();
+        let key = |l: &str| l.split_once(" = ").map(|(k, _)| k.trim().to_string());
+        let known = |l: &str| key(l).is_some_and(|k| old.iter().any(|o| key(o) == Some(k.clone())));
         let new = b.to_toml();
         new.lines()
-            .filter(|l| !old.contains(l) && !l.starts_with('['))
+            .filter(|l| !old.contains(l) && !l.starts_with('[') && known(l))
             .map(|l| l.trim().to_string())
             .collect()
     };
