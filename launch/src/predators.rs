@@ -128,24 +128,20 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     let recipe = format!("{}\n---\n{}", train.to_toml(), record.to_toml());
     if let Ok(done) = std::fs::read(dir.join("summary.json")) {
         if let Ok(v) = serde_json::from_slice::<Value>(&done) {
-            let same = v["recipe"]
-                .as_str()
-                .and_then(|r| r.split_once("\n---\n"))
-                .is_some_and(|(t, rec)| {
-                    crate::scenario::same_scenario(t, &train)
-                        && crate::scenario::same_scenario(rec, &record)
-                });
+            // the stored training and recording scenarios
+            let stored = v["recipe"].as_str().and_then(|r| r.split_once("\n---\n"));
+            let same = stored.is_some_and(|(t, rec)| {
+                crate::scenario::same_scenario(t, &train)
+                    && crate::scenario::same_scenario(rec, &record)
+            });
             if !same {
                 // runs finished against these predators would be mixed with new ones
                 return Err(Failure::Config(format!(
                     "{}: holds a predator set of another recipe ({}); its runs would no \
                      longer match it. Use another folder, or remove this one to retrain{}",
                     dir.display(),
-                    recipe_difference(&v, &train, &record),
-                    if v["recipe"]
-                        .as_str()
-                        .is_some_and(|t| !t.contains("stream ="))
-                    {
+                    recipe_difference(stored, &train, &record),
+                    if stored.is_some_and(|(t, _)| !t.contains("stream =")) {
                         "; a set made before the predators had streams of their own is \
                          reused with --set field.stream=\\\"missions\\\""
                     } else {
@@ -154,7 +150,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
                 )));
             }
             let data = store::load_opponent_data(&set.data());
-            if same && crate::scenario::check_files(&record).is_ok() && data.is_ok() {
+            if crate::scenario::check_files(&record).is_ok() && data.is_ok() {
                 // D from before the predators were told apart: rebuilt from their own files
                 // (or recorded again below when they are gone)
                 let told_apart = data.is_ok_and(|d| !d.per_predator.is_empty())
@@ -211,12 +207,10 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     Ok(PredatorSet { summary, ..set })
 }
 
-/// What differs between a stored set's summary and the recipe's scenarios, for the message.
-fn recipe_difference(stored: &Value, train: &Scenario, record: &Scenario) -> String {
-    let Some((t, rec)) = stored["recipe"]
-        .as_str()
-        .and_then(|r| r.split_once("\n---\n"))
-    else {
+/// What differs between a stored set's training and recording scenarios and the recipe's,
+/// for the message.
+fn recipe_difference(stored: Option<(&str, &str)>, train: &Scenario, record: &Scenario) -> String {
+    let Some((t, rec)) = stored else {
         return "its summary.json has no recipe".into();
     };
     // the settings whose value differs; keys added since the set was made are left out
