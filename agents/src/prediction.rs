@@ -394,6 +394,17 @@ impl Predictor {
     /// Score prediction `p` on `snap`, the snapshot after its step, with `moves` the predators'
     /// moves into it: by the confidence score, and by the exact move.
     fn score(&mut self, p: &Pending, snap: &Snapshot, moves: &[ObservedMove]) {
+        let moved_as_predicted = snap
+            .bodies
+            .get(p.subject)
+            .is_some_and(|b| b.cell == p.destination);
+        // each predicted predator with the move it made, where that move is known
+        let checked: Vec<(&Predicted, Action)> = p
+            .predicted
+            .iter()
+            .filter(|_| moved_as_predicted)
+            .filter_map(|q| Some((q, moves.iter().find(|m| m.body == q.body)?.action)))
+            .collect();
         let outcomes: Vec<bool> = match self.score {
             PredictionScore::Cell => p
                 .predicted
@@ -404,6 +415,7 @@ impl Predictor {
                 .bodies
                 .get(p.subject)
                 .is_some_and(|b| b.ended != Some(Outcome::Captured))],
+            PredictionScore::Move => checked.iter().map(|(q, a)| q.action == Some(*a)).collect(),
         };
         for ok in outcomes {
             let c = &mut self.conf[p.model];
@@ -414,14 +426,7 @@ impl Predictor {
                 self.counters.misses += 1;
             }
         }
-        let moved_as_predicted = snap
-            .bodies
-            .get(p.subject)
-            .is_some_and(|b| b.cell == p.destination);
-        for q in p.predicted.iter().filter(|_| moved_as_predicted) {
-            let Some(a) = moves.iter().find(|m| m.body == q.body).map(|m| m.action) else {
-                continue;
-            };
+        for (q, a) in checked {
             let hit = q.action == Some(a);
             self.model_moves[p.model].0 += 1;
             self.model_moves[p.model].1 += hit as u64;
@@ -884,6 +889,37 @@ mod tests {
         let mut caught = s.clone();
         caught.bodies[0].ended = Some(Outcome::Captured);
         p.begin_step(&caught, 0, 2);
+        assert_eq!(p.confidences()[0], 0);
+        assert_eq!((p.counters.hits, p.counters.misses), (1, 1));
+    }
+
+    /// The `move` score: +1 when the predator made the predicted move, −1 when it made
+    /// another, nothing when the move cannot be checked (the navigator went elsewhere).
+    #[test]
+    fn the_move_score_follows_the_predators_move_and_skips_what_cannot_be_checked() {
+        let spec = PredictionSpec {
+            score: PredictionScore::Move,
+            ..spec()
+        };
+        let mut p = front_predictor(0, &spec);
+        let s = snap();
+        p.begin_step(&s, 0, 0);
+        let f = p.filter(&s, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::LEFT);
+        let s1 = after(&s, Action::LEFT, Action::FRONT); // as predicted
+        p.begin_step(&s1, 0, 1);
+        assert_eq!(p.confidences()[0], 1);
+        let f = p.filter(&s1, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::RIGHT);
+        // the predator turned left: the navigator lives (survival would score +1), a miss here
+        let s2 = after(&s1, Action::RIGHT, Action::LEFT);
+        p.begin_step(&s2, 0, 2);
+        assert_eq!(p.confidences()[0], 0);
+        assert_eq!((p.counters.hits, p.counters.misses), (1, 1));
+        // predicted for a move the navigator did not make: not scored
+        let f = p.filter(&s2, 0, ActionSet::ALL, Asker::Own).unwrap();
+        p.commit(f, Asker::Own, Action::RIGHT);
+        p.begin_step(&after(&s2, Action::LEFT, Action::FRONT), 0, 3);
         assert_eq!(p.confidences()[0], 0);
         assert_eq!((p.counters.hits, p.counters.misses), (1, 1));
     }

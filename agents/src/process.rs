@@ -884,6 +884,10 @@ impl Node for AgentNode {
         self.hello(out);
     }
 
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        self.reject(topic, reason);
+    }
+
     fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
         if let Err(e) = decode_header(bytes) {
             return self.reject(topic, e.reason());
@@ -983,7 +987,7 @@ pub fn main(role: &str) -> std::process::ExitCode {
         eprintln!("error: {role} {}: {msg}", args.index);
         std::process::ExitCode::from(1)
     };
-    let (sc, run_id) = match memas_bus::process::start(&args.common, load_scenario) {
+    let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
         Ok(x) => x,
         Err(e) => return fail(e),
     };
@@ -1015,6 +1019,7 @@ pub fn main(role: &str) -> std::process::ExitCode {
     match memas_bus::process::run_ipc(
         &mut node,
         &args.common,
+        key,
         sc.agents(),
         false,
         sc.runtime.loop_timing(),

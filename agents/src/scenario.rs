@@ -265,6 +265,12 @@ pub enum PredictionScore {
     /// candidate is right half the time, so every confidence sinks to −conf_limit and the
     /// model choice degenerates to the lowest index.
     Cell,
+    /// The predator made the predicted move (the exact-move hit of `prediction_accuracy`),
+    /// scored only where that move is known: the navigator moved as the prediction assumed
+    /// and the predator's move was reconstructed. A model right more often than not climbs;
+    /// one right less often sinks. Not in the paper or the spec (docs/readings.md, "The
+    /// confidence score").
+    Move,
 }
 
 /// How a FALCON candidate reads out the opponent's action.

@@ -17,14 +17,31 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::waitset::WaitSetRunResult;
 
+use crate::auth::RunKey;
 use crate::topic::Topic;
 use crate::transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};
+
+/// What a process is to a run's frames (crate::auth).
+#[derive(Debug, Clone)]
+pub enum Membership {
+    /// A process of the run: it tags every frame it publishes with the run key and hears only
+    /// frames whose tag verifies.
+    Member(RunKey),
+    /// An inspector (`memas ps`, `top`, a test following a run): it reads the latest frames of
+    /// services ([`IpcTransport::watch`]) and cannot publish.
+    Observer,
+}
 
 type PubSub =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, [u8], ()>;
 type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
-/// A lazily opened publisher with the notifier of its paired event service.
-type Sender = (Publisher<ipc::Service, [u8], ()>, Notifier<ipc::Service>);
+/// A lazily opened publisher with the notifier of its paired event service and the service's
+/// name (under every tag).
+type Sender = (
+    Publisher<ipc::Service, [u8], ()>,
+    Notifier<ipc::Service>,
+    String,
+);
 type Receiver = Subscriber<ipc::Service, [u8], ()>;
 
 fn ipc_err(what: &str, e: impl std::fmt::Debug) -> BusError {
@@ -152,6 +169,9 @@ pub struct IpcTransport {
     /// opened only with the same, so a process of another run cannot join this one's
     /// services even with its prefix.
     attributes: AttributeVerifier,
+    membership: Membership,
+    /// A frame and its tag, assembled before a send.
+    wire: Vec<u8>,
 }
 
 /// The attribute keys of a run's services.
@@ -189,7 +209,10 @@ impl Latest {
     pub fn poll(&mut self) -> &HashMap<Topic, Vec<u8>> {
         for (t, _, s) in &self.subs {
             while let Ok(Some(sample)) = s.receive() {
-                self.latest.insert(*t, sample.payload().to_vec());
+                // unchecked: an inspector holds no key (docs/reliability.md)
+                if let Some((frame, _tag)) = crate::auth::split(sample.payload()) {
+                    self.latest.insert(*t, frame.to_vec());
+                }
             }
         }
         &self.latest
@@ -209,6 +232,7 @@ impl IpcTransport {
         label: &str,
         agents: usize,
         timing: LoopTiming,
+        membership: Membership,
     ) -> Result<Self, BusError> {
         let attributes = run_attributes(run_id)?;
         let name = NodeName::new(label).map_err(|e| ipc_err("node name", e))?;
@@ -225,6 +249,8 @@ impl IpcTransport {
             services: HashMap::new(),
             pubs: HashMap::new(),
             attributes,
+            membership,
+            wire: Vec::new(),
         })
     }
 
@@ -321,19 +347,30 @@ impl IpcTransport {
                 .notifier_builder()
                 .create()
                 .map_err(|e| ipc_err("notifier", e))?;
-            self.pubs.insert(t, (p, n));
+            self.pubs.insert(t, (p, n, t.name()));
         }
         Ok(())
     }
 
+    /// Publish `frame` on `t` with its tag; returns the number of subscribers reached.
     fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+        let Membership::Member(key) = &self.membership else {
+            return Err(BusError::Config(format!(
+                "an inspector publishes nothing (on {})",
+                t.name()
+            )));
+        };
+        let key = key.clone();
         self.open_publisher(t)?;
-        let (p, n) = &self.pubs[&t];
+        let (p, n, name) = &self.pubs[&t];
+        self.wire.clear();
+        self.wire.extend_from_slice(frame);
+        self.wire.extend_from_slice(&key.tag(name, frame));
         let s = p
-            .loan_slice_uninit(frame.len())
+            .loan_slice_uninit(self.wire.len())
             .map_err(|e| ipc_err("loan", e))?;
         let reached = s
-            .write_from_slice(frame)
+            .write_from_slice(&self.wire)
             .send()
             .map_err(|e| ipc_err("send", e))?;
         n.notify().map_err(|e| ipc_err("notify", e))?;
@@ -387,8 +424,9 @@ impl IpcTransport {
         }
     }
 
-    /// Publish raw bytes on `t` (inspection and fault-injection tools); returns the number of
-    /// subscribers reached.
+    /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection
+    /// tools: with a key of their own, every frame they send fails its tag); returns the
+    /// number of subscribers reached.
     pub fn send_raw(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
         self.publish(t, frame)
     }
@@ -403,32 +441,57 @@ impl IpcTransport {
     pub fn config(&self) -> &Config {
         self.node.config()
     }
+
+    /// Subscribe to `t` (with its QoS) and to its event service.
+    fn subscribe(&mut self, t: Topic) -> Result<Subscription, BusError> {
+        let q = t.qos(self.agents);
+        let (ps, ev) = self.service(t)?;
+        let sub = ps
+            .subscriber_builder()
+            .buffer_size(q.buffer)
+            .create()
+            .map_err(|e| ipc_err("subscriber", e))?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc_err("listener", e))?;
+        Ok(Subscription {
+            topic: t,
+            name: t.name(),
+            sub,
+            listener,
+        })
+    }
+}
+
+/// One service a node receives from.
+struct Subscription {
+    topic: Topic,
+    /// The service's name, under every tag.
+    name: String,
+    sub: Receiver,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
 }
 
 impl Transport for IpcTransport {
     fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
-        let mut subs = Vec::new();
-        for t in node.subscriptions() {
-            let q = t.qos(self.agents);
-            let (ps, ev) = self.service(t)?;
-            let s = ps
-                .subscriber_builder()
-                .buffer_size(q.buffer)
-                .create()
-                .map_err(|e| ipc_err("subscriber", e))?;
-            let l = ev
-                .listener_builder()
-                .create()
-                .map_err(|e| ipc_err("listener", e))?;
-            subs.push((t, s, l));
-        }
+        let Membership::Member(key) = self.membership.clone() else {
+            return Err(BusError::Config(
+                "an inspector cannot run a node of the run".into(),
+            ));
+        };
+        let subs: Vec<Subscription> = node
+            .subscriptions()
+            .into_iter()
+            .map(|t| self.subscribe(t))
+            .collect::<Result<_, _>>()?;
         let ws = WaitSetBuilder::new()
             .create::<ipc::Service>()
             .map_err(|e| ipc_err("waitset", e))?;
         let mut guards = Vec::new();
-        for (_, _, l) in &subs {
+        for s in &subs {
             guards.push(
-                ws.attach_notification(l)
+                ws.attach_notification(&s.listener)
                     .map_err(|e| ipc_err("attach", e))?,
             );
         }
@@ -453,18 +516,23 @@ impl Transport for IpcTransport {
             ) {
                 return Ok(RunEnd::Interrupted);
             }
-            for (_, _, l) in &subs {
-                let _ = l.try_wait(|_| {});
+            for s in &subs {
+                let _ = s.listener.try_wait(|_| {});
             }
-            for (t, s, _) in &subs {
+            for s in &subs {
                 loop {
-                    let sample = match s.receive() {
+                    let sample = match s.sub.receive() {
                         Ok(Some(x)) => x,
                         Ok(None) => break,
                         Err(e) => return Err(ipc_err("receive", e)),
                     };
-                    last_frame = Instant::now();
-                    node.on_frame(*t, sample.payload(), &mut out);
+                    match key.open(&s.name, sample.payload()) {
+                        Ok(frame) => {
+                            last_frame = Instant::now();
+                            node.on_frame(s.topic, frame, &mut out);
+                        }
+                        Err(e) => node.reject_frame(s.topic, e.reason()),
+                    }
                     drop(sample);
                     self.flush(&mut out)?;
                 }

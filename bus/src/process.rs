@@ -3,7 +3,8 @@
 
 use std::path::PathBuf;
 
-use crate::ipc::{load_config, IpcTransport};
+use crate::auth::RunKey;
+use crate::ipc::{load_config, IpcTransport, Membership};
 use crate::transport::{BusError, LoopTiming, Node, RunEnd, Transport};
 
 /// Arguments of a process binary; `memas launch` passes them.
@@ -71,16 +72,18 @@ impl ProcessArgs {
 }
 
 /// The common start of every process binary: die with the launcher, log to stderr, read the
-/// process's view of the scenario with `load`, parse the run id.
+/// run key from standard input (crate::auth), read the process's view of the scenario with
+/// `load`, parse the run id.
 pub fn start<T>(
     args: &ProcessArgs,
     load: impl Fn(&std::path::Path) -> Result<T, String>,
-) -> Result<(T, u64), String> {
+) -> Result<(T, u64, RunKey), String> {
     die_with_parent();
     raise_open_files_limit();
+    let key = RunKey::read_from(std::io::stdin().lock())?;
     let sc = load(&args.scenario)?;
     let run_id = args.run_id_u64().map_err(|e| e.to_string())?;
-    Ok((sc, run_id))
+    Ok((sc, run_id, key))
 }
 
 /// A run id is 1–16 hex digits.
@@ -153,17 +156,26 @@ pub fn die_with_parent() {
     }
 }
 
-/// Run `node` over iceoryx2 in the run of `args`, for a run with `agents` agents. The world
-/// (`create_services`) creates every service first, with QoS sized for `agents`.
+/// Run `node` over iceoryx2 in the run of `args` as a member holding `key`, for a run with
+/// `agents` agents. The world (`create_services`) creates every service first, with QoS sized
+/// for `agents`.
 pub fn run_ipc(
     node: &mut dyn Node,
     args: &ProcessArgs,
+    key: RunKey,
     agents: usize,
     create_services: bool,
     timing: LoopTiming,
 ) -> Result<RunEnd, BusError> {
     let cfg = load_config(&args.iox_config, &args.run_id)?;
-    let mut t = IpcTransport::new(&cfg, &args.run_id, &node.label(), agents, timing)?;
+    let mut t = IpcTransport::new(
+        &cfg,
+        &args.run_id,
+        &node.label(),
+        agents,
+        timing,
+        Membership::Member(key),
+    )?;
     if create_services {
         t.create_all()?;
     }

@@ -255,6 +255,9 @@ impl Node for Recorded<'_> {
         self.inner.on_frame(topic, frame, out);
         self.record_from(out, from);
     }
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        self.inner.reject_frame(topic, reason);
+    }
     fn on_idle(&mut self, idle: std::time::Duration, out: &mut Outbox) -> Result<(), String> {
         if let Some(e) = &self.error {
             return Err(e.clone());

@@ -47,7 +47,7 @@ pub struct Qos {
     /// Per-subscriber queue depth.
     pub buffer: usize,
     pub history: usize,
-    /// Slice length a publisher is created with, bytes.
+    /// Slice length a publisher is created with, bytes: a frame and its tag.
     pub initial_slice: usize,
     /// Whether the publisher's data segment may grow (powers of two) for larger frames.
     /// Fixed-size services use a static segment: iceoryx2 0.10 can lose a chunk of a
@@ -159,7 +159,8 @@ impl Topic {
             max_nodes: nodes,
             buffer,
             history,
-            initial_slice,
+            // each frame's tag on top (crate::auth)
+            initial_slice: initial_slice + crate::auth::TAG_LEN,
             grows,
         }
     }
@@ -220,13 +221,15 @@ mod tests {
             allowed: 31,
             predicted: vec![(u32::MAX, 4); crate::messages::MAX_TAUGHT_MOVES],
         };
-        let d = crate::codec::encode(&h, &demo).unwrap().len();
+        // on the wire every frame is followed by its tag (crate::auth)
+        let tag = crate::auth::TAG_LEN;
+        let d = crate::codec::encode(&h, &demo).unwrap().len() + tag;
         assert!(
             d <= Topic::Demo(0).qos(4096).initial_slice,
             "demo of {d} bytes"
         );
-        let r = crate::codec::encode(&h, &report).unwrap().len();
-        let s = crate::codec::encode(&h, &status).unwrap().len();
+        let r = crate::codec::encode(&h, &report).unwrap().len() + tag;
+        let s = crate::codec::encode(&h, &status).unwrap().len() + tag;
         // and with the largest snapshot a report may carry (its Option tag and body)
         let r = r + 1 + crate::messages::MAX_REPORT_SNAPSHOT;
         assert!(

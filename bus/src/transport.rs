@@ -47,8 +47,11 @@ pub trait Node {
     }
     /// Called once, after every subscription exists.
     fn start(&mut self, out: &mut Outbox);
-    /// One received frame (untrusted bytes).
+    /// One received frame (untrusted bytes; over iceoryx2, its tag has verified).
     fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox);
+    /// A frame the transport dropped before the node saw it (a tag that does not verify),
+    /// to be counted under its service and `reason`.
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str);
     /// Called at least every tick; `idle` is the time since the last frame arrived. An error
     /// ends the run of this node (e.g. a missed deadline).
     fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String>;

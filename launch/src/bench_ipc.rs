@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use memas_bus::codec::{decode_header, encode, Header};
-use memas_bus::ipc::IpcTransport;
+use memas_bus::ipc::{IpcTransport, Membership};
 use memas_bus::messages::{Act, Control, Kind, WORLD};
 use memas_bus::{LoopTiming, Node, Outbox, Topic, Transport};
 use memas_world::process::percentiles;
@@ -55,6 +55,7 @@ impl Node for Leader {
         (0..self.n as u32).map(Topic::Act).collect()
     }
     fn start(&mut self, _out: &mut Outbox) {}
+    fn reject_frame(&mut self, _topic: Topic, _reason: &'static str) {}
     fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox) {
         let (Topic::Act(i), Ok(h)) = (topic, decode_header(frame)) else {
             return;
@@ -139,6 +140,7 @@ impl Node for Echo {
     fn start(&mut self, out: &mut Outbox) {
         self.hello(out);
     }
+    fn reject_frame(&mut self, _topic: Topic, _reason: &'static str) {}
     fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox) {
         let Ok(h) = decode_header(frame) else { return };
         match topic {
@@ -176,8 +178,16 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     let dir = tmp.join(format!("pingpong-{n}"));
     let (cfg, iox) = write_run_config(&dir, &run_id)?;
     let run = memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-    let mut t = IpcTransport::new(&cfg, &run_id, "bench-leader", n, LoopTiming::default())
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+    let mut t = IpcTransport::new(
+        &cfg,
+        &run_id,
+        "bench-leader",
+        n,
+        LoopTiming::default(),
+        Membership::Member(key.clone()),
+    )
+    .map_err(|e| Failure::Io(e.to_string()))?;
     t.create_all().map_err(|e| Failure::Io(e.to_string()))?;
     let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
     let mut kids: Vec<Child> = (0..n)
@@ -187,7 +197,9 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
                 .arg(&iox)
                 .args(["--agents", &n.to_string(), "--index", &i.to_string()])
                 .stdout(Stdio::null())
+                .stdin(Stdio::piped())
                 .spawn()
+                .and_then(|mut c| crate::live::hand_key(&mut c, &key).map(|()| c))
                 .map_err(|e| Failure::Io(format!("spawn echo: {e}")))
         })
         .collect::<Result<_, _>>()?;

@@ -504,6 +504,16 @@ pub fn launch(
     let ckpt_dir = dir.join("ckpt");
     let every = sc.runtime.checkpoint_every;
     let labels = process_labels(sc);
+    // the run's secret: each child reads it on standard input (memas_bus::auth)
+    let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+    let spawn = |c: &mut Command, what: &std::path::Path| -> Result<Child, Failure> {
+        let mut child = c
+            .stdin(Stdio::piped())
+            .spawn()
+            .map_err(|e| Failure::Io(format!("spawn {}: {e}", what.display())))?;
+        hand_key(&mut child, &key).map_err(|e| Failure::Io(format!("{}: {e}", what.display())))?;
+        Ok(child)
+    };
     // every process of the run, going on from the checkpoints of mission `resume` if given
     let spawn_all =
         |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
@@ -526,9 +536,7 @@ pub fn launch(
             wc.arg("--result").arg(&result_path);
             wc.stdout(Stdio::piped())
                 .stderr(log_file("world").map_err(io)?);
-            let mut world = wc
-                .spawn()
-                .map_err(|e| Failure::Io(format!("spawn {}: {e}", bins.join("world").display())))?;
+            let mut world = spawn(&mut wc, &bins.join("world"))?;
             let world_out = world.stdout.take().expect("piped");
             procs.push(Proc {
                 label: "world".into(),
@@ -550,9 +558,7 @@ pub fn launch(
                 c.arg("--index").arg(id.to_string());
                 let f = log_file(&label).map_err(io)?;
                 c.stdout(f.try_clone().map_err(io)?).stderr(f);
-                let child = c.spawn().map_err(|e| {
-                    Failure::Io(format!("spawn {}: {e}", bins.join(role).display()))
-                })?;
+                let child = spawn(&mut c, &bins.join(role))?;
                 procs.push(Proc {
                     label,
                     role,
@@ -870,4 +876,15 @@ pub fn broker_config() -> Result<PathBuf, Failure> {
     candidates.into_iter().find(|p| p.exists()).ok_or_else(|| {
         Failure::Config("broker-config/iceoryx2.toml not found (set MEMAS_BROKER_CONFIG)".into())
     })
+}
+
+/// Write the run key to `child`'s standard input and close it: the child reads it to the end
+/// (memas_bus::auth::RunKey::read_from).
+pub fn hand_key(child: &mut Child, key: &memas_bus::auth::RunKey) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut stdin = child
+        .stdin
+        .take()
+        .ok_or_else(|| std::io::Error::other("the child's standard input is not a pipe"))?;
+    stdin.write_all(format!("{}\n", key.to_hex()).as_bytes())
 }

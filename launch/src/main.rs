@@ -78,6 +78,7 @@ fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     let e = |e: memas_bus::BusError| Failure::Io(e.to_string());
     let cfg = memas_bus::ipc::load_run_config(&a.iox_config).map_err(e)?;
     let run = memas_bus::process::parse_run_id(&a.run_id).map_err(e)?;
+    let key = memas_bus::auth::RunKey::read_from(std::io::stdin().lock()).map_err(Failure::Io)?;
     let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);
     let mut t = memas_bus::ipc::IpcTransport::new(
         &cfg,
@@ -85,6 +86,7 @@ fn run_echo(a: EchoArgs) -> Result<(), Failure> {
         &format!("bench-echo-{}", a.index),
         a.agents,
         memas_bus::LoopTiming::default(),
+        memas_bus::ipc::Membership::Member(key),
     )
     .map_err(e)?;
     t.run(&mut node).map_err(e)?;

@@ -36,6 +36,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             &format!("ps-{}", std::process::id()),
             agents,
             LoopTiming::default(),
+            memas_bus::ipc::Membership::Observer,
         ) {
             for (_, f) in t.peek(&Topic::statuses(agents), Duration::from_millis(800)) {
                 if let Ok((_, st)) = decode::<Status>(&f) {

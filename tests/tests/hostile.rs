@@ -90,7 +90,8 @@ fn spray_every_service(
             .map(|a| &a["rejected_by"])
             .collect::<Vec<_>>()
     );
-    // counted where they arrived: the world's action services, the agents' own services
+    // counted where they arrived: the world's action services, the agents' own services;
+    // and every one for its tag, before anything read it (the spray holds no run key)
     let mut services: Vec<String> = s["rejected_frames"]
         .as_object()
         .unwrap()
@@ -100,6 +101,10 @@ fn spray_every_service(
     for a in s["agents"].as_array().unwrap() {
         services.extend(a["rejected_by"].as_object().unwrap().keys().cloned());
     }
+    assert!(
+        services.iter().all(|k| k.ends_with(": auth")),
+        "rejected for another reason than the tag: {services:?}"
+    );
     for want in [
         "sim/agent/0/act",
         "sim/agent/5/obs",

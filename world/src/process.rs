@@ -733,6 +733,10 @@ impl Node for WorldNode {
 
     fn start(&mut self, _out: &mut Outbox) {}
 
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        self.reject(topic, reason);
+    }
+
     fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
         match topic {
             Topic::Act(i) if (i as usize) < self.n() => self.on_act_topic(i as usize, bytes, out),
@@ -827,7 +831,7 @@ pub fn main() -> std::process::ExitCode {
         eprintln!("error: {msg}");
         std::process::ExitCode::from(1)
     };
-    let (sc, run_id) = match memas_bus::process::start(&args.common, load_scenario) {
+    let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
         Ok(x) => x,
         Err(e) => return fail(e),
     };
@@ -852,7 +856,7 @@ pub fn main() -> std::process::ExitCode {
         );
         let _ = o.flush();
     });
-    match memas_bus::process::run_ipc(&mut node, &args.common, agents, true, timing) {
+    match memas_bus::process::run_ipc(&mut node, &args.common, key, agents, true, timing) {
         Ok(memas_bus::RunEnd::Done) => {}
         Ok(memas_bus::RunEnd::Interrupted) => return fail("interrupted".into()),
         Err(e) => return fail(e.to_string()),

@@ -17,8 +17,9 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use memas_bus::auth::RunKey;
 use memas_bus::codec::{decode, encode, Header};
-use memas_bus::ipc::{load_config, IpcTransport, Latest};
+use memas_bus::ipc::{load_config, IpcTransport, Latest, Membership};
 use memas_bus::messages::{Act, Kind, Status};
 use memas_bus::{LoopTiming, Topic};
 
@@ -118,8 +119,17 @@ fn main() {
             a.run_id.clone(),
         ),
     };
-    let mut t = IpcTransport::new(&cfg, &claimed, "intruder", a.agents, LoopTiming::default())
-        .expect("node");
+    // a stranger: it has the run's config but not its key, so it signs with a key of its own
+    let stranger = Membership::Member(RunKey::generate().expect("random source"));
+    let mut t = IpcTransport::new(
+        &cfg,
+        &claimed,
+        "intruder",
+        a.agents,
+        LoopTiming::default(),
+        stranger,
+    )
+    .expect("node");
     let mut refused: Option<(usize, String)> = None;
     let run = u64::from_str_radix(&a.run_id, 16).expect("hex run id");
     let mut confirm = (a.confirm_every > 0).then(|| Counted::new(&mut t, a.agents));
