@@ -7,7 +7,8 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use memas_bus::codec::{decode, decode_header, Header};
+use memas_bus::admit::{Admission, Limits, Wellformed};
+use memas_bus::codec::{decode_header, Header};
 use memas_bus::messages::{self, Control, Kind, WORLD};
 use memas_bus::{Node, Outbox, Topic};
 use memas_world::process::{agent_label, frame, observation_from_msg, snapshot_from_msg};
@@ -36,13 +37,18 @@ pub struct AgentNode {
     at: Option<(u64, u32)>,
     finished: bool,
     queued: Vec<(Header, messages::DemoRequest)>,
+    /// Each student's last answered request (mission, step): an older one is a replay.
+    answered: BTreeMap<u32, (u64, u32)>,
+    /// Each agent's last report's mission: an older one is a replay.
+    report_seen: Vec<Option<u64>>,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
     /// The (mission, step) this navigator last asked a teacher for (its report then carries
     /// its last snapshot when the teacher demonstrated its last move).
     last_asked: Option<(u64, u32)>,
-    /// Frames dropped, per service and reason (`sim/agent/0/obs: stale`).
-    rejected: BTreeMap<String, u64>,
+    /// The one admission layer (memas_bus::admit): what this agent takes and what it dropped
+    /// (`sim/agent/0/obs: stale`).
+    admission: Admission,
     shutdown: bool,
     idle_ticks: u64,
     /// An observation waiting for what must come first: the other navigators' reports of the
@@ -230,10 +236,20 @@ impl AgentNode {
             at: None,
             finished: false,
             queued: Vec::new(),
+            answered: BTreeMap::new(),
+            report_seen: vec![None; sc.agents()],
             awaiting: None,
             next_corr: 1,
             last_asked: None,
-            rejected: BTreeMap::new(),
+            admission: Admission::new(
+                run_id,
+                Limits {
+                    agents: sc.agents(),
+                    navigators: sc.navigators,
+                    obs_state: StateLayout::adapted().len(),
+                    navigator_state: StateLayout::adapted().len(),
+                },
+            ),
             shutdown: false,
             idle_ticks: 0,
             waiting: None,
@@ -288,7 +304,7 @@ impl AgentNode {
             };
         self.at = c.at;
         self.next_corr = c.next_corr;
-        self.rejected = c.rejected;
+        self.admission.rejected = c.rejected.into();
         self.reports = c.reports;
         self.tuples = c.tuples;
         self.restored_at = Some(c.mission);
@@ -316,7 +332,7 @@ impl AgentNode {
             brain,
             at: self.at,
             next_corr: self.next_corr,
-            rejected: &self.rejected,
+            rejected: self.admission.rejected.as_map(),
             reports: self
                 .reports
                 .iter()
@@ -636,6 +652,15 @@ impl AgentNode {
             return;
         };
         let j = h.sender as usize;
+        // an agent reports once a mission, in mission order: one of a mission at or before its
+        // last, or of a mission before the last (a report is needed at the start of the next
+        // mission), is a replay
+        if self.report_seen[j].is_some_and(|m| h.mission <= m)
+            || self.at.is_some_and(|(m, _)| h.mission + 1 < m)
+        {
+            return self.reject(Topic::Reports, "stale");
+        }
+        self.report_seen[j] = Some(h.mission);
         // predators' reports are for the world only
         if j < self.navigators {
             if let (Brain::Navigator(n), Some(snap)) = (
@@ -663,6 +688,18 @@ impl AgentNode {
         if j as usize == self.index {
             return; // our own broadcast
         }
+        // the tuples of a round are merged at the first observation after it: those of a
+        // round before this agent's last observation, or already in, are replays
+        if self.at.is_some_and(|at| (h.mission, h.step) < at) {
+            return self.reject(Topic::Ptl, "stale");
+        }
+        if self
+            .tuples
+            .get(&(h.mission, h.step))
+            .is_some_and(|got| got.contains_key(&j))
+        {
+            return self.reject(Topic::Ptl, "duplicate");
+        }
         self.tuples
             .entry((h.mission, h.step))
             .or_default()
@@ -683,6 +720,7 @@ impl AgentNode {
     }
 
     fn answer(&mut self, h: Header, req: &messages::DemoRequest, out: &mut Outbox) {
+        self.answered.insert(h.sender, (h.mission, h.step));
         let Brain::Navigator(n) = &mut self.brain else {
             return;
         };
@@ -734,8 +772,19 @@ impl AgentNode {
         else {
             return;
         };
-        if r.teacher as usize != self.index || r.state.len() != StateLayout::adapted().len() {
+        if r.teacher as usize != self.index {
             return self.reject(topic, "invalid");
+        }
+        // a student asks at most once a step: a request at or before its last one is a replay
+        let at = (h.mission, h.step);
+        let last = self.queued.iter().filter(|(q, _)| q.sender == h.sender);
+        let asked = self.answered.get(&h.sender).into_iter().copied();
+        if last
+            .map(|(q, _)| (q.mission, q.step))
+            .chain(asked)
+            .any(|p| at <= p)
+        {
+            return self.reject(topic, "stale");
         }
         self.queued.push((h, r));
         self.serve_queued(out);
@@ -758,7 +807,9 @@ impl AgentNode {
         let Brain::Navigator(n) = &mut self.brain else {
             return;
         };
-        let a = Action::new(d.action).unwrap_or(Action::FRONT);
+        let Some(a) = Action::new(d.action) else {
+            return self.reject(topic, "action"); // admission checked it already
+        };
         if !d.predicted.is_empty() {
             if let Some(snap) = self.snapshot.as_ref().and_then(snapshot_from_msg) {
                 n.learn_taught(&snap, a, &d.predicted);
@@ -771,83 +822,51 @@ impl AgentNode {
     }
 
     fn on_control(&mut self, bytes: &[u8], out: &mut Outbox) {
-        match decode::<Control>(bytes) {
-            Ok((h, Control::Shutdown)) if h.run_id == self.run_id && h.sender == WORLD => {
-                self.shutdown = true;
-                if !self.saved {
-                    self.saved = true;
-                    if let Err(e) = self.save_files() {
-                        self.fatal = Some(e);
-                    }
-                }
-                out.send(
-                    Topic::Act(self.index as u32),
-                    frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
-                );
-            }
-            Ok((h, _)) if h.run_id != self.run_id => self.reject(Topic::Control, "run_id"),
-            Ok(_) => self.reject(Topic::Control, "sender"),
-            Err(e) => self.reject(Topic::Control, e.reason()),
+        let Some((h, c)) =
+            self.admit::<Control>(Topic::Control, Kind::Control, bytes, |s| s == WORLD)
+        else {
+            return;
+        };
+        if c != Control::Shutdown {
+            return self.reject(Topic::Control, "body");
         }
+        self.shutdown = true;
+        if !self.saved {
+            self.saved = true;
+            if let Err(e) = self.save_files() {
+                self.fatal = Some(e);
+            }
+        }
+        out.send(
+            Topic::Act(self.index as u32),
+            frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
+        );
     }
 
-    /// Decode a frame of `kind` received on `topic` and check it is for this agent (this run,
-    /// that kind, a sender allowed on the service); otherwise count it under its reason and
-    /// give `None`.
-    fn admit<T: serde::de::DeserializeOwned>(
+    /// Decode a frame of `kind` received on `topic` and admit it (memas_bus::admit: this run,
+    /// that kind, a sender allowed on the service, a well-formed body); otherwise it is
+    /// counted under its reason and `None`.
+    fn admit<T: serde::de::DeserializeOwned + Wellformed>(
         &mut self,
         topic: Topic,
         kind: Kind,
         bytes: &[u8],
         sender_ok: impl Fn(u32) -> bool,
     ) -> Option<(Header, T)> {
-        let (h, body) = match decode::<T>(bytes) {
-            Ok(x) => x,
-            Err(e) => {
-                self.reject(topic, e.reason());
-                return None;
-            }
-        };
-        if let Some(why) = foreign(&h, self.run_id, kind, sender_ok) {
-            self.reject(topic, why);
-            return None;
-        }
-        Some((h, body))
+        self.admission.admit(topic, kind, bytes, sender_ok)
     }
 
     /// Count a dropped frame under its service and reason (DESIGN.md invariant 5).
     fn reject(&mut self, topic: Topic, reason: &str) {
-        *self
-            .rejected
-            .entry(format!("{}: {reason}", topic.name()))
-            .or_default() += 1;
+        self.admission.reject(topic, reason);
     }
 
     fn rejected_total(&self) -> u64 {
-        self.rejected.values().sum()
+        self.admission.rejected.total()
     }
 
     fn rejected_list(&self) -> Vec<(String, u64)> {
-        messages::rejected_entries(&self.rejected)
-    }
-}
-
-/// Why a frame of a known kind is not for this agent: a foreign run, the wrong kind for the
-/// service, or a sender that may not publish on it; `None` when it may be acted on.
-fn foreign(
-    h: &Header,
-    run_id: u64,
-    kind: Kind,
-    sender_ok: impl Fn(u32) -> bool,
-) -> Option<&'static str> {
-    if h.run_id != run_id {
-        Some("run_id")
-    } else if h.kind != kind as u16 {
-        Some("kind")
-    } else if !sender_ok(h.sender) {
-        Some("sender")
-    } else {
-        None
+        self.admission.rejected.entries()
     }
 }
 

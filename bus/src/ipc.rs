@@ -202,6 +202,8 @@ pub struct Latest {
     /// Each with its service's port factory, which keeps the service open.
     subs: Vec<(Topic, PubSub, Receiver)>,
     latest: HashMap<Topic, Vec<u8>>,
+    /// Keep each frame as it came, with its tag ([`IpcTransport::watch_wire`]).
+    wire: bool,
 }
 
 impl Latest {
@@ -210,7 +212,9 @@ impl Latest {
         for (t, _, s) in &self.subs {
             while let Ok(Some(sample)) = s.receive() {
                 // unchecked: an inspector holds no key (docs/reliability.md)
-                if let Some((frame, _tag)) = crate::auth::split(sample.payload()) {
+                if self.wire {
+                    self.latest.insert(*t, sample.payload().to_vec());
+                } else if let Some((frame, _tag)) = crate::auth::split(sample.payload()) {
                     self.latest.insert(*t, frame.to_vec());
                 }
             }
@@ -362,19 +366,13 @@ impl IpcTransport {
         };
         let key = key.clone();
         self.open_publisher(t)?;
-        let (p, n, name) = &self.pubs[&t];
-        self.wire.clear();
-        self.wire.extend_from_slice(frame);
-        self.wire.extend_from_slice(&key.tag(name, frame));
-        let s = p
-            .loan_slice_uninit(self.wire.len())
-            .map_err(|e| ipc_err("loan", e))?;
-        let reached = s
-            .write_from_slice(&self.wire)
-            .send()
-            .map_err(|e| ipc_err("send", e))?;
-        n.notify().map_err(|e| ipc_err("notify", e))?;
-        Ok(reached)
+        let mut wire = std::mem::take(&mut self.wire);
+        wire.clear();
+        wire.extend_from_slice(frame);
+        wire.extend_from_slice(&key.tag(&self.pubs[&t].2, frame));
+        let r = self.send_wire(t, &wire);
+        self.wire = wire;
+        r
     }
 
     /// Read the latest frame of each existing service in `topics` (status services keep one
@@ -395,6 +393,12 @@ impl IpcTransport {
     /// others), for reading their latest frames again and again (an inspector or a test
     /// following a live run's status services).
     pub fn watch(&mut self, topics: &[Topic]) -> Latest {
+        self.latest_of(topics, 1, false)
+    }
+
+    /// Subscribers on `topics` asking for `history` past samples (at most the service's),
+    /// keeping frames with their tags if `wire`.
+    fn latest_of(&mut self, topics: &[Topic], history: usize, wire: bool) -> Latest {
         let mut subs = Vec::new();
         for &t in topics {
             let Ok(name) = ServiceName::new(&t.name()) else {
@@ -410,7 +414,7 @@ impl IpcTransport {
             };
             let Ok(s) = ps
                 .subscriber_builder()
-                .history_request(1)
+                .history_request(history)
                 .buffer_size(1)
                 .create()
             else {
@@ -421,7 +425,30 @@ impl IpcTransport {
         Latest {
             subs,
             latest: HashMap::new(),
+            wire,
         }
+    }
+
+    /// Like [`IpcTransport::watch`] on services of any kind (no history asked for), keeping
+    /// each frame as it came, tag and all (the fault tests' replays of genuine frames).
+    pub fn watch_wire(&mut self, topics: &[Topic]) -> Latest {
+        self.latest_of(topics, 0, true)
+    }
+
+    /// Publish `wire` on `t` as it is, without a tag of this process (a fault test replaying
+    /// a genuine frame); returns the number of subscribers reached.
+    pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
+        self.open_publisher(t)?;
+        let (p, n, _) = &self.pubs[&t];
+        let s = p
+            .loan_slice_uninit(wire.len())
+            .map_err(|e| ipc_err("loan", e))?;
+        let reached = s
+            .write_from_slice(wire)
+            .send()
+            .map_err(|e| ipc_err("send", e))?;
+        n.notify().map_err(|e| ipc_err("notify", e))?;
+        Ok(reached)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection

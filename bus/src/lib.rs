@@ -3,6 +3,7 @@
 //! names with their QoS. It depends on no other crate of the workspace, and it is the only
 //! crate that knows iceoryx2.
 
+pub mod admit;
 pub mod auth;
 pub mod codec;
 pub mod files;

@@ -32,6 +32,7 @@ fn spray_every_service(
     frames: usize,
     pace_us: u64,
     confirm_every: u32,
+    forged: bool,
 ) {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = scratch(name);
@@ -51,6 +52,7 @@ fn spray_every_service(
         .args(["--pace-us", &pace_us.to_string()])
         // at most `confirm_every` of its frames unread on a connection (the smallest queue: 8)
         .args(["--confirm-every", &confirm_every.to_string()])
+        .args(forged.then_some("--forged"))
         .output()
         .unwrap();
     assert!(
@@ -101,9 +103,20 @@ fn spray_every_service(
     for a in s["agents"].as_array().unwrap() {
         services.extend(a["rejected_by"].as_object().unwrap().keys().cloned());
     }
+    // replayed genuine frames pass their tag and are dropped by the protocol's own checks
+    let replayed = [": stale", ": duplicate", ": unexpected"];
     assert!(
-        services.iter().all(|k| k.ends_with(": auth")),
+        services
+            .iter()
+            .all(|k| k.ends_with(": auth") || forged && replayed.iter().any(|r| k.ends_with(r))),
         "rejected for another reason than the tag: {services:?}"
+    );
+    assert_eq!(
+        forged,
+        services
+            .iter()
+            .any(|k| replayed.iter().any(|r| k.ends_with(r))),
+        "{services:?}"
     );
     for want in [
         "sim/agent/0/act",
@@ -133,7 +146,15 @@ fn spray_every_service(
 
 #[test]
 fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothing() {
-    spray_every_service("spray", "3000", 1_700, 10_000, 4);
+    spray_every_service("spray", "3000", 1_700, 10_000, 4, false);
+}
+
+/// Frames made from the run's own (issue 16): valid headers of the run with random bodies,
+/// genuine frames with one bit flipped, and genuine frames replayed as they were. The first
+/// two fail their tag; the replays pass it and are dropped as stale or duplicates.
+#[test]
+fn forged_and_replayed_frames_of_the_run_are_counted_and_change_nothing() {
+    spray_every_service("spray-forged", "3000", 1_750, 10_000, 4, true);
 }
 
 /// The issue's figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round). `cargo test --release -p
@@ -141,7 +162,7 @@ fn a_foreign_publisher_on_every_service_is_counted_and_dropped_and_changes_nothi
 #[test]
 #[ignore = "a stress run of ≈ 2 min; run with --ignored"]
 fn a_hundred_thousand_foreign_frames_change_nothing() {
-    spray_every_service("spray-100k", "25000", 100_000, 5_000, 6);
+    spray_every_service("spray-100k", "25000", 100_000, 5_000, 6, true);
 }
 
 #[test]

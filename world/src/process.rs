@@ -11,7 +11,8 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use memas_bus::codec::{decode, decode_header, encode, Header};
+use memas_bus::admit::{Admission, Limits};
+use memas_bus::codec::{encode, Header};
 use memas_bus::messages::{self, BodyMsg, Control, Kind, SnapshotMsg, WORLD};
 use memas_bus::{Node, Outbox, Topic};
 use serde::{Deserialize, Serialize};
@@ -226,7 +227,8 @@ pub struct WorldNode {
     digest: RunDigest,
     results: Vec<Vec<NavigatorResult>>,
     moves: Vec<Vec<(u64, u64)>>,
-    rejected: BTreeMap<String, u64>,
+    /// The one admission layer (memas_bus::admit): what the world takes and what it dropped.
+    admission: Admission,
     refused: u64,
     on_progress: Option<Box<dyn FnMut(Progress) + Send>>,
     on_step: Option<StepHook>,
@@ -288,7 +290,16 @@ impl WorldNode {
             digest: RunDigest::new(),
             results: Vec::new(),
             moves: Vec::new(),
-            rejected: BTreeMap::new(),
+            admission: Admission::new(
+                run_id,
+                Limits {
+                    agents: n,
+                    navigators: sc.navigators,
+                    // the world receives no observations, requests or tuples
+                    obs_state: 0,
+                    navigator_state: 0,
+                },
+            ),
             refused: 0,
             on_progress: None,
             on_step: None,
@@ -336,7 +347,7 @@ impl WorldNode {
         self.digest = RunDigest::from_log(c.digest_log, c.digest_steps);
         self.results = c.results;
         self.moves = c.moves;
-        self.rejected = c.rejected;
+        self.admission.rejected = c.rejected.into();
         self.refused = c.refused;
         self.agent_steps = c.agent_steps;
         self.restored_at = Some(c.mission_index);
@@ -362,7 +373,7 @@ impl WorldNode {
             digest_steps: self.digest.steps(),
             results: self.results.clone(),
             moves: self.moves.clone(),
-            rejected: self.rejected.clone(),
+            rejected: self.admission.rejected.as_map().clone(),
             refused: self.refused,
             agent_steps: self.agent_steps,
         };
@@ -396,10 +407,7 @@ impl WorldNode {
     }
 
     fn reject(&mut self, topic: Topic, why: &str) {
-        *self
-            .rejected
-            .entry(format!("{}: {why}", topic.name()))
-            .or_default() += 1;
+        self.admission.reject(topic, why);
     }
 
     /// The result once the run is over.
@@ -414,7 +422,7 @@ impl WorldNode {
             moves: self.moves.clone(),
             reports: self.last_reports.clone(),
             pids: self.hello.iter().map(|p| p.unwrap_or(0)).collect(),
-            rejected: self.rejected.clone(),
+            rejected: self.admission.rejected.as_map().clone(),
             refused_actions: self.refused,
             step_us: self.step_clock.as_ref().map(|(_, v)| percentiles(v)),
             agent_steps: self.agent_steps,
@@ -598,21 +606,17 @@ impl WorldNode {
 
     fn on_act_topic(&mut self, i: usize, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Act(i as u32);
-        let h = match decode_header(bytes) {
-            Ok(h) => h,
-            Err(e) => return self.reject(topic, e.reason()),
+        let kinds = [Kind::Hello, Kind::Control, Kind::Act];
+        let Some((h, kind)) = self
+            .admission
+            .header(topic, bytes, &kinds, |s| s as usize == i)
+        else {
+            return;
         };
-        if h.run_id != self.run_id {
-            return self.reject(topic, "run_id");
-        }
-        if h.sender as usize != i {
-            return self.reject(topic, "sender");
-        }
-        match Kind::from_u16(h.kind) {
-            Some(Kind::Hello) => {
-                let hello = match decode::<messages::Hello>(bytes) {
-                    Ok((_, x)) => x,
-                    Err(e) => return self.reject(topic, e.reason()),
+        match kind {
+            Kind::Hello => {
+                let Some(hello) = self.admission.body::<messages::Hello>(topic, bytes) else {
+                    return;
                 };
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
@@ -621,10 +625,13 @@ impl WorldNode {
                     }
                 }
             }
-            Some(Kind::Control) => {
-                let Ok((_, Control::Bye)) = decode::<Control>(bytes) else {
-                    return self.reject(topic, "body");
+            Kind::Control => {
+                let Some(c) = self.admission.body::<Control>(topic, bytes) else {
+                    return;
                 };
+                if c != Control::Bye {
+                    return self.reject(topic, "body");
+                }
                 if self.state != State::Draining {
                     return self.reject(topic, "unexpected");
                 }
@@ -633,10 +640,9 @@ impl WorldNode {
                     self.state = State::Done;
                 }
             }
-            Some(Kind::Act) => {
-                let act = match decode::<messages::Act>(bytes) {
-                    Ok((_, x)) => x,
-                    Err(e) => return self.reject(topic, e.reason()),
+            _ => {
+                let Some(act) = self.admission.body::<messages::Act>(topic, bytes) else {
+                    return;
                 };
                 let State::Phase(phase) = self.state else {
                     return self.reject(topic, "unexpected");
@@ -649,7 +655,7 @@ impl WorldNode {
                     return self.reject(topic, "unexpected");
                 }
                 let Some(a) = Action::new(act.action) else {
-                    return self.reject(topic, "action");
+                    return self.reject(topic, "action"); // admission checked it already
                 };
                 self.awaiting[i] = false;
                 self.acts.push((i, a));
@@ -657,25 +663,24 @@ impl WorldNode {
                     self.finish_phase(phase, out);
                 }
             }
-            _ => self.reject(topic, "kind"),
         }
     }
 
     fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Reports;
-        let (h, r) = match decode::<messages::Report>(bytes) {
-            Ok(x) => x,
-            Err(e) => return self.reject(topic, e.reason()),
+        let n = self.n();
+        let Some((h, r)) =
+            self.admission
+                .admit::<messages::Report>(topic, Kind::Report, bytes, |s| (s as usize) < n)
+        else {
+            return;
         };
-        if h.run_id != self.run_id {
-            return self.reject(topic, "run_id");
-        }
-        if h.kind != Kind::Report as u16 {
-            return self.reject(topic, "kind");
-        }
         let i = h.sender as usize;
-        if i >= self.n() || h.mission != self.mission_index || self.mission.is_none() {
+        if h.mission != self.mission_index || self.mission.is_none() {
             return self.reject(topic, "stale");
+        }
+        if self.reports[i].is_some() {
+            return self.reject(topic, "duplicate");
         }
         self.reports[i] = Some(r);
         self.maybe_next_mission(out);
@@ -792,9 +797,9 @@ impl Node for WorldNode {
             codes: 0,
             demos_served: 0,
             demos_received: 0,
-            rejected_frames: self.rejected.values().sum(),
+            rejected_frames: self.admission.rejected.total(),
             done: matches!(self.state, State::Draining | State::Done),
-            rejected_by: messages::rejected_entries(&self.rejected),
+            rejected_by: self.admission.rejected.entries(),
             confidences: Vec::new(),
             moves_checked: self.sum_reports(|r| r.moves_checked),
             moves_hit: self.sum_reports(|r| r.moves_hit),

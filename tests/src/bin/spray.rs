@@ -53,6 +53,11 @@ struct Args {
     /// far; 0 = never. At most 7 (the smallest queue is 8).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..8))]
     confirm_every: u32,
+    /// Add frames made from the run's own: valid headers of the run with random bodies,
+    /// genuine frames (tag and all) with one bit flipped, and genuine frames replayed as
+    /// they were — the first frame seen on each service, so old by the time it returns.
+    #[arg(long)]
+    forged: bool,
     /// Longest wait for one confirmation, s: past it the spray fails, naming the counts.
     #[arg(long, default_value_t = 60)]
     confirm_timeout_s: u64,
@@ -148,6 +153,18 @@ fn main() {
         &Act { action: 2 },
     )
     .unwrap();
+    // the first genuine frame of each service (with `--forged`), as it came
+    let genuine: std::collections::HashMap<Topic, Vec<u8>> = if a.forged {
+        let mut w = t.watch_wire(&topics);
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(3) && w.poll().len() < topics.len() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        w.poll().clone()
+    } else {
+        Default::default()
+    };
+    eprintln!("genuine frames to replay: {} services", genuine.len());
     let mut delivered = 0usize;
     let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut k = 0usize;
@@ -157,15 +174,39 @@ fn main() {
             if k == a.frames {
                 break 'rounds;
             }
-            let frame: Vec<u8> = match k % 4 {
-                0 => (0..40)
-                    .map(|_| {
-                        x ^= x << 13;
-                        x ^= x >> 7;
-                        x ^= x << 17;
-                        x as u8
-                    })
-                    .collect(),
+            let mut next = || {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x
+            };
+            let kinds = if a.forged { 7 } else { 4 };
+            let own = genuine.get(&topic);
+            let frame: Vec<u8> = match k % kinds {
+                // a valid header of the run (a genuine one where there is one), a random body
+                4 => {
+                    let head = own
+                        .and_then(|w| w.get(..memas_bus::codec::HEADER_LEN))
+                        .unwrap_or(&good[..memas_bus::codec::HEADER_LEN]);
+                    let mut f = head.to_vec();
+                    f.extend((0..24).map(|_| next() as u8));
+                    f
+                }
+                // a genuine frame with one bit flipped, or as it was: sent as they are
+                5 | 6 if own.is_some() => {
+                    let mut w = own.unwrap().clone();
+                    if k % kinds == 5 {
+                        let b = next() as usize % (w.len() * 8);
+                        w[b / 8] ^= 1 << (b % 8);
+                    }
+                    match t.send_wire(topic, &w) {
+                        Ok(n) => delivered += n,
+                        Err(e) => refused.get_or_insert((0, e.to_string())).0 += 1,
+                    }
+                    k += 1;
+                    continue;
+                }
+                0 | 5 | 6 => (0..40).map(|_| next() as u8).collect(),
                 1 => good[..20].to_vec(),
                 2 => {
                     let mut f = good.clone();
