@@ -41,6 +41,11 @@ pub struct AgentNode {
     answered: BTreeMap<u32, (u64, u32)>,
     /// Each agent's last report's mission: an older one is a replay.
     report_seen: Vec<Option<u64>>,
+    /// When this student asked the teacher it awaits (its index), and how long it waits: half
+    /// the world's deadline, so that the error comes from the student and names the teacher,
+    /// before the world's names the student blocked behind it (issue 16).
+    asked: Option<(std::time::Instant, u32)>,
+    teacher_deadline_s: f64,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
     /// The (mission, step) this navigator last asked a teacher for (its report then carries
@@ -238,6 +243,8 @@ impl AgentNode {
             queued: Vec::new(),
             answered: BTreeMap::new(),
             report_seen: vec![None; sc.agents()],
+            asked: None,
+            teacher_deadline_s: sc.runtime.deadline_s / 2.0,
             awaiting: None,
             next_corr: 1,
             last_asked: None,
@@ -635,6 +642,7 @@ impl AgentNode {
                             frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
                         );
                         self.awaiting = Some((corr, h));
+                        self.asked = Some((std::time::Instant::now(), teacher as u32));
                         self.last_asked = Some((h.mission, h.step));
                     }
                 }
@@ -932,6 +940,17 @@ impl Node for AgentNode {
         if !self.greeted && self.idle_ticks % 4 == 0 {
             self.hello(out);
         }
+        if let (Some((_, h)), Some((t0, teacher))) = (&self.awaiting, self.asked) {
+            if t0.elapsed().as_secs_f64() > self.teacher_deadline_s {
+                return Err(format!(
+                    "deadline of {} s missed at mission {} step {}: waiting for {}'s demonstration",
+                    self.teacher_deadline_s,
+                    h.mission,
+                    h.step,
+                    agent_label(self.navigators, teacher as usize)
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -1057,4 +1076,36 @@ pub fn main(role: &str) -> std::process::ExitCode {
 pub fn load_scenario(path: &std::path::Path) -> Result<AgentScenario, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A student waits for its teacher half the world's deadline, then fails naming it (the
+    /// world, waiting for the student, would name the student).
+    #[test]
+    fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
+        let mut sc = AgentScenario {
+            navigators: 3,
+            predators: 0,
+            ..AgentScenario::default()
+        };
+        sc.runtime.deadline_s = 0.2;
+        let mut a = AgentNode::new(&sc, 0, 7).unwrap();
+        let mut out = Outbox::default();
+        a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
+        a.asked = Some((std::time::Instant::now(), 2));
+        assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+        std::thread::sleep(Duration::from_millis(120));
+        let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
+        assert!(
+            e.contains("mission 4 step 2")
+                && e.ends_with("waiting for navigator-2's demonstration"),
+            "{e}"
+        );
+        // answered in time: no error
+        a.awaiting = None;
+        assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+    }
 }

@@ -241,6 +241,10 @@ pub struct WorldNode {
     checkpoints: Option<memas_bus::files::CheckpointPlan>,
     restored_at: Option<u64>,
     fatal: Option<String>,
+    /// When the world last took a frame it was waiting for (a hello, an action, a report):
+    /// the deadline runs from there, so frames it drops — a flood of them, replays — never
+    /// hide an agent that has stopped answering (issue 16).
+    progressed: std::time::Instant,
 }
 
 /// Sealed-file tag of a world checkpoint.
@@ -312,6 +316,7 @@ impl WorldNode {
             checkpoints: None,
             restored_at: None,
             fatal: None,
+            progressed: std::time::Instant::now(),
             sc,
         }
     }
@@ -620,6 +625,7 @@ impl WorldNode {
                 };
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
+                    self.progressed = std::time::Instant::now();
                     if self.state == State::Hello && self.hello.iter().all(|h| h.is_some()) {
                         self.begin_mission(out);
                     }
@@ -658,6 +664,7 @@ impl WorldNode {
                     return self.reject(topic, "action"); // admission checked it already
                 };
                 self.awaiting[i] = false;
+                self.progressed = std::time::Instant::now();
                 self.acts.push((i, a));
                 if !self.awaiting.iter().any(|a| *a) {
                     self.finish_phase(phase, out);
@@ -683,6 +690,7 @@ impl WorldNode {
             return self.reject(topic, "duplicate");
         }
         self.reports[i] = Some(r);
+        self.progressed = std::time::Instant::now();
         self.maybe_next_mission(out);
     }
 
@@ -774,7 +782,8 @@ impl Node for WorldNode {
         } else {
             self.sc.runtime.deadline_s
         };
-        if self.state != State::Done && idle.as_secs_f64() > limit {
+        let waited = self.progressed.elapsed();
+        if self.state != State::Done && waited.as_secs_f64() > limit {
             let step = self.mission.as_ref().map_or(0, |m| m.step());
             return Err(format!(
                 "deadline of {limit} s missed at mission {} step {step} ({:?}): waiting for {}",
@@ -897,6 +906,45 @@ mod checkpoint_tests {
             ..WorldScenario::default()
         };
         WorldNode::new(sc, 7)
+    }
+
+    #[test]
+    fn frames_it_drops_do_not_reset_the_deadline_and_it_names_whom_it_waits_for() {
+        let mut sc = WorldScenario {
+            navigators: 2,
+            predators: 1,
+            missions: 5,
+            ..WorldScenario::default()
+        };
+        sc.runtime.startup_s = 0.3;
+        let mut w = WorldNode::new(sc, 7);
+        let mut out = Outbox::default();
+        let hello = |i: u32| {
+            let h = Header::new(7, i, Kind::Hello as u16, 0, 0);
+            frame(h, &messages::Hello { role: 0, pid: 1 })
+        };
+        w.on_frame(Topic::Act(0), &hello(0), &mut out);
+        w.on_frame(Topic::Act(2), &hello(2), &mut out);
+        // navigator-1 never says hello; a stream of dropped frames meanwhile (navigator-0's
+        // hello replayed on navigator-1's service, a stale report)
+        let t0 = std::time::Instant::now();
+        let err = loop {
+            w.on_frame(Topic::Act(1), &hello(0), &mut out);
+            let stale = Header::new(7, 0, Kind::Report as u16, 9, 0);
+            w.on_frame(
+                Topic::Reports,
+                &frame(stale, &messages::Report::default()),
+                &mut out,
+            );
+            if let Err(e) = w.on_idle(Duration::ZERO, &mut out) {
+                break e;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(5), "no deadline");
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        assert!(t0.elapsed() >= Duration::from_millis(300), "{err}");
+        assert!(err.ends_with("waiting for navigator-1"), "{err}");
+        assert!(w.admission.rejected.total() > 10);
     }
 
     #[test]
