@@ -574,6 +574,20 @@ pub fn launch(
     let mut resume: Option<u64> = None;
     let mut pss = PssPeaks::new(1 + sc.agents());
     let (end, mut procs) = loop {
+        // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
+        // let that node be the launcher's, and make the file owner-only before any child
+        // starts (the supervisor's poll below stays as a second line)
+        let _first_node = memas_bus::ipc::IpcTransport::new(
+            &cfg,
+            run_id,
+            "launcher",
+            sc.agents(),
+            memas_bus::LoopTiming::default(),
+            memas_bus::ipc::Membership::Observer,
+        )
+        .map_err(|e| Failure::Io(e.to_string()))?;
+        let tight = owner_only(&prefix);
+        tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
         let (mut procs, world_out) = spawn_all(resume)?;
         let listing: Vec<serde_json::Value> = procs
             .iter()

@@ -247,6 +247,10 @@ pub struct WorldNode {
     progressed: std::time::Instant,
 }
 
+/// Longest wait for the agents' byes after the shutdown: a lost bye must not fail a finished
+/// run.
+pub const DRAIN: Duration = Duration::from_secs(3);
+
 /// Sealed-file tag of a world checkpoint.
 pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
 /// Its format version.
@@ -603,7 +607,10 @@ impl WorldNode {
                 Topic::Control,
                 frame(self.header(Kind::Control, 0), &Control::Shutdown),
             );
-            self.state = State::Done;
+            // wait for every agent's bye (bounded: DRAIN), so that no agent misses the
+            // shutdown because this process's services went away first
+            self.state = State::Draining;
+            self.progressed = std::time::Instant::now();
         } else {
             self.begin_mission(out);
         }
@@ -758,7 +765,8 @@ impl Node for WorldNode {
         }
     }
 
-    fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
+    fn on_idle(&mut self, _idle: Duration, out: &mut Outbox) -> Result<(), String> {
+        // deadlines run from `progressed`, not from the last frame of any kind (`_idle`)
         if let Some(e) = &self.fatal {
             return Err(e.clone());
         }
@@ -772,7 +780,7 @@ impl Node for WorldNode {
                     frame(self.header(Kind::Control, 0), &Control::Shutdown),
                 );
             }
-            if idle > Duration::from_secs(3) {
+            if self.progressed.elapsed() > DRAIN {
                 self.state = State::Done;
             }
             return Ok(());
@@ -945,6 +953,30 @@ mod checkpoint_tests {
         assert!(t0.elapsed() >= Duration::from_millis(300), "{err}");
         assert!(err.ends_with("waiting for navigator-1"), "{err}");
         assert!(w.admission.rejected.total() > 10);
+    }
+
+    #[test]
+    fn after_the_shutdown_the_world_waits_for_every_bye() {
+        let mut w = world();
+        let mut out = Outbox::default();
+        let bye = |i: u32| frame(Header::new(7, i, Kind::Control as u16, 0, 0), &Control::Bye);
+        w.on_frame(Topic::Act(0), &bye(0), &mut out);
+        assert_eq!(w.admission.rejected.total(), 1, "a bye before the shutdown");
+        w.state = State::Draining;
+        w.progressed = std::time::Instant::now();
+        w.on_frame(Topic::Act(0), &bye(0), &mut out);
+        w.on_frame(Topic::Act(1), &bye(1), &mut out);
+        assert!(!w.done());
+        assert_eq!(w.waiting_for(), ["predator-0"]);
+        assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
+        w.on_frame(Topic::Act(2), &bye(2), &mut out);
+        assert!(w.done());
+        // a lost bye ends the wait after DRAIN
+        let mut w = world();
+        w.state = State::Draining;
+        w.progressed = std::time::Instant::now() - DRAIN - Duration::from_millis(1);
+        assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
+        assert!(w.done());
     }
 
     #[test]
