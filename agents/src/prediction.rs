@@ -219,15 +219,14 @@ impl Predictor {
                 online(self.online.is_some()),
             ));
         }
-        let train = self.counters.train;
         self.conf = s.conf;
         self.eps_model = s.eps_model;
         self.events = s.events;
         self.rng = s.rng;
         self.pending = s.pending;
         self.now = s.now;
+        // MT too: the run's training time is the first measurement, not the retraining's
         self.counters = s.counters;
-        self.counters.train = train;
         self.model_moves = s.model_moves;
         self.online = s.online;
         self.taught = s.taught;

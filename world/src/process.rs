@@ -236,6 +236,8 @@ pub struct WorldNode {
     step_clock: Option<(std::time::Instant, Vec<f32>)>,
     /// When the first mission began and the last one ended (never part of a result's digest).
     loop_clock: (Option<std::time::Instant>, Option<std::time::Instant>),
+    /// Seconds of the step loop before the checkpoint this run was restored from.
+    loop_before: f64,
     agent_steps: u64,
     /// Where and how often to checkpoint, and the mission restored from (not written again).
     checkpoints: Option<memas_bus::files::CheckpointPlan>,
@@ -254,7 +256,7 @@ pub const DRAIN: Duration = Duration::from_secs(3);
 /// Sealed-file tag of a world checkpoint.
 pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
 /// Its format version.
-pub const WORLD_CKPT_VERSION: u16 = 2;
+pub const WORLD_CKPT_VERSION: u16 = 3;
 
 /// The world's whole state at the start of a mission (before the mission is drawn): what it
 /// needs to go on from there as if it had never stopped (issue 7).
@@ -271,6 +273,9 @@ pub struct WorldCheckpoint {
     rejected: BTreeMap<String, u64>,
     refused: u64,
     agent_steps: u64,
+    /// Seconds of the step loop up to this checkpoint: a restart goes on counting from here,
+    /// so `loop_s` and the rates of `agent_steps` over it are those of one run.
+    loop_s: f64,
 }
 
 /// Sees the field of every mission at its start and after every step (`memas render`).
@@ -316,6 +321,7 @@ impl WorldNode {
                 .measure_steps
                 .then(|| (std::time::Instant::now(), Vec::new())),
             loop_clock: (None, None),
+            loop_before: 0.0,
             agent_steps: 0,
             checkpoints: None,
             restored_at: None,
@@ -359,6 +365,7 @@ impl WorldNode {
         self.admission.rejected = c.rejected.into();
         self.refused = c.refused;
         self.agent_steps = c.agent_steps;
+        self.loop_before = c.loop_s;
         self.restored_at = Some(c.mission_index);
         Ok(self)
     }
@@ -385,6 +392,7 @@ impl WorldNode {
             rejected: self.admission.rejected.as_map().clone(),
             refused: self.refused,
             agent_steps: self.agent_steps,
+            loop_s: self.loop_s(),
         };
         if let Err(e) = plan.write("world", m, WORLD_CKPT_TAG, WORLD_CKPT_VERSION, &c) {
             self.fatal = Some(e);
@@ -419,6 +427,16 @@ impl WorldNode {
         self.admission.reject(topic, why);
     }
 
+    /// Seconds of the step loop: before the checkpoint restored from, and since.
+    fn loop_s(&self) -> f64 {
+        self.loop_before
+            + match self.loop_clock {
+                (Some(a), Some(b)) => (b - a).as_secs_f64(),
+                (Some(a), None) => a.elapsed().as_secs_f64(),
+                _ => 0.0,
+            }
+    }
+
     /// The result once the run is over.
     pub fn result(&self) -> WorldResult {
         WorldResult {
@@ -435,11 +453,7 @@ impl WorldNode {
             refused_actions: self.refused,
             step_us: self.step_clock.as_ref().map(|(_, v)| percentiles(v)),
             agent_steps: self.agent_steps,
-            loop_s: match self.loop_clock {
-                (Some(a), Some(b)) => (b - a).as_secs_f64(),
-                (Some(a), None) => a.elapsed().as_secs_f64(),
-                _ => 0.0,
-            },
+            loop_s: self.loop_s(),
             peak_rss_kib: memas_bus::process::own_peak_rss_kib(),
         }
     }
@@ -986,6 +1000,7 @@ mod checkpoint_tests {
         let mut w = world().with_checkpoints(dir.clone(), 100);
         w.mission_index = 200;
         w.refused = 3;
+        w.loop_clock.0 = Some(std::time::Instant::now() - Duration::from_secs(2));
         w.checkpoint();
         assert!(w.fatal.is_none(), "{:?}", w.fatal);
         let path = memas_bus::files::checkpoint_path(&dir, "world", 200);
@@ -995,6 +1010,8 @@ mod checkpoint_tests {
             (r.mission_index, r.refused, r.restored_at),
             (200, 3, Some(200))
         );
+        // the step loop's seconds go on from the checkpoint's, as agent_steps does
+        assert!(r.loop_s() >= 2.0, "{}", r.loop_s());
         let mut bad = good.clone();
         let k = bad.len() - 3;
         bad[k] ^= 0x20;
