@@ -192,3 +192,64 @@ fn a_process_of_another_run_cannot_open_its_services() {
     );
     assert_eq!(summary(&d)["rejected_frames_total"], 0);
 }
+
+/// An agent frozen (SIGSTOP) while a flood of frames — forged, and replays of genuine ones that
+/// pass their tag — reaches the world: the world's deadline still fires, because dropped
+/// frames never reset it, and it names the frozen process, not the ones blocked behind it.
+#[test]
+fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let d = scratch("frozen");
+    let (child, procs) = launch_in_background(&[
+        "--missions",
+        "100000",
+        "--set",
+        "runtime.deadline_s=2",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    wait_for_mission(&d, 1);
+    let pid = |name: &str| {
+        procs["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == name)
+            .and_then(|p| p["pid"].as_u64())
+            .unwrap()
+    };
+    let frozen = pid("predator-1");
+    let mut spray = sprayer(&d, &procs)
+        .args(["--forged", "--frames", "400000", "--pace-us", "1000"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // let the spray read its genuine frames first (it waits for them up to 3 s)
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let signal = |sig: &str, pid: u64| {
+        Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .unwrap()
+    };
+    assert!(signal("-STOP", frozen).success());
+    let out = child.wait_with_output().unwrap();
+    // the run stopped while the flood went on (it lasts ≈ 12 s; before, each replay that
+    // passed its tag reset the world's deadline, and it fired only once the flood ended)
+    let flooding = spray.try_wait().unwrap().is_none();
+    let _ = signal("-CONT", frozen);
+    let _ = spray.kill();
+    let _ = spray.wait();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("deadline of 2 s missed") && err.contains("waiting for predator-1"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("waiting for predator-1, ") && !err.contains(", predator-1"),
+        "only the frozen one is named: {err}"
+    );
+    assert!(flooding, "the deadline fired only after the flood: {err}");
+}
