@@ -211,6 +211,18 @@ impl Falcon {
             + p.contribution[1] / (p.choice[1] + ACTION_LEN as f64)
     }
 
+    /// T_j of committed node `j` for a state whose overlap with its state weights is `s1`
+    /// and the one-hot action `ai` (§1.3): γ¹·s1/(α¹ + |w¹|) + γ²·w²_a/(α² + |w²|). LEARN's
+    /// code competition and the per-action readout use it; the one-pass readout keeps its own
+    /// order of operations (its values may differ in the last bit; they are never mixed).
+    #[inline]
+    fn choice(&self, j: usize, s1: f64, ai: usize) -> f64 {
+        let p = &self.params;
+        let n = &self.norms[j];
+        p.contribution[0] * s1 / (p.choice[0] + n[0])
+            + p.contribution[1] * self.row(j)[self.state_len + ai] / (p.choice[1] + n[1])
+    }
+
     /// Q(s, a) for all five actions in one pass over F2 (PERFORM mode, ρ = 0: the winner of
     /// the choice is accepted; §1.7). Ties go to the lowest node index (§1.4). Equal to
     /// calling [`Falcon::predict_q`] for each action.
@@ -255,10 +267,9 @@ impl Falcon {
         let sl = self.state_len;
         let mut best = -1.0;
         let mut q = p.q_init;
-        for (j, n) in self.norms.iter().enumerate() {
+        for j in 0..self.norms.len() {
             let row = self.row(j);
-            let t = p.contribution[0] * overlap(state, &row[..sl]) / (p.choice[0] + n[0])
-                + p.contribution[1] * row[sl + a.index()] / (p.choice[1] + n[1]);
+            let t = self.choice(j, overlap(state, &row[..sl]), a.index());
             if t > best {
                 best = t;
                 q = row[sl + ACTION_LEN];
@@ -342,17 +353,14 @@ impl Falcon {
     fn present(&mut self, state: &[f64], a: Action, q: f64, rho0: [f64; 3]) -> LearnOutcome {
         debug_assert_eq!(state.len(), self.state_len);
         let q = q.clamp(0.0, 1.0);
-        let p = &self.params;
         let sl = self.state_len;
         let ai = a.index();
         let nx1 = overlap(state, state); // summed like the overlaps, so x ≤ w gives m¹ = 1
         let tu = self.uncommitted_choice(nx1);
         let mut cands: Vec<Candidate> = Vec::new();
-        for (j, n) in self.norms.iter().enumerate() {
-            let row = self.row(j);
-            let s1 = overlap(state, &row[..sl]);
-            let t = p.contribution[0] * s1 / (p.choice[0] + n[0])
-                + p.contribution[1] * row[sl + ai] / (p.choice[1] + n[1]);
+        for j in 0..self.norms.len() {
+            let s1 = overlap(state, &self.row(j)[..sl]);
+            let t = self.choice(j, s1, ai);
             if t >= tu {
                 cands.push(Candidate { t, j, s1 });
             }
@@ -457,13 +465,13 @@ mod tests {
         let tu = f.uncommitted_choice(6.0);
         assert!((tu - 0.2638).abs() < 5e-5, "{tu}");
         f.learn(&s0(), Action::FRONT, 0.7);
-        // same state, same action: 0.5·6/6.1 + 0.5·1/1.1
-        let p = &f.params;
-        let n = f.norms[0];
-        let same = p.contribution[0] * 6.0 / (p.choice[0] + n[0])
-            + p.contribution[1] * 1.0 / (p.choice[1] + n[1]);
+        // FALCON's own choice function: same state, same action: 0.5·6/6.1 + 0.5·1/1.1
+        let s1 = overlap(&s0(), &f.row(0)[..18]);
+        assert_eq!(s1, 6.0);
+        let same = f.choice(0, s1, Action::FRONT.index());
         assert!((same - 0.9463).abs() < 5e-5, "{same}");
-        let other = p.contribution[0] * 6.0 / (p.choice[0] + n[0]);
+        // another action: the state term alone
+        let other = f.choice(0, s1, Action::LEFT.index());
         assert!((other - 0.4918).abs() < 5e-5, "{other}");
     }
 

@@ -372,14 +372,21 @@ mod tests {
             n0.observe(&obs(true, ActionSet::ALL), None).0,
             Decision::Act(_)
         ));
+        // never varied, so the demonstration is what it does
+        let spec = NavigatorSpec {
+            variation_prob: 0.0,
+            ..spec
+        };
         let mut n2 = Navigator::new(2, 1, &StateLayout::adapted(), spec);
         n2.begin_mission(1, &peers([0.5, 0.2, 0.1]));
         assert_eq!(
             n2.observe(&obs(true, ActionSet::ALL), None).0,
             Decision::Ask { teacher: 0 }
         );
-        let a = n2.on_demo(Action::LEFT, ActionSet::ALL).unwrap();
-        assert!(ActionSet::ALL.contains(a));
+        assert_eq!(
+            n2.on_demo(Action::RIGHT, ActionSet::ALL),
+            Some(Action::RIGHT)
+        );
         assert_eq!(n2.counters.demos_received, 1);
     }
 
