@@ -419,31 +419,8 @@ mod tests {
         let (mut n, _) = ask(1, spec);
         assert_eq!(n.on_demo(Action::LEFT, ActionSet::ALL), Some(Action::LEFT));
     }
-
-    #[test]
-    fn a_teachers_answer_is_the_same_before_or_after_its_own_action() {
-        // Two identical teachers with a pending transition. After learning from its step-t
-        // observation, one answers before choosing its own action, the other after: the same
-        // answer, because expression is greedy and uses no random state.
-        let spec = NavigatorSpec::default();
-        let mut a = Navigator::new(0, 3, &StateLayout::adapted(), spec.clone());
-        let mut b = Navigator::new(0, 3, &StateLayout::adapted(), spec);
-        let o0 = obs(true, ActionSet::ALL);
-        a.observe(&o0, None);
-        b.observe(&o0, None);
-        let mut o1 = obs(true, ActionSet::ALL);
-        o1.state[0] = 1.0;
-        o1.state[5] = 0.0;
-        let mut req = obs(true, ActionSet::from_bits(0b10110));
-        req.state[1] = 0.2;
-        a.td.learn_from(&o1);
-        let before = a.demonstrate(&req.state, req.valid, None);
-        let _own = a.td.choose(&o1.state, o1.valid);
-        b.observe(&o1, None);
-        let after = b.demonstrate(&req.state, req.valid, None);
-        assert_eq!(before, after);
-        assert!(before.is_some_and(|(x, _)| req.valid.contains(x)));
-    }
+    // a teacher's answer and its own step's learning: process.rs
+    // `a_teachers_answer_waits_for_its_own_learning_of_that_step`
 }
 
 #[cfg(test)]
