@@ -14,11 +14,20 @@ use memas_bus::{Node, Outbox, Topic};
 use memas_world::process::{agent_label, frame, observation_from_msg, snapshot_from_msg};
 use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 
-use crate::machine::{Decision, Navigator, Peer};
+use crate::machine::{Decision, Navigator};
 use crate::predator::Predator;
-use crate::prediction::{build_models, Asker, Predictor, PredictorState, Training};
-use crate::scenario::{AgentScenario, Opponents, PredatorPolicy, Social};
+use crate::prediction::{Asker, Predictor};
+use crate::scenario::{AgentScenario, PredatorPolicy, Social};
 use crate::store;
+
+mod checkpoint;
+mod coordinator;
+mod run;
+
+use coordinator::{answerable, Coordinator};
+
+pub use checkpoint::{AGENT_CKPT_TAG, AGENT_CKPT_VERSION};
+pub use run::{load_scenario, main};
 
 enum Brain {
     Navigator(Box<Navigator>),
@@ -39,8 +48,6 @@ pub struct AgentNode {
     queued: Vec<(Header, messages::DemoRequest)>,
     /// Each student's last answered request (mission, step): an older one is a replay.
     answered: BTreeMap<u32, (u64, u32)>,
-    /// Each agent's last report's mission: an older one is a replay.
-    report_seen: Vec<Option<u64>>,
     /// When this student asked the teacher it awaits (its index), and how long it waits: half
     /// the world's deadline, so that the error comes from the student and names the teacher,
     /// before the world's names the student blocked behind it (issue 16).
@@ -59,10 +66,8 @@ pub struct AgentNode {
     /// An observation waiting for what must come first: the other navigators' reports of the
     /// previous mission (at a mission start), and their PTL tuples of the previous round.
     waiting: Option<(Header, messages::Obs)>,
-    /// Navigators' reports by mission.
-    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
-    /// PTL tuples by round (mission, step), then sender.
-    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+    /// The other agents' reports and tuples, and the gates on them (coordinator.rs).
+    coord: Coordinator,
     /// The snapshot of the observation being decided (behaviour prediction).
     snapshot: Option<messages::SnapshotMsg>,
     seed: u64,
@@ -77,97 +82,6 @@ pub struct AgentNode {
     /// An observation has come since this process started: the world has its hello (until
     /// then the hello is repeated; a restored agent has an `at` but no observation yet).
     greeted: bool,
-}
-
-/// Sealed-file tag of an agent checkpoint, and its format version.
-pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
-pub const AGENT_CKPT_VERSION: u16 = 3;
-
-/// An agent's checkpoint as written: its state at the start of mission `mission`, before the
-/// mission's first observation (nothing of that mission in it; the world and the other
-/// agents, restored at the same point, send it all again).
-#[derive(serde::Serialize)]
-struct CheckpointOut<'a> {
-    mission: u64,
-    index: usize,
-    brain: BrainOut<'a>,
-    at: Option<(u64, u32)>,
-    next_corr: u64,
-    rejected: &'a BTreeMap<String, u64>,
-    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
-    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
-}
-
-#[derive(serde::Serialize)]
-enum BrainOut<'a> {
-    Navigator(&'a Navigator, Option<Box<PredictorState>>),
-    Predator(&'a Predator),
-}
-
-/// [`CheckpointOut`] as read back (the same layout, owned).
-#[derive(serde::Deserialize)]
-struct CheckpointIn {
-    mission: u64,
-    index: usize,
-    brain: BrainIn,
-    at: Option<(u64, u32)>,
-    next_corr: u64,
-    rejected: BTreeMap<String, u64>,
-    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
-    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
-}
-
-#[derive(serde::Deserialize)]
-enum BrainIn {
-    Navigator(Box<Navigator>, Option<Box<PredictorState>>),
-    Predator(Predator),
-}
-
-/// Build navigator `index`'s behaviour predictor from the scenario: load D and/or the
-/// predators' checkpoints, train the candidates (spec §5.1).
-fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predictor>, String> {
-    let spec = &sc.navigator.prediction;
-    if !spec.enabled {
-        return Ok(None);
-    }
-    let names = spec.models_of(index);
-    if names.is_empty() && !spec.online {
-        return Ok(None); // this navigator holds no model (e.g. Fig. 7's Navigator-Conv)
-    }
-    let need = spec.needs([index]);
-    let data = if need.data {
-        Some(store::load_opponent_data(spec.data_path()?)?)
-    } else {
-        None
-    };
-    let segments = match &data {
-        None => Vec::new(),
-        Some(d) => d.segments(spec.opponents, sc.predators, &spec.data)?,
-    };
-    let actual = if need.checkpoints {
-        if sc.predator.checkpoints.is_empty() {
-            return Err(
-                "predator.checkpoints: the `actual` model needs the predators' checkpoints".into(),
-            );
-        }
-        let cks =
-            store::load_predators(std::path::Path::new(&sc.predator.checkpoints), sc.predators)?;
-        Some(cks.into_iter().map(|c| c.falcon).collect::<Vec<_>>())
-    } else {
-        None
-    };
-    let training = Training {
-        segments,
-        indexed: spec.opponents == Opponents::Indexed,
-        readout: spec.readout,
-        actual: actual.as_deref(),
-        mlp: &sc.navigator.mlp,
-        mlp_epochs: spec.mlp_epochs,
-        seed: sc.seed,
-        table_vigilance: spec.online_vigilance,
-    };
-    let (models, train) = build_models(names, &training, index)?;
-    Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))
 }
 
 /// The exact-move accuracy fields of a navigator's report.
@@ -203,7 +117,7 @@ impl AgentNode {
                 &StateLayout::adapted(),
                 sc.navigator.clone(),
             );
-            if let Some(p) = predictor(sc, index)? {
+            if let Some(p) = run::predictor(sc, index)? {
                 n = n.with_predictor(p);
             }
             Brain::Navigator(Box::new(n))
@@ -242,7 +156,6 @@ impl AgentNode {
             finished: false,
             queued: Vec::new(),
             answered: BTreeMap::new(),
-            report_seen: vec![None; sc.agents()],
             asked: None,
             teacher_deadline_s: sc.runtime.deadline_s / 2.0,
             awaiting: None,
@@ -260,8 +173,7 @@ impl AgentNode {
             shutdown: false,
             idle_ticks: 0,
             waiting: None,
-            reports: BTreeMap::new(),
-            tuples: BTreeMap::new(),
+            coord: Coordinator::new(index, sc.navigators, sc.agents()),
             snapshot: None,
             seed: sc.seed,
             predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
@@ -271,119 +183,6 @@ impl AgentNode {
             restored_at: None,
             greeted: false,
         })
-    }
-
-    /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
-    pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
-        self.checkpoints = memas_bus::files::CheckpointPlan::new(dir, every);
-        self
-    }
-
-    /// Go on from a checkpoint of this agent instead of mission 0. The candidate models are
-    /// the ones [`AgentNode::new`] trained (a function of D and the seed); everything that
-    /// changes during a run comes from the checkpoint.
-    pub fn restore(mut self, bytes: &[u8]) -> Result<AgentNode, String> {
-        let c: CheckpointIn = memas_bus::unseal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, bytes)
-            .map_err(|e| e.to_string())?;
-        if c.index != self.index {
-            return Err(format!(
-                "the checkpoint of agent {}, not of agent {}",
-                c.index, self.index
-            ));
-        }
-        let fresh = self.brain;
-        self.brain =
-            match (fresh, c.brain) {
-                (Brain::Navigator(fresh), BrainIn::Navigator(mut n, state)) => {
-                    n.predictor = fresh.predictor;
-                    match (n.predictor.as_mut(), state) {
-                        (Some(p), Some(s)) => p.set_state(*s)?,
-                        (None, None) => {}
-                        _ => return Err(
-                            "the checkpoint's behaviour prediction does not match the scenario's"
-                                .into(),
-                        ),
-                    }
-                    Brain::Navigator(n)
-                }
-                (Brain::Predator(_), BrainIn::Predator(p)) => Brain::Predator(p),
-                _ => return Err("a checkpoint of the other role".into()),
-            };
-        self.at = c.at;
-        self.next_corr = c.next_corr;
-        self.admission.rejected = c.rejected.into();
-        self.reports = c.reports;
-        self.tuples = c.tuples;
-        self.restored_at = Some(c.mission);
-        Ok(self)
-    }
-
-    /// Write the checkpoint of mission `m` (about to start) when one is due.
-    fn checkpoint(&mut self, m: u64) {
-        let Some(plan) = self
-            .checkpoints
-            .as_ref()
-            .filter(|p| p.due(m, self.restored_at))
-        else {
-            return;
-        };
-        let brain = match &self.brain {
-            Brain::Navigator(n) => {
-                BrainOut::Navigator(n, n.predictor.as_ref().map(|p| Box::new(p.state())))
-            }
-            Brain::Predator(p) => BrainOut::Predator(p),
-        };
-        let c = CheckpointOut {
-            mission: m,
-            index: self.index,
-            brain,
-            at: self.at,
-            next_corr: self.next_corr,
-            rejected: self.admission.rejected.as_map(),
-            reports: self
-                .reports
-                .iter()
-                .filter(|(k, _)| **k < m)
-                .map(|(k, v)| (*k, v.clone()))
-                .collect(),
-            tuples: self
-                .tuples
-                .iter()
-                .filter(|(k, _)| **k < (m, 0))
-                .map(|(k, v)| (*k, v.clone()))
-                .collect(),
-        };
-        let label = agent_label(self.navigators, self.index);
-        if let Err(e) = plan.write(&label, m, AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c) {
-            self.fatal = Some(e);
-        }
-    }
-
-    /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.
-    fn save_files(&mut self) -> Result<(), String> {
-        let Brain::Predator(p) = &self.brain else {
-            return Ok(());
-        };
-        let (ck_dir, rec_dir) = &self.predator_files;
-        if let Some(ck) = p.checkpoint(self.seed) {
-            store::save_predator(
-                &store::predator_path(std::path::Path::new(ck_dir), p.id),
-                &ck,
-            )?;
-        }
-        if let Some(rec) = p.recorded() {
-            let (mission, _) = self.at.unwrap_or((0, 0));
-            store::save_opponent_data(
-                &store::instances_path(std::path::Path::new(rec_dir), p.id),
-                &store::OpponentData {
-                    seed: self.seed,
-                    missions: mission + 1,
-                    instances: rec.to_vec(),
-                    per_predator: vec![rec.len() as u64],
-                },
-            )?;
-        }
-        Ok(())
     }
 
     fn header(&self, kind: Kind, mission: u64, step: u32) -> Header {
@@ -510,28 +309,8 @@ impl AgentNode {
         let Brain::Navigator(n) = &self.brain else {
             return true;
         };
-        let others = |ids: &mut dyn Iterator<Item = u32>| -> Vec<u32> {
-            ids.filter(|&j| j as usize != self.index).collect()
-        };
-        if h.step == 0 && h.mission > 0 {
-            let Some(rs) = self.reports.get(&(h.mission - 1)) else {
-                return false;
-            };
-            let need = others(&mut (0..self.navigators as u32));
-            if need.iter().any(|&j| rs[j as usize].is_none()) {
-                return false;
-            }
-        }
-        if n.social() == Social::Ptl {
-            for r in &m.prev_rounds {
-                let got = self.tuples.get(&(r.mission, r.step));
-                let need = others(&mut r.navigators.iter().copied());
-                if need.iter().any(|j| got.is_none_or(|g| !g.contains_key(j))) {
-                    return false;
-                }
-            }
-        }
-        true
+        let ptl = n.social() == Social::Ptl;
+        self.coord.ready(h.mission, h.step, ptl, &m.prev_rounds)
     }
 
     /// Process the waiting observation once it is ready.
@@ -554,33 +333,14 @@ impl AgentNode {
         if let Brain::Navigator(n) = &mut self.brain {
             // PTL: merge the others' tuples of every round since the last observation, in
             // round order, then sender order
-            for r in &m.prev_rounds {
-                if let Some(got) = self.tuples.remove(&(r.mission, r.step)) {
-                    for t in got.values().flatten() {
-                        if let Some(a) = Action::new(t.action) {
-                            n.merge(&t.state, a, t.q);
-                        }
-                    }
+            for t in self.coord.take_tuples(&m.prev_rounds) {
+                if let Some(a) = Action::new(t.action) {
+                    n.merge(&t.state, a, t.q);
                 }
             }
             if h.step == 0 {
-                let mut peers: Vec<Peer> = vec![Peer::default(); self.navigators];
-                if h.mission > 0 {
-                    if let Some(rs) = self.reports.get(&(h.mission - 1)) {
-                        for (j, r) in rs.iter().enumerate() {
-                            if let Some(r) = r {
-                                peers[j] = Peer {
-                                    fitness: r.fitness,
-                                    aq: r.aq,
-                                    bq: r.bq,
-                                };
-                            }
-                        }
-                    }
-                }
-                peers[self.index] = n.as_peer();
+                let peers = self.coord.peers(h.mission, n.as_peer());
                 n.begin_mission(h.mission, &peers);
-                self.reports.retain(|k, _| *k + 1 >= h.mission);
             }
         }
         self.snapshot = m.snapshot;
@@ -660,28 +420,19 @@ impl AgentNode {
             return;
         };
         let j = h.sender as usize;
-        // an agent reports once a mission, in mission order: one of a mission at or before its
-        // last, or of a mission before the last (a report is needed at the start of the next
-        // mission), is a replay
-        if self.report_seen[j].is_some_and(|m| h.mission <= m)
-            || self.at.is_some_and(|(m, _)| h.mission + 1 < m)
-        {
-            return self.reject(Topic::Reports, "stale");
-        }
-        self.report_seen[j] = Some(h.mission);
-        // predators' reports are for the world only
-        if j < self.navigators {
-            if let (Brain::Navigator(n), Some(snap)) = (
-                &mut self.brain,
-                r.last_snapshot.as_ref().and_then(snapshot_from_msg),
-            ) {
-                n.student_outcome(j, h.mission, r.last_step, &snap);
+        let (snap, last_step) = (
+            r.last_snapshot.as_ref().and_then(snapshot_from_msg),
+            r.last_step,
+        );
+        match self.coord.add_report(j, h.mission, self.at, r) {
+            Err(why) => self.reject(Topic::Reports, why),
+            Ok(false) => {} // a predator's: for the world only
+            Ok(true) => {
+                if let (Brain::Navigator(n), Some(snap)) = (&mut self.brain, snap) {
+                    n.student_outcome(j, h.mission, last_step, &snap);
+                }
+                self.progress(out);
             }
-            let n = self.navigators;
-            self.reports
-                .entry(h.mission)
-                .or_insert_with(|| vec![None; n])[j] = Some(r);
-            self.progress(out);
         }
     }
 
@@ -696,35 +447,18 @@ impl AgentNode {
         if j as usize == self.index {
             return; // our own broadcast
         }
-        // the tuples of a round are merged at the first observation after it: those of a
-        // round before this agent's last observation, or already in, are replays
-        if self.at.is_some_and(|at| (h.mission, h.step) < at) {
-            return self.reject(Topic::Ptl, "stale");
-        }
-        if self
-            .tuples
-            .get(&(h.mission, h.step))
-            .is_some_and(|got| got.contains_key(&j))
+        match self
+            .coord
+            .add_tuples(j, (h.mission, h.step), self.at, t.tuples)
         {
-            return self.reject(Topic::Ptl, "duplicate");
+            Err(why) => self.reject(Topic::Ptl, why),
+            Ok(()) => self.progress(out),
         }
-        self.tuples
-            .entry((h.mission, h.step))
-            .or_default()
-            .insert(j, t.tuples);
-        self.progress(out);
     }
 
-    /// Can a request for (mission, step) be answered now? `Some(false)`: not yet (also before
-    /// this agent's first observation); `None`: it is from a past mission, drop it.
+    /// Can a request for (mission, step) be answered now? (coordinator.rs)
     fn answerable(&self, mission: u64, step: u32) -> Option<bool> {
-        let Some((m, t)) = self.at else {
-            return Some(false);
-        };
-        if mission < m {
-            return None; // from the past: drop
-        }
-        Some(mission == m && (self.finished || t >= step))
+        answerable(self.at, self.finished, mission, step)
     }
 
     fn answer(&mut self, h: Header, req: &messages::DemoRequest, out: &mut Outbox) {
@@ -1008,197 +742,5 @@ impl Node for AgentNode {
     }
 }
 
-/// The `navigator` and `predator` binaries: run agent `--index` of a scenario over iceoryx2.
-pub fn main(role: &str) -> std::process::ExitCode {
-    use clap::Parser;
-    #[derive(Parser)]
-    #[command(about = "A MeMAS-P agent process (started by `memas launch`)")]
-    struct Args {
-        #[command(flatten)]
-        common: memas_bus::process::ProcessArgs,
-        /// The agent's index among its role (navigator 0.., predator 0..).
-        #[arg(long)]
-        index: usize,
-    }
-    let args = Args::parse();
-    let fail = |msg: String| {
-        eprintln!("error: {role} {}: {msg}", args.index);
-        std::process::ExitCode::from(1)
-    };
-    let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
-        Ok(x) => x,
-        Err(e) => return fail(e),
-    };
-    let global = if role == "predator" {
-        if args.index >= sc.predators {
-            return fail(format!("only {} predators", sc.predators));
-        }
-        sc.navigators + args.index
-    } else {
-        if args.index >= sc.navigators {
-            return fail(format!("only {} navigators", sc.navigators));
-        }
-        args.index
-    };
-    let node = match AgentNode::new(&sc, global, run_id) {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
-    let label = node.label();
-    let mut node = match args.common.checkpointed(
-        node,
-        &label,
-        AgentNode::with_checkpoints,
-        AgentNode::restore,
-    ) {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
-    match memas_bus::process::run_ipc(
-        &mut node,
-        &args.common,
-        key,
-        sc.agents(),
-        false,
-        sc.runtime.loop_timing(),
-    ) {
-        Ok(memas_bus::RunEnd::Done) => {
-            // keep the bye's data segment mapped until the world has read it
-            std::thread::sleep(Duration::from_millis(100));
-            std::process::ExitCode::SUCCESS
-        }
-        Ok(memas_bus::RunEnd::Interrupted) => fail("interrupted".into()),
-        Err(e) => fail(e.to_string()),
-    }
-}
-
-/// Read the agents' part of a scenario file.
-pub fn load_scenario(path: &std::path::Path) -> Result<AgentScenario, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::learner::QLearner;
-    use memas_bus::codec::decode;
-    use memas_world::Transition;
-
-    /// The world's observation (mission 0, `step`) for agent 0 of a run of `run`.
-    fn obs_frame(step: u32, state: &[f64], valid: ActionSet, end: bool) -> Vec<u8> {
-        let body = messages::Obs {
-            active: !end,
-            reward: if end { 1.0 } else { 0.0 },
-            transition: end as u8, // 1: terminal success
-            outcome: end as u8,    // 1: success
-            state: state.to_vec(),
-            valid: valid.bits(),
-            prev_rounds: vec![],
-            snapshot: None,
-        };
-        frame(Header::new(7, WORLD, Kind::Obs as u16, 0, step), &body)
-    }
-
-    /// A teacher answers a student's request for step t with what it knows after learning
-    /// from its own step-t observation, whether the request arrives before that observation
-    /// (queued until then) or after; here that learning changes the answer, so answering
-    /// early would show.
-    #[test]
-    fn a_teachers_answer_waits_for_its_own_learning_of_that_step() {
-        let sc = AgentScenario {
-            navigators: 3,
-            predators: 0,
-            ..AgentScenario::default()
-        };
-        let s_b = crate::fixtures::obs(0, true, ActionSet::ALL, 0.0, Transition::Continue).state;
-        let mut s_a = s_b.clone();
-        s_a[0] = 0.0; // a neighbouring state: learning at s_b commits a node of its own
-        let request = |step: u32| {
-            let body = messages::DemoRequest {
-                corr: 9,
-                teacher: 0,
-                state: s_b.clone(),
-                valid: ActionSet::from_bits(0b10001).bits(), // LEFT or RIGHT
-                snapshot: None,
-            };
-            frame(Header::new(7, 1, Kind::DemoRequest as u16, 0, step), &body)
-        };
-        let teacher = |request_first: bool| -> (Action, Action) {
-            let mut a = AgentNode::new(&sc, 0, 7).unwrap();
-            let Brain::Navigator(n) = &mut a.brain else {
-                unreachable!()
-            };
-            n.td.learner.learn(&s_a, Action::LEFT, 0.3);
-            let mut out = Outbox::default();
-            // step 0: its only valid move is RIGHT; step 1 ends the mission in success, so it
-            // learns Q(s_b, RIGHT) = 1
-            a.on_frame(
-                Topic::Obs(0),
-                &obs_frame(0, &s_b, ActionSet::from_bits(0b10000), false),
-                &mut out,
-            );
-            let Brain::Navigator(n) = &mut a.brain else {
-                unreachable!()
-            };
-            let early = n
-                .demonstrate(&s_b, ActionSet::from_bits(0b10001), None)
-                .unwrap()
-                .0;
-            let (first, second) = (request(1), obs_frame(1, &s_b, ActionSet::ALL, true));
-            let order = if request_first {
-                [(Topic::DemoReq(0), first), (Topic::Obs(0), second)]
-            } else {
-                [(Topic::Obs(0), second), (Topic::DemoReq(0), first)]
-            };
-            for (t, f) in order {
-                a.on_frame(t, &f, &mut out);
-            }
-            let demos: Vec<messages::Demo> = out
-                .take()
-                .into_iter()
-                .filter(|(t, _)| *t == Topic::Demo(1))
-                .map(|(_, f)| decode::<messages::Demo>(&f).unwrap().1)
-                .collect();
-            assert_eq!(demos.len(), 1, "one answer");
-            assert_eq!(a.rejected_total(), 0);
-            (early, Action::new(demos[0].action).unwrap())
-        };
-        let (early, queued) = teacher(true);
-        let (_, at_once) = teacher(false);
-        assert_eq!(queued, at_once);
-        assert_eq!(queued, Action::RIGHT);
-        assert_eq!(
-            early,
-            Action::LEFT,
-            "the step-1 learning must change the answer"
-        );
-    }
-
-    /// A student waits for its teacher half the world's deadline, then fails naming it (the
-    /// world, waiting for the student, would name the student).
-    #[test]
-    fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
-        let mut sc = AgentScenario {
-            navigators: 3,
-            predators: 0,
-            ..AgentScenario::default()
-        };
-        sc.runtime.deadline_s = 0.2;
-        let mut a = AgentNode::new(&sc, 0, 7).unwrap();
-        let mut out = Outbox::default();
-        a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
-        a.asked = Some((std::time::Instant::now(), 2));
-        assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
-        std::thread::sleep(Duration::from_millis(120));
-        let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
-        assert!(
-            e.contains("mission 4 step 2")
-                && e.ends_with("waiting for navigator-2's demonstration"),
-            "{e}"
-        );
-        // answered in time: no error
-        a.awaiting = None;
-        assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
-    }
-}
+mod tests;

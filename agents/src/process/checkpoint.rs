@@ -1,0 +1,174 @@
+//! An agent's checkpoint (issue 7): what it writes at the start of every K-th mission, how it
+//! goes on from one, and the files a predator leaves at shutdown.
+
+use std::collections::BTreeMap;
+
+use memas_bus::messages;
+use memas_world::process::agent_label;
+
+use super::{AgentNode, Brain};
+use crate::machine::Navigator;
+use crate::predator::Predator;
+use crate::prediction::PredictorState;
+use crate::store;
+
+/// Sealed-file tag of an agent checkpoint, and its format version.
+pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
+pub const AGENT_CKPT_VERSION: u16 = 3;
+
+/// An agent's checkpoint as written: its state at the start of mission `mission`, before the
+/// mission's first observation (nothing of that mission in it; the world and the other
+/// agents, restored at the same point, send it all again).
+#[derive(serde::Serialize)]
+struct CheckpointOut<'a> {
+    mission: u64,
+    index: usize,
+    brain: BrainOut<'a>,
+    at: Option<(u64, u32)>,
+    next_corr: u64,
+    rejected: &'a BTreeMap<String, u64>,
+    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
+    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+}
+
+#[derive(serde::Serialize)]
+enum BrainOut<'a> {
+    Navigator(&'a Navigator, Option<Box<PredictorState>>),
+    Predator(&'a Predator),
+}
+
+/// [`CheckpointOut`] as read back (the same layout, owned).
+#[derive(serde::Deserialize)]
+struct CheckpointIn {
+    mission: u64,
+    index: usize,
+    brain: BrainIn,
+    at: Option<(u64, u32)>,
+    next_corr: u64,
+    rejected: BTreeMap<String, u64>,
+    reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
+    tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+}
+
+#[derive(serde::Deserialize)]
+enum BrainIn {
+    Navigator(Box<Navigator>, Option<Box<PredictorState>>),
+    Predator(Predator),
+}
+
+impl AgentNode {
+    /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
+    pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
+        self.checkpoints = memas_bus::files::CheckpointPlan::new(dir, every);
+        self
+    }
+
+    /// Go on from a checkpoint of this agent instead of mission 0. The candidate models are
+    /// the ones [`AgentNode::new`] trained (a function of D and the seed); everything that
+    /// changes during a run comes from the checkpoint.
+    pub fn restore(mut self, bytes: &[u8]) -> Result<AgentNode, String> {
+        let c: CheckpointIn = memas_bus::unseal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, bytes)
+            .map_err(|e| e.to_string())?;
+        if c.index != self.index {
+            return Err(format!(
+                "the checkpoint of agent {}, not of agent {}",
+                c.index, self.index
+            ));
+        }
+        let fresh = self.brain;
+        self.brain =
+            match (fresh, c.brain) {
+                (Brain::Navigator(fresh), BrainIn::Navigator(mut n, state)) => {
+                    n.predictor = fresh.predictor;
+                    match (n.predictor.as_mut(), state) {
+                        (Some(p), Some(s)) => p.set_state(*s)?,
+                        (None, None) => {}
+                        _ => return Err(
+                            "the checkpoint's behaviour prediction does not match the scenario's"
+                                .into(),
+                        ),
+                    }
+                    Brain::Navigator(n)
+                }
+                (Brain::Predator(_), BrainIn::Predator(p)) => Brain::Predator(p),
+                _ => return Err("a checkpoint of the other role".into()),
+            };
+        self.at = c.at;
+        self.next_corr = c.next_corr;
+        self.admission.rejected = c.rejected.into();
+        self.coord.reports = c.reports;
+        self.coord.tuples = c.tuples;
+        self.restored_at = Some(c.mission);
+        Ok(self)
+    }
+
+    /// Write the checkpoint of mission `m` (about to start) when one is due.
+    pub(super) fn checkpoint(&mut self, m: u64) {
+        let Some(plan) = self
+            .checkpoints
+            .as_ref()
+            .filter(|p| p.due(m, self.restored_at))
+        else {
+            return;
+        };
+        let brain = match &self.brain {
+            Brain::Navigator(n) => {
+                BrainOut::Navigator(n, n.predictor.as_ref().map(|p| Box::new(p.state())))
+            }
+            Brain::Predator(p) => BrainOut::Predator(p),
+        };
+        let c = CheckpointOut {
+            mission: m,
+            index: self.index,
+            brain,
+            at: self.at,
+            next_corr: self.next_corr,
+            rejected: self.admission.rejected.as_map(),
+            reports: self
+                .coord
+                .reports
+                .iter()
+                .filter(|(k, _)| **k < m)
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+            tuples: self
+                .coord
+                .tuples
+                .iter()
+                .filter(|(k, _)| **k < (m, 0))
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+        };
+        let label = agent_label(self.navigators, self.index);
+        if let Err(e) = plan.write(&label, m, AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c) {
+            self.fatal = Some(e);
+        }
+    }
+
+    /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.
+    pub(super) fn save_files(&mut self) -> Result<(), String> {
+        let Brain::Predator(p) = &self.brain else {
+            return Ok(());
+        };
+        let (ck_dir, rec_dir) = &self.predator_files;
+        if let Some(ck) = p.checkpoint(self.seed) {
+            store::save_predator(
+                &store::predator_path(std::path::Path::new(ck_dir), p.id),
+                &ck,
+            )?;
+        }
+        if let Some(rec) = p.recorded() {
+            let (mission, _) = self.at.unwrap_or((0, 0));
+            store::save_opponent_data(
+                &store::instances_path(std::path::Path::new(rec_dir), p.id),
+                &store::OpponentData {
+                    seed: self.seed,
+                    missions: mission + 1,
+                    instances: rec.to_vec(),
+                    per_predator: vec![rec.len() as u64],
+                },
+            )?;
+        }
+        Ok(())
+    }
+}

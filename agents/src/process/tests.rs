@@ -1,0 +1,122 @@
+//! The process loop's own tests: its gates against the real timing of frames.
+
+use super::*;
+use crate::learner::QLearner;
+use memas_bus::codec::decode;
+use memas_world::Transition;
+
+/// The world's observation (mission 0, `step`) for agent 0 of a run of `run`.
+fn obs_frame(step: u32, state: &[f64], valid: ActionSet, end: bool) -> Vec<u8> {
+    let body = messages::Obs {
+        active: !end,
+        reward: if end { 1.0 } else { 0.0 },
+        transition: end as u8, // 1: terminal success
+        outcome: end as u8,    // 1: success
+        state: state.to_vec(),
+        valid: valid.bits(),
+        prev_rounds: vec![],
+        snapshot: None,
+    };
+    frame(Header::new(7, WORLD, Kind::Obs as u16, 0, step), &body)
+}
+
+/// A teacher answers a student's request for step t with what it knows after learning
+/// from its own step-t observation, whether the request arrives before that observation
+/// (queued until then) or after; here that learning changes the answer, so answering
+/// early would show.
+#[test]
+fn a_teachers_answer_waits_for_its_own_learning_of_that_step() {
+    let sc = AgentScenario {
+        navigators: 3,
+        predators: 0,
+        ..AgentScenario::default()
+    };
+    let s_b = crate::fixtures::obs(0, true, ActionSet::ALL, 0.0, Transition::Continue).state;
+    let mut s_a = s_b.clone();
+    s_a[0] = 0.0; // a neighbouring state: learning at s_b commits a node of its own
+    let request = |step: u32| {
+        let body = messages::DemoRequest {
+            corr: 9,
+            teacher: 0,
+            state: s_b.clone(),
+            valid: ActionSet::from_bits(0b10001).bits(), // LEFT or RIGHT
+            snapshot: None,
+        };
+        frame(Header::new(7, 1, Kind::DemoRequest as u16, 0, step), &body)
+    };
+    let teacher = |request_first: bool| -> (Action, Action) {
+        let mut a = AgentNode::new(&sc, 0, 7).unwrap();
+        let Brain::Navigator(n) = &mut a.brain else {
+            unreachable!()
+        };
+        n.td.learner.learn(&s_a, Action::LEFT, 0.3);
+        let mut out = Outbox::default();
+        // step 0: its only valid move is RIGHT; step 1 ends the mission in success, so it
+        // learns Q(s_b, RIGHT) = 1
+        a.on_frame(
+            Topic::Obs(0),
+            &obs_frame(0, &s_b, ActionSet::from_bits(0b10000), false),
+            &mut out,
+        );
+        let Brain::Navigator(n) = &mut a.brain else {
+            unreachable!()
+        };
+        let early = n
+            .demonstrate(&s_b, ActionSet::from_bits(0b10001), None)
+            .unwrap()
+            .0;
+        let (first, second) = (request(1), obs_frame(1, &s_b, ActionSet::ALL, true));
+        let order = if request_first {
+            [(Topic::DemoReq(0), first), (Topic::Obs(0), second)]
+        } else {
+            [(Topic::Obs(0), second), (Topic::DemoReq(0), first)]
+        };
+        for (t, f) in order {
+            a.on_frame(t, &f, &mut out);
+        }
+        let demos: Vec<messages::Demo> = out
+            .take()
+            .into_iter()
+            .filter(|(t, _)| *t == Topic::Demo(1))
+            .map(|(_, f)| decode::<messages::Demo>(&f).unwrap().1)
+            .collect();
+        assert_eq!(demos.len(), 1, "one answer");
+        assert_eq!(a.rejected_total(), 0);
+        (early, Action::new(demos[0].action).unwrap())
+    };
+    let (early, queued) = teacher(true);
+    let (_, at_once) = teacher(false);
+    assert_eq!(queued, at_once);
+    assert_eq!(queued, Action::RIGHT);
+    assert_eq!(
+        early,
+        Action::LEFT,
+        "the step-1 learning must change the answer"
+    );
+}
+
+/// A student waits for its teacher half the world's deadline, then fails naming it (the
+/// world, waiting for the student, would name the student).
+#[test]
+fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
+    let mut sc = AgentScenario {
+        navigators: 3,
+        predators: 0,
+        ..AgentScenario::default()
+    };
+    sc.runtime.deadline_s = 0.2;
+    let mut a = AgentNode::new(&sc, 0, 7).unwrap();
+    let mut out = Outbox::default();
+    a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
+    a.asked = Some((std::time::Instant::now(), 2));
+    assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+    std::thread::sleep(Duration::from_millis(120));
+    let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
+    assert!(
+        e.contains("mission 4 step 2") && e.ends_with("waiting for navigator-2's demonstration"),
+        "{e}"
+    );
+    // answered in time: no error
+    a.awaiting = None;
+    assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+}
