@@ -698,8 +698,15 @@ fn supervise(
             .find(|p| p.exited.is_some_and(|s| !s.success()))
         {
             let st = dead.exited.expect("exited");
+            // its own last words, when it said why (a deadline names whom it waited for)
+            let why = last_line(&logs.join(format!("{}.log", dead.label)));
+            let why = if why.starts_with("error:") {
+                format!(" ({why})")
+            } else {
+                String::new()
+            };
             return Ok(LaunchEnd::AgentDied(format!(
-                "{} {} (pid {}) died: {}",
+                "{} {} (pid {}) died: {}{why}",
                 dead.role,
                 dead.id,
                 dead.child.id(),

@@ -253,3 +253,39 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
     );
     assert!(flooding, "the deadline fired only after the flood: {err}");
 }
+
+/// A navigator frozen mid-run: whoever waits for it — a student for its demonstration (half
+/// the deadline), or the world for its action — fails naming it, and the launcher's message
+/// carries that, not just "navigator k died".
+#[test]
+fn a_frozen_navigator_is_named_by_whoever_waits_for_it() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let d = scratch("frozen-teacher");
+    let (child, procs) = launch_in_background(&[
+        "--missions",
+        "100000",
+        "--set",
+        "runtime.deadline_s=2",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    wait_for_mission(&d, 50);
+    let frozen = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "navigator-0")
+        .and_then(|p| p["pid"].as_u64())
+        .unwrap()
+        .to_string();
+    assert!(Command::new("kill")
+        .args(["-STOP", &frozen])
+        .status()
+        .unwrap()
+        .success());
+    let out = child.wait_with_output().unwrap();
+    let _ = Command::new("kill").args(["-CONT", &frozen]).status();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("waiting for navigator-0"), "{err}");
+}
