@@ -230,6 +230,7 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
     let signal = |sig: &str, pid: u64| {
         Command::new("kill")
             .args([sig, &pid.to_string()])
+            .stderr(std::process::Stdio::null())
             .status()
             .unwrap()
     };
@@ -284,7 +285,10 @@ fn a_frozen_navigator_is_named_by_whoever_waits_for_it() {
         .unwrap()
         .success());
     let out = child.wait_with_output().unwrap();
-    let _ = Command::new("kill").args(["-CONT", &frozen]).status();
+    let _ = Command::new("kill")
+        .args(["-CONT", &frozen])
+        .stderr(std::process::Stdio::null())
+        .status();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     assert!(err.contains("waiting for navigator-0"), "{err}");

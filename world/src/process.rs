@@ -659,7 +659,9 @@ impl WorldNode {
                 if c != Control::Bye {
                     return self.reject(topic, "body");
                 }
-                if self.state != State::Draining {
+                // an agent says bye to every shutdown it reads, and the shutdown is repeated:
+                // a bye after the last one is no surprise
+                if !matches!(self.state, State::Draining | State::Done) {
                     return self.reject(topic, "unexpected");
                 }
                 self.byes[i] = true;
@@ -785,10 +787,11 @@ impl Node for WorldNode {
             return Err(e.clone());
         }
         if self.state == State::Draining {
-            // repeat the shutdown for agents that have not said bye; a lost bye must not fail
-            // a finished run, so stop waiting after a while
-            self.drain_ticks += 1;
-            if self.drain_ticks % 5 == 0 {
+            // repeat the shutdown every 250 ms for agents that have not said bye; a lost bye
+            // must not fail a finished run, so stop waiting after DRAIN
+            let due = Duration::from_millis(250) * (self.drain_ticks as u32 + 1);
+            if self.progressed.elapsed() >= due {
+                self.drain_ticks += 1;
                 out.send(
                     Topic::Control,
                     frame(self.header(Kind::Control, 0), &Control::Shutdown),
@@ -985,6 +988,10 @@ mod checkpoint_tests {
         assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
         w.on_frame(Topic::Act(2), &bye(2), &mut out);
         assert!(w.done());
+        // an agent answers every repeat of the shutdown: a second bye, or one after the
+        // last, is not a rejection
+        w.on_frame(Topic::Act(1), &bye(1), &mut out);
+        assert_eq!(w.admission.rejected.total(), 1);
         // a lost bye ends the wait after DRAIN
         let mut w = world();
         w.state = State::Draining;
