@@ -4,8 +4,8 @@
 //! a predator (the in-process nodes the processes run). Whatever the bytes, no node may panic:
 //! a frame is admitted well formed or counted (`memas_bus::admit`).
 //!
-//! Input: records of `service, kind, sender, mission, step, len` (one byte each) and `len` body
-//! bytes. Run: `cd bus/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run nodes -- -max_total_time=600`.
+//! Input: records of `service, kind, sender, mission, step` (one byte each), `len` (u16, little
+//! endian) and `len` body bytes. Run: `cd bus/fuzz && RUSTC_BOOTSTRAP=1 cargo fuzz run nodes -- -max_total_time=600`.
 #![no_main]
 
 use std::time::Duration;
@@ -51,9 +51,9 @@ fuzz_target!(|data: &[u8]| {
     let mut predator = AgentNode::new(&sc, 4, RUN).expect("predator");
     let mut out = Outbox::default();
     let mut rest = data;
-    while rest.len() >= 6 {
-        let (head, tail) = rest.split_at(6);
-        let len = (head[5] as usize).min(tail.len());
+    while rest.len() >= 7 {
+        let (head, tail) = rest.split_at(7);
+        let len = (u16::from_le_bytes([head[5], head[6]]) as usize).min(tail.len());
         let (body, tail) = tail.split_at(len);
         rest = tail;
         let kind = 1 + head[1] as u16 % 9;
