@@ -517,6 +517,22 @@ impl PredictionSpec {
                 ),
             ));
         }
+        // a report lists every model's confidence (and the online model's), a bounded list
+        // (memas_bus::admit::MAX_MODELS)
+        if let Some(m) = self
+            .models
+            .iter()
+            .find(|m| m.len() + 1 > memas_bus::admit::MAX_MODELS)
+        {
+            return Err((
+                key("models"),
+                format!(
+                    "{} models for one navigator: at most {}",
+                    m.len(),
+                    memas_bus::admit::MAX_MODELS - 1
+                ),
+            ));
+        }
         for m in self.models.iter().flatten() {
             if crate::prediction::ModelName::parse(m).is_none() {
                 return Err((

@@ -504,19 +504,24 @@ pub fn launch(
     let ckpt_dir = dir.join("ckpt");
     let every = sc.runtime.checkpoint_every;
     let labels = process_labels(sc);
-    // the run's secret: each child reads it on standard input (memas_bus::auth)
-    let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
-    let spawn = |c: &mut Command, what: &std::path::Path| -> Result<Child, Failure> {
+    // the run's secret, which each child reads on standard input (memas_bus::auth)
+    let spawn = |c: &mut Command,
+                 what: &std::path::Path,
+                 key: &memas_bus::auth::RunKey|
+     -> Result<Child, Failure> {
         let mut child = c
             .stdin(Stdio::piped())
             .spawn()
             .map_err(|e| Failure::Io(format!("spawn {}: {e}", what.display())))?;
-        hand_key(&mut child, &key).map_err(|e| Failure::Io(format!("{}: {e}", what.display())))?;
+        hand_key(&mut child, key).map_err(|e| Failure::Io(format!("{}: {e}", what.display())))?;
         Ok(child)
     };
-    // every process of the run, going on from the checkpoints of mission `resume` if given
+    // every process of the run, going on from the checkpoints of mission `resume` if given,
+    // with a key of their own: a key per start, so that no frame from before a restart can be
+    // replayed after it
     let spawn_all =
         |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
+            let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
             let with_ckpt = |c: &mut Command| {
                 if every > 0 {
                     c.arg("--checkpoints")
@@ -536,7 +541,7 @@ pub fn launch(
             wc.arg("--result").arg(&result_path);
             wc.stdout(Stdio::piped())
                 .stderr(log_file("world").map_err(io)?);
-            let mut world = spawn(&mut wc, &bins.join("world"))?;
+            let mut world = spawn(&mut wc, &bins.join("world"), &key)?;
             let world_out = world.stdout.take().expect("piped");
             procs.push(Proc {
                 label: "world".into(),
@@ -558,7 +563,7 @@ pub fn launch(
                 c.arg("--index").arg(id.to_string());
                 let f = log_file(&label).map_err(io)?;
                 c.stdout(f.try_clone().map_err(io)?).stderr(f);
-                let child = spawn(&mut c, &bins.join(role))?;
+                let child = spawn(&mut c, &bins.join(role), &key)?;
                 procs.push(Proc {
                     label,
                     role,

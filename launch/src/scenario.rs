@@ -374,6 +374,31 @@ mod tests {
     /// The same for `navigator.prediction.score` (was `cell`): it counts only where a
     /// navigator predicts.
     #[test]
+    fn more_models_than_a_report_can_list_are_refused_naming_the_key() {
+        let many = vec!["\"H2\""; memas_bus::admit::MAX_MODELS].join(",");
+        let on = "navigator.prediction.enabled=true".to_string();
+        let e = resolve(
+            None,
+            &[
+                on.clone(),
+                format!("navigator.prediction.models=[[{many}]]"),
+            ],
+        )
+        .unwrap_err();
+        let e = format!("{e:?}");
+        assert!(
+            e.contains("navigator.prediction.models") && e.contains("at most"),
+            "{e}"
+        );
+        let fewer = vec!["\"H2\""; memas_bus::admit::MAX_MODELS - 1].join(",");
+        let ok = resolve(
+            None,
+            &[on, format!("navigator.prediction.models=[[{fewer}]]")],
+        );
+        assert!(ok.is_ok(), "{ok:?}");
+    }
+
+    #[test]
     fn a_stored_run_from_before_the_score_default_changed_is_not_reused_where_it_predicts() {
         let strip = |sc: &Scenario| {
             let toml = sc.to_toml();

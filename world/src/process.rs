@@ -644,9 +644,14 @@ impl WorldNode {
                 let Some(hello) = self.admission.body::<messages::Hello>(topic, bytes) else {
                     return;
                 };
+                // while the barrier waits, any hello of the run's own (its tag verified) is a
+                // sign of life: agents still training their candidates say nothing yet, and the
+                // others repeat theirs
+                if self.state == State::Hello {
+                    self.progressed = std::time::Instant::now();
+                }
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
-                    self.progressed = std::time::Instant::now();
                     if self.state == State::Hello && self.hello.iter().all(|h| h.is_some()) {
                         self.begin_mission(out);
                     }
@@ -767,7 +772,11 @@ impl Node for WorldNode {
         v
     }
 
-    fn start(&mut self, _out: &mut Outbox) {}
+    fn start(&mut self, _out: &mut Outbox) {
+        // the deadlines run from here, not from the node's construction (a restore, creating
+        // every service)
+        self.progressed = std::time::Instant::now();
+    }
 
     fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
         self.reject(topic, reason);

@@ -48,9 +48,10 @@ pub struct AgentNode {
     queued: Vec<(Header, messages::DemoRequest)>,
     /// Each student's last answered request (mission, step): an older one is a replay.
     answered: BTreeMap<u32, (u64, u32)>,
-    /// When this student asked the teacher it awaits (its index), and how long it waits: half
-    /// the world's deadline, so that the error comes from the student and names the teacher,
-    /// before the world's names the student blocked behind it (issue 16).
+    /// When this student asked the teacher it awaits (its index), and how long it waits: the
+    /// world's deadline. It asked before the other navigators' actions reached the world, so
+    /// its wait ends first and its error names the teacher, not the student blocked behind it
+    /// (issue 16); a slow teacher gets the tolerance the world gives any agent.
     asked: Option<(std::time::Instant, u32)>,
     teacher_deadline_s: f64,
     awaiting: Option<(u64, Header)>,
@@ -157,7 +158,7 @@ impl AgentNode {
             queued: Vec::new(),
             answered: BTreeMap::new(),
             asked: None,
-            teacher_deadline_s: sc.runtime.deadline_s / 2.0,
+            teacher_deadline_s: sc.runtime.deadline_s,
             awaiting: None,
             next_corr: 1,
             last_asked: None,

@@ -95,7 +95,7 @@ fn a_teachers_answer_waits_for_its_own_learning_of_that_step() {
     );
 }
 
-/// A student waits for its teacher half the world's deadline, then fails naming it (the
+/// A student waits for its teacher the world's deadline from its request, then fails naming it (the
 /// world, waiting for the student, would name the student).
 #[test]
 fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
@@ -110,7 +110,7 @@ fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
     a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
     a.asked = Some((std::time::Instant::now(), 2));
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
-    std::thread::sleep(Duration::from_millis(120));
+    std::thread::sleep(Duration::from_millis(250));
     let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
     assert!(
         e.contains("mission 4 step 2") && e.ends_with("waiting for navigator-2's demonstration"),
