@@ -86,6 +86,36 @@ pub fn start<T>(
     Ok((sc, run_id, key))
 }
 
+/// The rest of every process binary's `main` (the world's and the agents'): restore `node`
+/// from this process's checkpoint when it resumes (`with` sets up checkpointing, `restore`
+/// reads one), run it over iceoryx2 as a member holding `key`, and give it back once the run is
+/// over; an interruption or a transport error is the error.
+#[allow(clippy::too_many_arguments)]
+pub fn serve<N: Node>(
+    node: N,
+    args: &ProcessArgs,
+    key: RunKey,
+    agents: usize,
+    create_services: bool,
+    timing: LoopTiming,
+    with: impl FnOnce(N, PathBuf, u64) -> N,
+    restore: impl FnOnce(N, &[u8]) -> Result<N, String>,
+) -> Result<N, String> {
+    let label = node.label();
+    let mut node = args.checkpointed(node, &label, with, restore)?;
+    match run_ipc(&mut node, args, key, agents, create_services, timing) {
+        Ok(RunEnd::Done) => Ok(node),
+        Ok(RunEnd::Interrupted) => Err("interrupted".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Read a TOML file (a process's view of the scenario), errors naming the file.
+pub fn read_toml<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
 /// A run id is 1–16 hex digits.
 pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
     if s.is_empty() || s.len() > 16 {

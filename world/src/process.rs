@@ -885,16 +885,7 @@ pub fn main() -> std::process::ExitCode {
     };
     let agents = sc.agents();
     let timing = sc.runtime.loop_timing();
-    let node = match args.common.checkpointed(
-        WorldNode::new(sc, run_id),
-        "world",
-        WorldNode::with_checkpoints,
-        WorldNode::restore,
-    ) {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
-    let mut node = node.on_progress(|p| {
+    let node = WorldNode::new(sc, run_id).on_progress(|p| {
         use std::io::Write;
         let mut o = std::io::stdout().lock();
         let _ = writeln!(
@@ -904,11 +895,20 @@ pub fn main() -> std::process::ExitCode {
         );
         let _ = o.flush();
     });
-    match memas_bus::process::run_ipc(&mut node, &args.common, key, agents, true, timing) {
-        Ok(memas_bus::RunEnd::Done) => {}
-        Ok(memas_bus::RunEnd::Interrupted) => return fail("interrupted".into()),
-        Err(e) => return fail(e.to_string()),
-    }
+    let served = memas_bus::process::serve(
+        node,
+        &args.common,
+        key,
+        agents,
+        true,
+        timing,
+        WorldNode::with_checkpoints,
+        WorldNode::restore,
+    );
+    let node = match served {
+        Ok(n) => n,
+        Err(e) => return fail(e),
+    };
     let json = serde_json::to_vec_pretty(&node.result()).expect("result serialises");
     if let Err(e) = memas_bus::files::write_atomic(&args.result, &json) {
         return fail(format!("{}: {e}", args.result.display()));
@@ -920,9 +920,7 @@ pub fn main() -> std::process::ExitCode {
 
 /// Read the world's part of a scenario file.
 pub fn load_scenario(path: &std::path::Path) -> Result<WorldScenario, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let sc: WorldScenario =
-        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let sc: WorldScenario = memas_bus::process::read_toml(path)?;
     sc.validate()
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(sc)

@@ -93,28 +93,44 @@ impl Coordinator {
     /// Is everything an observation of (mission, step) that announces `rounds` depends on in,
     /// for a navigator (`ptl`: under Parallel Transfer Learning)?
     pub fn ready(&self, mission: u64, step: u32, ptl: bool, rounds: &[Round]) -> bool {
+        self.missing(mission, step, ptl, rounds).is_empty()
+    }
+
+    /// What [`Coordinator::ready`] still waits for: each navigator whose report of the mission
+    /// before, or whose tuples of an announced round, are not in — as (navigator, what).
+    pub fn missing(
+        &self,
+        mission: u64,
+        step: u32,
+        ptl: bool,
+        rounds: &[Round],
+    ) -> Vec<(u32, String)> {
+        let mut v = Vec::new();
         let others = |ids: &mut dyn Iterator<Item = u32>| -> Vec<u32> {
             ids.filter(|&j| j as usize != self.me).collect()
         };
         if step == 0 && mission > 0 {
-            let Some(rs) = self.reports.get(&(mission - 1)) else {
-                return false;
-            };
-            let need = others(&mut (0..self.navigators as u32));
-            if need.iter().any(|&j| rs[j as usize].is_none()) {
-                return false;
+            let rs = self.reports.get(&(mission - 1));
+            for j in others(&mut (0..self.navigators as u32)) {
+                if rs.is_none_or(|rs| rs[j as usize].is_none()) {
+                    v.push((j, format!("report of mission {}", mission - 1)));
+                }
             }
         }
         if ptl {
             for r in rounds {
                 let got = self.tuples.get(&(r.mission, r.step));
-                let need = others(&mut r.navigators.iter().copied());
-                if need.iter().any(|j| got.is_none_or(|g| !g.contains_key(j))) {
-                    return false;
+                for j in others(&mut r.navigators.iter().copied()) {
+                    if got.is_none_or(|g| !g.contains_key(&j)) {
+                        v.push((
+                            j,
+                            format!("tuples of mission {} step {}", r.mission, r.step),
+                        ));
+                    }
                 }
             }
         }
-        true
+        v
     }
 
     /// The tuples of `rounds`, taken out, in round order, then sender order: the order they
@@ -200,12 +216,17 @@ mod tests {
         assert!(!c.ready(1, 0, false, &[]));
         assert_eq!(c.add_report(0, 0, Some((0, 5)), report(0.5)), Ok(true));
         assert!(!c.ready(1, 0, false, &[]), "navigator 2's is missing");
+        assert_eq!(
+            c.missing(1, 0, false, &[]),
+            [(2, "report of mission 0".to_string())]
+        );
         // a predator's report is seen but not kept
         assert_eq!(c.add_report(3, 0, Some((0, 5)), report(0.0)), Ok(false));
         assert!(!c.ready(1, 0, false, &[]));
         assert_eq!(c.add_report(2, 0, Some((0, 5)), report(0.25)), Ok(true));
         assert!(c.ready(1, 0, false, &[]));
         assert!(c.ready(1, 3, false, &[]), "only a mission start waits");
+        assert!(c.missing(1, 0, false, &[]).is_empty());
         // the same report again, or one of a mission long past: replays
         assert_eq!(c.add_report(2, 0, Some((0, 5)), report(0.9)), Err("stale"));
         assert_eq!(c.add_report(3, 0, Some((0, 5)), report(0.9)), Err("stale"));
@@ -240,6 +261,10 @@ mod tests {
         c.add_tuples(1, (0, 2), Some((0, 1)), vec![tuple(0.12)])
             .unwrap();
         assert!(!c.ready(0, 3, true, &rounds));
+        assert_eq!(
+            c.missing(0, 3, true, &rounds),
+            [(2, "tuples of mission 0 step 1".to_string())]
+        );
         c.add_tuples(2, (0, 1), Some((0, 1)), vec![tuple(0.21)])
             .unwrap();
         assert!(c.ready(0, 3, true, &rounds));

@@ -53,7 +53,10 @@ pub struct AgentNode {
     /// its wait ends first and its error names the teacher, not the student blocked behind it
     /// (issue 16); a slow teacher gets the tolerance the world gives any agent.
     asked: Option<(std::time::Instant, u32)>,
-    teacher_deadline_s: f64,
+    /// When the waiting observation arrived: it waits at most the deadline for the others'
+    /// reports and tuples, then fails naming whose are missing.
+    waiting_since: std::time::Instant,
+    deadline_s: f64,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
     /// The (mission, step) this navigator last asked a teacher for (its report then carries
@@ -158,7 +161,8 @@ impl AgentNode {
             queued: Vec::new(),
             answered: BTreeMap::new(),
             asked: None,
-            teacher_deadline_s: sc.runtime.deadline_s,
+            waiting_since: std::time::Instant::now(),
+            deadline_s: sc.runtime.deadline_s,
             awaiting: None,
             next_corr: 1,
             last_asked: None,
@@ -302,6 +306,7 @@ impl AgentNode {
         }
         self.greeted = true;
         self.waiting = Some((h, m));
+        self.waiting_since = std::time::Instant::now();
         self.progress(out);
     }
 
@@ -675,11 +680,30 @@ impl Node for AgentNode {
         if !self.greeted && self.idle_ticks % 4 == 0 {
             self.hello(out);
         }
+        if let (Some((h, m)), Brain::Navigator(n)) = (&self.waiting, &self.brain) {
+            if self.waiting_since.elapsed().as_secs_f64() > self.deadline_s {
+                let ptl = n.social() == Social::Ptl;
+                let missing = self.coord.missing(h.mission, h.step, ptl, &m.prev_rounds);
+                let names: Vec<String> = missing
+                    .iter()
+                    .map(|(j, what)| {
+                        format!("{}'s {what}", agent_label(self.navigators, *j as usize))
+                    })
+                    .collect();
+                return Err(format!(
+                    "deadline of {} s missed at mission {} step {}: waiting for {}",
+                    self.deadline_s,
+                    h.mission,
+                    h.step,
+                    names.join(", ")
+                ));
+            }
+        }
         if let (Some((_, h)), Some((t0, teacher))) = (&self.awaiting, self.asked) {
-            if t0.elapsed().as_secs_f64() > self.teacher_deadline_s {
+            if t0.elapsed().as_secs_f64() > self.deadline_s {
                 return Err(format!(
                     "deadline of {} s missed at mission {} step {}: waiting for {}'s demonstration",
-                    self.teacher_deadline_s,
+                    self.deadline_s,
                     h.mission,
                     h.step,
                     agent_label(self.navigators, teacher as usize)

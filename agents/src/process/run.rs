@@ -3,8 +3,6 @@
 
 use std::time::Duration;
 
-use memas_bus::Node;
-
 use crate::prediction::{build_models, Predictor, Training};
 use crate::scenario::{AgentScenario, Opponents};
 use crate::store;
@@ -94,36 +92,27 @@ pub fn main(role: &str) -> std::process::ExitCode {
         Ok(n) => n,
         Err(e) => return fail(e),
     };
-    let label = node.label();
-    let mut node = match args.common.checkpointed(
+    let served = memas_bus::process::serve(
         node,
-        &label,
-        AgentNode::with_checkpoints,
-        AgentNode::restore,
-    ) {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
-    match memas_bus::process::run_ipc(
-        &mut node,
         &args.common,
         key,
         sc.agents(),
         false,
         sc.runtime.loop_timing(),
-    ) {
-        Ok(memas_bus::RunEnd::Done) => {
+        AgentNode::with_checkpoints,
+        AgentNode::restore,
+    );
+    match served {
+        Ok(_) => {
             // keep the bye's data segment mapped until the world has read it
             std::thread::sleep(Duration::from_millis(100));
             std::process::ExitCode::SUCCESS
         }
-        Ok(memas_bus::RunEnd::Interrupted) => fail("interrupted".into()),
-        Err(e) => fail(e.to_string()),
+        Err(e) => fail(e),
     }
 }
 
 /// Read the agents' part of a scenario file.
 pub fn load_scenario(path: &std::path::Path) -> Result<AgentScenario, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    memas_bus::process::read_toml(path)
 }

@@ -120,3 +120,40 @@ fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
     a.awaiting = None;
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
 }
+
+/// An observation that waits for the other navigators' reports waits at most the deadline,
+/// then fails naming whose are missing (the world would name this navigator, which has not
+/// acted).
+#[test]
+fn an_observation_waiting_for_reports_fails_naming_whose_are_missing() {
+    let mut sc = AgentScenario {
+        navigators: 3,
+        predators: 0,
+        ..AgentScenario::default()
+    };
+    sc.runtime.deadline_s = 0.2;
+    let mut a = AgentNode::new(&sc, 0, 7).unwrap();
+    let mut out = Outbox::default();
+    let state = crate::fixtures::obs(0, true, ActionSet::ALL, 0.0, Transition::Continue).state;
+    let mut f = obs_frame(0, &state, ActionSet::ALL, false);
+    // the first observation of mission 1: it needs navigator 1's and 2's reports of mission 0
+    f[20..28].copy_from_slice(&1u64.to_le_bytes());
+    a.on_frame(Topic::Obs(0), &f, &mut out);
+    assert!(a.waiting.is_some());
+    let report = |j: u32| {
+        let r = messages::Report::default();
+        frame(Header::new(7, j, Kind::Report as u16, 0, 0), &r)
+    };
+    a.on_frame(Topic::Reports, &report(2), &mut out);
+    assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+    std::thread::sleep(Duration::from_millis(250));
+    let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
+    assert!(
+        e.ends_with("mission 1 step 0: waiting for navigator-1's report of mission 0"),
+        "{e}"
+    );
+    // the report comes: the observation is acted on, no error
+    a.on_frame(Topic::Reports, &report(1), &mut out);
+    assert!(a.waiting.is_none());
+    assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
+}
