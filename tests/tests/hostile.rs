@@ -193,6 +193,18 @@ fn a_process_of_another_run_cannot_open_its_services() {
     assert_eq!(summary(&d)["rejected_frames_total"], 0);
 }
 
+/// A launch into `d` far longer than any test, whose deadline is 2 s.
+fn long_launch_with_a_2s_deadline(d: &std::path::Path) -> (std::process::Child, serde_json::Value) {
+    launch_in_background(&[
+        "--missions",
+        "100000",
+        "--set",
+        "runtime.deadline_s=2",
+        "--out",
+        d.to_str().unwrap(),
+    ])
+}
+
 /// An agent frozen (SIGSTOP) while a flood of frames — forged, and replays of genuine ones that
 /// pass their tag — reaches the world: the world's deadline still fires, because dropped
 /// frames never reset it, and it names the frozen process, not the ones blocked behind it.
@@ -200,14 +212,7 @@ fn a_process_of_another_run_cannot_open_its_services() {
 fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = scratch("frozen");
-    let (child, procs) = launch_in_background(&[
-        "--missions",
-        "100000",
-        "--set",
-        "runtime.deadline_s=2",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let (child, procs) = long_launch_with_a_2s_deadline(&d);
     wait_for_mission(&d, 1);
     let pid = |name: &str| {
         procs["processes"]
@@ -255,21 +260,14 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
     assert!(flooding, "the deadline fired only after the flood: {err}");
 }
 
-/// A navigator frozen mid-run: whoever waits for it — a student for its demonstration (half
-/// the deadline), or the world for its action — fails naming it, and the launcher's message
-/// carries that, not just "navigator k died".
+/// A navigator frozen mid-run: whoever waits for it — a student for its demonstration, or the
+/// world for its action — fails naming it, and the launcher's message carries that, not just
+/// "navigator k died".
 #[test]
 fn a_frozen_navigator_is_named_by_whoever_waits_for_it() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let d = scratch("frozen-teacher");
-    let (child, procs) = launch_in_background(&[
-        "--missions",
-        "100000",
-        "--set",
-        "runtime.deadline_s=2",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let (child, procs) = long_launch_with_a_2s_deadline(&d);
     wait_for_mission(&d, 50);
     let frozen = procs["processes"]
         .as_array()

@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use memas_bus::admit::{Admission, Limits, Wellformed};
+use memas_bus::admit::{Admission, Limits};
 use memas_bus::codec::{decode_header, Header};
 use memas_bus::messages::{self, Control, Kind, WORLD};
 use memas_bus::{Node, Outbox, Topic};
@@ -284,7 +284,9 @@ impl AgentNode {
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Obs(self.index as u32);
-        let Some((h, m)) = self.admit::<messages::Obs>(topic, Kind::Obs, bytes, |s| s == WORLD)
+        let Some((h, m)) = self
+            .admission
+            .admit::<messages::Obs>(topic, Kind::Obs, bytes, |s| s == WORLD)
         else {
             return;
         };
@@ -419,9 +421,10 @@ impl AgentNode {
     fn on_report(&mut self, bytes: &[u8], out: &mut Outbox) {
         let agents = self.agents;
         let Some((h, r)) =
-            self.admit::<messages::Report>(Topic::Reports, Kind::Report, bytes, |s| {
-                (s as usize) < agents
-            })
+            self.admission
+                .admit::<messages::Report>(Topic::Reports, Kind::Report, bytes, |s| {
+                    (s as usize) < agents
+                })
         else {
             return;
         };
@@ -444,9 +447,12 @@ impl AgentNode {
 
     fn on_tuples(&mut self, bytes: &[u8], out: &mut Outbox) {
         let navigators = self.navigators;
-        let Some((h, t)) = self.admit::<messages::Tuples>(Topic::Ptl, Kind::Tuples, bytes, |s| {
-            (s as usize) < navigators
-        }) else {
+        let Some((h, t)) =
+            self.admission
+                .admit::<messages::Tuples>(Topic::Ptl, Kind::Tuples, bytes, |s| {
+                    (s as usize) < navigators
+                })
+        else {
             return;
         };
         let j = h.sender;
@@ -516,7 +522,8 @@ impl AgentNode {
         let (navigators, me) = (self.navigators, self.index);
         let student = |s: u32| (s as usize) < navigators && s as usize != me;
         let Some((h, r)) =
-            self.admit::<messages::DemoRequest>(topic, Kind::DemoRequest, bytes, student)
+            self.admission
+                .admit::<messages::DemoRequest>(topic, Kind::DemoRequest, bytes, student)
         else {
             return;
         };
@@ -541,8 +548,9 @@ impl AgentNode {
     fn on_demo(&mut self, bytes: &[u8], out: &mut Outbox) {
         let topic = Topic::Demo(self.index as u32);
         let navigators = self.navigators;
-        let Some((_, d)) =
-            self.admit::<messages::Demo>(topic, Kind::Demo, bytes, |s| (s as usize) < navigators)
+        let Some((_, d)) = self
+            .admission
+            .admit::<messages::Demo>(topic, Kind::Demo, bytes, |s| (s as usize) < navigators)
         else {
             return;
         };
@@ -571,7 +579,8 @@ impl AgentNode {
 
     fn on_control(&mut self, bytes: &[u8], out: &mut Outbox) {
         let Some((h, c)) =
-            self.admit::<Control>(Topic::Control, Kind::Control, bytes, |s| s == WORLD)
+            self.admission
+                .admit::<Control>(Topic::Control, Kind::Control, bytes, |s| s == WORLD)
         else {
             return;
         };
@@ -589,19 +598,6 @@ impl AgentNode {
             Topic::Act(self.index as u32),
             frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
         );
-    }
-
-    /// Decode a frame of `kind` received on `topic` and admit it (memas_bus::admit: this run,
-    /// that kind, a sender allowed on the service, a well-formed body); otherwise it is
-    /// counted under its reason and `None`.
-    fn admit<T: serde::de::DeserializeOwned + Wellformed>(
-        &mut self,
-        topic: Topic,
-        kind: Kind,
-        bytes: &[u8],
-        sender_ok: impl Fn(u32) -> bool,
-    ) -> Option<(Header, T)> {
-        self.admission.admit(topic, kind, bytes, sender_ok)
     }
 
     /// Count a dropped frame under its service and reason (DESIGN.md invariant 5).

@@ -95,18 +95,22 @@ fn a_teachers_answer_waits_for_its_own_learning_of_that_step() {
     );
 }
 
-/// A student waits for its teacher the world's deadline from its request, then fails naming it (the
-/// world, waiting for the student, would name the student).
-#[test]
-fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
+/// Navigator 0 of three (no predators) whose deadline is `deadline_s`, and an outbox.
+fn navigator_0_of_3_with_a_deadline_of(deadline_s: f64) -> (AgentNode, Outbox) {
     let mut sc = AgentScenario {
         navigators: 3,
         predators: 0,
         ..AgentScenario::default()
     };
-    sc.runtime.deadline_s = 0.2;
-    let mut a = AgentNode::new(&sc, 0, 7).unwrap();
-    let mut out = Outbox::default();
+    sc.runtime.deadline_s = deadline_s;
+    (AgentNode::new(&sc, 0, 7).unwrap(), Outbox::default())
+}
+
+/// A student waits for its teacher the world's deadline from its request, then fails naming it (the
+/// world, waiting for the student, would name the student).
+#[test]
+fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
+    let (mut a, mut out) = navigator_0_of_3_with_a_deadline_of(0.2);
     a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
     a.asked = Some((std::time::Instant::now(), 2));
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
@@ -126,14 +130,7 @@ fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
 /// acted).
 #[test]
 fn an_observation_waiting_for_reports_fails_naming_whose_are_missing() {
-    let mut sc = AgentScenario {
-        navigators: 3,
-        predators: 0,
-        ..AgentScenario::default()
-    };
-    sc.runtime.deadline_s = 0.2;
-    let mut a = AgentNode::new(&sc, 0, 7).unwrap();
-    let mut out = Outbox::default();
+    let (mut a, mut out) = navigator_0_of_3_with_a_deadline_of(0.2);
     let state = crate::fixtures::obs(0, true, ActionSet::ALL, 0.0, Transition::Continue).state;
     let mut f = obs_frame(0, &state, ActionSet::ALL, false);
     // the first observation of mission 1: it needs navigator 1's and 2's reports of mission 0
