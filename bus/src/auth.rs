@@ -20,9 +20,21 @@ pub const TAG_LEN: usize = 16;
 /// Bytes of a run key.
 pub const KEY_LEN: usize = 32;
 
-/// A run's secret. Its `Debug` does not show it.
-#[derive(Clone, PartialEq, Eq)]
-pub struct RunKey([u8; KEY_LEN]);
+/// A run's secret, and the MAC keyed with it once (every tag starts from a copy, so no frame
+/// pays for the key schedule). Its `Debug` does not show it.
+#[derive(Clone)]
+pub struct RunKey {
+    key: [u8; KEY_LEN],
+    keyed: HmacSha256,
+}
+
+impl PartialEq for RunKey {
+    fn eq(&self, o: &Self) -> bool {
+        self.key == o.key
+    }
+}
+
+impl Eq for RunKey {}
 
 impl std::fmt::Debug for RunKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -52,16 +64,23 @@ impl AuthError {
 type HmacSha256 = Hmac<Sha256>;
 
 impl RunKey {
+    fn of(key: [u8; KEY_LEN]) -> RunKey {
+        RunKey {
+            key,
+            keyed: HmacSha256::new_from_slice(&key).expect("HMAC takes a key of any length"),
+        }
+    }
+
     /// A fresh key from the operating system's random source.
     pub fn generate() -> Result<RunKey, String> {
         let mut k = [0u8; KEY_LEN];
         getrandom::fill(&mut k).map_err(|e| format!("no random source for the run key: {e}"))?;
-        Ok(RunKey(k))
+        Ok(RunKey::of(k))
     }
 
     /// The key as 64 lowercase hex digits (what a child reads on standard input).
     pub fn to_hex(&self) -> String {
-        self.0.iter().map(|b| format!("{b:02x}")).collect()
+        self.key.iter().map(|b| format!("{b:02x}")).collect()
     }
 
     pub fn from_hex(s: &str) -> Result<RunKey, String> {
@@ -73,7 +92,7 @@ impl RunKey {
         for (i, b) in k.iter_mut().enumerate() {
             *b = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).expect("checked hex digits");
         }
-        Ok(RunKey(k))
+        Ok(RunKey::of(k))
     }
 
     /// Read the key from `r` (a child's standard input): one line of hex digits, then the
@@ -96,7 +115,7 @@ impl RunKey {
     }
 
     fn mac(&self, service: &str, frame: &[u8]) -> HmacSha256 {
-        let mut m = HmacSha256::new_from_slice(&self.0).expect("HMAC takes a key of any length");
+        let mut m = self.keyed.clone();
         // the name's length first, so that no name and frame run into another pair
         m.update(&(service.len() as u32).to_le_bytes());
         m.update(service.as_bytes());

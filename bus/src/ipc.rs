@@ -358,21 +358,20 @@ impl IpcTransport {
 
     /// Publish `frame` on `t` with its tag; returns the number of subscribers reached.
     fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
-        let Membership::Member(key) = &self.membership else {
+        if matches!(self.membership, Membership::Observer) {
             return Err(BusError::Config(format!(
                 "an inspector publishes nothing (on {})",
                 t.name()
             )));
-        };
-        let key = key.clone();
+        }
         self.open_publisher(t)?;
-        let mut wire = std::mem::take(&mut self.wire);
-        wire.clear();
-        wire.extend_from_slice(frame);
-        wire.extend_from_slice(&key.tag(&self.pubs[&t].2, frame));
-        let r = self.send_wire(t, &wire);
-        self.wire = wire;
-        r
+        let (Membership::Member(key), sender) = (&self.membership, &self.pubs[&t]) else {
+            unreachable!("checked above");
+        };
+        self.wire.clear();
+        self.wire.extend_from_slice(frame);
+        self.wire.extend_from_slice(&key.tag(&sender.2, frame));
+        send_on(sender, &self.wire)
     }
 
     /// Read the latest frame of each existing service in `topics` (status services keep one
@@ -439,16 +438,7 @@ impl IpcTransport {
     /// a genuine frame); returns the number of subscribers reached.
     pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
         self.open_publisher(t)?;
-        let (p, n, _) = &self.pubs[&t];
-        let s = p
-            .loan_slice_uninit(wire.len())
-            .map_err(|e| ipc_err("loan", e))?;
-        let reached = s
-            .write_from_slice(wire)
-            .send()
-            .map_err(|e| ipc_err("send", e))?;
-        n.notify().map_err(|e| ipc_err("notify", e))?;
-        Ok(reached)
+        send_on(&self.pubs[&t], wire)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection
@@ -489,6 +479,21 @@ impl IpcTransport {
             listener,
         })
     }
+}
+
+/// Send `wire` as it is on `sender`'s service and notify its listeners; returns the number of
+/// subscribers reached.
+fn send_on(sender: &Sender, wire: &[u8]) -> Result<usize, BusError> {
+    let (p, n, _) = sender;
+    let s = p
+        .loan_slice_uninit(wire.len())
+        .map_err(|e| ipc_err("loan", e))?;
+    let reached = s
+        .write_from_slice(wire)
+        .send()
+        .map_err(|e| ipc_err("send", e))?;
+    n.notify().map_err(|e| ipc_err("notify", e))?;
+    Ok(reached)
 }
 
 /// One service a node receives from.
