@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use memas_bus::admit::{Admission, Limits};
-use memas_bus::codec::{decode_header, Header};
+use memas_bus::codec::Header;
 use memas_bus::messages::{self, Control, Kind, WORLD};
 use memas_bus::{Node, Outbox, Topic};
 use memas_world::process::{agent_label, frame, observation_from_msg, snapshot_from_msg};
@@ -652,9 +652,7 @@ impl Node for AgentNode {
     }
 
     fn on_frame(&mut self, topic: Topic, bytes: &[u8], out: &mut Outbox) {
-        if let Err(e) = decode_header(bytes) {
-            return self.reject(topic, e.reason());
-        }
+        // each handler admits its frame (header first), as the world's do
         match topic {
             Topic::Obs(_) => self.on_obs(bytes, out),
             Topic::DemoReq(_) => self.on_demo_request(bytes, out),
