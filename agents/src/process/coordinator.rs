@@ -21,6 +21,24 @@ use crate::machine::Peer;
 pub type Reports = BTreeMap<u64, Vec<Option<Report>>>;
 pub type RoundTuples = BTreeMap<(u64, u32), BTreeMap<u32, Vec<Tuple>>>;
 
+/// What an observation waits for from another navigator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Missing {
+    /// Its report of this mission.
+    Report(u64),
+    /// Its tuples of this round (mission, step).
+    Tuples(u64, u32),
+}
+
+impl std::fmt::Display for Missing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Missing::Report(m) => write!(f, "report of mission {m}"),
+            Missing::Tuples(m, s) => write!(f, "tuples of mission {m} step {s}"),
+        }
+    }
+}
+
 /// What agent `me` holds of the other agents' reports and tuples.
 #[derive(Debug, Clone)]
 pub struct Coordinator {
@@ -97,14 +115,14 @@ impl Coordinator {
     }
 
     /// What [`Coordinator::ready`] still waits for: each navigator whose report of the mission
-    /// before, or whose tuples of an announced round, are not in — as (navigator, what).
+    /// before, or whose tuples of an announced round, are not in.
     pub fn missing(
         &self,
         mission: u64,
         step: u32,
         ptl: bool,
         rounds: &[Round],
-    ) -> Vec<(u32, String)> {
+    ) -> Vec<(u32, Missing)> {
         let mut v = Vec::new();
         let others = |ids: &mut dyn Iterator<Item = u32>| -> Vec<u32> {
             ids.filter(|&j| j as usize != self.me).collect()
@@ -113,7 +131,7 @@ impl Coordinator {
             let rs = self.reports.get(&(mission - 1));
             for j in others(&mut (0..self.navigators as u32)) {
                 if rs.is_none_or(|rs| rs[j as usize].is_none()) {
-                    v.push((j, format!("report of mission {}", mission - 1)));
+                    v.push((j, Missing::Report(mission - 1)));
                 }
             }
         }
@@ -122,10 +140,7 @@ impl Coordinator {
                 let got = self.tuples.get(&(r.mission, r.step));
                 for j in others(&mut r.navigators.iter().copied()) {
                     if got.is_none_or(|g| !g.contains_key(&j)) {
-                        v.push((
-                            j,
-                            format!("tuples of mission {} step {}", r.mission, r.step),
-                        ));
+                        v.push((j, Missing::Tuples(r.mission, r.step)));
                     }
                 }
             }
@@ -216,10 +231,7 @@ mod tests {
         assert!(!c.ready(1, 0, false, &[]));
         assert_eq!(c.add_report(0, 0, Some((0, 5)), report(0.5)), Ok(true));
         assert!(!c.ready(1, 0, false, &[]), "navigator 2's is missing");
-        assert_eq!(
-            c.missing(1, 0, false, &[]),
-            [(2, "report of mission 0".to_string())]
-        );
+        assert_eq!(c.missing(1, 0, false, &[]), [(2, Missing::Report(0))]);
         // a predator's report is seen but not kept
         assert_eq!(c.add_report(3, 0, Some((0, 5)), report(0.0)), Ok(false));
         assert!(!c.ready(1, 0, false, &[]));
@@ -261,10 +273,7 @@ mod tests {
         c.add_tuples(1, (0, 2), Some((0, 1)), vec![tuple(0.12)])
             .unwrap();
         assert!(!c.ready(0, 3, true, &rounds));
-        assert_eq!(
-            c.missing(0, 3, true, &rounds),
-            [(2, "tuples of mission 0 step 1".to_string())]
-        );
+        assert_eq!(c.missing(0, 3, true, &rounds), [(2, Missing::Tuples(0, 1))]);
         c.add_tuples(2, (0, 1), Some((0, 1)), vec![tuple(0.21)])
             .unwrap();
         assert!(c.ready(0, 3, true, &rounds));
