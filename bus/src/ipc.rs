@@ -530,6 +530,7 @@ impl Transport for IpcTransport {
         for t in node.publications() {
             self.open_publisher(t)?;
         }
+        crate::awake::began();
         let mut out = Outbox::default();
         node.start(&mut out);
         self.flush(&mut out)?;
@@ -542,10 +543,12 @@ impl Transport for IpcTransport {
                     self.timing.tick,
                 )
                 .map_err(|e| ipc_err("wait", e))?;
-            if matches!(
-                r,
-                WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-            ) {
+            crate::awake::woke(self.timing.tick);
+            // `Interrupt` is any EINTR, not only SIGINT: a continue after Ctrl-Z or
+            // SIGSTOP gives one too, and that must not end the run. A SIGINT or SIGTERM is
+            // caught by iceoryx2's handler and shows as a `TerminationRequest` on the next
+            // wait.
+            if r == WaitSetRunResult::TerminationRequest {
                 return Ok(RunEnd::Interrupted);
             }
             for s in &subs {

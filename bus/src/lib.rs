@@ -5,6 +5,7 @@
 
 pub mod admit;
 pub mod auth;
+pub mod awake;
 pub mod codec;
 pub mod files;
 pub mod ipc;

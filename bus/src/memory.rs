@@ -82,6 +82,7 @@ impl MemoryTransport {
 
 impl Transport for MemoryTransport {
     fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
+        crate::awake::began();
         let mut out = Outbox::default();
         node.start(&mut out);
         self.flush(&mut out);
@@ -94,6 +95,7 @@ impl Transport for MemoryTransport {
                 }
                 q.drain(..).collect()
             };
+            crate::awake::woke(self.timing.tick);
             if !batch.is_empty() {
                 last_frame = Instant::now();
             }

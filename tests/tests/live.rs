@@ -335,10 +335,97 @@ fn no_file_of_a_run_is_writable_by_other_users() {
             }
         }
     }
-    assert!(files.len() > 20, "only {} files of the run", files.len());
+    // A file listed may be gone by the time it is checked (iceoryx2 removes its
+    // short-lived creation files and a node's tokens as it goes); a file that is gone
+    // is writable by no one, so only the files still there are checked, and there must
+    // still be many of them.
+    let mut checked = 0;
     for f in &files {
-        let mode = std::fs::metadata(f).unwrap().permissions().mode();
+        let mode = match std::fs::metadata(f) {
+            Ok(m) => m.permissions().mode(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => panic!("{}: {e}", f.display()),
+        };
         assert_eq!(mode & 0o022, 0, "{} is {:o}", f.display(), mode & 0o777);
+        checked += 1;
     }
+    assert!(checked > 20, "only {checked} files of the run still there");
     assert!(child.wait_with_output().unwrap().status.success());
+}
+
+#[test]
+fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest() {
+    use std::os::unix::process::CommandExt;
+    // The whole launch — launcher and children, one process group as a shell's job — is
+    // stopped for longer than its deadline, then continued: nothing was late, every process
+    // was stopped, so the run must finish as if nothing happened (issue 13: nothing lost).
+    let d = scratch("stopped");
+    let args = [
+        "--missions",
+        "300",
+        "--seed",
+        "5",
+        "--set",
+        "runtime.deadline_s=4",
+    ];
+    let mut child = Command::new(memas_tests::bin("memas"))
+        .arg("launch")
+        .args(args)
+        .args(["--out", d.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    assert!(memas_tests::wait_for_file(&d.join("processes.json"), 60));
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    let world = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "world")
+        .unwrap()["pid"]
+        .to_string();
+    wait_for_mission(&d, 20);
+    let signal = |s: &str, whom: &str| {
+        assert!(Command::new("kill")
+            .args([s, "--", whom])
+            .status()
+            .unwrap()
+            .success())
+    };
+    let group = format!("-{}", child.id());
+    signal("-STOP", &group);
+    std::thread::sleep(Duration::from_secs(10));
+    // the world is continued first and waits, awake, for agents still stopped: 1.5 s of
+    // its 4 s deadline, not the 11.5 s of the wall clock
+    signal("-CONT", &world);
+    std::thread::sleep(Duration::from_millis(1500));
+    signal("-CONT", &group);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "launcher did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "{status:?}: {err}");
+    let alone = scratch("stopped-run");
+    let mut run = vec!["run", "--out", alone.to_str().unwrap()];
+    run.extend(args);
+    let out = memas(&run);
+    assert!(out.status.success());
+    assert_eq!(summary(&d)["digest"], summary(&alone)["digest"]);
 }

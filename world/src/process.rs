@@ -246,7 +246,7 @@ pub struct WorldNode {
     /// When the world last took a frame it was waiting for (a hello, an action, a report):
     /// the deadline runs from there, so frames it drops — a flood of them, replays — never
     /// hide an agent that has stopped answering (issue 16).
-    progressed: std::time::Instant,
+    progressed: memas_bus::awake::Instant,
 }
 
 /// Longest wait for the agents' byes after the shutdown: a lost bye must not fail a finished
@@ -326,7 +326,7 @@ impl WorldNode {
             checkpoints: None,
             restored_at: None,
             fatal: None,
-            progressed: std::time::Instant::now(),
+            progressed: memas_bus::awake::Instant::now(),
             sc,
         }
     }
@@ -624,7 +624,7 @@ impl WorldNode {
             // wait for every agent's bye (bounded: DRAIN), so that no agent misses the
             // shutdown because this process's services went away first
             self.state = State::Draining;
-            self.progressed = std::time::Instant::now();
+            self.progressed = memas_bus::awake::Instant::now();
         } else {
             self.begin_mission(out);
         }
@@ -648,7 +648,7 @@ impl WorldNode {
                 // sign of life: agents still training their candidates say nothing yet, and the
                 // others repeat theirs
                 if self.state == State::Hello {
-                    self.progressed = std::time::Instant::now();
+                    self.progressed = memas_bus::awake::Instant::now();
                 }
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
@@ -692,7 +692,7 @@ impl WorldNode {
                     return self.reject(topic, "action"); // admission checked it already
                 };
                 self.awaiting[i] = false;
-                self.progressed = std::time::Instant::now();
+                self.progressed = memas_bus::awake::Instant::now();
                 self.acts.push((i, a));
                 if !self.awaiting.iter().any(|a| *a) {
                     self.finish_phase(phase, out);
@@ -718,7 +718,7 @@ impl WorldNode {
             return self.reject(topic, "duplicate");
         }
         self.reports[i] = Some(r);
-        self.progressed = std::time::Instant::now();
+        self.progressed = memas_bus::awake::Instant::now();
         self.maybe_next_mission(out);
     }
 
@@ -775,7 +775,7 @@ impl Node for WorldNode {
     fn start(&mut self, _out: &mut Outbox) {
         // the deadlines run from here, not from the node's construction (a restore, creating
         // every service)
-        self.progressed = std::time::Instant::now();
+        self.progressed = memas_bus::awake::Instant::now();
     }
 
     fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
@@ -987,7 +987,7 @@ mod checkpoint_tests {
         w.on_frame(Topic::Act(0), &bye(0), &mut out);
         assert_eq!(w.admission.rejected.total(), 1, "a bye before the shutdown");
         w.state = State::Draining;
-        w.progressed = std::time::Instant::now();
+        w.progressed = memas_bus::awake::Instant::now();
         w.on_frame(Topic::Act(0), &bye(0), &mut out);
         w.on_frame(Topic::Act(1), &bye(1), &mut out);
         assert!(!w.done());
@@ -1002,7 +1002,7 @@ mod checkpoint_tests {
         // a lost bye ends the wait after DRAIN
         let mut w = world();
         w.state = State::Draining;
-        w.progressed = std::time::Instant::now() - DRAIN - Duration::from_millis(1);
+        w.progressed = memas_bus::awake::Instant::now() - DRAIN - Duration::from_millis(1);
         assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
         assert!(w.done());
     }
