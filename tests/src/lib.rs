@@ -177,3 +177,25 @@ pub const ONLINE_ALONE: &[&str] = &[
     "--set",
     "navigator.prediction.models=[]",
 ];
+
+/// Wait for a spawned `memas` to end, failing after `secs` seconds; its exit status and the
+/// whole of its standard error.
+pub fn wait_exit(child: &mut std::process::Child, secs: u64) -> (std::process::ExitStatus, String) {
+    use std::io::Read;
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(secs),
+            "the launcher did not stop within {secs} s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        e.read_to_string(&mut err).expect("stderr");
+    }
+    (status, err)
+}

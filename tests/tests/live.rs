@@ -2,13 +2,12 @@
 //! a killed agent, two runs side by side, a foreign publisher, teacher exchanges. No test
 //! depends on timing for its verdict; waits only bound how long a failure takes to show.
 
-use std::io::Read;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use memas_tests::{
     alive, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
-    wait_for_mission,
+    wait_exit, wait_for_mission,
 };
 
 fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
@@ -166,24 +165,7 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
         .status()
         .unwrap()
         .success());
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "launcher did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let mut err = String::new();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let (status, err) = wait_exit(&mut child, 60);
     assert_eq!(status.code(), Some(3), "{err}");
     let last = err.lines().last().unwrap_or("");
     assert!(
@@ -403,24 +385,7 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
     signal("-CONT", &world);
     std::thread::sleep(Duration::from_millis(1500));
     signal("-CONT", &group);
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "launcher did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let mut err = String::new();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let (status, err) = wait_exit(&mut child, 120);
     assert!(status.success(), "{status:?}: {err}");
     let alone = scratch("stopped-run");
     let mut run = vec!["run", "--out", alone.to_str().unwrap()];
