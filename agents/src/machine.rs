@@ -157,7 +157,7 @@ impl Navigator {
             *me = own;
         }
         let e = self.spec.ae.epoch.max(1);
-        if self.spec.social == Social::Ae && mission > 0 && mission % e == 0 {
+        if self.spec.social == Social::Ae && mission > 0 && mission.is_multiple_of(e) {
             self.ae.advisor = ae_advisor(self.index, &self.ae, peers, self.spec.ae.delta);
         }
     }

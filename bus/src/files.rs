@@ -107,7 +107,7 @@ impl CheckpointPlan {
     /// Is a checkpoint due at the start of mission `m`? Not at 0, and not again at the
     /// mission the process was restored from.
     pub fn due(&self, m: u64, restored_at: Option<u64>) -> bool {
-        m > 0 && m % self.every == 0 && restored_at != Some(m)
+        m > 0 && m.is_multiple_of(self.every) && restored_at != Some(m)
     }
 
     /// Seal `state` (tag, version) and write it as `label`'s checkpoint of mission `m`,

@@ -22,6 +22,8 @@ pub struct Hub {
     subs: Mutex<HashMap<Topic, Vec<Arc<Inbox>>>>,
     /// Frames published by anyone (for tests and inspection).
     published: std::sync::atomic::AtomicU64,
+    /// Set (Ctrl-C): every node's loop ends with `RunEnd::Interrupted` within a tick.
+    stop: std::sync::OnceLock<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Hub {
@@ -53,6 +55,18 @@ impl Hub {
             ib.q.lock().unwrap().push_back((topic, frame.to_vec()));
             ib.cv.notify_one();
         }
+    }
+
+    /// End every node's loop, with `RunEnd::Interrupted`, once `flag` is set (at most a tick
+    /// later: the loops look at every wake).
+    pub fn stop_when(&self, flag: Arc<std::sync::atomic::AtomicBool>) {
+        let _ = self.stop.set(flag);
+    }
+
+    fn stopped(&self) -> bool {
+        self.stop
+            .get()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     pub fn frames_published(&self) -> u64 {
@@ -96,6 +110,9 @@ impl Transport for MemoryTransport {
                 q.drain(..).collect()
             };
             crate::awake::woke(self.timing.tick);
+            if self.hub.stopped() {
+                return Ok(RunEnd::Interrupted);
+            }
             if !batch.is_empty() {
                 last_frame = Instant::now();
             }

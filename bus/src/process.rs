@@ -86,10 +86,42 @@ pub fn start<T>(
     Ok((sc, run_id, key))
 }
 
+/// How a process's node ended: the node whenever it ran, so that a process stopped half-way
+/// can still write what it has (the world its result so far, issue 13), and why it stopped.
+pub struct Served<N> {
+    pub node: Option<N>,
+    pub end: Result<(), Stopped>,
+}
+
+/// Why a node stopped before its run was over.
+#[derive(Debug)]
+pub enum Stopped {
+    /// SIGINT or SIGTERM (Ctrl-C, or the launcher stopping the run): exit 130.
+    Interrupted,
+    /// Anything else (a missed deadline, a transport error, a bad checkpoint): exit 1.
+    Failed(String),
+}
+
+impl Stopped {
+    /// The process's last words on standard error (the launcher reads them) and its exit code.
+    pub fn exit(&self) -> std::process::ExitCode {
+        match self {
+            Stopped::Interrupted => {
+                eprintln!("interrupted");
+                std::process::ExitCode::from(130)
+            }
+            Stopped::Failed(e) => {
+                eprintln!("error: {e}");
+                std::process::ExitCode::from(1)
+            }
+        }
+    }
+}
+
 /// The rest of every process binary's `main` (the world's and the agents'): restore `node`
 /// from this process's checkpoint when it resumes (`with` sets up checkpointing, `restore`
-/// reads one), run it over iceoryx2 as a member holding `key`, and give it back once the run is
-/// over; an interruption or a transport error is the error.
+/// reads one), run it over iceoryx2 as a member holding `key`, and give it back with how the
+/// run ended.
 #[allow(clippy::too_many_arguments)]
 pub fn serve<N: Node>(
     node: N,
@@ -100,13 +132,25 @@ pub fn serve<N: Node>(
     timing: LoopTiming,
     with: impl FnOnce(N, PathBuf, u64) -> N,
     restore: impl FnOnce(N, &[u8]) -> Result<N, String>,
-) -> Result<N, String> {
+) -> Served<N> {
     let label = node.label();
-    let mut node = args.checkpointed(node, &label, with, restore)?;
-    match run_ipc(&mut node, args, key, agents, create_services, timing) {
-        Ok(RunEnd::Done) => Ok(node),
-        Ok(RunEnd::Interrupted) => Err("interrupted".into()),
-        Err(e) => Err(e.to_string()),
+    let mut node = match args.checkpointed(node, &label, with, restore) {
+        Ok(n) => n,
+        Err(e) => {
+            return Served {
+                node: None,
+                end: Err(Stopped::Failed(e)),
+            }
+        }
+    };
+    let end = match run_ipc(&mut node, args, key, agents, create_services, timing) {
+        Ok(RunEnd::Done) => Ok(()),
+        Ok(RunEnd::Interrupted) => Err(Stopped::Interrupted),
+        Err(e) => Err(Stopped::Failed(e.to_string())),
+    };
+    Served {
+        node: Some(node),
+        end,
     }
 }
 

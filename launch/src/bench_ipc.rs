@@ -13,9 +13,7 @@ use memas_bus::{LoopTiming, Node, Outbox, Topic, Transport};
 use memas_world::process::percentiles;
 use serde_json::{json, Value};
 
-use crate::live::{
-    bin_dir, launch, new_run_id, remove_stale, run_in_process, write_run_config, LaunchEnd,
-};
+use crate::live::{bin_dir, launch, new_run_id, remove_stale, run_in_process, write_run_config};
 use crate::scenario::resolve;
 use crate::Failure;
 
@@ -157,7 +155,7 @@ impl Node for Echo {
     }
     fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
         self.ticks += 1;
-        if !self.pinged && self.ticks % 4 == 0 {
+        if !self.pinged && self.ticks.is_multiple_of(4) {
             self.hello(out);
         }
         if idle > Duration::from_secs(60) {
@@ -249,11 +247,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         let dir = tmp.join(format!("launch-{n}"));
         std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
         let t0 = Instant::now();
-        let multi = match launch(&sc, &dir, &new_run_id(), None, false)? {
-            LaunchEnd::Finished(r) => *r,
-            LaunchEnd::AgentDied(m) | LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
-            LaunchEnd::Interrupted => return Err(Failure::Io("interrupted".into())),
-        };
+        let multi = launch(&sc, &dir, &new_run_id(), None, false, None)?.finished()?;
         let multi_s = t0.elapsed().as_secs_f64();
         let mut in_sc = sc.clone();
         in_sc.runtime.measure_steps = true;

@@ -15,7 +15,7 @@ use std::time::Instant;
 use memas_world::process::WorldResult;
 use serde_json::{json, Value};
 
-use crate::live::{self, blocks, LaunchEnd};
+use crate::live::{self, blocks};
 use crate::output::write_atomic;
 use crate::predators::{self, PredatorSet, Recipe};
 use crate::progress::Progress;
@@ -371,6 +371,9 @@ pub struct Options {
     /// Where the per-seed predator sets live (default `<out>/predators`); experiments with
     /// the same recipe can share one folder.
     pub predators: Option<PathBuf>,
+    /// Redo finished runs made with another configuration (else they are listed and the
+    /// experiment is refused).
+    pub force: bool,
 }
 
 /// One finished (run, seed) run.
@@ -459,12 +462,24 @@ pub(crate) fn run_one(
             .map_err(|e| Failure::Io(e.to_string()))?;
         r
     } else {
-        match live::launch(sc, dir, &run_id, Some(on), false)? {
-            LaunchEnd::Finished(r) => *r,
-            LaunchEnd::AgentDied(m) => return Err(Failure::AgentDied(m)),
-            LaunchEnd::Failed(m) => return Err(Failure::Io(m)),
-            LaunchEnd::Interrupted => return Err(Failure::Interrupted("interrupted".into())),
+        // a run stopped half-way goes on from its checkpoints (the same digest); any other
+        // checkpoints there are of another run and go, or a crash would restart from them
+        let stored = std::fs::read_to_string(dir.join("config").join("scenario.toml"));
+        let ckpt = dir.join("ckpt");
+        let resume_from = match stored {
+            Ok(s) if crate::scenario::same_scenario(&s, sc) => {
+                live::latest_checkpoint(&ckpt, &live::process_labels(sc))
+            }
+            _ => None,
+        };
+        if resume_from.is_none() && ckpt.exists() {
+            std::fs::remove_dir_all(&ckpt)
+                .map_err(|e| Failure::Io(format!("{}: {e}", ckpt.display())))?;
         }
+        for _ in 0..resume_from.unwrap_or(0) {
+            on(&crate::predators::SKIPPED);
+        }
+        live::launch(sc, dir, &run_id, Some(on), false, resume_from)?.finished()?
     };
     let wall = t0.elapsed().as_secs_f64();
     let done = json!({"scenario": sc.to_toml(), "wall_s": wall, "transport": if in_process { "in-process" } else { "multi-process" }});
@@ -492,13 +507,69 @@ fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
     }
 }
 
+/// The folder of the predator sets of an experiment.
+fn predator_folder(o: &Options) -> PathBuf {
+    o.predators
+        .clone()
+        .unwrap_or_else(|| o.out.join("predators"))
+}
+
+/// The tasks of `e`: every (run, seed).
+fn tasks(e: &Experiment, o: &Options) -> Vec<(usize, u64)> {
+    (0..e.runs.len())
+        .flat_map(|m| (0..o.seeds).map(move |k| (m, o.first_seed + k)))
+        .collect()
+}
+
+/// Refuse (exit 2, listing them) to redo the finished runs in `o.out` that were made with
+/// another configuration, unless `o.force`; decided before anything is written.
+pub fn check_reuse(e: &Experiment, o: &Options) -> Result<(), Failure> {
+    let stale = made_otherwise(e, o, &tasks(e, o));
+    if stale.is_empty() || o.force {
+        return Ok(());
+    }
+    Err(Failure::Config(format!(
+        "--out {}: {} finished run(s) there were made with another configuration and would be \
+         redone:\n  {}\nnothing was changed; --force redoes them, or use another --out",
+        o.out.display(),
+        stale.len(),
+        stale.join("\n  ")
+    )))
+}
+
+/// The finished runs among `tasks` whose stored scenario is not the one this call would run,
+/// each as `run/seed-S: key: old → new, …` — decided before anything runs, from the predator
+/// sets' folders (which name them in the scenario) whether or not they are made yet.
+fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<String> {
+    let folder = predator_folder(o);
+    tasks
+        .iter()
+        .filter_map(|&(mi, seed)| {
+            let m = &e.runs[mi];
+            let done = crate::output::read_json(&run_dir(&o.out, m, seed).join("done.json"))?;
+            let stored = done["scenario"].as_str()?;
+            let set = |s: u64| PredatorSet::at(folder.join(format!("seed-{s}")));
+            let pset = e
+                .predators
+                .then(|| (set(seed), e.switch.then(|| set(seed + SWITCH_SEED))));
+            let sc = scenario_for(e, m, o, seed, pset.as_ref()).ok()?;
+            (!crate::scenario::same_scenario(stored, &sc)).then(|| {
+                format!(
+                    "{}/seed-{seed}: {}",
+                    m.name,
+                    crate::scenario::differences(stored, &sc, 3).join(", ")
+                )
+            })
+        })
+        .collect()
+}
+
 /// Run (or resume) experiment `e`; write its outputs; return the summary.
 pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     std::fs::create_dir_all(&o.out).map_err(|e| Failure::Io(e.to_string()))?;
     let seeds: Vec<u64> = (0..o.seeds).map(|k| o.first_seed + k).collect();
-    let tasks: Vec<(usize, u64)> = (0..e.runs.len())
-        .flat_map(|m| seeds.iter().map(move |&s| (m, s)))
-        .collect();
+    let tasks = tasks(e, o);
+    check_reuse(e, o)?;
     let per_seed_prep = if e.predators {
         (o.train_missions + o.record_missions) * (1 + e.switch as u64)
     } else {
@@ -531,11 +602,8 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         let mut slot = prepared[(seed - o.first_seed) as usize].lock().unwrap();
                         if slot.is_none() {
                             let b = bar.clone();
-                            let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
-                            let folder = o
-                                .predators
-                                .clone()
-                                .unwrap_or_else(|| o.out.join("predators"));
+                            let on: live::OnMission = Arc::new(move |_| b.inc(1));
+                            let folder = predator_folder(o);
                             let make = |s: u64| -> Result<PredatorSet, Failure> {
                                 let p = predators::prepare(
                                     &folder.join(format!("seed-{s}")),
@@ -571,7 +639,7 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         }
                         None => {
                             let b = bar.clone();
-                            let on: live::OnMission = Arc::new(move |_, _| b.inc(1));
+                            let on: live::OnMission = Arc::new(move |_| b.inc(1));
                             let (r, w) = run_one(&sc, &dir, o.in_process, on)?;
                             (r, w, false)
                         }

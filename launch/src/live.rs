@@ -13,7 +13,6 @@ use memas_bus::memory::Hub;
 use memas_bus::record::{FrameSink, Recorded};
 use memas_bus::{Node, Transport};
 use memas_world::process::{agent_label, WorldNode, WorldResult};
-use memas_world::{NavigatorResult, Outcome};
 use serde_json::json;
 
 use crate::output::write_atomic;
@@ -23,7 +22,7 @@ use crate::scenario::Scenario;
 use crate::Failure;
 
 /// Missions per reported block.
-pub const BLOCK: usize = 100;
+pub use crate::blocks::{blocks, BLOCK};
 
 /// A fresh run id: 12 hex digits from the clock and the pid.
 pub fn new_run_id() -> String {
@@ -34,15 +33,19 @@ pub fn new_run_id() -> String {
     format!("{:012x}", mixed & 0xffff_ffff_ffff)
 }
 
-/// Called at every mission end with (missions done, recent success %).
-pub type OnMission = std::sync::Arc<dyn Fn(u64, f64) + Send + Sync>;
+/// Called at every mission end with the world's progress (missions done, recent success %,
+/// at a block's end the block).
+pub type OnMission = std::sync::Arc<dyn Fn(&memas_world::process::Progress) + Send + Sync>;
 
-/// A mission callback that moves `p`'s bar.
-pub fn bar_callback(p: &Progress) -> OnMission {
+/// A mission callback that moves `p`'s bar and, when given, grows the run's `blocks.csv`.
+pub fn bar_callback(p: &Progress, csv: Option<crate::blocks::LiveCsv>) -> OnMission {
     let h = p.handle();
-    std::sync::Arc::new(move |done, sr| {
-        h.set_position(done);
-        h.set_message(format!("success {sr:.1} %"));
+    std::sync::Arc::new(move |pr| {
+        h.set_position(pr.missions_done);
+        h.set_message(format!("success {:.1} %", pr.recent_success));
+        if let (Some(c), Some(v)) = (&csv, &pr.block) {
+            c.append(pr.missions_done, v);
+        }
     })
 }
 
@@ -62,7 +65,8 @@ pub fn run_in_process_with(
     on_mission: Option<OnMission>,
     on_step: Option<memas_world::process::StepHook>,
 ) -> Result<WorldResult, Failure> {
-    run_nodes::<Vec<(memas_bus::Topic, Vec<u8>)>>(sc, run_id, on_mission, on_step, None)
+    run_nodes::<Vec<(memas_bus::Topic, Vec<u8>)>>(sc, run_id, on_mission, on_step, None, None)
+        .map(|(r, _)| r)
 }
 
 /// [`run_in_process`] with every node's published frames given to its sink: `sinks[0]` the
@@ -74,7 +78,23 @@ pub fn run_in_process_recorded<S: FrameSink + Send>(
     sinks: &mut [S],
 ) -> Result<WorldResult, Failure> {
     assert_eq!(sinks.len(), 1 + sc.agents(), "one sink per node");
-    run_nodes(sc, run_id, on_mission, None, Some(sinks))
+    run_nodes(sc, run_id, on_mission, None, Some(sinks), None).map(|(r, _)| r)
+}
+
+/// `memas run`: the run in this process, through `sinks` when given, until it is over or
+/// `stop` is set (Ctrl-C); then what was done, as a launch gives it.
+pub fn run_in_process_until<S: FrameSink + Send>(
+    sc: &Scenario,
+    run_id: u64,
+    on_mission: Option<OnMission>,
+    sinks: Option<&mut [S]>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> Result<LaunchEnd, Failure> {
+    let (r, interrupted) = run_nodes(sc, run_id, on_mission, None, sinks, Some(stop))?;
+    Ok(LaunchEnd {
+        result: Some(Box::new(r)),
+        stop: interrupted.then_some(Stop::Interrupted),
+    })
 }
 
 fn run_nodes<S: FrameSink + Send>(
@@ -83,8 +103,12 @@ fn run_nodes<S: FrameSink + Send>(
     on_mission: Option<OnMission>,
     on_step: Option<memas_world::process::StepHook>,
     sinks: Option<&mut [S]>,
-) -> Result<WorldResult, Failure> {
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+) -> Result<(WorldResult, bool), Failure> {
     let hub = Hub::new();
+    if let Some(f) = &stop {
+        hub.stop_when(f.clone());
+    }
     let agents_view = sc.agents_view();
     let mut agents: Vec<AgentNode> = (0..sc.agents())
         .map(|i| AgentNode::new(&agents_view, i, run_id))
@@ -92,7 +116,7 @@ fn run_nodes<S: FrameSink + Send>(
         .map_err(Failure::Config)?;
     let mut world = WorldNode::new(sc.world(), run_id);
     if let Some(f) = on_mission {
-        world = world.on_progress(move |pr| f(pr.missions_done, pr.recent_success));
+        world = world.on_progress(move |pr| f(&pr));
     }
     if let Some(f) = on_step {
         world = world.on_step(f);
@@ -156,27 +180,8 @@ fn run_nodes<S: FrameSink + Send>(
     if let Some(f) = failure.into_inner().unwrap() {
         return Err(Failure::Io(f));
     }
-    Ok(world.result())
-}
-
-fn pct(results: &[Vec<NavigatorResult>], o: Outcome) -> f64 {
-    let all: Vec<&NavigatorResult> = results.iter().flatten().collect();
-    100.0 * all.iter().filter(|r| r.outcome == o).count() as f64 / all.len().max(1) as f64
-}
-
-/// Per-block percentages of each outcome, over the navigators.
-pub fn blocks(results: &[Vec<NavigatorResult>]) -> Vec<(usize, [f64; 5])> {
-    results
-        .chunks(BLOCK)
-        .enumerate()
-        .map(|(b, c)| {
-            let mut v = [0.0; 5];
-            for (k, o) in Outcome::ALL.iter().enumerate() {
-                v[k] = pct(c, *o);
-            }
-            (b * BLOCK + c.len(), v)
-        })
-        .collect()
+    let interrupted = stop.is_some_and(|f| f.load(Ordering::Relaxed)) && !world.done();
+    Ok((world.result(), interrupted))
 }
 
 /// Per-service rejection counts (`Report/Status.rejected_by`) as a JSON object.
@@ -195,9 +200,15 @@ pub fn write_run_outputs(
     r: &WorldResult,
     wall_s: f64,
     transport: &str,
+    stopped_by: Option<&str>,
 ) -> Result<serde_json::Value, Failure> {
     let io = |e: std::io::Error| Failure::Io(e.to_string());
-    let bl = blocks(&r.results);
+    // a run stopped early reports the blocks it finished, not a part of one
+    let done = match stopped_by {
+        Some(_) => r.results.len() / BLOCK * BLOCK,
+        None => r.results.len(),
+    };
+    let bl = blocks(&r.results[..done]);
     let sr: Vec<f64> = bl.iter().map(|(_, v)| v[0]).collect();
     let nav_reports: Vec<&memas_bus::messages::Report> =
         r.reports[..sc.navigators].iter().flatten().collect();
@@ -244,6 +255,8 @@ pub fn write_run_outputs(
         crate::accuracy::RunAccuracy::of(r, &(0..sc.navigators).collect::<Vec<_>>(), &names);
     let summary = json!({
         "command": transport,
+        "complete": stopped_by.is_none(),
+        "stopped_by": stopped_by,
         "seed": r.seed,
         "missions": r.missions,
         "config": sc,
@@ -277,12 +290,9 @@ pub fn write_run_outputs(
         &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
     )
     .map_err(io)?;
-    let mut csv = String::from("seed,block_end,success,collision,captured,mine,timeout\n");
+    let mut csv = String::from(crate::blocks::HEADER);
     for (end, v) in &bl {
-        csv.push_str(&format!(
-            "{},{end},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
-            r.seed, v[0], v[1], v[2], v[3], v[4]
-        ));
+        csv.push_str(&crate::blocks::line(r.seed, *end, v));
     }
     write_atomic(&dir.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let chart = Chart {
@@ -323,13 +333,58 @@ pub fn bin_dir() -> Result<PathBuf, Failure> {
 }
 
 /// Outcome of a launch.
-pub enum LaunchEnd {
-    Finished(Box<WorldResult>),
+pub struct LaunchEnd {
+    /// The world's result: of the whole run, or of the missions done when it stopped early
+    /// (the world writes it when it is stopped, issue 13); `None` if it wrote none.
+    pub result: Option<Box<WorldResult>>,
+    /// Why the run stopped before its last mission, if it did.
+    pub stop: Option<Stop>,
+}
+
+/// Why a launch stopped before its last mission.
+#[derive(Debug, Clone)]
+pub enum Stop {
     /// An agent died (exit 3): the message names it.
     AgentDied(String),
-    /// Another failure.
+    /// Another failure (the world's own error: a missed deadline, …).
     Failed(String),
+    /// Ctrl-C, SIGTERM or SIGHUP: every process was stopped.
     Interrupted,
+}
+
+impl Stop {
+    /// What `summary.json` says in `stopped_by`.
+    pub fn reason(&self) -> String {
+        match self {
+            Stop::AgentDied(m) | Stop::Failed(m) => m.clone(),
+            Stop::Interrupted => "interrupted: every process of the run was stopped".into(),
+        }
+    }
+
+    pub fn failure(&self) -> Failure {
+        match self {
+            Stop::AgentDied(m) => Failure::AgentDied(m.clone()),
+            Stop::Failed(m) => Failure::Io(m.clone()),
+            Stop::Interrupted => Failure::Interrupted(self.reason()),
+        }
+    }
+}
+
+impl LaunchEnd {
+    /// The result of a run that went to its last mission; any early stop is the failure.
+    pub fn finished(self) -> Result<WorldResult, Failure> {
+        match (self.stop, self.result) {
+            (None, Some(r)) => Ok(*r),
+            (Some(s), _) => Err(s.failure()),
+            (None, None) => Err(Failure::Io("the world wrote no result".into())),
+        }
+    }
+}
+
+/// How one start of a launch ended (`supervise`).
+enum Ended {
+    Finished(Box<WorldResult>),
+    Stopped(Stop),
 }
 
 /// Files of a run whose name starts with the run's iceoryx2 prefix, below `/dev/shm` and the
@@ -460,6 +515,7 @@ pub fn launch(
     run_id: &str,
     on_mission: Option<OnMission>,
     record: bool,
+    resume_from: Option<u64>,
 ) -> Result<LaunchEnd, Failure> {
     let io = |e: std::io::Error| Failure::Io(e.to_string());
     let cfg_dir = dir.join("config");
@@ -522,6 +578,13 @@ pub fn launch(
     let spawn_all =
         |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
             let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+            // a result left by an earlier start is not this start's
+            match std::fs::remove_file(&result_path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Failure::Io(format!("{}: {e}", result_path.display())))
+                }
+                _ => {}
+            }
             let with_ckpt = |c: &mut Command| {
                 if every > 0 {
                     c.arg("--checkpoints")
@@ -576,7 +639,7 @@ pub fn launch(
         };
     let interrupted = crate::signals::interrupted();
     let mut restarts = 0u32;
-    let mut resume: Option<u64> = None;
+    let mut resume: Option<u64> = resume_from;
     let mut pss = PssPeaks::new(1 + sc.agents());
     let (end, mut procs) = loop {
         // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
@@ -609,11 +672,8 @@ pub fn launch(
         let bar = on_mission.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(world_out).lines().map_while(Result::ok) {
-                let f: Vec<&str> = line.split_whitespace().collect();
-                if f.len() == 4 && f[0] == "progress" {
-                    if let Some(cb) = &bar {
-                        cb(f[1].parse().unwrap_or(0), f[3].parse().unwrap_or(0.0));
-                    }
+                if let (Some(p), Some(cb)) = (parse_progress(&line), &bar) {
+                    cb(&p);
                 }
             }
         });
@@ -626,7 +686,7 @@ pub fn launch(
             &cfg,
             &logs,
         )?;
-        if let LaunchEnd::AgentDied(why) = &end {
+        if let Ended::Stopped(Stop::AgentDied(why)) = &end {
             if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
                 if restarts < sc.max_restarts {
                     stop_all(&mut procs);
@@ -645,7 +705,7 @@ pub fn launch(
                     "{why}; no restart left (max_restarts = {})",
                     sc.max_restarts
                 );
-                break (LaunchEnd::AgentDied(msg), procs);
+                break (Ended::Stopped(Stop::AgentDied(msg)), procs);
             }
         }
         break (end, procs);
@@ -670,7 +730,22 @@ pub fn launch(
     if removed > 0 {
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
-    Ok(end)
+    Ok(match end {
+        Ended::Finished(r) => LaunchEnd {
+            result: Some(r),
+            stop: None,
+        },
+        // the world wrote what it had done when it was stopped (stop_all waited for it)
+        Ended::Stopped(stop) => LaunchEnd {
+            result: read_result(&result_path).ok().map(Box::new),
+            stop: Some(stop),
+        },
+    })
+}
+
+fn read_result(path: &Path) -> Result<WorldResult, Failure> {
+    let bytes = std::fs::read(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?;
+    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
 }
 
 /// Watch the processes of one start of a launch until the run ends, a process dies, or
@@ -684,7 +759,7 @@ fn supervise(
     result_path: &Path,
     cfg: &memas_bus::ipc::Config,
     logs: &Path,
-) -> Result<LaunchEnd, Failure> {
+) -> Result<Ended, Failure> {
     let mut tightened = false;
     loop {
         std::thread::sleep(Duration::from_millis(20));
@@ -693,7 +768,7 @@ fn supervise(
             tightened = owner_only(prefix) > 0;
         }
         if interrupted.load(Ordering::Relaxed) {
-            return Ok(LaunchEnd::Interrupted);
+            return Ok(Ended::Stopped(Stop::Interrupted));
         }
         reap(procs);
         let world_st = procs[0].exited;
@@ -710,13 +785,13 @@ fn supervise(
             } else {
                 String::new()
             };
-            return Ok(LaunchEnd::AgentDied(format!(
+            return Ok(Ended::Stopped(Stop::AgentDied(format!(
                 "{} {} (pid {}) died: {}{why}",
                 dead.role,
                 dead.id,
                 dead.child.id(),
                 describe_status(st)
-            )));
+            ))));
         }
         match world_st {
             Some(st) if st.success() => {
@@ -728,11 +803,8 @@ fn supervise(
                     reap(procs);
                     std::thread::sleep(Duration::from_millis(10));
                 }
-                let bytes = std::fs::read(result_path)
-                    .map_err(|e| Failure::Io(format!("{}: {e}", result_path.display())))?;
-                let r: WorldResult =
-                    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(e.to_string()))?;
-                return Ok(LaunchEnd::Finished(Box::new(r)));
+                let r = read_result(result_path)?;
+                return Ok(Ended::Finished(Box::new(r)));
             }
             Some(st) => {
                 // the world failed (a missed deadline, or it was killed): find out whether a
@@ -749,19 +821,37 @@ fn supervise(
                 }
                 let last = last_line(&logs.join("world.log"));
                 if dead.is_empty() {
-                    return Ok(LaunchEnd::Failed(format!(
+                    return Ok(Ended::Stopped(Stop::Failed(format!(
                         "world exited with {}: {last}",
                         describe_status(st)
-                    )));
+                    ))));
                 }
-                return Ok(LaunchEnd::AgentDied(format!(
+                return Ok(Ended::Stopped(Stop::AgentDied(format!(
                     "dead: {} ({last})",
                     dead.join(", ")
-                )));
+                ))));
             }
             None => {}
         }
     }
+}
+
+/// A progress line of the world process (`world::process::main`), or `None`.
+fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.first() != Some(&"progress") || !(f.len() == 4 || f.len() == 9) {
+        return None;
+    }
+    let mut block = [0.0; 5];
+    for (v, t) in block.iter_mut().zip(f.iter().skip(4)) {
+        *v = t.parse().ok()?;
+    }
+    Some(memas_world::process::Progress {
+        missions_done: f[1].parse().ok()?,
+        missions: f[2].parse().ok()?,
+        recent_success: f[3].parse().ok()?,
+        block: (f.len() == 9).then_some(block),
+    })
 }
 
 /// Stop whatever still runs (SIGTERM, then SIGKILL after 3 s) and reap everything.

@@ -135,6 +135,10 @@ struct ExperimentArgs {
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Redo the finished runs in --out that were made with another configuration (without
+    /// it, they are listed and nothing runs).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(clap::Args)]
@@ -279,8 +283,8 @@ fn run_train(a: TrainArgs) -> Result<(), Failure> {
         ));
     }
     memas_launch::scenario::resolve(None, &a.set)?;
-    let out = output::out_dir(a.out.clone(), "train-predators")
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let folder = locked_out(a.out.clone(), "train-predators")?;
+    let out = folder.dir().to_path_buf();
     let r = predators::Recipe {
         seed: a.seed,
         train_missions: a.missions,
@@ -302,7 +306,7 @@ fn run_train(a: TrainArgs) -> Result<(), Failure> {
     );
     let progress = Progress::new(predators::missions(&r), "train-predators");
     let bar = progress.handle();
-    let on: memas_launch::live::OnMission = std::sync::Arc::new(move |_, _| bar.inc(1));
+    let on: memas_launch::live::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
     let set = predators::prepare(&out, &r, on)?;
     progress.finish();
     let s = &set.summary;
@@ -325,8 +329,8 @@ fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
         return Err(Failure::Config("--missions must be at least 1".into()));
     }
     memas_launch::scenario::resolve(None, &a.set)?;
-    let out = output::out_dir(a.out.clone(), "experiment-scaling")
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let folder = locked_out(a.out.clone(), "experiment-scaling")?;
+    let out = folder.dir().to_path_buf();
     let agents = if a.agents.is_empty() {
         scaling::DEFAULT_AGENTS.to_vec()
     } else {
@@ -380,8 +384,10 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     }
     // check the overrides once, before anything runs
     memas_launch::scenario::resolve(None, &a.set)?;
-    let out = output::out_dir(a.out.clone(), &format!("experiment-{}", a.name))
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| output::default_out(&format!("experiment-{}", a.name)));
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -410,7 +416,11 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         train_missions: a.train_missions,
         record_missions: a.record_missions,
         predators: a.predators.clone(),
+        force: a.force,
     };
+    // refused (changed runs listed) before anything in the folder is written
+    let _folder =
+        memas_launch::run_folder::lock_checked(&out, "--out", || experiment::check_reuse(&e, &o))?;
     let s = experiment::run(&e, &o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
         println!(
@@ -453,6 +463,13 @@ struct LiveArgs {
     /// (`memas replay` checks a run against it).
     #[arg(long)]
     record: bool,
+    /// Continue the stopped run in RUN_DIR from its newest checkpoints, to the digest of a run
+    /// never stopped (a launch only; no CONFIG, --seed, --missions, --set or --out).
+    #[arg(long, value_name = "RUN_DIR")]
+    resume: Option<PathBuf>,
+    /// Replace the run already in --out (only its own files are removed).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(clap::Args)]
@@ -579,7 +596,8 @@ fn classic_config(a: &ClassicArgs) -> Result<ClassicConfig, Failure> {
 
 fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     let cfg = classic_config(&a)?;
-    let dir = output::out_dir(a.out.clone(), "classic").map_err(|e| Failure::Io(e.to_string()))?;
+    let folder = locked_out(a.out.clone(), "classic")?;
+    let dir = folder.dir().to_path_buf();
     eprintln!("memas classic: writing {}", dir.display());
     let jobs = a
         .jobs
@@ -605,112 +623,30 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The `--out` folder of a command that decides itself what of an earlier run to redo (an
+/// experiment, a predator set, the classic task): created and locked while the command runs.
+fn locked_out(
+    out: Option<PathBuf>,
+    command: &str,
+) -> Result<memas_launch::run_folder::RunFolder, Failure> {
+    let dir = out.unwrap_or_else(|| output::default_out(command));
+    memas_launch::run_folder::lock(&dir, "--out")
+}
+
 fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
-    use memas_launch::live;
-    let mut set = a.set.clone();
-    if let Some(s) = a.seed {
-        set.push(format!("seed={s}"));
-    }
-    if let Some(m) = a.missions {
-        set.push(format!("missions={m}"));
-    }
-    let sc = memas_launch::scenario::resolve(a.config.as_deref(), &set)?;
-    memas_launch::scenario::check_files(&sc)?;
-    if a.record && sc.on_agent_crash == memas_launch::scenario::CrashPolicy::Restart {
-        return Err(Failure::Config(
-            "--record with on_agent_crash = \"restart\": not supported (a restart would cut the \
-             message logs at its checkpoint)"
-                .into(),
-        ));
-    }
-    let command = if multi_process { "launch" } else { "run" };
-    let dir = output::out_dir(a.out.clone(), command).map_err(|e| Failure::Io(e.to_string()))?;
-    let run_id = live::new_run_id();
-    let predators = match sc.predator.policy {
-        memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
-        memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
-        memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
-    };
-    eprintln!(
-        "memas {command}: {} navigators + {} {predators}, {} missions, seed {}, run {run_id}; writing {}",
-        sc.navigators,
-        sc.predators,
-        sc.missions,
-        sc.seed,
-        dir.display()
-    );
-    let progress = Progress::new(sc.missions, command);
-    let t0 = Instant::now();
-    let result = if multi_process {
-        match live::launch(
-            &sc,
-            &dir,
-            &run_id,
-            Some(live::bar_callback(&progress)),
-            a.record,
-        )? {
-            live::LaunchEnd::Finished(r) => *r,
-            live::LaunchEnd::AgentDied(msg) => {
-                progress.finish();
-                return Err(Failure::AgentDied(msg));
-            }
-            live::LaunchEnd::Failed(msg) => {
-                progress.finish();
-                return Err(Failure::Io(msg));
-            }
-            live::LaunchEnd::Interrupted => {
-                progress.finish();
-                return Err(Failure::Interrupted(
-                    "interrupted: every process of the run was stopped".into(),
-                ));
-            }
-        }
-    } else {
-        let id =
-            memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-        // the resolved scenario, as a launch keeps it (memas render / replay read it)
-        let cfg = dir.join("config");
-        std::fs::create_dir_all(&cfg).map_err(|e| Failure::Io(e.to_string()))?;
-        memas_launch::output::write_atomic(&cfg.join("scenario.toml"), sc.to_toml().as_bytes())
-            .map_err(|e| Failure::Io(e.to_string()))?;
-        let bar = Some(live::bar_callback(&progress));
-        if a.record {
-            std::fs::create_dir_all(dir.join("record")).map_err(|e| Failure::Io(e.to_string()))?;
-            let mut sinks = live::process_labels(&sc)
-                .iter()
-                .map(|label| {
-                    let p = live::log_path(&dir, label);
-                    memas_bus::record::LogWriter::create(
-                        &p,
-                        &memas_bus::record::LogHeader::new(&run_id, label),
-                    )
-                    .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
-                })
-                .collect::<Result<Vec<_>, _>>()?;
-            live::run_in_process_recorded(&sc, id, bar, &mut sinks)?
-        } else {
-            live::run_in_process(&sc, id, bar)?
-        }
-    };
-    progress.finish();
-    let summary = live::write_run_outputs(&dir, &sc, &result, t0.elapsed().as_secs_f64(), command)?;
-    println!(
-        "final success rate {:.1} % (last {} missions), {} steps, {} demonstrations served, {} frames rejected",
-        summary["final_success_rate"].as_f64().unwrap_or(f64::NAN),
-        live::BLOCK,
-        summary["steps"],
-        summary["demos_served"],
-        summary["rejected_frames_total"],
-    );
-    if let Some(acc) = summary["prediction_accuracy"].as_f64() {
-        println!(
-            "prediction accuracy {acc:.1} % of {} predator moves predicted",
-            summary["prediction"]["checked"]
-        );
-    }
-    println!("digest {}", summary["digest"].as_str().unwrap_or(""));
-    println!("results in {}", dir.display());
-    Ok(())
+    memas_launch::live_cmd::run(
+        memas_launch::live_cmd::LiveOptions {
+            config: a.config,
+            seed: a.seed,
+            missions: a.missions,
+            set: a.set,
+            out: a.out,
+            record: a.record,
+            resume: a.resume,
+            force: a.force,
+        },
+        multi_process,
+    )
 }
 
 fn run_replay(dir: &std::path::Path) -> Result<(), Failure> {

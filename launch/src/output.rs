@@ -36,12 +36,9 @@ pub fn utc_stamp() -> String {
     )
 }
 
-/// The output folder: `--out` if given, else `runs/<command>-<UTC timestamp>/`; created.
-pub fn out_dir(out: Option<PathBuf>, command: &str) -> std::io::Result<PathBuf> {
-    let dir =
-        out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{command}-{}", utc_stamp())));
-    fs::create_dir_all(&dir)?;
-    Ok(dir)
+/// The output folder of a command given no `--out`: `runs/<command>-<UTC timestamp>/`.
+pub fn default_out(command: &str) -> PathBuf {
+    PathBuf::from("runs").join(format!("{command}-{}", utc_stamp()))
 }
 
 #[cfg(test)]

@@ -37,6 +37,15 @@ pub struct PredatorSet {
 }
 
 impl PredatorSet {
+    /// The set that lives (or will) in `dir`, for the scenarios that name it before it is
+    /// made (an experiment's check of its finished runs).
+    pub fn at(dir: PathBuf) -> PredatorSet {
+        PredatorSet {
+            dir,
+            summary: Value::Null,
+        }
+    }
+
     pub fn checkpoints(&self) -> PathBuf {
         self.dir.clone()
     }
@@ -96,6 +105,14 @@ pub fn missions(r: &Recipe) -> u64 {
 
 /// Make (or reuse) the predator set of `r` in `dir`. `on` is called once per mission (also
 /// for the missions of reused runs).
+/// A mission already done by an earlier command: moves a bar, writes nothing.
+pub(crate) const SKIPPED: memas_world::process::Progress = memas_world::process::Progress {
+    missions_done: 0,
+    missions: 0,
+    recent_success: 0.0,
+    block: None,
+};
+
 pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSet, Failure> {
     let io = |e: std::io::Error| Failure::Io(format!("{}: {e}", dir.display()));
     std::fs::create_dir_all(dir).map_err(io)?;
@@ -157,7 +174,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
                     || assemble_data(&set.data(), &rec_dir, r, record.predators).is_ok();
                 if told_apart {
                     for _ in 0..missions(r) {
-                        (on)(0, 0.0);
+                        (on)(&SKIPPED);
                     }
                     return Ok(PredatorSet { summary: v, ..set });
                 }
@@ -167,7 +184,7 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
     let (tr, train_wall) = match finished(&dir.join("train"), &train) {
         Some(x) if crate::scenario::check_files(&record).is_ok() => {
             for _ in 0..r.train_missions {
-                (on)(0, 0.0);
+                (on)(&SKIPPED);
             }
             x
         }

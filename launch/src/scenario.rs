@@ -1,6 +1,7 @@
 //! Scenario files (`launch/scenarios/*.toml`): strict parsing (an unknown key is an error
 //! naming it), `--set KEY=VALUE` overrides, and the resolved file every process reads.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use memas_agents::scenario::{NavigatorSpec, PredatorSpec};
@@ -247,6 +248,57 @@ pub fn same_scenario(stored: &str, sc: &Scenario) -> bool {
         }
         Err(_) => false,
     }
+}
+
+/// The keys in which `stored` and `sc` differ, as `key: old → new` (at most `max`, then
+/// "…"); the scenario's `name` is a label and not compared.
+pub fn differences(stored: &str, sc: &Scenario, max: usize) -> Vec<String> {
+    fn flat(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flat(&key, v, out);
+                }
+            }
+            v => {
+                out.insert(prefix.to_string(), v.to_string());
+            }
+        }
+    }
+    let table = |text: &str| {
+        let mut out = BTreeMap::new();
+        if let Ok(t) = text.parse::<toml::Table>() {
+            flat("", &toml::Value::Table(t), &mut out);
+        }
+        out.remove("name");
+        out
+    };
+    let (old, new) = (table(stored), table(&sc.to_toml()));
+    let none = "(none)".to_string();
+    let mut d: Vec<String> = old
+        .keys()
+        .chain(new.keys())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .filter(|k| old.get(*k) != new.get(*k))
+        .map(|k| {
+            format!(
+                "{k}: {} → {}",
+                old.get(k).unwrap_or(&none),
+                new.get(k).unwrap_or(&none)
+            )
+        })
+        .collect();
+    if d.len() > max {
+        d.truncate(max);
+        d.push("…".into());
+    }
+    d
 }
 
 impl Scenario {

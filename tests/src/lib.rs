@@ -199,3 +199,57 @@ pub fn wait_exit(child: &mut std::process::Child, secs: u64) -> (std::process::E
     }
     (status, err)
 }
+
+/// Start `memas ARGS` in a process group of its own, as a shell starts a job: a signal to the
+/// group (`signal_group`) reaches the launcher and every process it starts, as Ctrl-C or
+/// Ctrl-Z in a terminal does, and not this test.
+pub fn spawn_job(args: &[&str]) -> std::process::Child {
+    use std::os::unix::process::CommandExt;
+    Command::new(bin("memas"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .expect("spawn memas")
+}
+
+/// `kill -SIG -- -PGID` for the job `child` leads ("-INT", "-STOP", …).
+pub fn signal_group(child: &std::process::Child, sig: &str) {
+    signal(&format!("-{}", child.id()), sig);
+}
+
+/// `kill -SIG -- WHOM` (a pid, or `-pgid`).
+pub fn signal(whom: &str, sig: &str) {
+    let st = Command::new("kill")
+        .args([sig, "--", whom])
+        .status()
+        .expect("run kill");
+    assert!(st.success(), "kill {sig} {whom}");
+}
+
+/// A digest of every file below `dir` (names and contents): equal before and after means
+/// nothing in the folder changed.
+pub fn tree_digest(dir: &Path) -> String {
+    use sha2::{Digest, Sha256};
+    fn walk(d: &Path, base: &Path, h: &mut Sha256) {
+        let mut entries: Vec<_> = std::fs::read_dir(d)
+            .expect("read_dir")
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        entries.sort();
+        for p in entries {
+            let rel = p.strip_prefix(base).expect("below base");
+            h.update(rel.to_string_lossy().as_bytes());
+            if p.is_dir() {
+                walk(&p, base, h);
+            } else {
+                h.update(std::fs::read(&p).expect("read"));
+            }
+        }
+    }
+    let mut h = Sha256::new();
+    walk(dir, dir, &mut h);
+    format!("{:x}", h.finalize())
+}

@@ -199,6 +199,24 @@ pub struct NavigatorResult {
     pub start_distance: i32,
 }
 
+/// The missions every success rate is reported over (spec §3.5: per 100-mission block).
+pub const BLOCK: usize = 100;
+
+/// The percentage of each outcome (in [`Outcome::ALL`] order) over every navigator's result
+/// of `missions` (one block, or any run of missions).
+pub fn outcome_shares(missions: &[Vec<NavigatorResult>]) -> [f64; 5] {
+    let mut counts = [0usize; 5];
+    let mut all = 0;
+    for r in missions.iter().flatten() {
+        counts[Outcome::ALL
+            .iter()
+            .position(|o| *o == r.outcome)
+            .expect("in ALL")] += 1;
+        all += 1;
+    }
+    counts.map(|c| 100.0 * c as f64 / all.max(1) as f64)
+}
+
 /// One mission in progress.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Mission {

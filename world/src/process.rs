@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::digest::RunDigest;
 use crate::geom::{Action, ActionSet, Cell, Heading};
-use crate::mission::{Mission, NavigatorResult, Observation, Phase, TaskConfig, Transition};
+use crate::mission::{
+    outcome_shares, Mission, NavigatorResult, Observation, Phase, TaskConfig, Transition, BLOCK,
+};
 use crate::rng::{stream, StreamRng};
 use crate::scenario::WorldScenario;
 use crate::snapshot::{Body, Field, Outcome, Role, Snapshot};
@@ -194,6 +196,8 @@ pub struct Progress {
     pub missions: u64,
     /// Success rate of the navigators over the last (up to) 100 missions, %.
     pub recent_success: f64,
+    /// When this mission ended a block: the block's outcome shares (`outcome_shares`).
+    pub block: Option<[f64; 5]>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -608,11 +612,17 @@ impl WorldNode {
         self.last_reports = std::mem::take(&mut self.reports);
         self.mission_index += 1;
         let recent_success = 100.0 * self.recent_success();
+        let block = self
+            .results
+            .len()
+            .is_multiple_of(BLOCK)
+            .then(|| outcome_shares(&self.results[self.results.len() - BLOCK..]));
         if let Some(f) = self.on_progress.as_mut() {
             f(Progress {
                 missions_done: self.mission_index,
                 missions: self.sc.missions,
                 recent_success,
+                block,
             });
         }
         if self.mission_index >= self.sc.missions {
@@ -859,7 +869,8 @@ impl Node for WorldNode {
 }
 
 /// The `world` binary: run the world node of a scenario over iceoryx2, print progress lines
-/// (`progress <done> <total> <recent success %>`) for the launcher, write the result JSON.
+/// (`progress <done> <total> <recent success %>`, and at a block's end the block's five
+/// outcome shares) for the launcher, write the result JSON.
 pub fn main() -> std::process::ExitCode {
     use clap::Parser;
     #[derive(Parser)]
@@ -888,11 +899,15 @@ pub fn main() -> std::process::ExitCode {
     let node = WorldNode::new(sc, run_id).on_progress(|p| {
         use std::io::Write;
         let mut o = std::io::stdout().lock();
-        let _ = writeln!(
+        let _ = write!(
             o,
             "progress {} {} {:.2}",
             p.missions_done, p.missions, p.recent_success
         );
+        for v in p.block.iter().flatten() {
+            let _ = write!(o, " {v:.4}");
+        }
+        let _ = writeln!(o);
         let _ = o.flush();
     });
     let served = memas_bus::process::serve(
@@ -905,17 +920,22 @@ pub fn main() -> std::process::ExitCode {
         WorldNode::with_checkpoints,
         WorldNode::restore,
     );
-    let node = match served {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
-    let json = serde_json::to_vec_pretty(&node.result()).expect("result serialises");
-    if let Err(e) = memas_bus::files::write_atomic(&args.result, &json) {
-        return fail(format!("{}: {e}", args.result.display()));
+    // the result, also of a run stopped half-way: the missions done are not lost (issue 13);
+    // the launcher knows whether the run was complete
+    if let Some(node) = &served.node {
+        let json = serde_json::to_vec_pretty(&node.result()).expect("result serialises");
+        if let Err(e) = memas_bus::files::write_atomic(&args.result, &json) {
+            return fail(format!("{}: {e}", args.result.display()));
+        }
     }
-    // give the agents a moment to read the shutdown before this process's services go away
-    std::thread::sleep(Duration::from_millis(200));
-    std::process::ExitCode::SUCCESS
+    match served.end {
+        Ok(()) => {
+            // give the agents a moment to read the shutdown before this process's services go
+            std::thread::sleep(Duration::from_millis(200));
+            std::process::ExitCode::SUCCESS
+        }
+        Err(why) => why.exit(),
+    }
 }
 
 /// Read the world's part of a scenario file.

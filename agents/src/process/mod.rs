@@ -671,7 +671,7 @@ impl Node for AgentNode {
             return Err(e.clone());
         }
         self.idle_ticks += 1;
-        if !self.greeted && self.idle_ticks % 4 == 0 {
+        if !self.greeted && self.idle_ticks.is_multiple_of(4) {
             self.hello(out);
         }
         if let (Some((h, m)), Brain::Navigator(n)) = (&self.waiting, &self.brain) {

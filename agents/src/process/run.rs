@@ -102,13 +102,13 @@ pub fn main(role: &str) -> std::process::ExitCode {
         AgentNode::with_checkpoints,
         AgentNode::restore,
     );
-    match served {
-        Ok(_) => {
+    match served.end {
+        Ok(()) => {
             // keep the bye's data segment mapped until the world has read it
             std::thread::sleep(Duration::from_millis(100));
             std::process::ExitCode::SUCCESS
         }
-        Err(e) => fail(e),
+        Err(why) => why.exit(),
     }
 }
 

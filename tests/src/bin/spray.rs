@@ -229,7 +229,10 @@ fn main() {
             k += 1;
         }
         rounds += 1;
-        if let Some(c) = confirm.as_mut().filter(|_| rounds % a.confirm_every == 0) {
+        if let Some(c) = confirm
+            .as_mut()
+            .filter(|_| rounds.is_multiple_of(a.confirm_every))
+        {
             c.wait_for(delivered, timeout);
         }
         std::thread::sleep(Duration::from_micros(a.pace_us));

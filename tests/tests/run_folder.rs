@@ -1,0 +1,171 @@
+//! A run folder is one run, and nothing done is lost (issue 13): a folder in use or holding a
+//! run is refused and left as it was; Ctrl-C keeps the blocks done; `--resume` goes on to the
+//! digest of a run never stopped; an experiment refuses to redo finished runs silently.
+
+use memas_tests::{
+    memas, memas_ok, scratch, signal_group, spawn_job, summary, tree_digest, wait_exit,
+    wait_for_file, wait_for_mission,
+};
+
+#[test]
+fn a_second_launch_into_a_folder_in_use_is_refused_naming_the_first() {
+    let d = scratch("inuse");
+    let out = d.to_str().unwrap();
+    let mut first = spawn_job(&["launch", "--missions", "1000000", "--out", out]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    for cmd in ["launch", "run"] {
+        for extra in [&[][..], &["--force"][..]] {
+            let mut args = vec![cmd, "--missions", "5", "--out", out];
+            args.extend(extra);
+            let second = memas(&args);
+            let err = String::from_utf8_lossy(&second.stderr);
+            assert_eq!(second.status.code(), Some(2), "{cmd} {extra:?}: {err}");
+            assert!(
+                err.contains(&format!("pid {}", first.id())) && err.contains("in use"),
+                "{cmd} {extra:?}: {err}"
+            );
+        }
+    }
+    signal_group(&first, "-INT");
+    let (st, err) = wait_exit(&mut first, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+}
+
+#[test]
+fn a_launch_into_a_finished_runs_folder_changes_nothing_unless_forced() {
+    let d = scratch("finished");
+    let out = d.to_str().unwrap();
+    memas_ok(&["launch", "--missions", "30", "--seed", "2", "--out", out]);
+    let before = tree_digest(&d);
+    for args in [
+        &["launch", "--missions", "30", "--out", out][..],
+        &["run", "--missions", "40", "--out", out][..],
+        &["launch", "--resume", out][..],
+    ] {
+        let again = memas(args);
+        let err = String::from_utf8_lossy(&again.stderr);
+        assert_eq!(again.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("finished run, seed 2, 30 missions") || err.contains("is finished"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(tree_digest(&d), before, "{args:?} changed the folder");
+    }
+    let err = String::from_utf8_lossy(&memas(&["launch", "--out", out]).stderr).to_string();
+    assert!(
+        err.contains("--resume") && err.contains("--force") && err.contains("another --out"),
+        "says what to do: {err}"
+    );
+    memas_ok(&["run", "--missions", "40", "--force", "--out", out]);
+    let s = summary(&d);
+    assert_eq!(s["command"], "run");
+    assert_eq!(s["missions"], 40);
+    assert!(
+        !d.join("processes.json").exists(),
+        "the old run's files are gone"
+    );
+}
+
+#[test]
+fn ctrl_c_keeps_the_blocks_done_and_resume_gives_the_digest_of_a_run_never_stopped() {
+    let d = scratch("ctrlc");
+    let out = d.to_str().unwrap();
+    let run = ["--missions", "2000", "--seed", "11"];
+    let mut args = vec!["launch", "--set", "runtime.status_ms=20", "--out", out];
+    args.extend(run);
+    let mut job = spawn_job(&args);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    wait_for_mission(&d, 500);
+    signal_group(&job, "-INT");
+    let (st, err) = wait_exit(&mut job, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert!(err.contains("--resume"), "says how to go on: {err}");
+    let s = summary(&d);
+    assert_eq!(s["complete"], false, "{s}");
+    assert!(
+        s["stopped_by"].as_str().unwrap().contains("interrupted"),
+        "{s}"
+    );
+    let done = s["missions"].as_u64().unwrap();
+    assert!((500..2000).contains(&done), "{done} missions done");
+    let blocks = s["success_rate_by_block"].as_array().unwrap().len() as u64;
+    assert_eq!(blocks, done / 100, "the finished blocks, and only those");
+    let csv = std::fs::read_to_string(d.join("blocks.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, 1 + blocks, "{csv}");
+    // nothing of the run is left running
+    let procs: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
+    for p in procs["processes"].as_array().unwrap() {
+        assert!(
+            !memas_tests::alive(p["pid"].as_u64().unwrap()),
+            "{} survived",
+            p["name"]
+        );
+    }
+    let resumed = memas_ok(&["launch", "--resume", out]);
+    let said = String::from_utf8_lossy(&resumed.stderr);
+    assert!(said.contains("resumed at mission"), "{said}");
+    let alone = scratch("ctrlc-alone");
+    let mut args = vec!["run", "--out", alone.to_str().unwrap()];
+    args.extend(run);
+    memas_ok(&args);
+    let (a, b) = (summary(&d), summary(&alone));
+    assert_eq!(a["complete"], true);
+    assert_eq!(a["steps"], b["steps"]);
+    assert_eq!(a["digest"], b["digest"]);
+    assert_eq!(a["success_rate_by_block"], b["success_rate_by_block"]);
+    let csv = std::fs::read_to_string(d.join("blocks.csv")).unwrap();
+    assert_eq!(
+        csv,
+        std::fs::read_to_string(alone.join("blocks.csv")).unwrap()
+    );
+}
+
+#[test]
+fn an_experiment_with_a_changed_config_lists_the_runs_it_would_redo_and_changes_nothing() {
+    let d = scratch("exp-changed");
+    let out = d.to_str().unwrap();
+    let base = [
+        "experiment",
+        "fig4",
+        "--in-process",
+        "--seeds",
+        "2",
+        "--jobs",
+        "1",
+    ];
+    let with = |extra: &[&'static str]| {
+        let mut a: Vec<&str> = base.to_vec();
+        a.extend(["--out", out]);
+        a.extend(extra);
+        a
+    };
+    memas_ok(&with(&["--missions", "20"]));
+    let before = tree_digest(&d);
+    let changed = memas(&with(&["--missions", "30"]));
+    let err = String::from_utf8_lossy(&changed.stderr);
+    assert_eq!(changed.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("seed-1: missions: 20 → 30")
+            && err.contains("seed-2")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        tree_digest(&d),
+        before,
+        "a refused experiment changed its folder"
+    );
+    // the same config again: every run is reused, nothing redone
+    memas_ok(&with(&["--missions", "20"]));
+    let runs = std::fs::read_dir(d.join("runs"))
+        .unwrap()
+        .flatten()
+        .flat_map(|m| std::fs::read_dir(m.path()).unwrap().flatten())
+        .filter(|r| r.path().join("done.json").exists())
+        .count();
+    assert!(runs >= 2);
+    assert_eq!(summary(&d)["resumed_runs"], runs);
+    memas_ok(&with(&["--missions", "30", "--force"]));
+    assert_eq!(summary(&d)["missions"], 30);
+}
