@@ -134,6 +134,15 @@ pub fn serve<N: Node>(
     restore: impl FnOnce(N, &[u8]) -> Result<N, String>,
 ) -> Served<N> {
     let label = node.label();
+    tracing::info!(
+        "{label} started: pid {}, run {}, scenario {}{}",
+        std::process::id(),
+        args.run_id,
+        args.scenario.display(),
+        args.resume.map_or(String::new(), |m| format!(
+            ", from the checkpoint of mission {m}"
+        ))
+    );
     let mut node = match args.checkpointed(node, &label, with, restore) {
         Ok(n) => n,
         Err(e) => {
@@ -148,9 +157,36 @@ pub fn serve<N: Node>(
         Ok(RunEnd::Interrupted) => Err(Stopped::Interrupted),
         Err(e) => Err(Stopped::Failed(e.to_string())),
     };
+    let how = match &end {
+        Ok(()) => "finished",
+        Err(Stopped::Interrupted) => "interrupted",
+        Err(Stopped::Failed(_)) => "failed",
+    };
+    tracing::info!("{label} {how}: {}", counters(&node));
     Served {
         node: Some(node),
         end,
+    }
+}
+
+/// A node's final counters for its log, from its own status sample.
+fn counters(node: &dyn Node) -> String {
+    let Some((_, f)) = node.status() else {
+        return String::new();
+    };
+    match crate::decode::<crate::messages::Status>(&f) {
+        Ok((_, st)) => format!(
+            "mission {} step {}, success {:.1} %, F2 nodes {}, demonstrations served {} \
+             received {}, frames rejected {}",
+            st.mission,
+            st.step,
+            100.0 * st.success_rate,
+            st.codes,
+            st.demos_served,
+            st.demos_received,
+            st.rejected_frames
+        ),
+        Err(e) => format!("(status unreadable: {e})"),
     }
 }
 
@@ -170,11 +206,12 @@ pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
     u64::from_str_radix(s, 16).map_err(|_| BusError::Config(format!("run id {s:?}: not hex")))
 }
 
-/// Log to standard error (the process's log file under a launch), `warn` and above unless
+/// Log to standard error (the process's log file under a launch): a process's start and
+/// its final counters (`info` of this module), and `warn` and above of everything else, unless
 /// `RUST_LOG` says otherwise; iceoryx2's own warnings arrive through `tracing` too.
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,memas_bus::process=info"));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

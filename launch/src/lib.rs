@@ -22,6 +22,7 @@ pub mod ps;
 pub mod render;
 pub mod replay;
 pub mod run_folder;
+pub mod runs_cmd;
 pub mod scaling;
 pub mod scenario;
 pub mod signals;

@@ -722,7 +722,8 @@ pub fn launch(
     let _ = write_atomic(
         &dir.join("processes.json"),
         &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
-            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses}))
+            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses,
+            "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
         .unwrap_or_default(),
     );
     let _ = memas_bus::ipc::list_nodes(&cfg, true);

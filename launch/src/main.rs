@@ -53,11 +53,45 @@ enum Cmd {
     /// A live view of a launch, refreshed every second: per process CPU %, memory, mission,
     /// step, success rate, F2 nodes, demonstrations and model confidences.
     Top(TopArgs),
+    /// The run folders in DIR (default `runs`): kind, seed, status, success, digest.
+    Runs(RunsArgs),
+    /// A run's process logs (every process's, or one's), `--follow` while it runs.
+    Logs(LogsArgs),
+    /// Stop the command running in a run folder (SIGTERM: a launch stops every process and
+    /// keeps what was done), and wait until it has.
+    Stop(StopArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
     /// The echo process of `memas bench ipc` (internal).
     #[command(hide = true)]
     BenchEcho(EchoArgs),
+}
+
+#[derive(clap::Args)]
+struct RunsArgs {
+    /// The folder whose run folders to list.
+    #[arg(default_value = "runs")]
+    dir: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct LogsArgs {
+    /// The run folder of a `memas launch`.
+    run_dir: PathBuf,
+    /// One process (`world`, `navigator-0`, `predator-2`, …); default every one.
+    process: Option<String>,
+    /// Keep printing what the processes log until the run ends (or Ctrl-C).
+    #[arg(long, short)]
+    follow: bool,
+}
+
+#[derive(clap::Args)]
+struct StopArgs {
+    /// The run folder.
+    run_dir: PathBuf,
+    /// How long to wait for the command to stop, in seconds.
+    #[arg(long, default_value_t = 60)]
+    wait: u64,
 }
 
 #[derive(clap::Args)]
@@ -727,9 +761,12 @@ fn main() -> ExitCode {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));
             } else {
-                memas_launch::ps::print(&rows);
+                memas_launch::ps::print(&a.run_dir, &rows);
             }
         }),
+        Cmd::Runs(a) => memas_launch::runs_cmd::runs(&a.dir),
+        Cmd::Logs(a) => memas_launch::runs_cmd::logs(&a.run_dir, a.process.as_deref(), a.follow),
+        Cmd::Stop(a) => memas_launch::runs_cmd::stop(&a.run_dir, Duration::from_secs(a.wait)),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
         Cmd::BenchEcho(a) => run_echo(a),

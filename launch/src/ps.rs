@@ -71,7 +71,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             "pid": pid,
             "role": p["role"],
             "id": p["id"],
-            "state": if alive { "alive" } else { "dead" },
+            "state": state(alive, &p["exit"]),
             "iceoryx2": in_iox.map(|n| if n.alive { "alive" } else { "dead" }),
             "exit": p["exit"],
             "mission": st.map(|s| s.mission),
@@ -91,6 +91,49 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
         }));
     }
     Ok(out)
+}
+
+/// What a process is doing, from whether it is alive and the exit status the launcher
+/// recorded (`processes.json`): `running`, `exited 0`, `exited 1`, `interrupted` (exit 130:
+/// SIGINT/SIGTERM, as the launcher stops a run), `killed (signal 9)`, or `gone` when it is
+/// dead and no launcher saw it end (the launcher itself was killed).
+pub fn state(alive: bool, exit: &Value) -> String {
+    if alive {
+        return "running".into();
+    }
+    let Some(e) = exit.as_str() else {
+        return "gone".into();
+    };
+    if let Some(c) = e.strip_prefix("exit code ") {
+        return if c == "130" {
+            "interrupted".into()
+        } else {
+            format!("exited {c}")
+        };
+    }
+    if let Some(sig) = e.strip_prefix("signal ") {
+        return format!("killed (signal {sig})");
+    }
+    e.to_string()
+}
+
+/// The run-level lines `ps` prints above its table: restarts, and what stopped the run.
+pub fn run_lines(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let procs = crate::output::read_json(&dir.join("processes.json"));
+    if let Some(r) = procs.as_ref().and_then(|p| p["restarts"].as_u64()) {
+        if r > 0 {
+            out.push(format!("restarts: {r}"));
+        }
+    }
+    if let Some(s) = crate::output::read_json(&dir.join("summary.json")) {
+        match s["stopped_by"].as_str() {
+            Some(why) => out.push(format!("stopped: {why}")),
+            None if s["complete"] == true => out.push("finished".into()),
+            None => {}
+        }
+    }
+    out
 }
 
 /// One column of a process table: header, width, and how a row shows in it.
@@ -131,7 +174,7 @@ pub const PS_COLUMNS: &[Column] = &[
     col("PID", 7, false, |r| plain(&r["pid"])),
     col("ROLE", 9, true, |r| plain(&r["role"])),
     col("ID", 3, false, |r| plain(&r["id"])),
-    col("STATE", 6, true, |r| plain(&r["state"])),
+    col("STATE", 17, true, |r| plain(&r["state"])),
     col("MISSION", 8, false, |r| plain(&r["mission"])),
     col("STEP", 5, false, |r| plain(&r["step"])),
     col("SUCCESS", 8, false, success),
@@ -181,7 +224,25 @@ pub fn table(rows: &[Value], columns: &[Column]) -> String {
     out
 }
 
-/// Print the rows as a table.
-pub fn print(rows: &[Value]) {
+/// Print the run's lines and the rows as a table.
+pub fn print(dir: &Path, rows: &[Value]) {
+    for l in run_lines(dir) {
+        println!("{l}");
+    }
     print!("{}", table(rows, PS_COLUMNS));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_process_state_says_how_it_ended() {
+        assert_eq!(state(true, &Value::Null), "running");
+        assert_eq!(state(false, &json!("exit code 0")), "exited 0");
+        assert_eq!(state(false, &json!("exit code 1")), "exited 1");
+        assert_eq!(state(false, &json!("exit code 130")), "interrupted");
+        assert_eq!(state(false, &json!("signal 9")), "killed (signal 9)");
+        assert_eq!(state(false, &Value::Null), "gone");
+    }
 }

@@ -156,9 +156,11 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     let mut sinks: Vec<Vec<(Topic, Vec<u8>)>> = vec![Vec::new(); labels.len()];
     let result = run_in_process_recorded(&short, id, None, &mut sinks)?;
 
-    // a run that stopped early (a killed process) wrote no summary; its logs end where each
-    // process stopped, which is no mismatch
-    let summary = crate::output::read_json(&run_dir.join("summary.json"));
+    // a run that stopped early (a killed process, Ctrl-C) wrote a summary of what it did,
+    // marked incomplete, or none; its logs end where each process stopped, which is no
+    // mismatch, and its metrics are not a whole run's
+    let summary = crate::output::read_json(&run_dir.join("summary.json"))
+        .filter(|s| s["complete"] != false);
     let finished = summary.is_some();
     let mut frames = 0u64;
     let mut streams = 0usize;

@@ -64,6 +64,24 @@ pub fn run_entries(dir: &Path) -> Vec<&'static str> {
         .collect()
 }
 
+/// The pid of the command holding `dir`'s lock, if one does — read from the kernel's lock
+/// table (`/proc/locks`), so that looking never takes the lock, even for an instant, from a
+/// command about to claim the folder.
+pub fn holder(dir: &Path) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    let ino = std::fs::metadata(dir.join(LOCK)).ok()?.ino();
+    let table = std::fs::read_to_string("/proc/locks").ok()?;
+    table.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        // "1: FLOCK ADVISORY WRITE <pid> <maj>:<min>:<inode> 0 EOF" (waiters have "->")
+        if f.len() < 6 || f[1] != "FLOCK" {
+            return None;
+        }
+        let inode = f[5].rsplit(':').next()?.parse::<u64>().ok()?;
+        (inode == ino).then(|| f[4].parse().ok()).flatten()
+    })
+}
+
 /// A line saying which run `dir` holds: its seed, missions and how far it got.
 pub fn describe(dir: &Path) -> String {
     let Some(s) = crate::output::read_json(&dir.join("summary.json")) else {
@@ -153,7 +171,7 @@ pub fn lock_checked(
                 let _ = f.read_to_string(&mut pid);
                 Err(Failure::Config(format!(
                     "{flag} {}: in use by another memas (pid {}, holding {}); wait for it to \
-                     end, stop it, or use another {flag}",
+                     end, `memas stop` it, or use another {flag}",
                     dir.display(),
                     pid.trim(),
                     path.display()
@@ -220,7 +238,9 @@ mod tests {
             msg.contains(&format!("pid {}", std::process::id())) && msg.contains("memas.lock"),
             "{msg}"
         );
+        assert_eq!(holder(&d), Some(std::process::id()));
         drop(held);
+        assert_eq!(holder(&d), None);
         // released with its holder
         claim(&d, Reuse::Refuse, "--out").unwrap();
         std::fs::remove_dir_all(&d).unwrap();

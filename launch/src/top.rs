@@ -67,7 +67,7 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
                 last.insert(name, (now, Instant::now()));
             }
         }
-        let alive = rows.iter().filter(|r| r["state"] == "alive").count();
+        let alive = rows.iter().filter(|r| r["state"] == "running").count();
         let world_mission = rows
             .iter()
             .find(|r| r["role"] == "world")
@@ -77,13 +77,17 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
             screen.push_str("\x1b[H\x1b[2J");
         }
         screen.push_str(&format!(
-            "memas top  {}  {}  mission {}{}  {} of {} processes alive\n\n",
+            "memas top  {}  {}  mission {}{}  {} of {} processes running{}\n\n",
             dir.display(),
             crate::output::utc_stamp(),
             world_mission.map_or("-".into(), |m| m.to_string()),
             missions.map_or(String::new(), |m| format!(" / {m}")),
             alive,
             rows.len(),
+            ps::run_lines(dir)
+                .iter()
+                .map(|l| format!("  {l}"))
+                .collect::<String>(),
         ));
         screen.push_str(&ps::table(&rows, TOP_COLUMNS));
         if !tty {

@@ -200,23 +200,47 @@ pub fn wait_exit(child: &mut std::process::Child, secs: u64) -> (std::process::E
     (status, err)
 }
 
-/// Start `memas ARGS` in a process group of its own, as a shell starts a job: a signal to the
-/// group (`signal_group`) reaches the launcher and every process it starts, as Ctrl-C or
-/// Ctrl-Z in a terminal does, and not this test.
-pub fn spawn_job(args: &[&str]) -> std::process::Child {
+/// A `memas` started as a shell starts a job, in a process group of its own: a signal to the
+/// group ([`Job::signal`]) reaches the launcher and every process it starts, as Ctrl-C or
+/// Ctrl-Z in a terminal does, and not this test. A job still running when dropped (its test
+/// failed) is killed with its whole group, so a failing test leaves nothing running.
+pub struct Job {
+    pub child: std::process::Child,
+}
+
+impl Job {
+    /// `kill -SIG -- -PGID` ("-INT", "-STOP", …).
+    pub fn signal(&self, sig: &str) {
+        signal(&format!("-{}", self.child.id()), sig);
+    }
+
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+impl Drop for Job {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = Command::new("kill")
+                .args(["-KILL", "--", &format!("-{}", self.child.id())])
+                .status();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Start `memas ARGS` as a [`Job`].
+pub fn spawn_job(args: &[&str]) -> Job {
     use std::os::unix::process::CommandExt;
-    Command::new(bin("memas"))
+    let child = Command::new(bin("memas"))
         .args(args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .process_group(0)
         .spawn()
-        .expect("spawn memas")
-}
-
-/// `kill -SIG -- -PGID` for the job `child` leads ("-INT", "-STOP", …).
-pub fn signal_group(child: &std::process::Child, sig: &str) {
-    signal(&format!("-{}", child.id()), sig);
+        .expect("spawn memas");
+    Job { child }
 }
 
 /// `kill -SIG -- WHOM` (a pid, or `-pgid`).

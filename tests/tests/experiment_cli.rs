@@ -57,8 +57,9 @@ fn fig4_writes_its_outputs_and_resumes_without_rerunning() {
     let s2 = summary(&d);
     assert_eq!(s["digest"], s2["digest"]);
     assert_eq!(s["success_rate_by_block"], s2["success_rate_by_block"]);
-    // a changed scenario does not reuse the old runs
-    let changed = memas(&[
+    // a changed scenario does not reuse the old runs: they are listed and kept, and redone
+    // only with --force (issue 13)
+    let changed_args = [
         "experiment",
         "fig4",
         "--seeds",
@@ -70,7 +71,18 @@ fn fig4_writes_its_outputs_and_resumes_without_rerunning() {
         "field.mines=3",
         "--out",
         d.to_str().unwrap(),
-    ]);
+    ];
+    let changed = memas(&changed_args);
+    let err = String::from_utf8_lossy(&changed.stderr);
+    assert_eq!(changed.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("8 finished run(s)") && err.contains("field.mines"),
+        "{err}"
+    );
+    assert_eq!(summary(&d)["digest"], s["digest"]);
+    let mut forced = changed_args.to_vec();
+    forced.push("--force");
+    let changed = memas(&forced);
     assert!(changed.status.success());
     assert!(!String::from_utf8_lossy(&changed.stderr).contains("resumed"));
     assert_ne!(summary(&d)["digest"], s["digest"]);

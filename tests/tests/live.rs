@@ -137,7 +137,7 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
     let rows = rows.as_array().unwrap();
     assert_eq!(rows.len(), 7);
-    assert!(rows.iter().all(|r| r["state"] == "alive"), "{rows:?}");
+    assert!(rows.iter().all(|r| r["state"] == "running"), "{rows:?}");
     assert!(
         rows.iter()
             .all(|r| r["rss_kib"].as_u64().is_some_and(|k| k > 0)),
@@ -154,7 +154,7 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
     ]);
     let screen = String::from_utf8_lossy(&top.stdout);
     let second = screen.rsplit("memas top").next().unwrap();
-    let lines: Vec<&str> = second.lines().filter(|l| l.contains(" alive ")).collect();
+    let lines: Vec<&str> = second.lines().filter(|l| l.contains(" running ")).collect();
     assert_eq!(lines.len(), 7, "{screen}");
     for l in &lines {
         let cpu = l.split_whitespace().nth(3).unwrap();
@@ -178,6 +178,18 @@ fn killing_a_navigator_stops_the_run_with_exit_3_and_leaves_nothing() {
         assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
     }
     assert_eq!(shm_entries(&prefix), Vec::<String>::new());
+    // `memas ps` names the killed process, how it died, and what stopped the run
+    let ps = memas_ok(&["ps", d.to_str().unwrap()]);
+    let table = String::from_utf8_lossy(&ps.stdout);
+    let victim_row = table
+        .lines()
+        .find(|l| l.starts_with("navigator-1 "))
+        .unwrap_or_default();
+    assert!(victim_row.contains("killed (signal 9)"), "{table}");
+    assert!(
+        table.contains(&format!("stopped: navigator 1 (pid {pid}) died: signal 9")),
+        "{table}"
+    );
     // every process's message log is readable up to where it stopped, and replays identical
     let out = memas_ok(&["replay", d.to_str().unwrap()]);
     let said = String::from_utf8_lossy(&out.stdout);
@@ -337,7 +349,6 @@ fn no_file_of_a_run_is_writable_by_other_users() {
 
 #[test]
 fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest() {
-    use std::os::unix::process::CommandExt;
     // The whole launch — launcher and children, one process group as a shell's job — is
     // stopped for longer than its deadline, then continued: nothing was late, every process
     // was stopped, so the run must finish as if nothing happened (issue 13: nothing lost).
@@ -350,15 +361,9 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
         "--set",
         "runtime.deadline_s=4",
     ];
-    let mut child = Command::new(memas_tests::bin("memas"))
-        .arg("launch")
-        .args(args)
-        .args(["--out", d.to_str().unwrap()])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .process_group(0)
-        .spawn()
-        .unwrap();
+    let mut launch = vec!["launch", "--out", d.to_str().unwrap()];
+    launch.extend(args);
+    let mut job = memas_tests::spawn_job(&launch);
     assert!(memas_tests::wait_for_file(&d.join("processes.json"), 60));
     let procs: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap();
@@ -370,22 +375,14 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
         .unwrap()["pid"]
         .to_string();
     wait_for_mission(&d, 20);
-    let signal = |s: &str, whom: &str| {
-        assert!(Command::new("kill")
-            .args([s, "--", whom])
-            .status()
-            .unwrap()
-            .success())
-    };
-    let group = format!("-{}", child.id());
-    signal("-STOP", &group);
+    job.signal("-STOP");
     std::thread::sleep(Duration::from_secs(10));
     // the world is continued first and waits, awake, for agents still stopped: 1.5 s of
     // its 4 s deadline, not the 11.5 s of the wall clock
-    signal("-CONT", &world);
+    memas_tests::signal(&world, "-CONT");
     std::thread::sleep(Duration::from_millis(1500));
-    signal("-CONT", &group);
-    let (status, err) = wait_exit(&mut child, 120);
+    job.signal("-CONT");
+    let (status, err) = wait_exit(&mut job.child, 120);
     assert!(status.success(), "{status:?}: {err}");
     let alone = scratch("stopped-run");
     let mut run = vec!["run", "--out", alone.to_str().unwrap()];

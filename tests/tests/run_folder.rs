@@ -3,8 +3,8 @@
 //! digest of a run never stopped; an experiment refuses to redo finished runs silently.
 
 use memas_tests::{
-    memas, memas_ok, scratch, signal_group, spawn_job, summary, tree_digest, wait_exit,
-    wait_for_file, wait_for_mission,
+    memas, memas_ok, scratch, spawn_job, summary, tree_digest, wait_exit, wait_for_file,
+    wait_for_mission,
 };
 
 #[test]
@@ -26,8 +26,8 @@ fn a_second_launch_into_a_folder_in_use_is_refused_naming_the_first() {
             );
         }
     }
-    signal_group(&first, "-INT");
-    let (st, err) = wait_exit(&mut first, 60);
+    first.signal("-INT");
+    let (st, err) = wait_exit(&mut first.child, 60);
     assert_eq!(st.code(), Some(130), "{err}");
 }
 
@@ -76,8 +76,8 @@ fn ctrl_c_keeps_the_blocks_done_and_resume_gives_the_digest_of_a_run_never_stopp
     let mut job = spawn_job(&args);
     assert!(wait_for_file(&d.join("processes.json"), 60));
     wait_for_mission(&d, 500);
-    signal_group(&job, "-INT");
-    let (st, err) = wait_exit(&mut job, 60);
+    job.signal("-INT");
+    let (st, err) = wait_exit(&mut job.child, 60);
     assert_eq!(st.code(), Some(130), "{err}");
     assert!(err.contains("--resume"), "says how to go on: {err}");
     let s = summary(&d);
@@ -168,4 +168,52 @@ fn an_experiment_with_a_changed_config_lists_the_runs_it_would_redo_and_changes_
     assert_eq!(summary(&d)["resumed_runs"], runs);
     memas_ok(&with(&["--missions", "30", "--force"]));
     assert_eq!(summary(&d)["missions"], 30);
+}
+
+#[test]
+fn runs_logs_and_stop_on_a_live_run() {
+    let d = scratch("stop");
+    let out = d.to_str().unwrap();
+    let mut job = spawn_job(&[
+        "launch",
+        "--missions",
+        "1000000",
+        "--set",
+        "runtime.status_ms=20",
+        "--out",
+        out,
+    ]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    wait_for_mission(&d, 5);
+    let text = |o: std::process::Output| String::from_utf8_lossy(&o.stdout).to_string();
+    let runs = text(memas_ok(&["runs", out]));
+    assert!(
+        runs.contains(&format!("running (pid {})", job.id())),
+        "{runs}"
+    );
+    let one = text(memas_ok(&["logs", out, "navigator-1"]));
+    assert!(one.contains("navigator-1 started: pid"), "{one}");
+    assert!(!one.contains("world started"), "{one}");
+    let all = text(memas_ok(&["logs", out]));
+    assert!(
+        all.starts_with("==> world <==") && all.contains("==> predator-2 <=="),
+        "{all}"
+    );
+    let bad = memas(&["logs", out, "navigator-9"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("navigator-0, navigator-1"));
+    let stopped = text(memas_ok(&["stop", out]));
+    assert!(stopped.contains("stopped after"), "{stopped}");
+    let (st, err) = wait_exit(&mut job.child, 30);
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert_eq!(summary(&d)["complete"], false);
+    let world = text(memas_ok(&["logs", out, "world"]));
+    assert!(world.contains("world interrupted: mission"), "{world}");
+    let runs = text(memas_ok(&["runs", out]));
+    assert!(runs.contains("stopped"), "{runs}");
+    let ps = text(memas_ok(&["ps", out]));
+    assert!(ps.contains("stopped: interrupted"), "{ps}");
+    assert_eq!(ps.matches(" interrupted ").count(), 7, "{ps}");
+    let again = memas(&["stop", out]);
+    assert_eq!(again.status.code(), Some(2));
 }
