@@ -576,8 +576,8 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
         0
     };
     let total = tasks.len() as u64 * o.missions + seeds.len() as u64 * per_seed_prep;
-    let progress = Progress::new(total, &format!("experiment {}", e.name));
-    let bar = progress.handle();
+    let progress = Arc::new(Progress::new(total, &format!("experiment {}", e.name)));
+    let bar = progress.clone();
     // one predator set per seed, made by whichever run of the seed needs it first
     let prepared: Vec<Mutex<Option<SeedPredators>>> =
         seeds.iter().map(|_| Mutex::new(None)).collect();

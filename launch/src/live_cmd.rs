@@ -67,8 +67,8 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         sc.seed,
         dir.display()
     );
-    let progress = Progress::new(sc.missions, command);
-    progress.handle().set_position(resume_from.unwrap_or(0));
+    let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
+    progress.set(resume_from.unwrap_or(0), "");
     let csv = crate::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
     let bar = Some(live::bar_callback(&progress, Some(csv)));
     let t0 = Instant::now();

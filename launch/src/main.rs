@@ -338,8 +338,8 @@ fn run_train(a: TrainArgs) -> Result<(), Failure> {
         },
         out.display()
     );
-    let progress = Progress::new(predators::missions(&r), "train-predators");
-    let bar = progress.handle();
+    let progress = std::sync::Arc::new(Progress::new(predators::missions(&r), "train-predators"));
+    let bar = progress.clone();
     let on: memas_launch::live::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
     let set = predators::prepare(&out, &r, on)?;
     progress.finish();

@@ -41,18 +41,36 @@ impl Progress {
         let before = self.done.fetch_add(n, Ordering::Relaxed);
         match &self.bar {
             Some(b) => b.inc(n),
-            None => {
-                let tenth = (self.total / 10).max(1);
-                if (before + n) / tenth > before / tenth {
-                    eprintln!(
-                        "{}: {}/{} {}",
-                        self.label,
-                        before + n,
-                        self.total,
-                        self.last_note.lock().unwrap()
-                    );
-                }
+            None => self.plain_line(before, before + n),
+        }
+    }
+
+    /// Move to `pos` with `msg` beside it (a run's missions done and its success rate).
+    pub fn set(&self, pos: u64, msg: &str) {
+        let before = self.done.swap(pos, Ordering::Relaxed);
+        match &self.bar {
+            Some(b) => {
+                b.set_position(pos);
+                b.set_message(msg.to_string());
             }
+            None => {
+                *self.last_note.lock().unwrap_or_else(|e| e.into_inner()) = msg.to_string();
+                self.plain_line(before, pos);
+            }
+        }
+    }
+
+    /// Without a terminal: a plain line each time the work passes a tenth of its total.
+    fn plain_line(&self, before: u64, now: u64) {
+        let tenth = (self.total / 10).max(1);
+        if now / tenth > before / tenth {
+            eprintln!(
+                "{}: {}/{} {}",
+                self.label,
+                now,
+                self.total,
+                self.last_note.lock().unwrap_or_else(|e| e.into_inner())
+            );
         }
     }
 
@@ -71,14 +89,8 @@ impl Progress {
     pub fn note(&self, msg: &str) {
         match &self.bar {
             Some(b) => b.set_message(msg.to_string()),
-            None => *self.last_note.lock().unwrap() = msg.to_string(),
+            None => *self.last_note.lock().unwrap_or_else(|e| e.into_inner()) = msg.to_string(),
         }
-    }
-
-    /// A handle other threads can move the bar with (hidden when standard error is not a
-    /// terminal).
-    pub fn handle(&self) -> ProgressBar {
-        self.bar.clone().unwrap_or_else(ProgressBar::hidden)
     }
 
     pub fn finish(&self) {

@@ -159,8 +159,8 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     // a run that stopped early (a killed process, Ctrl-C) wrote a summary of what it did,
     // marked incomplete, or none; its logs end where each process stopped, which is no
     // mismatch, and its metrics are not a whole run's
-    let summary = crate::output::read_json(&run_dir.join("summary.json"))
-        .filter(|s| s["complete"] != false);
+    let summary =
+        crate::output::read_json(&run_dir.join("summary.json")).filter(|s| s["complete"] != false);
     let finished = summary.is_some();
     let mut frames = 0u64;
     let mut streams = 0usize;

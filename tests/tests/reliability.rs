@@ -16,20 +16,32 @@ fn crashing(failpoint: &str, args: &[&str]) -> std::process::Output {
 
 #[test]
 fn a_summary_write_interrupted_by_a_crash_leaves_the_previous_summary() {
+    // an experiment rewrites its summary each time it is called on its folder (a launch's
+    // folder holds one run and is never written twice): one seed, then two, crashing
     let d = scratch("failpoint-summary");
     let out = d.to_str().unwrap();
-    memas_ok(&["run", "--missions", "3", "--out", out]);
+    let args = |seeds: &'static str| {
+        [
+            "experiment",
+            "fig4",
+            "--in-process",
+            "--seeds",
+            seeds,
+            "--missions",
+            "3",
+            "--out",
+            out,
+        ]
+    };
+    memas_ok(&args("1"));
     let before = std::fs::read(d.join("summary.json")).unwrap();
-    let o = crashing(
-        "summary.json",
-        &["run", "--missions", "7", "--seed", "2", "--out", out],
-    );
+    let o = crashing("summary.json", &args("2"));
     assert!(!o.status.success(), "the failpoint did not fire");
     use std::os::unix::process::ExitStatusExt;
     assert_eq!(o.status.signal(), Some(libc_sigabrt()), "{:?}", o.status);
     assert_eq!(std::fs::read(d.join("summary.json")).unwrap(), before);
     let s: serde_json::Value = serde_json::from_slice(&before).unwrap();
-    assert_eq!(s["missions"], 3);
+    assert_eq!(s["seeds"].as_array().map(Vec::len), Some(1), "{s}");
     let _ = std::fs::remove_dir_all(&d);
 }
 

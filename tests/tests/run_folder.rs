@@ -35,7 +35,13 @@ fn a_second_launch_into_a_folder_in_use_is_refused_naming_the_first() {
 fn a_launch_into_a_finished_runs_folder_changes_nothing_unless_forced() {
     let d = scratch("finished");
     let out = d.to_str().unwrap();
-    memas_ok(&["launch", "--missions", "30", "--seed", "2", "--out", out]);
+    let first = memas_ok(&["launch", "--missions", "30", "--seed", "2", "--out", out]);
+    // standard error is a pipe here, not a terminal: plain progress lines, not a hidden bar
+    let said = String::from_utf8_lossy(&first.stderr);
+    assert!(
+        said.contains("launch: 15/30 success") && said.contains("launch: 30/30"),
+        "{said}"
+    );
     let before = tree_digest(&d);
     for args in [
         &["launch", "--missions", "30", "--out", out][..],
