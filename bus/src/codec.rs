@@ -200,21 +200,30 @@ pub fn unseal<T: DeserializeOwned>(
     version: u16,
     bytes: &[u8],
 ) -> Result<T, FileError> {
+    // what the file is comes first (a text file is "not a MeMAS-P file", not "truncated"),
+    // then which kind, then whether it is whole
+    let head = |from: usize| {
+        let mut b = [0u8; 4];
+        let have = bytes.get(from..).unwrap_or(&[]);
+        let n = have.len().min(4);
+        b[..n].copy_from_slice(&have[..n]);
+        (b, n)
+    };
+    let (magic, n) = head(0);
+    if n > 0 && magic[..n] != FILE_MAGIC[..n] {
+        return Err(FileError::Magic(magic));
+    }
+    let (found, n) = head(4);
+    if n == 4 && found != tag {
+        return Err(FileError::Tag {
+            found: String::from_utf8_lossy(&found).into_owned(),
+            want: String::from_utf8_lossy(&tag).into_owned(),
+        });
+    }
     if bytes.len() < FILE_HEADER_LEN {
         return Err(FileError::Truncated {
             have: bytes.len(),
             want: FILE_HEADER_LEN,
-        });
-    }
-    let magic: [u8; 4] = bytes[0..4].try_into().expect("4 bytes");
-    if magic != FILE_MAGIC {
-        return Err(FileError::Magic(magic));
-    }
-    let found: [u8; 4] = bytes[4..8].try_into().expect("4 bytes");
-    if found != tag {
-        return Err(FileError::Tag {
-            found: String::from_utf8_lossy(&found).into_owned(),
-            want: String::from_utf8_lossy(&tag).into_owned(),
         });
     }
     let v = u16::from_le_bytes(bytes[8..10].try_into().expect("2 bytes"));
@@ -327,6 +336,23 @@ mod tests {
                 b"hello world, this is not a sealed file at all......"
             ),
             Err(FileError::Magic(_))
+        ));
+        // a short file is named for what it is before it is called truncated
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 2, b"[field]\nsize = 3\n"),
+            Err(FileError::Magic(_))
+        ));
+        assert!(matches!(
+            unseal::<Probe>(*b"OTHR", 2, &f[..12]),
+            Err(FileError::Tag { .. })
+        ));
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 2, &f[..3]),
+            Err(FileError::Truncated { .. })
+        ));
+        assert!(matches!(
+            unseal::<Probe>(*b"TEST", 2, b""),
+            Err(FileError::Truncated { .. })
         ));
     }
 }

@@ -268,7 +268,7 @@ pub fn write_run_outputs(
         "success_rate_by_block": sr,
         "block": BLOCK,
         "final_success_rate": last[0],
-        "ci95": 0.0,
+        "ci95": serde_json::Value::Null,
         "final_outcomes": {
             "success": last[0], "collision": last[1], "captured": last[2], "mine": last[3], "timeout": last[4],
         },

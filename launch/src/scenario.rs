@@ -74,6 +74,34 @@ fn parse_value(raw: &str) -> toml::Value {
     }
 }
 
+/// A TOML error as `origin:line:column: key: message`, the key the dotted path of the table
+/// header above the line and the key on it.
+fn located(origin: &str, text: &str, e: &toml::de::Error) -> String {
+    let Some(span) = e.span() else {
+        return format!("{origin}: {}", e.message());
+    };
+    let before = &text[..span.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    let this_line = text.lines().nth(line - 1).unwrap_or("");
+    let table = before
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && l.ends_with(']'))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let key = this_line
+        .split_once('=')
+        .map(|(k, _)| k.trim().to_string())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    let path = match (table, key) {
+        (Some(t), Some(k)) => format!(" `{t}.{k}`:"),
+        (None, Some(k)) => format!(" `{k}`:"),
+        _ => String::new(),
+    };
+    format!("{origin}:{line}:{col}:{path} {}", e.message().trim())
+}
+
 /// Load `path` (or the default), apply `overrides` (`KEY=VALUE`, dotted keys), check it.
 pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Failure> {
     let (text, origin) = match path {
@@ -86,7 +114,12 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
     };
     let mut table: toml::Table = text
         .parse()
-        .map_err(|e: toml::de::Error| Failure::Config(format!("{origin}: {}", e.message())))?;
+        .map_err(|e: toml::de::Error| Failure::Config(located(&origin, &text, &e)))?;
+    if let Err(e) = toml::from_str::<Scenario>(&text) {
+        // the file's own error, with its line, column and key (the table merged with the
+        // overrides below no longer knows where a value came from)
+        return Err(Failure::Config(located(&origin, &text, &e)));
+    }
     // every key the schema knows, to name an unknown --set key before anything else
     let known: toml::Table = toml::to_string(&Scenario::default())
         .expect("defaults serialise")
@@ -387,6 +420,25 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bad_scenario_file_is_named_with_its_line_column_and_key() {
+        let dir = std::env::temp_dir().join(format!("memas-sc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("bad.toml");
+        let err = |text: &str| {
+            std::fs::write(&f, text).unwrap();
+            resolve(Some(&f), &[]).unwrap_err().to_string()
+        };
+        let e = err("seed = 4\n[field]\nsize = \"big\"\n");
+        assert!(e.contains("bad.toml:3:8: `field.size`:"), "{e}");
+        assert!(e.contains("invalid type"), "{e}");
+        let e = err("[field\nsize = 3\n");
+        assert!(e.contains("bad.toml:1:7:"), "{e}");
+        let e = err("[navigator]\nsocial = \"nope\"\n");
+        assert!(e.contains(":2:10: `navigator.social`:"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     /// A run stored before `navigator.variation` existed ran with uniform variation: it must
     /// not be reused for today's MeMAS default, but still is for a run without MeMAS, where
