@@ -779,3 +779,54 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// The command-line reference (docs/cli.md): every subcommand's full help, as `memas help
+/// SUB` prints it, generated from the flag definitions above so that it cannot drift.
+#[cfg(test)]
+fn cli_reference() -> String {
+    use clap::CommandFactory;
+    let mut cli = Cli::command().term_width(100);
+    let mut out = String::from(
+        "# The `memas` command line\n\n\
+         Generated from the flag definitions (`launch/src/main.rs`) by the test \
+         `the_cli_reference_is_the_one_the_flags_give`; `MEMAS_BLESS=1 cargo test -p \
+         memas-launch --bin memas` writes it again after a change.\n\n",
+    );
+    out.push_str("```text\n");
+    out.push_str(&cli.render_long_help().to_string());
+    out.push_str("```\n");
+    let subs: Vec<clap::Command> = cli
+        .get_subcommands()
+        .filter(|s| !s.is_hide_set())
+        .cloned()
+        .collect();
+    for mut s in subs {
+        let name = s.get_name().to_string();
+        out.push_str(&format!("\n## memas {name}\n\n```text\n"));
+        let help = s
+            .bin_name(format!("memas {name}"))
+            .render_long_help()
+            .to_string();
+        out.push_str(help.trim_end());
+        out.push_str("\n```\n");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_cli_reference_is_the_one_the_flags_give() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/cli.md");
+        let want = super::cli_reference();
+        if std::env::var_os("MEMAS_BLESS").is_some() {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let have = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            have == want,
+            "docs/cli.md is not the reference the flags give: run `MEMAS_BLESS=1 cargo test -p \
+             memas-launch --bin memas` and commit it"
+        );
+    }
+}
