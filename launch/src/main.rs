@@ -800,7 +800,7 @@ fn cli_reference() -> String {
         .filter(|s| !s.is_hide_set())
         .cloned()
         .collect();
-    for mut s in subs {
+    for s in subs {
         let name = s.get_name().to_string();
         out.push_str(&format!("\n## memas {name}\n\n```text\n"));
         let help = s
