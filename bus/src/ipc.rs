@@ -222,6 +222,28 @@ impl Latest {
         &self.latest
     }
 
+    /// Every frame that has arrived since the last call, in arrival order per service
+    /// (without tags unless the subscribers keep the wire form).
+    pub fn drain(&mut self) -> Vec<(Topic, Vec<u8>)> {
+        let mut out = Vec::new();
+        for (t, _, s) in &self.subs {
+            while let Ok(Some(sample)) = s.receive() {
+                let f = if self.wire {
+                    Some(sample.payload())
+                } else {
+                    crate::auth::split(sample.payload()).map(|(frame, _)| frame)
+                };
+                if let Some(f) = f {
+                    out.push((*t, f.to_vec()));
+                }
+            }
+        }
+        for (t, f) in &out {
+            self.latest.insert(*t, f.clone());
+        }
+        out
+    }
+
     /// How many of the asked-for services exist and are watched.
     pub fn watched(&self) -> usize {
         self.subs.len()
@@ -395,9 +417,28 @@ impl IpcTransport {
         self.latest_of(topics, 1, false)
     }
 
+    /// Subscribers on `topics` with the largest queue each service allows, for inspectors
+    /// that read every frame (`memas echo`, `memas hz`) with [`Latest::drain`]; frames come
+    /// without their tags, unchecked. A slow reader loses its oldest frames (the services
+    /// overflow safely), it never holds up the run.
+    pub fn tap(&mut self, topics: &[Topic]) -> Latest {
+        self.subscribers(topics, 0, false, None)
+    }
+
     /// Subscribers on `topics` asking for `history` past samples (at most the service's),
     /// keeping frames with their tags if `wire`.
     fn latest_of(&mut self, topics: &[Topic], history: usize, wire: bool) -> Latest {
+        self.subscribers(topics, history, wire, Some(1))
+    }
+
+    /// Subscribers on `topics` with a queue of `buffer` frames (`None`: the service's most).
+    fn subscribers(
+        &mut self,
+        topics: &[Topic],
+        history: usize,
+        wire: bool,
+        buffer: Option<usize>,
+    ) -> Latest {
         let mut subs = Vec::new();
         for &t in topics {
             let Ok(name) = ServiceName::new(&t.name()) else {
@@ -411,10 +452,11 @@ impl IpcTransport {
             else {
                 continue;
             };
+            let most = ps.static_config().subscriber_max_buffer_size();
             let Ok(s) = ps
                 .subscriber_builder()
                 .history_request(history)
-                .buffer_size(1)
+                .buffer_size(buffer.unwrap_or(most).min(most))
                 .create()
             else {
                 continue;

@@ -27,6 +27,7 @@ pub mod scaling;
 pub mod scenario;
 pub mod signals;
 pub mod stats;
+pub mod tap;
 pub mod top;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").

@@ -57,6 +57,11 @@ enum Cmd {
     Runs(RunsArgs),
     /// A run's process logs (every process's, or one's), `--follow` while it runs.
     Logs(LogsArgs),
+    /// Print the frames published on a live service of a launch, decoded (e.g.
+    /// `sim/agent/0/obs`; unchecked: an inspector holds no run key).
+    Echo(TapArgs),
+    /// Frames per second on a live service of a launch, and their size, a line a second.
+    Hz(TapArgs),
     /// Stop the command running in a run folder (SIGTERM: a launch stops every process and
     /// keeps what was done), and wait until it has.
     Stop(StopArgs),
@@ -83,6 +88,20 @@ struct LogsArgs {
     /// Keep printing what the processes log until the run ends (or Ctrl-C).
     #[arg(long, short)]
     follow: bool,
+}
+
+#[derive(clap::Args)]
+struct TapArgs {
+    /// The run folder of a live `memas launch`.
+    run_dir: PathBuf,
+    /// The service, as `memas echo RUN_DIR ?` lists them (e.g. `sim/agent/0/obs`).
+    service: String,
+    /// Stop after this many frames (echo).
+    #[arg(long)]
+    count: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
 }
 
 #[derive(clap::Args)]
@@ -766,6 +785,8 @@ fn main() -> ExitCode {
         }),
         Cmd::Runs(a) => memas_launch::runs_cmd::runs(&a.dir),
         Cmd::Logs(a) => memas_launch::runs_cmd::logs(&a.run_dir, a.process.as_deref(), a.follow),
+        Cmd::Echo(a) => memas_launch::tap::echo(&a.run_dir, &a.service, a.count, a.seconds),
+        Cmd::Hz(a) => memas_launch::tap::hz(&a.run_dir, &a.service, a.seconds),
         Cmd::Stop(a) => memas_launch::runs_cmd::stop(&a.run_dir, Duration::from_secs(a.wait)),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),

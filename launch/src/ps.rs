@@ -13,13 +13,42 @@ use serde_json::{json, Value};
 
 use crate::Failure;
 
+/// A launch folder's `processes.json` (its run id, prefix and processes).
+pub fn processes(dir: &Path) -> Result<Value, Failure> {
+    let p = dir.join("processes.json");
+    let bytes = std::fs::read(&p).map_err(|e| {
+        Failure::Config(format!(
+            "{}: not a launch folder ({}: {e})",
+            dir.display(),
+            p.display()
+        ))
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
+}
+
+/// An inspector's node in the run of a launch folder: no run key, so it reads (unchecked)
+/// and cannot publish (docs/reliability.md); and the run's number of agents.
+pub fn observer(dir: &Path, procs: &Value) -> Result<(IpcTransport, usize), Failure> {
+    let agents = procs["processes"]
+        .as_array()
+        .map_or(0, |l| l.len().saturating_sub(1));
+    let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
+        .map_err(|e| Failure::Io(e.to_string()))?;
+    let t = IpcTransport::new(
+        &cfg,
+        procs["run_id"].as_str().unwrap_or(""),
+        &format!("inspector-{}", std::process::id()),
+        agents,
+        LoopTiming::default(),
+        memas_bus::ipc::Membership::Observer,
+    )
+    .map_err(|e| Failure::Io(e.to_string()))?;
+    Ok((t, agents))
+}
+
 /// The rows of `memas ps` as JSON objects.
 pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
-    let procs: Value =
-        serde_json::from_slice(&std::fs::read(dir.join("processes.json")).map_err(|e| {
-            Failure::Config(format!("{}: not a launch folder ({e})", dir.display()))
-        })?)
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let procs = processes(dir)?;
     let list = procs["processes"].as_array().cloned().unwrap_or_default();
     let agents = list.len().saturating_sub(1);
     let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
@@ -30,14 +59,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
         .any(|p| p["pid"].as_u64().is_some_and(pid_alive));
     let mut status: std::collections::HashMap<String, Status> = Default::default();
     if any_alive {
-        if let Ok(mut t) = IpcTransport::new(
-            &cfg,
-            procs["run_id"].as_str().unwrap_or(""),
-            &format!("ps-{}", std::process::id()),
-            agents,
-            LoopTiming::default(),
-            memas_bus::ipc::Membership::Observer,
-        ) {
+        if let Ok((mut t, _)) = observer(dir, &procs) {
             for (_, f) in t.peek(&Topic::statuses(agents), Duration::from_millis(800)) {
                 if let Ok((_, st)) = decode::<Status>(&f) {
                     let name = if st.role == "world" {

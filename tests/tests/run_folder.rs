@@ -177,7 +177,7 @@ fn an_experiment_with_a_changed_config_lists_the_runs_it_would_redo_and_changes_
 }
 
 #[test]
-fn runs_logs_and_stop_on_a_live_run() {
+fn runs_logs_echo_hz_and_stop_on_a_live_run() {
     let d = scratch("stop");
     let out = d.to_str().unwrap();
     let mut job = spawn_job(&[
@@ -208,6 +208,23 @@ fn runs_logs_and_stop_on_a_live_run() {
     let bad = memas(&["logs", out, "navigator-9"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("navigator-0, navigator-1"));
+    // a live service, decoded, and its rate
+    let echo = text(memas_ok(&["echo", out, "sim/agent/0/act", "--count", "3"]));
+    let lines: Vec<&str> = echo.lines().collect();
+    assert_eq!(lines.len(), 3, "{echo}");
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.starts_with("mission ") && l.contains("sender 0 act: {\"Act\"")),
+        "{echo}"
+    );
+    let hz = text(memas_ok(&["hz", out, "sim/agent/1/obs", "--seconds", "1"]));
+    let rate: f64 = hz
+        .split_whitespace()
+        .nth(1)
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(0.0);
+    assert!(rate > 10.0 && hz.contains("frames/s"), "{hz}");
     let stopped = text(memas_ok(&["stop", out]));
     assert!(stopped.contains("stopped after"), "{stopped}");
     let (st, err) = wait_exit(&mut job.child, 30);
