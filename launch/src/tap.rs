@@ -26,6 +26,25 @@ fn service(name: &str, agents: usize) -> Result<Topic, Failure> {
         })
 }
 
+/// An inspector's node in the run of `dir` (kept alive by the caller) and its tap on the
+/// service `name`.
+fn open(
+    dir: &Path,
+    name: &str,
+) -> Result<(memas_bus::ipc::IpcTransport, memas_bus::ipc::Latest), Failure> {
+    let procs = crate::ps::processes(dir)?;
+    let (mut t, agents) = crate::ps::observer(dir, &procs)?;
+    let topic = service(name, agents)?;
+    let tap = t.tap(&[topic]);
+    if tap.watched() == 0 {
+        return Err(Failure::Config(format!(
+            "{}: the run has no live service {name} (has it ended?)",
+            dir.display()
+        )));
+    }
+    Ok((t, tap))
+}
+
 /// One frame as a line: where in the run, who sent it, what it says.
 pub fn describe(frame: &[u8]) -> String {
     match decode_any(frame) {
@@ -44,16 +63,7 @@ pub fn describe(frame: &[u8]) -> String {
 /// `memas echo RUN_DIR SERVICE`: print every frame published on SERVICE, decoded, until
 /// `count` frames, `seconds`, the run's end or Ctrl-C.
 pub fn echo(dir: &Path, name: &str, count: Option<u64>, seconds: f64) -> Result<(), Failure> {
-    let procs = crate::ps::processes(dir)?;
-    let (mut t, agents) = crate::ps::observer(dir, &procs)?;
-    let topic = service(name, agents)?;
-    let mut tap = t.tap(&[topic]);
-    if tap.watched() == 0 {
-        return Err(Failure::Config(format!(
-            "{}: the run has no live service {name} (has it ended?)",
-            dir.display()
-        )));
-    }
+    let (_node, mut tap) = open(dir, name)?;
     eprintln!("{name}: frames as an inspector sees them (unchecked: it holds no run key)");
     let interrupted = crate::signals::interrupted();
     let t0 = Instant::now();
@@ -79,16 +89,7 @@ pub fn echo(dir: &Path, name: &str, count: Option<u64>, seconds: f64) -> Result<
 /// `memas hz RUN_DIR SERVICE`: frames per second on SERVICE and their mean size, a line a
 /// second for `seconds` (or until Ctrl-C).
 pub fn hz(dir: &Path, name: &str, seconds: f64) -> Result<(), Failure> {
-    let procs = crate::ps::processes(dir)?;
-    let (mut t, agents) = crate::ps::observer(dir, &procs)?;
-    let topic = service(name, agents)?;
-    let mut tap = t.tap(&[topic]);
-    if tap.watched() == 0 {
-        return Err(Failure::Config(format!(
-            "{}: the run has no live service {name} (has it ended?)",
-            dir.display()
-        )));
-    }
+    let (_node, mut tap) = open(dir, name)?;
     let interrupted = crate::signals::interrupted();
     let t0 = Instant::now();
     let mut o = std::io::stdout().lock();
