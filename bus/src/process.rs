@@ -105,13 +105,16 @@ pub enum Stopped {
 impl Stopped {
     /// The process's last words on standard error (the launcher reads them) and its exit code.
     pub fn exit(&self) -> std::process::ExitCode {
+        // not eprintln!, which panics when the log cannot be written (a full disk)
+        use std::io::Write;
+        let mut err = std::io::stderr().lock();
         match self {
             Stopped::Interrupted => {
-                eprintln!("interrupted");
+                let _ = writeln!(err, "interrupted");
                 std::process::ExitCode::from(130)
             }
             Stopped::Failed(e) => {
-                eprintln!("error: {e}");
+                let _ = writeln!(err, "error: {e}");
                 std::process::ExitCode::from(1)
             }
         }

@@ -74,10 +74,12 @@ impl FrameSink for Vec<(Topic, Vec<u8>)> {
     }
 }
 
-/// Writes a log file, flushed at every change of mission and when dropped.
+/// Writes a log file, flushed at every change of mission and when dropped. Its errors name
+/// the file (a full disk: "record/navigator-0.log: No space left on device").
 pub struct LogWriter {
     out: BufWriter<std::fs::File>,
     mission: Option<u64>,
+    path: std::path::PathBuf,
 }
 
 impl LogWriter {
@@ -89,12 +91,14 @@ impl LogWriter {
         out.write_all(&(text.len() as u32).to_le_bytes())?;
         out.write_all(text.as_bytes())?;
         out.flush()?;
-        Ok(LogWriter { out, mission: None })
+        Ok(LogWriter {
+            out,
+            mission: None,
+            path: path.to_path_buf(),
+        })
     }
-}
 
-impl FrameSink for LogWriter {
-    fn record(&mut self, topic: Topic, frame: &[u8]) -> std::io::Result<()> {
+    fn write(&mut self, topic: Topic, frame: &[u8]) -> std::io::Result<()> {
         // every frame the nodes publish has a valid header; the mission of one that does not
         // (a test's garbage) leaves the flush point where it was
         if let Ok(h) = decode_header(frame) {
@@ -109,6 +113,13 @@ impl FrameSink for LogWriter {
         self.out.write_all(&[variant])?;
         self.out.write_all(&index.to_le_bytes())?;
         self.out.write_all(frame)
+    }
+}
+
+impl FrameSink for LogWriter {
+    fn record(&mut self, topic: Topic, frame: &[u8]) -> std::io::Result<()> {
+        self.write(topic, frame)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", self.path.display())))
     }
 }
 

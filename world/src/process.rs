@@ -886,10 +886,7 @@ pub fn main() -> std::process::ExitCode {
         result: std::path::PathBuf,
     }
     let args = Args::parse();
-    let fail = |msg: String| {
-        eprintln!("error: {msg}");
-        std::process::ExitCode::from(1)
-    };
+    let fail = |msg: String| memas_bus::process::Stopped::Failed(msg).exit();
     let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
         Ok(x) => x,
         Err(e) => return fail(e),

@@ -70,8 +70,7 @@ pub fn main(role: &str) -> std::process::ExitCode {
     }
     let args = Args::parse();
     let fail = |msg: String| {
-        eprintln!("error: {role} {}: {msg}", args.index);
-        std::process::ExitCode::from(1)
+        memas_bus::process::Stopped::Failed(format!("{role} {}: {msg}", args.index)).exit()
     };
     let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
         Ok(x) => x,
