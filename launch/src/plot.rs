@@ -195,8 +195,15 @@ pub(crate) fn write_png(
         .file_name()
         .map_or("plot".into(), |n| n.to_string_lossy().into_owned());
     let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
-    f(BitMapBackend::new(&tmp, size).into_drawing_area())?;
-    std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+    // the plain I/O error first (a missing folder, no permission), not the image backend's
+    std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", path.display()))?;
+    let drawn = f(BitMapBackend::new(&tmp, size).into_drawing_area())
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
+    if let Err(e) = drawn {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(format!("{}: {e}", path.display()));
+    }
+    Ok(())
 }
 
 /// Write `<stem>.svg` and `<stem>.png` in `dir`, each atomically.
@@ -204,7 +211,7 @@ pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
     ensure_font()?;
     let size = (900u32, 560u32);
     let svg = svg_string(size, |root| draw(root, c))?;
-    crate::output::write_atomic(&dir.join(format!("{stem}.svg")), svg.as_bytes())
-        .map_err(|e| e.to_string())?;
+    let p = dir.join(format!("{stem}.svg"));
+    crate::output::write_atomic(&p, svg.as_bytes()).map_err(|e| format!("{}: {e}", p.display()))?;
     write_png(&dir.join(format!("{stem}.png")), size, |root| draw(root, c))
 }

@@ -313,13 +313,13 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path, sonar: bool) -> Result<S
     let svg_of = |frames: &[Snapshot]| -> Result<String, Failure> {
         svg_string(size, |root| draw(root, &title, frames, sonar)).map_err(Failure::Io)
     };
+    let at = |e: std::io::Error| Failure::Io(format!("--out {}: {e}", out.display()));
     if ext == "svg" {
         let svg = svg_of(&frames)?;
-        crate::output::write_atomic(out, svg.as_bytes()).map_err(|e| Failure::Io(e.to_string()))?;
+        crate::output::write_atomic(out, svg.as_bytes()).map_err(at)?;
     } else if ext == "html" {
         let html = page(&title, &frames, &svg_of)?;
-        crate::output::write_atomic(out, html.as_bytes())
-            .map_err(|e| Failure::Io(e.to_string()))?;
+        crate::output::write_atomic(out, html.as_bytes()).map_err(at)?;
     } else {
         write_png(out, size, |root| draw(root, &title, &frames, sonar)).map_err(Failure::Io)?;
     }

@@ -165,9 +165,18 @@ pub fn replay(run_dir: &Path) -> Result<ReplayReport, Failure> {
     let mut frames = 0u64;
     let mut streams = 0usize;
     let mut first: Option<Mismatch> = None;
+    // the replay ends where the world's log does; what the other logs hold after that (a
+    // cut world.log, a world killed first) was not replayed, which is no mismatch
+    let replayed_to = short.missions;
     for ((label, log), replayed) in labels.iter().zip(&logs).zip(&sinks) {
         let want = by_service(replayed);
-        let got = by_service(&log.frames);
+        let kept: Vec<(Topic, Vec<u8>)> = log
+            .frames
+            .iter()
+            .filter(|(_, f)| decode_header(f).map_or(true, |h| h.mission < replayed_to))
+            .cloned()
+            .collect();
+        let got = by_service(&kept);
         let cut = log.tail.is_some() || !finished;
         for topic in want
             .keys()

@@ -57,6 +57,26 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
         "--out",
         rays.to_str().unwrap(),
     ]);
+    // a picture that cannot be written names where (issue 13: it said `ImageError(…)`)
+    for ext in ["svg", "png"] {
+        let nowhere = d.join("no-such-folder").join(format!("m0.{ext}"));
+        let out = memas_tests::memas(&[
+            "render",
+            run.to_str().unwrap(),
+            "--mission",
+            "0",
+            "--out",
+            nowhere.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success()
+                && err.contains(nowhere.to_str().unwrap())
+                && err.contains("No such file or directory")
+                && !err.contains("ImageError"),
+            "{err}"
+        );
+    }
     let rays = std::fs::read_to_string(&rays).unwrap();
     let shapes = |svg: &str| svg.matches("<polyline").count() + svg.matches("<line").count();
     let navigators = r["results"][0].as_array().unwrap().len();

@@ -91,6 +91,32 @@ fn a_recorded_launch_replays_identical_and_a_damaged_log_is_caught() {
     let record = 4 + 5 + orig.frames.last().unwrap().1.len() as u64;
     assert_eq!(dropped, record - 7, "{said}");
 
+    // the world's log cut a third of the way from its end: the replay ends where it does,
+    // and the other, whole logs going further are no mismatch (issue 13: it blamed
+    // navigator-0's healthy log)
+    let wcut = d.join("world-cut");
+    copy_run(&run, &wcut);
+    let wl = wcut.join("record").join("world.log");
+    let len = std::fs::metadata(&wl).unwrap().len();
+    let f = std::fs::OpenOptions::new().write(true).open(&wl).unwrap();
+    f.set_len(len * 2 / 3).unwrap();
+    let out = memas(&["replay", wcut.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        said.contains("world.log: truncated tail recovered"),
+        "{said}"
+    );
+    assert!(
+        said.trim_end()
+            .ends_with("identical (up to where the logs end)"),
+        "{said}"
+    );
+
     // a flipped byte in the body of one of the world's frames, two thirds in
     let flip = d.join("flip");
     copy_run(&run, &flip);
