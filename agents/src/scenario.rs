@@ -561,6 +561,7 @@ impl PredictionSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AgentScenario {
+    #[serde(with = "memas_bus::seed")]
     pub seed: u64,
     pub navigators: usize,
     pub predators: usize,

@@ -28,6 +28,7 @@ pub enum CrashPolicy {
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
     pub name: String,
+    #[serde(with = "memas_bus::seed")]
     pub seed: u64,
     pub missions: u64,
     pub navigators: usize,

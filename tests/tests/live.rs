@@ -391,3 +391,18 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
     assert!(out.status.success());
     assert_eq!(summary(&d)["digest"], summary(&alone)["digest"]);
 }
+
+#[test]
+fn the_largest_seed_runs_and_both_transports_agree_on_it() {
+    // a seed is any u64; TOML's integers stop at i64::MAX (issue 13)
+    let (l, r) = run_pair(
+        "bigseed",
+        &["--missions", "20", "--seed", "18446744073709551615"],
+    );
+    assert_eq!(l["seed"].as_u64(), Some(u64::MAX));
+    assert_eq!(l["digest"], r["digest"]);
+    assert_ne!(
+        l["digest"],
+        run_pair("smallseed", &["--missions", "20", "--seed", "1"]).0["digest"]
+    );
+}

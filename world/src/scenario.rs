@@ -92,6 +92,7 @@ impl RuntimeSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct WorldScenario {
+    #[serde(with = "memas_bus::seed")]
     pub seed: u64,
     pub missions: u64,
     pub navigators: usize,
