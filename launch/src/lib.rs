@@ -21,12 +21,15 @@ pub mod progress;
 pub mod ps;
 pub mod render;
 pub mod replay;
+pub mod run_files;
 pub mod run_folder;
 pub mod runs_cmd;
 pub mod scaling;
 pub mod scenario;
 pub mod signals;
+pub mod spawn;
 pub mod stats;
+pub mod summary;
 pub mod tap;
 pub mod top;
 

@@ -1,0 +1,562 @@
+//! `memas launch`'s processes: spawn the world and one process per agent over iceoryx2, hand
+//! each the run key, supervise them (a dead agent: exit 3, or a restart of every process from
+//! the checkpoints), stop them (Ctrl-C, SIGTERM, the end), and clean up the run's files; and
+//! what the world wrote when the run ended, early or not.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use memas_world::process::{agent_label, WorldResult};
+use serde_json::json;
+
+use crate::live::OnMission;
+use crate::output::write_atomic;
+use crate::run_files::{clean_dead_runs, owner_only, remove_stale, write_run_config};
+use crate::scenario::Scenario;
+use crate::Failure;
+
+/// One spawned process of a launch.
+struct Proc {
+    label: String,
+    role: &'static str,
+    id: usize,
+    child: Child,
+    exited: Option<std::process::ExitStatus>,
+}
+
+pub fn bin_dir() -> Result<PathBuf, Failure> {
+    let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+/// Outcome of a launch.
+pub struct LaunchEnd {
+    /// The world's result: of the whole run, or of the missions done when it stopped early
+    /// (the world writes it when it is stopped, issue 13); `None` if it wrote none.
+    pub result: Option<Box<WorldResult>>,
+    /// Why the run stopped before its last mission, if it did.
+    pub stop: Option<Stop>,
+}
+
+/// Why a launch stopped before its last mission.
+#[derive(Debug, Clone)]
+pub enum Stop {
+    /// An agent died (exit 3): the message names it.
+    AgentDied(String),
+    /// Another failure (the world's own error: a missed deadline, …).
+    Failed(String),
+    /// Ctrl-C, SIGTERM or SIGHUP: every process was stopped.
+    Interrupted,
+}
+
+impl Stop {
+    /// What `summary.json` says in `stopped_by`.
+    pub fn reason(&self) -> String {
+        match self {
+            Stop::AgentDied(m) | Stop::Failed(m) => m.clone(),
+            Stop::Interrupted => "interrupted: every process of the run was stopped".into(),
+        }
+    }
+
+    pub fn failure(&self) -> Failure {
+        match self {
+            Stop::AgentDied(m) => Failure::AgentDied(m.clone()),
+            Stop::Failed(m) => Failure::Io(m.clone()),
+            Stop::Interrupted => Failure::Interrupted(self.reason()),
+        }
+    }
+}
+
+impl LaunchEnd {
+    /// The result of a run that went to its last mission; any early stop is the failure.
+    pub fn finished(self) -> Result<WorldResult, Failure> {
+        match (self.stop, self.result) {
+            (None, Some(r)) => Ok(*r),
+            (Some(s), _) => Err(s.failure()),
+            (None, None) => Err(Failure::Io("the world wrote no result".into())),
+        }
+    }
+}
+
+/// How one start of a launch ended (`supervise`).
+enum Ended {
+    Finished(Box<WorldResult>),
+    Stopped(Stop),
+}
+
+/// The labels of a run's processes, in node order: `world`, then every agent
+/// (`navigator-0`, …, `predator-0`, …) — the names of their logs, message logs and
+/// checkpoints.
+pub fn process_labels(sc: &Scenario) -> Vec<String> {
+    std::iter::once("world".to_string())
+        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
+        .collect()
+}
+
+/// The message log of process `label` in a run folder (`memas launch --record`).
+pub fn log_path(dir: &Path, label: &str) -> PathBuf {
+    dir.join("record").join(format!("{label}.log"))
+}
+
+/// Launch every node of `sc` as its own process in `dir` and supervise them (issue 3 item 4);
+/// with `record`, every process writes the frames it publishes to [`log_path`].
+pub fn launch(
+    sc: &Scenario,
+    dir: &Path,
+    run_id: &str,
+    on_mission: Option<OnMission>,
+    record: bool,
+    resume_from: Option<u64>,
+) -> Result<LaunchEnd, Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let cfg_dir = dir.join("config");
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&cfg_dir).map_err(io)?;
+    std::fs::create_dir_all(&logs).map_err(io)?;
+    if record {
+        std::fs::create_dir_all(dir.join("record")).map_err(io)?;
+    }
+    let scenario_path = cfg_dir.join("scenario.toml");
+    write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
+    let (cleaned, files) = clean_dead_runs(run_id);
+    if !cleaned.is_empty() {
+        eprintln!(
+            "removed {files} stale iceoryx2 files of {} dead run(s): {}",
+            cleaned.len(),
+            cleaned.join(", ")
+        );
+    }
+    let (cfg, iox_path) = write_run_config(dir, run_id)?;
+    let prefix = memas_bus::ipc::prefix_of(run_id);
+    let bins = bin_dir()?;
+    let common = |c: &mut Command, label: &str| {
+        c.arg("--scenario")
+            .arg(&scenario_path)
+            .arg("--run-id")
+            .arg(run_id)
+            .arg("--iox-config")
+            .arg(&iox_path);
+        if record {
+            c.arg("--record").arg(log_path(dir, label));
+        }
+    };
+    // a restart appends to the logs, so the crash stays readable
+    let log_file = |name: &str| {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(logs.join(format!("{name}.log")))
+    };
+    let result_path = dir.join("world-result.json");
+    let ckpt_dir = dir.join("ckpt");
+    let every = sc.runtime.checkpoint_every;
+    let labels = process_labels(sc);
+    // the run's secret, which each child reads on standard input (memas_bus::auth)
+    let spawn = |c: &mut Command,
+                 what: &std::path::Path,
+                 key: &memas_bus::auth::RunKey|
+     -> Result<Child, Failure> {
+        let mut child = c
+            .stdin(Stdio::piped())
+            .spawn()
+            .map_err(|e| Failure::Io(format!("spawn {}: {e}", what.display())))?;
+        hand_key(&mut child, key).map_err(|e| Failure::Io(format!("{}: {e}", what.display())))?;
+        Ok(child)
+    };
+    // every process of the run, going on from the checkpoints of mission `resume` if given,
+    // with a key of their own: a key per start, so that no frame from before a restart can be
+    // replayed after it
+    let spawn_all =
+        |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
+            let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+            // a result left by an earlier start is not this start's
+            match std::fs::remove_file(&result_path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Failure::Io(format!("{}: {e}", result_path.display())))
+                }
+                _ => {}
+            }
+            let with_ckpt = |c: &mut Command| {
+                if every > 0 {
+                    c.arg("--checkpoints")
+                        .arg(&ckpt_dir)
+                        .arg("--checkpoint-every")
+                        .arg(every.to_string());
+                }
+                if let Some(m) = resume {
+                    c.arg("--resume").arg(m.to_string());
+                }
+            };
+            let mut procs: Vec<Proc> = Vec::new();
+            // the world first: it creates every service with QoS sized for the run
+            let mut wc = Command::new(bins.join("world"));
+            common(&mut wc, "world");
+            with_ckpt(&mut wc);
+            wc.arg("--result").arg(&result_path);
+            wc.stdout(Stdio::piped())
+                .stderr(log_file("world").map_err(io)?);
+            let mut world = spawn(&mut wc, &bins.join("world"), &key)?;
+            let world_out = world.stdout.take().expect("piped");
+            procs.push(Proc {
+                label: "world".into(),
+                role: "world",
+                id: 0,
+                child: world,
+                exited: None,
+            });
+            for i in 0..sc.agents() {
+                let (role, id) = if i < sc.navigators {
+                    ("navigator", i)
+                } else {
+                    ("predator", i - sc.navigators)
+                };
+                let label = agent_label(sc.navigators, i);
+                let mut c = Command::new(bins.join(role));
+                common(&mut c, &label);
+                with_ckpt(&mut c);
+                c.arg("--index").arg(id.to_string());
+                let f = log_file(&label).map_err(io)?;
+                c.stdout(f.try_clone().map_err(io)?).stderr(f);
+                let child = spawn(&mut c, &bins.join(role), &key)?;
+                procs.push(Proc {
+                    label,
+                    role,
+                    id,
+                    child,
+                    exited: None,
+                });
+            }
+            Ok((procs, world_out))
+        };
+    let interrupted = crate::signals::interrupted();
+    let mut restarts = 0u32;
+    let mut resume: Option<u64> = resume_from;
+    let mut pss = PssPeaks::new(1 + sc.agents());
+    let (end, mut procs) = loop {
+        // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
+        // let that node be the launcher's, and make the file owner-only before any child
+        // starts (the supervisor's poll below stays as a second line)
+        let _first_node = memas_bus::ipc::IpcTransport::new(
+            &cfg,
+            run_id,
+            "launcher",
+            sc.agents(),
+            memas_bus::LoopTiming::default(),
+            memas_bus::ipc::Membership::Observer,
+        )
+        .map_err(|e| Failure::Io(e.to_string()))?;
+        let tight = owner_only(&prefix);
+        tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
+        let (mut procs, world_out) = spawn_all(resume)?;
+        let listing: Vec<serde_json::Value> = procs
+            .iter()
+            .map(|p| json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id()}))
+            .collect();
+        write_atomic(
+            &dir.join("processes.json"),
+            &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+                "restarts": restarts, "processes": listing}))
+            .map_err(|e| Failure::Io(e.to_string()))?,
+        )
+        .map_err(io)?;
+        // the world's progress lines drive the bar
+        let bar = on_mission.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+                if let (Some(p), Some(cb)) = (parse_progress(&line), &bar) {
+                    cb(&p);
+                }
+            }
+        });
+        let end = supervise(
+            &mut procs,
+            &mut pss,
+            &interrupted,
+            &prefix,
+            &result_path,
+            &cfg,
+            &logs,
+        )?;
+        if let Ended::Stopped(Stop::AgentDied(why)) = &end {
+            if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
+                if restarts < sc.max_restarts {
+                    stop_all(&mut procs);
+                    let _ = memas_bus::ipc::list_nodes(&cfg, true);
+                    remove_stale(&prefix);
+                    resume = latest_checkpoint(&ckpt_dir, &labels);
+                    restarts += 1;
+                    eprintln!(
+                        "{why}: restarting every process from {} (restart {restarts} of at most {})",
+                        resume.map_or("the start".to_string(), |m| format!("the checkpoint of mission {m}")),
+                        sc.max_restarts
+                    );
+                    continue;
+                }
+                let msg = format!(
+                    "{why}; no restart left (max_restarts = {})",
+                    sc.max_restarts
+                );
+                break (Ended::Stopped(Stop::AgentDied(msg)), procs);
+            }
+        }
+        break (end, procs);
+    };
+    stop_all(&mut procs);
+    let statuses: Vec<serde_json::Value> = procs
+        .iter()
+        .zip(&pss.each)
+        .map(|(p, peak)| {
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
+                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
+        })
+        .collect();
+    let _ = write_atomic(
+        &dir.join("processes.json"),
+        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses,
+            "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
+        .unwrap_or_default(),
+    );
+    let _ = memas_bus::ipc::list_nodes(&cfg, true);
+    let removed = remove_stale(&prefix);
+    if removed > 0 {
+        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+    }
+    Ok(match end {
+        Ended::Finished(r) => LaunchEnd {
+            result: Some(r),
+            stop: None,
+        },
+        // the world wrote what it had done when it was stopped (stop_all waited for it)
+        Ended::Stopped(stop) => LaunchEnd {
+            result: read_result(&result_path).ok().map(Box::new),
+            stop: Some(stop),
+        },
+    })
+}
+
+fn read_result(path: &Path) -> Result<WorldResult, Failure> {
+    let bytes = std::fs::read(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?;
+    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+}
+
+/// Watch the processes of one start of a launch until the run ends, a process dies, or
+/// Ctrl-C; samples memory and tightens file modes on the way.
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    procs: &mut [Proc],
+    pss: &mut PssPeaks,
+    interrupted: &std::sync::atomic::AtomicBool,
+    prefix: &str,
+    result_path: &Path,
+    cfg: &memas_bus::ipc::Config,
+    logs: &Path,
+) -> Result<Ended, Failure> {
+    let mut tightened = false;
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        pss.sample(procs);
+        if !tightened {
+            tightened = owner_only(prefix) > 0;
+        }
+        if interrupted.load(Ordering::Relaxed) {
+            return Ok(Ended::Stopped(Stop::Interrupted));
+        }
+        reap(procs);
+        let world_st = procs[0].exited;
+        // an agent that died before the world finished
+        if let Some(dead) = procs[1..]
+            .iter()
+            .find(|p| p.exited.is_some_and(|s| !s.success()))
+        {
+            let st = dead.exited.expect("exited");
+            // its own last words, when it said why (a deadline names whom it waited for)
+            let why = last_line(&logs.join(format!("{}.log", dead.label)));
+            let why = if why.starts_with("error:") {
+                format!(" ({why})")
+            } else {
+                String::new()
+            };
+            return Ok(Ended::Stopped(Stop::AgentDied(format!(
+                "{} {} (pid {}) died: {}{why}",
+                dead.role,
+                dead.id,
+                dead.child.id(),
+                describe_status(st)
+            ))));
+        }
+        match world_st {
+            Some(st) if st.success() => {
+                // wait for the agents to read the shutdown
+                let t0 = Instant::now();
+                while procs[1..].iter().any(|p| p.exited.is_none())
+                    && t0.elapsed() < Duration::from_secs(10)
+                {
+                    reap(procs);
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let r = read_result(result_path)?;
+                return Ok(Ended::Finished(Box::new(r)));
+            }
+            Some(st) => {
+                // the world failed (a missed deadline, or it was killed): find out whether a
+                // process of the run died
+                let mut dead: Vec<String> = memas_bus::ipc::list_nodes(cfg, false)
+                    .unwrap_or_default()
+                    .into_iter()
+                    .filter(|n| !n.alive)
+                    .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
+                    .collect();
+                use std::os::unix::process::ExitStatusExt;
+                if st.signal().is_some() && dead.is_empty() {
+                    dead.push(format!("world (pid {})", procs[0].child.id()));
+                }
+                let last = last_line(&logs.join("world.log"));
+                if dead.is_empty() {
+                    return Ok(Ended::Stopped(Stop::Failed(format!(
+                        "world exited with {}: {last}",
+                        describe_status(st)
+                    ))));
+                }
+                return Ok(Ended::Stopped(Stop::AgentDied(format!(
+                    "dead: {} ({last})",
+                    dead.join(", ")
+                ))));
+            }
+            None => {}
+        }
+    }
+}
+
+/// A progress line of the world process (`world::process::main`), or `None`.
+fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.first() != Some(&"progress") || !(f.len() == 4 || f.len() == 9) {
+        return None;
+    }
+    let mut block = [0.0; 5];
+    for (v, t) in block.iter_mut().zip(f.iter().skip(4)) {
+        *v = t.parse().ok()?;
+    }
+    Some(memas_world::process::Progress {
+        missions_done: f[1].parse().ok()?,
+        missions: f[2].parse().ok()?,
+        recent_success: f[3].parse().ok()?,
+        block: (f.len() == 9).then_some(block),
+    })
+}
+
+/// Stop whatever still runs (SIGTERM, then SIGKILL after 3 s) and reap everything.
+fn stop_all(procs: &mut [Proc]) {
+    for p in procs.iter_mut() {
+        if p.exited.is_none() {
+            memas_bus::process::terminate(p.child.id());
+        }
+    }
+    let t0 = Instant::now();
+    for p in procs.iter_mut() {
+        while p.exited.is_none() {
+            match p.child.try_wait() {
+                Ok(Some(st)) => p.exited = Some(st),
+                Ok(None) if t0.elapsed() > Duration::from_secs(3) => {
+                    let _ = p.child.kill();
+                    p.exited = p.child.wait().ok();
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+                Err(_) => break,
+            }
+        }
+    }
+}
+
+/// The newest mission for which every process of the run (`labels`) has a checkpoint in
+/// `dir`: a crash between two processes' writes leaves an incomplete newest set.
+pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
+    let mut common = memas_bus::files::checkpoint_missions(dir, &labels[0]);
+    for l in &labels[1..] {
+        let m = memas_bus::files::checkpoint_missions(dir, l);
+        common.retain(|x| m.contains(x));
+    }
+    common.into_iter().next_back()
+}
+
+/// Peaks of the processes' proportional set sizes, sampled about once a second.
+struct PssPeaks {
+    each: Vec<u64>,
+    total: u64,
+    last: Option<Instant>,
+}
+
+impl PssPeaks {
+    fn new(n: usize) -> PssPeaks {
+        PssPeaks {
+            each: vec![0; n],
+            total: 0,
+            last: None,
+        }
+    }
+
+    fn sample(&mut self, procs: &[Proc]) {
+        if self
+            .last
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let mut sum = 0;
+        for (p, peak) in procs.iter().zip(self.each.iter_mut()) {
+            if p.exited.is_none() {
+                let v = memas_bus::process::pss_kib(p.child.id() as u64).unwrap_or(0);
+                *peak = (*peak).max(v);
+                sum += v;
+            }
+        }
+        self.total = self.total.max(sum);
+    }
+}
+
+/// Record the exit status of every child that has exited (reaping it).
+fn reap(procs: &mut [Proc]) {
+    for p in procs.iter_mut().filter(|p| p.exited.is_none()) {
+        if let Ok(Some(st)) = p.child.try_wait() {
+            p.exited = Some(st);
+        }
+    }
+}
+
+fn describe_status(st: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+/// The last non-empty line of the file at `p` (a process's log), or "".
+pub(crate) fn last_line(p: &Path) -> String {
+    std::fs::read_to_string(p)
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_default()
+}
+
+/// Write the run key to `child`'s standard input and close it: the child reads it to the end
+/// (memas_bus::auth::RunKey::read_from).
+pub fn hand_key(child: &mut Child, key: &memas_bus::auth::RunKey) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut stdin = child
+        .stdin
+        .take()
+        .ok_or_else(|| std::io::Error::other("the child's standard input is not a pipe"))?;
+    stdin.write_all(format!("{}\n", key.to_hex()).as_bytes())
+}
