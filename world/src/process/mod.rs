@@ -12,146 +12,30 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use memas_bus::admit::{Admission, Limits};
-use memas_bus::codec::{encode, Header};
-use memas_bus::messages::{self, BodyMsg, Control, Kind, SnapshotMsg, WORLD};
+use memas_bus::codec::Header;
+use memas_bus::messages::{self, Control, Kind, WORLD};
 use memas_bus::{Node, Outbox, Topic};
 use serde::{Deserialize, Serialize};
 
 use crate::digest::RunDigest;
-use crate::geom::{Action, ActionSet, Cell, Heading};
+use crate::geom::Action;
 use crate::mission::{
-    outcome_shares, Mission, NavigatorResult, Observation, Phase, TaskConfig, Transition, BLOCK,
+    outcome_shares, Mission, NavigatorResult, Observation, Phase, TaskConfig, BLOCK,
 };
 use crate::rng::{stream, StreamRng};
 use crate::scenario::WorldScenario;
-use crate::snapshot::{Body, Field, Outcome, Role, Snapshot};
+use crate::snapshot::{Outcome, Snapshot};
 
-/// The name of agent `i` (global index) in logs, the node list and messages to users.
-pub fn agent_label(navigators: usize, i: usize) -> String {
-    if i < navigators {
-        format!("navigator-{i}")
-    } else {
-        format!("predator-{}", i - navigators)
-    }
-}
+mod convert;
+mod main;
+#[cfg(test)]
+mod tests;
 
-/// Encode a frame; our own messages are far below the size limit.
-pub fn frame<T: Serialize>(h: Header, body: &T) -> Vec<u8> {
-    encode(&h, body).expect("own message encodes")
-}
-
-pub fn snapshot_to_msg(s: &Snapshot) -> SnapshotMsg {
-    SnapshotMsg {
-        width: s.field.width,
-        height: s.field.height,
-        mines: s.field.mine_cells().map(|c| (c.x, c.y)).collect(),
-        flag: (s.field.flag.x, s.field.flag.y),
-        bodies: s
-            .bodies
-            .iter()
-            .map(|b| BodyMsg {
-                role: (b.role == Role::Predator) as u8,
-                x: b.cell.x,
-                y: b.cell.y,
-                heading: b.heading.index(),
-                ended: b.ended.map_or(0, |o| o.code()),
-            })
-            .collect(),
-    }
-}
-
-fn outcome_from_code(c: u8) -> Option<Outcome> {
-    Outcome::ALL.into_iter().find(|o| o.code() == c)
-}
-
-/// Rebuild a snapshot from its message; `None` if it is inconsistent (untrusted input).
-pub fn snapshot_from_msg(m: &SnapshotMsg) -> Option<Snapshot> {
-    if m.width < 1 || m.height < 1 || m.width > 4096 || m.height > 4096 {
-        return None;
-    }
-    let mut mines = vec![false; (m.width * m.height) as usize];
-    let field_inside = |x: i32, y: i32| x >= 0 && y >= 0 && x < m.width && y < m.height;
-    for &(x, y) in &m.mines {
-        if !field_inside(x, y) {
-            return None;
-        }
-        mines[(y * m.width + x) as usize] = true;
-    }
-    if !field_inside(m.flag.0, m.flag.1) {
-        return None;
-    }
-    let mut bodies = Vec::with_capacity(m.bodies.len());
-    for b in &m.bodies {
-        if !field_inside(b.x, b.y) || b.heading > 7 || b.role > 1 {
-            return None;
-        }
-        bodies.push(Body {
-            role: if b.role == 1 {
-                Role::Predator
-            } else {
-                Role::Navigator
-            },
-            cell: Cell::new(b.x, b.y),
-            heading: Heading::new(b.heading),
-            ended: if b.ended == 0 {
-                None
-            } else {
-                Some(outcome_from_code(b.ended)?)
-            },
-        });
-    }
-    Some(Snapshot {
-        field: Field {
-            width: m.width,
-            height: m.height,
-            mines,
-            flag: Cell::new(m.flag.0, m.flag.1),
-        },
-        bodies,
-    })
-}
-
-fn transition_code(t: Transition) -> u8 {
-    match t {
-        Transition::Continue => 0,
-        Transition::Success => 1,
-        Transition::Failure => 2,
-    }
-}
-
-/// Rebuild an observation for agent `agent` from its message; `None` if inconsistent.
-pub fn observation_from_msg(agent: usize, step: u32, m: &messages::Obs) -> Option<Observation> {
-    Some(Observation {
-        agent,
-        step,
-        active: m.active,
-        reward: m.reward,
-        transition: match m.transition {
-            0 => Transition::Continue,
-            1 => Transition::Success,
-            2 => Transition::Failure,
-            _ => return None,
-        },
-        outcome: if m.outcome == 0 {
-            None
-        } else {
-            Some(outcome_from_code(m.outcome)?)
-        },
-        state: m.state.clone(),
-        valid: ActionSet::from_bits(m.valid),
-    })
-}
-
-/// p50, p90, p99, max and count of `v`.
-pub fn percentiles(v: &[f32]) -> [f64; 5] {
-    if v.is_empty() {
-        return [f64::NAN, f64::NAN, f64::NAN, f64::NAN, 0.0];
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f32::total_cmp);
-    let at = |q: f64| s[((s.len() - 1) as f64 * q).round() as usize] as f64;
-    [at(0.5), at(0.9), at(0.99), at(1.0), s.len() as f64]
-}
+use convert::transition_code;
+pub use convert::{
+    agent_label, frame, observation_from_msg, percentiles, snapshot_from_msg, snapshot_to_msg,
+};
+pub use main::{load_scenario, main};
 
 /// What the world hands back when the run is over (the summary is computed from it).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -865,191 +749,5 @@ impl Node for WorldNode {
 
     fn done(&self) -> bool {
         self.state == State::Done
-    }
-}
-
-/// The `world` binary: run the world node of a scenario over iceoryx2, print progress lines
-/// (`progress <done> <total> <recent success %>`, and at a block's end the block's five
-/// outcome shares) for the launcher, write the result JSON.
-pub fn main() -> std::process::ExitCode {
-    use clap::Parser;
-    #[derive(Parser)]
-    #[command(
-        name = "world",
-        about = "The MeMAS-P world process (started by `memas launch`)"
-    )]
-    struct Args {
-        #[command(flatten)]
-        common: memas_bus::process::ProcessArgs,
-        /// Where to write the result (JSON).
-        #[arg(long)]
-        result: std::path::PathBuf,
-    }
-    let args = Args::parse();
-    let fail = |msg: String| memas_bus::process::Stopped::Failed(msg).exit();
-    let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
-        Ok(x) => x,
-        Err(e) => return fail(e),
-    };
-    let agents = sc.agents();
-    let timing = sc.runtime.loop_timing();
-    let node = WorldNode::new(sc, run_id).on_progress(|p| {
-        use std::io::Write;
-        let mut o = std::io::stdout().lock();
-        let _ = write!(
-            o,
-            "progress {} {} {:.2}",
-            p.missions_done, p.missions, p.recent_success
-        );
-        for v in p.block.iter().flatten() {
-            let _ = write!(o, " {v:.4}");
-        }
-        let _ = writeln!(o);
-        let _ = o.flush();
-    });
-    let served = memas_bus::process::serve(
-        node,
-        &args.common,
-        key,
-        agents,
-        true,
-        timing,
-        WorldNode::with_checkpoints,
-        WorldNode::restore,
-    );
-    // the result, also of a run stopped half-way: the missions done are not lost (issue 13);
-    // the launcher knows whether the run was complete
-    if let Some(node) = &served.node {
-        let json = serde_json::to_vec_pretty(&node.result()).expect("result serialises");
-        if let Err(e) = memas_bus::files::write_atomic(&args.result, &json) {
-            return fail(format!("{}: {e}", args.result.display()));
-        }
-    }
-    match served.end {
-        Ok(()) => {
-            // give the agents a moment to read the shutdown before this process's services go
-            std::thread::sleep(Duration::from_millis(200));
-            std::process::ExitCode::SUCCESS
-        }
-        Err(why) => why.exit(),
-    }
-}
-
-/// Read the world's part of a scenario file.
-pub fn load_scenario(path: &std::path::Path) -> Result<WorldScenario, String> {
-    let sc: WorldScenario = memas_bus::process::read_toml(path)?;
-    sc.validate()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(sc)
-}
-
-#[cfg(test)]
-mod checkpoint_tests {
-    use super::*;
-
-    fn world() -> WorldNode {
-        let sc = WorldScenario {
-            navigators: 2,
-            predators: 1,
-            missions: 500,
-            ..WorldScenario::default()
-        };
-        WorldNode::new(sc, 7)
-    }
-
-    #[test]
-    fn frames_it_drops_do_not_reset_the_deadline_and_it_names_whom_it_waits_for() {
-        let mut sc = WorldScenario {
-            navigators: 2,
-            predators: 1,
-            missions: 5,
-            ..WorldScenario::default()
-        };
-        sc.runtime.startup_s = 0.3;
-        let mut w = WorldNode::new(sc, 7);
-        let mut out = Outbox::default();
-        let hello = |i: u32| {
-            let h = Header::new(7, i, Kind::Hello as u16, 0, 0);
-            frame(h, &messages::Hello { role: 0, pid: 1 })
-        };
-        w.on_frame(Topic::Act(0), &hello(0), &mut out);
-        w.on_frame(Topic::Act(2), &hello(2), &mut out);
-        // navigator-1 never says hello; a stream of dropped frames meanwhile (navigator-0's
-        // hello replayed on navigator-1's service, a stale report)
-        let t0 = std::time::Instant::now();
-        let err = loop {
-            w.on_frame(Topic::Act(1), &hello(0), &mut out);
-            let stale = Header::new(7, 0, Kind::Report as u16, 9, 0);
-            w.on_frame(
-                Topic::Reports,
-                &frame(stale, &messages::Report::default()),
-                &mut out,
-            );
-            if let Err(e) = w.on_idle(Duration::ZERO, &mut out) {
-                break e;
-            }
-            assert!(t0.elapsed() < Duration::from_secs(5), "no deadline");
-            std::thread::sleep(Duration::from_millis(5));
-        };
-        assert!(t0.elapsed() >= Duration::from_millis(300), "{err}");
-        assert!(err.ends_with("waiting for navigator-1"), "{err}");
-        assert!(w.admission.rejected.total() > 10);
-    }
-
-    #[test]
-    fn after_the_shutdown_the_world_waits_for_every_bye() {
-        let mut w = world();
-        let mut out = Outbox::default();
-        let bye = |i: u32| frame(Header::new(7, i, Kind::Control as u16, 0, 0), &Control::Bye);
-        w.on_frame(Topic::Act(0), &bye(0), &mut out);
-        assert_eq!(w.admission.rejected.total(), 1, "a bye before the shutdown");
-        w.state = State::Draining;
-        w.progressed = memas_bus::awake::Instant::now();
-        w.on_frame(Topic::Act(0), &bye(0), &mut out);
-        w.on_frame(Topic::Act(1), &bye(1), &mut out);
-        assert!(!w.done());
-        assert_eq!(w.waiting_for(), ["predator-0"]);
-        assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
-        w.on_frame(Topic::Act(2), &bye(2), &mut out);
-        assert!(w.done());
-        // an agent answers every repeat of the shutdown: a second bye, or one after the
-        // last, is not a rejection
-        w.on_frame(Topic::Act(1), &bye(1), &mut out);
-        assert_eq!(w.admission.rejected.total(), 1);
-        // a lost bye ends the wait after DRAIN
-        let mut w = world();
-        w.state = State::Draining;
-        w.progressed = memas_bus::awake::Instant::now() - DRAIN - Duration::from_millis(1);
-        assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
-        assert!(w.done());
-    }
-
-    #[test]
-    fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
-        let dir = std::env::temp_dir().join(format!("memas-wckpt-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let mut w = world().with_checkpoints(dir.clone(), 100);
-        w.mission_index = 200;
-        w.refused = 3;
-        w.loop_clock.0 = Some(std::time::Instant::now() - Duration::from_secs(2));
-        w.checkpoint();
-        assert!(w.fatal.is_none(), "{:?}", w.fatal);
-        let path = memas_bus::files::checkpoint_path(&dir, "world", 200);
-        let good = std::fs::read(&path).unwrap();
-        let r = world().restore(&good).unwrap();
-        assert_eq!(
-            (r.mission_index, r.refused, r.restored_at),
-            (200, 3, Some(200))
-        );
-        // the step loop's seconds go on from the checkpoint's, as agent_steps does
-        assert!(r.loop_s() >= 2.0, "{}", r.loop_s());
-        let mut bad = good.clone();
-        let k = bad.len() - 3;
-        bad[k] ^= 0x20;
-        let e = world().restore(&bad).err().unwrap();
-        assert!(e.contains("checksum"), "{e}");
-        let e = world().restore(&good[..good.len() / 2]).err().unwrap();
-        assert!(e.contains("truncated"), "{e}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
