@@ -153,6 +153,18 @@ struct Taught {
     action: Action,
 }
 
+/// The `rate` score keeps its confidences in thousandths of a point, so that a step of
+/// 1/RATE_WINDOW of the way is not lost to rounding; they are shown in points like the others.
+const RATE_SCALE: i32 = 1000;
+
+/// One step of the `rate` score (in thousandths): 1/RATE_WINDOW of the way from `c` to
+/// `target` (integers, so every build and host computes the same).
+fn rate_step(c: i32, target: i32) -> i32 {
+    // in i64: a large conf_limit times RATE_SCALE may not fit twice in an i32
+    let (c, t) = (c as i64, target as i64);
+    (c + (t - c) / crate::scenario::RATE_WINDOW as i64) as i32
+}
+
 /// One agent's behaviour prediction state: its models, their confidences, `eps_model`.
 pub struct Predictor {
     /// The offline candidates; the online model, when there is one, is model `models.len()`.
@@ -281,8 +293,12 @@ impl Predictor {
         }
     }
 
-    pub fn confidences(&self) -> &[i32] {
-        &self.conf
+    /// The models' confidences in points, within ±conf_limit.
+    pub fn confidences(&self) -> Vec<i32> {
+        match self.score {
+            PredictionScore::Rate => self.conf.iter().map(|c| c / RATE_SCALE).collect(),
+            _ => self.conf.clone(),
+        }
     }
 
     pub fn eps_model(&self) -> f64 {
@@ -414,11 +430,19 @@ impl Predictor {
                 .bodies
                 .get(p.subject)
                 .is_some_and(|b| b.ended != Some(Outcome::Captured))],
-            PredictionScore::Move => checked.iter().map(|(q, a)| q.action == Some(*a)).collect(),
+            PredictionScore::Move | PredictionScore::Rate => {
+                checked.iter().map(|(q, a)| q.action == Some(*a)).collect()
+            }
         };
         for ok in outcomes {
             let c = &mut self.conf[p.model];
-            *c = (*c + if ok { 1 } else { -1 }).clamp(-self.limit, self.limit);
+            *c = match self.score {
+                PredictionScore::Rate => {
+                    let target = self.limit.saturating_mul(RATE_SCALE);
+                    rate_step(*c, if ok { target } else { -target })
+                }
+                _ => (*c + if ok { 1 } else { -1 }).clamp(-self.limit, self.limit),
+            };
             if ok {
                 self.counters.hits += 1;
             } else {
@@ -923,6 +947,36 @@ mod tests {
         assert_eq!((p.counters.hits, p.counters.misses), (1, 1));
     }
 
+    /// The `rate` score settles where the hit rate puts it, also below half: a model right a
+    /// fifth of the time ranks above one right a tenth (under `move` both sink to the floor).
+    #[test]
+    fn the_rate_score_ranks_models_by_their_hit_rate_even_below_half() {
+        let lim = 100 * super::RATE_SCALE;
+        let settle = |hits_in_10: usize| {
+            let mut c = 0;
+            let mut sum = 0i64;
+            for k in 0..4000 {
+                let target = if k % 10 < hits_in_10 { lim } else { -lim };
+                c = super::rate_step(c, target);
+                if k >= 2000 {
+                    sum += c as i64;
+                }
+            }
+            (sum / 2000) as i32 / super::RATE_SCALE
+        };
+        // near 100·(2·rate − 1): −80, −60, +20
+        let (a, b, h) = (settle(1), settle(2), settle(6));
+        assert!((-84..=-76).contains(&a), "{a}");
+        assert!((-64..=-56).contains(&b), "{b}");
+        assert!((16..=24).contains(&h), "{h}");
+        // it stays within the limit on a run of hits
+        let mut c = -lim;
+        for _ in 0..2000 {
+            c = super::rate_step(c, lim);
+        }
+        assert!(c <= lim && c > lim - super::RATE_SCALE, "{c}");
+    }
+
     #[test]
     fn predictions_older_than_the_previous_step_are_dropped_unscored() {
         let mut p = front_predictor(1, &spec());
@@ -1039,7 +1093,7 @@ mod tests {
             // nothing is scored before the teacher's next step
             assert_eq!(p.moves(), (0, 0));
             p.begin_step(&s, 1, 0);
-            (p.moves(), p.counters.hits, p.confidences().to_vec())
+            (p.moves(), p.counters.hits, p.confidences())
         };
         assert_eq!(teach(AfterEnd::Score, true), ((2, 1), 2, vec![2]));
         assert_eq!(teach(AfterEnd::Score, false), teach(AfterEnd::Score, true));

@@ -271,7 +271,19 @@ pub enum PredictionScore {
     /// one right less often sinks. Not in the paper or the spec (docs/readings.md, "The
     /// confidence score").
     Move,
+    /// The same checked moves as `move`, but the confidence follows the model's recent
+    /// exact-move hit rate: each checked prediction moves it 1/[`RATE_WINDOW`] of the way
+    /// (rounded away from zero) towards +conf_limit on a hit and −conf_limit on a miss, so it
+    /// settles near conf_limit·(2·rate − 1). Models are ranked by how often they are right
+    /// even when none is right half the time — where `move`'s ±1 walk sinks every model to
+    /// −conf_limit and the choice falls to the lowest index (after predators change,
+    /// docs/readings.md). Not in the paper or the spec.
+    Rate,
 }
+
+/// How many checked predictions the `rate` score averages over (the weight of one is
+/// 1/RATE_WINDOW).
+pub const RATE_WINDOW: i32 = 32;
 
 /// How a FALCON candidate reads out the opponent's action.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -251,7 +251,7 @@ impl AgentNode {
                 confidences: n
                     .predictor
                     .as_ref()
-                    .map_or(Vec::new(), |p| p.confidences().to_vec()),
+                    .map_or(Vec::new(), Predictor::confidences),
                 peak_rss_kib,
                 last_step: self.at.map_or(0, |(_, step)| step),
                 // the outcome of a demonstrated last move, for a teacher whose mission ended
@@ -719,7 +719,7 @@ impl Node for AgentNode {
                 n.counters.demos_received,
                 n.predictor
                     .as_ref()
-                    .map_or(Vec::new(), |p| p.confidences().to_vec()),
+                    .map_or(Vec::new(), Predictor::confidences),
                 n.predictor.as_ref().map_or((0, 0), Predictor::moves),
             ),
             Brain::Predator(p) => (
