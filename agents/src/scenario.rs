@@ -273,8 +273,8 @@ pub enum PredictionScore {
     Move,
     /// The same checked moves as `move`, but the confidence follows the model's recent
     /// exact-move hit rate: each checked prediction moves it 1/[`RATE_WINDOW`] of the way
-    /// (rounded away from zero) towards +conf_limit on a hit and −conf_limit on a miss, so it
-    /// settles near conf_limit·(2·rate − 1). Models are ranked by how often they are right
+    /// towards +conf_limit on a hit and −conf_limit on a miss (in integer thousandths, rounded
+    /// toward zero), so it settles near conf_limit·(2·rate − 1). Models are ranked by how often they are right
     /// even when none is right half the time — where `move`'s ±1 walk sinks every model to
     /// −conf_limit and the choice falls to the lowest index (after predators change,
     /// docs/readings.md). Not in the paper or the spec.

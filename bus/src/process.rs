@@ -254,7 +254,10 @@ pub fn raise_open_files_limit() -> u64 {
 pub fn die_with_parent() {
     init_logging();
     // SAFETY: prctl(PR_SET_PDEATHSIG, sig) takes two integers and touches no memory of ours;
-    // getppid has no preconditions.
+    // getppid has no preconditions; signal(SIGHUP, SIG_IGN) installs no handler of ours.
+    // A closed terminal hangs up the whole job: the launcher catches SIGHUP and stops every
+    // process with SIGTERM, so that the world still writes what was done; a child killed by
+    // the hangup itself could not.
     let parent_gone = unsafe {
         libc::prctl(
             libc::PR_SET_PDEATHSIG,
@@ -263,6 +266,7 @@ pub fn die_with_parent() {
             0,
             0,
         );
+        libc::signal(libc::SIGHUP, libc::SIG_IGN);
         libc::getppid() == 1
     };
     if parent_gone {

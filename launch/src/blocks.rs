@@ -34,7 +34,9 @@ pub fn line(seed: u64, end: usize, v: &[f64; 5]) -> String {
 pub struct LiveCsv {
     path: PathBuf,
     seed: u64,
-    file: std::sync::Mutex<std::fs::File>,
+    /// The file and the last block end written: a run restarted from a checkpoint sends the
+    /// blocks after it again, which are not written twice.
+    file: std::sync::Mutex<(std::fs::File, u64)>,
 }
 
 impl LiveCsv {
@@ -62,14 +64,19 @@ impl LiveCsv {
         Ok(LiveCsv {
             path,
             seed,
-            file: std::sync::Mutex::new(file),
+            file: std::sync::Mutex::new((file, keep_to.unwrap_or(0))),
         })
     }
 
     /// Append the block that ended at mission `end`; a failed write is said once, not fatal
     /// (the whole file is written again at the end).
     pub fn append(&self, end: u64, v: &[f64; 5]) {
-        let mut f = self.file.lock().unwrap_or_else(|e| e.into_inner());
+        let mut g = self.file.lock().unwrap_or_else(|e| e.into_inner());
+        let (f, last) = &mut *g;
+        if end <= *last {
+            return;
+        }
+        *last = end;
         if let Err(e) = f
             .write_all(line(self.seed, end as usize, v).as_bytes())
             .and_then(|_| f.flush())
@@ -88,7 +95,8 @@ mod tests {
         let d = std::env::temp_dir().join(format!("memas-blocks-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         let c = LiveCsv::start(&d, 4, None).unwrap();
-        for end in [100, 200, 300] {
+        for end in [100, 200, 300, 200, 300] {
+            // (a restart from the checkpoint of 100 sends 200 and 300 again)
             c.append(end, &[1.0, 2.0, 3.0, 4.0, 90.0]);
         }
         drop(c);

@@ -441,6 +441,10 @@ pub(crate) fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> 
     }
     let r: WorldResult =
         serde_json::from_slice(&std::fs::read(dir.join("world-result.json")).ok()?).ok()?;
+    // the result of this very run, whole (a stopped run's world writes its part too)
+    if r.seed != sc.seed || r.missions != sc.missions {
+        return None;
+    }
     Some((r, done["wall_s"].as_f64().unwrap_or(0.0)))
 }
 
@@ -451,6 +455,14 @@ pub(crate) fn run_one(
     on: live::OnMission,
 ) -> Result<(WorldResult, f64), Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
+    // whatever ran here before is not finished until this run says so
+    let done = dir.join("done.json");
+    match std::fs::remove_file(&done) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(Failure::Io(format!("{}: {e}", done.display())))
+        }
+        _ => {}
+    }
     let t0 = Instant::now();
     let run_id = live::new_run_id();
     let r = if in_process {

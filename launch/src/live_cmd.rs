@@ -32,6 +32,7 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         Some(dir) => resumed(&o, dir, multi_process)?,
         None => {
             let sc = resolve(&o)?;
+            refuse_record_with_restart(o.record, &sc)?;
             let dir = o
                 .out
                 .clone()
@@ -46,13 +47,6 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         }
     };
     let dir = folder.dir();
-    if o.record && sc.on_agent_crash == CrashPolicy::Restart {
-        return Err(Failure::Config(
-            "--record with on_agent_crash = \"restart\": not supported (a restart would cut the \
-             message logs at its checkpoint)"
-                .into(),
-        ));
-    }
     let predators = match sc.predator.policy {
         memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
         memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
@@ -105,6 +99,18 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Decided before the folder is claimed (a `--force` would already have removed the old run).
+fn refuse_record_with_restart(record: bool, sc: &Scenario) -> Result<(), Failure> {
+    if record && sc.on_agent_crash == CrashPolicy::Restart {
+        return Err(Failure::Config(
+            "--record with on_agent_crash = \"restart\": not supported (a restart would cut the \
+             message logs at its checkpoint)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
 fn resolve(o: &LiveOptions) -> Result<Scenario, Failure> {
     let mut set = o.set.clone();
     if let Some(s) = o.seed {
@@ -140,6 +146,15 @@ fn resumed(
         return Err(Failure::Config(
             "--resume RUN_DIR writes into RUN_DIR: no --out or --force".into(),
         ));
+    }
+    // a resumed run's message logs would start at its checkpoint, and a recorded run's would
+    // stay cut where it stopped: neither replays
+    if o.record || dir.join("record").exists() {
+        return Err(Failure::Config(format!(
+            "--resume {}: a recorded run cannot be resumed (its message logs would be cut at \
+             the checkpoint, and `memas replay` needs them whole); run it again with --force",
+            dir.display()
+        )));
     }
     if let Some(s) = output::read_json(&dir.join("summary.json")) {
         if s["complete"] != false {
@@ -220,7 +235,7 @@ fn print_outcome(summary: &serde_json::Value, dir: &Path) {
     }
     if summary["complete"] == false {
         println!(
-            "digest of the {} missions done {}",
+            "digest so far ({} missions and the steps of the next) {}",
             summary["missions"],
             summary["digest"].as_str().unwrap_or("")
         );

@@ -435,6 +435,7 @@ fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
             "--seeds and --missions must be at least 1".into(),
         ));
     }
+    seeds_fit(a.seed, a.seeds.saturating_add(experiment::SWITCH_SEED))?;
     // check the overrides once, before anything runs
     memas_launch::scenario::resolve(None, &a.set)?;
     let out = a
@@ -620,6 +621,7 @@ fn classic_config(a: &ClassicArgs) -> Result<ClassicConfig, Failure> {
             l.td.rule = memas_agents::td::QRule::Immediate;
         }
     }
+    seeds_fit(a.seed, a.seeds as u64)?;
     let cfg = ClassicConfig {
         field: a.field,
         mines: a.mines,
@@ -674,6 +676,19 @@ fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     println!("digest {}", summary["digest"].as_str().unwrap_or(""));
     println!("results in {}", dir.display());
     Ok(())
+}
+
+/// `--seed S` with `span` seeds after it (the seeds S, S+1, …, and an experiment's switch sets
+/// at S + 1000 + k) must stay within u64.
+fn seeds_fit(first: u64, span: u64) -> Result<(), Failure> {
+    match first.checked_add(span) {
+        Some(_) => Ok(()),
+        None => Err(Failure::Config(format!(
+            "--seed {first}: the seeds from it ({span} after it, with the switch sets' S + 1000) \
+             would pass {}",
+            u64::MAX
+        ))),
+    }
 }
 
 /// The `--out` folder of a command that decides itself what of an earlier run to redo (an

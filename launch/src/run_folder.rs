@@ -69,7 +69,11 @@ pub fn run_entries(dir: &Path) -> Vec<&'static str> {
 /// command about to claim the folder.
 pub fn holder(dir: &Path) -> Option<u32> {
     use std::os::unix::fs::MetadataExt;
-    let ino = std::fs::metadata(dir.join(LOCK)).ok()?.ino();
+    let m = std::fs::metadata(dir.join(LOCK)).ok()?;
+    // glibc's major()/minor() of st_dev, as /proc/locks prints them (hex)
+    let dev = m.dev();
+    let major = ((dev >> 8) & 0xfff) | ((dev >> 32) & !0xfff);
+    let minor = (dev & 0xff) | ((dev >> 12) & !0xff);
     let table = std::fs::read_to_string("/proc/locks").ok()?;
     table.lines().find_map(|l| {
         let f: Vec<&str> = l.split_whitespace().collect();
@@ -77,8 +81,13 @@ pub fn holder(dir: &Path) -> Option<u32> {
         if f.len() < 6 || f[1] != "FLOCK" {
             return None;
         }
-        let inode = f[5].rsplit(':').next()?.parse::<u64>().ok()?;
-        (inode == ino).then(|| f[4].parse().ok()).flatten()
+        let mut id = f[5].split(':');
+        let (ma, mi, ino) = (id.next()?, id.next()?, id.next()?);
+        let same = u64::from_str_radix(ma, 16).ok()? == major
+            && u64::from_str_radix(mi, 16).ok()? == minor
+            && ino.parse::<u64>().ok()? == m.ino();
+        let pid: u32 = f[4].parse().ok()?;
+        (same && pid > 0).then_some(pid)
     })
 }
 

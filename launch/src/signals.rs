@@ -37,6 +37,15 @@ pub fn interrupted() -> Arc<AtomicBool> {
                     _ = hup.recv() => {}
                 }
                 f.store(true, Ordering::SeqCst);
+                // a second Ctrl-C while the first is being handled (a slow stop, a long
+                // training) ends the command at once; its processes die with it
+                // (PR_SET_PDEATHSIG)
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
+                eprintln!("interrupted again: stopping at once");
+                std::process::exit(130);
             });
         });
         let _ = ready_rx.recv();

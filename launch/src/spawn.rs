@@ -131,6 +131,12 @@ pub fn launch(
     }
     let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
+    if resume_from.is_some() {
+        // a resumed run keeps its run id: what its dead processes left goes first, as before
+        // a restart
+        let _ = memas_bus::ipc::list_nodes(&cfg, true);
+        remove_stale(&prefix);
+    }
     let bins = bin_dir()?;
     let common = |c: &mut Command, label: &str| {
         c.arg("--scenario")
@@ -366,6 +372,21 @@ fn supervise(
             return Ok(Ended::Stopped(Stop::Interrupted));
         }
         reap(procs);
+        // Ctrl-C reaches every process of the job at once: a child that has ended on it
+        // (exit 130) may be seen before this process's own handler has set the flag
+        if procs
+            .iter()
+            .any(|p| p.exited.and_then(|s| s.code()) == Some(130))
+        {
+            let t0 = Instant::now();
+            while !interrupted.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_millis(300)
+            {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if interrupted.load(Ordering::Relaxed) {
+                return Ok(Ended::Stopped(Stop::Interrupted));
+            }
+        }
         let world_st = procs[0].exited;
         // an agent that died before the world finished
         if let Some(dead) = procs[1..]

@@ -61,7 +61,7 @@ pub fn describe(frame: &[u8]) -> String {
 }
 
 /// `memas echo RUN_DIR SERVICE`: print every frame published on SERVICE, decoded, until
-/// `count` frames, `seconds`, the run's end or Ctrl-C.
+/// `count` frames, `seconds` or Ctrl-C.
 pub fn echo(dir: &Path, name: &str, count: Option<u64>, seconds: f64) -> Result<(), Failure> {
     let (_node, mut tap) = open(dir, name)?;
     eprintln!("{name}: frames as an inspector sees them (unchecked: it holds no run key)");

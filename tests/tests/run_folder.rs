@@ -70,6 +70,26 @@ fn a_launch_into_a_finished_runs_folder_changes_nothing_unless_forced() {
         !d.join("processes.json").exists(),
         "the old run's files are gone"
     );
+    // a stopped run that was recorded cannot be resumed: its logs would not replay
+    let mut stopped = s.clone();
+    stopped["complete"] = false.into();
+    std::fs::write(d.join("summary.json"), stopped.to_string()).unwrap();
+    std::fs::create_dir_all(d.join("record")).unwrap();
+    let again = memas(&["launch", "--resume", out]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(again.status.code(), Some(2), "{err}");
+    assert!(err.contains("a recorded run cannot be resumed"), "{err}");
+    // seeds that would pass u64::MAX are refused before anything runs
+    let big = memas(&[
+        "experiment",
+        "fig4",
+        "--seed",
+        "18446744073709551000",
+        "--out",
+        out,
+    ]);
+    assert_eq!(big.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&big.stderr).contains("would pass"));
 }
 
 #[test]
