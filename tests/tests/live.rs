@@ -352,15 +352,10 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
     // The whole launch — launcher and children, one process group as a shell's job — is
     // stopped for longer than its deadline, then continued: nothing was late, every process
     // was stopped, so the run must finish as if nothing happened (issue 13: nothing lost).
+    // The deadline is the default (10 s), so that the run has the margin any run has on a
+    // loaded machine (with 4 s, CI's parallel live tests once made a navigator miss it).
     let d = scratch("stopped");
-    let args = [
-        "--missions",
-        "300",
-        "--seed",
-        "5",
-        "--set",
-        "runtime.deadline_s=4",
-    ];
+    let args = ["--missions", "300", "--seed", "5"];
     let mut launch = vec!["launch", "--out", d.to_str().unwrap()];
     launch.extend(args);
     let mut job = memas_tests::spawn_job(&launch);
@@ -376,9 +371,9 @@ fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest(
         .to_string();
     wait_for_mission(&d, 20);
     job.signal("-STOP");
-    std::thread::sleep(Duration::from_secs(10));
+    std::thread::sleep(Duration::from_secs(20));
     // the world is continued first and waits, awake, for agents still stopped: 1.5 s of
-    // its 4 s deadline, not the 11.5 s of the wall clock
+    // its 10 s deadline, not the 21.5 s of the wall clock
     memas_tests::signal(&world, "-CONT");
     std::thread::sleep(Duration::from_millis(1500));
     job.signal("-CONT");
