@@ -560,7 +560,11 @@ fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<St
             let m = &e.runs[mi];
             let done = crate::output::read_json(&run_dir(&o.out, m, seed).join("done.json"))?;
             let stored = done["scenario"].as_str()?;
-            let set = |s: u64| PredatorSet::at(folder.join(format!("seed-{s}")));
+            // named as `predators::prepare` names a set: by its canonical path
+            let set = |s: u64| {
+                let d = folder.join(format!("seed-{s}"));
+                PredatorSet::at(d.canonicalize().unwrap_or(d))
+            };
             let pset = e
                 .predators
                 .then(|| (set(seed), e.switch.then(|| set(seed + SWITCH_SEED))));

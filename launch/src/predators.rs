@@ -103,8 +103,6 @@ pub fn missions(r: &Recipe) -> u64 {
     r.train_missions + r.record_missions
 }
 
-/// Make (or reuse) the predator set of `r` in `dir`. `on` is called once per mission (also
-/// for the missions of reused runs).
 /// A mission already done by an earlier command: moves a bar, writes nothing.
 pub(crate) const SKIPPED: memas_world::process::Progress = memas_world::process::Progress {
     missions_done: 0,
@@ -113,6 +111,9 @@ pub(crate) const SKIPPED: memas_world::process::Progress = memas_world::process:
     block: None,
 };
 
+/// Make (or reuse) the predator set of `r` in `dir`. `on` is called once per mission (also
+/// for the missions of reused runs). The set is named by its canonical path (as the
+/// scenarios that use it name it).
 pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSet, Failure> {
     let io = |e: std::io::Error| Failure::Io(format!("{}: {e}", dir.display()));
     std::fs::create_dir_all(dir).map_err(io)?;

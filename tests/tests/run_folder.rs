@@ -260,3 +260,44 @@ fn runs_logs_echo_hz_and_stop_on_a_live_run() {
     let again = memas(&["stop", out]);
     assert_eq!(again.status.code(), Some(2));
 }
+
+#[test]
+fn an_experiment_with_predators_given_by_a_relative_path_resumes_its_runs() {
+    // the scenarios name a predator set by its canonical path; the check of finished runs
+    // must name it so too, or every resume from a relative --predators is refused
+    let d = scratch("exp-relative");
+    let args = [
+        "experiment",
+        "fig5",
+        "--in-process",
+        "--seeds",
+        "1",
+        "--missions",
+        "20",
+        "--train-missions",
+        "20",
+        "--record-missions",
+        "5",
+        "--predators",
+        "sets",
+        "--out",
+        "out",
+    ];
+    let run = || {
+        std::process::Command::new(memas_tests::bin("memas"))
+            .args(args)
+            .current_dir(&d)
+            .output()
+            .unwrap()
+    };
+    let first = run();
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let again = run();
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{err}");
+    assert!(err.contains("resumed"), "{err}");
+}
