@@ -38,19 +38,16 @@ pub fn new_run_id() -> String {
 /// at a block's end the block).
 pub type OnMission = std::sync::Arc<dyn Fn(&memas_world::process::Progress) + Send + Sync>;
 
-/// A mission callback that moves `p`'s bar and, when given, grows the run's `blocks.csv`.
-pub fn bar_callback(
-    p: &std::sync::Arc<Progress>,
-    csv: Option<crate::blocks::LiveCsv>,
-) -> OnMission {
+/// A mission callback that moves `p`'s bar and grows the run's `blocks.csv`.
+pub fn bar_callback(p: &std::sync::Arc<Progress>, csv: crate::blocks::LiveCsv) -> OnMission {
     let h = p.clone();
     std::sync::Arc::new(move |pr| {
         h.set(
             pr.missions_done,
             &format!("success {:.1} %", pr.recent_success),
         );
-        if let (Some(c), Some(v)) = (&csv, &pr.block) {
-            c.append(pr.missions_done, v);
+        if let Some(v) = &pr.block {
+            csv.append(pr.missions_done, v);
         }
     })
 }

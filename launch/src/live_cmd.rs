@@ -64,7 +64,7 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
     progress.set(resume_from.unwrap_or(0), "");
     let csv = crate::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
-    let bar = Some(live::bar_callback(&progress, Some(csv)));
+    let bar = Some(live::bar_callback(&progress, csv));
     let t0 = Instant::now();
     let end = if multi_process {
         live::launch(&sc, dir, &run_id, bar, o.record, resume_from)?
