@@ -8,9 +8,11 @@
 //! runs share one process). So a stop must not count.
 //!
 //! How a stop is seen: a node's loop wakes at least every [`LoopTiming::tick`]
-//! (`crate::LoopTiming`); the transport calls [`woke`] each time it does. A gap between two
-//! wakes longer than [`STOPPED`] is counted as stopped time, less the tick the loop may
-//! legitimately have waited. Each node's loop runs on its own thread, so the count is kept
+//! (`crate::LoopTiming`); the transport calls [`woke`] each time it does, and the node reads
+//! the clock for its deadlines between wakes. A gap between two reads (wakes included) longer
+//! than [`STOPPED`] is counted as stopped time, less the tick the loop may legitimately have
+//! waited. A node busy for more than a second between two reads has that time left out too:
+//! it did not wait for anyone in it. Each node's loop runs on its own thread, so the count is kept
 //! per thread: one stop seen by eight in-process nodes is one stop to each of them, not eight.
 //!
 //! Architecture Invariant: every deadline a node keeps (the world's, a navigator's wait for
@@ -25,15 +27,19 @@ use std::time::Duration;
 pub const STOPPED: Duration = Duration::from_secs(1);
 
 thread_local! {
-    /// (the last wake of this thread's loop, the stopped time counted so far)
-    static CLOCK: Cell<(Option<std::time::Instant>, Duration)> =
-        const { Cell::new((None, Duration::ZERO)) };
+    /// (the last read of this thread's clock, the stopped time counted so far, the tick of
+    /// the loop: the longest it blocks)
+    static CLOCK: Cell<(Option<std::time::Instant>, Duration, Duration)> =
+        const { Cell::new((None, Duration::ZERO, Duration::ZERO)) };
 }
 
 /// Called by a transport as its loop begins: the time before it (another run on this
 /// thread, the node's set-up) is not a gap of this loop.
 pub fn began() {
-    CLOCK.with(|c| c.set((Some(std::time::Instant::now()), c.get().1)));
+    CLOCK.with(|c| {
+        let (_, stopped, tick) = c.get();
+        c.set((Some(std::time::Instant::now()), stopped, tick))
+    });
 }
 
 /// Called by a transport each time its loop wakes; `tick` is the longest it blocks.
@@ -43,19 +49,37 @@ pub fn woke(tick: Duration) {
 
 fn woke_at(now: std::time::Instant, tick: Duration) {
     CLOCK.with(|c| {
-        let (last, mut stopped) = c.get();
-        if let Some(last) = last {
-            let gap = now.saturating_duration_since(last);
-            if gap > STOPPED + tick {
-                stopped += gap - tick;
-            }
-        }
-        c.set((Some(now), stopped));
+        let (last, stopped, _) = c.get();
+        // a wake is a loop's: a thread's first one starts its clock
+        c.set((last.or(Some(now)), stopped, tick))
     });
+    observe(now);
 }
 
-fn stopped() -> Duration {
-    CLOCK.with(|c| c.get().1)
+/// Count the gap since the last read of this thread's clock if it is a stop. Every read
+/// counts, not only the loop's wakes: a process stopped in the middle of handling a frame
+/// reads a deadline before its loop wakes again, and that read must already leave the stop
+/// out (the flaky failure of the stop-and-continue test: the world, stopped while it
+/// published, found its deadline missed on its first read after the continue).
+fn observe(now: std::time::Instant) -> Duration {
+    CLOCK.with(|c| {
+        let (last, mut stopped, tick) = c.get();
+        let Some(last) = last else {
+            return stopped; // not a node's loop: the wall clock
+        };
+        let gap = now.saturating_duration_since(last);
+        if gap > STOPPED + tick {
+            let lost = gap - tick;
+            stopped += lost;
+            tracing::info!(
+                "this loop did not run for {:.1} s (stopped, or starved of CPU): \
+                 not counted against any deadline",
+                lost.as_secs_f64()
+            );
+        }
+        c.set((Some(now.max(last)), stopped, tick));
+        stopped
+    })
 }
 
 /// A moment on this thread's awake clock.
@@ -67,16 +91,24 @@ pub struct Instant {
 
 impl Instant {
     pub fn now() -> Self {
+        let wall = std::time::Instant::now();
         Instant {
-            wall: std::time::Instant::now(),
-            stopped: stopped(),
+            wall,
+            stopped: observe(wall),
         }
     }
 
     /// The time since this moment that the thread's loop was awake.
     pub fn elapsed(&self) -> Duration {
-        let lost = stopped().saturating_sub(self.stopped);
-        self.wall.elapsed().saturating_sub(lost)
+        let now = std::time::Instant::now();
+        let lost = observe(now).saturating_sub(self.stopped);
+        now.saturating_duration_since(self.wall)
+            .saturating_sub(lost)
+    }
+
+    /// The time since this moment on the wall clock, stops included (for an error message).
+    pub fn wall_elapsed(&self) -> Duration {
+        self.wall.elapsed()
     }
 }
 
@@ -94,12 +126,16 @@ impl std::ops::Sub<Duration> for Instant {
 mod tests {
     use super::*;
 
+    fn stopped() -> Duration {
+        CLOCK.with(|c| c.get().1)
+    }
+
     #[test]
     fn a_stop_between_two_wakes_is_not_counted_and_ticks_are() {
         let tick = Duration::from_millis(50);
         // a fresh thread, so that the counts of other tests do not mix in
         std::thread::spawn(move || {
-            let t0 = std::time::Instant::now() - Duration::from_secs(60);
+            let t0 = std::time::Instant::now() - Duration::from_millis(30_950);
             woke_at(t0, tick);
             let since = Instant {
                 wall: t0,
@@ -114,11 +150,45 @@ mod tests {
             assert_eq!(stopped(), Duration::from_millis(29_950));
             let e = since.elapsed();
             assert!(
-                e >= Duration::from_secs(30) && e < Duration::from_secs(31),
+                e >= Duration::from_secs(1) && e < Duration::from_secs(2),
                 "{e:?}"
             );
+            assert!(since.wall_elapsed() >= Duration::from_millis(30_950));
             // a moment taken after the stop does not lose it again
             assert!(Instant::now().elapsed() < Duration::from_secs(1));
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn a_stop_in_the_middle_of_a_step_is_left_out_of_the_first_deadline_read_after_it() {
+        let tick = Duration::from_millis(50);
+        std::thread::spawn(move || {
+            // the loop woke, took a deadline's start, and was stopped for 20 s while it
+            // handled a frame; continued, it reads the deadline before it waits again
+            let t0 = std::time::Instant::now() - Duration::from_secs(20);
+            woke_at(t0, tick);
+            let since = Instant {
+                wall: t0,
+                stopped: stopped(),
+            };
+            let e = since.elapsed();
+            assert!(e < Duration::from_secs(1), "{e:?}");
+            assert!(stopped() >= Duration::from_millis(19_950));
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn a_thread_that_runs_no_loop_keeps_the_wall_clock() {
+        std::thread::spawn(|| {
+            let since = Instant {
+                wall: std::time::Instant::now() - Duration::from_secs(5),
+                stopped: Duration::ZERO,
+            };
+            assert!(since.elapsed() >= Duration::from_secs(5));
         })
         .join()
         .unwrap();

@@ -210,11 +210,13 @@ pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
 }
 
 /// Log to standard error (the process's log file under a launch): a process's start and
-/// its final counters (`info` of this module), and `warn` and above of everything else, unless
+/// its final counters (`info` of this module), a stop it sat out (`info` of `awake`), and `warn`
+/// and above of everything else, unless
 /// `RUST_LOG` says otherwise; iceoryx2's own warnings arrive through `tracing` too.
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,memas_bus::process=info"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("warn,memas_bus::process=info,memas_bus::awake=info")
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

@@ -348,9 +348,6 @@ fn no_file_of_a_run_is_writable_by_other_users() {
 }
 
 #[test]
-#[ignore = "intermittent, an open bug: in 2 of 5 fresh-clone CI runs the navigators stayed \
-            silent after the continue and the world's deadline fired (\"waiting for navigator-0, \
-            navigator-1, navigator-2\"); passes alone and in 3 of 5 suites; issue 13"]
 fn a_run_stopped_and_continued_like_ctrl_z_and_fg_carries_on_to_the_same_digest() {
     // The whole launch — launcher and children, one process group as a shell's job — is
     // stopped for longer than its deadline, then continued: nothing was late, every process

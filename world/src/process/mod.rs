@@ -713,8 +713,17 @@ impl Node for WorldNode {
         let waited = self.progressed.elapsed();
         if self.state != State::Done && waited.as_secs_f64() > limit {
             let step = self.mission.as_ref().map_or(0, |m| m.step());
+            let wall = self.progressed.wall_elapsed();
+            let stops = if wall > waited + Duration::from_secs(1) {
+                format!(
+                    " ({:.1} s on the wall clock, stops left out)",
+                    wall.as_secs_f64()
+                )
+            } else {
+                String::new()
+            };
             return Err(format!(
-                "deadline of {limit} s missed at mission {} step {step} ({:?}): waiting for {}",
+                "deadline of {limit} s missed at mission {} step {step} ({:?}): waiting for {}{stops}",
                 self.mission_index,
                 self.state,
                 self.waiting_for().join(", ")
