@@ -99,14 +99,28 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
     } else {
         (0.0, xs().fold(1.0, f64::max))
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            &c.title,
-            (
-                "sans-serif",
-                if c.title.chars().count() > 70 { 16 } else { 22 },
-            ),
-        )
+    // the legend sits beside the plot, never on it: a curve may run anywhere in the plot
+    // (falling to the floor after a switch, flat along the top)
+    let title_font = (
+        "sans-serif",
+        if c.title.chars().count() > 70 { 16 } else { 22 },
+    );
+    let root = root.titled(&c.title, title_font).map_err(e)?;
+    let legend_font = ("sans-serif", 15).into_font().color(&BLACK);
+    let widest = c
+        .series
+        .iter()
+        .map(|s| {
+            root.estimate_text_size(&s.name, &legend_font)
+                .map_or(0, |(w, _)| w)
+        })
+        .max()
+        .unwrap_or(0);
+    let legend_w = (widest + 48).min(root.dim_in_pixel().0 / 3);
+    let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - legend_w);
+    // mission counts are whole numbers: never more labels than there are whole numbers
+    let integral = !c.log_x && xs().all(|x| x.fract() == 0.0);
+    let mut chart = ChartBuilder::on(&plot)
         .margin(18)
         .x_label_area_size(48)
         .y_label_area_size(60)
@@ -119,6 +133,8 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
         .label_style(("sans-serif", 15))
         .x_labels(if c.log_x {
             ((xmax - xmin).ceil() as usize + 1).max(2)
+        } else if integral {
+            ((xmax - xmin) as usize + 1).clamp(2, 10)
         } else {
             10
         })
@@ -149,11 +165,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
                 x.iter().copied().zip(s.mean.iter().copied()),
                 color.stroke_width(2),
             ))
-            .map_err(e)?
-            .label(s.name.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3))
-            });
+            .map_err(e)?;
         chart
             .draw_series(
                 x.iter()
@@ -162,14 +174,25 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
             )
             .map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
+    // the legend: one line per curve, top-aligned with the plot area
+    for (k, s) in c.series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()].to_rgba();
+        let y = 24 + 22 * k as i32;
+        side.draw(&PathElement::new(
+            vec![(4, y), (26, y)],
+            color.stroke_width(3),
+        ))
         .map_err(e)?;
+        side.draw_text(
+            &s.name,
+            &legend_font.pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+            (32, y),
+        )
+        .map_err(e)?;
+    }
     root.present().map_err(e)?;
     Ok(())
 }
@@ -214,4 +237,92 @@ pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
     let p = dir.join(format!("{stem}.svg"));
     crate::output::write_atomic(&p, svg.as_bytes()).map_err(|e| format!("{}: {e}", p.display()))?;
     write_png(&dir.join(format!("{stem}.png")), size, |root| draw(root, c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn attr(tag: &str, name: &str) -> Option<f64> {
+        let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        tag[at..].split('"').next()?.parse().ok()
+    }
+
+    /// The x of each element `<kind …>` of an SVG (circles: `cx`; texts: `x`), with its text.
+    fn elements<'a>(svg: &'a str, kind: &str, x: &str) -> Vec<(f64, &'a str)> {
+        svg.split(&format!("<{kind} "))
+            .skip(1)
+            .filter_map(|t| {
+                let text = t
+                    .split('>')
+                    .nth(1)
+                    .map_or("", |r| r.split('<').next().unwrap_or("").trim());
+                Some((attr(&format!(" {t}"), x)?, text))
+            })
+            .collect()
+    }
+
+    fn chart(x: Vec<f64>, names: &[&str]) -> Chart {
+        let n = x.len();
+        Chart {
+            title: "t".into(),
+            x_label: "missions".into(),
+            y_label: "%".into(),
+            y_range: (0.0, 100.0),
+            // curves through every corner of the plot, the legend's old place included
+            series: names
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    let y: Vec<f64> = (0..n)
+                        .map(|i| if (i + k) % 2 == 0 { 0.0 } else { 100.0 })
+                        .collect();
+                    Series {
+                        name: name.to_string(),
+                        x: x.clone(),
+                        mean: y.clone(),
+                        lo: y.clone(),
+                        hi: y,
+                    }
+                })
+                .collect(),
+            log_x: false,
+        }
+    }
+
+    #[test]
+    fn the_legend_is_beside_the_plot_never_on_a_point() {
+        ensure_font().unwrap();
+        let names = ["Conventional MAS", "MeMAS (online + offline)", "PTL"];
+        let c = chart((1..=30).map(|i| 100.0 * i as f64).collect(), &names);
+        let svg = svg_string((900, 560), |root| draw(root, &c)).unwrap();
+        let points = elements(&svg, "circle", "cx");
+        assert_eq!(points.len(), 3 * 30);
+        let right = points.iter().map(|p| p.0).fold(0.0, f64::max);
+        for name in names {
+            let (x, _) = elements(&svg, "text", "x")
+                .into_iter()
+                .find(|t| t.1 == name)
+                .unwrap_or_else(|| panic!("no legend entry {name}"));
+            assert!(x > right, "{name} at x {x}, a point at {right}");
+        }
+    }
+
+    #[test]
+    fn a_short_run_labels_whole_missions_once_each() {
+        ensure_font().unwrap();
+        let svg = svg_string((900, 560), |root| draw(root, &chart(vec![3.0], &["n"]))).unwrap();
+        let labels: Vec<&str> = elements(&svg, "text", "x")
+            .into_iter()
+            .map(|t| t.1)
+            .filter(|t| t.parse::<f64>().is_ok())
+            .collect();
+        // x: 0 1 2 3; y: 0 10 … 100
+        let x: Vec<&str> = labels.iter().copied().filter(|t| t.len() == 1).collect();
+        assert_eq!(x.iter().filter(|t| **t == "0").count(), 2, "{labels:?}");
+        for t in ["1", "2", "3"] {
+            assert_eq!(x.iter().filter(|l| **l == t).count(), 1, "{labels:?}");
+        }
+        assert!(!labels.iter().any(|t| t.contains('.')), "{labels:?}");
+    }
 }

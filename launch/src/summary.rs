@@ -129,7 +129,10 @@ pub fn write_run_outputs(
             sc.name, sc.navigators, sc.predators, sc.field.size, sc.field.size, sc.seed
         ),
         x_label: "missions".into(),
-        y_label: format!("navigator success rate per {BLOCK} missions (%)"),
+        y_label: match bl.last().map_or(0, |(end, _)| *end % BLOCK) {
+            0 => format!("navigator success rate per {BLOCK} missions (%)"),
+            part => format!("navigator success rate per {BLOCK} missions (%; the last: {part})"),
+        },
         y_range: (0.0, 100.0),
         series: vec![Series {
             name: "navigators".into(),
