@@ -453,7 +453,7 @@ pub(crate) fn run_one(
     dir: &Path,
     in_process: bool,
     on: live::OnMission,
-) -> Result<(WorldResult, f64), Failure> {
+) -> Result<(WorldResult, f64, Option<u64>), Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
     // whatever ran here before is not finished until this run says so
     let done = dir.join("done.json");
@@ -465,14 +465,23 @@ pub(crate) fn run_one(
     }
     let t0 = Instant::now();
     let run_id = live::new_run_id();
-    let r = if in_process {
+    let (r, resumed_at) = if in_process {
         let id =
             memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
-        let r = live::run_in_process(sc, id, Some(on))?;
+        // Ctrl-C stops the run between two steps, as it stops a multi-process one; the runs
+        // finished before it are kept (their done.json), and the same command goes on
+        let r = live::run_in_process_until::<Vec<(memas_bus::Topic, Vec<u8>)>>(
+            sc,
+            id,
+            Some(on),
+            None,
+            crate::signals::interrupted(),
+        )?
+        .finished()?;
         let bytes = serde_json::to_vec(&r).map_err(|e| Failure::Io(e.to_string()))?;
         write_atomic(&dir.join("world-result.json"), &bytes)
             .map_err(|e| Failure::Io(e.to_string()))?;
-        r
+        (r, None)
     } else {
         // a run stopped half-way goes on from its checkpoints (the same digest); any other
         // checkpoints there are of another run and go, or a crash would restart from them
@@ -491,13 +500,14 @@ pub(crate) fn run_one(
         for _ in 0..resume_from.unwrap_or(0) {
             on(&crate::predators::SKIPPED);
         }
-        live::launch(sc, dir, &run_id, Some(on), false, resume_from)?.finished()?
+        let r = live::launch(sc, dir, &run_id, Some(on), false, resume_from)?.finished()?;
+        (r, resume_from)
     };
     let wall = t0.elapsed().as_secs_f64();
     let done = json!({"scenario": sc.to_toml(), "wall_s": wall, "transport": if in_process { "in-process" } else { "multi-process" }});
     write_atomic(&dir.join("done.json"), done.to_string().as_bytes())
         .map_err(|e| Failure::Io(e.to_string()))?;
-    Ok((r, wall))
+    Ok((r, wall, resumed_at))
 }
 
 /// The predator recipe of seed `seed` of an experiment.
@@ -656,7 +666,13 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
                         None => {
                             let b = bar.clone();
                             let on: live::OnMission = Arc::new(move |_| b.inc(1));
-                            let (r, w) = run_one(&sc, &dir, o.in_process, on)?;
+                            let (r, w, at) = run_one(&sc, &dir, o.in_process, on)?;
+                            if let Some(at) = at {
+                                progress.say(&format!(
+                                    "{} seed {seed}: resumed at mission {at} from its checkpoints",
+                                    m.name
+                                ));
+                            }
                             (r, w, false)
                         }
                     };
@@ -687,7 +703,20 @@ pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
     });
     progress.finish();
     if let Some(f) = failure.into_inner().unwrap() {
-        return Err(f);
+        return Err(match f {
+            Failure::Interrupted(why) => Failure::Interrupted(format!(
+                "{why}; {} run(s) of this command finished and are kept in {}: the same \
+                 command goes on from them{}",
+                results.lock().unwrap().len(),
+                o.out.display(),
+                if o.in_process {
+                    ""
+                } else {
+                    " (and a run stopped half-way from its checkpoints)"
+                }
+            )),
+            f => f,
+        });
     }
     let mut rs = results.into_inner().unwrap();
     rs.sort_by_key(|r| (r.run, r.seed));

@@ -189,9 +189,12 @@ pub fn prepare(dir: &Path, r: &Recipe, on: live::OnMission) -> Result<PredatorSe
             }
             x
         }
-        _ => run_one(&train, &dir.join("train"), r.in_process, on.clone())?,
+        _ => {
+            let (tr, wall, _) = run_one(&train, &dir.join("train"), r.in_process, on.clone())?;
+            (tr, wall)
+        }
     };
-    let (rr, record_wall) = run_one(&record, &dir.join("record"), r.in_process, on)?;
+    let (rr, record_wall, _) = run_one(&record, &dir.join("record"), r.in_process, on)?;
     let n_instances = assemble_data(&set.data(), &rec_dir, r, record.predators)?;
     let last = |res: &memas_world::process::WorldResult| {
         blocks(&res.results)

@@ -93,6 +93,14 @@ impl Progress {
         }
     }
 
+    /// A line of its own, above the bar (or among the plain progress lines).
+    pub fn say(&self, msg: &str) {
+        match &self.bar {
+            Some(b) => b.println(msg),
+            None => eprintln!("{msg}"),
+        }
+    }
+
     pub fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();

@@ -301,3 +301,91 @@ fn an_experiment_with_predators_given_by_a_relative_path_resumes_its_runs() {
     assert!(again.status.success(), "{err}");
     assert!(err.contains("resumed"), "{err}");
 }
+
+#[test]
+fn an_experiment_run_interrupted_half_way_goes_on_from_its_checkpoints_to_the_same_digest() {
+    // issue 13: "an experiment continues unfinished runs from their checkpoints" — the
+    // multi-process run is stopped by Ctrl-C half-way; the same command again resumes it
+    // (not from mission 0) and ends where a run never stopped ends
+    let d = scratch("exp-ctrlc");
+    let out = d.to_str().unwrap();
+    let args = |out: &str, in_process: bool| {
+        let mut a = vec![
+            "experiment",
+            "fig4",
+            "--only",
+            "memas",
+            "--seeds",
+            "1",
+            "--missions",
+            "2000",
+            "--out",
+        ];
+        a.push(out);
+        if in_process {
+            a.push("--in-process");
+        }
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let first = args(out, false);
+    let first: Vec<&str> = first.iter().map(String::as_str).collect();
+    let mut job = spawn_job(&first);
+    let run = d.join("runs").join("memas").join("seed-1");
+    assert!(wait_for_file(&run.join("processes.json"), 60));
+    wait_for_mission(&run, 500);
+    job.signal("-INT");
+    let (st, err) = wait_exit(&mut job.child, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert!(
+        !run.join("done.json").exists(),
+        "an interrupted run is not done"
+    );
+    let again = memas_ok(&first);
+    let said = String::from_utf8_lossy(&again.stderr);
+    assert!(said.contains("resumed at mission"), "{said}");
+    let alone = scratch("exp-ctrlc-alone");
+    let second = args(alone.to_str().unwrap(), true);
+    memas_ok(&second.iter().map(String::as_str).collect::<Vec<_>>());
+    let (a, b) = (summary(&d), summary(&alone));
+    assert_eq!(a["digest"], b["digest"]);
+    assert_eq!(a["success_rate_by_block"], b["success_rate_by_block"]);
+    assert!(run.join("done.json").exists());
+}
+
+#[test]
+fn ctrl_c_stops_an_in_process_experiment_cleanly_and_keeps_its_finished_runs() {
+    let d = scratch("exp-ctrlc-inproc");
+    let out = d.to_str().unwrap();
+    let args = [
+        "experiment",
+        "fig4",
+        "--only",
+        "conv",
+        "--seeds",
+        "2",
+        "--jobs",
+        "1",
+        "--missions",
+        "20000",
+        "--in-process",
+        "--out",
+        out,
+    ];
+    let mut job = spawn_job(&args);
+    let first = d.join("runs").join("conv").join("seed-1");
+    // the first seed's run is not finished before the job is: wait for the folder only
+    assert!(wait_for_file(&first, 60));
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    job.signal("-INT");
+    let (st, err) = wait_exit(&mut job.child, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+    assert!(
+        err.contains("finished and are kept") && err.contains("the same command goes on"),
+        "{err}"
+    );
+    assert!(!first.join("done.json").exists());
+    assert!(
+        !d.join("summary.json").exists(),
+        "no summary of runs not done"
+    );
+}
