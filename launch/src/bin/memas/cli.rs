@@ -1,0 +1,349 @@
+//! The flag definitions of `memas` (clap), apart from what the commands do (`commands.rs`);
+//! docs/cli.md is generated from them.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "memas",
+    version,
+    about = "MeMAS-P: memetic multi-agent demonstration learning with behaviour prediction"
+)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Cmd {
+    /// The classic minefield task in one process (spec/algorithms.md §8.1).
+    Classic(ClassicArgs),
+    /// The live system: one world process and one process per navigator and predator over
+    /// iceoryx2.
+    Launch(LiveArgs),
+    /// The same scenario with the same code in one process (in-memory transport).
+    Run(LiveArgs),
+    /// The paper's experiments over many seeds (fig4, fig5, table2, table3, fig6, fig7), the
+    /// opponent-model experiments (opponents, drift) and scaling.
+    Experiment(ExperimentArgs),
+    /// Pre-train the FALCON predators against conventional navigators, freeze them, and record
+    /// their ⟨S, A, R⟩ instances as the opponent data D (spec §5.1).
+    TrainPredators(TrainArgs),
+    /// Train candidate opponent models on opponent data D and report, per model, the training
+    /// time (MT), its size and how often it predicts the recorded action, on D and on a
+    /// held-out tail of D.
+    Models(ModelsArgs),
+    /// A picture of one mission of a run (grid, mines, flag, paths, headings, outcomes),
+    /// re-simulated from the run's scenario and seed.
+    Render(RenderArgs),
+    /// Re-run a recorded run (`launch --record` or `run --record`) in one process and check
+    /// that every message equals its log; recompute its metrics from the log.
+    Replay(ReplayArgs),
+    /// One line per process of a live (or finished) launch.
+    Ps(PsArgs),
+    /// A live view of a launch, refreshed every second: per process CPU %, memory, mission,
+    /// step, success rate, F2 nodes, demonstrations and model confidences.
+    Top(TopArgs),
+    /// The run folders in DIR (default `runs`): kind, seed, status, success, digest.
+    Runs(RunsArgs),
+    /// A run's process logs (every process's, or one's), `--follow` while it runs.
+    Logs(LogsArgs),
+    /// Print the frames published on a live service of a launch, decoded (e.g.
+    /// `sim/agent/0/obs`; unchecked: an inspector holds no run key).
+    Echo(TapArgs),
+    /// Frames per second on a live service of a launch, and their size, a line a second.
+    Hz(TapArgs),
+    /// Stop the command running in a run folder (SIGTERM: a launch stops every process and
+    /// keeps what was done), and wait until it has.
+    Stop(StopArgs),
+    /// Micro and macro benchmarks; JSON on standard output with --json.
+    Bench(BenchArgs),
+    /// The echo process of `memas bench ipc` (internal).
+    #[command(hide = true)]
+    BenchEcho(EchoArgs),
+}
+
+#[derive(clap::Args)]
+pub(crate) struct RunsArgs {
+    /// The folder whose run folders to list.
+    #[arg(default_value = "runs")]
+    pub(crate) dir: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct LogsArgs {
+    /// The run folder of a `memas launch`.
+    pub(crate) run_dir: PathBuf,
+    /// One process (`world`, `navigator-0`, `predator-2`, …); default every one.
+    pub(crate) process: Option<String>,
+    /// Keep printing what the processes log until the run ends (or Ctrl-C).
+    #[arg(long, short)]
+    pub(crate) follow: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct TapArgs {
+    /// The run folder of a live `memas launch`.
+    pub(crate) run_dir: PathBuf,
+    /// The service, as `memas echo RUN_DIR ?` lists them (e.g. `sim/agent/0/obs`).
+    pub(crate) service: String,
+    /// Stop after this many frames (echo).
+    #[arg(long)]
+    pub(crate) count: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub(crate) seconds: f64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct StopArgs {
+    /// The run folder.
+    pub(crate) run_dir: PathBuf,
+    /// How long to wait for the command to stop, in seconds.
+    #[arg(long, default_value_t = 60)]
+    pub(crate) wait: u64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct EchoArgs {
+    #[arg(long)]
+    pub(crate) run_id: String,
+    #[arg(long)]
+    pub(crate) iox_config: PathBuf,
+    #[arg(long)]
+    pub(crate) agents: usize,
+    #[arg(long)]
+    pub(crate) index: u32,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ExperimentArgs {
+    /// fig4, fig5, table2, table3, fig6, fig7, opponents, drift, scaling.
+    pub(crate) name: String,
+    #[arg(long, default_value_t = 30)]
+    pub(crate) seeds: u64,
+    /// The first root seed; the seeds are SEED, SEED+1, …
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Missions per run (default 3000; scaling: 200).
+    #[arg(long)]
+    pub(crate) missions: Option<u64>,
+    /// Scaling: the agent counts to run (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) agents: Vec<usize>,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Run every node in one process (in-memory transport) instead of one process each.
+    #[arg(long)]
+    pub(crate) in_process: bool,
+    /// Override any scenario key of every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Predator experiments: pre-training missions of each seed's predators.
+    #[arg(long, default_value_t = 3000)]
+    pub(crate) train_missions: u64,
+    /// Predator experiments: recording missions of the opponent data D.
+    #[arg(long, default_value_t = 500)]
+    pub(crate) record_missions: u64,
+    /// Run only these runs of the experiment (comma-separated, e.g. `conv,memas`).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) only: Vec<String>,
+    /// Predator experiments: folder of the per-seed predator sets (default OUT/predators);
+    /// experiments with the same field and missions can share one, a set is made only once
+    /// (one experiment at a time: two running at once would both make a missing set).
+    #[arg(long)]
+    pub(crate) predators: Option<PathBuf>,
+    /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Redo the finished runs in --out that were made with another configuration (without
+    /// it, they are listed and nothing runs).
+    #[arg(long)]
+    pub(crate) force: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct TrainArgs {
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Training missions.
+    #[arg(long, default_value_t = 3000)]
+    pub(crate) missions: u64,
+    /// Recording missions of the frozen predators.
+    #[arg(long, default_value_t = 500)]
+    pub(crate) record_missions: u64,
+    /// Run every node in one process (in-memory transport) instead of one process each.
+    #[arg(long)]
+    pub(crate) in_process: bool,
+    /// Override any scenario key of both runs (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Output folder: predator-<k>.ckpt, opponent-data.bin, summary.json, train/, record/.
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct RenderArgs {
+    /// A run folder of `memas launch` or `memas run` (or an experiment's runs/<run>/seed-<k>).
+    pub(crate) run_dir: PathBuf,
+    /// The mission to draw (0-based).
+    #[arg(long)]
+    pub(crate) mission: u64,
+    /// The picture: FILE.svg, FILE.png, or FILE.html (a page that steps through the mission).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Draw each active navigator's five mine-sonar rays at its last position (each step's
+    /// position in the .html page).
+    #[arg(long)]
+    pub(crate) sonar: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct TopArgs {
+    /// A folder of `memas launch` (live or finished).
+    pub(crate) run_dir: PathBuf,
+    /// Seconds between refreshes.
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) every: f64,
+    /// Stop after this many refreshes (default: until the run's processes have exited).
+    #[arg(long)]
+    pub(crate) frames: Option<u64>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ReplayArgs {
+    /// A run folder with record/*.log.
+    pub(crate) run_dir: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ModelsArgs {
+    /// The opponent data file (opponent-data.bin of `memas train-predators`).
+    pub(crate) data: PathBuf,
+    /// Comma-separated model names.
+    #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
+    pub(crate) models: String,
+    /// FALCON readouts, comma-separated: q (spec §5.2), direct (direct code access), aram
+    /// (supervised ART, the default of `navigator.prediction.readout`).
+    #[arg(long, default_value = "q,aram")]
+    pub(crate) readout: String,
+    /// How candidates model the predators, comma-separated: pooled (one network for all, the
+    /// spec's reading), apart (one per predator, the default of
+    /// `navigator.prediction.opponents`).
+    #[arg(long, default_value = "pooled,apart")]
+    pub(crate) opponents: String,
+    /// Also the online model learning the same instances in order (predict, then update),
+    /// for each DECAY:VIGILANCE[:FALLBACK] given, comma-separated (e.g. 0.5:0.95,1:0.95:backoff;
+    /// FALLBACK aram, the default, or backoff).
+    #[arg(long)]
+    pub(crate) online: Option<String>,
+    /// Share of each predator's instances (its last) held out of training.
+    #[arg(long, default_value_t = 0.2)]
+    pub(crate) holdout: f64,
+    /// Train on all of DATA and measure the held-out accuracy on this file instead (e.g. D of
+    /// the same seed recorded with `record_actions = "chosen"`).
+    #[arg(long)]
+    pub(crate) test: Option<PathBuf>,
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct PsArgs {
+    /// The run folder of a `memas launch`.
+    pub(crate) run_dir: PathBuf,
+    /// A JSON array instead of the table.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct LiveArgs {
+    /// Scenario file (default: the shipped default scenario).
+    pub(crate) config: Option<PathBuf>,
+    /// Root seed (overrides the scenario's `seed`).
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+    /// Missions (overrides the scenario's `missions`).
+    #[arg(long)]
+    pub(crate) missions: Option<u64>,
+    /// Override any scenario key: KEY=VALUE, dotted for nested tables (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Output folder (default runs/<command>-<UTC timestamp>/).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Write every protocol message of the run to record/<process>.log in the output folder
+    /// (`memas replay` checks a run against it).
+    #[arg(long)]
+    pub(crate) record: bool,
+    /// Continue the stopped run in RUN_DIR from its newest checkpoints, to the digest of a run
+    /// never stopped (a launch only; no CONFIG, --seed, --missions, --set or --out).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub(crate) resume: Option<PathBuf>,
+    /// Replace the run already in --out (only its own files are removed).
+    #[arg(long)]
+    pub(crate) force: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ClassicArgs {
+    /// Field side (cells).
+    #[arg(long, default_value_t = 16)]
+    pub(crate) field: i32,
+    #[arg(long, default_value_t = 10)]
+    pub(crate) mines: usize,
+    /// Navigators on the field.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) agents: usize,
+    #[arg(long, default_value_t = 3000)]
+    pub(crate) trials: u32,
+    /// Number of seeds.
+    #[arg(long, default_value_t = 30)]
+    pub(crate) seeds: u32,
+    /// The first root seed; the seeds are SEED, SEED+1, …
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Seeds run in parallel (default: the number of cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// TD discount γ (default 0.1 for TD-FALCON as in Table 1, 0.9 for BP-Q).
+    #[arg(long)]
+    pub(crate) discount: Option<f64>,
+    /// Learner(s): falcon, mlp, or both as "falcon,mlp".
+    #[arg(long, value_delimiter = ',', default_value = "falcon")]
+    pub(crate) learner: Vec<String>,
+    /// Reward scheme: delayed (terminal only) or immediate (1/(1+d) per step).
+    #[arg(long, default_value = "delayed")]
+    pub(crate) reward: String,
+    /// Steps per trial.
+    #[arg(long, default_value_t = 30)]
+    pub(crate) max_steps: u32,
+    /// Give navigators the AV sonar (other agents) in their state.
+    #[arg(long)]
+    pub(crate) av_sonar: bool,
+    /// Trials per reported block.
+    #[arg(long, default_value_t = 100)]
+    pub(crate) block: u32,
+    /// Output folder (default runs/classic-<UTC timestamp>/).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct BenchArgs {
+    /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput), ipc (step
+    /// latency against a raw ping-pong), opponents (the online opponent model per update and
+    /// prediction against the actual model's readout).
+    pub(crate) what: String,
+    /// Print JSON on standard output.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Scale the measuring time (1.0 ≈ a few seconds per point).
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) time_scale: f64,
+}

@@ -1,0 +1,115 @@
+//! `memas`: the command-line entry point (CONTRACT.md). The flags are in `cli.rs`, what each
+//! command does with them in `commands.rs`.
+#![forbid(unsafe_code)]
+
+mod cli;
+mod commands;
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use memas_launch::{bench, Failure};
+
+use cli::{Cli, Cmd};
+use commands::*;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Launch(a) => run_live(a, true),
+        Cmd::Run(a) => run_live(a, false),
+        Cmd::Experiment(a) => run_experiment(a),
+        Cmd::TrainPredators(a) => run_train(a),
+        Cmd::Models(a) => run_models(a),
+        Cmd::Render(a) => {
+            memas_launch::render::render(&a.run_dir, a.mission, &a.out, a.sonar).map(|o| {
+                println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
+            })
+        }
+        Cmd::Replay(a) => run_replay(&a.run_dir),
+        Cmd::Top(a) => {
+            if !(a.every.is_finite() && a.every > 0.0) {
+                Err(Failure::Config(format!(
+                    "--every {}: a positive number of seconds",
+                    a.every
+                )))
+            } else {
+                memas_launch::top::top(&a.run_dir, Duration::from_secs_f64(a.every), a.frames)
+            }
+        }
+        Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
+            if a.json {
+                println!("{}", serde_json::Value::Array(rows));
+            } else {
+                memas_launch::ps::print(&a.run_dir, &rows);
+            }
+        }),
+        Cmd::Runs(a) => memas_launch::runs_cmd::runs(&a.dir),
+        Cmd::Logs(a) => memas_launch::runs_cmd::logs(&a.run_dir, a.process.as_deref(), a.follow),
+        Cmd::Echo(a) => memas_launch::tap::echo(&a.run_dir, &a.service, a.count, a.seconds),
+        Cmd::Hz(a) => memas_launch::tap::hz(&a.run_dir, &a.service, a.seconds),
+        Cmd::Stop(a) => memas_launch::runs_cmd::stop(&a.run_dir, Duration::from_secs(a.wait)),
+        Cmd::Classic(a) => run_classic(a),
+        Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
+        Cmd::BenchEcho(a) => run_echo(a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// The command-line reference (docs/cli.md): every subcommand's full help, as `memas help
+/// SUB` prints it, generated from the flag definitions above so that it cannot drift.
+#[cfg(test)]
+fn cli_reference() -> String {
+    use clap::CommandFactory;
+    let mut cli = Cli::command().term_width(100);
+    let mut out = String::from(
+        "# The `memas` command line\n\n\
+         Generated from the flag definitions (`launch/src/bin/memas/cli.rs`) by the test \
+         `the_cli_reference_is_the_one_the_flags_give`; `MEMAS_BLESS=1 cargo test -p \
+         memas-launch --bin memas` writes it again after a change.\n\n",
+    );
+    out.push_str("```text\n");
+    out.push_str(&cli.render_long_help().to_string());
+    out.push_str("```\n");
+    let subs: Vec<clap::Command> = cli
+        .get_subcommands()
+        .filter(|s| !s.is_hide_set())
+        .cloned()
+        .collect();
+    for s in subs {
+        let name = s.get_name().to_string();
+        out.push_str(&format!("\n## memas {name}\n\n```text\n"));
+        let help = s
+            .bin_name(format!("memas {name}"))
+            .render_long_help()
+            .to_string();
+        out.push_str(help.trim_end());
+        out.push_str("\n```\n");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_cli_reference_is_the_one_the_flags_give() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/cli.md");
+        let want = super::cli_reference();
+        if std::env::var_os("MEMAS_BLESS").is_some() {
+            std::fs::write(&path, &want).unwrap();
+        }
+        let have = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            have == want,
+            "docs/cli.md is not the reference the flags give: run `MEMAS_BLESS=1 cargo test -p \
+             memas-launch --bin memas` and commit it"
+        );
+    }
+}
