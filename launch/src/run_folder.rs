@@ -100,10 +100,8 @@ pub fn describe(dir: &Path) -> String {
             format!("a run's files ({})", run_entries(dir).join(", "))
         };
     };
-    let done = s["success_rate_by_block"]
-        .as_array()
-        .map_or(0, |b| b.len() as u64)
-        * s["block"].as_u64().unwrap_or(crate::live::BLOCK as u64);
+    // the missions the summary reports (a stopped run's: its whole blocks)
+    let done = s["missions"].as_u64().unwrap_or(0);
     let total = s["config"]["missions"].as_u64().unwrap_or(0);
     if s["complete"] == false {
         format!(
