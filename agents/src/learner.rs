@@ -12,6 +12,11 @@ use crate::mlp::BpQ;
 pub trait QLearner {
     /// Q(s, a) for all five actions (invalid ones included).
     fn q_values(&self, state: &[f64], out: &mut [f64; ACTIONS]);
+    /// [`QLearner::q_values`], free to keep what it computed for the next calls (FALCON's
+    /// memo of recent states); the same values bit for bit. The TD step reads through it.
+    fn q_values_mut(&mut self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        self.q_values(state, out)
+    }
     /// Move Q(s, a) towards `target`.
     fn learn(&mut self, state: &[f64], action: Action, target: f64);
     /// The learner's size: committed F2 nodes for FALCON, hidden units for BP-Q.
@@ -67,6 +72,13 @@ impl QLearner for Learner {
         }
     }
 
+    fn q_values_mut(&mut self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        match self {
+            Learner::Falcon(f) => f.q_values_memo(state, out),
+            Learner::Mlp(m) => m.q_values(state, out),
+        }
+    }
+
     fn learn(&mut self, state: &[f64], action: Action, target: f64) {
         match self {
             Learner::Falcon(f) => {
@@ -87,6 +99,9 @@ impl QLearner for Learner {
 impl QLearner for Falcon {
     fn q_values(&self, state: &[f64], out: &mut [f64; ACTIONS]) {
         Falcon::q_values(self, state, out)
+    }
+    fn q_values_mut(&mut self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        self.q_values_memo(state, out)
     }
     fn learn(&mut self, state: &[f64], action: Action, target: f64) {
         Falcon::learn(self, state, action, target);

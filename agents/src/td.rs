@@ -186,13 +186,13 @@ impl<L: QLearner> TdAgent<L> {
     pub fn learn_from(&mut self, obs: &Observation) -> Option<(Vec<f64>, Action, f64)> {
         let p = self.pending.take()?;
         let mut q = [0.0; ACTIONS];
-        self.learner.q_values(&p.state, &mut q);
+        self.learner.q_values_mut(&p.state, &mut q);
         let q_sa = q[p.action.index()];
         let max_next = match obs.transition {
             Transition::Success => 1.0,
             Transition::Failure => 0.0,
             Transition::Continue => {
-                self.learner.q_values(&obs.state, &mut q);
+                self.learner.q_values_mut(&obs.state, &mut q);
                 max_q(&q)
             }
         };
@@ -204,7 +204,7 @@ impl<L: QLearner> TdAgent<L> {
     /// The agent's own ε-greedy choice for `state` over `valid` (self learning).
     pub fn choose(&mut self, state: &[f64], valid: ActionSet) -> Option<Action> {
         let mut q = [0.0; ACTIONS];
-        self.learner.q_values(state, &mut q);
+        self.learner.q_values_mut(state, &mut q);
         eps_greedy(&q, valid, self.eps, &mut self.rng)
     }
 

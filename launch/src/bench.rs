@@ -105,6 +105,41 @@ fn decisions(base: &Falcon, states: &[Vec<f64>], one_pass: bool, min: Duration) 
     (r, f.committed())
 }
 
+/// TD steps per second on a copy of `base`: read Q(s), read Q(s′), learn (s, a), read Q(s′)
+/// again to choose — the calls of `TdLearner::learn_from` and `choose`, s′ of one step the s of
+/// the next — through FALCON's memo (`memo`) or with the plain readout of the build before it.
+/// (The values are the same either way: agents/src/falcon/tests.rs.)
+fn td_steps(base: &Falcon, states: &[Vec<f64>], memo: bool, min: Duration) -> f64 {
+    let mut f = base.clone();
+    let mut k = 0usize;
+    let read = |f: &mut Falcon, s: &[f64], q: &mut [f64; 5]| {
+        if memo {
+            f.q_values_memo(s, q)
+        } else {
+            f.q_values(s, q)
+        }
+    };
+    let r = rate(min, || {
+        let (s, next) = (&states[k % states.len()], &states[(k + 1) % states.len()]);
+        let a = Action::new((k % 5) as u8).expect("in range");
+        let mut q = [0.0; 5];
+        read(&mut f, s, &mut q);
+        let q_sa = q[a.index()];
+        read(&mut f, next, &mut q);
+        let target = memas_agents::td::q_target(
+            &memas_agents::td::TdParams::default(),
+            q_sa,
+            0.0,
+            memas_agents::td::max_q(&q),
+        );
+        f.learn(s, a, target);
+        read(&mut f, next, &mut q);
+        black_box(q);
+        k += 1;
+    });
+    r
+}
+
 fn falcon(scale: f64) -> Value {
     let min = Duration::from_secs_f64((1.5 * scale).max(0.05));
     let mut points = Vec::new();
@@ -123,6 +158,21 @@ fn falcon(scale: f64) -> Value {
             "nodes_after": after_one.max(after_five),
         }));
     }
+    // the TD step at the size a classic run reaches (≈ 700 nodes at 3000 trials), with the
+    // memo and with the plain readout, in this run; both end with the same network
+    let td = {
+        let mut rng = ChaCha8Rng::seed_from_u64(700);
+        let net = falcon_with_nodes(700, &mut rng);
+        let states: Vec<Vec<f64>> = (0..4096).map(|_| random_classic_state(&mut rng)).collect();
+        let memo = td_steps(&net, &states, true, min);
+        let plain = td_steps(&net, &states, false, min);
+        json!({
+            "nodes": 700,
+            "us_per_step_memo": 1e6 / memo,
+            "us_per_step_plain": 1e6 / plain,
+            "memo_speedup": memo / plain,
+        })
+    };
     // whole trials: the learning agent against the bare world with a random policy
     let cfg = ClassicConfig {
         field: 16,
@@ -159,6 +209,7 @@ fn falcon(scale: f64) -> Value {
         "machine": machine(),
         "decision": "Q readout of all 5 actions + one learn (LEARN mode search and template update)",
         "points": points,
+        "td_step": td,
         "trial": {
             "task": "classic 16x16, 10 mines, 1 TD-FALCON agent, delayed reward, discount 0.1",
             "trials": cfg.trials,
@@ -215,6 +266,14 @@ fn print_human(r: &Value) {
         );
     }
     let t = &r["trial"];
+    let td = &r["td_step"];
+    println!(
+        "TD step at {} nodes (Q(s), Q(s′), learn, Q(s′)): {:.2} µs with the memo, {:.2} µs with the plain readout: {:.2}×",
+        td["nodes"],
+        td["us_per_step_memo"].as_f64().unwrap_or(f64::NAN),
+        td["us_per_step_plain"].as_f64().unwrap_or(f64::NAN),
+        td["memo_speedup"].as_f64().unwrap_or(f64::NAN)
+    );
     println!(
         "whole trials: {:.0} steps/s, {:.0} trials/s ({} codes at the end); a learning step costs {:.1}× a bare world step",
         t["steps_per_s"].as_f64().unwrap_or(0.0),

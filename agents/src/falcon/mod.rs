@@ -13,6 +13,10 @@ use std::collections::BinaryHeap;
 use memas_world::{Action, ActionSet, ACTIONS};
 use serde::{Deserialize, Serialize};
 
+mod memo;
+
+use memo::Memo;
+
 /// Entries of the action channel (one-hot over the 5 actions).
 pub const ACTION_LEN: usize = ACTIONS;
 /// Entries of the reward channel (Q, 1 − Q).
@@ -113,7 +117,38 @@ pub struct Falcon {
     weights: Vec<f64>,
     /// Cached |w^k| per committed node.
     norms: Vec<[f64; 3]>,
+    /// The learning search's candidates, kept between presentations so that a presentation
+    /// allocates nothing; not part of the network (never stored, never compared).
+    #[serde(skip)]
+    scratch: Search,
+    /// The overlaps of the states this network read last (`q_values_memo`), kept up to date
+    /// as it learns; not part of the network (never stored, never compared).
+    #[serde(skip)]
+    memo: Memo,
 }
+
+/// The reusable candidate buffer of [`Falcon::present`]: empty between presentations, equal
+/// to any other, cloned empty.
+#[derive(Debug, Default)]
+struct Search(Vec<Candidate>);
+
+impl Clone for Search {
+    fn clone(&self) -> Self {
+        Search::default()
+    }
+}
+
+impl PartialEq for Search {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+/// How many nodes the learning search takes by a linear scan for the largest T before it
+/// heapifies the rest: the search mostly ends at the first or second node, where a scan is
+/// cheaper than building a heap. Either way the nodes come in the same order (decreasing T,
+/// ties to the lower index: a total order, so its largest element is unique).
+const LINEAR_PICKS: usize = 4;
 
 /// Vigilance tests compare with this tolerance, so that a match that is exactly ρ in exact
 /// arithmetic (spec §11: 0.3 against the interval [0.6, 0.8] gives 0.5) passes although
@@ -163,6 +198,8 @@ impl Falcon {
             stride: state_len + ACTION_LEN + REWARD_LEN,
             weights: Vec::new(),
             norms: Vec::new(),
+            scratch: Search::default(),
+            memo: Memo::default(),
         }
     }
 
@@ -349,28 +386,101 @@ impl Falcon {
     ///
     /// Match tracking never changes a choice value, so the search visits nodes in decreasing
     /// T order (ties by index). Only nodes with T ≥ T(uncommitted) can win before the
-    /// uncommitted node, which always resonates, so only those are ranked.
+    /// uncommitted node, which always resonates, so only those are ranked — the first few by
+    /// a scan for the largest, the rest, if the search goes deeper, through a heap.
     fn present(&mut self, state: &[f64], a: Action, q: f64, rho0: [f64; 3]) -> LearnOutcome {
         debug_assert_eq!(state.len(), self.state_len);
         let q = q.clamp(0.0, 1.0);
         let sl = self.state_len;
         let ai = a.index();
-        let nx1 = overlap(state, state); // summed like the overlaps, so x ≤ w gives m¹ = 1
-        let tu = self.uncommitted_choice(nx1);
-        let mut cands: Vec<Candidate> = Vec::new();
-        for j in 0..self.norms.len() {
-            let s1 = overlap(state, &self.row(j)[..sl]);
-            let t = self.choice(j, s1, ai);
-            if t >= tu {
-                cands.push(Candidate { t, j, s1 });
+        let mut cands = std::mem::take(&mut self.scratch.0);
+        cands.clear();
+        // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
+        // step); otherwise computed here (a merged tuple, a demonstration, model training)
+        let nx1 = match self.memo_terms(state) {
+            Some((nx1, terms)) => {
+                let tu = self.uncommitted_choice(nx1);
+                for (j, &(s1, st)) in terms.iter().enumerate() {
+                    // `choice`, its state term from the memo
+                    let p = &self.params;
+                    let t = st
+                        + p.contribution[1] * self.row(j)[sl + ai]
+                            / (p.choice[1] + self.norms[j][1]);
+                    if t >= tu {
+                        cands.push(Candidate { t, j, s1 });
+                    }
+                }
+                nx1
+            }
+            None => {
+                let nx1 = overlap(state, state); // summed like the overlaps: x ≤ w gives m¹ = 1
+                let tu = self.uncommitted_choice(nx1);
+                for j in 0..self.norms.len() {
+                    let s1 = overlap(state, &self.row(j)[..sl]);
+                    let t = self.choice(j, s1, ai);
+                    if t >= tu {
+                        cands.push(Candidate { t, j, s1 });
+                    }
+                }
+                nx1
+            }
+        };
+        let x3 = [q, 1.0 - q];
+        let (found, cands) = self.search(cands, nx1, ai, x3, rho0);
+        self.scratch.0 = cands;
+        match found {
+            Some((j, true)) => {
+                self.update(j, state, ai, x3);
+                LearnOutcome::Resonance(j)
+            }
+            Some((j, false)) => {
+                self.overwrite(j, state, ai, x3);
+                LearnOutcome::Overwritten(j)
+            }
+            None if self.committed() >= self.params.max_nodes => LearnOutcome::Full,
+            None => {
+                let j = self.committed();
+                self.weights.extend(std::iter::repeat_n(0.0, self.stride));
+                self.norms.push([0.0; 3]);
+                self.overwrite(j, state, ai, x3);
+                LearnOutcome::Committed(j)
             }
         }
-        // pop in decreasing T, ties to the lowest index; heapify is O(n) and the search
-        // usually stops after a few pops
-        let mut heap = BinaryHeap::from(cands);
+    }
+
+    /// Template matching over `cands` in decreasing T (ties to the lowest index), with resets
+    /// and match tracking on the state channel: the node that resonates (`true`) or is a
+    /// perfect mismatch to overwrite (`false`), or `None` (the uncommitted node wins). Gives
+    /// the buffer back, for the next presentation.
+    fn search(
+        &self,
+        mut cands: Vec<Candidate>,
+        nx1: f64,
+        ai: usize,
+        x3: [f64; 2],
+        rho0: [f64; 3],
+    ) -> (Option<(usize, bool)>, Vec<Candidate>) {
+        let sl = self.state_len;
         let mut rho = rho0;
-        let x3 = [q, 1.0 - q];
-        while let Some(Candidate { j, s1, .. }) = heap.pop() {
+        let mut heap: Option<BinaryHeap<Candidate>> = None;
+        let mut picked = 0;
+        let found = loop {
+            let next = match heap.as_mut() {
+                Some(h) => h.pop(),
+                None if picked < LINEAR_PICKS => {
+                    let top = (0..cands.len()).max_by(|&x, &y| cands[x].cmp(&cands[y]));
+                    top.map(|k| cands.swap_remove(k))
+                }
+                None => {
+                    // a deep search: heapify what is left (O(n)), then pop
+                    heap = Some(BinaryHeap::from(std::mem::take(&mut cands)));
+                    continue;
+                }
+            };
+            let Some(Candidate { j, s1, .. }) = next else {
+                break None;
+            };
+            picked += 1;
             let row = self.row(j);
             let m1 = if nx1 == 0.0 { 1.0 } else { s1 / nx1 };
             let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|
@@ -379,25 +489,19 @@ impl Falcon {
                 && m2 >= rho[1] - MATCH_TOLERANCE
                 && m3 >= rho[2] - MATCH_TOLERANCE
             {
-                self.update(j, state, ai, x3);
-                return LearnOutcome::Resonance(j);
+                break Some((j, true));
             }
             if m1 >= 1.0 - MATCH_TOLERANCE && self.params.perfect_mismatch_overwrite {
-                self.overwrite(j, state, ai, x3);
-                return LearnOutcome::Overwritten(j);
+                break Some((j, false));
             }
             if m1 > rho[0] {
                 rho[0] = (m1 + self.params.match_tracking).min(1.0);
             }
+        };
+        if let Some(h) = heap {
+            cands = h.into_vec();
         }
-        if self.committed() >= self.params.max_nodes {
-            return LearnOutcome::Full;
-        }
-        let j = self.committed();
-        self.weights.extend(std::iter::repeat_n(0.0, self.stride));
-        self.norms.push([0.0; 3]);
-        self.overwrite(j, state, ai, x3);
-        LearnOutcome::Committed(j)
+        (found, cands)
     }
 
     fn overwrite(&mut self, j: usize, state: &[f64], ai: usize, x3: [f64; 2]) {
@@ -438,182 +542,9 @@ impl Falcon {
             row[sl + ACTION_LEN..].iter().sum(),
         ];
         self.norms[j] = n;
+        self.memo_follow(j);
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A classic 18-entry state: 5 sonar values complement coded + bearing one-hot.
-    fn state(sonar: [f64; 5], bearing: usize) -> Vec<f64> {
-        let mut v: Vec<f64> = sonar.to_vec();
-        v.extend(sonar.iter().map(|s| 1.0 - s));
-        let mut b = [0.0; 8];
-        b[bearing] = 1.0;
-        v.extend_from_slice(&b);
-        v
-    }
-
-    fn s0() -> Vec<f64> {
-        state([0.2, 1.0, 0.5, 1.0 / 3.0, 0.25], 1)
-    }
-
-    #[test]
-    fn choice_values_of_spec_11() {
-        let mut f = Falcon::new(18, FalconParams::default());
-        let tu = f.uncommitted_choice(6.0);
-        assert!((tu - 0.2638).abs() < 5e-5, "{tu}");
-        f.learn(&s0(), Action::FRONT, 0.7);
-        // FALCON's own choice function: same state, same action: 0.5·6/6.1 + 0.5·1/1.1
-        let s1 = overlap(&s0(), &f.row(0)[..18]);
-        assert_eq!(s1, 6.0);
-        let same = f.choice(0, s1, Action::FRONT.index());
-        assert!((same - 0.9463).abs() < 5e-5, "{same}");
-        // another action: the state term alone
-        let other = f.choice(0, s1, Action::LEFT.index());
-        assert!((other - 0.4918).abs() < 5e-5, "{other}");
-    }
-
-    #[test]
-    fn empty_network_predicts_initial_q_and_commits() {
-        let mut f = Falcon::new(18, FalconParams::default());
-        let mut q = [0.0; 5];
-        f.q_values(&s0(), &mut q);
-        assert_eq!(q, [0.5; 5]);
-        assert_eq!(
-            f.learn(&s0(), Action::LEFT, 0.9),
-            LearnOutcome::Committed(0)
-        );
-        assert_eq!(f.node_count(), 2);
-        f.q_values(&s0(), &mut q);
-        assert_eq!(q[0], 0.9);
-        // another action on the same state: the committed node's state term (0.49) is
-        // above the novelty threshold (0.26), so it wins and its Q is read out
-        assert_eq!(q[2], 0.9);
-    }
-
-    #[test]
-    fn reward_vigilance_vectors_of_spec_11() {
-        // a node with w³ = (0.6, 0.2): Q interval [0.6, 0.8]
-        let mut f = Falcon::new(18, FalconParams::default());
-        f.learn(&s0(), Action::FRONT, 0.6);
-        f.learn(&s0(), Action::FRONT, 0.8);
-        let r = f.node(0).unwrap().reward;
-        assert!((r[0] - 0.6).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
-        // Q = 0.3: match 0.5 passes, the interval grows to [0.3, 0.8]
-        let mut g = f.clone();
-        assert_eq!(
-            g.learn(&s0(), Action::FRONT, 0.3),
-            LearnOutcome::Resonance(0)
-        );
-        let r = g.node(0).unwrap().reward;
-        assert!((r[0] - 0.3).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
-        // Q = 0.25: match 0.45 fails; the state match is 1, so the node is overwritten
-        let mut h = f.clone();
-        assert_eq!(
-            h.learn(&s0(), Action::FRONT, 0.25),
-            LearnOutcome::Overwritten(0)
-        );
-        assert_eq!(h.node(0).unwrap().reward, &[0.25, 0.75]);
-        assert_eq!(h.committed(), 1);
-    }
-
-    #[test]
-    fn perfect_mismatch_can_take_over_another_actions_node() {
-        // Exact-state node with action LEFT; learning (s, RIGHT) finds it first (state term
-        // 0.49 beats the uncommitted 0.26), its action match is 0, its state match is 1:
-        // the node is overwritten and (s, LEFT) is forgotten (spec §1.5, the rarer case).
-        let mut f = Falcon::new(18, FalconParams::default());
-        f.learn(&s0(), Action::LEFT, 0.9);
-        assert_eq!(
-            f.learn(&s0(), Action::RIGHT, 0.1),
-            LearnOutcome::Overwritten(0)
-        );
-        assert_eq!(f.node(0).unwrap().action, &[0.0, 0.0, 0.0, 0.0, 1.0]);
-        // with the overwrite disabled, the node is reset and a new one is committed
-        let p = FalconParams {
-            perfect_mismatch_overwrite: false,
-            ..FalconParams::default()
-        };
-        let mut g = Falcon::new(18, p);
-        g.learn(&s0(), Action::LEFT, 0.9);
-        assert_eq!(
-            g.learn(&s0(), Action::RIGHT, 0.1),
-            LearnOutcome::Committed(1)
-        );
-    }
-
-    #[test]
-    fn a_box_that_merely_contains_the_state_is_reset_not_overwritten() {
-        let mut f = Falcon::new(18, FalconParams::default());
-        let a = state([0.2, 0.2, 0.2, 0.2, 0.2], 0);
-        let b = state([0.25, 0.25, 0.25, 0.25, 0.25], 0);
-        f.learn(&a, Action::FRONT, 0.9);
-        assert_eq!(f.learn(&b, Action::FRONT, 0.9), LearnOutcome::Resonance(0));
-        // the box spans [0.2, 0.25] and contains c, but with complement coding x ≤ w only
-        // holds for a point box equal to x (spec §1.5): c's state match is below 1, so a Q far
-        // from the node's interval resets the node and commits a new one
-        let c = state([0.22, 0.22, 0.22, 0.22, 0.22], 0);
-        assert_eq!(f.learn(&c, Action::FRONT, 0.1), LearnOutcome::Committed(1));
-    }
-
-    #[test]
-    fn match_tracking_raises_state_vigilance_above_the_failed_match() {
-        let x = state([0.5; 5], 0);
-        let a = state([0.5, 0.5, 0.5, 0.5, 1.0], 0); // m¹(x) = 5.5/6
-        let b = state([0.5, 0.5, 0.5, 1.0, 1.0], 0); // m¹(x) = 5/6
-        let mut only_b = Falcon::new(18, FalconParams::default());
-        only_b.learn(&b, Action::FRONT, 0.1);
-        assert_eq!(
-            only_b.learn(&x, Action::FRONT, 0.1),
-            LearnOutcome::Resonance(0)
-        );
-        let mut f = Falcon::new(18, FalconParams::default());
-        f.learn(&a, Action::FRONT, 0.9);
-        assert_eq!(f.learn(&b, Action::FRONT, 0.1), LearnOutcome::Committed(1));
-        // a wins the choice, fails on reward, raises ρ¹ to 5.5/6 + ψ; b (5/6) then fails on
-        // state although it passes the baseline 0.2 and its Q matches: a new node is made
-        assert_eq!(f.learn(&x, Action::FRONT, 0.1), LearnOutcome::Committed(2));
-    }
-
-    #[test]
-    fn ties_go_to_the_lowest_index() {
-        // two nodes with identical templates: insert forces the second one
-        let mut f = Falcon::new(18, FalconParams::default());
-        let s = s0();
-        f.insert(&s, Action::FRONT, 0.3);
-        // same state different Q in INSERT mode: reward match < 1, state match 1 → overwrite,
-        // so force a twin through the weights directly
-        f.weights.extend_from_within(0..f.stride);
-        f.norms.push(f.norms[0]);
-        let sl = f.state_len;
-        f.weights[f.stride + sl + ACTION_LEN] = 0.8;
-        f.refresh_norms(1);
-        let mut q = [0.0; 5];
-        f.q_values(&s, &mut q);
-        assert_eq!(q[2], 0.3);
-        assert_eq!(f.predict_q(&s, Action::FRONT), 0.3);
-    }
-
-    #[test]
-    fn direct_access_reads_the_winners_action() {
-        let mut f = Falcon::new(18, FalconParams::default());
-        assert_eq!(f.direct_access(&s0()), None);
-        f.learn(&s0(), Action::RIGHT_FRONT, 0.9);
-        assert_eq!(f.direct_access(&s0()), Some(Action::RIGHT_FRONT));
-    }
-
-    #[test]
-    fn capacity_cap_stops_commitment() {
-        let p = FalconParams {
-            max_nodes: 1,
-            ..FalconParams::default()
-        };
-        let mut f = Falcon::new(18, p);
-        f.learn(&s0(), Action::LEFT, 0.9);
-        let far = state([1.0, 1.0, 1.0, 1.0, 1.0], 5);
-        assert_eq!(f.learn(&far, Action::RIGHT, 0.1), LearnOutcome::Full);
-        assert_eq!(f.committed(), 1);
-    }
-}
+mod tests;

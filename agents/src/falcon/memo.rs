@@ -1,0 +1,170 @@
+//! FALCON's memo of recent states (issue 17): the readout and the learning search of a TD
+//! step read the same overlaps several times; the memo keeps them, and follows every change
+//! of a node, so that each is computed once. The values are the plain readout's, bit for bit.
+
+use memas_world::ACTIONS;
+
+use super::{overlap, Falcon, ACTION_LEN};
+
+/// What the TD step reads again and again, kept so that it is computed once (issue 17): per
+/// recent state, each committed node's overlap s1_j = |x¹ ∧ w¹_j| and state term
+/// γ¹·s1_j/(α¹ + |w¹_j|); per node, the action scale γ²/(α² + |w²_j|). A TD step reads
+/// Q(s) (chosen there at the last step, the network unchanged since), Q(s′), learns (s, a)
+/// and then reads Q(s′) again to choose, one node changed: with the memo, one full pass of
+/// overlaps instead of four. Every value is computed by the same expression in the same order
+/// as without the memo, so the results are bit-identical (tested against the plain readout).
+///
+/// Architecture Invariant: every change of a node's weights goes through
+/// [`Falcon::refresh_norms`], which brings the memo's entries for that node up to date.
+#[derive(Debug, Default)]
+pub(super) struct Memo {
+    /// At most [`MEMO_STATES`] states, the most recently read last.
+    entries: Vec<MemoEntry>,
+    /// γ²/(α² + |w²_j|) per committed node (as long as `committed()`, or empty: not built).
+    scale: Vec<f64>,
+}
+
+#[derive(Debug)]
+struct MemoEntry {
+    state: Vec<f64>,
+    /// |x¹| summed as the overlaps are (`overlap(x, x)`).
+    nx1: f64,
+    /// Per committed node: (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)).
+    terms: Vec<(f64, f64)>,
+}
+
+/// The TD step alternates between two states (s and s′).
+const MEMO_STATES: usize = 2;
+
+impl Clone for Memo {
+    fn clone(&self) -> Self {
+        Memo::default()
+    }
+}
+
+impl PartialEq for Memo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl Falcon {
+    /// [`Falcon::q_values`] through the memo: the same values, bit for bit, with the
+    /// overlaps of a state read before (and the nodes' action scales) not computed again.
+    pub fn q_values_memo(&mut self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        let e = self.memo_entry(state);
+        let p = &self.params;
+        let mut best = [-1.0f64; ACTIONS];
+        let mut q = [p.q_init; ACTIONS];
+        let sl = self.state_len;
+        let entry = &self.memo.entries[e];
+        for (j, (&(_, st), &scale)) in entry.terms.iter().zip(&self.memo.scale).enumerate() {
+            let row = self.row(j);
+            let act = &row[sl..sl + ACTION_LEN];
+            for k in 0..ACTIONS {
+                let t = st + scale * act[k];
+                if t > best[k] {
+                    best[k] = t;
+                    q[k] = row[sl + ACTION_LEN];
+                }
+            }
+        }
+        let tu = self.uncommitted_choice(entry.nx1);
+        for k in 0..ACTIONS {
+            if tu > best[k] {
+                q[k] = p.q_init;
+            }
+        }
+        *out = q;
+    }
+
+    /// The state term of node `j` for overlap `s1`, as [`Falcon::q_values`] computes it.
+    #[inline]
+    fn state_term(&self, j: usize, s1: f64) -> f64 {
+        self.params.contribution[0] * s1 / (self.params.choice[0] + self.norms[j][0])
+    }
+
+    /// The action scale of node `j`, as [`Falcon::q_values`] computes it.
+    #[inline]
+    fn action_scale(&self, j: usize) -> f64 {
+        self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1])
+    }
+
+    /// |x¹| and the per-node (s1_j, state term) of `state`, if the memo has them.
+    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<(f64, &[(f64, f64)])> {
+        let e = &self.memo.entries[self.memo_find(state)?];
+        Some((e.nx1, &e.terms))
+    }
+
+    /// The memo's entry for `state`, if it has one (the same bits, every node in).
+    fn memo_find(&self, state: &[f64]) -> Option<usize> {
+        self.memo.entries.iter().position(|e| {
+            e.terms.len() == self.committed()
+                && e.state.len() == state.len()
+                && e.state
+                    .iter()
+                    .zip(state)
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+        })
+    }
+
+    /// The memo's entry for `state` (its index), made if it is not there (replacing the one
+    /// read least recently), and moved to the end as the most recent.
+    fn memo_entry(&mut self, state: &[f64]) -> usize {
+        debug_assert_eq!(state.len(), self.state_len);
+        if self.memo.scale.len() != self.committed() {
+            self.memo.scale = (0..self.committed())
+                .map(|j| self.action_scale(j))
+                .collect();
+        }
+        let entry = match self.memo_find(state) {
+            Some(k) => self.memo.entries.remove(k),
+            None => {
+                if self.memo.entries.len() >= MEMO_STATES {
+                    self.memo.entries.remove(0);
+                }
+                let sl = self.state_len;
+                MemoEntry {
+                    state: state.to_vec(),
+                    nx1: overlap(state, state),
+                    terms: (0..self.committed())
+                        .map(|j| {
+                            let s1 = overlap(state, &self.row(j)[..sl]);
+                            (s1, self.state_term(j, s1))
+                        })
+                        .collect(),
+                }
+            }
+        };
+        self.memo.entries.push(entry);
+        self.memo.entries.len() - 1
+    }
+
+    /// Bring the memo up to date with node `j`, whose weights just changed (or which was
+    /// just committed, as the last node).
+    pub(super) fn memo_follow(&mut self, j: usize) {
+        let sl = self.state_len;
+        if self.memo.scale.len() + 1 == self.committed() && j == self.memo.scale.len() {
+            self.memo.scale.push(self.action_scale(j));
+        } else if j < self.memo.scale.len() {
+            self.memo.scale[j] = self.action_scale(j);
+        } else {
+            self.memo.scale.clear();
+        }
+        let mut entries = std::mem::take(&mut self.memo.entries);
+        entries.retain_mut(|e| {
+            let s1 = overlap(&e.state, &self.row(j)[..sl]);
+            let term = (s1, self.state_term(j, s1));
+            if j < e.terms.len() {
+                e.terms[j] = term;
+                true
+            } else if j == e.terms.len() {
+                e.terms.push(term);
+                true
+            } else {
+                false
+            }
+        });
+        self.memo.entries = entries;
+    }
+}

@@ -1,0 +1,243 @@
+//! FALCON's unit tests.
+
+use super::*;
+
+/// A classic 18-entry state: 5 sonar values complement coded + bearing one-hot.
+fn state(sonar: [f64; 5], bearing: usize) -> Vec<f64> {
+    let mut v: Vec<f64> = sonar.to_vec();
+    v.extend(sonar.iter().map(|s| 1.0 - s));
+    let mut b = [0.0; 8];
+    b[bearing] = 1.0;
+    v.extend_from_slice(&b);
+    v
+}
+
+fn s0() -> Vec<f64> {
+    state([0.2, 1.0, 0.5, 1.0 / 3.0, 0.25], 1)
+}
+
+#[test]
+fn choice_values_of_spec_11() {
+    let mut f = Falcon::new(18, FalconParams::default());
+    let tu = f.uncommitted_choice(6.0);
+    assert!((tu - 0.2638).abs() < 5e-5, "{tu}");
+    f.learn(&s0(), Action::FRONT, 0.7);
+    // FALCON's own choice function: same state, same action: 0.5·6/6.1 + 0.5·1/1.1
+    let s1 = overlap(&s0(), &f.row(0)[..18]);
+    assert_eq!(s1, 6.0);
+    let same = f.choice(0, s1, Action::FRONT.index());
+    assert!((same - 0.9463).abs() < 5e-5, "{same}");
+    // another action: the state term alone
+    let other = f.choice(0, s1, Action::LEFT.index());
+    assert!((other - 0.4918).abs() < 5e-5, "{other}");
+}
+
+#[test]
+fn empty_network_predicts_initial_q_and_commits() {
+    let mut f = Falcon::new(18, FalconParams::default());
+    let mut q = [0.0; 5];
+    f.q_values(&s0(), &mut q);
+    assert_eq!(q, [0.5; 5]);
+    assert_eq!(
+        f.learn(&s0(), Action::LEFT, 0.9),
+        LearnOutcome::Committed(0)
+    );
+    assert_eq!(f.node_count(), 2);
+    f.q_values(&s0(), &mut q);
+    assert_eq!(q[0], 0.9);
+    // another action on the same state: the committed node's state term (0.49) is
+    // above the novelty threshold (0.26), so it wins and its Q is read out
+    assert_eq!(q[2], 0.9);
+}
+
+#[test]
+fn reward_vigilance_vectors_of_spec_11() {
+    // a node with w³ = (0.6, 0.2): Q interval [0.6, 0.8]
+    let mut f = Falcon::new(18, FalconParams::default());
+    f.learn(&s0(), Action::FRONT, 0.6);
+    f.learn(&s0(), Action::FRONT, 0.8);
+    let r = f.node(0).unwrap().reward;
+    assert!((r[0] - 0.6).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
+    // Q = 0.3: match 0.5 passes, the interval grows to [0.3, 0.8]
+    let mut g = f.clone();
+    assert_eq!(
+        g.learn(&s0(), Action::FRONT, 0.3),
+        LearnOutcome::Resonance(0)
+    );
+    let r = g.node(0).unwrap().reward;
+    assert!((r[0] - 0.3).abs() < 1e-12 && (r[1] - 0.2).abs() < 1e-12);
+    // Q = 0.25: match 0.45 fails; the state match is 1, so the node is overwritten
+    let mut h = f.clone();
+    assert_eq!(
+        h.learn(&s0(), Action::FRONT, 0.25),
+        LearnOutcome::Overwritten(0)
+    );
+    assert_eq!(h.node(0).unwrap().reward, &[0.25, 0.75]);
+    assert_eq!(h.committed(), 1);
+}
+
+#[test]
+fn perfect_mismatch_can_take_over_another_actions_node() {
+    // Exact-state node with action LEFT; learning (s, RIGHT) finds it first (state term
+    // 0.49 beats the uncommitted 0.26), its action match is 0, its state match is 1:
+    // the node is overwritten and (s, LEFT) is forgotten (spec §1.5, the rarer case).
+    let mut f = Falcon::new(18, FalconParams::default());
+    f.learn(&s0(), Action::LEFT, 0.9);
+    assert_eq!(
+        f.learn(&s0(), Action::RIGHT, 0.1),
+        LearnOutcome::Overwritten(0)
+    );
+    assert_eq!(f.node(0).unwrap().action, &[0.0, 0.0, 0.0, 0.0, 1.0]);
+    // with the overwrite disabled, the node is reset and a new one is committed
+    let p = FalconParams {
+        perfect_mismatch_overwrite: false,
+        ..FalconParams::default()
+    };
+    let mut g = Falcon::new(18, p);
+    g.learn(&s0(), Action::LEFT, 0.9);
+    assert_eq!(
+        g.learn(&s0(), Action::RIGHT, 0.1),
+        LearnOutcome::Committed(1)
+    );
+}
+
+#[test]
+fn a_box_that_merely_contains_the_state_is_reset_not_overwritten() {
+    let mut f = Falcon::new(18, FalconParams::default());
+    let a = state([0.2, 0.2, 0.2, 0.2, 0.2], 0);
+    let b = state([0.25, 0.25, 0.25, 0.25, 0.25], 0);
+    f.learn(&a, Action::FRONT, 0.9);
+    assert_eq!(f.learn(&b, Action::FRONT, 0.9), LearnOutcome::Resonance(0));
+    // the box spans [0.2, 0.25] and contains c, but with complement coding x ≤ w only
+    // holds for a point box equal to x (spec §1.5): c's state match is below 1, so a Q far
+    // from the node's interval resets the node and commits a new one
+    let c = state([0.22, 0.22, 0.22, 0.22, 0.22], 0);
+    assert_eq!(f.learn(&c, Action::FRONT, 0.1), LearnOutcome::Committed(1));
+}
+
+#[test]
+fn match_tracking_raises_state_vigilance_above_the_failed_match() {
+    let x = state([0.5; 5], 0);
+    let a = state([0.5, 0.5, 0.5, 0.5, 1.0], 0); // m¹(x) = 5.5/6
+    let b = state([0.5, 0.5, 0.5, 1.0, 1.0], 0); // m¹(x) = 5/6
+    let mut only_b = Falcon::new(18, FalconParams::default());
+    only_b.learn(&b, Action::FRONT, 0.1);
+    assert_eq!(
+        only_b.learn(&x, Action::FRONT, 0.1),
+        LearnOutcome::Resonance(0)
+    );
+    let mut f = Falcon::new(18, FalconParams::default());
+    f.learn(&a, Action::FRONT, 0.9);
+    assert_eq!(f.learn(&b, Action::FRONT, 0.1), LearnOutcome::Committed(1));
+    // a wins the choice, fails on reward, raises ρ¹ to 5.5/6 + ψ; b (5/6) then fails on
+    // state although it passes the baseline 0.2 and its Q matches: a new node is made
+    assert_eq!(f.learn(&x, Action::FRONT, 0.1), LearnOutcome::Committed(2));
+}
+
+#[test]
+fn ties_go_to_the_lowest_index() {
+    // two nodes with identical templates: insert forces the second one
+    let mut f = Falcon::new(18, FalconParams::default());
+    let s = s0();
+    f.insert(&s, Action::FRONT, 0.3);
+    // same state different Q in INSERT mode: reward match < 1, state match 1 → overwrite,
+    // so force a twin through the weights directly
+    f.weights.extend_from_within(0..f.stride);
+    f.norms.push(f.norms[0]);
+    let sl = f.state_len;
+    f.weights[f.stride + sl + ACTION_LEN] = 0.8;
+    f.refresh_norms(1);
+    let mut q = [0.0; 5];
+    f.q_values(&s, &mut q);
+    assert_eq!(q[2], 0.3);
+    assert_eq!(f.predict_q(&s, Action::FRONT), 0.3);
+}
+
+#[test]
+fn direct_access_reads_the_winners_action() {
+    let mut f = Falcon::new(18, FalconParams::default());
+    assert_eq!(f.direct_access(&s0()), None);
+    f.learn(&s0(), Action::RIGHT_FRONT, 0.9);
+    assert_eq!(f.direct_access(&s0()), Some(Action::RIGHT_FRONT));
+}
+
+#[test]
+fn capacity_cap_stops_commitment() {
+    let p = FalconParams {
+        max_nodes: 1,
+        ..FalconParams::default()
+    };
+    let mut f = Falcon::new(18, p);
+    f.learn(&s0(), Action::LEFT, 0.9);
+    let far = state([1.0, 1.0, 1.0, 1.0, 1.0], 5);
+    assert_eq!(f.learn(&far, Action::RIGHT, 0.1), LearnOutcome::Full);
+    assert_eq!(f.committed(), 1);
+}
+
+mod memo {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// One step of a random use of a network: read Q of state `s` (through the memo or not),
+    /// learn, or insert.
+    #[derive(Debug, Clone)]
+    enum Op {
+        Read(usize),
+        Learn(usize, u8, f64),
+        Insert(usize, u8, f64),
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        // few states, so that they repeat as a TD step's s and s′ do
+        prop_oneof![
+            3 => (0..6usize).prop_map(Op::Read),
+            3 => (0..6usize, 0..5u8, 0.0..1.0f64).prop_map(|(s, a, q)| Op::Learn(s, a, q)),
+            1 => (0..6usize, 0..5u8, 0.0..1.0f64).prop_map(|(s, a, q)| Op::Insert(s, a, q)),
+        ]
+    }
+
+    fn states() -> impl Strategy<Value = Vec<Vec<f64>>> {
+        prop::collection::vec(
+            (prop::array::uniform5(0..5u8), 0..8usize)
+                .prop_map(|(sonar, b)| state(sonar.map(|v| v as f64 / 4.0), b)),
+            6,
+        )
+    }
+
+    proptest! {
+        /// The memo is a cache, nothing else: a network read through it gives every Q value
+        /// and every learning outcome bit for bit as its twin read without it, and ends with
+        /// the same weights.
+        #[test]
+        fn reading_through_the_memo_changes_no_bit(
+            states in states(),
+            ops in prop::collection::vec(op(), 1..300),
+            vigilance in prop::array::uniform3(0.0..1.0f64),
+        ) {
+            let params = FalconParams { vigilance, ..FalconParams::default() };
+            let mut memo = Falcon::new(18, params.clone());
+            let mut plain = Falcon::new(18, params);
+            for op in ops {
+                match op {
+                    Op::Read(s) => {
+                        let (mut a, mut b) = ([0.0; 5], [0.0; 5]);
+                        memo.q_values_memo(&states[s], &mut a);
+                        plain.q_values(&states[s], &mut b);
+                        prop_assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+                    }
+                    Op::Learn(s, a, q) => {
+                        let a = Action::new(a).unwrap();
+                        prop_assert_eq!(memo.learn(&states[s], a, q), plain.learn(&states[s], a, q));
+                    }
+                    Op::Insert(s, a, q) => {
+                        let a = Action::new(a).unwrap();
+                        prop_assert_eq!(memo.insert(&states[s], a, q), plain.insert(&states[s], a, q));
+                    }
+                }
+            }
+            prop_assert!(memo == plain);
+            let bits = |f: &Falcon| f.weights.iter().map(|w| w.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&memo), bits(&plain));
+        }
+    }
+}
