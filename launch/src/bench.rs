@@ -119,7 +119,7 @@ fn td_steps(base: &Falcon, states: &[Vec<f64>], memo: bool, min: Duration) -> f6
             f.q_values(s, q)
         }
     };
-    let r = rate(min, || {
+    rate(min, || {
         let (s, next) = (&states[k % states.len()], &states[(k + 1) % states.len()]);
         let a = Action::new((k % 5) as u8).expect("in range");
         let mut q = [0.0; 5];
@@ -136,8 +136,7 @@ fn td_steps(base: &Falcon, states: &[Vec<f64>], memo: bool, min: Duration) -> f6
         read(&mut f, next, &mut q);
         black_box(q);
         k += 1;
-    });
-    r
+    })
 }
 
 fn falcon(scale: f64) -> Value {
