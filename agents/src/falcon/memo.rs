@@ -31,7 +31,20 @@ struct MemoEntry {
     nx1: f64,
     /// Per committed node: (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)).
     terms: Vec<(f64, f64)>,
+    /// The readout's winners for this state, kept while the nodes change (`None`: to be found
+    /// by a scan).
+    winners: Option<Winners>,
 }
+
+/// Per action, the committed node of highest T and its T (ties to the lowest index, as the
+/// readout's scan finds them); `NONE` while F2 has no committed node.
+#[derive(Debug, Clone, Copy)]
+struct Winners {
+    t: [f64; ACTIONS],
+    j: [usize; ACTIONS],
+}
+
+const NONE: usize = usize::MAX;
 
 /// The TD step alternates between two states (s and s′).
 const MEMO_STATES: usize = 2;
@@ -53,29 +66,50 @@ impl Falcon {
     /// overlaps of a state read before (and the nodes' action scales) not computed again.
     pub fn q_values_memo(&mut self, state: &[f64], out: &mut [f64; ACTIONS]) {
         let e = self.memo_entry(state);
-        let p = &self.params;
-        let mut best = [-1.0f64; ACTIONS];
-        let mut q = [p.q_init; ACTIONS];
-        let sl = self.state_len;
-        let entry = &self.memo.entries[e];
-        for (j, (&(_, st), &scale)) in entry.terms.iter().zip(&self.memo.scale).enumerate() {
-            let row = self.row(j);
-            let act = &row[sl..sl + ACTION_LEN];
-            for k in 0..ACTIONS {
-                let t = st + scale * act[k];
-                if t > best[k] {
-                    best[k] = t;
-                    q[k] = row[sl + ACTION_LEN];
-                }
+        let w = match self.memo.entries[e].winners {
+            Some(w) => w,
+            None => {
+                let w = self.scan(&self.memo.entries[e].terms);
+                self.memo.entries[e].winners = Some(w);
+                w
             }
-        }
-        let tu = self.uncommitted_choice(entry.nx1);
+        };
+        let p = &self.params;
+        let sl = self.state_len;
+        let mut q = [p.q_init; ACTIONS];
+        let tu = self.uncommitted_choice(self.memo.entries[e].nx1);
         for k in 0..ACTIONS {
-            if tu > best[k] {
+            // the scan starts from T = −1 and the uncommitted node wins over a lower best
+            let best = if w.j[k] == NONE { -1.0 } else { w.t[k] };
+            if w.j[k] != NONE {
+                q[k] = self.row(w.j[k])[sl + ACTION_LEN];
+            }
+            if tu > best {
                 q[k] = p.q_init;
             }
         }
         *out = q;
+    }
+
+    /// The readout's scan over the committed nodes, from their memo terms: per action the
+    /// node of highest T = state term + scale·w²_a (the expression of [`Falcon::q_values`]).
+    fn scan(&self, terms: &[(f64, f64)]) -> Winners {
+        let sl = self.state_len;
+        let mut w = Winners {
+            t: [-1.0; ACTIONS],
+            j: [NONE; ACTIONS],
+        };
+        for (j, (&(_, st), &scale)) in terms.iter().zip(&self.memo.scale).enumerate() {
+            let act = &self.row(j)[sl..sl + ACTION_LEN];
+            for k in 0..ACTIONS {
+                let t = st + scale * act[k];
+                if t > w.t[k] {
+                    w.t[k] = t;
+                    w.j[k] = j;
+                }
+            }
+        }
+        w
     }
 
     /// The state term of node `j` for overlap `s1`, as [`Falcon::q_values`] computes it.
@@ -90,10 +124,15 @@ impl Falcon {
         self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1])
     }
 
-    /// |x¹| and the per-node (s1_j, state term) of `state`, if the memo has them.
-    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<(f64, &[(f64, f64)])> {
+    /// |x¹|, the per-node (s1_j, state term) of `state` and the nodes' action scales, if the
+    /// memo has them.
+    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<(f64, &[(f64, f64)], &[f64])> {
         let e = &self.memo.entries[self.memo_find(state)?];
-        Some((e.nx1, &e.terms))
+        (self.memo.scale.len() == self.committed()).then_some((
+            e.nx1,
+            &e.terms[..],
+            &self.memo.scale[..],
+        ))
     }
 
     /// The memo's entry for `state`, if it has one (the same bits, every node in).
@@ -133,6 +172,7 @@ impl Falcon {
                             (s1, self.state_term(j, s1))
                         })
                         .collect(),
+                    winners: None,
                 }
             }
         };
@@ -151,20 +191,44 @@ impl Falcon {
         } else {
             self.memo.scale.clear();
         }
+        let scale = self.action_scale(j);
         let mut entries = std::mem::take(&mut self.memo.entries);
         entries.retain_mut(|e| {
             let s1 = overlap(&e.state, &self.row(j)[..sl]);
             let term = (s1, self.state_term(j, s1));
             if j < e.terms.len() {
                 e.terms[j] = term;
-                true
             } else if j == e.terms.len() {
                 e.terms.push(term);
-                true
             } else {
-                false
+                return false;
             }
+            if let Some(w) = &mut e.winners {
+                if !follow_winners(w, j, term.1, scale, &self.row(j)[sl..sl + ACTION_LEN]) {
+                    e.winners = None;
+                }
+            }
+            true
         });
         self.memo.entries = entries;
     }
+}
+
+/// Node `j`'s T for each action changed to `st + scale·act[k]`: keep `w` what the readout's
+/// scan would find (the highest T, ties to the lowest index) — unless `j` was a winner and fell,
+/// when only a new scan can say who wins now (`false`).
+fn follow_winners(w: &mut Winners, j: usize, st: f64, scale: f64, act: &[f64]) -> bool {
+    for k in 0..ACTIONS {
+        let t = st + scale * act[k];
+        if w.j[k] == j {
+            if t < w.t[k] {
+                return false;
+            }
+            w.t[k] = t;
+        } else if t > w.t[k] || (t == w.t[k] && j < w.j[k]) {
+            w.t[k] = t;
+            w.j[k] = j;
+        }
+    }
+    true
 }

@@ -213,8 +213,11 @@ mod memo {
             states in states(),
             ops in prop::collection::vec(op(), 1..300),
             vigilance in prop::array::uniform3(0.0..1.0f64),
+            slow in prop::bool::ANY,
         ) {
-            let params = FalconParams { vigilance, ..FalconParams::default() };
+            // slow learning gives action weights other than 0 and 1
+            let learning_rate = if slow { [0.7, 0.5, 0.6] } else { [1.0; 3] };
+            let params = FalconParams { vigilance, learning_rate, ..FalconParams::default() };
             let mut memo = Falcon::new(18, params.clone());
             let mut plain = Falcon::new(18, params);
             for op in ops {
