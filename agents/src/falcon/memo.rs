@@ -46,6 +46,16 @@ struct Winners {
 
 const NONE: usize = usize::MAX;
 
+/// What the memo holds of one state for the learning search ([`Falcon::memo_terms`]).
+pub(super) struct Terms<'a> {
+    /// |x¹|, summed as the overlaps are.
+    pub nx1: f64,
+    /// Per committed node: (s1_j, state term).
+    pub terms: &'a [(f64, f64)],
+    /// Per committed node: γ²/(α² + |w²_j|).
+    pub scale: &'a [f64],
+}
+
 /// The TD step alternates between two states (s and s′).
 const MEMO_STATES: usize = 2;
 

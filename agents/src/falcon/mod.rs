@@ -398,7 +398,7 @@ impl Falcon {
         // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
         // step); otherwise computed here (a merged tuple, a demonstration, model training)
         let nx1 = match self.memo_terms(state) {
-            Some((nx1, terms, scale)) => {
+            Some(memo::Terms { nx1, terms, scale }) => {
                 let tu = self.uncommitted_choice(nx1);
                 for (j, &(s1, st)) in terms.iter().enumerate() {
                     // `choice`, its state term from the memo; for an action weight of 0 or 1
