@@ -136,13 +136,13 @@ impl Falcon {
 
     /// |x¹|, the per-node (s1_j, state term) of `state` and the nodes' action scales, if the
     /// memo has them.
-    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<(f64, &[(f64, f64)], &[f64])> {
+    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<Terms<'_>> {
         let e = &self.memo.entries[self.memo_find(state)?];
-        (self.memo.scale.len() == self.committed()).then_some((
-            e.nx1,
-            &e.terms[..],
-            &self.memo.scale[..],
-        ))
+        (self.memo.scale.len() == self.committed()).then_some(Terms {
+            nx1: e.nx1,
+            terms: &e.terms,
+            scale: &self.memo.scale,
+        })
     }
 
     /// The memo's entry for `state`, if it has one (the same bits, every node in).
