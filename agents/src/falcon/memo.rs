@@ -172,15 +172,15 @@ impl Falcon {
                 if self.memo.entries.len() >= MEMO_STATES {
                     self.memo.entries.remove(0);
                 }
-                let sl = self.state_len;
+                let mut s1 = Vec::with_capacity(self.committed());
+                overlaps(state, &self.weights, self.stride, &mut s1);
                 MemoEntry {
                     state: state.to_vec(),
                     nx1: overlap(state, state),
-                    terms: (0..self.committed())
-                        .map(|j| {
-                            let s1 = overlap(state, &self.row(j)[..sl]);
-                            (s1, self.state_term(j, s1))
-                        })
+                    terms: s1
+                        .into_iter()
+                        .enumerate()
+                        .map(|(j, s1)| (s1, self.state_term(j, s1)))
                         .collect(),
                     winners: None,
                 }
@@ -241,4 +241,17 @@ fn follow_winners(w: &mut Winners, j: usize, st: f64, scale: f64, act: &[f64]) -
         }
     }
     true
+}
+
+/// s1_j = |x¹ ∧ w¹_j| of `state` with every committed node (the rows of `stride` entries in
+/// `weights`), appended to `out` — the one full pass of a TD step. Compiled also for AVX2 and
+/// chosen at run time: the same sums in the same order either way (Rust never reassociates
+/// floating point, and the four partial sums of [`overlap`] are four lanes), so the same bits.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn overlaps(state: &[f64], weights: &[f64], stride: usize, out: &mut Vec<f64>) {
+    // a plain loop, so that `overlap` is inlined into each version (an iterator adapter
+    // would be one shared, baseline-compiled function)
+    for row in weights.chunks_exact(stride) {
+        out.push(overlap(state, &row[..state.len()]));
+    }
 }

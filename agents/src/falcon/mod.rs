@@ -157,7 +157,7 @@ const LINEAR_PICKS: usize = 4;
 pub const MATCH_TOLERANCE: f64 = 1e-9;
 
 /// Σ_i min(x_i, w_i) — the fuzzy AND's norm |x ∧ w|.
-#[inline]
+#[inline(always)]
 fn overlap(x: &[f64], w: &[f64]) -> f64 {
     // `if a < b` (not f64::min, whose NaN rule blocks vectorisation); inputs are never NaN.
     // Four partial sums let the compiler keep several lanes busy.
