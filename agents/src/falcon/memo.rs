@@ -20,8 +20,18 @@ use super::{overlap, Falcon, ACTION_LEN};
 pub(super) struct Memo {
     /// At most [`MEMO_STATES`] states, the most recently read last.
     entries: Vec<MemoEntry>,
-    /// γ²/(α² + |w²_j|) per committed node (as long as `committed()`, or empty: not built).
-    scale: Vec<f64>,
+    /// What the readout needs of each committed node, packed (as long as `committed()`, or
+    /// empty: not built): a scan reads these few bytes per node, not its whole row.
+    nodes: Vec<Hot>,
+}
+
+/// A committed node as the readout and the search read it: its action scale
+/// γ²/(α² + |w²_j|), its action weights and its Q (the first reward weight).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Hot {
+    pub scale: f64,
+    pub act: [f64; ACTION_LEN],
+    pub q: f64,
 }
 
 #[derive(Debug)]
@@ -52,8 +62,8 @@ pub(super) struct Terms<'a> {
     pub nx1: f64,
     /// Per committed node: (s1_j, state term).
     pub terms: &'a [(f64, f64)],
-    /// Per committed node: γ²/(α² + |w²_j|).
-    pub scale: &'a [f64],
+    /// Per committed node: its scale and action weights.
+    pub nodes: &'a [Hot],
 }
 
 /// The TD step alternates between two states (s and s′).
@@ -85,14 +95,13 @@ impl Falcon {
             }
         };
         let p = &self.params;
-        let sl = self.state_len;
         let mut q = [p.q_init; ACTIONS];
         let tu = self.uncommitted_choice(self.memo.entries[e].nx1);
         for k in 0..ACTIONS {
             // the scan starts from T = −1 and the uncommitted node wins over a lower best
             let best = if w.j[k] == NONE { -1.0 } else { w.t[k] };
             if w.j[k] != NONE {
-                q[k] = self.row(w.j[k])[sl + ACTION_LEN];
+                q[k] = self.memo.nodes[w.j[k]].q;
             }
             if tu > best {
                 q[k] = p.q_init;
@@ -104,15 +113,13 @@ impl Falcon {
     /// The readout's scan over the committed nodes, from their memo terms: per action the
     /// node of highest T = state term + scale·w²_a (the expression of [`Falcon::q_values`]).
     fn scan(&self, terms: &[(f64, f64)]) -> Winners {
-        let sl = self.state_len;
         let mut w = Winners {
             t: [-1.0; ACTIONS],
             j: [NONE; ACTIONS],
         };
-        for (j, (&(_, st), &scale)) in terms.iter().zip(&self.memo.scale).enumerate() {
-            let act = &self.row(j)[sl..sl + ACTION_LEN];
+        for (j, (&(_, st), h)) in terms.iter().zip(&self.memo.nodes).enumerate() {
             for k in 0..ACTIONS {
-                let t = st + scale * act[k];
+                let t = st + h.scale * h.act[k];
                 if t > w.t[k] {
                     w.t[k] = t;
                     w.j[k] = j;
@@ -128,20 +135,26 @@ impl Falcon {
         self.params.contribution[0] * s1 / (self.params.choice[0] + self.norms[j][0])
     }
 
-    /// The action scale of node `j`, as [`Falcon::q_values`] computes it.
-    #[inline]
-    fn action_scale(&self, j: usize) -> f64 {
-        self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1])
+    /// Node `j` packed for the readout; its scale as [`Falcon::q_values`] computes it.
+    fn hot(&self, j: usize) -> Hot {
+        let row = &self.row(j)[self.state_len..];
+        let mut act = [0.0; ACTION_LEN];
+        act.copy_from_slice(&row[..ACTION_LEN]);
+        Hot {
+            scale: self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1]),
+            act,
+            q: row[ACTION_LEN],
+        }
     }
 
     /// |x¹|, the per-node (s1_j, state term) of `state` and the nodes' action scales, if the
     /// memo has them.
     pub(super) fn memo_terms(&self, state: &[f64]) -> Option<Terms<'_>> {
         let e = &self.memo.entries[self.memo_find(state)?];
-        (self.memo.scale.len() == self.committed()).then_some(Terms {
+        (self.memo.nodes.len() == self.committed()).then_some(Terms {
             nx1: e.nx1,
             terms: &e.terms,
-            scale: &self.memo.scale,
+            nodes: &self.memo.nodes,
         })
     }
 
@@ -161,10 +174,8 @@ impl Falcon {
     /// read least recently), and moved to the end as the most recent.
     fn memo_entry(&mut self, state: &[f64]) -> usize {
         debug_assert_eq!(state.len(), self.state_len);
-        if self.memo.scale.len() != self.committed() {
-            self.memo.scale = (0..self.committed())
-                .map(|j| self.action_scale(j))
-                .collect();
+        if self.memo.nodes.len() != self.committed() {
+            self.memo.nodes = (0..self.committed()).map(|j| self.hot(j)).collect();
         }
         let entry = match self.memo_find(state) {
             Some(k) => self.memo.entries.remove(k),
@@ -194,14 +205,14 @@ impl Falcon {
     /// just committed, as the last node).
     pub(super) fn memo_follow(&mut self, j: usize) {
         let sl = self.state_len;
-        if self.memo.scale.len() + 1 == self.committed() && j == self.memo.scale.len() {
-            self.memo.scale.push(self.action_scale(j));
-        } else if j < self.memo.scale.len() {
-            self.memo.scale[j] = self.action_scale(j);
+        let hot = self.hot(j);
+        if self.memo.nodes.len() + 1 == self.committed() && j == self.memo.nodes.len() {
+            self.memo.nodes.push(hot);
+        } else if j < self.memo.nodes.len() {
+            self.memo.nodes[j] = hot;
         } else {
-            self.memo.scale.clear();
+            self.memo.nodes.clear();
         }
-        let scale = self.action_scale(j);
         let mut entries = std::mem::take(&mut self.memo.entries);
         entries.retain_mut(|e| {
             let s1 = overlap(&e.state, &self.row(j)[..sl]);
@@ -214,7 +225,7 @@ impl Falcon {
                 return false;
             }
             if let Some(w) = &mut e.winners {
-                if !follow_winners(w, j, term.1, scale, &self.row(j)[sl..sl + ACTION_LEN]) {
+                if !follow_winners(w, j, term.1, &hot) {
                     e.winners = None;
                 }
             }
@@ -227,9 +238,9 @@ impl Falcon {
 /// Node `j`'s T for each action changed to `st + scale·act[k]`: keep `w` what the readout's
 /// scan would find (the highest T, ties to the lowest index) — unless `j` was a winner and fell,
 /// when only a new scan can say who wins now (`false`).
-fn follow_winners(w: &mut Winners, j: usize, st: f64, scale: f64, act: &[f64]) -> bool {
+fn follow_winners(w: &mut Winners, j: usize, st: f64, h: &Hot) -> bool {
     for k in 0..ACTIONS {
-        let t = st + scale * act[k];
+        let t = st + h.scale * h.act[k];
         if w.j[k] == j {
             if t < w.t[k] {
                 return false;

@@ -398,17 +398,17 @@ impl Falcon {
         // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
         // step); otherwise computed here (a merged tuple, a demonstration, model training)
         let nx1 = match self.memo_terms(state) {
-            Some(memo::Terms { nx1, terms, scale }) => {
+            Some(memo::Terms { nx1, terms, nodes }) => {
                 let tu = self.uncommitted_choice(nx1);
                 for (j, &(s1, st)) in terms.iter().enumerate() {
                     // `choice`, its state term from the memo; for an action weight of 0 or 1
                     // (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
                     // memo's scale γ²/(α² + |w²|), without the division
-                    let w = self.row(j)[sl + ai];
+                    let w = nodes[j].act[ai];
                     let t = if w == 0.0 {
                         st
                     } else if w == 1.0 {
-                        st + scale[j]
+                        st + nodes[j].scale
                     } else {
                         let p = &self.params;
                         st + p.contribution[1] * w / (p.choice[1] + self.norms[j][1])
