@@ -127,10 +127,14 @@ pub struct Falcon {
     memo: Memo,
 }
 
-/// The reusable candidate buffer of [`Falcon::present`]: empty between presentations, equal
-/// to any other, cloned empty.
+/// The learning search's candidates: every node with T ≥ T(uncommitted), and the
+/// [`TOP`] largest of them in decreasing order, kept while they are gathered. The buffer is
+/// reused by every presentation (empty between them, equal to any other, cloned empty).
 #[derive(Debug, Default)]
-struct Search(Vec<Candidate>);
+struct Search {
+    all: Vec<Candidate>,
+    top: [Option<Candidate>; TOP],
+}
 
 impl Clone for Search {
     fn clone(&self) -> Self {
@@ -144,11 +148,36 @@ impl PartialEq for Search {
     }
 }
 
-/// How many nodes the learning search takes by a linear scan for the largest T before it
-/// heapifies the rest: the search mostly ends at the first or second node, where a scan is
-/// cheaper than building a heap. Either way the nodes come in the same order (decreasing T,
-/// ties to the lower index: a total order, so its largest element is unique).
-const LINEAR_PICKS: usize = 4;
+/// How many of the largest candidates the search keeps aside as it gathers them: it mostly
+/// ends at the first or second, and only a deeper search heapifies the rest. Either way the
+/// nodes come in the same order (decreasing T, ties to the lower index: a total order).
+const TOP: usize = 4;
+
+impl Search {
+    fn clear(&mut self) {
+        self.all.clear();
+        self.top = [None; TOP];
+    }
+
+    fn push(&mut self, c: Candidate) {
+        self.all.push(c);
+        if self.top[TOP - 1].is_some_and(|last| c <= last) {
+            return;
+        }
+        // insert in order; the smallest falls off the end
+        let mut c = c;
+        for slot in &mut self.top {
+            match slot {
+                Some(x) if *x >= c => {}
+                Some(x) => std::mem::swap(x, &mut c),
+                None => {
+                    *slot = Some(c);
+                    return;
+                }
+            }
+        }
+    }
+}
 
 /// Vigilance tests compare with this tolerance, so that a match that is exactly ρ in exact
 /// arithmetic (spec §11: 0.3 against the interval [0.6, 0.8] gives 0.5) passes although
@@ -386,14 +415,14 @@ impl Falcon {
     ///
     /// Match tracking never changes a choice value, so the search visits nodes in decreasing
     /// T order (ties by index). Only nodes with T ≥ T(uncommitted) can win before the
-    /// uncommitted node, which always resonates, so only those are ranked — the first few by
-    /// a scan for the largest, the rest, if the search goes deeper, through a heap.
+    /// uncommitted node, which always resonates, so only those are ranked — the first few as
+    /// they are gathered, the rest, if the search goes deeper, through a heap.
     fn present(&mut self, state: &[f64], a: Action, q: f64, rho0: [f64; 3]) -> LearnOutcome {
         debug_assert_eq!(state.len(), self.state_len);
         let q = q.clamp(0.0, 1.0);
         let sl = self.state_len;
         let ai = a.index();
-        let mut cands = std::mem::take(&mut self.scratch.0);
+        let mut cands = std::mem::take(&mut self.scratch);
         cands.clear();
         // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
         // step); otherwise computed here (a merged tuple, a demonstration, model training)
@@ -433,8 +462,8 @@ impl Falcon {
             }
         };
         let x3 = [q, 1.0 - q];
-        let (found, cands) = self.search(cands, nx1, ai, x3, rho0);
-        self.scratch.0 = cands;
+        let found = self.search(&mut cands, nx1, ai, x3, rho0);
+        self.scratch = cands;
         match found {
             Some((j, true)) => {
                 self.update(j, state, ai, x3);
@@ -457,58 +486,71 @@ impl Falcon {
 
     /// Template matching over `cands` in decreasing T (ties to the lowest index), with resets
     /// and match tracking on the state channel: the node that resonates (`true`) or is a
-    /// perfect mismatch to overwrite (`false`), or `None` (the uncommitted node wins). Gives
-    /// the buffer back, for the next presentation.
+    /// perfect mismatch to overwrite (`false`), or `None` (the uncommitted node wins).
     fn search(
         &self,
-        mut cands: Vec<Candidate>,
+        cands: &mut Search,
         nx1: f64,
         ai: usize,
         x3: [f64; 2],
         rho0: [f64; 3],
-    ) -> (Option<(usize, bool)>, Vec<Candidate>) {
-        let sl = self.state_len;
+    ) -> Option<(usize, bool)> {
         let mut rho = rho0;
-        let mut heap: Option<BinaryHeap<Candidate>> = None;
-        let mut picked = 0;
-        let found = loop {
-            let next = match heap.as_mut() {
-                Some(h) => h.pop(),
-                None if picked < LINEAR_PICKS => {
-                    let top = (0..cands.len()).max_by(|&x, &y| cands[x].cmp(&cands[y]));
-                    top.map(|k| cands.swap_remove(k))
-                }
-                None => {
-                    // a deep search: heapify what is left (O(n)), then pop
-                    heap = Some(BinaryHeap::from(std::mem::take(&mut cands)));
-                    continue;
-                }
-            };
-            let Some(Candidate { j, s1, .. }) = next else {
-                break None;
-            };
-            picked += 1;
-            let row = self.row(j);
-            let m1 = if nx1 == 0.0 { 1.0 } else { s1 / nx1 };
-            let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|
-            let m3 = x3[0].min(row[sl + ACTION_LEN]) + x3[1].min(row[sl + ACTION_LEN + 1]);
-            if m1 >= rho[0] - MATCH_TOLERANCE
-                && m2 >= rho[1] - MATCH_TOLERANCE
-                && m3 >= rho[2] - MATCH_TOLERANCE
-            {
-                break Some((j, true));
+        let top = cands.top;
+        for c in top.iter().flatten() {
+            if let Some(found) = self.test(c, nx1, ai, x3, &mut rho) {
+                return Some(found);
             }
-            if m1 >= 1.0 - MATCH_TOLERANCE && self.params.perfect_mismatch_overwrite {
-                break Some((j, false));
-            }
-            if m1 > rho[0] {
-                rho[0] = (m1 + self.params.match_tracking).min(1.0);
-            }
-        };
-        if let Some(h) = heap {
-            cands = h.into_vec();
         }
-        (found, cands)
+        let tried = top.iter().flatten().count();
+        if cands.all.len() == tried {
+            return None;
+        }
+        // a deep search: heapify every candidate (O(n)), drop the ones tried (the largest,
+        // so the first popped), and go on in order
+        let mut heap = BinaryHeap::from(std::mem::take(&mut cands.all));
+        for _ in 0..tried {
+            heap.pop();
+        }
+        let mut found = None;
+        while let Some(c) = heap.pop() {
+            found = self.test(&c, nx1, ai, x3, &mut rho);
+            if found.is_some() {
+                break;
+            }
+        }
+        cands.all = heap.into_vec();
+        found
+    }
+
+    /// Template matching of one candidate (§1.5): resonance (`true`), a perfect mismatch to
+    /// overwrite (`false`), or a reset, with match tracking raising `rho`'s state vigilance.
+    fn test(
+        &self,
+        c: &Candidate,
+        nx1: f64,
+        ai: usize,
+        x3: [f64; 2],
+        rho: &mut [f64; 3],
+    ) -> Option<(usize, bool)> {
+        let sl = self.state_len;
+        let row = self.row(c.j);
+        let m1 = if nx1 == 0.0 { 1.0 } else { c.s1 / nx1 };
+        let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|
+        let m3 = x3[0].min(row[sl + ACTION_LEN]) + x3[1].min(row[sl + ACTION_LEN + 1]);
+        if m1 >= rho[0] - MATCH_TOLERANCE
+            && m2 >= rho[1] - MATCH_TOLERANCE
+            && m3 >= rho[2] - MATCH_TOLERANCE
+        {
+            return Some((c.j, true));
+        }
+        if m1 >= 1.0 - MATCH_TOLERANCE && self.params.perfect_mismatch_overwrite {
+            return Some((c.j, false));
+        }
+        if m1 > rho[0] {
+            rho[0] = (m1 + self.params.match_tracking).min(1.0);
+        }
+        None
     }
 
     fn overwrite(&mut self, j: usize, state: &[f64], ai: usize, x3: [f64; 2]) {
