@@ -49,6 +49,9 @@ impl LearnerKind {
 }
 
 /// A learner of either kind, dispatched statically.
+// one learner per agent, never held in bulk: the size of FALCON's search buffers in place
+// costs nothing, a box would cost an indirection on every step
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Learner {
     Falcon(Falcon),
