@@ -206,6 +206,9 @@ pub struct Latest {
     wire: bool,
 }
 
+/// The most frames [`Latest::drain`] takes from one service in one call.
+pub const DRAIN_CAP: usize = 4096;
+
 impl Latest {
     /// Take what has arrived; the latest frame of every service that has sent one.
     pub fn poll(&mut self) -> &HashMap<Topic, Vec<u8>> {
@@ -222,12 +225,17 @@ impl Latest {
         &self.latest
     }
 
-    /// Every frame that has arrived since the last call, in arrival order per service
-    /// (without tags unless the subscribers keep the wire form).
+    /// The frames that have arrived since the last call, in arrival order per service
+    /// (without tags unless the subscribers keep the wire form): at most [`DRAIN_CAP`] per
+    /// service, so that a service published faster than it is read (a spray) cannot hold the
+    /// caller in one call; the rest waits for the next.
     pub fn drain(&mut self) -> Vec<(Topic, Vec<u8>)> {
         let mut out = Vec::new();
         for (t, _, s) in &self.subs {
-            while let Ok(Some(sample)) = s.receive() {
+            for _ in 0..DRAIN_CAP {
+                let Ok(Some(sample)) = s.receive() else {
+                    break;
+                };
                 let f = if self.wire {
                     Some(sample.payload())
                 } else {
