@@ -10,8 +10,9 @@ use crate::mission::Mission;
 pub struct RunDigest {
     h: Sha256,
     steps: u64,
-    /// Every byte absorbed, when kept ([`RunDigest::keeping_log`]): a checkpoint stores it, so
-    /// a restored run's digest continues as if it had never stopped.
+    /// The bytes absorbed since the last [`RunDigest::take_log`], when kept
+    /// ([`RunDigest::keeping_log`]): a checkpoint appends them to the run's digest log, so a
+    /// restored run's digest continues as if it had never stopped.
     log: Option<Vec<u8>>,
 }
 
@@ -28,19 +29,30 @@ impl RunDigest {
         }
     }
 
-    /// The bytes absorbed so far, when kept.
-    pub fn log(&self) -> Option<&[u8]> {
-        self.log.as_deref()
+    /// Is it keeping the bytes it absorbs?
+    pub fn keeps_log(&self) -> bool {
+        self.log.is_some()
     }
 
-    /// The digest after absorbing `log` over `steps` steps (a checkpoint's), still keeping it.
-    pub fn from_log(log: Vec<u8>, steps: u64) -> Self {
+    /// The bytes absorbed since the last call (empty when none are kept).
+    pub fn take_log(&mut self) -> Vec<u8> {
+        self.log.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// SHA-256 of every byte absorbed so far: what a checkpoint's digest log must hash to.
+    pub fn prefix_hash(&self) -> [u8; 32] {
+        self.h.clone().finalize().into()
+    }
+
+    /// The digest after absorbing `log` over `steps` steps (a checkpoint's), keeping what it
+    /// absorbs from here on.
+    pub fn from_log(log: &[u8], steps: u64) -> Self {
         let mut h = Sha256::new();
-        h.update(&log);
+        h.update(log);
         RunDigest {
             h,
             steps,
-            log: Some(log),
+            log: Some(Vec::new()),
         }
     }
 

@@ -91,7 +91,8 @@ fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
     assert!(w.fatal.is_none(), "{:?}", w.fatal);
     let path = memas_bus::files::checkpoint_path(&dir, "world", 200);
     let good = std::fs::read(&path).unwrap();
-    let r = world().restore(&good).unwrap();
+    let restorable = || world().with_checkpoints(dir.clone(), 100);
+    let r = restorable().restore(&good).unwrap();
     assert_eq!(
         (r.mission_index, r.refused, r.restored_at),
         (200, 3, Some(200))
@@ -101,9 +102,76 @@ fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
     let mut bad = good.clone();
     let k = bad.len() - 3;
     bad[k] ^= 0x20;
-    let e = world().restore(&bad).err().unwrap();
+    let e = restorable().restore(&bad).err().unwrap();
     assert!(e.contains("checksum"), "{e}");
-    let e = world().restore(&good[..good.len() / 2]).err().unwrap();
+    let e = restorable().restore(&good[..good.len() / 2]).err().unwrap();
     assert!(e.contains("truncated"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_digest_log_is_appended_per_checkpoint_and_a_restore_goes_on_from_its_own_part() {
+    // the run's digest log grows by the bytes since the last checkpoint (not the whole log
+    // again: issue 17); a restore takes the checkpoint's part of it, cut to it, and the
+    // digest goes on as if the run had never stopped
+    let dir = std::env::temp_dir().join(format!("memas-wdlog-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let log = dir.join(DIGEST_LOG);
+    let mut never = world().with_checkpoints(dir.clone(), 100);
+    let mut w = world().with_checkpoints(dir.clone(), 100);
+    for (m, bytes) in [(100, &b"first"[..]), (200, &b"second"[..])] {
+        for x in [&mut never, &mut w] {
+            x.digest.absorb_bytes(b"t", bytes);
+        }
+        w.mission_index = m;
+        w.checkpoint();
+        assert!(w.fatal.is_none(), "{:?}", w.fatal);
+    }
+    let whole = std::fs::read(&log).unwrap();
+    let first = whole.len();
+    // a third checkpoint's bytes, of a run that then crashed and restarts from mission 200
+    w.digest.absorb_bytes(b"t", b"third");
+    w.mission_index = 300;
+    w.checkpoint();
+    assert!(std::fs::read(&log).unwrap().len() > first);
+    let at200 = std::fs::read(memas_bus::files::checkpoint_path(&dir, "world", 200)).unwrap();
+    let mut r = world()
+        .with_checkpoints(dir.clone(), 100)
+        .restore(&at200)
+        .unwrap();
+    assert_eq!(
+        std::fs::read(&log).unwrap(),
+        whole,
+        "cut back to the checkpoint's part"
+    );
+    for x in [&mut never, &mut r] {
+        x.digest.absorb_bytes(b"t", b"after");
+    }
+    assert_eq!(
+        r.digest.clone().finish_hex(),
+        never.digest.clone().finish_hex()
+    );
+    // a log that is not this run's is refused, naming the file
+    std::fs::write(
+        &log,
+        b"another run's bytes, as long as this one's or longer",
+    )
+    .unwrap();
+    let e = world()
+        .with_checkpoints(dir.clone(), 100)
+        .restore(&at200)
+        .err()
+        .unwrap();
+    assert!(
+        e.contains(DIGEST_LOG) && e.contains("not this run's"),
+        "{e}"
+    );
+    std::fs::remove_file(&log).unwrap();
+    let e = world()
+        .with_checkpoints(dir.clone(), 100)
+        .restore(&at200)
+        .err()
+        .unwrap();
+    assert!(e.contains(DIGEST_LOG), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
