@@ -183,8 +183,22 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(
             color.stroke_width(3),
         ))
         .map_err(e)?;
+        // a name wider than the legend's third of the picture is cut, with an ellipsis
+        let room = legend_w.saturating_sub(40);
+        let width = |t: &str| {
+            side.estimate_text_size(t, &legend_font)
+                .map_or(0, |(w, _)| w)
+        };
+        let chars: Vec<char> = s.name.chars().collect();
+        let mut name = s.name.clone();
+        let mut keep = chars.len();
+        while width(&name) > room && keep > 1 {
+            keep -= 1;
+            let head: String = chars[..keep].iter().collect();
+            name = format!("{}…", head.trim_end());
+        }
         side.draw_text(
-            &s.name,
+            &name,
             &legend_font.pos(plotters::style::text_anchor::Pos::new(
                 plotters::style::text_anchor::HPos::Left,
                 plotters::style::text_anchor::VPos::Center,
@@ -306,6 +320,21 @@ mod tests {
                 .unwrap_or_else(|| panic!("no legend entry {name}"));
             assert!(x > right, "{name} at x {x}, a point at {right}");
         }
+    }
+
+    #[test]
+    fn a_name_too_wide_for_the_legend_is_cut_not_drawn_off_the_picture() {
+        ensure_font().unwrap();
+        let long = "MeMAS-P with every candidate model of every vigilance and the online model too";
+        let c = chart(vec![100.0, 200.0], &[long, "short"]);
+        let svg = svg_string((900, 560), |root| draw(root, &c)).unwrap();
+        let texts = elements(&svg, "text", "x");
+        assert!(texts.iter().any(|t| t.1 == "short"));
+        let cut = texts
+            .iter()
+            .find(|t| t.1.ends_with('…'))
+            .unwrap_or_else(|| panic!("no cut name in {texts:?}"));
+        assert!(long.starts_with(cut.1.trim_end_matches('…')), "{}", cut.1);
     }
 
     #[test]

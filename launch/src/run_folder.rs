@@ -100,7 +100,7 @@ pub fn describe(dir: &Path) -> String {
             format!("a run's files ({})", run_entries(dir).join(", "))
         };
     };
-    // the missions the summary reports (a stopped run's: its whole blocks)
+    // the missions the summary reports (a stopped run's: every mission it finished)
     let done = s["missions"].as_u64().unwrap_or(0);
     let total = s["config"]["missions"].as_u64().unwrap_or(0);
     if s["complete"] == false {

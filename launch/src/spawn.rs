@@ -57,7 +57,9 @@ impl Stop {
     pub fn reason(&self) -> String {
         match self {
             Stop::AgentDied(m) | Stop::Failed(m) => m.clone(),
-            Stop::Interrupted => "interrupted: every process of the run was stopped".into(),
+            Stop::Interrupted => {
+                "interrupted (Ctrl-C, SIGTERM or SIGHUP): the run was stopped".into()
+            }
         }
     }
 

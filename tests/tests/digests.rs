@@ -1,6 +1,7 @@
 //! Stored results stay reproducible (issue 17): fresh runs of a few fixed seeds give the
-//! digests that the build before the FALCON speed work gave (aa0574b's build; the speed work
-//! must leave every digest unchanged: a change that moves one is a different experiment).
+//! digests that the build before the FALCON speed work gave (built from aa0574b's learning
+//! code, which the commits up to the FALCON memo did not touch; the speed work must leave
+//! every digest unchanged: a change that moves one is a different experiment).
 //! When a digest moves on purpose (a changed default, through `CHANGED_DEFAULTS`), say so in
 //! the commit and in docs/readings.md, and update it here.
 

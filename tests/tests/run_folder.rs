@@ -366,26 +366,32 @@ fn ctrl_c_stops_an_in_process_experiment_cleanly_and_keeps_its_finished_runs() {
         "--jobs",
         "1",
         "--missions",
-        "20000",
+        "1500",
         "--in-process",
         "--out",
         out,
     ];
     let mut job = spawn_job(&args);
-    let first = d.join("runs").join("conv").join("seed-1");
-    // the first seed's run is not finished before the job is: wait for the folder only
-    assert!(wait_for_file(&first, 60));
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    let runs = d.join("runs").join("conv");
+    // Ctrl-C while the second seed runs, the first finished
+    assert!(wait_for_file(&runs.join("seed-1").join("done.json"), 120));
     job.signal("-INT");
     let (st, err) = wait_exit(&mut job.child, 60);
     assert_eq!(st.code(), Some(130), "{err}");
     assert!(
-        err.contains("finished and are kept") && err.contains("the same command goes on"),
+        err.contains("1 run(s) of this command finished and are kept")
+            && err.contains("the same command goes on"),
         "{err}"
     );
-    assert!(!first.join("done.json").exists());
+    assert!(runs.join("seed-1").join("done.json").exists());
+    assert!(!runs.join("seed-2").join("done.json").exists());
     assert!(
         !d.join("summary.json").exists(),
         "no summary of runs not done"
     );
+    // the same command goes on: the finished run is kept, the other one done
+    let again = memas_ok(&args);
+    let said = String::from_utf8_lossy(&again.stderr);
+    assert!(said.contains("resumed 1 finished run(s)"), "{said}");
+    assert!(runs.join("seed-2").join("done.json").exists());
 }

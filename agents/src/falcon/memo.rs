@@ -242,11 +242,13 @@ fn follow_winners(w: &mut Winners, j: usize, st: f64, h: &Hot) -> bool {
     for k in 0..ACTIONS {
         let t = st + h.scale * h.act[k];
         if w.j[k] == j {
-            if t < w.t[k] {
+            // a fallen winner (or a T that is no number): only a scan can say who wins
+            if !(t >= w.t[k]) {
                 return false;
             }
             w.t[k] = t;
-        } else if t > w.t[k] || (t == w.t[k] && j < w.j[k]) {
+        } else if t > w.t[k] || (t == w.t[k] && w.j[k] != NONE && j < w.j[k]) {
+            // (the scan starts from T = −1 with no winner and takes only a higher T)
             w.t[k] = t;
             w.j[k] = j;
         }

@@ -434,9 +434,12 @@ impl Falcon {
                     // (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
                     // memo's scale γ²/(α² + |w²|), without the division
                     let w = nodes[j].act[ai];
-                    let t = if w == 0.0 {
+                    // (a scale that is no finite number, α² = 0 with an empty action channel,
+                    // takes the division: 0/0 must stay NaN as it is without the memo)
+                    let exact = nodes[j].scale.is_finite();
+                    let t = if w == 0.0 && exact {
                         st
-                    } else if w == 1.0 {
+                    } else if w == 1.0 && exact {
                         st + nodes[j].scale
                     } else {
                         let p = &self.params;

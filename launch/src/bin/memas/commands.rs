@@ -85,6 +85,7 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
 }
 
 pub(crate) fn run_train(a: TrainArgs) -> Result<(), Failure> {
+    memas_launch::signals::interrupted();
     use memas_launch::predators;
     if a.missions == 0 || a.record_missions == 0 {
         return Err(Failure::Config(
@@ -174,6 +175,8 @@ pub(crate) fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
 }
 
 pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
+    // Ctrl-C from the first moment: a clean stop, never the default death
+    memas_launch::signals::interrupted();
     use memas_launch::experiment;
     if a.name == "scaling" {
         return run_scaling(a);
