@@ -243,7 +243,7 @@ fn follow_winners(w: &mut Winners, j: usize, st: f64, h: &Hot) -> bool {
         let t = st + h.scale * h.act[k];
         if w.j[k] == j {
             // a fallen winner (or a T that is no number): only a scan can say who wins
-            if !(t >= w.t[k]) {
+            if t < w.t[k] || t.is_nan() {
                 return false;
             }
             w.t[k] = t;
