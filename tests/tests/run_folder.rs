@@ -256,7 +256,11 @@ fn runs_logs_echo_hz_and_stop_on_a_live_run() {
     assert!(runs.contains("stopped"), "{runs}");
     let ps = text(memas_ok(&["ps", out]));
     assert!(ps.contains("stopped: interrupted"), "{ps}");
-    assert_eq!(ps.matches(" interrupted ").count(), 7, "{ps}");
+    let rows = ps
+        .lines()
+        .filter(|l| !l.starts_with("stopped:") && l.contains(" interrupted "))
+        .count();
+    assert_eq!(rows, 7, "{ps}");
     let again = memas(&["stop", out]);
     assert_eq!(again.status.code(), Some(2));
 }
