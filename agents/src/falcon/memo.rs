@@ -69,18 +69,6 @@ pub(super) struct Terms<'a> {
 /// The TD step alternates between two states (s and s′).
 const MEMO_STATES: usize = 2;
 
-impl Clone for Memo {
-    fn clone(&self) -> Self {
-        Memo::default()
-    }
-}
-
-impl PartialEq for Memo {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
-}
-
 impl Falcon {
     /// [`Falcon::q_values`] through the memo: the same values, bit for bit, with the
     /// overlaps of a state read before (and the nodes' action scales) not computed again.
@@ -129,19 +117,13 @@ impl Falcon {
         w
     }
 
-    /// The state term of node `j` for overlap `s1`, as [`Falcon::q_values`] computes it.
-    #[inline]
-    fn state_term(&self, j: usize, s1: f64) -> f64 {
-        self.params.contribution[0] * s1 / (self.params.choice[0] + self.norms[j][0])
-    }
-
-    /// Node `j` packed for the readout; its scale as [`Falcon::q_values`] computes it.
+    /// Node `j` packed for the readout.
     fn hot(&self, j: usize) -> Hot {
         let row = &self.row(j)[self.state_len..];
         let mut act = [0.0; ACTION_LEN];
         act.copy_from_slice(&row[..ACTION_LEN]);
         Hot {
-            scale: self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1]),
+            scale: self.action_scale(j),
             act,
             q: row[ACTION_LEN],
         }

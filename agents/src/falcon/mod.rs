@@ -118,34 +118,53 @@ pub struct Falcon {
     /// Cached |w^k| per committed node.
     norms: Vec<[f64; 3]>,
     /// The learning search's candidates, kept between presentations so that a presentation
-    /// allocates nothing; not part of the network (never stored, never compared).
+    /// allocates nothing.
     #[serde(skip)]
-    scratch: Search,
+    scratch: Transient<Search>,
     /// The overlaps of the states this network read last (`q_values_memo`), kept up to date
-    /// as it learns; not part of the network (never stored, never compared).
+    /// as it learns.
     #[serde(skip)]
-    memo: Memo,
+    memo: Transient<Memo>,
+}
+
+/// What a network keeps beside its weights to go faster, and nothing of what it is: never
+/// stored (`serde(skip)`), equal to any other, cloned empty — so a network's equality, its
+/// clones and its files are its weights alone.
+#[derive(Debug, Default)]
+struct Transient<T>(T);
+
+impl<T: Default> Clone for Transient<T> {
+    fn clone(&self) -> Self {
+        Transient::default()
+    }
+}
+
+impl<T> PartialEq for Transient<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<T> std::ops::Deref for Transient<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<T> std::ops::DerefMut for Transient<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        &mut self.0
+    }
 }
 
 /// The learning search's candidates: every node with T ≥ T(uncommitted), and the
 /// [`TOP`] largest of them in decreasing order, kept while they are gathered. The buffer is
-/// reused by every presentation (empty between them, equal to any other, cloned empty).
+/// reused by every presentation (empty between them).
 #[derive(Debug, Default)]
 struct Search {
     all: Vec<Candidate>,
     top: [Option<Candidate>; TOP],
-}
-
-impl Clone for Search {
-    fn clone(&self) -> Self {
-        Search::default()
-    }
-}
-
-impl PartialEq for Search {
-    fn eq(&self, _: &Self) -> bool {
-        true
-    }
 }
 
 /// How many of the largest candidates the search keeps aside as it gathers them: it mostly
@@ -227,8 +246,8 @@ impl Falcon {
             stride: state_len + ACTION_LEN + REWARD_LEN,
             weights: Vec::new(),
             norms: Vec::new(),
-            scratch: Search::default(),
-            memo: Memo::default(),
+            scratch: Transient::default(),
+            memo: Transient::default(),
         }
     }
 
@@ -279,14 +298,33 @@ impl Falcon {
 
     /// T_j of committed node `j` for a state whose overlap with its state weights is `s1`
     /// and the one-hot action `ai` (§1.3): γ¹·s1/(α¹ + |w¹|) + γ²·w²_a/(α² + |w²|). LEARN's
-    /// code competition and the per-action readout use it; the one-pass readout keeps its own
-    /// order of operations (its values may differ in the last bit; they are never mixed).
+    /// code competition and the per-action readout use it; the one-pass readout multiplies
+    /// [`Falcon::action_scale`] instead (its values may differ in the last bit; they are never
+    /// mixed).
     #[inline]
     fn choice(&self, j: usize, s1: f64, ai: usize) -> f64 {
-        let p = &self.params;
-        let n = &self.norms[j];
-        p.contribution[0] * s1 / (p.choice[0] + n[0])
-            + p.contribution[1] * self.row(j)[self.state_len + ai] / (p.choice[1] + n[1])
+        self.state_term(j, s1) + self.action_term(j, self.row(j)[self.state_len + ai])
+    }
+
+    /// γ¹·s1/(α¹ + |w¹_j|): node `j`'s state term for overlap `s1` (§1.3). Every readout, the
+    /// search and the memo take it from here, so that their values agree bit for bit.
+    #[inline]
+    fn state_term(&self, j: usize, s1: f64) -> f64 {
+        self.params.contribution[0] * s1 / (self.params.choice[0] + self.norms[j][0])
+    }
+
+    /// γ²·w/(α² + |w²_j|): node `j`'s action term for action weight `w`, as code selection
+    /// computes it.
+    #[inline]
+    fn action_term(&self, j: usize, w: f64) -> f64 {
+        self.params.contribution[1] * w / (self.params.choice[1] + self.norms[j][1])
+    }
+
+    /// γ²/(α² + |w²_j|): node `j`'s action scale, which the one-pass readout multiplies by
+    /// each action weight.
+    #[inline]
+    fn action_scale(&self, j: usize) -> f64 {
+        self.params.contribution[1] / (self.params.choice[1] + self.norms[j][1])
     }
 
     /// Q(s, a) for all five actions in one pass over F2 (PERFORM mode, ρ = 0: the winner of
@@ -295,19 +333,13 @@ impl Falcon {
     pub fn q_values(&self, state: &[f64], out: &mut [f64; ACTIONS]) {
         debug_assert_eq!(state.len(), self.state_len);
         let p = &self.params;
-        let (g1, g2, a1, a2) = (
-            p.contribution[0],
-            p.contribution[1],
-            p.choice[0],
-            p.choice[1],
-        );
         let mut best = [-1.0f64; ACTIONS];
         let mut q = [p.q_init; ACTIONS];
         let sl = self.state_len;
-        for (j, n) in self.norms.iter().enumerate() {
+        for j in 0..self.committed() {
             let row = self.row(j);
-            let st = g1 * overlap(state, &row[..sl]) / (a1 + n[0]);
-            let scale = g2 / (a2 + n[1]);
+            let st = self.state_term(j, overlap(state, &row[..sl]));
+            let scale = self.action_scale(j);
             let act = &row[sl..sl + ACTION_LEN];
             for k in 0..ACTIONS {
                 let t = st + scale * act[k];
@@ -379,14 +411,13 @@ impl Falcon {
         state: &[f64],
         keep: impl Fn(&[f64]) -> bool,
     ) -> Option<(usize, f64)> {
-        let p = &self.params;
         let sl = self.state_len;
         let (mut win, mut best) = (None, f64::NEG_INFINITY);
-        for (j, n) in self.norms.iter().enumerate() {
+        for j in 0..self.committed() {
             if !keep(self.action_weights(j)) {
                 continue;
             }
-            let t = p.contribution[0] * overlap(state, &self.row(j)[..sl]) / (p.choice[0] + n[0]);
+            let t = self.state_term(j, overlap(state, &self.row(j)[..sl]));
             if t > best {
                 (win, best) = (Some(j), t);
             }
@@ -442,8 +473,7 @@ impl Falcon {
                     } else if w == 1.0 && exact {
                         st + nodes[j].scale
                     } else {
-                        let p = &self.params;
-                        st + p.contribution[1] * w / (p.choice[1] + self.norms[j][1])
+                        st + self.action_term(j, w)
                     };
                     if t >= tu {
                         cands.push(Candidate { t, j, s1 });
