@@ -8,17 +8,14 @@
 //! Learning, or with MeMAS.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use memas_world::process::WorldResult;
 use serde_json::{json, Value};
 
-use crate::live::{self, blocks};
+use crate::live;
 use crate::output::write_atomic;
-use crate::predators::{self, PredatorSet, Recipe};
-use crate::progress::Progress;
+use crate::predators::{PredatorSet, Recipe};
 use crate::scenario::{resolve, Scenario};
 use crate::Failure;
 
@@ -388,12 +385,12 @@ pub(crate) struct RunDone {
     pub models: Vec<Vec<String>>,
 }
 
-fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
+pub(crate) fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
     out.join("runs").join(m.name).join(format!("seed-{seed}"))
 }
 
 /// A seed's predator set, and the one its predators switch to (`Experiment::switch`).
-type SeedPredators = (PredatorSet, Option<PredatorSet>);
+pub(crate) type SeedPredators = (PredatorSet, Option<PredatorSet>);
 
 /// The mission at which the predators of a `switch` experiment change: half the missions, or
 /// what `--set predator.switch_at=K` says (the later override wins in the scenario too).
@@ -408,7 +405,7 @@ pub(crate) fn switch_mission(o: &Options) -> u64 {
 /// The seed offset of the predator set the predators of a `switch` experiment change to.
 pub const SWITCH_SEED: u64 = 1000;
 
-fn scenario_for(
+pub(crate) fn scenario_for(
     e: &Experiment,
     m: &Run,
     o: &Options,
@@ -511,7 +508,7 @@ pub(crate) fn run_one(
 }
 
 /// The predator recipe of seed `seed` of an experiment.
-fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
+pub(crate) fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
     // the experiment's name is not part of the predators: one set serves every experiment
     let mut set: Vec<String> = e
         .base
@@ -530,7 +527,7 @@ fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
 }
 
 /// The folder of the predator sets of an experiment.
-fn predator_folder(o: &Options) -> PathBuf {
+pub(crate) fn predator_folder(o: &Options) -> PathBuf {
     o.predators
         .clone()
         .unwrap_or_else(|| o.out.join("predators"))
@@ -591,146 +588,9 @@ fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<St
 }
 
 /// Run (or resume) experiment `e`; write its outputs; return the summary.
-pub fn run(e: &Experiment, o: &Options) -> Result<Value, Failure> {
-    std::fs::create_dir_all(&o.out).map_err(|e| Failure::Io(e.to_string()))?;
-    let seeds: Vec<u64> = (0..o.seeds).map(|k| o.first_seed + k).collect();
-    let tasks = tasks(e, o);
-    check_reuse(e, o)?;
-    let per_seed_prep = if e.predators {
-        (o.train_missions + o.record_missions) * (1 + e.switch as u64)
-    } else {
-        0
-    };
-    let total = tasks.len() as u64 * o.missions + seeds.len() as u64 * per_seed_prep;
-    let progress = Arc::new(Progress::new(total, &format!("experiment {}", e.name)));
-    let bar = progress.clone();
-    // one predator set per seed, made by whichever run of the seed needs it first
-    let prepared: Vec<Mutex<Option<SeedPredators>>> =
-        seeds.iter().map(|_| Mutex::new(None)).collect();
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<RunDone>> = Mutex::new(Vec::new());
-    let failure: Mutex<Option<Failure>> = Mutex::new(None);
-    let resumed = AtomicUsize::new(0);
-    let t0 = Instant::now();
-    std::thread::scope(|s| {
-        for _ in 0..o.jobs.max(1).min(tasks.len().max(1)) {
-            s.spawn(|| loop {
-                if failure.lock().unwrap().is_some() {
-                    break;
-                }
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(mi, seed)) = tasks.get(k) else {
-                    break;
-                };
-                let m = &e.runs[mi];
-                let out = (|| -> Result<RunDone, Failure> {
-                    let pset = if e.predators {
-                        let mut slot = prepared[(seed - o.first_seed) as usize].lock().unwrap();
-                        if slot.is_none() {
-                            let b = bar.clone();
-                            let on: live::OnMission = Arc::new(move |_| b.inc(1));
-                            let folder = predator_folder(o);
-                            let make = |s: u64| -> Result<PredatorSet, Failure> {
-                                let p = predators::prepare(
-                                    &folder.join(format!("seed-{s}")),
-                                    &recipe(e, o, s),
-                                    on.clone(),
-                                )?;
-                                progress.note(&format!(
-                                    "predators of seed {s}: {} F2 nodes, {} instances",
-                                    p.summary["predator_f2_nodes"], p.summary["instances"]
-                                ));
-                                Ok(p)
-                            };
-                            let p = make(seed)?;
-                            let next = if e.switch {
-                                Some(make(seed + SWITCH_SEED)?)
-                            } else {
-                                None
-                            };
-                            *slot = Some((p, next));
-                        }
-                        slot.clone()
-                    } else {
-                        None
-                    };
-                    let sc = scenario_for(e, m, o, seed, pset.as_ref())?;
-                    crate::scenario::check_files(&sc)?;
-                    let dir = run_dir(&o.out, m, seed);
-                    let (result, wall_s, was_resumed) = match finished(&dir, &sc) {
-                        Some((r, w)) => {
-                            resumed.fetch_add(1, Ordering::Relaxed);
-                            bar.inc(o.missions);
-                            (r, w, true)
-                        }
-                        None => {
-                            let b = bar.clone();
-                            let on: live::OnMission = Arc::new(move |_| b.inc(1));
-                            let (r, w, at) = run_one(&sc, &dir, o.in_process, on)?;
-                            if let Some(at) = at {
-                                progress.say(&format!(
-                                    "{} seed {seed}: resumed at mission {at} from its checkpoints",
-                                    m.name
-                                ));
-                            }
-                            (r, w, false)
-                        }
-                    };
-                    Ok(RunDone {
-                        run: mi,
-                        seed,
-                        result,
-                        wall_s,
-                        resumed: was_resumed,
-                        models: (0..sc.navigators)
-                            .map(|i| sc.navigator.prediction.candidates_of(i))
-                            .collect(),
-                    })
-                })();
-                match out {
-                    Ok(r) => {
-                        let last = blocks(&r.result.results).last().map_or(0.0, |(_, v)| v[0]);
-                        progress.note(&format!("{} seed {}: {:.1} %", m.name, r.seed, last));
-                        results.lock().unwrap().push(r);
-                    }
-                    Err(err) => {
-                        *failure.lock().unwrap() = Some(err);
-                        break;
-                    }
-                }
-            });
-        }
-    });
-    progress.finish();
-    if let Some(f) = failure.into_inner().unwrap() {
-        return Err(match f {
-            Failure::Interrupted(why) => Failure::Interrupted(format!(
-                "{why}; {} run(s) of this command finished and are kept in {}: the same \
-                 command goes on from them{}",
-                results.lock().unwrap().len(),
-                o.out.display(),
-                if o.in_process {
-                    ""
-                } else {
-                    " (and a run stopped half-way from its checkpoints)"
-                }
-            )),
-            f => f,
-        });
-    }
-    let mut rs = results.into_inner().unwrap();
-    rs.sort_by_key(|r| (r.run, r.seed));
-    let n_resumed = resumed.load(Ordering::Relaxed);
-    if n_resumed > 0 {
-        eprintln!(
-            "resumed {n_resumed} finished run(s) from {}",
-            o.out.display()
-        );
-    }
-    let sets: Vec<PredatorSet> = prepared
-        .into_iter()
-        .filter_map(|m| m.into_inner().unwrap())
-        .flat_map(|(p, next)| std::iter::once(p).chain(next))
-        .collect();
-    crate::experiment_report::write_outputs(e, o, &rs, &sets, t0.elapsed().as_secs_f64())
+pub fn run(e: &Experiment, o: Options) -> Result<Value, Failure> {
+    let jobs = o.jobs;
+    let label = format!("experiment {}", e.name);
+    let mut out = crate::plan::run(&[(e.clone(), o)], jobs, &label)?;
+    Ok(out.summaries.remove(0))
 }

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 pub struct Progress {
     bar: Option<ProgressBar>,
-    total: u64,
+    total: AtomicU64,
     done: AtomicU64,
     label: String,
     last_note: Mutex<String>,
@@ -30,7 +30,7 @@ impl Progress {
         });
         Progress {
             bar,
-            total,
+            total: AtomicU64::new(total),
             done: AtomicU64::new(0),
             label: label.into(),
             last_note: Mutex::new(String::new()),
@@ -42,6 +42,21 @@ impl Progress {
         match &self.bar {
             Some(b) => b.inc(n),
             None => self.plain_line(before, before + n),
+        }
+    }
+
+    /// Take `n` units of work off the total: work found done by an earlier command, which
+    /// says nothing of how fast the rest goes (so the ETA does not count it).
+    pub fn skip(&self, n: u64) {
+        match &self.bar {
+            Some(b) => b.set_length(b.length().unwrap_or(0).saturating_sub(n)),
+            None => {
+                let _ = self
+                    .total
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |t| {
+                        Some(t.saturating_sub(n))
+                    });
+            }
         }
     }
 
@@ -62,13 +77,14 @@ impl Progress {
 
     /// Without a terminal: a plain line each time the work passes a tenth of its total.
     fn plain_line(&self, before: u64, now: u64) {
-        let tenth = (self.total / 10).max(1);
+        let total = self.total.load(Ordering::Relaxed);
+        let tenth = (total / 10).max(1);
         if now / tenth > before / tenth {
             eprintln!(
                 "{}: {}/{} {}",
                 self.label,
                 now,
-                self.total,
+                total,
                 self.last_note.lock().unwrap_or_else(|e| e.into_inner())
             );
         }
@@ -78,7 +94,7 @@ impl Progress {
     pub fn hidden() -> Progress {
         Progress {
             bar: Some(ProgressBar::hidden()),
-            total: 0,
+            total: AtomicU64::new(0),
             done: AtomicU64::new(0),
             label: String::new(),
             last_note: Mutex::new(String::new()),

@@ -335,6 +335,14 @@ pub fn differences(stored: &str, sc: &Scenario, max: usize) -> Vec<String> {
     d
 }
 
+/// What makes two scenarios the same run: the resolved scenario without its label (`name`)
+/// and without the settings that do not change the result (as [`same_scenario`] compares).
+pub fn identity(sc: &Scenario) -> String {
+    let mut s = sc.clone().without_inert_settings();
+    s.name = String::new();
+    s.to_toml()
+}
+
 impl Scenario {
     /// The scenario with the settings that have no effect on this run's result reset to their
     /// defaults: the navigator's ([`NavigatorSpec::without_inert_settings`]) and the runtime's

@@ -28,6 +28,10 @@ pub(crate) enum Cmd {
     /// The paper's experiments over many seeds (fig4, fig5, table2, table3, fig6, fig7), the
     /// opponent-model experiments (opponents, drift) and scaling.
     Experiment(ExperimentArgs),
+    /// Every figure and table of the paper from one command (the classic task, Fig. 4–7,
+    /// Tables 2–3): planned once with shared runs and predator sets, resumable; `report.md`
+    /// and `report.html` put the paper's claims beside ours.
+    Reproduce(ReproduceArgs),
     /// Pre-train the FALCON predators against conventional navigators, freeze them, and record
     /// their ⟨S, A, R⟩ instances as the opponent data D (spec §5.1).
     TrainPredators(TrainArgs),
@@ -159,6 +163,43 @@ pub(crate) struct ExperimentArgs {
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
+    /// Redo the finished runs in --out that were made with another configuration (without
+    /// it, they are listed and nothing runs).
+    #[arg(long)]
+    pub(crate) force: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ReproduceArgs {
+    #[arg(long, default_value_t = 30)]
+    pub(crate) seeds: u64,
+    /// The first root seed; the seeds are SEED, SEED+1, …
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Missions per run (and trials of the classic task).
+    #[arg(long, default_value_t = 3000)]
+    pub(crate) missions: u64,
+    /// Pre-training missions of each seed's predators.
+    #[arg(long, default_value_t = 3000)]
+    pub(crate) train_missions: u64,
+    /// Recording missions of the opponent data D.
+    #[arg(long, default_value_t = 500)]
+    pub(crate) record_missions: u64,
+    /// Run every node in one process (in-memory transport) instead of one process each.
+    #[arg(long)]
+    pub(crate) in_process: bool,
+    /// Runs in parallel (default: the number of cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Override any scenario key of every run (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Only these experiments (comma-separated: classic, fig4, fig5, table2, fig6, table3, fig7).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) only: Vec<String>,
+    /// Output folder; reuse it to resume.
+    #[arg(long)]
+    pub(crate) out: PathBuf,
     /// Redo the finished runs in --out that were made with another configuration (without
     /// it, they are listed and nothing runs).
     #[arg(long)]

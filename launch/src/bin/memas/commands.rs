@@ -201,9 +201,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         .out
         .clone()
         .unwrap_or_else(|| output::default_out(&format!("experiment-{}", a.name)));
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = jobs_or_cores(a.jobs);
     eprintln!(
         "memas experiment {}: {} runs × {} seeds × {} missions, {}, {} jobs; writing {}",
         e.name,
@@ -234,7 +232,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     // refused (changed runs listed) before anything in the folder is written
     let _folder =
         memas_launch::run_folder::lock_checked(&out, "--out", || experiment::check_reuse(&e, &o))?;
-    let s = experiment::run(&e, &o)?;
+    let s = experiment::run(&e, o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
         println!(
             "{name}: final success rate {:.1} % ± {:.1}",
@@ -244,6 +242,50 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     }
     println!("digest {}", s["digest"].as_str().unwrap_or(""));
     println!("results in {}", out.display());
+    Ok(())
+}
+
+pub(crate) fn run_reproduce(a: ReproduceArgs) -> Result<(), Failure> {
+    // Ctrl-C from the first moment: a clean stop, never the default death
+    memas_launch::signals::interrupted();
+    use memas_launch::reproduce::{self, ReproduceOptions};
+    if a.seeds == 0 || a.missions == 0 {
+        return Err(Failure::Config(
+            "--seeds and --missions must be at least 1".into(),
+        ));
+    }
+    seeds_fit(a.seed, a.seeds)?;
+    memas_launch::scenario::resolve(None, &a.set)?;
+    let jobs = jobs_or_cores(a.jobs);
+    eprintln!(
+        "memas reproduce: {} seeds × {} missions, {}, {jobs} jobs; writing {}",
+        a.seeds,
+        a.missions,
+        if a.in_process {
+            "in-process"
+        } else {
+            "multi-process"
+        },
+        a.out.display()
+    );
+    let o = ReproduceOptions {
+        seeds: a.seeds,
+        first_seed: a.seed,
+        missions: a.missions,
+        train_missions: a.train_missions,
+        record_missions: a.record_missions,
+        in_process: a.in_process,
+        jobs,
+        set: a.set,
+        out: a.out.clone(),
+        only: a.only,
+        force: a.force,
+    };
+    let tested = reproduce::run(&o)?;
+    for t in &tested {
+        println!("{}: {}", t.claim.id, t.verdict.text(t.claim.kind));
+    }
+    println!("report in {}", a.out.join("report.md").display());
     Ok(())
 }
 
@@ -317,9 +359,7 @@ pub(crate) fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     let folder = locked_out(a.out.clone(), "classic")?;
     let dir = folder.dir().to_path_buf();
     eprintln!("memas classic: writing {}", dir.display());
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = jobs_or_cores(a.jobs);
     let total = cfg.trials as u64 * cfg.seeds as u64 * cfg.learners.len() as u64;
     let progress = Progress::new(total, "classic");
     let t0 = Instant::now();
@@ -343,6 +383,11 @@ pub(crate) fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
 
 /// `--seed S` with `span` seeds after it (the seeds S, S+1, …, and an experiment's switch sets
 /// at S + 1000 + k) must stay within u64.
+/// `--jobs`, or as many as the machine has cores.
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 pub(crate) fn seeds_fit(first: u64, span: u64) -> Result<(), Failure> {
     match first.checked_add(span) {
         Some(_) => Ok(()),

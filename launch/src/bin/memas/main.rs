@@ -20,6 +20,7 @@ fn main() -> ExitCode {
         Cmd::Launch(a) => run_live(a, true),
         Cmd::Run(a) => run_live(a, false),
         Cmd::Experiment(a) => run_experiment(a),
+        Cmd::Reproduce(a) => run_reproduce(a),
         Cmd::TrainPredators(a) => run_train(a),
         Cmd::Models(a) => run_models(a),
         Cmd::Render(a) => {

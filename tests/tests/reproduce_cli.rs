@@ -1,0 +1,144 @@
+//! `memas reproduce` end to end: the paper's experiments planned once (Table 2, Fig. 6 and
+//! Table 3 share their common runs, every experiment one predator set per seed), the same
+//! results as each experiment run on its own, resumable, and a report that tests every claim.
+
+use memas_tests::{memas, memas_ok, scratch, summary};
+
+const SMALL: [&str; 8] = [
+    "--seeds",
+    "1",
+    "--missions",
+    "40",
+    "--train-missions",
+    "40",
+    "--record-missions",
+    "10",
+];
+
+fn read(p: &std::path::Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn reproduce_shares_runs_gives_each_experiments_own_results_and_resumes() {
+    let d = scratch("reproduce");
+    let out = d.to_str().unwrap();
+    let mut args = vec!["reproduce", "--in-process", "--only", "table2,fig6,table3"];
+    args.extend(SMALL);
+    args.extend(["--out", out]);
+    let first = memas_ok(&args);
+    let said = String::from_utf8_lossy(&first.stderr).to_string();
+    // table2: 10 runs; fig6: 5, of which l, m, h and all are table2's; table3: all and dl, fig6's
+    assert!(
+        said.contains("17 runs planned, 6 of them shared between experiments"),
+        "{said}"
+    );
+    // a shared run is made once, in the first experiment's folder, and named in the others
+    let shared = |exp: &str, run: &str| -> serde_json::Value {
+        let p = d.join(exp).join("runs").join(run).join("seed-1");
+        serde_json::from_str(&read(&p.join("done.json"))).unwrap()
+    };
+    assert!(shared("table2", "l")["same_run_as"].is_null());
+    assert!(shared("fig6", "l")["same_run_as"]
+        .as_str()
+        .unwrap()
+        .ends_with("table2/runs/l/seed-1"));
+    assert!(shared("table3", "dl")["same_run_as"]
+        .as_str()
+        .unwrap()
+        .ends_with("fig6/runs/dl/seed-1"));
+    assert!(!d
+        .join("fig6")
+        .join("runs")
+        .join("l")
+        .join("seed-1")
+        .join("ckpt")
+        .exists());
+    // one predator set for the three experiments
+    let sets: Vec<_> = std::fs::read_dir(d.join("predators")).unwrap().collect();
+    assert_eq!(sets.len(), 1, "{sets:?}");
+
+    // each experiment's results are those of the same experiment run on its own
+    let alone = scratch("reproduce-alone");
+    let mut e = vec!["experiment", "table3", "--in-process"];
+    e.extend(SMALL);
+    let preds = d.join("predators");
+    e.extend([
+        "--predators",
+        preds.to_str().unwrap(),
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
+    let ran = memas_ok(&e);
+    assert!(
+        !String::from_utf8_lossy(&ran.stderr).contains("resumed"),
+        "ran its own runs"
+    );
+    assert_eq!(
+        summary(&alone)["digest"],
+        summary(&d.join("table3"))["digest"]
+    );
+
+    // the report tests every claim of the shipped list; those of experiments not run say so
+    let claims: serde_json::Value = serde_json::from_str(&read(&d.join("claims.json"))).unwrap();
+    let claims = claims["claims"].as_array().unwrap();
+    assert!(claims.len() >= 30);
+    for c in claims {
+        let id = c["id"].as_str().unwrap();
+        let verdict = c["verdict"].as_str().unwrap();
+        let ran = ["table2", "fig6", "table3"]
+            .iter()
+            .any(|e| id.starts_with(&format!("{e}-")));
+        assert_eq!(verdict != "not run", ran, "{id}: {verdict}");
+    }
+    let md = read(&d.join("report.md"));
+    assert!(md.contains("Navigator-All is only a bit lower"), "{md}");
+    assert!(md.contains("![fig6.png](fig6/fig6.png)"), "{md}");
+    let html = read(&d.join("report.html"));
+    assert!(html.contains("<img src=\"fig6/fig6.png\""), "{html}");
+
+    // again: nothing runs, the same report; one experiment resumes from its folder alone
+    let before = read(&d.join("table2").join("summary.json"));
+    let again = memas_ok(&args);
+    assert!(
+        String::from_utf8_lossy(&again.stderr).contains("resumed 11 finished run(s)"),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let after: serde_json::Value =
+        serde_json::from_str(&read(&d.join("table2").join("summary.json"))).unwrap();
+    let before: serde_json::Value = serde_json::from_str(&before).unwrap();
+    assert_eq!(after["digest"], before["digest"]);
+    let mut f = vec!["experiment", "fig6", "--in-process"];
+    f.extend(SMALL);
+    let fig6 = d.join("fig6");
+    f.extend([
+        "--predators",
+        preds.to_str().unwrap(),
+        "--out",
+        fig6.to_str().unwrap(),
+    ]);
+    let resumed = memas_ok(&f);
+    assert!(
+        String::from_utf8_lossy(&resumed.stderr).contains("resumed 5 finished run(s)"),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+}
+
+#[test]
+fn reproduce_names_an_unknown_experiment_and_a_bad_key() {
+    let d = scratch("reproduce-bad");
+    let out = d.to_str().unwrap();
+    let r = memas(&["reproduce", "--only", "fig9", "--out", out]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("`fig9`") && err.contains("table3"), "{err}");
+    let r = memas(&["reproduce", "--set", "navigator.nope=1", "--out", out]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("navigator.nope"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}
