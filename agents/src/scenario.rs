@@ -126,10 +126,16 @@ impl Default for NavigatorSpec {
 impl NavigatorSpec {
     /// This spec with the settings that cannot change what a navigator does reset to their
     /// defaults: meme variation and the teacher margin without MeMAS (only
-    /// [`crate::machine::Navigator::on_demo`] and meme selection read them), the confidence
-    /// score without candidate models. Two specs equal after this run the same.
+    /// [`crate::machine::Navigator::on_demo`] and meme selection read them), the whole
+    /// prediction section when prediction is off, the confidence score without candidate
+    /// models. Two specs equal after this run the same.
     pub fn without_inert_settings(mut self) -> NavigatorSpec {
         let d = NavigatorSpec::default();
+        // without prediction no navigator builds a predictor: the whole section is inert
+        // (predator sets, trained and recorded without it, are the same under any of it)
+        if !self.prediction.enabled {
+            self.prediction = d.prediction.clone();
+        }
         if self.social != Social::Memas {
             self.variation = d.variation;
             self.variation_prob = d.variation_prob;

@@ -518,13 +518,18 @@ mod tests {
             assert!(toml.contains("\nscore = \"survival\""));
             toml.replace("\nscore = \"survival\"", "")
         };
-        let predicting =
-            resolve(None, &[r#"navigator.prediction.models=[["L1"]]"#.into()]).unwrap();
+        let on = "navigator.prediction.enabled=true".to_string();
+        let predicting = resolve(
+            None,
+            &[on.clone(), r#"navigator.prediction.models=[["L1"]]"#.into()],
+        )
+        .unwrap();
         assert!(same_scenario(&predicting.to_toml(), &predicting));
         assert!(!same_scenario(&strip(&predicting), &predicting));
         let cell = resolve(
             None,
             &[
+                on.clone(),
                 r#"navigator.prediction.models=[["L1"]]"#.into(),
                 "navigator.prediction.score=cell".into(),
             ],
@@ -533,6 +538,10 @@ mod tests {
         assert!(same_scenario(&strip(&predicting), &cell));
         let blind = resolve(None, &[]).unwrap();
         assert!(same_scenario(&strip(&blind), &blind));
+        // without prediction the whole section is inert (the predator sets' runs)
+        let off = resolve(None, &[r#"navigator.prediction.models=[["L1"]]"#.into()]).unwrap();
+        assert!(same_scenario(&blind.to_toml(), &off));
+        assert!(!same_scenario(&blind.to_toml(), &predicting));
     }
 
     /// The same for the candidates' readout (was `q`) and how they model the predators (was
@@ -547,12 +556,18 @@ mod tests {
             toml.replace("\nreadout = \"aram\"", "")
                 .replace("\nopponents = \"apart\"", "")
         };
-        let h2 = resolve(None, &[r#"navigator.prediction.models=[["H2"]]"#.into()]).unwrap();
+        let on = "navigator.prediction.enabled=true".to_string();
+        let h2 = resolve(
+            None,
+            &[on.clone(), r#"navigator.prediction.models=[["H2"]]"#.into()],
+        )
+        .unwrap();
         assert!(same_scenario(&h2.to_toml(), &h2));
         assert!(!same_scenario(&strip(&h2), &h2));
         let spec_reading = resolve(
             None,
             &[
+                on.clone(),
                 r#"navigator.prediction.models=[["H2"]]"#.into(),
                 "navigator.prediction.readout=q".into(),
                 "navigator.prediction.opponents=pooled".into(),
@@ -561,9 +576,15 @@ mod tests {
         .unwrap();
         assert!(same_scenario(&strip(&h2), &spec_reading));
         // Fig. 5's actual model and runs without prediction are untouched by the change
-        for set in [r#"navigator.prediction.models=[["actual"]]"#, "seed=1"] {
-            let sc = resolve(None, &[set.into()]).unwrap();
-            assert!(same_scenario(&strip(&sc), &sc), "{set}");
+        for set in [
+            vec![
+                on.clone(),
+                r#"navigator.prediction.models=[["actual"]]"#.into(),
+            ],
+            vec!["seed=1".into()],
+        ] {
+            let sc = resolve(None, &set).unwrap();
+            assert!(same_scenario(&strip(&sc), &sc), "{set:?}");
         }
     }
 
