@@ -24,9 +24,10 @@ pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
         "falcon" => falcon(scale),
         "ipc" => crate::bench_ipc::ipc(scale)?,
         "opponents" => crate::bench_opponents::opponents(scale),
+        "world" => crate::bench_world::world(scale)?,
         other => {
             return Err(Failure::Config(format!(
-                "bench: unknown benchmark '{other}' (available: falcon, ipc, opponents)"
+                "bench: unknown benchmark '{other}' (available: falcon, ipc, world, opponents)"
             )))
         }
     };
@@ -225,6 +226,9 @@ fn falcon(scale: f64) -> Value {
 fn print_human(r: &Value) {
     if r["benchmark"] == "opponents" {
         return crate::bench_opponents::print(r);
+    }
+    if r["benchmark"] == "world" {
+        return crate::bench_world::print(r);
     }
     if r["benchmark"] == "ipc" {
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");

@@ -6,6 +6,7 @@ pub mod accuracy;
 pub mod bench;
 pub mod bench_ipc;
 pub mod bench_opponents;
+pub mod bench_world;
 pub mod blocks;
 pub mod claims;
 pub mod classic;

@@ -155,3 +155,26 @@ fn bench_falcon_reports_json_with_the_machine() {
         .all(|p| p["decisions_per_s"].as_f64().unwrap() > 0.0));
     assert!(v["trial"]["steps_per_s"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn bench_world_sets_the_rules_beside_the_system_step() {
+    let out = memas_ok(&["bench", "world", "--json", "--time-scale", "0.05"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(
+        pts.iter()
+            .map(|p| p["agents"].as_u64().unwrap())
+            .collect::<Vec<_>>(),
+        vec![1, 6, 48]
+    );
+    for p in pts {
+        let (rules, system) = (
+            p["rules_steps_per_s"].as_f64().unwrap(),
+            p["system_steps_per_s"].as_f64().unwrap(),
+        );
+        assert!(rules > 0.0 && system > 0.0, "{p}");
+        // the rules alone are a part of the system's step, which also learns
+        assert!(rules > system, "{p}");
+        assert!(p["system_steps"].as_u64().unwrap() > 0, "{p}");
+    }
+}

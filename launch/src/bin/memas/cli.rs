@@ -378,7 +378,8 @@ pub(crate) struct ClassicArgs {
 #[derive(clap::Args)]
 pub(crate) struct BenchArgs {
     /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput), ipc (step
-    /// latency against a raw ping-pong), opponents (the online opponent model per update and
+    /// latency against a raw ping-pong), world (world steps/s of the rules alone against the
+    /// in-process system step), opponents (the online opponent model per update and
     /// prediction against the actual model's readout).
     pub(crate) what: String,
     /// Print JSON on standard output.
