@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use memas_world::process::WorldResult;
+use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::live;
@@ -19,107 +20,104 @@ use crate::predators::{PredatorSet, Recipe};
 use crate::scenario::{resolve, Scenario};
 use crate::Failure;
 
+/// The experiments this build knows, as data (`launch/experiments.toml`).
+pub const EXPERIMENTS: &str = include_str!("../experiments.toml");
+
 /// One scenario variant of an experiment, run once per seed.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Run {
-    pub name: &'static str,
+    pub name: String,
     pub set: Vec<String>,
 }
 
 /// One curve / table row of an experiment: the navigators `navigators` (all if `None`) of
 /// run `run`, or the per-seed mean of other methods (`combine`, e.g. Fig. 6's AVG).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Method {
-    pub name: &'static str,
-    pub label: &'static str,
-    pub run: &'static str,
+    pub name: String,
+    pub label: String,
+    /// The run it reads (the method's own name when not given; none for a `combine`).
+    #[serde(default)]
+    pub run: String,
+    #[serde(default)]
     pub navigators: Option<Vec<usize>>,
-    pub combine: Vec<&'static str>,
-}
-
-impl Method {
-    pub(crate) fn of_run(name: &'static str, label: &'static str) -> Method {
-        Method {
-            name,
-            label,
-            run: name,
-            navigators: None,
-            combine: Vec::new(),
-        }
-    }
+    #[serde(default)]
+    pub combine: Vec<String>,
 }
 
 /// An experiment: base overrides, its runs and the methods it reports.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Experiment {
-    pub name: &'static str,
-    pub title: &'static str,
+    pub name: String,
+    pub title: String,
+    /// `name="<name>"`, then the overrides every run of the experiment starts from.
     pub base: Vec<String>,
+    #[serde(rename = "run")]
     pub runs: Vec<Run>,
+    #[serde(rename = "method")]
     pub methods: Vec<Method>,
     /// Frozen pre-trained predators and opponent data, made per seed (spec §5.1).
+    #[serde(default)]
     pub predators: bool,
     /// At half the missions every predator switches to the policy of another predator set,
     /// pre-trained with seed + [`SWITCH_SEED`] (`memas experiment drift`).
+    #[serde(default)]
     pub switch: bool,
     /// Extra plots `<name>-<suffix>.svg/png`, each with some of the methods (the paper's
     /// panels (a), (b)).
+    #[serde(default, rename = "panel")]
     pub panels: Vec<Panel>,
 }
 
 /// One extra plot of an experiment.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Panel {
-    pub suffix: &'static str,
-    pub title: &'static str,
-    pub methods: Vec<&'static str>,
+    pub suffix: String,
+    pub title: String,
+    pub methods: Vec<String>,
 }
 
-pub(crate) fn panel(suffix: &'static str, title: &'static str, methods: &[&'static str]) -> Panel {
-    Panel {
-        suffix,
-        title,
-        methods: methods.to_vec(),
+/// Parse a definitions file (as `launch/experiments.toml`), checked: every method reads a run
+/// of its experiment or combines earlier methods, every panel shows methods it has.
+pub fn parse(text: &str) -> Result<Vec<Experiment>, Failure> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        experiment: Vec<Experiment>,
     }
-}
-
-pub(crate) fn variant(name: &'static str, set: &[&str]) -> Run {
-    Run {
-        name,
-        set: set.iter().map(|s| s.to_string()).collect(),
+    let f: File = toml::from_str(text).map_err(|e| Failure::Config(format!("experiments: {e}")))?;
+    let mut out = Vec::new();
+    for mut e in f.experiment {
+        let bad = |why: String| Failure::Config(format!("experiments: `{}`: {why}", e.name));
+        e.base.insert(0, format!("name={:?}", e.name));
+        let mut seen: Vec<String> = Vec::new();
+        for m in &mut e.methods {
+            if m.combine.is_empty() && m.run.is_empty() {
+                m.run = m.name.clone();
+            }
+            if m.combine.is_empty() && !e.runs.iter().any(|r| r.name == m.run) {
+                return Err(bad(format!("method `{}` reads no run `{}`", m.name, m.run)));
+            }
+            if let Some(c) = m.combine.iter().find(|c| !seen.contains(c)) {
+                return Err(bad(format!(
+                    "method `{}` combines `{c}`, which is not a method before it",
+                    m.name
+                )));
+            }
+            seen.push(m.name.clone());
+        }
+        for p in &e.panels {
+            if let Some(m) = p.methods.iter().find(|m| !seen.contains(m)) {
+                return Err(bad(format!("panel `{}` shows no method `{m}`", p.suffix)));
+            }
+        }
+        out.push(e);
     }
-}
-
-/// Overrides for behaviour prediction with these model lists (one for all navigators, or one
-/// per navigator; an empty list = no prediction for that navigator).
-pub(crate) fn models(lists: &[&[&str]]) -> String {
-    let inner: Vec<String> = lists
-        .iter()
-        .map(|l| {
-            format!(
-                "[{}]",
-                l.iter()
-                    .map(|m| format!("\"{m}\""))
-                    .collect::<Vec<_>>()
-                    .join(",")
-            )
-        })
-        .collect();
-    format!("navigator.prediction.models=[{}]", inner.join(","))
-}
-
-pub(crate) const PREDICT: &str = "navigator.prediction.enabled=true";
-pub(crate) const ALONE: &str = "navigator.social=\"none\"";
-pub(crate) const DEMO: &str = "navigator.social=\"memas\"";
-
-pub(crate) fn predator_base(name: &str) -> Vec<String> {
-    vec![
-        format!("name=\"{name}\""),
-        "navigators=3".into(),
-        "predators=3".into(),
-        "field.size=12".into(),
-        "field.mines=6".into(),
-    ]
+    Ok(out)
 }
 
 impl Experiment {
@@ -129,228 +127,57 @@ impl Experiment {
             return Ok(self);
         }
         for o in only {
-            if !self.runs.iter().any(|r| r.name == o) {
+            if !self.runs.iter().any(|r| &r.name == o) {
                 return Err(Failure::Config(format!(
                     "--only: experiment {} has no run `{o}` (runs: {})",
                     self.name,
                     self.runs
                         .iter()
-                        .map(|r| r.name)
+                        .map(|r| r.name.as_str())
                         .collect::<Vec<_>>()
                         .join(", ")
                 )));
             }
         }
-        self.runs.retain(|r| only.iter().any(|o| o == r.name));
-        let kept: Vec<&str> = self.runs.iter().map(|r| r.name).collect();
+        self.runs.retain(|r| only.contains(&r.name));
+        let kept: Vec<&str> = self.runs.iter().map(|r| r.name.as_str()).collect();
         let mut methods: Vec<Method> = Vec::new();
         for m in self.methods {
             let ok = if m.combine.is_empty() {
-                kept.contains(&m.run)
+                kept.contains(&m.run.as_str())
             } else {
                 m.combine
                     .iter()
-                    .all(|c| methods.iter().any(|k| k.name == *c))
+                    .all(|c| methods.iter().any(|k| &k.name == c))
             };
             if ok {
                 methods.push(m);
             }
         }
         self.methods = methods;
-        let names: Vec<&str> = self.methods.iter().map(|m| m.name).collect();
+        let names: Vec<&str> = self.methods.iter().map(|m| m.name.as_str()).collect();
         for p in &mut self.panels {
-            p.methods.retain(|m| names.contains(m));
+            p.methods.retain(|m| names.contains(&m.as_str()));
         }
         Ok(self)
     }
 }
 
-/// The experiments this build knows.
+/// The experiment called `name`: one of [`EXPERIMENTS`].
 pub fn by_name(name: &str) -> Result<Experiment, Failure> {
-    let all6: &[&str] = &["L1", "L2", "M1", "M2", "H1", "H2"];
-    let (l, m, h): (&[&str], &[&str], &[&str]) = (&["L1", "L2"], &["M1", "M2"], &["H1", "H2"]);
-    let simple = |runs: Vec<Run>, labels: &[&'static str]| -> Vec<Method> {
-        runs.iter()
-            .zip(labels)
-            .map(|(r, l)| Method::of_run(r.name, l))
-            .collect()
-    };
-    match name {
-        "fig4" => {
-            let runs: Vec<Run> = [
-                ("conv", "none"),
-                ("ae", "ae"),
-                ("ptl", "ptl"),
-                ("memas", "memas"),
-            ]
-            .into_iter()
-            .map(|(name, social)| Run {
-                name,
-                set: vec![format!("navigator.social={social}")],
-            })
-            .collect();
-            Ok(Experiment {
-                name: "fig4",
-                title: "Fig. 4: six navigators, 12×12, 6 mines, no predators",
-                base: vec![
-                    "name=\"fig4\"".into(),
-                    "navigators=6".into(),
-                    "predators=0".into(),
-                    "field.size=12".into(),
-                    "field.mines=6".into(),
-                ],
-                methods: simple(runs.clone(), &["Conventional MAS", "AE", "PTL", "MeMAS"]),
-                runs,
-                predators: false,
-                switch: false,
-                panels: Vec::new(),
-            })
-        }
-        "fig5" => {
-            let actual = models(&[&["actual"]]);
-            let runs = vec![
-                variant("conv", &[ALONE]),
-                variant("bp", &[ALONE, PREDICT, &actual]),
-                variant("dl", &[DEMO]),
-                variant("bd", &[DEMO, PREDICT, &actual]),
-            ];
-            Ok(Experiment {
-                name: "fig5",
-                title: "Fig. 5: 3 navigators vs 3 pre-trained predators, actual predator model",
-                base: predator_base("fig5"),
-                methods: simple(
-                    runs.clone(),
-                    &["Navigator-Conv", "Navigator-BP", "Navigator-DL", "Navigator-BD"],
-                ),
-                runs,
-                predators: true,
-                switch: false,
-                panels: Vec::new(),
-            })
-        }
-        "table2" | "fig6" | "table3" => {
-            let mut runs = Vec::new();
-            let mut methods = Vec::new();
-            if name == "table2" {
-                for (k, mname) in all6.iter().enumerate() {
-                    let r = ["s-l1", "s-l2", "s-m1", "s-m2", "s-h1", "s-h2"][k];
-                    let label = [
-                        "S (0.05,0.05,0.05)",
-                        "S (0.05,0.05,0.1)",
-                        "S (0.2,0.2,0.5)",
-                        "S (0.5,0.5,0.5)",
-                        "S (0.5,0.5,0.9)",
-                        "S (0.9,0.9,0.9)",
-                    ][k];
-                    runs.push(variant(r, &[ALONE, PREDICT, &models(&[&[mname]])]));
-                    methods.push(Method::of_run(r, label));
-                }
-            }
-            if name != "table3" {
-                for (r, label, set) in [("l", "Navigator-L", l), ("m", "Navigator-M", m), ("h", "Navigator-H", h)] {
-                    runs.push(variant(r, &[ALONE, PREDICT, &models(&[set])]));
-                    methods.push(Method::of_run(r, label));
-                }
-                methods.push(Method {
-                    name: "avg",
-                    label: "Navigator-AVG",
-                    run: "",
-                    navigators: None,
-                    combine: vec!["l", "m", "h"],
-                });
-            }
-            runs.push(variant("all", &[ALONE, PREDICT, &models(&[all6])]));
-            methods.push(Method::of_run("all", "Navigator-All"));
-            if name != "table2" {
-                runs.push(variant("dl", &[DEMO, PREDICT, &models(&[l, m, h])]));
-                methods.push(Method::of_run("dl", "Navigator-DL"));
-            }
-            let title = match name {
-                "table2" => "Table 2: single, per-set and all FALCON candidate models",
-                "fig6" => "Fig. 6: Navigator-L, M, H, AVG, All and DL",
-                _ => "Table 3: model training and prediction cost, Navigator-DL vs Navigator-All",
-            };
-            Ok(Experiment {
-                name: match name {
-                    "table2" => "table2",
-                    "fig6" => "fig6",
-                    _ => "table3",
-                },
-                title,
-                base: predator_base(name),
-                runs,
-                methods,
-                predators: true,
-                switch: false,
-                panels: if name == "fig6" {
-                    vec![
-                        panel("a", "Fig. 6(a): Navigator-L, M, H and AVG", &["l", "m", "h", "avg"]),
-                        panel("b", "Fig. 6(b): Navigator-All, AVG and DL", &["all", "avg", "dl"]),
-                    ]
-                } else {
-                    Vec::new()
-                },
-            })
-        }
-        "fig7" => {
-            // one run per panel: navigator 0 predicts with FALCON (ρ of the predators), 1 with
-            // the MLP, 2 without models; and a run where every navigator holds both
-            let mixed = models(&[&["M1"], &["mlp"], &[]]);
-            let both = models(&[&["M1", "mlp"]]);
-            let runs = vec![
-                variant("mixed", &[ALONE, PREDICT, &mixed]),
-                variant("all", &[ALONE, PREDICT, &both]),
-                variant("mixed-dl", &[DEMO, PREDICT, &mixed]),
-                variant("all-dl", &[DEMO, PREDICT, &both]),
-            ];
-            let pick = |name, label, run, k: usize| Method {
-                name,
-                label,
-                run,
-                navigators: Some(vec![k]),
-                combine: Vec::new(),
-            };
-            let methods = vec![
-                pick("falcon", "Navigator-FALCON", "mixed", 0),
-                pick("mlp", "Navigator-MLP", "mixed", 1),
-                Method::of_run("all", "Navigator-All"),
-                pick("conv", "Navigator-Conv", "mixed", 2),
-                pick("falcon-dl", "Navigator-FALCON + DL", "mixed-dl", 0),
-                pick("mlp-dl", "Navigator-MLP + DL", "mixed-dl", 1),
-                Method::of_run("all-dl", "Navigator-All + DL"),
-                pick("conv-dl", "Navigator-Conv + DL", "mixed-dl", 2),
-            ];
-            Ok(Experiment {
-                name: "fig7",
-                title: "Fig. 7: FALCON and/or MLP candidate models, without and with demonstration learning",
-                base: predator_base("fig7"),
-                runs,
-                methods,
-                predators: true,
-                switch: false,
-                panels: vec![
-                    panel(
-                        "a",
-                        "Fig. 7(a): no demonstration learning",
-                        &["falcon", "mlp", "all", "conv"],
-                    ),
-                    panel(
-                        "b",
-                        "Fig. 7(b): with demonstration learning",
-                        &["falcon-dl", "mlp-dl", "all-dl", "conv-dl"],
-                    ),
-                ],
-            })
-        }
-        "opponents" => Ok(crate::opponents::opponents()),
-        "drift" => Ok(crate::opponents::drift()),
-        "scaling" => Err(Failure::Config(format!(
+    let all = parse(EXPERIMENTS)?;
+    let names: Vec<String> = all.iter().map(|e| e.name.clone()).collect();
+    if name == "scaling" {
+        return Err(Failure::Config(format!(
             "experiment {name}: not built yet (the scaling work of issue 6)"
-        ))),
-        other => Err(Failure::Config(format!(
-            "experiment: unknown experiment '{other}' (fig4, fig5, table2, table3, fig6, fig7, opponents, drift, scaling)"
-        ))),
+        )));
     }
+    all.into_iter().find(|e| e.name == name).ok_or_else(|| {
+        Failure::Config(format!(
+            "experiment: unknown experiment '{name}' ({}, scaling)",
+            names.join(", ")
+        ))
+    })
 }
 
 /// Options of one `memas experiment` call.
@@ -386,7 +213,7 @@ pub(crate) struct RunDone {
 }
 
 pub(crate) fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
-    out.join("runs").join(m.name).join(format!("seed-{seed}"))
+    out.join("runs").join(&m.name).join(format!("seed-{seed}"))
 }
 
 /// A seed's predator set, and the one its predators switch to (`Experiment::switch`).
@@ -593,4 +420,63 @@ pub fn run(e: &Experiment, o: Options) -> Result<Value, Failure> {
     let label = format!("experiment {}", e.name);
     let mut out = crate::plan::run(&[(e.clone(), o)], jobs, &label)?;
     Ok(out.summaries.remove(0))
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_definitions_parse_and_every_method_reads_a_run() {
+        let all = parse(EXPERIMENTS).unwrap();
+        let names: Vec<&str> = all.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "fig4",
+                "fig5",
+                "table2",
+                "fig6",
+                "table3",
+                "fig7",
+                "opponents",
+                "drift"
+            ]
+        );
+        for e in &all {
+            assert_eq!(e.base[0], format!("name=\"{}\"", e.name));
+            // every run's overrides resolve
+            for r in &e.runs {
+                let mut set = e.base.clone();
+                set.extend(r.set.iter().cloned());
+                resolve(None, &set).unwrap_or_else(|err| panic!("{}/{}: {err:?}", e.name, r.name));
+            }
+        }
+        let fig6 = by_name("fig6").unwrap();
+        let avg = fig6.methods.iter().find(|m| m.name == "avg").unwrap();
+        assert_eq!((avg.run.as_str(), avg.combine.len()), ("", 3));
+        assert!(by_name("fig9")
+            .unwrap_err()
+            .to_string()
+            .contains("fig4, fig5"));
+    }
+
+    #[test]
+    fn a_bad_definition_names_the_experiment_and_what_is_wrong() {
+        let head = "[[experiment]]\nname = \"x\"\ntitle = \"t\"\nbase = []\n[[experiment.run]]\nname = \"a\"\nset = []\n";
+        for (tail, says) in [
+            ("[[experiment.method]]\nname = \"b\"\nlabel = \"B\"\n", "reads no run `b`"),
+            (
+                "[[experiment.method]]\nname = \"m\"\nlabel = \"M\"\ncombine = [\"a\"]\n",
+                "combines `a`",
+            ),
+            (
+                "[[experiment.method]]\nname = \"a\"\nlabel = \"A\"\n[[experiment.panel]]\nsuffix = \"p\"\ntitle = \"P\"\nmethods = [\"z\"]\n",
+                "no method `z`",
+            ),
+            ("[[experiment.method]]\nname = \"a\"\nlable = \"A\"\n", "lable"),
+        ] {
+            let e = parse(&format!("{head}{tail}")).unwrap_err().to_string();
+            assert!(e.contains(says), "{e}");
+        }
+    }
 }

@@ -98,8 +98,11 @@ pub(crate) fn write_outputs(
                 .map(|r| blocks(&method_results(m, &r.result)))
                 .collect()
         } else {
-            let parts: Vec<&SeedBlocks> =
-                m.combine.iter().filter_map(|c| per_method.get(c)).collect();
+            let parts: Vec<&SeedBlocks> = m
+                .combine
+                .iter()
+                .filter_map(|c| per_method.get(c.as_str()))
+                .collect();
             let n_seeds = parts.iter().map(|p| p.len()).min().unwrap_or(0);
             (0..n_seeds)
                 .map(|k| {
@@ -144,7 +147,7 @@ pub(crate) fn write_outputs(
                 x.prediction_hits as f64 / (x.prediction_hits + x.prediction_misses).max(1) as f64
             });
             prediction_rows.push((
-                m.label,
+                m.label.clone(),
                 navs.clone(),
                 mt.clone(),
                 pn.clone(),
@@ -161,7 +164,7 @@ pub(crate) fn write_outputs(
         let sr: Vec<_> = (0..nb).map(|b| stat(0, b)).collect();
         let x: Vec<f64> = (0..nb).map(|b| per_seed[0][b].0 as f64).collect();
         series.push(Series {
-            name: m.label.into(),
+            name: m.label.clone(),
             x: x.clone(),
             mean: sr.iter().map(|s| s.mean).collect(),
             lo: sr.iter().map(|s| (s.mean - s.ci95).max(0.0)).collect(),
@@ -215,10 +218,10 @@ pub(crate) fn write_outputs(
         let accuracy = (m.combine.is_empty() && accuracy.iter().any(|a| a.any()))
             .then(|| crate::accuracy::method_json(&accuracy, live::BLOCK, o.missions as usize / 3));
         if let Some(a) = &accuracy {
-            accuracy_rows.push((m.label, a.clone()));
+            accuracy_rows.push((m.label.as_str(), a.clone()));
         }
         by_method.insert(
-            m.name.into(),
+            m.name.clone(),
             json!({
                 "label": m.label,
                 "block_end": x,
@@ -245,7 +248,7 @@ pub(crate) fn write_outputs(
                 "prediction_accuracy": accuracy,
             }),
         );
-        per_method.insert(m.name, per_seed.clone());
+        per_method.insert(m.name.as_str(), per_seed.clone());
         rows.push((
             m,
             final_sr,
@@ -414,7 +417,7 @@ pub(crate) fn write_outputs(
         series,
         log_x: false,
     };
-    if let Err(err) = write_chart(&o.out, e.name, &chart) {
+    if let Err(err) = write_chart(&o.out, &e.name, &chart) {
         eprintln!("warning: plot not written: {err}");
     }
     if let Some(c) = crate::accuracy::chart(

@@ -66,12 +66,12 @@ fn results_table(name: &str, s: &Value) -> Block {
         );
     }
     // in the experiment's own order (the paper's), not the summary's alphabetical one
-    let order: Vec<&str> = crate::experiment::by_name(name)
-        .map(|e| e.methods.iter().map(|m| m.name).collect())
+    let order: Vec<String> = crate::experiment::by_name(name)
+        .map(|e| e.methods.into_iter().map(|m| m.name).collect())
         .unwrap_or_default();
     let mut methods: Vec<(&String, &Value)> =
         s["methods"].as_object().into_iter().flatten().collect();
-    methods.sort_by_key(|(k, _)| order.iter().position(|o| o == k).unwrap_or(usize::MAX));
+    methods.sort_by_key(|(k, _)| order.iter().position(|o| o == *k).unwrap_or(usize::MAX));
     let rows = methods
         .into_iter()
         .map(|(k, v)| {
