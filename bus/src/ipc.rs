@@ -586,10 +586,16 @@ impl Transport for IpcTransport {
         self.flush(&mut out)?;
         let mut last_frame = Instant::now();
         let mut last_status: Option<Instant> = None;
+        // the subscriptions whose listener fired in this wake, in subscription order
+        let mut fired: Vec<usize> = Vec::with_capacity(subs.len());
         while !node.done() {
+            fired.clear();
             let r = ws
                 .wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
+                    |id| {
+                        fired.extend((0..guards.len()).filter(|&k| id.has_event_from(&guards[k])));
+                        CallbackProgression::Continue
+                    },
                     self.timing.tick,
                 )
                 .map_err(|e| ipc_err("wait", e))?;
@@ -601,10 +607,18 @@ impl Transport for IpcTransport {
             if r == WaitSetRunResult::TerminationRequest {
                 return Ok(RunEnd::Interrupted);
             }
-            for s in &subs {
-                let _ = s.listener.try_wait(|_| {});
+            // drain only what fired; a wake of the tick alone drains every service, so that
+            // a sample that came without a notification (a service's history on connecting)
+            // waits at most a tick
+            fired.sort_unstable();
+            fired.dedup();
+            if fired.is_empty() {
+                fired.extend(0..subs.len());
             }
-            for s in &subs {
+            for &k in &fired {
+                let _ = subs[k].listener.try_wait(|_| {});
+            }
+            for s in fired.iter().map(|&k| &subs[k]) {
                 loop {
                     let sample = match s.sub.receive() {
                         Ok(Some(x)) => x,

@@ -9,6 +9,7 @@ pub mod awake;
 pub mod codec;
 pub mod files;
 pub mod ipc;
+pub mod ipc_bare;
 pub mod memory;
 pub mod messages;
 pub mod process;

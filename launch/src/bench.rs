@@ -231,6 +231,12 @@ fn print_human(r: &Value) {
         return crate::bench_world::print(r);
     }
     if r["benchmark"] == "ipc" {
+        let b = &r["bare_iceoryx2_us"];
+        println!(
+            "bare iceoryx2 round trip (1 echo process): p50 {:.1} µs, p99 {:.1} µs",
+            b["p50"].as_f64().unwrap_or(f64::NAN),
+            b["p99"].as_f64().unwrap_or(f64::NAN)
+        );
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
         for p in r["points"].as_array().into_iter().flatten() {
             let f = |a: &str, b: &str| p[a][b].as_f64().unwrap_or(f64::NAN);

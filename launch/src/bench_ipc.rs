@@ -224,6 +224,30 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     Ok(percentiles(&leader.lat[skip..]))
 }
 
+/// The minimal iceoryx2 round trip ([`memas_bus::ipc_bare`]) between this process and one
+/// echo process: percentiles as [`ping_pong`]'s.
+fn bare(rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5], Failure> {
+    let run_id = new_run_id();
+    let (cfg, iox) = write_run_config(&tmp.join("bare"), &run_id)?;
+    let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
+    let mut kid = Command::new(&me)
+        .args(["bench-echo", "--bare", "--run-id", &run_id, "--iox-config"])
+        .arg(&iox)
+        .args(["--agents", "1", "--index", "0"])
+        .stdout(Stdio::null())
+        .spawn()
+        .map_err(|e| Failure::Io(format!("spawn bare echo: {e}")))?;
+    let r = memas_bus::ipc_bare::leader(&cfg, &run_id, rounds);
+    if r.is_err() {
+        let _ = kid.kill();
+    }
+    let _ = kid.wait();
+    remove_stale(&memas_bus::ipc::prefix_of(&run_id));
+    let lat = r.map_err(|e| Failure::Io(e.to_string()))?;
+    let skip = (lat.len() / 20).min(100);
+    Ok(percentiles(&lat[skip..]))
+}
+
 /// Run the benchmark; `scale` shortens it (tests).
 pub fn ipc(scale: f64) -> Result<Value, Failure> {
     let tmp = std::env::temp_dir().join(format!("memas-bench-ipc-{}", std::process::id()));
@@ -232,6 +256,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
     let missions = ((400.0 * scale) as u64).max(10);
     let mut points = Vec::new();
     let _ = bin_dir()?;
+    let floor = bare(rounds, &tmp)?;
     for &n in &[1usize, 2, 4, 8] {
         let raw = ping_pong(n, rounds, &tmp)?;
         let sc = resolve(
@@ -261,6 +286,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
             "raw_pingpong_us": {"p50": raw[0], "p90": raw[1], "p99": raw[2], "max": raw[3], "rounds": raw[4]},
             "system_step_us": {"p50": step[0], "p90": step[1], "p99": step[2], "max": step[3], "steps": step[4]},
             "in_process_step_us": {"p50": step_in[0], "p99": step_in[2]},
+            "raw_p50_vs_bare_iceoryx2": raw[0] / floor[0],
             "step_p50_vs_raw": step[0] / raw[0],
             "step_p99_vs_raw": step[2] / raw[2],
             "wall_multi_process_s": multi_s,
@@ -275,6 +301,8 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         "machine": crate::bench::machine(),
         "step": "one world step of N navigators (no predators, no demonstrations): observations out, every action in, moves applied",
         "raw": "ping to N echo processes over the same iceoryx2 services and events, every pong back; no decoding beyond the header, no learning",
+        "bare_iceoryx2_us": {"p50": floor[0], "p90": floor[1], "p99": floor[2], "max": floor[3], "rounds": floor[4]},
+        "bare": "the minimal iceoryx2 round trip between this process and one echo process: a u64 sample published and notified, the peer blocked on its listener (Listener::timed_wait), receive, answer the same way; no WaitSet, no tick, no tags (bus/src/ipc_bare.rs)",
         "points": points,
     }))
 }

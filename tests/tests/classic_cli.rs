@@ -178,3 +178,17 @@ fn bench_world_sets_the_rules_beside_the_system_step() {
         assert!(p["system_steps"].as_u64().unwrap() > 0, "{p}");
     }
 }
+
+#[test]
+fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
+    let out = memas_ok(&["bench", "ipc", "--json", "--time-scale", "0.02"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let bare = v["bare_iceoryx2_us"]["p50"].as_f64().unwrap();
+    assert!(bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0, "{v}");
+    let pts = v["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 4);
+    for p in pts {
+        assert!(p["raw_p50_vs_bare_iceoryx2"].as_f64().unwrap() > 0.0, "{p}");
+        assert_eq!(p["same_digest"], true, "{p}");
+    }
+}

@@ -120,6 +120,9 @@ pub(crate) struct EchoArgs {
     pub(crate) agents: usize,
     #[arg(long)]
     pub(crate) index: u32,
+    /// The minimal iceoryx2 echo (no transport of ours; `--run-id` names its services).
+    #[arg(long)]
+    pub(crate) bare: bool,
 }
 
 #[derive(clap::Args)]

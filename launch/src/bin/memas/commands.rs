@@ -17,6 +17,9 @@ pub(crate) fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     memas_bus::process::die_with_parent();
     let e = |e: memas_bus::BusError| Failure::Io(e.to_string());
     let cfg = memas_bus::ipc::load_run_config(&a.iox_config).map_err(e)?;
+    if a.bare {
+        return memas_bus::ipc_bare::echo(&cfg, &a.run_id).map_err(e);
+    }
     let run = memas_bus::process::parse_run_id(&a.run_id).map_err(e)?;
     let key = memas_bus::auth::RunKey::read_from(std::io::stdin().lock()).map_err(Failure::Io)?;
     let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);

@@ -1,0 +1,151 @@
+//! The floor the transport is measured against (`memas bench ipc`, issue 17): a minimal
+//! iceoryx2 round trip between two processes with nothing of ours around it — an 8-byte
+//! sample published and notified, the peer blocked on its listener, receive, answer the same
+//! way. No WaitSet, no tick, no tags, no drains of services that did not fire.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::ipc::Config;
+use crate::transport::BusError;
+
+fn err(what: &str, e: impl std::fmt::Debug) -> BusError {
+    BusError::Ipc(format!("bare {what}: {e:?}"))
+}
+
+/// One side's ends: it publishes on `send`, hears on `recv`.
+struct Ends {
+    _node: iceoryx2::node::Node<ipc::Service>,
+    publisher: Publisher<ipc::Service, u64, ()>,
+    notifier: Notifier<ipc::Service>,
+    subscriber: Subscriber<ipc::Service, u64, ()>,
+    listener: Listener<ipc::Service>,
+}
+
+fn ends(cfg: &Config, tag: &str, send: &str, recv: &str) -> Result<Ends, BusError> {
+    let node = NodeBuilder::new()
+        .config(cfg)
+        .create::<ipc::Service>()
+        .map_err(|e| err("node", e))?;
+    let name = |s: &str| -> Result<ServiceName, BusError> {
+        ServiceName::new(&format!("bench/bare/{tag}/{s}")).map_err(|e| err("name", e))
+    };
+    let ps = |s: &str| {
+        node.service_builder(&name(s)?)
+            .publish_subscribe::<u64>()
+            .open_or_create()
+            .map_err(|e| err("service", e))
+    };
+    let ev = |s: &str| {
+        node.service_builder(&name(s)?)
+            .event()
+            .open_or_create()
+            .map_err(|e| err("event", e))
+    };
+    let (out, out_ev, inp, inp_ev) = (ps(send)?, ev(send)?, ps(recv)?, ev(recv)?);
+    Ok(Ends {
+        publisher: out
+            .publisher_builder()
+            .create()
+            .map_err(|e| err("publisher", e))?,
+        notifier: out_ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("notifier", e))?,
+        subscriber: inp
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err("subscriber", e))?,
+        listener: inp_ev
+            .listener_builder()
+            .create()
+            .map_err(|e| err("listener", e))?,
+        _node: node,
+    })
+}
+
+impl Ends {
+    /// Publish `v` and notify; the number of subscribers reached.
+    fn send(&self, v: u64) -> Result<usize, BusError> {
+        let n = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err("loan", e))?
+            .write_payload(v)
+            .send()
+            .map_err(|e| err("send", e))?;
+        self.notifier.notify().map_err(|e| err("notify", e))?;
+        Ok(n)
+    }
+
+    /// Block on the listener (at most `timeout`), then take what arrived.
+    fn wait(&self, timeout: Duration) -> Result<Vec<u64>, BusError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| err("wait", e))?;
+        let mut got = Vec::new();
+        while let Some(s) = self.subscriber.receive().map_err(|e| err("receive", e))? {
+            got.push(*s.payload());
+        }
+        Ok(got)
+    }
+}
+
+/// The value that tells the echo to stop.
+const STOP: u64 = u64::MAX;
+
+/// The leader: `rounds` round trips to one [`echo`] of the same `tag`; each one's time in µs.
+pub fn leader(cfg: &Config, tag: &str, rounds: usize) -> Result<Vec<f32>, BusError> {
+    let e = ends(cfg, tag, "ping", "pong")?;
+    // wait for the echo: its subscriber and its first answer
+    let t0 = Instant::now();
+    loop {
+        if e.send(0)? > 0 && !e.wait(Duration::from_millis(100))?.is_empty() {
+            break;
+        }
+        if t0.elapsed() > Duration::from_secs(30) {
+            return Err(BusError::Ipc("bare echo: no answer in 30 s".into()));
+        }
+    }
+    let mut lat = Vec::with_capacity(rounds);
+    for r in 1..=rounds as u64 {
+        let t = Instant::now();
+        e.send(r)?;
+        loop {
+            let got = e.wait(Duration::from_secs(5))?;
+            if got.contains(&r) {
+                break;
+            }
+            if t.elapsed() > Duration::from_secs(5) {
+                return Err(BusError::Ipc(format!("bare echo: round {r} unanswered")));
+            }
+        }
+        lat.push(t.elapsed().as_secs_f32() * 1e6);
+    }
+    e.send(STOP)?;
+    Ok(lat)
+}
+
+/// The echo: answer every ping with the same value until told to stop (or a minute of
+/// silence).
+pub fn echo(cfg: &Config, tag: &str) -> Result<(), BusError> {
+    let e = ends(cfg, tag, "pong", "ping")?;
+    let mut quiet = Instant::now();
+    loop {
+        for v in e.wait(Duration::from_secs(1))? {
+            if v == STOP {
+                return Ok(());
+            }
+            e.send(v)?;
+            quiet = Instant::now();
+        }
+        if quiet.elapsed() > Duration::from_secs(60) {
+            return Err(BusError::Ipc("bare echo: no ping for a minute".into()));
+        }
+    }
+}
