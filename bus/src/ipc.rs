@@ -590,15 +590,29 @@ impl Transport for IpcTransport {
         let mut fired: Vec<usize> = Vec::with_capacity(subs.len());
         while !node.done() {
             fired.clear();
-            let r = ws
-                .wait_and_process_once_with_timeout(
+            // a frame that comes within the spin is taken without blocking (its notification
+            // is drained below, or wakes the next wait for nothing)
+            if !self.timing.spin.is_zero() {
+                let until = Instant::now() + self.timing.spin;
+                while fired.is_empty() && Instant::now() < until {
+                    fired.extend(
+                        (0..subs.len()).filter(|&k| subs[k].sub.has_samples().unwrap_or(false)),
+                    );
+                    std::hint::spin_loop();
+                }
+            }
+            let r = if !fired.is_empty() {
+                WaitSetRunResult::AllEventsHandled
+            } else {
+                ws.wait_and_process_once_with_timeout(
                     |id| {
                         fired.extend((0..guards.len()).filter(|&k| id.has_event_from(&guards[k])));
                         CallbackProgression::Continue
                     },
                     self.timing.tick,
                 )
-                .map_err(|e| ipc_err("wait", e))?;
+                .map_err(|e| ipc_err("wait", e))?
+            };
             crate::awake::woke(self.timing.tick);
             // `Interrupt` is any EINTR, not only SIGINT: a continue after Ctrl-Z or
             // SIGSTOP gives one too, and that must not end the run. A SIGINT or SIGTERM is

@@ -85,6 +85,8 @@ pub struct LoopTiming {
     /// Longest block before `on_idle` is called.
     pub tick: Duration,
     pub status_every: Duration,
+    /// Spin this long watching the subscriptions before blocking (0: block at once).
+    pub spin: Duration,
 }
 
 impl Default for LoopTiming {
@@ -92,6 +94,7 @@ impl Default for LoopTiming {
         LoopTiming {
             tick: Duration::from_millis(50),
             status_every: Duration::from_millis(250),
+            spin: Duration::ZERO,
         }
     }
 }

@@ -184,7 +184,10 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
     let out = memas_ok(&["bench", "ipc", "--json", "--time-scale", "0.02"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let bare = v["bare_iceoryx2_us"]["p50"].as_f64().unwrap();
-    assert!(bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0, "{v}");
+    assert!(
+        bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0,
+        "{v}"
+    );
     let pts = v["points"].as_array().unwrap();
     assert_eq!(pts.len(), 4);
     for p in pts {

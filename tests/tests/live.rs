@@ -64,6 +64,27 @@ fn launch_and_run_give_the_same_digest_over_2000_steps() {
 }
 
 #[test]
+fn a_launch_that_spins_before_blocking_gives_the_same_digest() {
+    // every process spins 200 µs watching its services before it blocks (runtime.spin_us)
+    let (l, r) = run_pair(
+        "spin",
+        &[
+            "--missions",
+            "60",
+            "--seed",
+            "3",
+            "--set",
+            "runtime.spin_us=200",
+        ],
+    );
+    assert!(l["steps"].as_u64().unwrap() > 200);
+    assert_eq!(l["digest"], r["digest"]);
+    let bad = memas(&["run", "--missions", "1", "--set", "runtime.spin_us=20000"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("runtime.spin_us"));
+}
+
+#[test]
 fn two_launches_at_once_keep_to_themselves() {
     let a = scratch("twin-a");
     let b = scratch("twin-b");

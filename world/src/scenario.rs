@@ -50,6 +50,10 @@ pub struct RuntimeSpec {
     /// Each process publishes its status (for `memas ps` / `memas top`) about every this many
     /// milliseconds.
     pub status_ms: u64,
+    /// Before blocking for the next frame, a process's loop spins this many microseconds
+    /// watching its services (0: block at once). Trades CPU for wake-up latency; it pays
+    /// only with a core to spare per process (docs/results/ipc.md).
+    pub spin_us: u64,
 }
 
 impl Default for RuntimeSpec {
@@ -60,6 +64,7 @@ impl Default for RuntimeSpec {
             measure_steps: false,
             checkpoint_every: 100,
             status_ms: 250,
+            spin_us: 0,
         }
     }
 }
@@ -76,6 +81,12 @@ impl RuntimeSpec {
                 "must be between 10 and 60000",
             ));
         }
+        if self.spin_us > 10_000 {
+            return Err(ConfigError::new(
+                "runtime.spin_us",
+                "must be at most 10000 (10 ms)",
+            ));
+        }
         Ok(())
     }
 
@@ -83,6 +94,7 @@ impl RuntimeSpec {
     pub fn loop_timing(&self) -> memas_bus::LoopTiming {
         memas_bus::LoopTiming {
             status_every: std::time::Duration::from_millis(self.status_ms),
+            spin: std::time::Duration::from_micros(self.spin_us),
             ..Default::default()
         }
     }
