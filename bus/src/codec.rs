@@ -256,6 +256,28 @@ pub fn unseal<T: DeserializeOwned>(
     Ok(body)
 }
 
+/// Open a file of sealed records written one after another (a log that grows by one sealed
+/// record at a time): every record, in order, or the first one's [`FileError`]; total.
+pub fn unseal_each<T: DeserializeOwned>(
+    tag: [u8; 4],
+    version: u16,
+    mut bytes: &[u8],
+) -> Result<Vec<T>, FileError> {
+    let mut out = Vec::new();
+    while !bytes.is_empty() {
+        // a record's length from its header; unseal says what is wrong with a short one
+        let len = bytes
+            .get(10..18)
+            .map_or(0, |b| u64::from_le_bytes(b.try_into().expect("8 bytes")));
+        let end = (FILE_HEADER_LEN as u64)
+            .saturating_add(len)
+            .min(bytes.len() as u64) as usize;
+        out.push(unseal(tag, version, &bytes[..end])?);
+        bytes = &bytes[end..];
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,6 +286,22 @@ mod tests {
     struct Probe {
         a: u8,
         v: Vec<f64>,
+    }
+
+    #[test]
+    fn records_sealed_one_after_another_open_in_order_and_a_cut_one_is_refused() {
+        let a = Probe { a: 1, v: vec![0.5] };
+        let b = Probe { a: 2, v: vec![] };
+        let mut log = seal(*b"TEST", 1, &a).unwrap();
+        log.extend(seal(*b"TEST", 1, &b).unwrap());
+        assert_eq!(unseal_each::<Probe>(*b"TEST", 1, &log).unwrap(), vec![a, b]);
+        assert_eq!(unseal_each::<Probe>(*b"TEST", 1, &[]).unwrap(), vec![]);
+        for cut in [1, 5, FILE_HEADER_LEN + 3] {
+            let e = unseal_each::<Probe>(*b"TEST", 1, &log[..log.len() - cut]).unwrap_err();
+            assert!(matches!(e, FileError::Truncated { .. }), "{cut}: {e}");
+        }
+        let e = unseal_each::<Probe>(*b"TEST", 2, &log).unwrap_err();
+        assert!(matches!(e, FileError::Version { .. }), "{e}");
     }
 
     #[test]

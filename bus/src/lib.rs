@@ -18,7 +18,9 @@ pub mod seed;
 pub mod topic;
 pub mod transport;
 
-pub use codec::{decode, decode_header, encode, seal, unseal, CodecError, FileError, Header};
+pub use codec::{
+    decode, decode_header, encode, seal, unseal, unseal_each, CodecError, FileError, Header,
+};
 pub use messages::Kind;
 pub use topic::Topic;
 pub use transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};

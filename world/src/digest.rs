@@ -39,11 +39,6 @@ impl RunDigest {
         self.log.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
-    /// SHA-256 of every byte absorbed so far: what a checkpoint's digest log must hash to.
-    pub fn prefix_hash(&self) -> [u8; 32] {
-        self.h.clone().finalize().into()
-    }
-
     /// The digest after absorbing `log` over `steps` steps (a checkpoint's), keeping what it
     /// absorbs from here on.
     pub fn from_log(log: &[u8], steps: u64) -> Self {

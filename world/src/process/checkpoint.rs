@@ -1,5 +1,7 @@
-//! The world's checkpoints: its whole state at the start of a mission, sealed, and the run's
-//! digest log beside them, appended at each checkpoint (issue 17: I/O linear in the run).
+//! The world's checkpoints: its whole state at the start of a mission, sealed, and beside them
+//! the two logs of the run that each checkpoint extends by what happened since the last (the
+//! digest's bytes, the missions' results), so that checkpointing costs I/O linear in the
+//! run's length (issue 17).
 
 use std::collections::BTreeMap;
 
@@ -13,10 +15,15 @@ use crate::rng::StreamRng;
 /// Sealed-file tag of a world checkpoint.
 pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
 /// Its format version.
-pub const WORLD_CKPT_VERSION: u16 = 4;
+pub const WORLD_CKPT_VERSION: u16 = 5;
 
-/// The run's digest log in the checkpoint folder (the world's; `WorldCheckpoint::digest_len`).
+/// The run's digest log in the checkpoint folder: the bytes the run digest absorbed.
 pub const DIGEST_LOG: &str = "world-digest.log";
+/// The run's results log in the checkpoint folder: per mission, each navigator's result and
+/// its checked and hit predictions, one sealed record of the missions of each checkpoint.
+pub const RESULTS_LOG: &str = "world-results.log";
+const RESULTS_TAG: [u8; 4] = *b"WRES";
+const RESULTS_VERSION: u16 = 1;
 
 /// The world's whole state at the start of a mission (before the mission is drawn): what it
 /// needs to go on from there as if it had never stopped (issue 7).
@@ -26,14 +33,10 @@ pub struct WorldCheckpoint {
     rng: StreamRng,
     last_reports: Vec<Option<messages::Report>>,
     rounds_since: Vec<Vec<messages::Round>>,
-    /// How much of the run's digest log (`world-digest.log` beside the checkpoints, appended
-    /// at each checkpoint, so that checkpoints cost the missions since the last, not the whole
-    /// run) this checkpoint covers, and its SHA-256.
-    digest_len: u64,
-    digest_hash: [u8; 32],
+    /// The parts of the run's digest log and results log this checkpoint covers.
+    digest_log: LogMark,
     digest_steps: u64,
-    results: Vec<Vec<NavigatorResult>>,
-    moves: Vec<Vec<(u64, u64)>>,
+    results_log: LogMark,
     rejected: BTreeMap<String, u64>,
     refused: u64,
     agent_steps: u64,
@@ -71,11 +74,32 @@ impl WorldNode {
         self.rng = c.rng;
         self.last_reports = c.last_reports;
         self.rounds_since = c.rounds_since;
-        self.digest_len = c.digest_len;
-        let log = self.digest_log_prefix(c.digest_len, &c.digest_hash)?;
-        self.digest = RunDigest::from_log(&log, c.digest_steps);
-        self.results = c.results;
-        self.moves = c.moves;
+        let dir = self
+            .checkpoints
+            .as_ref()
+            .ok_or("no checkpoint folder")?
+            .dir
+            .clone();
+        let (log, bytes) = AppendLog::restore(DIGEST_LOG, &dir, c.digest_log)?;
+        self.digest = RunDigest::from_log(&bytes, c.digest_steps);
+        self.logs.digest = log;
+        let (log, bytes) = AppendLog::restore(RESULTS_LOG, &dir, c.results_log)?;
+        let missions: Vec<Vec<MissionRecord>> =
+            memas_bus::unseal_each(RESULTS_TAG, RESULTS_VERSION, &bytes)
+                .map_err(|e| format!("{}: {e}", dir.join(RESULTS_LOG).display()))?;
+        (self.results, self.moves) = missions.into_iter().flatten().unzip();
+        if self.results.len() as u64 != c.mission_index {
+            return Err(format!(
+                "{}: {} missions, the checkpoint is at mission {}: not this run's results log",
+                dir.join(RESULTS_LOG).display(),
+                self.results.len(),
+                c.mission_index
+            ));
+        }
+        self.logs.results = AppendLog {
+            missions: self.results.len(),
+            ..log
+        };
         self.admission.rejected = c.rejected.into();
         self.refused = c.refused;
         self.agent_steps = c.agent_steps;
@@ -94,8 +118,19 @@ impl WorldNode {
         else {
             return;
         };
-        // the digest log first, synced: a checkpoint never covers bytes not on disk
-        if let Err(e) = self.append_digest_log(&plan.dir) {
+        // the logs first, synced: a checkpoint never covers bytes not on disk
+        let logged = self.logs.results.missions;
+        let new: Vec<MissionRecord> = (self.results[logged..].iter().cloned())
+            .zip(self.moves[logged..].iter().cloned())
+            .collect();
+        let appended = memas_bus::seal(RESULTS_TAG, RESULTS_VERSION, &new)
+            .map_err(|e| e.to_string())
+            .and_then(|b| self.logs.results.append(&plan.dir, &b, new.len()))
+            .and_then(|()| {
+                let bytes = self.digest.take_log();
+                self.logs.digest.append(&plan.dir, &bytes, 0)
+            });
+        if let Err(e) = appended {
             self.fatal = Some(e);
             return;
         }
@@ -104,11 +139,9 @@ impl WorldNode {
             rng: self.rng.clone(),
             last_reports: self.last_reports.clone(),
             rounds_since: self.rounds_since.clone(),
-            digest_len: self.digest_len,
-            digest_hash: self.digest.prefix_hash(),
+            digest_log: self.logs.digest.mark,
             digest_steps: self.digest.steps(),
-            results: self.results.clone(),
-            moves: self.moves.clone(),
+            results_log: self.logs.results.mark,
             rejected: self.admission.rejected.as_map().clone(),
             refused: self.refused,
             agent_steps: self.agent_steps,
@@ -118,56 +151,134 @@ impl WorldNode {
             self.fatal = Some(e);
         }
     }
+}
 
-    /// Append the digest's bytes since the last checkpoint to the run's digest log (the
-    /// first checkpoint of a run not restored starts the file afresh), and sync it.
-    fn append_digest_log(&mut self, dir: &std::path::Path) -> Result<(), String> {
+/// One mission in the results log: each navigator's result, and its (checked, hit) predictions.
+type MissionRecord = (Vec<NavigatorResult>, Vec<(u64, u64)>);
+
+/// Which part of a log a checkpoint covers: its first `len` bytes, whose SHA-256 is `hash`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct LogMark {
+    len: u64,
+    hash: [u8; 32],
+}
+
+/// A file in the checkpoint folder that each checkpoint extends by what happened since the
+/// last one, synced before the checkpoint that covers it; the first append of a run not
+/// restored starts it afresh.
+#[derive(Clone)]
+pub(super) struct AppendLog {
+    name: &'static str,
+    mark: LogMark,
+    hasher: sha2::Sha256,
+    /// Missions in the file (the results log's; the digest log counts none).
+    missions: usize,
+}
+
+/// The world's two logs.
+#[derive(Clone)]
+pub(super) struct Logs {
+    digest: AppendLog,
+    results: AppendLog,
+}
+
+impl Default for Logs {
+    fn default() -> Logs {
+        Logs {
+            digest: AppendLog::new(DIGEST_LOG),
+            results: AppendLog::new(RESULTS_LOG),
+        }
+    }
+}
+
+impl AppendLog {
+    fn new(name: &'static str) -> AppendLog {
+        use sha2::Digest;
+        let hasher = sha2::Sha256::new();
+        AppendLog {
+            name,
+            mark: LogMark {
+                len: 0,
+                hash: hasher.clone().finalize().into(),
+            },
+            hasher,
+            missions: 0,
+        }
+    }
+
+    /// Append `bytes` (holding `missions` missions) to the file in `dir`, and sync it.
+    fn append(
+        &mut self,
+        dir: &std::path::Path,
+        bytes: &[u8],
+        missions: usize,
+    ) -> Result<(), String> {
+        use sha2::Digest;
         use std::io::Write;
-        let path = dir.join(DIGEST_LOG);
+        let path = dir.join(self.name);
         let io = |e: std::io::Error| format!("{}: {e}", path.display());
         std::fs::create_dir_all(dir).map_err(io)?;
-        let new = self.digest.take_log();
+        let fresh = self.mark.len == 0;
         let mut f = std::fs::OpenOptions::new()
             .create(true)
-            .append(self.digest_len > 0)
+            .append(!fresh)
             .write(true)
-            .truncate(self.digest_len == 0)
+            .truncate(fresh)
             .open(&path)
             .map_err(io)?;
-        f.write_all(&new).map_err(io)?;
+        f.write_all(bytes).map_err(io)?;
         f.sync_data().map_err(io)?;
-        self.digest_len += new.len() as u64;
+        self.hasher.update(bytes);
+        self.mark = LogMark {
+            len: self.mark.len + bytes.len() as u64,
+            hash: self.hasher.clone().finalize().into(),
+        };
+        self.missions += missions;
         Ok(())
     }
 
-    /// The first `len` bytes of the run's digest log, which must hash to `hash`; the file is
-    /// cut to them, so that the run appends where the checkpoint left it (a later checkpoint's
-    /// bytes, of a run that crashed after it, go).
-    fn digest_log_prefix(&self, len: u64, hash: &[u8; 32]) -> Result<Vec<u8>, String> {
+    /// The log `name` in `dir` as a checkpoint left it: its first `mark.len` bytes, which must
+    /// hash to `mark.hash`; the file is cut to them, so that the run appends where the
+    /// checkpoint left it (a later checkpoint's bytes, of a run that crashed after it, go).
+    fn restore(
+        name: &'static str,
+        dir: &std::path::Path,
+        mark: LogMark,
+    ) -> Result<(AppendLog, Vec<u8>), String> {
         use sha2::Digest;
-        let dir = &self.checkpoints.as_ref().ok_or("no checkpoint folder")?.dir;
-        let path = dir.join(DIGEST_LOG);
+        let path = dir.join(name);
         let io = |e: std::io::Error| format!("{}: {e}", path.display());
         let mut log = std::fs::read(&path).map_err(io)?;
-        if (log.len() as u64) < len {
+        if (log.len() as u64) < mark.len {
             return Err(format!(
-                "{}: {} bytes, the checkpoint needs {len}: not this run's digest log",
+                "{}: {} bytes, the checkpoint needs {}: not this run's log",
                 path.display(),
-                log.len()
+                log.len(),
+                mark.len
             ));
         }
-        log.truncate(len as usize);
-        if <[u8; 32]>::from(sha2::Sha256::digest(&log)) != *hash {
+        log.truncate(mark.len as usize);
+        let hasher = sha2::Sha256::new_with_prefix(&log);
+        if <[u8; 32]>::from(hasher.clone().finalize()) != mark.hash {
             return Err(format!(
-                "{}: its first {len} bytes are not the checkpoint's: not this run's digest log",
-                path.display()
+                "{}: its first {} bytes are not the checkpoint's: not this run's log",
+                path.display(),
+                mark.len
             ));
         }
         std::fs::OpenOptions::new()
             .write(true)
             .open(&path)
-            .and_then(|f| f.set_len(len))
+            .and_then(|f| f.set_len(mark.len))
             .map_err(io)?;
-        Ok(log)
+        Ok((
+            AppendLog {
+                name,
+                mark,
+                hasher,
+                missions: 0,
+            },
+            log,
+        ))
     }
 }

@@ -30,7 +30,9 @@ mod checkpoint;
 mod convert;
 mod main;
 
-pub use checkpoint::{WorldCheckpoint, DIGEST_LOG, WORLD_CKPT_TAG, WORLD_CKPT_VERSION};
+pub use checkpoint::{
+    WorldCheckpoint, DIGEST_LOG, RESULTS_LOG, WORLD_CKPT_TAG, WORLD_CKPT_VERSION,
+};
 #[cfg(test)]
 mod tests;
 
@@ -116,8 +118,8 @@ pub struct WorldNode {
     /// Per navigator, the rounds of navigator observations since its last observation (PTL).
     rounds_since: Vec<Vec<messages::Round>>,
     digest: RunDigest,
-    /// Bytes of the digest log written to the checkpoint folder so far.
-    digest_len: u64,
+    /// The digest and results logs beside the checkpoints, as far as they are written.
+    logs: checkpoint::Logs,
     results: Vec<Vec<NavigatorResult>>,
     moves: Vec<Vec<(u64, u64)>>,
     /// The one admission layer (memas_bus::admit): what the world takes and what it dropped.
@@ -169,7 +171,7 @@ impl WorldNode {
             rounds_since: vec![Vec::new(); sc.navigators],
             hello: vec![None; n],
             digest: RunDigest::new(),
-            digest_len: 0,
+            logs: checkpoint::Logs::default(),
             results: Vec::new(),
             moves: Vec::new(),
             admission: Admission::new(

@@ -1,6 +1,7 @@
 //! The world node's checkpoints, deadlines and drain.
 
 use super::*;
+use crate::snapshot::Outcome;
 
 fn world() -> WorldNode {
     let sc = WorldScenario {
@@ -79,12 +80,28 @@ fn after_the_shutdown_the_world_waits_for_every_bye() {
     assert!(w.done());
 }
 
+/// Mission `m`'s results and checked/hit predictions as the world would hold them (made up,
+/// different for each mission).
+fn end_mission(w: &mut WorldNode) {
+    let m = w.results.len();
+    let r = |i: usize| NavigatorResult {
+        outcome: Outcome::ALL[(m + i) % Outcome::ALL.len()],
+        steps: (m % 30) as u32,
+        start_distance: i as i32,
+    };
+    w.results.push(vec![r(0), r(1)]);
+    w.moves.push(vec![(m as u64, 1), (2, m as u64 / 2)]);
+    w.mission_index = w.results.len() as u64;
+}
+
 #[test]
 fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
     let dir = std::env::temp_dir().join(format!("memas-wckpt-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let mut w = world().with_checkpoints(dir.clone(), 100);
-    w.mission_index = 200;
+    for _ in 0..200 {
+        end_mission(&mut w);
+    }
     w.refused = 3;
     w.loop_clock.0 = Some(std::time::Instant::now() - Duration::from_secs(2));
     w.checkpoint();
@@ -97,6 +114,7 @@ fn a_world_checkpoint_restores_and_a_corrupt_one_is_refused() {
         (r.mission_index, r.refused, r.restored_at),
         (200, 3, Some(200))
     );
+    assert_eq!((&r.results, &r.moves), (&w.results, &w.moves));
     // the step loop's seconds go on from the checkpoint's, as agent_steps does
     assert!(r.loop_s() >= 2.0, "{}", r.loop_s());
     let mut bad = good.clone();
@@ -119,11 +137,11 @@ fn the_digest_log_is_appended_per_checkpoint_and_a_restore_goes_on_from_its_own_
     let log = dir.join(DIGEST_LOG);
     let mut never = world().with_checkpoints(dir.clone(), 100);
     let mut w = world().with_checkpoints(dir.clone(), 100);
-    for (m, bytes) in [(100, &b"first"[..]), (200, &b"second"[..])] {
+    for bytes in [&b"first"[..], &b"second"[..]] {
         for x in [&mut never, &mut w] {
             x.digest.absorb_bytes(b"t", bytes);
         }
-        w.mission_index = m;
+        (0..100).for_each(|_| end_mission(&mut w));
         w.checkpoint();
         assert!(w.fatal.is_none(), "{:?}", w.fatal);
     }
@@ -131,7 +149,7 @@ fn the_digest_log_is_appended_per_checkpoint_and_a_restore_goes_on_from_its_own_
     let first = whole.len();
     // a third checkpoint's bytes, of a run that then crashed and restarts from mission 200
     w.digest.absorb_bytes(b"t", b"third");
-    w.mission_index = 300;
+    (0..100).for_each(|_| end_mission(&mut w));
     w.checkpoint();
     assert!(std::fs::read(&log).unwrap().len() > first);
     let at200 = std::fs::read(memas_bus::files::checkpoint_path(&dir, "world", 200)).unwrap();
@@ -173,5 +191,66 @@ fn the_digest_log_is_appended_per_checkpoint_and_a_restore_goes_on_from_its_own_
         .err()
         .unwrap();
     assert!(e.contains(DIGEST_LOG), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_results_log_grows_by_each_checkpoints_missions_and_a_restore_takes_its_part() {
+    // the checkpoints hold no results (their size does not grow with the run: issue 17); the
+    // results log grows by the missions since the last checkpoint, and a restore reads the
+    // checkpoint's part of it, cut to it
+    let dir = std::env::temp_dir().join(format!("memas-wrlog-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let log = dir.join(RESULTS_LOG);
+    let ckpt = |m| memas_bus::files::checkpoint_path(&dir, "world", m);
+    let mut w = world().with_checkpoints(dir.clone(), 100);
+    let mut sizes = Vec::new();
+    for _ in 0..3 {
+        (0..100).for_each(|_| end_mission(&mut w));
+        w.checkpoint();
+        assert!(w.fatal.is_none(), "{:?}", w.fatal);
+        let ck = std::fs::metadata(ckpt(w.mission_index)).unwrap().len();
+        sizes.push((std::fs::metadata(&log).unwrap().len(), ck));
+    }
+    let (first, second, third) = (sizes[0].0, sizes[1].0 - sizes[0].0, sizes[2].0 - sizes[1].0);
+    assert!(first > 100 * 20, "{sizes:?}");
+    assert_eq!(
+        (first, second),
+        (second, third),
+        "a mission's record is the same size"
+    );
+    assert!(sizes.iter().all(|s| s.1 == sizes[0].1), "{sizes:?}");
+    let at200 = std::fs::read(ckpt(200)).unwrap();
+    let restore = || world().with_checkpoints(dir.clone(), 100).restore(&at200);
+    let mut r = restore().unwrap();
+    assert_eq!(r.results[..], w.results[..200]);
+    assert_eq!(r.moves[..], w.moves[..200]);
+    assert_eq!(
+        std::fs::metadata(&log).unwrap().len(),
+        sizes[1].0,
+        "cut to mission 200"
+    );
+    // it goes on appending where the checkpoint left it
+    (0..100).for_each(|_| end_mission(&mut r));
+    r.checkpoint();
+    assert!(r.fatal.is_none(), "{:?}", r.fatal);
+    assert_eq!(std::fs::metadata(&log).unwrap().len(), sizes[2].0);
+    let r = world()
+        .with_checkpoints(dir.clone(), 100)
+        .restore(&std::fs::read(ckpt(300)).unwrap())
+        .unwrap();
+    assert_eq!((&r.results, &r.moves), (&w.results, &w.moves));
+    // another run's log (or none) is refused, naming the file
+    let mut other = std::fs::read(&log).unwrap();
+    other[60] ^= 1;
+    std::fs::write(&log, &other).unwrap();
+    let e = restore().err().unwrap();
+    assert!(
+        e.contains(RESULTS_LOG) && e.contains("not this run's"),
+        "{e}"
+    );
+    std::fs::remove_file(&log).unwrap();
+    let e = restore().err().unwrap();
+    assert!(e.contains(RESULTS_LOG), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
