@@ -16,8 +16,8 @@ use memas_world::{Mission, NavigatorResult, Outcome, RewardMode, TaskConfig};
 use serde::Serialize;
 use serde_json::json;
 
-use crate::output::write_atomic;
-use crate::plot::{write_chart, Chart, Series};
+use crate::output::Outputs;
+use crate::plot::{Chart, Series};
 use crate::progress::Progress;
 use crate::stats::summarize;
 
@@ -284,7 +284,6 @@ pub fn write_outputs(
     rs: &[SeedResult],
     wall_s: f64,
 ) -> Result<serde_json::Value, String> {
-    let io = |e: std::io::Error| e.to_string();
     // the run digest: per-seed digests in (learner, seed) order
     let mut d = RunDigest::new();
     for r in rs {
@@ -359,9 +358,6 @@ pub fn write_outputs(
         "digest": digest,
         "wall_s": wall_s,
     });
-    let bytes = serde_json::to_vec_pretty(&summary).map_err(|e| e.to_string())?;
-    write_atomic(&dir.join("summary.json"), &bytes).map_err(io)?;
-
     let mut csv = String::from(
         "learner,seed,block_end,success,collision,captured,mine,timeout,norm_steps,codes\n",
     );
@@ -382,9 +378,7 @@ pub fn write_outputs(
             ));
         }
     }
-    write_atomic(&dir.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
-    write_atomic(&dir.join("report.md"), report(cfg, &summary).as_bytes()).map_err(io)?;
-
+    let md = report(cfg, &summary);
     let chart = Chart {
         title: format!(
             "Classic MNT {f}×{f}, {m} mines, {a} agent(s): success rate over {s} seeds",
@@ -399,10 +393,12 @@ pub fn write_outputs(
         series,
         log_x: false,
     };
-    if let Err(e) = write_chart(dir, "success", &chart) {
-        eprintln!("warning: plot not written: {e}");
-    }
-    Ok(summary)
+    Outputs::new(summary)
+        .file("blocks.csv", csv)
+        .file("report.md", md)
+        .chart("success", chart)
+        .write(dir)
+        .map_err(|e| e.to_string())
 }
 
 fn report(cfg: &ClassicConfig, summary: &serde_json::Value) -> String {

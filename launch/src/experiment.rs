@@ -328,10 +328,30 @@ pub(crate) fn run_one(
         (r, resume_from)
     };
     let wall = t0.elapsed().as_secs_f64();
-    let done = json!({"scenario": sc.to_toml(), "wall_s": wall, "transport": if in_process { "in-process" } else { "multi-process" }});
-    write_atomic(&dir.join("done.json"), done.to_string().as_bytes())
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    write_done(dir, sc, wall, in_process, None)?;
     Ok((r, wall, resumed_at))
+}
+
+/// A finished run's `done.json`: its scenario (what `finished` compares), its wall time and
+/// transport, and, for a run shared from another folder (the planner's), where it was made.
+pub(crate) fn write_done(
+    dir: &Path,
+    sc: &Scenario,
+    wall_s: f64,
+    in_process: bool,
+    same_run_as: Option<&Path>,
+) -> Result<(), Failure> {
+    let mut done = json!({
+        "scenario": sc.to_toml(),
+        "wall_s": wall_s,
+        "transport": if in_process { "in-process" } else { "multi-process" },
+    });
+    if let Some(from) = same_run_as {
+        done["same_run_as"] = json!(from.display().to_string());
+    }
+    let p = dir.join("done.json");
+    write_atomic(&p, done.to_string().as_bytes())
+        .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
 }
 
 /// The predator recipe of seed `seed` of an experiment.

@@ -7,8 +7,8 @@ use serde_json::{json, Value};
 
 use crate::experiment::{switch_mission, Experiment, Method, Options, RunDone};
 use crate::live::{self, blocks};
-use crate::output::write_atomic;
-use crate::plot::{write_chart, Chart, Series};
+use crate::output::Outputs;
+use crate::plot::{Chart, Series};
 use crate::predators::PredatorSet;
 use crate::stats::summarize;
 use crate::Failure;
@@ -53,7 +53,6 @@ pub(crate) fn write_outputs(
     sets: &[PredatorSet],
     wall_s: f64,
 ) -> Result<Value, Failure> {
-    let io = |err: std::io::Error| Failure::Io(err.to_string());
     let mut by_method = serde_json::Map::new();
     let mut digest = memas_world::digest::RunDigest::new();
     // the predators are part of the result: their training and recording runs enter the digest
@@ -305,12 +304,6 @@ pub(crate) fn write_outputs(
         "resumed_runs": rs.iter().filter(|r| r.resumed).count(),
         "predators": predator_rows,
     });
-    write_atomic(
-        &o.out.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
-    )
-    .map_err(io)?;
-    write_atomic(&o.out.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let mut md = format!(
         "# {}\n\n{} seeds × {} missions per method, {} transport; the runs took {:.0} s of wall time added up ({} resumed from an earlier invocation, this one took {:.0} s).\n\n| method | final success % (± 95 % CI) | mean over all missions % | collision % | captured % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|---|---|\n",
         e.title,
@@ -405,7 +398,9 @@ pub(crate) fn write_outputs(
         md.push_str(&crate::opponents::drift_section(d));
     }
     md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", live::BLOCK, e.name, e.name));
-    write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;
+    let mut outputs = Outputs::new(summary)
+        .file("blocks.csv", csv)
+        .file("report.md", md);
     let chart = Chart {
         title: format!("{} ({} seeds)", e.title, o.seeds),
         x_label: "missions".into(),
@@ -417,17 +412,12 @@ pub(crate) fn write_outputs(
         series,
         log_x: false,
     };
-    if let Err(err) = write_chart(&o.out, &e.name, &chart) {
-        eprintln!("warning: plot not written: {err}");
-    }
     if let Some(c) = crate::accuracy::chart(
         &format!("{}: prediction accuracy ({} seeds)", e.name, o.seeds),
         &accuracy_rows,
         live::BLOCK,
     ) {
-        if let Err(err) = write_chart(&o.out, &format!("{}-accuracy", e.name), &c) {
-            eprintln!("warning: plot not written: {err}");
-        }
+        outputs = outputs.chart(format!("{}-accuracy", e.name), c);
     }
     for p in &e.panels {
         let series: Vec<Series> = p
@@ -443,9 +433,7 @@ pub(crate) fn write_outputs(
             series,
             ..chart.clone()
         };
-        if let Err(err) = write_chart(&o.out, &format!("{}-{}", e.name, p.suffix), &c) {
-            eprintln!("warning: plot not written: {err}");
-        }
+        outputs = outputs.chart(format!("{}-{}", e.name, p.suffix), c);
     }
-    Ok(summary)
+    outputs.chart(e.name.clone(), chart).write(&o.out)
 }

@@ -18,7 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use memas_world::process::WorldResult;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::experiment::{
     check_reuse, finished, predator_folder, recipe, run_dir, run_one, scenario_for, Experiment,
@@ -122,13 +122,7 @@ fn share(
     std::fs::create_dir_all(dir).map_err(io)?;
     let bytes = serde_json::to_vec(r).map_err(|e| Failure::Io(e.to_string()))?;
     write_atomic(&dir.join("world-result.json"), &bytes).map_err(io)?;
-    let done = json!({
-        "scenario": sc.to_toml(),
-        "wall_s": wall_s,
-        "transport": if in_process { "in-process" } else { "multi-process" },
-        "same_run_as": from.display().to_string(),
-    });
-    write_atomic(&dir.join("done.json"), done.to_string().as_bytes()).map_err(io)
+    crate::experiment::write_done(dir, sc, wall_s, in_process, Some(from))
 }
 
 /// Run (or resume) every experiment of `jobs` on `workers` workers under one bar labelled

@@ -10,8 +10,8 @@ use std::process::{Command, Stdio};
 
 use serde_json::{json, Value};
 
-use crate::output::write_atomic;
-use crate::plot::{write_chart, Chart, Series};
+use crate::output::Outputs;
+use crate::plot::{Chart, Series};
 use crate::progress::Progress;
 use crate::Failure;
 
@@ -248,13 +248,11 @@ fn cell(v: &Value) -> String {
 }
 
 fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
-    let io = |e: std::io::Error| Failure::Io(e.to_string());
     let mut csv = CSV_COLUMNS.join(",") + "\n";
     for r in rows {
         let line: Vec<String> = CSV_COLUMNS.iter().map(|c| cell(&r[*c])).collect();
         csv.push_str(&(line.join(",") + "\n"));
     }
-    write_atomic(&o.out.join("scaling.csv"), csv.as_bytes()).map_err(io)?;
 
     let series = |key: &str, label: &str| -> Vec<Series> {
         transports(o)
@@ -308,12 +306,6 @@ fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
         series: latency,
         log_x: true,
     };
-    for (stem, c) in [("scaling", &chart), ("scaling-latency", &lat)] {
-        if let Err(e) = write_chart(&o.out, stem, c) {
-            eprintln!("warning: plot {stem} not written: {e}");
-        }
-    }
-
     let summary = json!({
         "experiment": "scaling",
         "seed": o.seed,
@@ -326,11 +318,6 @@ fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
             "open_files_limit": memas_bus::process::raise_open_files_limit(),
         },
     });
-    write_atomic(
-        &o.out.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
-    )
-    .map_err(io)?;
     let mut md = format!(
         "# Scaling ({} missions per run, seed {})\n\n\
          | agents | field | transport | steps | agent-steps/s | µs per agent-step | step p50 µs | step p99 µs | peak RSS world MiB | peak RSS agent MiB | Σ RSS MiB | Σ PSS MiB | start-up s | multi / in-process |\n\
@@ -363,8 +350,12 @@ fn write_outputs(o: &Options, rows: &[Value]) -> Result<Value, Failure> {
     md.push_str(
         "\n![agent-steps per second](scaling.svg)\n\n![step latency](scaling-latency.svg)\n",
     );
-    write_atomic(&o.out.join("report.md"), md.as_bytes()).map_err(io)?;
-    Ok(summary)
+    Outputs::new(summary)
+        .file("scaling.csv", csv)
+        .file("report.md", md)
+        .chart("scaling", chart)
+        .chart("scaling-latency", lat)
+        .write(&o.out)
 }
 
 #[cfg(test)]

@@ -7,8 +7,8 @@ use memas_world::process::{agent_label, WorldResult};
 use serde_json::json;
 
 use crate::blocks::{blocks, BLOCK};
-use crate::output::write_atomic;
-use crate::plot::{write_chart, Chart, Series};
+use crate::output::Outputs;
+use crate::plot::{Chart, Series};
 use crate::scenario::Scenario;
 use crate::Failure;
 
@@ -30,7 +30,6 @@ pub fn write_run_outputs(
     transport: &str,
     stopped_by: Option<&str>,
 ) -> Result<serde_json::Value, Failure> {
-    let io = |e: std::io::Error| Failure::Io(e.to_string());
     // a run stopped early reports the blocks it finished, not a part of one
     let done = match stopped_by {
         Some(_) => r.results.len() / BLOCK * BLOCK,
@@ -113,16 +112,10 @@ pub fn write_run_outputs(
         "refused_actions": r.refused_actions,
         "run_id": format!("{:012x}", r.run_id),
     });
-    write_atomic(
-        &dir.join("summary.json"),
-        &serde_json::to_vec_pretty(&summary).map_err(|e| Failure::Io(e.to_string()))?,
-    )
-    .map_err(io)?;
     let mut csv = String::from(crate::blocks::HEADER);
     for (end, v) in &bl {
         csv.push_str(&crate::blocks::line(r.seed, *end, v));
     }
-    write_atomic(&dir.join("blocks.csv"), csv.as_bytes()).map_err(io)?;
     let chart = Chart {
         title: format!(
             "{}: {} navigators vs {} predators, {}×{}, seed {}",
@@ -143,8 +136,8 @@ pub fn write_run_outputs(
         }],
         log_x: false,
     };
-    if let Err(e) = write_chart(dir, "success", &chart) {
-        eprintln!("warning: plot not written: {e}");
-    }
-    Ok(summary)
+    Outputs::new(summary)
+        .file("blocks.csv", csv)
+        .chart("success", chart)
+        .write(dir)
 }
