@@ -1,5 +1,6 @@
-//! The in-memory transport: every node of a run in one process, one thread each, frames
-//! passed through per-node queues. Delivery is reliable and in order per sender; the protocol
+//! The in-memory transport: every node of a run in one process, frames passed through
+//! per-node queues; the nodes driven in turns from one thread ([`run_in_turns`]) or each on a
+//! thread of its own ([`MemoryTransport::run`]). Delivery is reliable and in order per sender; the protocol
 //! makes results independent of interleaving, so this transport and iceoryx2 give the same
 //! digest.
 
@@ -128,5 +129,169 @@ impl Transport for MemoryTransport {
             self.flush(&mut out);
         }
         Ok(RunEnd::Done)
+    }
+}
+
+/// Drive every node of one run in the calling thread, in turns: each node handles every frame
+/// waiting in its inbox, in order, then the next node; a round that moves no frame gives every
+/// node its idle call, and one after which still nothing moves waits a little. The protocol
+/// makes results independent of the interleaving, so this gives the digest of one thread per
+/// node, without a thread switch per message. The first node that fails ends the run (with
+/// its index): nothing else can block, so nothing is left to shut down.
+pub fn run_in_turns(
+    nodes: &mut [(&mut MemoryTransport, &mut dyn Node)],
+) -> Result<RunEnd, (usize, BusError)> {
+    crate::awake::began();
+    let Some(hub) = nodes.first().map(|(t, _)| t.hub.clone()) else {
+        return Ok(RunEnd::Done);
+    };
+    let tick = nodes[0].0.timing.tick;
+    let mut out = Outbox::default();
+    for (t, n) in nodes.iter_mut() {
+        n.start(&mut out);
+        t.flush(&mut out);
+    }
+    let mut last_frame = vec![Instant::now(); nodes.len()];
+    let mut batch = VecDeque::new();
+    loop {
+        if nodes.iter().all(|(_, n)| n.done()) {
+            return Ok(RunEnd::Done);
+        }
+        crate::awake::woke(tick);
+        if hub.stopped() {
+            return Ok(RunEnd::Interrupted);
+        }
+        let mut moved = false;
+        for (i, (t, n)) in nodes.iter_mut().enumerate() {
+            if n.done() {
+                continue;
+            }
+            std::mem::swap(&mut batch, &mut *t.inbox.q.lock().unwrap());
+            if !batch.is_empty() {
+                moved = true;
+                last_frame[i] = Instant::now();
+            }
+            while let Some((topic, f)) = batch.pop_front() {
+                n.on_frame(topic, &f, &mut out);
+                t.flush(&mut out);
+                if n.done() {
+                    batch.clear();
+                }
+            }
+        }
+        if moved {
+            continue;
+        }
+        for (i, (t, n)) in nodes.iter_mut().enumerate() {
+            if !n.done() {
+                n.on_idle(last_frame[i].elapsed(), &mut out)
+                    .map_err(|e| (i, BusError::Node(e)))?;
+                t.flush(&mut out);
+            }
+        }
+        if nodes
+            .iter()
+            .all(|(t, _)| t.inbox.q.lock().unwrap().is_empty())
+        {
+            std::thread::sleep(Duration::from_millis(1).min(tick));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Takes `until` frames on its topic, answering each on the other's topic.
+    struct Counter {
+        me: Topic,
+        peer: Topic,
+        seen: Vec<u8>,
+        until: usize,
+        fail_on_idle: bool,
+        idles: u32,
+    }
+
+    impl Node for Counter {
+        fn label(&self) -> String {
+            format!("{:?}", self.me)
+        }
+        fn subscriptions(&self) -> Vec<Topic> {
+            vec![self.me]
+        }
+        fn start(&mut self, out: &mut Outbox) {
+            if self.me == Topic::Control {
+                out.send(self.peer, vec![0]);
+            }
+        }
+        fn on_frame(&mut self, _topic: Topic, frame: &[u8], out: &mut Outbox) {
+            self.seen.push(frame[0]);
+            out.send(self.peer, vec![frame[0] + 1]);
+        }
+        fn reject_frame(&mut self, _topic: Topic, _reason: &'static str) {}
+        fn on_idle(&mut self, _idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+            self.idles += 1;
+            match self.fail_on_idle {
+                true => Err("stuck".into()),
+                false => Ok(()),
+            }
+        }
+        fn status(&self) -> Option<(Topic, Vec<u8>)> {
+            None
+        }
+        fn done(&self) -> bool {
+            self.seen.len() >= self.until
+        }
+    }
+
+    fn pair(until: usize, fail: bool) -> (Arc<Hub>, [MemoryTransport; 2], [Counter; 2]) {
+        let hub = Hub::new();
+        let node = |me, peer, until| Counter {
+            me,
+            peer,
+            seen: Vec::new(),
+            until,
+            fail_on_idle: fail,
+            idles: 0,
+        };
+        let a = node(Topic::Control, Topic::Reports, until);
+        let b = node(Topic::Reports, Topic::Control, until);
+        let ts = [
+            hub.endpoint(&a.subscriptions()),
+            hub.endpoint(&b.subscriptions()),
+        ];
+        (hub, ts, [a, b])
+    }
+
+    #[test]
+    fn nodes_in_turns_exchange_in_order_and_end_when_all_are_done() {
+        let (hub, [mut ta, mut tb], [mut a, mut b]) = pair(5, false);
+        a.until = 4; // a's answer to its fourth frame (7) is b's fifth (8), and b's to it is lost
+        let mut nodes: [(&mut MemoryTransport, &mut dyn Node); 2] =
+            [(&mut ta, &mut a), (&mut tb, &mut b)];
+        assert_eq!(run_in_turns(&mut nodes).ok(), Some(RunEnd::Done));
+        assert_eq!(b.seen, [0, 2, 4, 6, 8]);
+        assert_eq!(a.seen, [1, 3, 5, 7]);
+        assert_eq!(hub.frames_published(), 10);
+        // every round moved a frame: no idle call was needed
+        assert_eq!((a.idles, b.idles), (0, 0));
+    }
+
+    #[test]
+    fn a_node_that_fails_ends_the_run_naming_its_index_and_a_stop_interrupts() {
+        // 0 of 1 frames: b waits for a frame that never comes, and its idle call fails
+        let (_hub, [mut ta, mut tb], [mut a, mut b]) = pair(1, true);
+        a.me = Topic::Act(0); // a sends nothing at start
+        let mut nodes: [(&mut MemoryTransport, &mut dyn Node); 2] =
+            [(&mut ta, &mut a), (&mut tb, &mut b)];
+        let e = run_in_turns(&mut nodes).unwrap_err();
+        assert_eq!(e.0, 0, "{e:?}");
+        let (hub, [mut ta, mut tb], [mut a, mut b]) = pair(1, false);
+        a.me = Topic::Act(0);
+        let flag = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        hub.stop_when(flag);
+        let mut nodes: [(&mut MemoryTransport, &mut dyn Node); 2] =
+            [(&mut ta, &mut a), (&mut tb, &mut b)];
+        assert_eq!(run_in_turns(&mut nodes).ok(), Some(RunEnd::Interrupted));
     }
 }

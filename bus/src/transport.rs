@@ -103,3 +103,34 @@ impl Default for LoopTiming {
 pub trait Transport {
     fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError>;
 }
+
+/// A node borrowed is a node (a driver holding `&mut` to nodes it does not own).
+impl<N: Node + ?Sized> Node for &mut N {
+    fn label(&self) -> String {
+        (**self).label()
+    }
+    fn subscriptions(&self) -> Vec<Topic> {
+        (**self).subscriptions()
+    }
+    fn publications(&self) -> Vec<Topic> {
+        (**self).publications()
+    }
+    fn start(&mut self, out: &mut Outbox) {
+        (**self).start(out)
+    }
+    fn on_frame(&mut self, topic: Topic, frame: &[u8], out: &mut Outbox) {
+        (**self).on_frame(topic, frame, out)
+    }
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        (**self).reject_frame(topic, reason)
+    }
+    fn on_idle(&mut self, idle: Duration, out: &mut Outbox) -> Result<(), String> {
+        (**self).on_idle(idle, out)
+    }
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        (**self).status()
+    }
+    fn done(&self) -> bool {
+        (**self).done()
+    }
+}

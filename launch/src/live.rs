@@ -5,7 +5,7 @@
 use std::sync::atomic::Ordering;
 
 use memas_agents::process::AgentNode;
-use memas_bus::memory::Hub;
+use memas_bus::memory::{Hub, MemoryTransport};
 use memas_bus::record::{FrameSink, Recorded};
 use memas_bus::{Node, Transport};
 use memas_world::process::{WorldNode, WorldResult};
@@ -52,7 +52,8 @@ pub fn bar_callback(p: &std::sync::Arc<Progress>, csv: crate::blocks::LiveCsv) -
     })
 }
 
-/// Run every node of `sc` in this process over the in-memory transport (one thread each).
+/// Run every node of `sc` in this process over the in-memory transport (in turns on this thread,
+/// or a thread each: `runtime.in_process_threads`).
 pub fn run_in_process(
     sc: &Scenario,
     run_id: u64,
@@ -124,45 +125,91 @@ fn run_nodes<S: FrameSink + Send>(
     if let Some(f) = on_step {
         world = world.on_step(f);
     }
-    let mut world_t = hub.endpoint(&world.subscriptions());
-    let mut agent_t: Vec<_> = agents
+    let world_t = hub.endpoint(&world.subscriptions());
+    let agent_t: Vec<_> = agents
         .iter()
         .map(|a| hub.endpoint(&a.subscriptions()))
         .collect();
-    let (world_sink, mut agent_sinks): (Option<&mut S>, Vec<Option<&mut S>>) = match sinks {
-        Some(s) => {
-            let (w, rest) = s.split_first_mut().expect("one sink per node");
-            (Some(w), rest.iter_mut().map(Some).collect())
-        }
-        None => (None, agents.iter().map(|_| None).collect()),
+    let mut sinks: Vec<Option<&mut S>> = match sinks {
+        Some(s) => s.iter_mut().map(Some).collect(),
+        None => (0..=agents.len()).map(|_| None).collect(),
     };
-    /// Run `node` over `t`, through its sink when it has one.
-    fn run_one<S: FrameSink>(
-        t: &mut memas_bus::memory::MemoryTransport,
-        node: &mut dyn memas_bus::Node,
-        sink: Option<&mut S>,
-    ) -> Result<memas_bus::RunEnd, memas_bus::BusError> {
-        match sink {
-            Some(s) => t.run(&mut Recorded::new(node, s)),
-            None => t.run(node),
-        }
+    // the world first, then the agents in index order: sinks[0] is the world's
+    let members: Vec<Member<'_, S>> = std::iter::once(world_t)
+        .chain(agent_t)
+        .zip(
+            std::iter::once(&mut world as &mut (dyn Node + Send))
+                .chain(agents.iter_mut().map(|a| a as &mut (dyn Node + Send))),
+        )
+        .zip(sinks.drain(..))
+        .map(|((t, n), s)| (t, n, s))
+        .collect();
+    let failed = if sc.runtime.in_process_threads {
+        in_threads(&hub, run_id, members)
+    } else {
+        in_turns(members)
+    };
+    if let Some(f) = failed {
+        return Err(Failure::Io(f));
     }
+    let interrupted = stop.is_some_and(|f| f.load(Ordering::Relaxed)) && !world.done();
+    Ok((world.result(), interrupted))
+}
+
+/// A node of an in-process run: its endpoint, itself, and the sink of what it publishes.
+type Member<'a, S> = (
+    MemoryTransport,
+    &'a mut (dyn Node + Send),
+    Option<&'a mut S>,
+);
+
+/// `node`, recording what it publishes when it has a sink.
+fn recorded<'a, S: FrameSink>(
+    node: &'a mut dyn Node,
+    sink: Option<&'a mut S>,
+) -> Box<dyn Node + 'a> {
+    match sink {
+        Some(s) => Box::new(Recorded::new(node, s)),
+        None => Box::new(node),
+    }
+}
+
+/// Drive the nodes (the world first) from this thread, in turns
+/// ([`memas_bus::memory::run_in_turns`]); what failed, naming the node.
+fn in_turns<S: FrameSink>(members: Vec<Member<'_, S>>) -> Option<String> {
+    let (mut ts, mut nodes): (Vec<MemoryTransport>, Vec<Box<dyn Node + '_>>) = members
+        .into_iter()
+        .map(|(t, n, s)| (t, recorded(n, s)))
+        .unzip();
+    let mut pairs: Vec<(&mut MemoryTransport, &mut dyn Node)> = ts
+        .iter_mut()
+        .zip(nodes.iter_mut().map(|n| &mut **n as &mut dyn Node))
+        .collect();
+    memas_bus::memory::run_in_turns(&mut pairs)
+        .err()
+        .map(|(i, e)| format!("{}: {e}", pairs[i].1.label()))
+}
+
+/// Drive each node (the world first) on a thread of its own; what failed, naming the node.
+fn in_threads<S: FrameSink + Send>(
+    hub: &Hub,
+    run_id: u64,
+    members: Vec<Member<'_, S>>,
+) -> Option<String> {
     let failure: std::sync::Mutex<Option<String>> = Default::default();
+    let mut members = members.into_iter();
+    let (mut world_t, world, world_sink) = members.next().expect("the world");
     std::thread::scope(|s| {
-        for ((a, t), sink) in agents
-            .iter_mut()
-            .zip(agent_t.iter_mut())
-            .zip(agent_sinks.drain(..))
-        {
+        for (mut t, a, sink) in members {
             let failure = &failure;
             s.spawn(move || {
                 let label = a.label();
-                if let Err(e) = run_one(t, a, sink) {
+                if let Err(e) = t.run(&mut *recorded(a, sink)) {
                     *failure.lock().unwrap() = Some(format!("{label}: {e}"));
                 }
             });
         }
-        if let Err(e) = run_one(&mut world_t, &mut world, world_sink) {
+        if let Err(e) = world_t.run(&mut *recorded(world, world_sink)) {
             *failure.lock().unwrap() = Some(format!("world: {e}"));
             // unblock the agents: they exit on a shutdown
             hub.publish(
@@ -180,9 +227,5 @@ fn run_nodes<S: FrameSink + Send>(
             );
         }
     });
-    if let Some(f) = failure.into_inner().unwrap() {
-        return Err(Failure::Io(f));
-    }
-    let interrupted = stop.is_some_and(|f| f.load(Ordering::Relaxed)) && !world.done();
-    Ok((world.result(), interrupted))
+    failure.into_inner().unwrap()
 }

@@ -35,6 +35,45 @@ fn the_default_scenario_gives_its_stored_digest() {
 }
 
 #[test]
+fn in_process_runs_give_the_same_digest_in_turns_and_on_a_thread_per_node() {
+    // the in-process drivers (runtime.in_process_threads): one thread in turns, the default,
+    // and a thread per node, as every in-process result before it was made
+    for (social, want) in [
+        (
+            "memas",
+            "eab7967ee1a2a7239c4eae1267a9ddc9793934c47a50cf3f04745eb827f80fb2",
+        ),
+        ("none", ""),
+        ("ae", ""),
+        ("ptl", ""),
+    ] {
+        let args = |threads: bool| {
+            [
+                "run".to_string(),
+                "--missions".into(),
+                "300".into(),
+                "--seed".into(),
+                "4".into(),
+                "--set".into(),
+                format!("navigator.social=\"{social}\""),
+                "--set".into(),
+                format!("runtime.in_process_threads={threads}"),
+            ]
+        };
+        let digest = |threads: bool| {
+            let a = args(threads);
+            let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
+            digest_of(&a, &format!("dg-driver-{social}-{threads}"))
+        };
+        let turns = digest(false);
+        assert_eq!(turns, digest(true), "{social}");
+        if !want.is_empty() {
+            assert_eq!(turns, want, "{social}");
+        }
+    }
+}
+
+#[test]
 fn demonstration_and_tuple_learning_give_their_stored_digest() {
     assert_eq!(
         digest_of(

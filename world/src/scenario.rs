@@ -54,6 +54,10 @@ pub struct RuntimeSpec {
     /// watching its services (0: block at once). Trades CPU for wake-up latency; it pays
     /// only with a core to spare per process (docs/results/ipc.md).
     pub spin_us: u64,
+    /// A run in one process (`memas run`, `--in-process`) drives every node from one thread,
+    /// in turns (false), or gives each node a thread of its own (true). The same digest
+    /// either way; in turns no message costs a thread switch (docs/results/ipc.md).
+    pub in_process_threads: bool,
 }
 
 impl Default for RuntimeSpec {
@@ -65,6 +69,7 @@ impl Default for RuntimeSpec {
             checkpoint_every: 100,
             status_ms: 250,
             spin_us: 0,
+            in_process_threads: false,
         }
     }
 }
