@@ -133,8 +133,8 @@ impl Transport for MemoryTransport {
 }
 
 /// Drive every node of one run in the calling thread, in turns: each node handles every frame
-/// waiting in its inbox, in order, then the next node; a round that moves no frame gives every
-/// node its idle call, and one after which still nothing moves waits a little. The protocol
+/// waiting in its inbox, in order, and is given its idle call, then the next node; a round
+/// that moves no frame and leaves none waiting waits a little. The protocol
 /// makes results independent of the interleaving, so this gives the digest of one thread per
 /// node, without a thread switch per message. The first node that fails ends the run (with
 /// its index): nothing else can block, so nothing is left to shut down.
@@ -178,21 +178,18 @@ pub fn run_in_turns(
                     batch.clear();
                 }
             }
+            // after every turn, as after every wake of a node's own loop: what a node reports
+            // there (a deadline, a failed write) must not wait for a quiet round
+            n.on_idle(last_frame[i].elapsed(), &mut out)
+                .map_err(|e| (i, BusError::Node(e)))?;
+            t.flush(&mut out);
         }
-        if moved {
-            continue;
-        }
-        for (i, (t, n)) in nodes.iter_mut().enumerate() {
-            if !n.done() {
-                n.on_idle(last_frame[i].elapsed(), &mut out)
-                    .map_err(|e| (i, BusError::Node(e)))?;
-                t.flush(&mut out);
-            }
-        }
-        if nodes
-            .iter()
-            .all(|(t, _)| t.inbox.q.lock().unwrap().is_empty())
-        {
+        // a round that moved nothing, with nothing waiting for a node still running: the
+        // nodes wait for a deadline or a drain; wait a little rather than spin
+        let waiting = |(t, n): &(&mut MemoryTransport, &mut dyn Node)| {
+            !n.done() && !t.inbox.q.lock().unwrap().is_empty()
+        };
+        if !moved && !nodes.iter().any(waiting) {
             std::thread::sleep(Duration::from_millis(1).min(tick));
         }
     }
@@ -273,8 +270,8 @@ mod tests {
         assert_eq!(b.seen, [0, 2, 4, 6, 8]);
         assert_eq!(a.seen, [1, 3, 5, 7]);
         assert_eq!(hub.frames_published(), 10);
-        // every round moved a frame: no idle call was needed
-        assert_eq!((a.idles, b.idles), (0, 0));
+        // an idle call after every turn, as a node's own loop makes one after every wake
+        assert!(a.idles >= 4 && b.idles >= 5, "{} {}", a.idles, b.idles);
     }
 
     #[test]

@@ -134,6 +134,7 @@ fn run_nodes<S: FrameSink + Send>(
         Some(s) => s.iter_mut().map(Some).collect(),
         None => (0..=agents.len()).map(|_| None).collect(),
     };
+    assert_eq!(sinks.len(), agents.len() + 1, "one sink per node");
     // the world first, then the agents in index order: sinks[0] is the world's
     let members: Vec<Member<'_, S>> = std::iter::once(world_t)
         .chain(agent_t)

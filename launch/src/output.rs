@@ -39,7 +39,8 @@ pub fn utc_stamp() -> String {
 /// What a command leaves in its folder (a run's, an experiment's, the classic task's, a scaling
 /// study's), written by [`Outputs::write`] alone: every text file atomically, then the plots
 /// (one that cannot be drawn is a warning, never a lost result), and `summary.json` last, so
-/// that a summary on disk says the files beside it are written.
+/// that a summary is never newer than the files beside it (a crash part-way leaves the
+/// previous summary, each file whole).
 pub struct Outputs {
     summary: serde_json::Value,
     /// Text files by name (`blocks.csv`, `report.md`, `scaling.csv`).

@@ -110,6 +110,9 @@ impl WorldNode {
 
     /// Write the checkpoint of the mission about to begin, when one is due.
     pub(super) fn checkpoint(&mut self) {
+        if self.fatal.is_some() {
+            return; // a failed checkpoint ends the run: none after it may cover less
+        }
         let m = self.mission_index;
         let Some(plan) = self
             .checkpoints
@@ -124,7 +127,7 @@ impl WorldNode {
             .zip(self.moves[logged..].iter().cloned())
             .collect();
         let appended = memas_bus::seal(RESULTS_TAG, RESULTS_VERSION, &new)
-            .map_err(|e| e.to_string())
+            .map_err(|e| format!("{RESULTS_LOG} at mission {m}: {e}"))
             .and_then(|b| self.logs.results.append(&plan.dir, &b, new.len()))
             .and_then(|()| {
                 let bytes = self.digest.take_log();
