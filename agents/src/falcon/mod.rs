@@ -163,8 +163,16 @@ impl<T> std::ops::DerefMut for Transient<T> {
 /// reused by every presentation (empty between them).
 #[derive(Debug, Default)]
 struct Search {
+    /// Every candidate, gathered eagerly (`push`), or left empty while `ts` holds every node's
+    /// T (`offer`): a search that goes past the top ones gathers them from it then.
     all: Vec<Candidate>,
     top: [Option<Candidate>; TOP],
+    /// Candidates offered (T ≥ T of the uncommitted node).
+    n: usize,
+    /// Per node, its T, when the candidates were offered rather than pushed, and the
+    /// uncommitted node's T they were offered against.
+    ts: Vec<f64>,
+    tu: f64,
 }
 
 /// How many of the largest candidates the search keeps aside as it gathers them: it mostly
@@ -176,10 +184,19 @@ impl Search {
     fn clear(&mut self) {
         self.all.clear();
         self.top = [None; TOP];
+        self.n = 0;
+        self.ts.clear();
     }
 
     fn push(&mut self, c: Candidate) {
         self.all.push(c);
+        self.offer(c);
+    }
+
+    /// Count `c` and keep it aside if it is among the largest so far; `all` is not grown.
+    #[inline]
+    fn offer(&mut self, c: Candidate) {
+        self.n += 1;
         if self.top[TOP - 1].is_some_and(|last| c <= last) {
             return;
         }
@@ -460,6 +477,7 @@ impl Falcon {
         let nx1 = match self.memo_terms(state) {
             Some(memo::Terms { nx1, terms, nodes }) => {
                 let tu = self.uncommitted_choice(nx1);
+                cands.ts.reserve(terms.len());
                 for (j, &(s1, st)) in terms.iter().enumerate() {
                     // `choice`, its state term from the memo; for an action weight of 0 or 1
                     // (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
@@ -475,10 +493,12 @@ impl Falcon {
                     } else {
                         st + self.action_term(j, w)
                     };
+                    cands.ts.push(t);
                     if t >= tu {
-                        cands.push(Candidate { t, j, s1 });
+                        cands.offer(Candidate { t, j, s1 });
                     }
                 }
+                cands.tu = tu;
                 nx1
             }
             None => {
@@ -495,7 +515,7 @@ impl Falcon {
             }
         };
         let x3 = [q, 1.0 - q];
-        let found = self.search(&mut cands, nx1, ai, x3, rho0);
+        let found = self.search(&mut cands, state, nx1, ai, x3, rho0);
         self.scratch = cands;
         match found {
             Some((j, true)) => {
@@ -520,9 +540,11 @@ impl Falcon {
     /// Template matching over `cands` in decreasing T (ties to the lowest index), with resets
     /// and match tracking on the state channel: the node that resonates (`true`) or is a
     /// perfect mismatch to overwrite (`false`), or `None` (the uncommitted node wins).
+    #[allow(clippy::too_many_arguments)]
     fn search(
         &self,
         cands: &mut Search,
+        state: &[f64],
         nx1: f64,
         ai: usize,
         x3: [f64; 2],
@@ -536,8 +558,25 @@ impl Falcon {
             }
         }
         let tried = top.iter().flatten().count();
-        if cands.all.len() == tried {
+        if cands.n == tried {
             return None;
+        }
+        if cands.all.is_empty() {
+            // offered, not pushed: gather the same candidates from every node's T (the memo's
+            // state overlaps give s1), in node order as `push` would have
+            let terms = self.memo_terms(state).expect("offered from the memo").terms;
+            let tu = cands.tu;
+            let Search { all, ts, .. } = cands;
+            all.extend(
+                ts.iter()
+                    .enumerate()
+                    .filter(|(_, &t)| t >= tu)
+                    .map(|(j, &t)| Candidate {
+                        t,
+                        j,
+                        s1: terms[j].0,
+                    }),
+            );
         }
         // a deep search: heapify every candidate (O(n)), drop the ones tried (the largest,
         // so the first popped), and go on in order
