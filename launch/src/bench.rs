@@ -190,6 +190,16 @@ fn falcon(scale: f64) -> Value {
     let t0 = Instant::now();
     let r = run_seed(&cfg, &cfg.learners[0], 1, |_| {});
     let learn_s = t0.elapsed().as_secs_f64();
+    // a decision at the node counts a run reaches: the same seed over the first two thirds of
+    // its trials, whose time and steps taken from the whole run's leave its last third
+    let early = ClassicConfig {
+        trials: cfg.trials * 2 / 3,
+        ..cfg.clone()
+    };
+    let t2 = Instant::now();
+    let e = run_seed(&early, &early.learners[0], 1, |_| {});
+    let early_s = t2.elapsed().as_secs_f64();
+    let late_us = 1e6 * (learn_s - early_s) / (r.steps.saturating_sub(e.steps)).max(1) as f64;
     let task = TaskConfig::classic(16, 10, 1, false);
     let mut wr = stream(1, "world", 0, "missions");
     let mut pr = stream(1, "navigator", 0, "policy");
@@ -219,6 +229,11 @@ fn falcon(scale: f64) -> Value {
             "trials_per_s": cfg.trials as f64 / learn_s,
             "baseline_random_policy_world_steps_per_s": world_rate,
             "learning_step_cost_vs_world_step": world_rate / learn_rate,
+            "late": {
+                "trials": [early.trials + 1, cfg.trials],
+                "codes": [e.codes, r.codes],
+                "us_per_decision": late_us,
+            },
         }
     })
 }
@@ -289,5 +304,14 @@ fn print_human(r: &Value) {
         t["trials_per_s"].as_f64().unwrap_or(0.0),
         t["codes_at_end"],
         t["learning_step_cost_vs_world_step"].as_f64().unwrap_or(0.0)
+    );
+    let late = &t["late"];
+    println!(
+        "a decision over trials {}–{} ({} → {} codes; world step included): {:.1} µs",
+        late["trials"][0],
+        late["trials"][1],
+        late["codes"][0],
+        late["codes"][1],
+        late["us_per_decision"].as_f64().unwrap_or(f64::NAN)
     );
 }

@@ -154,6 +154,15 @@ fn bench_falcon_reports_json_with_the_machine() {
         .iter()
         .all(|p| p["decisions_per_s"].as_f64().unwrap() > 0.0));
     assert!(v["trial"]["steps_per_s"].as_f64().unwrap() > 0.0);
+    // a decision at the node counts the run reached in its last third: more nodes than at
+    // the start of that third, a cost that is a positive number
+    let late = &v["trial"]["late"];
+    let codes = late["codes"].as_array().unwrap();
+    assert!(
+        codes[1].as_f64().unwrap() >= codes[0].as_f64().unwrap(),
+        "{late}"
+    );
+    assert!(late["us_per_decision"].as_f64().unwrap() > 0.0, "{late}");
 }
 
 #[test]
