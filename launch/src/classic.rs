@@ -448,3 +448,18 @@ fn report(cfg: &ClassicConfig, summary: &serde_json::Value) -> String {
 pub fn since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64()
 }
+
+/// Run every (learner, seed) of `cfg` on `jobs` workers under one progress bar labelled
+/// `classic`, and write the outputs into `dir`: `memas classic` and `memas reproduce`.
+pub fn run_and_write(
+    cfg: &ClassicConfig,
+    jobs: usize,
+    dir: &Path,
+) -> Result<serde_json::Value, String> {
+    let total = u64::from(cfg.trials) * cfg.seeds as u64 * cfg.learners.len() as u64;
+    let progress = Progress::new(total, "classic");
+    let t0 = Instant::now();
+    let rs = run_all(cfg, jobs, &progress);
+    progress.finish();
+    write_outputs(dir, cfg, &rs, since(t0))
+}

@@ -17,7 +17,6 @@ use serde_json::{json, Value};
 use crate::classic::{self, ClassicConfig, LearnerConfig};
 use crate::experiment::{self, Options};
 use crate::output::write_atomic;
-use crate::progress::Progress;
 use crate::Failure;
 
 /// The paper's experiments, in the paper's order (the classic task first).
@@ -91,11 +90,7 @@ fn run_classic(o: &ReproduceOptions, dir: &Path) -> Result<(), Failure> {
         return Ok(());
     }
     std::fs::create_dir_all(dir).map_err(|e| Failure::Io(format!("{}: {e}", dir.display())))?;
-    let progress = Progress::new(u64::from(cfg.trials) * u64::from(cfg.seeds), "classic");
-    let t0 = Instant::now();
-    let rs = classic::run_all(&cfg, o.jobs, &progress);
-    progress.finish();
-    classic::write_outputs(dir, &cfg, &rs, classic::since(t0)).map_err(Failure::Io)?;
+    classic::run_and_write(&cfg, o.jobs, dir).map_err(Failure::Io)?;
     Ok(())
 }
 

@@ -2,7 +2,6 @@
 //! options, run, and print the outcome. The work itself is in the `memas_launch` library.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use memas_agents::LearnerKind;
 use memas_launch::classic::{self, ClassicConfig, LearnerConfig};
@@ -363,13 +362,7 @@ pub(crate) fn run_classic(a: ClassicArgs) -> Result<(), Failure> {
     let dir = folder.dir().to_path_buf();
     eprintln!("memas classic: writing {}", dir.display());
     let jobs = jobs_or_cores(a.jobs);
-    let total = cfg.trials as u64 * cfg.seeds as u64 * cfg.learners.len() as u64;
-    let progress = Progress::new(total, "classic");
-    let t0 = Instant::now();
-    let rs = classic::run_all(&cfg, jobs, &progress);
-    progress.finish();
-    let summary =
-        classic::write_outputs(&dir, &cfg, &rs, classic::since(t0)).map_err(Failure::Io)?;
+    let summary = classic::run_and_write(&cfg, jobs, &dir).map_err(Failure::Io)?;
     for (name, v) in summary["learners"].as_object().into_iter().flatten() {
         println!(
             "{name}: final success rate {:.1} % ± {:.1} (95 % CI over {} seeds), {:.0} codes",
