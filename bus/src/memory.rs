@@ -93,6 +93,33 @@ impl MemoryTransport {
             self.hub.publish(t, &f);
         }
     }
+
+    /// One turn of `node`: every frame of `batch` (taken from its inbox), in order, until it
+    /// is done, then its idle call; the frames it sends are published as they come. Whether
+    /// the batch held a frame.
+    fn turn(
+        &self,
+        node: &mut dyn Node,
+        batch: &mut VecDeque<(Topic, Vec<u8>)>,
+        last_frame: &mut Instant,
+        out: &mut Outbox,
+    ) -> Result<bool, BusError> {
+        let moved = !batch.is_empty();
+        if moved {
+            *last_frame = Instant::now();
+        }
+        while let Some((topic, f)) = batch.pop_front() {
+            node.on_frame(topic, &f, out);
+            self.flush(out);
+            if node.done() {
+                batch.clear();
+            }
+        }
+        node.on_idle(last_frame.elapsed(), out)
+            .map_err(BusError::Node)?;
+        self.flush(out);
+        Ok(moved)
+    }
 }
 
 impl Transport for MemoryTransport {
@@ -102,31 +129,20 @@ impl Transport for MemoryTransport {
         node.start(&mut out);
         self.flush(&mut out);
         let mut last_frame = Instant::now();
+        let mut batch = VecDeque::new();
         while !node.done() {
-            let batch: Vec<(Topic, Vec<u8>)> = {
+            {
                 let mut q = self.inbox.q.lock().unwrap();
                 if q.is_empty() {
                     q = self.inbox.cv.wait_timeout(q, self.timing.tick).unwrap().0;
                 }
-                q.drain(..).collect()
-            };
+                std::mem::swap(&mut batch, &mut *q);
+            }
             crate::awake::woke(self.timing.tick);
             if self.hub.stopped() {
                 return Ok(RunEnd::Interrupted);
             }
-            if !batch.is_empty() {
-                last_frame = Instant::now();
-            }
-            for (t, f) in batch {
-                node.on_frame(t, &f, &mut out);
-                self.flush(&mut out);
-                if node.done() {
-                    break;
-                }
-            }
-            let idle: Duration = last_frame.elapsed();
-            node.on_idle(idle, &mut out).map_err(BusError::Node)?;
-            self.flush(&mut out);
+            self.turn(node, &mut batch, &mut last_frame, &mut out)?;
         }
         Ok(RunEnd::Done)
     }
@@ -167,22 +183,11 @@ pub fn run_in_turns(
                 continue;
             }
             std::mem::swap(&mut batch, &mut *t.inbox.q.lock().unwrap());
-            if !batch.is_empty() {
-                moved = true;
-                last_frame[i] = Instant::now();
-            }
-            while let Some((topic, f)) = batch.pop_front() {
-                n.on_frame(topic, &f, &mut out);
-                t.flush(&mut out);
-                if n.done() {
-                    batch.clear();
-                }
-            }
-            // after every turn, as after every wake of a node's own loop: what a node reports
-            // there (a deadline, a failed write) must not wait for a quiet round
-            n.on_idle(last_frame[i].elapsed(), &mut out)
-                .map_err(|e| (i, BusError::Node(e)))?;
-            t.flush(&mut out);
+            // the idle call after every turn, as after every wake of a node's own loop: what
+            // a node reports there (a deadline, a failed write) must not wait for a quiet round
+            moved |= t
+                .turn(&mut **n, &mut batch, &mut last_frame[i], &mut out)
+                .map_err(|e| (i, e))?;
         }
         // a round that moved nothing, with nothing waiting for a node still running: the
         // nodes wait for a deadline or a drain; wait a little rather than spin
