@@ -71,13 +71,14 @@ impl ProcessArgs {
     }
 }
 
-/// The common start of every process binary: die with the launcher, log to stderr, read the
-/// run key from standard input (crate::auth), read the process's view of the scenario with
-/// `load`, parse the run id.
+/// The common start of every process binary: catch Ctrl-C, die with the launcher, log to
+/// stderr, read the run key from standard input (crate::auth), read the process's view of the
+/// scenario with `load`, parse the run id.
 pub fn start<T>(
     args: &ProcessArgs,
     load: impl Fn(&std::path::Path) -> Result<T, String>,
 ) -> Result<(T, u64, RunKey), String> {
+    catch_termination();
     die_with_parent();
     raise_open_files_limit();
     let key = RunKey::read_from(std::io::stdin().lock())?;
@@ -249,6 +250,16 @@ pub fn raise_open_files_limit() -> u64 {
         }
     }
     lim.rlim_cur
+}
+
+/// Install iceoryx2's SIGINT/SIGTERM catcher now, not when the node is made: a Ctrl-C that
+/// reaches the job while this process is still starting (reading its models, restoring its
+/// checkpoint) is kept, and its first wait ends the run with exit 130 (`RunEnd::Interrupted`),
+/// where the signal's default action would have killed it half-made. The catcher is the one
+/// the node's `HandleTerminationRequests` uses; this first look finds nothing to take, since
+/// before it a signal kills the process.
+fn catch_termination() {
+    let _ = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
 }
 
 /// Ask the kernel to send SIGTERM to this process when its parent (the launcher) dies, so no

@@ -374,12 +374,9 @@ fn supervise(
             return Ok(Ended::Stopped(Stop::Interrupted));
         }
         reap(procs);
-        // Ctrl-C reaches every process of the job at once: a child that has ended on it
-        // (exit 130) may be seen before this process's own handler has set the flag
-        if procs
-            .iter()
-            .any(|p| p.exited.and_then(|s| s.code()) == Some(130))
-        {
+        // Ctrl-C reaches every process of the job at once: a child that has ended on it may
+        // be seen before this process's own handler has set the flag
+        if procs.iter().any(|p| p.exited.is_some_and(ended_on_ctrl_c)) {
             let t0 = Instant::now();
             while !interrupted.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_millis(300)
             {
@@ -452,6 +449,13 @@ fn supervise(
             None => {}
         }
     }
+}
+
+/// Did a child end on Ctrl-C: exit 130 from its own catcher, or killed by the SIGINT itself in
+/// the moment after its exec, before the catcher is in (`memas_bus::process::start`)?
+fn ended_on_ctrl_c(st: std::process::ExitStatus) -> bool {
+    use std::os::unix::process::ExitStatusExt;
+    st.code() == Some(130) || st.signal() == Some(libc::SIGINT)
 }
 
 /// A progress line of the world process (`world::process::main`), or `None`.

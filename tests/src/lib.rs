@@ -187,10 +187,10 @@ pub fn wait_exit(child: &mut std::process::Child, secs: u64) -> (std::process::E
         if let Some(st) = child.try_wait().expect("try_wait") {
             break st;
         }
-        assert!(
-            t0.elapsed() < std::time::Duration::from_secs(secs),
-            "the launcher did not stop within {secs} s"
-        );
+        if t0.elapsed() >= std::time::Duration::from_secs(secs) {
+            let seen = hung(child);
+            panic!("the launcher did not stop within {secs} s; what it was doing:\n{seen}");
+        }
         std::thread::sleep(std::time::Duration::from_millis(20));
     };
     let mut err = String::new();
@@ -198,6 +198,60 @@ pub fn wait_exit(child: &mut std::process::Child, secs: u64) -> (std::process::E
         e.read_to_string(&mut err).expect("stderr");
     }
     (status, err)
+}
+
+/// What a launcher that did not stop was doing, for the failure message: its processes and
+/// their states, each thread's kernel wait channel, then — killed — what it had said.
+fn hung(child: &mut std::process::Child) -> String {
+    use std::io::Read;
+    let pid = child.id();
+    let ps = |args: &[&str]| {
+        Command::new("ps")
+            .args(args)
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+            .unwrap_or_default()
+    };
+    let mut seen = ps(&[
+        "-o",
+        "pid,stat,wchan:24,etimes,args",
+        "-p",
+        &pid.to_string(),
+    ]);
+    seen += &ps(&[
+        "-o",
+        "pid,stat,wchan:24,etimes,args",
+        "--ppid",
+        &pid.to_string(),
+    ]);
+    for t in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let read = |f: &str| std::fs::read_to_string(t.path().join(f)).unwrap_or_default();
+        seen += &format!(
+            "thread {}: {} in {}\n",
+            t.file_name().to_string_lossy(),
+            read("comm").trim(),
+            read("wchan")
+        );
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    // a child of the launcher may still hold the pipe: read what came for a few seconds only
+    if let Some(mut e) = child.stderr.take() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut err = String::new();
+            let _ = e.read_to_string(&mut err);
+            let _ = tx.send(err);
+        });
+        seen += &rx
+            .recv_timeout(std::time::Duration::from_secs(5))
+            .unwrap_or_else(|_| "(its standard error stayed open)".into());
+    }
+    seen
 }
 
 /// A `memas` started as a shell starts a job, in a process group of its own: a signal to the

@@ -399,3 +399,53 @@ fn ctrl_c_stops_an_in_process_experiment_cleanly_and_keeps_its_finished_runs() {
     assert!(said.contains("resumed 1 finished run(s)"), "{said}");
     assert!(runs.join("seed-2").join("done.json").exists());
 }
+
+#[test]
+fn a_process_of_a_run_that_gets_ctrl_c_while_it_starts_still_ends_by_itself() {
+    // Ctrl-C reaches the whole job at once, also a process still starting (reading its run
+    // key, its models, its checkpoint). It must not die of the signal half-made: the launcher
+    // would see a crash (exit 3) where the user stopped the run (issue 13's exit 130).
+    use std::io::Write;
+    let d = scratch("early-ctrl-c");
+    for role in ["world", "navigator", "predator"] {
+        let mut child = std::process::Command::new(memas_tests::bin(role))
+            .args(["--scenario", d.join("none.toml").to_str().unwrap()])
+            .args(["--run-id", "0123456789ab", "--iox-config", "none.toml"])
+            .args(if role == "world" {
+                ["--result", "none.json"]
+            } else {
+                ["--index", "0"]
+            })
+            .stdin(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // blocked on reading its run key, the first thing it reads after starting
+        let wchan = format!("/proc/{}/wchan", child.id());
+        let t0 = std::time::Instant::now();
+        while !std::fs::read_to_string(&wchan).is_ok_and(|w| w.contains("pipe_read")) {
+            if child.try_wait().unwrap().is_some() {
+                panic!(
+                    "{role} ended before reading its key: {:?}",
+                    wait_exit(&mut child, 1)
+                );
+            }
+            assert!(t0.elapsed().as_secs() < 30, "{role} never read its key");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        memas_tests::signal(&child.id().to_string(), "-INT");
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{role} died of the SIGINT"
+        );
+        // the key it then reads is no key: it ends with an error of its own, not the signal
+        let mut input = child.stdin.take().unwrap();
+        input.write_all(b"not a key\n").unwrap();
+        drop(input);
+        let (st, err) = wait_exit(&mut child, 30);
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(st.signal(), None, "{role}: {err}");
+        assert!(err.contains("key"), "{role}: {err}");
+    }
+}
