@@ -102,6 +102,31 @@ pub fn load_config(path: &Path, run: &str) -> Result<Config, BusError> {
     Ok(cfg)
 }
 
+/// [`load_config`], in domain `domain` of the run (crate::bridge): domain 0 is the run's own
+/// prefix and root path — a run on one host has no other — and domain `d` has the prefix
+/// `iox2_<run>_d<d>_` and a root path of its own below the file's, so that no shared memory,
+/// node or service of one domain is another's.
+pub fn load_domain_config(path: &Path, run: &str, domain: usize) -> Result<Config, BusError> {
+    let mut cfg = load_config(path, run)?;
+    if domain > 0 {
+        let prefix = format!("{}d{domain}_", prefix_of(run));
+        cfg.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|e| BusError::Config(format!("domain prefix {prefix:?}: {e:?}")))?;
+        let mut root = *cfg.global.root_path();
+        let entry = iceoryx2::prelude::Path::new(prefix.trim_end_matches('_').as_bytes())
+            .map_err(|e| BusError::Config(format!("domain folder {prefix:?}: {e:?}")))?;
+        root.add_path_entry(&entry)
+            .map_err(|e| BusError::Config(format!("domain root path: {e:?}")))?;
+        cfg.global.set_root_path(&root);
+    }
+    Ok(cfg)
+}
+
+/// The folder under which `cfg`'s nodes and services keep their files.
+pub fn root_path(cfg: &Config) -> std::path::PathBuf {
+    std::path::PathBuf::from(String::from_utf8_lossy(cfg.global.root_path().as_bytes()).as_ref())
+}
+
 /// The prefix of a run: `iox2_<run>_`.
 pub fn prefix_of(run: &str) -> String {
     format!("iox2_{run}_")
@@ -489,6 +514,11 @@ impl IpcTransport {
     pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
         self.open_publisher(t)?;
         send_on(&self.pubs[&t], wire)
+    }
+
+    /// Open the publisher of `t` now (a bridge, before any frame comes for it).
+    pub(crate) fn open_sender(&mut self, t: Topic) -> Result<(), BusError> {
+        self.open_publisher(t)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection

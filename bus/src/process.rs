@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use crate::auth::RunKey;
-use crate::ipc::{load_config, IpcTransport, Membership};
+use crate::ipc::{IpcTransport, Membership};
 use crate::transport::{BusError, LoopTiming, Node, RunEnd, Transport};
 
 /// Arguments of a process binary; `memas launch` passes them.
@@ -31,6 +31,10 @@ pub struct ProcessArgs {
     /// Go on from this process's checkpoint of this mission (a restart).
     #[arg(long)]
     pub resume: Option<u64>,
+    /// The iceoryx2 domain this process runs in, in a run over hosts (crate::bridge; 0: the
+    /// run's own, the only one of a run on one host).
+    #[arg(long, default_value_t = 0)]
+    pub domain: usize,
 }
 
 impl ProcessArgs {
@@ -71,17 +75,22 @@ impl ProcessArgs {
     }
 }
 
-/// The common start of every process binary: catch Ctrl-C, die with the launcher, log to
-/// stderr, read the run key from standard input (crate::auth), read the process's view of the
-/// scenario with `load`, parse the run id.
+/// The first lines of every process of a run (the bridge's too): catch Ctrl-C, die with the
+/// launcher, log to stderr, and read the run key from standard input (crate::auth).
+pub fn begin() -> Result<RunKey, String> {
+    catch_termination();
+    die_with_parent();
+    raise_open_files_limit();
+    RunKey::read_from(std::io::stdin().lock())
+}
+
+/// The common start of every process binary: [`begin`], then read the process's view of the
+/// scenario with `load` and parse the run id.
 pub fn start<T>(
     args: &ProcessArgs,
     load: impl Fn(&std::path::Path) -> Result<T, String>,
 ) -> Result<(T, u64, RunKey), String> {
-    catch_termination();
-    die_with_parent();
-    raise_open_files_limit();
-    let key = RunKey::read_from(std::io::stdin().lock())?;
+    let key = begin()?;
     let sc = load(&args.scenario)?;
     let run_id = args.run_id_u64().map_err(|e| e.to_string())?;
     Ok((sc, run_id, key))
@@ -216,7 +225,9 @@ pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
 /// `RUST_LOG` says otherwise; iceoryx2's own warnings arrive through `tracing` too.
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("warn,memas_bus::process=info,memas_bus::awake=info")
+        tracing_subscriber::EnvFilter::new(
+            "warn,memas_bus::process=info,memas_bus::awake=info,memas_bus::bridge=info",
+        )
     });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
@@ -298,7 +309,7 @@ pub fn run_ipc(
     create_services: bool,
     timing: LoopTiming,
 ) -> Result<RunEnd, BusError> {
-    let cfg = load_config(&args.iox_config, &args.run_id)?;
+    let cfg = crate::ipc::load_domain_config(&args.iox_config, &args.run_id, args.domain)?;
     let mut t = IpcTransport::new(
         &cfg,
         &args.run_id,

@@ -272,7 +272,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         let dir = tmp.join(format!("launch-{n}"));
         std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
         let t0 = Instant::now();
-        let multi = launch(&sc, &dir, &new_run_id(), None, false, None)?.finished()?;
+        let multi = launch(&sc, &dir, &new_run_id(), None, false, None, None)?.finished()?;
         let multi_s = t0.elapsed().as_secs_f64();
         let mut in_sc = sc.clone();
         in_sc.runtime.measure_steps = true;

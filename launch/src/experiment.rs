@@ -324,7 +324,7 @@ pub(crate) fn run_one(
         for _ in 0..resume_from.unwrap_or(0) {
             on(&crate::predators::SKIPPED);
         }
-        let r = live::launch(sc, dir, &run_id, Some(on), false, resume_from)?.finished()?;
+        let r = live::launch(sc, dir, &run_id, Some(on), false, resume_from, None)?.finished()?;
         (r, resume_from)
     };
     let wall = t0.elapsed().as_secs_f64();

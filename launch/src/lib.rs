@@ -12,6 +12,7 @@ pub mod claims;
 pub mod classic;
 pub mod experiment;
 pub mod experiment_report;
+pub mod hosts;
 pub mod live;
 pub mod live_cmd;
 pub mod models;

@@ -24,10 +24,22 @@ pub struct LiveOptions {
     pub resume: Option<PathBuf>,
     /// `--force`: replace a run already in `--out`.
     pub force: bool,
+    /// `--hosts HOSTS.toml`: the run over several iceoryx2 domains, bridged by zenoh.
+    pub hosts: Option<PathBuf>,
 }
 
 pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     let command = if multi_process { "launch" } else { "run" };
+    if o.hosts.is_some() && !multi_process {
+        return Err(Failure::Config(
+            "--hosts: a run over hosts is a launch (`memas launch --hosts`)".into(),
+        ));
+    }
+    if o.hosts.is_some() && o.resume.is_some() {
+        return Err(Failure::Config(
+            "--hosts with --resume: not supported yet (a run over hosts does not resume)".into(),
+        ));
+    }
     let (folder, sc, run_id, resume_from) = match &o.resume {
         Some(dir) => resumed(&o, dir, multi_process)?,
         None => {
@@ -47,6 +59,14 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         }
     };
     let dir = folder.dir();
+    let hosts = match &o.hosts {
+        None => None,
+        Some(p) => {
+            let mut h = crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+            h.bind()?;
+            Some(h)
+        }
+    };
     let predators = match sc.predator.policy {
         memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
         memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
@@ -67,7 +87,15 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     let bar = Some(live::bar_callback(&progress, csv));
     let t0 = Instant::now();
     let end = if multi_process {
-        live::launch(&sc, dir, &run_id, bar, o.record, resume_from)?
+        live::launch(
+            &sc,
+            dir,
+            &run_id,
+            bar,
+            o.record,
+            resume_from,
+            hosts.as_ref(),
+        )?
     } else {
         in_process(&sc, dir, &run_id, bar, o.record)?
     };

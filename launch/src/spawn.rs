@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use memas_world::process::{agent_label, WorldResult};
 use serde_json::json;
 
+use crate::hosts::Hosts;
 use crate::live::OnMission;
 use crate::output::write_atomic;
 use crate::run_files::{clean_dead_runs, owner_only, remove_stale, write_run_config};
@@ -25,6 +26,19 @@ struct Proc {
     id: usize,
     child: Child,
     exited: Option<std::process::ExitStatus>,
+    /// Its host, in a run over hosts.
+    host: Option<String>,
+}
+
+impl Proc {
+    /// `navigator 2 (pid 123)`, and `on host b` in a run over hosts.
+    fn who(&self) -> String {
+        let on = self
+            .host
+            .as_ref()
+            .map_or(String::new(), |h| format!(" on host {h}"));
+        format!("{} {} (pid {}){on}", self.role, self.id, self.child.id())
+    }
 }
 
 pub fn bin_dir() -> Result<PathBuf, Failure> {
@@ -112,6 +126,7 @@ pub fn launch(
     on_mission: Option<OnMission>,
     record: bool,
     resume_from: Option<u64>,
+    hosts: Option<&Hosts>,
 ) -> Result<LaunchEnd, Failure> {
     let io = |e: std::io::Error| Failure::Io(e.to_string());
     let cfg_dir = dir.join("config");
@@ -133,20 +148,29 @@ pub fn launch(
     }
     let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
+    // every domain's config (one, on one host): each is cleaned of what its dead left
+    let domains = (0..hosts.map_or(1, |h| h.hosts.len()))
+        .map(|d| memas_bus::ipc::load_domain_config(&iox_path, run_id, d))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::Config(e.to_string()))?;
     if resume_from.is_some() {
         // a resumed run keeps its run id: what its dead processes left goes first, as before
         // a restart
-        let _ = memas_bus::ipc::list_nodes(&cfg, true);
-        remove_stale(&prefix);
+        clean_run(&domains, &prefix);
     }
     let bins = bin_dir()?;
-    let common = |c: &mut Command, label: &str| {
+    // the domain of the process at `index` (0: the world) in a run over hosts
+    let domain_of = |index: usize| hosts.map_or(0, |h| h.placement[index]);
+    let common = |c: &mut Command, label: &str, index: usize| {
         c.arg("--scenario")
             .arg(&scenario_path)
             .arg("--run-id")
             .arg(run_id)
             .arg("--iox-config")
             .arg(&iox_path);
+        if domain_of(index) > 0 {
+            c.arg("--domain").arg(domain_of(index).to_string());
+        }
         if record {
             c.arg("--record").arg(log_path(dir, label));
         }
@@ -201,7 +225,7 @@ pub fn launch(
             let mut procs: Vec<Proc> = Vec::new();
             // the world first: it creates every service with QoS sized for the run
             let mut wc = Command::new(bins.join("world"));
-            common(&mut wc, "world");
+            common(&mut wc, "world", 0);
             with_ckpt(&mut wc);
             wc.arg("--result").arg(&result_path);
             wc.stdout(Stdio::piped())
@@ -214,7 +238,52 @@ pub fn launch(
                 id: 0,
                 child: world,
                 exited: None,
+                host: hosts.map(|h| h.host_of(0).to_string()),
             });
+            // over hosts, each domain's bridge, before the agents: it creates its domain's
+            // services
+            if let Some(h) = hosts {
+                for (d, host) in h.hosts.iter().enumerate() {
+                    let mut bc = Command::new(bins.join("bridge"));
+                    bc.arg("--run-id")
+                        .arg(run_id)
+                        .arg("--iox-config")
+                        .arg(&iox_path)
+                        .arg("--domain")
+                        .arg(d.to_string())
+                        .arg("--navigators")
+                        .arg(sc.navigators.to_string())
+                        .arg("--placement")
+                        .arg(
+                            h.placement
+                                .iter()
+                                .map(|p| p.to_string())
+                                .collect::<Vec<_>>()
+                                .join(","),
+                        );
+                    if let Some(z) = &h.zenoh_config {
+                        bc.arg("--zenoh-config").arg(z);
+                    }
+                    for e in &host.listen {
+                        bc.arg("--listen").arg(e);
+                    }
+                    for e in h.connect_of(d) {
+                        bc.arg("--connect").arg(e);
+                    }
+                    let label = format!("bridge-{}", host.name);
+                    let f = log_file(&label).map_err(io)?;
+                    bc.stdout(f.try_clone().map_err(io)?).stderr(f);
+                    let child = spawn(&mut bc, &bins.join("bridge"), &key)?;
+                    procs.push(Proc {
+                        label,
+                        role: "bridge",
+                        id: d,
+                        child,
+                        exited: None,
+                        host: Some(host.name.clone()),
+                    });
+                }
+            }
             for i in 0..sc.agents() {
                 let (role, id) = if i < sc.navigators {
                     ("navigator", i)
@@ -223,7 +292,7 @@ pub fn launch(
                 };
                 let label = agent_label(sc.navigators, i);
                 let mut c = Command::new(bins.join(role));
-                common(&mut c, &label);
+                common(&mut c, &label, 1 + i);
                 with_ckpt(&mut c);
                 c.arg("--index").arg(id.to_string());
                 let f = log_file(&label).map_err(io)?;
@@ -235,6 +304,7 @@ pub fn launch(
                     id,
                     child,
                     exited: None,
+                    host: hosts.map(|h| h.host_of(1 + i).to_string()),
                 });
             }
             Ok((procs, world_out))
@@ -242,7 +312,7 @@ pub fn launch(
     let interrupted = crate::signals::interrupted();
     let mut restarts = 0u32;
     let mut resume: Option<u64> = resume_from;
-    let mut pss = PssPeaks::new(1 + sc.agents());
+    let mut pss = PssPeaks::new(1 + sc.agents() + hosts.map_or(0, |h| h.hosts.len()));
     let (end, mut procs) = loop {
         // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
         // let that node be the launcher's, and make the file owner-only before any child
@@ -261,7 +331,10 @@ pub fn launch(
         let (mut procs, world_out) = spawn_all(resume)?;
         let listing: Vec<serde_json::Value> = procs
             .iter()
-            .map(|p| json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id()}))
+            .map(|p| {
+                json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
+                            "host": p.host})
+            })
             .collect();
         write_atomic(
             &dir.join("processes.json"),
@@ -292,8 +365,7 @@ pub fn launch(
             if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
                 if restarts < sc.max_restarts {
                     stop_all(&mut procs);
-                    let _ = memas_bus::ipc::list_nodes(&cfg, true);
-                    remove_stale(&prefix);
+                    clean_run(&domains, &prefix);
                     resume = latest_checkpoint(&ckpt_dir, &labels);
                     restarts += 1;
                     eprintln!(
@@ -317,7 +389,7 @@ pub fn launch(
         .iter()
         .zip(&pss.each)
         .map(|(p, peak)| {
-            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(), "host": p.host,
                    "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
         })
         .collect();
@@ -328,8 +400,7 @@ pub fn launch(
             "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
         .unwrap_or_default(),
     );
-    let _ = memas_bus::ipc::list_nodes(&cfg, true);
-    let removed = remove_stale(&prefix);
+    let removed = clean_run(&domains, &prefix);
     if removed > 0 {
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
@@ -344,6 +415,19 @@ pub fn launch(
             stop: Some(stop),
         },
     })
+}
+
+/// Remove what the run's dead processes left: in each domain its dead nodes' resources, then
+/// every file of the run's prefix in /dev/shm (a domain's prefix starts with the run's), and
+/// the root folders of the domains past the first (a run over hosts). Returns the files.
+fn clean_run(domains: &[memas_bus::ipc::Config], prefix: &str) -> usize {
+    for (d, cfg) in domains.iter().enumerate() {
+        let _ = memas_bus::ipc::list_nodes(cfg, true);
+        if d > 0 {
+            let _ = std::fs::remove_dir_all(memas_bus::ipc::root_path(cfg));
+        }
+    }
+    remove_stale(prefix)
 }
 
 fn read_result(path: &Path) -> Result<WorldResult, Failure> {
@@ -401,10 +485,8 @@ fn supervise(
                 String::new()
             };
             return Ok(Ended::Stopped(Stop::AgentDied(format!(
-                "{} {} (pid {}) died: {}{why}",
-                dead.role,
-                dead.id,
-                dead.child.id(),
+                "{} died: {}{why}",
+                dead.who(),
                 describe_status(st)
             ))));
         }
@@ -412,7 +494,10 @@ fn supervise(
             Some(st) if st.success() => {
                 // wait for the agents to read the shutdown
                 let t0 = Instant::now();
-                while procs[1..].iter().any(|p| p.exited.is_none())
+                // (a bridge serves until it is stopped)
+                while procs[1..]
+                    .iter()
+                    .any(|p| p.exited.is_none() && p.role != "bridge")
                     && t0.elapsed() < Duration::from_secs(10)
                 {
                     reap(procs);

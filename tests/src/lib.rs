@@ -28,6 +28,8 @@ pub fn bin(name: &str) -> PathBuf {
             "--quiet",
             "--bins",
             "-p",
+            "memas-bus",
+            "-p",
             "memas-launch",
             "-p",
             "memas-world",
@@ -77,6 +79,32 @@ pub fn scratch(test: &str) -> PathBuf {
 pub fn summary(dir: &Path) -> serde_json::Value {
     let b = std::fs::read(dir.join("summary.json")).expect("summary.json exists");
     serde_json::from_slice(&b).expect("summary.json is JSON")
+}
+
+/// `memas run ARGS` into a scratch folder of its own (`name`): its summary.
+pub fn run_summary(name: &str, args: &[&str]) -> serde_json::Value {
+    let d = scratch(name);
+    let mut a = vec!["run", "--out", d.to_str().unwrap()];
+    a.extend_from_slice(args);
+    memas_ok(&a);
+    summary(&d)
+}
+
+/// The flags of `memas train-predators` for the small seeded set the tests use (in-process,
+/// 60 missions, 20 of them recorded) into `out`.
+pub fn small_predator_set(out: &Path) -> Vec<&str> {
+    vec![
+        "train-predators",
+        "--seed",
+        "3",
+        "--missions",
+        "60",
+        "--record-missions",
+        "20",
+        "--in-process",
+        "--out",
+        out.to_str().unwrap(),
+    ]
 }
 
 /// Start `memas` with `args` in the background (stdout and stderr piped).

@@ -6,8 +6,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use memas_tests::{
-    alive, launch_in_background, memas, memas_ok, memas_spawn, scratch, shm_entries, summary,
-    wait_exit, wait_for_mission,
+    alive, launch_in_background, memas, memas_ok, memas_spawn, run_summary, scratch, shm_entries,
+    summary, wait_exit, wait_for_mission,
 };
 
 fn run_pair(name: &str, extra: &[&str]) -> (serde_json::Value, serde_json::Value) {
@@ -121,18 +121,11 @@ fn two_launches_at_once_keep_to_themselves() {
         String::from_utf8_lossy(&ob.stderr)
     );
     for (d, seed) in [(&a, "3"), (&b, "4")] {
-        let r = scratch(&format!("twin-run-{seed}"));
-        let out = memas(&[
-            "run",
-            "--missions",
-            "150",
-            "--seed",
-            seed,
-            "--out",
-            r.to_str().unwrap(),
-        ]);
-        assert!(out.status.success());
-        assert_eq!(summary(d)["digest"], summary(&r)["digest"], "seed {seed}");
+        let r = run_summary(
+            &format!("twin-run-{seed}"),
+            &["--missions", "150", "--seed", seed],
+        );
+        assert_eq!(summary(d)["digest"], r["digest"], "seed {seed}");
     }
     assert_ne!(summary(&a)["digest"], summary(&b)["digest"]);
 }

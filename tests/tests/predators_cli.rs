@@ -4,22 +4,11 @@
 
 use std::path::{Path, PathBuf};
 
-use memas_tests::{memas, memas_ok, scratch, summary};
+use memas_tests::{memas, memas_ok, scratch, small_predator_set, summary};
 
 /// `memas train-predators` of the small seeded set into `out`, with `extra` flags.
 fn train_args<'a>(out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec![
-        "train-predators",
-        "--seed",
-        "3",
-        "--missions",
-        "60",
-        "--record-missions",
-        "20",
-        "--in-process",
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    let mut a = small_predator_set(out);
     a.extend_from_slice(extra);
     a
 }

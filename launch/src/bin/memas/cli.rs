@@ -332,6 +332,10 @@ pub(crate) struct LiveArgs {
     /// Replace the run already in --out (only its own files are removed).
     #[arg(long)]
     pub(crate) force: bool,
+    /// Spread the run's processes over the iceoryx2 domains of HOSTS.toml, bridged by zenoh
+    /// (a launch only; e.g. launch/hosts/two-local.toml).
+    #[arg(long, value_name = "HOSTS.toml")]
+    pub(crate) hosts: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]

@@ -416,6 +416,7 @@ pub(crate) fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> 
             record: a.record,
             resume: a.resume,
             force: a.force,
+            hosts: a.hosts,
         },
         multi_process,
     )

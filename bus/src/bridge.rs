@@ -1,0 +1,449 @@
+//! Across hosts (issue 15; DESIGN.md invariant 7): a run spread over several iceoryx2 domains —
+//! machines, or domains of their own on one machine — has one bridge per domain, and zenoh
+//! carries every byte between them. A bridge relays exactly the services that cross its
+//! domain's border for the run's [`Placement`]: what a process of its domain publishes and a
+//! process elsewhere reads goes out, what a process elsewhere publishes and one of its domain
+//! reads comes in. No rule or agent knows where a peer runs.
+//!
+//! **On the wire** a frame is a zenoh sample on the key of its service's name (`sim/agent/3/obs`)
+//! under the run's zenoh namespace (`memas/<run id>`, set by [`zenoh_config`]), so two runs on
+//! one zenoh network never hear each other; its payload is the frame with its tag
+//! ([`crate::auth`]), so a bridge admits from the network only frames made with the run key,
+//! as every transport does, and a receiver checks the tag again. Samples are sent reliable,
+//! express, with congestion control `Block`: a slow peer slows the run, it never loses a frame
+//! (lockstep bounds what is in flight, as on one host).
+//!
+//! **No echo.** zenoh would hand a session its own puts: a bridge hears only other sessions
+//! (`Locality::Remote` both ways), and the out direction sends only frames whose sender runs in
+//! its domain, so a frame crosses each border once — with both export and import of the
+//! mission reports, an echo loop grew to 80 000 duplicates in a few missions before this.
+//!
+//! **Two directions, two threads.** Out: a node of the domain subscribed to the services that
+//! go out ([`IpcTransport`] with its tag checks), putting each frame of a process of this
+//! domain on zenoh — a frame on a service that also comes in (the mission reports) whose sender
+//! is elsewhere was brought in by this bridge and is not sent back. In: zenoh's arrivals,
+//! in order, through a channel to a second node that publishes each (tagged again with the run
+//! key) and notifies, so a wake-up never comes before its frame.
+
+use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Duration;
+
+use zenoh::Wait;
+
+use crate::auth::RunKey;
+use crate::codec::decode_header;
+use crate::ipc::{Config, IpcTransport, Membership};
+use crate::messages::WORLD;
+use crate::topic::Topic;
+use crate::transport::{BusError, LoopTiming, Node, Outbox, Transport};
+
+/// Where each process of a run runs: a domain index for the world and for every agent
+/// (navigators first). Inspectors (`memas ps`, `top`) run beside the world.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Placement {
+    pub world: usize,
+    pub agents: Vec<usize>,
+    pub navigators: usize,
+}
+
+/// The services a domain's bridge relays.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Crossing {
+    /// Published in this domain, read in another.
+    pub out: Vec<Topic>,
+    /// Published in another domain, read in this one.
+    pub into: Vec<Topic>,
+}
+
+impl Placement {
+    /// Every process in one domain: a run of one host.
+    pub fn one_domain(agents: usize, navigators: usize) -> Placement {
+        Placement {
+            world: 0,
+            agents: vec![0; agents],
+            navigators,
+        }
+    }
+
+    pub fn domains(&self) -> usize {
+        1 + self
+            .agents
+            .iter()
+            .copied()
+            .chain([self.world])
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The domains of the publishers and of the readers of `t` (DESIGN.md's process model;
+    /// the topics' own comments in [`Topic`]).
+    fn ends(&self, t: Topic) -> (BTreeSet<usize>, BTreeSet<usize>) {
+        let agent = |i: u32| self.agents.get(i as usize).copied().into_iter();
+        let navigator = |i: u32| agent(i).filter(move |_| (i as usize) < self.navigators);
+        let navigators = || {
+            self.agents[..self.navigators.min(self.agents.len())]
+                .iter()
+                .copied()
+        };
+        let agents = || self.agents.iter().copied();
+        let world = std::iter::once(self.world);
+        match t {
+            Topic::Obs(i) => (world.collect(), agent(i).collect()),
+            Topic::Act(i) => (agent(i).collect(), world.collect()),
+            Topic::DemoReq(i) | Topic::Demo(i) => (navigators().collect(), navigator(i).collect()),
+            Topic::Status(i) => (agent(i).collect(), world.collect()),
+            Topic::WorldStatus => (world.clone().collect(), world.collect()),
+            Topic::Reports => (agents().collect(), navigators().chain(world).collect()),
+            Topic::Control => (world.collect(), agents().collect()),
+            Topic::Ptl => (navigators().collect(), navigators().collect()),
+        }
+    }
+
+    /// What the bridge of `domain` relays, each in [`Topic::all`]'s order.
+    pub fn crossing(&self, domain: usize) -> Crossing {
+        let mut c = Crossing::default();
+        for t in Topic::all(self.agents.len()) {
+            let (publishers, readers) = self.ends(t);
+            let elsewhere = |s: &BTreeSet<usize>| s.iter().any(|&d| d != domain);
+            if publishers.contains(&domain) && elsewhere(&readers) {
+                c.out.push(t);
+            }
+            if readers.contains(&domain) && elsewhere(&publishers) {
+                c.into.push(t);
+            }
+        }
+        c
+    }
+
+    /// Is the sender of a frame's header (an agent index, or [`WORLD`]) in `domain`?
+    fn sender_in(&self, sender: u32, domain: usize) -> bool {
+        if sender == WORLD {
+            return self.world == domain;
+        }
+        self.agents.get(sender as usize) == Some(&domain)
+    }
+}
+
+/// The zenoh namespace of a run: every key of its bridges lives under it.
+pub fn namespace(run_id: &str) -> String {
+    format!("memas/{run_id}")
+}
+
+/// A zenoh configuration for one bridge of run `run_id`: the file `base` (JSON5, every key
+/// checked by zenoh; `None`: zenoh's defaults), the run's namespace, and the endpoints this
+/// bridge listens on and connects to. Errors name the file or the endpoint.
+pub fn zenoh_config(
+    base: Option<&std::path::Path>,
+    run_id: &str,
+    listen: &[String],
+    connect: &[String],
+) -> Result<zenoh::Config, BusError> {
+    let mut cfg = match base {
+        Some(p) => zenoh::Config::from_file(p)
+            .map_err(|e| BusError::Config(format!("{}: {e}", p.display())))?,
+        None => zenoh::Config::default(),
+    };
+    let set = |cfg: &mut zenoh::Config, key: &str, v: String| {
+        cfg.insert_json5(key, &v)
+            .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
+    };
+    let json = |v: &[String]| serde_json_list(v);
+    set(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
+    if !listen.is_empty() {
+        set(&mut cfg, "listen/endpoints", json(listen))?;
+    }
+    if !connect.is_empty() {
+        set(&mut cfg, "connect/endpoints", json(connect))?;
+    }
+    Ok(cfg)
+}
+
+/// `["a","b"]` for endpoints (which hold no quote or backslash: checked).
+fn serde_json_list(v: &[String]) -> String {
+    let quoted: Vec<String> = v
+        .iter()
+        .map(|s| format!("\"{}\"", s.replace(['"', '\\'], "")))
+        .collect();
+    format!("[{}]", quoted.join(","))
+}
+
+/// What one bridge did, for its log.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct Relayed {
+    pub out: u64,
+    pub into: u64,
+    /// Frames from zenoh whose tag did not verify (not made with the run key).
+    pub refused: u64,
+}
+
+/// A bridge's settings.
+pub struct BridgeSpec {
+    pub run_id: String,
+    pub placement: Placement,
+    /// This bridge's domain.
+    pub domain: usize,
+    pub zenoh: zenoh::Config,
+    pub timing: LoopTiming,
+}
+
+/// Run the bridge of `spec.domain` (its iceoryx2 config `cfg`) until SIGINT or SIGTERM: the
+/// launcher stops it once every process it serves has ended.
+pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusError> {
+    let crossing = spec.placement.crossing(spec.domain);
+    let agents = spec.placement.agents.len();
+    let session = zenoh::open(spec.zenoh)
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh session: {e}")))?;
+    tracing::info!(
+        "bridge of domain {}: out {:?}, in {:?}, zenoh id {}",
+        spec.domain,
+        crossing.out.iter().map(Topic::name).collect::<Vec<_>>(),
+        crossing.into.iter().map(Topic::name).collect::<Vec<_>>(),
+        session.zid()
+    );
+    // in: zenoh's callback threads hand each arrival, in order, to the publishing thread
+    let (tx, rx) = mpsc::channel::<(Topic, Vec<u8>)>();
+    let names: Vec<(String, Topic)> = crossing.into.iter().map(|t| (t.name(), *t)).collect();
+    // only other sessions' samples: this bridge's own puts are not brought back in
+    let _sub = session
+        .declare_subscriber("sim/**")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .callback(move |s| {
+            let k = s.key_expr().as_str();
+            if let Some((_, t)) = names.iter().find(|(n, _)| n == k) {
+                let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
+            }
+        })
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let into = {
+        let (cfg, run_id, key, stop) =
+            (cfg.clone(), spec.run_id.clone(), key.clone(), stop.clone());
+        let label = format!("bridge-{}-in", spec.domain);
+        let topics = crossing.into.clone();
+        std::thread::spawn(move || relay_in(&cfg, &run_id, &label, agents, &topics, key, rx, &stop))
+    };
+    let mut out = RelayOut {
+        label: format!("bridge-{}-out", spec.domain),
+        topics: crossing.out.clone(),
+        placement: spec.placement.clone(),
+        domain: spec.domain,
+        session: session.clone(),
+        key: key.clone(),
+        sent: 0,
+        error: None,
+    };
+    let mut t = IpcTransport::new(
+        cfg,
+        &spec.run_id,
+        &out.label,
+        agents,
+        spec.timing,
+        Membership::Member(key),
+    )?;
+    // a domain's services exist before its processes come, with the run's QoS
+    t.create_all()?;
+    let end = t.run(&mut out);
+    stop.store(true, Ordering::SeqCst);
+    let (into, refused) = into
+        .join()
+        .map_err(|_| BusError::Node("the bridge's in-thread panicked".into()))??;
+    if let Some(e) = out.error {
+        return Err(BusError::Node(e));
+    }
+    end?;
+    tracing::info!(
+        "bridge of domain {} stopped: {} frames out, {into} in, {refused} refused",
+        spec.domain,
+        out.sent
+    );
+    Ok(Relayed {
+        out: out.sent,
+        into,
+        refused,
+    })
+}
+
+/// Publish what zenoh brings in until `stop`; (frames published, frames refused).
+#[allow(clippy::too_many_arguments)]
+fn relay_in(
+    cfg: &Config,
+    run_id: &str,
+    label: &str,
+    agents: usize,
+    topics: &[Topic],
+    key: RunKey,
+    rx: mpsc::Receiver<(Topic, Vec<u8>)>,
+    stop: &AtomicBool,
+) -> Result<(u64, u64), BusError> {
+    let mut t = IpcTransport::new(
+        cfg,
+        run_id,
+        label,
+        agents,
+        LoopTiming::default(),
+        Membership::Member(key.clone()),
+    )?;
+    for &topic in topics {
+        t.open_sender(topic)?;
+    }
+    let (mut n, mut refused) = (0u64, 0u64);
+    while !stop.load(Ordering::SeqCst) {
+        let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        match key.open(&topic.name(), &wire) {
+            Ok(frame) => {
+                t.send_raw(topic, frame)?;
+                n += 1;
+            }
+            Err(e) => {
+                refused += 1;
+                tracing::warn!(
+                    "bridge: a frame on {} refused: {}",
+                    topic.name(),
+                    e.reason()
+                );
+            }
+        }
+    }
+    Ok((n, refused))
+}
+
+/// The out direction as a node of the domain: every frame of a process of this domain on a
+/// service that goes out is put on zenoh, tag and all.
+struct RelayOut {
+    label: String,
+    topics: Vec<Topic>,
+    placement: Placement,
+    domain: usize,
+    session: zenoh::Session,
+    key: RunKey,
+    sent: u64,
+    error: Option<String>,
+}
+
+impl Node for RelayOut {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn subscriptions(&self) -> Vec<Topic> {
+        self.topics.clone()
+    }
+    fn start(&mut self, _out: &mut Outbox) {}
+    fn on_frame(&mut self, topic: Topic, frame: &[u8], _out: &mut Outbox) {
+        // brought in by this bridge (or not a frame at all: its receivers will say so)
+        let Ok(h) = decode_header(frame) else {
+            return;
+        };
+        if !self.placement.sender_in(h.sender, self.domain) {
+            return;
+        }
+        let name = topic.name();
+        let mut wire = frame.to_vec();
+        wire.extend_from_slice(&self.key.tag(&name, frame));
+        let put = self
+            .session
+            .put(name.as_str(), wire)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
+            .allowed_destination(zenoh::sample::Locality::Remote)
+            .wait();
+        match put {
+            Ok(()) => self.sent += 1,
+            Err(e) => self.error = Some(format!("zenoh put on {name}: {e}")),
+        }
+    }
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        tracing::warn!(
+            "bridge: a local frame on {} refused: {reason}",
+            topic.name()
+        );
+    }
+    fn on_idle(&mut self, _idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+        match &self.error {
+            Some(e) => Err(e.clone()),
+            None => Ok(()),
+        }
+    }
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        None
+    }
+    fn done(&self) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_domain_crosses_nothing() {
+        let p = Placement::one_domain(6, 3);
+        assert_eq!(p.crossing(0), Crossing::default());
+        assert_eq!(p.domains(), 1);
+    }
+
+    #[test]
+    fn predators_apart_cross_their_own_services_and_the_shared_ones() {
+        // the world and three navigators in domain 0, three predators in domain 1
+        let p = Placement {
+            world: 0,
+            agents: vec![0, 0, 0, 1, 1, 1],
+            navigators: 3,
+        };
+        let a = p.crossing(0);
+        let b = p.crossing(1);
+        for i in 3..6 {
+            assert!(a.out.contains(&Topic::Obs(i)) && b.into.contains(&Topic::Obs(i)));
+            assert!(b.out.contains(&Topic::Act(i)) && a.into.contains(&Topic::Act(i)));
+            assert!(b.out.contains(&Topic::Status(i)));
+        }
+        for i in 3..6 {
+            assert!(
+                !a.out.contains(&Topic::Demo(i)),
+                "a predator takes no demonstration"
+            );
+            assert!(!a.out.contains(&Topic::DemoReq(i)));
+        }
+        for i in 0..3 {
+            assert!(
+                !a.out.contains(&Topic::Obs(i)),
+                "a navigator's own stay home"
+            );
+            assert!(!a.out.contains(&Topic::Demo(i)) && !b.into.contains(&Topic::Demo(i)));
+        }
+        assert!(a.out.contains(&Topic::Control) && b.into.contains(&Topic::Control));
+        // predators report to the world and the navigators; nobody in domain 1 reads reports
+        assert!(b.out.contains(&Topic::Reports) && a.into.contains(&Topic::Reports));
+        assert!(!a.out.contains(&Topic::Reports));
+        assert!(!a.out.contains(&Topic::Ptl) && !b.out.contains(&Topic::Ptl));
+    }
+
+    #[test]
+    fn a_frame_goes_out_only_from_its_senders_domain() {
+        let p = Placement {
+            world: 0,
+            agents: vec![0, 1],
+            navigators: 2,
+        };
+        assert!(p.sender_in(WORLD, 0) && !p.sender_in(WORLD, 1));
+        assert!(p.sender_in(1, 1) && !p.sender_in(1, 0));
+        assert!(!p.sender_in(7, 0) && !p.sender_in(7, 1), "no such agent");
+    }
+
+    #[test]
+    fn the_namespace_and_endpoints_go_into_the_zenoh_config() {
+        let c = zenoh_config(None, "0123456789ab", &["tcp/127.0.0.1:7447".into()], &[]).unwrap();
+        let text = format!("{c}");
+        assert!(text.contains("memas/0123456789ab"), "{text}");
+        assert!(text.contains("tcp/127.0.0.1:7447"), "{text}");
+        let e = zenoh_config(None, "r", &[], &["no endpoint".into()]).unwrap_err();
+        assert!(e.to_string().contains("connect/endpoints"), "{e}");
+    }
+}

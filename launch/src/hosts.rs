@@ -1,0 +1,274 @@
+//! `memas launch --hosts HOSTS.toml` (issue 15): which processes of a run run in which iceoryx2
+//! domain, and how the domains' bridges reach each other over zenoh. A host here is a domain of
+//! its own on this machine (its own prefix and root path, so no shared memory crosses); zenoh
+//! carries everything between them (`memas_bus::bridge`). Every key is checked, and every
+//! process of the run must be placed exactly once; errors name the file, the host and the key.
+//!
+//! ```toml
+//! [zenoh]
+//! config = "../../broker-config/zenoh.json5"   # relative to this file
+//!
+//! [[host]]
+//! name = "a"
+//! runs = ["world", "navigators"]
+//! listen = ["tcp/127.0.0.1:0"]                  # port 0: a free port, chosen at launch
+//!
+//! [[host]]
+//! name = "b"
+//! runs = ["predators"]
+//! connect = ["a"]                               # a host's name: its listen endpoints
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::Failure;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    zenoh: ZenohSection,
+    host: Vec<HostEntry>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ZenohSection {
+    config: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HostEntry {
+    name: String,
+    runs: Vec<String>,
+    #[serde(default)]
+    listen: Vec<String>,
+    #[serde(default)]
+    connect: Vec<String>,
+}
+
+/// One domain of a run over hosts.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Host {
+    pub name: String,
+    /// zenoh endpoints its bridge listens on (a port 0 not yet chosen: [`Hosts::bind`]).
+    pub listen: Vec<String>,
+    /// Names of hosts (their listen endpoints) or endpoints its bridge connects to.
+    pub connect: Vec<String>,
+}
+
+/// A run's hosts, read from a file: the domain of every process, and the zenoh settings.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Hosts {
+    pub file: PathBuf,
+    pub hosts: Vec<Host>,
+    /// The domain of the world, then of each agent (navigators first).
+    pub placement: Vec<usize>,
+    /// The zenoh configuration every bridge starts from (resolved against the file's folder).
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl Hosts {
+    /// Read `path` for a run with `navigators` navigators and `predators` predators.
+    pub fn load(path: &Path, navigators: usize, predators: usize) -> Result<Hosts, Failure> {
+        let at = |m: String| Failure::Config(format!("{}: {m}", path.display()));
+        let text = std::fs::read_to_string(path).map_err(|e| at(e.to_string()))?;
+        let f: File = toml::from_str(&text).map_err(|e| at(e.to_string()))?;
+        if f.host.is_empty() {
+            return Err(at("no [[host]]".into()));
+        }
+        let labels: Vec<String> = std::iter::once("world".to_string())
+            .chain((0..navigators).map(|i| format!("navigator-{i}")))
+            .chain((0..predators).map(|i| format!("predator-{i}")))
+            .collect();
+        let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
+        for (d, h) in f.host.iter().enumerate() {
+            let here = |m: String| at(format!("host {:?}: {m}", h.name));
+            if h.name.is_empty()
+                || !h
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-')
+            {
+                return Err(here("a name of letters, digits and '-'".into()));
+            }
+            if f.host[..d].iter().any(|o| o.name == h.name) {
+                return Err(here("named twice".into()));
+            }
+            for sel in &h.runs {
+                let picked: Vec<usize> = match sel.as_str() {
+                    "navigators" => (1..=navigators).collect(),
+                    "predators" => (1 + navigators..labels.len()).collect(),
+                    one => labels.iter().position(|l| l == one).into_iter().collect(),
+                };
+                if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
+                    return Err(here(format!(
+                        "runs: {sel:?} is no process of this run (world, navigators, predators, \
+                         navigator-N or predator-N)"
+                    )));
+                }
+                for p in picked {
+                    if let Some(o) = placement[p] {
+                        return Err(here(format!(
+                            "runs: {} is already on host {:?}",
+                            labels[p], f.host[o].name
+                        )));
+                    }
+                    placement[p] = Some(d);
+                }
+            }
+            for e in h.listen.iter().chain(&h.connect) {
+                if e.contains(['"', '\\']) {
+                    return Err(here(format!("endpoint {e:?}")));
+                }
+            }
+            for c in &h.connect {
+                if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
+                    return Err(here(format!(
+                        "connect: {c:?} is neither a host of this file nor an endpoint"
+                    )));
+                }
+            }
+        }
+        let placement = placement
+            .iter()
+            .zip(&labels)
+            .map(|(p, l)| {
+                p.ok_or_else(|| at(format!("{l} is on no host (add it to a host's runs)")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Ok(Hosts {
+            file: path.to_path_buf(),
+            hosts: f
+                .host
+                .into_iter()
+                .map(|h| Host {
+                    name: h.name,
+                    listen: h.listen,
+                    connect: h.connect,
+                })
+                .collect(),
+            placement,
+            zenoh_config: f.zenoh.config.map(|c| base.join(c)),
+        })
+    }
+
+    /// Choose a free port for every listen endpoint on port 0 (bound, read, released: the
+    /// bridge binds it again at once).
+    pub fn bind(&mut self) -> Result<(), Failure> {
+        for h in &mut self.hosts {
+            for e in &mut h.listen {
+                let Some(addr) = e.strip_prefix("tcp/") else {
+                    continue;
+                };
+                let Some(ip) = addr.strip_suffix(":0") else {
+                    continue;
+                };
+                let l = std::net::TcpListener::bind((ip, 0)).map_err(|err| {
+                    Failure::Io(format!("host {:?}: listen on {e}: {err}", h.name))
+                })?;
+                let port = l
+                    .local_addr()
+                    .map_err(|err| Failure::Io(err.to_string()))?
+                    .port();
+                *e = format!("tcp/{ip}:{port}");
+            }
+        }
+        Ok(())
+    }
+
+    /// The endpoints the bridge of domain `d` connects to: its `connect` entries, each host's
+    /// name replaced by that host's listen endpoints.
+    pub fn connect_of(&self, d: usize) -> Vec<String> {
+        let mut v = Vec::new();
+        for c in &self.hosts[d].connect {
+            match self.hosts.iter().find(|h| &h.name == c) {
+                Some(h) => v.extend(h.listen.iter().cloned()),
+                None => v.push(c.clone()),
+            }
+        }
+        v
+    }
+
+    /// The host name of the process at `index` in the placement (0: the world).
+    pub fn host_of(&self, index: usize) -> &str {
+        &self.hosts[self.placement[index]].name
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<Hosts, Failure> {
+        // a file of its own per call: the tests run at once
+        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let d = std::env::temp_dir().join(format!("memas-hosts-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join(format!("h{n}.toml"));
+        std::fs::write(&p, text).unwrap();
+        Hosts::load(&p, 3, 3)
+    }
+
+    #[test]
+    fn the_shipped_two_local_file_splits_the_world_and_navigators_from_the_predators() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("hosts/two-local.toml");
+        let h = Hosts::load(&p, 3, 3).unwrap();
+        assert_eq!(h.placement, vec![0, 0, 0, 0, 1, 1, 1]);
+        assert!(h.zenoh_config.as_ref().is_some_and(|c| c.exists()), "{h:?}");
+        assert_eq!(h.host_of(4), "b");
+    }
+
+    #[test]
+    fn every_process_is_placed_once_and_errors_name_the_host_and_key() {
+        let e = load("[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("predator-0 is on no host"), "{e}");
+        let e = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"predator-1\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("host \"b\"") && e.contains("predator-1 is already on host \"a\""),
+            "{e}"
+        );
+        let e = load("[[host]]\nname = \"a\"\nruns = [\"wrold\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("\"wrold\" is no process"), "{e}");
+        let e = load("[[host]]\nname = \"a\"\nrun = [\"world\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `run`"), "{e}");
+        let e = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\nconnect = [\"c\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("neither a host"), "{e}");
+    }
+
+    #[test]
+    fn port_zero_becomes_a_free_port_and_names_become_endpoints() {
+        let mut h = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"predators\"]\nconnect = [\"a\"]\n",
+        )
+        .unwrap();
+        h.bind().unwrap();
+        let ep = &h.hosts[0].listen[0];
+        assert!(
+            ep.starts_with("tcp/127.0.0.1:") && !ep.ends_with(":0"),
+            "{ep}"
+        );
+        assert_eq!(h.connect_of(1), vec![ep.clone()]);
+    }
+}

@@ -1,0 +1,225 @@
+//! A run over hosts (issue 15): its processes in two iceoryx2 domains of their own on this
+//! machine (their own prefix and root path: no shared memory crosses), joined only by zenoh
+//! over TCP on 127.0.0.1 through one bridge per domain. Every verdict is a digest against the
+//! run in one process, or what is left after a kill; waits only bound how long a failure takes
+//! to show.
+
+use std::path::{Path, PathBuf};
+
+use memas_tests::{
+    alive, memas, memas_ok, memas_spawn, run_summary, scratch, shm_entries, small_predator_set,
+    summary, wait_exit, wait_for_file,
+};
+
+/// The shipped example: the world and the navigators in host "a", the predators in host "b".
+fn two_local() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch/hosts/two-local.toml")
+}
+
+fn processes(d: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap()
+}
+
+/// `memas launch --hosts HOSTS …` and `memas run …` of the same flags: both summaries, after
+/// checking that every process of the launch (bridges too) ended cleanly, that each bridge
+/// relayed frames and refused none, and that the run left no shared memory nor domain folder.
+fn over_hosts_and_in_one(
+    name: &str,
+    hosts: &Path,
+    extra: &[&str],
+) -> (serde_json::Value, serde_json::Value) {
+    let a = scratch(&format!("{name}-hosts"));
+    let b = scratch(&format!("{name}-run"));
+    let mut la = vec![
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+    ];
+    la.extend(extra);
+    memas_ok(&la);
+    let mut lb = vec!["run", "--out", b.to_str().unwrap()];
+    lb.extend(extra);
+    memas_ok(&lb);
+    let procs = processes(&a);
+    let list = procs["processes"].as_array().unwrap();
+    for p in list {
+        assert_eq!(p["exit"], "exit code 0", "{p}");
+        assert!(p["host"].is_string(), "{p}");
+    }
+    let bridges: Vec<_> = list.iter().filter(|p| p["role"] == "bridge").collect();
+    assert_eq!(bridges.len(), 2, "{procs}");
+    for br in bridges {
+        let log = std::fs::read_to_string(
+            a.join("logs")
+                .join(format!("{}.log", br["name"].as_str().unwrap())),
+        )
+        .unwrap();
+        let said = log.lines().find(|l| l.contains("stopped:")).unwrap_or("");
+        let out: u64 = said
+            .split("stopped: ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        assert!(out > 0 && said.contains(" 0 refused"), "{log}");
+    }
+    let prefix = procs["prefix"].as_str().unwrap();
+    assert_eq!(shm_entries(prefix), Vec::<String>::new());
+    let domain_root = Path::new("/tmp/iceoryx2").join(format!("{prefix}d1"));
+    assert!(!domain_root.exists(), "{} left", domain_root.display());
+    (summary(&a), summary(&b))
+}
+
+#[test]
+fn a_run_over_two_domains_gives_the_digest_of_the_run_in_one_process() {
+    let (h, r) = over_hosts_and_in_one(
+        "two-local",
+        &two_local(),
+        &["--missions", "400", "--seed", "7"],
+    );
+    let steps = h["steps"].as_u64().unwrap();
+    assert!(steps >= 2000, "compared only {steps} steps");
+    assert_eq!(h["steps"], r["steps"]);
+    assert_eq!(h["digest"], r["digest"]);
+    assert_eq!(h["success_rate_by_block"], r["success_rate_by_block"]);
+    assert_eq!(h["rejected_frames_total"], 0);
+}
+
+#[test]
+fn demonstrations_and_predictions_across_hosts_give_the_digest_of_the_run_in_one_process() {
+    // Fig. 5's BD: navigators that predict with the predators' own networks and learn from
+    // each other's demonstrations, a navigator and a predator in each domain, so that requests,
+    // demonstrations, reports and every phase cross zenoh
+    let p = scratch("hosts-bd-predators").join("predators");
+    let ps = p.to_str().unwrap();
+    memas_ok(&small_predator_set(&p));
+    let hosts = scratch("hosts-bd-file").join("split.toml");
+    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+    std::fs::write(
+        &hosts,
+        format!(
+            "[zenoh]\nconfig = {:?}\n\n[[host]]\nname = \"a\"\nruns = [\"world\", \"navigator-0\", \
+             \"predator-0\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n\n[[host]]\nname = \"b\"\nruns = \
+             [\"navigator-1\", \"navigator-2\", \"predator-1\", \"predator-2\"]\nconnect = [\"a\"]\n",
+            zenoh.display()
+        ),
+    )
+    .unwrap();
+    let ckpt = format!("predator.checkpoints={ps}");
+    let data = format!("navigator.prediction.data={ps}/opponent-data.bin");
+    let (h, r) = over_hosts_and_in_one(
+        "hosts-bd",
+        &hosts,
+        &[
+            "--missions",
+            "150",
+            "--seed",
+            "5",
+            "--set",
+            "predator.policy=frozen",
+            "--set",
+            &ckpt,
+            "--set",
+            &data,
+            "--set",
+            "navigator.social=memas",
+            "--set",
+            "navigator.prediction.enabled=true",
+            "--set",
+            r#"navigator.prediction.models=[["actual"]]"#,
+        ],
+    );
+    let steps = h["steps"].as_u64().unwrap();
+    assert!(steps >= 1000, "compared only {steps} steps");
+    assert_eq!(h["digest"], r["digest"]);
+    let served: u64 = h["agents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["demos_served"].as_u64().unwrap_or(0))
+        .sum();
+    assert!(served > 0, "no demonstration crossed");
+}
+
+#[test]
+fn two_runs_over_hosts_at_once_keep_to_themselves() {
+    // each run's keys live under its own zenoh namespace, each domain under its own prefix
+    let dirs = [scratch("hosts-twin-a"), scratch("hosts-twin-b")];
+    let hosts = two_local();
+    let children: Vec<_> = dirs
+        .iter()
+        .zip(["3", "4"])
+        .map(|(d, seed)| {
+            memas_spawn(&[
+                "launch",
+                "--hosts",
+                hosts.to_str().unwrap(),
+                "--missions",
+                "150",
+                "--seed",
+                seed,
+                "--out",
+                d.to_str().unwrap(),
+            ])
+        })
+        .collect();
+    for c in children {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for (d, seed) in dirs.iter().zip(["3", "4"]) {
+        let r = run_summary(
+            &format!("hosts-twin-run-{seed}"),
+            &["--missions", "150", "--seed", seed],
+        );
+        assert_eq!(summary(d)["digest"], r["digest"], "seed {seed}");
+        assert_eq!(summary(d)["rejected_frames_total"], 0, "seed {seed}");
+    }
+    assert_ne!(summary(&dirs[0])["digest"], summary(&dirs[1])["digest"]);
+}
+
+#[test]
+fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothing() {
+    let d = scratch("hosts-kill");
+    let hosts = two_local();
+    let mut child = memas_spawn(&[
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "1000000",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    let procs = processes(&d);
+    let list = procs["processes"].as_array().unwrap().clone();
+    assert_eq!(list.len(), 9, "the world, six agents, two bridges: {procs}");
+    let victim = list.iter().find(|p| p["name"] == "predator-1").unwrap();
+    assert_eq!(victim["host"], "b");
+    let pid = victim["pid"].as_u64().unwrap();
+    // under way across the hosts
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    memas_tests::signal(&pid.to_string(), "-KILL");
+    let (status, err) = wait_exit(&mut child, 60);
+    assert_eq!(status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains(&format!("predator 1 (pid {pid}) on host b died")),
+        "{err}"
+    );
+    for p in &list {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    let prefix = procs["prefix"].as_str().unwrap();
+    assert_eq!(shm_entries(prefix), Vec::<String>::new());
+    assert!(!Path::new("/tmp/iceoryx2")
+        .join(format!("{prefix}d1"))
+        .exists());
+    // and `--hosts` is a launch's: a run in one process says so
+    let e = memas(&["run", "--hosts", hosts.to_str().unwrap(), "--missions", "1"]);
+    assert_eq!(e.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&e.stderr).contains("--hosts"));
+}
