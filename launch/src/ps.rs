@@ -29,9 +29,7 @@ pub fn processes(dir: &Path) -> Result<Value, Failure> {
 /// An inspector's node in the run of a launch folder: no run key, so it reads (unchecked)
 /// and cannot publish (docs/reliability.md); and the run's number of agents.
 pub fn observer(dir: &Path, procs: &Value) -> Result<(IpcTransport, usize), Failure> {
-    let agents = procs["processes"]
-        .as_array()
-        .map_or(0, |l| l.len().saturating_sub(1));
+    let agents = agents_of(procs);
     let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
         .map_err(|e| Failure::Io(e.to_string()))?;
     let t = IpcTransport::new(
@@ -46,11 +44,20 @@ pub fn observer(dir: &Path, procs: &Value) -> Result<(IpcTransport, usize), Fail
     Ok((t, agents))
 }
 
+/// The agents among a run's processes (`processes.json`; not the world, nor a bridge).
+fn agents_of(procs: &Value) -> usize {
+    procs["processes"].as_array().map_or(0, |l| {
+        l.iter()
+            .filter(|p| p["role"] == "navigator" || p["role"] == "predator")
+            .count()
+    })
+}
+
 /// The rows of `memas ps` as JSON objects.
 pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
     let procs = processes(dir)?;
     let list = procs["processes"].as_array().cloned().unwrap_or_default();
-    let agents = list.len().saturating_sub(1);
+    let agents = agents_of(&procs);
     let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
         .map_err(|e| Failure::Io(e.to_string()))?;
     let nodes = list_nodes(&cfg, false).unwrap_or_default();
@@ -93,6 +100,7 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
             "pid": pid,
             "role": p["role"],
             "id": p["id"],
+            "host": p["host"],
             "state": state(alive, &p["exit"]),
             "iceoryx2": in_iox.map(|n| if n.alive { "alive" } else { "dead" }),
             "exit": p["exit"],
@@ -159,6 +167,7 @@ pub fn run_lines(dir: &Path) -> Vec<String> {
 }
 
 /// One column of a process table: header, width, and how a row shows in it.
+#[derive(Clone, Copy)]
 pub struct Column {
     pub header: &'static str,
     pub width: usize,
@@ -223,8 +232,17 @@ pub fn success(r: &Value) -> String {
         .map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
 }
 
-/// `rows` as a table with `columns`, one line per row after the header line.
+/// `rows` as a table with `columns` — and, in a run over hosts, a HOST column after the first
+/// — one line per row after the header line.
 pub fn table(rows: &[Value], columns: &[Column]) -> String {
+    let mut columns = columns.to_vec();
+    if rows.iter().any(|r| r["host"].is_string()) {
+        columns.insert(
+            1.min(columns.len()),
+            col("HOST", 6, true, |r| plain(&r["host"])),
+        );
+    }
+    let columns = &columns[..];
     let line = |cells: Vec<String>| {
         let mut l = String::new();
         for (c, v) in columns.iter().zip(cells) {

@@ -200,8 +200,24 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
     let victim = list.iter().find(|p| p["name"] == "predator-1").unwrap();
     assert_eq!(victim["host"], "b");
     let pid = victim["pid"].as_u64().unwrap();
-    // under way across the hosts
+    // under way across the hosts: `memas ps` shows every host's processes, each with its host,
+    // and the predators' status comes over from host b
     std::thread::sleep(std::time::Duration::from_secs(1));
+    let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
+    let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 9);
+    assert!(rows.iter().all(|r| r["state"] == "running"), "{rows:?}");
+    let pred = rows.iter().find(|r| r["name"] == "predator-2").unwrap();
+    assert_eq!(pred["host"], "b");
+    assert!(pred["mission"].is_u64(), "no status from host b: {pred}");
+    let table = String::from_utf8_lossy(&memas_ok(&["ps", d.to_str().unwrap()]).stdout).to_string();
+    assert!(
+        table
+            .lines()
+            .any(|l| l.starts_with("NAME") && l.contains(" HOST ")),
+        "{table}"
+    );
     memas_tests::signal(&pid.to_string(), "-KILL");
     let (status, err) = wait_exit(&mut child, 60);
     assert_eq!(status.code(), Some(3), "{err}");

@@ -26,6 +26,7 @@ fn kill_mid_run(
     name: &str,
     victim: &str,
     extra: &[&str],
+    launch_only: &[&str],
 ) -> (std::process::Output, std::path::PathBuf) {
     let d = scratch(name);
     let mut args = vec![
@@ -37,6 +38,7 @@ fn kill_mid_run(
         "runtime.checkpoint_every=50",
     ];
     args.extend_from_slice(extra);
+    args.extend_from_slice(launch_only);
     args.extend(["--out", d.to_str().unwrap()]);
     let (child, procs) = launch_in_background(&args);
     wait_for_mission(&d, 120);
@@ -53,7 +55,12 @@ fn kill_mid_run(
 }
 
 fn restarted_with_the_same_digest(name: &str, victim: &str, extra: &[&str]) {
-    let (out, d) = kill_mid_run(name, victim, extra);
+    restarted_over(name, victim, extra, &[]);
+}
+
+/// [`restarted_with_the_same_digest`], with flags of the launch only (`--hosts`).
+fn restarted_over(name: &str, victim: &str, extra: &[&str], launch_only: &[&str]) {
+    let (out, d) = kill_mid_run(name, victim, extra, launch_only);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(
@@ -94,6 +101,17 @@ fn a_killed_predator_is_restarted_and_the_digest_is_unchanged() {
     restarted_with_the_same_digest("restart-predator", "predator-0", &[]);
 }
 
+/// Over two domains bridged by zenoh (issue 15): every host's processes, bridges too, start
+/// again from the checkpoints.
+#[test]
+fn a_killed_predator_on_the_second_host_is_restarted_and_the_digest_is_unchanged() {
+    let hosts = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../launch/hosts/two-local.toml"
+    );
+    restarted_over("restart-hosts", "predator-1", &[], &["--hosts", hosts]);
+}
+
 #[test]
 fn a_killed_world_is_restarted_and_the_digest_is_unchanged() {
     restarted_with_the_same_digest("restart-world", "world", &[]);
@@ -101,7 +119,12 @@ fn a_killed_world_is_restarted_and_the_digest_is_unchanged() {
 
 #[test]
 fn with_no_restart_left_the_run_stops_with_exit_3() {
-    let (out, d) = kill_mid_run("restart-none", "navigator-2", &["--set", "max_restarts=0"]);
+    let (out, d) = kill_mid_run(
+        "restart-none",
+        "navigator-2",
+        &["--set", "max_restarts=0"],
+        &[],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{err}");
     let last = err.lines().last().unwrap_or("");
