@@ -266,6 +266,19 @@ fn print_human(r: &Value) {
                 p["multi_vs_in_process_wall"].as_f64().unwrap_or(f64::NAN)
             );
         }
+        let h = &r["hosts"];
+        let f = |a: &str, b: &str| h[a][b].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "over two domains bridged by zenoh ({} missions of the default scenario): step p50 {:.1} µs against {:.1} µs on one host ({:.2}×), p99 {:.1} against {:.1}; wall {:.2}×; same digest: {}",
+            h["missions"],
+            f("two_hosts_step_us", "p50"),
+            f("one_host_step_us", "p50"),
+            h["step_p50_two_vs_one"].as_f64().unwrap_or(f64::NAN),
+            f("two_hosts_step_us", "p99"),
+            f("one_host_step_us", "p99"),
+            h["wall_two_vs_one"].as_f64().unwrap_or(f64::NAN),
+            h["same_digest"]
+        );
         return;
     }
     let m = &r["machine"];

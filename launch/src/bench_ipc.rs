@@ -249,6 +249,52 @@ fn bare(rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5], Failure> {
 }
 
 /// Run the benchmark; `scale` shortens it (tests).
+/// The default scenario (3 navigators, 3 predators) launched on one host and over the two
+/// domains of `launch/hosts/two-local.toml` (the predators in the second, so every step crosses
+/// zenoh twice each way): per-step time, wall time, and whether the digests agree.
+fn over_hosts(missions: u64, tmp: &std::path::Path) -> Result<Value, Failure> {
+    let sc = resolve(
+        None,
+        &[
+            format!("missions={missions}"),
+            "runtime.measure_steps=true".into(),
+        ],
+    )?;
+    let mut h = crate::hosts::Hosts::load(
+        &crate::hosts::shipped_two_local(),
+        sc.navigators,
+        sc.predators,
+    )?;
+    h.bind()?;
+    let mut one = None;
+    let mut two = None;
+    for (name, hosts) in [("one-host", None), ("two-hosts", Some(&h))] {
+        let dir = tmp.join(name);
+        std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
+        let t0 = Instant::now();
+        let r = launch(&sc, &dir, &new_run_id(), None, false, None, hosts)?.finished()?;
+        let wall = t0.elapsed().as_secs_f64();
+        let slot = if hosts.is_none() { &mut one } else { &mut two };
+        *slot = Some((r, wall));
+    }
+    let ((a, wa), (b, wb)) = (one.expect("ran"), two.expect("ran"));
+    let (sa, sb) = (
+        a.step_us.unwrap_or([f64::NAN; 5]),
+        b.step_us.unwrap_or([f64::NAN; 5]),
+    );
+    Ok(json!({
+        "scenario": "the default (3 navigators, 3 chase predators), world and navigators in domain a, predators in domain b, zenoh over TCP on 127.0.0.1 (broker-config/zenoh.json5)",
+        "missions": missions,
+        "one_host_step_us": {"p50": sa[0], "p90": sa[1], "p99": sa[2], "max": sa[3], "steps": sa[4]},
+        "two_hosts_step_us": {"p50": sb[0], "p90": sb[1], "p99": sb[2], "max": sb[3], "steps": sb[4]},
+        "step_p50_two_vs_one": sb[0] / sa[0],
+        "wall_one_host_s": wa,
+        "wall_two_hosts_s": wb,
+        "wall_two_vs_one": wb / wa,
+        "same_digest": a.digest == b.digest,
+    }))
+}
+
 pub fn ipc(scale: f64) -> Result<Value, Failure> {
     let tmp = std::env::temp_dir().join(format!("memas-bench-ipc-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(|e| Failure::Io(e.to_string()))?;
@@ -295,9 +341,11 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
             "same_digest": multi.digest == single.digest,
         }));
     }
+    let hosts = over_hosts(missions, &tmp)?;
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(json!({
         "benchmark": "ipc",
+        "hosts": hosts,
         "machine": crate::bench::machine(),
         "step": "one world step of N navigators (no predators, no demonstrations): observations out, every action in, moves applied",
         "raw": "ping to N echo processes over the same iceoryx2 services and events, every pong back; no decoding beyond the header, no learning",

@@ -25,6 +25,11 @@ use serde::Deserialize;
 
 use crate::Failure;
 
+/// `launch/hosts/two-local.toml` of the source tree (the benchmarks' run over two domains).
+pub fn shipped_two_local() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/hosts/two-local.toml"))
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
@@ -217,8 +222,7 @@ mod tests {
 
     #[test]
     fn the_shipped_two_local_file_splits_the_world_and_navigators_from_the_predators() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("hosts/two-local.toml");
-        let h = Hosts::load(&p, 3, 3).unwrap();
+        let h = Hosts::load(&shipped_two_local(), 3, 3).unwrap();
         assert_eq!(h.placement, vec![0, 0, 0, 0, 1, 1, 1]);
         assert!(h.zenoh_config.as_ref().is_some_and(|c| c.exists()), "{h:?}");
         assert_eq!(h.host_of(4), "b");

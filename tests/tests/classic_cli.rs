@@ -203,4 +203,8 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         assert!(p["raw_p50_vs_bare_iceoryx2"].as_f64().unwrap() > 0.0, "{p}");
         assert_eq!(p["same_digest"], true, "{p}");
     }
+    // and a run over two domains bridged by zenoh against the same run on one host
+    let h = &v["hosts"];
+    assert_eq!(h["same_digest"], true, "{h}");
+    assert!(h["step_p50_two_vs_one"].as_f64().unwrap() > 0.0, "{h}");
 }
