@@ -417,6 +417,35 @@ pub fn launch(
     })
 }
 
+/// `line` with each process of a run over hosts that it names followed by its host — a
+/// deadline's "waiting for predator-1" says where to look when a link between hosts is lost.
+fn on_hosts(line: &str, procs: &[Proc]) -> String {
+    let mut out = line.to_string();
+    for p in procs
+        .iter()
+        .filter(|p| p.role != "bridge" && p.role != "world")
+    {
+        if let Some(h) = &p.host {
+            let named = format!("{} (host {h})", p.label);
+            // whole labels only: navigator-1 is not the start of navigator-10
+            let re: Vec<(usize, usize)> = out
+                .match_indices(&p.label)
+                .filter(|(i, m)| {
+                    !out[i + m.len()..]
+                        .chars()
+                        .next()
+                        .is_some_and(|c| c.is_ascii_alphanumeric())
+                })
+                .map(|(i, m)| (i, m.len()))
+                .collect();
+            for (i, n) in re.into_iter().rev() {
+                out.replace_range(i..i + n, &named);
+            }
+        }
+    }
+    out
+}
+
 /// Remove what the run's dead processes left: in each domain its dead nodes' resources, then
 /// every file of the run's prefix in /dev/shm (a domain's prefix starts with the run's), and
 /// the root folders of the domains past the first (a run over hosts). Returns the files.
@@ -519,7 +548,7 @@ fn supervise(
                 if st.signal().is_some() && dead.is_empty() {
                     dead.push(format!("world (pid {})", procs[0].child.id()));
                 }
-                let last = last_line(&logs.join("world.log"));
+                let last = on_hosts(&last_line(&logs.join("world.log")), procs);
                 if dead.is_empty() {
                     return Ok(Ended::Stopped(Stop::Failed(format!(
                         "world exited with {}: {last}",

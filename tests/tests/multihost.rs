@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use memas_tests::{
     alive, memas, memas_ok, memas_spawn, run_summary, scratch, shm_entries, small_predator_set,
-    summary, wait_exit, wait_for_file,
+    summary, wait_exit, wait_for_file, wait_for_mission,
 };
 
 /// The shipped example: the world and the navigators in host "a", the predators in host "b".
@@ -202,7 +202,7 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
     let pid = victim["pid"].as_u64().unwrap();
     // under way across the hosts: `memas ps` shows every host's processes, each with its host,
     // and the predators' status comes over from host b
-    std::thread::sleep(std::time::Duration::from_secs(1));
+    wait_for_mission(&d, 3);
     let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
     let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
     let rows = rows.as_array().unwrap();
@@ -238,4 +238,44 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
     let e = memas(&["run", "--hosts", hosts.to_str().unwrap(), "--missions", "1"]);
     assert_eq!(e.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&e.stderr).contains("--hosts"));
+}
+
+#[test]
+fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
+    // the bridge of host b frozen (SIGSTOP): its link stays open and carries nothing, as a
+    // network that silently drops everything would; the world's deadline names what it waited
+    // for, with its host
+    let d = scratch("hosts-lost-link");
+    let hosts = two_local();
+    let mut child = memas_spawn(&[
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "1000000",
+        "--set",
+        "runtime.deadline_s=2",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    let procs = processes(&d);
+    let list = procs["processes"].as_array().unwrap().clone();
+    let bridge = list.iter().find(|p| p["name"] == "bridge-b").unwrap();
+    wait_for_mission(&d, 3);
+    memas_tests::signal(&bridge["pid"].as_u64().unwrap().to_string(), "-STOP");
+    let (status, err) = wait_exit(&mut child, 60);
+    assert_ne!(status.code(), Some(0), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("deadline") && last.contains("(host b)"),
+        "{err}"
+    );
+    for p in &list {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(
+        shm_entries(procs["prefix"].as_str().unwrap()),
+        Vec::<String>::new()
+    );
 }
