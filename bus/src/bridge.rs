@@ -10,8 +10,8 @@
 //! one zenoh network never hear each other; its payload is the frame with its tag
 //! ([`crate::auth`]), so a bridge admits from the network only frames made with the run key,
 //! as every transport does, and a receiver checks the tag again. Samples are sent reliable,
-//! express, with congestion control `Block`: a slow peer slows the run, it never loses a frame
-//! (lockstep bounds what is in flight, as on one host).
+//! express, with congestion control `Block` (lockstep bounds what is in flight, as on one
+//! host). A bridge listens only on the endpoints it is given.
 //!
 //! **No echo.** zenoh would hand a session its own puts: a bridge hears only other sessions
 //! (`Locality::Remote` both ways), and the out direction sends only frames whose sender runs in
@@ -23,7 +23,16 @@
 //! domain on zenoh — a frame on a service that also comes in (the mission reports) whose sender
 //! is elsewhere was brought in by this bridge and is not sent back. In: zenoh's arrivals,
 //! in order, through a channel to a second node that publishes each (tagged again with the run
-//! key) and notifies, so a wake-up never comes before its frame.
+//! key) and notifies, so a wake-up never comes before its frame. The in-node has a publisher
+//! per far sender ([`Placement::far_senders`]), so every sender keeps the queue to each reader
+//! it would have on one host, and it admits only frames of those senders. Nothing comes in
+//! until the out node is subscribed (an agent's hello brought in early could be answered with
+//! an observation the out node would not yet hear), and a failure of either thread stops the
+//! bridge, which the launcher sees as a link lost.
+//!
+//! `Block` means a slow peer slows the run; zenoh still closes a link that stays blocked past
+//! its `wait_before_close`, and what it held is gone — the run then stops at the world's
+//! deadline, which names the process and its host, never a silent difference.
 
 use std::collections::BTreeSet;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -78,28 +87,47 @@ impl Placement {
             .unwrap_or(0)
     }
 
-    /// The domains of the publishers and of the readers of `t` (DESIGN.md's process model;
-    /// the topics' own comments in [`Topic`]).
-    fn ends(&self, t: Topic) -> (BTreeSet<usize>, BTreeSet<usize>) {
-        let agent = |i: u32| self.agents.get(i as usize).copied().into_iter();
-        let navigator = |i: u32| agent(i).filter(move |_| (i as usize) < self.navigators);
-        let navigators = || {
-            self.agents[..self.navigators.min(self.agents.len())]
-                .iter()
-                .copied()
+    /// The senders (agent indices, or [`WORLD`]) that publish on `t`, and the domains of its
+    /// readers (DESIGN.md's process model; the topics' own comments in [`Topic`]).
+    fn ends(&self, t: Topic) -> (Vec<u32>, BTreeSet<usize>) {
+        let n = self.agents.len() as u32;
+        let nav = self.navigators.min(self.agents.len()) as u32;
+        let domain = |i: u32| self.agents.get(i as usize).copied();
+        let navigator = |i: u32| (i < nav).then(|| domain(i)).flatten();
+        let (publishers, readers): (Vec<u32>, Vec<usize>) = match t {
+            Topic::Obs(i) => (vec![WORLD], domain(i).into_iter().collect()),
+            Topic::Act(i) => (vec![i], vec![self.world]),
+            Topic::DemoReq(i) | Topic::Demo(i) => {
+                ((0..nav).collect(), navigator(i).into_iter().collect())
+            }
+            Topic::Status(i) => (vec![i], vec![self.world]),
+            Topic::WorldStatus => (vec![WORLD], vec![self.world]),
+            Topic::Reports => (
+                (0..n).collect(),
+                (0..nav).filter_map(domain).chain([self.world]).collect(),
+            ),
+            Topic::Control => (vec![WORLD], (0..n).filter_map(domain).collect()),
+            Topic::Ptl => ((0..nav).collect(), (0..nav).filter_map(domain).collect()),
         };
-        let agents = || self.agents.iter().copied();
-        let world = std::iter::once(self.world);
-        match t {
-            Topic::Obs(i) => (world.collect(), agent(i).collect()),
-            Topic::Act(i) => (agent(i).collect(), world.collect()),
-            Topic::DemoReq(i) | Topic::Demo(i) => (navigators().collect(), navigator(i).collect()),
-            Topic::Status(i) => (agent(i).collect(), world.collect()),
-            Topic::WorldStatus => (world.clone().collect(), world.collect()),
-            Topic::Reports => (agents().collect(), navigators().chain(world).collect()),
-            Topic::Control => (world.collect(), agents().collect()),
-            Topic::Ptl => (navigators().collect(), navigators().collect()),
+        (publishers, readers.into_iter().collect())
+    }
+
+    /// The domain of a frame's sender (an agent index, or [`WORLD`]); `None` for no process of
+    /// the run.
+    fn domain_of(&self, sender: u32) -> Option<usize> {
+        if sender == WORLD {
+            return Some(self.world);
         }
+        self.agents.get(sender as usize).copied()
+    }
+
+    /// The senders of `t` outside `domain`, whose frames its bridge brings in.
+    pub fn far_senders(&self, t: Topic, domain: usize) -> Vec<u32> {
+        let (publishers, _) = self.ends(t);
+        publishers
+            .into_iter()
+            .filter(|&p| self.domain_of(p).is_some_and(|d| d != domain))
+            .collect()
     }
 
     /// What the bridge of `domain` relays, each in [`Topic::all`]'s order.
@@ -107,11 +135,11 @@ impl Placement {
         let mut c = Crossing::default();
         for t in Topic::all(self.agents.len()) {
             let (publishers, readers) = self.ends(t);
-            let elsewhere = |s: &BTreeSet<usize>| s.iter().any(|&d| d != domain);
-            if publishers.contains(&domain) && elsewhere(&readers) {
+            let here = publishers.iter().any(|&p| self.sender_in(p, domain));
+            if here && readers.iter().any(|&d| d != domain) {
                 c.out.push(t);
             }
-            if readers.contains(&domain) && elsewhere(&publishers) {
+            if readers.contains(&domain) && !self.far_senders(t, domain).is_empty() {
                 c.into.push(t);
             }
         }
@@ -120,10 +148,7 @@ impl Placement {
 
     /// Is the sender of a frame's header (an agent index, or [`WORLD`]) in `domain`?
     fn sender_in(&self, sender: u32, domain: usize) -> bool {
-        if sender == WORLD {
-            return self.world == domain;
-        }
-        self.agents.get(sender as usize) == Some(&domain)
+        self.domain_of(sender) == Some(domain)
     }
 }
 
@@ -152,9 +177,8 @@ pub fn zenoh_config(
     };
     let json = |v: &[String]| serde_json_list(v);
     set(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
-    if !listen.is_empty() {
-        set(&mut cfg, "listen/endpoints", json(listen))?;
-    }
+    // always: zenoh's default would listen on every interface
+    set(&mut cfg, "listen/endpoints", json(listen))?;
     if !connect.is_empty() {
         set(&mut cfg, "connect/endpoints", json(connect))?;
     }
@@ -219,13 +243,19 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         })
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?;
-    let stop = Arc::new(AtomicBool::new(false));
+    let shared = Arc::new(Shared::default());
     let into = {
-        let (cfg, run_id, key, stop) =
-            (cfg.clone(), spec.run_id.clone(), key.clone(), stop.clone());
-        let label = format!("bridge-{}-in", spec.domain);
+        let (cfg, key, shared) = (cfg.clone(), key.clone(), shared.clone());
+        let (run_id, placement, domain) =
+            (spec.run_id.clone(), spec.placement.clone(), spec.domain);
         let topics = crossing.into.clone();
-        std::thread::spawn(move || relay_in(&cfg, &run_id, &label, agents, &topics, key, rx, &stop))
+        std::thread::spawn(move || {
+            let r = relay_in(&cfg, &run_id, &placement, domain, &topics, key, rx, &shared);
+            if let Err(e) = &r {
+                *shared.failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+            }
+            r
+        })
     };
     let mut out = RelayOut {
         label: format!("bridge-{}-out", spec.domain),
@@ -236,6 +266,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         key: key.clone(),
         sent: 0,
         error: None,
+        shared: shared.clone(),
     };
     let mut t = IpcTransport::new(
         cfg,
@@ -248,7 +279,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     // a domain's services exist before its processes come, with the run's QoS
     t.create_all()?;
     let end = t.run(&mut out);
-    stop.store(true, Ordering::SeqCst);
+    shared.stop.store(true, Ordering::SeqCst);
     let (into, refused) = into
         .join()
         .map_err(|_| BusError::Node("the bridge's in-thread panicked".into()))??;
@@ -268,46 +299,73 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     })
 }
 
-/// Publish what zenoh brings in until `stop`; (frames published, frames refused).
+/// What a bridge's two threads share.
+#[derive(Default)]
+struct Shared {
+    /// The out node is subscribed to everything that goes out: until then nothing comes in
+    /// (an agent's hello brought in could be answered before the out node hears the answer).
+    ready: AtomicBool,
+    /// The bridge is stopping.
+    stop: AtomicBool,
+    /// Why the in-thread ended early: the out node stops the bridge with it.
+    failed: std::sync::Mutex<Option<String>>,
+}
+
+/// Publish what zenoh brings in, once the out node is ready and until `stop`, each frame
+/// through the publisher of its sender; (frames published, frames refused).
 #[allow(clippy::too_many_arguments)]
 fn relay_in(
     cfg: &Config,
     run_id: &str,
-    label: &str,
-    agents: usize,
+    placement: &Placement,
+    domain: usize,
     topics: &[Topic],
     key: RunKey,
     rx: mpsc::Receiver<(Topic, Vec<u8>)>,
-    stop: &AtomicBool,
+    shared: &Shared,
 ) -> Result<(u64, u64), BusError> {
     let mut t = IpcTransport::new(
         cfg,
         run_id,
-        label,
-        agents,
+        &format!("bridge-{domain}-in"),
+        placement.agents.len(),
         LoopTiming::default(),
         Membership::Member(key.clone()),
     )?;
     for &topic in topics {
-        t.open_sender(topic)?;
+        for sender in placement.far_senders(topic, domain) {
+            t.open_relay(topic, sender)?;
+        }
+    }
+    while !shared.ready.load(Ordering::SeqCst) && !shared.stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(1));
     }
     let (mut n, mut refused) = (0u64, 0u64);
-    while !stop.load(Ordering::SeqCst) {
+    while !shared.stop.load(Ordering::SeqCst) {
         let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
             continue;
         };
-        match key.open(&topic.name(), &wire) {
-            Ok(frame) => {
-                t.send_raw(topic, frame)?;
+        // made with the run key, and from a process that publishes there from another domain
+        // (a frame of this domain's own, sent back, would be a duplicate)
+        let admitted = key
+            .open(&topic.name(), &wire)
+            .map_err(|e| e.reason())
+            .and_then(|f| {
+                let sender = decode_header(f).map_err(|_| "header")?.sender;
+                if placement.far_senders(topic, domain).contains(&sender) {
+                    Ok((f, sender))
+                } else {
+                    Err("sender")
+                }
+            });
+        match admitted {
+            Ok((frame, sender)) => {
+                t.relay(topic, sender, frame)?;
                 n += 1;
             }
-            Err(e) => {
+            Err(why) => {
                 refused += 1;
-                tracing::warn!(
-                    "bridge: a frame on {} refused: {}",
-                    topic.name(),
-                    e.reason()
-                );
+                tracing::warn!("bridge: a frame on {} refused: {why}", topic.name());
             }
         }
     }
@@ -325,6 +383,7 @@ struct RelayOut {
     key: RunKey,
     sent: u64,
     error: Option<String>,
+    shared: Arc<Shared>,
 }
 
 impl Node for RelayOut {
@@ -334,7 +393,9 @@ impl Node for RelayOut {
     fn subscriptions(&self) -> Vec<Topic> {
         self.topics.clone()
     }
-    fn start(&mut self, _out: &mut Outbox) {}
+    fn start(&mut self, _out: &mut Outbox) {
+        self.shared.ready.store(true, Ordering::SeqCst);
+    }
     fn on_frame(&mut self, topic: Topic, frame: &[u8], _out: &mut Outbox) {
         // brought in by this bridge (or not a frame at all: its receivers will say so)
         let Ok(h) = decode_header(frame) else {
@@ -365,8 +426,17 @@ impl Node for RelayOut {
         );
     }
     fn on_idle(&mut self, _idle: Duration, _out: &mut Outbox) -> Result<(), String> {
-        match &self.error {
-            Some(e) => Err(e.clone()),
+        if let Some(e) = &self.error {
+            return Err(e.clone());
+        }
+        let failed = self
+            .shared
+            .failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        match failed {
+            Some(e) => Err(format!("the bridge's in-thread: {e}")),
             None => Ok(()),
         }
     }
@@ -435,6 +505,22 @@ mod tests {
         assert!(p.sender_in(WORLD, 0) && !p.sender_in(WORLD, 1));
         assert!(p.sender_in(1, 1) && !p.sender_in(1, 0));
         assert!(!p.sender_in(7, 0) && !p.sender_in(7, 1), "no such agent");
+    }
+
+    #[test]
+    fn each_far_sender_of_a_service_gets_a_publisher_of_its_own() {
+        // navigators 0 and 1 in domain 0 with the world, navigator 2 and two predators in 1
+        let p = Placement {
+            world: 0,
+            agents: vec![0, 0, 1, 1, 1],
+            navigators: 3,
+        };
+        assert_eq!(p.far_senders(Topic::Reports, 0), vec![2, 3, 4]);
+        assert_eq!(p.far_senders(Topic::Reports, 1), vec![0, 1]);
+        assert_eq!(p.far_senders(Topic::DemoReq(2), 1), vec![0, 1]);
+        assert_eq!(p.far_senders(Topic::Obs(3), 1), vec![WORLD]);
+        assert_eq!(p.far_senders(Topic::Act(3), 0), vec![3]);
+        assert!(p.far_senders(Topic::Act(0), 0).is_empty());
     }
 
     #[test]

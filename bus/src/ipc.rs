@@ -190,6 +190,8 @@ pub struct IpcTransport {
     /// Services kept open for the whole run (a service vanishes with its last owner).
     services: HashMap<Topic, (PubSub, Event)>,
     pubs: HashMap<Topic, Sender>,
+    /// A bridge's publishers, one per service and far sender ([`IpcTransport::open_relay`]).
+    relays: HashMap<(Topic, u32), Sender>,
     /// Every service carries the run id and protocol version as attributes; a service is
     /// opened only with the same, so a process of another run cannot join this one's
     /// services even with its prefix.
@@ -307,6 +309,7 @@ impl IpcTransport {
             timing,
             services: HashMap::new(),
             pubs: HashMap::new(),
+            relays: HashMap::new(),
             attributes,
             membership,
             wire: Vec::new(),
@@ -389,26 +392,61 @@ impl IpcTransport {
 
     fn open_publisher(&mut self, t: Topic) -> Result<(), BusError> {
         if !self.pubs.contains_key(&t) {
-            let q = t.qos(self.agents);
-            let (ps, ev) = self.service(t)?;
-            let p = ps
-                .publisher_builder()
-                .initial_max_slice_len(q.initial_slice)
-                .allocation_strategy(if q.grows {
-                    AllocationStrategy::PowerOfTwo
-                } else {
-                    AllocationStrategy::Static
-                })
-                .max_loaned_samples(2)
-                .create()
-                .map_err(|e| ipc_err("publisher", e))?;
-            let n = ev
-                .notifier_builder()
-                .create()
-                .map_err(|e| ipc_err("notifier", e))?;
-            self.pubs.insert(t, (p, n, t.name()));
+            let s = self.new_sender(t)?;
+            self.pubs.insert(t, s);
         }
         Ok(())
+    }
+
+    /// A publisher of `t` with its QoS, and its notifier.
+    fn new_sender(&mut self, t: Topic) -> Result<Sender, BusError> {
+        let q = t.qos(self.agents);
+        let (ps, ev) = self.service(t)?;
+        let p = ps
+            .publisher_builder()
+            .initial_max_slice_len(q.initial_slice)
+            .allocation_strategy(if q.grows {
+                AllocationStrategy::PowerOfTwo
+            } else {
+                AllocationStrategy::Static
+            })
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| ipc_err("publisher", e))?;
+        let n = ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc_err("notifier", e))?;
+        Ok((p, n, t.name()))
+    }
+
+    /// Open a publisher of `t` for the frames of `sender`, a process of another domain (a
+    /// bridge, crate::bridge): one per far sender, so that each keeps the queue to every reader
+    /// it has on its own host — one publisher for all would share one queue of
+    /// [`Topic::qos`]'s `buffer`, which overflows (safely: the oldest frame lost) when more far
+    /// senders than that send at once.
+    pub(crate) fn open_relay(&mut self, t: Topic, sender: u32) -> Result<(), BusError> {
+        if !self.relays.contains_key(&(t, sender)) {
+            let s = self.new_sender(t)?;
+            self.relays.insert((t, sender), s);
+        }
+        Ok(())
+    }
+
+    /// Publish `frame` of far process `sender` on `t` with this process's tag, through its
+    /// publisher ([`IpcTransport::open_relay`], which must have been called).
+    pub(crate) fn relay(&mut self, t: Topic, sender: u32, frame: &[u8]) -> Result<usize, BusError> {
+        let (Membership::Member(key), Some(s)) = (&self.membership, self.relays.get(&(t, sender)))
+        else {
+            return Err(BusError::Config(format!(
+                "no relay of {} for sender {sender}",
+                t.name()
+            )));
+        };
+        self.wire.clear();
+        self.wire.extend_from_slice(frame);
+        self.wire.extend_from_slice(&key.tag(&s.2, frame));
+        send_on(s, &self.wire)
     }
 
     /// Publish `frame` on `t` with its tag; returns the number of subscribers reached.
@@ -514,11 +552,6 @@ impl IpcTransport {
     pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
         self.open_publisher(t)?;
         send_on(&self.pubs[&t], wire)
-    }
-
-    /// Open the publisher of `t` now (a bridge, before any frame comes for it).
-    pub(crate) fn open_sender(&mut self, t: Topic) -> Result<(), BusError> {
-        self.open_publisher(t)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection

@@ -125,6 +125,9 @@ impl Hosts {
                     placement[p] = Some(d);
                 }
             }
+            if !placement.contains(&Some(d)) {
+                return Err(here("runs no process of this run".into()));
+            }
             for e in h.listen.iter().chain(&h.connect) {
                 if e.contains(['"', '\\']) {
                     return Err(here(format!("endpoint {e:?}")));
@@ -145,6 +148,14 @@ impl Hosts {
                 p.ok_or_else(|| at(format!("{l} is on no host (add it to a host's runs)")))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        // the launcher's inspectors (`memas ps`, `top`, the node list it supervises) read the
+        // world's domain, the first
+        if placement[0] != 0 {
+            return Err(at(format!(
+                "the world runs on the first host ({:?}), not {:?}",
+                f.host[0].name, f.host[placement[0]].name
+            )));
+        }
         let base = path.parent().unwrap_or(Path::new("."));
         Ok(Hosts {
             file: path.to_path_buf(),
@@ -173,6 +184,7 @@ impl Hosts {
                 let Some(ip) = addr.strip_suffix(":0") else {
                     continue;
                 };
+                let ip = ip.trim_start_matches('[').trim_end_matches(']');
                 let l = std::net::TcpListener::bind((ip, 0)).map_err(|err| {
                     Failure::Io(format!("host {:?}: listen on {e}: {err}", h.name))
                 })?;
@@ -180,7 +192,11 @@ impl Hosts {
                     .local_addr()
                     .map_err(|err| Failure::Io(err.to_string()))?
                     .port();
-                *e = format!("tcp/{ip}:{port}");
+                *e = if ip.contains(':') {
+                    format!("tcp/[{ip}]:{port}")
+                } else {
+                    format!("tcp/{ip}:{port}")
+                };
             }
         }
         Ok(())
@@ -258,6 +274,20 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("neither a host"), "{e}");
+        let e = load(
+            "[[host]]\nname = \"a\"\nruns = [\"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"world\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("the world runs on the first host"), "{e}");
+        let e = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = []\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("host \"b\": runs no process"), "{e}");
     }
 
     #[test]

@@ -243,7 +243,16 @@ pub fn launch(
             // over hosts, each domain's bridge, before the agents: it creates its domain's
             // services
             if let Some(h) = hosts {
+                let placement = memas_bus::bridge::Placement {
+                    world: h.placement[0],
+                    agents: h.placement[1..].to_vec(),
+                    navigators: sc.navigators,
+                };
                 for (d, host) in h.hosts.iter().enumerate() {
+                    // a domain nothing crosses (a file of one host) needs no bridge
+                    if placement.crossing(d) == Default::default() {
+                        continue;
+                    }
                     let mut bc = Command::new(bins.join("bridge"));
                     bc.arg("--run-id")
                         .arg(run_id)
@@ -317,15 +326,21 @@ pub fn launch(
         // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
         // let that node be the launcher's, and make the file owner-only before any child
         // starts (the supervisor's poll below stays as a second line)
-        let _first_node = memas_bus::ipc::IpcTransport::new(
-            &cfg,
-            run_id,
-            "launcher",
-            sc.agents(),
-            memas_bus::LoopTiming::default(),
-            memas_bus::ipc::Membership::Observer,
-        )
-        .map_err(|e| Failure::Io(e.to_string()))?;
+        // (in every domain of a run over hosts)
+        let _first_nodes = domains
+            .iter()
+            .map(|c| {
+                memas_bus::ipc::IpcTransport::new(
+                    c,
+                    run_id,
+                    "launcher",
+                    sc.agents(),
+                    memas_bus::LoopTiming::default(),
+                    memas_bus::ipc::Membership::Observer,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| Failure::Io(e.to_string()))?;
         let tight = owner_only(&prefix);
         tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
         let (mut procs, world_out) = spawn_all(resume)?;
@@ -500,10 +515,11 @@ fn supervise(
             }
         }
         let world_st = procs[0].exited;
-        // an agent that died before the world finished
+        // an agent that died before the world finished (a bridge serves until it is stopped:
+        // one that ends, however, is a link lost)
         if let Some(dead) = procs[1..]
             .iter()
-            .find(|p| p.exited.is_some_and(|s| !s.success()))
+            .find(|p| p.exited.is_some_and(|s| !s.success() || p.role == "bridge"))
         {
             let st = dead.exited.expect("exited");
             // its own last words, when it said why (a deadline names whom it waited for)

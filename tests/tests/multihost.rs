@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use memas_tests::{
     alive, memas, memas_ok, memas_spawn, run_summary, scratch, shm_entries, small_predator_set,
-    summary, wait_exit, wait_for_file, wait_for_mission,
+    spawn_job, summary, wait_exit, wait_for_file, wait_for_mission,
 };
 
 /// The shipped example: the world and the navigators in host "a", the predators in host "b".
@@ -184,7 +184,8 @@ fn two_runs_over_hosts_at_once_keep_to_themselves() {
 fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothing() {
     let d = scratch("hosts-kill");
     let hosts = two_local();
-    let mut child = memas_spawn(&[
+    // a Job: killed with its whole group if this test fails half-way
+    let mut job = spawn_job(&[
         "launch",
         "--hosts",
         hosts.to_str().unwrap(),
@@ -219,7 +220,7 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
         "{table}"
     );
     memas_tests::signal(&pid.to_string(), "-KILL");
-    let (status, err) = wait_exit(&mut child, 60);
+    let (status, err) = wait_exit(&mut job.child, 60);
     assert_eq!(status.code(), Some(3), "{err}");
     let last = err.lines().last().unwrap_or("");
     assert!(
@@ -247,14 +248,15 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     // for, with its host
     let d = scratch("hosts-lost-link");
     let hosts = two_local();
-    let mut child = memas_spawn(&[
+    // a Job: killed with its whole group if this test fails half-way
+    let mut job = spawn_job(&[
         "launch",
         "--hosts",
         hosts.to_str().unwrap(),
         "--missions",
         "1000000",
         "--set",
-        "runtime.deadline_s=2",
+        "runtime.deadline_s=5",
         "--out",
         d.to_str().unwrap(),
     ]);
@@ -264,7 +266,7 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     let bridge = list.iter().find(|p| p["name"] == "bridge-b").unwrap();
     wait_for_mission(&d, 3);
     memas_tests::signal(&bridge["pid"].as_u64().unwrap().to_string(), "-STOP");
-    let (status, err) = wait_exit(&mut child, 60);
+    let (status, err) = wait_exit(&mut job.child, 60);
     assert_ne!(status.code(), Some(0), "{err}");
     let last = err.lines().last().unwrap_or("");
     assert!(
