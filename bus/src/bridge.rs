@@ -532,4 +532,22 @@ mod tests {
         let e = zenoh_config(None, "r", &[], &["no endpoint".into()]).unwrap_err();
         assert!(e.to_string().contains("connect/endpoints"), "{e}");
     }
+
+    #[test]
+    fn the_shipped_zenoh_file_loads_and_a_misspelt_key_is_named() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+        zenoh_config(Some(&shipped), "0123456789ab", &[], &[]).unwrap();
+        let bad = std::env::temp_dir().join(format!("memas-zenoh-{}.json5", std::process::id()));
+        std::fs::write(
+            &bad,
+            "{ mode: \"peer\", scoutng: { multicast: { enabled: false } } }",
+        )
+        .unwrap();
+        let e = zenoh_config(Some(&bad), "r", &[], &[])
+            .unwrap_err()
+            .to_string();
+        let _ = std::fs::remove_file(&bad);
+        assert!(e.contains("scoutng") && e.contains("memas-zenoh-"), "{e}");
+    }
 }
