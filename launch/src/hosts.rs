@@ -215,6 +215,53 @@ impl Hosts {
         v
     }
 
+    /// The command of the bridge of domain `d` (the binary `bridge`), or `None` when nothing
+    /// crosses that domain's border (a file of one host) and it needs none.
+    pub fn bridge_command(
+        &self,
+        d: usize,
+        bridge: &Path,
+        run_id: &str,
+        iox_config: &Path,
+        navigators: usize,
+    ) -> Option<std::process::Command> {
+        let placement = memas_bus::bridge::Placement {
+            world: self.placement[0],
+            agents: self.placement[1..].to_vec(),
+            navigators,
+        };
+        if placement.crossing(d) == Default::default() {
+            return None;
+        }
+        let mut c = std::process::Command::new(bridge);
+        c.arg("--run-id")
+            .arg(run_id)
+            .arg("--iox-config")
+            .arg(iox_config)
+            .arg("--domain")
+            .arg(d.to_string())
+            .arg("--navigators")
+            .arg(navigators.to_string())
+            .arg("--placement")
+            .arg(
+                self.placement
+                    .iter()
+                    .map(|p| p.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            );
+        if let Some(z) = &self.zenoh_config {
+            c.arg("--zenoh-config").arg(z);
+        }
+        for e in &self.hosts[d].listen {
+            c.arg("--listen").arg(e);
+        }
+        for e in self.connect_of(d) {
+            c.arg("--connect").arg(e);
+        }
+        Some(c)
+    }
+
     /// The host name of the process at `index` in the placement (0: the world).
     pub fn host_of(&self, index: usize) -> &str {
         &self.hosts[self.placement[index]].name

@@ -243,42 +243,12 @@ pub fn launch(
             // over hosts, each domain's bridge, before the agents: it creates its domain's
             // services
             if let Some(h) = hosts {
-                let placement = memas_bus::bridge::Placement {
-                    world: h.placement[0],
-                    agents: h.placement[1..].to_vec(),
-                    navigators: sc.navigators,
-                };
                 for (d, host) in h.hosts.iter().enumerate() {
-                    // a domain nothing crosses (a file of one host) needs no bridge
-                    if placement.crossing(d) == Default::default() {
+                    let Some(mut bc) =
+                        h.bridge_command(d, &bins.join("bridge"), run_id, &iox_path, sc.navigators)
+                    else {
                         continue;
-                    }
-                    let mut bc = Command::new(bins.join("bridge"));
-                    bc.arg("--run-id")
-                        .arg(run_id)
-                        .arg("--iox-config")
-                        .arg(&iox_path)
-                        .arg("--domain")
-                        .arg(d.to_string())
-                        .arg("--navigators")
-                        .arg(sc.navigators.to_string())
-                        .arg("--placement")
-                        .arg(
-                            h.placement
-                                .iter()
-                                .map(|p| p.to_string())
-                                .collect::<Vec<_>>()
-                                .join(","),
-                        );
-                    if let Some(z) = &h.zenoh_config {
-                        bc.arg("--zenoh-config").arg(z);
-                    }
-                    for e in &host.listen {
-                        bc.arg("--listen").arg(e);
-                    }
-                    for e in h.connect_of(d) {
-                        bc.arg("--connect").arg(e);
-                    }
+                    };
                     let label = format!("bridge-{}", host.name);
                     let f = log_file(&label).map_err(io)?;
                     bc.stdout(f.try_clone().map_err(io)?).stderr(f);
