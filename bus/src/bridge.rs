@@ -332,9 +332,14 @@ fn relay_in(
         LoopTiming::default(),
         Membership::Member(key.clone()),
     )?;
+    // each service's name (under every tag) and far senders, once
+    let mut names = std::collections::HashMap::new();
+    let mut far = BTreeSet::new();
     for &topic in topics {
+        names.insert(topic, topic.name());
         for sender in placement.far_senders(topic, domain) {
             t.open_relay(topic, sender)?;
+            far.insert((topic, sender));
         }
     }
     while !shared.ready.load(Ordering::SeqCst) && !shared.stop.load(Ordering::SeqCst) {
@@ -347,17 +352,17 @@ fn relay_in(
         };
         // made with the run key, and from a process that publishes there from another domain
         // (a frame of this domain's own, sent back, would be a duplicate)
-        let admitted = key
-            .open(&topic.name(), &wire)
-            .map_err(|e| e.reason())
-            .and_then(|f| {
-                let sender = decode_header(f).map_err(|_| "header")?.sender;
-                if placement.far_senders(topic, domain).contains(&sender) {
-                    Ok((f, sender))
-                } else {
-                    Err("sender")
-                }
-            });
+        let Some(name) = names.get(&topic) else {
+            continue;
+        };
+        let admitted = key.open(name, &wire).map_err(|e| e.reason()).and_then(|f| {
+            let sender = decode_header(f).map_err(|_| "header")?.sender;
+            if far.contains(&(topic, sender)) {
+                Ok((f, sender))
+            } else {
+                Err("sender")
+            }
+        });
         match admitted {
             Ok((frame, sender)) => {
                 t.relay(topic, sender, frame)?;
@@ -365,7 +370,7 @@ fn relay_in(
             }
             Err(why) => {
                 refused += 1;
-                tracing::warn!("bridge: a frame on {} refused: {why}", topic.name());
+                tracing::warn!("bridge: a frame on {name} refused: {why}");
             }
         }
     }

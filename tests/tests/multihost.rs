@@ -20,6 +20,26 @@ fn processes(d: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap()
 }
 
+/// A launch over `two-local.toml` with no end in sight (`extra` flags added) into `d`, and its
+/// `processes.json` once every process is spawned. A Job: killed with its whole group if the
+/// test fails half-way.
+fn endless_over_hosts(d: &Path, extra: &[&str]) -> (memas_tests::Job, serde_json::Value) {
+    let hosts = two_local();
+    let mut args = vec![
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "1000000",
+        "--out",
+        d.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let job = spawn_job(&args);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    (job, processes(d))
+}
+
 /// `memas launch --hosts HOSTS …` and `memas run …` of the same flags: both summaries, after
 /// checking that every process of the launch (bridges too) ended cleanly, that each bridge
 /// relayed frames and refused none, and that the run left no shared memory nor domain folder.
@@ -184,18 +204,7 @@ fn two_runs_over_hosts_at_once_keep_to_themselves() {
 fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothing() {
     let d = scratch("hosts-kill");
     let hosts = two_local();
-    // a Job: killed with its whole group if this test fails half-way
-    let mut job = spawn_job(&[
-        "launch",
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--missions",
-        "1000000",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(wait_for_file(&d.join("processes.json"), 60));
-    let procs = processes(&d);
+    let (mut job, procs) = endless_over_hosts(&d, &[]);
     let list = procs["processes"].as_array().unwrap().clone();
     assert_eq!(list.len(), 9, "the world, six agents, two bridges: {procs}");
     let victim = list.iter().find(|p| p["name"] == "predator-1").unwrap();
@@ -247,21 +256,7 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     // network that silently drops everything would; the world's deadline names what it waited
     // for, with its host
     let d = scratch("hosts-lost-link");
-    let hosts = two_local();
-    // a Job: killed with its whole group if this test fails half-way
-    let mut job = spawn_job(&[
-        "launch",
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--missions",
-        "1000000",
-        "--set",
-        "runtime.deadline_s=5",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(wait_for_file(&d.join("processes.json"), 60));
-    let procs = processes(&d);
+    let (mut job, procs) = endless_over_hosts(&d, &["--set", "runtime.deadline_s=5"]);
     let list = procs["processes"].as_array().unwrap().clone();
     let bridge = list.iter().find(|p| p["name"] == "bridge-b").unwrap();
     wait_for_mission(&d, 3);
