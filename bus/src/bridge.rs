@@ -157,32 +157,98 @@ pub fn namespace(run_id: &str) -> String {
     format!("memas/{run_id}")
 }
 
+/// How a bridge meets the others of its run on zenoh.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Links {
+    /// As a peer: it listens on `listen` and connects to `connect` (the hosts file's endpoints).
+    Peer {
+        listen: Vec<String>,
+        connect: Vec<String>,
+    },
+    /// As a client of the zenoh routers at these endpoints ([`serve_router`]), which many runs
+    /// may share: it listens nowhere.
+    Router(Vec<String>),
+}
+
 /// A zenoh configuration for one bridge of run `run_id`: the file `base` (JSON5, every key
-/// checked by zenoh; `None`: zenoh's defaults), the run's namespace, and the endpoints this
-/// bridge listens on and connects to. Errors name the file or the endpoint.
+/// checked by zenoh; `None`: zenoh's defaults), the run's namespace, and how this bridge meets
+/// the others ([`Links`]). Errors name the file or the endpoint.
 pub fn zenoh_config(
     base: Option<&std::path::Path>,
     run_id: &str,
-    listen: &[String],
-    connect: &[String],
+    links: &Links,
 ) -> Result<zenoh::Config, BusError> {
-    let mut cfg = match base {
-        Some(p) => zenoh::Config::from_file(p)
-            .map_err(|e| BusError::Config(format!("{}: {e}", p.display())))?,
-        None => zenoh::Config::default(),
-    };
+    let mut cfg = base_config(base)?;
     let set = |cfg: &mut zenoh::Config, key: &str, v: String| {
         cfg.insert_json5(key, &v)
             .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
     };
     let json = |v: &[String]| serde_json_list(v);
     set(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
-    // always: zenoh's default would listen on every interface
-    set(&mut cfg, "listen/endpoints", json(listen))?;
-    if !connect.is_empty() {
-        set(&mut cfg, "connect/endpoints", json(connect))?;
+    match links {
+        Links::Peer { listen, connect } => {
+            // always: zenoh's default would listen on every interface
+            set(&mut cfg, "listen/endpoints", json(listen))?;
+            if !connect.is_empty() {
+                set(&mut cfg, "connect/endpoints", json(connect))?;
+            }
+        }
+        Links::Router(routers) => {
+            if routers.is_empty() {
+                return Err(BusError::Config("no router endpoint".into()));
+            }
+            set(&mut cfg, "mode", "\"client\"".into())?;
+            set(&mut cfg, "listen/endpoints", "[]".into())?;
+            set(&mut cfg, "connect/endpoints", json(routers))?;
+        }
     }
     Ok(cfg)
+}
+
+/// A zenoh router that the bridges of many runs can share (`[zenoh] router` in a hosts file):
+/// every bridge connects to it as a client, and zenoh routes each run's keys, under the run's
+/// own namespace, between that run's bridges only. It starts from the file `base` (its mode
+/// set to `router`) and listens on `listen`; it runs until `stop` is set, then closes.
+pub fn serve_router(
+    base: Option<&std::path::Path>,
+    listen: &[String],
+    stop: &AtomicBool,
+    on_up: impl FnOnce(&str),
+) -> Result<(), BusError> {
+    if listen.is_empty() {
+        return Err(BusError::Config(
+            "a router listens on at least one endpoint (--listen tcp/HOST:PORT)".into(),
+        ));
+    }
+    let mut cfg = base_config(base)?;
+    for (key, v) in [
+        ("mode", "\"router\"".to_string()),
+        ("listen/endpoints", serde_json_list(listen)),
+    ] {
+        cfg.insert_json5(key, &v)
+            .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))?;
+    }
+    let session = zenoh::open(cfg)
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh router on {listen:?}: {e}")))?;
+    on_up(&session.zid().to_string());
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    session
+        .close()
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh router close: {e}")))
+}
+
+/// The zenoh configuration in the file `base` (JSON5, every key checked by zenoh; the error
+/// names the file), or zenoh's defaults.
+fn base_config(base: Option<&std::path::Path>) -> Result<zenoh::Config, BusError> {
+    match base {
+        Some(p) => zenoh::Config::from_file(p)
+            .map_err(|e| BusError::Config(format!("{}: {e}", p.display()))),
+        None => Ok(zenoh::Config::default()),
+    }
 }
 
 /// `["a","b"]` for endpoints (which hold no quote or backslash: checked).
@@ -530,26 +596,41 @@ mod tests {
 
     #[test]
     fn the_namespace_and_endpoints_go_into_the_zenoh_config() {
-        let c = zenoh_config(None, "0123456789ab", &["tcp/127.0.0.1:7447".into()], &[]).unwrap();
+        let peer = |listen: &[&str], connect: &[&str]| Links::Peer {
+            listen: listen.iter().map(|s| s.to_string()).collect(),
+            connect: connect.iter().map(|s| s.to_string()).collect(),
+        };
+        let c = zenoh_config(None, "0123456789ab", &peer(&["tcp/127.0.0.1:7447"], &[])).unwrap();
         let text = format!("{c}");
         assert!(text.contains("memas/0123456789ab"), "{text}");
         assert!(text.contains("tcp/127.0.0.1:7447"), "{text}");
-        let e = zenoh_config(None, "r", &[], &["no endpoint".into()]).unwrap_err();
+        let e = zenoh_config(None, "r", &peer(&[], &["no endpoint"])).unwrap_err();
         assert!(e.to_string().contains("connect/endpoints"), "{e}");
+        let c = zenoh_config(None, "r", &Links::Router(vec!["tcp/127.0.0.1:7447".into()]))
+            .unwrap()
+            .to_string();
+        assert!(
+            c.contains("client") && c.contains("tcp/127.0.0.1:7447"),
+            "{c}"
+        );
     }
 
     #[test]
     fn the_shipped_zenoh_file_loads_and_a_misspelt_key_is_named() {
         let shipped =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
-        zenoh_config(Some(&shipped), "0123456789ab", &[], &[]).unwrap();
+        let none = Links::Peer {
+            listen: vec![],
+            connect: vec![],
+        };
+        zenoh_config(Some(&shipped), "0123456789ab", &none).unwrap();
         let bad = std::env::temp_dir().join(format!("memas-zenoh-{}.json5", std::process::id()));
         std::fs::write(
             &bad,
             "{ mode: \"peer\", scoutng: { multicast: { enabled: false } } }",
         )
         .unwrap();
-        let e = zenoh_config(Some(&bad), "r", &[], &[])
+        let e = zenoh_config(Some(&bad), "r", &none)
             .unwrap_err()
             .to_string();
         let _ = std::fs::remove_file(&bad);

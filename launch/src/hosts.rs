@@ -18,6 +18,10 @@
 //! runs = ["predators"]
 //! connect = ["a"]                               # a host's name: its listen endpoints
 //! ```
+//!
+//! Or every bridge meets the others through a zenoh router that many runs can share
+//! (`memas router`; the run's namespace keeps each run's keys apart): `router =
+//! ["tcp/HOST:7447"]` in `[zenoh]`, and no host listens or connects.
 
 use std::path::{Path, PathBuf};
 
@@ -42,6 +46,8 @@ struct File {
 #[serde(deny_unknown_fields)]
 struct ZenohSection {
     config: Option<PathBuf>,
+    #[serde(default)]
+    router: Vec<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -74,6 +80,9 @@ pub struct Hosts {
     pub placement: Vec<usize>,
     /// The zenoh configuration every bridge starts from (resolved against the file's folder).
     pub zenoh_config: Option<PathBuf>,
+    /// `[zenoh] router`: the endpoints of a zenoh router (`memas router`) every bridge connects
+    /// to as a client, which other runs may share; empty: the bridges meet as peers.
+    pub router: Vec<String>,
 }
 
 impl Hosts {
@@ -133,6 +142,14 @@ impl Hosts {
                     return Err(here(format!("endpoint {e:?}")));
                 }
             }
+            let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
+            if !f.zenoh.router.is_empty() && links_of_its_own {
+                return Err(here(
+                    "listen and connect: with [zenoh] router every bridge meets the others \
+                     through the router, and listens and connects nowhere else"
+                        .into(),
+                ));
+            }
             for c in &h.connect {
                 if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
                     return Err(here(format!(
@@ -156,6 +173,13 @@ impl Hosts {
                 f.host[0].name, f.host[placement[0]].name
             )));
         }
+        for e in &f.zenoh.router {
+            if !e.contains('/') || e.contains(['"', '\\']) {
+                return Err(at(format!(
+                    "[zenoh] router: {e:?} is no endpoint (tcp/HOST:PORT)"
+                )));
+            }
+        }
         let base = path.parent().unwrap_or(Path::new("."));
         Ok(Hosts {
             file: path.to_path_buf(),
@@ -170,6 +194,7 @@ impl Hosts {
                 .collect(),
             placement,
             zenoh_config: f.zenoh.config.map(|c| base.join(c)),
+            router: f.zenoh.router,
         })
     }
 
@@ -253,6 +278,9 @@ impl Hosts {
         if let Some(z) = &self.zenoh_config {
             c.arg("--zenoh-config").arg(z);
         }
+        for e in &self.router {
+            c.arg("--router").arg(e);
+        }
         for e in &self.hosts[d].listen {
             c.arg("--listen").arg(e);
         }
@@ -266,6 +294,17 @@ impl Hosts {
     pub fn host_of(&self, index: usize) -> &str {
         &self.hosts[self.placement[index]].name
     }
+}
+
+/// `memas router`: a zenoh router on `listen` until Ctrl-C or SIGTERM, which the bridges of
+/// every run whose hosts file names it in `[zenoh] router` meet through.
+pub fn router(zenoh_config: &Path, listen: &[String]) -> Result<(), Failure> {
+    let stop = crate::signals::interrupted();
+    memas_bus::bridge::serve_router(Some(zenoh_config), listen, &stop, |zid| {
+        // the line a script or a test waits for
+        println!("router {zid} listening on {}", listen.join(" "));
+    })
+    .map_err(|e| Failure::Config(e.to_string()))
 }
 
 #[cfg(test)]
@@ -351,5 +390,39 @@ mod tests {
             "{ep}"
         );
         assert_eq!(h.connect_of(1), vec![ep.clone()]);
+    }
+
+    #[test]
+    fn with_a_router_every_bridge_goes_through_it_and_nowhere_else() {
+        let shipped = shipped_two_local().with_file_name("two-local-router.toml");
+        let h = Hosts::load(&shipped, 3, 3).unwrap();
+        assert_eq!(h.router, vec!["tcp/127.0.0.1:7447".to_string()]);
+        let c = h
+            .bridge_command(1, Path::new("bridge"), "r", Path::new("i.toml"), 3)
+            .unwrap();
+        let args: Vec<String> = c.get_args().map(|a| a.to_string_lossy().into()).collect();
+        let at = args.iter().position(|a| a == "--router").unwrap();
+        assert_eq!(args[at + 1], "tcp/127.0.0.1:7447");
+        assert!(
+            !args.iter().any(|a| a == "--listen" || a == "--connect"),
+            "{args:?}"
+        );
+        let e = load(
+            "[zenoh]\nrouter = [\"tcp/127.0.0.1:7447\"]\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\", \"predators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("host \"a\": listen and connect"), "{e}");
+        let e = load(
+            "[zenoh]\nrouter = [\"localhost\"]\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\", \"predators\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("[zenoh] router: \"localhost\" is no endpoint"),
+            "{e}"
+        );
     }
 }

@@ -40,6 +40,35 @@ fn endless_over_hosts(d: &Path, extra: &[&str]) -> (memas_tests::Job, serde_json
     (job, processes(d))
 }
 
+/// Each bridge of the launch in `d` relayed frames and refused none (a frame from another
+/// run, or not made with the run key, would be refused and counted).
+fn bridges_relayed_and_refused_none(d: &Path) {
+    let procs = processes(d);
+    let bridges: Vec<_> = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["role"] == "bridge")
+        .cloned()
+        .collect();
+    assert_eq!(bridges.len(), 2, "{procs}");
+    for br in bridges {
+        let log = std::fs::read_to_string(
+            d.join("logs")
+                .join(format!("{}.log", br["name"].as_str().unwrap())),
+        )
+        .unwrap();
+        let said = log.lines().find(|l| l.contains("stopped:")).unwrap_or("");
+        let out: u64 = said
+            .split("stopped: ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        assert!(out > 0 && said.contains(" 0 refused"), "{log}");
+    }
+}
+
 /// `memas launch --hosts HOSTS …` and `memas run …` of the same flags: both summaries, after
 /// checking that every process of the launch (bridges too) ended cleanly, that each bridge
 /// relayed frames and refused none, and that the run left no shared memory nor domain folder.
@@ -68,23 +97,7 @@ fn over_hosts_and_in_one(
         assert_eq!(p["exit"], "exit code 0", "{p}");
         assert!(p["host"].is_string(), "{p}");
     }
-    let bridges: Vec<_> = list.iter().filter(|p| p["role"] == "bridge").collect();
-    assert_eq!(bridges.len(), 2, "{procs}");
-    for br in bridges {
-        let log = std::fs::read_to_string(
-            a.join("logs")
-                .join(format!("{}.log", br["name"].as_str().unwrap())),
-        )
-        .unwrap();
-        let said = log.lines().find(|l| l.contains("stopped:")).unwrap_or("");
-        let out: u64 = said
-            .split("stopped: ")
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next())
-            .and_then(|n| n.parse().ok())
-            .unwrap_or(0);
-        assert!(out > 0 && said.contains(" 0 refused"), "{log}");
-    }
+    bridges_relayed_and_refused_none(&a);
     let prefix = procs["prefix"].as_str().unwrap();
     assert_eq!(shm_entries(prefix), Vec::<String>::new());
     let domain_root = Path::new("/tmp/iceoryx2").join(format!("{prefix}d1"));
@@ -163,11 +176,50 @@ fn demonstrations_and_predictions_across_hosts_give_the_digest_of_the_run_in_one
     assert!(served > 0, "no demonstration crossed");
 }
 
+/// A zenoh router (`memas router`) on a free port of 127.0.0.1, as a Job, and its endpoint,
+/// once it says it listens.
+fn router() -> (memas_tests::Job, String) {
+    use std::io::BufRead;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+    let mut job = spawn_job(&[
+        "router",
+        "--listen",
+        &ep,
+        "--zenoh-config",
+        zenoh.to_str().unwrap(),
+    ]);
+    let out = job.child.stdout.take().unwrap();
+    let first = std::io::BufReader::new(out).lines().next();
+    let first = first.and_then(Result::ok).unwrap_or_default();
+    assert!(first.contains("listening on"), "the router said {first:?}");
+    (job, ep)
+}
+
 #[test]
-fn two_runs_over_hosts_at_once_keep_to_themselves() {
-    // each run's keys live under its own zenoh namespace, each domain under its own prefix
+fn two_runs_over_the_same_zenoh_router_keep_to_themselves() {
+    // the same hosts file, so the same zenoh endpoint, for both: each run's bridges meet
+    // through one router, and only each run's own namespace (memas/<run id>) keeps them apart
+    // — a frame of the other run reaching a bridge would be refused (another run key), and
+    // counted
+    let (mut router, ep) = router();
+    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+    let hosts = scratch("hosts-twin-file").join("router.toml");
+    std::fs::write(
+        &hosts,
+        format!(
+            "[zenoh]\nconfig = {:?}\nrouter = [{ep:?}]\n\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\"]\n\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n",
+            zenoh.display()
+        ),
+    )
+    .unwrap();
     let dirs = [scratch("hosts-twin-a"), scratch("hosts-twin-b")];
-    let hosts = two_local();
     let children: Vec<_> = dirs
         .iter()
         .zip(["3", "4"])
@@ -196,8 +248,13 @@ fn two_runs_over_hosts_at_once_keep_to_themselves() {
         );
         assert_eq!(summary(d)["digest"], r["digest"], "seed {seed}");
         assert_eq!(summary(d)["rejected_frames_total"], 0, "seed {seed}");
+        bridges_relayed_and_refused_none(d);
     }
     assert_ne!(summary(&dirs[0])["digest"], summary(&dirs[1])["digest"]);
+    // the router outlives the runs, and stops on Ctrl-C
+    router.signal("-INT");
+    let (status, err) = wait_exit(&mut router.child, 30);
+    assert!(status.success(), "{err}");
 }
 
 #[test]

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use memas_bus::bridge::{self, BridgeSpec, Placement};
+use memas_bus::bridge::{self, BridgeSpec, Links, Placement};
 use memas_bus::LoopTiming;
 
 /// The bridge of one iceoryx2 domain of a run.
@@ -37,6 +37,10 @@ struct Args {
     /// zenoh endpoints to connect to.
     #[arg(long)]
     connect: Vec<String>,
+    /// Meet the run's other bridges through the zenoh router at this endpoint, as a client
+    /// (instead of --listen and --connect).
+    #[arg(long, conflicts_with_all = ["listen", "connect"])]
+    router: Vec<String>,
 }
 
 fn main() -> ExitCode {
@@ -56,6 +60,14 @@ fn run(a: &Args) -> Result<bridge::Relayed, String> {
     let Some((&world, agents)) = a.placement.split_first() else {
         return Err("--placement: the world's domain first, then each agent's".into());
     };
+    let links = if a.router.is_empty() {
+        Links::Peer {
+            listen: a.listen.clone(),
+            connect: a.connect.clone(),
+        }
+    } else {
+        Links::Router(a.router.clone())
+    };
     let spec = BridgeSpec {
         run_id: a.run_id.clone(),
         placement: Placement {
@@ -64,7 +76,7 @@ fn run(a: &Args) -> Result<bridge::Relayed, String> {
             navigators: a.navigators,
         },
         domain: a.domain,
-        zenoh: bridge::zenoh_config(a.zenoh_config.as_deref(), &a.run_id, &a.listen, &a.connect)
+        zenoh: bridge::zenoh_config(a.zenoh_config.as_deref(), &a.run_id, &links)
             .map_err(|e| e.to_string())?,
         timing: LoopTiming::default(),
     };

@@ -64,6 +64,9 @@ pub(crate) enum Cmd {
     Stop(StopArgs),
     /// Micro and macro benchmarks; JSON on standard output with --json.
     Bench(BenchArgs),
+    /// A zenoh router that runs over hosts can share (`[zenoh] router` in a hosts file): each
+    /// run's bridges meet through it under the run's own namespace. Runs until Ctrl-C.
+    Router(RouterArgs),
     /// The echo process of `memas bench ipc` (internal).
     #[command(hide = true)]
     BenchEcho(EchoArgs),
@@ -99,6 +102,16 @@ pub(crate) struct TapArgs {
     /// Stop after this many seconds.
     #[arg(long, default_value_t = 10.0)]
     pub(crate) seconds: f64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct RouterArgs {
+    /// zenoh endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (at least one).
+    #[arg(long, required = true)]
+    pub(crate) listen: Vec<String>,
+    /// A zenoh configuration file (JSON5) to start from; its mode becomes `router`.
+    #[arg(long, default_value = "broker-config/zenoh.json5")]
+    pub(crate) zenoh_config: PathBuf,
 }
 
 #[derive(clap::Args)]
