@@ -109,7 +109,7 @@ pub fn load_config(path: &Path, run: &str) -> Result<Config, BusError> {
 pub fn load_domain_config(path: &Path, run: &str, domain: usize) -> Result<Config, BusError> {
     let mut cfg = load_config(path, run)?;
     if domain > 0 {
-        let prefix = format!("{}d{domain}_", prefix_of(run));
+        let prefix = domain_prefix(run, domain);
         cfg.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|e| BusError::Config(format!("domain prefix {prefix:?}: {e:?}")))?;
         let mut root = *cfg.global.root_path();
@@ -125,6 +125,15 @@ pub fn load_domain_config(path: &Path, run: &str, domain: usize) -> Result<Confi
 /// The folder under which `cfg`'s nodes and services keep their files.
 pub fn root_path(cfg: &Config) -> std::path::PathBuf {
     std::path::PathBuf::from(String::from_utf8_lossy(cfg.global.root_path().as_bytes()).as_ref())
+}
+
+/// The prefix of domain `domain` of a run: the run's own for the first, `iox2_<run>_d<d>_`
+/// for the others.
+pub fn domain_prefix(run: &str, domain: usize) -> String {
+    match domain {
+        0 => prefix_of(run),
+        d => format!("{}d{d}_", prefix_of(run)),
+    }
 }
 
 /// The prefix of a run: `iox2_<run>_`.

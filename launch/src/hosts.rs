@@ -25,7 +25,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::Failure;
 
@@ -59,20 +59,26 @@ struct HostEntry {
     listen: Vec<String>,
     #[serde(default)]
     connect: Vec<String>,
+    #[serde(default)]
+    start: Vec<String>,
 }
 
 /// One domain of a run over hosts.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Host {
     pub name: String,
     /// zenoh endpoints its bridge listens on (a port 0 not yet chosen: [`Hosts::bind`]).
     pub listen: Vec<String>,
     /// Names of hosts (their listen endpoints) or endpoints its bridge connects to.
     pub connect: Vec<String>,
+    /// The command that starts this host's share of the run (`memas join` on that machine,
+    /// e.g. over ssh; `{memas}`: the path of the running `memas`); empty: the launcher starts
+    /// the host's processes itself, on this machine.
+    pub start: Vec<String>,
 }
 
 /// A run's hosts, read from a file: the domain of every process, and the zenoh settings.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Hosts {
     pub file: PathBuf,
     pub hosts: Vec<Host>,
@@ -137,6 +143,11 @@ impl Hosts {
             if !placement.contains(&Some(d)) {
                 return Err(here("runs no process of this run".into()));
             }
+            if d == 0 && !h.start.is_empty() {
+                return Err(here(
+                    "start: the first host is the launcher's own (it runs the world)".into(),
+                ));
+            }
             for e in h.listen.iter().chain(&h.connect) {
                 if e.contains(['"', '\\']) {
                     return Err(here(format!("endpoint {e:?}")));
@@ -190,6 +201,7 @@ impl Hosts {
                     name: h.name,
                     listen: h.listen,
                     connect: h.connect,
+                    start: h.start,
                 })
                 .collect(),
             placement,
@@ -288,6 +300,11 @@ impl Hosts {
             c.arg("--connect").arg(e);
         }
         Some(c)
+    }
+
+    /// Is domain `d` started by a command of its own (`memas join`), not by the launcher?
+    pub fn joined(&self, d: usize) -> bool {
+        !self.hosts[d].start.is_empty()
     }
 
     /// The host name of the process at `index` in the placement (0: the world).

@@ -63,6 +63,7 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         None => None,
         Some(p) => {
             let mut h = crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+            crate::join::check(&h, &sc, o.record)?;
             h.bind()?;
             Some(h)
         }

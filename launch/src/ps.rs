@@ -61,9 +61,11 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
     let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
         .map_err(|e| Failure::Io(e.to_string()))?;
     let nodes = list_nodes(&cfg, false).unwrap_or_default();
-    let any_alive = list
+    let launcher_alive = list
         .iter()
+        .filter(|p| p["remote"] != true)
         .any(|p| p["pid"].as_u64().is_some_and(pid_alive));
+    let any_alive = launcher_alive;
     let mut status: std::collections::HashMap<String, Status> = Default::default();
     if any_alive {
         if let Ok((mut t, _)) = observer(dir, &procs) {
@@ -85,9 +87,20 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
         let name = p["name"].as_str().unwrap_or("?").to_string();
         let pid = p["pid"].as_u64().unwrap_or(0);
         let in_iox = nodes.iter().find(|n| n.name == name);
-        let alive = pid_alive(pid) && in_iox.is_none_or(|n| n.alive);
+        // a process of a joined host runs on another machine: its pid is not this one's, and
+        // it runs while the launcher does and has not recorded its end
+        let remote = p["remote"] == true;
+        let alive = if remote {
+            launcher_alive && p["exit"].is_null()
+        } else {
+            pid_alive(pid) && in_iox.is_none_or(|n| n.alive)
+        };
         let st = status.get(&name);
-        let stats = if alive { proc_stats(pid) } else { None };
+        let stats = if alive && !remote {
+            proc_stats(pid)
+        } else {
+            None
+        };
         let finished = summary.as_ref().and_then(|s| {
             s["agents"]
                 .as_array()?

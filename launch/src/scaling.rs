@@ -124,7 +124,7 @@ fn run_one(exe: &Path, cmd: &str, n: usize, o: &Options, dir: &Path) -> Result<V
         .status()
         .map_err(io)?;
     if !st.success() {
-        let last = crate::spawn::last_line(&log);
+        let last = crate::procs::last_line(&log);
         return Err(Failure::Io(format!(
             "memas {cmd} with {n} agents failed ({st}): {last} (log {})",
             log.display()

@@ -4,8 +4,7 @@
 //! what the world wrote when the run ended, early or not.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -15,36 +14,14 @@ use serde_json::json;
 use crate::hosts::Hosts;
 use crate::live::OnMission;
 use crate::output::write_atomic;
-use crate::run_files::{clean_dead_runs, owner_only, remove_stale, write_run_config};
+pub use crate::procs::{bin_dir, hand_key, log_path};
+use crate::procs::{
+    clean_domains, describe_status, ended_on_ctrl_c, last_line, reap, stop_all, Proc, PssPeaks,
+    Share,
+};
+use crate::run_files::{clean_dead_runs, owner_only, write_run_config};
 use crate::scenario::Scenario;
 use crate::Failure;
-
-/// One spawned process of a launch.
-struct Proc {
-    label: String,
-    role: &'static str,
-    id: usize,
-    child: Child,
-    exited: Option<std::process::ExitStatus>,
-    /// Its host, in a run over hosts.
-    host: Option<String>,
-}
-
-impl Proc {
-    /// `navigator 2 (pid 123)`, and `on host b` in a run over hosts.
-    fn who(&self) -> String {
-        let on = self
-            .host
-            .as_ref()
-            .map_or(String::new(), |h| format!(" on host {h}"));
-        format!("{} {} (pid {}){on}", self.role, self.id, self.child.id())
-    }
-}
-
-pub fn bin_dir() -> Result<PathBuf, Failure> {
-    let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
-}
 
 /// Outcome of a launch.
 pub struct LaunchEnd {
@@ -112,11 +89,6 @@ pub fn process_labels(sc: &Scenario) -> Vec<String> {
         .collect()
 }
 
-/// The message log of process `label` in a run folder (`memas launch --record`).
-pub fn log_path(dir: &Path, label: &str) -> PathBuf {
-    dir.join("record").join(format!("{label}.log"))
-}
-
 /// Launch every node of `sc` as its own process in `dir` and supervise them (issue 3 item 4);
 /// with `record`, every process writes the frames it publishes to [`log_path`].
 pub fn launch(
@@ -149,55 +121,22 @@ pub fn launch(
     let (cfg, iox_path) = write_run_config(dir, run_id)?;
     let prefix = memas_bus::ipc::prefix_of(run_id);
     // every domain's config (one, on one host): each is cleaned of what its dead left
+    // (of the domains this machine runs: a joined host's are its own)
     let domains = (0..hosts.map_or(1, |h| h.hosts.len()))
-        .map(|d| memas_bus::ipc::load_domain_config(&iox_path, run_id, d))
+        .filter(|&d| !hosts.is_some_and(|h| h.joined(d)))
+        .map(|d| memas_bus::ipc::load_domain_config(&iox_path, run_id, d).map(|c| (d, c)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| Failure::Config(e.to_string()))?;
     if resume_from.is_some() {
         // a resumed run keeps its run id: what its dead processes left goes first, as before
         // a restart
-        clean_run(&domains, &prefix);
+        clean_domains(&domains, &prefix);
     }
     let bins = bin_dir()?;
-    // the domain of the process at `index` (0: the world) in a run over hosts
-    let domain_of = |index: usize| hosts.map_or(0, |h| h.placement[index]);
-    let common = |c: &mut Command, label: &str, index: usize| {
-        c.arg("--scenario")
-            .arg(&scenario_path)
-            .arg("--run-id")
-            .arg(run_id)
-            .arg("--iox-config")
-            .arg(&iox_path);
-        if domain_of(index) > 0 {
-            c.arg("--domain").arg(domain_of(index).to_string());
-        }
-        if record {
-            c.arg("--record").arg(log_path(dir, label));
-        }
-    };
-    // a restart appends to the logs, so the crash stays readable
-    let log_file = |name: &str| {
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(logs.join(format!("{name}.log")))
-    };
     let result_path = dir.join("world-result.json");
     let ckpt_dir = dir.join("ckpt");
     let every = sc.runtime.checkpoint_every;
     let labels = process_labels(sc);
-    // the run's secret, which each child reads on standard input (memas_bus::auth)
-    let spawn = |c: &mut Command,
-                 what: &std::path::Path,
-                 key: &memas_bus::auth::RunKey|
-     -> Result<Child, Failure> {
-        let mut child = c
-            .stdin(Stdio::piped())
-            .spawn()
-            .map_err(|e| Failure::Io(format!("spawn {}: {e}", what.display())))?;
-        hand_key(&mut child, key).map_err(|e| Failure::Io(format!("{}: {e}", what.display())))?;
-        Ok(child)
-    };
     // every process of the run, going on from the checkpoints of mission `resume` if given,
     // with a key of their own: a key per start, so that no frame from before a restart can be
     // replayed after it
@@ -211,80 +150,44 @@ pub fn launch(
                 }
                 _ => {}
             }
-            let with_ckpt = |c: &mut Command| {
-                if every > 0 {
-                    c.arg("--checkpoints")
-                        .arg(&ckpt_dir)
-                        .arg("--checkpoint-every")
-                        .arg(every.to_string());
-                }
-                if let Some(m) = resume {
-                    c.arg("--resume").arg(m.to_string());
-                }
+            let share = Share {
+                bins: bins.clone(),
+                scenario: scenario_path.clone(),
+                run_id,
+                iox_config: iox_path.clone(),
+                logs: logs.clone(),
+                record: record.then(|| dir.to_path_buf()),
+                checkpoints: (every > 0).then(|| (ckpt_dir.clone(), every)),
+                resume,
+                navigators: sc.navigators,
+                hosts,
             };
-            let mut procs: Vec<Proc> = Vec::new();
             // the world first: it creates every service with QoS sized for the run
-            let mut wc = Command::new(bins.join("world"));
-            common(&mut wc, "world", 0);
-            with_ckpt(&mut wc);
-            wc.arg("--result").arg(&result_path);
-            wc.stdout(Stdio::piped())
-                .stderr(log_file("world").map_err(io)?);
-            let mut world = spawn(&mut wc, &bins.join("world"), &key)?;
-            let world_out = world.stdout.take().expect("piped");
-            procs.push(Proc {
-                label: "world".into(),
-                role: "world",
-                id: 0,
-                child: world,
-                exited: None,
-                host: hosts.map(|h| h.host_of(0).to_string()),
-            });
-            // over hosts, each domain's bridge, before the agents: it creates its domain's
-            // services
-            if let Some(h) = hosts {
-                for (d, host) in h.hosts.iter().enumerate() {
-                    let Some(mut bc) =
-                        h.bridge_command(d, &bins.join("bridge"), run_id, &iox_path, sc.navigators)
-                    else {
-                        continue;
-                    };
-                    let label = format!("bridge-{}", host.name);
-                    let f = log_file(&label).map_err(io)?;
-                    bc.stdout(f.try_clone().map_err(io)?).stderr(f);
-                    let child = spawn(&mut bc, &bins.join("bridge"), &key)?;
-                    procs.push(Proc {
-                        label,
-                        role: "bridge",
-                        id: d,
-                        child,
-                        exited: None,
-                        host: Some(host.name.clone()),
-                    });
+            let (world, world_out) = share.world(&result_path, &key)?;
+            let mut procs = vec![world];
+            // the rest; a failure half-way stops what was started
+            let rest = (|| -> Result<(), Failure> {
+                // over hosts, each domain's bridge, before the agents: it creates its
+                // domain's services (a joined host's share, bridge too, is started by its own
+                // `memas join`)
+                if let Some(h) = hosts {
+                    for d in 0..h.hosts.len() {
+                        if h.joined(d) {
+                            procs.extend(crate::join::start(h, d, sc, run_id, &key, &logs)?);
+                        } else {
+                            procs.extend(share.bridge(d, &key)?);
+                        }
+                    }
                 }
-            }
-            for i in 0..sc.agents() {
-                let (role, id) = if i < sc.navigators {
-                    ("navigator", i)
-                } else {
-                    ("predator", i - sc.navigators)
-                };
-                let label = agent_label(sc.navigators, i);
-                let mut c = Command::new(bins.join(role));
-                common(&mut c, &label, 1 + i);
-                with_ckpt(&mut c);
-                c.arg("--index").arg(id.to_string());
-                let f = log_file(&label).map_err(io)?;
-                c.stdout(f.try_clone().map_err(io)?).stderr(f);
-                let child = spawn(&mut c, &bins.join(role), &key)?;
-                procs.push(Proc {
-                    label,
-                    role,
-                    id,
-                    child,
-                    exited: None,
-                    host: hosts.map(|h| h.host_of(1 + i).to_string()),
-                });
+                let here = |index: usize| !hosts.is_some_and(|h| h.joined(h.placement[index]));
+                for i in (0..sc.agents()).filter(|&i| here(1 + i)) {
+                    procs.push(share.agent(i, &key)?);
+                }
+                Ok(())
+            })();
+            if let Err(e) = rest {
+                stop_all(&mut procs);
+                return Err(e);
             }
             Ok((procs, world_out))
         };
@@ -299,7 +202,7 @@ pub fn launch(
         // (in every domain of a run over hosts)
         let _first_nodes = domains
             .iter()
-            .map(|c| {
+            .map(|(_, c)| {
                 memas_bus::ipc::IpcTransport::new(
                     c,
                     run_id,
@@ -313,12 +216,18 @@ pub fn launch(
             .map_err(|e| Failure::Io(e.to_string()))?;
         let tight = owner_only(&prefix);
         tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
-        let (mut procs, world_out) = spawn_all(resume)?;
+        let (mut procs, world_out) = match spawn_all(resume) {
+            Ok(started) => started,
+            Err(e) => {
+                clean_domains(&domains, &prefix);
+                return Err(e);
+            }
+        };
         let listing: Vec<serde_json::Value> = procs
             .iter()
             .map(|p| {
-                json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(),
-                            "host": p.host})
+                json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid,
+                            "host": p.host, "remote": !p.is_here()})
             })
             .collect();
         write_atomic(
@@ -350,7 +259,7 @@ pub fn launch(
             if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
                 if restarts < sc.max_restarts {
                     stop_all(&mut procs);
-                    clean_run(&domains, &prefix);
+                    clean_domains(&domains, &prefix);
                     resume = latest_checkpoint(&ckpt_dir, &labels);
                     restarts += 1;
                     eprintln!(
@@ -374,7 +283,8 @@ pub fn launch(
         .iter()
         .zip(&pss.each)
         .map(|(p, peak)| {
-            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.child.id(), "host": p.host,
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid, "host": p.host,
+                   "remote": !p.is_here(),
                    "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
         })
         .collect();
@@ -385,7 +295,7 @@ pub fn launch(
             "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
         .unwrap_or_default(),
     );
-    let removed = clean_run(&domains, &prefix);
+    let removed = clean_domains(&domains, &prefix);
     if removed > 0 {
         tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
     }
@@ -431,22 +341,15 @@ fn on_hosts(line: &str, procs: &[Proc]) -> String {
     out
 }
 
-/// Remove what the run's dead processes left: in each domain its dead nodes' resources, then
-/// every file of the run's prefix in /dev/shm (a domain's prefix starts with the run's), and
-/// the root folders of the domains past the first (a run over hosts). Returns the files.
-fn clean_run(domains: &[memas_bus::ipc::Config], prefix: &str) -> usize {
-    for (d, cfg) in domains.iter().enumerate() {
-        let _ = memas_bus::ipc::list_nodes(cfg, true);
-        if d > 0 {
-            let _ = std::fs::remove_dir_all(memas_bus::ipc::root_path(cfg));
-        }
-    }
-    remove_stale(prefix)
-}
-
 fn read_result(path: &Path) -> Result<WorldResult, Failure> {
     let bytes = std::fs::read(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?;
     serde_json::from_slice(&bytes).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+}
+
+/// A bridge, or a host's join: it serves until it is stopped, and one that ends before is a
+/// link lost.
+fn serves_until_stopped(p: &Proc) -> bool {
+    p.role == "bridge" || p.role == "join"
 }
 
 /// Watch the processes of one start of a launch until the run ends, a process dies, or
@@ -487,13 +390,13 @@ fn supervise(
         let world_st = procs[0].exited;
         // an agent that died before the world finished (a bridge serves until it is stopped:
         // one that ends, however, is a link lost)
-        if let Some(dead) = procs[1..]
-            .iter()
-            .find(|p| p.exited.is_some_and(|s| !s.success() || p.role == "bridge"))
-        {
+        if let Some(dead) = procs[1..].iter().find(|p| {
+            p.exited
+                .is_some_and(|s| !s.success() || serves_until_stopped(p))
+        }) {
             let st = dead.exited.expect("exited");
             // its own last words, when it said why (a deadline names whom it waited for)
-            let why = last_line(&logs.join(format!("{}.log", dead.label)));
+            let why = dead.last_words(logs);
             let why = if why.starts_with("error:") {
                 format!(" ({why})")
             } else {
@@ -512,7 +415,7 @@ fn supervise(
                 // (a bridge serves until it is stopped)
                 while procs[1..]
                     .iter()
-                    .any(|p| p.exited.is_none() && p.role != "bridge")
+                    .any(|p| p.exited.is_none() && !serves_until_stopped(p))
                     && t0.elapsed() < Duration::from_secs(10)
                 {
                     reap(procs);
@@ -532,7 +435,7 @@ fn supervise(
                     .collect();
                 use std::os::unix::process::ExitStatusExt;
                 if st.signal().is_some() && dead.is_empty() {
-                    dead.push(format!("world (pid {})", procs[0].child.id()));
+                    dead.push(format!("world (pid {})", procs[0].pid));
                 }
                 let last = on_hosts(&last_line(&logs.join("world.log")), procs);
                 if dead.is_empty() {
@@ -549,13 +452,6 @@ fn supervise(
             None => {}
         }
     }
-}
-
-/// Did a child end on Ctrl-C: exit 130 from its own catcher, or killed by the SIGINT itself in
-/// the moment after its exec, before the catcher is in (`memas_bus::process::start`)?
-fn ended_on_ctrl_c(st: std::process::ExitStatus) -> bool {
-    use std::os::unix::process::ExitStatusExt;
-    st.code() == Some(130) || st.signal() == Some(libc::SIGINT)
 }
 
 /// A progress line of the world process (`world::process::main`), or `None`.
@@ -576,29 +472,6 @@ fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
     })
 }
 
-/// Stop whatever still runs (SIGTERM, then SIGKILL after 3 s) and reap everything.
-fn stop_all(procs: &mut [Proc]) {
-    for p in procs.iter_mut() {
-        if p.exited.is_none() {
-            memas_bus::process::terminate(p.child.id());
-        }
-    }
-    let t0 = Instant::now();
-    for p in procs.iter_mut() {
-        while p.exited.is_none() {
-            match p.child.try_wait() {
-                Ok(Some(st)) => p.exited = Some(st),
-                Ok(None) if t0.elapsed() > Duration::from_secs(3) => {
-                    let _ = p.child.kill();
-                    p.exited = p.child.wait().ok();
-                }
-                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
-                Err(_) => break,
-            }
-        }
-    }
-}
-
 /// The newest mission for which every process of the run (`labels`) has a checkpoint in
 /// `dir`: a crash between two processes' writes leaves an incomplete newest set.
 pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
@@ -608,82 +481,4 @@ pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
         common.retain(|x| m.contains(x));
     }
     common.into_iter().next_back()
-}
-
-/// Peaks of the processes' proportional set sizes, sampled about once a second.
-struct PssPeaks {
-    each: Vec<u64>,
-    total: u64,
-    last: Option<Instant>,
-}
-
-impl PssPeaks {
-    fn new(n: usize) -> PssPeaks {
-        PssPeaks {
-            each: vec![0; n],
-            total: 0,
-            last: None,
-        }
-    }
-
-    fn sample(&mut self, procs: &[Proc]) {
-        if self
-            .last
-            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
-        {
-            return;
-        }
-        self.last = Some(Instant::now());
-        let mut sum = 0;
-        for (p, peak) in procs.iter().zip(self.each.iter_mut()) {
-            if p.exited.is_none() {
-                let v = memas_bus::process::pss_kib(p.child.id() as u64).unwrap_or(0);
-                *peak = (*peak).max(v);
-                sum += v;
-            }
-        }
-        self.total = self.total.max(sum);
-    }
-}
-
-/// Record the exit status of every child that has exited (reaping it).
-fn reap(procs: &mut [Proc]) {
-    for p in procs.iter_mut().filter(|p| p.exited.is_none()) {
-        if let Ok(Some(st)) = p.child.try_wait() {
-            p.exited = Some(st);
-        }
-    }
-}
-
-fn describe_status(st: std::process::ExitStatus) -> String {
-    use std::os::unix::process::ExitStatusExt;
-    match (st.code(), st.signal()) {
-        (Some(c), _) => format!("exit code {c}"),
-        (None, Some(s)) => format!("signal {s}"),
-        _ => "unknown status".into(),
-    }
-}
-
-/// The last non-empty line of the file at `p` (a process's log), or "".
-pub(crate) fn last_line(p: &Path) -> String {
-    std::fs::read_to_string(p)
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .map(str::to_string)
-        })
-        .unwrap_or_default()
-}
-
-/// Write the run key to `child`'s standard input and close it: the child reads it to the end
-/// (memas_bus::auth::RunKey::read_from).
-pub fn hand_key(child: &mut Child, key: &memas_bus::auth::RunKey) -> std::io::Result<()> {
-    use std::io::Write;
-    let mut stdin = child
-        .stdin
-        .take()
-        .ok_or_else(|| std::io::Error::other("the child's standard input is not a pipe"))?;
-    stdin.write_all(format!("{}\n", key.to_hex()).as_bytes())
 }

@@ -41,8 +41,9 @@ fn endless_over_hosts(d: &Path, extra: &[&str]) -> (memas_tests::Job, serde_json
 }
 
 /// Each bridge of the launch in `d` relayed frames and refused none (a frame from another
-/// run, or not made with the run key, would be refused and counted).
-fn bridges_relayed_and_refused_none(d: &Path) {
+/// run, or not made with the run key, would be refused and counted); the log of a bridge of a
+/// joined host is in that host's share folder, one of `joined`.
+fn bridges_relayed_and_refused_none(d: &Path, joined: &[&Path]) {
     let procs = processes(d);
     let bridges: Vec<_> = procs["processes"]
         .as_array()
@@ -53,11 +54,11 @@ fn bridges_relayed_and_refused_none(d: &Path) {
         .collect();
     assert_eq!(bridges.len(), 2, "{procs}");
     for br in bridges {
-        let log = std::fs::read_to_string(
-            d.join("logs")
-                .join(format!("{}.log", br["name"].as_str().unwrap())),
-        )
-        .unwrap();
+        let name = format!("{}.log", br["name"].as_str().unwrap());
+        let log = std::iter::once(d)
+            .chain(joined.iter().copied())
+            .find_map(|f| std::fs::read_to_string(f.join("logs").join(&name)).ok())
+            .unwrap_or_else(|| panic!("no {name} in {} nor {joined:?}", d.display()));
         let said = log.lines().find(|l| l.contains("stopped:")).unwrap_or("");
         let out: u64 = said
             .split("stopped: ")
@@ -76,7 +77,8 @@ fn over_hosts_and_in_one(
     name: &str,
     hosts: &Path,
     extra: &[&str],
-) -> (serde_json::Value, serde_json::Value) {
+    joined: &[&Path],
+) -> (serde_json::Value, serde_json::Value, PathBuf) {
     let a = scratch(&format!("{name}-hosts"));
     let b = scratch(&format!("{name}-run"));
     let mut la = vec![
@@ -97,20 +99,21 @@ fn over_hosts_and_in_one(
         assert_eq!(p["exit"], "exit code 0", "{p}");
         assert!(p["host"].is_string(), "{p}");
     }
-    bridges_relayed_and_refused_none(&a);
+    bridges_relayed_and_refused_none(&a, joined);
     let prefix = procs["prefix"].as_str().unwrap();
     assert_eq!(shm_entries(prefix), Vec::<String>::new());
     let domain_root = Path::new("/tmp/iceoryx2").join(format!("{prefix}d1"));
     assert!(!domain_root.exists(), "{} left", domain_root.display());
-    (summary(&a), summary(&b))
+    (summary(&a), summary(&b), a)
 }
 
 #[test]
 fn a_run_over_two_domains_gives_the_digest_of_the_run_in_one_process() {
-    let (h, r) = over_hosts_and_in_one(
+    let (h, r, _) = over_hosts_and_in_one(
         "two-local",
         &two_local(),
         &["--missions", "400", "--seed", "7"],
+        &[],
     );
     let steps = h["steps"].as_u64().unwrap();
     assert!(steps >= 2000, "compared only {steps} steps");
@@ -142,7 +145,7 @@ fn demonstrations_and_predictions_across_hosts_give_the_digest_of_the_run_in_one
     .unwrap();
     let ckpt = format!("predator.checkpoints={ps}");
     let data = format!("navigator.prediction.data={ps}/opponent-data.bin");
-    let (h, r) = over_hosts_and_in_one(
+    let (h, r, _) = over_hosts_and_in_one(
         "hosts-bd",
         &hosts,
         &[
@@ -163,6 +166,7 @@ fn demonstrations_and_predictions_across_hosts_give_the_digest_of_the_run_in_one
             "--set",
             r#"navigator.prediction.models=[["actual"]]"#,
         ],
+        &[],
     );
     let steps = h["steps"].as_u64().unwrap();
     assert!(steps >= 1000, "compared only {steps} steps");
@@ -248,7 +252,7 @@ fn two_runs_over_the_same_zenoh_router_keep_to_themselves() {
         );
         assert_eq!(summary(d)["digest"], r["digest"], "seed {seed}");
         assert_eq!(summary(d)["rejected_frames_total"], 0, "seed {seed}");
-        bridges_relayed_and_refused_none(d);
+        bridges_relayed_and_refused_none(d, &[]);
     }
     assert_ne!(summary(&dirs[0])["digest"], summary(&dirs[1])["digest"]);
     // the router outlives the runs, and stops on Ctrl-C
@@ -285,22 +289,7 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
             .any(|l| l.starts_with("NAME") && l.contains(" HOST ")),
         "{table}"
     );
-    memas_tests::signal(&pid.to_string(), "-KILL");
-    let (status, err) = wait_exit(&mut job.child, 60);
-    assert_eq!(status.code(), Some(3), "{err}");
-    let last = err.lines().last().unwrap_or("");
-    assert!(
-        last.contains(&format!("predator 1 (pid {pid}) on host b died")),
-        "{err}"
-    );
-    for p in &list {
-        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
-    }
-    let prefix = procs["prefix"].as_str().unwrap();
-    assert_eq!(shm_entries(prefix), Vec::<String>::new());
-    assert!(!Path::new("/tmp/iceoryx2")
-        .join(format!("{prefix}d1"))
-        .exists());
+    kill_and_see_the_run_stop(&mut job, &procs, pid);
     // and `--hosts` is a launch's: a run in one process says so
     let e = memas(&["run", "--hosts", hosts.to_str().unwrap(), "--missions", "1"]);
     assert_eq!(e.status.code(), Some(2));
@@ -331,5 +320,299 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     assert_eq!(
         shm_entries(procs["prefix"].as_str().unwrap()),
         Vec::<String>::new()
+    );
+}
+
+/// A hosts file of the default split (the world and the navigators in host "a", listening on
+/// `ip`; the predators in host "b", which its own `start` command starts with `memas join`).
+fn joined_hosts_file(name: &str, ip: &str, start: &[String]) -> PathBuf {
+    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+    let path = scratch(&format!("{name}-file")).join("joined.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[zenoh]\nconfig = {:?}\n\n[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n\
+             listen = [\"tcp/{ip}:0\"]\n\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n\
+             connect = [\"a\"]\nstart = {start:?}\n",
+            zenoh.display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn a_host_started_by_its_own_command_runs_its_share_from_the_ticket_alone() {
+    // host b's share started as another machine's would be: through a command of its own (a
+    // shell here, ssh there) running `memas join` in a folder the launcher never names, with
+    // the run key, the scenario and the predators' networks handed over its standard input
+    let p = scratch("hosts-join-predators").join("predators");
+    memas_ok(&small_predator_set(&p));
+    let share = scratch("hosts-join-share");
+    let start: Vec<String> = vec![
+        "sh".into(),
+        "-c".into(),
+        "exec \"$0\" join --dir \"$1\"".into(),
+        "{memas}".into(),
+        share.to_str().unwrap().into(),
+    ];
+    let hosts = joined_hosts_file("hosts-join", "127.0.0.1", &start);
+    let ckpt = format!("predator.checkpoints={}", p.display());
+    let (h, r, launched) = over_hosts_and_in_one(
+        "hosts-join",
+        &hosts,
+        &[
+            "--missions",
+            "200",
+            "--seed",
+            "6",
+            "--set",
+            "predator.policy=frozen",
+            "--set",
+            &ckpt,
+        ],
+        &[&share],
+    );
+    assert!(h["steps"].as_u64().unwrap() >= 1000, "{}", h["steps"]);
+    assert_eq!(h["digest"], r["digest"]);
+    let procs = processes(&launched);
+    let list = procs["processes"].as_array().unwrap();
+    let join = list.iter().find(|p| p["role"] == "join").unwrap();
+    assert_eq!(join["host"], "b");
+    for k in 0..3 {
+        let pred = list
+            .iter()
+            .find(|p| p["name"] == format!("predator-{k}").as_str())
+            .unwrap();
+        assert_eq!(
+            (&pred["host"], &pred["remote"]),
+            (&"b".into(), &true.into())
+        );
+        // its networks came with the ticket, and its log stayed on its host
+        assert!(share
+            .join(format!("files/predator.checkpoints/predator-{k}.ckpt"))
+            .exists());
+        assert!(share.join(format!("logs/predator-{k}.log")).exists());
+        assert!(!launched.join(format!("logs/predator-{k}.log")).exists());
+    }
+    let toml = std::fs::read_to_string(share.join("config/scenario.toml")).unwrap();
+    assert!(
+        !toml.contains(p.to_str().unwrap()),
+        "the share reads its own copies"
+    );
+}
+
+#[test]
+fn a_predator_killed_on_a_joined_host_stops_the_run_naming_it_and_leaves_nothing() {
+    let share = scratch("hosts-join-kill-share");
+    let start: Vec<String> = vec![
+        "{memas}".into(),
+        "join".into(),
+        "--dir".into(),
+        share.to_str().unwrap().into(),
+    ];
+    let hosts = joined_hosts_file("hosts-join-kill", "127.0.0.1", &start);
+    let d = scratch("hosts-join-kill");
+    let mut job = spawn_job(&[
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "1000000",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    let procs = processes(&d);
+    let list = procs["processes"].as_array().unwrap().clone();
+    assert_eq!(
+        list.len(),
+        10,
+        "world, six agents, two bridges, a join: {procs}"
+    );
+    wait_for_mission(&d, 3);
+    // memas ps shows the joined host's processes, running, with their host
+    let ps = memas_ok(&["ps", d.to_str().unwrap(), "--json"]);
+    let rows: serde_json::Value = serde_json::from_slice(&ps.stdout).unwrap();
+    for r in rows.as_array().unwrap() {
+        assert_eq!(r["state"], "running", "{r}");
+    }
+    let victim = list.iter().find(|p| p["name"] == "predator-1").unwrap();
+    kill_and_see_the_run_stop(&mut job, &procs, victim["pid"].as_u64().unwrap());
+}
+
+/// kill -9 predator 1 (pid `pid`, on host b) of the launch `job` whose `processes.json` is
+/// `procs`: the launch ends with exit 3 naming it and its host, no process of the run is left
+/// on either host, and neither is its shared memory or its second domain's folder.
+fn kill_and_see_the_run_stop(job: &mut memas_tests::Job, procs: &serde_json::Value, pid: u64) {
+    memas_tests::signal(&pid.to_string(), "-KILL");
+    let (status, err) = wait_exit(&mut job.child, 60);
+    assert_eq!(status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains(&format!("predator 1 (pid {pid}) on host b died: signal 9")),
+        "{err}"
+    );
+    for p in procs["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    let prefix = procs["prefix"].as_str().unwrap();
+    assert_eq!(shm_entries(prefix), Vec::<String>::new());
+    assert!(!Path::new("/tmp/iceoryx2")
+        .join(format!("{prefix}d1"))
+        .exists());
+}
+
+/// `ip ARGS` (or `ip netns exec NS ip ARGS`), and whether it succeeded.
+fn ip(ns: Option<&str>, args: &str) -> bool {
+    let mut c = std::process::Command::new("ip");
+    if let Some(ns) = ns {
+        c.args(["netns", "exec", ns, "ip"]);
+    }
+    c.args(args.split_whitespace())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// A network namespace joined to this one by a veth pair (`10.213.N.1` here, `.2` there),
+/// removed when dropped.
+struct Veth {
+    ns: String,
+    here: String,
+}
+
+impl Veth {
+    fn new() -> Option<Veth> {
+        let n = std::process::id() % 250;
+        let v = Veth {
+            ns: format!("memas-{}", std::process::id()),
+            here: format!("mva{}", std::process::id() % 100_000),
+        };
+        let there = format!("mvb{}", std::process::id() % 100_000);
+        let ok = ip(None, &format!("netns add {}", v.ns))
+            && ip(
+                None,
+                &format!("link add {} type veth peer name {there}", v.here),
+            )
+            && ip(None, &format!("link set {there} netns {}", v.ns))
+            && ip(None, &format!("addr add 10.213.{n}.1/24 dev {}", v.here))
+            && ip(None, &format!("link set {} up", v.here))
+            && ip(
+                Some(&v.ns),
+                &format!("addr add 10.213.{n}.2/24 dev {there}"),
+            )
+            && ip(Some(&v.ns), &format!("link set {there} up"))
+            && ip(Some(&v.ns), "link set lo up");
+        ok.then_some(v)
+    }
+
+    fn ip_here(&self) -> String {
+        format!("10.213.{}.1", std::process::id() % 250)
+    }
+}
+
+impl Drop for Veth {
+    fn drop(&mut self) {
+        ip(None, &format!("link del {}", self.here));
+        ip(None, &format!("netns del {}", self.ns));
+    }
+}
+
+#[test]
+fn a_host_in_a_network_namespace_of_its_own_over_a_veth_pair_gives_the_same_digest() {
+    // root only (CAP_NET_ADMIN and CAP_SYS_ADMIN): host b in a network namespace of its own,
+    // reached only over a veth pair, and with /dev/shm and iceoryx2's folder of its own — no
+    // loopback, no shared memory, nothing between the hosts but zenoh's TCP over the veth
+    let Some(veth) = Veth::new() else {
+        eprintln!(
+            "skipped: creating a network namespace and a veth pair needs root (CAP_NET_ADMIN)"
+        );
+        return;
+    };
+    let share = scratch("hosts-veth-share");
+    let start: Vec<String> = vec![
+        "ip".into(),
+        "netns".into(),
+        "exec".into(),
+        veth.ns.clone(),
+        "sh".into(),
+        "-c".into(),
+        "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
+         mount -t tmpfs tmpfs /tmp/iceoryx2 && exec \"$0\" join --dir \"$1\""
+            .into(),
+        "{memas}".into(),
+        share.to_str().unwrap().into(),
+    ];
+    let hosts = joined_hosts_file("hosts-veth", &veth.ip_here(), &start);
+    let (h, r, _) = over_hosts_and_in_one(
+        "hosts-veth",
+        &hosts,
+        &["--missions", "400", "--seed", "7"],
+        &[&share],
+    );
+    assert!(h["steps"].as_u64().unwrap() >= 2000, "{}", h["steps"]);
+    assert_eq!(h["digest"], r["digest"]);
+    let b = std::fs::read_to_string(share.join("logs/bridge-b.log")).unwrap();
+    assert!(b.contains("stopped:"), "{b}");
+    drop(veth);
+}
+
+#[test]
+fn a_host_whose_start_command_fails_is_named_and_nothing_is_left() {
+    // as ssh to a machine that cannot be reached: it says why on its standard error and ends
+    let start: Vec<String> = vec![
+        "sh".into(),
+        "-c".into(),
+        "echo 'ssh: connect to host b.example port 22: No route to host' >&2; exit 255".into(),
+    ];
+    let hosts = joined_hosts_file("hosts-join-fails", "127.0.0.1", &start);
+    let d = scratch("hosts-join-fails");
+    let mut job = spawn_job(&[
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "10",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let (status, err) = wait_exit(&mut job.child, 60);
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("host b: ") && err.contains("No route to host"),
+        "{err}"
+    );
+    // the world and host a's bridge, started before, were stopped, and cleaned after
+    let run = err
+        .split(", run ")
+        .nth(1)
+        .and_then(|r| r.split([';', ' ']).next())
+        .unwrap_or_else(|| panic!("no run id in {err}"));
+    assert_eq!(shm_entries(&format!("iox2_{run}_")), Vec::<String>::new());
+    let left = std::process::Command::new("pgrep")
+        .args(["-f", &format!("--run-id {run}")])
+        .output()
+        .unwrap();
+    assert!(left.stdout.is_empty(), "left running: {:?}", left);
+    // and a start command that does not exist is named with its host
+    let hosts = joined_hosts_file(
+        "hosts-join-none",
+        "127.0.0.1",
+        &["/nonexistent/memas".into(), "join".into()],
+    );
+    let e = memas(&[
+        "launch",
+        "--hosts",
+        hosts.to_str().unwrap(),
+        "--missions",
+        "10",
+        "--out",
+        scratch("hosts-join-none").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        err.contains("host b: start") && err.contains("/nonexistent/memas"),
+        "{err}"
     );
 }

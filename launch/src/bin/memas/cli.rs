@@ -67,6 +67,10 @@ pub(crate) enum Cmd {
     /// A zenoh router that runs over hosts can share (`[zenoh] router` in a hosts file): each
     /// run's bridges meet through it under the run's own namespace. Runs until Ctrl-C.
     Router(RouterArgs),
+    /// A host's share of a run over hosts, started on that host by the `start` command of the
+    /// hosts file (e.g. over ssh): it takes its ticket from the launcher on standard input,
+    /// runs the host's bridge and processes, and reports to the launcher until it stops.
+    Join(JoinArgs),
     /// The echo process of `memas bench ipc` (internal).
     #[command(hide = true)]
     BenchEcho(EchoArgs),
@@ -102,6 +106,14 @@ pub(crate) struct TapArgs {
     /// Stop after this many seconds.
     #[arg(long, default_value_t = 10.0)]
     pub(crate) seconds: f64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct JoinArgs {
+    /// The folder of this host's share (its scenario, files, logs); default: a folder of the
+    /// run and the host under the temporary folder.
+    #[arg(long)]
+    pub(crate) dir: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]

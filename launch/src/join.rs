@@ -1,0 +1,543 @@
+//! A host's share of a run started on that host (issue 15): `memas join`, run there by the
+//! host's `start` command in the hosts file (`["ssh", "b.example", "memas", "join"]`), takes a
+//! ticket from the launcher on its standard input — the run id and key, the scenario, the hosts
+//! file and the files the scenario reads — starts the host's bridge and processes in the
+//! host's own iceoryx2 domain, and reports on its standard output what it started and how each
+//! ended. The launcher supervises them through those reports as it does its own children;
+//! the end of the launcher's side of the pipe (its exit, a lost ssh connection) stops the
+//! share, as SIGINT and SIGTERM do, and the join leaves no process and no shared memory.
+//!
+//! The protocol, a line each, after the ticket:
+//! - launcher → join: the ticket (one JSON line), then the bytes of each shipped file in turn;
+//!   then nothing until the end of the stream, which means stop;
+//! - join → launcher: `spawned LABEL ROLE ID PID`, … `ready`, then `exited LABEL STATUS WORDS`
+//!   (STATUS: the raw wait status; WORDS: the last line of its log) as processes end, or
+//!   `error MESSAGE` if the share could not start.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::hosts::Hosts;
+use crate::procs::{
+    bin_dir, clean_domains, describe_status, reap, stop_all, Proc, Reports, Running, Share,
+};
+use crate::scenario::Scenario;
+use crate::Failure;
+
+/// The version of the ticket: a join of another build refuses a ticket it cannot read.
+const TICKET_VERSION: u32 = 1;
+/// How long the launcher waits for a host's share to be up.
+const START_WAIT: Duration = Duration::from_secs(120);
+/// The most a ticket line may hold (the scenario and the hosts file).
+const TICKET_MAX: u64 = 1 << 20;
+
+/// What the launcher hands a host's join.
+#[derive(Debug, Serialize, Deserialize)]
+struct Ticket {
+    version: u32,
+    run_id: String,
+    key: String,
+    /// The host's domain.
+    domain: usize,
+    /// The run's resolved scenario (its file paths rewritten by the join to the shipped files).
+    scenario: String,
+    hosts: Hosts,
+    /// The text of the hosts file's zenoh configuration.
+    zenoh_config: Option<String>,
+    files: Vec<Shipped>,
+}
+
+/// A file the scenario reads, sent after the ticket line.
+#[derive(Debug, Serialize, Deserialize)]
+struct Shipped {
+    /// The scenario key that names it (or its folder).
+    key: String,
+    /// Its file name.
+    name: String,
+    len: u64,
+}
+
+/// The keys of the files a scenario reads, and for each whether it names a folder of the
+/// predators' networks: with its path in `sc`.
+fn file_keys(sc: &Scenario) -> Vec<(&'static str, bool, String)> {
+    use memas_agents::scenario::PredatorPolicy;
+    let mut v = Vec::new();
+    let frozen = sc.predator.policy == PredatorPolicy::Frozen;
+    if !sc.predator.checkpoints.is_empty()
+        && (frozen || sc.navigator.prediction.needs(0..sc.navigators).checkpoints)
+    {
+        v.push((
+            "predator.checkpoints",
+            true,
+            sc.predator.checkpoints.clone(),
+        ));
+    }
+    if sc.predator.switch_at > 0 {
+        v.push(("predator.switch_to", true, sc.predator.switch_to.clone()));
+    }
+    if sc.navigator.prediction.needs(0..sc.navigators).data {
+        v.push((
+            "navigator.prediction.data",
+            false,
+            sc.navigator.prediction.data.clone(),
+        ));
+    }
+    v
+}
+
+/// Refuse what a run with joined hosts cannot do yet, naming it; before anything starts.
+pub fn check(hosts: &Hosts, sc: &Scenario, record: bool) -> Result<(), Failure> {
+    let Some(d) = (0..hosts.hosts.len()).find(|&d| hosts.joined(d)) else {
+        return Ok(());
+    };
+    let name = &hosts.hosts[d].name;
+    let no = |what: &str| {
+        Err(Failure::Config(format!(
+            "{}: host {name:?} is started by its own command: {what} not yet with such a host",
+            hosts.file.display()
+        )))
+    };
+    use memas_agents::scenario::PredatorPolicy;
+    if record {
+        return no("--record (each host would keep its message logs)");
+    }
+    if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
+        return no("on_agent_crash = \"restart\" (the checkpoints are on each host)");
+    }
+    if sc.predator.policy == PredatorPolicy::Learn || !sc.predator.record.is_empty() {
+        return no("predators that write files (predator.policy = \"learn\", predator.record)");
+    }
+    Ok(())
+}
+
+/// The start command of host `d`, `{memas}` replaced by this `memas`.
+fn start_command(hosts: &Hosts, d: usize) -> Result<Command, Failure> {
+    let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
+    let argv: Vec<String> = hosts.hosts[d]
+        .start
+        .iter()
+        .map(|a| a.replace("{memas}", &exe.to_string_lossy()))
+        .collect();
+    let mut c = Command::new(&argv[0]);
+    c.args(&argv[1..]);
+    Ok(c)
+}
+
+/// What the join's reader thread hands the launcher until the share is up.
+enum Said {
+    Spawned(Proc),
+    Ready,
+    Error(String),
+    Ended,
+}
+
+/// The launcher's side: start host `d`'s share with its start command, hand it the ticket,
+/// and wait until it is up. Returns the join (a child of this process, role `join`, whose end
+/// is a link lost) and each process it started, watched through its reports.
+pub(crate) fn start(
+    hosts: &Hosts,
+    d: usize,
+    sc: &Scenario,
+    run_id: &str,
+    key: &memas_bus::auth::RunKey,
+    logs: &Path,
+) -> Result<Vec<Proc>, Failure> {
+    let name = hosts.hosts[d].name.clone();
+    let label = format!("join-{name}");
+    let log_path = logs.join(format!("{label}.log"));
+    let here = |m: String| {
+        let last = crate::procs::last_line(&log_path);
+        let said = if last.is_empty() {
+            String::new()
+        } else {
+            format!(" (its log: {last})")
+        };
+        Failure::Io(format!("host {name}: {m}{said}"))
+    };
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| Failure::Io(format!("{}: {e}", log_path.display())))?;
+    let mut c = start_command(hosts, d)?;
+    let mut child = c
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(log)
+        .spawn()
+        .map_err(|e| here(format!("start {:?}: {e}", hosts.hosts[d].start)))?;
+    let mut shipped = Vec::new();
+    let mut bytes = Vec::new();
+    for (k, folder, path) in file_keys(sc) {
+        let files: Vec<PathBuf> = if folder {
+            (0..sc.predators)
+                .map(|i| memas_agents::store::predator_path(Path::new(&path), i))
+                .collect()
+        } else {
+            vec![PathBuf::from(&path)]
+        };
+        for f in files {
+            let b =
+                std::fs::read(&f).map_err(|e| Failure::Io(format!("{k}: {}: {e}", f.display())))?;
+            shipped.push(Shipped {
+                key: k.into(),
+                name: f.file_name().unwrap_or_default().to_string_lossy().into(),
+                len: b.len() as u64,
+            });
+            bytes.push(b);
+        }
+    }
+    let zenoh_config = match &hosts.zenoh_config {
+        Some(p) => Some(
+            std::fs::read_to_string(p).map_err(|e| Failure::Io(format!("{}: {e}", p.display())))?,
+        ),
+        None => None,
+    };
+    let ticket = Ticket {
+        version: TICKET_VERSION,
+        run_id: run_id.into(),
+        key: key.to_hex(),
+        domain: d,
+        scenario: sc.to_toml(),
+        hosts: hosts.clone(),
+        zenoh_config,
+        files: shipped,
+    };
+    let line = serde_json::to_string(&ticket).map_err(|e| Failure::Io(e.to_string()))?;
+    let mut write = || -> std::io::Result<()> {
+        let stdin = child
+            .stdin
+            .as_mut()
+            .ok_or_else(|| std::io::Error::other("no standard input"))?;
+        stdin.write_all(line.as_bytes())?;
+        stdin.write_all(b"\n")?;
+        for b in &bytes {
+            stdin.write_all(b)?;
+        }
+        stdin.flush()
+    };
+    // (its standard input stays open: its end means stop)
+    if let Err(e) = write() {
+        let _ = child.kill();
+        let _ = child.wait();
+        return Err(here(format!("its start command took no ticket: {e}")));
+    }
+    let out = child.stdout.take().expect("piped");
+    let reports = Arc::new(Reports::default());
+    let (tx, rx) = mpsc::channel();
+    {
+        let (reports, name) = (reports.clone(), name.clone());
+        std::thread::spawn(move || read_reports(out, &name, reports, tx));
+    }
+    let mut procs = vec![Proc::here(label, "join", d, child, Some(name.clone()))];
+    let t0 = Instant::now();
+    let fail = |procs: &mut Vec<Proc>, m: String| {
+        stop_all(procs);
+        Err(here(m))
+    };
+    let interrupted = crate::signals::interrupted();
+    loop {
+        if interrupted.load(Ordering::Relaxed) {
+            stop_all(&mut procs);
+            return Err(Failure::Interrupted(format!(
+                "interrupted while host {name}'s share started: every process was stopped"
+            )));
+        }
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(Said::Spawned(p)) => procs.push(p),
+            Ok(Said::Ready) => return Ok(procs),
+            Ok(Said::Error(m)) => return fail(&mut procs, m),
+            Ok(Said::Ended) | Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return fail(&mut procs, "its join ended before its share was up".into())
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) if t0.elapsed() > START_WAIT => {
+                return fail(
+                    &mut procs,
+                    format!("its share was not up within {} s", START_WAIT.as_secs()),
+                )
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+        }
+    }
+}
+
+/// The launcher's reader of a join's reports: its processes until `ready` (through `tx`), then
+/// their exits into `reports`, until the join's output ends. A line it cannot read ends the
+/// join's word (a join of another build, or not a join at all).
+fn read_reports(
+    out: std::process::ChildStdout,
+    host: &str,
+    reports: Arc<Reports>,
+    tx: mpsc::Sender<Said>,
+) {
+    for line in BufReader::new(out).lines() {
+        let Ok(line) = line else { break };
+        let f: Vec<&str> = line.splitn(5, ' ').collect();
+        let said = match f.as_slice() {
+            ["spawned", label, role, id, pid] => {
+                let role = match *role {
+                    "navigator" => "navigator",
+                    "predator" => "predator",
+                    "bridge" => "bridge",
+                    _ => break,
+                };
+                let (Ok(id), Ok(pid)) = (id.parse(), pid.parse()) else {
+                    break;
+                };
+                Some(Said::Spawned(Proc {
+                    label: label.to_string(),
+                    role,
+                    id,
+                    pid,
+                    run: Running::There(reports.clone()),
+                    exited: None,
+                    host: Some(host.to_string()),
+                }))
+            }
+            ["ready"] => Some(Said::Ready),
+            ["error", ..] => Some(Said::Error(line["error ".len()..].to_string())),
+            ["exited", label, raw, rest @ ..] => {
+                use std::os::unix::process::ExitStatusExt;
+                let Ok(raw) = raw.parse::<i32>() else { break };
+                let words = rest.join(" ");
+                reports
+                    .exits
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(
+                        label.to_string(),
+                        (std::process::ExitStatus::from_raw(raw), words),
+                    );
+                None
+            }
+            _ => break,
+        };
+        if let Some(s) = said {
+            let _ = tx.send(s);
+        }
+    }
+    reports.ended.store(true, Ordering::SeqCst);
+    let _ = tx.send(Said::Ended);
+}
+
+/// `memas join [--dir DIR]`: take a ticket on standard input, run this host's share of the
+/// run in `DIR` (default: a folder of the run and host under the temporary folder) until the
+/// launcher's side ends or SIGINT/SIGTERM, and report on standard output.
+pub fn join(dir: Option<&Path>) -> Result<(), Failure> {
+    let interrupted = crate::signals::interrupted();
+    let mut input = BufReader::new(std::io::stdin());
+    let r = run_share(dir, &mut input, &interrupted);
+    if let Err(e) = &r {
+        say(&format!("error {}", e.to_string().replace('\n', " ")));
+    }
+    r
+}
+
+/// Say a line to the launcher; a launcher gone is seen on standard input.
+fn say(line: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}");
+    let _ = out.flush();
+}
+
+/// Read the ticket and the shipped files from `input`.
+fn read_ticket(input: &mut impl BufRead) -> Result<(Ticket, Vec<Vec<u8>>), Failure> {
+    let bad = |m: String| Failure::Config(format!("the ticket: {m}"));
+    let mut line = String::new();
+    input
+        .take(TICKET_MAX)
+        .read_line(&mut line)
+        .map_err(|e| bad(e.to_string()))?;
+    if !line.ends_with('\n') {
+        return Err(bad(format!(
+            "no whole line on standard input (at most {TICKET_MAX} bytes): is this `memas join` \
+             started by `memas launch --hosts`?"
+        )));
+    }
+    let t: Ticket = serde_json::from_str(&line).map_err(|e| bad(e.to_string()))?;
+    if t.version != TICKET_VERSION {
+        return Err(bad(format!(
+            "version {} (this memas reads {TICKET_VERSION}): the same build on every host",
+            t.version
+        )));
+    }
+    if t.run_id.is_empty() || !t.run_id.chars().all(|c| c.is_ascii_hexdigit()) {
+        return Err(bad(format!("run id {:?}", t.run_id)));
+    }
+    if t.domain == 0 || t.domain >= t.hosts.hosts.len() {
+        return Err(bad(format!("domain {}", t.domain)));
+    }
+    let mut files = Vec::new();
+    for f in &t.files {
+        let known = [
+            "predator.checkpoints",
+            "predator.switch_to",
+            "navigator.prediction.data",
+        ];
+        let plain =
+            !f.name.is_empty() && f.name != "." && f.name != ".." && !f.name.contains(['/', '\0']);
+        if !known.contains(&f.key.as_str()) || !plain {
+            return Err(bad(format!("a file {:?} of {:?}", f.name, f.key)));
+        }
+        let mut b = Vec::new();
+        input
+            .take(f.len)
+            .read_to_end(&mut b)
+            .map_err(|e| bad(e.to_string()))?;
+        if b.len() as u64 != f.len {
+            return Err(bad(format!(
+                "{} ends after {} of {} bytes",
+                f.name,
+                b.len(),
+                f.len
+            )));
+        }
+        files.push(b);
+    }
+    Ok((t, files))
+}
+
+fn run_share(
+    dir: Option<&Path>,
+    input: &mut BufReader<std::io::Stdin>,
+    interrupted: &AtomicBool,
+) -> Result<(), Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let (t, bytes) = read_ticket(input)?;
+    let key = memas_bus::auth::RunKey::from_hex(&t.key)
+        .map_err(|e| Failure::Config(format!("the ticket's key: {e}")))?;
+    let d = t.domain;
+    let host = t.hosts.hosts[d].name.clone();
+    let dir = match dir {
+        Some(p) => p.to_path_buf(),
+        None => std::env::temp_dir()
+            .join("memas-join")
+            .join(format!("{}-{host}", t.run_id)),
+    };
+    for sub in ["config", "logs", "files"] {
+        std::fs::create_dir_all(dir.join(sub)).map_err(io)?;
+    }
+    // the scenario, each file it reads here
+    let mut sc = crate::scenario::parse_stored(&t.scenario)
+        .map_err(|e| Failure::Config(format!("the ticket's scenario: {e}")))?;
+    for (f, b) in t.files.iter().zip(&bytes) {
+        let folder = dir.join("files").join(&f.key);
+        std::fs::create_dir_all(&folder).map_err(io)?;
+        crate::output::write_atomic(&folder.join(&f.name), b).map_err(io)?;
+        let at = folder.to_string_lossy().to_string();
+        match f.key.as_str() {
+            "predator.checkpoints" => sc.predator.checkpoints = at,
+            "predator.switch_to" => sc.predator.switch_to = at,
+            _ => sc.navigator.prediction.data = folder.join(&f.name).to_string_lossy().into(),
+        }
+    }
+    crate::scenario::check_files(&sc)?;
+    let scenario = dir.join("config").join("scenario.toml");
+    crate::output::write_atomic(&scenario, sc.to_toml().as_bytes()).map_err(io)?;
+    let mut hosts = t.hosts.clone();
+    hosts.zenoh_config = match &t.zenoh_config {
+        Some(text) => {
+            let p = dir.join("config").join("zenoh.json5");
+            crate::output::write_atomic(&p, text.as_bytes()).map_err(io)?;
+            Some(p)
+        }
+        None => None,
+    };
+    let run_id = t.run_id.as_str();
+    crate::run_files::clean_dead_runs(run_id);
+    let (_, iox_config) = crate::run_files::write_run_config(&dir, run_id)?;
+    let cfg = memas_bus::ipc::load_domain_config(&iox_config, run_id, d)
+        .map_err(|e| Failure::Config(e.to_string()))?;
+    let prefix = memas_bus::ipc::domain_prefix(run_id, d);
+    // the domain's first node is this one's, so its node-id counter is made owner-only
+    // before any child starts (as the launcher does for its own)
+    let _first = memas_bus::ipc::IpcTransport::new(
+        &cfg,
+        run_id,
+        &format!("join-{host}"),
+        sc.agents(),
+        memas_bus::LoopTiming::default(),
+        memas_bus::ipc::Membership::Observer,
+    )
+    .map_err(|e| Failure::Io(e.to_string()))?;
+    crate::run_files::owner_only(&prefix);
+    let every = sc.runtime.checkpoint_every;
+    let share = Share {
+        bins: bin_dir()?,
+        scenario,
+        run_id,
+        iox_config,
+        logs: dir.join("logs"),
+        record: None,
+        checkpoints: (every > 0).then(|| (dir.join("ckpt"), every)),
+        resume: None,
+        navigators: sc.navigators,
+        hosts: Some(&hosts),
+    };
+    // the launcher's side of standard input: its end means stop
+    let gone = Arc::new(AtomicBool::new(false));
+    {
+        let gone = gone.clone();
+        let mut rest = std::mem::replace(input, BufReader::new(std::io::stdin()));
+        std::thread::spawn(move || {
+            let _ = std::io::copy(&mut rest, &mut std::io::sink());
+            gone.store(true, Ordering::SeqCst);
+        });
+    }
+    let mut procs: Vec<Proc> = Vec::new();
+    let started = (|| -> Result<(), Failure> {
+        procs.extend(share.bridge(d, &key)?);
+        for i in (0..sc.agents()).filter(|&i| hosts.placement[1 + i] == d) {
+            procs.push(share.agent(i, &key)?);
+        }
+        Ok(())
+    })();
+    for p in &procs {
+        say(&format!(
+            "spawned {} {} {} {}",
+            p.label, p.role, p.id, p.pid
+        ));
+    }
+    if started.is_ok() {
+        say("ready");
+        eprintln!(
+            "memas join: host {host}'s share of run {run_id} ({} processes) in {}",
+            procs.len(),
+            dir.display()
+        );
+    }
+    let mut told = vec![false; procs.len()];
+    let tell = |procs: &[Proc], told: &mut Vec<bool>| {
+        use std::os::unix::process::ExitStatusExt;
+        for (p, t) in procs.iter().zip(told.iter_mut()) {
+            if let (Some(st), false) = (p.exited, *t) {
+                let words = p.last_words(&share.logs).replace('\n', " ");
+                say(&format!("exited {} {} {words}", p.label, st.into_raw()));
+                eprintln!("{} ended: {}", p.label, describe_status(st));
+                *t = true;
+            }
+        }
+    };
+    while started.is_ok() && !interrupted.load(Ordering::Relaxed) && !gone.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(20));
+        reap(&mut procs);
+        tell(&procs, &mut told);
+    }
+    stop_all(&mut procs);
+    tell(&procs, &mut told);
+    drop(_first);
+    clean_domains(&[(d, cfg)], &prefix);
+    started?;
+    if interrupted.load(Ordering::Relaxed) {
+        return Err(Failure::Interrupted(
+            "interrupted: host's share stopped".into(),
+        ));
+    }
+    Ok(())
+}
