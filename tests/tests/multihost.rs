@@ -20,22 +20,26 @@ fn processes(d: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(d.join("processes.json")).unwrap()).unwrap()
 }
 
-/// A launch over `two-local.toml` with no end in sight (`extra` flags added) into `d`, and its
-/// `processes.json` once every process is spawned. A Job: killed with its whole group if the
-/// test fails half-way.
-fn endless_over_hosts(d: &Path, extra: &[&str]) -> (memas_tests::Job, serde_json::Value) {
-    let hosts = two_local();
+/// `memas launch --hosts HOSTS --missions M --out D EXTRA…` as a Job: killed with its whole
+/// group if the test fails half-way.
+fn launch_over(hosts: &Path, missions: &str, d: &Path, extra: &[&str]) -> memas_tests::Job {
     let mut args = vec![
         "launch",
         "--hosts",
         hosts.to_str().unwrap(),
         "--missions",
-        "1000000",
+        missions,
         "--out",
         d.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    let job = spawn_job(&args);
+    spawn_job(&args)
+}
+
+/// A launch over `hosts` with no end in sight (`extra` flags added) into `d`, and its
+/// `processes.json` once every process is spawned.
+fn endless_over(hosts: &Path, d: &Path, extra: &[&str]) -> (memas_tests::Job, serde_json::Value) {
+    let job = launch_over(hosts, "1000000", d, extra);
     assert!(wait_for_file(&d.join("processes.json"), 60));
     (job, processes(d))
 }
@@ -265,7 +269,7 @@ fn two_runs_over_the_same_zenoh_router_keep_to_themselves() {
 fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothing() {
     let d = scratch("hosts-kill");
     let hosts = two_local();
-    let (mut job, procs) = endless_over_hosts(&d, &[]);
+    let (mut job, procs) = endless_over(&two_local(), &d, &[]);
     let list = procs["processes"].as_array().unwrap().clone();
     assert_eq!(list.len(), 9, "the world, six agents, two bridges: {procs}");
     let victim = list.iter().find(|p| p["name"] == "predator-1").unwrap();
@@ -302,7 +306,7 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     // network that silently drops everything would; the world's deadline names what it waited
     // for, with its host
     let d = scratch("hosts-lost-link");
-    let (mut job, procs) = endless_over_hosts(&d, &["--set", "runtime.deadline_s=5"]);
+    let (mut job, procs) = endless_over(&two_local(), &d, &["--set", "runtime.deadline_s=5"]);
     let list = procs["processes"].as_array().unwrap().clone();
     let bridge = list.iter().find(|p| p["name"] == "bridge-b").unwrap();
     wait_for_mission(&d, 3);
@@ -413,17 +417,7 @@ fn a_predator_killed_on_a_joined_host_stops_the_run_naming_it_and_leaves_nothing
     ];
     let hosts = joined_hosts_file("hosts-join-kill", "127.0.0.1", &start);
     let d = scratch("hosts-join-kill");
-    let mut job = spawn_job(&[
-        "launch",
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--missions",
-        "1000000",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
-    assert!(wait_for_file(&d.join("processes.json"), 60));
-    let procs = processes(&d);
+    let (mut job, procs) = endless_over(&hosts, &d, &[]);
     let list = procs["processes"].as_array().unwrap().clone();
     assert_eq!(
         list.len(),
@@ -568,15 +562,7 @@ fn a_host_whose_start_command_fails_is_named_and_nothing_is_left() {
     ];
     let hosts = joined_hosts_file("hosts-join-fails", "127.0.0.1", &start);
     let d = scratch("hosts-join-fails");
-    let mut job = spawn_job(&[
-        "launch",
-        "--hosts",
-        hosts.to_str().unwrap(),
-        "--missions",
-        "10",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let mut job = launch_over(&hosts, "10", &d, &[]);
     let (status, err) = wait_exit(&mut job.child, 60);
     assert_eq!(status.code(), Some(1), "{err}");
     assert!(
