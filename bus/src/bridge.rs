@@ -277,6 +277,8 @@ pub struct BridgeSpec {
     pub domain: usize,
     pub zenoh: zenoh::Config,
     pub timing: LoopTiming,
+    /// The name of each domain's host, for the messages (empty: "domain N").
+    pub host_names: Vec<String>,
 }
 
 /// Run the bridge of `spec.domain` (its iceoryx2 config `cfg`) until SIGINT or SIGTERM: the
@@ -310,6 +312,32 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?;
     let shared = Arc::new(Shared::default());
+    // liveliness: each bridge holds a token while its session lives; zenoh drops it when the
+    // session ends or its link's lease runs out (a host gone, a network cut), and every other
+    // bridge hears it go — a lost host is seen within the lease, whatever the world's deadline
+    let _token = session
+        .liveliness()
+        .declare_token(alive_key(spec.domain))
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh liveliness token: {e}")))?;
+    let _alive = {
+        let (shared, own) = (shared.clone(), spec.domain);
+        session
+            .liveliness()
+            .declare_subscriber("alive/*")
+            .callback(move |s| {
+                let d = s.key_expr().as_str().rsplit('/').next();
+                let d = d.and_then(|d| d.parse::<usize>().ok());
+                if let (Some(d), zenoh::sample::SampleKind::Delete) = (d, s.kind()) {
+                    if d != own {
+                        let mut lost = shared.lost.lock().unwrap_or_else(|p| p.into_inner());
+                        lost.get_or_insert((d, std::time::Instant::now()));
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| BusError::Config(format!("zenoh liveliness subscriber: {e}")))?
+    };
     let into = {
         let (cfg, key, shared) = (cfg.clone(), key.clone(), shared.clone());
         let (run_id, placement, domain) =
@@ -333,6 +361,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         sent: 0,
         error: None,
         shared: shared.clone(),
+        host_names: spec.host_names.clone(),
     };
     let mut t = IpcTransport::new(
         cfg,
@@ -375,6 +404,18 @@ struct Shared {
     stop: AtomicBool,
     /// Why the in-thread ended early: the out node stops the bridge with it.
     failed: std::sync::Mutex<Option<String>>,
+    /// Another domain's bridge whose zenoh liveliness token went away, and when.
+    lost: std::sync::Mutex<Option<(usize, std::time::Instant)>>,
+}
+
+/// How long a bridge waits, once another domain's bridge has left zenoh, for its own stop:
+/// at a run's end every bridge is stopped at once, and one may leave a moment before the
+/// others are told.
+const LOST_GRACE: Duration = Duration::from_secs(3);
+
+/// The key of domain `d`'s liveliness token (under the run's namespace).
+fn alive_key(d: usize) -> String {
+    format!("alive/{d}")
 }
 
 /// Publish what zenoh brings in, once the out node is ready and until `stop`, each frame
@@ -455,6 +496,7 @@ struct RelayOut {
     sent: u64,
     error: Option<String>,
     shared: Arc<Shared>,
+    host_names: Vec<String>,
 }
 
 impl Node for RelayOut {
@@ -506,9 +548,23 @@ impl Node for RelayOut {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        match failed {
-            Some(e) => Err(format!("the bridge's in-thread: {e}")),
-            None => Ok(()),
+        if let Some(e) = failed {
+            return Err(format!("the bridge's in-thread: {e}"));
+        }
+        let lost = *self.shared.lost.lock().unwrap_or_else(|p| p.into_inner());
+        match lost {
+            Some((d, at)) if at.elapsed() > LOST_GRACE => {
+                let host = self
+                    .host_names
+                    .get(d)
+                    .map_or(format!("domain {d}"), |h| format!("host {h}"));
+                Err(format!(
+                    "the link to {host} is lost: its bridge left zenoh (its session ended, or \
+                     its link's lease ran out) {} s ago",
+                    at.elapsed().as_secs()
+                ))
+            }
+            _ => Ok(()),
         }
     }
     fn status(&self) -> Option<(Topic, Vec<u8>)> {

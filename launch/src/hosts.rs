@@ -290,6 +290,8 @@ impl Hosts {
         if let Some(z) = &self.zenoh_config {
             c.arg("--zenoh-config").arg(z);
         }
+        let names: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
+        c.arg("--host-names").arg(names.join(","));
         for e in &self.router {
             c.arg("--router").arg(e);
         }

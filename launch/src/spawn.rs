@@ -402,11 +402,16 @@ fn supervise(
             } else {
                 String::new()
             };
-            return Ok(Ended::Stopped(Stop::AgentDied(format!(
-                "{} died: {}{why}",
-                dead.who(),
-                describe_status(st)
-            ))));
+            let said = if serves_until_stopped(dead) {
+                format!(
+                    "lost a link between hosts: {} ended with {}{why}",
+                    dead.who(),
+                    describe_status(st)
+                )
+            } else {
+                format!("{} died: {}{why}", dead.who(), describe_status(st))
+            };
+            return Ok(Ended::Stopped(Stop::AgentDied(said)));
         }
         match world_st {
             Some(st) if st.success() => {

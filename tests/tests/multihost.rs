@@ -513,19 +513,10 @@ impl Drop for Veth {
     }
 }
 
-#[test]
-fn a_host_in_a_network_namespace_of_its_own_over_a_veth_pair_gives_the_same_digest() {
-    // root only (CAP_NET_ADMIN and CAP_SYS_ADMIN): host b in a network namespace of its own,
-    // reached only over a veth pair, and with /dev/shm and iceoryx2's folder of its own — no
-    // loopback, no shared memory, nothing between the hosts but zenoh's TCP over the veth
-    let Some(veth) = Veth::new() else {
-        eprintln!(
-            "skipped: creating a network namespace and a veth pair needs root (CAP_NET_ADMIN)"
-        );
-        return;
-    };
-    let share = scratch("hosts-veth-share");
-    let start: Vec<String> = vec![
+/// The start command of host b in `veth`'s network namespace, with a /dev/shm and an
+/// iceoryx2 folder of its own (a mount namespace of its own: `ip netns exec` makes one).
+fn start_in(veth: &Veth, share: &Path) -> Vec<String> {
+    vec![
         "ip".into(),
         "netns".into(),
         "exec".into(),
@@ -537,8 +528,28 @@ fn a_host_in_a_network_namespace_of_its_own_over_a_veth_pair_gives_the_same_dige
             .into(),
         "{memas}".into(),
         share.to_str().unwrap().into(),
-    ];
-    let hosts = joined_hosts_file("hosts-veth", &veth.ip_here(), &start);
+    ]
+}
+
+/// A veth pair to a network namespace of its own, or `None` (and why, said) without root.
+fn veth_or_skip() -> Option<Veth> {
+    let v = Veth::new();
+    if v.is_none() {
+        eprintln!(
+            "skipped: creating a network namespace and a veth pair needs root (CAP_NET_ADMIN)"
+        );
+    }
+    v
+}
+
+#[test]
+fn a_host_in_a_network_namespace_of_its_own_over_a_veth_pair_gives_the_same_digest() {
+    // root only (CAP_NET_ADMIN and CAP_SYS_ADMIN): host b in a network namespace of its own,
+    // reached only over a veth pair, and with /dev/shm and iceoryx2's folder of its own — no
+    // loopback, no shared memory, nothing between the hosts but zenoh's TCP over the veth
+    let Some(veth) = veth_or_skip() else { return };
+    let share = scratch("hosts-veth-share");
+    let hosts = joined_hosts_file("hosts-veth", &veth.ip_here(), &start_in(&veth, &share));
     let (h, r, _) = over_hosts_and_in_one(
         "hosts-veth",
         &hosts,
@@ -601,4 +612,35 @@ fn a_host_whose_start_command_fails_is_named_and_nothing_is_left() {
         err.contains("host b: start") && err.contains("/nonexistent/memas"),
         "{err}"
     );
+}
+
+#[test]
+fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost_link() {
+    // the veth to host b goes down mid-run: no process dies and no connection is closed, the
+    // packets just stop — only zenoh's lease can tell. The world's deadline is set far beyond
+    // the test's wait, so what stops the run is the liveliness of the bridges.
+    let Some(veth) = veth_or_skip() else { return };
+    let share = scratch("hosts-cut-share");
+    let hosts = joined_hosts_file("hosts-cut", &veth.ip_here(), &start_in(&veth, &share));
+    let d = scratch("hosts-cut");
+    let (mut job, procs) = endless_over(&hosts, &d, &["--set", "runtime.deadline_s=600"]);
+    wait_for_mission(&d, 3);
+    assert!(ip(None, &format!("link set {} down", veth.here)));
+    let t0 = std::time::Instant::now();
+    let (status, err) = wait_exit(&mut job.child, 90);
+    assert_eq!(status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("lost a link between hosts") && last.contains("left zenoh"),
+        "{err}"
+    );
+    assert!(t0.elapsed().as_secs() < 60, "took {:?}", t0.elapsed());
+    for p in procs["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(
+        shm_entries(procs["prefix"].as_str().unwrap()),
+        Vec::<String>::new()
+    );
+    drop(veth);
 }

@@ -41,6 +41,9 @@ struct Args {
     /// (instead of --listen and --connect).
     #[arg(long, conflicts_with_all = ["listen", "connect"])]
     router: Vec<String>,
+    /// Each domain's host name, for the messages (`a,b`).
+    #[arg(long, value_delimiter = ',')]
+    host_names: Vec<String>,
 }
 
 fn main() -> ExitCode {
@@ -79,6 +82,7 @@ fn run(a: &Args) -> Result<bridge::Relayed, String> {
         zenoh: bridge::zenoh_config(a.zenoh_config.as_deref(), &a.run_id, &links)
             .map_err(|e| e.to_string())?,
         timing: LoopTiming::default(),
+        host_names: a.host_names.clone(),
     };
     let cfg = memas_bus::ipc::load_domain_config(&a.iox_config, &a.run_id, a.domain)
         .map_err(|e| e.to_string())?;
