@@ -497,7 +497,13 @@ impl Veth {
                 &format!("addr add 10.213.{n}.2/24 dev {there}"),
             )
             && ip(Some(&v.ns), &format!("link set {there} up"))
-            && ip(Some(&v.ns), "link set lo up");
+            && ip(Some(&v.ns), "link set lo up")
+            // and a /dev/shm of its own can be mounted there (CAP_SYS_ADMIN)
+            && std::process::Command::new("ip")
+                .args(["netns", "exec", &v.ns, "mount", "-t", "tmpfs", "tmpfs", "/dev/shm"])
+                .stderr(std::process::Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
         ok.then_some(v)
     }
 
@@ -536,7 +542,8 @@ fn veth_or_skip() -> Option<Veth> {
     let v = Veth::new();
     if v.is_none() {
         eprintln!(
-            "skipped: creating a network namespace and a veth pair needs root (CAP_NET_ADMIN)"
+            "skipped: a network namespace, a veth pair and a /dev/shm of its own need root \
+             (CAP_NET_ADMIN, CAP_SYS_ADMIN) and iproute2's `ip`"
         );
     }
     v
