@@ -12,7 +12,8 @@
 //!   then nothing until the end of the stream, which means stop;
 //! - join → launcher: `spawned LABEL ROLE ID PID`, … `ready`, then `exited LABEL STATUS WORDS`
 //!   (STATUS: the raw wait status; WORDS: the last line of its log) as processes end, or
-//!   `error MESSAGE` if the share could not start.
+//!   `error MESSAGE` if the share could not start; and, once stopped, `checkpoints LABEL M …`,
+//!   the missions of each process's checkpoints, from which a restart goes on.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -48,6 +49,8 @@ struct Ticket {
     /// The run's resolved scenario (its file paths rewritten by the join to the shipped files).
     scenario: String,
     hosts: Hosts,
+    /// Going on from the checkpoints of this mission, in the share's own folder (a restart).
+    resume: Option<u64>,
     /// The text of the hosts file's zenoh configuration.
     zenoh_config: Option<String>,
     files: Vec<Shipped>,
@@ -107,9 +110,6 @@ pub fn check(hosts: &Hosts, sc: &Scenario, record: bool) -> Result<(), Failure> 
     if record {
         return no("--record (each host would keep its message logs)");
     }
-    if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
-        return no("on_agent_crash = \"restart\" (the checkpoints are on each host)");
-    }
     if sc.predator.policy == PredatorPolicy::Learn || !sc.predator.record.is_empty() {
         return no("predators that write files (predator.policy = \"learn\", predator.record)");
     }
@@ -147,6 +147,7 @@ pub(crate) fn start(
     run_id: &str,
     key: &memas_bus::auth::RunKey,
     logs: &Path,
+    resume: Option<u64>,
 ) -> Result<Vec<Proc>, Failure> {
     let name = hosts.hosts[d].name.clone();
     let label = format!("join-{name}");
@@ -206,6 +207,7 @@ pub(crate) fn start(
         domain: d,
         scenario: sc.to_toml(),
         hosts: hosts.clone(),
+        resume,
         zenoh_config,
         files: shipped,
     };
@@ -301,6 +303,19 @@ fn read_reports(
                 }))
             }
             ["ready"] => Some(Said::Ready),
+            ["checkpoints", label, rest @ ..] => {
+                let missions = rest.join(" ");
+                let missions = missions.split_whitespace().map(str::parse::<u64>);
+                let Ok(missions) = missions.collect::<Result<_, _>>() else {
+                    break;
+                };
+                reports
+                    .checkpoints
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(label.to_string(), missions);
+                None
+            }
             ["error", ..] => Some(Said::Error(line["error ".len()..].to_string())),
             ["exited", label, raw, rest @ ..] => {
                 use std::os::unix::process::ExitStatusExt;
@@ -468,6 +483,14 @@ fn run_share(
     .map_err(|e| Failure::Io(e.to_string()))?;
     crate::run_files::owner_only(&prefix);
     let every = sc.runtime.checkpoint_every;
+    let ckpt = dir.join("ckpt");
+    if t.resume.is_none() {
+        // a fresh start: checkpoints left in this folder are of another run, or of none
+        match std::fs::remove_dir_all(&ckpt) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
+            _ => {}
+        }
+    }
     let share = Share {
         bins: bin_dir()?,
         scenario,
@@ -475,8 +498,8 @@ fn run_share(
         iox_config,
         logs: dir.join("logs"),
         record: None,
-        checkpoints: (every > 0).then(|| (dir.join("ckpt"), every)),
-        resume: None,
+        checkpoints: (every > 0).then(|| (ckpt.clone(), every)),
+        resume: t.resume,
         navigators: sc.navigators,
         hosts: Some(&hosts),
     };
@@ -531,6 +554,14 @@ fn run_share(
     }
     stop_all(&mut procs);
     tell(&procs, &mut told);
+    for p in procs.iter().filter(|p| p.role != "bridge") {
+        let m: Vec<String> = p
+            .checkpoint_missions(&ckpt)
+            .iter()
+            .map(u64::to_string)
+            .collect();
+        say(&format!("checkpoints {} {}", p.label, m.join(" ")));
+    }
     drop(_first);
     clean_domains(&[(d, cfg)], &prefix);
     started?;

@@ -40,6 +40,8 @@ pub(crate) enum Running {
 pub(crate) struct Reports {
     /// The exit status of each process by label, with the last line of its log.
     pub exits: Mutex<HashMap<String, (ExitStatus, String)>>,
+    /// The missions of each process's checkpoints on its host, said as the join stopped.
+    pub checkpoints: Mutex<HashMap<String, std::collections::BTreeSet<u64>>>,
     /// The join's reports ended (it exited, or its host was lost).
     pub ended: std::sync::atomic::AtomicBool,
 }
@@ -104,6 +106,23 @@ impl Proc {
                 .unwrap_or_else(|p| p.into_inner())
                 .get(&self.label)
                 .map(|(_, l)| l.clone())
+                .unwrap_or_default(),
+        }
+    }
+}
+
+impl Proc {
+    /// The missions of its checkpoints: in `dir` for a process of this host, as its join said
+    /// for one of another.
+    pub fn checkpoint_missions(&self, dir: &Path) -> std::collections::BTreeSet<u64> {
+        match &self.run {
+            Running::Here(_) => memas_bus::files::checkpoint_missions(dir, &self.label),
+            Running::There(r) => r
+                .checkpoints
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(&self.label)
+                .cloned()
                 .unwrap_or_default(),
         }
     }
@@ -293,6 +312,16 @@ pub(crate) fn stop_all(procs: &mut [Proc]) {
                     break;
                 }
                 _ => std::thread::sleep(Duration::from_millis(10)),
+            }
+        }
+    }
+    // every join has ended: what it said last (its checkpoints) is read to the end
+    for p in procs.iter() {
+        if let Running::There(r) = &p.run {
+            while !r.ended.load(std::sync::atomic::Ordering::SeqCst)
+                && t0.elapsed() < Duration::from_secs(15)
+            {
+                std::thread::sleep(Duration::from_millis(5));
             }
         }
     }

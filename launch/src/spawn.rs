@@ -173,7 +173,8 @@ pub fn launch(
                 if let Some(h) = hosts {
                     for d in 0..h.hosts.len() {
                         if h.joined(d) {
-                            procs.extend(crate::join::start(h, d, sc, run_id, &key, &logs)?);
+                            procs
+                                .extend(crate::join::start(h, d, sc, run_id, &key, &logs, resume)?);
                         } else {
                             procs.extend(share.bridge(d, &key)?);
                         }
@@ -260,7 +261,12 @@ pub fn launch(
                 if restarts < sc.max_restarts {
                     stop_all(&mut procs);
                     clean_domains(&domains, &prefix);
-                    resume = latest_checkpoint(&ckpt_dir, &labels);
+                    resume = newest_common(labels.iter().map(|l| {
+                        match procs.iter().find(|p| &p.label == l) {
+                            Some(p) => p.checkpoint_missions(&ckpt_dir),
+                            None => memas_bus::files::checkpoint_missions(&ckpt_dir, l),
+                        }
+                    }));
                     restarts += 1;
                     eprintln!(
                         "{why}: restarting every process from {} (restart {restarts} of at most {})",
@@ -480,9 +486,17 @@ fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
 /// The newest mission for which every process of the run (`labels`) has a checkpoint in
 /// `dir`: a crash between two processes' writes leaves an incomplete newest set.
 pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
-    let mut common = memas_bus::files::checkpoint_missions(dir, &labels[0]);
-    for l in &labels[1..] {
-        let m = memas_bus::files::checkpoint_missions(dir, l);
+    newest_common(
+        labels
+            .iter()
+            .map(|l| memas_bus::files::checkpoint_missions(dir, l)),
+    )
+}
+
+/// The newest mission in every one of `sets` (each process's checkpoints).
+fn newest_common(mut sets: impl Iterator<Item = std::collections::BTreeSet<u64>>) -> Option<u64> {
+    let mut common = sets.next()?;
+    for m in sets {
         common.retain(|x| m.contains(x));
     }
     common.into_iter().next_back()

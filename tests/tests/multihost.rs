@@ -651,3 +651,38 @@ fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost
     );
     drop(veth);
 }
+
+#[test]
+fn ctrl_c_on_the_launcher_stops_the_processes_of_a_host_it_does_not_signal() {
+    // host b's join in a session of its own (setsid), as on another machine: Ctrl-C reaches the
+    // launcher's job only, and host b's share stops because its join's standard input ends
+    let share = scratch("hosts-ctrl-c-share");
+    let start: Vec<String> = vec![
+        "setsid".into(),
+        "{memas}".into(),
+        "join".into(),
+        "--dir".into(),
+        share.to_str().unwrap().into(),
+    ];
+    let hosts = joined_hosts_file("hosts-ctrl-c", "127.0.0.1", &start);
+    let d = scratch("hosts-ctrl-c");
+    let (mut job, procs) = endless_over(&hosts, &d, &[]);
+    wait_for_mission(&d, 3);
+    job.signal("-INT");
+    let (status, err) = wait_exit(&mut job.child, 60);
+    assert_eq!(status.code(), Some(130), "{err}");
+    for p in procs["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(
+        shm_entries(procs["prefix"].as_str().unwrap()),
+        Vec::<String>::new()
+    );
+    // host b's processes ended at its join's word, not by the signal
+    let after = processes(&d);
+    for p in after["processes"].as_array().unwrap() {
+        if p["name"] == "bridge-b" {
+            assert_eq!(p["exit"], "exit code 0", "{p}");
+        }
+    }
+}
