@@ -194,7 +194,7 @@ fn router() -> (memas_tests::Job, String) {
         .unwrap()
         .port();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+    let zenoh = zenoh_json5();
     let mut job = spawn_job(&[
         "router",
         "--listen",
@@ -209,6 +209,82 @@ fn router() -> (memas_tests::Job, String) {
     (job, ep)
 }
 
+/// The shipped zenoh configuration.
+fn zenoh_json5() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5")
+}
+
+/// A hosts file of the default split whose bridges meet through the router at `ep`.
+fn router_hosts_file(name: &str, ep: &str) -> PathBuf {
+    let hosts = scratch(name).join("router.toml");
+    std::fs::write(
+        &hosts,
+        format!(
+            "[zenoh]\nconfig = {:?}\nrouter = [{ep:?}]\n\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\"]\n\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n",
+            zenoh_json5().display()
+        ),
+    )
+    .unwrap();
+    hosts
+}
+
+/// What the bridges of the launch in `d` refused, in all (from their logs' last words).
+fn refused_by_bridges(d: &Path) -> u64 {
+    std::fs::read_dir(d.join("logs"))
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("bridge-"))
+        .map(|e| {
+            let log = std::fs::read_to_string(e.path()).unwrap_or_default();
+            log.lines()
+                .find(|l| l.contains("stopped:"))
+                .and_then(|l| l.rsplit(" in, ").next())
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|n| n.parse::<u64>().ok())
+                .unwrap_or(0)
+        })
+        .sum()
+}
+
+#[test]
+fn a_stranger_on_the_runs_zenoh_network_is_refused_and_replays_change_nothing() {
+    // the run's router, its namespace (the run id is on the command line: no secret), and
+    // every service the stranger hears: random bytes, genuine frames with a bit flipped or
+    // re-tagged with another key, and genuine frames replayed as they came
+    let (mut router, ep) = router();
+    let hosts = router_hosts_file("hosts-stranger-file", &ep);
+    let d = scratch("hosts-stranger");
+    let mut job = launch_over(&hosts, "300", &d, &["--seed", "8"]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    wait_for_mission(&d, 2);
+    let run_id = processes(&d)["run_id"].as_str().unwrap().to_string();
+    let spray = std::process::Command::new(memas_tests::bin("memas-zenoh-spray"))
+        .args(["--router", &ep, "--run-id", &run_id, "--frames", "2000"])
+        .arg("--zenoh-config")
+        .arg(zenoh_json5())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&spray.stderr);
+    assert!(spray.status.success(), "{err}");
+    let put: u64 = String::from_utf8_lossy(&spray.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(put, 2000, "{err}");
+    let (status, err) = wait_exit(&mut job.child, 120);
+    assert!(status.success(), "{err}");
+    let r = run_summary("hosts-stranger-run", &["--missions", "300", "--seed", "8"]);
+    assert_eq!(summary(&d)["digest"], r["digest"]);
+    // the three forged kinds were refused at the border (some may have come after the run's
+    // last frames, so not all of them were heard)
+    let refused = refused_by_bridges(&d);
+    assert!(refused > 0, "the bridges refused nothing of {put} frames");
+    eprintln!("{put} frames put by a stranger; the bridges refused {refused}");
+    router.signal("-INT");
+    let _ = wait_exit(&mut router.child, 30);
+}
+
 #[test]
 fn two_runs_over_the_same_zenoh_router_keep_to_themselves() {
     // the same hosts file, so the same zenoh endpoint, for both: each run's bridges meet
@@ -216,17 +292,7 @@ fn two_runs_over_the_same_zenoh_router_keep_to_themselves() {
     // — a frame of the other run reaching a bridge would be refused (another run key), and
     // counted
     let (mut router, ep) = router();
-    let zenoh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
-    let hosts = scratch("hosts-twin-file").join("router.toml");
-    std::fs::write(
-        &hosts,
-        format!(
-            "[zenoh]\nconfig = {:?}\nrouter = [{ep:?}]\n\n[[host]]\nname = \"a\"\nruns = \
-             [\"world\", \"navigators\"]\n\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n",
-            zenoh.display()
-        ),
-    )
-    .unwrap();
+    let hosts = router_hosts_file("hosts-twin-file", &ep);
     let dirs = [scratch("hosts-twin-a"), scratch("hosts-twin-b")];
     let children: Vec<_> = dirs
         .iter()
