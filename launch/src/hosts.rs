@@ -29,6 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::Failure;
 
+/// The file in a run folder's `config/` that keeps the hosts a run ran over.
+pub const KEPT: &str = "hosts.json";
+
 /// `launch/hosts/two-local.toml` of the source tree (the benchmarks' run over two domains).
 pub fn shipped_two_local() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/hosts/two-local.toml"))
@@ -205,7 +208,11 @@ impl Hosts {
                 })
                 .collect(),
             placement,
-            zenoh_config: f.zenoh.config.map(|c| base.join(c)),
+            // absolute: a resumed run reads it from wherever it is started
+            zenoh_config: f.zenoh.config.map(|c| {
+                let p = base.join(c);
+                std::fs::canonicalize(&p).unwrap_or(p)
+            }),
             router: f.zenoh.router,
         })
     }
@@ -302,6 +309,35 @@ impl Hosts {
             c.arg("--connect").arg(e);
         }
         Some(c)
+    }
+
+    /// Keep these hosts (before [`Hosts::bind`]) in `path`, the run folder's
+    /// `config/hosts.json`: `memas launch --resume` goes on over them.
+    pub fn keep(&self, path: &Path) -> Result<(), Failure> {
+        let bytes = serde_json::to_vec_pretty(self).map_err(|e| Failure::Io(e.to_string()))?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| Failure::Io(format!("{}: {e}", dir.display())))?;
+        }
+        crate::output::write_atomic(path, &bytes)
+            .map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+    }
+
+    /// The hosts a run ran over, kept in its folder ([`Hosts::keep`]), checked against its
+    /// scenario.
+    pub fn kept(path: &Path, sc: &crate::scenario::Scenario) -> Result<Hosts, Failure> {
+        let at = |m: String| Failure::Config(format!("{}: {m}", path.display()));
+        let bytes = std::fs::read(path).map_err(|e| at(e.to_string()))?;
+        let h: Hosts = serde_json::from_slice(&bytes).map_err(|e| at(e.to_string()))?;
+        let d = h.hosts.len();
+        if h.placement.len() != 1 + sc.agents() || h.placement.iter().any(|&p| p >= d) {
+            return Err(at(format!(
+                "places {} processes on {d} hosts; the run has {}",
+                h.placement.len(),
+                1 + sc.agents()
+            )));
+        }
+        Ok(h)
     }
 
     /// Is domain `d` started by a command of its own (`memas join`), not by the launcher?

@@ -491,6 +491,20 @@ fn run_share(
             _ => {}
         }
     }
+    if let Some(m) = t.resume {
+        // the launcher goes on from the newest checkpoint of its own processes: this host's
+        // must have it too
+        for i in (0..sc.agents()).filter(|&i| hosts.placement[1 + i] == d) {
+            let label = memas_world::process::agent_label(sc.navigators, i);
+            if !memas_bus::files::checkpoint_missions(&ckpt, &label).contains(&m) {
+                return Err(Failure::Config(format!(
+                    "host {host} has no checkpoint of mission {m} for {label} in {} (the run \
+                     goes on from there; was this host's share in another folder?)",
+                    ckpt.display()
+                )));
+            }
+        }
+    }
     let share = Share {
         bins: bin_dir()?,
         scenario,

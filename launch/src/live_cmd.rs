@@ -37,7 +37,9 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     }
     if o.hosts.is_some() && o.resume.is_some() {
         return Err(Failure::Config(
-            "--hosts with --resume: not supported yet (a run over hosts does not resume)".into(),
+            "--hosts with --resume: a run over hosts resumes over the hosts it ran on, kept in \
+             its folder (config/hosts.json); give --resume alone"
+                .into(),
         ));
     }
     let (folder, sc, run_id, resume_from) = match &o.resume {
@@ -59,11 +61,30 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         }
     };
     let dir = folder.dir();
-    let hosts = match &o.hosts {
+    let kept = dir.join("config").join(crate::hosts::KEPT);
+    let hosts = match (&o.hosts, o.resume.is_some()) {
+        (Some(p), _) => Some(crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?),
+        (None, true) if kept.exists() => Some(crate::hosts::Hosts::kept(&kept, &sc)?),
+        (None, _) => None,
+    };
+    let mut resume_from = resume_from;
+    let hosts = match hosts {
         None => None,
-        Some(p) => {
-            let mut h = crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+        Some(mut h) => {
             crate::join::check(&h, &sc, o.record)?;
+            // kept as given (ports 0 still 0): a resumption binds them again
+            h.keep(&kept)?;
+            if o.resume.is_some() && (0..h.hosts.len()).any(|d| h.joined(d)) {
+                // the newest checkpoint of this host's processes; a joined host's join checks
+                // that it has the same
+                let labels: Vec<String> = live::process_labels(&sc)
+                    .into_iter()
+                    .enumerate()
+                    .filter(|(i, _)| !h.joined(h.placement[*i]))
+                    .map(|(_, l)| l)
+                    .collect();
+                resume_from = live::latest_checkpoint(&dir.join("ckpt"), &labels);
+            }
             h.bind()?;
             Some(h)
         }

@@ -1,6 +1,8 @@
 //! Helpers for the whole-system tests: locate (and if needed build) the workspace binaries,
 //! make scratch folders, read JSON outputs.
 
+pub mod hosts;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Once;
