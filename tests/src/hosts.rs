@@ -163,33 +163,41 @@ pub fn ip(ns: Option<&str>, args: &str) -> bool {
         .is_ok_and(|s| s.success())
 }
 
-/// A network namespace joined to this one by a veth pair (`10.213.N.1` here, `.2` there),
+/// A network namespace joined to this one by a veth pair (`10.K.N.1` here, `.2` there),
 /// removed when dropped.
 pub struct Veth {
     pub ns: String,
     pub here: String,
+    /// The first three bytes of its /24.
+    subnet: String,
 }
 
 impl Veth {
+    /// One of its own for each call (tests run at once in one process): its namespace and
+    /// interfaces named after the process and a count, and a /24 of its own.
     pub fn new() -> Option<Veth> {
-        let n = std::process::id() % 250;
+        static COUNT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let k = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let pid = std::process::id();
         let v = Veth {
-            ns: format!("memas-{}", std::process::id()),
-            here: format!("mva{}", std::process::id() % 100_000),
+            ns: format!("memas-{pid}-{k}"),
+            here: format!("mva{}x{k}", pid % 100_000),
+            subnet: format!("10.{}.{}", 200 + k % 50, pid % 250),
         };
-        let there = format!("mvb{}", std::process::id() % 100_000);
+        let there = format!("mvb{}x{k}", pid % 100_000);
+        // left by an earlier process of the same pid, killed before it cleaned up
+        ip(None, &format!("link del {}", v.here));
+        ip(None, &format!("netns del {}", v.ns));
+        let net = &v.subnet;
         let ok = ip(None, &format!("netns add {}", v.ns))
             && ip(
                 None,
                 &format!("link add {} type veth peer name {there}", v.here),
             )
             && ip(None, &format!("link set {there} netns {}", v.ns))
-            && ip(None, &format!("addr add 10.213.{n}.1/24 dev {}", v.here))
+            && ip(None, &format!("addr add {net}.1/24 dev {}", v.here))
             && ip(None, &format!("link set {} up", v.here))
-            && ip(
-                Some(&v.ns),
-                &format!("addr add 10.213.{n}.2/24 dev {there}"),
-            )
+            && ip(Some(&v.ns), &format!("addr add {net}.2/24 dev {there}"))
             && ip(Some(&v.ns), &format!("link set {there} up"))
             && ip(Some(&v.ns), "link set lo up")
             // and a /dev/shm of its own can be mounted there (CAP_SYS_ADMIN)
@@ -201,8 +209,9 @@ impl Veth {
         ok.then_some(v)
     }
 
+    /// This side's address.
     pub fn ip_here(&self) -> String {
-        format!("10.213.{}.1", std::process::id() % 250)
+        format!("{}.1", self.subnet)
     }
 }
 
