@@ -11,6 +11,7 @@ pub mod codec;
 pub mod files;
 pub mod ipc;
 pub mod ipc_bare;
+mod ipc_config;
 pub mod memory;
 pub mod messages;
 pub mod process;
