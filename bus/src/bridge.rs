@@ -179,10 +179,7 @@ pub fn zenoh_config(
     links: &Links,
 ) -> Result<zenoh::Config, BusError> {
     let mut cfg = base_config(base)?;
-    let set = |cfg: &mut zenoh::Config, key: &str, v: String| {
-        cfg.insert_json5(key, &v)
-            .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
-    };
+    let set = set_json5;
     let json = |v: &[String]| serde_json_list(v);
     set(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
     match links {
@@ -221,13 +218,8 @@ pub fn serve_router(
         ));
     }
     let mut cfg = base_config(base)?;
-    for (key, v) in [
-        ("mode", "\"router\"".to_string()),
-        ("listen/endpoints", serde_json_list(listen)),
-    ] {
-        cfg.insert_json5(key, &v)
-            .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))?;
-    }
+    set_json5(&mut cfg, "mode", "\"router\"".into())?;
+    set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
     let session = zenoh::open(cfg)
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh router on {listen:?}: {e}")))?;
@@ -249,6 +241,12 @@ fn base_config(base: Option<&std::path::Path>) -> Result<zenoh::Config, BusError
             .map_err(|e| BusError::Config(format!("{}: {e}", p.display()))),
         None => Ok(zenoh::Config::default()),
     }
+}
+
+/// Set `key` of `cfg` to the JSON5 value `v`; the error names both.
+fn set_json5(cfg: &mut zenoh::Config, key: &str, v: String) -> Result<(), BusError> {
+    cfg.insert_json5(key, &v)
+        .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
 }
 
 /// `["a","b"]` for endpoints (which hold no quote or backslash: checked).
@@ -317,21 +315,21 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     // bridge hears it go — a lost host is seen within the lease, whatever the world's deadline
     let _token = session
         .liveliness()
-        .declare_token(alive_key(spec.domain))
+        .declare_token(alive_key(spec.domain, &session.zid().to_string()))
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh liveliness token: {e}")))?;
     let _alive = {
         let (shared, own) = (shared.clone(), spec.domain);
         session
             .liveliness()
-            .declare_subscriber("alive/*")
+            .declare_subscriber("alive/*/*")
+            .history(true)
             .callback(move |s| {
-                let d = s.key_expr().as_str().rsplit('/').next();
-                let d = d.and_then(|d| d.parse::<usize>().ok());
-                if let (Some(d), zenoh::sample::SampleKind::Delete) = (d, s.kind()) {
+                if let Some((d, zid)) = parse_alive(s.key_expr().as_str()) {
                     if d != own {
-                        let mut lost = shared.lost.lock().unwrap_or_else(|p| p.into_inner());
-                        lost.get_or_insert((d, std::time::Instant::now()));
+                        let up = s.kind() == zenoh::sample::SampleKind::Put;
+                        let mut peers = shared.peers.lock().unwrap_or_else(|p| p.into_inner());
+                        peers.saw(d, zid, up);
                     }
                 }
             })
@@ -404,8 +402,39 @@ struct Shared {
     stop: AtomicBool,
     /// Why the in-thread ended early: the out node stops the bridge with it.
     failed: std::sync::Mutex<Option<String>>,
-    /// Another domain's bridge whose zenoh liveliness token went away, and when.
-    lost: std::sync::Mutex<Option<(usize, std::time::Instant)>>,
+    /// The liveliness of the other domains' bridges.
+    peers: std::sync::Mutex<Peers>,
+}
+
+/// The other domains' bridges as liveliness tells them: the sessions of each domain whose
+/// token lives, and since when a domain that had one has none. A domain's token is per
+/// session (`alive/<domain>/<zenoh id>`), so the token of a bridge gone before a restart,
+/// which a router may hold until its lease runs out, is not taken for the new one's.
+#[derive(Default)]
+struct Peers {
+    live: std::collections::HashMap<usize, BTreeSet<String>>,
+    gone_since: std::collections::HashMap<usize, std::time::Instant>,
+}
+
+impl Peers {
+    /// A token of domain `d`'s session `zid` came (`up`) or went.
+    fn saw(&mut self, d: usize, zid: &str, up: bool) {
+        let live = self.live.entry(d).or_default();
+        if up {
+            live.insert(zid.to_string());
+            self.gone_since.remove(&d);
+        } else if live.remove(zid) && live.is_empty() {
+            self.gone_since.insert(d, std::time::Instant::now());
+        }
+    }
+
+    /// A domain whose bridges have all been gone for longer than `grace`, and for how long.
+    fn lost(&self, grace: Duration) -> Option<(usize, Duration)> {
+        self.gone_since
+            .iter()
+            .map(|(&d, t)| (d, t.elapsed()))
+            .find(|(_, e)| *e > grace)
+    }
 }
 
 /// How long a bridge waits, once another domain's bridge has left zenoh, for its own stop:
@@ -413,9 +442,18 @@ struct Shared {
 /// others are told.
 const LOST_GRACE: Duration = Duration::from_secs(3);
 
-/// The key of domain `d`'s liveliness token (under the run's namespace).
-fn alive_key(d: usize) -> String {
-    format!("alive/{d}")
+/// The key of the liveliness token of domain `d`'s bridge with zenoh session `zid` (under the
+/// run's namespace).
+fn alive_key(d: usize, zid: &str) -> String {
+    format!("alive/{d}/{zid}")
+}
+
+/// The domain and session of a liveliness token's key.
+fn parse_alive(key: &str) -> Option<(usize, &str)> {
+    let mut parts = key.rsplitn(3, '/');
+    let zid = parts.next()?;
+    let d = parts.next()?.parse().ok()?;
+    Some((d, zid))
 }
 
 /// Publish what zenoh brings in, once the out node is ready and until `stop`, each frame
@@ -551,9 +589,14 @@ impl Node for RelayOut {
         if let Some(e) = failed {
             return Err(format!("the bridge's in-thread: {e}"));
         }
-        let lost = *self.shared.lost.lock().unwrap_or_else(|p| p.into_inner());
+        let lost = self
+            .shared
+            .peers
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .lost(LOST_GRACE);
         match lost {
-            Some((d, at)) if at.elapsed() > LOST_GRACE => {
+            Some((d, ago)) => {
                 let host = self
                     .host_names
                     .get(d)
@@ -561,10 +604,10 @@ impl Node for RelayOut {
                 Err(format!(
                     "the link to {host} is lost: its bridge left zenoh (its session ended, or \
                      its link's lease ran out) {} s ago",
-                    at.elapsed().as_secs()
+                    ago.as_secs()
                 ))
             }
-            _ => Ok(()),
+            None => Ok(()),
         }
     }
     fn status(&self) -> Option<(Topic, Vec<u8>)> {
@@ -578,6 +621,28 @@ impl Node for RelayOut {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_domain_is_lost_only_when_every_session_of_it_has_gone() {
+        let mut p = Peers::default();
+        p.saw(1, "old", true);
+        p.saw(1, "new", true);
+        // a restart: the old bridge's token goes, the new one's stays
+        p.saw(1, "old", false);
+        assert_eq!(p.lost(Duration::ZERO), None);
+        p.saw(1, "new", false);
+        std::thread::sleep(Duration::from_millis(2));
+        assert_eq!(p.lost(Duration::ZERO).map(|(d, _)| d), Some(1));
+        assert_eq!(p.lost(Duration::from_secs(60)), None, "within the grace");
+        // and back before the grace ran out
+        p.saw(1, "again", true);
+        assert_eq!(p.lost(Duration::ZERO), None);
+        // a token never seen going is nothing
+        p.saw(2, "x", false);
+        assert_eq!(p.lost(Duration::ZERO), None);
+        assert_eq!(parse_alive("alive/3/abc"), Some((3, "abc")));
+        assert_eq!(parse_alive("alive/x/abc"), None);
+    }
 
     #[test]
     fn one_domain_crosses_nothing() {

@@ -215,6 +215,10 @@ impl Hosts {
             }),
             router: f.zenoh.router,
         })
+        .and_then(|h: Hosts| {
+            h.validate(navigators, predators).map_err(at)?;
+            Ok(h)
+        })
     }
 
     /// Choose a free port for every listen endpoint on port 0 (bound, read, released: the
@@ -329,15 +333,63 @@ impl Hosts {
         let at = |m: String| Failure::Config(format!("{}: {m}", path.display()));
         let bytes = std::fs::read(path).map_err(|e| at(e.to_string()))?;
         let h: Hosts = serde_json::from_slice(&bytes).map_err(|e| at(e.to_string()))?;
-        let d = h.hosts.len();
-        if h.placement.len() != 1 + sc.agents() || h.placement.iter().any(|&p| p >= d) {
-            return Err(at(format!(
-                "places {} processes on {d} hosts; the run has {}",
-                h.placement.len(),
-                1 + sc.agents()
-            )));
-        }
+        h.validate(sc.navigators, sc.predators).map_err(at)?;
         Ok(h)
+    }
+
+    /// The agents (indices, navigators first) on host `d`.
+    pub fn agents_on(&self, d: usize) -> Vec<usize> {
+        (0..self.placement.len().saturating_sub(1))
+            .filter(|&i| self.placement[1 + i] == d)
+            .collect()
+    }
+
+    /// Check what a hosts file guarantees, for hosts that did not come from one (kept in a run
+    /// folder, or in a join's ticket): names of letters, digits and '-', each once; every
+    /// process of a run of `navigators` + `predators` agents placed on a host, the world on
+    /// the first, which the launcher runs itself; no joined host listening on port 0 (that
+    /// port would be chosen on the launcher's machine).
+    pub fn validate(&self, navigators: usize, predators: usize) -> Result<(), String> {
+        for (d, h) in self.hosts.iter().enumerate() {
+            let name_ok = !h.name.is_empty()
+                && h.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-');
+            if !name_ok || self.hosts[..d].iter().any(|o| o.name == h.name) {
+                return Err(format!(
+                    "host {:?}: a name of letters, digits and '-', once",
+                    h.name
+                ));
+            }
+            if !h.start.is_empty() {
+                if d == 0 {
+                    return Err(format!(
+                        "host {:?}: start: the first host is the launcher's own (it runs the \
+                         world)",
+                        h.name
+                    ));
+                }
+                if let Some(e) = h.listen.iter().find(|e| e.ends_with(":0")) {
+                    return Err(format!(
+                        "host {:?}: listen {e:?}: a host started by its own command listens on \
+                         a port given here (port 0 would be chosen on the launcher's machine)",
+                        h.name
+                    ));
+                }
+            }
+        }
+        let n = 1 + navigators + predators;
+        if self.placement.len() != n || self.placement.iter().any(|&p| p >= self.hosts.len()) {
+            return Err(format!(
+                "places {} processes on {} hosts; the run has {n}",
+                self.placement.len(),
+                self.hosts.len()
+            ));
+        }
+        if self.placement[0] != 0 {
+            return Err("the world runs on the first host".into());
+        }
+        Ok(())
     }
 
     /// Is domain `d` started by a command of its own (`memas join`), not by the launcher?

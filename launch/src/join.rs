@@ -12,7 +12,8 @@
 //!   then nothing until the end of the stream, which means stop;
 //! - join → launcher: `spawned LABEL ROLE ID PID`, … `ready`, then `exited LABEL STATUS WORDS`
 //!   (STATUS: the raw wait status; WORDS: the last line of its log) as processes end, or
-//!   `error MESSAGE` if the share could not start; and, once stopped, `checkpoints LABEL M …`,
+//!   `error CODE MESSAGE` if the share could not start (CODE: its exit code, 2 for a config
+//!   error); a line of no report is ignored (and quoted if the start fails); and, once stopped, `checkpoints LABEL M …`,
 //!   the missions of each process's checkpoints, from which a restart goes on.
 
 use std::io::{BufRead, BufReader, Read, Write};
@@ -133,46 +134,22 @@ fn start_command(hosts: &Hosts, d: usize) -> Result<Command, Failure> {
 enum Said {
     Spawned(Proc),
     Ready,
-    Error(String),
+    /// Its share could not start: a config error (exit 2) or another, and why.
+    Error(bool, String),
+    /// A line that is no report (a login shell's greeting, say): kept for the error message.
+    Other(String),
     Ended,
 }
 
-/// The launcher's side: start host `d`'s share with its start command, hand it the ticket,
-/// and wait until it is up. Returns the join (a child of this process, role `join`, whose end
-/// is a link lost) and each process it started, watched through its reports.
-pub(crate) fn start(
+/// The ticket of host `d` (its JSON line), and the bytes of the files it ships.
+fn ticket(
     hosts: &Hosts,
     d: usize,
     sc: &Scenario,
     run_id: &str,
     key: &memas_bus::auth::RunKey,
-    logs: &Path,
     resume: Option<u64>,
-) -> Result<Vec<Proc>, Failure> {
-    let name = hosts.hosts[d].name.clone();
-    let label = format!("join-{name}");
-    let log_path = logs.join(format!("{label}.log"));
-    let here = |m: String| {
-        let last = crate::procs::last_line(&log_path);
-        let said = if last.is_empty() {
-            String::new()
-        } else {
-            format!(" (its log: {last})")
-        };
-        Failure::Io(format!("host {name}: {m}{said}"))
-    };
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .map_err(|e| Failure::Io(format!("{}: {e}", log_path.display())))?;
-    let mut c = start_command(hosts, d)?;
-    let mut child = c
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(log)
-        .spawn()
-        .map_err(|e| here(format!("start {:?}: {e}", hosts.hosts[d].start)))?;
+) -> Result<(String, Vec<Vec<u8>>), Failure> {
     let mut shipped = Vec::new();
     let mut bytes = Vec::new();
     for (k, folder, path) in file_keys(sc) {
@@ -212,24 +189,44 @@ pub(crate) fn start(
         files: shipped,
     };
     let line = serde_json::to_string(&ticket).map_err(|e| Failure::Io(e.to_string()))?;
-    let mut write = || -> std::io::Result<()> {
-        let stdin = child
-            .stdin
-            .as_mut()
-            .ok_or_else(|| std::io::Error::other("no standard input"))?;
-        stdin.write_all(line.as_bytes())?;
-        stdin.write_all(b"\n")?;
-        for b in &bytes {
-            stdin.write_all(b)?;
-        }
-        stdin.flush()
-    };
-    // (its standard input stays open: its end means stop)
-    if let Err(e) = write() {
-        let _ = child.kill();
-        let _ = child.wait();
-        return Err(here(format!("its start command took no ticket: {e}")));
-    }
+    Ok((line, bytes))
+}
+
+/// The launcher's side: start host `d`'s share with its start command, hand it the ticket,
+/// and wait until it is up. Returns the join (a child of this process, role `join`, whose end
+/// is a link lost) and each process it started, watched through its reports.
+pub(crate) fn start(
+    hosts: &Hosts,
+    d: usize,
+    sc: &Scenario,
+    run_id: &str,
+    key: &memas_bus::auth::RunKey,
+    logs: &Path,
+    resume: Option<u64>,
+) -> Result<Vec<Proc>, Failure> {
+    use std::os::unix::process::CommandExt;
+    let name = hosts.hosts[d].name.clone();
+    let label = format!("join-{name}");
+    let log_path = logs.join(format!("{label}.log"));
+    // what it is handed, read before anything starts
+    let (line, bytes) = ticket(hosts, d, sc, run_id, key, resume)?;
+    let log = crate::procs::open_log(logs, &label)?;
+    let mut c = start_command(hosts, d)?;
+    // a process group of its own, as on another machine: Ctrl-C reaches the launcher, which
+    // stops the share through the join's standard input
+    c.process_group(0);
+    let mut child = c
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(log)
+        .spawn()
+        .map_err(|e| {
+            Failure::Io(format!(
+                "host {name}: start {:?}: {e}",
+                hosts.hosts[d].start
+            ))
+        })?;
+    let mut stdin = child.stdin.take().expect("piped");
     let out = child.stdout.take().expect("piped");
     let reports = Arc::new(Reports::default());
     let (tx, rx) = mpsc::channel();
@@ -237,13 +234,41 @@ pub(crate) fn start(
         let (reports, name) = (reports.clone(), name.clone());
         std::thread::spawn(move || read_reports(out, &name, reports, tx));
     }
+    // the ticket from a thread: a command that does not read it (a prompt, a wrapper) holds
+    // the launcher no longer than the wait below; its standard input comes back with `ready`
+    // and stays open (its end means stop)
+    let (back_tx, back_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let written = (|| -> std::io::Result<()> {
+            stdin.write_all(line.as_bytes())?;
+            stdin.write_all(b"\n")?;
+            for b in &bytes {
+                stdin.write_all(b)?;
+            }
+            stdin.flush()
+        })();
+        let _ = back_tx.send(written.map(|()| stdin));
+    });
     let mut procs = vec![Proc::here(label, "join", d, child, Some(name.clone()))];
     let t0 = Instant::now();
-    let fail = |procs: &mut Vec<Proc>, m: String| {
-        stop_all(procs);
-        Err(here(m))
-    };
     let interrupted = crate::signals::interrupted();
+    let mut noise: Option<String> = None;
+    let fail = |procs: &mut Vec<Proc>, config: bool, m: String, noise: &Option<String>| {
+        stop_all(procs);
+        let last = crate::procs::last_line(&log_path);
+        let mut m = format!("host {name}: {m}");
+        if !last.is_empty() {
+            m.push_str(&format!(" (its log: {last})"));
+        }
+        if let Some(n) = noise {
+            m.push_str(&format!(" (it printed {n:?})"));
+        }
+        Err(if config {
+            Failure::Config(m)
+        } else {
+            Failure::Io(m)
+        })
+    };
     loop {
         if interrupted.load(Ordering::Relaxed) {
             stop_all(&mut procs);
@@ -253,16 +278,35 @@ pub(crate) fn start(
         }
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(Said::Spawned(p)) => procs.push(p),
-            Ok(Said::Ready) => return Ok(procs),
-            Ok(Said::Error(m)) => return fail(&mut procs, m),
+            Ok(Said::Other(l)) => noise = Some(l),
+            Ok(Said::Ready) => {
+                // it said `ready` once it had read the whole ticket
+                match back_rx.recv_timeout(Duration::from_secs(10)) {
+                    Ok(Ok(stdin)) => {
+                        if let Running::Here(c) = &mut procs[0].run {
+                            c.stdin = Some(stdin);
+                        }
+                        return Ok(procs);
+                    }
+                    Ok(Err(e)) => {
+                        return fail(&mut procs, false, format!("its ticket: {e}"), &noise)
+                    }
+                    Err(_) => {
+                        return fail(&mut procs, false, "its ticket was not taken".into(), &noise)
+                    }
+                }
+            }
+            Ok(Said::Error(config, m)) => return fail(&mut procs, config, m, &noise),
             Ok(Said::Ended) | Err(mpsc::RecvTimeoutError::Disconnected) => {
-                return fail(&mut procs, "its join ended before its share was up".into())
+                let m = match back_rx.try_recv() {
+                    Ok(Err(e)) => format!("its start command took no ticket: {e}"),
+                    _ => "its join ended before its share was up".into(),
+                };
+                return fail(&mut procs, false, m, &noise);
             }
             Err(mpsc::RecvTimeoutError::Timeout) if t0.elapsed() > START_WAIT => {
-                return fail(
-                    &mut procs,
-                    format!("its share was not up within {} s", START_WAIT.as_secs()),
-                )
+                let m = format!("its share was not up within {} s", START_WAIT.as_secs());
+                return fail(&mut procs, false, m, &noise);
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
         }
@@ -316,7 +360,11 @@ fn read_reports(
                     .insert(label.to_string(), missions);
                 None
             }
-            ["error", ..] => Some(Said::Error(line["error ".len()..].to_string())),
+            ["error", code, ..] => {
+                let m = line.splitn(3, ' ').nth(2).unwrap_or("").to_string();
+                Some(Said::Error(*code == "2", m))
+            }
+            ["error"] => Some(Said::Error(false, String::new())),
             ["exited", label, raw, rest @ ..] => {
                 use std::os::unix::process::ExitStatusExt;
                 let Ok(raw) = raw.parse::<i32>() else { break };
@@ -331,7 +379,7 @@ fn read_reports(
                     );
                 None
             }
-            _ => break,
+            _ => Some(Said::Other(line.chars().take(200).collect())),
         };
         if let Some(s) = said {
             let _ = tx.send(s);
@@ -349,7 +397,11 @@ pub fn join(dir: Option<&Path>) -> Result<(), Failure> {
     let mut input = BufReader::new(std::io::stdin());
     let r = run_share(dir, &mut input, &interrupted);
     if let Err(e) = &r {
-        say(&format!("error {}", e.to_string().replace('\n', " ")));
+        say(&format!(
+            "error {} {}",
+            e.exit_code(),
+            e.to_string().replace('\n', " ")
+        ));
     }
     r
 }
@@ -428,6 +480,13 @@ fn run_share(
     let key = memas_bus::auth::RunKey::from_hex(&t.key)
         .map_err(|e| Failure::Config(format!("the ticket's key: {e}")))?;
     let d = t.domain;
+    // the scenario, and the hosts checked as a hosts file is (a host's name names a folder)
+    let mut sc = crate::scenario::parse_stored(&t.scenario)
+        .map_err(|e| Failure::Config(format!("the ticket's scenario: {e}")))?;
+    t.hosts
+        .validate(sc.navigators, sc.predators)
+        .map_err(|e| Failure::Config(format!("the ticket's hosts: {e}")))?;
+    check(&t.hosts, &sc, false)?;
     let host = t.hosts.hosts[d].name.clone();
     let dir = match dir {
         Some(p) => p.to_path_buf(),
@@ -438,9 +497,12 @@ fn run_share(
     for sub in ["config", "logs", "files"] {
         std::fs::create_dir_all(dir.join(sub)).map_err(io)?;
     }
-    // the scenario, each file it reads here
-    let mut sc = crate::scenario::parse_stored(&t.scenario)
-        .map_err(|e| Failure::Config(format!("the ticket's scenario: {e}")))?;
+    {
+        // the share's folder is this user's alone (a shared temporary folder)
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).map_err(io)?;
+    }
+    // each file the scenario reads, here
     for (f, b) in t.files.iter().zip(&bytes) {
         let folder = dir.join("files").join(&f.key);
         std::fs::create_dir_all(&folder).map_err(io)?;
@@ -464,6 +526,30 @@ fn run_share(
         }
         None => None,
     };
+    let mine = hosts.agents_on(d);
+    let every = sc.runtime.checkpoint_every;
+    let ckpt = dir.join("ckpt");
+    match t.resume {
+        // a fresh start: checkpoints left in this folder are of another run, or of none
+        None => match std::fs::remove_dir_all(&ckpt) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
+            _ => {}
+        },
+        // the run goes on from mission m: this host's processes must have it
+        Some(m) => {
+            for &i in &mine {
+                let label = memas_world::process::agent_label(sc.navigators, i);
+                if !memas_bus::files::checkpoint_missions(&ckpt, &label).contains(&m) {
+                    return Err(Failure::Config(format!(
+                        "host {host} has no checkpoint of mission {m} for {label} in {} (the \
+                         run goes on from there; was this host's share in another folder?)",
+                        ckpt.display()
+                    )));
+                }
+            }
+        }
+    }
+    let bins = bin_dir()?;
     let run_id = t.run_id.as_str();
     crate::run_files::clean_dead_runs(run_id);
     let (_, iox_config) = crate::run_files::write_run_config(&dir, run_id)?;
@@ -471,42 +557,26 @@ fn run_share(
         .map_err(|e| Failure::Config(e.to_string()))?;
     let prefix = memas_bus::ipc::domain_prefix(run_id, d);
     // the domain's first node is this one's, so its node-id counter is made owner-only
-    // before any child starts (as the launcher does for its own)
-    let _first = memas_bus::ipc::IpcTransport::new(
+    // before any child starts (as the launcher does for its own); from here on, every way
+    // out goes through the clean-up at the end
+    let first = memas_bus::ipc::IpcTransport::new(
         &cfg,
         run_id,
         &format!("join-{host}"),
         sc.agents(),
         memas_bus::LoopTiming::default(),
         memas_bus::ipc::Membership::Observer,
-    )
-    .map_err(|e| Failure::Io(e.to_string()))?;
+    );
+    let _first = match first {
+        Ok(f) => f,
+        Err(e) => {
+            clean_domains(&[(d, cfg)], &prefix);
+            return Err(Failure::Io(e.to_string()));
+        }
+    };
     crate::run_files::owner_only(&prefix);
-    let every = sc.runtime.checkpoint_every;
-    let ckpt = dir.join("ckpt");
-    if t.resume.is_none() {
-        // a fresh start: checkpoints left in this folder are of another run, or of none
-        match std::fs::remove_dir_all(&ckpt) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
-            _ => {}
-        }
-    }
-    if let Some(m) = t.resume {
-        // the launcher goes on from the newest checkpoint of its own processes: this host's
-        // must have it too
-        for i in (0..sc.agents()).filter(|&i| hosts.placement[1 + i] == d) {
-            let label = memas_world::process::agent_label(sc.navigators, i);
-            if !memas_bus::files::checkpoint_missions(&ckpt, &label).contains(&m) {
-                return Err(Failure::Config(format!(
-                    "host {host} has no checkpoint of mission {m} for {label} in {} (the run \
-                     goes on from there; was this host's share in another folder?)",
-                    ckpt.display()
-                )));
-            }
-        }
-    }
     let share = Share {
-        bins: bin_dir()?,
+        bins,
         scenario,
         run_id,
         iox_config,
@@ -530,7 +600,7 @@ fn run_share(
     let mut procs: Vec<Proc> = Vec::new();
     let started = (|| -> Result<(), Failure> {
         procs.extend(share.bridge(d, &key)?);
-        for i in (0..sc.agents()).filter(|&i| hosts.placement[1 + i] == d) {
+        for &i in &mine {
             procs.push(share.agent(i, &key)?);
         }
         Ok(())
@@ -585,4 +655,78 @@ fn run_share(
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ticket_with(hosts: Hosts, files: Vec<Shipped>) -> String {
+        let t = Ticket {
+            version: TICKET_VERSION,
+            run_id: "0123456789ab".into(),
+            key: "00".repeat(32),
+            domain: 1,
+            scenario: String::new(),
+            hosts,
+            resume: None,
+            zenoh_config: None,
+            files,
+        };
+        serde_json::to_string(&t).unwrap() + "\n"
+    }
+
+    fn two_hosts() -> Hosts {
+        let h = |name: &str| crate::hosts::Host {
+            name: name.into(),
+            listen: vec![],
+            connect: vec![],
+            start: vec![],
+        };
+        Hosts {
+            file: PathBuf::from("h.toml"),
+            hosts: vec![h("a"), h("b")],
+            placement: vec![0, 0, 1],
+            zenoh_config: None,
+            router: vec![],
+        }
+    }
+
+    #[test]
+    fn a_ticket_names_no_file_outside_its_folder_and_carries_all_it_says() {
+        let read = |text: String| read_ticket(&mut std::io::Cursor::new(text.into_bytes()));
+        let file = |name: &str| Shipped {
+            key: "predator.checkpoints".into(),
+            name: name.into(),
+            len: 3,
+        };
+        for bad in ["../x", "a/b", "..", ""] {
+            let e = read(ticket_with(two_hosts(), vec![file(bad)])).unwrap_err();
+            assert!(e.to_string().contains("a file"), "{bad:?}: {e}");
+        }
+        let e = read(ticket_with(two_hosts(), vec![file("predator-0.ckpt")]) + "ab")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ends after 2 of 3 bytes"), "{e}");
+        let (t, files) =
+            read(ticket_with(two_hosts(), vec![file("predator-0.ckpt")]) + "abc").unwrap();
+        assert_eq!((t.domain, files), (1, vec![b"abc".to_vec()]));
+        let e = read("no ticket".into()).unwrap_err().to_string();
+        assert!(e.contains("no whole line"), "{e}");
+    }
+
+    #[test]
+    fn a_tickets_hosts_are_checked_as_a_hosts_file_is() {
+        let mut h = two_hosts();
+        assert!(h.validate(1, 1).is_ok());
+        h.hosts[1].name = "../b".into();
+        assert!(h.validate(1, 1).unwrap_err().contains("letters, digits"));
+        let mut h = two_hosts();
+        h.placement = vec![0, 1];
+        assert!(h.validate(1, 1).unwrap_err().contains("places 2 processes"));
+        let mut h = two_hosts();
+        h.hosts[1].start = vec!["ssh".into()];
+        h.hosts[1].listen = vec!["tcp/10.0.0.2:0".into()];
+        assert!(h.validate(1, 1).unwrap_err().contains("port 0"));
+    }
 }

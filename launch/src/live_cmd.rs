@@ -67,24 +67,12 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         (None, true) if kept.exists() => Some(crate::hosts::Hosts::kept(&kept, &sc)?),
         (None, _) => None,
     };
-    let mut resume_from = resume_from;
     let hosts = match hosts {
         None => None,
         Some(mut h) => {
             crate::join::check(&h, &sc, o.record)?;
             // kept as given (ports 0 still 0): a resumption binds them again
             h.keep(&kept)?;
-            if o.resume.is_some() && (0..h.hosts.len()).any(|d| h.joined(d)) {
-                // the newest checkpoint of this host's processes; a joined host's join checks
-                // that it has the same
-                let labels: Vec<String> = live::process_labels(&sc)
-                    .into_iter()
-                    .enumerate()
-                    .filter(|(i, _)| !h.joined(h.placement[*i]))
-                    .map(|(_, l)| l)
-                    .collect();
-                resume_from = live::latest_checkpoint(&dir.join("ckpt"), &labels);
-            }
             h.bind()?;
             Some(h)
         }
@@ -217,7 +205,8 @@ fn resumed(
     let folder = run_folder::claim(dir, Reuse::Resume, "--resume")?;
     let sc = crate::scenario::load_run_scenario(dir)?;
     crate::scenario::check_files(&sc)?;
-    let resume_from = live::latest_checkpoint(&dir.join("ckpt"), &live::process_labels(&sc));
+    // (a joined host's processes' checkpoints are its own: processes.json says which)
+    let resume_from = crate::spawn::resume_point(dir, &live::process_labels(&sc));
     let run_id = output::read_json(&dir.join("processes.json"))
         .and_then(|p| p["run_id"].as_str().map(str::to_string))
         .unwrap_or_else(live::new_run_id);

@@ -138,6 +138,17 @@ pub fn log_path(dir: &Path, label: &str) -> PathBuf {
     dir.join("record").join(format!("{label}.log"))
 }
 
+/// The log `<logs>/<name>.log`, opened to append: a restart appends, so the crash stays
+/// readable.
+pub(crate) fn open_log(logs: &Path, name: &str) -> Result<std::fs::File, Failure> {
+    let p = logs.join(format!("{name}.log"));
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&p)
+        .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
+}
+
 /// How the processes of one host's share of a run start: the binaries, the files every
 /// process reads (scenario, iceoryx2 config) and the folders they write in.
 pub(crate) struct Share<'a> {
@@ -159,13 +170,7 @@ pub(crate) struct Share<'a> {
 
 impl Share<'_> {
     fn log_file(&self, name: &str) -> Result<std::fs::File, Failure> {
-        // a restart appends to the logs, so the crash stays readable
-        let p = self.logs.join(format!("{name}.log"));
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&p)
-            .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
+        open_log(&self.logs, name)
     }
 
     /// The command of the process at `index` (0: the world, 1 + i: agent i), its arguments

@@ -65,9 +65,8 @@ pub fn rows(dir: &Path) -> Result<Vec<Value>, Failure> {
         .iter()
         .filter(|p| p["remote"] != true)
         .any(|p| p["pid"].as_u64().is_some_and(pid_alive));
-    let any_alive = launcher_alive;
     let mut status: std::collections::HashMap<String, Status> = Default::default();
-    if any_alive {
+    if launcher_alive {
         if let Ok((mut t, _)) = observer(dir, &procs) {
             for (_, f) in t.peek(&Topic::statuses(agents), Duration::from_millis(800)) {
                 if let Ok((_, st)) = decode::<Status>(&f) {

@@ -37,19 +37,19 @@ pub fn stale_files(prefix: &str) -> Vec<PathBuf> {
 pub const STALE_AFTER: Duration = Duration::from_secs(3);
 
 pub fn clean_dead_runs(own: &str) -> (Vec<String>, usize) {
-    let mut runs: std::collections::BTreeSet<String> = Default::default();
+    // each run, with the domains it has files of here (a machine of a run over hosts may hold
+    // only one of its domains past the first: its nodes are listed in that domain)
+    let mut runs: std::collections::BTreeMap<String, std::collections::BTreeSet<usize>> =
+        Default::default();
     for f in stale_files("iox2_") {
         let name = f
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default();
-        // iox2_<12 hex>_…: the prefix of a memas run
-        let Some(rest) = name.strip_prefix("iox2_") else {
-            continue;
-        };
-        let run: String = rest.chars().take_while(|c| *c != '_').collect();
-        if run.len() == 12 && run.chars().all(|c| c.is_ascii_hexdigit()) && run != own {
-            runs.insert(run);
+        if let Some((run, domain)) = run_and_domain(&name) {
+            if run != own {
+                runs.entry(run).or_default().insert(domain);
+            }
         }
     }
     let Ok(template) = broker_config() else {
@@ -57,12 +57,19 @@ pub fn clean_dead_runs(own: &str) -> (Vec<String>, usize) {
     };
     let mut cleaned = Vec::new();
     let mut files = 0;
-    for run in runs {
-        let Ok(cfg) = memas_bus::ipc::load_config(&template, &run) else {
-            continue;
-        };
-        let nodes = memas_bus::ipc::list_nodes(&cfg, false).unwrap_or_default();
-        if nodes.iter().any(|n| n.alive) {
+    for (run, mut domains) in runs {
+        domains.insert(0);
+        let cfgs: Vec<_> = domains
+            .iter()
+            .filter_map(|&d| memas_bus::ipc::load_domain_config(&template, &run, d).ok())
+            .collect();
+        let alive = cfgs.iter().any(|cfg| {
+            memas_bus::ipc::list_nodes(cfg, false)
+                .unwrap_or_default()
+                .iter()
+                .any(|n| n.alive)
+        });
+        if alive || cfgs.len() < domains.len() {
             continue;
         }
         let prefix = memas_bus::ipc::prefix_of(&run);
@@ -78,11 +85,32 @@ pub fn clean_dead_runs(own: &str) -> (Vec<String>, usize) {
             continue;
         }
         files += found.len();
-        let _ = memas_bus::ipc::list_nodes(&cfg, true);
+        for cfg in &cfgs {
+            let _ = memas_bus::ipc::list_nodes(cfg, true);
+        }
         remove_stale(&prefix);
         cleaned.push(run);
     }
     (cleaned, files)
+}
+
+/// The run (12 hex digits) and domain of an iceoryx2 file or folder name of a memas run:
+/// `iox2_<run>_…` is domain 0's, `iox2_<run>_d<d>_…` and the folder `iox2_<run>_d<d>`
+/// domain d's.
+fn run_and_domain(name: &str) -> Option<(String, usize)> {
+    let rest = name.strip_prefix("iox2_")?;
+    let run: String = rest.chars().take_while(|c| *c != '_').collect();
+    if run.len() != 12 || !run.chars().all(|c| c.is_ascii_hexdigit()) {
+        return None;
+    }
+    let after = rest[run.len()..].strip_prefix('_').unwrap_or("");
+    let domain = after
+        .strip_prefix('d')
+        .map(|d| d.split('_').next().unwrap_or(""))
+        .and_then(|d| d.parse::<usize>().ok())
+        .filter(|&d| d > 0)
+        .unwrap_or(0);
+    Some((run, domain))
 }
 
 pub fn remove_stale(prefix: &str) -> usize {
@@ -151,4 +179,20 @@ pub fn broker_config() -> Result<PathBuf, Failure> {
     candidates.into_iter().find(|p| p.exists()).ok_or_else(|| {
         Failure::Config("broker-config/iceoryx2.toml not found (set MEMAS_BROKER_CONFIG)".into())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_names_its_run_and_domain() {
+        let r = |n: &str| run_and_domain(n);
+        let run = "0123456789ab".to_string();
+        assert_eq!(r("iox2_0123456789ab_abc.service"), Some((run.clone(), 0)));
+        assert_eq!(r("iox2_0123456789ab_d2_x"), Some((run.clone(), 2)));
+        assert_eq!(r("iox2_0123456789ab_d1"), Some((run.clone(), 1)));
+        assert_eq!(r("iox2_0123456789ab_dx_y"), Some((run, 0)));
+        assert_eq!(r("iox2_short_x"), None);
+    }
 }

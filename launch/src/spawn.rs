@@ -291,6 +291,9 @@ pub fn launch(
         .map(|(p, peak)| {
             json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid, "host": p.host,
                    "remote": !p.is_here(),
+                   // a joined host's processes' checkpoints, as its join said: a resumption
+                   // goes on from a mission every host has
+                   "checkpoints": (!p.is_here()).then(|| p.checkpoint_missions(&ckpt_dir)),
                    "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
         })
         .collect();
@@ -485,6 +488,37 @@ fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
 
 /// The newest mission for which every process of the run (`labels`) has a checkpoint in
 /// `dir`: a crash between two processes' writes leaves an incomplete newest set.
+/// Where `memas launch --resume` of the run folder `dir` goes on: the newest mission every
+/// process has a checkpoint of — in `dir/ckpt` for the launcher's own, as the folder's
+/// `processes.json` says for those of a joined host (one not said there is left to its join,
+/// which refuses a mission it lacks).
+pub fn resume_point(dir: &Path, labels: &[String]) -> Option<u64> {
+    let listed = crate::output::read_json(&dir.join("processes.json"));
+    let said = |l: &str| -> Option<std::collections::BTreeSet<u64>> {
+        let p = listed.as_ref()?["processes"]
+            .as_array()?
+            .iter()
+            .find(|p| p["name"] == l && p["remote"] == true)?
+            .clone();
+        p["checkpoints"]
+            .as_array()
+            .map(|m| m.iter().filter_map(|m| m.as_u64()).collect())
+    };
+    let remote = |l: &str| {
+        listed.as_ref().is_some_and(|p| {
+            p["processes"]
+                .as_array()
+                .is_some_and(|v| v.iter().any(|p| p["name"] == l && p["remote"] == true))
+        })
+    };
+    let ckpt = dir.join("ckpt");
+    newest_common(labels.iter().filter_map(|l| match said(l) {
+        Some(m) => Some(m),
+        None if remote(l) => None,
+        None => Some(memas_bus::files::checkpoint_missions(&ckpt, l)),
+    }))
+}
+
 pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
     newest_common(
         labels

@@ -204,11 +204,11 @@ fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost
 
 #[test]
 fn ctrl_c_on_the_launcher_stops_the_processes_of_a_host_it_does_not_signal() {
-    // host b's join in a session of its own (setsid), as on another machine: Ctrl-C reaches the
-    // launcher's job only, and host b's share stops because its join's standard input ends
+    // the launcher starts a host's join in a process group of its own, as if on another
+    // machine: Ctrl-C reaches the launcher's job only, and host b's share stops because its
+    // join's standard input ends
     let share = scratch("hosts-ctrl-c-share");
     let start: Vec<String> = vec![
-        "setsid".into(),
         "{memas}".into(),
         "join".into(),
         "--dir".into(),
