@@ -1,6 +1,6 @@
 //! The processes of a run's share — on the launcher's host, or on another host under
 //! `memas join` — each started the one way ([`Share`]), handed the run key, watched and
-//! stopped: what `memas launch` (`spawn.rs`) and `memas join` (`join.rs`) have in common.
+//! stopped: what `memas launch` (`spawn.rs`) and `memas join` (`join/`) have in common.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -35,7 +35,7 @@ pub(crate) enum Running {
     There(Arc<Reports>),
 }
 
-/// What a host's `memas join` has said of its processes (`join.rs` fills it).
+/// What a host's `memas join` has said of its processes (`join/launcher.rs` fills it).
 #[derive(Default)]
 pub(crate) struct Reports {
     /// The exit status of each process by label, with the last line of its log.
