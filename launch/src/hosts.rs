@@ -110,17 +110,6 @@ impl Hosts {
         let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
         for (d, h) in f.host.iter().enumerate() {
             let here = |m: String| at(format!("host {:?}: {m}", h.name));
-            if h.name.is_empty()
-                || !h
-                    .name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || c == '-')
-            {
-                return Err(here("a name of letters, digits and '-'".into()));
-            }
-            if f.host[..d].iter().any(|o| o.name == h.name) {
-                return Err(here("named twice".into()));
-            }
             for sel in &h.runs {
                 let picked: Vec<usize> = match sel.as_str() {
                     "navigators" => (1..=navigators).collect(),
@@ -145,11 +134,6 @@ impl Hosts {
             }
             if !placement.contains(&Some(d)) {
                 return Err(here("runs no process of this run".into()));
-            }
-            if d == 0 && !h.start.is_empty() {
-                return Err(here(
-                    "start: the first host is the launcher's own (it runs the world)".into(),
-                ));
             }
             for e in h.listen.iter().chain(&h.connect) {
                 if e.contains(['"', '\\']) {
@@ -215,6 +199,7 @@ impl Hosts {
             }),
             router: f.zenoh.router,
         })
+        // names, the first host's own, ports (what every source of hosts is checked for)
         .and_then(|h: Hosts| {
             h.validate(navigators, predators).map_err(at)?;
             Ok(h)
@@ -481,6 +466,21 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("host \"b\": runs no process"), "{e}");
+        let e =
+            load("[[host]]\nname = \"a b\"\nruns = [\"world\", \"navigators\", \"predators\"]\n")
+                .unwrap_err()
+                .to_string();
+        assert!(e.contains("host \"a b\": a name of letters, digits"), "{e}");
+        let e = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n\
+             [[host]]\nname = \"a\"\nruns = [\"predators\"]\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("host \"a\": a name of letters, digits and '-', once"),
+            "{e}"
+        );
     }
 
     #[test]
