@@ -493,28 +493,24 @@ fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
 /// `processes.json` says for those of a joined host (one not said there is left to its join,
 /// which refuses a mission it lacks).
 pub fn resume_point(dir: &Path, labels: &[String]) -> Option<u64> {
+    // each process of a joined host, with the missions its join said (if it said them)
     let listed = crate::output::read_json(&dir.join("processes.json"));
-    let said = |l: &str| -> Option<std::collections::BTreeSet<u64>> {
-        let p = listed.as_ref()?["processes"]
-            .as_array()?
-            .iter()
-            .find(|p| p["name"] == l && p["remote"] == true)?
-            .clone();
-        p["checkpoints"]
-            .as_array()
-            .map(|m| m.iter().filter_map(|m| m.as_u64()).collect())
-    };
-    let remote = |l: &str| {
-        listed.as_ref().is_some_and(|p| {
-            p["processes"]
+    let remote: std::collections::HashMap<&str, Option<std::collections::BTreeSet<u64>>> = listed
+        .as_ref()
+        .and_then(|p| p["processes"].as_array())
+        .into_iter()
+        .flatten()
+        .filter(|p| p["remote"] == true)
+        .filter_map(|p| {
+            let said = p["checkpoints"]
                 .as_array()
-                .is_some_and(|v| v.iter().any(|p| p["name"] == l && p["remote"] == true))
+                .map(|m| m.iter().filter_map(|m| m.as_u64()).collect());
+            Some((p["name"].as_str()?, said))
         })
-    };
+        .collect();
     let ckpt = dir.join("ckpt");
-    newest_common(labels.iter().filter_map(|l| match said(l) {
-        Some(m) => Some(m),
-        None if remote(l) => None,
+    newest_common(labels.iter().filter_map(|l| match remote.get(l.as_str()) {
+        Some(said) => said.clone(),
         None => Some(memas_bus::files::checkpoint_missions(&ckpt, l)),
     }))
 }
