@@ -141,14 +141,33 @@ pub fn kill_and_see_the_run_stop(job: &mut crate::Job, procs: &serde_json::Value
         last.contains(&format!("predator 1 (pid {pid}) on host b died: signal 9")),
         "{err}"
     );
-    for p in procs["processes"].as_array().unwrap() {
-        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
-    }
+    nothing_left(procs);
     let prefix = procs["prefix"].as_str().unwrap();
-    assert_eq!(shm_entries(prefix), Vec::<String>::new());
     assert!(!Path::new("/tmp/iceoryx2")
         .join(format!("{prefix}d1"))
         .exists());
+}
+
+/// No process of the launch whose `processes.json` is `procs` is left running, on any host,
+/// and no shared memory of its run is left.
+pub fn nothing_left(procs: &serde_json::Value) {
+    for p in procs["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
+    }
+    assert_eq!(
+        shm_entries(procs["prefix"].as_str().unwrap()),
+        Vec::<String>::new()
+    );
+}
+
+/// The start command of a host whose `memas join` runs on this machine in the folder `share`.
+pub fn join_in(share: &Path) -> Vec<String> {
+    vec![
+        "{memas}".into(),
+        "join".into(),
+        "--dir".into(),
+        share.to_str().unwrap().into(),
+    ]
 }
 
 /// `ip ARGS` (or `ip netns exec NS ip ARGS`), and whether it succeeded.

@@ -361,3 +361,12 @@ pub fn tree_digest(dir: &Path) -> String {
     walk(dir, dir, &mut h);
     format!("{:x}", h.finalize())
 }
+
+/// The next of a xorshift64 sequence from `x` (the fault tests' sprays: cheap, seeded, the
+/// same bytes every run).
+pub fn xorshift(x: &mut u64) -> u64 {
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    *x
+}

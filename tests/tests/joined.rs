@@ -5,8 +5,8 @@
 
 use memas_tests::hosts::*;
 use memas_tests::{
-    alive, memas, memas_ok, run_summary, scratch, shm_entries, small_predator_set, summary,
-    wait_exit, wait_for_file, wait_for_mission,
+    memas, memas_ok, run_summary, scratch, shm_entries, small_predator_set, summary, wait_exit,
+    wait_for_file, wait_for_mission,
 };
 
 #[test]
@@ -73,12 +73,7 @@ fn a_host_started_by_its_own_command_runs_its_share_from_the_ticket_alone() {
 #[test]
 fn a_predator_killed_on_a_joined_host_stops_the_run_naming_it_and_leaves_nothing() {
     let share = scratch("hosts-join-kill-share");
-    let start: Vec<String> = vec![
-        "{memas}".into(),
-        "join".into(),
-        "--dir".into(),
-        share.to_str().unwrap().into(),
-    ];
+    let start = join_in(&share);
     let hosts = joined_hosts_file("hosts-join-kill", "127.0.0.1", &start);
     let d = scratch("hosts-join-kill");
     let (mut job, procs) = endless_over(&hosts, &d, &[]);
@@ -192,13 +187,7 @@ fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost
         "{err}"
     );
     assert!(t0.elapsed().as_secs() < 60, "took {:?}", t0.elapsed());
-    for p in procs["processes"].as_array().unwrap() {
-        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
-    }
-    assert_eq!(
-        shm_entries(procs["prefix"].as_str().unwrap()),
-        Vec::<String>::new()
-    );
+    nothing_left(&procs);
     drop(veth);
 }
 
@@ -208,12 +197,7 @@ fn ctrl_c_on_the_launcher_stops_the_processes_of_a_host_it_does_not_signal() {
     // machine: Ctrl-C reaches the launcher's job only, and host b's share stops because its
     // join's standard input ends
     let share = scratch("hosts-ctrl-c-share");
-    let start: Vec<String> = vec![
-        "{memas}".into(),
-        "join".into(),
-        "--dir".into(),
-        share.to_str().unwrap().into(),
-    ];
+    let start = join_in(&share);
     let hosts = joined_hosts_file("hosts-ctrl-c", "127.0.0.1", &start);
     let d = scratch("hosts-ctrl-c");
     let (mut job, procs) = endless_over(&hosts, &d, &[]);
@@ -221,13 +205,7 @@ fn ctrl_c_on_the_launcher_stops_the_processes_of_a_host_it_does_not_signal() {
     job.signal("-INT");
     let (status, err) = wait_exit(&mut job.child, 60);
     assert_eq!(status.code(), Some(130), "{err}");
-    for p in procs["processes"].as_array().unwrap() {
-        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
-    }
-    assert_eq!(
-        shm_entries(procs["prefix"].as_str().unwrap()),
-        Vec::<String>::new()
-    );
+    nothing_left(&procs);
     // host b's processes ended at its join's word, not by the signal
     let after = processes(&d);
     for p in after["processes"].as_array().unwrap() {
@@ -243,12 +221,7 @@ fn a_run_over_hosts_stopped_by_ctrl_c_resumes_over_them_to_the_digest_of_a_run_n
     // goes on from the newest checkpoint of host a's processes, which host b's join finds in
     // its own folder too
     let share = scratch("hosts-resume-share");
-    let start: Vec<String> = vec![
-        "{memas}".into(),
-        "join".into(),
-        "--dir".into(),
-        share.to_str().unwrap().into(),
-    ];
+    let start = join_in(&share);
     let hosts = joined_hosts_file("hosts-resume", "127.0.0.1", &start);
     let d = scratch("hosts-resume");
     let run = ["--seed", "12", "--set", "runtime.checkpoint_every=50"];

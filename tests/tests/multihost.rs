@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use memas_tests::hosts::*;
 use memas_tests::{
-    alive, memas, memas_ok, memas_spawn, run_summary, scratch, shm_entries, small_predator_set,
-    spawn_job, summary, wait_exit, wait_for_file, wait_for_mission,
+    memas, memas_ok, memas_spawn, run_summary, scratch, small_predator_set, spawn_job, summary,
+    wait_exit, wait_for_file, wait_for_mission,
 };
 
 #[test]
@@ -280,11 +280,5 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
         last.contains("deadline") && last.contains("(host b)"),
         "{err}"
     );
-    for p in &list {
-        assert!(!alive(p["pid"].as_u64().unwrap()), "{} survived", p["name"]);
-    }
-    assert_eq!(
-        shm_entries(procs["prefix"].as_str().unwrap()),
-        Vec::<String>::new()
-    );
+    nothing_left(&procs);
 }

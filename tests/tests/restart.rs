@@ -178,19 +178,11 @@ fn a_killed_world_stops_the_run_with_exit_3_naming_it() {
 #[test]
 fn a_killed_predator_on_a_joined_host_is_restarted_and_the_digest_is_unchanged() {
     let share = scratch("restart-joined-share");
-    let zenoh = concat!(env!("CARGO_MANIFEST_DIR"), "/../broker-config/zenoh.json5");
-    let hosts = scratch("restart-joined-file").join("joined.toml");
-    std::fs::write(
-        &hosts,
-        format!(
-            "[zenoh]\nconfig = {zenoh:?}\n\n[[host]]\nname = \"a\"\nruns = [\"world\", \
-             \"navigators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n\n[[host]]\nname = \"b\"\nruns = \
-             [\"predators\"]\nconnect = [\"a\"]\nstart = [\"{{memas}}\", \"join\", \"--dir\", \
-             {:?}]\n",
-            share.display()
-        ),
-    )
-    .unwrap();
+    let hosts = memas_tests::hosts::joined_hosts_file(
+        "restart-joined",
+        "127.0.0.1",
+        &memas_tests::hosts::join_in(&share),
+    );
     restarted_over(
         "restart-joined",
         "predator-1",

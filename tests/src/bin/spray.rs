@@ -174,12 +174,7 @@ fn main() {
             if k == a.frames {
                 break 'rounds;
             }
-            let mut next = || {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                x
-            };
+            let mut next = || memas_tests::xorshift(&mut x);
             let kinds = if a.forged { 7 } else { 4 };
             let own = genuine.get(&topic);
             let frame: Vec<u8> = match k % kinds {

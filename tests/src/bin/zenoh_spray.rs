@@ -64,12 +64,7 @@ fn main() {
     eprintln!("genuine frames heard on {} services", genuine.len());
     let stranger = RunKey::generate().expect("random source");
     let mut x: u64 = 0x2545_f491_4f6c_dd1d;
-    let mut next = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    let mut next = || memas_tests::xorshift(&mut x);
     let mut put = 0usize;
     for k in 0..a.frames {
         let (key, wire) = &genuine[k % genuine.len()];
