@@ -179,24 +179,22 @@ pub fn zenoh_config(
     links: &Links,
 ) -> Result<zenoh::Config, BusError> {
     let mut cfg = base_config(base)?;
-    let set = set_json5;
-    let json = |v: &[String]| serde_json_list(v);
-    set(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
+    set_json5(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
     match links {
         Links::Peer { listen, connect } => {
             // always: zenoh's default would listen on every interface
-            set(&mut cfg, "listen/endpoints", json(listen))?;
+            set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
             if !connect.is_empty() {
-                set(&mut cfg, "connect/endpoints", json(connect))?;
+                set_json5(&mut cfg, "connect/endpoints", serde_json_list(connect))?;
             }
         }
         Links::Router(routers) => {
             if routers.is_empty() {
                 return Err(BusError::Config("no router endpoint".into()));
             }
-            set(&mut cfg, "mode", "\"client\"".into())?;
-            set(&mut cfg, "listen/endpoints", "[]".into())?;
-            set(&mut cfg, "connect/endpoints", json(routers))?;
+            set_json5(&mut cfg, "mode", "\"client\"".into())?;
+            set_json5(&mut cfg, "listen/endpoints", "[]".into())?;
+            set_json5(&mut cfg, "connect/endpoints", serde_json_list(routers))?;
         }
     }
     Ok(cfg)
