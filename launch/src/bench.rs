@@ -187,19 +187,25 @@ fn falcon(scale: f64) -> Value {
         reward: memas_world::RewardMode::Delayed,
         learners: vec![LearnerConfig::defaults(LearnerKind::Falcon, None)],
     };
-    let t0 = Instant::now();
-    let r = run_seed(&cfg, &cfg.learners[0], 1, |_| {});
-    let learn_s = t0.elapsed().as_secs_f64();
-    // a decision at the node counts a run reaches: the same seed over the first two thirds of
-    // its trials, whose time and steps taken from the whole run's leave its last third
+    // a decision at the node counts a run reaches: its last third timed inside the one run
+    // (a difference of two timed runs can come out negative on a noisy machine); the steps
+    // of its first two thirds from the same seed run that far, which takes the same steps
     let early = ClassicConfig {
         trials: cfg.trials * 2 / 3,
         ..cfg.clone()
     };
-    let t2 = Instant::now();
+    let t0 = Instant::now();
+    let mut late_from = None;
+    let r = run_seed(&cfg, &cfg.learners[0], 1, |done| {
+        if done == early.trials {
+            late_from = Some(t0.elapsed());
+        }
+    });
+    let learn = t0.elapsed();
+    let learn_s = learn.as_secs_f64();
     let e = run_seed(&early, &early.learners[0], 1, |_| {});
-    let early_s = t2.elapsed().as_secs_f64();
-    let late_us = 1e6 * (learn_s - early_s) / (r.steps.saturating_sub(e.steps)).max(1) as f64;
+    let late_s = (learn - late_from.unwrap_or_default()).as_secs_f64();
+    let late_us = 1e6 * late_s / (r.steps.saturating_sub(e.steps)).max(1) as f64;
     let task = TaskConfig::classic(16, 10, 1, false);
     let mut wr = stream(1, "world", 0, "missions");
     let mut pr = stream(1, "navigator", 0, "policy");
