@@ -74,6 +74,9 @@ pub struct IpcTransport {
 pub const RUN_ATTRIBUTE: &str = "memas-run";
 pub const PROTOCOL_ATTRIBUTE: &str = "memas-protocol";
 
+/// The largest event id of a run's event services: the protocol notifies only with id 0.
+pub const EVENT_ID_MAX: usize = 0;
+
 fn run_attributes(run_id: &str) -> Result<AttributeVerifier, BusError> {
     let kv = |k: &str, v: &str| -> Result<(AttributeKey, AttributeValue), BusError> {
         Ok((
@@ -231,6 +234,10 @@ impl IpcTransport {
                     .node
                     .service_builder(&name)
                     .event()
+                    // every notification is the default event id 0: a listener's wait drains
+                    // a counter per possible id (256 atomic swaps at iceoryx2's default of
+                    // 255), so one id makes each drain one swap
+                    .event_id_max_value(EVENT_ID_MAX)
                     .max_notifiers(q.max_publishers)
                     .max_listeners(q.max_subscribers)
                     .max_nodes(q.max_nodes)

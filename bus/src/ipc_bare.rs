@@ -44,6 +44,7 @@ fn ends(cfg: &Config, tag: &str, send: &str, recv: &str) -> Result<Ends, BusErro
     let ev = |s: &str| {
         node.service_builder(&name(s)?)
             .event()
+            .event_id_max_value(crate::ipc::EVENT_ID_MAX)
             .open_or_create()
             .map_err(|e| err("event", e))
     };
