@@ -16,7 +16,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 
-use crate::classic::{run_seed, ClassicConfig, LearnerConfig};
+use crate::classic::{run_seed, ClassicConfig, LearnerConfig, TrialEnd};
 use crate::Failure;
 
 pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
@@ -187,25 +187,35 @@ fn falcon(scale: f64) -> Value {
         reward: memas_world::RewardMode::Delayed,
         learners: vec![LearnerConfig::defaults(LearnerKind::Falcon, None)],
     };
-    // a decision at the node counts a run reaches: its last third timed inside the one run
-    // (a difference of two timed runs can come out negative on a noisy machine); the steps
-    // of its first two thirds from the same seed run that far, which takes the same steps
-    let early = ClassicConfig {
-        trials: cfg.trials * 2 / 3,
-        ..cfg.clone()
-    };
+    // a decision at the node counts a run reaches, timed inside the one run at every trial's
+    // end: its last third, and tenths of the run by the nodes agent 0 holds in them
     let t0 = Instant::now();
-    let mut late_from = None;
-    let r = run_seed(&cfg, &cfg.learners[0], 1, |done| {
-        if done == early.trials {
-            late_from = Some(t0.elapsed());
-        }
+    let mut ends: Vec<(Duration, TrialEnd)> = Vec::with_capacity(cfg.trials as usize + 1);
+    ends.push((
+        Duration::ZERO,
+        TrialEnd {
+            done: 0,
+            steps: 0,
+            codes: 0,
+        },
+    ));
+    let r = run_seed(&cfg, &cfg.learners[0], 1, |end| {
+        ends.push((t0.elapsed(), end))
     });
-    let learn = t0.elapsed();
-    let learn_s = learn.as_secs_f64();
-    let e = run_seed(&early, &early.learners[0], 1, |_| {});
-    let late_s = (learn - late_from.unwrap_or_default()).as_secs_f64();
-    let late_us = 1e6 * late_s / (r.steps.saturating_sub(e.steps)).max(1) as f64;
+    let learn_s = t0.elapsed().as_secs_f64();
+    let window = |from: usize, to: usize| {
+        let ((ta, a), (tb, b)) = (ends[from], ends[to]);
+        json!({
+            "trials": [a.done + 1, b.done],
+            "codes": [a.codes, b.codes],
+            "us_per_decision": 1e6 * (tb - ta).as_secs_f64() / b.steps.saturating_sub(a.steps).max(1) as f64,
+        })
+    };
+    let n = cfg.trials as usize;
+    let late = window(n * 2 / 3, n);
+    let by_tenth: Vec<Value> = (0..10)
+        .map(|k| window(n * k / 10, n * (k + 1) / 10))
+        .collect();
     let task = TaskConfig::classic(16, 10, 1, false);
     let mut wr = stream(1, "world", 0, "missions");
     let mut pr = stream(1, "navigator", 0, "policy");
@@ -235,11 +245,8 @@ fn falcon(scale: f64) -> Value {
             "trials_per_s": cfg.trials as f64 / learn_s,
             "baseline_random_policy_world_steps_per_s": world_rate,
             "learning_step_cost_vs_world_step": world_rate / learn_rate,
-            "late": {
-                "trials": [early.trials + 1, cfg.trials],
-                "codes": [e.codes, r.codes],
-                "us_per_decision": late_us,
-            },
+            "late": late,
+            "by_tenth": by_tenth,
         }
     })
 }
@@ -324,13 +331,18 @@ fn print_human(r: &Value) {
         t["codes_at_end"],
         t["learning_step_cost_vs_world_step"].as_f64().unwrap_or(0.0)
     );
-    let late = &t["late"];
-    println!(
-        "a decision over trials {}–{} ({} → {} codes; world step included): {:.1} µs",
-        late["trials"][0],
-        late["trials"][1],
-        late["codes"][0],
-        late["codes"][1],
-        late["us_per_decision"].as_f64().unwrap_or(f64::NAN)
-    );
+    let line = |w: &Value| {
+        format!(
+            "trials {}–{} ({} → {} codes): {:.1} µs",
+            w["trials"][0],
+            w["trials"][1],
+            w["codes"][0],
+            w["codes"][1],
+            w["us_per_decision"].as_f64().unwrap_or(f64::NAN)
+        )
+    };
+    println!("a decision (world step included) over {}", line(&t["late"]));
+    for w in t["by_tenth"].as_array().into_iter().flatten() {
+        println!("  {}", line(w));
+    }
 }

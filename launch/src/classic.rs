@@ -161,12 +161,23 @@ pub fn task_of(cfg: &ClassicConfig) -> TaskConfig {
     t
 }
 
+/// Where a run of [`run_seed`] stands at the end of a trial.
+#[derive(Clone, Copy, Debug)]
+pub struct TrialEnd {
+    /// Trials done.
+    pub done: u32,
+    /// World steps taken so far.
+    pub steps: u64,
+    /// Agent 0's F2 nodes.
+    pub codes: usize,
+}
+
 /// Run one seed of the classic task with one learner. `on_trial` is called after each trial.
 pub fn run_seed(
     cfg: &ClassicConfig,
     lc: &LearnerConfig,
     seed: u64,
-    mut on_trial: impl FnMut(u32),
+    mut on_trial: impl FnMut(TrialEnd),
 ) -> SeedResult {
     let task = task_of(cfg);
     let mut world_rng = stream(seed, "world", 0, "missions");
@@ -203,7 +214,11 @@ pub fn run_seed(
             blocks.push(tally.block(done, agents[0].learner.codes()));
             tally = Tally::default();
         }
-        on_trial(done);
+        on_trial(TrialEnd {
+            done,
+            steps: digest.steps(),
+            codes: agents[0].learner.codes(),
+        });
     }
     let codes = agents.iter().map(|a| a.learner.codes() as f64).sum::<f64>() / agents.len() as f64;
     SeedResult {

@@ -193,6 +193,29 @@ impl Search {
         self.offer(c);
     }
 
+    /// Offer every node of `ts` whose T is at least `tu` (the uncommitted node's), in node
+    /// order, with its state overlap from `s1`: what `offer` of each would do, in a loop that
+    /// keeps its count and its bar in registers.
+    #[inline]
+    fn offer_all(&mut self, tu: f64, s1: impl Fn(usize) -> f64) {
+        self.tu = tu;
+        let mut n = 0;
+        // a later node (higher index) enters the top only with a T above the last one's,
+        // in `Candidate`'s order (total_cmp)
+        let mut bar = self.top[TOP - 1].map(|c| c.t);
+        for j in 0..self.ts.len() {
+            let t = self.ts[j];
+            if t >= tu {
+                n += 1;
+                if bar.is_none_or(|b| t.total_cmp(&b) == Ordering::Greater) {
+                    self.keep(Candidate { t, j, s1: s1(j) });
+                    bar = self.top[TOP - 1].map(|c| c.t);
+                }
+            }
+        }
+        self.n += n;
+    }
+
     /// Count `c` and keep it aside if it is among the largest so far; `all` is not grown.
     #[inline]
     fn offer(&mut self, c: Candidate) {
@@ -200,7 +223,12 @@ impl Search {
         if self.top[TOP - 1].is_some_and(|last| c <= last) {
             return;
         }
-        // insert in order; the smallest falls off the end
+        self.keep(c);
+    }
+
+    /// Insert `c` into the top in order; the smallest falls off the end.
+    #[inline]
+    fn keep(&mut self, c: Candidate) {
         let mut c = c;
         for slot in &mut self.top {
             match slot {
@@ -474,46 +502,46 @@ impl Falcon {
         cands.clear();
         // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
         // step); otherwise computed here (a merged tuple, a demonstration, model training)
-        let nx1 = match self.memo_terms(state) {
-            Some(memo::Terms { nx1, terms, nodes }) => {
-                let tu = self.uncommitted_choice(nx1);
-                cands.ts.reserve(terms.len());
-                for (j, &(s1, st)) in terms.iter().enumerate() {
-                    // `choice`, its state term from the memo; for an action weight of 0 or 1
-                    // (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
-                    // memo's scale γ²/(α² + |w²|), without the division
-                    let w = nodes[j].act[ai];
-                    // (a scale that is no finite number, α² = 0 with an empty action channel,
-                    // takes the division: 0/0 must stay NaN as it is without the memo)
-                    let exact = nodes[j].scale.is_finite();
-                    let t = if w == 0.0 && exact {
-                        st
-                    } else if w == 1.0 && exact {
-                        st + nodes[j].scale
-                    } else {
-                        st + self.action_term(j, w)
-                    };
-                    cands.ts.push(t);
-                    if t >= tu {
-                        cands.offer(Candidate { t, j, s1 });
-                    }
+        let nx1 =
+            match self.memo_terms(state) {
+                Some(memo::Terms { nx1, terms, nodes }) => {
+                    let tu = self.uncommitted_choice(nx1);
+                    // every node's T first, in one pass with no branch on the data: `choice`, its
+                    // state term from the memo; for an action weight of 0 or 1 (fast learning
+                    // makes no other) γ²·w/(α² + |w²|) is exactly 0 or the memo's scale
+                    // γ²/(α² + |w²|), without the division (a scale that is no finite number,
+                    // α² = 0 with an empty action channel, takes the division: 0/0 must stay NaN
+                    // as it is without the memo)
+                    cands.ts.extend(terms.iter().zip(nodes).enumerate().map(
+                        |(j, (&(_, st), h))| {
+                            let w = h.act[ai];
+                            let exact = h.scale.is_finite();
+                            if w == 0.0 && exact {
+                                st
+                            } else if w == 1.0 && exact {
+                                st + h.scale
+                            } else {
+                                st + self.action_term(j, w)
+                            }
+                        },
+                    ));
+                    // then the candidates: those with T ≥ T(uncommitted), the largest kept aside
+                    cands.offer_all(tu, |j| terms[j].0);
+                    nx1
                 }
-                cands.tu = tu;
-                nx1
-            }
-            None => {
-                let nx1 = overlap(state, state); // summed like the overlaps: x ≤ w gives m¹ = 1
-                let tu = self.uncommitted_choice(nx1);
-                for j in 0..self.norms.len() {
-                    let s1 = overlap(state, &self.row(j)[..sl]);
-                    let t = self.choice(j, s1, ai);
-                    if t >= tu {
-                        cands.push(Candidate { t, j, s1 });
+                None => {
+                    let nx1 = overlap(state, state); // summed like the overlaps: x ≤ w gives m¹ = 1
+                    let tu = self.uncommitted_choice(nx1);
+                    for j in 0..self.norms.len() {
+                        let s1 = overlap(state, &self.row(j)[..sl]);
+                        let t = self.choice(j, s1, ai);
+                        if t >= tu {
+                            cands.push(Candidate { t, j, s1 });
+                        }
                     }
+                    nx1
                 }
-                nx1
-            }
-        };
+            };
         let x3 = [q, 1.0 - q];
         let found = self.search(&mut cands, state, nx1, ai, x3, rho0);
         self.scratch = cands;
