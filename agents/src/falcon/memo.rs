@@ -162,21 +162,33 @@ impl Falcon {
         let entry = match self.memo_find(state) {
             Some(k) => self.memo.entries.remove(k),
             None => {
-                if self.memo.entries.len() >= MEMO_STATES {
-                    self.memo.entries.remove(0);
-                }
-                let mut s1 = Vec::with_capacity(self.committed());
-                overlaps(state, &self.weights, self.stride, &mut s1);
-                MemoEntry {
-                    state: state.to_vec(),
-                    nx1: overlap(state, state),
-                    terms: s1
-                        .into_iter()
-                        .enumerate()
-                        .map(|(j, s1)| (s1, self.state_term(j, s1)))
-                        .collect(),
-                    winners: None,
-                }
+                // the entry read least recently gives its buffers to the new one
+                let mut e = if self.memo.entries.len() >= MEMO_STATES {
+                    self.memo.entries.remove(0)
+                } else {
+                    MemoEntry {
+                        state: Vec::new(),
+                        nx1: 0.0,
+                        terms: Vec::new(),
+                        winners: None,
+                    }
+                };
+                e.state.clear();
+                e.state.extend_from_slice(state);
+                e.nx1 = overlap(state, state);
+                e.terms.clear();
+                e.terms.reserve(self.committed());
+                let p = &self.params;
+                overlap_terms(
+                    state,
+                    &self.weights,
+                    self.stride,
+                    &self.norms,
+                    (p.contribution[0], p.choice[0]),
+                    &mut e.terms,
+                );
+                e.winners = None;
+                e
             }
         };
         self.memo.entries.push(entry);
@@ -238,15 +250,26 @@ fn follow_winners(w: &mut Winners, j: usize, st: f64, h: &Hot) -> bool {
     true
 }
 
-/// s1_j = |x¹ ∧ w¹_j| of `state` with every committed node (the rows of `stride` entries in
-/// `weights`), appended to `out` — the one full pass of a TD step. Compiled also for AVX2 and
-/// chosen at run time: the same sums in the same order either way (Rust never reassociates
-/// floating point, and the four partial sums of [`overlap`] are four lanes), so the same bits.
+/// (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)) of `state` with every committed node (the rows of `stride`
+/// entries in `weights`, their norms in `norms`; `(γ¹, α¹)` in `state_choice`), appended to
+/// `out` — the one full pass of a TD step, its state terms by [`Falcon::state_term`]'s
+/// expression. Compiled also for AVX2 and chosen at run time: the same sums in the same order
+/// either way (Rust never reassociates floating point, and the four partial sums of
+/// [`overlap`] are four lanes), so the same bits.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
-fn overlaps(state: &[f64], weights: &[f64], stride: usize, out: &mut Vec<f64>) {
+fn overlap_terms(
+    state: &[f64],
+    weights: &[f64],
+    stride: usize,
+    norms: &[[f64; 3]],
+    state_choice: (f64, f64),
+    out: &mut Vec<(f64, f64)>,
+) {
+    let (gamma, alpha) = state_choice;
     // a plain loop, so that `overlap` is inlined into each version (an iterator adapter
     // would be one shared, baseline-compiled function)
-    for row in weights.chunks_exact(stride) {
-        out.push(overlap(state, &row[..state.len()]));
+    for (row, n) in weights.chunks_exact(stride).zip(norms) {
+        let s1 = overlap(state, &row[..state.len()]);
+        out.push((s1, gamma * s1 / (alpha + n[0])));
     }
 }

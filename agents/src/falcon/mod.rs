@@ -201,16 +201,21 @@ impl Search {
         self.tu = tu;
         let mut n = 0;
         // a later node (higher index) enters the top only with a T above the last one's,
-        // in `Candidate`'s order (total_cmp)
-        let mut bar = self.top[TOP - 1].map(|c| c.t);
+        // in `Candidate`'s order (`total_cmp`, by its key); while the top is not full every
+        // candidate enters (a T that passed `t >= tu` is no NaN, so its key is above MIN)
+        let key = |t: f64| {
+            let b = t.to_bits() as i64;
+            b ^ ((((b >> 63) as u64) >> 1) as i64)
+        };
+        let bar_of = |top: &[Option<Candidate>; TOP]| top[TOP - 1].map_or(i64::MIN, |c| key(c.t));
+        let mut bar = bar_of(&self.top);
         for j in 0..self.ts.len() {
             let t = self.ts[j];
-            if t >= tu {
-                n += 1;
-                if bar.is_none_or(|b| t.total_cmp(&b) == Ordering::Greater) {
-                    self.keep(Candidate { t, j, s1: s1(j) });
-                    bar = self.top[TOP - 1].map(|c| c.t);
-                }
+            let pass = t >= tu;
+            n += pass as usize;
+            if pass & (key(t) > bar) {
+                self.keep(Candidate { t, j, s1: s1(j) });
+                bar = bar_of(&self.top);
             }
         }
         self.n += n;
