@@ -101,20 +101,7 @@ impl Falcon {
     /// The readout's scan over the committed nodes, from their memo terms: per action the
     /// node of highest T = state term + scale·w²_a (the expression of [`Falcon::q_values`]).
     fn scan(&self, terms: &[(f64, f64)]) -> Winners {
-        let mut w = Winners {
-            t: [-1.0; ACTIONS],
-            j: [NONE; ACTIONS],
-        };
-        for (j, (&(_, st), h)) in terms.iter().zip(&self.memo.nodes).enumerate() {
-            for k in 0..ACTIONS {
-                let t = st + h.scale * h.act[k];
-                if t > w.t[k] {
-                    w.t[k] = t;
-                    w.j[k] = j;
-                }
-            }
-        }
-        w
+        winners(terms, &self.memo.nodes)
     }
 
     /// Node `j` packed for the readout.
@@ -248,6 +235,25 @@ fn follow_winners(w: &mut Winners, j: usize, st: f64, h: &Hot) -> bool {
         }
     }
     true
+}
+
+/// Per action, the node of highest T = state term + scale·w²_a over `terms` and `nodes`
+/// (ties to the lowest index): the readout's scan, as selects with no branch on the data, so
+/// that the five actions go in vector lanes. Compiled also for AVX2 and chosen at run time;
+/// each T is the same product and sum either way, so the same winners.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn winners(terms: &[(f64, f64)], nodes: &[Hot]) -> Winners {
+    let mut best = [-1.0f64; ACTIONS];
+    let mut win = [NONE; ACTIONS];
+    for (j, (&(_, st), h)) in terms.iter().zip(nodes).enumerate() {
+        for k in 0..ACTIONS {
+            let t = st + h.scale * h.act[k];
+            let higher = t > best[k];
+            best[k] = if higher { t } else { best[k] };
+            win[k] = if higher { j } else { win[k] };
+        }
+    }
+    Winners { t: best, j: win }
 }
 
 /// (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)) of `state` with every committed node (the rows of `stride`
