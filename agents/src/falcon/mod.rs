@@ -520,11 +520,10 @@ impl Falcon {
                     cands.ts.extend(terms.iter().zip(nodes).enumerate().map(
                         |(j, (&(_, st), h))| {
                             let w = h.act[ai];
-                            let exact = h.scale.is_finite();
-                            if w == 0.0 && exact {
-                                st
-                            } else if w == 1.0 && exact {
-                                st + h.scale
+                            // a select, not a branch: which nodes carry the action is data
+                            let fast = if w == 0.0 { st } else { st + h.scale };
+                            if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
+                                fast
                             } else {
                                 st + self.action_term(j, w)
                             }
