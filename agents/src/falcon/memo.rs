@@ -34,7 +34,7 @@ pub(super) struct Hot {
     pub q: f64,
 }
 
-#[derive(Debug)]
+#[derive(Debug, Default)]
 struct MemoEntry {
     state: Vec<f64>,
     /// |x¹| summed as the overlaps are (`overlap(x, x)`).
@@ -153,27 +153,14 @@ impl Falcon {
                 let mut e = if self.memo.entries.len() >= MEMO_STATES {
                     self.memo.entries.remove(0)
                 } else {
-                    MemoEntry {
-                        state: Vec::new(),
-                        nx1: 0.0,
-                        terms: Vec::new(),
-                        winners: None,
-                    }
+                    MemoEntry::default()
                 };
                 e.state.clear();
                 e.state.extend_from_slice(state);
                 e.nx1 = overlap(state, state);
                 e.terms.clear();
                 e.terms.reserve(self.committed());
-                let p = &self.params;
-                overlap_terms(
-                    state,
-                    &self.weights,
-                    self.stride,
-                    &self.norms,
-                    (p.contribution[0], p.choice[0]),
-                    &mut e.terms,
-                );
+                overlap_terms(self, state, &mut e.terms);
                 e.winners = None;
                 e
             }
@@ -256,26 +243,17 @@ fn winners(terms: &[(f64, f64)], nodes: &[Hot]) -> Winners {
     Winners { t: best, j: win }
 }
 
-/// (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)) of `state` with every committed node (the rows of `stride`
-/// entries in `weights`, their norms in `norms`; `(γ¹, α¹)` in `state_choice`), appended to
-/// `out` — the one full pass of a TD step, its state terms by [`Falcon::state_term`]'s
-/// expression. Compiled also for AVX2 and chosen at run time: the same sums in the same order
-/// either way (Rust never reassociates floating point, and the four partial sums of
-/// [`overlap`] are four lanes), so the same bits.
+/// (s1_j, γ¹·s1_j/(α¹ + |w¹_j|)) of `state` with every committed node of `f`, appended to
+/// `out` — the one full pass of a TD step, its state terms by [`Falcon::state_term`].
+/// Compiled also for AVX2 and chosen at run time: the same sums in the same order either way
+/// (Rust never reassociates floating point, and the four partial sums of [`overlap`] are four
+/// lanes), so the same bits.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
-fn overlap_terms(
-    state: &[f64],
-    weights: &[f64],
-    stride: usize,
-    norms: &[[f64; 3]],
-    state_choice: (f64, f64),
-    out: &mut Vec<(f64, f64)>,
-) {
-    let (gamma, alpha) = state_choice;
-    // a plain loop, so that `overlap` is inlined into each version (an iterator adapter
-    // would be one shared, baseline-compiled function)
-    for (row, n) in weights.chunks_exact(stride).zip(norms) {
+fn overlap_terms(f: &Falcon, state: &[f64], out: &mut Vec<(f64, f64)>) {
+    // a plain loop, so that `overlap` and `state_term` are inlined into each version (an
+    // iterator adapter would be one shared, baseline-compiled function)
+    for (j, row) in f.weights.chunks_exact(f.stride).enumerate() {
         let s1 = overlap(state, &row[..state.len()]);
-        out.push((s1, gamma * s1 / (alpha + n[0])));
+        out.push((s1, f.state_term(j, s1)));
     }
 }
