@@ -414,6 +414,11 @@ mod tests {
         Hosts::load(&p, 3, 3)
     }
 
+    /// The error that loading `text` gives.
+    fn refusal(text: &str) -> String {
+        load(text).unwrap_err().to_string()
+    }
+
     #[test]
     fn the_shipped_two_local_file_splits_the_world_and_navigators_from_the_predators() {
         let h = Hosts::load(&shipped_two_local(), 3, 3).unwrap();
@@ -424,59 +429,42 @@ mod tests {
 
     #[test]
     fn every_process_is_placed_once_and_errors_name_the_host_and_key() {
-        let e = load("[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n");
         assert!(e.contains("predator-0 is on no host"), "{e}");
-        let e = load(
+        let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
              [[host]]\nname = \"b\"\nruns = [\"predator-1\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(
             e.contains("host \"b\"") && e.contains("predator-1 is already on host \"a\""),
             "{e}"
         );
-        let e = load("[[host]]\nname = \"a\"\nruns = [\"wrold\"]\n")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[[host]]\nname = \"a\"\nruns = [\"wrold\"]\n");
         assert!(e.contains("\"wrold\" is no process"), "{e}");
-        let e = load("[[host]]\nname = \"a\"\nrun = [\"world\"]\n")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[[host]]\nname = \"a\"\nrun = [\"world\"]\n");
         assert!(e.contains("unknown field `run`"), "{e}");
-        let e = load(
+        let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\nconnect = [\"c\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(e.contains("neither a host"), "{e}");
-        let e = load(
+        let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"navigators\", \"predators\"]\n\
              [[host]]\nname = \"b\"\nruns = [\"world\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(e.contains("the world runs on the first host"), "{e}");
-        let e = load(
+        let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
              [[host]]\nname = \"b\"\nruns = []\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(e.contains("host \"b\": runs no process"), "{e}");
-        let e =
-            load("[[host]]\nname = \"a b\"\nruns = [\"world\", \"navigators\", \"predators\"]\n")
-                .unwrap_err()
-                .to_string();
+        let e = refusal(
+            "[[host]]\nname = \"a b\"\nruns = [\"world\", \"navigators\", \"predators\"]\n",
+        );
         assert!(e.contains("host \"a b\": a name of letters, digits"), "{e}");
-        let e = load(
+        let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n\
              [[host]]\nname = \"a\"\nruns = [\"predators\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(
             e.contains("host \"a\": a name of letters, digits and '-', once"),
             "{e}"
@@ -514,19 +502,15 @@ mod tests {
             !args.iter().any(|a| a == "--listen" || a == "--connect"),
             "{args:?}"
         );
-        let e = load(
+        let e = refusal(
             "[zenoh]\nrouter = [\"tcp/127.0.0.1:7447\"]\n[[host]]\nname = \"a\"\nruns = \
              [\"world\", \"navigators\", \"predators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(e.contains("host \"a\": listen and connect"), "{e}");
-        let e = load(
+        let e = refusal(
             "[zenoh]\nrouter = [\"localhost\"]\n[[host]]\nname = \"a\"\nruns = \
              [\"world\", \"navigators\", \"predators\"]\n",
-        )
-        .unwrap_err()
-        .to_string();
+        );
         assert!(
             e.contains("[zenoh] router: \"localhost\" is no endpoint"),
             "{e}"
