@@ -56,16 +56,6 @@ struct Winners {
 
 const NONE: usize = usize::MAX;
 
-/// What the memo holds of one state for the learning search ([`Falcon::memo_terms`]).
-pub(super) struct Terms<'a> {
-    /// |x¹|, summed as the overlaps are.
-    pub nx1: f64,
-    /// Per committed node: (s1_j, state term).
-    pub terms: &'a [(f64, f64)],
-    /// Per committed node: its scale and action weights.
-    pub nodes: &'a [Hot],
-}
-
 /// The TD step alternates between two states (s and s′).
 const MEMO_STATES: usize = 2;
 
@@ -116,15 +106,23 @@ impl Falcon {
         }
     }
 
-    /// |x¹|, the per-node (s1_j, state term) of `state` and the nodes' action scales, if the
-    /// memo has them.
-    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<Terms<'_>> {
+    /// The committed nodes packed for the readout and the search (`memo.nodes`), built if
+    /// they are not.
+    pub(super) fn memo_nodes(&mut self) {
+        if self.memo.nodes.len() != self.committed() {
+            self.memo.nodes = (0..self.committed()).map(|j| self.hot(j)).collect();
+        }
+    }
+
+    /// The nodes as [`Falcon::memo_nodes`] built them.
+    pub(super) fn hot_nodes(&self) -> &[Hot] {
+        &self.memo.nodes
+    }
+
+    /// |x¹| and the per-node (s1_j, state term) of `state`, if the memo has them.
+    pub(super) fn memo_terms(&self, state: &[f64]) -> Option<(f64, &[(f64, f64)])> {
         let e = &self.memo.entries[self.memo_find(state)?];
-        (self.memo.nodes.len() == self.committed()).then_some(Terms {
-            nx1: e.nx1,
-            terms: &e.terms,
-            nodes: &self.memo.nodes,
-        })
+        Some((e.nx1, &e.terms))
     }
 
     /// The memo's entry for `state`, if it has one (the same bits, every node in).
@@ -143,9 +141,7 @@ impl Falcon {
     /// read least recently), and moved to the end as the most recent.
     fn memo_entry(&mut self, state: &[f64]) -> usize {
         debug_assert_eq!(state.len(), self.state_len);
-        if self.memo.nodes.len() != self.committed() {
-            self.memo.nodes = (0..self.committed()).map(|j| self.hot(j)).collect();
-        }
+        self.memo_nodes();
         let entry = match self.memo_find(state) {
             Some(k) => self.memo.entries.remove(k),
             None => {
@@ -249,7 +245,7 @@ fn winners(terms: &[(f64, f64)], nodes: &[Hot]) -> Winners {
 /// (Rust never reassociates floating point, and the four partial sums of [`overlap`] are four
 /// lanes), so the same bits.
 #[multiversion::multiversion(targets("x86_64+avx2"))]
-fn overlap_terms(f: &Falcon, state: &[f64], out: &mut Vec<(f64, f64)>) {
+pub(super) fn overlap_terms(f: &Falcon, state: &[f64], out: &mut Vec<(f64, f64)>) {
     // a plain loop, so that `overlap` and `state_term` are inlined into each version (an
     // iterator adapter would be one shared, baseline-compiled function)
     for (j, row) in f.weights.chunks_exact(f.stride).enumerate() {

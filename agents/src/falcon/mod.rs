@@ -158,21 +158,21 @@ impl<T> std::ops::DerefMut for Transient<T> {
     }
 }
 
-/// The learning search's candidates: every node with T ≥ T(uncommitted), and the
-/// [`TOP`] largest of them in decreasing order, kept while they are gathered. The buffer is
-/// reused by every presentation (empty between them).
+/// The learning search's candidates: every node's T, the [`TOP`] largest of those with
+/// T ≥ T(uncommitted) in decreasing order, and how many there are. The buffers are reused by
+/// every presentation (empty between them).
 #[derive(Debug, Default)]
 struct Search {
-    /// Every candidate, gathered eagerly (`push`), or left empty while `ts` holds every node's
-    /// T (`offer`): a search that goes past the top ones gathers them from it then.
-    all: Vec<Candidate>,
+    /// Per node, its T, and the uncommitted node's T the candidates were offered against.
+    ts: Vec<f64>,
+    tu: f64,
     top: [Option<Candidate>; TOP],
     /// Candidates offered (T ≥ T of the uncommitted node).
     n: usize,
-    /// Per node, its T, when the candidates were offered rather than pushed, and the
-    /// uncommitted node's T they were offered against.
-    ts: Vec<f64>,
-    tu: f64,
+    /// Every candidate, gathered from `ts` only by a search that goes past the top ones.
+    all: Vec<Candidate>,
+    /// The state's (s1_j, state term) per node, when the memo does not have them.
+    terms: Vec<(f64, f64)>,
 }
 
 /// How many of the largest candidates the search keeps aside as it gathers them: it mostly
@@ -182,20 +182,16 @@ const TOP: usize = 4;
 
 impl Search {
     fn clear(&mut self) {
-        self.all.clear();
+        self.ts.clear();
         self.top = [None; TOP];
         self.n = 0;
-        self.ts.clear();
-    }
-
-    fn push(&mut self, c: Candidate) {
-        self.all.push(c);
-        self.offer(c);
+        self.all.clear();
+        self.terms.clear();
     }
 
     /// Offer every node of `ts` whose T is at least `tu` (the uncommitted node's), in node
-    /// order, with its state overlap from `s1`: what `offer` of each would do, in a loop that
-    /// keeps its count and its bar in registers.
+    /// order, with its state overlap from `s1`: count it, and keep it aside if it is among the
+    /// largest so far, in a loop that keeps its count and its bar in registers.
     #[inline]
     fn offer_all(&mut self, tu: f64, s1: impl Fn(usize) -> f64) {
         self.tu = tu;
@@ -219,16 +215,6 @@ impl Search {
             }
         }
         self.n += n;
-    }
-
-    /// Count `c` and keep it aside if it is among the largest so far; `all` is not grown.
-    #[inline]
-    fn offer(&mut self, c: Candidate) {
-        self.n += 1;
-        if self.top[TOP - 1].is_some_and(|last| c <= last) {
-            return;
-        }
-        self.keep(c);
     }
 
     /// Insert `c` into the top in order; the smallest falls off the end.
@@ -501,53 +487,28 @@ impl Falcon {
     fn present(&mut self, state: &[f64], a: Action, q: f64, rho0: [f64; 3]) -> LearnOutcome {
         debug_assert_eq!(state.len(), self.state_len);
         let q = q.clamp(0.0, 1.0);
-        let sl = self.state_len;
         let ai = a.index();
         let mut cands = std::mem::take(&mut self.scratch);
         cands.clear();
-        // the state's overlaps from the memo when it was read just before (Q(s, a) in a TD
-        // step); otherwise computed here (a merged tuple, a demonstration, model training)
-        let nx1 =
-            match self.memo_terms(state) {
-                Some(memo::Terms { nx1, terms, nodes }) => {
-                    let tu = self.uncommitted_choice(nx1);
-                    // every node's T first, in one pass with no branch on the data: `choice`, its
-                    // state term from the memo; for an action weight of 0 or 1 (fast learning
-                    // makes no other) γ²·w/(α² + |w²|) is exactly 0 or the memo's scale
-                    // γ²/(α² + |w²|), without the division (a scale that is no finite number,
-                    // α² = 0 with an empty action channel, takes the division: 0/0 must stay NaN
-                    // as it is without the memo)
-                    cands.ts.extend(terms.iter().zip(nodes).enumerate().map(
-                        |(j, (&(_, st), h))| {
-                            let w = h.act[ai];
-                            // a select, not a branch: which nodes carry the action is data
-                            let fast = if w == 0.0 { st } else { st + h.scale };
-                            if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
-                                fast
-                            } else {
-                                st + self.action_term(j, w)
-                            }
-                        },
-                    ));
-                    // then the candidates: those with T ≥ T(uncommitted), the largest kept aside
-                    cands.offer_all(tu, |j| terms[j].0);
-                    nx1
-                }
-                None => {
-                    let nx1 = overlap(state, state); // summed like the overlaps: x ≤ w gives m¹ = 1
-                    let tu = self.uncommitted_choice(nx1);
-                    for j in 0..self.norms.len() {
-                        let s1 = overlap(state, &self.row(j)[..sl]);
-                        let t = self.choice(j, s1, ai);
-                        if t >= tu {
-                            cands.push(Candidate { t, j, s1 });
-                        }
-                    }
-                    nx1
-                }
-            };
+        self.memo_nodes();
+        // the state's overlaps and state terms from the memo when it was read just before
+        // (Q(s, a) in a TD step); otherwise computed here by the memo's own pass, into the
+        // search's buffer (a merged tuple, a demonstration, model training)
+        let mut own = std::mem::take(&mut cands.terms);
+        let (nx1, terms) = match self.memo_terms(state) {
+            Some(found) => found,
+            None => {
+                memo::overlap_terms(self, state, &mut own);
+                (overlap(state, state), &own[..])
+            }
+        };
+        let tu = self.uncommitted_choice(nx1);
+        self.choices(terms, ai, &mut cands.ts);
+        // then the candidates: those with T ≥ T(uncommitted), the largest kept aside
+        cands.offer_all(tu, |j| terms[j].0);
         let x3 = [q, 1.0 - q];
-        let found = self.search(&mut cands, state, nx1, ai, x3, rho0);
+        let found = self.search(&mut cands, terms, nx1, ai, x3, rho0);
+        cands.terms = own;
         self.scratch = cands;
         match found {
             Some((j, true)) => {
@@ -569,6 +530,31 @@ impl Falcon {
         }
     }
 
+    /// Every committed node's T for action `ai`, [`Falcon::choice`] bit for bit, from the
+    /// state's `terms`, appended to `out`: one pass with no branch on the data. For an action
+    /// weight of 0 or 1 (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
+    /// node's scale γ²/(α² + |w²|), taken without the division (a scale that is no finite
+    /// number, α² = 0 with an empty action channel, takes the division: 0/0 must stay NaN as
+    /// `choice` makes it).
+    fn choices(&self, terms: &[(f64, f64)], ai: usize, out: &mut Vec<f64>) {
+        out.extend(
+            terms
+                .iter()
+                .zip(self.hot_nodes())
+                .enumerate()
+                .map(|(j, (&(_, st), h))| {
+                    let w = h.act[ai];
+                    // a select, not a branch: which nodes carry the action is data
+                    let fast = if w == 0.0 { st } else { st + h.scale };
+                    if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
+                        fast
+                    } else {
+                        st + self.action_term(j, w)
+                    }
+                }),
+        );
+    }
+
     /// Template matching over `cands` in decreasing T (ties to the lowest index), with resets
     /// and match tracking on the state channel: the node that resonates (`true`) or is a
     /// perfect mismatch to overwrite (`false`), or `None` (the uncommitted node wins).
@@ -576,7 +562,7 @@ impl Falcon {
     fn search(
         &self,
         cands: &mut Search,
-        state: &[f64],
+        terms: &[(f64, f64)],
         nx1: f64,
         ai: usize,
         x3: [f64; 2],
@@ -593,23 +579,19 @@ impl Falcon {
         if cands.n == tried {
             return None;
         }
-        if cands.all.is_empty() {
-            // offered, not pushed: gather the same candidates from every node's T (the memo's
-            // state overlaps give s1), in node order as `push` would have
-            let terms = self.memo_terms(state).expect("offered from the memo").terms;
-            let tu = cands.tu;
-            let Search { all, ts, .. } = cands;
-            all.extend(
-                ts.iter()
-                    .enumerate()
-                    .filter(|(_, &t)| t >= tu)
-                    .map(|(j, &t)| Candidate {
-                        t,
-                        j,
-                        s1: terms[j].0,
-                    }),
-            );
-        }
+        // gather every candidate from every node's T, in node order (`terms` give s1)
+        let tu = cands.tu;
+        let Search { all, ts, .. } = cands;
+        all.extend(
+            ts.iter()
+                .enumerate()
+                .filter(|(_, &t)| t >= tu)
+                .map(|(j, &t)| Candidate {
+                    t,
+                    j,
+                    s1: terms[j].0,
+                }),
+        );
         // a deep search: heapify every candidate (O(n)), drop the ones tried (the largest,
         // so the first popped), and go on in order
         let mut heap = BinaryHeap::from(std::mem::take(&mut cands.all));

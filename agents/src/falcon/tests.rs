@@ -230,6 +230,19 @@ mod memo {
                     }
                     Op::Learn(s, a, q) => {
                         let a = Action::new(a).unwrap();
+                        // the search's T of every node is `choice`'s, bit for bit
+                        memo.memo_nodes();
+                        let (mut terms, mut ts) = (Vec::new(), Vec::new());
+                        super::super::memo::overlap_terms(&memo, &states[s], &mut terms);
+                        memo.choices(&terms, a.index(), &mut ts);
+                        let sl = memo.state_len();
+                        let want: Vec<u64> = (0..memo.committed())
+                            .map(|j| {
+                                let s1 = overlap(&states[s], &memo.row(j)[..sl]);
+                                memo.choice(j, s1, a.index()).to_bits()
+                            })
+                            .collect();
+                        prop_assert_eq!(ts.iter().map(|t| t.to_bits()).collect::<Vec<_>>(), want);
                         prop_assert_eq!(memo.learn(&states[s], a, q), plain.learn(&states[s], a, q));
                     }
                     Op::Insert(s, a, q) => {
