@@ -499,6 +499,7 @@ impl Falcon {
             Some(found) => found,
             None => {
                 memo::overlap_terms(self, state, &mut own);
+                // |x¹| summed like the overlaps: x ≤ w gives m¹ = 1 exactly
                 (overlap(state, state), &own[..])
             }
         };
