@@ -160,7 +160,7 @@ impl<T> std::ops::DerefMut for Transient<T> {
 
 /// The learning search's candidates: every node's T, the [`TOP`] largest of those with
 /// T ≥ T(uncommitted) in decreasing order, and how many there are. The buffers are reused by
-/// every presentation (empty between them).
+/// every presentation (cleared at its start), so that a presentation allocates nothing.
 #[derive(Debug, Default)]
 struct Search {
     /// Per node, its T, and the uncommitted node's T the candidates were offered against.
@@ -533,10 +533,10 @@ impl Falcon {
 
     /// Every committed node's T for action `ai`, [`Falcon::choice`] bit for bit, from the
     /// state's `terms`, appended to `out`: one pass with no branch on the data. For an action
-    /// weight of 0 or 1 (fast learning makes no other) γ²·w/(α² + |w²|) is exactly 0 or the
-    /// node's scale γ²/(α² + |w²|), taken without the division (a scale that is no finite
-    /// number, α² = 0 with an empty action channel, takes the division: 0/0 must stay NaN as
-    /// `choice` makes it).
+    /// weight of 0 or 1 (fast learning makes no other) γ²·w/(α² + |w²|) is exactly
+    /// w·γ²/(α² + |w²|), the node's scale times w, the zero with its sign included, taken
+    /// without the division (a scale that is no finite number, α² = 0 with an empty action
+    /// channel, takes the division: 0/0 must stay NaN as `choice` makes it).
     fn choices(&self, terms: &[(f64, f64)], ai: usize, out: &mut Vec<f64>) {
         out.extend(
             terms
@@ -546,7 +546,7 @@ impl Falcon {
                 .map(|(j, (&(_, st), h))| {
                     let w = h.act[ai];
                     // a select, not a branch: which nodes carry the action is data
-                    let fast = if w == 0.0 { st } else { st + h.scale };
+                    let fast = st + h.scale * w;
                     if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
                         fast
                     } else {

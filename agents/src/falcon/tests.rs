@@ -204,6 +204,48 @@ mod memo {
         )
     }
 
+    /// The learning search as the spec says it, written plainly: every committed node's T by
+    /// `choice`, those with T ≥ T(uncommitted) in decreasing T (ties to the lower index),
+    /// each matched by `test` in turn — what `present` must find, by a way that shares none
+    /// of its passes (the memo's terms, `choices`, `offer_all`, the deep search's heap).
+    fn reference_search(
+        f: &Falcon,
+        state: &[f64],
+        a: Action,
+        q: f64,
+        rho0: [f64; 3],
+    ) -> Option<(usize, bool)> {
+        let (sl, ai) = (f.state_len(), a.index());
+        let nx1 = overlap(state, state);
+        let tu = f.uncommitted_choice(nx1);
+        let mut cands: Vec<Candidate> = (0..f.committed())
+            .map(|j| {
+                let s1 = overlap(state, &f.row(j)[..sl]);
+                Candidate {
+                    t: f.choice(j, s1, ai),
+                    j,
+                    s1,
+                }
+            })
+            .filter(|c| c.t >= tu)
+            .collect();
+        cands.sort_by(|x, y| y.t.total_cmp(&x.t).then(x.j.cmp(&y.j)));
+        let q = q.clamp(0.0, 1.0);
+        let mut rho = rho0;
+        cands
+            .iter()
+            .find_map(|c| f.test(c, nx1, ai, [q, 1.0 - q], &mut rho))
+    }
+
+    /// What a learning outcome says the search found.
+    fn found(o: LearnOutcome) -> Option<(usize, bool)> {
+        match o {
+            LearnOutcome::Resonance(j) => Some((j, true)),
+            LearnOutcome::Overwritten(j) => Some((j, false)),
+            LearnOutcome::Committed(_) | LearnOutcome::Full => None,
+        }
+    }
+
     proptest! {
         /// The memo is a cache, nothing else: a network read through it gives every Q value
         /// and every learning outcome bit for bit as its twin read without it, and ends with
@@ -214,10 +256,19 @@ mod memo {
             ops in prop::collection::vec(op(), 1..300),
             vigilance in prop::array::uniform3(0.0..1.0f64),
             slow in prop::bool::ANY,
+            choice in prop::array::uniform3(0.01..1.0f64),
+            // γ < 0 makes no sense, but it gives state terms of −0.0, whose sign T must keep
+            contribution in prop::array::uniform3(-0.5..1.0f64),
         ) {
             // slow learning gives action weights other than 0 and 1
             let learning_rate = if slow { [0.7, 0.5, 0.6] } else { [1.0; 3] };
-            let params = FalconParams { vigilance, learning_rate, ..FalconParams::default() };
+            let params = FalconParams {
+                vigilance,
+                learning_rate,
+                choice,
+                contribution,
+                ..FalconParams::default()
+            };
             let mut memo = Falcon::new(18, params.clone());
             let mut plain = Falcon::new(18, params);
             for op in ops {
@@ -243,11 +294,19 @@ mod memo {
                             })
                             .collect();
                         prop_assert_eq!(ts.iter().map(|t| t.to_bits()).collect::<Vec<_>>(), want);
-                        prop_assert_eq!(memo.learn(&states[s], a, q), plain.learn(&states[s], a, q));
+                        // and the search finds what the plain reading of it finds
+                        let rho = plain.params().vigilance;
+                        let want = reference_search(&plain, &states[s], a, q, rho);
+                        let got = plain.learn(&states[s], a, q);
+                        prop_assert_eq!(found(got), want);
+                        prop_assert_eq!(memo.learn(&states[s], a, q), got);
                     }
                     Op::Insert(s, a, q) => {
                         let a = Action::new(a).unwrap();
-                        prop_assert_eq!(memo.insert(&states[s], a, q), plain.insert(&states[s], a, q));
+                        let want = reference_search(&plain, &states[s], a, q, [1.0; 3]);
+                        let got = plain.insert(&states[s], a, q);
+                        prop_assert_eq!(found(got), want);
+                        prop_assert_eq!(memo.insert(&states[s], a, q), got);
                     }
                 }
             }
