@@ -407,11 +407,14 @@ mod tests {
         // a file of its own per call: the tests run at once
         static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
         let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let d = std::env::temp_dir().join(format!("memas-hosts-{}", std::process::id()));
+        let d = std::env::temp_dir().join(format!("memas-hosts-{}-{n}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
-        let p = d.join(format!("h{n}.toml"));
+        let p = d.join("hosts.toml");
         std::fs::write(&p, text).unwrap();
-        Hosts::load(&p, 3, 3)
+        let loaded = Hosts::load(&p, 3, 3);
+        // nothing of a loaded file is read again: leave no folder behind in the temp dir
+        std::fs::remove_dir_all(&d).unwrap();
+        loaded
     }
 
     /// The error that loading `text` gives.
