@@ -545,7 +545,7 @@ impl Falcon {
                 .enumerate()
                 .map(|(j, (&(_, st), h))| {
                     let w = h.act[ai];
-                    // a select, not a branch: which nodes carry the action is data
+                    // a product, not a branch on the weight: which nodes carry the action is data
                     let fast = st + h.scale * w;
                     if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
                         fast

@@ -215,18 +215,11 @@ mod memo {
         q: f64,
         rho0: [f64; 3],
     ) -> Option<(usize, bool)> {
-        let (sl, ai) = (f.state_len(), a.index());
+        let ai = a.index();
         let nx1 = overlap(state, state);
         let tu = f.uncommitted_choice(nx1);
-        let mut cands: Vec<Candidate> = (0..f.committed())
-            .map(|j| {
-                let s1 = overlap(state, &f.row(j)[..sl]);
-                Candidate {
-                    t: f.choice(j, s1, ai),
-                    j,
-                    s1,
-                }
-            })
+        let mut cands: Vec<Candidate> = by_choice(f, state, ai)
+            .into_iter()
             .filter(|c| c.t >= tu)
             .collect();
         cands.sort_by(|x, y| y.t.total_cmp(&x.t).then(x.j.cmp(&y.j)));
@@ -235,6 +228,22 @@ mod memo {
         cands
             .iter()
             .find_map(|c| f.test(c, nx1, ai, [q, 1.0 - q], &mut rho))
+    }
+
+    /// Every committed node as the spec computes it for `state` and action `ai`: its overlap
+    /// s1 and its T by `choice`.
+    fn by_choice(f: &Falcon, state: &[f64], ai: usize) -> Vec<Candidate> {
+        let sl = f.state_len();
+        (0..f.committed())
+            .map(|j| {
+                let s1 = overlap(state, &f.row(j)[..sl]);
+                Candidate {
+                    t: f.choice(j, s1, ai),
+                    j,
+                    s1,
+                }
+            })
+            .collect()
     }
 
     /// What a learning outcome says the search found.
@@ -286,12 +295,9 @@ mod memo {
                         let (mut terms, mut ts) = (Vec::new(), Vec::new());
                         super::super::memo::overlap_terms(&memo, &states[s], &mut terms);
                         memo.choices(&terms, a.index(), &mut ts);
-                        let sl = memo.state_len();
-                        let want: Vec<u64> = (0..memo.committed())
-                            .map(|j| {
-                                let s1 = overlap(&states[s], &memo.row(j)[..sl]);
-                                memo.choice(j, s1, a.index()).to_bits()
-                            })
+                        let want: Vec<u64> = by_choice(&memo, &states[s], a.index())
+                            .iter()
+                            .map(|c| c.t.to_bits())
                             .collect();
                         prop_assert_eq!(ts.iter().map(|t| t.to_bits()).collect::<Vec<_>>(), want);
                         // and the search finds what the plain reading of it finds
