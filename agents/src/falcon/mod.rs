@@ -7,7 +7,6 @@
 //! ([`Falcon::q_values`]). The uncommitted node (all weights 1) is not stored: it is the
 //! virtual last node, index `committed()`, and it takes part in every competition (§1.3).
 
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use memas_world::{Action, ActionSet, ACTIONS};
@@ -74,29 +73,26 @@ pub enum LearnOutcome {
     Full,
 }
 
-/// A node in the learning search, ordered by T, ties to the lower index.
-#[derive(Debug, Clone, Copy)]
-struct Candidate {
-    t: f64,
-    j: usize,
-    s1: f64,
+/// A node's place in the learning search as one number: higher T first, ties to the lower
+/// index — `total_cmp`'s order of T in the high half, the index inverted in the low half, so
+/// that a larger rank comes first. Every candidate ranks above 0 (a T that passed `t ≥ tu` is
+/// no NaN), which marks an empty slot of the top.
+#[inline(always)]
+fn rank(t: f64, j: usize) -> u128 {
+    ((t_key(t) as u128) << 64) | !(j as u64) as u128
 }
 
-impl PartialEq for Candidate {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
-    }
+/// T as an unsigned key in `total_cmp`'s order (−0.0 below +0.0, NaNs at the ends).
+#[inline(always)]
+fn t_key(t: f64) -> u64 {
+    let b = t.to_bits() as i64;
+    (b ^ ((((b >> 63) as u64) >> 1) as i64)) as u64 ^ (1 << 63)
 }
-impl Eq for Candidate {}
-impl PartialOrd for Candidate {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Candidate {
-    fn cmp(&self, o: &Self) -> Ordering {
-        self.t.total_cmp(&o.t).then_with(|| o.j.cmp(&self.j))
-    }
+
+/// The node index of a [`rank`].
+#[inline(always)]
+fn ranked(r: u128) -> usize {
+    !(r as u64) as usize
 }
 
 /// A read-only view of one committed node's weights.
@@ -159,76 +155,78 @@ impl<T> std::ops::DerefMut for Transient<T> {
 }
 
 /// The learning search's candidates: every node's T, the [`TOP`] largest of those with
-/// T ≥ T(uncommitted) in decreasing order, and how many there are. The buffers are reused by
-/// every presentation (cleared at its start), so that a presentation allocates nothing.
+/// T ≥ T(uncommitted) by [`rank`], and how many there are. The buffers are reused by every
+/// presentation (cleared at its start), so that a presentation allocates nothing.
 #[derive(Debug, Default)]
 struct Search {
     /// Per node, its T, and the uncommitted node's T the candidates were offered against.
     ts: Vec<f64>,
     tu: f64,
-    top: [Option<Candidate>; TOP],
+    /// The largest ranks, in decreasing order (0: an empty slot).
+    top: [u128; TOP],
     /// Candidates offered (T ≥ T of the uncommitted node).
     n: usize,
-    /// Every candidate, gathered from `ts` only by a search that goes past the top ones.
-    all: Vec<Candidate>,
+    /// Every candidate's rank, gathered from `ts` only by a search that goes past the top.
+    all: Vec<u128>,
     /// The state's (s1_j, state term) per node, when the memo does not have them.
     terms: Vec<(f64, f64)>,
 }
 
 /// How many of the largest candidates the search keeps aside as it gathers them: it mostly
 /// ends at the first or second, and only a deeper search heapifies the rest. Either way the
-/// nodes come in the same order (decreasing T, ties to the lower index: a total order).
+/// nodes come in the same order ([`rank`]: decreasing T, ties to the lower index).
 const TOP: usize = 4;
+
+/// `offer_all` looks at this many nodes at a time with no branch, and goes through them one by
+/// one only when one of them would enter the top.
+const OFFER_CHUNK: usize = 8;
 
 impl Search {
     fn clear(&mut self) {
         self.ts.clear();
-        self.top = [None; TOP];
+        self.top = [0; TOP];
         self.n = 0;
         self.all.clear();
         self.terms.clear();
     }
 
     /// Offer every node of `ts` whose T is at least `tu` (the uncommitted node's), in node
-    /// order, with its state overlap from `s1`: count it, and keep it aside if it is among the
-    /// largest so far, in a loop that keeps its count and its bar in registers.
+    /// order: count it, and keep it aside if it is among the largest so far. A later node
+    /// (higher index) enters the top only with a T above the last one's, so the bar is T's
+    /// key alone; while the top is not full it is 0 and every candidate enters. Chunks of
+    /// nodes none of which passes the bar are only counted, with no branch on the data.
     #[inline]
-    fn offer_all(&mut self, tu: f64, s1: impl Fn(usize) -> f64) {
+    fn offer_all(&mut self, tu: f64) {
         self.tu = tu;
+        let ts = std::mem::take(&mut self.ts);
         let mut n = 0;
-        // a later node (higher index) enters the top only with a T above the last one's,
-        // in `Candidate`'s order (`total_cmp`, by its key); while the top is not full every
-        // candidate enters (a T that passed `t >= tu` is no NaN, so its key is above MIN)
-        let key = |t: f64| {
-            let b = t.to_bits() as i64;
-            b ^ ((((b >> 63) as u64) >> 1) as i64)
-        };
-        let bar_of = |top: &[Option<Candidate>; TOP]| top[TOP - 1].map_or(i64::MIN, |c| key(c.t));
-        let mut bar = bar_of(&self.top);
-        for j in 0..self.ts.len() {
-            let t = self.ts[j];
-            let pass = t >= tu;
-            n += pass as usize;
-            if pass & (key(t) > bar) {
-                self.keep(Candidate { t, j, s1: s1(j) });
-                bar = bar_of(&self.top);
+        let mut bar = (self.top[TOP - 1] >> 64) as u64;
+        for (c, chunk) in ts.chunks(OFFER_CHUNK).enumerate() {
+            let mut enters = false;
+            for &t in chunk {
+                let pass = t >= tu;
+                n += pass as usize;
+                enters |= pass & (t_key(t) > bar);
+            }
+            if enters {
+                for (k, &t) in chunk.iter().enumerate() {
+                    if (t >= tu) & (t_key(t) > bar) {
+                        self.keep(rank(t, c * OFFER_CHUNK + k));
+                        bar = (self.top[TOP - 1] >> 64) as u64;
+                    }
+                }
             }
         }
+        self.ts = ts;
         self.n += n;
     }
 
-    /// Insert `c` into the top in order; the smallest falls off the end.
+    /// Insert rank `r` into the top in order; the smallest falls off the end.
     #[inline]
-    fn keep(&mut self, c: Candidate) {
-        let mut c = c;
+    fn keep(&mut self, mut r: u128) {
         for slot in &mut self.top {
-            match slot {
-                Some(x) if *x >= c => {}
-                Some(x) => std::mem::swap(x, &mut c),
-                None => {
-                    *slot = Some(c);
-                    return;
-                }
+            if r > *slot {
+                std::mem::swap(slot, &mut r);
             }
         }
     }
@@ -506,7 +504,7 @@ impl Falcon {
         let tu = self.uncommitted_choice(nx1);
         self.choices(terms, ai, &mut cands.ts);
         // then the candidates: those with T ≥ T(uncommitted), the largest kept aside
-        cands.offer_all(tu, |j| terms[j].0);
+        cands.offer_all(tu);
         let x3 = [q, 1.0 - q];
         let found = self.search(&mut cands, terms, nx1, ai, x3, rho0);
         cands.terms = own;
@@ -538,22 +536,25 @@ impl Falcon {
     /// without the division (a scale that is no finite number, α² = 0 with an empty action
     /// channel, takes the division: 0/0 must stay NaN as `choice` makes it).
     fn choices(&self, terms: &[(f64, f64)], ai: usize, out: &mut Vec<f64>) {
-        out.extend(
-            terms
-                .iter()
-                .zip(self.hot_nodes())
-                .enumerate()
-                .map(|(j, (&(_, st), h))| {
-                    let w = h.act[ai];
-                    // a product, not a branch on the weight: which nodes carry the action is data
-                    let fast = st + h.scale * w;
-                    if (w == 0.0 || w == 1.0) && h.scale.is_finite() {
-                        fast
-                    } else {
-                        st + self.action_term(j, w)
-                    }
-                }),
-        );
+        assert!(ai < ACTION_LEN);
+        let fast = |w: f64, scale: f64| ((w == 0.0) | (w == 1.0)) & scale.is_finite();
+        let start = out.len();
+        let mut all_fast = true;
+        // a product and a flag, not a branch on the weight: which nodes carry the action is data
+        out.extend(terms.iter().zip(self.hot_nodes()).map(|(&(_, st), h)| {
+            let w = h.act[ai];
+            all_fast &= fast(w, h.scale);
+            st + h.scale * w
+        }));
+        if !all_fast {
+            // slow learning's weights, or a scale that is no number: those nodes by the division
+            for (j, t) in out[start..].iter_mut().enumerate() {
+                let (w, scale) = (self.hot_nodes()[j].act[ai], self.hot_nodes()[j].scale);
+                if !fast(w, scale) {
+                    *t = terms[j].1 + self.action_term(j, w);
+                }
+            }
+        }
     }
 
     /// Template matching over `cands` in decreasing T (ties to the lowest index), with resets
@@ -571,27 +572,27 @@ impl Falcon {
     ) -> Option<(usize, bool)> {
         let mut rho = rho0;
         let top = cands.top;
-        for c in top.iter().flatten() {
-            if let Some(found) = self.test(c, nx1, ai, x3, &mut rho) {
+        let mut test = |r: u128| {
+            let j = ranked(r);
+            self.test(j, terms[j].0, nx1, ai, x3, &mut rho)
+        };
+        for &r in top.iter().take_while(|&&r| r != 0) {
+            if let Some(found) = test(r) {
                 return Some(found);
             }
         }
-        let tried = top.iter().flatten().count();
+        let tried = top.iter().filter(|&&r| r != 0).count();
         if cands.n == tried {
             return None;
         }
-        // gather every candidate from every node's T, in node order (`terms` give s1)
+        // gather every candidate from every node's T, in node order
         let tu = cands.tu;
         let Search { all, ts, .. } = cands;
         all.extend(
             ts.iter()
                 .enumerate()
                 .filter(|(_, &t)| t >= tu)
-                .map(|(j, &t)| Candidate {
-                    t,
-                    j,
-                    s1: terms[j].0,
-                }),
+                .map(|(j, &t)| rank(t, j)),
         );
         // a deep search: heapify every candidate (O(n)), drop the ones tried (the largest,
         // so the first popped), and go on in order
@@ -600,8 +601,8 @@ impl Falcon {
             heap.pop();
         }
         let mut found = None;
-        while let Some(c) = heap.pop() {
-            found = self.test(&c, nx1, ai, x3, &mut rho);
+        while let Some(r) = heap.pop() {
+            found = test(r);
             if found.is_some() {
                 break;
             }
@@ -614,25 +615,26 @@ impl Falcon {
     /// overwrite (`false`), or a reset, with match tracking raising `rho`'s state vigilance.
     fn test(
         &self,
-        c: &Candidate,
+        j: usize,
+        s1: f64,
         nx1: f64,
         ai: usize,
         x3: [f64; 2],
         rho: &mut [f64; 3],
     ) -> Option<(usize, bool)> {
         let sl = self.state_len;
-        let row = self.row(c.j);
-        let m1 = if nx1 == 0.0 { 1.0 } else { c.s1 / nx1 };
+        let row = self.row(j);
+        let m1 = if nx1 == 0.0 { 1.0 } else { s1 / nx1 };
         let m2 = row[sl + ai]; // |onehot(a) ∧ w²| / |onehot(a)|
         let m3 = x3[0].min(row[sl + ACTION_LEN]) + x3[1].min(row[sl + ACTION_LEN + 1]);
         if m1 >= rho[0] - MATCH_TOLERANCE
             && m2 >= rho[1] - MATCH_TOLERANCE
             && m3 >= rho[2] - MATCH_TOLERANCE
         {
-            return Some((c.j, true));
+            return Some((j, true));
         }
         if m1 >= 1.0 - MATCH_TOLERANCE && self.params.perfect_mismatch_overwrite {
-            return Some((c.j, false));
+            return Some((j, false));
         }
         if m1 > rho[0] {
             rho[0] = (m1 + self.params.match_tracking).min(1.0);

@@ -218,7 +218,7 @@ mod memo {
         let ai = a.index();
         let nx1 = overlap(state, state);
         let tu = f.uncommitted_choice(nx1);
-        let mut cands: Vec<Candidate> = by_choice(f, state, ai)
+        let mut cands: Vec<Node> = by_choice(f, state, ai)
             .into_iter()
             .filter(|c| c.t >= tu)
             .collect();
@@ -227,17 +227,24 @@ mod memo {
         let mut rho = rho0;
         cands
             .iter()
-            .find_map(|c| f.test(c, nx1, ai, [q, 1.0 - q], &mut rho))
+            .find_map(|c| f.test(c.j, c.s1, nx1, ai, [q, 1.0 - q], &mut rho))
+    }
+
+    /// A committed node as the reference search sees it.
+    struct Node {
+        t: f64,
+        j: usize,
+        s1: f64,
     }
 
     /// Every committed node as the spec computes it for `state` and action `ai`: its overlap
     /// s1 and its T by `choice`.
-    fn by_choice(f: &Falcon, state: &[f64], ai: usize) -> Vec<Candidate> {
+    fn by_choice(f: &Falcon, state: &[f64], ai: usize) -> Vec<Node> {
         let sl = f.state_len();
         (0..f.committed())
             .map(|j| {
                 let s1 = overlap(state, &f.row(j)[..sl]);
-                Candidate {
+                Node {
                     t: f.choice(j, s1, ai),
                     j,
                     s1,
@@ -265,12 +272,18 @@ mod memo {
             ops in prop::collection::vec(op(), 1..300),
             vigilance in prop::array::uniform3(0.0..1.0f64),
             slow in prop::bool::ANY,
+            any_action in prop::bool::ANY,
             choice in prop::array::uniform3(0.01..1.0f64),
             // γ < 0 makes no sense, but it gives state terms of −0.0, whose sign T must keep
             contribution in prop::array::uniform3(-0.5..1.0f64),
         ) {
-            // slow learning gives action weights other than 0 and 1
+            // slow learning gives action weights other than 0 and 1, but only where a node
+            // resonates with an action it does not carry: with no action vigilance
             let learning_rate = if slow { [0.7, 0.5, 0.6] } else { [1.0; 3] };
+            let mut vigilance = vigilance;
+            if any_action {
+                vigilance[1] = 0.0;
+            }
             let params = FalconParams {
                 vigilance,
                 learning_rate,
