@@ -91,7 +91,7 @@ fn t_key(t: f64) -> u64 {
 
 /// The node index of a [`rank`].
 #[inline(always)]
-fn ranked(r: u128) -> usize {
+fn node_of(r: u128) -> usize {
     !(r as u64) as usize
 }
 
@@ -193,8 +193,8 @@ impl Search {
     /// Offer every node of `ts` whose T is at least `tu` (the uncommitted node's), in node
     /// order: count it, and keep it aside if it is among the largest so far. A later node
     /// (higher index) enters the top only with a T above the last one's, so the bar is T's
-    /// key alone; while the top is not full it is 0 and every candidate enters. Chunks of
-    /// nodes none of which passes the bar are only counted, with no branch on the data.
+    /// key alone; while the top is not full it is 0 and every candidate enters. A chunk of
+    /// nodes none of which passes the bar is only counted, with one branch for the chunk.
     #[inline]
     fn offer_all(&mut self, tu: f64) {
         self.tu = tu;
@@ -530,12 +530,14 @@ impl Falcon {
     }
 
     /// Every committed node's T for action `ai`, [`Falcon::choice`] bit for bit, from the
-    /// state's `terms`, appended to `out`: one pass with no branch on the data. For an action
-    /// weight of 0 or 1 (fast learning makes no other) γ²·w/(α² + |w²|) is exactly
-    /// w·γ²/(α² + |w²|), the node's scale times w, the zero with its sign included, taken
-    /// without the division (a scale that is no finite number, α² = 0 with an empty action
-    /// channel, takes the division: 0/0 must stay NaN as `choice` makes it).
+    /// state's `terms`, appended to `out`: one pass with no branch on the data, and a second
+    /// one only if some node needs the division. For an action weight of 0 or 1 (fast
+    /// learning makes no other) γ²·w/(α² + |w²|) is exactly w·γ²/(α² + |w²|), the node's
+    /// scale times w, the zero with its sign included, taken without the division. Any other
+    /// weight, and a scale that is no finite number (α² = 0 with an empty action channel: 0/0
+    /// must stay NaN as `choice` makes it), takes the division in the second pass.
     fn choices(&self, terms: &[(f64, f64)], ai: usize, out: &mut Vec<f64>) {
+        // an action's index is below ACTION_LEN; said once here, it is not checked per node
         assert!(ai < ACTION_LEN);
         let fast = |w: f64, scale: f64| ((w == 0.0) | (w == 1.0)) & scale.is_finite();
         let start = out.len();
@@ -548,9 +550,10 @@ impl Falcon {
         }));
         if !all_fast {
             // slow learning's weights, or a scale that is no number: those nodes by the division
-            for (j, t) in out[start..].iter_mut().enumerate() {
-                let (w, scale) = (self.hot_nodes()[j].act[ai], self.hot_nodes()[j].scale);
-                if !fast(w, scale) {
+            let nodes = out[start..].iter_mut().zip(self.hot_nodes());
+            for (j, (t, h)) in nodes.enumerate() {
+                let w = h.act[ai];
+                if !fast(w, h.scale) {
                     *t = terms[j].1 + self.action_term(j, w);
                 }
             }
@@ -572,12 +575,12 @@ impl Falcon {
     ) -> Option<(usize, bool)> {
         let mut rho = rho0;
         let top = cands.top;
-        let mut test = |r: u128| {
-            let j = ranked(r);
+        let mut try_rank = |r: u128| {
+            let j = node_of(r);
             self.test(j, terms[j].0, nx1, ai, x3, &mut rho)
         };
         for &r in top.iter().take_while(|&&r| r != 0) {
-            if let Some(found) = test(r) {
+            if let Some(found) = try_rank(r) {
                 return Some(found);
             }
         }
@@ -602,7 +605,7 @@ impl Falcon {
         }
         let mut found = None;
         while let Some(r) = heap.pop() {
-            found = test(r);
+            found = try_rank(r);
             if found.is_some() {
                 break;
             }

@@ -272,7 +272,9 @@ mod memo {
             ops in prop::collection::vec(op(), 1..300),
             vigilance in prop::array::uniform3(0.0..1.0f64),
             slow in prop::bool::ANY,
-            any_action in prop::bool::ANY,
+            // (a quarter of the cases: the rest keep the action channel's resets, which make
+            // the deep searches and the commitments)
+            any_action in prop::bool::weighted(0.25),
             choice in prop::array::uniform3(0.01..1.0f64),
             // γ < 0 makes no sense, but it gives state terms of −0.0, whose sign T must keep
             contribution in prop::array::uniform3(-0.5..1.0f64),
@@ -332,6 +334,43 @@ mod memo {
             prop_assert!(memo == plain);
             let bits = |f: &Falcon| f.weights.iter().map(|w| w.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&memo), bits(&plain));
+        }
+    }
+
+    /// T values the search can meet, edges included: both zeros, both infinities, a NaN, and
+    /// few enough distinct values that ties are common.
+    fn t_value() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            4 => (0..6u8).prop_map(|k| k as f64 / 4.0),
+            1 => prop::sample::select(vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN]),
+            1 => -1.0..2.0f64,
+        ]
+    }
+
+    proptest! {
+        /// `offer_all` and the ranks keep what a sort finds: the count of T ≥ tu, and the
+        /// largest of them in decreasing T (`total_cmp`), ties to the lower index — over
+        /// lengths that cross its chunks, with ties, zeros of both signs, infinities and NaNs.
+        #[test]
+        fn the_top_is_what_a_sort_finds(
+            ts in prop::collection::vec(t_value(), 0..41),
+            tu in t_value(),
+        ) {
+            let mut search = Search::default();
+            search.ts.extend_from_slice(&ts);
+            search.offer_all(tu);
+            let mut want: Vec<usize> = (0..ts.len()).filter(|&j| ts[j] >= tu).collect();
+            prop_assert_eq!(search.n, want.len());
+            want.sort_by(|&x, &y| ts[y].total_cmp(&ts[x]).then(x.cmp(&y)));
+            want.truncate(TOP);
+            let got: Vec<usize> = search
+                .top
+                .iter()
+                .take_while(|&&r| r != 0)
+                .map(|&r| node_of(r))
+                .collect();
+            prop_assert_eq!(got, want);
+            prop_assert!(search.top.iter().skip_while(|&&r| r != 0).all(|&r| r == 0));
         }
     }
 }
