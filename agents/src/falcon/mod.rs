@@ -200,7 +200,7 @@ impl Search {
         self.tu = tu;
         let ts = std::mem::take(&mut self.ts);
         let mut n = 0;
-        let mut bar = (self.top[TOP - 1] >> 64) as u64;
+        let mut bar = self.bar();
         for (c, chunk) in ts.chunks(OFFER_CHUNK).enumerate() {
             let mut enters = false;
             for &t in chunk {
@@ -212,13 +212,20 @@ impl Search {
                 for (k, &t) in chunk.iter().enumerate() {
                     if (t >= tu) & (t_key(t) > bar) {
                         self.keep(rank(t, c * OFFER_CHUNK + k));
-                        bar = (self.top[TOP - 1] >> 64) as u64;
+                        bar = self.bar();
                     }
                 }
             }
         }
         self.ts = ts;
         self.n += n;
+    }
+
+    /// The key a later node's T must pass to enter the top: the last one's (the high half of
+    /// its rank), 0 while the top is not full.
+    #[inline]
+    fn bar(&self) -> u64 {
+        (self.top[TOP - 1] >> 64) as u64
     }
 
     /// Insert rank `r` into the top in order; the smallest falls off the end.
