@@ -322,11 +322,17 @@ impl IpcTransport {
         self.wire.clear();
         self.wire.extend_from_slice(frame);
         self.wire.extend_from_slice(&key.tag(&s.2, frame));
-        send_on(s, &self.wire)
+        send_on(s, &self.wire, true)
     }
 
-    /// Publish `frame` on `t` with its tag; returns the number of subscribers reached.
+    /// Publish `frame` on `t` with its tag, and notify; returns the number of subscribers
+    /// reached.
     fn publish(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+        self.publish_as(t, frame, true)
+    }
+
+    /// [`IpcTransport::publish`], notifying only if `notify`.
+    fn publish_as(&mut self, t: Topic, frame: &[u8], notify: bool) -> Result<usize, BusError> {
         if matches!(self.membership, Membership::Observer) {
             return Err(BusError::Config(format!(
                 "an inspector publishes nothing (on {})",
@@ -340,7 +346,7 @@ impl IpcTransport {
         self.wire.clear();
         self.wire.extend_from_slice(frame);
         self.wire.extend_from_slice(&key.tag(&sender.2, frame));
-        send_on(sender, &self.wire)
+        send_on(sender, &self.wire, notify)
     }
 
     /// Read the latest frame of each existing service in `topics` (status services keep one
@@ -427,7 +433,7 @@ impl IpcTransport {
     /// a genuine frame); returns the number of subscribers reached.
     pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
         self.open_publisher(t)?;
-        send_on(&self.pubs[&t], wire)
+        send_on(&self.pubs[&t], wire, true)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection
@@ -438,8 +444,15 @@ impl IpcTransport {
     }
 
     fn flush(&mut self, out: &mut Outbox) -> Result<(), BusError> {
-        for (t, f) in out.take() {
-            self.publish(t, &f)?;
+        for (t, f, quiet) in out.take_marked() {
+            self.publish_as(t, &f, !(quiet && self.timing.quiet))?;
+        }
+        for t in out.take_wakes() {
+            // without quiet frames, the frames themselves woke their readers
+            if self.timing.quiet {
+                self.open_publisher(t)?;
+                self.pubs[&t].1.notify().map_err(|e| ipc_err("notify", e))?;
+            }
         }
         Ok(())
     }
@@ -470,9 +483,9 @@ impl IpcTransport {
     }
 }
 
-/// Send `wire` as it is on `sender`'s service and notify its listeners; returns the number of
-/// subscribers reached.
-fn send_on(sender: &Sender, wire: &[u8]) -> Result<usize, BusError> {
+/// Send `wire` as it is on `sender`'s service and, if `notify`, notify its listeners; returns
+/// the number of subscribers reached.
+fn send_on(sender: &Sender, wire: &[u8], notify: bool) -> Result<usize, BusError> {
     let (p, n, _) = sender;
     let s = p
         .loan_slice_uninit(wire.len())
@@ -481,7 +494,9 @@ fn send_on(sender: &Sender, wire: &[u8]) -> Result<usize, BusError> {
         .write_from_slice(wire)
         .send()
         .map_err(|e| ipc_err("send", e))?;
-    n.notify().map_err(|e| ipc_err("notify", e))?;
+    if notify {
+        n.notify().map_err(|e| ipc_err("notify", e))?;
+    }
     Ok(reached)
 }
 
@@ -527,6 +542,12 @@ impl Transport for IpcTransport {
         let mut last_status: Option<Instant> = None;
         // the subscriptions whose listener fired in this wake, in subscription order
         let mut fired: Vec<usize> = Vec::with_capacity(subs.len());
+        // those whose frames may come without a notification (Outbox::send_quiet): drained
+        // at every wake, first, for they were sent before the frame that woke this one
+        let quiet: Vec<usize> = (0..subs.len())
+            .filter(|&k| subs[k].topic.may_be_quiet())
+            .collect();
+        let mut drain: Vec<usize> = Vec::with_capacity(subs.len());
         while !node.done() {
             fired.clear();
             // a frame that comes within the spin is taken without blocking (its notification
@@ -571,7 +592,10 @@ impl Transport for IpcTransport {
             for &k in &fired {
                 let _ = subs[k].listener.try_wait(|_| {});
             }
-            for s in fired.iter().map(|&k| &subs[k]) {
+            drain.clear();
+            drain.extend(&quiet);
+            drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
+            for s in drain.iter().map(|&k| &subs[k]) {
                 loop {
                     let sample = match s.sub.receive() {
                         Ok(Some(x)) => x,

@@ -130,6 +130,13 @@ impl Topic {
         v
     }
 
+    /// Whether frames on this service may come without a notification
+    /// ([`crate::Outbox::send_quiet`]): PTL's tuple sets and the mission reports. A reader
+    /// drains such a service at every wake, whichever service woke it.
+    pub fn may_be_quiet(&self) -> bool {
+        matches!(self, Topic::Ptl | Topic::Reports)
+    }
+
     /// QoS for a run with `agents` agents. Point-to-point services leave room for a foreign
     /// publisher (tests) and inspectors; many-to-one services take a publisher per agent.
     pub fn qos(&self, agents: usize) -> Qos {

@@ -13,15 +13,62 @@ use crate::topic::Topic;
 #[derive(Debug, Default)]
 pub struct Outbox {
     frames: Vec<(Topic, Vec<u8>)>,
+    /// For each frame: sent with [`Outbox::send_quiet`].
+    quiet: Vec<bool>,
+    /// Services to notify with no frame, after the frames ([`Outbox::wake`]).
+    wakes: Vec<Topic>,
 }
 
 impl Outbox {
     pub fn send(&mut self, topic: Topic, frame: Vec<u8>) {
         self.frames.push((topic, frame));
+        self.quiet.push(false);
+    }
+
+    /// Send `frame` without waking its readers: they take it at their next wake, which a
+    /// frame or a [`Outbox::wake`] the node sends after it (in this outbox or later) must
+    /// cause before they need it. A PTL tuple set followed by its sender's action is one:
+    /// the world's next observation to each reader, which needs the tuples, comes only after
+    /// that action (docs/protocol.md, "Quiet frames"). A topic whose frames may come quiet is drained at
+    /// every wake ([`Topic::may_be_quiet`]), and at every tick, so a frame sent quiet
+    /// where nothing follows it waits a tick, never forever. Over a transport with no
+    /// notifications (in one process), the same as [`Outbox::send`].
+    pub fn send_quiet(&mut self, topic: Topic, frame: Vec<u8>) {
+        debug_assert!(
+            topic.may_be_quiet(),
+            "{} frames are never quiet",
+            topic.name()
+        );
+        self.frames.push((topic, frame));
+        self.quiet.push(topic.may_be_quiet());
+    }
+
+    /// Notify `topic`'s readers, with no frame, once this outbox's frames are out: the
+    /// one reader that must take a quiet frame now is woken through a service that only it
+    /// reads (a report, quiet to the navigators, rings the world on the agent's action
+    /// service). Over a transport with no notifications, nothing.
+    pub fn wake(&mut self, topic: Topic) {
+        self.wakes.push(topic);
+    }
+
+    /// The services to notify with no frame, taken out.
+    pub fn take_wakes(&mut self) -> Vec<Topic> {
+        std::mem::take(&mut self.wakes)
     }
 
     pub fn take(&mut self) -> Vec<(Topic, Vec<u8>)> {
+        self.quiet.clear();
+        self.wakes.clear();
         std::mem::take(&mut self.frames)
+    }
+
+    /// The frames, each with whether it was sent quiet, taken out.
+    pub fn take_marked(&mut self) -> impl Iterator<Item = (Topic, Vec<u8>, bool)> {
+        let quiet = std::mem::take(&mut self.quiet);
+        std::mem::take(&mut self.frames)
+            .into_iter()
+            .zip(quiet)
+            .map(|((t, f), q)| (t, f, q))
     }
 
     /// The frames queued so far, oldest first.
@@ -30,7 +77,7 @@ impl Outbox {
     }
 
     pub fn is_empty(&self) -> bool {
-        self.frames.is_empty()
+        self.frames.is_empty() && self.wakes.is_empty()
     }
 }
 
@@ -87,6 +134,10 @@ pub struct LoopTiming {
     pub status_every: Duration,
     /// Spin this long watching the subscriptions before blocking (0: block at once).
     pub spin: Duration,
+    /// Publish the frames a node sends quiet ([`Outbox::send_quiet`]) without a
+    /// notification. Off in a run over hosts: a bridge relays what wakes it, and the frame
+    /// that follows a quiet one may go to a reader on its own host, never waking the bridge.
+    pub quiet: bool,
 }
 
 impl Default for LoopTiming {
@@ -95,6 +146,7 @@ impl Default for LoopTiming {
             tick: Duration::from_millis(50),
             status_every: Duration::from_millis(250),
             spin: Duration::ZERO,
+            quiet: true,
         }
     }
 }
@@ -132,5 +184,37 @@ impl<N: Node + ?Sized> Node for &mut N {
     }
     fn done(&self) -> bool {
         (**self).done()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outbox_keeps_which_frames_are_quiet_and_what_to_ring() {
+        let mut out = Outbox::default();
+        assert!(out.is_empty());
+        out.send(Topic::Act(1), vec![1]);
+        out.send_quiet(Topic::Ptl, vec![2]);
+        out.wake(Topic::Act(1));
+        out.send(Topic::Reports, vec![3]);
+        assert!(!out.is_empty());
+        let marked: Vec<_> = out.take_marked().collect();
+        assert_eq!(
+            marked,
+            [
+                (Topic::Act(1), vec![1], false),
+                (Topic::Ptl, vec![2], true),
+                (Topic::Reports, vec![3], false)
+            ]
+        );
+        assert_eq!(out.take_wakes(), [Topic::Act(1)]);
+        assert!(out.is_empty());
+        // a transport with no notifications takes the frames and leaves nothing behind
+        out.send_quiet(Topic::Reports, vec![4]);
+        out.wake(Topic::Act(0));
+        assert_eq!(out.take(), [(Topic::Reports, vec![4])]);
+        assert!(out.is_empty());
     }
 }

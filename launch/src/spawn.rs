@@ -109,6 +109,12 @@ pub fn launch(
         std::fs::create_dir_all(dir.join("record")).map_err(io)?;
     }
     let scenario_path = cfg_dir.join("scenario.toml");
+    let mut sc = sc.clone();
+    if hosts.is_some() {
+        // a bridge relays the frames that wake it, and a quiet one wakes no one
+        sc.runtime.quiet_frames = false;
+    }
+    let sc = &sc;
     write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
     let (cleaned, files) = clean_dead_runs(run_id);
     if !cleaned.is_empty() {

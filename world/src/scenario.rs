@@ -54,6 +54,11 @@ pub struct RuntimeSpec {
     /// watching its services (0: block at once). Trades CPU for wake-up latency; it pays
     /// only with a core to spare per process (docs/results/ipc.md).
     pub spin_us: u64,
+    /// Frames that a later frame of their sender is sure to follow to their readers (PTL's
+    /// tuple sets before the sender's action) go without a notification, so they wake no
+    /// one (`memas_bus::Outbox::send_quiet`). Never changes a result. A launch over hosts
+    /// turns it off: its bridges relay only the frames that wake them.
+    pub quiet_frames: bool,
     /// A run in one process (`memas run`, `--in-process`) drives every node from one thread,
     /// in turns (false), or gives each node a thread of its own (true). The same digest
     /// either way; in turns no message costs a thread switch (docs/results/ipc.md).
@@ -69,6 +74,7 @@ impl Default for RuntimeSpec {
             checkpoint_every: 100,
             status_ms: 250,
             spin_us: 0,
+            quiet_frames: true,
             in_process_threads: false,
         }
     }
@@ -100,6 +106,7 @@ impl RuntimeSpec {
         memas_bus::LoopTiming {
             status_every: std::time::Duration::from_millis(self.status_ms),
             spin: std::time::Duration::from_micros(self.spin_us),
+            quiet: self.quiet_frames,
             ..Default::default()
         }
     }

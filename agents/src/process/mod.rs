@@ -276,10 +276,14 @@ impl AgentNode {
                 ..messages::Report::default()
             },
         };
-        out.send(
+        // quiet to the navigators, who need it only at the next mission's first observation,
+        // which the world sends once it has every report; the world is rung on this agent's
+        // action service, which only it reads
+        out.send_quiet(
             Topic::Reports,
             frame(self.header(Kind::Report, mission, 0), &body),
         );
+        out.wake(Topic::Act(self.index as u32));
     }
 
     fn on_obs(&mut self, bytes: &[u8], out: &mut Outbox) {
@@ -381,13 +385,18 @@ impl AgentNode {
                             q,
                         })
                         .collect();
-                    out.send(
-                        Topic::Ptl,
-                        frame(
-                            self.header(Kind::Tuples, h.mission, h.step),
-                            &messages::Tuples { tuples },
-                        ),
+                    let f = frame(
+                        self.header(Kind::Tuples, h.mission, h.step),
+                        &messages::Tuples { tuples },
                     );
+                    // before an action, quiet: the world's next observation to each other
+                    // navigator, which needs these tuples, follows that action. The last
+                    // tuples of a mission are followed by no action, and wake their readers.
+                    if matches!(decision, Decision::Act(_)) {
+                        out.send_quiet(Topic::Ptl, f);
+                    } else {
+                        out.send(Topic::Ptl, f);
+                    }
                 }
                 match decision {
                     Decision::Act(a) => self.act(h.mission, h.step, a, out),

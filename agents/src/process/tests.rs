@@ -154,3 +154,47 @@ fn an_observation_waiting_for_reports_fails_naming_whose_are_missing() {
     assert!(a.waiting.is_none());
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
 }
+
+/// What goes quiet (docs/protocol.md, "Quiet frames"): a PTL navigator's tuples before its
+/// action, and every report, with the world rung on the agent's action service; the tuples
+/// of a mission's last observation, which no action follows, wake their readers.
+#[test]
+fn tuples_before_an_action_and_reports_go_quiet_and_the_last_tuples_do_not() {
+    let sc = AgentScenario {
+        navigators: 3,
+        predators: 0,
+        navigator: crate::scenario::NavigatorSpec {
+            social: Social::Ptl,
+            ..Default::default()
+        },
+        ..AgentScenario::default()
+    };
+    let mut a = AgentNode::new(&sc, 0, 7).unwrap();
+    let state = crate::fixtures::obs(0, true, ActionSet::ALL, 0.0, Transition::Continue).state;
+    let mut out = Outbox::default();
+    let sent = |out: &mut Outbox| -> (Vec<(Topic, bool)>, Vec<Topic>) {
+        let frames = out.take_marked().map(|(t, _, q)| (t, q)).collect();
+        (frames, out.take_wakes())
+    };
+    a.on_frame(
+        Topic::Obs(0),
+        &obs_frame(0, &state, ActionSet::ALL, false),
+        &mut out,
+    );
+    assert_eq!(
+        sent(&mut out),
+        (vec![(Topic::Ptl, true), (Topic::Act(0), false)], vec![])
+    );
+    a.on_frame(
+        Topic::Obs(0),
+        &obs_frame(1, &state, ActionSet::ALL, true),
+        &mut out,
+    );
+    assert_eq!(
+        sent(&mut out),
+        (
+            vec![(Topic::Ptl, false), (Topic::Reports, true)],
+            vec![Topic::Act(0)]
+        )
+    );
+}
