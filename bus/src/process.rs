@@ -402,6 +402,46 @@ pub fn clock_ticks_per_second() -> u64 {
     }
 }
 
+/// The CPUs the calling thread may run on (its affinity mask), lowest first; empty if the
+/// kernel does not say.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a cpu_set_t is plain bits, valid zeroed; sched_getaffinity(0, …) writes at most
+    // the size we pass into the one set we own, and CPU_ISSET reads within it for indices
+    // below CPU_SETSIZE.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// Keep the calling thread on `cpu` — and so every thread and process it starts from now on,
+/// which inherit its mask.
+pub fn pin_this_thread(cpu: usize) -> Result<(), String> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(format!("no CPU {cpu}"));
+    }
+    // SAFETY: as in allowed_cpus: one zeroed set we own, CPU_SET within its bounds (checked
+    // above), and sched_setaffinity(0, …) reads only that set.
+    let r = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "keeping a thread on CPU {cpu}: {}",
+            std::io::Error::last_os_error()
+        ))
+    }
+}
+
 /// Ask process `pid` to terminate (SIGTERM); a clean shutdown for iceoryx2 nodes.
 pub fn terminate(pid: u32) {
     // SAFETY: kill(2) takes a pid and a signal number and touches no memory of ours.
@@ -425,6 +465,23 @@ mod tests {
         assert_eq!(proc_stats(u32::MAX as u64), None);
         let pss = pss_kib(std::process::id() as u64).expect("smaps_rollup of this process");
         assert!(pss > 0 && pss <= s.peak_rss_kib, "{pss} vs {s:?}");
+    }
+
+    #[test]
+    fn a_pinned_thread_and_what_it_starts_run_on_its_cpu_alone() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty());
+        let last = *cpus.last().unwrap();
+        std::thread::spawn(move || {
+            pin_this_thread(last).unwrap();
+            assert_eq!(allowed_cpus(), [last]);
+            let child = std::thread::spawn(allowed_cpus).join().unwrap();
+            assert_eq!(child, [last], "a thread it starts inherits the mask");
+        })
+        .join()
+        .unwrap();
+        assert_eq!(allowed_cpus(), cpus, "other threads keep theirs");
+        assert!(pin_this_thread(libc::CPU_SETSIZE as usize).is_err());
     }
 
     #[test]

@@ -125,6 +125,19 @@ fn share(
     crate::experiment::write_done(dir, sc, wall_s, in_process, Some(from))
 }
 
+/// The core each worker's runs are kept on (empty: any core). Multi-process with a worker for
+/// every core or more, the processes of one run share a core: each wakes its peers on its
+/// own core rather than by an interrupt to another, and the other runs keep the rest busy
+/// (docs/results/ipc.md, "A core per run"). With fewer workers than cores a run is left
+/// free, for its navigators decide at once on several cores.
+fn worker_cores(workers: usize, multi_process: bool) -> Vec<usize> {
+    let cpus = memas_bus::process::allowed_cpus();
+    if !multi_process || cpus.len() < 2 || workers < cpus.len() {
+        return Vec::new();
+    }
+    (0..workers).map(|w| cpus[w % cpus.len()]).collect()
+}
+
 /// Run (or resume) every experiment of `jobs` on `workers` workers under one bar labelled
 /// `label`; write each experiment's outputs; return their summaries.
 pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure> {
@@ -264,19 +277,30 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
         }
         Ok(())
     };
+    let workers = workers.max(1).min(groups.len().max(1));
+    let cores = worker_cores(workers, jobs.iter().any(|(_, o)| !o.in_process));
     std::thread::scope(|s| {
-        for _ in 0..workers.max(1).min(groups.len().max(1)) {
-            s.spawn(|| loop {
-                if failure.lock().unwrap().is_some() {
-                    break;
+        for w in 0..workers {
+            let core = cores.get(w).copied();
+            let (run_group, failure, next, groups) = (&run_group, &failure, &next, &groups);
+            s.spawn(move || {
+                if let Some(c) = core {
+                    if let Err(e) = memas_bus::process::pin_this_thread(c) {
+                        tracing::warn!("{e}: this worker's runs go on any core");
+                    }
                 }
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(g) = groups.get(k) else {
-                    break;
-                };
-                if let Err(err) = run_group(g) {
-                    *failure.lock().unwrap() = Some(err);
-                    break;
+                loop {
+                    if failure.lock().unwrap().is_some() {
+                        break;
+                    }
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(g) = groups.get(k) else {
+                        break;
+                    };
+                    if let Err(err) = run_group(g) {
+                        *failure.lock().unwrap() = Some(err);
+                        break;
+                    }
                 }
             });
         }
@@ -332,4 +356,30 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
         groups: groups.len(),
         tasks: n_tasks,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_get_a_core_each_only_multi_process_with_a_worker_per_core() {
+        let cpus = memas_bus::process::allowed_cpus();
+        let n = cpus.len();
+        assert!(worker_cores(n + 1, false).is_empty(), "in one process");
+        if n < 2 {
+            assert!(
+                worker_cores(4, true).is_empty(),
+                "one core: nothing to choose"
+            );
+            return;
+        }
+        assert!(
+            worker_cores(n - 1, true).is_empty(),
+            "fewer workers than cores"
+        );
+        let cores = worker_cores(n + 1, true);
+        assert_eq!(cores[..n], cpus[..]);
+        assert_eq!(cores[n], cpus[0], "past the cores, round again");
+    }
 }
