@@ -367,9 +367,28 @@ pub fn proc_stats(pid: u64) -> Option<ProcStats> {
     })
 }
 
-/// The peak resident memory of this process (VmHWM), KiB; 0 if /proc cannot say. Cheaper than
-/// [`proc_stats`] (one file): the agents report it at every mission end.
+/// How old [`own_peak_rss_kib`]'s answer may be.
+pub const PEAK_RSS_EVERY: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// The peak resident memory of this process (VmHWM), KiB, as read at most
+/// [`PEAK_RSS_EVERY`] ago; 0 if /proc cannot say. The agents report it at every mission end,
+/// and a read of /proc/self/status costs about 20 µs on the project's machine: at Fig. 4's
+/// dozen steps a mission, six navigators reading it at each end took a fifth of a run in one
+/// process.
 pub fn own_peak_rss_kib() -> u64 {
+    static LAST: std::sync::Mutex<Option<(std::time::Instant, u64)>> = std::sync::Mutex::new(None);
+    let mut last = LAST.lock().unwrap_or_else(|p| p.into_inner());
+    match *last {
+        Some((at, kib)) if at.elapsed() < PEAK_RSS_EVERY => kib,
+        _ => {
+            let kib = read_own_peak_rss_kib();
+            *last = Some((std::time::Instant::now(), kib));
+            kib
+        }
+    }
+}
+
+fn read_own_peak_rss_kib() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| kib_field(&s, "VmHWM:"))
@@ -460,7 +479,9 @@ mod tests {
         assert_ne!(busy, 1);
         let s = proc_stats(std::process::id() as u64).expect("/proc of this process");
         assert!(s.rss_kib > 0 && s.peak_rss_kib >= s.rss_kib, "{s:?}");
-        assert!(own_peak_rss_kib() >= s.peak_rss_kib, "{s:?}");
+        assert!(read_own_peak_rss_kib() >= s.peak_rss_kib, "{s:?}");
+        let (first, again) = (own_peak_rss_kib(), own_peak_rss_kib());
+        assert!(first > 0 && again >= first, "{first} then {again}");
         assert!(clock_ticks_per_second() >= 10);
         assert_eq!(proc_stats(u32::MAX as u64), None);
         let pss = pss_kib(std::process::id() as u64).expect("smaps_rollup of this process");
