@@ -266,6 +266,22 @@ fn overlap(x: &[f64], w: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// The scan of [`Falcon::q_values`], an opponent model's readout: compiled also for AVX2 and
+/// chosen at run time, the same sums in the same order either way, so the same bits (as
+/// `memo::overlap_terms`).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn q_values_scan(f: &Falcon, state: &[f64], out: &mut [f64; ACTIONS]) {
+    f.q_values_inline(state, out)
+}
+
+/// The scan of [`Falcon::label_within`] (ARAM's readout of an opponent model), compiled as
+/// [`q_values_scan`] is: the winning node, if any.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn label_within_scan(f: &Falcon, state: &[f64], valid: ActionSet) -> Option<usize> {
+    let valid_label = |act: &[f64]| label(act).is_some_and(|a| valid.contains(a));
+    f.best_state_choice(state, valid_label).map(|(win, _)| win)
+}
+
 /// The action a node's action weights stand for: the largest entry (ties to the first), `None`
 /// for an all-zero channel.
 fn label(act: &[f64]) -> Option<Action> {
@@ -372,6 +388,12 @@ impl Falcon {
     /// the choice is accepted; §1.7). Ties go to the lowest node index (§1.4). Equal to
     /// calling [`Falcon::predict_q`] for each action.
     pub fn q_values(&self, state: &[f64], out: &mut [f64; ACTIONS]) {
+        q_values_scan(self, state, out)
+    }
+
+    /// [`Falcon::q_values`]' pass, inlined into each version of [`q_values_scan`].
+    #[inline(always)]
+    fn q_values_inline(&self, state: &[f64], out: &mut [f64; ACTIONS]) {
         debug_assert_eq!(state.len(), self.state_len);
         let p = &self.params;
         let mut best = [-1.0f64; ACTIONS];
@@ -439,14 +461,14 @@ impl Falcon {
     /// is in `valid` wins (ties to the lowest index; the uncommitted node predicts nothing),
     /// and its action is the answer. `None` when no committed node carries a valid action.
     pub fn label_within(&self, state: &[f64], valid: ActionSet) -> Option<Action> {
-        let valid_label = |act: &[f64]| label(act).is_some_and(|a| valid.contains(a));
-        let (win, _) = self.best_state_choice(state, valid_label)?;
+        let win = label_within_scan(self, state, valid)?;
         label(self.action_weights(win))
     }
 
     /// The committed node of highest choice on the state channel alone (direct access's T_j)
     /// among those whose action weights `keep` accepts, and its choice value; ties to the
     /// lowest index.
+    #[inline(always)]
     fn best_state_choice(
         &self,
         state: &[f64],
