@@ -265,7 +265,8 @@ mod memo {
     proptest! {
         /// The memo is a cache, nothing else: a network read through it gives every Q value
         /// and every learning outcome bit for bit as its twin read without it, and ends with
-        /// the same weights.
+        /// the same weights. The opponent models' readouts, chosen at run time among their
+        /// compiled versions, give what their baseline code gives, bit for bit, along the way.
         #[test]
         fn reading_through_the_memo_changes_no_bit(
             states in states(),
@@ -302,6 +303,16 @@ mod memo {
                         memo.q_values_memo(&states[s], &mut a);
                         plain.q_values(&states[s], &mut b);
                         prop_assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+                        // the opponent models' readouts, compiled also for AVX2 and chosen at
+                        // run time, find what their code compiled here (the baseline) finds
+                        plain.q_values_inline(&states[s], &mut a);
+                        prop_assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+                        let valid = ActionSet::from_bits((s as u8).wrapping_mul(7) & 0b1_1111);
+                        let keep = |act: &[f64]| label(act).is_some_and(|a| valid.contains(a));
+                        let want = plain
+                            .best_state_choice(&states[s], keep)
+                            .and_then(|(j, _)| label(plain.action_weights(j)));
+                        prop_assert_eq!(plain.label_within(&states[s], valid), want);
                     }
                     Op::Learn(s, a, q) => {
                         let a = Action::new(a).unwrap();
