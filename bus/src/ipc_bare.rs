@@ -2,6 +2,9 @@
 //! iceoryx2 round trip between two processes with nothing of ours around it — an 8-byte
 //! sample published and notified, the peer blocked on its listener, receive, answer the same
 //! way. No WaitSet, no tick, no tags, no drains of services that did not fire.
+//!
+//! And the floor under that one ([`os`]): the operating system's own wake-up, a Unix-datagram
+//! ping-pong between two processes with no iceoryx2 at all.
 
 use std::time::{Duration, Instant};
 
@@ -147,6 +150,106 @@ pub fn echo(cfg: &Config, tag: &str) -> Result<(), BusError> {
         }
         if quiet.elapsed() > Duration::from_secs(60) {
             return Err(BusError::Ipc("bare echo: no ping for a minute".into()));
+        }
+    }
+}
+
+/// The operating system's floor under every round trip here: an 8-byte Unix-datagram
+/// ping-pong between two processes, each blocked in `recv` — the socket wake-up iceoryx2's
+/// listener blocks on, with no shared memory, no iceoryx2 and nothing of ours. What one
+/// process waking another costs on this machine (its scheduler, its mitigations on every
+/// kernel entry), which no transport can go below.
+pub mod os {
+    use std::os::unix::net::UnixDatagram;
+    use std::path::Path;
+    use std::time::{Duration, Instant};
+
+    use super::STOP;
+    use crate::transport::BusError;
+
+    fn err(what: &str, e: std::io::Error) -> BusError {
+        BusError::Ipc(format!("os floor {what}: {e}"))
+    }
+
+    /// A socket bound at `dir/name`, reading with `timeout`.
+    fn bound(dir: &Path, name: &str, timeout: Duration) -> Result<UnixDatagram, BusError> {
+        let path = dir.join(name);
+        let _ = std::fs::remove_file(&path);
+        let s =
+            UnixDatagram::bind(&path).map_err(|e| err(&format!("bind {}", path.display()), e))?;
+        s.set_read_timeout(Some(timeout))
+            .map_err(|e| err("timeout", e))?;
+        Ok(s)
+    }
+
+    /// One value received, or `None` when the read timed out.
+    fn recv(s: &UnixDatagram) -> Result<Option<u64>, BusError> {
+        let mut b = [0u8; 8];
+        match s.recv(&mut b) {
+            Ok(8) => Ok(Some(u64::from_le_bytes(b))),
+            Ok(n) => Err(BusError::Ipc(format!("os floor: a datagram of {n} bytes"))),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(None)
+            }
+            Err(e) => Err(err("recv", e)),
+        }
+    }
+
+    /// The leader: `rounds` round trips to the [`echo`] in `dir`; each one's time in µs.
+    pub fn leader(dir: &Path, rounds: usize) -> Result<Vec<f32>, BusError> {
+        let s = bound(dir, "leader.sock", Duration::from_millis(100))?;
+        let peer = dir.join("echo.sock");
+        let send = |v: u64| s.send_to(&v.to_le_bytes(), &peer);
+        // wait for the echo: its socket bound, and its first answer
+        let t0 = Instant::now();
+        while send(0).is_err() || recv(&s)?.is_none() {
+            if t0.elapsed() > Duration::from_secs(30) {
+                return Err(BusError::Ipc("os floor echo: no answer in 30 s".into()));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        s.set_read_timeout(Some(Duration::from_secs(5)))
+            .map_err(|e| err("timeout", e))?;
+        let mut lat = Vec::with_capacity(rounds);
+        for r in 1..=rounds as u64 {
+            let t = Instant::now();
+            send(r).map_err(|e| err("send", e))?;
+            // answers to the handshake's repeated pings may still be queued: skip them
+            loop {
+                match recv(&s)? {
+                    Some(v) if v == r => break,
+                    Some(_) => {}
+                    None => {
+                        return Err(BusError::Ipc(format!(
+                            "os floor echo: round {r} unanswered"
+                        )))
+                    }
+                }
+            }
+            lat.push(t.elapsed().as_secs_f32() * 1e6);
+        }
+        send(STOP).map_err(|e| err("send", e))?;
+        Ok(lat)
+    }
+
+    /// The echo: answer every value with itself until told to stop (or a minute of silence).
+    pub fn echo(dir: &Path) -> Result<(), BusError> {
+        let s = bound(dir, "echo.sock", Duration::from_secs(60))?;
+        let peer = dir.join("leader.sock");
+        loop {
+            match recv(&s)? {
+                Some(STOP) => return Ok(()),
+                Some(v) => {
+                    s.send_to(&v.to_le_bytes(), &peer)
+                        .map_err(|e| err("send", e))?;
+                }
+                None => return Err(BusError::Ipc("os floor echo: no ping for a minute".into())),
+            }
         }
     }
 }

@@ -259,11 +259,22 @@ fn print_human(r: &Value) {
         return crate::bench_world::print(r);
     }
     if r["benchmark"] == "ipc" {
-        let b = &r["bare_iceoryx2_us"];
+        let f = |k: &str, q: &str| r[k][q].as_f64().unwrap_or(f64::NAN);
         println!(
-            "bare iceoryx2 round trip (1 echo process): p50 {:.1} µs, p99 {:.1} µs",
-            b["p50"].as_f64().unwrap_or(f64::NAN),
-            b["p99"].as_f64().unwrap_or(f64::NAN)
+            "OS floor, a Unix-datagram round trip (1 echo process): p50 {:.1} µs free, {:.1} µs on one core (p99 {:.1}, {:.1})",
+            f("os_floor_us", "p50"),
+            f("os_floor_one_core_us", "p50"),
+            f("os_floor_us", "p99"),
+            f("os_floor_one_core_us", "p99")
+        );
+        println!(
+            "bare iceoryx2 round trip (1 echo process): p50 {:.1} µs free, {:.1} µs on one core (p99 {:.1}, {:.1}); {:.2}× and {:.2}× the OS floor",
+            f("bare_iceoryx2_us", "p50"),
+            f("bare_iceoryx2_one_core_us", "p50"),
+            f("bare_iceoryx2_us", "p99"),
+            f("bare_iceoryx2_one_core_us", "p99"),
+            r["bare_p50_vs_os_floor"].as_f64().unwrap_or(f64::NAN),
+            r["bare_p50_vs_os_floor_one_core"].as_f64().unwrap_or(f64::NAN)
         );
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
         for p in r["points"].as_array().into_iter().flatten() {

@@ -224,28 +224,105 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     Ok(percentiles(&leader.lat[skip..]))
 }
 
-/// The minimal iceoryx2 round trip ([`memas_bus::ipc_bare`]) between this process and one
-/// echo process: percentiles as [`ping_pong`]'s.
-fn bare(rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5], Failure> {
-    let run_id = new_run_id();
-    let (cfg, iox) = write_run_config(&tmp.join("bare"), &run_id)?;
-    let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
-    let mut kid = Command::new(&me)
-        .args(["bench-echo", "--bare", "--run-id", &run_id, "--iox-config"])
-        .arg(&iox)
-        .args(["--agents", "1", "--index", "0"])
-        .stdout(Stdio::null())
-        .spawn()
-        .map_err(|e| Failure::Io(format!("spawn bare echo: {e}")))?;
-    let r = memas_bus::ipc_bare::leader(&cfg, &run_id, rounds);
-    if r.is_err() {
-        let _ = kid.kill();
+/// Where a floor's two processes run: free on any core, or both kept on one — as a
+/// multi-process experiment keeps a run (`launch::plan`).
+#[derive(Clone, Copy)]
+enum Placement {
+    Free,
+    OneCore(usize),
+}
+
+impl Placement {
+    fn name(self) -> String {
+        match self {
+            Placement::Free => "free".into(),
+            Placement::OneCore(c) => format!("cpu{c}"),
+        }
     }
-    let _ = kid.wait();
-    remove_stale(&memas_bus::ipc::prefix_of(&run_id));
-    let lat = r.map_err(|e| Failure::Io(e.to_string()))?;
+
+    /// `f` on a thread of its own kept where this says, so that the echo process it starts
+    /// inherits the place (a thread's CPU mask passes to what it spawns) and the rest of the
+    /// benchmark stays free.
+    fn run<T: Send>(self, f: impl FnOnce() -> Result<T, Failure> + Send) -> Result<T, Failure> {
+        std::thread::scope(|s| {
+            s.spawn(|| {
+                if let Placement::OneCore(c) = self {
+                    memas_bus::process::pin_this_thread(c).map_err(Failure::Io)?;
+                }
+                f()
+            })
+            .join()
+            .map_err(|_| Failure::Io("a floor's thread panicked".into()))?
+        })
+    }
+}
+
+/// One floor's round trips: `leader` against an echo process spawned as `memas bench-echo
+/// ARGS`, killed if the leader fails; percentiles as [`ping_pong`]'s.
+fn floor(
+    at: Placement,
+    echo_args: &[&std::ffi::OsStr],
+    leader: impl FnOnce() -> Result<Vec<f32>, memas_bus::BusError> + Send,
+) -> Result<[f64; 5], Failure> {
+    let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
+    let lat = at.run(|| {
+        let mut kid = Command::new(&me)
+            .arg("bench-echo")
+            .args(echo_args)
+            .stdout(Stdio::null())
+            .spawn()
+            .map_err(|e| Failure::Io(format!("spawn a floor's echo: {e}")))?;
+        let r = leader();
+        if r.is_err() {
+            let _ = kid.kill();
+        }
+        let _ = kid.wait();
+        r.map_err(|e| Failure::Io(e.to_string()))
+    })?;
     let skip = (lat.len() / 20).min(100);
     Ok(percentiles(&lat[skip..]))
+}
+
+/// The minimal iceoryx2 round trip ([`memas_bus::ipc_bare`]) between this process and one
+/// echo process.
+fn bare(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64; 5], Failure> {
+    let run_id = new_run_id();
+    let (cfg, iox) = write_run_config(&tmp.join(format!("bare-{}", at.name())), &run_id)?;
+    let args: Vec<&std::ffi::OsStr> = ["--bare", "--run-id", &run_id, "--iox-config"]
+        .into_iter()
+        .map(std::ffi::OsStr::new)
+        .chain([iox.as_os_str()])
+        .collect();
+    let r = floor(at, &args, || {
+        memas_bus::ipc_bare::leader(&cfg, &run_id, rounds)
+    });
+    remove_stale(&memas_bus::ipc::prefix_of(&run_id));
+    r
+}
+
+/// The operating system's own floor ([`memas_bus::ipc_bare::os`]): a Unix-datagram round trip
+/// between this process and one echo process.
+fn os_floor(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64; 5], Failure> {
+    let dir = tmp.join(format!("os-floor-{}", at.name()));
+    std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
+    let args = [std::ffi::OsStr::new("--os-floor"), dir.as_os_str()];
+    floor(at, &args, || memas_bus::ipc_bare::os::leader(&dir, rounds))
+}
+
+/// A floor at both placements: free and on one core (NaN where the kernel names no CPU).
+fn floors(
+    measure: impl Fn(Placement) -> Result<[f64; 5], Failure>,
+) -> Result<([f64; 5], [f64; 5]), Failure> {
+    let free = measure(Placement::Free)?;
+    let one = match memas_bus::process::allowed_cpus().first() {
+        Some(&c) => measure(Placement::OneCore(c))?,
+        None => [f64::NAN; 5],
+    };
+    Ok((free, one))
+}
+
+fn pct_json(p: [f64; 5]) -> Value {
+    json!({"p50": p[0], "p90": p[1], "p99": p[2], "max": p[3], "rounds": p[4]})
 }
 
 /// Run the benchmark; `scale` shortens it (tests).
@@ -302,7 +379,8 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
     let missions = ((400.0 * scale) as u64).max(10);
     let mut points = Vec::new();
     let _ = bin_dir()?;
-    let floor = bare(rounds, &tmp)?;
+    let (os_free, os_one) = floors(|at| os_floor(rounds, &tmp, at))?;
+    let (bare_free, bare_one) = floors(|at| bare(rounds, &tmp, at))?;
     for &n in &[1usize, 2, 4, 8] {
         let raw = ping_pong(n, rounds, &tmp)?;
         let sc = resolve(
@@ -332,7 +410,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
             "raw_pingpong_us": {"p50": raw[0], "p90": raw[1], "p99": raw[2], "max": raw[3], "rounds": raw[4]},
             "system_step_us": {"p50": step[0], "p90": step[1], "p99": step[2], "max": step[3], "steps": step[4]},
             "in_process_step_us": {"p50": step_in[0], "p99": step_in[2]},
-            "raw_p50_vs_bare_iceoryx2": raw[0] / floor[0],
+            "raw_p50_vs_bare_iceoryx2": raw[0] / bare_free[0],
             "step_p50_vs_raw": step[0] / raw[0],
             "step_p99_vs_raw": step[2] / raw[2],
             "wall_multi_process_s": multi_s,
@@ -349,8 +427,15 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         "machine": crate::bench::machine(),
         "step": "one world step of N navigators (no predators, no demonstrations): observations out, every action in, moves applied",
         "raw": "ping to N echo processes over the same iceoryx2 services and events, every pong back; no decoding beyond the header, no learning",
-        "bare_iceoryx2_us": {"p50": floor[0], "p90": floor[1], "p99": floor[2], "max": floor[3], "rounds": floor[4]},
+        "os_floor_us": pct_json(os_free),
+        "os_floor_one_core_us": pct_json(os_one),
+        "os_floor": "the operating system's own wake-up round trip: an 8-byte Unix-datagram ping-pong between this process and one echo process, each blocked in recv, no iceoryx2 (bus/src/ipc_bare.rs, os)",
+        "bare_iceoryx2_us": pct_json(bare_free),
+        "bare_iceoryx2_one_core_us": pct_json(bare_one),
         "bare": "the minimal iceoryx2 round trip between this process and one echo process: a u64 sample published and notified, the peer blocked on its listener (Listener::timed_wait), receive, answer the same way; no WaitSet, no tick, no tags (bus/src/ipc_bare.rs)",
+        "placements": "the floors' two processes free to run on any core, and (_one_core) both kept on the first allowed CPU, as a multi-process experiment keeps a run; the points, free, are against the free ones",
+        "bare_p50_vs_os_floor": bare_free[0] / os_free[0],
+        "bare_p50_vs_os_floor_one_core": bare_one[0] / os_one[0],
         "points": points,
     }))
 }

@@ -197,6 +197,19 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0,
         "{v}"
     );
+    // both floors free and on one core, the operating system's under iceoryx2's
+    for k in [
+        "bare_iceoryx2_one_core_us",
+        "os_floor_us",
+        "os_floor_one_core_us",
+    ] {
+        let o = &v[k];
+        assert!(
+            o["p50"].as_f64().unwrap() > 0.0 && o["rounds"].as_f64().unwrap() >= 40.0,
+            "{k}: {v}"
+        );
+    }
+    assert!(v["bare_p50_vs_os_floor"].as_f64().unwrap() > 0.0, "{v}");
     let pts = v["points"].as_array().unwrap();
     assert_eq!(pts.len(), 4);
     for p in pts {

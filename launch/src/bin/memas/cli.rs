@@ -137,17 +137,21 @@ pub(crate) struct StopArgs {
 
 #[derive(clap::Args)]
 pub(crate) struct EchoArgs {
-    #[arg(long)]
-    pub(crate) run_id: String,
-    #[arg(long)]
-    pub(crate) iox_config: PathBuf,
-    #[arg(long)]
+    #[arg(long, required_unless_present = "os_floor")]
+    pub(crate) run_id: Option<String>,
+    #[arg(long, required_unless_present = "os_floor")]
+    pub(crate) iox_config: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
     pub(crate) agents: usize,
-    #[arg(long)]
+    #[arg(long, default_value_t = 0)]
     pub(crate) index: u32,
     /// The minimal iceoryx2 echo (no transport of ours; `--run-id` names its services).
     #[arg(long)]
     pub(crate) bare: bool,
+    /// The operating system's floor: a Unix-datagram echo on a socket in this folder (no
+    /// iceoryx2).
+    #[arg(long, conflicts_with_all = ["bare", "run_id", "iox_config"])]
+    pub(crate) os_floor: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]

@@ -15,16 +15,25 @@ pub(crate) fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     use memas_bus::Transport;
     memas_bus::process::die_with_parent();
     let e = |e: memas_bus::BusError| Failure::Io(e.to_string());
-    let cfg = memas_bus::ipc::load_run_config(&a.iox_config).map_err(e)?;
-    if a.bare {
-        return memas_bus::ipc_bare::echo(&cfg, &a.run_id).map_err(e);
+    if let Some(dir) = &a.os_floor {
+        return memas_bus::ipc_bare::os::echo(dir).map_err(e);
     }
-    let run = memas_bus::process::parse_run_id(&a.run_id).map_err(e)?;
+    // clap requires both without --os-floor
+    let (Some(run_id), Some(iox)) = (&a.run_id, &a.iox_config) else {
+        return Err(Failure::Config(
+            "bench-echo: --run-id and --iox-config".into(),
+        ));
+    };
+    let cfg = memas_bus::ipc::load_run_config(iox).map_err(e)?;
+    if a.bare {
+        return memas_bus::ipc_bare::echo(&cfg, run_id).map_err(e);
+    }
+    let run = memas_bus::process::parse_run_id(run_id).map_err(e)?;
     let key = memas_bus::auth::RunKey::read_from(std::io::stdin().lock()).map_err(Failure::Io)?;
     let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);
     let mut t = memas_bus::ipc::IpcTransport::new(
         &cfg,
-        &a.run_id,
+        run_id,
         &format!("bench-echo-{}", a.index),
         a.agents,
         memas_bus::LoopTiming::default(),
