@@ -154,11 +154,12 @@ pub fn echo(cfg: &Config, tag: &str) -> Result<(), BusError> {
     }
 }
 
-/// The operating system's floor under every round trip here: an 8-byte Unix-datagram
-/// ping-pong between two processes, each blocked in `recv` — the socket wake-up iceoryx2's
-/// listener blocks on, with no shared memory, no iceoryx2 and nothing of ours. What one
-/// process waking another costs on this machine (its scheduler, its mitigations on every
-/// kernel entry), which no transport can go below.
+/// The operating system's floor under iceoryx2's: an 8-byte Unix-datagram ping-pong between
+/// two processes over connected sockets (as iceoryx2's notifier sends), each blocked in
+/// `recv` — the socket wake-up iceoryx2's listener blocks on, with no shared memory, no
+/// iceoryx2 and nothing of ours. What one process waking another by a datagram costs on this
+/// machine (its scheduler, its mitigations on every kernel entry); other wake-ups (a pipe, a
+/// futex) may cost less.
 pub mod os {
     use std::os::unix::net::UnixDatagram;
     use std::path::Path;
@@ -204,15 +205,17 @@ pub mod os {
     pub fn leader(dir: &Path, rounds: usize) -> Result<Vec<f32>, BusError> {
         let s = bound(dir, "leader.sock", Duration::from_millis(100))?;
         let peer = dir.join("echo.sock");
-        let send = |v: u64| s.send_to(&v.to_le_bytes(), &peer);
         // wait for the echo: its socket bound, and its first answer
         let t0 = Instant::now();
-        while send(0).is_err() || recv(&s)?.is_none() {
+        while s.send_to(&0u64.to_le_bytes(), &peer).is_err() || recv(&s)?.is_none() {
             if t0.elapsed() > Duration::from_secs(30) {
                 return Err(BusError::Ipc("os floor echo: no answer in 30 s".into()));
             }
             std::thread::sleep(Duration::from_millis(5));
         }
+        // from here on connected, as iceoryx2's notifier is: no path looked up per datagram
+        s.connect(&peer).map_err(|e| err("connect", e))?;
+        let send = |v: u64| s.send(&v.to_le_bytes());
         s.set_read_timeout(Some(Duration::from_secs(5)))
             .map_err(|e| err("timeout", e))?;
         let mut lat = Vec::with_capacity(rounds);
@@ -241,12 +244,17 @@ pub mod os {
     pub fn echo(dir: &Path) -> Result<(), BusError> {
         let s = bound(dir, "echo.sock", Duration::from_secs(60))?;
         let peer = dir.join("leader.sock");
+        let mut connected = false;
         loop {
             match recv(&s)? {
                 Some(STOP) => return Ok(()),
                 Some(v) => {
-                    s.send_to(&v.to_le_bytes(), &peer)
-                        .map_err(|e| err("send", e))?;
+                    // the leader is bound once it pings: connect at its first ping
+                    if !connected {
+                        s.connect(&peer).map_err(|e| err("connect", e))?;
+                        connected = true;
+                    }
+                    s.send(&v.to_le_bytes()).map_err(|e| err("send", e))?;
                 }
                 None => return Err(BusError::Ipc("os floor echo: no ping for a minute".into())),
             }

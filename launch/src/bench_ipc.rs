@@ -224,6 +224,9 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     Ok(percentiles(&leader.lat[skip..]))
 }
 
+/// How a failure to keep the floor's thread on its core starts.
+const PINNED: &str = "keeping the floor's thread on its core";
+
 /// Where a floor's two processes run: free on any core, or both kept on one — as a
 /// multi-process experiment keeps a run (`launch::plan`).
 #[derive(Clone, Copy)]
@@ -242,12 +245,13 @@ impl Placement {
 
     /// `f` on a thread of its own kept where this says, so that the echo process it starts
     /// inherits the place (a thread's CPU mask passes to what it spawns) and the rest of the
-    /// benchmark stays free.
+    /// benchmark stays free. A thread the kernel will not keep there fails with the reason.
     fn run<T: Send>(self, f: impl FnOnce() -> Result<T, Failure> + Send) -> Result<T, Failure> {
         std::thread::scope(|s| {
             s.spawn(|| {
                 if let Placement::OneCore(c) = self {
-                    memas_bus::process::pin_this_thread(c).map_err(Failure::Io)?;
+                    memas_bus::process::pin_this_thread(c)
+                        .map_err(|e| Failure::Io(format!("{PINNED}: {e}")))?;
                 }
                 f()
             })
@@ -306,7 +310,9 @@ fn os_floor(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64;
     let dir = tmp.join(format!("os-floor-{}", at.name()));
     std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
     let args = [std::ffi::OsStr::new("--os-floor"), dir.as_os_str()];
-    floor(at, &args, || memas_bus::ipc_bare::os::leader(&dir, rounds))
+    let r = floor(at, &args, || memas_bus::ipc_bare::os::leader(&dir, rounds));
+    let _ = std::fs::remove_dir_all(&dir);
+    r
 }
 
 /// A floor at both placements: free and on one core (NaN where the kernel names no CPU).
@@ -315,7 +321,14 @@ fn floors(
 ) -> Result<([f64; 5], [f64; 5]), Failure> {
     let free = measure(Placement::Free)?;
     let one = match memas_bus::process::allowed_cpus().first() {
-        Some(&c) => measure(Placement::OneCore(c))?,
+        Some(&c) => match measure(Placement::OneCore(c)) {
+            // a host that will not keep a thread on a core loses that figure, not the run
+            Err(Failure::Io(e)) if e.starts_with(PINNED) => {
+                tracing::warn!("bench ipc: no one-core floor: {e}");
+                [f64::NAN; 5]
+            }
+            r => r?,
+        },
         None => [f64::NAN; 5],
     };
     Ok((free, one))

@@ -197,13 +197,17 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0,
         "{v}"
     );
-    // both floors free and on one core, the operating system's under iceoryx2's
+    // both floors free and on one core, the operating system's under iceoryx2's (a host
+    // that will not keep a thread on a core gives no one-core figure: null)
     for k in [
         "bare_iceoryx2_one_core_us",
         "os_floor_us",
         "os_floor_one_core_us",
     ] {
         let o = &v[k];
+        if k.ends_with("one_core_us") && o["p50"].is_null() {
+            continue;
+        }
         assert!(
             o["p50"].as_f64().unwrap() > 0.0 && o["rounds"].as_f64().unwrap() >= 40.0,
             "{k}: {v}"

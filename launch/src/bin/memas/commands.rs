@@ -21,7 +21,7 @@ pub(crate) fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     // clap requires both without --os-floor
     let (Some(run_id), Some(iox)) = (&a.run_id, &a.iox_config) else {
         return Err(Failure::Config(
-            "bench-echo: --run-id and --iox-config".into(),
+            "bench-echo needs --run-id and --iox-config (or --os-floor)".into(),
         ));
     };
     let cfg = memas_bus::ipc::load_run_config(iox).map_err(e)?;
