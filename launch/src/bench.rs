@@ -260,21 +260,27 @@ fn print_human(r: &Value) {
     }
     if r["benchmark"] == "ipc" {
         let f = |k: &str, q: &str| r[k][q].as_f64().unwrap_or(f64::NAN);
+        // a floor's p50 and p99, free and on one core
+        let both = |free: &str, one: &str| {
+            format!(
+                "p50 {:.1} µs free, {:.1} µs on one core (p99 {:.1}, {:.1})",
+                f(free, "p50"),
+                f(one, "p50"),
+                f(free, "p99"),
+                f(one, "p99")
+            )
+        };
         println!(
-            "OS floor, a Unix-datagram round trip (1 echo process): p50 {:.1} µs free, {:.1} µs on one core (p99 {:.1}, {:.1})",
-            f("os_floor_us", "p50"),
-            f("os_floor_one_core_us", "p50"),
-            f("os_floor_us", "p99"),
-            f("os_floor_one_core_us", "p99")
+            "OS floor, a Unix-datagram round trip (1 echo process): {}",
+            both("os_floor_us", "os_floor_one_core_us")
         );
         println!(
-            "bare iceoryx2 round trip (1 echo process): p50 {:.1} µs free, {:.1} µs on one core (p99 {:.1}, {:.1}); {:.2}× and {:.2}× the OS floor",
-            f("bare_iceoryx2_us", "p50"),
-            f("bare_iceoryx2_one_core_us", "p50"),
-            f("bare_iceoryx2_us", "p99"),
-            f("bare_iceoryx2_one_core_us", "p99"),
+            "bare iceoryx2 round trip (1 echo process): {}; {:.2}× and {:.2}× the OS floor",
+            both("bare_iceoryx2_us", "bare_iceoryx2_one_core_us"),
             r["bare_p50_vs_os_floor"].as_f64().unwrap_or(f64::NAN),
-            r["bare_p50_vs_os_floor_one_core"].as_f64().unwrap_or(f64::NAN)
+            r["bare_p50_vs_os_floor_one_core"]
+                .as_f64()
+                .unwrap_or(f64::NAN)
         );
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
         for p in r["points"].as_array().into_iter().flatten() {

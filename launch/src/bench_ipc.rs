@@ -219,9 +219,13 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
     drop(t);
     remove_stale(&memas_bus::ipc::prefix_of(&run_id));
     r.map_err(|e| Failure::Io(e.to_string()))?;
-    // drop the first rounds (page faults, connection set-up)
-    let skip = (leader.lat.len() / 20).min(100);
-    Ok(percentiles(&leader.lat[skip..]))
+    Ok(steady_percentiles(&leader.lat))
+}
+
+/// Percentiles of round-trip times without the first rounds (page faults, connection set-up).
+fn steady_percentiles(lat: &[f32]) -> [f64; 5] {
+    let skip = (lat.len() / 20).min(100);
+    percentiles(&lat[skip..])
 }
 
 /// How a failure to keep the floor's thread on its core starts.
@@ -283,8 +287,7 @@ fn floor(
         let _ = kid.wait();
         r.map_err(|e| Failure::Io(e.to_string()))
     })?;
-    let skip = (lat.len() / 20).min(100);
-    Ok(percentiles(&lat[skip..]))
+    Ok(steady_percentiles(&lat))
 }
 
 /// The minimal iceoryx2 round trip ([`memas_bus::ipc_bare`]) between this process and one
@@ -420,7 +423,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         let step_in = single.step_us.unwrap_or([f64::NAN; 5]);
         points.push(json!({
             "agents": n,
-            "raw_pingpong_us": {"p50": raw[0], "p90": raw[1], "p99": raw[2], "max": raw[3], "rounds": raw[4]},
+            "raw_pingpong_us": pct_json(raw),
             "system_step_us": {"p50": step[0], "p90": step[1], "p99": step[2], "max": step[3], "steps": step[4]},
             "in_process_step_us": {"p50": step_in[0], "p99": step_in[2]},
             "raw_p50_vs_bare_iceoryx2": raw[0] / bare_free[0],
