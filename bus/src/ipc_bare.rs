@@ -3,8 +3,9 @@
 //! sample published and notified, the peer blocked on its listener, receive, answer the same
 //! way. No WaitSet, no tick, no tags, no drains of services that did not fire.
 //!
-//! And the floor under that one ([`os`]): the operating system's own wake-up, a Unix-datagram
-//! ping-pong between two processes with no iceoryx2 at all.
+//! And the floors under that one ([`os`]): the operating system's own wake-ups, a Unix-datagram
+//! ping-pong between two processes with no iceoryx2 at all (the wake-up iceoryx2's events use),
+//! and a pipe's, the cheapest.
 
 use std::time::{Duration, Instant};
 
@@ -158,8 +159,8 @@ pub fn echo(cfg: &Config, tag: &str) -> Result<(), BusError> {
 /// two processes over connected sockets (as iceoryx2's notifier sends), each blocked in
 /// `recv` — the socket wake-up iceoryx2's listener blocks on, with no shared memory, no
 /// iceoryx2 and nothing of ours. What one process waking another by a datagram costs on this
-/// machine (its scheduler, its mitigations on every kernel entry); other wake-ups (a pipe, a
-/// futex) may cost less.
+/// machine (its scheduler, its mitigations on every kernel entry). [`pipe_leader`] measures
+/// a cheaper one, a pipe's.
 pub mod os {
     use std::os::unix::net::UnixDatagram;
     use std::path::Path;
@@ -258,6 +259,68 @@ pub mod os {
                 }
                 None => return Err(BusError::Ipc("os floor echo: no ping for a minute".into())),
             }
+        }
+    }
+
+    /// The leader of the pipe floor: `rounds` round trips of an 8-byte value written to `to`
+    /// and read back from `from`, the two ends of a [`pipe_echo`]'s standard input and
+    /// output; each one's time in µs. A pipe's wake-up is the cheapest this benchmark knows
+    /// (the kernel's futex costs about as much), so this is the floor under any event of any
+    /// transport between two processes, iceoryx2's Unix datagrams among them.
+    pub fn pipe_leader(
+        to: &mut impl std::io::Write,
+        from: &mut impl std::io::Read,
+        rounds: usize,
+    ) -> Result<Vec<f32>, BusError> {
+        let mut lat = Vec::with_capacity(rounds);
+        let mut b = [0u8; 8];
+        for r in 1..=rounds as u64 {
+            let t = Instant::now();
+            to.write_all(&r.to_le_bytes())
+                .map_err(|e| err("pipe write", e))?;
+            from.read_exact(&mut b)
+                .map_err(|e| err("pipe read (the echo is gone)", e))?;
+            if u64::from_le_bytes(b) != r {
+                return Err(BusError::Ipc(format!(
+                    "pipe floor: round {r} answered with {}",
+                    u64::from_le_bytes(b)
+                )));
+            }
+            lat.push(t.elapsed().as_secs_f32() * 1e6);
+        }
+        to.write_all(&STOP.to_le_bytes())
+            .map_err(|e| err("pipe write", e))?;
+        Ok(lat)
+    }
+
+    /// The echo of the pipe floor: answer every 8-byte value on standard input with itself on
+    /// standard output, unbuffered, until told to stop or the input closes.
+    pub fn pipe_echo() -> Result<(), BusError> {
+        use std::io::{Read, Write};
+        use std::os::fd::AsFd;
+        // the descriptors themselves: std's stdout buffers by line, so a value with a
+        // newline byte in it would cost a second write
+        let file = |fd: std::os::fd::BorrowedFd<'_>| -> Result<std::fs::File, BusError> {
+            Ok(fd
+                .try_clone_to_owned()
+                .map_err(|e| err("pipe descriptor", e))?
+                .into())
+        };
+        let (mut input, mut output) = (
+            file(std::io::stdin().as_fd())?,
+            file(std::io::stdout().as_fd())?,
+        );
+        let mut b = [0u8; 8];
+        loop {
+            match input.read_exact(&mut b) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(()),
+                Err(e) => return Err(err("pipe read", e)),
+            }
+            if u64::from_le_bytes(b) == STOP {
+                return Ok(());
+            }
+            output.write_all(&b).map_err(|e| err("pipe write", e))?;
         }
     }
 }

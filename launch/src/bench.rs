@@ -270,17 +270,28 @@ fn print_human(r: &Value) {
                 f(one, "p99")
             )
         };
+        // a floor's p50 against the floor under it, free and on one core
+        let against = |key: &str, under: &str| {
+            let g = |k: String| r[k].as_f64().unwrap_or(f64::NAN);
+            format!(
+                "; {:.2}× and {:.2}× the {under}",
+                g(key.to_string()),
+                g(format!("{key}_one_core"))
+            )
+        };
         println!(
-            "OS floor, a Unix-datagram round trip (1 echo process): {}",
-            both("os_floor_us", "os_floor_one_core_us")
+            "pipe floor, the cheapest wake-up (1 echo process): {}",
+            both("pipe_floor_us", "pipe_floor_one_core_us")
         );
         println!(
-            "bare iceoryx2 round trip (1 echo process): {}; {:.2}× and {:.2}× the OS floor",
+            "OS floor, a Unix-datagram round trip (1 echo process): {}{}",
+            both("os_floor_us", "os_floor_one_core_us"),
+            against("os_floor_p50_vs_pipe_floor", "pipe floor")
+        );
+        println!(
+            "bare iceoryx2 round trip (1 echo process): {}{}",
             both("bare_iceoryx2_us", "bare_iceoryx2_one_core_us"),
-            r["bare_p50_vs_os_floor"].as_f64().unwrap_or(f64::NAN),
-            r["bare_p50_vs_os_floor_one_core"]
-                .as_f64()
-                .unwrap_or(f64::NAN)
+            against("bare_p50_vs_os_floor", "OS floor")
         );
         println!("agents  raw p50/p99 µs   step p50/p99 µs   ×raw p50  multi/in-process wall");
         for p in r["points"].as_array().into_iter().flatten() {

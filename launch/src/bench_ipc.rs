@@ -266,21 +266,25 @@ impl Placement {
 }
 
 /// One floor's round trips: `leader` against an echo process spawned as `memas bench-echo
-/// ARGS`, killed if the leader fails; percentiles as [`ping_pong`]'s.
+/// ARGS` (its standard input and output piped to the leader if `piped`), killed if the leader
+/// fails; percentiles as [`ping_pong`]'s.
 fn floor(
     at: Placement,
     echo_args: &[&std::ffi::OsStr],
-    leader: impl FnOnce() -> Result<Vec<f32>, memas_bus::BusError> + Send,
+    piped: bool,
+    leader: impl FnOnce(&mut Child) -> Result<Vec<f32>, memas_bus::BusError> + Send,
 ) -> Result<[f64; 5], Failure> {
     let me = std::env::current_exe().map_err(|e| Failure::Io(e.to_string()))?;
+    let stdio = || if piped { Stdio::piped() } else { Stdio::null() };
     let lat = at.run(|| {
         let mut kid = Command::new(&me)
             .arg("bench-echo")
             .args(echo_args)
-            .stdout(Stdio::null())
+            .stdin(stdio())
+            .stdout(stdio())
             .spawn()
             .map_err(|e| Failure::Io(format!("spawn a floor's echo: {e}")))?;
-        let r = leader();
+        let r = leader(&mut kid);
         if r.is_err() {
             let _ = kid.kill();
         }
@@ -300,7 +304,7 @@ fn bare(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64; 5],
         .map(std::ffi::OsStr::new)
         .chain([iox.as_os_str()])
         .collect();
-    let r = floor(at, &args, || {
+    let r = floor(at, &args, false, |_| {
         memas_bus::ipc_bare::leader(&cfg, &run_id, rounds)
     });
     remove_stale(&memas_bus::ipc::prefix_of(&run_id));
@@ -313,9 +317,23 @@ fn os_floor(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64;
     let dir = tmp.join(format!("os-floor-{}", at.name()));
     std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
     let args = [std::ffi::OsStr::new("--os-floor"), dir.as_os_str()];
-    let r = floor(at, &args, || memas_bus::ipc_bare::os::leader(&dir, rounds));
+    let r = floor(at, &args, false, |_| {
+        memas_bus::ipc_bare::os::leader(&dir, rounds)
+    });
     let _ = std::fs::remove_dir_all(&dir);
     r
+}
+
+/// The cheapest floor ([`memas_bus::ipc_bare::os::pipe_leader`]): a pipe round trip between
+/// this process and one echo process.
+fn pipe_floor(rounds: usize, at: Placement) -> Result<[f64; 5], Failure> {
+    let args = [std::ffi::OsStr::new("--pipe-floor")];
+    floor(at, &args, true, |kid| {
+        let (Some(to), Some(from)) = (kid.stdin.as_mut(), kid.stdout.as_mut()) else {
+            unreachable!("the pipe floor's echo is spawned with both piped");
+        };
+        memas_bus::ipc_bare::os::pipe_leader(to, from, rounds)
+    })
 }
 
 /// A floor at both placements: free and on one core (NaN where the kernel names no CPU).
@@ -395,6 +413,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
     let missions = ((400.0 * scale) as u64).max(10);
     let mut points = Vec::new();
     let _ = bin_dir()?;
+    let (pipe_free, pipe_one) = floors(|at| pipe_floor(rounds, at))?;
     let (os_free, os_one) = floors(|at| os_floor(rounds, &tmp, at))?;
     let (bare_free, bare_one) = floors(|at| bare(rounds, &tmp, at))?;
     for &n in &[1usize, 2, 4, 8] {
@@ -446,12 +465,17 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         "os_floor_us": pct_json(os_free),
         "os_floor_one_core_us": pct_json(os_one),
         "os_floor": "the operating system's own wake-up round trip: an 8-byte Unix-datagram ping-pong between this process and one echo process, each blocked in recv, no iceoryx2 (bus/src/ipc_bare.rs, os)",
+        "pipe_floor_us": pct_json(pipe_free),
+        "pipe_floor_one_core_us": pct_json(pipe_one),
+        "pipe_floor": "the cheapest wake-up round trip known here: an 8-byte value written into a pipe to one echo process and read back from another, each side blocked in read, no iceoryx2 (bus/src/ipc_bare.rs, os::pipe_leader)",
         "bare_iceoryx2_us": pct_json(bare_free),
         "bare_iceoryx2_one_core_us": pct_json(bare_one),
         "bare": "the minimal iceoryx2 round trip between this process and one echo process: a u64 sample published and notified, the peer blocked on its listener (Listener::timed_wait), receive, answer the same way; no WaitSet, no tick, no tags (bus/src/ipc_bare.rs)",
         "placements": "the floors' two processes free to run on any core, and (_one_core) both kept on the first allowed CPU, as a multi-process experiment keeps a run; the points, free, are against the free ones",
         "bare_p50_vs_os_floor": bare_free[0] / os_free[0],
         "bare_p50_vs_os_floor_one_core": bare_one[0] / os_one[0],
+        "os_floor_p50_vs_pipe_floor": os_free[0] / pipe_free[0],
+        "os_floor_p50_vs_pipe_floor_one_core": os_one[0] / pipe_one[0],
         "points": points,
     }))
 }

@@ -203,6 +203,8 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         "bare_iceoryx2_one_core_us",
         "os_floor_us",
         "os_floor_one_core_us",
+        "pipe_floor_us",
+        "pipe_floor_one_core_us",
     ] {
         let o = &v[k];
         if k.ends_with("one_core_us") && o["p50"].is_null() {
@@ -214,6 +216,10 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         );
     }
     assert!(v["bare_p50_vs_os_floor"].as_f64().unwrap() > 0.0, "{v}");
+    assert!(
+        v["os_floor_p50_vs_pipe_floor"].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
     let pts = v["points"].as_array().unwrap();
     assert_eq!(pts.len(), 4);
     for p in pts {

@@ -137,9 +137,9 @@ pub(crate) struct StopArgs {
 
 #[derive(clap::Args)]
 pub(crate) struct EchoArgs {
-    #[arg(long, required_unless_present = "os_floor")]
+    #[arg(long, required_unless_present_any = ["os_floor", "pipe_floor"])]
     pub(crate) run_id: Option<String>,
-    #[arg(long, required_unless_present = "os_floor")]
+    #[arg(long, required_unless_present_any = ["os_floor", "pipe_floor"])]
     pub(crate) iox_config: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
     pub(crate) agents: usize,
@@ -152,6 +152,10 @@ pub(crate) struct EchoArgs {
     /// iceoryx2).
     #[arg(long, conflicts_with_all = ["bare", "run_id", "iox_config"])]
     pub(crate) os_floor: Option<PathBuf>,
+    /// The cheapest floor: a pipe echo, 8-byte values from standard input back on standard
+    /// output (no iceoryx2).
+    #[arg(long, conflicts_with_all = ["bare", "run_id", "iox_config", "os_floor"])]
+    pub(crate) pipe_floor: bool,
 }
 
 #[derive(clap::Args)]

@@ -18,10 +18,13 @@ pub(crate) fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     if let Some(dir) = &a.os_floor {
         return memas_bus::ipc_bare::os::echo(dir).map_err(e);
     }
-    // clap requires both without --os-floor
+    if a.pipe_floor {
+        return memas_bus::ipc_bare::os::pipe_echo().map_err(e);
+    }
+    // clap requires both without --os-floor or --pipe-floor
     let (Some(run_id), Some(iox)) = (&a.run_id, &a.iox_config) else {
         return Err(Failure::Config(
-            "bench-echo needs --run-id and --iox-config (or --os-floor)".into(),
+            "bench-echo needs --run-id and --iox-config (or --os-floor, --pipe-floor)".into(),
         ));
     };
     let cfg = memas_bus::ipc::load_run_config(iox).map_err(e)?;
