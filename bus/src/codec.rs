@@ -36,6 +36,8 @@ pub struct Header {
 
 /// Encoded size of [`Header`]: 4 + 2 + 8 + 4 + 2 + 8 + 4.
 pub const HEADER_LEN: usize = 32;
+/// The room [`encode`] starts a frame with: an observation, an action or a report fits.
+const FRAME_CAPACITY: usize = 512;
 
 impl Header {
     pub fn new(run_id: u64, sender: u32, kind: u16, mission: u64, step: u32) -> Self {
@@ -90,12 +92,13 @@ impl CodecError {
 
 /// Encode `body` behind `header`.
 pub fn encode<T: Serialize>(header: &Header, body: &T) -> Result<Vec<u8>, CodecError> {
-    let mut out = bincode::serde::encode_to_vec(header, cfg())
-        .map_err(|e| CodecError::Encode(e.to_string()))?;
+    // one buffer, sized for the frames a step sends: two grown from empty (bincode's
+    // encode_to_vec) cost a reallocation every few bytes and a copy, every frame
+    let mut out = Vec::with_capacity(FRAME_CAPACITY);
+    let e = |e: bincode::error::EncodeError| CodecError::Encode(e.to_string());
+    bincode::serde::encode_into_std_write(header, &mut out, cfg()).map_err(e)?;
     debug_assert_eq!(out.len(), HEADER_LEN);
-    let b = bincode::serde::encode_to_vec(body, cfg())
-        .map_err(|e| CodecError::Encode(e.to_string()))?;
-    out.extend_from_slice(&b);
+    bincode::serde::encode_into_std_write(body, &mut out, cfg()).map_err(e)?;
     if out.len() > MAX_FRAME {
         return Err(CodecError::TooLarge(out.len()));
     }
