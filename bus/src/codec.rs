@@ -36,7 +36,8 @@ pub struct Header {
 
 /// Encoded size of [`Header`]: 4 + 2 + 8 + 4 + 2 + 8 + 4.
 pub const HEADER_LEN: usize = 32;
-/// The room [`encode`] starts a frame with: an observation, an action or a report fits.
+/// The room [`encode`] starts a frame with: an observation or an action fits, a larger frame
+/// (a report with prediction, a demonstration, a tuple set) grows it.
 const FRAME_CAPACITY: usize = 512;
 
 impl Header {
@@ -93,7 +94,7 @@ impl CodecError {
 /// Encode `body` behind `header`.
 pub fn encode<T: Serialize>(header: &Header, body: &T) -> Result<Vec<u8>, CodecError> {
     // one buffer, sized for the frames a step sends: two grown from empty (bincode's
-    // encode_to_vec) cost a reallocation every few bytes and a copy, every frame
+    // encode_to_vec) cost several reallocations and a copy, every frame
     let mut out = Vec::with_capacity(FRAME_CAPACITY);
     let e = |e: bincode::error::EncodeError| CodecError::Encode(e.to_string());
     bincode::serde::encode_into_std_write(header, &mut out, cfg()).map_err(e)?;

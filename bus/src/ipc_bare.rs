@@ -5,7 +5,7 @@
 //!
 //! And the floors under that one ([`os`]): the operating system's own wake-ups, a Unix-datagram
 //! ping-pong between two processes with no iceoryx2 at all (the wake-up iceoryx2's events use),
-//! and a pipe's, the cheapest.
+//! and a pipe's, within a few per cent of a futex.
 
 use std::time::{Duration, Instant};
 
@@ -264,9 +264,11 @@ pub mod os {
 
     /// The leader of the pipe floor: `rounds` round trips of an 8-byte value written to `to`
     /// and read back from `from`, the two ends of a [`pipe_echo`]'s standard input and
-    /// output; each one's time in µs. A pipe's wake-up is the cheapest this benchmark knows
-    /// (the kernel's futex costs about as much), so this is the floor under any event of any
-    /// transport between two processes, iceoryx2's Unix datagrams among them.
+    /// output; each one's time in µs. A pipe's wake-up comes within a few per cent of a
+    /// futex's, the kernel's cheapest, so this is a floor under any transport between two
+    /// processes that sleeps to wait, iceoryx2's Unix-datagram events among them. A read
+    /// blocks until the echo answers or its output closes, so the caller bounds the time (a
+    /// stopped echo would hold it forever): `memas bench ipc` kills an echo that overruns.
     pub fn pipe_leader(
         to: &mut impl std::io::Write,
         from: &mut impl std::io::Read,
@@ -278,8 +280,12 @@ pub mod os {
             let t = Instant::now();
             to.write_all(&r.to_le_bytes())
                 .map_err(|e| err("pipe write", e))?;
-            from.read_exact(&mut b)
-                .map_err(|e| err("pipe read (the echo is gone)", e))?;
+            from.read_exact(&mut b).map_err(|e| {
+                err(
+                    "pipe read (the echo is gone, or was killed for overrunning)",
+                    e,
+                )
+            })?;
             if u64::from_le_bytes(b) != r {
                 return Err(BusError::Ipc(format!(
                     "pipe floor: round {r} answered with {}",

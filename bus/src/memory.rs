@@ -64,9 +64,14 @@ impl Hub {
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let subs = self.subs.lock().unwrap();
         for ib in subs.get(&topic).into_iter().flatten() {
-            let mut q = ib.q.lock().unwrap();
-            q.frames.push_back((topic, frame.to_vec()));
-            if q.waiting {
+            let waiting = {
+                let mut q = ib.q.lock().unwrap();
+                q.frames.push_back((topic, frame.to_vec()));
+                q.waiting
+            };
+            // after the lock, so the woken thread does not block on it; a waiter that timed
+            // out meanwhile gets a spurious wake-up, which it handles like a timeout
+            if waiting {
                 ib.cv.notify_one();
             }
         }

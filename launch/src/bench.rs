@@ -280,7 +280,7 @@ fn print_human(r: &Value) {
             )
         };
         println!(
-            "pipe floor, the cheapest wake-up (1 echo process): {}",
+            "pipe floor, near a futex's wake-up (1 echo process): {}",
             both("pipe_floor_us", "pipe_floor_one_core_us")
         );
         println!(

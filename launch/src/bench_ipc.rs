@@ -324,15 +324,36 @@ fn os_floor(rounds: usize, tmp: &std::path::Path, at: Placement) -> Result<[f64;
     r
 }
 
-/// The cheapest floor ([`memas_bus::ipc_bare::os::pipe_leader`]): a pipe round trip between
-/// this process and one echo process.
+/// How long the pipe floor may take before its echo is killed (its reads have no timeout of
+/// their own); the datagram floors' reads give up after a few seconds of silence alike.
+const PIPE_FLOOR_LIMIT: Duration = Duration::from_secs(60);
+
+/// The floor near a futex's wake-up ([`memas_bus::ipc_bare::os::pipe_leader`]): a pipe round
+/// trip between this process and one echo process. An echo that does not finish within
+/// [`PIPE_FLOOR_LIMIT`] (stopped, say) is killed, which ends the leader's read.
 fn pipe_floor(rounds: usize, at: Placement) -> Result<[f64; 5], Failure> {
     let args = [std::ffi::OsStr::new("--pipe-floor")];
     floor(at, &args, true, |kid| {
-        let (Some(to), Some(from)) = (kid.stdin.as_mut(), kid.stdout.as_mut()) else {
+        let (Some(mut to), Some(mut from)) = (kid.stdin.take(), kid.stdout.take()) else {
             unreachable!("the pipe floor's echo is spawned with both piped");
         };
-        memas_bus::ipc_bare::os::pipe_leader(to, from, rounds)
+        std::thread::scope(|s| {
+            let (done, finished) = std::sync::mpsc::channel();
+            // a thread made here keeps the placement's CPU mask
+            let leader = s.spawn(move || {
+                let r = memas_bus::ipc_bare::os::pipe_leader(&mut to, &mut from, rounds);
+                let _ = done.send(());
+                r
+            });
+            if finished.recv_timeout(PIPE_FLOOR_LIMIT).is_err() {
+                let _ = kid.kill();
+            }
+            leader.join().unwrap_or_else(|_| {
+                Err(memas_bus::BusError::Ipc(
+                    "the pipe floor's leader panicked".into(),
+                ))
+            })
+        })
     })
 }
 
@@ -467,7 +488,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
         "os_floor": "the operating system's own wake-up round trip: an 8-byte Unix-datagram ping-pong between this process and one echo process, each blocked in recv, no iceoryx2 (bus/src/ipc_bare.rs, os)",
         "pipe_floor_us": pct_json(pipe_free),
         "pipe_floor_one_core_us": pct_json(pipe_one),
-        "pipe_floor": "the cheapest wake-up round trip known here: an 8-byte value written into a pipe to one echo process and read back from another, each side blocked in read, no iceoryx2 (bus/src/ipc_bare.rs, os::pipe_leader)",
+        "pipe_floor": "a floor under any transport that sleeps to wait (a pipe's wake-up is within a few per cent of a futex's): an 8-byte value written into a pipe to one echo process and read back through a second pipe, each side blocked in read, no iceoryx2 (bus/src/ipc_bare.rs, os::pipe_leader)",
         "bare_iceoryx2_us": pct_json(bare_free),
         "bare_iceoryx2_one_core_us": pct_json(bare_one),
         "bare": "the minimal iceoryx2 round trip between this process and one echo process: a u64 sample published and notified, the peer blocked on its listener (Listener::timed_wait), receive, answer the same way; no WaitSet, no tick, no tags (bus/src/ipc_bare.rs)",
