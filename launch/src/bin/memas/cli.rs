@@ -152,8 +152,8 @@ pub(crate) struct EchoArgs {
     /// iceoryx2).
     #[arg(long, conflicts_with_all = ["bare", "run_id", "iox_config"])]
     pub(crate) os_floor: Option<PathBuf>,
-    /// The cheapest floor: a pipe echo, 8-byte values from standard input back on standard
-    /// output (no iceoryx2).
+    /// The pipe floor, near a futex's wake-up: a pipe echo, 8-byte values from standard input
+    /// back on standard output (no iceoryx2).
     #[arg(long, conflicts_with_all = ["bare", "run_id", "iox_config", "os_floor"])]
     pub(crate) pipe_floor: bool,
 }
