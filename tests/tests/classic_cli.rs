@@ -197,8 +197,8 @@ fn bench_ipc_measures_the_transport_against_a_bare_iceoryx2_round_trip() {
         bare > 0.0 && v["bare_iceoryx2_us"]["rounds"].as_f64().unwrap() >= 40.0,
         "{v}"
     );
-    // both floors free and on one core, the operating system's under iceoryx2's (a host
-    // that will not keep a thread on a core gives no one-core figure: null)
+    // every floor free and on one core: bare iceoryx2, and under it the Unix datagram and the
+    // pipe (a host that will not keep a thread on a core gives no one-core figure: null)
     for k in [
         "bare_iceoryx2_one_core_us",
         "os_floor_us",
