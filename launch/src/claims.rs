@@ -1,13 +1,15 @@
 //! The paper's claims, kept as data (`launch/paper/claims.toml`), and their test against the
 //! results of `memas reproduce`: each claim names quantities of our runs (`fig4/memas`,
-//! `table2/s-h2@mean`, `table3/dl.pt`), and says what the paper found of them.
+//! `table2/s-h2@mean`, `table3/dl.pt`), and says what the paper found of them. The rules that
+//! judge them are [`crate::verdicts`]'.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+use serde_json::Value;
 
-use crate::stats::summarize;
+use crate::verdicts::{self, Estimate, Outcome, Test, ALPHA};
 use crate::Failure;
 
 /// The claims of the paper this build checks.
@@ -37,6 +39,17 @@ pub enum Kind {
     Value,
 }
 
+/// Which `b` each `a` of a `greater` or `close` claim is compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pairs {
+    /// Every `a` against every `b`.
+    #[default]
+    All,
+    /// The i-th `a` against the i-th `b`.
+    Zip,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ClaimDef {
@@ -46,8 +59,13 @@ struct ClaimDef {
     kind: Kind,
     a: OneOrMany,
     b: Option<OneOrMany>,
+    #[serde(default)]
+    pairs: Pairs,
     paper: Option<f64>,
     tol: Option<f64>,
+    reading: Option<String>,
+    alternative_of: Option<String>,
+    why: Option<String>,
 }
 
 /// One claim of the paper.
@@ -59,9 +77,19 @@ pub struct Claim {
     pub kind: Kind,
     pub a: Vec<String>,
     pub b: Vec<String>,
+    pub pairs: Pairs,
     /// The paper's value (`value`) or difference (`greater`, `close`), when it gives one.
     pub paper: Option<f64>,
     pub tol: f64,
+    /// A `greater` claim whose sentence states its size ("about 9.1 %"): the difference is
+    /// also tested for equivalence with `paper` ± `tol`.
+    pub magnitude: bool,
+    /// How an ambiguous sentence is read, and the other reading.
+    pub reading: Option<String>,
+    /// Another reading of that claim, reported beside it and not counted.
+    pub alternative_of: Option<String>,
+    /// Why ours is not the paper's, when it is not: where it is measured.
+    pub why: Option<String>,
 }
 
 impl Claim {
@@ -79,9 +107,10 @@ pub fn parse(text: &str) -> Result<Vec<Claim>, Failure> {
         claim: Vec<ClaimDef>,
     }
     let f: File = toml::from_str(text).map_err(|e| Failure::Config(format!("claims: {e}")))?;
-    let mut out = Vec::new();
+    let mut out: Vec<Claim> = Vec::new();
     for d in f.claim {
         let b = d.b.as_ref().map(OneOrMany::list).unwrap_or_default();
+        let a = d.a.list();
         let bad = |why: &str| Failure::Config(format!("claims: claim `{}`: {why}", d.id));
         match d.kind {
             Kind::Value if d.paper.is_none() || !b.is_empty() => {
@@ -91,20 +120,43 @@ pub fn parse(text: &str) -> Result<Vec<Claim>, Failure> {
                 return Err(bad("a `greater` or `close` claim needs `b`"))
             }
             Kind::Close if d.tol.is_none() => return Err(bad("a `close` claim needs `tol`")),
+            Kind::Greater if d.tol.is_some() && d.paper.is_none() => {
+                return Err(bad(
+                    "a `greater` claim with `tol` states a size: it needs `paper`",
+                ))
+            }
             _ => {}
         }
-        for q in d.a.list().iter().chain(&b) {
+        if d.pairs == Pairs::Zip && a.len() != b.len() {
+            return Err(bad("`pairs = \"zip\"` needs as many `a` as `b`"));
+        }
+        if let Some(of) = &d.alternative_of {
+            if !out
+                .iter()
+                .any(|c| &c.id == of && c.alternative_of.is_none())
+            {
+                return Err(bad(&format!(
+                    "`alternative_of`: no claim `{of}` above this one"
+                )));
+            }
+        }
+        for q in a.iter().chain(&b) {
             Quantity::parse(q).map_err(|e| bad(&e))?;
         }
         out.push(Claim {
+            magnitude: d.kind == Kind::Greater && d.tol.is_some(),
             tol: d.tol.unwrap_or(3.0),
-            a: d.a.list(),
+            a,
             b,
+            pairs: d.pairs,
             id: d.id,
             source: d.source,
             text: d.text,
             kind: d.kind,
             paper: d.paper,
+            reading: d.reading,
+            alternative_of: d.alternative_of,
+            why: d.why,
         });
     }
     Ok(out)
@@ -170,43 +222,63 @@ impl Quantity {
     }
 }
 
-/// Our value of a quantity: one per seed, or one number (Table 3's means).
+/// Our value of a quantity: one per seed, or one number (a summary of an older build, which
+/// kept Table 3's means only).
 #[derive(Debug, Clone)]
 enum Ours {
     Seeds(BTreeMap<u64, f64>),
     Scalar(f64),
 }
 
+/// A quantity read, with what identifies the evidence behind it: the digests of the runs it
+/// reads (and which of their navigators, and what of them), so that two quantities that read
+/// the same runs the same way are known to be one result.
+#[derive(Debug, Clone)]
+struct Evidenced {
+    ours: Ours,
+    evidence: String,
+}
+
+/// How a row's estimate was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum How {
+    /// One quantity over seeds (`value`).
+    Sample,
+    /// A difference paired over the seeds of one experiment.
+    Paired,
+    /// A difference of two experiments' means, Welch's interval.
+    Welch,
+    /// Single numbers: no interval.
+    Scalar,
+}
+
 /// A claim's comparison, one row per (a, b) pair (or per `a` of a `value` claim).
 #[derive(Debug, Clone)]
 pub struct Row {
     pub what: String,
-    pub ours: f64,
-    /// The 95 % half-width of `ours`, when it has one.
-    pub ci95: Option<f64>,
-    /// The difference is over seeds paired within one experiment.
-    pub paired: bool,
+    pub estimate: Estimate,
+    pub how: How,
+    /// The direction (`greater`) or the equivalence (`value`, `close`) test.
+    pub test: Test,
+    /// A `greater` claim's stated size, tested for equivalence.
+    pub size: Option<Test>,
+    evidence: String,
 }
 
+/// A claim's verdict: the outcome of its tests, or why it could not be tested.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Verdict {
-    Reproduced,
-    /// Ours points the paper's way, but not clear of chance (or, for a value, within `tol`).
-    Partly,
-    NotReproduced,
+    Judged(Outcome),
     NotRun,
 }
 
 impl Verdict {
-    pub fn text(self, kind: Kind) -> &'static str {
-        match (self, kind) {
-            (Verdict::Reproduced, Kind::Value) => "reproduced (in our 95 % interval)",
-            (Verdict::Reproduced, _) => "reproduced",
-            (Verdict::Partly, Kind::Value) => "close (within tolerance)",
-            (Verdict::Partly, _) => "in the means only",
-            (Verdict::NotReproduced, Kind::Value) => "differs",
-            (Verdict::NotReproduced, _) => "not reproduced",
-            (Verdict::NotRun, _) => "not run",
+    pub const REPRODUCED: Verdict = Verdict::Judged(Outcome::Reproduced);
+
+    pub fn text(self) -> String {
+        match self {
+            Verdict::Judged(o) => o.text(),
+            Verdict::NotRun => "not run".into(),
         }
     }
 }
@@ -217,8 +289,29 @@ pub struct Tested {
     pub claim: Claim,
     pub rows: Vec<Row>,
     pub verdict: Verdict,
+    /// The claim's p-value (the largest of its tests'), when it was judged on an interval.
+    pub p: Option<f64>,
+    /// Its p adjusted for the family of counted claims (Holm).
+    pub holm_p: Option<f64>,
+    /// The most often it could pass were it false.
+    pub false_pass: f64,
+    /// An earlier claim tested on the same runs read the same way: this one is not counted.
+    pub same_as: Option<String>,
     /// Why it could not be tested, for `NotRun`.
     pub missing: Option<String>,
+}
+
+impl Tested {
+    /// Counted in the headline: not another reading, not the same evidence as an earlier
+    /// claim, and run.
+    pub fn counted(&self) -> bool {
+        self.claim.alternative_of.is_none() && self.same_as.is_none()
+    }
+
+    /// Still reproduced once the family is corrected (Holm at [`ALPHA`]).
+    pub fn reproduced_after_holm(&self) -> bool {
+        self.verdict == Verdict::REPRODUCED && self.holm_p.is_some_and(|p| p <= ALPHA)
+    }
 }
 
 /// An experiment's success rates: per (method, seed) each block's (end, success %).
@@ -229,6 +322,7 @@ type Curves = BTreeMap<(String, u64), Vec<(usize, f64)>>;
 pub struct Results {
     out: PathBuf,
     blocks: BTreeMap<String, Option<Curves>>,
+    summaries: BTreeMap<String, Option<Value>>,
 }
 
 impl Results {
@@ -236,7 +330,16 @@ impl Results {
         Results {
             out: out.to_path_buf(),
             blocks: BTreeMap::new(),
+            summaries: BTreeMap::new(),
         }
+    }
+
+    fn summary(&mut self, exp: &str) -> Option<&Value> {
+        let path = self.out.join(exp).join("summary.json");
+        self.summaries
+            .entry(exp.to_string())
+            .or_insert_with(|| crate::output::read_json(&path))
+            .as_ref()
     }
 
     fn blocks(&mut self, exp: &str) -> Option<&Curves> {
@@ -267,25 +370,67 @@ impl Results {
             .as_ref()
     }
 
-    fn read(&mut self, q: &Quantity) -> Result<Ours, String> {
+    /// What identifies the runs a quantity reads: their digests by seed (the classic task
+    /// keeps them under `learners`), which navigators, and the read; a method without digests
+    /// (a combination of others) is its own.
+    fn evidence(&mut self, q: &Quantity) -> String {
+        let read = format!("{:?}", q.read);
+        let own = format!("{}/{}|{read}", q.experiment, q.method);
+        let Some(s) = self.summary(&q.experiment) else {
+            return own;
+        };
+        let m = if s["methods"].is_object() {
+            &s["methods"][&q.method]
+        } else {
+            &s["learners"][&q.method]
+        };
+        match m["digests"].as_array() {
+            Some(d) if !d.is_empty() => {
+                format!("{}|{}|{read}", Value::Array(d.clone()), m["navigators"])
+            }
+            _ => own,
+        }
+    }
+
+    fn read(&mut self, q: &Quantity) -> Result<Evidenced, String> {
+        let evidence = self.evidence(q);
+        let ours = self.ours(q)?;
+        Ok(Evidenced { ours, evidence })
+    }
+
+    fn ours(&mut self, q: &Quantity) -> Result<Ours, String> {
         if let Read::Cost(field, k) = &q.read {
-            let path = self.out.join(&q.experiment).join("summary.json");
-            let s = crate::output::read_json(&path)
-                .ok_or_else(|| format!("{} has no summary.json", q.experiment))?;
-            let v: Vec<f64> = s["methods"][&q.method]["prediction_per_navigator"][field]
-                .as_array()
-                .ok_or_else(|| format!("{}/{} has no {field}", q.experiment, q.method))?
-                .iter()
-                .filter_map(|x| x.as_f64())
-                .collect();
-            return match k {
-                Some(k) => v
-                    .get(*k)
-                    .copied()
-                    .map(Ours::Scalar)
-                    .ok_or_else(|| format!("{}/{}: no navigator {k}", q.experiment, q.method)),
-                None => Ok(Ours::Scalar(summarize(&v).mean)),
+            let (exp, method) = (&q.experiment, &q.method);
+            let s = self
+                .summary(exp)
+                .ok_or_else(|| format!("{exp} has no summary.json"))?;
+            let m = &s["methods"][method];
+            let pick = |navs: &[Value]| -> Option<f64> {
+                let v: Vec<f64> = navs.iter().filter_map(Value::as_f64).collect();
+                match k {
+                    Some(k) => v.get(*k).copied(),
+                    None => (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64),
+                }
             };
+            let no_nav = || format!("{exp}/{method}: no navigator {}", k.unwrap_or(0));
+            // per seed, each navigator's figure (this build's summaries)
+            if let (Some(by_seed), Some(seeds)) = (
+                m["prediction_by_seed"][field].as_array(),
+                m["seeds"].as_array(),
+            ) {
+                let mut out = BTreeMap::new();
+                for (seed, navs) in seeds.iter().zip(by_seed) {
+                    let (Some(seed), Some(navs)) = (seed.as_u64(), navs.as_array()) else {
+                        continue;
+                    };
+                    out.insert(seed, pick(navs).ok_or_else(no_nav)?);
+                }
+                return Ok(Ours::Seeds(out));
+            }
+            let navs = m["prediction_per_navigator"][field]
+                .as_array()
+                .ok_or_else(|| format!("{exp}/{method} has no {field}"))?;
+            return pick(navs).map(Ours::Scalar).ok_or_else(no_nav);
         }
         let exp = q.experiment.clone();
         let b = self
@@ -318,122 +463,156 @@ impl Results {
     }
 }
 
-/// a − b: paired over seeds within one experiment, else the difference of the means with the
-/// intervals added in quadrature.
-fn difference(qa: &Quantity, a: &Ours, qb: &Quantity, b: &Ours) -> (f64, Option<f64>, bool) {
+fn values(x: &BTreeMap<u64, f64>) -> Vec<f64> {
+    x.values().copied().collect()
+}
+
+/// a − b: paired over seeds within one experiment (on the same seeds), else Welch's.
+fn difference(qa: &Quantity, a: &Ours, qb: &Quantity, b: &Ours) -> (Estimate, How) {
     match (a, b) {
         (Ours::Seeds(x), Ours::Seeds(y))
             if qa.experiment == qb.experiment && x.keys().eq(y.keys()) =>
         {
             let d: Vec<f64> = x.iter().map(|(s, v)| v - y[s]).collect();
-            let s = summarize(&d);
-            (s.mean, Some(s.ci95), true)
+            (Estimate::one(&d), How::Paired)
         }
-        (Ours::Seeds(x), Ours::Seeds(y)) => {
-            let (sx, sy) = (
-                summarize(&x.values().copied().collect::<Vec<_>>()),
-                summarize(&y.values().copied().collect::<Vec<_>>()),
-            );
-            (
-                sx.mean - sy.mean,
-                Some((sx.ci95.powi(2) + sy.ci95.powi(2)).sqrt()),
-                false,
-            )
-        }
-        _ => (value(a).0 - value(b).0, None, false),
+        (Ours::Seeds(x), Ours::Seeds(y)) => (Estimate::welch(&values(x), &values(y)), How::Welch),
+        _ => (scalar(value_of(a) - value_of(b)), How::Scalar),
     }
 }
 
-fn value(o: &Ours) -> (f64, Option<f64>) {
+/// A single number as an estimate with no interval.
+fn scalar(v: f64) -> Estimate {
+    Estimate {
+        mean: v,
+        se: f64::NAN,
+        df: 0.0,
+        n: usize::MAX,
+    }
+}
+
+fn value_of(o: &Ours) -> f64 {
     match o {
-        Ours::Seeds(x) => {
-            let s = summarize(&x.values().copied().collect::<Vec<_>>());
-            (s.mean, Some(s.ci95))
-        }
-        Ours::Scalar(v) => (*v, None),
+        Ours::Seeds(x) => Estimate::one(&values(x)).mean,
+        Ours::Scalar(v) => *v,
     }
 }
 
-/// Test every claim against the results in `r`.
-pub fn test(claims: &[Claim], r: &mut Results) -> Vec<Tested> {
-    claims.iter().map(|c| test_one(c, r)).collect()
+/// Test every claim against the results in `r`, judging none on fewer than `min_seeds`
+/// seeds: each on its own, then the same evidence found once, then the counted family
+/// corrected (Holm).
+pub fn test(claims: &[Claim], r: &mut Results, min_seeds: usize) -> Vec<Tested> {
+    let mut tested: Vec<Tested> = claims.iter().map(|c| test_one(c, r, min_seeds)).collect();
+    let mut seen: BTreeMap<Vec<String>, String> = BTreeMap::new();
+    for t in tested.iter_mut() {
+        if t.claim.alternative_of.is_some() || t.verdict == Verdict::NotRun {
+            continue;
+        }
+        let key: Vec<String> = t.rows.iter().map(|r| r.evidence.clone()).collect();
+        match seen.get(&key) {
+            Some(first) => t.same_as = Some(first.clone()),
+            None => {
+                seen.insert(key, t.claim.id.clone());
+            }
+        }
+    }
+    let family: Vec<Option<f64>> = tested.iter().map(|t| t.p.filter(|_| t.counted())).collect();
+    for (t, p) in tested.iter_mut().zip(verdicts::holm(&family)) {
+        t.holm_p = p;
+    }
+    tested
 }
 
-fn test_one(c: &Claim, r: &mut Results) -> Tested {
+fn test_one(c: &Claim, r: &mut Results, min_seeds: usize) -> Tested {
     let parse = |q: &String| Quantity::parse(q).expect("checked by parse");
-    let read = |q: &Quantity, r: &mut Results| r.read(q);
     let not_run = |why: String| Tested {
         claim: c.clone(),
         rows: Vec::new(),
         verdict: Verdict::NotRun,
+        p: None,
+        holm_p: None,
+        false_pass: 0.0,
+        same_as: None,
         missing: Some(why),
     };
-    let mut rows = Vec::new();
-    let mut verdicts = Vec::new();
-    for qa in c.a.iter().map(parse) {
-        let a = match read(&qa, r) {
-            Ok(a) => a,
+    let mut reads = BTreeMap::new();
+    for q in c.a.iter().chain(&c.b) {
+        match r.read(&parse(q)) {
+            Ok(v) => reads.insert(q.clone(), v),
             Err(e) => return not_run(e),
         };
-        if c.kind == Kind::Value {
-            let (ours, ci) = value(&a);
-            let off = (ours - c.paper.expect("checked by parse")).abs();
-            verdicts.push(if ci.is_some_and(|ci| off <= ci) {
-                Verdict::Reproduced
-            } else if off <= c.tol {
-                Verdict::Partly
-            } else {
-                Verdict::NotReproduced
-            });
-            rows.push(Row {
-                what: name(&qa),
-                ours,
-                ci95: ci,
-                paired: false,
-            });
-            continue;
-        }
-        for qb in c.b.iter().map(parse) {
-            let b = match read(&qb, r) {
-                Ok(b) => b,
-                Err(e) => return not_run(e),
-            };
-            let (d, ci, paired) = difference(&qa, &a, &qb, &b);
-            let lo_hi = ci.map(|ci| (d - ci, d + ci));
-            verdicts.push(match c.kind {
-                Kind::Greater => match lo_hi {
-                    Some((lo, _)) if lo > 0.0 => Verdict::Reproduced,
-                    None if d > 0.0 => Verdict::Reproduced,
-                    _ if d > 0.0 => Verdict::Partly,
-                    _ => Verdict::NotReproduced,
-                },
-                _ => match lo_hi {
-                    Some((lo, hi)) if lo >= -c.tol && hi <= c.tol => Verdict::Reproduced,
-                    None if d.abs() <= c.tol => Verdict::Reproduced,
-                    _ if d.abs() <= c.tol => Verdict::Partly,
-                    _ => Verdict::NotReproduced,
-                },
-            });
-            rows.push(Row {
-                what: format!("{} − {}", name(&qa), name(&qb)),
-                ours: d,
-                ci95: ci,
-                paired,
-            });
-        }
     }
-    // the claim holds as far as its weakest comparison
-    let verdict = if verdicts.iter().all(|v| *v == Verdict::Reproduced) {
-        Verdict::Reproduced
-    } else if verdicts.contains(&Verdict::NotReproduced) {
-        Verdict::NotReproduced
-    } else {
-        Verdict::Partly
+    let pairs: Vec<(&String, Option<&String>)> = match (c.kind, c.pairs) {
+        (Kind::Value, _) => c.a.iter().map(|a| (a, None)).collect(),
+        (_, Pairs::Zip) => c.a.iter().zip(&c.b).map(|(a, b)| (a, Some(b))).collect(),
+        (_, Pairs::All) => {
+            c.a.iter()
+                .flat_map(|a| c.b.iter().map(move |b| (a, Some(b))))
+                .collect()
+        }
     };
+    let mut rows = Vec::new();
+    for (a, b) in pairs {
+        let (qa, ra) = (parse(a), &reads[a]);
+        let (what, estimate, how, evidence) = match b {
+            None => {
+                let (e, how) = match &ra.ours {
+                    Ours::Seeds(x) => (Estimate::one(&values(x)), How::Sample),
+                    Ours::Scalar(v) => (scalar(*v), How::Scalar),
+                };
+                (name(&qa), e, how, ra.evidence.clone())
+            }
+            Some(b) => {
+                let (qb, rb) = (parse(b), &reads[b]);
+                let (e, how) = difference(&qa, &ra.ours, &qb, &rb.ours);
+                (
+                    format!("{} − {}", name(&qa), name(&qb)),
+                    e,
+                    how,
+                    format!("{} − {}", ra.evidence, rb.evidence),
+                )
+            }
+        };
+        let test = match c.kind {
+            Kind::Greater => verdicts::direction(&estimate, min_seeds),
+            Kind::Close => verdicts::equivalence(&estimate, 0.0, c.tol, min_seeds),
+            Kind::Value => verdicts::equivalence(
+                &estimate,
+                c.paper.expect("checked by parse"),
+                c.tol,
+                min_seeds,
+            ),
+        };
+        let size = c.magnitude.then(|| {
+            verdicts::equivalence(
+                &estimate,
+                c.paper.expect("checked by parse"),
+                c.tol,
+                min_seeds,
+            )
+        });
+        rows.push(Row {
+            what,
+            estimate,
+            how,
+            test,
+            size,
+            evidence,
+        });
+    }
+    let tests: Vec<Test> = rows
+        .iter()
+        .flat_map(|r| std::iter::once(r.test).chain(r.size))
+        .collect();
+    let (outcome, p, false_pass) = verdicts::all_of(&tests);
     Tested {
         claim: c.clone(),
         rows,
-        verdict,
+        verdict: Verdict::Judged(outcome),
+        p,
+        holm_p: None,
+        false_pass,
+        same_as: None,
         missing: None,
     }
 }
@@ -448,6 +627,57 @@ fn name(q: &Quantity) -> String {
         Read::Cost(f, None) => format!("{}/{m} {f}", q.experiment),
         Read::Cost(f, Some(k)) => format!("{}/{m} {f}[{k}]", q.experiment),
     }
+}
+
+/// The headline's counts, over the counted claims ([`Tested::counted`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counts {
+    pub counted: usize,
+    pub reproduced: usize,
+    pub reproduced_after_holm: usize,
+    pub not_reproduced: usize,
+    pub differs: usize,
+    pub inconclusive: usize,
+    pub too_few_seeds: usize,
+    pub no_interval: usize,
+    pub not_run: usize,
+    /// Claims left out as the same evidence as an earlier one, and as another reading.
+    pub same_evidence: usize,
+    pub alternatives: usize,
+}
+
+/// Count the verdicts; with the most passes chance alone would give were no counted claim
+/// true (each claim's false-pass bound added up).
+pub fn counts(tested: &[Tested]) -> (Counts, f64) {
+    let mut c = Counts::default();
+    let mut chance = 0.0;
+    for t in tested {
+        if t.claim.alternative_of.is_some() {
+            c.alternatives += 1;
+            continue;
+        }
+        if t.same_as.is_some() {
+            c.same_evidence += 1;
+            continue;
+        }
+        c.counted += 1;
+        chance += t.false_pass;
+        if t.reproduced_after_holm() {
+            c.reproduced_after_holm += 1;
+        }
+        match t.verdict {
+            Verdict::NotRun => c.not_run += 1,
+            Verdict::Judged(o) => match o {
+                Outcome::Reproduced => c.reproduced += 1,
+                Outcome::NotReproduced => c.not_reproduced += 1,
+                Outcome::Differs => c.differs += 1,
+                Outcome::Inconclusive => c.inconclusive += 1,
+                Outcome::TooFewSeeds(_) => c.too_few_seeds += 1,
+                Outcome::NoInterval => c.no_interval += 1,
+            },
+        }
+    }
+    (c, chance)
 }
 
 #[cfg(test)]
@@ -514,51 +744,106 @@ mod tests {
     }
 
     fn claim(kind: &str, a: &str, b: &str, extra: &str) -> Claim {
+        claim_as("fig4-t", kind, a, b, extra)
+    }
+
+    fn claim_as(id: &str, kind: &str, a: &str, b: &str, extra: &str) -> Claim {
+        let list = |v: &str| {
+            if v.starts_with('[') {
+                v.to_string()
+            } else {
+                format!("\"{v}\"")
+            }
+        };
         let b = if b.is_empty() {
             String::new()
         } else {
-            format!("b = \"{b}\"\n")
+            format!("b = {}\n", list(b))
         };
         parse(&format!(
-            "[[claim]]\nid = \"fig4-t\"\nsource = \"s\"\ntext = \"t\"\nkind = \"{kind}\"\na = \"{a}\"\n{b}{extra}"
+            "[[claim]]\nid = \"{id}\"\nsource = \"s\"\ntext = \"t\"\nkind = \"{kind}\"\na = {}\n{b}{extra}",
+            list(a)
         ))
         .unwrap()
         .remove(0)
     }
 
-    #[test]
-    fn greater_is_paired_over_seeds_and_needs_the_interval_clear_of_zero() {
-        // memas beats conv by 2 ± small on every seed; ae beats conv only on average
+    fn one(c: Claim, r: &mut Results, min_seeds: usize) -> Tested {
+        test(&[c], r, min_seeds).remove(0)
+    }
+
+    const JUDGED: fn(Outcome) -> Verdict = Verdict::Judged;
+
+    /// `n` seeds: conv at 40 + s, memas 2 (± 0.05) above it, ae 5 above or 4 below by turns.
+    fn three_methods(n: u64) -> Vec<(&'static str, u64, usize, f64)> {
         let mut rows = Vec::new();
-        for s in 1..=10u64 {
+        for s in 1..=n {
             let base = 40.0 + s as f64;
             rows.push(("conv", s, 100, base));
             rows.push(("memas", s, 100, base + 2.0 + (s % 2) as f64 * 0.1));
             rows.push(("ae", s, 100, base + if s % 2 == 0 { 5.0 } else { -4.0 }));
         }
-        let d = folder("greater", &rows);
-        let mut r = Results::new(d.path());
-        let t = test(&[claim("greater", "fig4/memas", "fig4/conv", "")], &mut r);
-        assert_eq!(t[0].verdict, Verdict::Reproduced);
-        assert!(t[0].rows[0].paired && (t[0].rows[0].ours - 2.05).abs() < 1e-9);
-        let t = test(&[claim("greater", "fig4/ae", "fig4/conv", "")], &mut r);
-        assert_eq!(t[0].verdict, Verdict::Partly, "{:?}", t[0].rows);
-        let t = test(&[claim("greater", "fig4/conv", "fig4/memas", "")], &mut r);
-        assert_eq!(t[0].verdict, Verdict::NotReproduced);
-        let t = test(
-            &[claim("close", "fig4/memas", "fig4/conv", "tol = 2.5\n")],
-            &mut r,
-        );
-        assert_eq!(t[0].verdict, Verdict::Reproduced, "{:?}", t[0].rows);
-        let t = test(
-            &[claim("close", "fig4/memas", "fig4/conv", "tol = 1.0\n")],
-            &mut r,
-        );
-        assert_eq!(t[0].verdict, Verdict::NotReproduced);
+        rows
     }
 
     #[test]
-    fn values_blocks_and_missing_experiments() {
+    fn greater_is_paired_over_seeds_and_needs_the_interval_clear_of_zero() {
+        let d = folder("greater", &three_methods(10));
+        let mut r = Results::new(d.path());
+        let t = one(claim("greater", "fig4/memas", "fig4/conv", ""), &mut r, 10);
+        assert_eq!(t.verdict, Verdict::REPRODUCED);
+        assert!(t.rows[0].how == How::Paired && (t.rows[0].estimate.mean - 2.05).abs() < 1e-9);
+        let t = one(claim("greater", "fig4/ae", "fig4/conv", ""), &mut r, 10);
+        assert_eq!(t.verdict, JUDGED(Outcome::Inconclusive), "{:?}", t.rows);
+        let t = one(claim("greater", "fig4/conv", "fig4/memas", ""), &mut r, 10);
+        assert_eq!(t.verdict, JUDGED(Outcome::NotReproduced));
+        let t = one(
+            claim("close", "fig4/memas", "fig4/conv", "tol = 2.5\n"),
+            &mut r,
+            10,
+        );
+        assert_eq!(t.verdict, Verdict::REPRODUCED, "{:?}", t.rows);
+        let t = one(
+            claim("close", "fig4/memas", "fig4/conv", "tol = 1.0\n"),
+            &mut r,
+            10,
+        );
+        assert_eq!(t.verdict, JUDGED(Outcome::Differs));
+    }
+
+    #[test]
+    fn one_seed_passes_nothing() {
+        // the old rules read one seed's interval as 0 and passed every positive difference
+        let d = folder("one-seed", &three_methods(1));
+        let mut r = Results::new(d.path());
+        for c in [
+            claim("greater", "fig4/memas", "fig4/conv", ""),
+            claim("close", "fig4/memas", "fig4/conv", "tol = 2.5\n"),
+            claim("value", "fig4/conv", "", "paper = 41.0\n"),
+        ] {
+            let t = one(c, &mut r, 10);
+            assert_eq!(
+                t.verdict,
+                JUDGED(Outcome::TooFewSeeds(1)),
+                "{}",
+                t.claim.kind as u8
+            );
+            assert_eq!(t.p, None);
+        }
+        // not even with --min-seeds 1: one seed has no interval
+        let t = one(claim("greater", "fig4/memas", "fig4/conv", ""), &mut r, 1);
+        assert_eq!(t.verdict, JUDGED(Outcome::TooFewSeeds(1)));
+        // and nine seeds are too few for the default
+        let d = folder("nine-seeds", &three_methods(9));
+        let mut r = Results::new(d.path());
+        let t = one(claim("greater", "fig4/memas", "fig4/conv", ""), &mut r, 10);
+        assert_eq!(t.verdict, JUDGED(Outcome::TooFewSeeds(9)));
+    }
+
+    #[test]
+    fn a_value_needs_its_interval_inside_the_papers_band() {
+        // two seeds, 51 ± 12.7: the old rules called this a reproduction of 55, because 55
+        // lay inside our wide interval
         let d = folder(
             "values",
             &[
@@ -569,33 +854,249 @@ mod tests {
             ],
         );
         let mut r = Results::new(d.path());
-        // at the end 51 ± 12.7 (two seeds: t = 12.7, s.d. √2); at mission 100 15 ± 63.5
-        let t = test(&[claim("value", "fig4/conv", "", "paper = 55.0\n")], &mut r);
-        assert_eq!(t[0].verdict, Verdict::Reproduced);
-        assert!((t[0].rows[0].ours - 51.0).abs() < 1e-9);
-        let t = test(
-            &[claim(
-                "value",
-                "fig4/conv@100",
+        let t = one(claim("value", "fig4/conv", "", "paper = 55.0\n"), &mut r, 2);
+        assert_eq!(t.verdict, JUDGED(Outcome::Inconclusive));
+        assert!((t.rows[0].estimate.mean - 51.0).abs() < 1e-9);
+        let t = one(
+            claim("value", "fig4/conv@100", "", "paper = 100.0\ntol = 90.0\n"),
+            &mut r,
+            2,
+        );
+        assert!((t.rows[0].estimate.mean - 15.0).abs() < 1e-9);
+        assert_eq!(t.verdict, JUDGED(Outcome::Inconclusive));
+        let t = one(
+            claim("value", "fig4/conv@mean", "", "paper = 33.0\n"),
+            &mut r,
+            2,
+        );
+        assert!((t.rows[0].estimate.mean - 33.0).abs() < 1e-9);
+        let t = one(claim("value", "fig6/all", "", "paper = 55.0\n"), &mut r, 2);
+        assert_eq!(t.verdict, Verdict::NotRun);
+        assert!(t.missing.as_deref().unwrap().contains("fig6"));
+        let t = one(
+            claim("value", "fig4/memas", "", "paper = 55.0\n"),
+            &mut r,
+            2,
+        );
+        assert_eq!(t.verdict, Verdict::NotRun);
+
+        // 30 seeds close to the paper: reproduced; the same mean, spread wider: not
+        let tight: Vec<_> = (1..=30u64)
+            .map(|s| ("conv", s, 100, 54.0 + (s % 3) as f64))
+            .collect();
+        let d = folder("values-tight", &tight);
+        let t = one(
+            claim("value", "fig4/conv", "", "paper = 55.5\n"),
+            &mut Results::new(d.path()),
+            10,
+        );
+        assert_eq!(t.verdict, Verdict::REPRODUCED, "{:?}", t.rows[0].test);
+        let wide: Vec<_> = (1..=30u64)
+            .map(|s| ("conv", s, 100, 55.0 + if s % 2 == 0 { 12.0 } else { -12.0 }))
+            .collect();
+        let d = folder("values-wide", &wide);
+        let t = one(
+            claim("value", "fig4/conv", "", "paper = 55.5\n"),
+            &mut Results::new(d.path()),
+            10,
+        );
+        assert_eq!(
+            t.verdict,
+            JUDGED(Outcome::Inconclusive),
+            "{:?}",
+            t.rows[0].test
+        );
+    }
+
+    #[test]
+    fn a_stated_size_is_tested_too() {
+        // memas is 2.05 above conv, clearly: "about 2" holds, "about 9.1" does not
+        let d = folder("size", &three_methods(12));
+        let mut r = Results::new(d.path());
+        let t = one(
+            claim(
+                "greater",
+                "fig4/memas",
+                "fig4/conv",
+                "paper = 2.0\ntol = 1.0\n",
+            ),
+            &mut r,
+            10,
+        );
+        assert_eq!(t.verdict, Verdict::REPRODUCED);
+        let t = one(
+            claim(
+                "greater",
+                "fig4/memas",
+                "fig4/conv",
+                "paper = 9.1\ntol = 3.0\n",
+            ),
+            &mut r,
+            10,
+        );
+        assert_eq!(t.verdict, JUDGED(Outcome::Differs));
+        assert_eq!(
+            t.rows[0].test.outcome,
+            Outcome::Reproduced,
+            "the direction holds"
+        );
+        // `paper` without `tol` on a greater claim is the paper's figure, not a size claimed
+        let t = one(
+            claim("greater", "fig4/memas", "fig4/conv", "paper = 9.1\n"),
+            &mut r,
+            10,
+        );
+        assert_eq!(t.verdict, Verdict::REPRODUCED);
+        assert!(parse("[[claim]]\nid = \"x\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\na = \"fig4/a\"\nb = \"fig4/b\"\ntol = 1.0\n").is_err());
+    }
+
+    #[test]
+    fn pairs_zip_or_all() {
+        let d = folder("pairs", &three_methods(12));
+        let mut r = Results::new(d.path());
+        // memas > conv and ae > memas? zip tests just those two; all tests four pairs
+        let zip = one(
+            claim(
+                "greater",
+                "[\"fig4/memas\", \"fig4/memas\"]",
+                "[\"fig4/conv\", \"fig4/conv\"]",
+                "pairs = \"zip\"\n",
+            ),
+            &mut r,
+            10,
+        );
+        assert_eq!(zip.rows.len(), 2);
+        let all = one(
+            claim(
+                "greater",
+                "[\"fig4/memas\", \"fig4/ae\"]",
+                "[\"fig4/conv\", \"fig4/memas\"]",
                 "",
-                "paper = 100.0\ntol = 90.0\n",
-            )],
+            ),
             &mut r,
+            10,
         );
-        assert!((t[0].rows[0].ours - 15.0).abs() < 1e-9);
-        assert_eq!(t[0].verdict, Verdict::Partly);
-        let t = test(
-            &[claim("value", "fig4/conv@mean", "", "paper = 33.0\n")],
-            &mut r,
+        assert_eq!(all.rows.len(), 4);
+        assert!(parse("[[claim]]\nid = \"x\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\na = [\"fig4/a\", \"fig4/c\"]\nb = \"fig4/b\"\npairs = \"zip\"\n").is_err());
+    }
+
+    #[test]
+    fn one_run_is_one_result_however_many_claims_read_it() {
+        let d = folder("same", &three_methods(12));
+        // conv and conv-again have the same digests: one run under two names
+        let digests: Vec<String> = (1..=12).map(|s| format!("d{s}")).collect();
+        let summary = serde_json::json!({"methods": {
+            "conv": {"digests": digests, "navigators": null},
+            "conv-again": {"digests": digests, "navigators": null},
+            "memas": {"digests": ["m"], "navigators": null},
+        }});
+        std::fs::write(
+            d.path().join("fig4").join("summary.json"),
+            summary.to_string(),
+        )
+        .unwrap();
+        let mut csv = std::fs::read_to_string(d.path().join("fig4").join("blocks.csv")).unwrap();
+        for (m, s, e, v) in three_methods(12) {
+            if m == "conv" {
+                csv.push_str(&format!("conv-again,{s},{e},{v}\n"));
+            }
+        }
+        std::fs::write(d.path().join("fig4").join("blocks.csv"), csv).unwrap();
+        let claims = vec![
+            claim_as(
+                "fig4-a",
+                "value",
+                "fig4/conv",
+                "",
+                "paper = 47.5\ntol = 3.0\n",
+            ),
+            claim_as(
+                "fig4-b",
+                "value",
+                "fig4/conv-again",
+                "",
+                "paper = 46.0\ntol = 3.0\n",
+            ),
+            claim_as("fig4-c", "greater", "fig4/memas", "fig4/conv", ""),
+        ];
+        let t = test(&claims, &mut Results::new(d.path()), 10);
+        assert_eq!(t[0].same_as, None);
+        assert_eq!(t[1].same_as.as_deref(), Some("fig4-a"));
+        assert_eq!(t[2].same_as, None);
+        let (c, _) = counts(&t);
+        assert_eq!((c.counted, c.same_evidence), (2, 1));
+        // the duplicate is outside the family Holm corrects
+        assert!(t[1].holm_p.is_none() && t[0].holm_p.is_some());
+    }
+
+    #[test]
+    fn no_interval_is_not_a_pass() {
+        // a summary of an older build: Table 3's means only
+        let d = Scratch(
+            std::env::temp_dir().join(format!("memas-claims-scalar-{}", std::process::id())),
         );
-        assert!((t[0].rows[0].ours - 33.0).abs() < 1e-9);
-        let t = test(&[claim("value", "fig6/all", "", "paper = 55.0\n")], &mut r);
-        assert_eq!(t[0].verdict, Verdict::NotRun);
-        assert!(t[0].missing.as_deref().unwrap().contains("fig6"));
-        let t = test(
-            &[claim("value", "fig4/memas", "", "paper = 55.0\n")],
-            &mut r,
+        std::fs::create_dir_all(d.path().join("table3")).unwrap();
+        let s = serde_json::json!({"methods": {
+            "all": {"prediction_per_navigator": {"mt_s": [1.0, 2.0, 3.0]}},
+            "dl": {"prediction_per_navigator": {"mt_s": [0.1, 0.2, 0.3]}},
+        }});
+        std::fs::write(d.path().join("table3").join("summary.json"), s.to_string()).unwrap();
+        let c = claim_as("table3-t", "greater", "table3/all.mt", "table3/dl.mt", "");
+        let t = one(c.clone(), &mut Results::new(d.path()), 10);
+        assert_eq!(t.verdict, JUDGED(Outcome::NoInterval));
+        assert!((t.rows[0].estimate.mean - 1.8).abs() < 1e-9);
+        // this build's summaries: per seed, paired
+        let s = serde_json::json!({"methods": {
+            "all": {"seeds": [1, 2, 3], "prediction_by_seed": {"mt_s": [[1.0, 2.0], [1.5, 2.0], [1.2, 2.2]]}},
+            "dl": {"seeds": [1, 2, 3], "prediction_by_seed": {"mt_s": [[0.1, 0.2], [0.2, 0.2], [0.1, 0.3]]}},
+        }});
+        std::fs::write(d.path().join("table3").join("summary.json"), s.to_string()).unwrap();
+        let t = one(c, &mut Results::new(d.path()), 3);
+        assert_eq!(t.rows[0].how, How::Paired);
+        assert_eq!(t.verdict, Verdict::REPRODUCED, "{:?}", t.rows[0]);
+        let k = claim_as(
+            "table3-k",
+            "greater",
+            "table3/all.mt[1]",
+            "table3/all.mt[0]",
+            "",
         );
-        assert_eq!(t[0].verdict, Verdict::NotRun);
+        let t = one(k, &mut Results::new(d.path()), 3);
+        assert!((t.rows[0].estimate.mean - (1.0 + 0.5 + 1.0) / 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn two_experiments_are_compared_by_welch() {
+        let d = folder("welch", &three_methods(12));
+        std::fs::create_dir_all(d.path().join("fig5")).unwrap();
+        let mut csv = String::from("method,seed,block_end,success\n");
+        for s in 1..=12u64 {
+            csv.push_str(&format!("conv,{s},100,{}\n", 20.0 + (s % 4) as f64));
+        }
+        std::fs::write(d.path().join("fig5").join("blocks.csv"), csv).unwrap();
+        let t = one(
+            claim_as("fig5-t", "greater", "fig4/conv", "fig5/conv", ""),
+            &mut Results::new(d.path()),
+            10,
+        );
+        assert_eq!(t.rows[0].how, How::Welch);
+        assert_eq!(t.verdict, Verdict::REPRODUCED);
+    }
+
+    /// The 30-seed reproduction stored in docs/results/paper: the claims whose evidence is
+    /// strong stay reproduced under these rules (BP over Conv by 18 points, paired).
+    #[test]
+    fn strong_evidence_stays_reproduced_on_the_stored_30_seeds() {
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results/paper");
+        let claims = parse(CLAIMS).unwrap();
+        let t = test(&claims, &mut Results::new(&out), 10);
+        let by = |id: &str| t.iter().find(|t| t.claim.id == id).unwrap();
+        let bp = by("fig5-bp");
+        assert_eq!(bp.verdict, Verdict::REPRODUCED, "{:?}", bp.rows);
+        assert!(bp.rows[0].estimate.mean > 15.0 && bp.rows[0].estimate.n == 30);
+        assert!(bp.reproduced_after_holm());
+        assert_eq!(by("fig4-demonstrations-help").verdict, Verdict::REPRODUCED);
+        // and a mean difference that is not clear of chance is not
+        assert_ne!(by("fig4-memas-best-end").verdict, Verdict::REPRODUCED);
     }
 }

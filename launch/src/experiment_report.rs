@@ -157,6 +157,19 @@ pub(crate) fn write_outputs(
         } else {
             Value::Null
         };
+        // the same figures per seed (in the order of `seeds`), for the claims' intervals
+        let prediction_by_seed = (!prediction.is_null()).then(|| {
+            let by_seed = |f: &dyn Fn(&memas_bus::messages::Report) -> f64| -> Vec<Vec<f64>> {
+                mine.iter()
+                    .map(|r| per_navigator(&[*r], &navs, f))
+                    .collect()
+            };
+            json!({
+                "mt_s": by_seed(&|x| x.train_s),
+                "pn": by_seed(&|x| x.predictions as f64),
+                "pt_s": by_seed(&|x| x.prediction_s),
+            })
+        });
         let nb = per_seed.iter().map(|b| b.len()).min().unwrap_or(0);
         let stat =
             |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
@@ -244,6 +257,7 @@ pub(crate) fn write_outputs(
                 "navigators": m.navigators,
                 "combine": m.combine,
                 "prediction_per_navigator": prediction,
+                "prediction_by_seed": prediction_by_seed,
                 "prediction_accuracy": accuracy,
             }),
         );

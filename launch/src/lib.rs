@@ -40,6 +40,7 @@ pub mod stats;
 pub mod summary;
 pub mod tap;
 pub mod top;
+pub mod verdicts;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").
 #[derive(Debug, thiserror::Error)]

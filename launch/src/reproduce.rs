@@ -38,6 +38,8 @@ pub struct ReproduceOptions {
     /// Only these of [`EXPERIMENTS`] (all when empty).
     pub only: Vec<String>,
     pub force: bool,
+    /// The fewest seeds a claim is judged on ([`crate::verdicts::DEFAULT_MIN_SEEDS`]).
+    pub min_seeds: usize,
 }
 
 /// The experiments a call runs, checked.
@@ -148,7 +150,11 @@ pub fn run(o: &ReproduceOptions) -> Result<Vec<crate::claims::Tested>, Failure> 
         outcome.tasks - outcome.groups
     );
     let claims = crate::claims::parse(crate::claims::CLAIMS)?;
-    let tested = crate::claims::test(&claims, &mut crate::claims::Results::new(&o.out));
+    let tested = crate::claims::test(
+        &claims,
+        &mut crate::claims::Results::new(&o.out),
+        o.min_seeds,
+    );
     let wall = t0.elapsed().as_secs_f64();
     let meta = Meta {
         seeds: o.seeds,
@@ -162,23 +168,25 @@ pub fn run(o: &ReproduceOptions) -> Result<Vec<crate::claims::Tested>, Failure> 
         runs: outcome.tasks,
         shared: outcome.tasks - outcome.groups,
         set: o.set.clone(),
+        min_seeds: o.min_seeds,
     };
     crate::reproduce_report::write(&o.out, &names, &tested, &meta)?;
-    let claims_json: Vec<Value> = tested
-        .iter()
-        .map(|t| {
-            json!({
-                "id": t.claim.id,
-                "source": t.claim.source,
-                "text": t.claim.text,
-                "paper": t.claim.paper,
-                "verdict": t.verdict.text(t.claim.kind),
-                "missing": t.missing,
-                "ours": t.rows.iter().map(|r| json!({"what": r.what, "value": r.ours, "ci95": r.ci95, "paired": r.paired})).collect::<Vec<_>>(),
-            })
-        })
-        .collect();
-    let v = json!({"seeds": o.seeds, "missions": o.missions, "transport": meta.transport, "wall_s": wall, "claims": claims_json});
+    let claims_json: Vec<Value> = tested.iter().map(claim_json).collect();
+    let (counts, chance) = crate::claims::counts(&tested);
+    let v = json!({
+        "seeds": o.seeds, "missions": o.missions, "transport": meta.transport, "wall_s": wall,
+        "min_seeds": o.min_seeds,
+        "counts": {
+            "counted": counts.counted, "reproduced": counts.reproduced,
+            "reproduced_after_holm": counts.reproduced_after_holm,
+            "inconclusive": counts.inconclusive, "not_reproduced": counts.not_reproduced,
+            "differs": counts.differs, "too_few_seeds": counts.too_few_seeds,
+            "no_interval": counts.no_interval, "not_run": counts.not_run,
+            "same_evidence": counts.same_evidence, "alternatives": counts.alternatives,
+            "chance_passes_at_most": chance,
+        },
+        "claims": claims_json,
+    });
     write_atomic(
         &o.out.join("claims.json"),
         serde_json::to_string_pretty(&v)
@@ -187,6 +195,41 @@ pub fn run(o: &ReproduceOptions) -> Result<Vec<crate::claims::Tested>, Failure> 
     )
     .map_err(|e| Failure::Io(e.to_string()))?;
     Ok(tested)
+}
+
+/// One claim tested, as `claims.json` keeps it.
+fn claim_json(t: &crate::claims::Tested) -> Value {
+    let finite = |x: f64| x.is_finite().then_some(x);
+    let test = |x: &crate::verdicts::Test| {
+        json!({"outcome": x.outcome.text(), "p": x.p, "level": x.level,
+               "lo": finite(x.lo), "hi": finite(x.hi)})
+    };
+    json!({
+        "id": t.claim.id,
+        "source": t.claim.source,
+        "text": t.claim.text,
+        "paper": t.claim.paper,
+        "tol": t.claim.tol,
+        "verdict": t.verdict.text(),
+        "p": t.p,
+        "holm_p": t.holm_p,
+        "reproduced_after_holm": t.reproduced_after_holm(),
+        "counted": t.counted(),
+        "same_as": t.same_as,
+        "alternative_of": t.claim.alternative_of,
+        "reading": t.claim.reading,
+        "missing": t.missing,
+        "ours": t.rows.iter().map(|r| json!({
+            "what": r.what,
+            "value": finite(r.estimate.mean),
+            "se": finite(r.estimate.se),
+            "df": finite(r.estimate.df),
+            "n": (r.estimate.n != usize::MAX).then_some(r.estimate.n),
+            "how": format!("{:?}", r.how).to_lowercase(),
+            "test": test(&r.test),
+            "size": r.size.as_ref().map(test),
+        })).collect::<Vec<_>>(),
+    })
 }
 
 /// What the report says of the call that made it.
@@ -198,4 +241,5 @@ pub struct Meta {
     pub runs: usize,
     pub shared: usize,
     pub set: Vec<String>,
+    pub min_seeds: usize,
 }

@@ -6,9 +6,10 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use crate::claims::{Kind, Tested, Verdict};
+use crate::claims::{counts, Claim, How, Kind, Row, Tested, Verdict};
 use crate::output::{read_json, write_atomic};
 use crate::reproduce::Meta;
+use crate::verdicts::{Outcome, Test};
 use crate::Failure;
 
 /// A piece of the report.
@@ -102,7 +103,74 @@ fn results_table(name: &str, s: &Value) -> Block {
     )
 }
 
-fn claims_table(tested: &[&Tested]) -> Block {
+/// Our side of one row: the estimate, the interval its test read, how it was made.
+fn ours_cell(t: &Tested, r: &Row) -> String {
+    let e = &r.estimate;
+    let signed = |v: f64| match t.claim.kind {
+        Kind::Value => format!("{v:.2}"),
+        _ => format!("{v:+.2}"),
+    };
+    let interval = |x: &Test| {
+        if x.lo.is_finite() {
+            format!(", {:.0} % [{:.2}, {:.2}]", x.level * 100.0, x.lo, x.hi)
+        } else {
+            String::new()
+        }
+    };
+    let how = match r.how {
+        How::Sample => format!("n = {}", e.n),
+        How::Paired => format!("paired, n = {}", e.n),
+        How::Welch => format!("Welch, n = {} a side at least", e.n),
+        How::Scalar => "one number, no interval".into(),
+    };
+    let mut s = format!(
+        "{}: {}{} ({how})",
+        r.what,
+        signed(e.mean),
+        interval(&r.test)
+    );
+    if let Some(size) = &r.size {
+        s.push_str(&format!("; its size{}", interval(size)));
+    }
+    s
+}
+
+/// The paper's side: its figure, and the band an equivalence test asks ours to lie in.
+fn paper_cell(c: &Claim) -> String {
+    match (c.kind, c.paper) {
+        (Kind::Value, Some(p)) => format!("{p} ± {}", c.tol),
+        (Kind::Close, p) => format!(
+            "{}|a − b| ≤ {}",
+            p.map_or(String::new(), |p| format!("{p}; ")),
+            c.tol
+        ),
+        (Kind::Greater, Some(p)) if c.magnitude => format!("> 0, about {p} ± {}", c.tol),
+        (Kind::Greater, Some(p)) => format!("> 0 ({p})"),
+        (Kind::Greater, None) => "> 0".into(),
+        (Kind::Value, None) => "–".into(),
+    }
+}
+
+fn verdict_cell(t: &Tested) -> String {
+    let mut v = t.verdict.text();
+    if let Some(first) = &t.same_as {
+        v.push_str(&format!(" — the same runs as `{first}`, not counted"));
+    }
+    if let Some(of) = &t.claim.alternative_of {
+        v.push_str(&format!(" — another reading of `{of}`, not counted"));
+    }
+    v
+}
+
+fn holm_cell(t: &Tested) -> String {
+    match t.holm_p {
+        Some(p) if t.reproduced_after_holm() => format!("reproduced (p = {p:.3})"),
+        Some(p) => format!("p = {p:.3}"),
+        None => "–".into(),
+    }
+}
+
+fn claims_table(tested: &[&Tested]) -> Vec<Block> {
     let rows = tested
         .iter()
         .map(|t| {
@@ -111,46 +179,100 @@ fn claims_table(tested: &[&Tested]) -> Block {
                 None => t
                     .rows
                     .iter()
-                    .map(|r| {
-                        let v = match (t.claim.kind, r.ci95) {
-                            (Kind::Value, _) => pm(r.ours, r.ci95),
-                            (_, Some(c)) => format!("{:+.2} ± {c:.2}", r.ours),
-                            (_, None) => format!("{:+.2}", r.ours),
-                        };
-                        format!("{}: {v}{}", r.what, if r.paired { " (paired)" } else { "" })
-                    })
+                    .map(|r| ours_cell(t, r))
                     .collect::<Vec<_>>()
                     .join("; "),
             };
             vec![
                 format!("{} ({})", t.claim.text, t.claim.source),
-                t.claim.paper.map_or("–".into(), |p| format!("{p}")),
+                paper_cell(&t.claim),
                 ours,
-                t.verdict.text(t.claim.kind).to_string(),
+                verdict_cell(t),
+                holm_cell(t),
             ]
         })
         .collect();
-    Block::Table(
+    let mut out = vec![Block::Table(
         vec![
             "the paper says".into(),
             "paper".into(),
-            "ours (± 95 % interval)".into(),
+            "ours (mean, the interval its test reads)".into(),
             "verdict".into(),
+            "after Holm".into(),
         ],
         rows,
+    )];
+    for t in tested {
+        if let Some(r) = &t.claim.reading {
+            out.push(Block::Para(format!("Reading of `{}`: {r}", t.claim.id)));
+        }
+        let short = !matches!(
+            t.verdict,
+            Verdict::Judged(Outcome::Reproduced | Outcome::TooFewSeeds(_)) | Verdict::NotRun
+        );
+        if let (true, Some(why)) = (short, &t.claim.why) {
+            out.push(Block::Para(format!(
+                "Why `{}` is {}: {why}",
+                t.claim.id,
+                t.verdict.text()
+            )));
+        }
+    }
+    out
+}
+
+/// The rules, at the top of every report (docs/results/paper.md gives the formulas).
+fn rules(min_seeds: usize) -> String {
+    format!(
+        "How a claim is judged. A claim is judged on {min_seeds} seeds at least \
+         (`--min-seeds`); on fewer it is \"too few seeds\", never reproduced. A direction \
+         (\"A higher than B\") is **reproduced** when the 95 % interval of A − B lies above 0 \
+         (paired over seeds within one experiment, Welch's interval between two), **not \
+         reproduced** when it lies at or below 0, **inconclusive** otherwise. A number (\"55.59 \
+         %\", \"about 9.1 %\", \"similar to\") is tested for equivalence (TOST, two one-sided \
+         tests at 5 %): **reproduced** when our 90 % interval lies within the paper's figure ± \
+         the claim's tolerance, **differs** when it lies wholly outside, **inconclusive** \
+         otherwise; a wider interval can only make a verdict less certain. A claim of several \
+         comparisons holds when each does. A single number with no interval is \"no \
+         interval\", never reproduced. Claims that read the same runs the same way (the same \
+         digests) are one result, counted once; another reading of a claim is shown beside it \
+         and not counted. The column \"after Holm\" corrects the counted claims as one family \
+         (Holm's step-down, family-wise 5 %)."
+    )
+}
+
+fn headline(tested: &[Tested]) -> String {
+    let (c, chance) = counts(tested);
+    let judged = c.counted - c.not_run;
+    format!(
+        "Of {} claims with distinct evidence (besides {} that read the same runs as an \
+         earlier one and {} other readings): **{} reproduced** ({} after Holm's correction), \
+         {} inconclusive, {} not reproduced, {} differ from the paper's figure, {} on too few \
+         seeds, {} with no interval, {} not run. Were none of them true, chance alone would \
+         pass at most {chance:.1} of the {judged} judged (2.5 % a direction, 5 % an \
+         equivalence, added up).",
+        c.counted,
+        c.same_evidence,
+        c.alternatives,
+        c.reproduced,
+        c.reproduced_after_holm,
+        c.inconclusive,
+        c.not_reproduced,
+        c.differs,
+        c.too_few_seeds,
+        c.no_interval,
+        c.not_run,
     )
 }
 
 fn document(out: &Path, names: &[&str], tested: &[Tested], m: &Meta) -> Vec<Block> {
     let mut doc = vec![Block::Heading(1, "The paper, reproduced".into())];
-    let count = |v: Verdict| tested.iter().filter(|t| t.verdict == v).count();
     doc.push(Block::Para(format!(
         "{} seeds × {} missions, {} transport{}; {} runs ({} of them shared between \
          experiments), {:.0} s of wall time for this call. Each claim of the paper's §5 (and the \
-         classic task's 2008 reference) is tested against our runs: **{} reproduced**, {} only \
-         partly (in the means, or within tolerance), {} not reproduced, {} not run. Differences \
-         are paired over seeds within one experiment; the claims are kept as data in \
-         `launch/paper/claims.toml`, with where in the paper each comes from.",
+         classic task's 2008 reference) is tested against our runs; the claims are kept as data \
+         in `launch/paper/claims.toml`, with where in the paper each comes from and how an \
+         ambiguous sentence is read.",
         m.seeds,
         m.missions,
         m.transport,
@@ -162,11 +284,9 @@ fn document(out: &Path, names: &[&str], tested: &[Tested], m: &Meta) -> Vec<Bloc
         m.runs,
         m.shared,
         m.wall_s,
-        count(Verdict::Reproduced),
-        count(Verdict::Partly),
-        count(Verdict::NotReproduced),
-        count(Verdict::NotRun),
     )));
+    doc.push(Block::Para(headline(tested)));
+    doc.push(Block::Para(rules(m.min_seeds)));
     let mut cost = Vec::new();
     for name in names {
         let dir = out.join(name);
@@ -199,7 +319,7 @@ fn document(out: &Path, names: &[&str], tested: &[Tested], m: &Meta) -> Vec<Bloc
             .filter(|t| t.claim.experiment() == *name)
             .collect();
         if !mine.is_empty() {
-            doc.push(claims_table(&mine));
+            doc.extend(claims_table(&mine));
         }
         doc.push(Block::Para(format!(
             "Details: [{name}/report.md]({name}/report.md)."
@@ -322,9 +442,12 @@ fn html(doc: &[Block]) -> String {
                     for c in r {
                         let class = if c.starts_with("reproduced") {
                             " class=\"reproduced\""
-                        } else if c.starts_with("in the means") || c.starts_with("close") {
+                        } else if c.starts_with("inconclusive")
+                            || c.starts_with("too few seeds")
+                            || c.starts_with("no interval")
+                        {
                             " class=\"partly\""
-                        } else if c == "not reproduced" || c == "differs" {
+                        } else if c.starts_with("not reproduced") || c.starts_with("differs") {
                             " class=\"not\""
                         } else {
                             ""

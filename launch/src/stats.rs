@@ -1,22 +1,35 @@
-//! Means and 95 % confidence intervals over seeds.
+//! Means and confidence intervals over seeds, and Student's t (from `statrs`) for the claims'
+//! tests ([`crate::verdicts`]).
 
-/// Two-sided 97.5 % quantiles of Student's t for 1..=30 degrees of freedom.
-const T975: [f64; 30] = [
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-    2.052, 2.048, 2.045, 2.042,
-];
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
-/// t quantile for `df` degrees of freedom (normal approximation beyond 30, refined).
+/// Student's t with `df` degrees of freedom (fractional for Welch's test); `None` when `df`
+/// is not a positive number.
+fn students_t(df: f64) -> Option<StudentsT> {
+    (df.is_finite() && df > 0.0)
+        .then(|| StudentsT::new(0.0, 1.0, df).ok())
+        .flatten()
+}
+
+/// The `q` quantile of Student's t with `df` degrees of freedom (NaN when `df` ≤ 0).
+pub fn t_quantile(q: f64, df: f64) -> f64 {
+    students_t(df).map_or(f64::NAN, |t| t.inverse_cdf(q))
+}
+
+/// P(T ≥ `t`) for Student's t with `df` degrees of freedom (NaN when `df` ≤ 0).
+pub fn t_upper_tail(t: f64, df: f64) -> f64 {
+    students_t(df).map_or(f64::NAN, |d| d.sf(t))
+}
+
+/// The two-sided 95 % quantile of t for `df` degrees of freedom (NaN at 0).
 pub fn t975(df: usize) -> f64 {
-    match df {
-        0 => f64::NAN,
-        1..=30 => T975[df - 1],
-        _ => 1.96 + 2.4 / df as f64,
-    }
+    t_quantile(0.975, df as f64)
 }
 
 /// Mean, sample standard deviation and the half-width of the 95 % interval of the mean.
+///
+/// At n = 1 the interval's half-width is reported as 0 (the reports print one seed's value
+/// bare); a test of a claim never reads it: [`crate::verdicts`] asks for two seeds at least.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
     pub n: usize,
@@ -63,8 +76,26 @@ mod tests {
         let s = summarize(&[1.0, 2.0, 3.0, 4.0]);
         assert_eq!(s.mean, 2.5);
         assert!((s.sd - 1.2909944).abs() < 1e-6);
-        assert!((s.ci95 - 3.182 * 1.2909944 / 2.0).abs() < 1e-6);
+        assert!((s.ci95 - 3.182446 * 1.2909944 / 2.0).abs() < 1e-5);
         assert_eq!(summarize(&[5.0]).ci95, 0.0);
         assert!(summarize(&[]).mean.is_nan());
+    }
+
+    #[test]
+    fn t_against_the_printed_tables() {
+        // two-sided 95 % and one-sided 95 % quantiles (any statistics table)
+        for (df, q975, q95) in [
+            (1.0, 12.706, 6.314),
+            (2.0, 4.303, 2.920),
+            (9.0, 2.262, 1.833),
+            (29.0, 2.045, 1.699),
+            (120.0, 1.980, 1.658),
+        ] {
+            assert!((t_quantile(0.975, df) - q975).abs() < 5e-4, "df {df}");
+            assert!((t_quantile(0.95, df) - q95).abs() < 5e-4, "df {df}");
+            assert!((t_upper_tail(q975, df) - 0.025).abs() < 1e-4, "df {df}");
+        }
+        assert!(t975(0).is_nan() && t_upper_tail(1.0, 0.0).is_nan());
+        assert!((t_upper_tail(0.0, 7.5) - 0.5).abs() < 1e-12);
     }
 }

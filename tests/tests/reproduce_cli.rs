@@ -90,7 +90,16 @@ fn reproduce_shares_runs_gives_each_experiments_own_results_and_resumes() {
             .iter()
             .any(|e| id.starts_with(&format!("{e}-")));
         assert_eq!(verdict != "not run", ran, "{id}: {verdict}");
+        // one seed is no evidence: no claim passes on it (the old rules passed six)
+        if ran {
+            assert_eq!(verdict, "too few seeds (1)", "{id}");
+        }
     }
+    let counts: serde_json::Value =
+        serde_json::from_str::<serde_json::Value>(&read(&d.join("claims.json"))).unwrap()["counts"]
+            .clone();
+    assert_eq!(counts["reproduced"], 0, "{counts}");
+    assert!(counts["too_few_seeds"].as_u64().unwrap() > 5, "{counts}");
     let md = read(&d.join("report.md"));
     assert!(md.contains("Navigator-All is only a bit lower"), "{md}");
     assert!(md.contains("![fig6.png](fig6/fig6.png)"), "{md}");

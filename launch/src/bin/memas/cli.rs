@@ -240,6 +240,10 @@ pub(crate) struct ReproduceArgs {
     /// it, they are listed and nothing runs).
     #[arg(long)]
     pub(crate) force: bool,
+    /// The fewest seeds a claim is judged on: on fewer it is "too few seeds", never
+    /// reproduced.
+    #[arg(long, default_value_t = memas_launch::verdicts::DEFAULT_MIN_SEEDS)]
+    pub(crate) min_seeds: usize,
 }
 
 #[derive(clap::Args)]

@@ -294,10 +294,16 @@ pub(crate) fn run_reproduce(a: ReproduceArgs) -> Result<(), Failure> {
         out: a.out.clone(),
         only: a.only,
         force: a.force,
+        min_seeds: a.min_seeds,
     };
     let tested = reproduce::run(&o)?;
     for t in &tested {
-        println!("{}: {}", t.claim.id, t.verdict.text(t.claim.kind));
+        let note = match (&t.same_as, &t.claim.alternative_of) {
+            (Some(first), _) => format!(" (the same runs as {first}; not counted)"),
+            (_, Some(of)) => format!(" (another reading of {of}; not counted)"),
+            _ => String::new(),
+        };
+        println!("{}: {}{note}", t.claim.id, t.verdict.text());
     }
     println!("report in {}", a.out.join("report.md").display());
     Ok(())
