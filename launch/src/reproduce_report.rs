@@ -170,7 +170,21 @@ fn holm_cell(t: &Tested) -> String {
     }
 }
 
-fn claims_table(tested: &[&Tested]) -> Vec<Block> {
+/// Where `docs/` of this checkout is, as a link from the folder `out`: relative when `out`
+/// lies inside the checkout (the stored report in docs/results/paper), else absolute; the
+/// claims' `why` links are written from the checkout's root (`docs/results/fig4.md`).
+fn docs_from(out: &Path) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (Ok(root), Ok(out)) = (root.canonicalize(), out.canonicalize()) else {
+        return "docs/".into();
+    };
+    match out.strip_prefix(&root) {
+        Ok(below) => format!("{}docs/", "../".repeat(below.components().count())),
+        Err(_) => format!("{}/docs/", root.display()),
+    }
+}
+
+fn claims_table(tested: &[&Tested], docs: &str) -> Vec<Block> {
     let rows = tested
         .iter()
         .map(|t| {
@@ -211,10 +225,14 @@ fn claims_table(tested: &[&Tested]) -> Vec<Block> {
             Verdict::Judged(Outcome::Reproduced | Outcome::TooFewSeeds(_)) | Verdict::NotRun
         );
         if let (true, Some(why)) = (short, &t.claim.why) {
+            let v = match t.verdict {
+                Verdict::Judged(Outcome::NotReproduced) => String::new(),
+                v => format!(" ({})", v.text()),
+            };
             out.push(Block::Para(format!(
-                "Why `{}` is {}: {why}",
+                "Why `{}` is not reproduced{v}: {}",
                 t.claim.id,
-                t.verdict.text()
+                why.replace("](docs/", &format!("]({docs}"))
             )));
         }
     }
@@ -246,7 +264,7 @@ fn headline(tested: &[Tested]) -> String {
     let judged = c.counted - c.not_run;
     format!(
         "Of {} claims with distinct evidence (besides {} that read the same runs as an \
-         earlier one and {} other readings): **{} reproduced** ({} after Holm's correction), \
+         earlier one, and {} other reading{} of a claim): **{} reproduced** ({} after Holm's correction), \
          {} inconclusive, {} not reproduced, {} differ from the paper's figure, {} on too few \
          seeds, {} with no interval, {} not run. Were none of them true, chance alone would \
          pass at most {chance:.1} of the {judged} judged (2.5 % a direction, 5 % an \
@@ -254,6 +272,7 @@ fn headline(tested: &[Tested]) -> String {
         c.counted,
         c.same_evidence,
         c.alternatives,
+        if c.alternatives == 1 { "" } else { "s" },
         c.reproduced,
         c.reproduced_after_holm,
         c.inconclusive,
@@ -319,7 +338,7 @@ fn document(out: &Path, names: &[&str], tested: &[Tested], m: &Meta) -> Vec<Bloc
             .filter(|t| t.claim.experiment() == *name)
             .collect();
         if !mine.is_empty() {
-            doc.extend(claims_table(&mine));
+            doc.extend(claims_table(&mine, &docs_from(out)));
         }
         doc.push(Block::Para(format!(
             "Details: [{name}/report.md]({name}/report.md)."
