@@ -295,22 +295,43 @@ pub struct Tested {
     pub holm_p: Option<f64>,
     /// The most often it could pass were it false.
     pub false_pass: f64,
-    /// An earlier claim tested on the same runs read the same way: this one is not counted.
+    /// An earlier claim of the same kind tested on the same runs read the same way: this one
+    /// is not counted on its own.
     pub same_as: Option<String>,
+    /// For the first claim of such a group, the others (empty when it is alone).
+    pub same_runs: Vec<String>,
+    /// What the headline counts for this claim and its group: the weakest verdict among
+    /// them (one result must meet every figure of the paper it stands for), whatever their
+    /// order in the file; its p is the group's largest.
+    pub counted_verdict: Verdict,
+    pub counted_p: Option<f64>,
     /// Why it could not be tested, for `NotRun`.
     pub missing: Option<String>,
 }
 
 impl Tested {
-    /// Counted in the headline: not another reading, not the same evidence as an earlier
-    /// claim, and run.
+    /// Counted in the headline: not another reading, and not a later claim of a group that
+    /// reads the same runs (not run claims are counted, as "not run").
     pub fn counted(&self) -> bool {
         self.claim.alternative_of.is_none() && self.same_as.is_none()
     }
 
-    /// Still reproduced once the family is corrected (Holm at [`ALPHA`]).
+    /// Counted, and still reproduced once the family is corrected (Holm at [`ALPHA`]).
     pub fn reproduced_after_holm(&self) -> bool {
-        self.verdict == Verdict::REPRODUCED && self.holm_p.is_some_and(|p| p <= ALPHA)
+        self.counted()
+            && self.counted_verdict == Verdict::REPRODUCED
+            && self.holm_p.is_some_and(|p| p <= ALPHA)
+    }
+}
+
+/// How strong a verdict is, for the weakest of a group: reproduced, inconclusive, a
+/// negative, then no judgement at all.
+fn strength(v: Verdict) -> u8 {
+    match v {
+        Verdict::Judged(Outcome::Reproduced) => 3,
+        Verdict::Judged(Outcome::Inconclusive) => 2,
+        Verdict::Judged(Outcome::NotReproduced | Outcome::Differs) => 1,
+        _ => 0,
     }
 }
 
@@ -376,6 +397,10 @@ impl Results {
     fn evidence(&mut self, q: &Quantity) -> String {
         let read = format!("{:?}", q.read);
         let own = format!("{}/{}|{read}", q.experiment, q.method);
+        // a digest covers the runs' outcomes, not their timings: a cost is its own
+        if matches!(q.read, Read::Cost(..)) {
+            return own;
+        }
         let Some(s) = self.summary(&q.experiment) else {
             return own;
         };
@@ -405,11 +430,15 @@ impl Results {
                 .summary(exp)
                 .ok_or_else(|| format!("{exp} has no summary.json"))?;
             let m = &s["methods"][method];
+            // a navigator without a figure (null) is not skipped: `.pt[2]` is navigator 2's
             let pick = |navs: &[Value]| -> Option<f64> {
-                let v: Vec<f64> = navs.iter().filter_map(Value::as_f64).collect();
                 match k {
-                    Some(k) => v.get(*k).copied(),
-                    None => (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64),
+                    Some(k) => navs.get(*k).and_then(Value::as_f64),
+                    None => {
+                        let v: Option<Vec<f64>> = navs.iter().map(Value::as_f64).collect();
+                        v.filter(|v| !v.is_empty())
+                            .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+                    }
                 }
             };
             let no_nav = || format!("{exp}/{method}: no navigator {}", k.unwrap_or(0));
@@ -503,20 +532,39 @@ fn value_of(o: &Ours) -> f64 {
 /// corrected (Holm).
 pub fn test(claims: &[Claim], r: &mut Results, min_seeds: usize) -> Vec<Tested> {
     let mut tested: Vec<Tested> = claims.iter().map(|c| test_one(c, r, min_seeds)).collect();
-    let mut seen: BTreeMap<Vec<String>, String> = BTreeMap::new();
-    for t in tested.iter_mut() {
+    let mut seen: BTreeMap<(u8, Vec<String>), usize> = BTreeMap::new();
+    for k in 0..tested.len() {
+        let t = &tested[k];
         if t.claim.alternative_of.is_some() || t.verdict == Verdict::NotRun {
             continue;
         }
-        let key: Vec<String> = t.rows.iter().map(|r| r.evidence.clone()).collect();
+        let key = (
+            t.claim.kind as u8,
+            t.rows.iter().map(|r| r.evidence.clone()).collect(),
+        );
         match seen.get(&key) {
-            Some(first) => t.same_as = Some(first.clone()),
+            Some(&first) => {
+                let (id, verdict, p) = (t.claim.id.clone(), t.verdict, t.p);
+                tested[k].same_as = Some(tested[first].claim.id.clone());
+                let f = &mut tested[first];
+                f.same_runs.push(id);
+                if strength(verdict) < strength(f.counted_verdict) {
+                    f.counted_verdict = verdict;
+                }
+                f.counted_p = match (f.counted_p, p) {
+                    (Some(a), Some(b)) => Some(a.max(b)),
+                    _ => None,
+                };
+            }
             None => {
-                seen.insert(key, t.claim.id.clone());
+                seen.insert(key, k);
             }
         }
     }
-    let family: Vec<Option<f64>> = tested.iter().map(|t| t.p.filter(|_| t.counted())).collect();
+    let family: Vec<Option<f64>> = tested
+        .iter()
+        .map(|t| t.counted_p.filter(|_| t.counted()))
+        .collect();
     for (t, p) in tested.iter_mut().zip(verdicts::holm(&family)) {
         t.holm_p = p;
     }
@@ -533,6 +581,9 @@ fn test_one(c: &Claim, r: &mut Results, min_seeds: usize) -> Tested {
         holm_p: None,
         false_pass: 0.0,
         same_as: None,
+        same_runs: Vec::new(),
+        counted_verdict: Verdict::NotRun,
+        counted_p: None,
         missing: Some(why),
     };
     let mut reads = BTreeMap::new();
@@ -613,6 +664,9 @@ fn test_one(c: &Claim, r: &mut Results, min_seeds: usize) -> Tested {
         holm_p: None,
         false_pass,
         same_as: None,
+        same_runs: Vec::new(),
+        counted_verdict: Verdict::Judged(outcome),
+        counted_p: p,
         missing: None,
     }
 }
@@ -644,10 +698,13 @@ pub struct Counts {
     /// Claims left out as the same evidence as an earlier one, and as another reading.
     pub same_evidence: usize,
     pub alternatives: usize,
+    /// Counted claims judged on an interval (with a p-value).
+    pub judged: usize,
 }
 
-/// Count the verdicts; with the most passes chance alone would give were no counted claim
-/// true (each claim's false-pass bound added up).
+/// Count the verdicts (each group of claims that read the same runs once, at its weakest);
+/// with a bound on the expected number of passes chance alone would give were no counted
+/// claim true (each claim's false-pass bound added up).
 pub fn counts(tested: &[Tested]) -> (Counts, f64) {
     let mut c = Counts::default();
     let mut chance = 0.0;
@@ -662,10 +719,11 @@ pub fn counts(tested: &[Tested]) -> (Counts, f64) {
         }
         c.counted += 1;
         chance += t.false_pass;
+        c.judged += t.counted_p.is_some() as usize;
         if t.reproduced_after_holm() {
             c.reproduced_after_holm += 1;
         }
-        match t.verdict {
+        match t.counted_verdict {
             Verdict::NotRun => c.not_run += 1,
             Verdict::Judged(o) => match o {
                 Outcome::Reproduced => c.reproduced += 1,
@@ -954,18 +1012,26 @@ mod tests {
     fn pairs_zip_or_all() {
         let d = folder("pairs", &three_methods(12));
         let mut r = Results::new(d.path());
-        // memas > conv and ae > memas? zip tests just those two; all tests four pairs
+        // zip: memas − conv and ae − memas, in that order; all: four pairs
         let zip = one(
             claim(
                 "greater",
-                "[\"fig4/memas\", \"fig4/memas\"]",
-                "[\"fig4/conv\", \"fig4/conv\"]",
+                "[\"fig4/memas\", \"fig4/ae\"]",
+                "[\"fig4/conv\", \"fig4/memas\"]",
                 "pairs = \"zip\"\n",
             ),
             &mut r,
             10,
         );
         assert_eq!(zip.rows.len(), 2);
+        assert!(
+            (zip.rows[0].estimate.mean - 2.05).abs() < 1e-9,
+            "{:?}",
+            zip.rows[0]
+        );
+        // ae − memas per seed: +5 − 2.0 (even seeds) and −4 − 2.1 (odd)
+        assert!((zip.rows[1].estimate.mean - (3.0 - 6.1) / 2.0).abs() < 1e-9);
+        assert!(zip.rows[1].what.starts_with("fig4/ae − fig4/memas"));
         let all = one(
             claim(
                 "greater",
@@ -1002,6 +1068,7 @@ mod tests {
             }
         }
         std::fs::write(d.path().join("fig4").join("blocks.csv"), csv).unwrap();
+        // conv is 46.5 on average: "47.5 ± 3" holds on 12 seeds, "43.0 ± 3" does not
         let claims = vec![
             claim_as(
                 "fig4-a",
@@ -1015,18 +1082,66 @@ mod tests {
                 "value",
                 "fig4/conv-again",
                 "",
-                "paper = 46.0\ntol = 3.0\n",
+                "paper = 43.0\ntol = 3.0\n",
             ),
             claim_as("fig4-c", "greater", "fig4/memas", "fig4/conv", ""),
+            claim_as("fig4-d", "close", "fig4/memas", "fig4/conv", "tol = 3.0\n"),
         ];
         let t = test(&claims, &mut Results::new(d.path()), 10);
+        assert_eq!(t[0].verdict, Verdict::REPRODUCED);
+        assert_eq!(t[1].verdict, JUDGED(Outcome::Inconclusive));
         assert_eq!(t[0].same_as, None);
         assert_eq!(t[1].same_as.as_deref(), Some("fig4-a"));
-        assert_eq!(t[2].same_as, None);
+        assert_eq!(t[0].same_runs, vec!["fig4-b".to_string()]);
+        // the group counts once, at its weakest, whatever the order of the file
+        assert_eq!(t[0].counted_verdict, JUDGED(Outcome::Inconclusive));
+        // another kind on the same runs is another test, counted
+        assert_eq!(
+            (t[2].same_as.as_deref(), t[3].same_as.as_deref()),
+            (None, None)
+        );
         let (c, _) = counts(&t);
-        assert_eq!((c.counted, c.same_evidence), (2, 1));
+        assert_eq!((c.counted, c.same_evidence, c.reproduced), (3, 1, 2));
+        assert_eq!(c.inconclusive, 1);
         // the duplicate is outside the family Holm corrects
         assert!(t[1].holm_p.is_none() && t[0].holm_p.is_some());
+        let swapped = vec![claims[1].clone(), claims[0].clone()];
+        let t = test(&swapped, &mut Results::new(d.path()), 10);
+        assert_eq!(t[0].counted_verdict, JUDGED(Outcome::Inconclusive));
+        assert_eq!(counts(&t).0.reproduced, 0);
+        // a different read of the same runs is not the same evidence
+        let at = claim_as("fig4-e", "value", "fig4/conv@mean", "", "paper = 47.5\n");
+        let t = test(&[claims[0].clone(), at], &mut Results::new(d.path()), 10);
+        assert_eq!(t[1].same_as, None);
+    }
+
+    #[test]
+    fn counts_leave_out_other_readings_and_bound_chance() {
+        let d = folder("counts", &three_methods(12));
+        let claims = parse(concat!(
+            "[[claim]]\nid = \"fig4-a\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\n",
+            "a = \"fig4/memas\"\nb = \"fig4/conv\"\n",
+            "[[claim]]\nid = \"fig4-b\"\nsource = \"s\"\ntext = \"t\"\nkind = \"value\"\n",
+            "a = \"fig4/conv\"\npaper = 47.5\n",
+            "[[claim]]\nid = \"fig4-c\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\n",
+            "a = \"fig4/ae\"\nb = \"fig4/conv\"\nalternative_of = \"fig4-a\"\n",
+            "[[claim]]\nid = \"fig6-d\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\n",
+            "a = \"fig6/dl\"\nb = \"fig6/all\"\n",
+        ))
+        .unwrap();
+        let t = test(&claims, &mut Results::new(d.path()), 10);
+        let (c, chance) = counts(&t);
+        assert_eq!(
+            (c.counted, c.alternatives, c.not_run, c.judged),
+            (3, 1, 1, 2)
+        );
+        assert_eq!(c.reproduced, 2);
+        // one direction (2.5 %) and one equivalence (5 %)
+        assert!((chance - 0.075).abs() < 1e-12, "{chance}");
+        assert!(t[2].holm_p.is_none() && t[3].holm_p.is_none());
+        assert!(t[0].reproduced_after_holm() && t[1].reproduced_after_holm());
+        // an alternative names a claim above it
+        assert!(parse("[[claim]]\nid = \"x\"\nsource = \"s\"\ntext = \"t\"\nkind = \"greater\"\na = \"fig4/a\"\nb = \"fig4/b\"\nalternative_of = \"nope\"\n").is_err());
     }
 
     #[test]

@@ -183,7 +183,8 @@ pub fn run(o: &ReproduceOptions) -> Result<Vec<crate::claims::Tested>, Failure> 
             "differs": counts.differs, "too_few_seeds": counts.too_few_seeds,
             "no_interval": counts.no_interval, "not_run": counts.not_run,
             "same_evidence": counts.same_evidence, "alternatives": counts.alternatives,
-            "chance_passes_at_most": chance,
+            "judged": counts.judged,
+            "expected_chance_passes_at_most": chance,
         },
         "claims": claims_json,
     });
@@ -216,6 +217,8 @@ fn claim_json(t: &crate::claims::Tested) -> Value {
         "reproduced_after_holm": t.reproduced_after_holm(),
         "counted": t.counted(),
         "same_as": t.same_as,
+        "same_runs": t.same_runs,
+        "counted_verdict": t.counted().then(|| t.counted_verdict.text()),
         "alternative_of": t.claim.alternative_of,
         "reading": t.claim.reading,
         "missing": t.missing,

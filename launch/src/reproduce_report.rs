@@ -154,7 +154,15 @@ fn paper_cell(c: &Claim) -> String {
 fn verdict_cell(t: &Tested) -> String {
     let mut v = t.verdict.text();
     if let Some(first) = &t.same_as {
-        v.push_str(&format!(" — the same runs as `{first}`, not counted"));
+        v.push_str(&format!(" — the same runs as `{first}`, counted with it"));
+    }
+    if !t.same_runs.is_empty() {
+        let others: Vec<String> = t.same_runs.iter().map(|id| format!("`{id}`")).collect();
+        v.push_str(&format!(
+            " — the same runs as {}: counted once, as {}",
+            others.join(", "),
+            t.counted_verdict.text()
+        ));
     }
     if let Some(of) = &t.claim.alternative_of {
         v.push_str(&format!(" — another reading of `{of}`, not counted"));
@@ -252,8 +260,9 @@ fn rules(min_seeds: usize) -> String {
          the claim's tolerance, **differs** when it lies wholly outside, **inconclusive** \
          otherwise; a wider interval can only make a verdict less certain. A claim of several \
          comparisons holds when each does. A single number with no interval is \"no \
-         interval\", never reproduced. Claims that read the same runs the same way (the same \
-         digests) are one result, counted once; another reading of a claim is shown beside it \
+         interval\", never reproduced. Claims of one kind that read the same runs the same \
+         way (the same digests) are one result, counted once at the weakest of their \
+         verdicts; another reading of a claim is shown beside it \
          and not counted. The column \"after Holm\" corrects the counted claims as one family \
          (Holm's step-down, family-wise 5 %)."
     )
@@ -261,14 +270,14 @@ fn rules(min_seeds: usize) -> String {
 
 fn headline(tested: &[Tested]) -> String {
     let (c, chance) = counts(tested);
-    let judged = c.counted - c.not_run;
     format!(
         "Of {} claims with distinct evidence (besides {} that read the same runs as an \
-         earlier one, and {} other reading{} of a claim): **{} reproduced** ({} after Holm's correction), \
-         {} inconclusive, {} not reproduced, {} differ from the paper's figure, {} on too few \
-         seeds, {} with no interval, {} not run. Were none of them true, chance alone would \
-         pass at most {chance:.1} of the {judged} judged (2.5 % a direction, 5 % an \
-         equivalence, added up).",
+         earlier one, counted with it at the weaker verdict, and {} other reading{} of a \
+         claim): **{} reproduced** ({} after Holm's correction), {} inconclusive, {} not \
+         reproduced, {} differ from the paper's figure, {} on too few seeds, {} with no \
+         interval, {} not run. Were none of the {} judged true, the expected number of passes \
+         by chance would be at most {chance:.2} (2.5 % a direction, 5 % an equivalence, added \
+         up).",
         c.counted,
         c.same_evidence,
         c.alternatives,
@@ -281,6 +290,7 @@ fn headline(tested: &[Tested]) -> String {
         c.too_few_seeds,
         c.no_interval,
         c.not_run,
+        c.judged,
     )
 }
 

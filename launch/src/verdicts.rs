@@ -95,12 +95,20 @@ impl Estimate {
         (self.mean - h, self.mean + h)
     }
 
-    /// P(T ≥ (mean − x)/se): the one-sided p-value of "the true value is at most x".
+    /// The one-sided p-value of "the true value is at most x": P(T ≥ (mean − x)/se).
     fn p_above(&self, x: f64) -> f64 {
         if self.se == 0.0 {
             return if self.mean > x { 0.0 } else { 1.0 };
         }
         t_upper_tail((self.mean - x) / self.se, self.df)
+    }
+
+    /// The one-sided p-value of "the true value is at least x": P(T ≤ (mean − x)/se).
+    fn p_below(&self, x: f64) -> f64 {
+        if self.se == 0.0 {
+            return if self.mean < x { 0.0 } else { 1.0 };
+        }
+        t_upper_tail((x - self.mean) / self.se, self.df)
     }
 }
 
@@ -165,24 +173,28 @@ fn unjudged(e: &Estimate, min_seeds: usize, level: f64) -> Option<Test> {
 }
 
 /// "Greater than zero": reproduced when the 95 % interval lies above 0, not reproduced when
-/// it lies at or below 0. Its p is twice the one-sided one (≤ 0.05 exactly when the interval
-/// clears 0); were the truth 0 or less, it passes at most 2.5 % of the time.
+/// it lies at or below 0. Decided on p-values, so that verdict and p never disagree at the
+/// line: its p is twice the one-sided one, reproduced exactly when p ≤ 0.05 (the interval
+/// clears 0), not reproduced when twice the reverse one-sided p is ≤ 0.05. Were the truth 0
+/// or less, it passes at most 2.5 % of the time. All seeds equal (se = 0) is read as the
+/// interval of width 0 it is: reproduced when positive.
 pub fn direction(e: &Estimate, min_seeds: usize) -> Test {
     let level = 1.0 - ALPHA;
     if let Some(t) = unjudged(e, min_seeds, level) {
         return t;
     }
     let (lo, hi) = e.interval(level);
-    let outcome = if lo > 0.0 {
+    let p = (2.0 * e.p_above(0.0)).min(1.0);
+    let outcome = if p <= ALPHA {
         Outcome::Reproduced
-    } else if hi <= 0.0 {
+    } else if 2.0 * e.p_below(0.0) <= ALPHA || (e.se == 0.0 && e.mean <= 0.0) {
         Outcome::NotReproduced
     } else {
         Outcome::Inconclusive
     };
     Test {
         outcome,
-        p: Some((2.0 * e.p_above(0.0)).min(1.0)),
+        p: Some(p),
         level,
         lo,
         hi,
@@ -191,9 +203,10 @@ pub fn direction(e: &Estimate, min_seeds: usize) -> Test {
 }
 
 /// "About `target`, within ± `tol`": two one-sided tests at 5 % (TOST), i.e. the 90 %
-/// interval. Reproduced when it lies within [target − tol, target + tol], differs when it
-/// lies wholly outside, else inconclusive. Its p is the larger of the two one-sided ones;
-/// were the truth outside the band, it passes at most 5 % of the time.
+/// interval. Reproduced when it lies within [target − tol, target + tol] — exactly when p,
+/// the larger of the two one-sided p-values, is ≤ 0.05 — differs when it lies wholly
+/// outside (the reverse one-sided test at 5 % rejects "inside" on one side), else
+/// inconclusive. Were the truth outside the band, it passes at most 5 % of the time.
 pub fn equivalence(e: &Estimate, target: f64, tol: f64, min_seeds: usize) -> Test {
     let level = 1.0 - 2.0 * ALPHA;
     if let Some(t) = unjudged(e, min_seeds, level) {
@@ -201,28 +214,18 @@ pub fn equivalence(e: &Estimate, target: f64, tol: f64, min_seeds: usize) -> Tes
     }
     let (lo, hi) = e.interval(level);
     let (low, high) = (target - tol, target + tol);
-    let outcome = if lo >= low && hi <= high {
+    // H0: true ≤ low, rejected when the mean is clearly above it; H0: true ≥ high
+    let p = e.p_above(low).max(e.p_below(high));
+    let outcome = if p <= ALPHA {
         Outcome::Reproduced
-    } else if hi < low || lo > high {
+    } else if e.p_above(high) <= ALPHA || e.p_below(low) <= ALPHA {
         Outcome::Differs
     } else {
         Outcome::Inconclusive
     };
-    // H0: true ≤ low (rejected when the mean is clearly above it) or true ≥ high
-    let p_low = e.p_above(low);
-    let p_high = 1.0 - e.p_above(high);
-    let p_high = if e.se == 0.0 {
-        if e.mean < high {
-            0.0
-        } else {
-            1.0
-        }
-    } else {
-        p_high
-    };
     Test {
         outcome,
-        p: Some(p_low.max(p_high)),
+        p: Some(p),
         level,
         lo,
         hi,
@@ -326,12 +329,23 @@ mod tests {
         assert!(t.lo < 0.0 && t.hi > 0.0 && t.p.unwrap() > ALPHA);
         let below = Estimate::one(&sample(30, -1.0, 1.0));
         assert_eq!(direction(&below, 10).outcome, Outcome::NotReproduced);
-        // the edge: a 95 % interval touching 0 from above is a p of 0.05
+        // the edge: a 95 % interval touching 0 from above is a p of 0.05; just above it,
+        // reproduced, just below, inconclusive, and the verdict follows p
         let sd = 1.0;
         let n = 30;
         let m = t_quantile(0.975, 29.0) * sd / (n as f64).sqrt();
         let edge = Estimate::one(&sample(n, m, sd));
         assert!((direction(&edge, 10).p.unwrap() - 0.05).abs() < 1e-9);
+        for (dm, want) in [(1e-6, Outcome::Reproduced), (-1e-6, Outcome::Inconclusive)] {
+            let t = direction(&Estimate::one(&sample(n, m + dm, sd)), 10);
+            assert_eq!(t.outcome, want, "{dm}");
+            assert_eq!(t.p.unwrap() <= ALPHA, want == Outcome::Reproduced);
+        }
+        // and the interval's upper end on 0 from below: not reproduced just past it
+        let t = direction(&Estimate::one(&sample(n, -m - 1e-6, sd)), 10);
+        assert_eq!(t.outcome, Outcome::NotReproduced);
+        let t = direction(&Estimate::one(&sample(n, -m + 1e-6, sd)), 10);
+        assert_eq!(t.outcome, Outcome::Inconclusive);
         // every seed the same: an interval of width 0
         let same = Estimate::one(&[2.0; 12]);
         assert_eq!(direction(&same, 10).outcome, Outcome::Reproduced);
@@ -345,13 +359,23 @@ mod tests {
         let sd = 2.0;
         let h = t_quantile(0.95, 29.0) * sd / (n as f64).sqrt();
         let (target, tol) = (55.0, 3.0);
-        // upper end on target + tol: inside (≤), p = 0.05
+        // upper end on target + tol: p = 0.05; a hair inside, reproduced; a hair outside,
+        // inconclusive (neither inside nor wholly outside); the verdict follows p
         let e = Estimate::one(&sample(n, target + tol - h, sd));
-        let t = equivalence(&e, target, tol, 10);
-        assert_eq!(t.outcome, Outcome::Reproduced);
-        assert!((t.p.unwrap() - 0.05).abs() < 1e-9, "{:?}", t.p);
-        // a hair further: not inside, not wholly outside
-        let e = Estimate::one(&sample(n, target + tol - h + 1e-6, sd));
+        assert!((equivalence(&e, target, tol, 10).p.unwrap() - 0.05).abs() < 1e-9);
+        for (dm, want) in [(-1e-6, Outcome::Reproduced), (1e-6, Outcome::Inconclusive)] {
+            let e = Estimate::one(&sample(n, target + tol - h + dm, sd));
+            let t = equivalence(&e, target, tol, 10);
+            assert_eq!(t.outcome, want, "{dm}");
+            assert_eq!(t.p.unwrap() <= ALPHA, want == Outcome::Reproduced);
+        }
+        // and the lower end on target − tol
+        let e = Estimate::one(&sample(n, target - tol + h + 1e-6, sd));
+        assert_eq!(
+            equivalence(&e, target, tol, 10).outcome,
+            Outcome::Reproduced
+        );
+        let e = Estimate::one(&sample(n, target - tol + h - 1e-6, sd));
         assert_eq!(
             equivalence(&e, target, tol, 10).outcome,
             Outcome::Inconclusive
