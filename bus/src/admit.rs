@@ -26,13 +26,22 @@ use crate::topic::Topic;
 pub struct Rejections(BTreeMap<String, u64>);
 
 impl Rejections {
-    /// Count one frame dropped on `topic` for `reason`.
+    /// Count one frame dropped on `topic` for `reason`. Without allocating once the entry
+    /// exists: a flood of refused frames costs a lookup each, not two strings.
     pub fn count(&mut self, topic: Topic, reason: &str) {
-        let c = self
-            .0
-            .entry(format!("{}: {reason}", topic.name()))
-            .or_default();
-        *c = c.saturating_add(1);
+        use std::io::Write;
+        let mut buf = [0u8; 128];
+        let mut w = std::io::Cursor::new(&mut buf[..]);
+        let written = write!(w, "{topic}: {reason}").is_ok();
+        let len = w.position() as usize;
+        let key = std::str::from_utf8(&buf[..len]).ok().filter(|_| written);
+        match key.and_then(|k| self.0.get_mut(k)) {
+            Some(c) => *c = c.saturating_add(1),
+            None => {
+                let c = self.0.entry(format!("{topic}: {reason}")).or_default();
+                *c = c.saturating_add(1);
+            }
+        }
     }
 
     pub fn total(&self) -> u64 {

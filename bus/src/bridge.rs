@@ -358,6 +358,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         error: None,
         shared: shared.clone(),
         host_names: spec.host_names.clone(),
+        refusals: Default::default(),
     };
     let mut t = IpcTransport::new(
         cfg,
@@ -489,6 +490,7 @@ fn relay_in(
         std::thread::sleep(Duration::from_millis(1));
     }
     let (mut n, mut refused) = (0u64, 0u64);
+    let mut log = crate::refusals::Refusals::default();
     while !shared.stop.load(Ordering::SeqCst) {
         let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
             continue;
@@ -513,7 +515,9 @@ fn relay_in(
             }
             Err(why) => {
                 refused += 1;
-                tracing::warn!("bridge: a frame on {name} refused: {why}");
+                if let Some(line) = log.refused(topic, why) {
+                    tracing::warn!("bridge, from zenoh: {line}");
+                }
             }
         }
     }
@@ -533,6 +537,7 @@ struct RelayOut {
     error: Option<String>,
     shared: Arc<Shared>,
     host_names: Vec<String>,
+    refusals: crate::refusals::Refusals,
 }
 
 impl Node for RelayOut {
@@ -569,10 +574,9 @@ impl Node for RelayOut {
         }
     }
     fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
-        tracing::warn!(
-            "bridge: a local frame on {} refused: {reason}",
-            topic.name()
-        );
+        if let Some(line) = self.refusals.refused(topic, reason) {
+            tracing::warn!("bridge, a local frame: {line}");
+        }
     }
     fn on_idle(&mut self, _idle: Duration, _out: &mut Outbox) -> Result<(), String> {
         if let Some(e) = &self.error {

@@ -59,6 +59,8 @@ pub struct IpcTransport {
     /// Services kept open for the whole run (a service vanishes with its last owner).
     services: HashMap<Topic, (PubSub, Event)>,
     pubs: HashMap<Topic, Sender>,
+    /// Publishers of long frames, for fault tests ([`IpcTransport::send_long`]).
+    long: HashMap<Topic, Sender>,
     /// A bridge's publishers, one per service and far sender ([`IpcTransport::open_relay`]).
     relays: HashMap<(Topic, u32), Sender>,
     /// Every service carries the run id and protocol version as attributes; a service is
@@ -112,7 +114,11 @@ impl Latest {
     /// Take what has arrived; the latest frame of every service that has sent one.
     pub fn poll(&mut self) -> &HashMap<Topic, Vec<u8>> {
         for (t, _, s) in &self.subs {
-            while let Ok(Some(sample)) = s.receive() {
+            // at most DRAIN_CAP a call, as `drain`: a spray cannot hold `memas ps` here
+            for _ in 0..DRAIN_CAP {
+                let Ok(Some(sample)) = s.receive() else {
+                    break;
+                };
                 // unchecked: an inspector holds no key (docs/reliability.md)
                 if self.wire {
                     self.latest.insert(*t, sample.payload().to_vec());
@@ -181,6 +187,7 @@ impl IpcTransport {
             timing,
             services: HashMap::new(),
             pubs: HashMap::new(),
+            long: HashMap::new(),
             relays: HashMap::new(),
             attributes,
             membership,
@@ -277,15 +284,26 @@ impl IpcTransport {
     /// A publisher of `t` with its QoS, and its notifier.
     fn new_sender(&mut self, t: Topic) -> Result<Sender, BusError> {
         let q = t.qos(self.agents);
+        let strategy = if q.grows {
+            AllocationStrategy::PowerOfTwo
+        } else {
+            AllocationStrategy::Static
+        };
+        self.sender_with(t, q.initial_slice, strategy)
+    }
+
+    /// A publisher of `t` whose slices start at `slice` bytes, and its notifier.
+    fn sender_with(
+        &mut self,
+        t: Topic,
+        slice: usize,
+        strategy: AllocationStrategy,
+    ) -> Result<Sender, BusError> {
         let (ps, ev) = self.service(t)?;
         let p = ps
             .publisher_builder()
-            .initial_max_slice_len(q.initial_slice)
-            .allocation_strategy(if q.grows {
-                AllocationStrategy::PowerOfTwo
-            } else {
-                AllocationStrategy::Static
-            })
+            .initial_max_slice_len(slice)
+            .allocation_strategy(strategy)
             .max_loaned_samples(2)
             .create()
             .map_err(|e| ipc_err("publisher", e))?;
@@ -436,11 +454,31 @@ impl IpcTransport {
         send_on(&self.pubs[&t], wire, true)
     }
 
+    /// Publish one frame on `t` outside a node's loop, tagged with this process's key, and
+    /// notify (an agent's signs of life while it sets up, [`crate::process::setting_up`]);
+    /// returns the number of subscribers reached.
+    pub fn send(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
+        self.publish(t, frame)
+    }
+
+    /// Publish a frame of `len` bytes of nothing on `t` through a publisher of its own whose
+    /// slice is that long, as any process of the same user can open one (fault tests: a flood
+    /// of long frames on a service of fixed-size frames); returns the subscribers reached.
+    pub fn send_long(&mut self, t: Topic, len: usize) -> Result<usize, BusError> {
+        if !self.long.contains_key(&t) {
+            let s = self.sender_with(t, len, AllocationStrategy::Static)?;
+            self.long.insert(t, s);
+        }
+        self.wire.clear();
+        self.wire.resize(len, 0xa5);
+        send_on(&self.long[&t], &self.wire, true)
+    }
+
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection
     /// tools: with a key of their own, every frame they send fails its tag); returns the
     /// number of subscribers reached.
     pub fn send_raw(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
-        self.publish(t, frame)
+        self.send(t, frame)
     }
 
     fn flush(&mut self, out: &mut Outbox) -> Result<(), BusError> {
@@ -479,6 +517,8 @@ impl IpcTransport {
             name: t.name(),
             sub,
             listener,
+            // a publisher of the run's own on a static service cannot loan more than its slice
+            longest: (!q.grows).then_some(q.initial_slice),
         })
     }
 }
@@ -507,7 +547,20 @@ struct Subscription {
     name: String,
     sub: Receiver,
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// The longest frame (with its tag) a process of the run can publish here, where the
+    /// service's slices do not grow: a longer one is refused before its tag is computed.
+    longest: Option<usize>,
 }
+
+/// The most frames a node's loop takes from one service in one wake: past it the deadlines
+/// are checked ([`Node::on_idle`]) and the loop goes round again without blocking, so that a
+/// flood keeps no node in its drain.
+pub const WAKE_FRAMES: usize = 64;
+
+/// The most bytes a node's loop verifies from one service in one wake (at least one frame
+/// is taken): the tag's cost is linear in a frame's length, and a stranger chooses it on the
+/// services whose slices grow.
+pub const WAKE_BYTES: usize = 1 << 20;
 
 impl Transport for IpcTransport {
     fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
@@ -548,11 +601,18 @@ impl Transport for IpcTransport {
             .filter(|&k| subs[k].topic.may_be_quiet())
             .collect();
         let mut drain: Vec<usize> = Vec::with_capacity(subs.len());
+        // a service was left with frames at its cap in the last wake: look again at once
+        let mut more = false;
         while !node.done() {
             fired.clear();
+            if more {
+                fired.extend(
+                    (0..subs.len()).filter(|&k| subs[k].sub.has_samples().unwrap_or(false)),
+                );
+            }
             // a frame that comes within the spin is taken without blocking (its notification
             // is drained below, or wakes the next wait for nothing)
-            if !self.timing.spin.is_zero() {
+            if fired.is_empty() && !self.timing.spin.is_zero() {
                 let until = Instant::now() + self.timing.spin;
                 while fired.is_empty() && Instant::now() < until {
                     fired.extend(
@@ -561,7 +621,9 @@ impl Transport for IpcTransport {
                     std::hint::spin_loop();
                 }
             }
-            let r = if !fired.is_empty() {
+            // after a capped drain the wait does not block, but it is still made: it is where
+            // a Ctrl-C shows, and a flood must not hide one
+            let r = if !fired.is_empty() && !more {
                 WaitSetRunResult::AllEventsHandled
             } else {
                 ws.wait_and_process_once_with_timeout(
@@ -569,7 +631,11 @@ impl Transport for IpcTransport {
                         fired.extend((0..guards.len()).filter(|&k| id.has_event_from(&guards[k])));
                         CallbackProgression::Continue
                     },
-                    self.timing.tick,
+                    if more {
+                        Duration::ZERO
+                    } else {
+                        self.timing.tick
+                    },
                 )
                 .map_err(|e| ipc_err("wait", e))?
             };
@@ -595,13 +661,25 @@ impl Transport for IpcTransport {
             drain.clear();
             drain.extend(&quiet);
             drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
+            more = false;
             for s in drain.iter().map(|&k| &subs[k]) {
+                let (mut frames, mut bytes) = (0, 0);
                 loop {
+                    if frames == WAKE_FRAMES || bytes >= WAKE_BYTES {
+                        more = true;
+                        break;
+                    }
                     let sample = match s.sub.receive() {
                         Ok(Some(x)) => x,
                         Ok(None) => break,
                         Err(e) => return Err(ipc_err("receive", e)),
                     };
+                    frames += 1;
+                    bytes += sample.payload().len();
+                    if s.longest.is_some_and(|n| sample.payload().len() > n) {
+                        node.reject_frame(s.topic, "too_long");
+                        continue;
+                    }
                     match key.open(&s.name, sample.payload()) {
                         Ok(frame) => {
                             last_frame = Instant::now();

@@ -16,6 +16,7 @@ pub mod memory;
 pub mod messages;
 pub mod process;
 pub mod record;
+pub mod refusals;
 pub mod seed;
 pub mod topic;
 pub mod transport;

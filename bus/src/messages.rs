@@ -53,12 +53,17 @@ impl Kind {
     }
 }
 
-/// Agent → world, once, after every port of the agent exists: the start barrier.
+/// Agent → world, after every port of the agent exists: the start barrier (`setting_up` 0,
+/// repeated until the first observation); and before, while the agent still sets up (trains
+/// its candidate models), a sign of life every second with `setting_up` = 1, 2, … — a count
+/// that must grow, so that a replayed frame is nothing new to the barrier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Hello {
     /// 0 = navigator, 1 = predator.
     pub role: u8,
     pub pid: u32,
+    /// 0: ready. k > 0: still setting up, the k-th sign of life.
+    pub setting_up: u64,
 }
 
 /// One body of a snapshot.

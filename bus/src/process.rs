@@ -332,6 +332,67 @@ pub fn run_ipc(
     }
 }
 
+/// How often a process still setting up says so ([`setting_up`]).
+pub const BEAT: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Run `work` — an agent training its candidate models before its loop starts, which may
+/// take longer than the start barrier's `startup_s` — while a thread of this process says on
+/// `topic`, every [`BEAT`], that it is still setting up: `beat(k)` for k = 1, 2, …, a frame
+/// under the run's key whose count only this process can raise, so the world's barrier
+/// takes a larger count for progress and a replayed one for nothing. Without a transport
+/// (a bad config) the work runs all the same and the barrier's deadline decides.
+pub fn setting_up<T>(
+    args: &ProcessArgs,
+    key: &RunKey,
+    agents: usize,
+    label: &str,
+    topic: crate::Topic,
+    beat: impl Fn(u64) -> Vec<u8> + Sync,
+    work: impl FnOnce() -> T,
+) -> T {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let done = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            let transport =
+                crate::ipc::load_domain_config(&args.iox_config, &args.run_id, args.domain)
+                    .and_then(|cfg| {
+                        IpcTransport::new(
+                            &cfg,
+                            &args.run_id,
+                            &format!("{label}-setup"),
+                            agents,
+                            LoopTiming::default(),
+                            Membership::Member(key.clone()),
+                        )
+                    });
+            let mut t = match transport {
+                Ok(t) => t,
+                Err(e) => {
+                    tracing::warn!("{label}: no signs of life while it sets up: {e}");
+                    return;
+                }
+            };
+            let mut k = 0;
+            let mut next = std::time::Instant::now();
+            while !done.load(Ordering::SeqCst) {
+                if std::time::Instant::now() >= next {
+                    k += 1;
+                    if let Err(e) = t.send(topic, &beat(k)) {
+                        tracing::warn!("{label}: a sign of life not sent: {e}");
+                        return;
+                    }
+                    next += BEAT;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        });
+        let r = work();
+        done.store(true, Ordering::SeqCst);
+        r
+    })
+}
+
 /// Is process `pid` alive (and not a zombie)?
 pub fn pid_alive(pid: u64) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {

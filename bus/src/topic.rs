@@ -58,17 +58,7 @@ pub struct Qos {
 impl Topic {
     /// The service name, e.g. `sim/agent/3/obs`.
     pub fn name(&self) -> String {
-        match self {
-            Topic::Obs(i) => format!("sim/agent/{i}/obs"),
-            Topic::Act(i) => format!("sim/agent/{i}/act"),
-            Topic::DemoReq(i) => format!("sim/agent/{i}/demo_req"),
-            Topic::Demo(i) => format!("sim/agent/{i}/demo"),
-            Topic::Status(i) => format!("sim/agent/{i}/status"),
-            Topic::Reports => "sim/reports".into(),
-            Topic::Control => "sim/control".into(),
-            Topic::WorldStatus => "sim/world/status".into(),
-            Topic::Ptl => "sim/ptl".into(),
-        }
+        self.to_string()
     }
 
     /// A compact code for logs: (variant, agent index or 0). Inverse of [`Topic::from_code`].
@@ -169,6 +159,24 @@ impl Topic {
             // each frame's tag on top (crate::auth)
             initial_slice: initial_slice + crate::auth::TAG_LEN,
             grows,
+        }
+    }
+}
+
+/// The service's name (`sim/agent/3/obs`), written without allocating (a rejected frame's
+/// count looks its entry up by it, [`crate::admit::Rejections::count`]).
+impl std::fmt::Display for Topic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Topic::Obs(i) => write!(f, "sim/agent/{i}/obs"),
+            Topic::Act(i) => write!(f, "sim/agent/{i}/act"),
+            Topic::DemoReq(i) => write!(f, "sim/agent/{i}/demo_req"),
+            Topic::Demo(i) => write!(f, "sim/agent/{i}/demo"),
+            Topic::Status(i) => write!(f, "sim/agent/{i}/status"),
+            Topic::Reports => f.write_str("sim/reports"),
+            Topic::Control => f.write_str("sim/control"),
+            Topic::WorldStatus => f.write_str("sim/world/status"),
+            Topic::Ptl => f.write_str("sim/ptl"),
         }
     }
 }

@@ -65,7 +65,7 @@ proptest! {
         corr in any::<u64>(),
         bye in any::<bool>(),
     ) {
-        round_trip(h, Hello { role, pid });
+        round_trip(h, Hello { role, pid, setting_up: pid as u64 * 3 });
         round_trip(h, Act { action: a });
         round_trip(h, Demo { corr, action: a, allowed: role, predicted: vec![(corr as u32, a); (role % 17) as usize] });
         round_trip(h, if bye { Control::Bye } else { Control::Shutdown });

@@ -193,6 +193,26 @@ fn a_process_of_another_run_cannot_open_its_services() {
     assert_eq!(summary(&d)["rejected_frames_total"], 0);
 }
 
+/// The pid of process `name` of a launch's `processes.json`.
+fn pid_of(procs: &serde_json::Value, name: &str) -> u64 {
+    procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .and_then(|p| p["pid"].as_u64())
+        .unwrap()
+}
+
+/// `kill -SIG pid`.
+fn signal(sig: &str, pid: u64) -> std::process::ExitStatus {
+    Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap()
+}
+
 /// A launch into `d` far longer than any test, whose deadline is 2 s.
 fn long_launch_with_a_2s_deadline(d: &std::path::Path) -> (std::process::Child, serde_json::Value) {
     launch_in_background(&[
@@ -214,15 +234,7 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
     let d = scratch("frozen");
     let (child, procs) = long_launch_with_a_2s_deadline(&d);
     wait_for_mission(&d, 1);
-    let pid = |name: &str| {
-        procs["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|p| p["name"] == name)
-            .and_then(|p| p["pid"].as_u64())
-            .unwrap()
-    };
+    let pid = |name: &str| pid_of(&procs, name);
     let frozen = pid("predator-1");
     let mut spray = sprayer(&d, &procs)
         .args(["--forged", "--frames", "400000", "--pace-us", "1000"])
@@ -232,13 +244,6 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
         .unwrap();
     // let the spray read its genuine frames first (it waits for them up to 3 s)
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    let signal = |sig: &str, pid: u64| {
-        Command::new("kill")
-            .args([sig, &pid.to_string()])
-            .stderr(std::process::Stdio::null())
-            .status()
-            .unwrap()
-    };
     assert!(signal("-STOP", frozen).success());
     let out = child.wait_with_output().unwrap();
     // the run stopped while the flood went on (it lasts ≈ 12 s; before, each replay that
@@ -258,6 +263,88 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
         "only the frozen one is named: {err}"
     );
     assert!(flooding, "the deadline fired only after the flood: {err}");
+}
+
+/// A navigator frozen while a stranger floods the world's `sim/agent/0/act` as fast as it
+/// can with 256 KiB frames: the world's deadline still fires within the deadline + 5 s and
+/// names the frozen navigator (issue 29: before, the world stayed inside its drain, taking
+/// frames as fast as they came and computing each one's tag, and no deadline was checked —
+/// no error 40 s later). Alone on the machine, as `.ci/run` runs the ignored tests.
+#[test]
+#[ignore = "a full-speed flood: run alone with --ignored (.ci/run does)"]
+fn a_full_speed_flood_of_long_frames_does_not_hold_off_the_deadline() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let d = scratch("flood-long");
+    let (mut child, procs) = long_launch_with_a_2s_deadline(&d);
+    wait_for_mission(&d, 1);
+    let pid = |name: &str| pid_of(&procs, name);
+    let (frozen, world) = (pid("navigator-0"), pid("world"));
+    let mut spray = Command::new(bin("memas-spray"))
+        .arg("--iox-config")
+        .arg(d.join("config/iceoryx2.toml"))
+        .args(["--run-id", procs["run_id"].as_str().unwrap()])
+        .args(["--agents", "6", "--agent", "0", "--long", "262144"])
+        .args(["--pace-us", "0", "--frames", "1000000000"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // the flood under way: the world has refused long frames (its status counts them)
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let rss = |pid: u64| -> Option<u64> {
+        let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+        l.split_whitespace().nth(1)?.parse().ok()
+    };
+    let rss_before = rss(world);
+    assert!(signal("-STOP", frozen).success());
+    let t0 = std::time::Instant::now();
+    let mut rss_last = rss_before;
+    let ended = loop {
+        if child.try_wait().unwrap().is_some() {
+            break true;
+        }
+        if t0.elapsed() > std::time::Duration::from_secs(60) {
+            break false;
+        }
+        rss_last = rss(world).or(rss_last);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let took = t0.elapsed();
+    let flooding = spray.try_wait().unwrap().is_none();
+    let _ = signal("-CONT", frozen);
+    let _ = spray.kill();
+    let spray_err = spray.wait_with_output().unwrap().stderr;
+    if !ended {
+        let _ = child.kill();
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(ended, "no end 60 s after the freeze: {err}");
+    assert!(
+        flooding,
+        "the flood stopped first: {}",
+        String::from_utf8_lossy(&spray_err)
+    );
+    assert!(
+        err.contains("deadline of 2 s missed") && err.contains("waiting for navigator-0"),
+        "{err}"
+    );
+    assert!(
+        took < std::time::Duration::from_secs(7),
+        "the deadline fired {:.1} s after the freeze (deadline 2 s)",
+        took.as_secs_f64()
+    );
+    let world_log = std::fs::metadata(d.join("logs/world.log")).map_or(0, |m| m.len());
+    eprintln!(
+        "deadline fired {:.2} s after the freeze; the world's RSS {rss_before:?} → {rss_last:?} \
+         KiB; its log {world_log} bytes",
+        took.as_secs_f64()
+    );
+    assert!(world_log < 64 * 1024, "the world's log: {world_log} bytes");
+    if let (Some(a), Some(b)) = (rss_before, rss_last) {
+        assert!(b < a + 16 * 1024, "the world's RSS {a} → {b} KiB");
+    }
 }
 
 /// A navigator frozen mid-run: whoever waits for it — a student for its demonstration, or the

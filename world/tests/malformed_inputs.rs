@@ -24,7 +24,11 @@ fn world() -> WorldNode {
     w.start(&mut out);
     let hello = encode(
         &Header::new(RUN, 0, Kind::Hello as u16, 0, 0),
-        &messages::Hello { role: 0, pid: 1 },
+        &messages::Hello {
+            role: 0,
+            pid: 1,
+            setting_up: 0,
+        },
     )
     .unwrap();
     w.on_frame(Topic::Act(0), &hello, &mut out);

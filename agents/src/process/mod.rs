@@ -88,6 +88,20 @@ pub struct AgentNode {
     greeted: bool,
 }
 
+/// The hello of agent `index` (global) of run `run_id`: ready (`setting_up` 0), or the k-th
+/// sign of life of an agent still setting up ([`messages::Hello`]).
+pub fn hello_frame(run_id: u64, index: usize, navigator: bool, setting_up: u64) -> Vec<u8> {
+    let body = messages::Hello {
+        role: (!navigator) as u8,
+        pid: std::process::id(),
+        setting_up,
+    };
+    frame(
+        Header::new(run_id, index as u32, Kind::Hello as u16, 0, 0),
+        &body,
+    )
+}
+
 /// The exact-move accuracy fields of a navigator's report.
 fn accuracy_report(p: &Predictor) -> messages::Report {
     let c = &p.counters;
@@ -199,13 +213,10 @@ impl AgentNode {
     }
 
     fn hello(&self, out: &mut Outbox) {
-        let body = messages::Hello {
-            role: (!self.is_navigator()) as u8,
-            pid: std::process::id(),
-        };
+        let navigator = self.is_navigator();
         out.send(
             Topic::Act(self.index as u32),
-            frame(self.header(Kind::Hello, 0, 0), &body),
+            hello_frame(self.run_id, self.index, navigator, 0),
         );
     }
 

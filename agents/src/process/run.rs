@@ -87,7 +87,18 @@ pub fn main(role: &str) -> std::process::ExitCode {
         }
         args.index
     };
-    let node = match AgentNode::new(&sc, global, run_id) {
+    // training the candidates may outlast the start barrier's deadline: say so meanwhile
+    let label = format!("{role}-{}", args.index);
+    let made = memas_bus::process::setting_up(
+        &args.common,
+        &key,
+        sc.agents(),
+        &label,
+        memas_bus::Topic::Act(global as u32),
+        |k| super::hello_frame(run_id, global, role != "predator", k),
+        || AgentNode::new(&sc, global, run_id),
+    );
+    let node = match made {
         Ok(n) => n,
         Err(e) => return fail(e),
     };

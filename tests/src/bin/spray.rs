@@ -58,6 +58,10 @@ struct Args {
     /// they were — the first frame seen on each service, so old by the time it returns.
     #[arg(long)]
     forged: bool,
+    /// Send only frames this long (bytes of nothing), through a publisher of the spray's
+    /// own with a slice that long, as fast as `--pace-us` lets it (a flood of long frames).
+    #[arg(long, value_name = "BYTES")]
+    long: Option<usize>,
     /// Longest wait for one confirmation, s: past it the spray fails, naming the counts.
     #[arg(long, default_value_t = 60)]
     confirm_timeout_s: u64,
@@ -174,6 +178,14 @@ fn main() {
             if k == a.frames {
                 break 'rounds;
             }
+            if let Some(len) = a.long {
+                match t.send_long(topic, len) {
+                    Ok(n) => delivered += n,
+                    Err(e) => refused.get_or_insert((0, e.to_string())).0 += 1,
+                }
+                k += 1;
+                continue;
+            }
             let mut next = || memas_tests::xorshift(&mut x);
             let kinds = if a.forged { 7 } else { 4 };
             let own = genuine.get(&topic);
@@ -230,7 +242,9 @@ fn main() {
         {
             c.wait_for(delivered, timeout);
         }
-        std::thread::sleep(Duration::from_micros(a.pace_us));
+        if a.pace_us > 0 {
+            std::thread::sleep(Duration::from_micros(a.pace_us));
+        }
     }
     if let Some(c) = confirm.as_mut() {
         c.wait_for(delivered, timeout);

@@ -115,6 +115,8 @@ pub struct WorldNode {
     drain_ticks: u64,
     last_reports: Vec<Option<messages::Report>>,
     hello: Vec<Option<u32>>,
+    /// Per agent, the largest sign of life of an agent still setting up (Hello::setting_up).
+    beats: Vec<u64>,
     /// Per navigator, the rounds of navigator observations since its last observation (PTL).
     rounds_since: Vec<Vec<messages::Round>>,
     digest: RunDigest,
@@ -170,6 +172,7 @@ impl WorldNode {
             last_reports: vec![None; n],
             rounds_since: vec![Vec::new(); sc.navigators],
             hello: vec![None; n],
+            beats: vec![0; n],
             digest: RunDigest::new(),
             logs: checkpoint::Logs::default(),
             results: Vec::new(),
@@ -453,16 +456,28 @@ impl WorldNode {
                 let Some(hello) = self.admission.body::<messages::Hello>(topic, bytes) else {
                     return;
                 };
-                // while the barrier waits, any hello of the run's own (its tag verified) is a
-                // sign of life: agents still training their candidates say nothing yet, and the
-                // others repeat theirs
-                if self.state == State::Hello {
-                    self.progressed = memas_bus::awake::Instant::now();
+                // the barrier's deadline runs from its start and is reset only by what is new:
+                // an agent's first hello, or a sign of life of one still setting up with a
+                // larger count than its last. A repeated hello, or one replayed by another
+                // process, is nothing new (issue 29: they kept a run waiting for ever).
+                let now = memas_bus::awake::Instant::now();
+                if hello.setting_up > 0 {
+                    if self.state == State::Hello
+                        && self.hello[i].is_none()
+                        && hello.setting_up > self.beats[i]
+                    {
+                        self.beats[i] = hello.setting_up;
+                        self.progressed = now;
+                    }
+                    return;
                 }
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
-                    if self.state == State::Hello && self.hello.iter().all(|h| h.is_some()) {
-                        self.begin_mission(out);
+                    if self.state == State::Hello {
+                        self.progressed = now;
+                        if self.hello.iter().all(|h| h.is_some()) {
+                            self.begin_mission(out);
+                        }
                     }
                 }
             }
@@ -545,7 +560,10 @@ impl WorldNode {
         match self.state {
             State::Hello => (0..self.n())
                 .filter(|&i| self.hello[i].is_none())
-                .map(|i| self.label(i))
+                .map(|i| match self.beats[i] {
+                    0 => self.label(i),
+                    k => format!("{} (still setting up: {k} signs of life)", self.label(i)),
+                })
                 .collect(),
             State::Phase(_) => (0..self.n())
                 .filter(|&i| self.awaiting[i])

@@ -13,20 +13,32 @@ fn world() -> WorldNode {
     WorldNode::new(sc, 7)
 }
 
-#[test]
-fn frames_it_drops_do_not_reset_the_deadline_and_it_names_whom_it_waits_for() {
+/// Two navigators and a predator, 5 missions, the start barrier's deadline `startup_s`.
+fn starting_world(startup_s: f64) -> WorldNode {
     let mut sc = WorldScenario {
         navigators: 2,
         predators: 1,
         missions: 5,
         ..WorldScenario::default()
     };
-    sc.runtime.startup_s = 0.3;
-    let mut w = WorldNode::new(sc, 7);
+    sc.runtime.startup_s = startup_s;
+    WorldNode::new(sc, 7)
+}
+
+#[test]
+fn frames_it_drops_do_not_reset_the_deadline_and_it_names_whom_it_waits_for() {
+    let mut w = starting_world(0.3);
     let mut out = Outbox::default();
     let hello = |i: u32| {
         let h = Header::new(7, i, Kind::Hello as u16, 0, 0);
-        frame(h, &messages::Hello { role: 0, pid: 1 })
+        frame(
+            h,
+            &messages::Hello {
+                role: 0,
+                pid: 1,
+                setting_up: 0,
+            },
+        )
     };
     w.on_frame(Topic::Act(0), &hello(0), &mut out);
     w.on_frame(Topic::Act(2), &hello(2), &mut out);
@@ -50,6 +62,84 @@ fn frames_it_drops_do_not_reset_the_deadline_and_it_names_whom_it_waits_for() {
     assert!(t0.elapsed() >= Duration::from_millis(300), "{err}");
     assert!(err.ends_with("waiting for navigator-1"), "{err}");
     assert!(w.admission.rejected.total() > 10);
+}
+
+/// A barrier with startup_s = 0.3 and navigator-1 never ready, while `noise` is sent at every
+/// tick: the deadline's message, or None if it did not fire in 1.5 s.
+fn barrier_with(noise: impl Fn(&mut WorldNode, u64, &mut Outbox)) -> Option<String> {
+    let mut w = starting_world(0.3);
+    let mut out = Outbox::default();
+    w.start(&mut out);
+    let t0 = std::time::Instant::now();
+    let mut tick = 0;
+    while t0.elapsed() < Duration::from_millis(1500) {
+        tick += 1;
+        noise(&mut w, tick, &mut out);
+        if let Err(e) = w.on_idle(Duration::ZERO, &mut out) {
+            assert!(t0.elapsed() >= Duration::from_millis(300), "{e}");
+            return Some(e);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn hello_of(i: u32, setting_up: u64) -> Vec<u8> {
+    frame(
+        Header::new(7, i, Kind::Hello as u16, 0, 0),
+        &messages::Hello {
+            role: (i == 2) as u8,
+            pid: 1,
+            setting_up,
+        },
+    )
+}
+
+#[test]
+fn a_repeated_or_replayed_hello_does_not_hold_the_barrier_open() {
+    // navigator-0 and predator-0 repeat their genuine hellos, each on its own service, as
+    // agents do until their first observation (and as a replay of a captured one would):
+    // before, every one reset the deadline and the run waited for ever
+    let err = barrier_with(|w, _, out| {
+        w.on_frame(Topic::Act(0), &hello_of(0, 0), out);
+        w.on_frame(Topic::Act(2), &hello_of(2, 0), out);
+    })
+    .expect("the barrier's deadline fires");
+    assert!(err.ends_with("waiting for navigator-1"), "{err}");
+    // so does a replayed sign of life: the same count again is nothing new
+    let err = barrier_with(|w, _, out| {
+        w.on_frame(Topic::Act(0), &hello_of(0, 0), out);
+        w.on_frame(Topic::Act(2), &hello_of(2, 0), out);
+        w.on_frame(Topic::Act(1), &hello_of(1, 1), out);
+    })
+    .expect("the barrier's deadline fires");
+    assert!(
+        err.ends_with("waiting for navigator-1 (still setting up: 1 signs of life)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_agent_still_setting_up_keeps_the_barrier_open_with_a_growing_count() {
+    // a sign of life every 50 ms (ten ticks), each count larger: alive past startup_s
+    let r = barrier_with(|w, tick, out| {
+        w.on_frame(Topic::Act(0), &hello_of(0, 0), out);
+        w.on_frame(Topic::Act(2), &hello_of(2, 0), out);
+        if tick % 10 == 0 {
+            w.on_frame(Topic::Act(1), &hello_of(1, tick / 10), out);
+        }
+    });
+    assert_eq!(r, None);
+    // a sign of life never completes the barrier; the ready hello does
+    let mut w = starting_world(30.0);
+    let mut out = Outbox::default();
+    for i in [0, 2] {
+        w.on_frame(Topic::Act(i), &hello_of(i, 0), &mut out);
+    }
+    w.on_frame(Topic::Act(1), &hello_of(1, 5), &mut out);
+    assert_eq!(w.state, State::Hello);
+    w.on_frame(Topic::Act(1), &hello_of(1, 0), &mut out);
+    assert_ne!(w.state, State::Hello);
 }
 
 #[test]
