@@ -260,13 +260,10 @@ pub fn start_in(veth: &Veth, share: &Path) -> Vec<String> {
 }
 
 /// A veth pair to a network namespace of its own, or `None` (and why, said) without root.
-pub fn veth_or_skip() -> Option<Veth> {
-    let v = Veth::new();
-    if v.is_none() {
-        eprintln!(
-            "skipped: a network namespace, a veth pair and a /dev/shm of its own need root \
-             (CAP_NET_ADMIN, CAP_SYS_ADMIN) and iproute2's `ip`"
-        );
-    }
-    v
+pub fn veth_or_fail() -> Veth {
+    Veth::new().expect(
+        "a network namespace, a veth pair and a /dev/shm of its own need root (CAP_NET_ADMIN, \
+         CAP_SYS_ADMIN) and iproute2's `ip`: this test is #[ignore = \"needs root\"], run it \
+         as root with --ignored",
+    )
 }

@@ -1,6 +1,7 @@
 //! A full disk (issue 13): every process that cannot write says which file, none panics, the
 //! run stops cleanly and leaves no half-written file. The disk is a 3 MiB tmpfs, which needs
-//! root to mount; without it the test says so and checks nothing.
+//! root to mount: the test is `#[ignore = "needs root"]`, run by `.ci/run` with `--ignored`
+//! (without root it fails, saying why; it never passes having checked nothing).
 
 use std::process::Command;
 
@@ -28,11 +29,10 @@ impl Drop for Tmpfs {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_full_disk_stops_the_run_naming_the_file_and_nothing_panics() {
-    let Some(disk) = Tmpfs::mount("full-disk", "3m") else {
-        eprintln!("skipped: mounting a tmpfs needs root");
-        return;
-    };
+    let disk = Tmpfs::mount("full-disk", "3m")
+        .expect("mounting a tmpfs needs root: this test is #[ignore = \"needs root\"]");
     let run = disk.0.join("run");
     let out = memas(&[
         "launch",

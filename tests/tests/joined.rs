@@ -95,11 +95,12 @@ fn a_predator_killed_on_a_joined_host_stops_the_run_naming_it_and_leaves_nothing
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_host_in_a_network_namespace_of_its_own_over_a_veth_pair_gives_the_same_digest() {
     // root only (CAP_NET_ADMIN and CAP_SYS_ADMIN): host b in a network namespace of its own,
     // reached only over a veth pair, and with /dev/shm and iceoryx2's folder of its own — no
     // loopback, no shared memory, nothing between the hosts but zenoh's TCP over the veth
-    let Some(veth) = veth_or_skip() else { return };
+    let veth = veth_or_fail();
     let share = scratch("hosts-veth-share");
     let hosts = joined_hosts_file("hosts-veth", &veth.ip_here(), &start_in(&veth, &share));
     let (h, r, _) = over_hosts_and_in_one(
@@ -167,11 +168,12 @@ fn a_host_whose_start_command_fails_is_named_and_nothing_is_left() {
 }
 
 #[test]
+#[ignore = "needs root"]
 fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost_link() {
     // the veth to host b goes down mid-run: no process dies and no connection is closed, the
     // packets just stop — only zenoh's lease can tell. The world's deadline is set far beyond
     // the test's wait, so what stops the run is the liveliness of the bridges.
-    let Some(veth) = veth_or_skip() else { return };
+    let veth = veth_or_fail();
     let share = scratch("hosts-cut-share");
     let hosts = joined_hosts_file("hosts-cut", &veth.ip_here(), &start_in(&veth, &share));
     let d = scratch("hosts-cut");

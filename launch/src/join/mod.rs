@@ -37,8 +37,8 @@ pub(crate) const TICKET_VERSION: u32 = 1;
 /// The most a ticket line may hold (the scenario and the hosts file).
 pub(crate) const TICKET_MAX: u64 = 1 << 20;
 
-/// What the launcher hands a host's join.
-#[derive(Debug, Serialize, Deserialize)]
+/// What the launcher hands a host's join. Its `Debug` leaves the run key out.
+#[derive(Serialize, Deserialize)]
 pub(crate) struct Ticket {
     pub(crate) version: u32,
     pub(crate) run_id: String,
@@ -53,6 +53,20 @@ pub(crate) struct Ticket {
     /// The text of the hosts file's zenoh configuration.
     pub(crate) zenoh_config: Option<String>,
     pub(crate) files: Vec<Shipped>,
+}
+
+impl std::fmt::Debug for Ticket {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ticket")
+            .field("version", &self.version)
+            .field("run_id", &self.run_id)
+            .field("key", &"…")
+            .field("domain", &self.domain)
+            .field("hosts", &self.hosts)
+            .field("resume", &self.resume)
+            .field("files", &self.files)
+            .finish_non_exhaustive()
+    }
 }
 
 /// A file the scenario reads, sent after the ticket line.
@@ -149,6 +163,18 @@ mod tests {
             zenoh_config: None,
             router: vec![],
         }
+    }
+
+    #[test]
+    fn a_tickets_debug_leaves_the_key_out() {
+        let text = ticket_with(two_hosts(), vec![]);
+        let t: Ticket = serde_json::from_str(text.trim()).unwrap();
+        let shown = format!("{t:?}");
+        assert!(!shown.contains(&"00".repeat(32)), "{shown}");
+        assert!(
+            shown.contains("0123456789ab") && shown.contains("key: \"…\""),
+            "{shown}"
+        );
     }
 
     #[test]

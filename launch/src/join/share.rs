@@ -2,7 +2,7 @@
 //! its own, report to the launcher, and clean up.
 
 use std::io::{BufRead, BufReader, Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -87,6 +87,47 @@ pub(super) fn read_ticket(input: &mut impl BufRead) -> Result<(Ticket, Vec<Vec<u
     Ok((t, files))
 }
 
+/// The parent of a share's default folder, this user's own at every level a stranger could
+/// have made: `$XDG_RUNTIME_DIR/memas-join` when the runtime folder is the user's (it is
+/// 0700 by the standard), else `<tmp>/memas-join-<uid>`; made 0700 if missing, and refused
+/// unless it is a folder (not a link) of this user's that no one else may enter.
+fn own_parent() -> Result<PathBuf, Failure> {
+    own_parent_in(
+        std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from),
+        &std::env::temp_dir(),
+    )
+}
+
+fn own_parent_in(runtime: Option<PathBuf>, tmp: &Path) -> Result<PathBuf, Failure> {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let uid = std::fs::metadata("/proc/self")
+        .map_err(|e| Failure::Io(format!("/proc/self: {e}")))?
+        .uid();
+    let private = |p: &Path| {
+        std::fs::symlink_metadata(p)
+            .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.mode() & 0o077 == 0)
+    };
+    let parent = match runtime {
+        Some(run) if run.is_absolute() && private(&run) => run.join("memas-join"),
+        _ => tmp.join(format!("memas-join-{uid}")),
+    };
+    if std::fs::symlink_metadata(&parent).is_err() {
+        std::fs::create_dir(&parent)
+            .and_then(|()| {
+                std::fs::set_permissions(&parent, std::fs::Permissions::from_mode(0o700))
+            })
+            .map_err(|e| Failure::Io(format!("{}: {e}", parent.display())))?;
+    }
+    if !private(&parent) {
+        return Err(Failure::Config(format!(
+            "{} is not a folder of this user's that only it may enter: give the share a folder \
+             with --dir",
+            parent.display()
+        )));
+    }
+    Ok(parent)
+}
+
 fn run_share(
     dir: Option<&Path>,
     input: &mut BufReader<std::io::Stdin>,
@@ -107,9 +148,7 @@ fn run_share(
     let host = t.hosts.hosts[d].name.clone();
     let dir = match dir {
         Some(p) => p.to_path_buf(),
-        None => std::env::temp_dir()
-            .join("memas-join")
-            .join(format!("{}-{host}", t.run_id)),
+        None => own_parent()?.join(format!("{}-{host}", t.run_id)),
     };
     for sub in ["config", "logs", "files"] {
         std::fs::create_dir_all(dir.join(sub)).map_err(io)?;
@@ -272,4 +311,44 @@ fn run_share(
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn the_default_folder_is_this_users_alone_or_refused() {
+        let tmp = std::env::temp_dir().join(format!("memas-own-parent-{}", std::process::id()));
+        std::fs::create_dir_all(&tmp).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        // made 0700 when missing; a runtime folder open to others is passed over
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let p = own_parent_in(Some(tmp.clone()), &tmp).unwrap();
+        assert!(
+            p.starts_with(&tmp) && p != tmp.join("memas-join"),
+            "{}",
+            p.display()
+        );
+        assert_eq!(mode(&p), 0o700);
+        // a folder of that name that others may enter (a stranger's, made first) is refused
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = own_parent_in(None, &tmp).unwrap_err();
+        assert!(e.to_string().contains("--dir"), "{e}");
+        // and a link in its place
+        std::fs::remove_dir(&p).unwrap();
+        std::os::unix::fs::symlink(&tmp, &p).unwrap();
+        assert!(own_parent_in(None, &tmp).is_err());
+        std::fs::remove_file(&p).unwrap();
+        // a private runtime folder is used
+        let run = tmp.join("run");
+        std::fs::create_dir(&run).unwrap();
+        std::fs::set_permissions(&run, std::fs::Permissions::from_mode(0o700)).unwrap();
+        assert_eq!(
+            own_parent_in(Some(run.clone()), &tmp).unwrap(),
+            run.join("memas-join")
+        );
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
 }
