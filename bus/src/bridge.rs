@@ -263,6 +263,9 @@ pub struct Relayed {
     pub into: u64,
     /// Frames from zenoh whose tag did not verify (not made with the run key).
     pub refused: u64,
+    /// Frames from zenoh dropped before any check: too long for their service, or the queue
+    /// to the publishing thread full ([`IN_BYTES`]).
+    pub dropped: u64,
 }
 
 /// A bridge's settings.
@@ -292,22 +295,42 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         crossing.into.iter().map(Topic::name).collect::<Vec<_>>(),
         session.zid()
     );
-    // in: zenoh's callback threads hand each arrival, in order, to the publishing thread
+    // in: zenoh's callback threads hand each arrival, in order, to the publishing thread,
+    // through a queue bounded in bytes: a frame longer than its service allows is dropped
+    // before it is copied, and past IN_BYTES waiting every arrival is dropped, each counted
+    // (issue 29: the channel was unbounded and filled before any check)
     let (tx, rx) = mpsc::channel::<(Topic, Vec<u8>)>();
-    let names: Vec<(String, Topic)> = crossing.into.iter().map(|t| (t.name(), *t)).collect();
-    // only other sessions' samples: this bridge's own puts are not brought back in
-    let _sub = session
-        .declare_subscriber("sim/**")
-        .allowed_origin(zenoh::sample::Locality::Remote)
-        .callback(move |s| {
-            let k = s.key_expr().as_str();
-            if let Some((_, t)) = names.iter().find(|(n, _)| n == k) {
-                let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
-            }
-        })
-        .wait()
-        .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?;
     let shared = Arc::new(Shared::default());
+    let names: Vec<(String, Topic, usize)> = crossing
+        .into
+        .iter()
+        .map(|t| (t.name(), *t, longest_from_zenoh(*t, agents)))
+        .collect();
+    // only other sessions' samples: this bridge's own puts are not brought back in
+    let _sub = {
+        let shared = shared.clone();
+        session
+            .declare_subscriber("sim/**")
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |s| {
+                let k = s.key_expr().as_str();
+                let Some((_, t, longest)) = names.iter().find(|(n, ..)| n == k) else {
+                    return;
+                };
+                let len = s.payload().len();
+                if len > *longest || shared.queued.fetch_add(len, Ordering::SeqCst) + len > IN_BYTES
+                {
+                    if len <= *longest {
+                        shared.queued.fetch_sub(len, Ordering::SeqCst);
+                    }
+                    shared.dropped.fetch_add(1, Ordering::SeqCst);
+                    return;
+                }
+                let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?
+    };
     // liveliness: each bridge holds a token while its session lives; zenoh drops it when the
     // session ends or its link's lease runs out (a host gone, a network cut), and every other
     // bridge hears it go — a lost host is seen within the lease, whatever the world's deadline
@@ -379,8 +402,10 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         return Err(BusError::Node(e));
     }
     end?;
+    let dropped = shared.dropped.load(Ordering::SeqCst);
     tracing::info!(
-        "bridge of domain {} stopped: {} frames out, {into} in, {refused} refused",
+        "bridge of domain {} stopped: {} frames out, {into} in, {refused} refused, {dropped} \
+         dropped from zenoh (too long, or the queue full)",
         spec.domain,
         out.sent
     );
@@ -388,7 +413,22 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         out: out.sent,
         into,
         refused,
+        dropped,
     })
+}
+
+/// The most bytes of frames from zenoh waiting for the bridge's publishing thread.
+pub const IN_BYTES: usize = 16 << 20;
+
+/// The longest frame (with its tag) that may come from zenoh on `t`: a fixed-size service's
+/// slice, or, where slices grow, a sixteenth of the queue.
+fn longest_from_zenoh(t: Topic, agents: usize) -> usize {
+    let q = t.qos(agents);
+    if q.grows {
+        IN_BYTES / 16
+    } else {
+        q.initial_slice
+    }
 }
 
 /// What a bridge's two threads share.
@@ -403,6 +443,9 @@ struct Shared {
     failed: std::sync::Mutex<Option<String>>,
     /// The liveliness of the other domains' bridges.
     peers: std::sync::Mutex<Peers>,
+    /// Bytes of frames from zenoh waiting for the publishing thread, and frames dropped.
+    queued: std::sync::atomic::AtomicUsize,
+    dropped: std::sync::atomic::AtomicU64,
 }
 
 /// The other domains' bridges as liveliness tells them: the sessions of each domain whose
@@ -495,6 +538,7 @@ fn relay_in(
         let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
             continue;
         };
+        shared.queued.fetch_sub(wire.len(), Ordering::SeqCst);
         // made with the run key, and from a process that publishes there from another domain
         // (a frame of this domain's own, sent back, would be a duplicate)
         let Some(name) = names.get(&topic) else {

@@ -125,22 +125,29 @@ fn router_hosts_file(name: &str, ep: &str) -> PathBuf {
     hosts
 }
 
-/// What the bridges of the launch in `d` refused, in all (from their logs' last words).
-fn refused_by_bridges(d: &Path) -> u64 {
+/// The count that follows `after` in the stop line of each bridge of the launch in `d`
+/// ("… 12 in, 3 refused, 0 dropped …"), added up.
+fn from_bridges(d: &Path, after: &str) -> u64 {
     std::fs::read_dir(d.join("logs"))
         .unwrap()
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().starts_with("bridge-"))
-        .map(|e| {
+        .filter_map(|e| {
             let log = std::fs::read_to_string(e.path()).unwrap_or_default();
-            log.lines()
-                .find(|l| l.contains("stopped:"))
-                .and_then(|l| l.rsplit(" in, ").next())
-                .and_then(|r| r.split_whitespace().next())
-                .and_then(|n| n.parse::<u64>().ok())
-                .unwrap_or(0)
+            let line = log.lines().find(|l| l.contains("stopped:"))?.to_string();
+            line.split(after)
+                .nth(1)?
+                .split_whitespace()
+                .next()?
+                .parse::<u64>()
+                .ok()
         })
         .sum()
+}
+
+/// What the bridges of the launch in `d` refused, in all (from their logs' last words).
+fn refused_by_bridges(d: &Path) -> u64 {
+    from_bridges(d, " in, ")
 }
 
 #[test]
@@ -177,6 +184,86 @@ fn a_stranger_on_the_runs_zenoh_network_is_refused_and_replays_change_nothing() 
     let refused = refused_by_bridges(&d);
     assert!(refused > 0, "the bridges refused nothing of {put} frames");
     eprintln!("{put} frames put by a stranger; the bridges refused {refused}");
+    router.signal("-INT");
+    let _ = wait_exit(&mut router.child, 30);
+}
+
+/// What the bridges of the launch in `d` dropped from zenoh before any check, in all.
+fn dropped_by_bridges(d: &Path) -> u64 {
+    from_bridges(d, " refused, ")
+}
+
+/// A process's resident memory, KiB.
+fn rss_kib(pid: u64) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    l.split_whitespace().nth(1)?.parse().ok()
+}
+
+#[test]
+fn a_flood_of_long_frames_on_zenoh_is_dropped_before_it_is_read_and_bounded_in_memory() {
+    // a stranger on the run's router puts 256 KiB frames, as fast as it can, on the services
+    // it hears: a fixed-size service's are dropped by the bridge before they are copied, the
+    // rest wait in a queue bounded in bytes (bus::bridge::IN_BYTES); the bridges' memory stays
+    // bounded and their logs say how many were dropped (issue 29: an unbounded channel took
+    // every arrival before any check)
+    let (mut router, ep) = router();
+    let hosts = router_hosts_file("hosts-flood-file", &ep);
+    let d = scratch("hosts-flood");
+    let mut job = launch_over(&hosts, "1500", &d, &[]);
+    assert!(wait_for_file(&d.join("processes.json"), 60));
+    wait_for_mission(&d, 2);
+    let p = processes(&d);
+    let run_id = p["run_id"].as_str().unwrap().to_string();
+    let bridges: Vec<u64> = p["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|x| x["name"].as_str().is_some_and(|n| n.starts_with("bridge")))
+        .filter_map(|x| x["pid"].as_u64())
+        .collect();
+    assert!(!bridges.is_empty(), "{p}");
+    let before: Vec<u64> = bridges.iter().filter_map(|&b| rss_kib(b)).collect();
+    let mut spray = std::process::Command::new(memas_tests::bin("memas-zenoh-spray"))
+        .args(["--router", &ep, "--run-id", &run_id, "--frames", "4000"])
+        .args(["--long", "262144", "--pace-us", "0"])
+        .arg("--zenoh-config")
+        .arg(zenoh_json5())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut peak = before.clone();
+    while spray.try_wait().unwrap().is_none() {
+        for (k, &b) in bridges.iter().enumerate() {
+            if let (Some(r), Some(m)) = (rss_kib(b), peak.get_mut(k)) {
+                *m = (*m).max(r);
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = spray.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // the run ends, by itself: at its last mission, or at a deadline if the flood crowded
+    // a frame of its own out of the bounded queue (a flood may cost frames, never memory)
+    let (status, err) = wait_exit(&mut job.child, 180);
+    let dropped = dropped_by_bridges(&d);
+    eprintln!(
+        "bridges' RSS (KiB): before {before:?}, peak {peak:?}; {dropped} frames dropped; the \
+         run: {status} {}",
+        err.lines().last().unwrap_or("")
+    );
+    assert!(dropped > 0, "the bridges dropped nothing: {err}");
+    for (a, b) in before.iter().zip(&peak) {
+        assert!(
+            *b < a + 64 * 1024,
+            "a bridge's RSS {a} → {b} KiB under the flood"
+        );
+    }
     router.signal("-INT");
     let _ = wait_exit(&mut router.child, 30);
 }

@@ -30,6 +30,10 @@ struct Args {
     /// Pause between frames, µs.
     #[arg(long, default_value_t = 1000)]
     pace_us: u64,
+    /// Put only frames this long (bytes of nothing) on the services heard, as fast as
+    /// `--pace-us` lets it (a flood of long frames).
+    #[arg(long, value_name = "BYTES")]
+    long: Option<usize>,
 }
 
 fn main() {
@@ -68,6 +72,15 @@ fn main() {
     let mut put = 0usize;
     for k in 0..a.frames {
         let (key, wire) = &genuine[k % genuine.len()];
+        if let Some(len) = a.long {
+            if session.put(key.as_str(), vec![0xa5u8; len]).wait().is_ok() {
+                put += 1;
+            }
+            if a.pace_us > 0 {
+                std::thread::sleep(Duration::from_micros(a.pace_us));
+            }
+            continue;
+        }
         let frame: Vec<u8> = match k % 4 {
             0 => (0..60).map(|_| next() as u8).collect(),
             1 => {
