@@ -517,8 +517,13 @@ impl IpcTransport {
             name: t.name(),
             sub,
             listener,
-            // a publisher of the run's own on a static service cannot loan more than its slice
-            longest: (!q.grows).then_some(q.initial_slice),
+            // a publisher of the run's own on a static service cannot loan more than its
+            // slice; on the others no frame decodes past the codec's limit
+            longest: if q.grows {
+                crate::codec::MAX_FRAME + crate::auth::TAG_LEN
+            } else {
+                q.initial_slice
+            },
         })
     }
 }
@@ -547,9 +552,10 @@ struct Subscription {
     name: String,
     sub: Receiver,
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
-    /// The longest frame (with its tag) a process of the run can publish here, where the
-    /// service's slices do not grow: a longer one is refused before its tag is computed.
-    longest: Option<usize>,
+    /// The longest frame (with its tag) a process of the run can publish here — a static
+    /// service's slice, else the codec's limit: a longer one is refused before its tag is
+    /// computed.
+    longest: usize,
 }
 
 /// The most frames a node's loop takes from one service in one wake: past it the deadlines
@@ -558,9 +564,13 @@ struct Subscription {
 pub const WAKE_FRAMES: usize = 64;
 
 /// The most bytes a node's loop verifies from one service in one wake (at least one frame
-/// is taken): the tag's cost is linear in a frame's length, and a stranger chooses it on the
-/// services whose slices grow.
+/// is taken, of at most the codec's limit): the tag's cost is linear in a frame's length,
+/// and a stranger chooses it on the services whose slices grow.
 pub const WAKE_BYTES: usize = 1 << 20;
+
+/// The most frames refused by their length that a node's loop takes from one service in one
+/// wake (each costs a comparison).
+pub const WAKE_LONG: usize = 4096;
 
 impl Transport for IpcTransport {
     fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
@@ -663,9 +673,11 @@ impl Transport for IpcTransport {
             drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
             more = false;
             for s in drain.iter().map(|&k| &subs[k]) {
-                let (mut frames, mut bytes) = (0, 0);
+                // refused by length, a frame costs a comparison: those count apart, so that
+                // a flood of them crowds no frame of the run out of the caps
+                let (mut frames, mut bytes, mut long) = (0, 0, 0);
                 loop {
-                    if frames == WAKE_FRAMES || bytes >= WAKE_BYTES {
+                    if frames == WAKE_FRAMES || bytes >= WAKE_BYTES || long == WAKE_LONG {
                         more = true;
                         break;
                     }
@@ -674,12 +686,13 @@ impl Transport for IpcTransport {
                         Ok(None) => break,
                         Err(e) => return Err(ipc_err("receive", e)),
                     };
-                    frames += 1;
-                    bytes += sample.payload().len();
-                    if s.longest.is_some_and(|n| sample.payload().len() > n) {
+                    if sample.payload().len() > s.longest {
+                        long += 1;
                         node.reject_frame(s.topic, "too_long");
                         continue;
                     }
+                    frames += 1;
+                    bytes += sample.payload().len();
                     match key.open(&s.name, sample.payload()) {
                         Ok(frame) => {
                             last_frame = Instant::now();

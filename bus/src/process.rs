@@ -387,9 +387,16 @@ pub fn setting_up<T>(
                 std::thread::sleep(std::time::Duration::from_millis(20));
             }
         });
-        let r = work();
-        done.store(true, Ordering::SeqCst);
-        r
+        // the beats stop however `work` ends: a panic in it must not leave them going, the
+        // process alive and the barrier open
+        struct Done<'a>(&'a AtomicBool);
+        impl Drop for Done<'_> {
+            fn drop(&mut self) {
+                self.0.store(true, Ordering::SeqCst);
+            }
+        }
+        let _done = Done(&done);
+        work()
     })
 }
 

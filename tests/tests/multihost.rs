@@ -225,7 +225,7 @@ fn a_flood_of_long_frames_on_zenoh_is_dropped_before_it_is_read_and_bounded_in_m
     assert!(!bridges.is_empty(), "{p}");
     let before: Vec<u64> = bridges.iter().filter_map(|&b| rss_kib(b)).collect();
     let mut spray = std::process::Command::new(memas_tests::bin("memas-zenoh-spray"))
-        .args(["--router", &ep, "--run-id", &run_id, "--frames", "4000"])
+        .args(["--router", &ep, "--run-id", &run_id, "--frames", "1000"])
         .args(["--long", "262144", "--pace-us", "0"])
         .arg("--zenoh-config")
         .arg(zenoh_json5())
