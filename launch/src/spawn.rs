@@ -327,30 +327,32 @@ pub fn launch(
     })
 }
 
-/// `line` with each process of a run over hosts that it names followed by its host — a
-/// deadline's "waiting for predator-1" says where to look when a link between hosts is lost.
-fn on_hosts(line: &str, procs: &[Proc]) -> String {
+/// The world's last line with each agent it names given its pid, and its host in a run
+/// over hosts ("waiting for predator-1 (pid 4242, host b)"), so that whoever reads it knows
+/// which process to look at (issue 29: the start barrier names the agents not heard from).
+fn with_pid_and_host(line: &str, procs: &[Proc]) -> String {
     let mut out = line.to_string();
     for p in procs
         .iter()
         .filter(|p| p.role != "bridge" && p.role != "world")
     {
-        if let Some(h) = &p.host {
-            let named = format!("{} (host {h})", p.label);
-            // whole labels only: navigator-1 is not the start of navigator-10
-            let re: Vec<(usize, usize)> = out
-                .match_indices(&p.label)
-                .filter(|(i, m)| {
-                    !out[i + m.len()..]
-                        .chars()
-                        .next()
-                        .is_some_and(|c| c.is_ascii_alphanumeric())
-                })
-                .map(|(i, m)| (i, m.len()))
-                .collect();
-            for (i, n) in re.into_iter().rev() {
-                out.replace_range(i..i + n, &named);
-            }
+        let named = match &p.host {
+            Some(h) => format!("{} (pid {}, host {h})", p.label, p.pid),
+            None => format!("{} (pid {})", p.label, p.pid),
+        };
+        // whole labels only: navigator-1 is not the start of navigator-10
+        let at: Vec<(usize, usize)> = out
+            .match_indices(&p.label)
+            .filter(|(i, m)| {
+                !out[i + m.len()..]
+                    .chars()
+                    .next()
+                    .is_some_and(|c| c.is_ascii_alphanumeric())
+            })
+            .map(|(i, m)| (i, m.len()))
+            .collect();
+        for (i, n) in at.into_iter().rev() {
+            out.replace_range(i..i + n, &named);
         }
     }
     out
@@ -457,7 +459,7 @@ fn supervise(
                 if st.signal().is_some() && dead.is_empty() {
                     dead.push(format!("world (pid {})", procs[0].pid));
                 }
-                let last = on_hosts(&last_line(&logs.join("world.log")), procs);
+                let last = with_pid_and_host(&last_line(&logs.join("world.log")), procs);
                 if dead.is_empty() {
                     return Ok(Ended::Stopped(Stop::Failed(format!(
                         "world exited with {}: {last}",
@@ -536,4 +538,39 @@ fn newest_common(mut sets: impl Iterator<Item = std::collections::BTreeSet<u64>>
         common.retain(|x| m.contains(x));
     }
     common.into_iter().next_back()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn proc(label: &str, role: &'static str, pid: u32, host: Option<&str>) -> Proc {
+        Proc {
+            label: label.into(),
+            role,
+            id: 0,
+            pid,
+            run: crate::procs::Running::There(Default::default()),
+            exited: None,
+            host: host.map(str::to_string),
+        }
+    }
+
+    #[test]
+    fn the_worlds_error_names_each_agent_with_its_pid_and_host() {
+        let procs = [
+            proc("world", "world", 10, None),
+            proc("navigator-1", "navigator", 11, None),
+            proc("navigator-10", "navigator", 20, None),
+            proc("predator-0", "predator", 12, Some("b")),
+        ];
+        let line = "error: deadline of 4 s missed at mission 0 step 0 (Hello): waiting for \
+                    navigator-1 (still setting up: 3 signs of life), navigator-10, predator-0";
+        assert_eq!(
+            with_pid_and_host(line, &procs),
+            "error: deadline of 4 s missed at mission 0 step 0 (Hello): waiting for \
+             navigator-1 (pid 11) (still setting up: 3 signs of life), navigator-10 (pid 20), \
+             predator-0 (pid 12, host b)"
+        );
+    }
 }

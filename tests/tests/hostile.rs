@@ -258,8 +258,11 @@ fn a_frozen_agent_is_named_by_the_deadline_though_a_flood_goes_on() {
         err.contains("deadline of 2 s missed") && err.contains("waiting for predator-1"),
         "{err}"
     );
+    // with its pid, from the launcher (issue 29), and no one else
+    let frozen_named = format!("waiting for predator-1 (pid {frozen})");
+    assert!(err.contains(&frozen_named), "{err}");
     assert!(
-        !err.contains("waiting for predator-1, ") && !err.contains(", predator-1"),
+        !err.contains(&format!("{frozen_named}, ")) && !err.contains(", predator-1"),
         "only the frozen one is named: {err}"
     );
     assert!(flooding, "the deadline fired only after the flood: {err}");

@@ -364,7 +364,7 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     assert_ne!(status.code(), Some(0), "{err}");
     let last = err.lines().last().unwrap_or("");
     assert!(
-        last.contains("deadline") && last.contains("(host b)"),
+        last.contains("deadline") && last.contains(", host b)"),
         "{err}"
     );
     nothing_left(&procs);
