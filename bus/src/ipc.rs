@@ -615,19 +615,16 @@ impl Transport for IpcTransport {
         let mut more = false;
         while !node.done() {
             fired.clear();
+            let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
             if more {
-                fired.extend(
-                    (0..subs.len()).filter(|&k| subs[k].sub.has_samples().unwrap_or(false)),
-                );
+                fired.extend((0..subs.len()).filter(with_samples));
             }
             // a frame that comes within the spin is taken without blocking (its notification
             // is drained below, or wakes the next wait for nothing)
             if fired.is_empty() && !self.timing.spin.is_zero() {
                 let until = Instant::now() + self.timing.spin;
                 while fired.is_empty() && Instant::now() < until {
-                    fired.extend(
-                        (0..subs.len()).filter(|&k| subs[k].sub.has_samples().unwrap_or(false)),
-                    );
+                    fired.extend((0..subs.len()).filter(with_samples));
                     std::hint::spin_loop();
                 }
             }

@@ -8,7 +8,7 @@
 //! interval inside a fixed region, so widening it can turn "reproduced" into "inconclusive",
 //! never the reverse.
 
-use crate::stats::{t_quantile, t_upper_tail};
+use crate::stats::{summarize, t_quantile, t_upper_tail};
 
 /// The level of every test: 5 %.
 pub const ALPHA: f64 = 0.05;
@@ -27,13 +27,6 @@ pub struct Estimate {
     pub n: usize,
 }
 
-fn mean_var(xs: &[f64]) -> (f64, f64) {
-    let n = xs.len() as f64;
-    let m = xs.iter().sum::<f64>() / n;
-    let v = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
-    (m, v)
-}
-
 impl Estimate {
     /// The mean of one sample: a quantity per seed, or a difference paired over seeds.
     pub fn one(xs: &[f64]) -> Estimate {
@@ -47,10 +40,10 @@ impl Estimate {
                 n,
             };
         }
-        let (mean, var) = mean_var(xs);
+        let s = summarize(xs);
         Estimate {
-            mean,
-            se: (var / n as f64).sqrt(),
+            mean: s.mean,
+            se: s.sd / (n as f64).sqrt(),
             df: (n - 1) as f64,
             n,
         }
@@ -69,8 +62,11 @@ impl Estimate {
                 n,
             };
         }
-        let ((mx, vx), (my, vy)) = (mean_var(x), mean_var(y));
-        let (ax, ay) = (vx / x.len() as f64, vy / y.len() as f64);
+        let (sx, sy) = (summarize(x), summarize(y));
+        let (ax, ay) = (
+            sx.sd.powi(2) / x.len() as f64,
+            sy.sd.powi(2) / y.len() as f64,
+        );
         let se2 = ax + ay;
         let df = if se2 > 0.0 {
             se2 * se2 / (ax * ax / (x.len() - 1) as f64 + ay * ay / (y.len() - 1) as f64)
@@ -78,7 +74,7 @@ impl Estimate {
             (x.len() + y.len() - 2) as f64
         };
         Estimate {
-            mean: mx - my,
+            mean: sx.mean - sy.mean,
             se: se2.sqrt(),
             df,
             n,
@@ -183,14 +179,25 @@ pub fn direction(e: &Estimate, min_seeds: usize) -> Test {
     if let Some(t) = unjudged(e, min_seeds, level) {
         return t;
     }
-    let (lo, hi) = e.interval(level);
     let p = (2.0 * e.p_above(0.0)).min(1.0);
+    let below = 2.0 * e.p_below(0.0) <= ALPHA || (e.se == 0.0 && e.mean <= 0.0);
+    decided(
+        e,
+        level,
+        p,
+        below.then_some(Outcome::NotReproduced),
+        ALPHA / 2.0,
+    )
+}
+
+/// A test decided on its p-value: reproduced when `p` ≤ [`ALPHA`], else `negative` when the
+/// reverse test rejects, else inconclusive; with the interval at `level` for the report.
+fn decided(e: &Estimate, level: f64, p: f64, negative: Option<Outcome>, false_pass: f64) -> Test {
+    let (lo, hi) = e.interval(level);
     let outcome = if p <= ALPHA {
         Outcome::Reproduced
-    } else if 2.0 * e.p_below(0.0) <= ALPHA || (e.se == 0.0 && e.mean <= 0.0) {
-        Outcome::NotReproduced
     } else {
-        Outcome::Inconclusive
+        negative.unwrap_or(Outcome::Inconclusive)
     };
     Test {
         outcome,
@@ -198,7 +205,7 @@ pub fn direction(e: &Estimate, min_seeds: usize) -> Test {
         level,
         lo,
         hi,
-        false_pass: ALPHA / 2.0,
+        false_pass,
     }
 }
 
@@ -212,25 +219,11 @@ pub fn equivalence(e: &Estimate, target: f64, tol: f64, min_seeds: usize) -> Tes
     if let Some(t) = unjudged(e, min_seeds, level) {
         return t;
     }
-    let (lo, hi) = e.interval(level);
     let (low, high) = (target - tol, target + tol);
     // H0: true ≤ low, rejected when the mean is clearly above it; H0: true ≥ high
     let p = e.p_above(low).max(e.p_below(high));
-    let outcome = if p <= ALPHA {
-        Outcome::Reproduced
-    } else if e.p_above(high) <= ALPHA || e.p_below(low) <= ALPHA {
-        Outcome::Differs
-    } else {
-        Outcome::Inconclusive
-    };
-    Test {
-        outcome,
-        p: Some(p),
-        level,
-        lo,
-        hi,
-        false_pass: ALPHA,
-    }
+    let outside = e.p_above(high) <= ALPHA || e.p_below(low) <= ALPHA;
+    decided(e, level, p, outside.then_some(Outcome::Differs), ALPHA)
 }
 
 /// A claim that holds only when each of its tests does (an intersection–union test): too
