@@ -8,8 +8,8 @@ use memas_bus::files::write_atomic;
 use memas_bus::{seal, unseal, FileError};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
-use crate::predator::{Instance, PredatorCheckpoint};
-use crate::scenario::Opponents;
+use crate::predator::{Instance, Predator, PredatorCheckpoint};
+use crate::scenario::{AgentScenario, Opponents, PredatorPolicy};
 
 /// How a setting that trains on each predator's instances is spelled (error messages).
 fn split_name(o: Opponents) -> &'static str {
@@ -137,6 +137,31 @@ pub fn load_predator(path: &Path, id: usize) -> Result<PredatorCheckpoint, Strin
 }
 
 /// Every predator's network from `dir` (the navigators' actual model).
+/// Predator `id` of the scenario, its checkpoints loaded when it is frozen (and the policy it
+/// switches to, with `predator.switch_at`): the agent process's and the Python environment's.
+pub fn predator(sc: &AgentScenario, id: usize) -> Result<Predator, String> {
+    let frozen = sc.predator.policy == PredatorPolicy::Frozen;
+    let load = |key: &str, dir: &str| -> Result<Option<crate::Falcon>, String> {
+        if dir.is_empty() {
+            return Err(format!("{key}: a frozen predator needs its checkpoint"));
+        }
+        Ok(Some(
+            load_predator(&predator_path(Path::new(dir), id), id)?.falcon,
+        ))
+    };
+    let now = if frozen {
+        load("predator.checkpoints", &sc.predator.checkpoints)?
+    } else {
+        None
+    };
+    let next = if frozen && sc.predator.switch_at > 0 {
+        load("predator.switch_to", &sc.predator.switch_to)?
+    } else {
+        None
+    };
+    Ok(Predator::new(id, sc.seed, &sc.predator, now, next))
+}
+
 pub fn load_predators(dir: &Path, predators: usize) -> Result<Vec<PredatorCheckpoint>, String> {
     (0..predators)
         .map(|k| load_predator(&predator_path(dir, k), k))

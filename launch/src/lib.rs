@@ -10,6 +10,7 @@ pub mod bench_world;
 pub mod blocks;
 pub mod claims;
 pub mod classic;
+pub mod env;
 pub mod experiment;
 pub mod experiment_report;
 pub mod hosts;

@@ -32,7 +32,7 @@ pub fn mission_frames(run_dir: &Path, mission: u64) -> Result<(Scenario, Vec<Sna
     short.missions = mission + 1;
     let frames: Arc<Mutex<Vec<Snapshot>>> = Arc::default();
     let sink = frames.clone();
-    let hook: memas_world::process::StepHook = Box::new(move |m, s: &Snapshot| {
+    let hook: memas_world::process::StepHook = Box::new(move |m, s: &Snapshot, _| {
         if m == mission {
             sink.lock().unwrap().push(s.clone());
         }

@@ -17,7 +17,7 @@ use memas_world::{Action, ActionSet, Observation, Snapshot, StateLayout};
 use crate::machine::{Decision, Navigator};
 use crate::predator::Predator;
 use crate::prediction::{Asker, Predictor};
-use crate::scenario::{AgentScenario, PredatorPolicy, Social};
+use crate::scenario::{AgentScenario, Social};
 use crate::store;
 
 mod checkpoint;
@@ -140,28 +140,7 @@ impl AgentNode {
             }
             Brain::Navigator(Box::new(n))
         } else {
-            let id = index - sc.navigators;
-            let frozen = sc.predator.policy == PredatorPolicy::Frozen;
-            let load = |key: &str, dir: &str| -> Result<Option<crate::Falcon>, String> {
-                if dir.is_empty() {
-                    return Err(format!("{key}: a frozen predator needs its checkpoint"));
-                }
-                let dir = std::path::Path::new(dir);
-                Ok(Some(
-                    store::load_predator(&store::predator_path(dir, id), id)?.falcon,
-                ))
-            };
-            let now = if frozen {
-                load("predator.checkpoints", &sc.predator.checkpoints)?
-            } else {
-                None
-            };
-            let next = if frozen && sc.predator.switch_at > 0 {
-                load("predator.switch_to", &sc.predator.switch_to)?
-            } else {
-                None
-            };
-            Brain::Predator(Predator::new(id, sc.seed, &sc.predator, now, next))
+            Brain::Predator(store::predator(sc, index - sc.navigators)?)
         };
         Ok(AgentNode {
             index,

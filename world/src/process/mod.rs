@@ -150,8 +150,10 @@ pub struct WorldNode {
 /// run.
 pub const DRAIN: Duration = Duration::from_secs(3);
 
-/// Sees the field of every mission at its start and after every step (`memas render`).
-pub type StepHook = Box<dyn FnMut(u64, &Snapshot) + Send>;
+/// Sees the field of every mission at its start and after every step, with the actions the
+/// step applied to each body (none at the start): `memas render`, the Python package's record
+/// of a run.
+pub type StepHook = Box<dyn FnMut(u64, &Snapshot, &[Option<Action>]) + Send>;
 
 impl WorldNode {
     pub fn new(sc: WorldScenario, run_id: u64) -> WorldNode {
@@ -321,7 +323,7 @@ impl WorldNode {
             .get_or_insert_with(std::time::Instant::now);
         let m = Mission::new(&self.task, &mut self.rng);
         if let Some(f) = self.on_step.as_mut() {
-            f(self.mission_index, m.snapshot());
+            f(self.mission_index, m.snapshot(), &[]);
         }
         self.mission = Some(m);
         self.reports = vec![None; self.n()];
@@ -361,10 +363,10 @@ impl WorldNode {
                     v.push(t.elapsed().as_secs_f32() * 1e6);
                 }
                 m.end_step();
-                if let Some(f) = self.on_step.as_mut() {
-                    f(self.mission_index, m.snapshot());
-                }
                 let a = m.take_step_actions();
+                if let Some(f) = self.on_step.as_mut() {
+                    f(self.mission_index, m.snapshot(), &a);
+                }
                 self.digest.absorb_step(self.mission_index, m, &a);
                 if m.is_over() {
                     let mut closing = Vec::new();

@@ -1,0 +1,566 @@
+//! The minefield as a step-by-step environment for learners outside MeMAS-P (the Python
+//! package's `memas.parallel_env`): one process, the caller plays the navigators, the
+//! predators play as the scenario says (scripted `chase`, or pre-trained FALCON predators).
+//!
+//! **Architecture Invariant:** the environment is the world node's step loop without the bus:
+//! the same mission stream (`world`, 0, `field.stream`), the same phases in the same order
+//! (`Mission::begin_phase` / `observe` / `apply` / `end_step` / `close`), the predators built
+//! by `store::predator` as the predator processes build them, and the same digest. So the same
+//! seed and the same navigator actions give the missions of `memas run` (tested below against
+//! `live::run_in_process_with`, and in Python against the `memas run` command).
+
+use memas_agents::predator::Predator;
+use memas_world::digest::RunDigest;
+use memas_world::rng::{stream, StreamRng};
+use memas_world::{
+    Action, ActionSet, Mission, Observation, Outcome, Phase, Role, Snapshot, StateLayout,
+    TaskConfig,
+};
+
+use crate::scenario::{check_files, Scenario};
+use crate::Failure;
+
+/// What a navigator learns at the start of a step, or at the end of its mission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavigatorStep {
+    /// Index among the navigators.
+    pub navigator: usize,
+    pub obs: Observation,
+    /// The raw sensor readings the state vector is made of (sonars, then the bearing), before
+    /// complement coding.
+    pub raw: Vec<f64>,
+}
+
+impl NavigatorStep {
+    /// The mission ended for this navigator by a terminal event (success, mine, collision,
+    /// capture): PettingZoo's termination. A timeout is a truncation.
+    pub fn terminated(&self) -> bool {
+        !self.obs.active && self.obs.outcome.is_some_and(|o| o != Outcome::Timeout)
+    }
+
+    pub fn truncated(&self) -> bool {
+        !self.obs.active && !self.terminated()
+    }
+}
+
+/// An action the environment refuses, naming the mission, the step and the navigator.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnvError {
+    #[error("mission {mission}, step {step}: no mission is running (call reset first)")]
+    NoMission { mission: u64, step: u32 },
+    #[error(
+        "mission {mission}, step {step}: navigator {navigator} is not acting (its mission \
+         ended, or there is no such navigator)"
+    )]
+    NotActing {
+        mission: u64,
+        step: u32,
+        navigator: usize,
+    },
+    #[error(
+        "mission {mission}, step {step}: navigator {navigator}: action {action} is not one \
+         of its valid actions {valid:?}"
+    )]
+    Invalid {
+        mission: u64,
+        step: u32,
+        navigator: usize,
+        action: usize,
+        valid: Vec<usize>,
+    },
+    #[error("mission {mission}, step {step}: no action for navigator {navigator}")]
+    Missing {
+        mission: u64,
+        step: u32,
+        navigator: usize,
+    },
+}
+
+/// The environment: one mission at a time, from the run's mission stream.
+pub struct Env {
+    sc: Scenario,
+    task: TaskConfig,
+    layout: StateLayout,
+    seed: u64,
+    rng: StreamRng,
+    predators: Vec<Predator>,
+    mission: Option<Mission>,
+    /// The index of the current (or last) mission in the stream; the next one's before any.
+    mission_index: u64,
+    started: bool,
+    /// The navigators acting in the current step (those the last observations found active).
+    acting: Vec<bool>,
+    digest: RunDigest,
+    /// The field at the mission's start and after each of its steps (render's paths).
+    frames: Vec<Snapshot>,
+}
+
+impl Env {
+    /// An environment over the resolved scenario `sc` (`scenario::resolve`); its files
+    /// (predator checkpoints) are checked here, so a bad folder is an error naming the key.
+    pub fn new(sc: Scenario) -> Result<Env, Failure> {
+        check_files(&sc)?;
+        let task = sc.world().task();
+        let seed = sc.seed;
+        let mut env = Env {
+            layout: task.layout.clone(),
+            rng: stream(seed, "world", 0, &sc.field.stream),
+            acting: vec![false; sc.navigators],
+            task,
+            sc,
+            seed,
+            predators: Vec::new(),
+            mission: None,
+            mission_index: 0,
+            started: false,
+            digest: RunDigest::new(),
+            frames: Vec::new(),
+        };
+        env.reseed(seed)?;
+        Ok(env)
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.sc
+    }
+
+    pub fn layout(&self) -> &StateLayout {
+        &self.layout
+    }
+
+    /// Start the stream of seed `seed` over: its mission 0 comes next, the predators are new.
+    fn reseed(&mut self, seed: u64) -> Result<(), Failure> {
+        let mut view = self.sc.agents_view();
+        view.seed = seed;
+        self.predators = (0..self.sc.predators)
+            .map(|id| memas_agents::store::predator(&view, id))
+            .collect::<Result<_, _>>()
+            .map_err(Failure::Config)?;
+        self.seed = seed;
+        self.rng = stream(seed, "world", 0, &self.sc.field.stream);
+        self.mission = None;
+        self.mission_index = 0;
+        self.started = false;
+        self.digest = RunDigest::new();
+        Ok(())
+    }
+
+    /// The next mission: with `seed`, mission 0 of that seed's stream (as `memas run --seed`
+    /// starts); without, the mission after the last one (a mission left unfinished counts).
+    /// Returns every navigator's first observation.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<NavigatorStep>, Failure> {
+        if let Some(s) = seed {
+            self.reseed(s)?;
+        } else if self.started {
+            self.mission_index += 1;
+        }
+        self.started = true;
+        let m = Mission::new(&self.task, &mut self.rng);
+        self.frames = vec![m.snapshot().clone()];
+        self.mission = Some(m);
+        Ok(self.navigators_phase())
+    }
+
+    /// Begin the navigators' phase: the acting navigators' observations and the closing one of
+    /// each navigator whose mission ended since its last.
+    fn navigators_phase(&mut self) -> Vec<NavigatorStep> {
+        let m = self.mission.as_mut().expect("mission running");
+        let ids = m.begin_phase(Phase::Navigators);
+        let obs: Vec<Observation> = ids.into_iter().map(|i| m.observe(i)).collect();
+        self.steps_of(obs)
+    }
+
+    fn steps_of(&mut self, obs: Vec<Observation>) -> Vec<NavigatorStep> {
+        self.acting.iter_mut().for_each(|a| *a = false);
+        let mut raw = Vec::new();
+        obs.into_iter()
+            .map(|o| {
+                self.acting[o.agent] = o.active;
+                raw.clear();
+                self.layout.raw_inputs(&o.state, &mut raw);
+                NavigatorStep {
+                    navigator: o.agent,
+                    raw: raw.clone(),
+                    obs: o,
+                }
+            })
+            .collect()
+    }
+
+    /// The navigators acting now (they must each be given an action).
+    pub fn acting(&self) -> impl Iterator<Item = usize> + '_ {
+        self.acting
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| **a)
+            .map(|(i, _)| i)
+    }
+
+    /// One step: the acting navigators' `actions` (navigator, action), then the predators'
+    /// phase, then the next observations — the navigators still acting, and the last one of
+    /// each navigator whose mission just ended (every remaining one when the mission is over).
+    /// Nothing changes when an action is refused.
+    pub fn step(&mut self, actions: &[(usize, u8)]) -> Result<Vec<NavigatorStep>, EnvError> {
+        let step = self.mission.as_ref().map_or(0, |m| m.step());
+        let mission = self.mission_index;
+        let Some(m) = self.mission.as_ref().filter(|m| !m.is_over()) else {
+            return Err(EnvError::NoMission { mission, step });
+        };
+        let mut acts = Vec::with_capacity(actions.len());
+        for &(navigator, a) in actions {
+            if !self.acting.get(navigator).copied().unwrap_or(false) {
+                return Err(EnvError::NotActing {
+                    mission,
+                    step,
+                    navigator,
+                });
+            }
+            let valid = m.snapshot().valid_actions(navigator);
+            match Action::new(a).filter(|a| valid.contains(*a)) {
+                Some(a) => acts.push((navigator, a)),
+                None => {
+                    return Err(EnvError::Invalid {
+                        mission,
+                        step,
+                        navigator,
+                        action: a as usize,
+                        valid: valid.iter().map(Action::index).collect(),
+                    })
+                }
+            }
+        }
+        if let Some(navigator) = self.acting().find(|i| !acts.iter().any(|(j, _)| j == i)) {
+            return Err(EnvError::Missing {
+                mission,
+                step,
+                navigator,
+            });
+        }
+        let m = self.mission.as_mut().expect("checked");
+        let refused = m.apply(Phase::Navigators, &acts);
+        debug_assert!(refused.is_empty(), "checked above: {refused:?}");
+        // the predators' phase, as the predator processes play it
+        let n = self.sc.navigators;
+        let ids = m.begin_phase(Phase::Predators);
+        let mut pacts = Vec::new();
+        for i in ids {
+            let o = m.observe(i);
+            if let Some(a) = self.predators[i - n].observe(&o) {
+                pacts.push((i, a));
+            }
+        }
+        m.apply(Phase::Predators, &pacts);
+        m.end_step();
+        let a = m.take_step_actions();
+        self.digest.absorb_step(self.mission_index, m, &a);
+        self.frames.push(m.snapshot().clone());
+        if m.is_over() {
+            let mut closing = Vec::new();
+            m.close(|o| closing.push(o));
+            let mut out = Vec::new();
+            for o in closing {
+                if o.agent < n {
+                    out.push(o);
+                } else {
+                    // a predator's last observation of the mission (it counts its missions)
+                    let _ = self.predators[o.agent - n].observe(&o);
+                }
+            }
+            Ok(self.steps_of(out))
+        } else {
+            Ok(self.navigators_phase())
+        }
+    }
+
+    /// Is the current mission over (or none started)?
+    pub fn is_over(&self) -> bool {
+        self.mission.as_ref().is_none_or(Mission::is_over)
+    }
+
+    /// The field now (`None` before the first reset).
+    pub fn snapshot(&self) -> Option<&Snapshot> {
+        self.mission.as_ref().map(Mission::snapshot)
+    }
+
+    /// The field at the current mission's start and after each of its steps.
+    pub fn frames(&self) -> &[Snapshot] {
+        &self.frames
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn mission_index(&self) -> u64 {
+        self.mission_index
+    }
+
+    /// The step of the current mission.
+    pub fn step_index(&self) -> u32 {
+        self.mission.as_ref().map_or(0, Mission::step)
+    }
+
+    /// The digest of the missions since the last seeding, as `memas run` computes it: equal to
+    /// the run's when the same missions were played to their end with the same actions.
+    pub fn digest(&self) -> String {
+        self.digest.clone().finish_hex()
+    }
+
+    /// The global state for centralised training: every cell's mine (row-major), the flag's
+    /// cell, then per body (navigators, then predators) its cell, heading (0–7) and whether it
+    /// is still active; cells and headings scaled to [0, 1].
+    pub fn state(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.state_len());
+        let Some(s) = self.snapshot() else {
+            out.resize(self.state_len(), 0.0);
+            return out;
+        };
+        let f = &s.field;
+        out.extend(f.mines.iter().map(|m| *m as u8 as f32));
+        let sx = |x: i32| x as f32 / (f.width - 1).max(1) as f32;
+        let sy = |y: i32| y as f32 / (f.height - 1).max(1) as f32;
+        out.extend([sx(f.flag.x), sy(f.flag.y)]);
+        for b in &s.bodies {
+            out.extend([
+                sx(b.cell.x),
+                sy(b.cell.y),
+                b.heading.index() as f32 / 7.0,
+                b.is_active() as u8 as f32,
+            ]);
+        }
+        out
+    }
+
+    /// The length of [`Env::state`].
+    pub fn state_len(&self) -> usize {
+        (self.task.width * self.task.height) as usize + 2 + 4 * self.task.agents()
+    }
+
+    /// The field as text: `.` free, `*` mine, `F` flag, navigators `0`–`9` (then `N`),
+    /// predators `a`–`z` (then `P`), an ended navigator in brackets' place as `x`; a header
+    /// line with the mission and step.
+    pub fn ansi(&self) -> String {
+        let Some(s) = self.snapshot() else {
+            return "no mission yet (call reset)\n".into();
+        };
+        let f = &s.field;
+        let mut grid = vec![vec!['.'; f.width as usize]; f.height as usize];
+        for c in f.mine_cells() {
+            grid[c.y as usize][c.x as usize] = '*';
+        }
+        grid[f.flag.y as usize][f.flag.x as usize] = 'F';
+        let (mut nav, mut pred) = (0u32, 0u32);
+        for b in &s.bodies {
+            let ch = match b.role {
+                Role::Navigator => {
+                    nav += 1;
+                    if !b.is_active() {
+                        continue;
+                    }
+                    char::from_digit(nav - 1, 10).unwrap_or('N')
+                }
+                Role::Predator => {
+                    pred += 1;
+                    char::from_u32('a' as u32 + pred - 1)
+                        .filter(char::is_ascii_lowercase)
+                        .unwrap_or('P')
+                }
+            };
+            grid[b.cell.y as usize][b.cell.x as usize] = ch;
+        }
+        let ends: Vec<String> = s
+            .bodies
+            .iter()
+            .filter(|b| b.role == Role::Navigator)
+            .enumerate()
+            .map(|(i, b)| format!("{i}: {}", b.ended.map_or("active", Outcome::name)))
+            .collect();
+        let mut out = format!(
+            "mission {}, step {} ({})\n",
+            self.mission_index,
+            self.step_index(),
+            ends.join(", ")
+        );
+        for row in grid {
+            out.extend(row);
+            out.push('\n');
+        }
+        out
+    }
+}
+
+/// The valid-action mask of an observation, one entry per action (PettingZoo's form).
+pub fn action_mask(valid: ActionSet) -> [u8; memas_world::ACTIONS] {
+    let mut m = [0u8; memas_world::ACTIONS];
+    for a in valid.iter() {
+        m[a.index()] = 1;
+    }
+    m
+}
+
+/// One recorded mission of a run: the field at its start and after each step, and the
+/// actions each step applied to each body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedMission {
+    pub frames: Vec<Snapshot>,
+    pub actions: Vec<Vec<Option<Action>>>,
+}
+
+/// The first `missions` missions of `memas run` over `sc` (in this process, the same code and
+/// digest as the command), each with its fields and actions; and the run's digest.
+pub fn record_run(sc: &Scenario, missions: u64) -> Result<(Vec<RecordedMission>, String), Failure> {
+    use std::sync::{Arc, Mutex};
+    check_files(sc)?;
+    let mut short = sc.clone();
+    short.missions = missions;
+    let rec: Arc<Mutex<Vec<RecordedMission>>> = Arc::default();
+    let sink = rec.clone();
+    let hook: memas_world::process::StepHook =
+        Box::new(move |k, s: &Snapshot, a: &[Option<Action>]| {
+            let mut r = sink.lock().expect("record lock");
+            if a.is_empty() && r.len() as u64 == k {
+                r.push(RecordedMission {
+                    frames: vec![s.clone()],
+                    actions: Vec::new(),
+                });
+            } else if let Some(m) = r.get_mut(k as usize) {
+                m.frames.push(s.clone());
+                m.actions.push(a.to_vec());
+            }
+        });
+    let result = crate::live::run_in_process_with(&short, 1, None, Some(hook))?;
+    let missions = std::mem::take(&mut *rec.lock().expect("record lock"));
+    Ok((missions, result.digest))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::resolve;
+
+    fn scenario(set: &[&str]) -> Scenario {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        resolve(None, &set).expect("scenario")
+    }
+
+    /// Replay a recorded run's navigator actions into the environment: the same fields at
+    /// every step, the same predator moves, the same digest.
+    fn replays(sc: Scenario, missions: u64) {
+        let (rec, digest) = record_run(&sc, missions).expect("recorded");
+        assert_eq!(rec.len() as u64, missions);
+        let mut env = Env::new(sc.clone()).expect("env");
+        for (k, m) in rec.iter().enumerate() {
+            let seed = (k == 0).then_some(sc.seed);
+            let mut obs = env.reset(seed).expect("reset");
+            assert_eq!(
+                env.snapshot(),
+                Some(&m.frames[0]),
+                "mission {k}: the layout"
+            );
+            for (t, a) in m.actions.iter().enumerate() {
+                let acts: Vec<(usize, u8)> = obs
+                    .iter()
+                    .filter(|o| o.obs.active)
+                    .map(|o| {
+                        let a = a[o.navigator].expect("an acting navigator moved");
+                        (o.navigator, a.index() as u8)
+                    })
+                    .collect();
+                obs = env.step(&acts).expect("a recorded action is valid");
+                assert_eq!(
+                    env.snapshot(),
+                    Some(&m.frames[t + 1]),
+                    "mission {k}, step {t}: the field"
+                );
+            }
+            assert!(env.is_over(), "mission {k} over with the run's");
+            assert!(obs.iter().all(|o| !o.obs.active));
+        }
+        assert_eq!(env.digest(), digest, "the run's digest");
+    }
+
+    #[test]
+    fn the_same_seed_and_actions_give_memas_runs_missions() {
+        replays(scenario(&["seed=7"]), 12);
+    }
+
+    /// The mutation check of this test: a predator that does not play (no predator phase)
+    /// would fail it at the first step a predator moves.
+    #[test]
+    fn and_so_do_other_scenarios() {
+        replays(
+            scenario(&[
+                "seed=3",
+                "navigators=4",
+                "predators=1",
+                "field.size=9",
+                "field.reward=\"immediate\"",
+            ]),
+            8,
+        );
+    }
+
+    #[test]
+    fn a_refused_action_names_the_mission_step_and_navigator_and_changes_nothing() {
+        let mut env = Env::new(scenario(&[])).expect("env");
+        assert!(matches!(env.step(&[]), Err(EnvError::NoMission { .. })));
+        let obs = env.reset(Some(5)).expect("reset");
+        let before = env.snapshot().cloned();
+        let o = &obs[0];
+        let bad = (0..5u8)
+            .find(|a| !o.obs.valid.contains(Action::new(*a).unwrap()))
+            .unwrap_or(9);
+        let all: Vec<(usize, u8)> = obs
+            .iter()
+            .map(|o| {
+                (
+                    o.navigator,
+                    o.obs.valid.iter().next().unwrap().index() as u8,
+                )
+            })
+            .collect();
+        let mut wrong = all.clone();
+        wrong[0].1 = bad;
+        let e = env.step(&wrong).unwrap_err().to_string();
+        assert!(
+            e.starts_with("mission 0, step 0: navigator 0: action"),
+            "{e}"
+        );
+        assert_eq!(env.snapshot().cloned(), before);
+        let e = env.step(&all[1..]).unwrap_err();
+        assert!(matches!(e, EnvError::Missing { navigator: 0, .. }), "{e}");
+        let e = env.step(&[(7, 0)]).unwrap_err();
+        assert!(matches!(e, EnvError::NotActing { navigator: 7, .. }), "{e}");
+        env.step(&all).expect("valid actions");
+        assert_eq!(env.step_index(), 1);
+    }
+
+    #[test]
+    fn terminations_and_truncations_follow_the_outcome() {
+        let mut env = Env::new(scenario(&["predators=0", "field.max_steps=3"])).expect("env");
+        let mut obs = env.reset(Some(1)).expect("reset");
+        let mut ended = Vec::new();
+        while !env.is_over() {
+            let acts: Vec<(usize, u8)> = obs
+                .iter()
+                .filter(|o| o.obs.active)
+                .map(|o| {
+                    (
+                        o.navigator,
+                        o.obs.valid.iter().next().unwrap().index() as u8,
+                    )
+                })
+                .collect();
+            obs = env.step(&acts).expect("step");
+            ended.extend(obs.iter().filter(|o| !o.obs.active).cloned());
+        }
+        assert_eq!(ended.len(), 3, "each navigator told once: {ended:?}");
+        for o in &ended {
+            let timeout = o.obs.outcome == Some(Outcome::Timeout);
+            assert_eq!(o.truncated(), timeout);
+            assert_eq!(o.terminated(), !timeout);
+        }
+        assert_eq!(env.state().len(), env.state_len());
+        assert!(env.ansi().lines().count() == 13, "{}", env.ansi());
+    }
+}
