@@ -277,12 +277,14 @@ impl Env {
         self.mission.as_ref().is_none_or(Mission::is_over)
     }
 
-    /// The field now (`None` before the first reset).
+    /// The field now, as the acting navigators observe it (after any dead-end turn of the
+    /// phase that begins; `None` before the first reset).
     pub fn snapshot(&self) -> Option<&Snapshot> {
         self.mission.as_ref().map(Mission::snapshot)
     }
 
-    /// The field at the current mission's start and after each of its steps.
+    /// The field at the current mission's start and after each of its steps, as `memas run`'s
+    /// step hook sees it (before the next phase's dead-end turns).
     pub fn frames(&self) -> &[Snapshot] {
         &self.frames
     }
@@ -462,17 +464,20 @@ mod tests {
                     .iter()
                     .filter(|o| o.obs.active)
                     .map(|o| {
-                        let a = a[o.navigator].expect("an acting navigator moved");
-                        (o.navigator, a.index() as u8)
+                        // no move recorded: it ended earlier in the phase (a collision, a
+                        // capture) and any valid action is void
+                        let a = a[o.navigator].or_else(|| o.obs.valid.iter().next());
+                        (o.navigator, a.expect("a valid action").index() as u8)
                     })
                     .collect();
                 obs = env.step(&acts).expect("a recorded action is valid");
                 assert_eq!(
-                    env.snapshot(),
+                    env.frames().last(),
                     Some(&m.frames[t + 1]),
                     "mission {k}, step {t}: the field"
                 );
             }
+            assert_eq!(env.frames(), &m.frames[..], "mission {k}");
             assert!(env.is_over(), "mission {k} over with the run's");
             assert!(obs.iter().all(|o| !o.obs.active));
         }

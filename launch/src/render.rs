@@ -242,6 +242,31 @@ fn draw_sonar<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The size in pixels of a picture of `s`'s field.
+fn picture_size(s: &Snapshot) -> (u32, u32) {
+    (
+        (2 * MARGIN + s.field.width * CELL + LEGEND) as u32,
+        (2 * MARGIN + 40 + s.field.height * CELL) as u32,
+    )
+}
+
+/// The picture `memas render` draws of a mission so far (`frames`: its start and each step
+/// since) as RGB pixels, row by row, 3 bytes each: (width, height, pixels). The Python
+/// environment's `render_mode="rgb_array"`.
+pub fn rgb_image(title: &str, frames: &[Snapshot]) -> Result<(u32, u32, Vec<u8>), String> {
+    let first = frames.first().ok_or("no field to draw yet (call reset)")?;
+    crate::plot::ensure_font()?;
+    let (w, h) = picture_size(first);
+    let mut pixels = vec![0u8; 3 * w as usize * h as usize];
+    draw(
+        BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area(),
+        title,
+        frames,
+        false,
+    )?;
+    Ok((w, h, pixels))
+}
+
 /// A page with one picture per step (the paths so far) and a slider and a play button that
 /// step through them.
 fn page(
@@ -304,12 +329,7 @@ pub fn render(run_dir: &Path, mission: u64, out: &Path, sonar: bool) -> Result<S
         "{}: mission {mission} of seed {} ({}×{}, {} navigators, {} predators)",
         sc.name, sc.seed, sc.field.size, sc.field.size, sc.navigators, sc.predators
     );
-    let w = frames[0].field.width;
-    let h = frames[0].field.height;
-    let size = (
-        (2 * MARGIN + w * CELL + LEGEND) as u32,
-        (2 * MARGIN + 40 + h * CELL) as u32,
-    );
+    let size = picture_size(&frames[0]);
     let svg_of = |frames: &[Snapshot]| -> Result<String, Failure> {
         svg_string(size, |root| draw(root, &title, frames, sonar)).map_err(Failure::Io)
     };

@@ -1,0 +1,21 @@
+"""MeMAS-P from Python.
+
+- ``memas.parallel_env(...)``: the minefield as a PettingZoo ``ParallelEnv`` (one process, the
+  same rules, missions and digest as ``memas run``).
+- ``memas.record_run(...)``: the missions of ``memas run`` with every step's actions.
+
+The protocol, the rules and the predators stay in Rust (``memas._memas``); Python sees NumPy
+arrays, dicts and strings. See docs/python.md.
+"""
+
+from memas._memas import ActionError, ConfigError, record_run
+from memas.env import ACTIONS, MinefieldEnv, parallel_env
+
+__all__ = [
+    "ACTIONS",
+    "ActionError",
+    "ConfigError",
+    "MinefieldEnv",
+    "parallel_env",
+    "record_run",
+]
