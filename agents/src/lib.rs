@@ -9,6 +9,7 @@
 #[doc(hidden)]
 pub mod bench_support;
 pub mod candidates;
+pub mod external;
 pub mod falcon;
 pub mod learner;
 pub mod machine;

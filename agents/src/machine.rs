@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 use memas_world::rng::{stream, StreamRng};
 use memas_world::{Action, ActionSet, Observation, Outcome, Snapshot, StateLayout, ACTIONS};
 
+use crate::external::{at, checked, failed, Policy, PolicyStep};
 use crate::falcon::Falcon;
 use crate::learner::{Learner, LearnerKind, QLearner};
 use crate::memetic::{fitness, meme_selection, meme_variation, meme_varies};
@@ -24,6 +25,9 @@ pub enum Decision {
     Ask { teacher: usize },
     /// Its mission is over (the last observation was learned).
     Finished,
+    /// Its external policy failed, or answered an action outside the valid set: the agent
+    /// ends with [`Navigator::failure`].
+    Failed,
 }
 
 /// Counters reported at each mission end.
@@ -36,11 +40,24 @@ pub struct Counters {
 }
 
 /// What a navigator knows of every navigator when a mission starts: their last reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Peer {
     pub fitness: f64,
     pub aq: f64,
     pub bq: f64,
+    /// Can it demonstrate? An external policy that cannot is never chosen as a teacher.
+    pub teaches: bool,
+}
+
+impl Default for Peer {
+    fn default() -> Self {
+        Peer {
+            fitness: 0.0,
+            aq: 0.0,
+            bq: 0.0,
+            teaches: true,
+        }
+    }
 }
 
 /// Advice Exchange bookkeeping (spec §6).
@@ -55,12 +72,12 @@ pub struct AeState {
     pub advisor: Option<usize>,
 }
 
-/// The AE acceptance rule (spec §6): advisor j = argmax_{k≠i} aq_k (ties to the lowest index),
-/// accepted only if cq_i < (1 − δ)·aq_j and bq_i < bq_j.
+/// The AE acceptance rule (spec §6): advisor j = argmax_{k≠i} aq_k (ties to the lowest index;
+/// over the peers that can teach), accepted only if cq_i < (1 − δ)·aq_j and bq_i < bq_j.
 pub fn ae_advisor(me: usize, mine: &AeState, peers: &[Peer], delta: f64) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (k, p) in peers.iter().enumerate() {
-        if k != me && best.is_none_or(|b| p.aq > peers[b].aq) {
+        if k != me && p.teaches && best.is_none_or(|b| p.aq > peers[b].aq) {
             best = Some(k);
         }
     }
@@ -90,6 +107,17 @@ pub struct Navigator {
     /// Behaviour prediction (spec §5.2), when the navigator has candidate models.
     #[serde(skip)]
     pub predictor: Option<Predictor>,
+    /// A policy outside MeMAS-P in this navigator's place (`external.navigators`): it acts,
+    /// learns and teaches itself; fitness, meme selection and the protocol stay ours. Its
+    /// state goes beside the checkpoint, as the predictor's does.
+    #[serde(skip)]
+    pub policy: Option<Box<dyn Policy>>,
+    /// The action executed at the previous step of the mission (told to the policy).
+    #[serde(skip)]
+    executed: Option<Action>,
+    /// Why the policy ended this navigator ([`Decision::Failed`]).
+    #[serde(skip)]
+    pub failure: Option<String>,
 }
 
 impl Navigator {
@@ -119,8 +147,22 @@ impl Navigator {
             ae: AeState::default(),
             counters: Counters::default(),
             predictor: None,
+            policy: None,
+            executed: None,
+            failure: None,
             mission: 0,
         }
+    }
+
+    /// Put an external policy in this navigator's place.
+    pub fn with_policy(mut self, p: Box<dyn Policy>) -> Navigator {
+        self.policy = Some(p);
+        self
+    }
+
+    /// Can this navigator demonstrate? (An external policy may not.)
+    pub fn teaches(&self) -> bool {
+        self.policy.as_ref().is_none_or(|p| p.teaches())
     }
 
     /// Give the navigator its behaviour predictor (its candidate models).
@@ -144,6 +186,7 @@ impl Navigator {
             fitness: self.fitness(),
             aq: self.ae.aq,
             bq: self.ae.bq,
+            teaches: self.teaches(),
         }
     }
 
@@ -151,7 +194,17 @@ impl Navigator {
     /// re-evaluate the AE advisor (spec §6). `peers[i]` is navigator i's last report.
     pub fn begin_mission(&mut self, mission: u64, peers: &[Peer]) {
         self.mission = mission;
-        self.fitness_table = peers.iter().map(|p| p.fitness).collect();
+        // a peer that cannot teach is never the fittest (its own entry is its fitness)
+        self.fitness_table = peers
+            .iter()
+            .map(|p| {
+                if p.teaches {
+                    p.fitness
+                } else {
+                    f64::NEG_INFINITY
+                }
+            })
+            .collect();
         let own = self.fitness();
         if let Some(me) = self.fitness_table.get_mut(self.index) {
             *me = own;
@@ -189,6 +242,9 @@ impl Navigator {
         obs: &Observation,
         snap: Option<&Snapshot>,
     ) -> (Decision, Option<Tuple>) {
+        if self.policy.is_some() {
+            return (self.observe_external(obs, snap), None);
+        }
         let learned = self.td.learn_from(obs);
         if let (Some(p), Some(s)) = (&mut self.predictor, snap) {
             p.begin_step(s, self.mission, obs.step);
@@ -216,6 +272,57 @@ impl Navigator {
         (Decision::Act(a), learned)
     }
 
+    /// [`Navigator::observe`] for an external policy: it learns by itself (no tuple); meme
+    /// selection and AE choose its teacher as they do ours when it takes demonstrations.
+    fn observe_external(&mut self, obs: &Observation, snap: Option<&Snapshot>) -> Decision {
+        let step = PolicyStep {
+            role: memas_world::Role::Navigator,
+            id: self.index,
+            mission: self.mission,
+            obs,
+            executed: self.executed.take(),
+            snapshot: snap,
+        };
+        let policy = self.policy.as_mut().expect("an external navigator");
+        if !obs.active {
+            let told = policy.end_mission(&step);
+            self.end_mission(obs.outcome == Some(Outcome::Success));
+            return match told {
+                Ok(()) => Decision::Finished,
+                Err(e) => self.fail(failed("end_mission", step.mission, obs.step, e)),
+            };
+        }
+        let teacher = match self.spec.social {
+            _ if !policy.learns_from_demos() => None,
+            Social::Memas => {
+                meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
+            }
+            Social::Ae => self.ae.advisor,
+            Social::None | Social::Ptl => None,
+        };
+        if let Some(t) = teacher {
+            self.asked = Some((obs.state.clone(), obs.valid));
+            self.counters.demos_requested += 1;
+            return Decision::Ask { teacher: t };
+        }
+        let answer = policy
+            .act(&step)
+            .map_err(|e| failed("act", step.mission, obs.step, e))
+            .and_then(|a| checked(a, obs.valid, "act").map_err(|e| at(step.mission, obs.step, e)));
+        match answer {
+            Ok(a) => {
+                self.executed = Some(a);
+                Decision::Act(a)
+            }
+            Err(e) => self.fail(e),
+        }
+    }
+
+    fn fail(&mut self, why: String) -> Decision {
+        self.failure.get_or_insert(why);
+        Decision::Failed
+    }
+
     /// Self learning's ε-greedy choice, over the actions behaviour prediction keeps when an
     /// opponent is near (Alg. 2 lines 11–23).
     fn choose_own(
@@ -240,6 +347,26 @@ impl Navigator {
     /// the teacher allowed (Alg. 3: uniform over A′), execute it, and learn it at the next
     /// observation. An answer outside the valid set falls back to self learning.
     pub fn on_demo(&mut self, demo: Action, allowed: ActionSet) -> Option<Action> {
+        if let Some(p) = self.policy.as_mut() {
+            // an external student executes the demonstration as it came (no meme variation:
+            // docs/readings.md), and is told it
+            let (_, valid) = self.asked.take()?;
+            if !valid.contains(demo) {
+                self.failure.get_or_insert(format!(
+                    "mission {}: a demonstration outside the valid actions",
+                    self.mission
+                ));
+                return None;
+            }
+            self.counters.demos_received += 1;
+            if let Err(e) = p.on_demo(demo) {
+                self.failure
+                    .get_or_insert(format!("mission {}: on_demo failed: {e}", self.mission));
+                return None;
+            }
+            self.executed = Some(demo);
+            return Some(demo);
+        }
         let (state, valid) = self.asked.take()?;
         let a = if valid.contains(demo) {
             self.counters.demos_received += 1;
@@ -281,6 +408,25 @@ impl Navigator {
         valid: ActionSet,
         request: Option<(&Snapshot, Asker)>,
     ) -> Option<(Action, ActionSet)> {
+        if let Some(p) = self.policy.as_mut() {
+            let answer = p
+                .demonstrate(state, valid)
+                .map_err(|e| format!("mission {}: demonstrate failed: {e}", self.mission))
+                .and_then(|a| {
+                    checked(a, valid, "demonstrate")
+                        .map_err(|e| format!("mission {}: {e}", self.mission))
+                });
+            return match answer {
+                Ok(a) => {
+                    self.counters.demos_served += 1;
+                    Some((a, valid))
+                }
+                Err(e) => {
+                    self.failure.get_or_insert(e);
+                    None
+                }
+            };
+        }
         let filtered = match (&mut self.predictor, request) {
             (Some(p), Some((s, asker @ Asker::Student { index, .. }))) => {
                 p.filter(s, index, valid, asker)
@@ -421,6 +567,136 @@ mod tests {
     }
     // a teacher's answer and its own step's learning: process.rs
     // `a_teachers_answer_waits_for_its_own_learning_of_that_step`
+
+    /// A policy that answers `answer`, records what it is told, and can teach or take
+    /// demonstrations as asked.
+    struct Scripted {
+        answer: u8,
+        teaches: bool,
+        learns: bool,
+        told: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    }
+
+    impl Policy for Scripted {
+        fn act(&mut self, s: &PolicyStep) -> Result<u8, String> {
+            let told = format!("act {} {} {:?}", s.mission, s.obs.step, s.executed);
+            self.told.lock().unwrap().push(told);
+            Ok(self.answer)
+        }
+        fn end_mission(&mut self, s: &PolicyStep) -> Result<(), String> {
+            let told = format!("end {} {:?}", s.mission, s.obs.outcome);
+            self.told.lock().unwrap().push(told);
+            Err("no".into())
+        }
+        fn teaches(&self) -> bool {
+            self.teaches
+        }
+        fn learns_from_demos(&self) -> bool {
+            self.learns
+        }
+        fn demonstrate(&mut self, _: &[f64], _: ActionSet) -> Result<u8, String> {
+            Ok(self.answer)
+        }
+        fn on_demo(&mut self, a: Action) -> Result<(), String> {
+            self.told
+                .lock()
+                .unwrap()
+                .push(format!("demo {}", a.index()));
+            Ok(())
+        }
+        fn checkpoint(&mut self) -> Result<Option<Vec<u8>>, String> {
+            Ok(None)
+        }
+        fn restore(&mut self, _: &[u8]) -> Result<(), String> {
+            Err("none".into())
+        }
+    }
+
+    fn external(index: usize, answer: u8, teaches: bool, learns: bool) -> (Navigator, Told) {
+        let told = Told::default();
+        let p = Scripted {
+            answer,
+            teaches,
+            learns,
+            told: told.clone(),
+        };
+        let n = Navigator::new(index, 1, &StateLayout::adapted(), NavigatorSpec::default())
+            .with_policy(Box::new(p));
+        (n, told)
+    }
+    type Told = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+
+    #[test]
+    fn an_external_policy_decides_and_its_bad_answers_end_the_navigator() {
+        let (mut n, told) = external(0, 3, true, false);
+        n.begin_mission(4, &peers([0.0, 0.9, 0.9]));
+        // fitter peers, but a policy that takes no demonstrations never asks
+        let (d, tuple) = n.observe(&obs(true, ActionSet::ALL), None);
+        assert_eq!(d, Decision::Act(Action::new(3).unwrap()));
+        assert!(tuple.is_none(), "it learns by itself: no tuple");
+        n.observe(&obs(true, ActionSet::ALL), None);
+        assert_eq!(
+            *told.lock().unwrap(),
+            ["act 4 0 None", "act 4 0 Some(Action(3))"]
+        );
+        // an action outside the valid set
+        let d = n.observe(&obs(true, ActionSet::from_bits(0b00011)), None).0;
+        assert_eq!(d, Decision::Failed);
+        let why = n.failure.take().unwrap();
+        assert!(
+            why.starts_with("mission 4, step 0: act returned action 3, not one of"),
+            "{why}"
+        );
+        // its end_mission's error
+        assert_eq!(
+            n.observe(&obs(false, ActionSet::EMPTY), None).0,
+            Decision::Failed
+        );
+        assert_eq!(
+            n.failure.take().as_deref(),
+            Some("mission 4, step 0: end_mission failed: no")
+        );
+    }
+
+    #[test]
+    fn a_navigator_that_cannot_teach_is_never_the_teacher_and_one_that_learns_asks() {
+        let (pupil, _) = external(0, 0, false, false);
+        assert!(!pupil.teaches() && !pupil.as_peer().teaches);
+        let mut table = peers([0.9, 0.5, 0.1]);
+        table[0].teaches = false;
+        // navigator 2 asks the fittest that can teach: 1, not 0
+        let mut n2 = Navigator::new(2, 1, &StateLayout::adapted(), NavigatorSpec::default());
+        n2.begin_mission(1, &table);
+        assert_eq!(
+            n2.observe(&obs(true, ActionSet::ALL), None).0,
+            Decision::Ask { teacher: 1 }
+        );
+        // navigator 1, second fittest, asks nobody: the fittest cannot teach
+        let mut n1 = Navigator::new(1, 1, &StateLayout::adapted(), NavigatorSpec::default());
+        n1.history.extend([true, false]);
+        n1.begin_mission(1, &table);
+        assert!(matches!(
+            n1.observe(&obs(true, ActionSet::ALL), None).0,
+            Decision::Act(_)
+        ));
+        // an external student that takes demonstrations asks, and executes the demonstration
+        let (mut s, told) = external(2, 0, true, true);
+        s.begin_mission(1, &peers([0.9, 0.5, 0.1]));
+        assert_eq!(
+            s.observe(&obs(true, ActionSet::ALL), None).0,
+            Decision::Ask { teacher: 0 }
+        );
+        assert_eq!(
+            s.on_demo(Action::RIGHT, ActionSet::ALL),
+            Some(Action::RIGHT)
+        );
+        assert_eq!(*told.lock().unwrap(), ["demo 4"]);
+        assert_eq!(
+            s.executed,
+            Some(Action::RIGHT),
+            "told at its next act or end_mission"
+        );
+    }
 }
 
 #[cfg(test)]
@@ -429,10 +705,19 @@ mod ae_tests {
 
     fn peer(aq: f64, bq: f64) -> Peer {
         Peer {
-            fitness: 0.0,
             aq,
             bq,
+            ..Peer::default()
         }
+    }
+
+    #[test]
+    fn ae_never_takes_an_advisor_that_cannot_teach() {
+        let mine = AeState::default();
+        let mut peers = [peer(0.0, 0.0), peer(0.4, 0.9), peer(0.6, 0.5)];
+        assert_eq!(ae_advisor(0, &mine, &peers, 0.3), Some(2));
+        peers[2].teaches = false;
+        assert_eq!(ae_advisor(0, &mine, &peers, 0.3), Some(1));
     }
 
     #[test]

@@ -7,6 +7,7 @@ use memas_world::rng::stream;
 use memas_world::{Action, ActionSet, Observation, ACTIONS};
 use serde::{Deserialize, Serialize};
 
+use crate::external::{at, checked, failed, Policy, PolicyStep};
 use crate::falcon::Falcon;
 use crate::scenario::{PredatorPolicy, PredatorSpec, RecordActions};
 use crate::td::{greedy, TdAgent};
@@ -54,6 +55,16 @@ pub struct Predator {
     /// Pre-training (`policy = "learn"`): it saves its network at the end. A pre-trained
     /// predator that keeps learning never does: its set is shared by other runs.
     saves: bool,
+    /// A policy outside MeMAS-P in this predator's place (`external.predators`); its state
+    /// goes beside the checkpoint.
+    #[serde(skip)]
+    pub policy: Option<Box<dyn Policy>>,
+    /// The action executed at the previous step (told to the policy).
+    #[serde(skip)]
+    executed: Option<Action>,
+    /// Why the policy ended this predator.
+    #[serde(skip)]
+    pub failure: Option<String>,
 }
 
 impl Predator {
@@ -100,6 +111,45 @@ impl Predator {
                 .filter(|_| spec.switch_at > 0)
                 .map(|f| (spec.switch_at, Box::new(f))),
             saves: spec.policy == PredatorPolicy::Learn,
+            policy: None,
+            executed: None,
+            failure: None,
+        }
+    }
+
+    /// [`Predator::observe`] for an external policy; a failure or an action outside the valid
+    /// set is kept in [`Predator::failure`] and answers nothing.
+    fn observe_external(&mut self, obs: &Observation) -> Option<Action> {
+        // `missions` counts the missions ended before this one (already counted for the last)
+        let mission = self.missions - (!obs.active) as u64;
+        let step = PolicyStep {
+            role: memas_world::Role::Predator,
+            id: self.id,
+            mission,
+            obs,
+            executed: self.executed.take(),
+            snapshot: None,
+        };
+        let p = self.policy.as_mut().expect("an external predator");
+        let answer = if obs.active {
+            p.act(&step)
+                .map_err(|e| failed("act", mission, obs.step, e))
+                .and_then(|a| checked(a, obs.valid, "act").map_err(|e| at(mission, obs.step, e)))
+                .map(Some)
+        } else {
+            p.end_mission(&step)
+                .map_err(|e| failed("end_mission", mission, obs.step, e))
+                .map(|()| None)
+        };
+        match answer {
+            Ok(a) => {
+                self.executed = a;
+                a
+            }
+            Err(e) => {
+                self.failure.get_or_insert(e);
+                None
+            }
         }
     }
 
@@ -127,6 +177,9 @@ impl Predator {
             self.missions += 1;
         } else {
             self.maybe_switch();
+        }
+        if self.policy.is_some() {
+            return self.observe_external(obs);
         }
         match &mut self.brain {
             Brain::Chase => obs.active.then(|| chase(obs)).flatten(),

@@ -9,7 +9,7 @@ use thiserror::Error;
 /// Frame magic: "MMAS".
 pub const MAGIC: [u8; 4] = *b"MMAS";
 /// Bumped on any incompatible change of a message or the header.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 /// Largest frame accepted (header + body), in bytes.
 pub const MAX_FRAME: usize = 1 << 20;
 

@@ -200,6 +200,9 @@ pub struct Report {
     pub taught_refused: u64,
     /// Predator models the online model's drift detector reset (`online_forget = "ddm"`).
     pub online_resets: u64,
+    /// Can this navigator demonstrate? An external policy without `demonstrate` cannot: it is
+    /// never chosen as a teacher (agents::machine::Peer).
+    pub teaches: bool,
 }
 
 /// Student → teacher: "what would you do in my state?"

@@ -115,17 +115,22 @@ pub enum Stopped {
 impl Stopped {
     /// The process's last words on standard error (the launcher reads them) and its exit code.
     pub fn exit(&self) -> std::process::ExitCode {
+        std::process::ExitCode::from(self.say())
+    }
+
+    /// Write the last words on standard error; the exit code (130 interrupted, else 1).
+    pub fn say(&self) -> u8 {
         // not eprintln!, which panics when the log cannot be written (a full disk)
         use std::io::Write;
         let mut err = std::io::stderr().lock();
         match self {
             Stopped::Interrupted => {
                 let _ = writeln!(err, "interrupted");
-                std::process::ExitCode::from(130)
+                130
             }
             Stopped::Failed(e) => {
                 let _ = writeln!(err, "error: {e}");
-                std::process::ExitCode::from(1)
+                1
             }
         }
     }

@@ -140,6 +140,7 @@ proptest! {
             taught_moves: n / 79,
             taught_refused: n / 83,
             online_resets: n / 89,
+            teaches: done,
         });
         round_trip(h, Status {
             role,

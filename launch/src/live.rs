@@ -109,6 +109,13 @@ fn run_nodes<S: FrameSink + Send>(
     sinks: Option<&mut [S]>,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 ) -> Result<(WorldResult, bool), Failure> {
+    if !sc.external.is_empty() {
+        return Err(Failure::Config(
+            "external: an external agent runs as a process of its own: `memas launch`, not \
+             a run in one process"
+                .into(),
+        ));
+    }
     let hub = Hub::new();
     if let Some(f) = &stop {
         hub.stop_when(f.clone());

@@ -166,6 +166,8 @@ pub(crate) struct Share<'a> {
     pub navigators: usize,
     /// A run over hosts: the domain and host of every process (0: the world).
     pub hosts: Option<&'a Hosts>,
+    /// Per agent, the external command in its place (scenario `external.*`).
+    pub external: Vec<Option<Vec<String>>>,
 }
 
 impl Share<'_> {
@@ -174,9 +176,20 @@ impl Share<'_> {
     }
 
     /// The command of the process at `index` (0: the world, 1 + i: agent i), its arguments
-    /// but its own.
+    /// but its own: our binary, or the agent's external command followed by `--role`.
     fn command(&self, role: &str, label: &str, index: usize) -> Command {
-        let mut c = Command::new(self.bins.join(role));
+        let external = index
+            .checked_sub(1)
+            .and_then(|i| self.external.get(i))
+            .and_then(|c| c.as_ref());
+        let mut c = match external {
+            Some(words) => {
+                let mut c = Command::new(&words[0]);
+                c.args(&words[1..]).arg("--role").arg(role);
+                c
+            }
+            None => Command::new(self.bins.join(role)),
+        };
         c.arg("--scenario")
             .arg(&self.scenario)
             .arg("--run-id")

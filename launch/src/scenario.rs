@@ -41,6 +41,67 @@ pub struct Scenario {
     pub runtime: RuntimeSpec,
     pub navigator: NavigatorSpec,
     pub predator: PredatorSpec,
+    /// Commands outside MeMAS-P that take agents' places (docs/python.md).
+    #[serde(skip_serializing_if = "ExternalSpec::is_empty")]
+    pub external: ExternalSpec,
+}
+
+/// External agents: a command in a navigator's or a predator's slot, which `memas launch`
+/// starts in place of our process with the same arguments (and `--role`) and the run key on
+/// its standard input — the Python package's `memas.agent.run(policy)`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExternalSpec {
+    /// `navigators[i]`: the command in navigator i's place, split into words as a shell would
+    /// (no shell runs it), e.g. `"python3 examples/random_agent.py"`; `""` keeps ours.
+    pub navigators: Vec<String>,
+    /// Likewise for the predators.
+    pub predators: Vec<String>,
+}
+
+impl ExternalSpec {
+    pub fn is_empty(&self) -> bool {
+        self.navigators
+            .iter()
+            .chain(&self.predators)
+            .all(|c| c.trim().is_empty())
+    }
+
+    /// Per agent (navigators first), the words of its external command, if it has one.
+    pub fn commands(&self, navigators: usize, predators: usize) -> Vec<Option<Vec<String>>> {
+        let slot = |list: &[String], i: usize| {
+            list.get(i)
+                .filter(|c| !c.trim().is_empty())
+                .and_then(|c| shlex::split(c))
+        };
+        (0..navigators)
+            .map(|i| slot(&self.navigators, i))
+            .chain((0..predators).map(|i| slot(&self.predators, i)))
+            .collect()
+    }
+
+    /// Every command splits into words, and names a slot that exists.
+    fn validate(&self, navigators: usize, predators: usize) -> Result<(), Failure> {
+        for (key, list, n) in [
+            ("external.navigators", &self.navigators, navigators),
+            ("external.predators", &self.predators, predators),
+        ] {
+            if list.len() > n {
+                return Err(Failure::Config(format!(
+                    "{key}: {} commands for {n} slots",
+                    list.len()
+                )));
+            }
+            for (i, c) in list.iter().enumerate() {
+                if !c.trim().is_empty() && shlex::split(c).is_none_or(|w| w.is_empty()) {
+                    return Err(Failure::Config(format!(
+                        "{key}[{i}]: {c:?} does not split into words (an unclosed quote?)"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for Scenario {
@@ -59,6 +120,7 @@ impl Default for Scenario {
             runtime: w.runtime,
             navigator: NavigatorSpec::default(),
             predator: PredatorSpec::default(),
+            external: ExternalSpec::default(),
         }
     }
 }
@@ -122,10 +184,15 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
         return Err(Failure::Config(located(&origin, &text, &e)));
     }
     // every key the schema knows, to name an unknown --set key before anything else
-    let known: toml::Table = toml::to_string(&Scenario::default())
+    let mut known: toml::Table = toml::to_string(&Scenario::default())
         .expect("defaults serialise")
         .parse()
         .expect("defaults parse");
+    // a table the resolved file leaves out while it is empty
+    known.insert(
+        "external".into(),
+        toml::Value::try_from(ExternalSpec::default()).expect("defaults serialise"),
+    );
     // apply the overrides one by one, so that a value of the wrong type or an unknown
     // variant is reported with the key that brought it
     let base_ok = toml::Value::Table(table.clone())
@@ -150,6 +217,11 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
         .validate()
         .map_err(|e| Failure::Config(format!("{}: {}", e.key, e.message)))?;
     let mut sc = sc;
+    sc.external.validate(sc.navigators, sc.predators)?;
+    if !sc.external.is_empty() {
+        // an external agent is given the field with each observation
+        sc.snapshot_in_obs = true;
+    }
     if sc.navigator.prediction.enabled {
         // behaviour prediction reads the world's snapshot (spec §5.2)
         sc.snapshot_in_obs = true;

@@ -167,6 +167,7 @@ pub fn launch(
                 resume,
                 navigators: sc.navigators,
                 hosts,
+                external: sc.external.commands(sc.navigators, sc.predators),
             };
             // the world first: it creates every service with QoS sized for the run
             let (world, world_out) = share.world(&result_path, &key)?;

@@ -41,6 +41,15 @@ pub fn write_run_outputs(
         r.reports[..sc.navigators].iter().flatten().collect();
     let f2 =
         nav_reports.iter().map(|x| x.codes as f64).sum::<f64>() / nav_reports.len().max(1) as f64;
+    // each navigator's own success per block (an external one's learning curve)
+    let own_blocks = |i: usize| -> Vec<f64> {
+        let own: Vec<Vec<memas_world::NavigatorResult>> = r.results[..done]
+            .iter()
+            .map(|m| m[i..=i].to_vec())
+            .collect();
+        blocks(&own).iter().map(|(_, v)| v[0]).collect()
+    };
+    let external = sc.external.commands(sc.navigators, sc.predators);
     let per_agent: Vec<serde_json::Value> = r
         .reports
         .iter()
@@ -49,6 +58,8 @@ pub fn write_run_outputs(
             let rep = rep.as_ref();
             json!({
                 "agent": agent_label(sc.navigators, i),
+                "external": external.get(i).cloned().flatten().map(|w| w.join(" ")),
+                "success_rate_by_block": (i < sc.navigators).then(|| own_blocks(i)),
                 "pid": r.pids.get(i).copied().unwrap_or(0),
                 "fitness": rep.map(|x| x.fitness),
                 "f2_nodes": rep.map(|x| x.codes),

@@ -9,6 +9,7 @@ arrays, dicts and strings. See docs/python.md.
 """
 
 from memas._memas import ActionError, ConfigError, record_run
+from memas import agent
 from memas.env import ACTIONS, MinefieldEnv, parallel_env
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "ActionError",
     "ConfigError",
     "MinefieldEnv",
+    "agent",
     "parallel_env",
     "record_run",
 ]

@@ -12,6 +12,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
+mod agent;
+
 pyo3::create_exception!(
     _memas,
     ConfigError,
@@ -305,6 +307,8 @@ fn record_run<'py>(
 fn _memas(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEnv>()?;
     m.add_function(wrap_pyfunction!(record_run, m)?)?;
+    m.add_function(wrap_pyfunction!(agent::serve_agent, m)?)?;
+    m.add_function(wrap_pyfunction!(agent::agent_slot, m)?)?;
     m.add("ConfigError", m.py().get_type::<ConfigError>())?;
     m.add("ActionError", m.py().get_type::<ActionError>())?;
     Ok(())

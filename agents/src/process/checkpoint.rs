@@ -7,6 +7,7 @@ use memas_bus::messages;
 use memas_world::process::agent_label;
 
 use super::{AgentNode, Brain};
+use crate::external::Policy;
 use crate::machine::Navigator;
 use crate::predator::Predator;
 use crate::prediction::PredictorState;
@@ -14,7 +15,7 @@ use crate::store;
 
 /// Sealed-file tag of an agent checkpoint, and its format version.
 pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
-pub const AGENT_CKPT_VERSION: u16 = 3;
+pub const AGENT_CKPT_VERSION: u16 = 4;
 
 /// An agent's checkpoint as written: its state at the start of mission `mission`, before the
 /// mission's first observation (nothing of that mission in it; the world and the other
@@ -29,6 +30,8 @@ struct CheckpointOut<'a> {
     rejected: &'a BTreeMap<String, u64>,
     reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
     tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+    /// An external policy's state (`Policy::checkpoint`), when it keeps one.
+    policy: Option<Vec<u8>>,
 }
 
 #[derive(serde::Serialize)]
@@ -48,6 +51,7 @@ struct CheckpointIn {
     rejected: BTreeMap<String, u64>,
     reports: BTreeMap<u64, Vec<Option<messages::Report>>>,
     tuples: BTreeMap<(u64, u32), BTreeMap<u32, Vec<messages::Tuple>>>,
+    policy: Option<Vec<u8>>,
 }
 
 #[derive(serde::Deserialize)]
@@ -76,10 +80,25 @@ impl AgentNode {
             ));
         }
         let fresh = self.brain;
+        let label = agent_label(self.navigators, self.index);
+        let restore_policy = |p: &mut Option<Box<dyn Policy>>| -> Result<(), String> {
+            let Some(p) = p.as_mut() else {
+                return Ok(());
+            };
+            match &c.policy {
+                Some(bytes) => p.restore(bytes).map_err(|e| format!("restore failed: {e}")),
+                None => Err(format!(
+                    "{label}'s policy keeps no state (it has no checkpoint() and restore()):                      it cannot go on from the checkpoint of mission {}; give the policy both                      for on_agent_crash = \"restart\" and --resume",
+                    c.mission
+                )),
+            }
+        };
         self.brain =
             match (fresh, c.brain) {
                 (Brain::Navigator(fresh), BrainIn::Navigator(mut n, state)) => {
                     n.predictor = fresh.predictor;
+                    n.policy = fresh.policy;
+                    restore_policy(&mut n.policy)?;
                     match (n.predictor.as_mut(), state) {
                         (Some(p), Some(s)) => p.set_state(*s)?,
                         (None, None) => {}
@@ -90,7 +109,11 @@ impl AgentNode {
                     }
                     Brain::Navigator(n)
                 }
-                (Brain::Predator(_), BrainIn::Predator(p)) => Brain::Predator(p),
+                (Brain::Predator(fresh), BrainIn::Predator(mut p)) => {
+                    p.policy = fresh.policy;
+                    restore_policy(&mut p.policy)?;
+                    Brain::Predator(p)
+                }
                 _ => return Err("a checkpoint of the other role".into()),
             };
         self.at = c.at;
@@ -110,6 +133,19 @@ impl AgentNode {
             .filter(|p| p.due(m, self.restored_at))
         else {
             return;
+        };
+        let policy = match &mut self.brain {
+            Brain::Navigator(n) => n.policy.as_mut(),
+            Brain::Predator(p) => p.policy.as_mut(),
+        }
+        .map(|p| p.checkpoint());
+        let policy = match policy {
+            None | Some(Ok(None)) => None,
+            Some(Ok(Some(bytes))) => Some(bytes),
+            Some(Err(e)) => {
+                self.fatal = Some(format!("mission {m}: checkpoint failed: {e}"));
+                return;
+            }
         };
         let brain = match &self.brain {
             Brain::Navigator(n) => {
@@ -138,6 +174,7 @@ impl AgentNode {
                 .filter(|(k, _)| **k < (m, 0))
                 .map(|(k, v)| (*k, v.clone()))
                 .collect(),
+            policy,
         };
         let label = agent_label(self.navigators, self.index);
         if let Err(e) = plan.write(&label, m, AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c) {

@@ -173,6 +173,7 @@ impl Coordinator {
                             fitness: r.fitness,
                             aq: r.aq,
                             bq: r.bq,
+                            teaches: r.teaches,
                         };
                     }
                 }

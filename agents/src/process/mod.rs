@@ -27,7 +27,7 @@ mod run;
 use coordinator::{answerable, Coordinator};
 
 pub use checkpoint::{AGENT_CKPT_TAG, AGENT_CKPT_VERSION};
-pub use run::{load_scenario, main};
+pub use run::{load_scenario, main, run_agent, AgentArgs};
 
 enum Brain {
     Navigator(Box<Navigator>),
@@ -183,6 +183,16 @@ impl AgentNode {
         })
     }
 
+    /// Put an external policy in this agent's place (`memas.agent.run(policy)`): the node,
+    /// its protocol and deadlines stay the same.
+    pub fn with_policy(mut self, policy: Box<dyn crate::external::Policy>) -> AgentNode {
+        match &mut self.brain {
+            Brain::Navigator(n) => n.policy = Some(policy),
+            Brain::Predator(p) => p.policy = Some(policy),
+        }
+        self
+    }
+
     fn header(&self, kind: Kind, mission: u64, step: u32) -> Header {
         Header::new(self.run_id, self.index as u32, kind as u16, mission, step)
     }
@@ -227,6 +237,7 @@ impl AgentNode {
                 aq: n.ae.aq,
                 bq: n.ae.bq,
                 tuples_merged: n.counters.tuples_merged,
+                teaches: n.teaches(),
                 predictions: n.predictor.as_ref().map_or(0, |p| p.counters.predictions),
                 prediction_s: n
                     .predictor
@@ -354,6 +365,10 @@ impl AgentNode {
         match &mut self.brain {
             Brain::Predator(p) => {
                 let a = p.observe(obs);
+                if let Some(e) = p.failure.take() {
+                    self.fatal = Some(e);
+                    return;
+                }
                 if obs.active {
                     if let Some(a) = a {
                         self.act(h.mission, h.step, a, out);
@@ -366,6 +381,7 @@ impl AgentNode {
             Brain::Navigator(n) => {
                 let snap = self.snapshot.as_ref().and_then(snapshot_from_msg);
                 let (decision, learned) = n.observe(obs, snap.as_ref());
+                let failure = n.failure.take();
                 if n.social() == Social::Ptl {
                     let tuples = learned
                         .into_iter()
@@ -390,6 +406,7 @@ impl AgentNode {
                 }
                 match decision {
                     Decision::Act(a) => self.act(h.mission, h.step, a, out),
+                    Decision::Failed => self.fatal = failure,
                     Decision::Finished => {
                         self.finished = true;
                         self.report(h.mission, out);
@@ -491,6 +508,9 @@ impl AgentNode {
         let Some((a, allowed)) =
             n.demonstrate(&req.state, valid, snap.as_ref().map(|s| (s, asker)))
         else {
+            if let Some(e) = n.failure.take() {
+                self.fatal = Some(e);
+            }
             return;
         };
         let body = messages::Demo {
@@ -573,6 +593,8 @@ impl AgentNode {
         if let Some(a) = n.on_demo(a, ActionSet::from_bits(d.allowed)) {
             self.awaiting = None;
             self.act(asked.mission, asked.step, a, out);
+        } else if let Some(e) = n.failure.take() {
+            self.fatal = Some(e);
         }
     }
 

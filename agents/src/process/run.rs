@@ -56,34 +56,53 @@ pub(super) fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predi
     Ok(Some(Predictor::new(index, sc.seed, spec, models, train)))
 }
 
+/// An agent process's command line: ours (the `navigator` and `predator` binaries) and an
+/// external agent's (`memas.agent.run`, which is also told its `--role`).
+#[derive(clap::Parser)]
+#[command(about = "A MeMAS-P agent process (started by `memas launch`)")]
+pub struct AgentArgs {
+    #[command(flatten)]
+    pub common: memas_bus::process::ProcessArgs,
+    /// The agent's index among its role (navigator 0.., predator 0..).
+    #[arg(long)]
+    pub index: usize,
+    /// `navigator` or `predator`: given to an external agent's command (our binaries know).
+    #[arg(long, hide = true)]
+    pub role: Option<String>,
+}
+
 /// The `navigator` and `predator` binaries: run agent `--index` of a scenario over iceoryx2.
 pub fn main(role: &str) -> std::process::ExitCode {
     use clap::Parser;
-    #[derive(Parser)]
-    #[command(about = "A MeMAS-P agent process (started by `memas launch`)")]
-    struct Args {
-        #[command(flatten)]
-        common: memas_bus::process::ProcessArgs,
-        /// The agent's index among its role (navigator 0.., predator 0..).
-        #[arg(long)]
-        index: usize,
+    let args = AgentArgs::parse();
+    match run_agent(role, &args, None) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(why) => why.exit(),
     }
-    let args = Args::parse();
-    let fail = |msg: String| {
-        memas_bus::process::Stopped::Failed(format!("{role} {}: {msg}", args.index)).exit()
-    };
-    let (sc, run_id, key) = match memas_bus::process::start(&args.common, load_scenario) {
-        Ok(x) => x,
-        Err(e) => return fail(e),
-    };
+}
+
+/// Run agent `args.index` of `role` (`navigator`, `predator`) over iceoryx2 until the run is
+/// over, with `policy` in its place when given (an external agent): everything but the
+/// decisions is this process's, as for ours.
+pub fn run_agent(
+    role: &str,
+    args: &AgentArgs,
+    policy: Option<Box<dyn crate::external::Policy>>,
+) -> Result<(), memas_bus::process::Stopped> {
+    use memas_bus::process::Stopped;
+    let fail = |msg: String| Stopped::Failed(format!("{role} {}: {msg}", args.index));
+    if role != "navigator" && role != "predator" {
+        return Err(fail("the role is `navigator` or `predator`".into()));
+    }
+    let (sc, run_id, key) = memas_bus::process::start(&args.common, load_scenario).map_err(fail)?;
     let global = if role == "predator" {
         if args.index >= sc.predators {
-            return fail(format!("only {} predators", sc.predators));
+            return Err(fail(format!("only {} predators", sc.predators)));
         }
         sc.navigators + args.index
     } else {
         if args.index >= sc.navigators {
-            return fail(format!("only {} navigators", sc.navigators));
+            return Err(fail(format!("only {} navigators", sc.navigators)));
         }
         args.index
     };
@@ -98,10 +117,10 @@ pub fn main(role: &str) -> std::process::ExitCode {
         |k| super::hello_frame(run_id, global, role != "predator", k),
         || AgentNode::new(&sc, global, run_id),
     );
-    let node = match made {
-        Ok(n) => n,
-        Err(e) => return fail(e),
-    };
+    let mut node = made.map_err(fail)?;
+    if let Some(p) = policy {
+        node = node.with_policy(p);
+    }
     let served = memas_bus::process::serve(
         node,
         &args.common,
@@ -112,14 +131,10 @@ pub fn main(role: &str) -> std::process::ExitCode {
         AgentNode::with_checkpoints,
         AgentNode::restore,
     );
-    match served.end {
-        Ok(()) => {
-            // keep the bye's data segment mapped until the world has read it
-            std::thread::sleep(Duration::from_millis(100));
-            std::process::ExitCode::SUCCESS
-        }
-        Err(why) => why.exit(),
-    }
+    served.end?;
+    // keep the bye's data segment mapped until the world has read it
+    std::thread::sleep(Duration::from_millis(100));
+    Ok(())
 }
 
 /// Read the agents' part of a scenario file.

@@ -242,6 +242,7 @@ fn run_share(
         resume: t.resume,
         navigators: sc.navigators,
         hosts: Some(&hosts),
+        external: sc.external.commands(sc.navigators, sc.predators),
     };
     // the launcher's side of standard input: its end means stop
     let gone = Arc::new(AtomicBool::new(false));

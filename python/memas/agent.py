@@ -1,0 +1,53 @@
+"""A Python policy in a navigator's or a predator's slot of a live ``memas launch`` run.
+
+Name a command for the slot in the scenario (or with ``--set``)::
+
+    memas launch --set 'external.navigators=["python3 my_agent.py"]'
+
+and in ``my_agent.py`` call ``memas.agent.run(MyPolicy())``. The launcher starts the command
+like every agent process (the run key on its standard input, the same supervision); the
+process, the protocol, admission and deadlines are MeMAS-P's own, in Rust: the policy only
+decides. A policy has
+
+- ``act(obs) -> int`` (required): an action 0–4 among ``obs["valid"]``;
+- ``end_mission(obs)``: the agent's last observation of a mission (its outcome, reward);
+- ``demonstrate(obs) -> int``: teach a student (MeMAS, AE); without it the navigator is
+  never chosen as a teacher;
+- ``on_demo(action)``: a teacher's demonstration, the action executed at this step; without
+  it the navigator never asks for one;
+- ``checkpoint() -> bytes`` and ``restore(bytes)``: its learning state, so that
+  ``on_agent_crash = "restart"`` and ``--resume`` can go on from a checkpoint (without them
+  they are refused with a message saying so).
+
+``obs`` is a dict: ``role``, ``id``, ``mission``, ``step``, ``state`` (float32 array),
+``valid`` (list of actions), ``action_mask`` (int8[5]), ``reward`` (since the last
+observation), ``transition`` (``"continue"``, ``"success"``, ``"failure"``), ``active``,
+``outcome`` (None while the mission goes on), ``executed`` (the action executed at the
+previous step: the policy's own or a demonstration; None at a mission's first), and
+``snapshot`` (the field: mines, flag, bodies; None for predators).
+
+A policy that raises ends the run: the launcher's message has the Python error's last line,
+the agent's log its traceback. An action outside ``obs["valid"]`` is an error naming the
+mission and the step.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from memas import _memas
+
+
+def slot(argv: list[str] | None = None) -> dict[str, Any]:
+    """The slot this process serves, before the run starts: ``role``, ``id``, ``seed`` (the
+    run's root seed), ``navigators``, ``predators``, ``max_steps``, ``state_size``."""
+    return _memas.agent_slot(["memas-agent", *(sys.argv[1:] if argv is None else argv)])
+
+
+def run(policy: Any, argv: list[str] | None = None) -> None:
+    """Serve this process's slot with ``policy`` until the run is over; exits the process with
+    the agent's exit code when it fails (1) or is stopped (130)."""
+    code = _memas.serve_agent(["memas-agent", *(sys.argv[1:] if argv is None else argv)], policy)
+    if code:
+        sys.exit(code)

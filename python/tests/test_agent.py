@@ -1,0 +1,140 @@
+"""Python agents in live runs (`memas launch` with `external.*`): the examples, `memas ps`,
+kill -9, a policy that raises, an action outside the valid set, checkpoints and restarts."""
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from conftest import ROOT, run
+
+EXAMPLES = ROOT / "python" / "examples"
+
+
+def command(script: pathlib.Path) -> str:
+    return f"{sys.executable} {script}"
+
+
+def launch(memas_bin, out, missions, navigator=None, predator=None, extra=()):
+    cmd = [memas_bin, "launch", "--missions", str(missions), "--out", str(out)]
+    if navigator:
+        cmd += ["--set", f"external.navigators={json.dumps([navigator])}"]
+    if predator:
+        cmd += ["--set", f"external.predators={json.dumps([predator])}"]
+    return cmd + list(extra)
+
+
+def summary(out) -> dict:
+    return json.loads((pathlib.Path(out) / "summary.json").read_text())
+
+
+def policy_script(tmp_path, name, body) -> pathlib.Path:
+    p = tmp_path / f"{name}.py"
+    p.write_text("import memas.agent\n" + textwrap.dedent(body))
+    return p
+
+
+def test_a_seeded_random_navigator_gives_the_same_digest_twice(memas_bin, tmp_path):
+    agent = command(EXAMPLES / "random_agent.py")
+    digests = []
+    for k in range(2):
+        run(launch(memas_bin, tmp_path / f"r{k}", 40, navigator=agent))
+        s = summary(tmp_path / f"r{k}")
+        assert s["complete"] and s["missions"] == 40
+        assert s["agents"][0]["external"] == agent
+        digests.append(s["digest"])
+    assert digests[0] == digests[1]
+    # and a Python predator too
+    run(launch(memas_bin, tmp_path / "p", 20, predator=agent))
+    assert summary(tmp_path / "p")["agents"][3]["external"] == agent
+
+
+def test_tabular_q_learns_beside_two_falcon_navigators(memas_bin, tmp_path):
+    out = tmp_path / "q"
+    run(launch(memas_bin, out, 3000, navigator=command(EXAMPLES / "tabular_q.py")))
+    curve = summary(out)["agents"][0]["success_rate_by_block"]
+    assert len(curve) == 30
+    first, last = sum(curve[:5]) / 5, sum(curve[25:]) / 5
+    print(f"tabular Q navigator: missions 1–500 {first:.1f} %, 2501–3000 {last:.1f} %")
+    assert last >= first + 10, (first, last, curve)
+
+
+def ps_rows(memas_bin, out):
+    p = subprocess.run([memas_bin, "ps", str(out), "--json"], capture_output=True, text=True)
+    return json.loads(p.stdout) if p.returncode == 0 and p.stdout.strip() else []
+
+
+def test_ps_shows_the_python_process_and_kill_9_is_exit_3_naming_it(memas_bin, tmp_path):
+    out = tmp_path / "k"
+    slow = policy_script(tmp_path, "slow", """
+        import time
+        class Slow:
+            def act(self, obs):
+                time.sleep(0.002)
+                return obs["valid"][0]
+        memas.agent.run(Slow())
+    """)
+    p = subprocess.Popen(launch(memas_bin, out, 100000, navigator=command(slow)),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        pid = None
+        deadline = time.time() + 60
+        while time.time() < deadline and pid is None:
+            for r in ps_rows(memas_bin, out):
+                if r["name"] == "navigator-0" and r["state"] == "running" and r["mission"]:
+                    pid = r["pid"]
+            time.sleep(0.2)
+        assert pid, "memas ps never showed navigator-0 running"
+        cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        assert cmdline[0] == sys.executable.encode() and cmdline[1] == str(slow).encode()
+        os.kill(pid, signal.SIGKILL)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 3, err
+    assert f"navigator 0 (pid {pid}) died: signal 9" in err, err
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ("""
+        class Raises:
+            def act(self, obs):
+                if obs["mission"] == 2:
+                    return {}["no such key"]
+                return obs["valid"][0]
+        memas.agent.run(Raises())
+        """, ["navigator 0 (pid", "mission 2", "act raised KeyError: 'no such key'"]),
+        ("""
+        class Invalid:
+            def act(self, obs):
+                if obs["mission"] == 1 and obs["step"] == 0:
+                    return 7
+                return obs["valid"][0]
+        memas.agent.run(Invalid())
+        """, ["navigator 0 (pid", "mission 1, step 0", "act returned action 7"]),
+    ],
+    ids=["raises", "invalid-action"],
+)
+def test_a_failing_policy_ends_the_run_with_its_words(memas_bin, tmp_path, body, words):
+    script = policy_script(tmp_path, "bad", body)
+    p = subprocess.run(launch(memas_bin, tmp_path / "b", 50, navigator=command(script)),
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 3, p.stderr
+    for w in words:
+        assert w in p.stderr, p.stderr
+
+
+def test_a_policy_outside_a_launch_says_so():
+    p = subprocess.run([sys.executable, str(EXAMPLES / "random_agent.py")],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode != 0
+    assert "not started by `memas launch`" in p.stderr, p.stderr
