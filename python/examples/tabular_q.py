@@ -7,10 +7,10 @@ The state is coarsened to a table index: the relative bearing of the flag (8), a
 the five mine and predator sonar readings are adjacent: 8 · 2⁵ · 2⁵ entries.
 One-step Q-learning on the world's reward (delayed: 1 at the flag), ε-greedy over the valid
 actions with ε decaying over the missions. It keeps its table in checkpoints, so a restart
-goes on where it was.
+goes on where it was, with the same digest.
 """
 
-import io
+import pickle
 
 import numpy as np
 
@@ -74,13 +74,14 @@ class TabularQ:
         valid = obs["valid"]
         return int(valid[int(np.argmax(self.q[row, valid]))])
 
+    # its whole learning state, the random generator's included: a run restarted from a
+    # checkpoint goes on as if it had never stopped (the same digest)
     def checkpoint(self) -> bytes:
-        buf = io.BytesIO()
-        np.save(buf, self.q)
-        return buf.getvalue()
+        return pickle.dumps((self.q, self.rng.bit_generator.state))
 
     def restore(self, data: bytes):
-        self.q = np.load(io.BytesIO(data))
+        self.q, state = pickle.loads(data)
+        self.rng.bit_generator.state = state
         self.last = None
 
 

@@ -138,3 +138,60 @@ def test_a_policy_outside_a_launch_says_so():
                        capture_output=True, text=True, timeout=60)
     assert p.returncode != 0
     assert "not started by `memas launch`" in p.stderr, p.stderr
+
+
+def kill_when(memas_bin, out, p, at_mission):
+    """kill -9 navigator-0 once `memas ps` shows it at `at_mission` or later; its pid."""
+    deadline = time.time() + 120
+    while time.time() < deadline and p.poll() is None:
+        for r in ps_rows(memas_bin, out):
+            if r["name"] == "navigator-0" and r["state"] == "running" and (r["mission"] or 0) >= at_mission:
+                os.kill(r["pid"], signal.SIGKILL)
+                return r["pid"]
+        time.sleep(0.1)
+    raise AssertionError(f"navigator-0 never reached mission {at_mission}")
+
+
+RESTART = ["--set", 'on_agent_crash="restart"', "--set", "runtime.checkpoint_every=20"]
+
+
+def test_a_restart_goes_on_from_the_policys_checkpoint_with_the_same_digest(memas_bin, tmp_path):
+    agent = command(EXAMPLES / "tabular_q.py")
+    run(launch(memas_bin, tmp_path / "whole", 1500, navigator=agent, extra=RESTART))
+    whole = summary(tmp_path / "whole")["digest"]
+    out = tmp_path / "crash"
+    p = subprocess.Popen(launch(memas_bin, out, 1500, navigator=agent, extra=RESTART),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        pid = kill_when(memas_bin, out, p, 50)
+        _, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert f"navigator 0 (pid {pid}) died" in err and "restarting every process from the checkpoint" in err, err
+    assert summary(out)["digest"] == whole
+
+
+def test_a_restart_of_a_policy_without_checkpoints_is_refused_saying_why(memas_bin, tmp_path):
+    out = tmp_path / "r"
+    slow = policy_script(tmp_path, "slow", """
+        import time
+        class Slow:
+            def act(self, obs):
+                time.sleep(0.001)
+                return obs["valid"][0]
+        memas.agent.run(Slow())
+    """)
+    p = subprocess.Popen(launch(memas_bin, out, 100000, navigator=command(slow),
+                                extra=RESTART + ["--set", "max_restarts=1"]),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        kill_when(memas_bin, out, p, 25)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 3, err
+    print(err)
+    assert "policy keeps no state (it has no checkpoint() and restore())" in err, err

@@ -88,7 +88,9 @@ impl AgentNode {
             match &c.policy {
                 Some(bytes) => p.restore(bytes).map_err(|e| format!("restore failed: {e}")),
                 None => Err(format!(
-                    "{label}'s policy keeps no state (it has no checkpoint() and restore()):                      it cannot go on from the checkpoint of mission {}; give the policy both                      for on_agent_crash = \"restart\" and --resume",
+                    "{label}'s policy keeps no state (it has no checkpoint() and restore()): it \
+                     cannot go on from the checkpoint of mission {}; a restart or --resume \
+                     needs both",
                     c.mission
                 )),
             }
