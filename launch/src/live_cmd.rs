@@ -83,8 +83,23 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
     };
     let from = resume_from.map_or(String::new(), |m| format!(", resumed at mission {m}"));
+    // the slots that run a command of the user's (`external.*`)
+    let external: String = sc
+        .external
+        .commands(sc.navigators, sc.predators)
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let c = c.as_ref()?;
+            Some(format!(
+                " ({} runs `{}`)",
+                memas_world::process::agent_label(sc.navigators, i),
+                c.join(" ")
+            ))
+        })
+        .collect();
     eprintln!(
-        "memas {command}: {} navigators + {} {predators}, {} missions, seed {}, run {run_id}{from}; writing {}",
+        "memas {command}: {} navigators + {} {predators}{external}, {} missions, seed {}, run {run_id}{from}; writing {}",
         sc.navigators,
         sc.predators,
         sc.missions,

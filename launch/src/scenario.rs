@@ -677,6 +677,45 @@ mod tests {
     }
 
     #[test]
+    fn external_commands_split_like_a_shell_and_bad_ones_name_the_key() {
+        let set = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let sc = resolve(
+            None,
+            &set(&[r#"external.navigators=["", "python3 'my agent.py' --fast"]"#]),
+        )
+        .expect("resolves");
+        let c = sc.external.commands(sc.navigators, sc.predators);
+        assert_eq!(c.len(), 6);
+        assert_eq!(c[0], None, "an empty entry keeps ours");
+        assert_eq!(
+            c[1].as_deref(),
+            Some(&["python3".to_string(), "my agent.py".into(), "--fast".into()][..])
+        );
+        assert!(sc.snapshot_in_obs, "an external agent is sent the field");
+        // the resolved file keeps the commands; a scenario without any has no [external]
+        assert!(sc.to_toml().contains("[external]"));
+        assert!(!resolve(None, &[]).unwrap().to_toml().contains("external"));
+        let err = |o: &str| resolve(None, &set(&[o])).unwrap_err().to_string();
+        assert!(err(r#"external.predators=["a", "b", "c", "d"]"#)
+            .starts_with("external.predators: 4 commands for 3 slots"),);
+        assert!(err(r#"external.navigators=["python3 'x"]"#)
+            .starts_with("external.navigators[0]: \"python3 'x\" does not split"));
+        assert!(err("external.navigatrs=[]").contains("unknown key `external.navigatrs`"));
+        // and one process cannot run it
+        let e = crate::live::run_in_process(
+            &resolve(None, &set(&[r#"external.navigators=["x"]"#, "missions=1"])).unwrap(),
+            1,
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("`memas launch`, not a run in one process"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn the_default_scenario_parses_and_overrides_apply() {
         let s = resolve(None, &[]).unwrap();
         assert_eq!((s.navigators, s.predators, s.field.size), (3, 3, 12));
