@@ -1,6 +1,7 @@
 //! The minefield as a step-by-step environment for learners outside MeMAS-P (the Python
-//! package's `memas.parallel_env`): one process, the caller plays the navigators, the
-//! predators play as the scenario says (scripted `chase`, or pre-trained FALCON predators).
+//! package's `memas.parallel_env` and `memas.env`): one process, the caller plays the
+//! navigators, and the predators play as the scenario says (scripted `chase`, or pre-trained
+//! FALCON predators) or are the caller's too, in a phase of their own ([`Predators`]).
 //!
 //! **Architecture Invariant:** the environment is the world node's step loop without the bus:
 //! the same mission stream (`world`, 0, `field.stream`), the same phases in the same order
@@ -20,22 +21,26 @@ use memas_world::{
 use crate::scenario::{check_files, Scenario};
 use crate::Failure;
 
-/// What a navigator learns at the start of a step, or at the end of its mission.
+/// What an agent learns at the start of its phase, or at the end of its mission.
 #[derive(Debug, Clone, PartialEq)]
-pub struct NavigatorStep {
-    /// Index among the navigators.
-    pub navigator: usize,
+pub struct AgentStep {
+    /// The agent's index: navigators first, then the predators (`navigators + k`).
+    pub agent: usize,
+    pub role: Role,
     pub obs: Observation,
     /// The raw sensor readings the state vector is made of (sonars, then the bearing), before
     /// complement coding.
     pub raw: Vec<f64>,
 }
 
-impl NavigatorStep {
-    /// The mission ended for this navigator by a terminal event (success, mine, collision,
-    /// capture): PettingZoo's termination. A timeout is a truncation.
+impl AgentStep {
+    /// A navigator's mission ended by a terminal event (success, mine, collision, capture):
+    /// PettingZoo's termination. A timeout is a truncation, and so is a predator's end (the
+    /// mission ended around it).
     pub fn terminated(&self) -> bool {
-        !self.obs.active && self.obs.outcome.is_some_and(|o| o != Outcome::Timeout)
+        !self.obs.active
+            && self.role == Role::Navigator
+            && self.obs.outcome.is_some_and(|o| o != Outcome::Timeout)
     }
 
     pub fn truncated(&self) -> bool {
@@ -43,37 +48,50 @@ impl NavigatorStep {
     }
 }
 
-/// An action the environment refuses, naming the mission, the step and the navigator.
+/// An action the environment refuses, naming the mission, the step and the agent.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     #[error("mission {mission}, step {step}: no mission is running (call reset first)")]
     NoMission { mission: u64, step: u32 },
     #[error(
-        "mission {mission}, step {step}: navigator {navigator} is not acting (its mission \
-         ended, or there is no such navigator)"
+        "mission {mission}, step {step}: {who} is not acting (its mission ended, it is the \
+         other phase's, or there is no such agent)"
     )]
     NotActing {
         mission: u64,
         step: u32,
-        navigator: usize,
+        agent: usize,
+        who: String,
     },
     #[error(
-        "mission {mission}, step {step}: navigator {navigator}: action {action} is not one \
-         of its valid actions {valid:?}"
+        "mission {mission}, step {step}: {who}: action {action} is not one of its valid \
+         actions {valid:?}"
     )]
     Invalid {
         mission: u64,
         step: u32,
-        navigator: usize,
+        agent: usize,
+        who: String,
         action: usize,
         valid: Vec<usize>,
     },
-    #[error("mission {mission}, step {step}: no action for navigator {navigator}")]
+    #[error("mission {mission}, step {step}: no action for {who}")]
     Missing {
         mission: u64,
         step: u32,
-        navigator: usize,
+        agent: usize,
+        who: String,
     },
+}
+
+/// Who plays the predators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Predators {
+    /// The environment, as the scenario says (scripted `chase`, frozen FALCON predators).
+    Scenario,
+    /// The caller: each world step is two environment steps, the navigators' phase and then
+    /// the predators' on the field after the navigators' moves.
+    Caller,
 }
 
 /// The environment: one mission at a time, from the run's mission stream.
@@ -83,12 +101,16 @@ pub struct Env {
     layout: StateLayout,
     seed: u64,
     rng: StreamRng,
+    /// The scenario's predators, when the environment plays them.
     predators: Vec<Predator>,
+    who_plays: Predators,
     mission: Option<Mission>,
     /// The index of the current (or last) mission in the stream; the next one's before any.
     mission_index: u64,
     started: bool,
-    /// The navigators acting in the current step (those the last observations found active).
+    /// The phase whose actions the next [`Env::step`] takes.
+    phase: Phase,
+    /// The agents acting in the current phase (those the last observations found active).
     acting: Vec<bool>,
     digest: RunDigest,
     /// The field at the mission's start and after each of its steps (render's paths).
@@ -96,23 +118,33 @@ pub struct Env {
 }
 
 impl Env {
-    /// An environment over the resolved scenario `sc` (`scenario::resolve`); its files
-    /// (predator checkpoints) are checked here, so a bad folder is an error naming the key.
+    /// An environment over the resolved scenario `sc` (`scenario::resolve`), the predators
+    /// played by the environment; its files (predator checkpoints) are checked here, so a bad
+    /// folder is an error naming the key.
     pub fn new(sc: Scenario) -> Result<Env, Failure> {
-        check_files(&sc)?;
+        Env::with_predators(sc, Predators::Scenario)
+    }
+
+    /// [`Env::new`], with the predators played as `who` says.
+    pub fn with_predators(sc: Scenario, who: Predators) -> Result<Env, Failure> {
+        if who == Predators::Scenario {
+            check_files(&sc)?;
+        }
         let task = sc.world().task();
         let seed = sc.seed;
         let mut env = Env {
             layout: task.layout.clone(),
             rng: stream(seed, "world", 0, &sc.field.stream),
-            acting: vec![false; sc.navigators],
+            acting: vec![false; task.agents()],
             task,
             sc,
             seed,
             predators: Vec::new(),
+            who_plays: who,
             mission: None,
             mission_index: 0,
             started: false,
+            phase: Phase::Navigators,
             digest: RunDigest::new(),
             frames: Vec::new(),
         };
@@ -128,14 +160,42 @@ impl Env {
         &self.layout
     }
 
+    /// Who plays the predators.
+    pub fn predators_played_by(&self) -> Predators {
+        self.who_plays
+    }
+
+    /// The agents the caller plays: the navigators, and the predators with
+    /// [`Predators::Caller`].
+    pub fn players(&self) -> usize {
+        match self.who_plays {
+            Predators::Scenario => self.sc.navigators,
+            Predators::Caller => self.task.agents(),
+        }
+    }
+
+    /// "navigator 1", "predator 0".
+    pub fn who(&self, agent: usize) -> String {
+        let n = self.sc.navigators;
+        if agent < n {
+            format!("navigator {agent}")
+        } else if agent < self.task.agents() {
+            format!("predator {}", agent - n)
+        } else {
+            format!("agent {agent}")
+        }
+    }
+
     /// Start the stream of seed `seed` over: its mission 0 comes next, the predators are new.
     fn reseed(&mut self, seed: u64) -> Result<(), Failure> {
-        let mut view = self.sc.agents_view();
-        view.seed = seed;
-        self.predators = (0..self.sc.predators)
-            .map(|id| memas_agents::store::predator(&view, id))
-            .collect::<Result<_, _>>()
-            .map_err(Failure::Config)?;
+        if self.who_plays == Predators::Scenario {
+            let mut view = self.sc.agents_view();
+            view.seed = seed;
+            self.predators = (0..self.sc.predators)
+                .map(|id| memas_agents::store::predator(&view, id))
+                .collect::<Result<_, _>>()
+                .map_err(Failure::Config)?;
+        }
         self.seed = seed;
         self.rng = stream(seed, "world", 0, &self.sc.field.stream);
         self.mission = None;
@@ -148,7 +208,7 @@ impl Env {
     /// The next mission: with `seed`, mission 0 of that seed's stream (as `memas run --seed`
     /// starts); without, the mission after the last one (a mission left unfinished counts).
     /// Returns every navigator's first observation.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<NavigatorStep>, Failure> {
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<AgentStep>, Failure> {
         if let Some(s) = seed {
             self.reseed(s)?;
         } else if self.started {
@@ -158,28 +218,35 @@ impl Env {
         let m = Mission::new(&self.task, &mut self.rng);
         self.frames = vec![m.snapshot().clone()];
         self.mission = Some(m);
-        Ok(self.navigators_phase())
+        Ok(self.begin(Phase::Navigators))
     }
 
-    /// Begin the navigators' phase: the acting navigators' observations and the closing one of
-    /// each navigator whose mission ended since its last.
-    fn navigators_phase(&mut self) -> Vec<NavigatorStep> {
+    /// Begin `phase`: its acting agents' observations, and the closing one of each agent of
+    /// its role whose mission ended since its last.
+    fn begin(&mut self, phase: Phase) -> Vec<AgentStep> {
+        self.phase = phase;
         let m = self.mission.as_mut().expect("mission running");
-        let ids = m.begin_phase(Phase::Navigators);
+        let ids = m.begin_phase(phase);
         let obs: Vec<Observation> = ids.into_iter().map(|i| m.observe(i)).collect();
         self.steps_of(obs)
     }
 
-    fn steps_of(&mut self, obs: Vec<Observation>) -> Vec<NavigatorStep> {
+    fn steps_of(&mut self, obs: Vec<Observation>) -> Vec<AgentStep> {
         self.acting.iter_mut().for_each(|a| *a = false);
+        let n = self.sc.navigators;
         let mut raw = Vec::new();
         obs.into_iter()
             .map(|o| {
                 self.acting[o.agent] = o.active;
                 raw.clear();
                 self.layout.raw_inputs(&o.state, &mut raw);
-                NavigatorStep {
-                    navigator: o.agent,
+                AgentStep {
+                    agent: o.agent,
+                    role: if o.agent < n {
+                        Role::Navigator
+                    } else {
+                        Role::Predator
+                    },
                     raw: raw.clone(),
                     obs: o,
                 }
@@ -187,7 +254,7 @@ impl Env {
             .collect()
     }
 
-    /// The navigators acting now (they must each be given an action).
+    /// The agents acting now (they must each be given an action).
     pub fn acting(&self) -> impl Iterator<Item = usize> + '_ {
         self.acting
             .iter()
@@ -196,80 +263,107 @@ impl Env {
             .map(|(i, _)| i)
     }
 
-    /// One step: the acting navigators' `actions` (navigator, action), then the predators'
-    /// phase, then the next observations — the navigators still acting, and the last one of
-    /// each navigator whose mission just ended (every remaining one when the mission is over).
-    /// Nothing changes when an action is refused.
-    pub fn step(&mut self, actions: &[(usize, u8)]) -> Result<Vec<NavigatorStep>, EnvError> {
+    /// The phase whose actions the next step takes.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// One step: the acting agents' `actions` (agent, action). With the predators played by
+    /// the environment, a world step: the navigators' moves, the predators' phase, then the
+    /// next observations — the navigators still acting, and the last one of each navigator
+    /// whose mission just ended (every remaining one when the mission is over). With
+    /// [`Predators::Caller`], one phase: after the navigators' moves, the predators'
+    /// observations; after the predators' moves, the next navigators' (and at a mission's end
+    /// every agent's last). Nothing changes when an action is refused.
+    pub fn step(&mut self, actions: &[(usize, u8)]) -> Result<Vec<AgentStep>, EnvError> {
         let step = self.mission.as_ref().map_or(0, |m| m.step());
         let mission = self.mission_index;
         let Some(m) = self.mission.as_ref().filter(|m| !m.is_over()) else {
             return Err(EnvError::NoMission { mission, step });
         };
         let mut acts = Vec::with_capacity(actions.len());
-        for &(navigator, a) in actions {
-            if !self.acting.get(navigator).copied().unwrap_or(false) {
+        for &(agent, a) in actions {
+            if !self.acting.get(agent).copied().unwrap_or(false) {
                 return Err(EnvError::NotActing {
                     mission,
                     step,
-                    navigator,
+                    agent,
+                    who: self.who(agent),
                 });
             }
-            let valid = m.snapshot().valid_actions(navigator);
+            let valid = m.snapshot().valid_actions(agent);
             match Action::new(a).filter(|a| valid.contains(*a)) {
-                Some(a) => acts.push((navigator, a)),
+                Some(a) => acts.push((agent, a)),
                 None => {
                     return Err(EnvError::Invalid {
                         mission,
                         step,
-                        navigator,
+                        agent,
+                        who: self.who(agent),
                         action: a as usize,
                         valid: valid.iter().map(Action::index).collect(),
                     })
                 }
             }
         }
-        if let Some(navigator) = self.acting().find(|i| !acts.iter().any(|(j, _)| j == i)) {
+        if let Some(agent) = self.acting().find(|i| !acts.iter().any(|(j, _)| j == i)) {
             return Err(EnvError::Missing {
                 mission,
                 step,
-                navigator,
+                agent,
+                who: self.who(agent),
             });
         }
+        let phase = self.phase;
         let m = self.mission.as_mut().expect("checked");
-        let refused = m.apply(Phase::Navigators, &acts);
+        let refused = m.apply(phase, &acts);
         debug_assert!(refused.is_empty(), "checked above: {refused:?}");
-        // the predators' phase, as the predator processes play it
+        match (phase, self.who_plays) {
+            (Phase::Navigators, Predators::Caller) => return Ok(self.begin(Phase::Predators)),
+            (Phase::Navigators, Predators::Scenario) => self.play_predators(),
+            (Phase::Predators, _) => {}
+        }
+        Ok(self.end_step())
+    }
+
+    /// The predators' phase, as the predator processes play it.
+    fn play_predators(&mut self) {
         let n = self.sc.navigators;
+        let m = self.mission.as_mut().expect("mission running");
         let ids = m.begin_phase(Phase::Predators);
-        let mut pacts = Vec::new();
+        let mut acts = Vec::new();
         for i in ids {
             let o = m.observe(i);
             if let Some(a) = self.predators[i - n].observe(&o) {
-                pacts.push((i, a));
+                acts.push((i, a));
             }
         }
-        m.apply(Phase::Predators, &pacts);
+        m.apply(Phase::Predators, &acts);
+    }
+
+    /// Close the world step; the next navigators' observations, or every last one.
+    fn end_step(&mut self) -> Vec<AgentStep> {
+        let m = self.mission.as_mut().expect("mission running");
         m.end_step();
         let a = m.take_step_actions();
         self.digest.absorb_step(self.mission_index, m, &a);
         self.frames.push(m.snapshot().clone());
-        if m.is_over() {
-            let mut closing = Vec::new();
-            m.close(|o| closing.push(o));
-            let mut out = Vec::new();
-            for o in closing {
-                if o.agent < n {
-                    out.push(o);
-                } else {
-                    // a predator's last observation of the mission (it counts its missions)
-                    let _ = self.predators[o.agent - n].observe(&o);
-                }
-            }
-            Ok(self.steps_of(out))
-        } else {
-            Ok(self.navigators_phase())
+        if !m.is_over() {
+            return self.begin(Phase::Navigators);
         }
+        let mut closing = Vec::new();
+        m.close(|o| closing.push(o));
+        let n = self.sc.navigators;
+        let mut out = Vec::new();
+        for o in closing {
+            if o.agent >= n && self.who_plays == Predators::Scenario {
+                // a predator's last observation of the mission (it counts its missions)
+                let _ = self.predators[o.agent - n].observe(&o);
+            } else {
+                out.push(o);
+            }
+        }
+        self.steps_of(out)
     }
 
     /// Is the current mission over (or none started)?
@@ -466,8 +560,8 @@ mod tests {
                     .map(|o| {
                         // no move recorded: it ended earlier in the phase (a collision, a
                         // capture) and any valid action is void
-                        let a = a[o.navigator].or_else(|| o.obs.valid.iter().next());
-                        (o.navigator, a.expect("a valid action").index() as u8)
+                        let a = a[o.agent].or_else(|| o.obs.valid.iter().next());
+                        (o.agent, a.expect("a valid action").index() as u8)
                     })
                     .collect();
                 obs = env.step(&acts).expect("a recorded action is valid");
@@ -482,6 +576,53 @@ mod tests {
             assert!(obs.iter().all(|o| !o.obs.active));
         }
         assert_eq!(env.digest(), digest, "the run's digest");
+    }
+
+    /// With the predators the caller's: two steps a world step, the predators' phase on the
+    /// field after the navigators' moves; played with the run's own moves, the run's digest.
+    #[test]
+    fn the_caller_can_play_the_predators_in_their_phase() {
+        let sc = scenario(&["seed=9"]);
+        let (rec, digest) = record_run(&sc, 6).expect("recorded");
+        let mut env = Env::with_predators(sc.clone(), Predators::Caller).expect("env");
+        assert_eq!(env.players(), 6);
+        for (k, m) in rec.iter().enumerate() {
+            let mut obs = env.reset((k == 0).then_some(sc.seed)).expect("reset");
+            for (t, a) in m.actions.iter().enumerate() {
+                for phase in [Phase::Navigators, Phase::Predators] {
+                    assert_eq!(env.phase(), phase);
+                    let acts: Vec<(usize, u8)> = obs
+                        .iter()
+                        .filter(|o| o.obs.active)
+                        .map(|o| {
+                            assert_eq!(o.role, phase.role(), "mission {k}, step {t}");
+                            let a = a[o.agent].or_else(|| o.obs.valid.iter().next());
+                            (o.agent, a.expect("a valid action").index() as u8)
+                        })
+                        .collect();
+                    if phase == Phase::Predators {
+                        assert_eq!(acts.len(), 3, "every predator acts");
+                        // the navigators' moves are on the field the predators observe
+                        assert_eq!(env.frames().len(), t + 1);
+                    }
+                    obs = env.step(&acts).expect("the run's actions are valid");
+                }
+                assert_eq!(env.frames().last(), Some(&m.frames[t + 1]));
+            }
+            assert!(env.is_over());
+            // every agent's last observation, predators' too (a truncation)
+            let ends: Vec<usize> = obs.iter().map(|o| o.agent).collect();
+            assert!(ends.ends_with(&[3, 4, 5]), "{ends:?}");
+            assert!(obs
+                .iter()
+                .filter(|o| o.agent >= 3)
+                .all(AgentStep::truncated));
+        }
+        assert_eq!(env.digest(), digest);
+        // a predator's action in the navigators' phase is refused, naming it
+        env.reset(None).unwrap();
+        let e = env.step(&[(4, 0)]).unwrap_err().to_string();
+        assert!(e.contains("predator 1 is not acting"), "{e}");
     }
 
     #[test]
@@ -517,12 +658,7 @@ mod tests {
             .unwrap_or(9);
         let all: Vec<(usize, u8)> = obs
             .iter()
-            .map(|o| {
-                (
-                    o.navigator,
-                    o.obs.valid.iter().next().unwrap().index() as u8,
-                )
-            })
+            .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as u8))
             .collect();
         let mut wrong = all.clone();
         wrong[0].1 = bad;
@@ -533,9 +669,9 @@ mod tests {
         );
         assert_eq!(env.snapshot().cloned(), before);
         let e = env.step(&all[1..]).unwrap_err();
-        assert!(matches!(e, EnvError::Missing { navigator: 0, .. }), "{e}");
+        assert!(matches!(e, EnvError::Missing { agent: 0, .. }), "{e}");
         let e = env.step(&[(7, 0)]).unwrap_err();
-        assert!(matches!(e, EnvError::NotActing { navigator: 7, .. }), "{e}");
+        assert!(matches!(e, EnvError::NotActing { agent: 7, .. }), "{e}");
         env.step(&all).expect("valid actions");
         assert_eq!(env.step_index(), 1);
     }
@@ -549,12 +685,7 @@ mod tests {
             let acts: Vec<(usize, u8)> = obs
                 .iter()
                 .filter(|o| o.obs.active)
-                .map(|o| {
-                    (
-                        o.navigator,
-                        o.obs.valid.iter().next().unwrap().index() as u8,
-                    )
-                })
+                .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as u8))
                 .collect();
             obs = env.step(&acts).expect("step");
             ended.extend(obs.iter().filter(|o| !o.obs.active).cloned());

@@ -2,6 +2,7 @@
 
 - ``memas.parallel_env(...)``: the minefield as a PettingZoo ``ParallelEnv`` (one process, the
   same rules, missions and digest as ``memas run``).
+- ``memas.env(...)``: the same as a PettingZoo ``AECEnv`` in which the predators are agents too.
 - ``memas.record_run(...)``: the missions of ``memas run`` with every step's actions.
 
 The protocol, the rules and the predators stay in Rust (``memas._memas``); Python sees NumPy
@@ -10,14 +11,17 @@ arrays, dicts and strings. See docs/python.md.
 
 from memas._memas import ActionError, ConfigError, record_run
 from memas import agent
-from memas.env import ACTIONS, MinefieldEnv, parallel_env
+from memas.aec import MinefieldAEC, env
+from memas.parallel import ACTIONS, MinefieldEnv, parallel_env
 
 __all__ = [
     "ACTIONS",
     "ActionError",
     "ConfigError",
+    "MinefieldAEC",
     "MinefieldEnv",
     "agent",
+    "env",
     "parallel_env",
     "record_run",
 ]

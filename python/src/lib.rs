@@ -3,7 +3,7 @@
 //! sees types (NumPy arrays, dicts, strings), never a frame or a byte of the protocol; the
 //! PettingZoo and Gymnasium classes are written in Python on top (`python/memas/`).
 
-use memas_launch::env::{action_mask, Env, NavigatorStep};
+use memas_launch::env::{action_mask, AgentStep, Env, Predators};
 use memas_launch::predators::PredatorSet;
 use memas_launch::scenario::{resolve, Scenario};
 use memas_world::{Role, Snapshot};
@@ -79,14 +79,14 @@ fn snapshot_dict<'py>(py: Python<'py>, s: &Snapshot) -> PyResult<Bound<'py, PyDi
     Ok(d)
 }
 
-/// One navigator's observation as a tuple: (navigator, state float32[n], action mask int8[5],
+/// One agent's observation as a tuple: (agent: navigators first, then predators, state float32[n], action mask int8[5],
 /// reward, active, terminated, truncated, outcome or None, raw readings float32[m]).
-fn step_tuple<'py>(py: Python<'py>, s: &NavigatorStep) -> PyResult<Bound<'py, PyTuple>> {
+fn step_tuple<'py>(py: Python<'py>, s: &AgentStep) -> PyResult<Bound<'py, PyTuple>> {
     let state: Vec<f32> = s.obs.state.iter().map(|v| *v as f32).collect();
     let mask: Vec<i8> = action_mask(s.obs.valid).iter().map(|v| *v as i8).collect();
     let raw: Vec<f32> = s.raw.iter().map(|v| *v as f32).collect();
     (
-        s.navigator,
+        s.agent,
         PyArray1::from_vec(py, state),
         PyArray1::from_vec(py, mask),
         s.obs.reward,
@@ -99,7 +99,7 @@ fn step_tuple<'py>(py: Python<'py>, s: &NavigatorStep) -> PyResult<Bound<'py, Py
         .into_pyobject(py)
 }
 
-fn steps_list<'py>(py: Python<'py>, steps: &[NavigatorStep]) -> PyResult<Bound<'py, PyList>> {
+fn steps_list<'py>(py: Python<'py>, steps: &[AgentStep]) -> PyResult<Bound<'py, PyList>> {
     let l = PyList::empty(py);
     for s in steps {
         l.append(step_tuple(py, s)?)?;
@@ -116,17 +116,34 @@ struct PyEnv {
 
 #[pymethods]
 impl PyEnv {
+    /// With `predators_as_agents` the caller plays the predators too, in a phase of their
+    /// own after the navigators' (each world step is then two steps).
     #[new]
-    #[pyo3(signature = (scenario=None, set=Vec::new(), seed=None, predator_set=None))]
+    #[pyo3(signature = (scenario=None, set=Vec::new(), seed=None, predator_set=None, predators_as_agents=false))]
     fn new(
         scenario: Option<&str>,
         set: Vec<String>,
         seed: Option<u64>,
         predator_set: Option<&str>,
+        predators_as_agents: bool,
     ) -> PyResult<Self> {
         let sc = self::scenario(scenario, set, seed, predator_set)?;
-        let env = Env::new(sc).map_err(|e| ConfigError::new_err(e.to_string()))?;
+        let who = if predators_as_agents {
+            Predators::Caller
+        } else {
+            Predators::Scenario
+        };
+        let env = Env::with_predators(sc, who).map_err(|e| ConfigError::new_err(e.to_string()))?;
         Ok(PyEnv { env })
+    }
+
+    /// The phase the next step takes actions for: "navigators" or "predators".
+    #[getter]
+    fn phase(&self) -> &'static str {
+        match self.env.phase() {
+            memas_world::Phase::Navigators => "navigators",
+            memas_world::Phase::Predators => "predators",
+        }
     }
 
     #[getter]
@@ -200,9 +217,9 @@ impl PyEnv {
         steps_list(py, &steps)
     }
 
-    /// One step: `actions` maps each acting navigator to its action (0–4); returns the next
-    /// observations (those of the navigators still acting, and the last of each whose mission
-    /// ended in this step).
+    /// One step: `actions` pairs each acting agent (navigators first, then predators) with its
+    /// action (0–4); returns the next observations (those of the agents acting next, and the
+    /// last of each whose mission ended).
     fn step<'py>(
         &mut self,
         py: Python<'py>,

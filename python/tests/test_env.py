@@ -64,7 +64,7 @@ def play(env, mission, first):
 )
 def test_the_same_seed_and_actions_give_memas_runs_missions(memas_bin, tmp_path, settings):
     seed, missions = 11, 15
-    sets = memas.env._overrides(settings)
+    sets = memas.parallel._overrides(settings)
     recorded, digest = memas.record_run(missions, None, sets, seed)
     # the `memas run` command itself gives that digest
     cmd = [memas_bin, "run", "--seed", str(seed), "--missions", str(missions), "--out", str(tmp_path / "r")]
