@@ -14,7 +14,9 @@ if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
 fi
 export PIP_DISABLE_PIP_VERSION_CHECK=1
-"$venv/bin/pip" install -q -c python/constraints.txt "./python[test]"
-# the `memas` command the tests run beside the package (cargo builds it when missing)
-cargo build -q -p memas-launch --bin memas
+# the dev profile, as the Rust suite's: its build is reused (`pip install ./python` alone makes
+# a release build)
+MATURIN_PEP517_ARGS="--profile dev" "$venv/bin/pip" install -q -c python/constraints.txt "./python[test]"
+# the `memas` command and the process binaries it starts, which the tests run beside the package
+cargo build -q
 MEMAS_BIN="$PWD/target/debug/memas" "$venv/bin/pytest" -q python/tests

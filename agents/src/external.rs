@@ -37,8 +37,9 @@ pub trait Policy: Send + Sync {
     fn learns_from_demos(&self) -> bool;
     /// Its action for a student's state (checked against `valid` by the caller).
     fn demonstrate(&mut self, state: &[f64], valid: ActionSet) -> Result<u8, String>;
-    /// A teacher's demonstration arrived: it is the action executed at this step.
-    fn on_demo(&mut self, action: Action) -> Result<(), String>;
+    /// A teacher's demonstration for `step` (the observation it asked on, which it was not
+    /// asked to act on) arrived: it is the action executed at this step.
+    fn on_demo(&mut self, action: Action, step: &PolicyStep) -> Result<(), String>;
     /// Its learning state for a checkpoint; `None` when it keeps none (then a restart of the
     /// agent is refused).
     fn checkpoint(&mut self) -> Result<Option<Vec<u8>>, String>;
@@ -55,6 +56,23 @@ pub fn checked(answer: u8, valid: ActionSet, what: &str) -> Result<Action, Strin
             valid.iter().map(Action::index).collect::<Vec<_>>()
         )),
     }
+}
+
+/// Ask `policy` about `step`: for an active observation its action, checked against the
+/// valid set; for the last one of a mission, tell it (`None`). Errors name the mission and
+/// step.
+pub fn decide(policy: &mut dyn Policy, step: &PolicyStep) -> Result<Option<Action>, String> {
+    let (mission, t) = (step.mission, step.obs.step);
+    if !step.obs.active {
+        return policy
+            .end_mission(step)
+            .map(|()| None)
+            .map_err(|e| failed("end_mission", mission, t, e));
+    }
+    let a = policy.act(step).map_err(|e| failed("act", mission, t, e))?;
+    checked(a, step.obs.valid, "act")
+        .map(Some)
+        .map_err(|e| at(mission, t, e))
 }
 
 /// A policy's error at (mission, step), for the agent's last words.

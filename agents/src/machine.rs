@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use memas_world::rng::{stream, StreamRng};
 use memas_world::{Action, ActionSet, Observation, Outcome, Snapshot, StateLayout, ACTIONS};
 
-use crate::external::{at, checked, failed, Policy, PolicyStep};
+use crate::external::{checked, decide, Policy, PolicyStep};
 use crate::falcon::Falcon;
 use crate::learner::{Learner, LearnerKind, QLearner};
 use crate::memetic::{fitness, meme_selection, meme_variation, meme_varies};
@@ -118,6 +118,10 @@ pub struct Navigator {
     /// Why the policy ended this navigator ([`Decision::Failed`]).
     #[serde(skip)]
     pub failure: Option<String>,
+    /// The observation an external student asked a teacher on (its field and the action
+    /// executed before it), for `Policy::on_demo`.
+    #[serde(skip)]
+    asked_step: Option<(Observation, Option<Snapshot>, Option<Action>)>,
 }
 
 impl Navigator {
@@ -150,6 +154,7 @@ impl Navigator {
             policy: None,
             executed: None,
             failure: None,
+            asked_step: None,
             mission: 0,
         }
     }
@@ -284,16 +289,8 @@ impl Navigator {
             snapshot: snap,
         };
         let policy = self.policy.as_mut().expect("an external navigator");
-        if !obs.active {
-            let told = policy.end_mission(&step);
-            self.end_mission(obs.outcome == Some(Outcome::Success));
-            return match told {
-                Ok(()) => Decision::Finished,
-                Err(e) => self.fail(failed("end_mission", step.mission, obs.step, e)),
-            };
-        }
         let teacher = match self.spec.social {
-            _ if !policy.learns_from_demos() => None,
+            _ if !obs.active || !policy.learns_from_demos() => None,
             Social::Memas => {
                 meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
             }
@@ -301,19 +298,22 @@ impl Navigator {
             Social::None | Social::Ptl => None,
         };
         if let Some(t) = teacher {
+            // told at the demonstration's arrival, with the observation it asked on
             self.asked = Some((obs.state.clone(), obs.valid));
+            self.asked_step = Some((obs.clone(), snap.cloned(), step.executed));
             self.counters.demos_requested += 1;
             return Decision::Ask { teacher: t };
         }
-        let answer = policy
-            .act(&step)
-            .map_err(|e| failed("act", step.mission, obs.step, e))
-            .and_then(|a| checked(a, obs.valid, "act").map_err(|e| at(step.mission, obs.step, e)));
+        let answer = decide(policy.as_mut(), &step);
+        if !obs.active {
+            self.end_mission(obs.outcome == Some(Outcome::Success));
+        }
         match answer {
-            Ok(a) => {
+            Ok(Some(a)) => {
                 self.executed = Some(a);
                 Decision::Act(a)
             }
+            Ok(None) => Decision::Finished,
             Err(e) => self.fail(e),
         }
     }
@@ -359,7 +359,16 @@ impl Navigator {
                 return None;
             }
             self.counters.demos_received += 1;
-            if let Err(e) = p.on_demo(demo) {
+            let (obs, snap, executed) = self.asked_step.take()?;
+            let step = PolicyStep {
+                role: memas_world::Role::Navigator,
+                id: self.index,
+                mission: self.mission,
+                obs: &obs,
+                executed,
+                snapshot: snap.as_ref(),
+            };
+            if let Err(e) = p.on_demo(demo, &step) {
                 self.failure
                     .get_or_insert(format!("mission {}: on_demo failed: {e}", self.mission));
                 return None;
@@ -409,6 +418,11 @@ impl Navigator {
         request: Option<(&Snapshot, Asker)>,
     ) -> Option<(Action, ActionSet)> {
         if let Some(p) = self.policy.as_mut() {
+            if !p.teaches() {
+                // never chosen as a teacher (Peer::teaches): a request is not answered, and
+                // the student's deadline names this navigator
+                return None;
+            }
             let answer = p
                 .demonstrate(state, valid)
                 .map_err(|e| format!("mission {}: demonstrate failed: {e}", self.mission))
@@ -597,11 +611,9 @@ mod tests {
         fn demonstrate(&mut self, _: &[f64], _: ActionSet) -> Result<u8, String> {
             Ok(self.answer)
         }
-        fn on_demo(&mut self, a: Action) -> Result<(), String> {
-            self.told
-                .lock()
-                .unwrap()
-                .push(format!("demo {}", a.index()));
+        fn on_demo(&mut self, a: Action, s: &PolicyStep) -> Result<(), String> {
+            let told = format!("demo {} on {} {}", a.index(), s.mission, s.obs.step);
+            self.told.lock().unwrap().push(told);
             Ok(())
         }
         fn checkpoint(&mut self) -> Result<Option<Vec<u8>>, String> {
@@ -690,7 +702,7 @@ mod tests {
             s.on_demo(Action::RIGHT, ActionSet::ALL),
             Some(Action::RIGHT)
         );
-        assert_eq!(*told.lock().unwrap(), ["demo 4"]);
+        assert_eq!(*told.lock().unwrap(), ["demo 4 on 1 0"]);
         assert_eq!(
             s.executed,
             Some(Action::RIGHT),

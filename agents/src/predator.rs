@@ -7,7 +7,7 @@ use memas_world::rng::stream;
 use memas_world::{Action, ActionSet, Observation, ACTIONS};
 use serde::{Deserialize, Serialize};
 
-use crate::external::{at, checked, failed, Policy, PolicyStep};
+use crate::external::{decide, Policy, PolicyStep};
 use crate::falcon::Falcon;
 use crate::scenario::{PredatorPolicy, PredatorSpec, RecordActions};
 use crate::td::{greedy, TdAgent};
@@ -121,27 +121,16 @@ impl Predator {
     /// set is kept in [`Predator::failure`] and answers nothing.
     fn observe_external(&mut self, obs: &Observation) -> Option<Action> {
         // `missions` counts the missions ended before this one (already counted for the last)
-        let mission = self.missions - (!obs.active) as u64;
         let step = PolicyStep {
             role: memas_world::Role::Predator,
             id: self.id,
-            mission,
+            mission: self.missions - (!obs.active) as u64,
             obs,
             executed: self.executed.take(),
             snapshot: None,
         };
         let p = self.policy.as_mut().expect("an external predator");
-        let answer = if obs.active {
-            p.act(&step)
-                .map_err(|e| failed("act", mission, obs.step, e))
-                .and_then(|a| checked(a, obs.valid, "act").map_err(|e| at(mission, obs.step, e)))
-                .map(Some)
-        } else {
-            p.end_mission(&step)
-                .map_err(|e| failed("end_mission", mission, obs.step, e))
-                .map(|()| None)
-        };
-        match answer {
+        match decide(p.as_mut(), &step) {
             Ok(a) => {
                 self.executed = a;
                 a
@@ -214,6 +203,11 @@ impl Predator {
                 Some(a)
             }
         }
+    }
+
+    /// Missions this predator has seen end.
+    pub fn missions(&self) -> u64 {
+        self.missions
     }
 
     /// Committed F2 nodes (0 for the scripted policy).

@@ -136,7 +136,6 @@ pub fn load_predator(path: &Path, id: usize) -> Result<PredatorCheckpoint, Strin
     Ok(ck)
 }
 
-/// Every predator's network from `dir` (the navigators' actual model).
 /// Predator `id` of the scenario, its checkpoints loaded when it is frozen (and the policy it
 /// switches to, with `predator.switch_at`): the agent process's and the Python environment's.
 pub fn predator(sc: &AgentScenario, id: usize) -> Result<Predator, String> {
@@ -162,6 +161,7 @@ pub fn predator(sc: &AgentScenario, id: usize) -> Result<Predator, String> {
     Ok(Predator::new(id, sc.seed, &sc.predator, now, next))
 }
 
+/// Every predator's network from `dir` (the navigators' actual model).
 pub fn load_predators(dir: &Path, predators: usize) -> Result<Vec<PredatorCheckpoint>, String> {
     (0..predators)
         .map(|k| load_predator(&predator_path(dir, k), k))

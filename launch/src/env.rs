@@ -72,8 +72,15 @@ pub enum EnvError {
         step: u32,
         agent: usize,
         who: String,
-        action: usize,
+        action: i64,
         valid: Vec<usize>,
+    },
+    #[error("mission {mission}, step {step}: two actions for {who}")]
+    Twice {
+        mission: u64,
+        step: u32,
+        agent: usize,
+        who: String,
     },
     #[error("mission {mission}, step {step}: no action for {who}")]
     Missing {
@@ -212,6 +219,7 @@ impl Env {
         if let Some(s) = seed {
             self.reseed(s)?;
         } else if self.started {
+            self.abandon();
             self.mission_index += 1;
         }
         self.started = true;
@@ -219,6 +227,28 @@ impl Env {
         self.frames = vec![m.snapshot().clone()];
         self.mission = Some(m);
         Ok(self.begin(Phase::Navigators))
+    }
+
+    /// A mission left before its end: the scenario's predators are told it ended, as at a
+    /// mission's end, so they count it (`predator.switch_at`) and a learning one closes it.
+    fn abandon(&mut self) {
+        let Some(m) = self.mission.as_ref().filter(|m| !m.is_over()) else {
+            return;
+        };
+        let n = self.sc.navigators;
+        for (k, p) in self.predators.iter_mut().enumerate() {
+            let last = Observation {
+                agent: n + k,
+                step: m.step(),
+                active: false,
+                reward: 0.0,
+                transition: memas_world::Transition::Continue,
+                outcome: None,
+                state: m.snapshot().sense(n + k, &self.layout),
+                valid: ActionSet::EMPTY,
+            };
+            let _ = p.observe(&last);
+        }
     }
 
     /// Begin `phase`: its acting agents' observations, and the closing one of each agent of
@@ -275,7 +305,7 @@ impl Env {
     /// [`Predators::Caller`], one phase: after the navigators' moves, the predators'
     /// observations; after the predators' moves, the next navigators' (and at a mission's end
     /// every agent's last). Nothing changes when an action is refused.
-    pub fn step(&mut self, actions: &[(usize, u8)]) -> Result<Vec<AgentStep>, EnvError> {
+    pub fn step(&mut self, actions: &[(usize, i64)]) -> Result<Vec<AgentStep>, EnvError> {
         let step = self.mission.as_ref().map_or(0, |m| m.step());
         let mission = self.mission_index;
         let Some(m) = self.mission.as_ref().filter(|m| !m.is_over()) else {
@@ -283,6 +313,14 @@ impl Env {
         };
         let mut acts = Vec::with_capacity(actions.len());
         for &(agent, a) in actions {
+            if acts.iter().any(|(j, _)| *j == agent) {
+                return Err(EnvError::Twice {
+                    mission,
+                    step,
+                    agent,
+                    who: self.who(agent),
+                });
+            }
             if !self.acting.get(agent).copied().unwrap_or(false) {
                 return Err(EnvError::NotActing {
                     mission,
@@ -292,7 +330,11 @@ impl Env {
                 });
             }
             let valid = m.snapshot().valid_actions(agent);
-            match Action::new(a).filter(|a| valid.contains(*a)) {
+            match u8::try_from(a)
+                .ok()
+                .and_then(Action::new)
+                .filter(|a| valid.contains(*a))
+            {
                 Some(a) => acts.push((agent, a)),
                 None => {
                     return Err(EnvError::Invalid {
@@ -300,7 +342,7 @@ impl Env {
                         step,
                         agent,
                         who: self.who(agent),
-                        action: a as usize,
+                        action: a,
                         valid: valid.iter().map(Action::index).collect(),
                     })
                 }
@@ -319,7 +361,13 @@ impl Env {
         let refused = m.apply(phase, &acts);
         debug_assert!(refused.is_empty(), "checked above: {refused:?}");
         match (phase, self.who_plays) {
-            (Phase::Navigators, Predators::Caller) => return Ok(self.begin(Phase::Predators)),
+            (Phase::Navigators, Predators::Caller) => {
+                let obs = self.begin(Phase::Predators);
+                if !obs.is_empty() {
+                    return Ok(obs);
+                }
+                // no predator: the step goes on to its end
+            }
             (Phase::Navigators, Predators::Scenario) => self.play_predators(),
             (Phase::Predators, _) => {}
         }
@@ -432,9 +480,9 @@ impl Env {
         (self.task.width * self.task.height) as usize + 2 + 4 * self.task.agents()
     }
 
-    /// The field as text: `.` free, `*` mine, `F` flag, navigators `0`–`9` (then `N`),
-    /// predators `a`–`z` (then `P`), an ended navigator in brackets' place as `x`; a header
-    /// line with the mission and step.
+    /// The field as text: `.` free, `*` mine, `F` flag, active navigators `0`–`9` (then
+    /// `N`; an ended one is left out), predators `a`–`z` (then `P`); a header line with the
+    /// mission, the step and each navigator's state.
     pub fn ansi(&self) -> String {
         let Some(s) = self.snapshot() else {
             return "no mission yet (call reset)\n".into();
@@ -554,14 +602,14 @@ mod tests {
                 "mission {k}: the layout"
             );
             for (t, a) in m.actions.iter().enumerate() {
-                let acts: Vec<(usize, u8)> = obs
+                let acts: Vec<(usize, i64)> = obs
                     .iter()
                     .filter(|o| o.obs.active)
                     .map(|o| {
                         // no move recorded: it ended earlier in the phase (a collision, a
                         // capture) and any valid action is void
                         let a = a[o.agent].or_else(|| o.obs.valid.iter().next());
-                        (o.agent, a.expect("a valid action").index() as u8)
+                        (o.agent, a.expect("a valid action").index() as i64)
                     })
                     .collect();
                 obs = env.step(&acts).expect("a recorded action is valid");
@@ -591,13 +639,13 @@ mod tests {
             for (t, a) in m.actions.iter().enumerate() {
                 for phase in [Phase::Navigators, Phase::Predators] {
                     assert_eq!(env.phase(), phase);
-                    let acts: Vec<(usize, u8)> = obs
+                    let acts: Vec<(usize, i64)> = obs
                         .iter()
                         .filter(|o| o.obs.active)
                         .map(|o| {
                             assert_eq!(o.role, phase.role(), "mission {k}, step {t}");
                             let a = a[o.agent].or_else(|| o.obs.valid.iter().next());
-                            (o.agent, a.expect("a valid action").index() as u8)
+                            (o.agent, a.expect("a valid action").index() as i64)
                         })
                         .collect();
                     if phase == Phase::Predators {
@@ -623,6 +671,34 @@ mod tests {
         env.reset(None).unwrap();
         let e = env.step(&[(4, 0)]).unwrap_err().to_string();
         assert!(e.contains("predator 1 is not acting"), "{e}");
+    }
+
+    #[test]
+    fn without_predators_the_callers_step_is_the_whole_world_step() {
+        let sc = scenario(&["predators=0"]);
+        let mut env = Env::with_predators(sc, Predators::Caller).expect("env");
+        let obs = env.reset(Some(2)).expect("reset");
+        let acts: Vec<(usize, i64)> = obs
+            .iter()
+            .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as i64))
+            .collect();
+        env.step(&acts).expect("step");
+        assert_eq!(env.step_index(), 1);
+        assert_eq!(env.phase(), Phase::Navigators);
+    }
+
+    /// A mission left half-way still counts for the predators: one that switches policy at
+    /// mission 2 plays its new policy in the stream's mission 2 however mission 1 ended.
+    #[test]
+    fn a_mission_left_half_way_is_counted_by_the_predators() {
+        let mut env = Env::new(scenario(&[])).expect("env");
+        env.reset(Some(4)).expect("reset");
+        env.reset(None).expect("reset");
+        assert_eq!(env.mission_index(), 1);
+        let obs = env.reset(None).expect("reset");
+        assert_eq!(env.mission_index(), 2);
+        assert_eq!(obs.len(), 3);
+        assert!(env.predators.iter().all(|p| p.missions() == 2));
     }
 
     #[test]
@@ -653,12 +729,12 @@ mod tests {
         let obs = env.reset(Some(5)).expect("reset");
         let before = env.snapshot().cloned();
         let o = &obs[0];
-        let bad = (0..5u8)
-            .find(|a| !o.obs.valid.contains(Action::new(*a).unwrap()))
+        let bad = (0..5i64)
+            .find(|a| !o.obs.valid.contains(Action::new(*a as u8).unwrap()))
             .unwrap_or(9);
-        let all: Vec<(usize, u8)> = obs
+        let all: Vec<(usize, i64)> = obs
             .iter()
-            .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as u8))
+            .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as i64))
             .collect();
         let mut wrong = all.clone();
         wrong[0].1 = bad;
@@ -668,6 +744,14 @@ mod tests {
             "{e}"
         );
         assert_eq!(env.snapshot().cloned(), before);
+        let mut twice = all.clone();
+        twice.push(all[0]);
+        let e = env.step(&twice).unwrap_err().to_string();
+        assert!(e.ends_with("two actions for navigator 0"), "{e}");
+        let mut negative = all.clone();
+        negative[1].1 = -1;
+        let e = env.step(&negative).unwrap_err().to_string();
+        assert!(e.contains("navigator 1: action -1 is not one of"), "{e}");
         let e = env.step(&all[1..]).unwrap_err();
         assert!(matches!(e, EnvError::Missing { agent: 0, .. }), "{e}");
         let e = env.step(&[(7, 0)]).unwrap_err();
@@ -682,10 +766,10 @@ mod tests {
         let mut obs = env.reset(Some(1)).expect("reset");
         let mut ended = Vec::new();
         while !env.is_over() {
-            let acts: Vec<(usize, u8)> = obs
+            let acts: Vec<(usize, i64)> = obs
                 .iter()
                 .filter(|o| o.obs.active)
-                .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as u8))
+                .map(|o| (o.agent, o.obs.valid.iter().next().unwrap().index() as i64))
                 .collect();
             obs = env.step(&acts).expect("step");
             ended.extend(obs.iter().filter(|o| !o.obs.active).cloned());

@@ -9,10 +9,10 @@ The protocol, the rules and the predators stay in Rust (``memas._memas``); Pytho
 arrays, dicts and strings. See docs/python.md.
 """
 
-from memas._memas import ActionError, ConfigError, record_run
+from memas._memas import ActionError, ConfigError
 from memas import agent
 from memas.aec import MinefieldAEC, env
-from memas.parallel import ACTIONS, MinefieldEnv, parallel_env
+from memas.parallel import ACTIONS, MinefieldEnv, parallel_env, record_run
 
 __all__ = [
     "ACTIONS",

@@ -23,7 +23,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv
 
 from memas import _memas
-from memas.parallel import ACTIONS, _overrides
+from memas.parallel import ACTIONS, _overrides, unpack
 
 
 class MinefieldAEC(AECEnv):
@@ -81,17 +81,14 @@ class MinefieldAEC(AECEnv):
 
     def _take(self, steps) -> None:
         """The observations of the agents acting next (and the last of those that ended)."""
-        mission, step = self._env.mission, self._env.step_index
-        self._turn = []
-        for i, state, mask, reward, active, term, trunc, outcome, raw in steps:
-            a = self.possible_agents[i]
-            self._obs[a] = {"observation": state, "action_mask": mask}
-            self.rewards[a] = reward
-            self.terminations[a] = term
-            self.truncations[a] = trunc
-            self.infos[a] = {"raw": raw, "mission": mission, "step": step, "outcome": outcome}
-            if active:
-                self._turn.append(a)
+        obs, rewards, terms, truncs, infos, self._turn = unpack(
+            self._env, self.possible_agents, steps
+        )
+        self._obs.update(obs)
+        self.rewards.update(rewards)
+        self.terminations.update(terms)
+        self.truncations.update(truncs)
+        self.infos.update(infos)
         self._actions = []
 
     def reset(self, seed: int | None = None, options: dict | None = None):

@@ -13,8 +13,9 @@ decides. A policy has
 - ``end_mission(obs)``: the agent's last observation of a mission (its outcome, reward);
 - ``demonstrate(obs) -> int``: teach a student (MeMAS, AE); without it the navigator is
   never chosen as a teacher;
-- ``on_demo(action)``: a teacher's demonstration, the action executed at this step; without
-  it the navigator never asks for one;
+- ``on_demo(action, obs)``: a teacher's demonstration for ``obs`` (the observation it asked
+  on, which ``act`` is not called for), the action executed at this step; without it the
+  navigator never asks for one;
 - ``checkpoint() -> bytes`` and ``restore(bytes)``: its learning state, so that
   ``on_agent_crash = "restart"`` and ``--resume`` can go on from a checkpoint (without them
   they are refused with a message saying so).
@@ -39,15 +40,42 @@ from typing import Any
 from memas import _memas
 
 
+def _launch_args(argv: list[str] | None) -> list[str]:
+    """The arguments ``memas launch`` gave this process: from its ``--role`` on (the command's
+    own arguments, from the scenario, come before it)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if "--role" in args:
+        args = args[len(args) - 1 - args[::-1].index("--role"):]
+    return ["memas-agent", *args]
+
+
 def slot(argv: list[str] | None = None) -> dict[str, Any]:
     """The slot this process serves, before the run starts: ``role``, ``id``, ``seed`` (the
     run's root seed), ``navigators``, ``predators``, ``max_steps``, ``state_size``."""
-    return _memas.agent_slot(["memas-agent", *(sys.argv[1:] if argv is None else argv)])
+    return _memas.agent_slot(_launch_args(argv))
 
 
 def run(policy: Any, argv: list[str] | None = None) -> None:
     """Serve this process's slot with ``policy`` until the run is over; exits the process with
     the agent's exit code when it fails (1) or is stopped (130)."""
-    code = _memas.serve_agent(["memas-agent", *(sys.argv[1:] if argv is None else argv)], policy)
+    code = _memas.serve_agent(_launch_args(argv), policy)
     if code:
         sys.exit(code)
+
+
+class RandomPolicy:
+    """Uniform over the valid actions, seeded with the run's seed and the slot: the same
+    scenario gives the same digest (examples/random_agent.py)."""
+
+    def __init__(self, seed: int, role: str, slot_id: int):
+        import random
+
+        self.rng = random.Random(f"{seed}/{role}/{slot_id}")
+
+    @classmethod
+    def for_slot(cls, argv: list[str] | None = None) -> "RandomPolicy":
+        s = slot(argv)
+        return cls(s["seed"], s["role"], s["id"])
+
+    def act(self, obs):
+        return self.rng.choice(obs["valid"])

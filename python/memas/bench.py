@@ -28,8 +28,8 @@ import time
 
 import memas
 
-# the seeded random policy of examples/random_agent.py, written where the launch can run it
-RANDOM_AGENT = """
+# examples/random_agent.py, written where the launch can run it
+RANDOM_AGENT = "import memas.agent\nmemas.agent.run(memas.agent.RandomPolicy.for_slot())\n"
 import random
 import memas.agent
 s = memas.agent.slot()

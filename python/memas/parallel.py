@@ -37,6 +37,32 @@ def _overrides(set: Mapping[str, Any] | None) -> list[str]:
     return out
 
 
+def unpack(env, names, steps):
+    """The native step tuples as PettingZoo's dicts, keyed by agent name: observations,
+    rewards, terminations, truncations, infos; and the agents that act next."""
+    obs, rewards, terms, truncs, infos, acting = {}, {}, {}, {}, {}, []
+    mission, step = env.mission, env.step_index
+    for i, state, mask, reward, active, term, trunc, outcome, raw in steps:
+        a = names[i]
+        obs[a] = {"observation": state, "action_mask": mask}
+        rewards[a] = reward
+        terms[a] = term
+        truncs[a] = trunc
+        infos[a] = {"raw": raw, "mission": mission, "step": step, "outcome": outcome}
+        if active:
+            acting.append(a)
+    return obs, rewards, terms, truncs, infos, acting
+
+
+def record_run(missions: int, scenario: str | None = None, set: Mapping[str, Any] | None = None,
+               seed: int | None = None, predators: str | None = None) -> tuple[list[dict], str]:
+    """The first ``missions`` missions of ``memas run`` (in this process, the command's code):
+    a list of missions, each a dict with ``frames`` (the field at the start and after each
+    step) and ``actions`` (per step, per body, the action applied or None); and the run's
+    digest. The arguments are ``parallel_env``'s."""
+    return _memas.record_run(missions, scenario, _overrides(set), seed, predators)
+
+
 class MinefieldEnv(ParallelEnv):
     """The minefield with navigators and predators (see the module's doc)."""
 
@@ -87,16 +113,9 @@ class MinefieldEnv(ParallelEnv):
 
     # -- the loop
     def _split(self, steps):
-        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
-        mission, step = self._env.mission, self._env.step_index
-        for i, state, mask, reward, active, term, trunc, outcome, raw in steps:
-            a = self.possible_agents[i]
-            obs[a] = {"observation": state, "action_mask": mask}
-            rewards[a] = reward
-            terms[a] = term
-            truncs[a] = trunc
-            infos[a] = {"raw": raw, "mission": mission, "step": step, "outcome": outcome}
-        self.agents = [a for a in self.possible_agents if a in obs and not (terms[a] or truncs[a])]
+        obs, rewards, terms, truncs, infos, self.agents = unpack(
+            self._env, self.possible_agents, steps
+        )
         return obs, rewards, terms, truncs, infos
 
     def reset(self, seed: int | None = None, options: dict | None = None):

@@ -10,10 +10,10 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
-use crate::{outcome_name, snapshot_dict};
+use crate::{mask, outcome_name, snapshot_dict};
 
 /// A Python object with `act(obs) -> int` and, optionally, `end_mission(obs)`,
-/// `demonstrate(obs) -> int`, `on_demo(action)`, `checkpoint() -> bytes`, `restore(bytes)`.
+/// `demonstrate(obs) -> int`, `on_demo(action, obs)`, `checkpoint() -> bytes`, `restore(bytes)`.
 struct PyPolicy {
     obj: Py<PyAny>,
     end_mission: bool,
@@ -44,13 +44,6 @@ fn transition_name(t: Transition) -> &'static str {
         Transition::Success => "success",
         Transition::Failure => "failure",
     }
-}
-
-fn mask(valid: ActionSet) -> Vec<i8> {
-    memas_launch::env::action_mask(valid)
-        .iter()
-        .map(|v| *v as i8)
-        .collect()
 }
 
 /// What `act` and `end_mission` are given.
@@ -174,12 +167,17 @@ impl Policy for PyPolicy {
         )
     }
 
-    fn on_demo(&mut self, action: Action) -> Result<(), String> {
-        self.call(
-            "on_demo",
-            |py| Ok(action.index().into_pyobject(py)?.into_any()),
-            |_| Ok(()),
-        )
+    fn on_demo(&mut self, action: Action, step: &PolicyStep) -> Result<(), String> {
+        Python::attach(|py| {
+            obs_dict(py, step)
+                .and_then(|o| {
+                    self.obj
+                        .bind(py)
+                        .call_method1("on_demo", (action.index(), o))
+                })
+                .map(|_| ())
+                .map_err(|e| format!("on_demo raised {}", last_line(py, e)))
+        })
     }
 
     fn checkpoint(&mut self) -> Result<Option<Vec<u8>>, String> {

@@ -47,6 +47,11 @@ fn scenario(
         .map_err(|e| ConfigError::new_err(e.to_string()))
 }
 
+/// The valid-action mask as PettingZoo has it (int8, one entry per action).
+fn mask(valid: memas_world::ActionSet) -> Vec<i8> {
+    action_mask(valid).iter().map(|v| *v as i8).collect()
+}
+
 fn outcome_name(o: Option<memas_world::Outcome>) -> Option<&'static str> {
     o.map(memas_world::Outcome::name)
 }
@@ -83,7 +88,7 @@ fn snapshot_dict<'py>(py: Python<'py>, s: &Snapshot) -> PyResult<Bound<'py, PyDi
 /// reward, active, terminated, truncated, outcome or None, raw readings float32[m]).
 fn step_tuple<'py>(py: Python<'py>, s: &AgentStep) -> PyResult<Bound<'py, PyTuple>> {
     let state: Vec<f32> = s.obs.state.iter().map(|v| *v as f32).collect();
-    let mask: Vec<i8> = action_mask(s.obs.valid).iter().map(|v| *v as i8).collect();
+    let mask = mask(s.obs.valid);
     let raw: Vec<f32> = s.raw.iter().map(|v| *v as f32).collect();
     (
         s.agent,
@@ -223,7 +228,7 @@ impl PyEnv {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Vec<(usize, u8)>,
+        actions: Vec<(usize, i64)>,
     ) -> PyResult<Bound<'py, PyList>> {
         let steps = self
             .env

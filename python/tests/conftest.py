@@ -1,5 +1,5 @@
-"""Fixtures: the `memas` command (built by cargo when MEMAS_BIN does not name one) and a small
-pre-trained predator set made with it."""
+"""Fixtures: the `memas` command (built by cargo with its process binaries when MEMAS_BIN does
+not name one) and a small pre-trained predator set made with it."""
 
 import os
 import pathlib
@@ -15,11 +15,8 @@ def memas_bin() -> str:
     b = os.environ.get("MEMAS_BIN")
     if b:
         return b
-    subprocess.run(
-        ["cargo", "build", "--quiet", "-p", "memas-launch", "--bin", "memas"],
-        cwd=ROOT,
-        check=True,
-    )
+    # the command and the process binaries it starts (world, navigator, predator)
+    subprocess.run(["cargo", "build", "--quiet"], cwd=ROOT, check=True)
     return str(ROOT / "target" / "debug" / "memas")
 
 

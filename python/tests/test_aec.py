@@ -14,7 +14,7 @@ def test_api_test_passes():
 
 def test_the_agents_take_turns_by_phase_and_play_memas_runs_missions():
     seed, missions = 9, 8
-    recorded, digest = memas.record_run(missions, None, [], seed)
+    recorded, digest = memas.record_run(missions, seed=seed)
     env = memas.env(seed=seed)
     assert env.possible_agents[3:] == ["predator_0", "predator_1", "predator_2"]
     for k, m in enumerate(recorded):

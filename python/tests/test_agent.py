@@ -50,9 +50,36 @@ def test_a_seeded_random_navigator_gives_the_same_digest_twice(memas_bin, tmp_pa
         assert s["agents"][0]["external"] == agent
         digests.append(s["digest"])
     assert digests[0] == digests[1]
+    # the command's own arguments come before the launcher's
+    run(launch(memas_bin, tmp_path / "args", 40, navigator=agent + " --its-own 'flag value'"))
+    assert summary(tmp_path / "args")["digest"] == digests[0]
     # and a Python predator too
     run(launch(memas_bin, tmp_path / "p", 20, predator=agent))
     assert summary(tmp_path / "p")["agents"][3]["external"] == agent
+
+
+def test_a_student_policy_asks_is_taught_and_never_teaches(memas_bin, tmp_path):
+    log = tmp_path / "demos.txt"
+    student = policy_script(tmp_path, "student", f"""
+        class Student:
+            def __init__(self):
+                self.log = open({str(log)!r}, "w")
+            def act(self, obs):
+                return obs["valid"][0]
+            def on_demo(self, action, obs):
+                assert action in obs["valid"], (action, obs["valid"])
+                self.log.write(f"{{obs['mission']}} {{obs['step']}} {{action}}\\n")
+                self.log.flush()
+        memas.agent.run(Student())
+    """)
+    out = tmp_path / "s"
+    run(launch(memas_bin, out, 150, navigator=command(student)))
+    agents = summary(out)["agents"]
+    assert agents[0]["demos_received"] > 0 and agents[0]["demos_served"] == 0, agents[0]
+    told = log.read_text().splitlines()
+    assert len(told) == agents[0]["demos_received"]
+    # the FALCON navigators teach each other, never asking navigator 0
+    assert agents[1]["demos_served"] + agents[2]["demos_served"] >= len(told)
 
 
 def test_tabular_q_learns_beside_two_falcon_navigators(memas_bin, tmp_path):

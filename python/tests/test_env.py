@@ -64,8 +64,8 @@ def play(env, mission, first):
 )
 def test_the_same_seed_and_actions_give_memas_runs_missions(memas_bin, tmp_path, settings):
     seed, missions = 11, 15
+    recorded, digest = memas.record_run(missions, set=settings, seed=seed)
     sets = memas.parallel._overrides(settings)
-    recorded, digest = memas.record_run(missions, None, sets, seed)
     # the `memas run` command itself gives that digest
     cmd = [memas_bin, "run", "--seed", str(seed), "--missions", str(missions), "--out", str(tmp_path / "r")]
     for s in sets:
@@ -86,7 +86,7 @@ def test_the_same_seed_and_actions_give_memas_runs_missions(memas_bin, tmp_path,
 
 
 def test_frozen_predators_of_a_train_predators_folder_play(predator_set):
-    recorded, digest = memas.record_run(6, None, [], 4, predator_set)
+    recorded, digest = memas.record_run(6, seed=4, predators=predator_set)
     env = memas.parallel_env(predators=predator_set, seed=4)
     for k, m in enumerate(recorded):
         play(env, m, 4 if k == 0 else None)

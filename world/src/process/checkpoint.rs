@@ -15,7 +15,7 @@ use crate::rng::StreamRng;
 /// Sealed-file tag of a world checkpoint.
 pub const WORLD_CKPT_TAG: [u8; 4] = *b"WCKP";
 /// Its format version.
-pub const WORLD_CKPT_VERSION: u16 = 5;
+pub const WORLD_CKPT_VERSION: u16 = 6;
 
 /// The run's digest log in the checkpoint folder: the bytes the run digest absorbed.
 pub const DIGEST_LOG: &str = "world-digest.log";
