@@ -450,12 +450,10 @@ fn supervise(
             Some(st) => {
                 // the world failed (a missed deadline, or it was killed): find out whether a
                 // process of the run died
-                let mut dead: Vec<String> = memas_bus::ipc::list_nodes(cfg, false)
-                    .unwrap_or_default()
-                    .into_iter()
-                    .filter(|n| !n.alive)
-                    .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
-                    .collect();
+                let ours: Vec<(String, u32)> =
+                    procs.iter().map(|p| (p.label.clone(), p.pid)).collect();
+                let nodes = memas_bus::ipc::list_nodes(cfg, false).unwrap_or_default();
+                let mut dead = dead_of_run(&nodes, &ours);
                 use std::os::unix::process::ExitStatusExt;
                 if st.signal().is_some() && dead.is_empty() {
                     dead.push(format!("world (pid {})", procs[0].pid));
@@ -475,6 +473,22 @@ fn supervise(
             None => {}
         }
     }
+}
+
+/// The dead among a domain's `nodes` that are processes of this run: a node counts only when
+/// its name and pid are those of a process the launcher started (`ours`: label, pid). A
+/// SIGKILLed inspector's node (`memas top`), or a stranger's named like an agent, is nobody's
+/// death (issue 29).
+fn dead_of_run(nodes: &[memas_bus::ipc::NodeInfo], ours: &[(String, u32)]) -> Vec<String> {
+    nodes
+        .iter()
+        .filter(|n| !n.alive)
+        .filter(|n| {
+            ours.iter()
+                .any(|(label, pid)| *label == n.name && n.pid == Some(*pid))
+        })
+        .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
+        .collect()
 }
 
 /// A progress line of the world process (`world::process::main`), or `None`.
@@ -543,6 +557,36 @@ fn newest_common(mut sets: impl Iterator<Item = std::collections::BTreeSet<u64>>
 
 #[cfg(test)]
 mod tests {
+    use super::dead_of_run;
+    use memas_bus::ipc::NodeInfo;
+
+    #[test]
+    fn only_the_runs_own_processes_count_as_its_dead() {
+        let node = |name: &str, pid: u32, alive: bool| NodeInfo {
+            name: name.into(),
+            pid: Some(pid),
+            alive,
+        };
+        let ours = vec![("world".to_string(), 10), ("navigator-1".to_string(), 12)];
+        let nodes = [
+            node("world", 10, true),
+            // a SIGKILLed `memas top`, and a stranger's node named like our agent
+            node("inspector-99", 99, false),
+            node("navigator-1", 4242, false),
+            NodeInfo {
+                name: "navigator-1".into(),
+                pid: None,
+                alive: false,
+            },
+        ];
+        assert!(dead_of_run(&nodes, &ours).is_empty());
+        let nodes = [
+            node("navigator-1", 12, false),
+            node("inspector-99", 99, false),
+        ];
+        assert_eq!(dead_of_run(&nodes, &ours), ["navigator-1 (pid 12)"]);
+    }
+
     use super::*;
 
     fn proc(label: &str, role: &'static str, pid: u32, host: Option<&str>) -> Proc {
