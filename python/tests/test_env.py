@@ -161,3 +161,17 @@ def test_render_modes_draw_the_field():
     grid = "".join(lines[1:])
     assert grid.count("F") == 1 and grid.count("*") == 6
     assert memas.parallel_env().render() is None
+
+
+def test_the_train_env_example_learns_and_prints_its_blocks(capsys):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "examples" / "train_env.py"
+    spec = importlib.util.spec_from_file_location("train_env", path)
+    train_env = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train_env)
+    rates = train_env.main(["--missions", "1500", "--block", "500"])
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("missions 1–500: success") and len(out) == 3
+    assert len(rates) == 3 and rates[-1] > rates[0], rates
