@@ -191,6 +191,12 @@ fn read_from(f: &Path, at: &mut u64) -> Result<String, Failure> {
 /// `memas stop RUN_DIR`: ask the command holding the folder to stop (SIGTERM: a launch stops
 /// every process and writes what was done), and wait until it has.
 pub fn stop(dir: &Path, wait: Duration) -> Result<(), Failure> {
+    if !dir.is_dir() {
+        return Err(Failure::Config(format!(
+            "memas stop {}: no such folder",
+            dir.display()
+        )));
+    }
     let Some(pid) = holder(dir) else {
         return Err(Failure::Config(format!(
             "memas stop {}: no command is running in this folder",

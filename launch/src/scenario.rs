@@ -460,7 +460,13 @@ fn apply_override(table: &mut toml::Table, known: &toml::Table, o: &str) -> Resu
         match k.get(*p) {
             Some(toml::Value::Table(t)) if d + 1 < parts.len() => k = t,
             Some(v) if d + 1 == parts.len() && !v.is_table() => {}
-            _ => return Err(Failure::Config(format!("--set {key}: unknown key `{key}`"))),
+            _ => {
+                return Err(Failure::Config(format!(
+                    "--set {key}: unknown key `{key}`{}",
+                    suggestion(known, key.trim())
+                        .map_or(String::new(), |k| format!("; did you mean `{k}`?"))
+                )))
+            }
         }
     }
     let mut t = table;
@@ -473,6 +479,46 @@ fn apply_override(table: &mut toml::Table, known: &toml::Table, o: &str) -> Resu
     }
     t.insert(parts[parts.len() - 1].to_string(), parse_value(raw.trim()));
     Ok(())
+}
+
+/// The known key nearest to `key` (every dotted key of `known`), if it is near enough to be
+/// a slip: at most two edits, and fewer than the key's length.
+fn suggestion(known: &toml::Table, key: &str) -> Option<String> {
+    fn keys(prefix: &str, t: &toml::Table, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let full = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(inner) => keys(&full, inner, out),
+                _ => out.push(full),
+            }
+        }
+    }
+    // Levenshtein distance over characters
+    fn distance(a: &str, b: &str) -> usize {
+        let b: Vec<char> = b.chars().collect();
+        let mut row: Vec<usize> = (0..=b.len()).collect();
+        for (i, ca) in a.chars().enumerate() {
+            let mut prev = row[0];
+            row[0] = i + 1;
+            for (j, cb) in b.iter().enumerate() {
+                let here = row[j + 1];
+                row[j + 1] = (prev + (ca != *cb) as usize).min(row[j] + 1).min(here + 1);
+                prev = here;
+            }
+        }
+        row[b.len()]
+    }
+    let mut all = Vec::new();
+    keys("", known, &mut all);
+    all.into_iter()
+        .map(|k| (distance(key, &k), k))
+        .filter(|(d, _)| *d <= 2 && *d < key.len())
+        .min()
+        .map(|(_, k)| k)
 }
 
 /// The resolved scenario of a run folder: a launch or run keeps it in `config/scenario.toml`,
@@ -701,6 +747,12 @@ mod tests {
         assert!(err(r#"external.navigators=["python3 'x"]"#)
             .starts_with("external.navigators[0]: \"python3 'x\" does not split"));
         assert!(err("external.navigatrs=[]").contains("unknown key `external.navigatrs`"));
+        assert!(
+            err("feild.size=9").ends_with("unknown key `feild.size`; did you mean `field.size`?"),
+            "{}",
+            err("feild.size=9")
+        );
+        assert!(!err("zzzzzz=1").contains("did you mean"));
         // and one process cannot run it
         let e = crate::live::run_in_process(
             &resolve(None, &set(&[r#"external.navigators=["x"]"#, "missions=1"])).unwrap(),
