@@ -340,10 +340,22 @@ impl Hosts {
                 && h.name
                     .chars()
                     .all(|c| c.is_ascii_alphanumeric() || c == '-');
-            if !name_ok || self.hosts[..d].iter().any(|o| o.name == h.name) {
+            if !name_ok {
                 return Err(format!(
-                    "host {:?}: a name of letters, digits and '-', once",
+                    "host {:?}: a host's name is letters, digits and '-' (no spaces, not empty)",
                     h.name
+                ));
+            }
+            if self.hosts[..d].iter().any(|o| o.name == h.name) {
+                return Err(format!(
+                    "host {:?}: two hosts have this name (hosts {} and {}); each needs its own",
+                    h.name,
+                    self.hosts[..d]
+                        .iter()
+                        .position(|o| o.name == h.name)
+                        .expect("found")
+                        + 1,
+                    d + 1
                 ));
             }
             if !h.start.is_empty() {
@@ -463,13 +475,16 @@ mod tests {
         let e = refusal(
             "[[host]]\nname = \"a b\"\nruns = [\"world\", \"navigators\", \"predators\"]\n",
         );
-        assert!(e.contains("host \"a b\": a name of letters, digits"), "{e}");
+        assert!(
+            e.contains("host \"a b\": a host's name is letters, digits and '-'"),
+            "{e}"
+        );
         let e = refusal(
             "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n\
              [[host]]\nname = \"a\"\nruns = [\"predators\"]\n",
         );
         assert!(
-            e.contains("host \"a\": a name of letters, digits and '-', once"),
+            e.contains("host \"a\": two hosts have this name (hosts 1 and 2)"),
             "{e}"
         );
     }

@@ -21,11 +21,23 @@ use crate::Failure;
 /// start), and the run's scenario.
 pub fn mission_frames(run_dir: &Path, mission: u64) -> Result<(Scenario, Vec<Snapshot>), Failure> {
     let sc = crate::scenario::load_run_scenario(run_dir)?;
-    if mission >= sc.missions {
-        return Err(Failure::Config(format!(
-            "--mission {mission}: the run has missions 0 … {}",
-            sc.missions - 1
-        )));
+    // a run stopped early reached fewer missions than its scenario names
+    let reached = crate::output::read_json(&run_dir.join("summary.json"))
+        .and_then(|s| s["missions"].as_u64())
+        .map_or(sc.missions, |m| m.min(sc.missions));
+    if mission >= reached {
+        let stopped = if reached < sc.missions {
+            format!(" (it stopped after {reached} of {})", sc.missions)
+        } else {
+            String::new()
+        };
+        return Err(Failure::Config(match reached {
+            0 => format!("--mission {mission}: the run finished no mission{stopped}"),
+            n => format!(
+                "--mission {mission}: the run has missions 0 … {}{stopped}",
+                n - 1
+            ),
+        }));
     }
     check_files(&sc)?;
     let mut short = sc.clone();

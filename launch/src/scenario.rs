@@ -168,6 +168,17 @@ fn located(origin: &str, text: &str, e: &toml::de::Error) -> String {
 /// Load `path` (or the default), apply `overrides` (`KEY=VALUE`, dotted keys), check it.
 pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Failure> {
     let (text, origin) = match path {
+        Some(p) if p.is_dir() => {
+            let hint = if p.join("config").join("scenario.toml").is_file() {
+                format!("; it holds a run: `--resume {}` continues it", p.display())
+            } else {
+                String::new()
+            };
+            return Err(Failure::Config(format!(
+                "{}: a folder, not a scenario file (a .toml like launch/scenarios/default.toml){hint}",
+                p.display()
+            )));
+        }
         Some(p) => (
             std::fs::read_to_string(p)
                 .map_err(|e| Failure::Config(format!("{}: {e}", p.display())))?,

@@ -120,4 +120,24 @@ fn a_rendered_mission_ends_as_it_ended_in_the_run() {
     ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--mission 25"));
+    // a run that stopped early (its summary says so) has only the missions it reached
+    std::fs::write(
+        run.join("summary.json"),
+        r#"{"missions": 20, "complete": false}"#,
+    )
+    .unwrap();
+    let beyond = memas(&[
+        "render",
+        run.to_str().unwrap(),
+        "--mission",
+        "22",
+        "--out",
+        "x.svg",
+    ]);
+    assert_eq!(beyond.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&beyond.stderr);
+    assert!(
+        err.contains("--mission 22: the run has missions 0 … 19 (it stopped after 20 of 25)"),
+        "{err}"
+    );
 }
