@@ -609,11 +609,11 @@ mod tests {
             proc("navigator-10", "navigator", 20, None),
             proc("predator-0", "predator", 12, Some("b")),
         ];
-        let line = "error: deadline of 4 s missed at mission 0 step 0 (Hello): waiting for \
+        let line = "error: deadline of 4 s missed at mission 0 step 0 (the start barrier: every agent's hello): waiting for \
                     navigator-1 (still setting up: 3 signs of life), navigator-10, predator-0";
         assert_eq!(
             with_pid_and_host(line, &procs),
-            "error: deadline of 4 s missed at mission 0 step 0 (Hello): waiting for \
+            "error: deadline of 4 s missed at mission 0 step 0 (the start barrier: every agent's hello): waiting for \
              navigator-1 (pid 11) (still setting up: 3 signs of life), navigator-10 (pid 20), \
              predator-0 (pid 12, host b)"
         );

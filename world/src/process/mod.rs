@@ -99,6 +99,20 @@ enum State {
     Done,
 }
 
+impl State {
+    /// What the world waits for in this state, for its messages.
+    fn waits_for(self) -> &'static str {
+        match self {
+            State::Hello => "the start barrier: every agent's hello",
+            State::Phase(Phase::Navigators) => "the navigators' actions",
+            State::Phase(Phase::Predators) => "the predators' actions",
+            State::Reports => "the reports at the mission's end",
+            State::Draining => "the byes after the shutdown",
+            State::Done => "nothing",
+        }
+    }
+}
+
 /// The world process's node.
 pub struct WorldNode {
     sc: WorldScenario,
@@ -658,9 +672,9 @@ impl Node for WorldNode {
                 String::new()
             };
             return Err(format!(
-                "deadline of {limit} s missed at mission {} step {step} ({:?}): waiting for {}{stops}",
+                "deadline of {limit} s missed at mission {} step {step} ({}): waiting for {}{stops}",
                 self.mission_index,
-                self.state,
+                self.state.waits_for(),
                 self.waiting_for().join(", ")
             ));
         }
