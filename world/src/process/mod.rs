@@ -578,6 +578,7 @@ impl WorldNode {
                 .filter(|&i| self.hello[i].is_none())
                 .map(|i| match self.beats[i] {
                     0 => self.label(i),
+                    1 => format!("{} (still setting up: 1 sign of life)", self.label(i)),
                     k => format!("{} (still setting up: {k} signs of life)", self.label(i)),
                 })
                 .collect(),

@@ -114,7 +114,7 @@ fn a_repeated_or_replayed_hello_does_not_hold_the_barrier_open() {
     })
     .expect("the barrier's deadline fires");
     assert!(
-        err.ends_with("waiting for navigator-1 (still setting up: 1 signs of life)"),
+        err.ends_with("waiting for navigator-1 (still setting up: 1 sign of life)"),
         "{err}"
     );
 }
