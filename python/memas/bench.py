@@ -30,15 +30,6 @@ import memas
 
 # examples/random_agent.py, written where the launch can run it
 RANDOM_AGENT = "import memas.agent\nmemas.agent.run(memas.agent.RandomPolicy.for_slot())\n"
-import random
-import memas.agent
-s = memas.agent.slot()
-rng = random.Random(f"{s['seed']}/{s['role']}/{s['id']}")
-class RandomPolicy:
-    def act(self, obs):
-        return rng.choice(obs["valid"])
-memas.agent.run(RandomPolicy())
-"""
 
 
 def memas_bin() -> str:

@@ -222,3 +222,14 @@ def test_a_restart_of_a_policy_without_checkpoints_is_refused_saying_why(memas_b
     assert p.returncode == 3, err
     print(err)
     assert "policy keeps no state (it has no checkpoint() and restore())" in err, err
+
+
+def test_the_bench_measures_both_figures_beside_their_baselines(memas_bin, monkeypatch):
+    import memas.bench
+
+    monkeypatch.setenv("MEMAS_BIN", memas_bin)
+    out = memas.bench.main(["--steps", "3000", "--launches", "1", "--missions", "20", "--json"])
+    env, live = out["env"], out["live"]
+    assert env["steps_per_s"] > 0 and env["rules_steps_per_s"] > 0
+    assert live["python_step_p50_us"] > 0 and live["rust_step_p50_us"] > 0
+    assert live["python_vs_rust"] == live["python_step_p50_us"] / live["rust_step_p50_us"]
