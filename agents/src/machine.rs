@@ -258,17 +258,8 @@ impl Navigator {
             self.end_mission(obs.outcome == Some(Outcome::Success));
             return (Decision::Finished, learned);
         }
-        let teacher = match self.spec.social {
-            Social::Memas => {
-                meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
-            }
-            Social::Ae => self.ae.advisor,
-            Social::None | Social::Ptl => None,
-        };
-        if let Some(t) = teacher {
-            self.asked = Some((obs.state.clone(), obs.valid));
-            self.counters.demos_requested += 1;
-            return (Decision::Ask { teacher: t }, learned);
+        if let Some(t) = self.teacher() {
+            return (self.ask(obs, t), learned);
         }
         let a = self
             .choose_own(&obs.state, obs.valid, snap)
@@ -288,22 +279,13 @@ impl Navigator {
             executed: self.executed.take(),
             snapshot: snap,
         };
-        let policy = self.policy.as_mut().expect("an external navigator");
-        let teacher = match self.spec.social {
-            _ if !obs.active || !policy.learns_from_demos() => None,
-            Social::Memas => {
-                meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
-            }
-            Social::Ae => self.ae.advisor,
-            Social::None | Social::Ptl => None,
-        };
-        if let Some(t) = teacher {
+        let learns = self.policy.as_ref().is_some_and(|p| p.learns_from_demos());
+        if let Some(t) = self.teacher().filter(|_| obs.active && learns) {
             // told at the demonstration's arrival, with the observation it asked on
-            self.asked = Some((obs.state.clone(), obs.valid));
             self.asked_step = Some((obs.clone(), snap.cloned(), step.executed));
-            self.counters.demos_requested += 1;
-            return Decision::Ask { teacher: t };
+            return self.ask(obs, t);
         }
+        let policy = self.policy.as_mut().expect("an external navigator");
         let answer = decide(policy.as_mut(), &step);
         if !obs.active {
             self.end_mission(obs.outcome == Some(Outcome::Success));
@@ -316,6 +298,25 @@ impl Navigator {
             Ok(None) => Decision::Finished,
             Err(e) => self.fail(e),
         }
+    }
+
+    /// The teacher this navigator's social learning asks at this step, if any: meme
+    /// selection's fitter navigator (MeMAS, Alg. 1 line 6), or the AE advisor.
+    fn teacher(&self) -> Option<usize> {
+        match self.spec.social {
+            Social::Memas => {
+                meme_selection(&self.fitness_table, self.index, self.spec.teacher_margin)
+            }
+            Social::Ae => self.ae.advisor,
+            Social::None | Social::Ptl => None,
+        }
+    }
+
+    /// Ask `teacher` for a demonstration on `obs` (then [`Navigator::on_demo`]).
+    fn ask(&mut self, obs: &Observation, teacher: usize) -> Decision {
+        self.asked = Some((obs.state.clone(), obs.valid));
+        self.counters.demos_requested += 1;
+        Decision::Ask { teacher }
     }
 
     fn fail(&mut self, why: String) -> Decision {
