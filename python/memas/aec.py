@@ -15,18 +15,16 @@ phase's last agent has acted; nothing moves and the phase starts again from its 
 
 from __future__ import annotations
 
-import functools
 from typing import Any, Mapping
 
 import numpy as np
-from gymnasium import spaces
 from pettingzoo import AECEnv
 
 from memas import _memas
-from memas.parallel import ACTIONS, _overrides, unpack
+from memas._minefield import ACTIONS, Minefield, _overrides, unpack
 
 
-class MinefieldAEC(AECEnv):
+class MinefieldAEC(Minefield, AECEnv):
     """Navigators and predators, in turn (see the module's doc)."""
 
     metadata = {
@@ -44,40 +42,18 @@ class MinefieldAEC(AECEnv):
         render_mode: str | None = None,
     ):
         super().__init__()
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode {render_mode!r}: one of {self.metadata['render_modes']} or None"
-            )
-        self._env = _memas.Env(scenario, _overrides(set), seed, None, True)
-        self.render_mode = render_mode
-        n, p = self._env.navigators, self._env.predators
-        self.possible_agents = [f"navigator_{i}" for i in range(n)] + [
-            f"predator_{i}" for i in range(p)
-        ]
-        self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        size = self._env.state_size
-        self._observation_space = spaces.Dict(
-            {
-                "observation": spaces.Box(0.0, 1.0, shape=(size,), dtype=np.float32),
-                "action_mask": spaces.Box(0, 1, shape=(len(ACTIONS),), dtype=np.int8),
-            }
-        )
-        self._action_space = spaces.Discrete(len(ACTIONS))
-        self.state_space = spaces.Box(
-            0.0, 1.0, shape=(self._env.global_state_size,), dtype=np.float32
+        self._check_render_mode(render_mode)
+        native = _memas.Env(scenario, _overrides(set), seed, None, True)
+        self._open(
+            native,
+            render_mode,
+            [f"navigator_{i}" for i in range(native.navigators)]
+            + [f"predator_{i}" for i in range(native.predators)],
         )
         self._none = {
-            "observation": np.zeros(size, dtype=np.float32),
+            "observation": np.zeros(native.state_size, dtype=np.float32),
             "action_mask": np.zeros(len(ACTIONS), dtype=np.int8),
         }
-
-    @functools.lru_cache(maxsize=None)
-    def observation_space(self, agent: str) -> spaces.Space:
-        return self._observation_space
-
-    @functools.lru_cache(maxsize=None)
-    def action_space(self, agent: str) -> spaces.Space:
-        return self._action_space
 
     def _take(self, steps) -> None:
         """The observations of the agents acting next (and the last of those that ended)."""
@@ -132,28 +108,6 @@ class MinefieldAEC(AECEnv):
         if self._turn:
             self.agent_selection = self._turn[0]
         self._deads_step_first()
-
-    def state(self) -> np.ndarray:
-        return self._env.state()
-
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self._env.rgb()
-        if self.render_mode == "ansi":
-            return self._env.ansi()
-        return None
-
-    def close(self):
-        pass
-
-    def snapshot(self) -> dict | None:
-        return self._env.snapshot()
-
-    def mission_frames(self) -> list[dict]:
-        return self._env.frames()
-
-    def digest(self) -> str:
-        return self._env.digest()
 
 
 def env(
