@@ -97,27 +97,36 @@ def ps_rows(memas_bin, out):
     return json.loads(p.stdout) if p.returncode == 0 and p.stdout.strip() else []
 
 
-def test_ps_shows_the_python_process_and_kill_9_is_exit_3_naming_it(memas_bin, tmp_path):
-    out = tmp_path / "k"
-    slow = policy_script(tmp_path, "slow", """
+def running(memas_bin, out, p, at_mission, timeout=120):
+    """navigator-0's pid once `memas ps` shows it running at `at_mission` or later."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and p.poll() is None:
+        for r in ps_rows(memas_bin, out):
+            if r["name"] == "navigator-0" and r["state"] == "running" and (r["mission"] or 0) >= at_mission:
+                return r["pid"]
+        time.sleep(0.1)
+    raise AssertionError(f"memas ps never showed navigator-0 running at mission {at_mission}")
+
+
+def slow_policy(tmp_path, seconds):
+    """A policy that takes `seconds` for each action: a run long enough to watch."""
+    return policy_script(tmp_path, "slow", f"""
         import time
         class Slow:
             def act(self, obs):
-                time.sleep(0.002)
+                time.sleep({seconds})
                 return obs["valid"][0]
         memas.agent.run(Slow())
     """)
+
+
+def test_ps_shows_the_python_process_and_kill_9_is_exit_3_naming_it(memas_bin, tmp_path):
+    out = tmp_path / "k"
+    slow = slow_policy(tmp_path, 0.002)
     p = subprocess.Popen(launch(memas_bin, out, 100000, navigator=command(slow)),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        pid = None
-        deadline = time.time() + 60
-        while time.time() < deadline and pid is None:
-            for r in ps_rows(memas_bin, out):
-                if r["name"] == "navigator-0" and r["state"] == "running" and r["mission"]:
-                    pid = r["pid"]
-            time.sleep(0.2)
-        assert pid, "memas ps never showed navigator-0 running"
+        pid = running(memas_bin, out, p, 1, timeout=60)
         cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         assert cmdline[0] == sys.executable.encode() and cmdline[1] == str(slow).encode()
         os.kill(pid, signal.SIGKILL)
@@ -169,14 +178,9 @@ def test_a_policy_outside_a_launch_says_so():
 
 def kill_when(memas_bin, out, p, at_mission):
     """kill -9 navigator-0 once `memas ps` shows it at `at_mission` or later; its pid."""
-    deadline = time.time() + 120
-    while time.time() < deadline and p.poll() is None:
-        for r in ps_rows(memas_bin, out):
-            if r["name"] == "navigator-0" and r["state"] == "running" and (r["mission"] or 0) >= at_mission:
-                os.kill(r["pid"], signal.SIGKILL)
-                return r["pid"]
-        time.sleep(0.1)
-    raise AssertionError(f"navigator-0 never reached mission {at_mission}")
+    pid = running(memas_bin, out, p, at_mission)
+    os.kill(pid, signal.SIGKILL)
+    return pid
 
 
 RESTART = ["--set", 'on_agent_crash="restart"', "--set", "runtime.checkpoint_every=20"]
@@ -202,14 +206,7 @@ def test_a_restart_goes_on_from_the_policys_checkpoint_with_the_same_digest(mema
 
 def test_a_restart_of_a_policy_without_checkpoints_is_refused_saying_why(memas_bin, tmp_path):
     out = tmp_path / "r"
-    slow = policy_script(tmp_path, "slow", """
-        import time
-        class Slow:
-            def act(self, obs):
-                time.sleep(0.001)
-                return obs["valid"][0]
-        memas.agent.run(Slow())
-    """)
+    slow = slow_policy(tmp_path, 0.001)
     p = subprocess.Popen(launch(memas_bin, out, 100000, navigator=command(slow),
                                 extra=RESTART + ["--set", "max_restarts=1"]),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
