@@ -13,6 +13,7 @@ pub mod classic;
 pub mod env;
 pub mod experiment;
 pub mod experiment_report;
+pub mod external;
 pub mod hosts;
 pub mod join;
 pub mod live;
