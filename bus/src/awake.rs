@@ -11,9 +11,15 @@
 //! (`crate::LoopTiming`); the transport calls [`woke`] each time it does, and the node reads
 //! the clock for its deadlines between wakes. A gap between two reads (wakes included) longer
 //! than [`STOPPED`] is counted as stopped time, less the tick the loop may legitimately have
-//! waited. A node busy for more than a second between two reads has that time left out too:
-//! it did not wait for anyone in it. Each node's loop runs on its own thread, so the count is kept
-//! per thread: one stop seen by eight in-process nodes is one stop to each of them, not eight.
+//! waited and less the CPU time the thread spent in it: a node busy for a second between two
+//! reads (a flood of frames to verify, a long step) was working, not stopped, and that time
+//! counts against its deadlines like any other (issue 29: a flood kept the world inside its
+//! receive loop, and the whole stretch was forgiven as if the world had been stopped). Time
+//! the thread was runnable but given no CPU (a starved machine) is left out with the stops.
+//! The thread's CPU clock is a system call, so it is read at most every [`CPU_EVERY`] and at
+//! each long gap, never per read. Each node's loop runs on its own thread, so the count is
+//! kept per thread: one stop seen by eight in-process nodes is one stop to each of them, not
+//! eight.
 //!
 //! Architecture Invariant: every deadline a node keeps (the world's, a navigator's wait for
 //! reports, tuples or a demonstration, the drain) is measured with [`Instant`], never with
@@ -26,19 +32,41 @@ use std::time::Duration;
 /// above a tick (50 ms by default) and a step's work; far below a deadline (10 s).
 pub const STOPPED: Duration = Duration::from_secs(1);
 
+/// The thread's CPU clock is read at most this often outside a long gap: the work it counts
+/// in a gap may include up to this much from before the gap began, so a stop is forgiven up
+/// to this much short, never too long.
+pub const CPU_EVERY: Duration = Duration::from_millis(100);
+
+/// One thread's awake clock.
+#[derive(Clone, Copy)]
+struct Clock {
+    /// The last read of the clock (`None`: no loop has begun on this thread).
+    last: Option<std::time::Instant>,
+    /// The stopped time counted so far.
+    stopped: Duration,
+    /// The tick of the loop: the longest it blocks.
+    tick: Duration,
+    /// When the thread's CPU clock was last read, and what it said.
+    cpu: Option<(std::time::Instant, Duration)>,
+}
+
 thread_local! {
-    /// (the last read of this thread's clock, the stopped time counted so far, the tick of
-    /// the loop: the longest it blocks)
-    static CLOCK: Cell<(Option<std::time::Instant>, Duration, Duration)> =
-        const { Cell::new((None, Duration::ZERO, Duration::ZERO)) };
+    static CLOCK: Cell<Clock> = const {
+        Cell::new(Clock { last: None, stopped: Duration::ZERO, tick: Duration::ZERO, cpu: None })
+    };
 }
 
 /// Called by a transport as its loop begins: the time before it (another run on this
 /// thread, the node's set-up) is not a gap of this loop.
 pub fn began() {
+    let now = std::time::Instant::now();
     CLOCK.with(|c| {
-        let (_, stopped, tick) = c.get();
-        c.set((Some(std::time::Instant::now()), stopped, tick))
+        let k = c.get();
+        c.set(Clock {
+            last: Some(now),
+            cpu: Some((now, crate::process::thread_cpu_time())),
+            ..k
+        })
     });
 }
 
@@ -49,9 +77,16 @@ pub fn woke(tick: Duration) {
 
 fn woke_at(now: std::time::Instant, tick: Duration) {
     CLOCK.with(|c| {
-        let (last, stopped, _) = c.get();
+        let k = c.get();
         // a wake is a loop's: a thread's first one starts its clock
-        c.set((last.or(Some(now)), stopped, tick))
+        c.set(Clock {
+            last: k.last.or(Some(now)),
+            tick,
+            cpu: k
+                .cpu
+                .or_else(|| Some((now, crate::process::thread_cpu_time()))),
+            ..k
+        })
     });
     observe(now);
 }
@@ -63,22 +98,35 @@ fn woke_at(now: std::time::Instant, tick: Duration) {
 /// published, found its deadline missed on its first read after the continue).
 fn observe(now: std::time::Instant) -> Duration {
     CLOCK.with(|c| {
-        let (last, mut stopped, tick) = c.get();
-        let Some(last) = last else {
-            return stopped; // not a node's loop: the wall clock
+        let mut k = c.get();
+        let Some(last) = k.last else {
+            return k.stopped; // not a node's loop: the wall clock
         };
         let gap = now.saturating_duration_since(last);
-        if gap > STOPPED + tick {
-            let lost = gap - tick;
-            stopped += lost;
-            tracing::info!(
-                "this loop did not run for {:.1} s (stopped, or starved of CPU): \
-                 not counted against any deadline",
-                lost.as_secs_f64()
-            );
+        let long = gap > STOPPED + k.tick;
+        let stale = k
+            .cpu
+            .is_none_or(|(at, _)| now.saturating_duration_since(at) > CPU_EVERY);
+        if long || stale {
+            let cpu = crate::process::thread_cpu_time();
+            if long {
+                // the CPU time since the last reading, at or before the gap's start
+                let worked = k.cpu.map_or(Duration::ZERO, |(_, c)| cpu.saturating_sub(c));
+                let lost = gap.saturating_sub(k.tick).saturating_sub(worked);
+                k.stopped += lost;
+                if lost > STOPPED {
+                    tracing::info!(
+                        "this loop did not run for {:.1} s (stopped, or starved of CPU): \
+                         not counted against any deadline",
+                        lost.as_secs_f64()
+                    );
+                }
+            }
+            k.cpu = Some((now, cpu));
         }
-        c.set((Some(now.max(last)), stopped, tick));
-        stopped
+        k.last = Some(now.max(last));
+        c.set(k);
+        k.stopped
     })
 }
 
@@ -127,7 +175,7 @@ mod tests {
     use super::*;
 
     fn stopped() -> Duration {
-        CLOCK.with(|c| c.get().1)
+        CLOCK.with(|c| c.get().stopped)
     }
 
     #[test]
@@ -147,7 +195,12 @@ mod tests {
             assert_eq!(stopped(), Duration::ZERO);
             // 30 s without a wake: stopped, less the one tick it may have waited
             woke_at(t0 + Duration::from_millis(30_900), tick);
-            assert_eq!(stopped(), Duration::from_millis(29_950));
+            // less the little CPU time the thread used meanwhile (none, had it been stopped)
+            let s = stopped();
+            assert!(
+                s <= Duration::from_millis(29_950) && s > Duration::from_millis(29_900),
+                "{s:?}"
+            );
             let e = since.elapsed();
             assert!(
                 e >= Duration::from_secs(1) && e < Duration::from_secs(2),
@@ -176,6 +229,28 @@ mod tests {
             let e = since.elapsed();
             assert!(e < Duration::from_secs(1), "{e:?}");
             assert!(stopped() >= Duration::from_millis(19_950));
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn time_a_loop_spent_working_between_two_reads_counts_against_its_deadlines() {
+        let tick = Duration::from_millis(50);
+        std::thread::spawn(move || {
+            began();
+            woke(tick);
+            let since = Instant::now();
+            // busy, not stopped, for 1.5 s of this thread's CPU (a flood of frames to verify)
+            let cpu0 = crate::process::thread_cpu_time();
+            let mut x = 0u64;
+            while crate::process::thread_cpu_time() - cpu0 < Duration::from_millis(1_500) {
+                x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(7));
+            }
+            woke(tick);
+            let e = since.elapsed();
+            // the old rule took every gap over a second for a stop and left it out
+            assert!(e >= Duration::from_millis(1_400), "{e:?} of 1.5 s of work");
         })
         .join()
         .unwrap();

@@ -494,6 +494,21 @@ pub fn clock_ticks_per_second() -> u64 {
     }
 }
 
+/// The CPU time the calling thread has used (`CLOCK_THREAD_CPUTIME_ID`); zero if the kernel
+/// does not say. A system call, not a vDSO read: [`crate::awake`] reads it sparingly.
+pub fn thread_cpu_time() -> std::time::Duration {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec, which we own, and nothing else.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if r != 0 || t.tv_sec < 0 || !(0..1_000_000_000).contains(&t.tv_nsec) {
+        return std::time::Duration::ZERO;
+    }
+    std::time::Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
+}
+
 /// The CPUs the calling thread may run on (its affinity mask), lowest first; empty if the
 /// kernel does not say.
 pub fn allowed_cpus() -> Vec<usize> {
