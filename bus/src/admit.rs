@@ -492,7 +492,7 @@ mod tests {
         /// that take it: admitted or counted, never a panic; what is admitted is well formed.
         #[test]
         fn any_body_behind_a_valid_header_is_admitted_well_formed_or_counted(
-            kind in 1u16..=9,
+            kind in 1u16..=10,
             body in proptest::collection::vec(any::<u8>(), 0..200),
         ) {
             let mut a = Admission::new(7, L);
@@ -508,12 +508,15 @@ mod tests {
                 Kind::DemoRequest => a.admit::<DemoRequest>(t, Kind::DemoRequest, &bytes, any).map(|(_, b)| b.wellformed(&L)),
                 Kind::Demo => a.admit::<Demo>(t, Kind::Demo, &bytes, any).map(|(_, b)| b.wellformed(&L)),
                 Kind::Control => a.admit::<Control>(t, Kind::Control, &bytes, any).map(|(_, b)| b.wellformed(&L)),
-                Kind::Status => None,
+                Kind::Status | Kind::Heartbeat => None,
                 Kind::Tuples => a.admit::<Tuples>(t, Kind::Tuples, &bytes, any).map(|(_, b)| b.wellformed(&L)),
             };
             match admitted {
                 Some(r) => prop_assert_eq!(r, Ok(())),
-                None => prop_assert!(kind == Kind::Status as u16 || a.rejected.total() == 1),
+                None => prop_assert!(
+                    [Kind::Status as u16, Kind::Heartbeat as u16].contains(&kind)
+                        || a.rejected.total() == 1
+                ),
             }
         }
     }

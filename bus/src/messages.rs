@@ -20,6 +20,7 @@ pub enum Kind {
     Control = 7,
     Status = 8,
     Tuples = 9,
+    Heartbeat = 10,
 }
 
 impl Kind {
@@ -34,6 +35,7 @@ impl Kind {
             7 => Kind::Control,
             8 => Kind::Status,
             9 => Kind::Tuples,
+            10 => Kind::Heartbeat,
             _ => return None,
         })
     }
@@ -49,6 +51,7 @@ impl Kind {
             Kind::Control => "control",
             Kind::Status => "status",
             Kind::Tuples => "tuples",
+            Kind::Heartbeat => "heartbeat",
         }
     }
 }
@@ -271,6 +274,20 @@ pub struct Status {
     pub moves_hit: u64,
 }
 
+/// Bridge → the run's other bridges, on zenoh only (key `alive/<domain>`, the header's
+/// `sender` the domain; crate::bridge): "this bridge is alive now". `nonce` is fresh at every
+/// beat; `echoes` holds, for each other domain, the newest nonce this bridge heard from it. A
+/// beat proves its sender alive to a domain only by echoing a nonce that domain issued
+/// recently, so a beat replayed by anyone proves nothing new (issue 29).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Heartbeat {
+    pub nonce: u64,
+    pub echoes: Vec<(u32, u64)>,
+}
+
+/// Most echoes a heartbeat carries (one per other domain).
+pub const MAX_ECHOES: usize = 64;
+
 /// Any message body, for tools that read frames of every kind (`memas replay`, fuzzing).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Body {
@@ -284,6 +301,7 @@ pub enum Body {
     Control(Control),
     Status(Status),
     Tuples(Tuples),
+    Heartbeat(Heartbeat),
 }
 
 /// Most `(service: reason, count)` entries a report or status carries; the rest are summed
@@ -337,6 +355,7 @@ pub fn decode_any(bytes: &[u8]) -> Result<(crate::codec::Header, Body), crate::c
         Kind::Control => Body::Control(decode(bytes)?.1),
         Kind::Status => Body::Status(decode(bytes)?.1),
         Kind::Tuples => Body::Tuples(decode(bytes)?.1),
+        Kind::Heartbeat => Body::Heartbeat(decode(bytes)?.1),
     };
     Ok((h, body))
 }

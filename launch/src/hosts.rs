@@ -6,7 +6,8 @@
 //!
 //! ```toml
 //! [zenoh]
-//! config = "../../broker-config/zenoh.json5"   # relative to this file
+//! config = "my-zenoh.json5"   # optional, relative to this file; default: the project's own
+//!                              # broker-config/zenoh.json5 (built in: no multicast scouting)
 //!
 //! [[host]]
 //! name = "a"
@@ -87,7 +88,8 @@ pub struct Hosts {
     pub hosts: Vec<Host>,
     /// The domain of the world, then of each agent (navigators first).
     pub placement: Vec<usize>,
-    /// The zenoh configuration every bridge starts from (resolved against the file's folder).
+    /// The zenoh configuration every bridge starts from (resolved against the file's folder;
+    /// `None`: the project's own, `memas_bus::bridge::SHIPPED`).
     pub zenoh_config: Option<PathBuf>,
     /// `[zenoh] router`: the endpoints of a zenoh router (`memas router`) every bridge connects
     /// to as a client, which other runs may share; empty: the bridges meet as peers.
@@ -402,9 +404,9 @@ impl Hosts {
 
 /// `memas router`: a zenoh router on `listen` until Ctrl-C or SIGTERM, which the bridges of
 /// every run whose hosts file names it in `[zenoh] router` meet through.
-pub fn router(zenoh_config: &Path, listen: &[String]) -> Result<(), Failure> {
+pub fn router(zenoh_config: Option<&Path>, listen: &[String]) -> Result<(), Failure> {
     let stop = crate::signals::interrupted();
-    memas_bus::bridge::serve_router(Some(zenoh_config), listen, &stop, |zid| {
+    memas_bus::bridge::serve_router(zenoh_config, listen, &stop, |zid| {
         // the line a script or a test waits for
         println!("router {zid} listening on {}", listen.join(" "));
     })

@@ -169,10 +169,10 @@ fn a_host_whose_start_command_fails_is_named_and_nothing_is_left() {
 
 #[test]
 #[ignore = "needs root"]
-fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost_link() {
+fn a_network_cut_between_hosts_stops_the_run_within_the_heartbeats_lease_naming_the_lost_link() {
     // the veth to host b goes down mid-run: no process dies and no connection is closed, the
-    // packets just stop — only zenoh's lease can tell. The world's deadline is set far beyond
-    // the test's wait, so what stops the run is the liveliness of the bridges.
+    // packets just stop — only the heartbeats can tell. The world's deadline is set far beyond
+    // the test's wait, so what stops the run is the bridges' heartbeats.
     let veth = veth_or_fail();
     let share = scratch("hosts-cut-share");
     let hosts = joined_hosts_file("hosts-cut", &veth.ip_here(), &start_in(&veth, &share));
@@ -185,7 +185,7 @@ fn a_network_cut_between_hosts_stops_the_run_within_zenohs_lease_naming_the_lost
     assert_eq!(status.code(), Some(3), "{err}");
     let last = err.lines().last().unwrap_or("");
     assert!(
-        last.contains("lost a link between hosts") && last.contains("left zenoh"),
+        last.contains("lost a link between hosts") && last.contains("no heartbeat"),
         "{err}"
     );
     assert!(t0.elapsed().as_secs() < 60, "took {:?}", t0.elapsed());

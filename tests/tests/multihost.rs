@@ -369,3 +369,55 @@ fn a_lost_link_between_hosts_stops_the_run_naming_the_host_and_never_hangs() {
     );
     nothing_left(&procs);
 }
+
+#[test]
+fn a_strangers_tokens_and_replayed_heartbeats_hide_no_lost_host() {
+    // a stranger on the run's router holds a liveliness token for every domain (the keys the
+    // bridges once used) and replays every heartbeat it hears at full speed; host b's bridge
+    // is then frozen, its link open. The world's deadline is far beyond the test's wait: only
+    // the bridges' heartbeats can stop the run (issue 29: a stranger's token hid the loss and
+    // the run waited for ever)
+    let (mut router, ep) = router();
+    let hosts = router_hosts_file("hosts-hide-file", &ep);
+    let d = scratch("hosts-hide");
+    let (mut job, procs) = endless_over(&hosts, &d, &["--set", "runtime.deadline_s=600"]);
+    wait_for_mission(&d, 2);
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    let mut spray = std::process::Command::new(memas_tests::bin("memas-zenoh-spray"))
+        .args(["--router", &ep, "--run-id", &run_id, "--hide", "60"])
+        .arg("--zenoh-config")
+        .arg(zenoh_json5())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // the stranger has heard (and replays) the bridges' beats before the freeze
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let list = procs["processes"].as_array().unwrap();
+    let bridge = list.iter().find(|p| p["name"] == "bridge-b").unwrap();
+    memas_tests::signal(&bridge["pid"].as_u64().unwrap().to_string(), "-STOP");
+    let t0 = std::time::Instant::now();
+    let (status, err) = wait_exit(&mut job.child, 50);
+    let took = t0.elapsed();
+    let _ = spray.kill();
+    let out = spray.wait_with_output().unwrap();
+    let replayed: u64 = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .last()
+        .and_then(|l| l.trim().parse().ok())
+        .unwrap_or(0);
+    eprintln!(
+        "stopped {:.1} s after the freeze; the stranger replayed {replayed} heartbeats",
+        took.as_secs_f64(),
+    );
+    assert!(replayed > 0, "the stranger heard no heartbeat to replay");
+    assert_eq!(status.code(), Some(3), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("lost a link between hosts") && last.contains("no heartbeat"),
+        "{err}"
+    );
+    nothing_left(&procs);
+    router.signal("-INT");
+    let _ = wait_exit(&mut router.child, 30);
+}

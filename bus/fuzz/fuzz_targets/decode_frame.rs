@@ -21,6 +21,7 @@ fuzz_target!(|data: &[u8]| {
             Body::Control(b) => memas_bus::encode(&h, b),
             Body::Status(b) => memas_bus::encode(&h, b),
             Body::Tuples(b) => memas_bus::encode(&h, b),
+            Body::Heartbeat(b) => memas_bus::encode(&h, b),
         }
         .expect("a decoded frame encodes");
         assert_eq!(again, data, "decode then encode changed the frame");

@@ -4,6 +4,11 @@
 //! genuine frames re-tagged with a key of its own — and genuine frames replayed as they came.
 //! A bridge must refuse all but the replays, and the replays must change nothing. Prints the
 //! frames it put.
+//!
+//! With `--hide SECONDS` it tries instead to hide a lost host (issue 29): for that long it
+//! holds a liveliness token for every domain under the keys the bridges once used
+//! (`alive/<d>/<id>`), and replays every heartbeat it hears (`alive/<d>`), as it came, at full
+//! speed. Prints the heartbeats it replayed (so far, every thousand or so, then in all).
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -34,6 +39,9 @@ struct Args {
     /// `--pace-us` lets it (a flood of long frames).
     #[arg(long, value_name = "BYTES")]
     long: Option<usize>,
+    /// Hide a lost host for this long, with tokens and replayed heartbeats (no frames).
+    #[arg(long, value_name = "SECONDS")]
+    hide: Option<u64>,
 }
 
 fn main() {
@@ -45,6 +53,10 @@ fn main() {
     )
     .expect("zenoh config");
     let session = zenoh::open(cfg).wait().expect("zenoh session");
+    if let Some(secs) = a.hide {
+        println!("{}", hide(&session, Duration::from_secs(secs)));
+        return;
+    }
     // the first genuine frame heard on each service, as it came (tag and all)
     let heard: Arc<Mutex<HashMap<String, Vec<u8>>>> = Arc::default();
     let _sub = {
@@ -103,4 +115,61 @@ fn main() {
         std::thread::sleep(Duration::from_micros(a.pace_us));
     }
     println!("{put}");
+}
+
+/// A sample as heard: its key and payload.
+type Sample = (String, Vec<u8>);
+
+/// Hold a token for every domain (of the first 8) and replay every heartbeat heard, for `d`;
+/// the heartbeats replayed.
+fn hide(session: &zenoh::Session, d: Duration) -> u64 {
+    let _tokens: Vec<_> = (0..8)
+        .map(|dom| {
+            session
+                .liveliness()
+                .declare_token(format!("alive/{dom}/{}", session.zid()))
+                .wait()
+                .expect("zenoh liveliness token")
+        })
+        .collect();
+    let heard: Arc<Mutex<Vec<Sample>>> = Arc::default();
+    let _sub = {
+        let heard = heard.clone();
+        session
+            .declare_subscriber("alive/*")
+            .callback(move |s| {
+                let mut h = heard.lock().unwrap();
+                if h.len() < 4096 {
+                    h.push((
+                        s.key_expr().as_str().to_string(),
+                        s.payload().to_bytes().into_owned(),
+                    ));
+                }
+            })
+            .wait()
+            .expect("zenoh subscriber")
+    };
+    eprintln!("holding tokens for domains 0 … 7, replaying heartbeats");
+    let t0 = Instant::now();
+    let mut put = 0u64;
+    while t0.elapsed() < d {
+        let beats = heard.lock().unwrap().clone();
+        if beats.is_empty() {
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        }
+        for (key, wire) in &beats {
+            if session.put(key.as_str(), wire.clone()).wait().is_ok() {
+                put += 1;
+            }
+        }
+        if put / 1000 != (put - beats.len() as u64) / 1000 {
+            // the count so far, for whoever stops this process before it ends
+            println!("{put}");
+            use std::io::Write;
+            let _ = std::io::stdout().flush();
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    put
 }

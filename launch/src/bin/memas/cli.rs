@@ -121,9 +121,10 @@ pub(crate) struct RouterArgs {
     /// zenoh endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (at least one).
     #[arg(long, required = true)]
     pub(crate) listen: Vec<String>,
-    /// A zenoh configuration file (JSON5) to start from; its mode becomes `router`.
-    #[arg(long, default_value = "broker-config/zenoh.json5")]
-    pub(crate) zenoh_config: PathBuf,
+    /// A zenoh configuration file (JSON5) to start from; its mode becomes `router` (default:
+    /// the project's own, broker-config/zenoh.json5, built in).
+    #[arg(long)]
+    pub(crate) zenoh_config: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]

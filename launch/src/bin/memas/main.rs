@@ -55,7 +55,7 @@ fn main() -> ExitCode {
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
         Cmd::BenchEcho(a) => run_echo(a),
         Cmd::Join(a) => memas_launch::join::join(a.dir.as_deref()),
-        Cmd::Router(a) => memas_launch::hosts::router(&a.zenoh_config, &a.listen),
+        Cmd::Router(a) => memas_launch::hosts::router(a.zenoh_config.as_deref(), &a.listen),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

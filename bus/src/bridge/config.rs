@@ -1,0 +1,179 @@
+//! A bridge's zenoh configuration (the run's namespace, its endpoints, the project's own
+//! settings unless a file names others) and `memas router`.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use zenoh::Wait;
+
+use crate::transport::BusError;
+
+/// The zenoh namespace of a run: every key of its bridges lives under it.
+pub fn namespace(run_id: &str) -> String {
+    format!("memas/{run_id}")
+}
+
+/// How a bridge meets the others of its run on zenoh.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Links {
+    /// As a peer: it listens on `listen` and connects to `connect` (the hosts file's endpoints).
+    Peer {
+        listen: Vec<String>,
+        connect: Vec<String>,
+    },
+    /// As a client of the zenoh routers at these endpoints ([`serve_router`]), which many runs
+    /// may share: it listens nowhere.
+    Router(Vec<String>),
+}
+
+/// A zenoh configuration for one bridge of run `run_id`: the file `base` (JSON5, every key
+/// checked by zenoh; `None`: the project's own, [`SHIPPED`]), the run's namespace, and how this bridge meets
+/// the others ([`Links`]). Errors name the file or the endpoint.
+pub fn zenoh_config(
+    base: Option<&std::path::Path>,
+    run_id: &str,
+    links: &Links,
+) -> Result<zenoh::Config, BusError> {
+    let mut cfg = base_config(base)?;
+    set_json5(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
+    match links {
+        Links::Peer { listen, connect } => {
+            // always: zenoh's default would listen on every interface
+            set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
+            if !connect.is_empty() {
+                set_json5(&mut cfg, "connect/endpoints", serde_json_list(connect))?;
+            }
+        }
+        Links::Router(routers) => {
+            if routers.is_empty() {
+                return Err(BusError::Config("no router endpoint".into()));
+            }
+            set_json5(&mut cfg, "mode", "\"client\"".into())?;
+            set_json5(&mut cfg, "listen/endpoints", "[]".into())?;
+            set_json5(&mut cfg, "connect/endpoints", serde_json_list(routers))?;
+        }
+    }
+    Ok(cfg)
+}
+
+/// A zenoh router that the bridges of many runs can share (`[zenoh] router` in a hosts file):
+/// every bridge connects to it as a client, and zenoh routes each run's keys, under the run's
+/// own namespace, between that run's bridges only. It starts from the file `base` (its mode
+/// set to `router`) and listens on `listen`; it runs until `stop` is set, then closes.
+pub fn serve_router(
+    base: Option<&std::path::Path>,
+    listen: &[String],
+    stop: &AtomicBool,
+    on_up: impl FnOnce(&str),
+) -> Result<(), BusError> {
+    if listen.is_empty() {
+        return Err(BusError::Config(
+            "a router listens on at least one endpoint (--listen tcp/HOST:PORT)".into(),
+        ));
+    }
+    let mut cfg = base_config(base)?;
+    set_json5(&mut cfg, "mode", "\"router\"".into())?;
+    set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
+    let session = zenoh::open(cfg)
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh router on {listen:?}: {e}")))?;
+    on_up(&session.zid().to_string());
+    while !stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    session
+        .close()
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh router close: {e}")))
+}
+
+/// The project's own zenoh settings (`broker-config/zenoh.json5`, built in): what a bridge or a
+/// router starts from when no file is named — never zenoh's defaults, which scout for peers by
+/// multicast on every interface (issue 29).
+pub const SHIPPED: &str = include_str!("../../../broker-config/zenoh.json5");
+
+/// The zenoh configuration in the file `base` (JSON5, every key checked by zenoh; the error
+/// names the file), or [`SHIPPED`].
+fn base_config(base: Option<&std::path::Path>) -> Result<zenoh::Config, BusError> {
+    match base {
+        Some(p) => zenoh::Config::from_file(p)
+            .map_err(|e| BusError::Config(format!("{}: {e}", p.display()))),
+        None => zenoh::Config::from_json5(SHIPPED)
+            .map_err(|e| BusError::Config(format!("broker-config/zenoh.json5 (built in): {e}"))),
+    }
+}
+
+/// Set `key` of `cfg` to the JSON5 value `v`; the error names both.
+fn set_json5(cfg: &mut zenoh::Config, key: &str, v: String) -> Result<(), BusError> {
+    cfg.insert_json5(key, &v)
+        .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
+}
+
+/// `["a","b"]` for endpoints (which hold no quote or backslash: checked).
+fn serde_json_list(v: &[String]) -> String {
+    let quoted: Vec<String> = v
+        .iter()
+        .map(|s| format!("\"{}\"", s.replace(['"', '\\'], "")))
+        .collect();
+    format!("[{}]", quoted.join(","))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_namespace_and_endpoints_go_into_the_zenoh_config() {
+        let peer = |listen: &[&str], connect: &[&str]| Links::Peer {
+            listen: listen.iter().map(|s| s.to_string()).collect(),
+            connect: connect.iter().map(|s| s.to_string()).collect(),
+        };
+        let c = zenoh_config(None, "0123456789ab", &peer(&["tcp/127.0.0.1:7447"], &[])).unwrap();
+        let text = format!("{c}");
+        assert!(text.contains("memas/0123456789ab"), "{text}");
+        assert!(text.contains("tcp/127.0.0.1:7447"), "{text}");
+        let e = zenoh_config(None, "r", &peer(&[], &["no endpoint"])).unwrap_err();
+        assert!(e.to_string().contains("connect/endpoints"), "{e}");
+        let c = zenoh_config(None, "r", &Links::Router(vec!["tcp/127.0.0.1:7447".into()]))
+            .unwrap()
+            .to_string();
+        assert!(
+            c.contains("client") && c.contains("tcp/127.0.0.1:7447"),
+            "{c}"
+        );
+    }
+
+    #[test]
+    fn without_a_file_a_bridge_starts_from_the_projects_settings_not_zenohs_multicast() {
+        let none = Links::Peer {
+            listen: vec![],
+            connect: vec![],
+        };
+        let c = zenoh_config(None, "r", &none).unwrap();
+        let multicast = c.get_json("scouting/multicast/enabled").unwrap();
+        assert_eq!(multicast, "false", "zenoh's default scouts by multicast");
+        assert_eq!(c.get_json("mode").unwrap(), "\"peer\"");
+    }
+
+    #[test]
+    fn the_shipped_zenoh_file_loads_and_a_misspelt_key_is_named() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+        let none = Links::Peer {
+            listen: vec![],
+            connect: vec![],
+        };
+        zenoh_config(Some(&shipped), "0123456789ab", &none).unwrap();
+        let bad = std::env::temp_dir().join(format!("memas-zenoh-{}.json5", std::process::id()));
+        std::fs::write(
+            &bad,
+            "{ mode: \"peer\", scoutng: { multicast: { enabled: false } } }",
+        )
+        .unwrap();
+        let e = zenoh_config(Some(&bad), "r", &none)
+            .unwrap_err()
+            .to_string();
+        let _ = std::fs::remove_file(&bad);
+        assert!(e.contains("scoutng") && e.contains("memas-zenoh-"), "{e}");
+    }
+}

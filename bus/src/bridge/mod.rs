@@ -1,0 +1,455 @@
+//! Across hosts (issue 15; DESIGN.md invariant 7): a run spread over several iceoryx2 domains —
+//! machines, or domains of their own on one machine — has one bridge per domain, and zenoh
+//! carries every byte between them. A bridge relays exactly the services that cross its
+//! domain's border for the run's [`Placement`]: what a process of its domain publishes and a
+//! process elsewhere reads goes out, what a process elsewhere publishes and one of its domain
+//! reads comes in. No rule or agent knows where a peer runs.
+//!
+//! **On the wire** a frame is a zenoh sample on the key of its service's name (`sim/agent/3/obs`)
+//! under the run's zenoh namespace (`memas/<run id>`, set by [`zenoh_config`]), so two runs on
+//! one zenoh network never hear each other; its payload is the frame with its tag
+//! ([`crate::auth`]), so a bridge admits from the network only frames made with the run key,
+//! as every transport does, and a receiver checks the tag again. Samples are sent reliable,
+//! express, with congestion control `Block` (lockstep bounds what is in flight, as on one
+//! host). A bridge listens only on the endpoints it is given.
+//!
+//! **No echo.** zenoh would hand a session its own puts: a bridge hears only other sessions
+//! (`Locality::Remote` both ways), and the out direction sends only frames whose sender runs in
+//! its domain, so a frame crosses each border once — with both export and import of the
+//! mission reports, an echo loop grew to 80 000 duplicates in a few missions before this.
+//!
+//! **Two directions, two threads.** Out: a node of the domain subscribed to the services that
+//! go out ([`IpcTransport`] with its tag checks), putting each frame of a process of this
+//! domain on zenoh — a frame on a service that also comes in (the mission reports) whose sender
+//! is elsewhere was brought in by this bridge and is not sent back. In: zenoh's arrivals,
+//! in order, through a channel to a second node that publishes each (tagged again with the run
+//! key) and notifies, so a wake-up never comes before its frame. The in-node has a publisher
+//! per far sender ([`Placement::far_senders`]), so every sender keeps the queue to each reader
+//! it would have on one host, and it admits only frames of those senders. Nothing comes in
+//! until the out node is subscribed (an agent's hello brought in early could be answered with
+//! an observation the out node would not yet hear), and a failure of either thread stops the
+//! bridge, which the launcher sees as a link lost.
+//!
+//! **Alive or lost.** Every bridge beats on zenoh with the run key, and a beat proves its host
+//! alive only by echoing a nonce the receiver issued within the lease (`alive.rs`); a host
+//! silent for a lease is lost and the bridge stops, which the launcher reports as a lost link.
+//!
+//! The rooms: `placement.rs` (who runs where, so what crosses), `config.rs` (zenoh's settings
+//! and `memas router`), `alive.rs` (the heartbeats), and here the two directions.
+//!
+//! `Block` means a slow peer slows the run; zenoh still closes a link that stays blocked past
+//! its `wait_before_close`, and what it held is gone — the run then stops at the world's
+//! deadline, which names the process and its host, never a silent difference.
+
+mod alive;
+mod config;
+mod placement;
+
+pub use config::{namespace, serve_router, zenoh_config, Links, SHIPPED};
+pub use placement::{Crossing, Placement};
+
+use std::collections::BTreeSet;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::sync::Arc;
+use std::time::Duration;
+
+use zenoh::Wait;
+
+use crate::auth::RunKey;
+use crate::codec::decode_header;
+use crate::ipc::{Config, IpcTransport, Membership};
+use crate::topic::Topic;
+use crate::transport::{BusError, LoopTiming, Node, Outbox, Transport};
+
+/// What one bridge did, for its log.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct Relayed {
+    pub out: u64,
+    pub into: u64,
+    /// Frames from zenoh whose tag did not verify (not made with the run key).
+    pub refused: u64,
+    /// Frames from zenoh dropped before any check: too long for their service, or the queue
+    /// to the publishing thread full ([`IN_BYTES`]).
+    pub dropped: u64,
+}
+
+/// A bridge's settings.
+pub struct BridgeSpec {
+    pub run_id: String,
+    pub placement: Placement,
+    /// This bridge's domain.
+    pub domain: usize,
+    pub zenoh: zenoh::Config,
+    pub timing: LoopTiming,
+    /// The name of each domain's host, for the messages (empty: "domain N").
+    pub host_names: Vec<String>,
+}
+
+/// Run the bridge of `spec.domain` (its iceoryx2 config `cfg`) until SIGINT or SIGTERM: the
+/// launcher stops it once every process it serves has ended.
+pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusError> {
+    let crossing = spec.placement.crossing(spec.domain);
+    let agents = spec.placement.agents.len();
+    let run_id = crate::process::parse_run_id(&spec.run_id)?;
+    let session = zenoh::open(spec.zenoh)
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh session: {e}")))?;
+    tracing::info!(
+        "bridge of domain {}: out {:?}, in {:?}, zenoh id {}",
+        spec.domain,
+        crossing.out.iter().map(Topic::name).collect::<Vec<_>>(),
+        crossing.into.iter().map(Topic::name).collect::<Vec<_>>(),
+        session.zid()
+    );
+    // in: zenoh's callback threads hand each arrival, in order, to the publishing thread,
+    // through a queue bounded in bytes: a frame longer than its service allows is dropped
+    // before it is copied, and past IN_BYTES waiting every arrival is dropped, each counted
+    // (issue 29: the channel was unbounded and filled before any check)
+    let (tx, rx) = mpsc::channel::<(Topic, Vec<u8>)>();
+    let shared = Arc::new(Shared {
+        ready: AtomicBool::new(false),
+        stop: AtomicBool::new(false),
+        failed: Default::default(),
+        beats: std::sync::Mutex::new(alive::Beats::new(spec.domain)?),
+        refused_beats: AtomicU64::new(0),
+        queued: Default::default(),
+        dropped: AtomicU64::new(0),
+    });
+    let names: Vec<(String, Topic, usize)> = crossing
+        .into
+        .iter()
+        .map(|t| (t.name(), *t, longest_from_zenoh(*t, agents)))
+        .collect();
+    // only other sessions' samples: this bridge's own puts are not brought back in
+    let _sub = {
+        let shared = shared.clone();
+        session
+            .declare_subscriber("sim/**")
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |s| {
+                let k = s.key_expr().as_str();
+                let Some((_, t, longest)) = names.iter().find(|(n, ..)| n == k) else {
+                    return;
+                };
+                let len = s.payload().len();
+                if len > *longest || shared.queued.fetch_add(len, Ordering::SeqCst) + len > IN_BYTES
+                {
+                    if len <= *longest {
+                        shared.queued.fetch_sub(len, Ordering::SeqCst);
+                    }
+                    shared.dropped.fetch_add(1, Ordering::SeqCst);
+                    return;
+                }
+                let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?
+    };
+    // liveliness: every bridge beats on zenoh with the run key, and a beat proves its domain
+    // alive only by echoing one of this bridge's recent nonces (alive.rs); a beat of anyone
+    // else, or a replay, is refused or changes nothing (issue 29: a stranger's liveliness token
+    // hid a lost host)
+    let _alive = {
+        let (shared, own, key) = (shared.clone(), spec.domain, key.clone());
+        session
+            .declare_subscriber("alive/*")
+            .allowed_origin(zenoh::sample::Locality::Remote)
+            .callback(move |s| {
+                let wire = s.payload();
+                if wire.len() > alive::LONGEST {
+                    shared.dropped.fetch_add(1, Ordering::SeqCst);
+                    return;
+                }
+                let wire = wire.to_bytes();
+                match alive::admit(&key, run_id, own, s.key_expr().as_str(), &wire) {
+                    Ok(b) => shared.beats().heard(b),
+                    Err(_) => {
+                        shared.refused_beats.fetch_add(1, Ordering::SeqCst);
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| BusError::Config(format!("zenoh heartbeat subscriber: {e}")))?
+    };
+    let into = {
+        let (cfg, key, shared) = (cfg.clone(), key.clone(), shared.clone());
+        let (run_id, placement, domain) =
+            (spec.run_id.clone(), spec.placement.clone(), spec.domain);
+        let topics = crossing.into.clone();
+        std::thread::spawn(move || {
+            let r = relay_in(&cfg, &run_id, &placement, domain, &topics, key, rx, &shared);
+            if let Err(e) = &r {
+                *shared.failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+            }
+            r
+        })
+    };
+    let mut out = RelayOut {
+        label: format!("bridge-{}-out", spec.domain),
+        topics: crossing.out.clone(),
+        placement: spec.placement.clone(),
+        domain: spec.domain,
+        session: session.clone(),
+        key: key.clone(),
+        run_id,
+        sent: 0,
+        error: None,
+        shared: shared.clone(),
+        host_names: spec.host_names.clone(),
+        refusals: Default::default(),
+    };
+    let mut t = IpcTransport::new(
+        cfg,
+        &spec.run_id,
+        &out.label,
+        agents,
+        spec.timing,
+        Membership::Member(key),
+    )?;
+    // a domain's services exist before its processes come, with the run's QoS
+    t.create_all()?;
+    let end = t.run(&mut out);
+    shared.stop.store(true, Ordering::SeqCst);
+    let (into, refused) = into
+        .join()
+        .map_err(|_| BusError::Node("the bridge's in-thread panicked".into()))??;
+    let refused = refused + shared.refused_beats.load(Ordering::SeqCst);
+    if let Some(e) = out.error {
+        return Err(BusError::Node(e));
+    }
+    end?;
+    let dropped = shared.dropped.load(Ordering::SeqCst);
+    tracing::info!(
+        "bridge of domain {} stopped: {} frames out, {into} in, {refused} refused, {dropped} \
+         dropped from zenoh (too long, or the queue full)",
+        spec.domain,
+        out.sent
+    );
+    Ok(Relayed {
+        out: out.sent,
+        into,
+        refused,
+        dropped,
+    })
+}
+
+/// The most bytes of frames from zenoh waiting for the bridge's publishing thread.
+pub const IN_BYTES: usize = 16 << 20;
+
+/// The longest frame (with its tag) that may come from zenoh on `t`: a fixed-size service's
+/// slice, or, where slices grow, a sixteenth of the queue.
+fn longest_from_zenoh(t: Topic, agents: usize) -> usize {
+    let q = t.qos(agents);
+    if q.grows {
+        IN_BYTES / 16
+    } else {
+        q.initial_slice
+    }
+}
+
+/// What a bridge's threads (its out node, its in-thread, zenoh's callbacks) share.
+struct Shared {
+    /// The out node is subscribed to everything that goes out: until then nothing comes in
+    /// (an agent's hello brought in could be answered before the out node hears the answer).
+    ready: AtomicBool,
+    /// The bridge is stopping.
+    stop: AtomicBool,
+    /// Why the in-thread ended early: the out node stops the bridge with it.
+    failed: std::sync::Mutex<Option<String>>,
+    /// The heartbeats: this bridge's nonces and the other domains' proofs.
+    beats: std::sync::Mutex<alive::Beats>,
+    /// Heartbeats from zenoh that were not the run's (their tag, run, kind or sender).
+    refused_beats: AtomicU64,
+    /// Bytes of frames from zenoh waiting for the publishing thread, and frames dropped.
+    queued: std::sync::atomic::AtomicUsize,
+    dropped: AtomicU64,
+}
+
+impl Shared {
+    fn beats(&self) -> std::sync::MutexGuard<'_, alive::Beats> {
+        self.beats.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Publish what zenoh brings in, once the out node is ready and until `stop`, each frame
+/// through the publisher of its sender; (frames published, frames refused).
+#[allow(clippy::too_many_arguments)]
+fn relay_in(
+    cfg: &Config,
+    run_id: &str,
+    placement: &Placement,
+    domain: usize,
+    topics: &[Topic],
+    key: RunKey,
+    rx: mpsc::Receiver<(Topic, Vec<u8>)>,
+    shared: &Shared,
+) -> Result<(u64, u64), BusError> {
+    let mut t = IpcTransport::new(
+        cfg,
+        run_id,
+        &format!("bridge-{domain}-in"),
+        placement.agents.len(),
+        LoopTiming::default(),
+        Membership::Member(key.clone()),
+    )?;
+    // each service's name (under every tag) and far senders, once
+    let mut names = std::collections::HashMap::new();
+    let mut far = BTreeSet::new();
+    for &topic in topics {
+        names.insert(topic, topic.name());
+        for sender in placement.far_senders(topic, domain) {
+            t.open_relay(topic, sender)?;
+            far.insert((topic, sender));
+        }
+    }
+    while !shared.ready.load(Ordering::SeqCst) && !shared.stop.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (mut n, mut refused) = (0u64, 0u64);
+    let mut log = crate::refusals::Refusals::default();
+    while !shared.stop.load(Ordering::SeqCst) {
+        let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        shared.queued.fetch_sub(wire.len(), Ordering::SeqCst);
+        // made with the run key, and from a process that publishes there from another domain
+        // (a frame of this domain's own, sent back, would be a duplicate)
+        let Some(name) = names.get(&topic) else {
+            continue;
+        };
+        let admitted = key.open(name, &wire).map_err(|e| e.reason()).and_then(|f| {
+            let sender = decode_header(f).map_err(|_| "header")?.sender;
+            if far.contains(&(topic, sender)) {
+                Ok((f, sender))
+            } else {
+                Err("sender")
+            }
+        });
+        match admitted {
+            Ok((frame, sender)) => {
+                t.relay(topic, sender, frame)?;
+                n += 1;
+            }
+            Err(why) => {
+                refused += 1;
+                if let Some(line) = log.refused(topic, why) {
+                    tracing::warn!("bridge, from zenoh: {line}");
+                }
+            }
+        }
+    }
+    Ok((n, refused))
+}
+
+/// The out direction as a node of the domain: every frame of a process of this domain on a
+/// service that goes out is put on zenoh, tag and all.
+struct RelayOut {
+    label: String,
+    topics: Vec<Topic>,
+    placement: Placement,
+    domain: usize,
+    session: zenoh::Session,
+    key: RunKey,
+    run_id: u64,
+    sent: u64,
+    error: Option<String>,
+    shared: Arc<Shared>,
+    host_names: Vec<String>,
+    refusals: crate::refusals::Refusals,
+}
+
+impl Node for RelayOut {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn subscriptions(&self) -> Vec<Topic> {
+        self.topics.clone()
+    }
+    fn start(&mut self, _out: &mut Outbox) {
+        self.shared.ready.store(true, Ordering::SeqCst);
+    }
+    fn on_frame(&mut self, topic: Topic, frame: &[u8], _out: &mut Outbox) {
+        // brought in by this bridge (or not a frame at all: its receivers will say so)
+        let Ok(h) = decode_header(frame) else {
+            return;
+        };
+        if !self.placement.sender_in(h.sender, self.domain) {
+            return;
+        }
+        let name = topic.name();
+        let mut wire = frame.to_vec();
+        wire.extend_from_slice(&self.key.tag(&name, frame));
+        let put = self
+            .session
+            .put(name.as_str(), wire)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
+            .allowed_destination(zenoh::sample::Locality::Remote)
+            .wait();
+        match put {
+            Ok(()) => self.sent += 1,
+            Err(e) => self.error = Some(format!("zenoh put on {name}: {e}")),
+        }
+    }
+    fn reject_frame(&mut self, topic: Topic, reason: &'static str) {
+        if let Some(line) = self.refusals.refused(topic, reason) {
+            tracing::warn!("bridge, a local frame: {line}");
+        }
+    }
+    fn on_idle(&mut self, _idle: Duration, _out: &mut Outbox) -> Result<(), String> {
+        if let Some(e) = &self.error {
+            return Err(e.clone());
+        }
+        let failed = self
+            .shared
+            .failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        if let Some(e) = failed {
+            return Err(format!("the bridge's in-thread: {e}"));
+        }
+        let beat = {
+            let mut beats = self.shared.beats();
+            match beats.due().then(|| beats.beat(&self.key, self.run_id)) {
+                Some(b) => Some(b.map_err(|e| e.to_string())?),
+                None => None,
+            }
+        };
+        if let Some(wire) = beat {
+            // dropped, never waited for, when the link is congested: a beat late by a lease
+            // is a lost host either way
+            let put = self
+                .session
+                .put(alive::key(self.domain), wire)
+                .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .allowed_destination(zenoh::sample::Locality::Remote)
+                .wait();
+            if let Err(e) = put {
+                return Err(format!("zenoh put of a heartbeat: {e}"));
+            }
+        }
+        let lost = self.shared.beats().lost();
+        match lost {
+            Some((d, ago)) => {
+                let host = self
+                    .host_names
+                    .get(d)
+                    .map_or(format!("domain {d}"), |h| format!("host {h}"));
+                Err(format!(
+                    "the link to {host} is lost: its bridge has answered no heartbeat for {} s \
+                     (the host gone, a network cut, or its bridge stopped)",
+                    ago.as_secs()
+                ))
+            }
+            None => Ok(()),
+        }
+    }
+    fn status(&self) -> Option<(Topic, Vec<u8>)> {
+        None
+    }
+    fn done(&self) -> bool {
+        false
+    }
+}
