@@ -267,3 +267,10 @@ pub fn veth_or_fail() -> Veth {
          as root with --ignored",
     )
 }
+
+/// A process's resident memory, KiB.
+pub fn rss_kib(pid: u64) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    l.split_whitespace().nth(1)?.parse().ok()
+}

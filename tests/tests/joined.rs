@@ -265,3 +265,120 @@ fn a_run_over_hosts_stopped_by_ctrl_c_resumes_over_them_to_the_digest_of_a_run_n
     assert_eq!(s["digest"], r["digest"]);
     assert_eq!(s["success_rate_by_block"], r["success_rate_by_block"]);
 }
+
+#[test]
+#[ignore = "needs root"]
+fn a_flood_and_a_replay_flood_from_a_network_namespace_are_bounded_and_hide_no_lost_host() {
+    // a stranger in host b's network namespace connects to host a's bridge over the veth, as
+    // a zenoh client of it, in the run's namespace: first a flood of 256 KiB frames at full
+    // speed on every service it hears, then tokens for every domain and every heartbeat it
+    // hears replayed at full speed while host b's bridge is frozen (issue 29, item 6)
+    let veth = veth_or_fail();
+    let share = scratch("hosts-ns-flood-share");
+    let hosts = joined_hosts_file("hosts-ns-flood", &veth.ip_here(), &start_in(&veth, &share));
+    let d = scratch("hosts-ns-flood");
+    let (mut job, procs) = endless_over(&hosts, &d, &["--set", "runtime.deadline_s=600"]);
+    wait_for_mission(&d, 2);
+    let run_id = procs["run_id"].as_str().unwrap().to_string();
+    let pid_of = |name: &str| {
+        procs["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == name)
+            .and_then(|p| p["pid"].as_u64())
+            .unwrap_or_else(|| panic!("no {name} in {procs}"))
+    };
+    let bridge_a = pid_of("bridge-a");
+    // the port chosen at launch, on bridge a's command line
+    let cmdline = std::fs::read(format!("/proc/{bridge_a}/cmdline")).unwrap();
+    let args: Vec<String> = cmdline
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let endpoint = args
+        .iter()
+        .skip_while(|a| *a != "--listen")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no --listen in {args:?}"))
+        .clone();
+    let log_a = d.join("logs/bridge-a.log");
+    let rss = |pid: u64| rss_kib(pid).unwrap_or(0);
+    let log_len = || std::fs::metadata(&log_a).map_or(0, |m| m.len());
+    let stranger = |args: &[&str]| {
+        let mut c = std::process::Command::new("ip");
+        c.args(["netns", "exec", &veth.ns])
+            .arg(memas_tests::bin("memas-zenoh-spray"))
+            .args(["--router", &endpoint, "--run-id", &run_id])
+            .arg("--zenoh-config")
+            .arg(zenoh_json5())
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        c.spawn().unwrap()
+    };
+    // the flood: bounded in memory and in log, the run goes on
+    let (rss0, log0) = (rss(bridge_a), log_len());
+    let mut flood = stranger(&["--frames", "2000", "--long", "262144", "--pace-us", "0"]);
+    let mut peak = rss0;
+    while flood.try_wait().unwrap().is_none() {
+        peak = peak.max(rss(bridge_a));
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let out = flood.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "the stranger: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let grew = log_len() - log0;
+    eprintln!(
+        "flood of {} frames of 256 KiB: bridge a's RSS {rss0} → peak {peak} KiB, its log +{grew} \
+         bytes",
+        String::from_utf8_lossy(&out.stdout).trim()
+    );
+    assert!(
+        peak < rss0 + 32 * 1024,
+        "bridge a's RSS {rss0} → {peak} KiB"
+    );
+    assert!(grew < 64 * 1024, "bridge a's log grew {grew} bytes");
+    assert!(
+        job.child.try_wait().unwrap().is_none(),
+        "the run ended under the flood"
+    );
+    // the replay flood and the tokens: host b's bridge frozen is still a lost host
+    let mut hide = stranger(&["--hide", "60"]);
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    memas_tests::signal(&pid_of("bridge-b").to_string(), "-STOP");
+    let t0 = std::time::Instant::now();
+    // when host a's bridge gives up on host b, then when the whole run has stopped
+    while rss_kib(bridge_a).is_some() && t0.elapsed().as_secs() < 50 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let seen = t0.elapsed();
+    let (status, err) = wait_exit(&mut job.child, 50);
+    let took = t0.elapsed();
+    let _ = hide.kill();
+    let replayed = String::from_utf8_lossy(&hide.wait_with_output().unwrap().stdout)
+        .lines()
+        .last()
+        .and_then(|l| l.trim().parse::<u64>().ok())
+        .unwrap_or(0);
+    eprintln!(
+        "host a's bridge ended {:.1} s after the freeze, the run {:.1} s after it; the \
+         stranger replayed {replayed} heartbeats",
+        seen.as_secs_f64(),
+        took.as_secs_f64()
+    );
+    assert!(replayed > 0, "the stranger heard no heartbeat");
+    assert_eq!(status.code(), Some(3), "{err}");
+    // the lease (10 s) and a margin for a loaded machine; the run waited for ever before
+    assert!(seen.as_secs() < 30, "host a's bridge took {seen:?}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.contains("lost a link between hosts") && last.contains("no heartbeat"),
+        "{err}"
+    );
+    nothing_left(&procs);
+    drop(veth);
+}

@@ -193,13 +193,6 @@ fn dropped_by_bridges(d: &Path) -> u64 {
     from_bridges(d, " refused, ")
 }
 
-/// A process's resident memory, KiB.
-fn rss_kib(pid: u64) -> Option<u64> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let l = s.lines().find(|l| l.starts_with("VmRSS:"))?;
-    l.split_whitespace().nth(1)?.parse().ok()
-}
-
 #[test]
 fn a_flood_of_long_frames_on_zenoh_is_dropped_before_it_is_read_and_bounded_in_memory() {
     // a stranger on the run's router puts 256 KiB frames, as fast as it can, on the services

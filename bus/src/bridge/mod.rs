@@ -211,11 +211,20 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     t.create_all()?;
     let end = t.run(&mut out);
     shared.stop.store(true, Ordering::SeqCst);
+    let (sent, error) = (out.sent, out.error.take());
+    // zenoh's close waits up to 10 s for a link to a host gone or frozen, and the launcher's
+    // verdict would wait with it: every frame of the run has been put by now, so the close
+    // gets CLOSE_WAIT, and a close still under way ends with the process
+    let closing = std::thread::spawn(move || drop((out, _sub, _alive, session)));
+    let t0 = std::time::Instant::now();
+    while !closing.is_finished() && t0.elapsed() < CLOSE_WAIT {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let (into, refused) = into
         .join()
         .map_err(|_| BusError::Node("the bridge's in-thread panicked".into()))??;
     let refused = refused + shared.refused_beats.load(Ordering::SeqCst);
-    if let Some(e) = out.error {
+    if let Some(e) = error {
         return Err(BusError::Node(e));
     }
     end?;
@@ -224,15 +233,18 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         "bridge of domain {} stopped: {} frames out, {into} in, {refused} refused, {dropped} \
          dropped from zenoh (too long, or the queue full)",
         spec.domain,
-        out.sent
+        sent
     );
     Ok(Relayed {
-        out: out.sent,
+        out: sent,
         into,
         refused,
         dropped,
     })
 }
+
+/// How long a stopping bridge waits for zenoh to close its session.
+const CLOSE_WAIT: Duration = Duration::from_secs(1);
 
 /// The most bytes of frames from zenoh waiting for the bridge's publishing thread.
 pub const IN_BYTES: usize = 16 << 20;
