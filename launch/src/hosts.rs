@@ -141,6 +141,7 @@ impl Hosts {
                 if e.contains(['"', '\\']) {
                     return Err(here(format!("endpoint {e:?}")));
                 }
+                memas_bus::bridge::endpoint_supported(e).map_err(&here)?;
             }
             let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
             if !f.zenoh.router.is_empty() && links_of_its_own {
@@ -179,6 +180,8 @@ impl Hosts {
                     "[zenoh] router: {e:?} is no endpoint (tcp/HOST:PORT)"
                 )));
             }
+            memas_bus::bridge::endpoint_supported(e)
+                .map_err(|why| at(format!("[zenoh] router: {why}")))?;
         }
         let base = path.parent().unwrap_or(Path::new("."));
         Ok(Hosts {
@@ -213,24 +216,31 @@ impl Hosts {
     pub fn bind(&mut self) -> Result<(), Failure> {
         for h in &mut self.hosts {
             for e in &mut h.listen {
-                let Some(addr) = e.strip_prefix("tcp/") else {
+                // QUIC runs over UDP: its free port is a free UDP port
+                let Some((proto, addr)) = ["tcp/", "quic/"]
+                    .iter()
+                    .find_map(|p| e.strip_prefix(p).map(|a| (*p, a)))
+                else {
                     continue;
                 };
                 let Some(ip) = addr.strip_suffix(":0") else {
                     continue;
                 };
                 let ip = ip.trim_start_matches('[').trim_end_matches(']');
-                let l = std::net::TcpListener::bind((ip, 0)).map_err(|err| {
+                let err = |err: std::io::Error| {
                     Failure::Io(format!("host {:?}: listen on {e}: {err}", h.name))
-                })?;
-                let port = l
-                    .local_addr()
-                    .map_err(|err| Failure::Io(err.to_string()))?
-                    .port();
-                *e = if ip.contains(':') {
-                    format!("tcp/[{ip}]:{port}")
+                };
+                let port = if proto == "tcp/" {
+                    std::net::TcpListener::bind((ip, 0)).and_then(|l| l.local_addr())
                 } else {
-                    format!("tcp/{ip}:{port}")
+                    std::net::UdpSocket::bind((ip, 0)).and_then(|l| l.local_addr())
+                }
+                .map_err(err)?
+                .port();
+                *e = if ip.contains(':') {
+                    format!("{proto}[{ip}]:{port}")
+                } else {
+                    format!("{proto}{ip}:{port}")
                 };
             }
         }
@@ -505,6 +515,44 @@ mod tests {
             "{ep}"
         );
         assert_eq!(h.connect_of(1), vec![ep.clone()]);
+    }
+
+    #[test]
+    fn a_quic_endpoint_gets_a_free_port_or_without_tls_a_refusal_and_tls_is_refused() {
+        let file = |proto: &str| {
+            format!(
+                "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = \
+                 [\"{proto}/127.0.0.1:0\"]\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n\
+                 connect = [\"a\"]\n"
+            )
+        };
+        if memas_bus::bridge::TLS {
+            let mut h = load(&file("quic")).unwrap();
+            h.bind().unwrap();
+            let ep = &h.hosts[0].listen[0];
+            assert!(
+                ep.starts_with("quic/127.0.0.1:") && !ep.ends_with(":0"),
+                "{ep}"
+            );
+        } else {
+            let e = refusal(&file("quic"));
+            assert!(
+                e.contains("host \"a\": quic/127.0.0.1:0: this build has no QUIC")
+                    && e.contains("--features memas-bus/tls"),
+                "{e}"
+            );
+            let e = refusal(
+                "[zenoh]\nrouter = [\"quic/127.0.0.1:7447\"]\n[[host]]\nname = \"a\"\nruns = \
+                 [\"world\", \"navigators\", \"predators\"]\n",
+            );
+            assert!(
+                e.contains("[zenoh] router: quic/127.0.0.1:7447: this build"),
+                "{e}"
+            );
+        }
+        // zenoh's tls/ link, in any build
+        let e = refusal(&file("tls"));
+        assert!(e.contains("eclipse-zenoh/zenoh#2557"), "{e}");
     }
 
     #[test]

@@ -43,6 +43,10 @@ pub fn bin(name: &str) -> PathBuf {
         if profile == "release" {
             c.arg("--release");
         }
+        if cfg!(feature = "tls") {
+            // the binaries of the tests' own build, or cargo would build them without TLS
+            c.args(["--features", "memas-bus/tls"]);
+        }
         let st = c.status().expect("run cargo build");
         assert!(st.success(), "building the binaries failed");
     });

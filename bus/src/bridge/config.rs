@@ -38,6 +38,8 @@ pub fn zenoh_config(
     set_json5(&mut cfg, "namespace", format!("\"{}\"", namespace(run_id)))?;
     match links {
         Links::Peer { listen, connect } => {
+            endpoints_supported(listen)?;
+            endpoints_supported(connect)?;
             // always: zenoh's default would listen on every interface
             set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
             if !connect.is_empty() {
@@ -48,6 +50,7 @@ pub fn zenoh_config(
             if routers.is_empty() {
                 return Err(BusError::Config("no router endpoint".into()));
             }
+            endpoints_supported(routers)?;
             set_json5(&mut cfg, "mode", "\"client\"".into())?;
             set_json5(&mut cfg, "listen/endpoints", "[]".into())?;
             set_json5(&mut cfg, "connect/endpoints", serde_json_list(routers))?;
@@ -71,6 +74,7 @@ pub fn serve_router(
             "a router listens on at least one endpoint (--listen tcp/HOST:PORT)".into(),
         ));
     }
+    endpoints_supported(listen)?;
     let mut cfg = base_config(base)?;
     set_json5(&mut cfg, "mode", "\"router\"".into())?;
     set_json5(&mut cfg, "listen/endpoints", serde_json_list(listen))?;
@@ -85,6 +89,39 @@ pub fn serve_router(
         .close()
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh router close: {e}")))
+}
+
+/// Does this build carry an encrypted zenoh transport: QUIC, TLS 1.3 with certificates
+/// (`quic/HOST:PORT` endpoints, and mutual TLS for `memas router`; the cargo feature
+/// `memas-bus/tls`)?
+pub const TLS: bool = cfg!(feature = "tls");
+
+/// An endpoint this build can use: `Err` says why not, before any session is opened. zenoh's
+/// `tls/` link is refused in every build: in zenoh 1.10.2 it reads and writes one rustls
+/// stream from two tasks at once, which rustls does not support (eclipse-zenoh/zenoh#2557), and
+/// runs over it stalled here 3 times out of 3 (docs/reliability.md); `quic/` carries the same
+/// TLS 1.3 on streams of its own.
+pub fn endpoint_supported(e: &str) -> Result<(), String> {
+    if e.starts_with("tls/") {
+        return Err(format!(
+            "{e}: zenoh's tls/ link is unsound in zenoh 1.10.2 (eclipse-zenoh/zenoh#2557: runs \
+             over it stall); use quic/ (TLS 1.3 over QUIC), in a build with `--features \
+             memas-bus/tls`"
+        ));
+    }
+    if e.starts_with("quic/") && !TLS {
+        return Err(format!(
+            "{e}: this build has no QUIC (TLS 1.3) transport (build with `cargo build --release \
+             --features memas-bus/tls`)"
+        ));
+    }
+    Ok(())
+}
+
+fn endpoints_supported(v: &[String]) -> Result<(), BusError> {
+    v.iter()
+        .try_for_each(|e| endpoint_supported(e))
+        .map_err(BusError::Config)
 }
 
 /// The project's own zenoh settings (`broker-config/zenoh.json5`, built in): what a bridge or a

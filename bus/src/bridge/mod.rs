@@ -45,7 +45,7 @@ mod alive;
 mod config;
 mod placement;
 
-pub use config::{namespace, serve_router, zenoh_config, Links, SHIPPED};
+pub use config::{endpoint_supported, namespace, serve_router, zenoh_config, Links, SHIPPED, TLS};
 pub use placement::{Crossing, Placement};
 
 use std::collections::BTreeSet;
@@ -436,6 +436,7 @@ impl Node for RelayOut {
                 .session
                 .put(alive::key(self.domain), wire)
                 .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .express(true)
                 .allowed_destination(zenoh::sample::Locality::Remote)
                 .wait();
             if let Err(e) = put {
