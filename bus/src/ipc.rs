@@ -315,11 +315,11 @@ impl IpcTransport {
     }
 
     /// Open a publisher of `t` for the frames of `sender`, a process of another domain (a
-    /// bridge, crate::bridge): one per far sender, so that each keeps the queue to every reader
+    /// bridge, the crate memas-bridge): one per far sender, so that each keeps the queue to every reader
     /// it has on its own host — one publisher for all would share one queue of
     /// [`Topic::qos`]'s `buffer`, which overflows (safely: the oldest frame lost) when more far
     /// senders than that send at once.
-    pub(crate) fn open_relay(&mut self, t: Topic, sender: u32) -> Result<(), BusError> {
+    pub fn open_relay(&mut self, t: Topic, sender: u32) -> Result<(), BusError> {
         if !self.relays.contains_key(&(t, sender)) {
             let s = self.new_sender(t)?;
             self.relays.insert((t, sender), s);
@@ -329,7 +329,7 @@ impl IpcTransport {
 
     /// Publish `frame` of far process `sender` on `t` with this process's tag, through its
     /// publisher ([`IpcTransport::open_relay`], which must have been called).
-    pub(crate) fn relay(&mut self, t: Topic, sender: u32, frame: &[u8]) -> Result<usize, BusError> {
+    pub fn relay(&mut self, t: Topic, sender: u32, frame: &[u8]) -> Result<usize, BusError> {
         let (Membership::Member(key), Some(s)) = (&self.membership, self.relays.get(&(t, sender)))
         else {
             return Err(BusError::Config(format!(

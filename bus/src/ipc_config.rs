@@ -64,7 +64,7 @@ pub fn load_config(path: &Path, run: &str) -> Result<Config, BusError> {
     Ok(cfg)
 }
 
-/// [`load_config`], in domain `domain` of the run (crate::bridge): domain 0 is the run's own
+/// [`load_config`], in domain `domain` of the run (the crate memas-bridge): domain 0 is the run's own
 /// prefix and root path — a run on one host has no other — and domain `d` has the prefix
 /// `iox2_<run>_d<d>_` and a root path of its own below the file's, so that no shared memory,
 /// node or service of one domain is another's.

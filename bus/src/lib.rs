@@ -6,7 +6,6 @@
 pub mod admit;
 pub mod auth;
 pub mod awake;
-pub mod bridge;
 pub mod codec;
 pub mod files;
 pub mod ipc;

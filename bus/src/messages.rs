@@ -275,7 +275,7 @@ pub struct Status {
 }
 
 /// Bridge → the run's other bridges, on zenoh only (key `alive/<domain>`, the header's
-/// `sender` the domain; crate::bridge): "this bridge is alive now". `nonce` is fresh at every
+/// `sender` the domain; the crate memas-bridge): "this bridge is alive now". `nonce` is fresh at every
 /// beat; `echoes` holds, for each other domain, the newest nonce this bridge heard from it. A
 /// beat proves its sender alive to a domain only by echoing a nonce that domain issued
 /// recently, so a beat replayed by anyone proves nothing new (issue 29).

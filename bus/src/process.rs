@@ -31,7 +31,7 @@ pub struct ProcessArgs {
     /// Go on from this process's checkpoint of this mission (a restart).
     #[arg(long)]
     pub resume: Option<u64>,
-    /// The iceoryx2 domain this process runs in, in a run over hosts (crate::bridge; 0: the
+    /// The iceoryx2 domain this process runs in, in a run over hosts (the crate memas-bridge; 0: the
     /// run's own, the only one of a run on one host).
     #[arg(long, default_value_t = 0)]
     pub domain: usize,
@@ -231,7 +231,7 @@ pub fn parse_run_id(s: &str) -> Result<u64, BusError> {
 pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
-            "warn,memas_bus::process=info,memas_bus::awake=info,memas_bus::bridge=info",
+            "warn,memas_bus::process=info,memas_bus::awake=info,memas_bridge=info",
         )
     });
     let _ = tracing_subscriber::fmt()

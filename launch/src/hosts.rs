@@ -1,7 +1,7 @@
 //! `memas launch --hosts HOSTS.toml` (issue 15): which processes of a run run in which iceoryx2
 //! domain, and how the domains' bridges reach each other over zenoh. A host here is a domain of
 //! its own on this machine (its own prefix and root path, so no shared memory crosses); zenoh
-//! carries everything between them (`memas_bus::bridge`). Every key is checked, and every
+//! carries everything between them (`memas_bridge`). Every key is checked, and every
 //! process of the run must be placed exactly once; errors name the file, the host and the key.
 //!
 //! ```toml
@@ -89,7 +89,7 @@ pub struct Hosts {
     /// The domain of the world, then of each agent (navigators first).
     pub placement: Vec<usize>,
     /// The zenoh configuration every bridge starts from (resolved against the file's folder;
-    /// `None`: the project's own, `memas_bus::bridge::SHIPPED`).
+    /// `None`: the project's own, `memas_bridge::SHIPPED`).
     pub zenoh_config: Option<PathBuf>,
     /// `[zenoh] router`: the endpoints of a zenoh router (`memas router`) every bridge connects
     /// to as a client, which other runs may share; empty: the bridges meet as peers.
@@ -141,7 +141,7 @@ impl Hosts {
                 if e.contains(['"', '\\']) {
                     return Err(here(format!("endpoint {e:?}")));
                 }
-                memas_bus::bridge::endpoint_supported(e).map_err(&here)?;
+                memas_bridge::endpoint_supported(e).map_err(&here)?;
             }
             let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
             if !f.zenoh.router.is_empty() && links_of_its_own {
@@ -180,7 +180,7 @@ impl Hosts {
                     "[zenoh] router: {e:?} is no endpoint (tcp/HOST:PORT)"
                 )));
             }
-            memas_bus::bridge::endpoint_supported(e)
+            memas_bridge::endpoint_supported(e)
                 .map_err(|why| at(format!("[zenoh] router: {why}")))?;
         }
         let base = path.parent().unwrap_or(Path::new("."));
@@ -270,7 +270,7 @@ impl Hosts {
         iox_config: &Path,
         navigators: usize,
     ) -> Option<std::process::Command> {
-        let placement = memas_bus::bridge::Placement {
+        let placement = memas_bridge::Placement {
             world: self.placement[0],
             agents: self.placement[1..].to_vec(),
             navigators,
@@ -416,7 +416,7 @@ impl Hosts {
 /// every run whose hosts file names it in `[zenoh] router` meet through.
 pub fn router(zenoh_config: Option<&Path>, listen: &[String]) -> Result<(), Failure> {
     let stop = crate::signals::interrupted();
-    memas_bus::bridge::serve_router(zenoh_config, listen, &stop, |zid| {
+    memas_bridge::serve_router(zenoh_config, listen, &stop, |zid| {
         // the line a script or a test waits for
         println!("router {zid} listening on {}", listen.join(" "));
     })
@@ -526,7 +526,7 @@ mod tests {
                  connect = [\"a\"]\n"
             )
         };
-        if memas_bus::bridge::TLS {
+        if memas_bridge::TLS {
             let mut h = load(&file("quic")).unwrap();
             h.bind().unwrap();
             let ep = &h.hosts[0].listen[0];
@@ -538,7 +538,7 @@ mod tests {
             let e = refusal(&file("quic"));
             assert!(
                 e.contains("host \"a\": quic/127.0.0.1:0: this build has no QUIC")
-                    && e.contains("--features memas-bus/tls"),
+                    && e.contains("--features memas-bridge/tls"),
                 "{e}"
             );
             let e = refusal(

@@ -32,6 +32,8 @@ pub fn bin(name: &str) -> PathBuf {
             "-p",
             "memas-bus",
             "-p",
+            "memas-bridge",
+            "-p",
             "memas-launch",
             "-p",
             "memas-world",
@@ -45,7 +47,7 @@ pub fn bin(name: &str) -> PathBuf {
         }
         if cfg!(feature = "tls") {
             // the binaries of the tests' own build, or cargo would build them without TLS
-            c.args(["--features", "memas-bus/tls"]);
+            c.args(["--features", "memas-bridge/tls"]);
         }
         let st = c.status().expect("run cargo build");
         assert!(st.success(), "building the binaries failed");

@@ -197,7 +197,7 @@ fn dropped_by_bridges(d: &Path) -> u64 {
 fn a_flood_of_long_frames_on_zenoh_is_dropped_before_it_is_read_and_bounded_in_memory() {
     // a stranger on the run's router puts 256 KiB frames, as fast as it can, on the services
     // it hears: a fixed-size service's are dropped by the bridge before they are copied, the
-    // rest wait in a queue bounded in bytes (bus::bridge::IN_BYTES); the bridges' memory stays
+    // rest wait in a queue bounded in bytes (memas_bridge::IN_BYTES); the bridges' memory stays
     // bounded and their logs say how many were dropped (issue 29: an unbounded channel took
     // every arrival before any check)
     let (mut router, ep) = router();
@@ -415,7 +415,7 @@ fn a_strangers_tokens_and_replayed_heartbeats_hide_no_lost_host() {
     let _ = wait_exit(&mut router.child, 30);
 }
 
-/// Over zenoh's QUIC transport, TLS 1.3 with certificates (the opt-in feature `memas-bus/tls`:
+/// Over zenoh's QUIC transport, TLS 1.3 with certificates (the opt-in feature `memas-bridge/tls`:
 /// `cargo test -p memas-tests --features tls --test multihost tls`, run by `.ci/run`).
 #[cfg(feature = "tls")]
 mod tls {

@@ -15,8 +15,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use memas_bridge::{zenoh_config, Links};
 use memas_bus::auth::{split, RunKey};
-use memas_bus::bridge::{zenoh_config, Links};
 use zenoh::Wait;
 
 #[derive(Parser)]

@@ -119,7 +119,7 @@ pub(crate) struct JoinArgs {
 #[derive(clap::Args)]
 pub(crate) struct RouterArgs {
     /// zenoh endpoints to listen on, e.g. `tcp/0.0.0.0:7447` (at least one); in a build with
-    /// `--features memas-bus/tls`, `quic/0.0.0.0:7447` (TLS 1.3: with `enable_mtls` in the
+    /// `--features memas-bridge/tls`, `quic/0.0.0.0:7447` (TLS 1.3: with `enable_mtls` in the
     /// zenoh file, only clients holding a certificate of its authority get in).
     #[arg(long, required = true)]
     pub(crate) listen: Vec<String>,

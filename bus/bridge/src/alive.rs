@@ -16,17 +16,17 @@
 //! Architecture Invariant: nothing from zenoh moves a domain's proof back in time or forward
 //! past the newest nonce its real bridge could have heard; a domain is watched only once one
 //! of its beats has proved it alive (before, the world's start barrier and deadline speak for
-//! it). The times are on the out node's awake clock ([`crate::awake`]), so a bridge that was
+//! it). The times are on the out node's awake clock ([`memas_bus::awake`]), so a bridge that was
 //! itself stopped (Ctrl-Z) does not find every other host lost when it continues.
 
 use std::collections::{HashMap, VecDeque};
 use std::time::Duration;
 
-use crate::auth::RunKey;
-use crate::awake;
-use crate::codec::{decode, encode, Header};
-use crate::messages::{Heartbeat, Kind, MAX_ECHOES};
-use crate::transport::BusError;
+use memas_bus::auth::RunKey;
+use memas_bus::awake;
+use memas_bus::codec::{decode, encode, Header};
+use memas_bus::messages::{Heartbeat, Kind, MAX_ECHOES};
+use memas_bus::transport::BusError;
 
 /// How often a bridge beats.
 pub(super) const BEAT_EVERY: Duration = Duration::from_millis(500);

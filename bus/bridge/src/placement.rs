@@ -3,8 +3,8 @@
 
 use std::collections::BTreeSet;
 
-use crate::messages::WORLD;
-use crate::topic::Topic;
+use memas_bus::messages::WORLD;
+use memas_bus::topic::Topic;
 
 /// Where each process of a run runs: a domain index for the world and for every agent
 /// (navigators first). Inspectors (`memas ps`, `top`) run beside the world.

@@ -8,7 +8,7 @@
 //! **On the wire** a frame is a zenoh sample on the key of its service's name (`sim/agent/3/obs`)
 //! under the run's zenoh namespace (`memas/<run id>`, set by [`zenoh_config`]), so two runs on
 //! one zenoh network never hear each other; its payload is the frame with its tag
-//! ([`crate::auth`]), so a bridge admits from the network only frames made with the run key,
+//! ([`memas_bus::auth`]), so a bridge admits from the network only frames made with the run key,
 //! as every transport does, and a receiver checks the tag again. Samples are sent reliable,
 //! express, with congestion control `Block` (lockstep bounds what is in flight, as on one
 //! host). A bridge listens only on the endpoints it is given.
@@ -41,6 +41,8 @@
 //! its `wait_before_close`, and what it held is gone — the run then stops at the world's
 //! deadline, which names the process and its host, never a silent difference.
 
+#![forbid(unsafe_code)]
+
 mod alive;
 mod config;
 mod placement;
@@ -56,11 +58,11 @@ use std::time::Duration;
 
 use zenoh::Wait;
 
-use crate::auth::RunKey;
-use crate::codec::decode_header;
-use crate::ipc::{Config, IpcTransport, Membership};
-use crate::topic::Topic;
-use crate::transport::{BusError, LoopTiming, Node, Outbox, Transport};
+use memas_bus::auth::RunKey;
+use memas_bus::codec::decode_header;
+use memas_bus::ipc::{Config, IpcTransport, Membership};
+use memas_bus::topic::Topic;
+use memas_bus::transport::{BusError, LoopTiming, Node, Outbox, Transport};
 
 /// What one bridge did, for its log.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
@@ -91,7 +93,7 @@ pub struct BridgeSpec {
 pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusError> {
     let crossing = spec.placement.crossing(spec.domain);
     let agents = spec.placement.agents.len();
-    let run_id = crate::process::parse_run_id(&spec.run_id)?;
+    let run_id = memas_bus::process::parse_run_id(&spec.run_id)?;
     let session = zenoh::open(spec.zenoh)
         .wait()
         .map_err(|e| BusError::Config(format!("zenoh session: {e}")))?;
@@ -319,7 +321,7 @@ fn relay_in(
         std::thread::sleep(Duration::from_millis(1));
     }
     let (mut n, mut refused) = (0u64, 0u64);
-    let mut log = crate::refusals::Refusals::default();
+    let mut log = memas_bus::refusals::Refusals::default();
     while !shared.stop.load(Ordering::SeqCst) {
         let Ok((topic, wire)) = rx.recv_timeout(Duration::from_millis(50)) else {
             continue;
@@ -368,7 +370,7 @@ struct RelayOut {
     error: Option<String>,
     shared: Arc<Shared>,
     host_names: Vec<String>,
-    refusals: crate::refusals::Refusals,
+    refusals: memas_bus::refusals::Refusals,
 }
 
 impl Node for RelayOut {

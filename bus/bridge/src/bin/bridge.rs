@@ -1,4 +1,4 @@
-//! One domain's bridge of a run spread over hosts (`memas_bus::bridge`), started by
+//! One domain's bridge of a run spread over hosts (`memas_bridge`), started by
 //! `memas launch --hosts`: it reads the run key on standard input like every process of the
 //! run, relays the services that cross its domain over zenoh until SIGINT or SIGTERM, and says
 //! what it relayed.
@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use memas_bus::bridge::{self, BridgeSpec, Links, Placement};
+use memas_bridge::{self as bridge, BridgeSpec, Links, Placement};
 use memas_bus::LoopTiming;
 
 /// The bridge of one iceoryx2 domain of a run.

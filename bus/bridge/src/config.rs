@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use zenoh::Wait;
 
-use crate::transport::BusError;
+use memas_bus::transport::BusError;
 
 /// The zenoh namespace of a run: every key of its bridges lives under it.
 pub fn namespace(run_id: &str) -> String {
@@ -93,7 +93,7 @@ pub fn serve_router(
 
 /// Does this build carry an encrypted zenoh transport: QUIC, TLS 1.3 with certificates
 /// (`quic/HOST:PORT` endpoints, and mutual TLS for `memas router`; the cargo feature
-/// `memas-bus/tls`)?
+/// `memas-bridge/tls`)?
 pub const TLS: bool = cfg!(feature = "tls");
 
 /// An endpoint this build can use: `Err` says why not, before any session is opened. zenoh's
@@ -106,13 +106,13 @@ pub fn endpoint_supported(e: &str) -> Result<(), String> {
         return Err(format!(
             "{e}: zenoh's tls/ link is unsound in zenoh 1.10.2 (eclipse-zenoh/zenoh#2557: runs \
              over it stall); use quic/ (TLS 1.3 over QUIC), in a build with `--features \
-             memas-bus/tls`"
+             memas-bridge/tls`"
         ));
     }
     if e.starts_with("quic/") && !TLS {
         return Err(format!(
             "{e}: this build has no QUIC (TLS 1.3) transport (build with `cargo build --release \
-             --features memas-bus/tls`)"
+             --features memas-bridge/tls`)"
         ));
     }
     Ok(())
