@@ -195,7 +195,7 @@ mod tests {
     #[test]
     fn the_shipped_zenoh_file_loads_and_a_misspelt_key_is_named() {
         let shipped =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../broker-config/zenoh.json5");
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../broker-config/zenoh.json5");
         let none = Links::Peer {
             listen: vec![],
             connect: vec![],
