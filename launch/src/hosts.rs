@@ -141,7 +141,9 @@ impl Hosts {
                 if e.contains(['"', '\\']) {
                     return Err(here(format!("endpoint {e:?}")));
                 }
-                memas_bridge::endpoint_supported(e).map_err(&here)?;
+            }
+            for e in &h.listen {
+                memas_bridge::endpoint_supported(e).map_err(|w| here(format!("listen: {w}")))?;
             }
             let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
             if !f.zenoh.router.is_empty() && links_of_its_own {
@@ -152,6 +154,10 @@ impl Hosts {
                 ));
             }
             for c in &h.connect {
+                if c.contains('/') {
+                    memas_bridge::endpoint_supported(c)
+                        .map_err(|w| here(format!("connect: {w}")))?;
+                }
                 if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
                     return Err(here(format!(
                         "connect: {c:?} is neither a host of this file nor an endpoint"
@@ -197,11 +203,28 @@ impl Hosts {
                 })
                 .collect(),
             placement,
-            // absolute: a resumed run reads it from wherever it is started
-            zenoh_config: f.zenoh.config.map(|c| {
-                let p = base.join(c);
-                std::fs::canonicalize(&p).unwrap_or(p)
-            }),
+            // absolute: a resumed run reads it from wherever it is started; read and checked by
+            // zenoh now, not when the bridges start
+            zenoh_config: match f.zenoh.config {
+                Some(c) => {
+                    let p = base.join(&c);
+                    let p = std::fs::canonicalize(&p).map_err(|e| {
+                        at(format!(
+                            "[zenoh] config = {c:?}: {} (a path is relative to this file's \
+                             folder; without the key, the project's own settings are used): {e}",
+                            p.display()
+                        ))
+                    })?;
+                    let none = memas_bridge::Links::Peer {
+                        listen: vec![],
+                        connect: vec![],
+                    };
+                    memas_bridge::zenoh_config(Some(&p), "000000000000", &none)
+                        .map_err(|e| at(format!("[zenoh] config: {e}")))?;
+                    Some(p)
+                }
+                None => None,
+            },
             router: f.zenoh.router,
         })
         // names, the first host's own, ports (what every source of hosts is checked for)
@@ -450,7 +473,10 @@ mod tests {
     fn the_shipped_two_local_file_splits_the_world_and_navigators_from_the_predators() {
         let h = Hosts::load(&shipped_two_local(), 3, 3).unwrap();
         assert_eq!(h.placement, vec![0, 0, 0, 0, 1, 1, 1]);
-        assert!(h.zenoh_config.as_ref().is_some_and(|c| c.exists()), "{h:?}");
+        assert_eq!(
+            h.zenoh_config, None,
+            "the built-in settings: a copy works anywhere"
+        );
         assert_eq!(h.host_of(4), "b");
     }
 
@@ -537,7 +563,7 @@ mod tests {
         } else {
             let e = refusal(&file("quic"));
             assert!(
-                e.contains("host \"a\": quic/127.0.0.1:0: this build has no QUIC")
+                e.contains("host \"a\": listen: quic/127.0.0.1:0: this build has no QUIC")
                     && e.contains("--features memas-bridge/tls"),
                 "{e}"
             );
@@ -553,6 +579,33 @@ mod tests {
         // zenoh's tls/ link, in any build
         let e = refusal(&file("tls"));
         assert!(e.contains("eclipse-zenoh/zenoh#2557"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_port_or_a_zenoh_file_that_is_not_there_is_refused_before_anything_starts() {
+        let two = "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = \
+                   [\"tcp/127.0.0.1:99999\"]\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n\
+                   connect = [\"a\"]\n";
+        let e = refusal(two);
+        assert!(
+            e.contains("host \"a\": listen: tcp/127.0.0.1:99999: port \"99999\" is no port"),
+            "{e}"
+        );
+        let e = refusal(&two.replace("connect = [\"a\"]", "connect = [\"tcp/127.0.0.1\"]"));
+        assert!(e.contains("host \"a\": listen:"), "{e}");
+        let ok = two.replace("99999", "0");
+        let e = refusal(&ok.replace("connect = [\"a\"]", "connect = [\"tcp/127.0.0.1\"]"));
+        assert!(
+            e.contains("host \"b\": connect: tcp/127.0.0.1: no PROTOCOL/HOST:PORT"),
+            "{e}"
+        );
+        // a copied hosts file whose zenoh file is not where its relative path says
+        let e = refusal(&format!("[zenoh]\nconfig = \"nothere.json5\"\n{ok}"));
+        assert!(
+            e.contains("[zenoh] config = \"nothere.json5\"") && e.contains("relative to this file"),
+            "{e}"
+        );
+        assert!(!e.contains(".rs:"), "zenoh's source location: {e}");
     }
 
     #[test]

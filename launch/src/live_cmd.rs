@@ -42,11 +42,24 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
                 .into(),
         ));
     }
-    let (folder, sc, run_id, resume_from) = match &o.resume {
-        Some(dir) => resumed(&o, dir, multi_process)?,
+    let (folder, sc, run_id, resume_from, given) = match &o.resume {
+        Some(dir) => {
+            let (folder, sc, run_id, resume_from) = resumed(&o, dir, multi_process)?;
+            (folder, sc, run_id, resume_from, None)
+        }
         None => {
             let sc = resolve(&o)?;
             refuse_record_with_restart(o.record, &sc)?;
+            // the hosts file is checked before the folder is taken: a refused one leaves
+            // nothing behind (issue 34: a lone memas.lock, which `memas runs` listed)
+            let given = match &o.hosts {
+                Some(p) => {
+                    let h = crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+                    crate::join::check(&h, &sc, o.record)?;
+                    Some(h)
+                }
+                None => None,
+            };
             let dir = o
                 .out
                 .clone()
@@ -57,20 +70,23 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
                 Reuse::Refuse
             };
             let folder = run_folder::claim(&dir, reuse, "--out")?;
-            (folder, sc, live::new_run_id(), None)
+            (folder, sc, live::new_run_id(), None, given)
         }
     };
     let dir = folder.dir();
     let kept = dir.join("config").join(crate::hosts::KEPT);
-    let hosts = match (&o.hosts, o.resume.is_some()) {
-        (Some(p), _) => Some(crate::hosts::Hosts::load(p, sc.navigators, sc.predators)?),
-        (None, true) if kept.exists() => Some(crate::hosts::Hosts::kept(&kept, &sc)?),
+    let hosts = match (given, o.resume.is_some()) {
+        (Some(h), _) => Some(h),
+        (None, true) if kept.exists() => {
+            let h = crate::hosts::Hosts::kept(&kept, &sc)?;
+            crate::join::check(&h, &sc, o.record)?;
+            Some(h)
+        }
         (None, _) => None,
     };
     let hosts = match hosts {
         None => None,
         Some(mut h) => {
-            crate::join::check(&h, &sc, o.record)?;
             // kept as given (ports 0 still 0): a resumption binds them again
             h.keep(&kept)?;
             h.bind()?;

@@ -608,3 +608,44 @@ mod tls {
         let _ = wait_exit(&mut router.child, 30);
     }
 }
+
+#[test]
+fn a_refused_hosts_file_names_the_host_and_key_and_leaves_no_folder() {
+    // a bad port, and a copied file whose zenoh file is not where its relative path says:
+    // refused before anything starts (they failed once the run had started, with zenoh's
+    // "invalid port value at …lib.rs:62"), and --out is not made (it held a lone memas.lock)
+    let two = std::fs::read_to_string(two_local()).unwrap();
+    let dir = scratch("hosts-refused");
+    for (name, text, said) in [
+        (
+            "port.toml",
+            two.replace("tcp/127.0.0.1:0", "tcp/127.0.0.1:99999"),
+            "host \"a\": listen: tcp/127.0.0.1:99999: port \"99999\" is no port",
+        ),
+        (
+            "copied.toml",
+            two.replace(
+                "[zenoh]\n",
+                "[zenoh]\nconfig = \"../../broker-config/zenoh.json5\"\n",
+            ),
+            "[zenoh] config = \"../../broker-config/zenoh.json5\"",
+        ),
+    ] {
+        let hosts = dir.join(name);
+        std::fs::write(&hosts, text).unwrap();
+        let out = dir.join(format!("{name}-out"));
+        let e = memas(&[
+            "launch",
+            "--hosts",
+            hosts.to_str().unwrap(),
+            "--missions",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&e.stderr);
+        assert_eq!(e.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(said) && !err.contains(".rs:"), "{name}: {err}");
+        assert!(!out.exists(), "{name}: --out was made");
+    }
+}

@@ -115,7 +115,27 @@ pub fn endpoint_supported(e: &str) -> Result<(), String> {
              --features memas-bridge/tls`)"
         ));
     }
-    Ok(())
+    // PROTOCOL/HOST:PORT, checked here because zenoh says only "invalid port value" when the
+    // session opens, after the run has started, naming neither the endpoint nor its host
+    let address = e.split_once('/').map(|(_, a)| a).unwrap_or("");
+    let address = address.split(['?', '#']).next().unwrap_or("");
+    match address.rsplit_once(':') {
+        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
+        Some((_, port)) if !port.is_empty() => {
+            Err(format!("{e}: port {port:?} is no port (0 … 65535)"))
+        }
+        _ => Err(format!("{e}: no PROTOCOL/HOST:PORT")),
+    }
+}
+
+/// zenoh's error text without the source location it appends (` at /…/src/lib.rs:62.`), which
+/// says nothing to a user.
+pub(crate) fn zenoh_words(e: impl std::fmt::Display) -> String {
+    let s = e.to_string();
+    match s.find(" at /") {
+        Some(i) if s[i..].contains(".rs:") => s[..i].to_string(),
+        _ => s,
+    }
 }
 
 fn endpoints_supported(v: &[String]) -> Result<(), BusError> {
@@ -134,7 +154,7 @@ pub const SHIPPED: &str = include_str!("../../../broker-config/zenoh.json5");
 fn base_config(base: Option<&std::path::Path>) -> Result<zenoh::Config, BusError> {
     match base {
         Some(p) => zenoh::Config::from_file(p)
-            .map_err(|e| BusError::Config(format!("{}: {e}", p.display()))),
+            .map_err(|e| BusError::Config(format!("{}: {}", p.display(), zenoh_words(e)))),
         None => zenoh::Config::from_json5(SHIPPED)
             .map_err(|e| BusError::Config(format!("broker-config/zenoh.json5 (built in): {e}"))),
     }
@@ -143,7 +163,7 @@ fn base_config(base: Option<&std::path::Path>) -> Result<zenoh::Config, BusError
 /// Set `key` of `cfg` to the JSON5 value `v`; the error names both.
 fn set_json5(cfg: &mut zenoh::Config, key: &str, v: String) -> Result<(), BusError> {
     cfg.insert_json5(key, &v)
-        .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {e}")))
+        .map_err(|e| BusError::Config(format!("zenoh {key} = {v}: {}", zenoh_words(e))))
 }
 
 /// `["a","b"]` for endpoints (which hold no quote or backslash: checked).
@@ -170,7 +190,18 @@ mod tests {
         assert!(text.contains("memas/0123456789ab"), "{text}");
         assert!(text.contains("tcp/127.0.0.1:7447"), "{text}");
         let e = zenoh_config(None, "r", &peer(&[], &["no endpoint"])).unwrap_err();
-        assert!(e.to_string().contains("connect/endpoints"), "{e}");
+        assert!(
+            e.to_string().contains("no endpoint: no PROTOCOL/HOST:PORT"),
+            "{e}"
+        );
+        let e = zenoh_config(None, "r", &peer(&["tcp/127.0.0.1:70000"], &[])).unwrap_err();
+        assert!(e.to_string().contains("port \"70000\" is no port"), "{e}");
+        // zenoh's own words, without its source location
+        assert_eq!(
+            zenoh_words("invalid port value at /root/.cargo/registry/x/src/lib.rs:62."),
+            "invalid port value"
+        );
+        assert_eq!(zenoh_words("at /home is fine"), "at /home is fine");
         let c = zenoh_config(None, "r", &Links::Router(vec!["tcp/127.0.0.1:7447".into()]))
             .unwrap()
             .to_string();
@@ -194,8 +225,8 @@ mod tests {
 
     #[test]
     fn the_shipped_zenoh_file_loads_and_a_misspelt_key_is_named() {
-        let shipped =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../broker-config/zenoh.json5");
+        let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../broker-config/zenoh.json5");
         let none = Links::Peer {
             listen: vec![],
             connect: vec![],

@@ -96,7 +96,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     let run_id = memas_bus::process::parse_run_id(&spec.run_id)?;
     let session = zenoh::open(spec.zenoh)
         .wait()
-        .map_err(|e| BusError::Config(format!("zenoh session: {e}")))?;
+        .map_err(|e| BusError::Config(format!("zenoh session: {}", config::zenoh_words(e))))?;
     tracing::info!(
         "bridge of domain {}: out {:?}, in {:?}, zenoh id {}",
         spec.domain,
