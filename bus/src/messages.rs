@@ -275,13 +275,16 @@ pub struct Status {
 }
 
 /// Bridge → the run's other bridges, on zenoh only (key `alive/<domain>`, the header's
-/// `sender` the domain; the crate memas-bridge): "this bridge is alive now". `nonce` is fresh at every
-/// beat; `echoes` holds, for each other domain, the newest nonce this bridge heard from it. A
-/// beat proves its sender alive to a domain only by echoing a nonce that domain issued
-/// recently, so a beat replayed by anyone proves nothing new (issue 29).
+/// `sender` the domain; the crate memas-bridge): "this bridge is alive now". `nonce` is fresh
+/// at every beat and `seq` counts the beats (a run key has one bridge per domain, so a larger
+/// `seq` is a newer beat); `echoes` holds, for each other domain, the nonce of the newest beat
+/// this bridge heard from it. A beat proves its sender alive to a domain only by echoing a
+/// nonce that domain issued recently, so a beat replayed by anyone proves nothing new
+/// (issue 29).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Heartbeat {
     pub nonce: u64,
+    pub seq: u64,
     pub echoes: Vec<(u32, u64)>,
 }
 

@@ -53,6 +53,7 @@ pub(super) fn key(d: usize) -> String {
 pub(super) struct Beat {
     pub from: usize,
     pub nonce: u64,
+    pub seq: u64,
     pub echo: Option<u64>,
 }
 
@@ -98,6 +99,7 @@ pub(super) fn admit(
     Ok(Beat {
         from,
         nonce: b.nonce,
+        seq: b.seq,
         echo,
     })
 }
@@ -114,8 +116,9 @@ pub(super) struct Beats {
     count: u64,
     /// Each domain's newest proof: the index of the nonce it echoed, and when that was issued.
     proven: HashMap<usize, (u64, awake::Instant)>,
-    /// The newest nonce heard from each domain, echoed in this bridge's beats.
-    heard: HashMap<usize, u64>,
+    /// The nonce and `seq` of the newest beat heard from each domain: the nonce is echoed in
+    /// this bridge's beats.
+    heard: HashMap<usize, (u64, u64)>,
     last: Option<awake::Instant>,
 }
 
@@ -150,11 +153,16 @@ impl Beats {
         }
         self.issued.push_back((nonce, now));
         self.last = Some(now);
-        let mut echoes: Vec<(u32, u64)> = self.heard.iter().map(|(&d, &n)| (d as u32, n)).collect();
+        let mut echoes: Vec<(u32, u64)> = self
+            .heard
+            .iter()
+            .map(|(&d, &(n, _))| (d as u32, n))
+            .collect();
         echoes.sort_unstable();
         echoes.truncate(MAX_ECHOES);
         let h = Header::new(run_id, self.own as u32, Kind::Heartbeat as u16, 0, 0);
-        let mut wire = encode(&h, &Heartbeat { nonce, echoes })
+        let seq = self.count - 1;
+        let mut wire = encode(&h, &Heartbeat { nonce, seq, echoes })
             .map_err(|e| BusError::Node(format!("a heartbeat: {e}")))?;
         let tag = run_key.tag(&key(self.own), &wire);
         wire.extend_from_slice(&tag);
@@ -162,9 +170,9 @@ impl Beats {
     }
 
     /// An admitted beat came. It proves its domain alive as of the nonce it echoes, if that
-    /// nonce is one of ours and no older than the domain's proof in hand; only then is its own
-    /// nonce the one to echo — a replayed beat, echoing an older nonce, changes nothing. Until
-    /// a domain has proved itself once, its newest beat's nonce is echoed as it comes.
+    /// nonce is one of ours and no older than the domain's proof in hand. Its own nonce is the
+    /// one to echo only if it is the domain's newest beat yet (its `seq` larger): a replayed
+    /// beat, older, changes nothing — before the domain's first proof as after it.
     pub fn heard(&mut self, b: Beat) {
         let index = |n: u64| n.wrapping_sub(self.base);
         let fresh = b.echo.and_then(|e| {
@@ -173,16 +181,13 @@ impl Beats {
                 .find(|(n, _)| *n == e)
                 .map(|&(n, at)| (index(n), at))
         });
-        let best = self.proven.get(&b.from).map(|&(i, _)| i);
-        match (fresh, best) {
-            (Some((i, at)), best) if best.is_none_or(|j| i >= j) => {
+        if let Some((i, at)) = fresh {
+            if self.proven.get(&b.from).is_none_or(|&(j, _)| i >= j) {
                 self.proven.insert(b.from, (i, at));
-                self.heard.insert(b.from, b.nonce);
             }
-            (_, None) => {
-                self.heard.insert(b.from, b.nonce);
-            }
-            _ => {}
+        }
+        if self.heard.get(&b.from).is_none_or(|&(_, seq)| b.seq > seq) {
+            self.heard.insert(b.from, (b.nonce, b.seq));
         }
     }
 
@@ -242,6 +247,7 @@ mod tests {
         // b's old beat, replayed any number of times: the proof stays, and a keeps echoing
         // b's newest nonce, not the replayed one
         let echoed = a.heard[&1];
+        assert_eq!(echoed.1, 1, "b2's seq");
         for _ in 0..100 {
             deliver(&k, &mut a, 1, &b1).unwrap();
         }
@@ -255,6 +261,24 @@ mod tests {
         let c1 = c.beat(&k, 7).unwrap();
         deliver(&k, &mut a, 2, &c1).unwrap();
         assert_eq!(a.watched(), [1], "c echoed a nonce of another session");
+    }
+
+    #[test]
+    fn before_a_first_proof_a_replayed_beat_does_not_displace_the_newest_nonce_to_echo() {
+        // a and b unproven to each other (a split at the start): a stranger who recorded b's
+        // beats replays the old ones; a still echoes b's newest, so b's next beat proves a
+        let (k, mut a, mut b) = pair();
+        let b1 = b.beat(&k, 7).unwrap();
+        let b2 = b.beat(&k, 7).unwrap();
+        deliver(&k, &mut a, 1, &b2).unwrap();
+        let newest = a.heard[&1];
+        for _ in 0..100 {
+            deliver(&k, &mut a, 1, &b1).unwrap();
+        }
+        assert_eq!(a.heard[&1], newest);
+        let a1 = a.beat(&k, 7).unwrap();
+        deliver(&k, &mut b, 0, &a1).unwrap();
+        assert_eq!(b.watched(), [0], "a's beat echoed b's newest nonce");
     }
 
     #[test]
