@@ -16,7 +16,7 @@
 //! Architecture Invariant: nothing from zenoh moves a domain's proof back in time or forward
 //! past the newest nonce its real bridge could have heard; a domain is watched only once one
 //! of its beats has proved it alive (before, the world's start barrier and deadline speak for
-//! it). The times are on the out node's awake clock ([`memas_bus::awake`]), so a bridge that was
+//! it). The times are on the heart thread's awake clock ([`memas_bus::awake`]), so a bridge that was
 //! itself stopped (Ctrl-Z) does not find every other host lost when it continues.
 
 use std::collections::{HashMap, VecDeque};

@@ -182,10 +182,15 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         std::thread::spawn(move || {
             let r = relay_in(&cfg, &run_id, &placement, domain, &topics, key, rx, &shared);
             if let Err(e) = &r {
-                *shared.failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e.to_string());
+                shared.fail(format!("the bridge's in-thread: {e}"));
             }
             r
         })
+    };
+    let heart = {
+        let (session, key, shared) = (session.clone(), key.clone(), shared.clone());
+        let (domain, host_names) = (spec.domain, spec.host_names.clone());
+        std::thread::spawn(move || heart(&session, &key, run_id, domain, &host_names, &shared))
     };
     let mut out = RelayOut {
         label: format!("bridge-{}-out", spec.domain),
@@ -194,11 +199,9 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         domain: spec.domain,
         session: session.clone(),
         key: key.clone(),
-        run_id,
         sent: 0,
         error: None,
         shared: shared.clone(),
-        host_names: spec.host_names.clone(),
         refusals: Default::default(),
     };
     let mut t = IpcTransport::new(
@@ -217,7 +220,10 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     // zenoh's close waits up to 10 s for a link to a host gone or frozen, and the launcher's
     // verdict would wait with it: every frame of the run has been put by now, so the close
     // gets CLOSE_WAIT, and a close still under way ends with the process
-    let closing = std::thread::spawn(move || drop((out, _sub, _alive, session)));
+    let closing = std::thread::spawn(move || {
+        let _ = heart.join();
+        drop((out, _sub, _alive, session))
+    });
     let t0 = std::time::Instant::now();
     while !closing.is_finished() && t0.elapsed() < CLOSE_WAIT {
         std::thread::sleep(Duration::from_millis(5));
@@ -269,7 +275,8 @@ struct Shared {
     ready: AtomicBool,
     /// The bridge is stopping.
     stop: AtomicBool,
-    /// Why the in-thread ended early: the out node stops the bridge with it.
+    /// Why the in-thread or the heart ended early (a host lost): the out node stops the
+    /// bridge with it.
     failed: std::sync::Mutex<Option<String>>,
     /// The heartbeats: this bridge's nonces and the other domains' proofs.
     beats: std::sync::Mutex<alive::Beats>,
@@ -283,6 +290,84 @@ struct Shared {
 impl Shared {
     fn beats(&self) -> std::sync::MutexGuard<'_, alive::Beats> {
         self.beats.lock().unwrap_or_else(|p| p.into_inner())
+    }
+    /// The first failure stands.
+    fn fail(&self, why: String) {
+        self.failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get_or_insert(why);
+    }
+}
+
+/// How often the heart wakes.
+const HEART_TICK: Duration = Duration::from_millis(100);
+
+/// The bridge's heart, on a thread of its own until `stop`: it beats on zenoh when a beat is
+/// due and judges the other domains by their proofs, and a domain lost fails the bridge. Not
+/// in the out node's loop: a put of data blocked by a congested link would stop the beats
+/// there, and the block, once over, would be forgiven as a stop of the loop that judges
+/// (issue 29). The heart's awake clock is its own ([`memas_bus::awake`]): the bridge stopped
+/// (Ctrl-Z) finds no host lost when it continues.
+fn heart(
+    session: &zenoh::Session,
+    key: &RunKey,
+    run_id: u64,
+    domain: usize,
+    host_names: &[String],
+    shared: &Shared,
+) {
+    memas_bus::awake::began();
+    while !shared.stop.load(Ordering::SeqCst) {
+        memas_bus::awake::woke(HEART_TICK);
+        if let Err(why) = beat_and_judge(session, key, run_id, domain, host_names, shared) {
+            shared.fail(why);
+            return;
+        }
+        std::thread::sleep(HEART_TICK);
+    }
+}
+
+/// One wake of the heart: a beat if one is due, then the verdict on the other domains.
+fn beat_and_judge(
+    session: &zenoh::Session,
+    key: &RunKey,
+    run_id: u64,
+    domain: usize,
+    host_names: &[String],
+    shared: &Shared,
+) -> Result<(), String> {
+    let beat = {
+        let mut beats = shared.beats();
+        match beats.due().then(|| beats.beat(key, run_id)) {
+            Some(b) => Some(b.map_err(|e| e.to_string())?),
+            None => None,
+        }
+    };
+    if let Some(wire) = beat {
+        // dropped, never waited for, when the link is congested: a beat late by a lease is a
+        // lost host either way
+        session
+            .put(alive::key(domain), wire)
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .express(true)
+            .allowed_destination(zenoh::sample::Locality::Remote)
+            .wait()
+            .map_err(|e| format!("zenoh put of a heartbeat: {e}"))?;
+    }
+    let lost = shared.beats().lost();
+    match lost {
+        Some((d, ago)) => {
+            let host = host_names
+                .get(d)
+                .map_or(format!("domain {d}"), |h| format!("host {h}"));
+            Err(format!(
+                "the link to {host} is lost: its bridge has answered no heartbeat for {} s \
+                 (the host gone, a network cut, or its bridge stopped)",
+                ago.as_secs()
+            ))
+        }
+        None => Ok(()),
     }
 }
 
@@ -365,11 +450,9 @@ struct RelayOut {
     domain: usize,
     session: zenoh::Session,
     key: RunKey,
-    run_id: u64,
     sent: u64,
     error: Option<String>,
     shared: Arc<Shared>,
-    host_names: Vec<String>,
     refusals: memas_bus::refusals::Refusals,
 }
 
@@ -421,43 +504,8 @@ impl Node for RelayOut {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        if let Some(e) = failed {
-            return Err(format!("the bridge's in-thread: {e}"));
-        }
-        let beat = {
-            let mut beats = self.shared.beats();
-            match beats.due().then(|| beats.beat(&self.key, self.run_id)) {
-                Some(b) => Some(b.map_err(|e| e.to_string())?),
-                None => None,
-            }
-        };
-        if let Some(wire) = beat {
-            // dropped, never waited for, when the link is congested: a beat late by a lease
-            // is a lost host either way
-            let put = self
-                .session
-                .put(alive::key(self.domain), wire)
-                .congestion_control(zenoh::qos::CongestionControl::Drop)
-                .express(true)
-                .allowed_destination(zenoh::sample::Locality::Remote)
-                .wait();
-            if let Err(e) = put {
-                return Err(format!("zenoh put of a heartbeat: {e}"));
-            }
-        }
-        let lost = self.shared.beats().lost();
-        match lost {
-            Some((d, ago)) => {
-                let host = self
-                    .host_names
-                    .get(d)
-                    .map_or(format!("domain {d}"), |h| format!("host {h}"));
-                Err(format!(
-                    "the link to {host} is lost: its bridge has answered no heartbeat for {} s \
-                     (the host gone, a network cut, or its bridge stopped)",
-                    ago.as_secs()
-                ))
-            }
+        match failed {
+            Some(e) => Err(e),
             None => Ok(()),
         }
     }
