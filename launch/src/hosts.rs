@@ -28,6 +28,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use memas_bus::messages::MAX_ECHOES;
+
 use crate::Failure;
 
 /// The file in a run folder's `config/` that keeps the hosts a run ran over.
@@ -370,6 +372,15 @@ impl Hosts {
     /// the first, which the launcher runs itself; no joined host listening on port 0 (that
     /// port would be chosen on the launcher's machine).
     pub fn validate(&self, navigators: usize, predators: usize) -> Result<(), String> {
+        // a heartbeat echoes every other host's newest nonce, and holds at most MAX_ECHOES
+        if self.hosts.len() > MAX_ECHOES + 1 {
+            return Err(format!(
+                "{} hosts: a run spans at most {} (each bridge's heartbeat answers every other \
+                 host's)",
+                self.hosts.len(),
+                MAX_ECHOES + 1
+            ));
+        }
         for (d, h) in self.hosts.iter().enumerate() {
             let name_ok = !h.name.is_empty()
                 && h.name
@@ -478,6 +489,28 @@ mod tests {
             "the built-in settings: a copy works anywhere"
         );
         assert_eq!(h.host_of(4), "b");
+    }
+
+    #[test]
+    fn a_run_spans_no_more_hosts_than_a_heartbeat_answers() {
+        let file = |hosts: usize| {
+            let mut t = "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n".to_string();
+            for i in 1..hosts {
+                t += &format!(
+                    "[[host]]\nname = \"h{i}\"\nruns = [\"predator-{}\"]\n",
+                    i - 1
+                );
+            }
+            let p = std::env::temp_dir()
+                .join(format!("memas-hosts-{}-{hosts}.toml", std::process::id()));
+            std::fs::write(&p, t).unwrap();
+            let r = Hosts::load(&p, 1, hosts - 1).map_err(|e| e.to_string());
+            std::fs::remove_file(&p).unwrap();
+            r
+        };
+        assert!(file(MAX_ECHOES + 1).is_ok());
+        let e = file(MAX_ECHOES + 2).unwrap_err();
+        assert!(e.contains("66 hosts: a run spans at most 65"), "{e}");
     }
 
     #[test]

@@ -120,10 +120,14 @@ pub fn endpoint_supported(e: &str) -> Result<(), String> {
     let address = e.split_once('/').map(|(_, a)| a).unwrap_or("");
     let address = address.split(['?', '#']).next().unwrap_or("");
     match address.rsplit_once(':') {
-        Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
-        Some((_, port)) if !port.is_empty() => {
+        Some((_, port)) if port.ends_with(']') => Err(format!(
+            "{e}: no port (an IPv6 address is written [ADDRESS]:PORT)"
+        )),
+        Some((_, port)) if !port.is_empty() && port.parse::<u16>().is_err() => {
             Err(format!("{e}: port {port:?} is no port (0 … 65535)"))
         }
+        Some(("", _)) => Err(format!("{e}: no host before the port (PROTOCOL/HOST:PORT)")),
+        Some((_, port)) if !port.is_empty() => Ok(()),
         _ => Err(format!("{e}: no PROTOCOL/HOST:PORT")),
     }
 }
@@ -209,6 +213,24 @@ mod tests {
             c.contains("client") && c.contains("tcp/127.0.0.1:7447"),
             "{c}"
         );
+    }
+
+    #[test]
+    fn an_endpoint_is_protocol_host_port_and_each_miss_is_named() {
+        for ok in [
+            "tcp/127.0.0.1:7447",
+            "tcp/[::1]:7447",
+            "tcp/localhost:0",
+            "udp/h:1?x=1",
+        ] {
+            endpoint_supported(ok).unwrap_or_else(|e| panic!("{ok}: {e}"));
+        }
+        let said = |e: &str| endpoint_supported(e).unwrap_err();
+        assert!(said("tcp/:7447").contains("no host before the port"));
+        assert!(said("tcp/[::1]").contains("IPv6 address is written [ADDRESS]:PORT"));
+        assert!(said("tcp/h:x").contains("port \"x\" is no port"));
+        assert!(said("tcp/h:").contains("no PROTOCOL/HOST:PORT"));
+        assert!(said("tcp/h").contains("no PROTOCOL/HOST:PORT"));
     }
 
     #[test]
