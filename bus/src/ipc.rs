@@ -741,7 +741,7 @@ mod node_id_counter {
     use std::os::unix::fs::PermissionsExt;
 
     /// What the launcher relies on to make a run's node-id counter owner-only before any child
-    /// starts (launch/src/live.rs): iceoryx2 0.10 creates it, 0666, with the prefix's first
+    /// starts (launch/src/run/in_process.rs): iceoryx2 0.10 creates it, 0666, with the prefix's first
     /// node, and a later node leaves its mode alone.
     #[test]
     fn the_first_node_creates_the_counter_and_later_nodes_leave_its_mode() {
@@ -779,7 +779,7 @@ mod node_id_counter {
         assert_eq!(
             mode(),
             0o666,
-            "iceoryx2 changed: revisit live.rs owner_only"
+            "iceoryx2 changed: revisit launch/src/run/iceoryx_files.rs owner_only"
         );
         std::fs::set_permissions(&found[0], std::fs::Permissions::from_mode(0o600)).unwrap();
         let second = node("second");

@@ -8,7 +8,7 @@
 //! (`Mission::begin_phase` / `observe` / `apply` / `end_step` / `close`), the predators built
 //! by `store::predator` as the predator processes build them, and the same digest. So the same
 //! seed and the same navigator actions give the missions of `memas run` (tested below against
-//! `live::run_in_process_with`, and in Python against the `memas run` command).
+//! `in_process::run_in_process_with`, and in Python against the `memas run` command).
 
 use memas_agents::predator::Predator;
 use memas_world::digest::RunDigest;
@@ -572,7 +572,7 @@ pub fn record_run(sc: &Scenario, missions: u64) -> Result<(Vec<RecordedMission>,
                 m.actions.push(a.to_vec());
             }
         });
-    let result = crate::live::run_in_process_with(&short, 1, None, Some(hook))?;
+    let result = crate::run::in_process::run_in_process_with(&short, 1, None, Some(hook))?;
     let missions = std::mem::take(&mut *rec.lock().expect("record lock"));
     Ok((missions, result.digest))
 }

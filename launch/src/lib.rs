@@ -1,48 +1,31 @@
 //! The `memas` command's library: runs, experiments, benchmarks, output files and plots.
 //! Only this crate spawns processes (DESIGN.md invariant 4).
+//!
+//! The crate in folders by purpose, each layer using only those below it (checked by the test
+//! `layout::no_circle_between_folders`):
+//! - [`files`], [`signals`]: the base (atomic writes, Ctrl-C);
+//! - [`scenario`] (and [`external`], its external agents): a run's configuration;
+//! - [`report`]: what commands write and show (summaries, blocks, plots, statistics);
+//! - [`run`]: a run, from its folder to its processes, on one host or several;
+//! - [`experiments`]: the paper's experiments, the classic task, scaling, reproduce;
+//!   [`inspect`]: a run seen from outside (ps, top, echo, hz, runs, replay, render);
+//!   [`env`]: the minefield step by step, for the Python package;
+//! - [`bench`]: the macro benchmarks.
 #![forbid(unsafe_code)]
 
-pub mod accuracy;
 pub mod bench;
-pub mod bench_ipc;
-pub mod bench_opponents;
-pub mod bench_world;
-pub mod blocks;
-pub mod claims;
-pub mod classic;
 pub mod env;
-pub mod experiment;
-pub mod experiment_report;
+pub mod experiments;
 pub mod external;
-pub mod hosts;
-pub mod join;
-pub mod live;
-pub mod live_cmd;
-pub mod models;
-pub mod opponents;
-pub mod output;
-pub mod plan;
-pub mod plot;
-pub mod predators;
-mod procs;
-pub mod progress;
-pub mod ps;
-pub mod render;
-pub mod replay;
-pub mod reproduce;
-pub mod reproduce_report;
-pub mod run_files;
-pub mod run_folder;
-pub mod runs_cmd;
-pub mod scaling;
+pub mod files;
+pub mod inspect;
+pub mod report;
+pub mod run;
 pub mod scenario;
 pub mod signals;
-pub mod spawn;
-pub mod stats;
-pub mod summary;
-pub mod tap;
-pub mod top;
-pub mod verdicts;
+
+#[cfg(test)]
+mod layout;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").
 #[derive(Debug, thiserror::Error)]

@@ -483,7 +483,7 @@ pub fn load_run_scenario(run_dir: &Path) -> Result<Scenario, Failure> {
         std::fs::read_to_string(&cfg).map_err(|e| Failure::Io(format!("{}: {e}", cfg.display())))?
     } else {
         let done = run_dir.join("done.json");
-        let v = crate::output::read_json(&done).ok_or_else(|| {
+        let v = crate::files::read_json(&done).ok_or_else(|| {
             Failure::Config(format!(
                 "{}: not a run folder (no config/scenario.toml or done.json)",
                 run_dir.display()
@@ -707,18 +707,6 @@ mod tests {
             err("feild.size=9")
         );
         assert!(!err("zzzzzz=1").contains("did you mean"));
-        // and one process cannot run it
-        let e = crate::live::run_in_process(
-            &resolve(None, &set(&[r#"external.navigators=["x"]"#, "missions=1"])).unwrap(),
-            1,
-            None,
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(
-            e.contains("`memas launch`, not a run in one process"),
-            "{e}"
-        );
     }
 
     #[test]

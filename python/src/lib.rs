@@ -4,7 +4,7 @@
 //! PettingZoo and Gymnasium classes are written in Python on top (`python/memas/`).
 
 use memas_launch::env::{action_mask, AgentStep, Env, Predators};
-use memas_launch::predators::PredatorSet;
+use memas_launch::experiments::predators::PredatorSet;
 use memas_launch::scenario::{resolve, Scenario};
 use memas_world::{Role, Snapshot};
 use numpy::{PyArray1, PyArray3, PyArrayMethods};
@@ -281,7 +281,7 @@ impl PyEnv {
             self.env.seed(),
             self.env.step_index()
         );
-        let (w, h, pixels) = memas_launch::render::rgb_image(&title, self.env.frames())
+        let (w, h, pixels) = memas_launch::inspect::render::rgb_image(&title, self.env.frames())
             .map_err(pyo3::exceptions::PyRuntimeError::new_err)?;
         let flat = PyArray1::from_vec(py, pixels);
         flat.reshape([h as usize, w as usize, 3])

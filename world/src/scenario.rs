@@ -17,7 +17,7 @@ pub struct FieldSpec {
     pub reward: RewardMode,
     /// The name of the world's random stream that lays out each mission (mines, flag, starts).
     /// A run's evaluation uses `missions`; the runs that make a predator set lay out theirs on
-    /// streams of their own (`launch/src/predators.rs`), so the predators never meet the
+    /// streams of their own (`launch/src/experiments/predators.rs`), so the predators never meet the
     /// evaluation's missions before it.
     pub stream: String,
 }

@@ -245,7 +245,7 @@ pub(crate) struct ReproduceArgs {
     pub(crate) force: bool,
     /// The fewest seeds a claim is judged on: on fewer it is "too few seeds", never
     /// reproduced.
-    #[arg(long, default_value_t = memas_launch::verdicts::DEFAULT_MIN_SEEDS)]
+    #[arg(long, default_value_t = memas_launch::experiments::verdicts::DEFAULT_MIN_SEEDS)]
     pub(crate) min_seeds: usize,
 }
 

@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 
 use memas_agents::LearnerKind;
-use memas_launch::classic::{self, ClassicConfig, LearnerConfig};
-use memas_launch::progress::Progress;
-use memas_launch::{output, Failure};
+use memas_launch::experiments::classic::{self, ClassicConfig, LearnerConfig};
+use memas_launch::report::progress::Progress;
+use memas_launch::{files, Failure};
 use memas_world::RewardMode;
 
 use crate::cli::*;
@@ -33,7 +33,7 @@ pub(crate) fn run_echo(a: EchoArgs) -> Result<(), Failure> {
     }
     let run = memas_bus::process::parse_run_id(run_id).map_err(e)?;
     let key = memas_bus::auth::RunKey::read_from(std::io::stdin().lock()).map_err(Failure::Io)?;
-    let mut node = memas_launch::bench_ipc::Echo::new(a.index, run);
+    let mut node = memas_launch::bench::ipc::Echo::new(a.index, run);
     let mut t = memas_bus::ipc::IpcTransport::new(
         &cfg,
         run_id,
@@ -63,11 +63,11 @@ pub(crate) fn list<T>(
 }
 
 pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
-    use memas_launch::models::parse_spelled;
+    use memas_launch::experiments::models::parse_spelled;
     if !(0.0..1.0).contains(&a.holdout) {
         return Err(Failure::Config("--holdout: must be within [0, 1)".into()));
     }
-    let o = memas_launch::models::Options {
+    let o = memas_launch::experiments::models::Options {
         data: a.data,
         models: list("--models", &a.models, |s| Some(s.to_string()))?,
         readouts: list("--readout", &a.readout, parse_spelled)?,
@@ -89,18 +89,18 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
             "--readout and --opponents need at least one value".into(),
         ));
     }
-    let v = memas_launch::models::evaluate(&o)?;
+    let v = memas_launch::experiments::models::evaluate(&o)?;
     if a.json {
         println!("{v}");
     } else {
-        print!("{}", memas_launch::models::table(&v));
+        print!("{}", memas_launch::experiments::models::table(&v));
     }
     Ok(())
 }
 
 pub(crate) fn run_train(a: TrainArgs) -> Result<(), Failure> {
     memas_launch::signals::interrupted();
-    use memas_launch::predators;
+    use memas_launch::experiments::predators;
     if a.missions == 0 || a.record_missions == 0 {
         return Err(Failure::Config(
             "--missions and --record-missions must be at least 1".into(),
@@ -130,7 +130,7 @@ pub(crate) fn run_train(a: TrainArgs) -> Result<(), Failure> {
     );
     let progress = std::sync::Arc::new(Progress::new(predators::missions(&r), "train-predators"));
     let bar = progress.clone();
-    let on: memas_launch::live::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
+    let on: memas_launch::run::in_process::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
     let set = predators::prepare(&out, &r, on)?;
     progress.finish();
     let s = &set.summary;
@@ -147,7 +147,7 @@ pub(crate) fn run_train(a: TrainArgs) -> Result<(), Failure> {
 }
 
 pub(crate) fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
-    use memas_launch::scaling;
+    use memas_launch::experiments::scaling;
     let missions = a.missions.unwrap_or(scaling::DEFAULT_MISSIONS);
     if missions == 0 {
         return Err(Failure::Config("--missions must be at least 1".into()));
@@ -191,7 +191,7 @@ pub(crate) fn run_scaling(a: ExperimentArgs) -> Result<(), Failure> {
 pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     // Ctrl-C from the first moment: a clean stop, never the default death
     memas_launch::signals::interrupted();
-    use memas_launch::experiment;
+    use memas_launch::experiments::experiment;
     if a.name == "scaling" {
         return run_scaling(a);
     }
@@ -214,7 +214,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| output::default_out(&format!("experiment-{}", a.name)));
+        .unwrap_or_else(|| files::default_out(&format!("experiment-{}", a.name)));
     let jobs = jobs_or_cores(a.jobs);
     eprintln!(
         "memas experiment {}: {} runs × {} seeds × {} missions, {}, {} jobs; writing {}",
@@ -245,7 +245,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     };
     // refused (changed runs listed) before anything in the folder is written
     let _folder =
-        memas_launch::run_folder::lock_checked(&out, "--out", || experiment::check_reuse(&e, &o))?;
+        memas_launch::run::folder::lock_checked(&out, "--out", || experiment::check_reuse(&e, &o))?;
     let s = experiment::run(&e, o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
         println!(
@@ -262,7 +262,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
 pub(crate) fn run_reproduce(a: ReproduceArgs) -> Result<(), Failure> {
     // Ctrl-C from the first moment: a clean stop, never the default death
     memas_launch::signals::interrupted();
-    use memas_launch::reproduce::{self, ReproduceOptions};
+    use memas_launch::experiments::reproduce::{self, ReproduceOptions};
     if a.seeds == 0 || a.missions == 0 {
         return Err(Failure::Config(
             "--seeds and --missions must be at least 1".into(),
@@ -418,14 +418,14 @@ pub(crate) fn seeds_fit(first: u64, span: u64) -> Result<(), Failure> {
 pub(crate) fn locked_out(
     out: Option<PathBuf>,
     command: &str,
-) -> Result<memas_launch::run_folder::RunFolder, Failure> {
-    let dir = out.unwrap_or_else(|| output::default_out(command));
-    memas_launch::run_folder::lock(&dir, "--out")
+) -> Result<memas_launch::run::folder::RunFolder, Failure> {
+    let dir = out.unwrap_or_else(|| files::default_out(command));
+    memas_launch::run::folder::lock(&dir, "--out")
 }
 
 pub(crate) fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> {
-    memas_launch::live_cmd::run(
-        memas_launch::live_cmd::LiveOptions {
+    memas_launch::run::command::run(
+        memas_launch::run::command::LiveOptions {
             config: a.config,
             seed: a.seed,
             missions: a.missions,
@@ -441,7 +441,7 @@ pub(crate) fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> 
 }
 
 pub(crate) fn run_replay(dir: &std::path::Path) -> Result<(), Failure> {
-    let r = memas_launch::replay::replay(dir)?;
+    let r = memas_launch::inspect::replay::replay(dir)?;
     for t in &r.truncated {
         println!(
             "{}.log: truncated tail recovered: {} frames kept, {} bytes dropped ({})",

@@ -24,7 +24,7 @@ fn main() -> ExitCode {
         Cmd::TrainPredators(a) => run_train(a),
         Cmd::Models(a) => run_models(a),
         Cmd::Render(a) => {
-            memas_launch::render::render(&a.run_dir, a.mission, &a.out, a.sonar).map(|o| {
+            memas_launch::inspect::render::render(&a.run_dir, a.mission, &a.out, a.sonar).map(|o| {
                 println!("mission {}: {o}; wrote {}", a.mission, a.out.display());
             })
         }
@@ -36,26 +36,34 @@ fn main() -> ExitCode {
                     a.every
                 )))
             } else {
-                memas_launch::top::top(&a.run_dir, Duration::from_secs_f64(a.every), a.frames)
+                memas_launch::inspect::top::top(
+                    &a.run_dir,
+                    Duration::from_secs_f64(a.every),
+                    a.frames,
+                )
             }
         }
-        Cmd::Ps(a) => memas_launch::ps::rows(&a.run_dir).map(|rows| {
+        Cmd::Ps(a) => memas_launch::inspect::ps::rows(&a.run_dir).map(|rows| {
             if a.json {
                 println!("{}", serde_json::Value::Array(rows));
             } else {
-                memas_launch::ps::print(&a.run_dir, &rows);
+                memas_launch::inspect::ps::print(&a.run_dir, &rows);
             }
         }),
-        Cmd::Runs(a) => memas_launch::runs_cmd::runs(&a.dir),
-        Cmd::Logs(a) => memas_launch::runs_cmd::logs(&a.run_dir, a.process.as_deref(), a.follow),
-        Cmd::Echo(a) => memas_launch::tap::echo(&a.run_dir, &a.service, a.count, a.seconds),
-        Cmd::Hz(a) => memas_launch::tap::hz(&a.run_dir, &a.service, a.seconds),
-        Cmd::Stop(a) => memas_launch::runs_cmd::stop(&a.run_dir, Duration::from_secs(a.wait)),
+        Cmd::Runs(a) => memas_launch::inspect::runs::runs(&a.dir),
+        Cmd::Logs(a) => {
+            memas_launch::inspect::runs::logs(&a.run_dir, a.process.as_deref(), a.follow)
+        }
+        Cmd::Echo(a) => {
+            memas_launch::inspect::tap::echo(&a.run_dir, &a.service, a.count, a.seconds)
+        }
+        Cmd::Hz(a) => memas_launch::inspect::tap::hz(&a.run_dir, &a.service, a.seconds),
+        Cmd::Stop(a) => memas_launch::inspect::runs::stop(&a.run_dir, Duration::from_secs(a.wait)),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
         Cmd::BenchEcho(a) => run_echo(a),
-        Cmd::Join(a) => memas_launch::join::join(a.dir.as_deref()),
-        Cmd::Router(a) => memas_launch::hosts::router(a.zenoh_config.as_deref(), &a.listen),
+        Cmd::Join(a) => memas_launch::run::join::join(a.dir.as_deref()),
+        Cmd::Router(a) => memas_launch::run::hosts::router(a.zenoh_config.as_deref(), &a.listen),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

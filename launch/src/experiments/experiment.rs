@@ -1,0 +1,503 @@
+//! `memas experiment NAME`: the paper's experiments over many seeds, multi-process by default
+//! (`--in-process` for the in-memory transport), seeds in parallel, resumable: every (method,
+//! seed) run keeps its result under `runs/<method>/seed-<k>/`, and a finished run is not
+//! repeated when the command is run again with the same `--out`.
+//!
+//! `fig4` (the seed's §5.3): six TD-FALCON navigators on the 12 × 12 field with 6 mines and no
+//! predators learn alone (conventional MAS), with Advice Exchange, with Parallel Transfer
+//! Learning, or with MeMAS.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use memas_world::process::WorldResult;
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::experiments::predators::{PredatorSet, Recipe};
+use crate::files::write_atomic;
+use crate::run::in_process;
+use crate::scenario::{resolve, Scenario};
+use crate::Failure;
+
+/// The experiments this build knows, as data (`launch/experiments.toml`).
+pub const EXPERIMENTS: &str = include_str!("../../experiments.toml");
+
+/// One scenario variant of an experiment, run once per seed.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    pub name: String,
+    pub set: Vec<String>,
+}
+
+/// One curve / table row of an experiment: the navigators `navigators` (all if `None`) of
+/// run `run`, or the per-seed mean of other methods (`combine`, e.g. Fig. 6's AVG).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Method {
+    pub name: String,
+    pub label: String,
+    /// The run it reads (the method's own name when not given; none for a `combine`).
+    #[serde(default)]
+    pub run: String,
+    #[serde(default)]
+    pub navigators: Option<Vec<usize>>,
+    #[serde(default)]
+    pub combine: Vec<String>,
+}
+
+/// An experiment: base overrides, its runs and the methods it reports.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    pub name: String,
+    pub title: String,
+    /// `name="<name>"`, then the overrides every run of the experiment starts from.
+    pub base: Vec<String>,
+    #[serde(rename = "run")]
+    pub runs: Vec<Run>,
+    #[serde(rename = "method")]
+    pub methods: Vec<Method>,
+    /// Frozen pre-trained predators and opponent data, made per seed (spec §5.1).
+    #[serde(default)]
+    pub predators: bool,
+    /// At half the missions every predator switches to the policy of another predator set,
+    /// pre-trained with seed + [`SWITCH_SEED`] (`memas experiment drift`).
+    #[serde(default)]
+    pub switch: bool,
+    /// Extra plots `<name>-<suffix>.svg/png`, each with some of the methods (the paper's
+    /// panels (a), (b)).
+    #[serde(default, rename = "panel")]
+    pub panels: Vec<Panel>,
+}
+
+/// One extra plot of an experiment.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Panel {
+    pub suffix: String,
+    pub title: String,
+    pub methods: Vec<String>,
+}
+
+/// Parse a definitions file (as `launch/experiments.toml`), checked: every method reads a run
+/// of its experiment or combines earlier methods, every panel shows methods it has.
+pub fn parse(text: &str) -> Result<Vec<Experiment>, Failure> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        experiment: Vec<Experiment>,
+    }
+    let f: File = toml::from_str(text).map_err(|e| Failure::Config(format!("experiments: {e}")))?;
+    let mut out = Vec::new();
+    for mut e in f.experiment {
+        let bad = |why: String| Failure::Config(format!("experiments: `{}`: {why}", e.name));
+        e.base.insert(0, format!("name={:?}", e.name));
+        let mut seen: Vec<String> = Vec::new();
+        for m in &mut e.methods {
+            if m.combine.is_empty() && m.run.is_empty() {
+                m.run = m.name.clone();
+            }
+            if m.combine.is_empty() && !e.runs.iter().any(|r| r.name == m.run) {
+                return Err(bad(format!("method `{}` reads no run `{}`", m.name, m.run)));
+            }
+            if let Some(c) = m.combine.iter().find(|c| !seen.contains(c)) {
+                return Err(bad(format!(
+                    "method `{}` combines `{c}`, which is not a method before it",
+                    m.name
+                )));
+            }
+            seen.push(m.name.clone());
+        }
+        for p in &e.panels {
+            if let Some(m) = p.methods.iter().find(|m| !seen.contains(m)) {
+                return Err(bad(format!("panel `{}` shows no method `{m}`", p.suffix)));
+            }
+        }
+        out.push(e);
+    }
+    Ok(out)
+}
+
+impl Experiment {
+    /// Keep only the runs named in `only` (and the methods that can still be computed).
+    pub fn only(mut self, only: &[String]) -> Result<Experiment, Failure> {
+        if only.is_empty() {
+            return Ok(self);
+        }
+        for o in only {
+            if !self.runs.iter().any(|r| &r.name == o) {
+                return Err(Failure::Config(format!(
+                    "--only: experiment {} has no run `{o}` (runs: {})",
+                    self.name,
+                    self.runs
+                        .iter()
+                        .map(|r| r.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )));
+            }
+        }
+        self.runs.retain(|r| only.contains(&r.name));
+        let kept: Vec<&str> = self.runs.iter().map(|r| r.name.as_str()).collect();
+        let mut methods: Vec<Method> = Vec::new();
+        for m in self.methods {
+            let ok = if m.combine.is_empty() {
+                kept.contains(&m.run.as_str())
+            } else {
+                m.combine
+                    .iter()
+                    .all(|c| methods.iter().any(|k| &k.name == c))
+            };
+            if ok {
+                methods.push(m);
+            }
+        }
+        self.methods = methods;
+        let names: Vec<&str> = self.methods.iter().map(|m| m.name.as_str()).collect();
+        for p in &mut self.panels {
+            p.methods.retain(|m| names.contains(&m.as_str()));
+        }
+        Ok(self)
+    }
+}
+
+/// The experiment called `name`: one of [`EXPERIMENTS`].
+pub fn by_name(name: &str) -> Result<Experiment, Failure> {
+    let all = parse(EXPERIMENTS)?;
+    let names: Vec<String> = all.iter().map(|e| e.name.clone()).collect();
+    if name == "scaling" {
+        return Err(Failure::Config(format!(
+            "experiment {name}: not built yet (the scaling work of issue 6)"
+        )));
+    }
+    all.into_iter().find(|e| e.name == name).ok_or_else(|| {
+        Failure::Config(format!(
+            "experiment: unknown experiment '{name}' ({}, scaling)",
+            names.join(", ")
+        ))
+    })
+}
+
+/// Options of one `memas experiment` call.
+pub struct Options {
+    pub seeds: u64,
+    pub first_seed: u64,
+    pub missions: u64,
+    pub jobs: usize,
+    pub in_process: bool,
+    pub set: Vec<String>,
+    pub out: PathBuf,
+    /// Predator pre-training and recording missions per seed (predator experiments).
+    pub train_missions: u64,
+    pub record_missions: u64,
+    /// Where the per-seed predator sets live (default `<out>/predators`); experiments with
+    /// the same recipe can share one folder.
+    pub predators: Option<PathBuf>,
+    /// Redo finished runs made with another configuration (else they are listed and the
+    /// experiment is refused).
+    pub force: bool,
+}
+
+/// One finished (run, seed) run.
+pub(crate) struct RunDone {
+    pub run: usize,
+    pub seed: u64,
+    pub result: WorldResult,
+    /// The run's own wall time (recorded when it ran, also when resumed).
+    pub wall_s: f64,
+    pub resumed: bool,
+    /// Each navigator's candidate model names.
+    pub models: Vec<Vec<String>>,
+}
+
+pub(crate) fn run_dir(out: &Path, m: &Run, seed: u64) -> PathBuf {
+    out.join("runs").join(&m.name).join(format!("seed-{seed}"))
+}
+
+/// A seed's predator set, and the one its predators switch to (`Experiment::switch`).
+pub(crate) type SeedPredators = (PredatorSet, Option<PredatorSet>);
+
+/// The mission at which the predators of a `switch` experiment change: half the missions, or
+/// what `--set predator.switch_at=K` says (the later override wins in the scenario too).
+pub(crate) fn switch_mission(o: &Options) -> u64 {
+    o.set
+        .iter()
+        .rev()
+        .find_map(|s| s.strip_prefix("predator.switch_at=")?.trim().parse().ok())
+        .unwrap_or((o.missions / 2).max(1))
+}
+
+/// The seed offset of the predator set the predators of a `switch` experiment change to.
+pub const SWITCH_SEED: u64 = 1000;
+
+pub(crate) fn scenario_for(
+    e: &Experiment,
+    m: &Run,
+    o: &Options,
+    seed: u64,
+    predators: Option<&SeedPredators>,
+) -> Result<Scenario, Failure> {
+    let mut set = e.base.clone();
+    if let Some((p, next)) = predators {
+        set.extend(p.overrides());
+        if let Some(n) = next {
+            set.push(format!("predator.switch_at={}", switch_mission(o)));
+            set.push(format!(
+                "predator.switch_to={:?}",
+                n.checkpoints().display().to_string()
+            ));
+        }
+    }
+    set.extend(m.set.iter().cloned());
+    set.extend(o.set.iter().cloned());
+    set.push(format!("seed={seed}"));
+    set.push(format!("missions={}", o.missions));
+    resolve(None, &set)
+}
+
+/// A run already finished under `dir` with this scenario (resumption), if any.
+pub(crate) fn finished(dir: &Path, sc: &Scenario) -> Option<(WorldResult, f64)> {
+    let done = crate::files::read_json(&dir.join("done.json"))?;
+    if !crate::scenario::same_scenario(done["scenario"].as_str()?, sc) {
+        return None;
+    }
+    let r: WorldResult =
+        serde_json::from_slice(&std::fs::read(dir.join("world-result.json")).ok()?).ok()?;
+    // the result of this very run, whole (a stopped run's world writes its part too)
+    if r.seed != sc.seed || r.missions != sc.missions {
+        return None;
+    }
+    Some((r, done["wall_s"].as_f64().unwrap_or(0.0)))
+}
+
+pub(crate) fn run_one(
+    sc: &Scenario,
+    dir: &Path,
+    in_process: bool,
+    on: in_process::OnMission,
+) -> Result<(WorldResult, f64, Option<u64>), Failure> {
+    std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
+    // whatever ran here before is not finished until this run says so
+    let done = dir.join("done.json");
+    match std::fs::remove_file(&done) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(Failure::Io(format!("{}: {e}", done.display())))
+        }
+        _ => {}
+    }
+    let t0 = Instant::now();
+    let run_id = in_process::new_run_id();
+    let (r, resumed_at) = if in_process {
+        let id =
+            memas_bus::process::parse_run_id(&run_id).map_err(|e| Failure::Io(e.to_string()))?;
+        // Ctrl-C stops the run between two steps, as it stops a multi-process one; the runs
+        // finished before it are kept (their done.json), and the same command goes on
+        let r = in_process::run_in_process_until::<Vec<(memas_bus::Topic, Vec<u8>)>>(
+            sc,
+            id,
+            Some(on),
+            None,
+            crate::signals::interrupted(),
+        )?
+        .finished()?;
+        let bytes = serde_json::to_vec(&r).map_err(|e| Failure::Io(e.to_string()))?;
+        write_atomic(&dir.join("world-result.json"), &bytes)
+            .map_err(|e| Failure::Io(e.to_string()))?;
+        (r, None)
+    } else {
+        // a run stopped half-way goes on from its checkpoints (the same digest); any other
+        // checkpoints there are of another run and go, or a crash would restart from them
+        let stored = std::fs::read_to_string(dir.join("config").join("scenario.toml"));
+        let ckpt = dir.join("ckpt");
+        let resume_from = match stored {
+            Ok(s) if crate::scenario::same_scenario(&s, sc) => {
+                crate::run::spawn::latest_checkpoint(&ckpt, &crate::run::spawn::process_labels(sc))
+            }
+            _ => None,
+        };
+        if resume_from.is_none() && ckpt.exists() {
+            std::fs::remove_dir_all(&ckpt)
+                .map_err(|e| Failure::Io(format!("{}: {e}", ckpt.display())))?;
+        }
+        for _ in 0..resume_from.unwrap_or(0) {
+            on(&crate::experiments::predators::SKIPPED);
+        }
+        let r = crate::run::spawn::launch(sc, dir, &run_id, Some(on), false, resume_from, None)?
+            .finished()?;
+        (r, resume_from)
+    };
+    let wall = t0.elapsed().as_secs_f64();
+    write_done(dir, sc, wall, in_process, None)?;
+    Ok((r, wall, resumed_at))
+}
+
+/// A finished run's `done.json`: its scenario (what `finished` compares), its wall time and
+/// transport, and, for a run shared from another folder (the planner's), where it was made.
+pub(crate) fn write_done(
+    dir: &Path,
+    sc: &Scenario,
+    wall_s: f64,
+    in_process: bool,
+    same_run_as: Option<&Path>,
+) -> Result<(), Failure> {
+    let mut done = json!({
+        "scenario": sc.to_toml(),
+        "wall_s": wall_s,
+        "transport": if in_process { "in-process" } else { "multi-process" },
+    });
+    if let Some(from) = same_run_as {
+        done["same_run_as"] = json!(from.display().to_string());
+    }
+    let p = dir.join("done.json");
+    write_atomic(&p, done.to_string().as_bytes())
+        .map_err(|e| Failure::Io(format!("{}: {e}", p.display())))
+}
+
+/// The predator recipe of seed `seed` of an experiment.
+pub(crate) fn recipe(e: &Experiment, o: &Options, seed: u64) -> Recipe {
+    // the experiment's name is not part of the predators: one set serves every experiment
+    let mut set: Vec<String> = e
+        .base
+        .iter()
+        .filter(|s| !s.starts_with("name="))
+        .cloned()
+        .collect();
+    set.extend(o.set.iter().cloned());
+    Recipe {
+        seed,
+        train_missions: o.train_missions,
+        record_missions: o.record_missions,
+        in_process: o.in_process,
+        set,
+    }
+}
+
+/// The folder of the predator sets of an experiment.
+pub(crate) fn predator_folder(o: &Options) -> PathBuf {
+    o.predators
+        .clone()
+        .unwrap_or_else(|| o.out.join("predators"))
+}
+
+/// The tasks of `e`: every (run, seed).
+fn tasks(e: &Experiment, o: &Options) -> Vec<(usize, u64)> {
+    (0..e.runs.len())
+        .flat_map(|m| (0..o.seeds).map(move |k| (m, o.first_seed + k)))
+        .collect()
+}
+
+/// Refuse (exit 2, listing them) to redo the finished runs in `o.out` that were made with
+/// another configuration, unless `o.force`; decided before anything is written.
+pub fn check_reuse(e: &Experiment, o: &Options) -> Result<(), Failure> {
+    let stale = made_otherwise(e, o, &tasks(e, o));
+    if stale.is_empty() || o.force {
+        return Ok(());
+    }
+    Err(Failure::Config(format!(
+        "--out {}: {} finished run(s) there were made with another configuration and would be \
+         redone:\n  {}\nnothing was changed; --force redoes them, or use another --out",
+        o.out.display(),
+        stale.len(),
+        stale.join("\n  ")
+    )))
+}
+
+/// The finished runs among `tasks` whose stored scenario is not the one this call would run,
+/// each as `run/seed-S: key: old → new, …` — decided before anything runs, from the predator
+/// sets' folders (which name them in the scenario) whether or not they are made yet.
+fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<String> {
+    let folder = predator_folder(o);
+    tasks
+        .iter()
+        .filter_map(|&(mi, seed)| {
+            let m = &e.runs[mi];
+            let done = crate::files::read_json(&run_dir(&o.out, m, seed).join("done.json"))?;
+            let stored = done["scenario"].as_str()?;
+            // named as `predators::prepare` names a set: by its canonical path
+            let set = |s: u64| {
+                let d = folder.join(format!("seed-{s}"));
+                PredatorSet::at(d.canonicalize().unwrap_or(d))
+            };
+            let pset = e
+                .predators
+                .then(|| (set(seed), e.switch.then(|| set(seed + SWITCH_SEED))));
+            let sc = scenario_for(e, m, o, seed, pset.as_ref()).ok()?;
+            (!crate::scenario::same_scenario(stored, &sc)).then(|| {
+                format!(
+                    "{}/seed-{seed}: {}",
+                    m.name,
+                    crate::scenario::differences(stored, &sc, 3).join(", ")
+                )
+            })
+        })
+        .collect()
+}
+
+/// Run (or resume) experiment `e`; write its outputs; return the summary.
+pub fn run(e: &Experiment, o: Options) -> Result<Value, Failure> {
+    let jobs = o.jobs;
+    let label = format!("experiment {}", e.name);
+    let mut out = crate::experiments::plan::run(&[(e.clone(), o)], jobs, &label)?;
+    Ok(out.summaries.remove(0))
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_definitions_parse_and_every_method_reads_a_run() {
+        let all = parse(EXPERIMENTS).unwrap();
+        let names: Vec<&str> = all.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "fig4",
+                "fig5",
+                "table2",
+                "fig6",
+                "table3",
+                "fig7",
+                "opponents",
+                "drift"
+            ]
+        );
+        for e in &all {
+            assert_eq!(e.base[0], format!("name=\"{}\"", e.name));
+            // every run's overrides resolve
+            for r in &e.runs {
+                let mut set = e.base.clone();
+                set.extend(r.set.iter().cloned());
+                resolve(None, &set).unwrap_or_else(|err| panic!("{}/{}: {err:?}", e.name, r.name));
+            }
+        }
+        let fig6 = by_name("fig6").unwrap();
+        let avg = fig6.methods.iter().find(|m| m.name == "avg").unwrap();
+        assert_eq!((avg.run.as_str(), avg.combine.len()), ("", 3));
+        assert!(by_name("fig9")
+            .unwrap_err()
+            .to_string()
+            .contains("fig4, fig5"));
+    }
+
+    #[test]
+    fn a_bad_definition_names_the_experiment_and_what_is_wrong() {
+        let head = "[[experiment]]\nname = \"x\"\ntitle = \"t\"\nbase = []\n[[experiment.run]]\nname = \"a\"\nset = []\n";
+        for (tail, says) in [
+            ("[[experiment.method]]\nname = \"b\"\nlabel = \"B\"\n", "reads no run `b`"),
+            (
+                "[[experiment.method]]\nname = \"m\"\nlabel = \"M\"\ncombine = [\"a\"]\n",
+                "combines `a`",
+            ),
+            (
+                "[[experiment.method]]\nname = \"a\"\nlabel = \"A\"\n[[experiment.panel]]\nsuffix = \"p\"\ntitle = \"P\"\nmethods = [\"z\"]\n",
+                "no method `z`",
+            ),
+            ("[[experiment.method]]\nname = \"a\"\nlable = \"A\"\n", "lable"),
+        ] {
+            let e = parse(&format!("{head}{tail}")).unwrap_err().to_string();
+            assert!(e.contains(says), "{e}");
+        }
+    }
+}

@@ -1,0 +1,114 @@
+//! `memas top RUN_DIR`: a live view of a launch, refreshed every second — one row per process
+//! with its CPU share and memory from /proc and its mission, step, success rate, F2 nodes,
+//! demonstrations and model confidences from its status service (the rows of `memas ps`).
+
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
+use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use crate::inspect::ps::{self, col, plain as text, Column};
+use crate::Failure;
+
+/// The columns of `memas top`: `memas ps`'s, with CPU, memory and confidences.
+pub const TOP_COLUMNS: &[Column] = &[
+    col("NAME", 12, true, |r| text(&r["name"])),
+    col("PID", 7, false, |r| text(&r["pid"])),
+    col("STATE", 5, true, |r| text(&r["state"])),
+    col("CPU%", 5, false, |r| {
+        r["cpu_pct"]
+            .as_f64()
+            .map_or("-".into(), |v| format!("{v:.0}"))
+    }),
+    col("RSS", 7, false, |r| {
+        r["rss_kib"]
+            .as_u64()
+            .map_or("-".into(), |k| format!("{:.1}M", k as f64 / 1024.0))
+    }),
+    col("MISSION", 7, false, |r| text(&r["mission"])),
+    col("STEP", 4, false, |r| text(&r["step"])),
+    col("SUCCESS", 7, false, ps::success),
+    col("F2", 5, false, |r| text(&r["f2_nodes"])),
+    col("SERVED", 6, false, |r| text(&r["demos_served"])),
+    col("GOT", 6, false, |r| text(&r["demos_received"])),
+    col("REJ", 4, false, |r| text(&r["rejected_frames"])),
+    col("PRED%", 6, false, ps::accuracy),
+    col("CONFIDENCES", 11, true, |r| {
+        match r["confidences"].as_array() {
+            Some(v) if !v.is_empty() => v.iter().map(text).collect::<Vec<_>>().join(" "),
+            _ => "-".into(),
+        }
+    }),
+];
+
+/// Refresh every `every` until the run's processes are all gone, Ctrl-C, or `frames`
+/// refreshes. On a terminal the screen is redrawn; otherwise the frames follow each other.
+pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failure> {
+    let missions = crate::scenario::load_run_scenario(dir)
+        .ok()
+        .map(|s| s.missions);
+    let tty = std::io::stdout().is_terminal();
+    let ticks = memas_bus::process::clock_ticks_per_second() as f64;
+    let interrupted = crate::signals::interrupted();
+    let mut last: HashMap<String, (u64, Instant)> = HashMap::new();
+    let mut shown = 0u64;
+    loop {
+        let t0 = Instant::now();
+        let mut rows = ps::rows(dir)?;
+        for r in rows.iter_mut() {
+            let name = r["name"].as_str().unwrap_or("?").to_string();
+            if let Some(now) = r["cpu_ticks"].as_u64() {
+                if let Some((before, at)) = last.get(&name) {
+                    let dt = at.elapsed().as_secs_f64().max(1e-3);
+                    let pct = 100.0 * now.saturating_sub(*before) as f64 / ticks / dt;
+                    r["cpu_pct"] = pct.into();
+                }
+                last.insert(name, (now, Instant::now()));
+            }
+        }
+        let alive = rows.iter().filter(|r| r["state"] == "running").count();
+        let world_mission = rows
+            .iter()
+            .find(|r| r["role"] == "world")
+            .and_then(|r| r["mission"].as_u64());
+        let mut screen = String::new();
+        if tty {
+            screen.push_str("\x1b[H\x1b[2J");
+        }
+        screen.push_str(&format!(
+            "memas top  {}  {}  mission {}{}  {} of {} processes running{}\n\n",
+            dir.display(),
+            crate::files::utc_stamp(),
+            world_mission.map_or("-".into(), |m| m.to_string()),
+            missions.map_or(String::new(), |m| format!(" / {m}")),
+            alive,
+            rows.len(),
+            ps::run_lines(dir)
+                .iter()
+                .map(|l| format!("  {l}"))
+                .collect::<String>(),
+        ));
+        screen.push_str(&ps::table(&rows, TOP_COLUMNS));
+        if !tty {
+            screen.push('\n');
+        }
+        let mut o = std::io::stdout().lock();
+        let _ = o.write_all(screen.as_bytes());
+        let _ = o.flush();
+        drop(o);
+        shown += 1;
+        if alive == 0 {
+            println!("every process of the run has exited");
+            return Ok(());
+        }
+        if frames.is_some_and(|f| shown >= f) || interrupted.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        let rest = every.saturating_sub(t0.elapsed());
+        let until = Instant::now() + rest;
+        while Instant::now() < until && !interrupted.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! Architecture Invariant, checked: the crate's folders (and its files at the top) use each
+//! other one way only — no circle of `crate::` paths between two of them (issue 31). The
+//! paths are read from the sources, comments left out; `bin/` is the `memas` binary, which
+//! uses the library and is used by nothing.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// Each top-level part of the crate (a folder, or a file at the top) and the parts its code
+/// names by a `crate::` path.
+fn uses() -> BTreeMap<String, BTreeSet<String>> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    let mut stack = vec![src.clone()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(&src).unwrap();
+            let part = rel
+                .components()
+                .next()
+                .unwrap()
+                .as_os_str()
+                .to_string_lossy();
+            let part = part.trim_end_matches(".rs").to_string();
+            if part == "bin" || part == "lib" {
+                continue;
+            }
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let used = uses.entry(part.clone()).or_default();
+            for line in std::fs::read_to_string(&p).unwrap().lines() {
+                let code = line.split("//").next().unwrap_or("");
+                for named in crate_paths(code) {
+                    if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
+                        used.insert(named);
+                    }
+                }
+            }
+        }
+    }
+    uses
+}
+
+/// The first segment of every `crate::` path in `code`: `crate::run::spawn` names `run`,
+/// `crate::{files, run::hosts}` names `files` and `run`.
+fn crate_paths(code: &str) -> Vec<String> {
+    let ident = |s: &str| -> String {
+        s.trim_start()
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect()
+    };
+    let mut out = Vec::new();
+    for (i, _) in code.match_indices("crate::") {
+        let rest = &code[i + "crate::".len()..];
+        match rest.strip_prefix('{') {
+            Some(group) => {
+                let group = group.split('}').next().unwrap_or("");
+                out.extend(group.split(',').map(ident));
+            }
+            None => out.push(ident(rest)),
+        }
+    }
+    out.retain(|s| !s.is_empty() && s != "self");
+    out
+}
+
+/// A circle of parts, each using the next and the last the first, if there is one.
+fn circle(uses: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn visit(
+        at: &str,
+        uses: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
+        if let Some(i) = path.iter().position(|p| p == at) {
+            return Some(path[i..].to_vec());
+        }
+        if !done.insert(at.to_string()) {
+            return None;
+        }
+        path.push(at.to_string());
+        for next in uses.get(at).into_iter().flatten() {
+            if let Some(c) = visit(next, uses, path, done) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        None
+    }
+    let mut done = BTreeSet::new();
+    uses.keys()
+        .find_map(|k| visit(k, uses, &mut Vec::new(), &mut done))
+}
+
+#[test]
+fn no_circle_between_folders() {
+    let uses = uses();
+    for part in [
+        "run",
+        "report",
+        "experiments",
+        "inspect",
+        "bench",
+        "scenario",
+    ] {
+        assert!(uses.contains_key(part), "{part} not read: {uses:?}");
+    }
+    if let Some(c) = circle(&uses) {
+        let edges: Vec<String> = c.iter().map(|p| format!("{p} → {:?}", uses[p])).collect();
+        panic!(
+            "a circle between the crate's parts: {} → {}\n{}",
+            c.join(" → "),
+            c[0],
+            edges.join("\n")
+        );
+    }
+}
+
+#[test]
+fn a_circle_is_found_and_paths_are_read_as_written() {
+    assert_eq!(
+        crate_paths("use crate::{files, run::hosts}; crate::report::x(crate::Failure)"),
+        ["files", "run", "report", "Failure"]
+    );
+    let mut u: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    u.entry("a".into()).or_default().insert("b".into());
+    u.entry("b".into()).or_default().insert("c".into());
+    assert_eq!(circle(&u), None);
+    u.entry("c".into()).or_default().insert("a".into());
+    assert_eq!(circle(&u).unwrap(), ["a", "b", "c"]);
+}

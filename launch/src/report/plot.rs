@@ -1,0 +1,357 @@
+//! Line charts with 95 % bands, as SVG and PNG (plotters). Text is drawn with a TrueType
+//! font found on the machine (DejaVu Sans or Liberation Sans, or the file named by
+//! `MEMAS_FONT`); without one the PNG cannot carry text and an error says what to install.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One curve: mean and its band, at each x.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub name: String,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// A chart: title, axis labels, y range and curves.
+#[derive(Debug, Clone)]
+pub struct Chart {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub y_range: (f64, f64),
+    pub series: Vec<Series>,
+    /// Draw x on a base-2 logarithmic axis (agent counts 6, 12, 24, …).
+    pub log_x: bool,
+}
+
+/// Curve colours, distinct in colour and in lightness.
+pub(crate) const PALETTE: [RGBColor; 10] = [
+    RGBColor(200, 40, 40),
+    RGBColor(30, 110, 190),
+    RGBColor(40, 150, 70),
+    RGBColor(230, 130, 0),
+    RGBColor(120, 60, 160),
+    RGBColor(90, 90, 90),
+    RGBColor(0, 160, 160),
+    RGBColor(140, 90, 40),
+    RGBColor(220, 90, 170),
+    RGBColor(150, 150, 0),
+];
+
+const FONT_CANDIDATES: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+/// Register the font once per process; the error says what is missing.
+pub(crate) fn ensure_font() -> Result<(), String> {
+    static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+    FONT.get_or_init(|| {
+        let mut paths: Vec<PathBuf> = Vec::new();
+        if let Ok(p) = std::env::var("MEMAS_FONT") {
+            paths.push(p.into());
+        }
+        paths.extend(FONT_CANDIDATES.iter().map(PathBuf::from));
+        for p in &paths {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return Ok(());
+                }
+            }
+        }
+        Err("no TrueType font found for plot text: install fonts-dejavu-core or set MEMAS_FONT=/path/to/font.ttf".into())
+    })
+    .clone()
+}
+
+fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    // a log axis counts doublings from the smallest x, so 6, 12, 24, … fall on the ticks
+    let base = c
+        .series
+        .iter()
+        .flat_map(|s| s.x.iter().copied())
+        .filter(|x| *x > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let base = if base.is_finite() { base } else { 1.0 };
+    let fx = |x: f64| {
+        if c.log_x {
+            (x.max(1e-9) / base).log2()
+        } else {
+            x
+        }
+    };
+    let xs = || c.series.iter().flat_map(|s| s.x.iter().copied()).map(fx);
+    let (xmin, xmax) = if c.log_x {
+        let lo = xs().fold(f64::INFINITY, f64::min);
+        let hi = xs().fold(f64::NEG_INFINITY, f64::max);
+        (lo - 0.25, hi + 0.25)
+    } else {
+        (0.0, xs().fold(1.0, f64::max))
+    };
+    // the legend sits beside the plot, never on it: a curve may run anywhere in the plot
+    // (falling to the floor after a switch, flat along the top)
+    let title_font = (
+        "sans-serif",
+        if c.title.chars().count() > 70 { 16 } else { 22 },
+    );
+    let root = root.titled(&c.title, title_font).map_err(e)?;
+    let legend_font = ("sans-serif", 15).into_font().color(&BLACK);
+    let widest = c
+        .series
+        .iter()
+        .map(|s| {
+            root.estimate_text_size(&s.name, &legend_font)
+                .map_or(0, |(w, _)| w)
+        })
+        .max()
+        .unwrap_or(0);
+    let legend_w = (widest + 48).min(root.dim_in_pixel().0 / 3);
+    let (plot, side) = root.split_horizontally(root.dim_in_pixel().0 - legend_w);
+    // mission counts are whole numbers: never more labels than there are whole numbers
+    let integral = !c.log_x && xs().all(|x| x.fract() == 0.0);
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(18)
+        .x_label_area_size(48)
+        .y_label_area_size(60)
+        .build_cartesian_2d(xmin..xmax, c.y_range.0..c.y_range.1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(c.x_label.as_str())
+        .y_desc(c.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .x_labels(if c.log_x {
+            ((xmax - xmin).ceil() as usize + 1).max(2)
+        } else if integral {
+            ((xmax - xmin) as usize + 1).clamp(2, 10)
+        } else {
+            10
+        })
+        .x_label_formatter(&|x| {
+            if c.log_x {
+                format!("{:.0}", base * 2f64.powf(*x))
+            } else {
+                format!("{x:.0}")
+            }
+        })
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    for (k, s) in c.series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()].to_rgba();
+        let x: Vec<f64> = s.x.iter().copied().map(fx).collect();
+        let mut band: Vec<(f64, f64)> = x.iter().copied().zip(s.hi.iter().copied()).collect();
+        band.extend(x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                color.mix(0.18).filled(),
+            )))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                x.iter().copied().zip(s.mean.iter().copied()),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?;
+        chart
+            .draw_series(
+                x.iter()
+                    .zip(&s.mean)
+                    .map(|(x, y)| Circle::new((*x, *y), 3, color.filled())),
+            )
+            .map_err(e)?;
+    }
+    // the legend: one line per curve, top-aligned with the plot area
+    for (k, s) in c.series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()].to_rgba();
+        let y = 24 + 22 * k as i32;
+        side.draw(&PathElement::new(
+            vec![(4, y), (26, y)],
+            color.stroke_width(3),
+        ))
+        .map_err(e)?;
+        // a name wider than the legend's third of the picture is cut, with an ellipsis
+        let room = legend_w.saturating_sub(40);
+        let width = |t: &str| {
+            side.estimate_text_size(t, &legend_font)
+                .map_or(0, |(w, _)| w)
+        };
+        let chars: Vec<char> = s.name.chars().collect();
+        let mut name = s.name.clone();
+        let mut keep = chars.len();
+        while width(&name) > room && keep > 1 {
+            keep -= 1;
+            let head: String = chars[..keep].iter().collect();
+            name = format!("{}…", head.trim_end());
+        }
+        side.draw_text(
+            &name,
+            &legend_font.pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+            (32, y),
+        )
+        .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A picture drawn by `f` on an SVG canvas of `size`, as SVG text.
+pub(crate) fn svg_string(
+    size: (u32, u32),
+    f: impl FnOnce(DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<String, String> {
+    let mut svg = String::new();
+    f(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
+    Ok(svg)
+}
+
+/// A picture drawn by `f` on a bitmap of `size`, written to `path` as PNG atomically (a temp
+/// file beside it, then a rename).
+pub(crate) fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    f: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<(), String> {
+    let name = path
+        .file_name()
+        .map_or("plot".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
+    // the plain I/O error first (a missing folder, no permission), not the image backend's
+    std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", path.display()))?;
+    let drawn = f(BitMapBackend::new(&tmp, size).into_drawing_area())
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
+    if let Err(e) = drawn {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(format!("{}: {e}", path.display()));
+    }
+    Ok(())
+}
+
+/// Write `<stem>.svg` and `<stem>.png` in `dir`, each atomically.
+pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
+    ensure_font()?;
+    let size = (900u32, 560u32);
+    let svg = svg_string(size, |root| draw(root, c))?;
+    let p = dir.join(format!("{stem}.svg"));
+    crate::files::write_atomic(&p, svg.as_bytes()).map_err(|e| format!("{}: {e}", p.display()))?;
+    write_png(&dir.join(format!("{stem}.png")), size, |root| draw(root, c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn attr(tag: &str, name: &str) -> Option<f64> {
+        let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        tag[at..].split('"').next()?.parse().ok()
+    }
+
+    /// The x of each element `<kind …>` of an SVG (circles: `cx`; texts: `x`), with its text.
+    fn elements<'a>(svg: &'a str, kind: &str, x: &str) -> Vec<(f64, &'a str)> {
+        svg.split(&format!("<{kind} "))
+            .skip(1)
+            .filter_map(|t| {
+                let text = t
+                    .split('>')
+                    .nth(1)
+                    .map_or("", |r| r.split('<').next().unwrap_or("").trim());
+                Some((attr(&format!(" {t}"), x)?, text))
+            })
+            .collect()
+    }
+
+    fn chart(x: Vec<f64>, names: &[&str]) -> Chart {
+        let n = x.len();
+        Chart {
+            title: "t".into(),
+            x_label: "missions".into(),
+            y_label: "%".into(),
+            y_range: (0.0, 100.0),
+            // curves through every corner of the plot, the legend's old place included
+            series: names
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
+                    let y: Vec<f64> = (0..n)
+                        .map(|i| if (i + k) % 2 == 0 { 0.0 } else { 100.0 })
+                        .collect();
+                    Series {
+                        name: name.to_string(),
+                        x: x.clone(),
+                        mean: y.clone(),
+                        lo: y.clone(),
+                        hi: y,
+                    }
+                })
+                .collect(),
+            log_x: false,
+        }
+    }
+
+    #[test]
+    fn the_legend_is_beside_the_plot_never_on_a_point() {
+        ensure_font().unwrap();
+        let names = ["Conventional MAS", "MeMAS (online + offline)", "PTL"];
+        let c = chart((1..=30).map(|i| 100.0 * i as f64).collect(), &names);
+        let svg = svg_string((900, 560), |root| draw(root, &c)).unwrap();
+        let points = elements(&svg, "circle", "cx");
+        assert_eq!(points.len(), 3 * 30);
+        let right = points.iter().map(|p| p.0).fold(0.0, f64::max);
+        for name in names {
+            let (x, _) = elements(&svg, "text", "x")
+                .into_iter()
+                .find(|t| t.1 == name)
+                .unwrap_or_else(|| panic!("no legend entry {name}"));
+            assert!(x > right, "{name} at x {x}, a point at {right}");
+        }
+    }
+
+    #[test]
+    fn a_name_too_wide_for_the_legend_is_cut_not_drawn_off_the_picture() {
+        ensure_font().unwrap();
+        let long = "MeMAS-P with every candidate model of every vigilance and the online model too";
+        let c = chart(vec![100.0, 200.0], &[long, "short"]);
+        let svg = svg_string((900, 560), |root| draw(root, &c)).unwrap();
+        let texts = elements(&svg, "text", "x");
+        assert!(texts.iter().any(|t| t.1 == "short"));
+        let cut = texts
+            .iter()
+            .find(|t| t.1.ends_with('…'))
+            .unwrap_or_else(|| panic!("no cut name in {texts:?}"));
+        assert!(long.starts_with(cut.1.trim_end_matches('…')), "{}", cut.1);
+    }
+
+    #[test]
+    fn a_short_run_labels_whole_missions_once_each() {
+        ensure_font().unwrap();
+        let svg = svg_string((900, 560), |root| draw(root, &chart(vec![3.0], &["n"]))).unwrap();
+        let labels: Vec<&str> = elements(&svg, "text", "x")
+            .into_iter()
+            .map(|t| t.1)
+            .filter(|t| t.parse::<f64>().is_ok())
+            .collect();
+        // x: 0 1 2 3; y: 0 10 … 100
+        let x: Vec<&str> = labels.iter().copied().filter(|t| t.len() == 1).collect();
+        assert_eq!(x.iter().filter(|t| **t == "0").count(), 2, "{labels:?}");
+        for t in ["1", "2", "3"] {
+            assert_eq!(x.iter().filter(|l| **l == t).count(), 1, "{labels:?}");
+        }
+        assert!(!labels.iter().any(|t| t.contains('.')), "{labels:?}");
+    }
+}

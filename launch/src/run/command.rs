@@ -1,0 +1,321 @@
+//! `memas launch` and `memas run`: claim the run folder, resolve the scenario (or take the
+//! stopped run's own, `--resume`), run it over processes or in one, and write what it did —
+//! also when it stopped early (issue 13: nothing done is lost).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::report::progress::Progress;
+use crate::run::folder::{self, Reuse};
+use crate::run::in_process;
+use crate::run::spawn::Stop;
+use crate::scenario::{CrashPolicy, Scenario};
+use crate::{files, Failure};
+
+/// What `launch`/`run` were asked (main.rs maps its flags here).
+#[derive(Debug, Default)]
+pub struct LiveOptions {
+    pub config: Option<PathBuf>,
+    pub seed: Option<u64>,
+    pub missions: Option<u64>,
+    pub set: Vec<String>,
+    pub out: Option<PathBuf>,
+    pub record: bool,
+    /// `--resume RUN_DIR`: continue that stopped run from its checkpoints.
+    pub resume: Option<PathBuf>,
+    /// `--force`: replace a run already in `--out`.
+    pub force: bool,
+    /// `--hosts HOSTS.toml`: the run over several iceoryx2 domains, bridged by zenoh.
+    pub hosts: Option<PathBuf>,
+}
+
+pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
+    let command = if multi_process { "launch" } else { "run" };
+    if o.hosts.is_some() && !multi_process {
+        return Err(Failure::Config(
+            "--hosts: a run over hosts is a launch (`memas launch --hosts`)".into(),
+        ));
+    }
+    if o.hosts.is_some() && o.resume.is_some() {
+        return Err(Failure::Config(
+            "--hosts with --resume: a run over hosts resumes over the hosts it ran on, kept in \
+             its folder (config/hosts.json); give --resume alone"
+                .into(),
+        ));
+    }
+    let (folder, sc, run_id, resume_from, given) = match &o.resume {
+        Some(dir) => {
+            let (folder, sc, run_id, resume_from) = resumed(&o, dir, multi_process)?;
+            (folder, sc, run_id, resume_from, None)
+        }
+        None => {
+            let sc = resolve(&o)?;
+            refuse_record_with_restart(o.record, &sc)?;
+            // the hosts file is checked before the folder is taken: a refused one leaves
+            // nothing behind (issue 34: a lone memas.lock, which `memas runs` listed)
+            let given = match &o.hosts {
+                Some(p) => {
+                    let h = crate::run::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+                    crate::run::join::check(&h, &sc, o.record)?;
+                    Some(h)
+                }
+                None => None,
+            };
+            let dir = o.out.clone().unwrap_or_else(|| files::default_out(command));
+            let reuse = if o.force {
+                Reuse::Replace
+            } else {
+                Reuse::Refuse
+            };
+            let folder = folder::claim(&dir, reuse, "--out")?;
+            (folder, sc, in_process::new_run_id(), None, given)
+        }
+    };
+    let dir = folder.dir();
+    let kept = dir.join("config").join(crate::run::hosts::KEPT);
+    let hosts = match (given, o.resume.is_some()) {
+        (Some(h), _) => Some(h),
+        (None, true) if kept.exists() => {
+            let h = crate::run::hosts::Hosts::kept(&kept, &sc)?;
+            crate::run::join::check(&h, &sc, o.record)?;
+            Some(h)
+        }
+        (None, _) => None,
+    };
+    let hosts = match hosts {
+        None => None,
+        Some(mut h) => {
+            // kept as given (ports 0 still 0): a resumption binds them again
+            h.keep(&kept)?;
+            h.bind()?;
+            Some(h)
+        }
+    };
+    let predators = match sc.predator.policy {
+        memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
+        memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
+        memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
+    };
+    let from = resume_from.map_or(String::new(), |m| format!(", resumed at mission {m}"));
+    // the slots that run a command of the user's (`external.*`)
+    let external: String = sc
+        .external
+        .commands(sc.navigators, sc.predators)
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let c = c.as_ref()?;
+            Some(format!(
+                " ({} runs `{}`)",
+                memas_world::process::agent_label(sc.navigators, i),
+                c.join(" ")
+            ))
+        })
+        .collect();
+    eprintln!(
+        "memas {command}: {} navigators + {} {predators}{external}, {} missions, seed {}, run {run_id}{from}; writing {}",
+        sc.navigators,
+        sc.predators,
+        sc.missions,
+        sc.seed,
+        dir.display()
+    );
+    let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
+    progress.set(resume_from.unwrap_or(0), "");
+    let csv = crate::report::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
+    let bar = Some(in_process::bar_callback(&progress, csv));
+    let t0 = Instant::now();
+    let end = if multi_process {
+        crate::run::spawn::launch(
+            &sc,
+            dir,
+            &run_id,
+            bar,
+            o.record,
+            resume_from,
+            hosts.as_ref(),
+        )?
+    } else {
+        in_process(&sc, dir, &run_id, bar, o.record)?
+    };
+    progress.finish();
+    let wall = t0.elapsed().as_secs_f64();
+    let Some(result) = &end.result else {
+        return Err(end.stop.map_or_else(
+            || Failure::Io("the world wrote no result".into()),
+            |s| s.failure(),
+        ));
+    };
+    let stopped_by = end.stop.as_ref().map(Stop::reason);
+    let summary = crate::report::summary::write_run_outputs(
+        dir,
+        &sc,
+        result,
+        wall,
+        command,
+        stopped_by.as_deref(),
+    )?;
+    print_outcome(&summary, dir);
+    if let Some(stop) = &end.stop {
+        let go_on = if multi_process {
+            format!("`memas launch --resume {}` continues it", dir.display())
+        } else {
+            "a `memas run` keeps no checkpoints to continue from".to_string()
+        };
+        eprintln!(
+            "stopped after {} of {} missions; what was done is in {} (complete: false); {go_on}",
+            result.results.len(),
+            sc.missions,
+            dir.join("summary.json").display(),
+        );
+        return Err(stop.failure());
+    }
+    Ok(())
+}
+
+/// Decided before the folder is claimed (a `--force` would already have removed the old run).
+fn refuse_record_with_restart(record: bool, sc: &Scenario) -> Result<(), Failure> {
+    if record && sc.on_agent_crash == CrashPolicy::Restart {
+        return Err(Failure::Config(
+            "--record with on_agent_crash = \"restart\": not supported (a restart would cut the \
+             message logs at its checkpoint)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+fn resolve(o: &LiveOptions) -> Result<Scenario, Failure> {
+    let mut set = o.set.clone();
+    if let Some(s) = o.seed {
+        set.push(format!("seed={s}"));
+    }
+    if let Some(m) = o.missions {
+        set.push(format!("missions={m}"));
+    }
+    let sc = crate::scenario::resolve(o.config.as_deref(), &set)?;
+    crate::scenario::check_files(&sc)?;
+    Ok(sc)
+}
+
+/// `--resume DIR`: the stopped run's own scenario and run id, and the newest mission every
+/// process has a checkpoint of.
+fn resumed(
+    o: &LiveOptions,
+    dir: &Path,
+    multi_process: bool,
+) -> Result<(folder::RunFolder, Scenario, String, Option<u64>), Failure> {
+    if !multi_process {
+        return Err(Failure::Config(
+            "--resume: only a `memas launch` keeps checkpoints to resume from".into(),
+        ));
+    }
+    if o.config.is_some() || o.seed.is_some() || o.missions.is_some() || !o.set.is_empty() {
+        return Err(Failure::Config(
+            "--resume continues a run as it was configured: no CONFIG, --seed, --missions or --set"
+                .into(),
+        ));
+    }
+    if o.out.is_some() || o.force {
+        return Err(Failure::Config(
+            "--resume RUN_DIR writes into RUN_DIR: no --out or --force".into(),
+        ));
+    }
+    // a resumed run's message logs would start at its checkpoint, and a recorded run's would
+    // stay cut where it stopped: neither replays
+    if o.record || dir.join("record").exists() {
+        return Err(Failure::Config(format!(
+            "--resume {}: a recorded run cannot be resumed (its message logs would be cut at \
+             the checkpoint, and `memas replay` needs them whole); run it again with --force",
+            dir.display()
+        )));
+    }
+    if let Some(s) = files::read_json(&dir.join("summary.json")) {
+        if s["complete"] != false {
+            return Err(Failure::Config(format!(
+                "--resume {}: this run is finished; nothing to continue",
+                dir.display()
+            )));
+        }
+    }
+    let folder = folder::claim(dir, Reuse::Resume, "--resume")?;
+    let sc = crate::scenario::load_run_scenario(dir)?;
+    crate::scenario::check_files(&sc)?;
+    // (a joined host's processes' checkpoints are its own: processes.json says which)
+    let resume_from = crate::run::spawn::resume_point(dir, &crate::run::spawn::process_labels(&sc));
+    let run_id = files::read_json(&dir.join("processes.json"))
+        .and_then(|p| p["run_id"].as_str().map(str::to_string))
+        .unwrap_or_else(in_process::new_run_id);
+    Ok((folder, sc, run_id, resume_from))
+}
+
+/// The run in this process, the resolved scenario kept as a launch keeps it (`memas render`
+/// and `replay` read it).
+fn in_process(
+    sc: &Scenario,
+    dir: &Path,
+    run_id: &str,
+    bar: Option<in_process::OnMission>,
+    record: bool,
+) -> Result<crate::run::spawn::LaunchEnd, Failure> {
+    let io = |p: &Path, e: std::io::Error| Failure::Io(format!("{}: {e}", p.display()));
+    let id = memas_bus::process::parse_run_id(run_id).map_err(|e| Failure::Io(e.to_string()))?;
+    let cfg = dir.join("config");
+    std::fs::create_dir_all(&cfg).map_err(|e| io(&cfg, e))?;
+    let p = cfg.join("scenario.toml");
+    files::write_atomic(&p, sc.to_toml().as_bytes()).map_err(|e| io(&p, e))?;
+    let stop = crate::signals::interrupted();
+    if !record {
+        let none: Option<&mut [memas_bus::record::LogWriter]> = None;
+        return in_process::run_in_process_until(sc, id, bar, none, stop);
+    }
+    let rec = dir.join("record");
+    std::fs::create_dir_all(&rec).map_err(|e| io(&rec, e))?;
+    let mut sinks = crate::run::spawn::process_labels(sc)
+        .iter()
+        .map(|label| {
+            let p = crate::run::spawn::log_path(dir, label);
+            memas_bus::record::LogWriter::create(
+                &p,
+                &memas_bus::record::LogHeader::new(run_id, label),
+            )
+            .map_err(|e| io(&p, e))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    in_process::run_in_process_until(sc, id, bar, Some(&mut sinks), stop)
+}
+
+/// The closing lines: the outcome of the last block, in full, and where the results are.
+fn print_outcome(summary: &serde_json::Value, dir: &Path) {
+    let f = &summary["final_outcomes"];
+    let pct = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "final success rate {:.1} % (last {} missions: captured {:.1} %, mine {:.1} %, \
+         collision {:.1} %, timeout {:.1} %), {} steps, {} demonstrations served, {} frames rejected",
+        pct("success"),
+        crate::report::blocks::BLOCK,
+        pct("captured"),
+        pct("mine"),
+        pct("collision"),
+        pct("timeout"),
+        summary["steps"],
+        summary["demos_served"],
+        summary["rejected_frames_total"],
+    );
+    if let Some(acc) = summary["prediction_accuracy"].as_f64() {
+        println!(
+            "prediction accuracy {acc:.1} % of {} predator moves predicted",
+            summary["prediction"]["checked"]
+        );
+    }
+    if summary["complete"] == false {
+        println!(
+            "digest so far ({} missions and the steps of the next) {}",
+            summary["missions"],
+            summary["digest"].as_str().unwrap_or("")
+        );
+    } else {
+        println!("digest {}", summary["digest"].as_str().unwrap_or(""));
+    }
+    println!("results in {}", dir.display());
+}

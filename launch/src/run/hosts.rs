@@ -1,0 +1,673 @@
+//! `memas launch --hosts HOSTS.toml` (issue 15): which processes of a run run in which iceoryx2
+//! domain, and how the domains' bridges reach each other over zenoh. A host here is a domain of
+//! its own on this machine (its own prefix and root path, so no shared memory crosses); zenoh
+//! carries everything between them (`memas_bridge`). Every key is checked, and every
+//! process of the run must be placed exactly once; errors name the file, the host and the key.
+//!
+//! ```toml
+//! [zenoh]
+//! config = "my-zenoh.json5"   # optional, relative to this file; default: the project's own
+//!                              # broker-config/zenoh.json5 (built in: no multicast scouting)
+//!
+//! [[host]]
+//! name = "a"
+//! runs = ["world", "navigators"]
+//! listen = ["tcp/127.0.0.1:0"]                  # port 0: a free port, chosen at launch
+//!
+//! [[host]]
+//! name = "b"
+//! runs = ["predators"]
+//! connect = ["a"]                               # a host's name: its listen endpoints
+//! ```
+//!
+//! Or every bridge meets the others through a zenoh router that many runs can share
+//! (`memas router`; the run's namespace keeps each run's keys apart): `router =
+//! ["tcp/HOST:7447"]` in `[zenoh]`, and no host listens or connects.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use memas_bus::messages::MAX_ECHOES;
+
+use crate::Failure;
+
+/// The file in a run folder's `config/` that keeps the hosts a run ran over.
+pub const KEPT: &str = "hosts.json";
+
+/// `launch/hosts/two-local.toml` of the source tree (the benchmarks' run over two domains).
+pub fn shipped_two_local() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/hosts/two-local.toml"))
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    zenoh: ZenohSection,
+    host: Vec<HostEntry>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ZenohSection {
+    config: Option<PathBuf>,
+    #[serde(default)]
+    router: Vec<String>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HostEntry {
+    name: String,
+    runs: Vec<String>,
+    #[serde(default)]
+    listen: Vec<String>,
+    #[serde(default)]
+    connect: Vec<String>,
+    #[serde(default)]
+    start: Vec<String>,
+}
+
+/// One domain of a run over hosts.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Host {
+    pub name: String,
+    /// zenoh endpoints its bridge listens on (a port 0 not yet chosen: [`Hosts::bind`]).
+    pub listen: Vec<String>,
+    /// Names of hosts (their listen endpoints) or endpoints its bridge connects to.
+    pub connect: Vec<String>,
+    /// The command that starts this host's share of the run (`memas join` on that machine,
+    /// e.g. over ssh; `{memas}`: the path of the running `memas`); empty: the launcher starts
+    /// the host's processes itself, on this machine.
+    pub start: Vec<String>,
+}
+
+/// A run's hosts, read from a file: the domain of every process, and the zenoh settings.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Hosts {
+    pub file: PathBuf,
+    pub hosts: Vec<Host>,
+    /// The domain of the world, then of each agent (navigators first).
+    pub placement: Vec<usize>,
+    /// The zenoh configuration every bridge starts from (resolved against the file's folder;
+    /// `None`: the project's own, `memas_bridge::SHIPPED`).
+    pub zenoh_config: Option<PathBuf>,
+    /// `[zenoh] router`: the endpoints of a zenoh router (`memas router`) every bridge connects
+    /// to as a client, which other runs may share; empty: the bridges meet as peers.
+    pub router: Vec<String>,
+}
+
+impl Hosts {
+    /// Read `path` for a run with `navigators` navigators and `predators` predators.
+    pub fn load(path: &Path, navigators: usize, predators: usize) -> Result<Hosts, Failure> {
+        let at = |m: String| Failure::Config(format!("{}: {m}", path.display()));
+        let text = std::fs::read_to_string(path).map_err(|e| at(e.to_string()))?;
+        let f: File = toml::from_str(&text).map_err(|e| at(e.to_string()))?;
+        if f.host.is_empty() {
+            return Err(at("no [[host]]".into()));
+        }
+        let labels: Vec<String> = std::iter::once("world".to_string())
+            .chain((0..navigators).map(|i| format!("navigator-{i}")))
+            .chain((0..predators).map(|i| format!("predator-{i}")))
+            .collect();
+        let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
+        for (d, h) in f.host.iter().enumerate() {
+            let here = |m: String| at(format!("host {:?}: {m}", h.name));
+            for sel in &h.runs {
+                let picked: Vec<usize> = match sel.as_str() {
+                    "navigators" => (1..=navigators).collect(),
+                    "predators" => (1 + navigators..labels.len()).collect(),
+                    one => labels.iter().position(|l| l == one).into_iter().collect(),
+                };
+                if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
+                    return Err(here(format!(
+                        "runs: {sel:?} is no process of this run (world, navigators, predators, \
+                         navigator-N or predator-N)"
+                    )));
+                }
+                for p in picked {
+                    if let Some(o) = placement[p] {
+                        return Err(here(format!(
+                            "runs: {} is already on host {:?}",
+                            labels[p], f.host[o].name
+                        )));
+                    }
+                    placement[p] = Some(d);
+                }
+            }
+            if !placement.contains(&Some(d)) {
+                return Err(here("runs no process of this run".into()));
+            }
+            for e in h.listen.iter().chain(&h.connect) {
+                if e.contains(['"', '\\']) {
+                    return Err(here(format!("endpoint {e:?}")));
+                }
+            }
+            for e in &h.listen {
+                memas_bridge::endpoint_supported(e).map_err(|w| here(format!("listen: {w}")))?;
+            }
+            let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
+            if !f.zenoh.router.is_empty() && links_of_its_own {
+                return Err(here(
+                    "listen and connect: with [zenoh] router every bridge meets the others \
+                     through the router, and listens and connects nowhere else"
+                        .into(),
+                ));
+            }
+            for c in &h.connect {
+                if c.contains('/') {
+                    memas_bridge::endpoint_supported(c)
+                        .map_err(|w| here(format!("connect: {w}")))?;
+                }
+                if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
+                    return Err(here(format!(
+                        "connect: {c:?} is neither a host of this file nor an endpoint"
+                    )));
+                }
+            }
+        }
+        let placement = placement
+            .iter()
+            .zip(&labels)
+            .map(|(p, l)| {
+                p.ok_or_else(|| at(format!("{l} is on no host (add it to a host's runs)")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        // the launcher's inspectors (`memas ps`, `top`, the node list it supervises) read the
+        // world's domain, the first
+        if placement[0] != 0 {
+            return Err(at(format!(
+                "the world runs on the first host ({:?}), not {:?}",
+                f.host[0].name, f.host[placement[0]].name
+            )));
+        }
+        for e in &f.zenoh.router {
+            if !e.contains('/') || e.contains(['"', '\\']) {
+                return Err(at(format!(
+                    "[zenoh] router: {e:?} is no endpoint (tcp/HOST:PORT)"
+                )));
+            }
+            memas_bridge::endpoint_supported(e)
+                .map_err(|why| at(format!("[zenoh] router: {why}")))?;
+        }
+        let base = path.parent().unwrap_or(Path::new("."));
+        Ok(Hosts {
+            file: path.to_path_buf(),
+            hosts: f
+                .host
+                .into_iter()
+                .map(|h| Host {
+                    name: h.name,
+                    listen: h.listen,
+                    connect: h.connect,
+                    start: h.start,
+                })
+                .collect(),
+            placement,
+            // absolute: a resumed run reads it from wherever it is started; read and checked by
+            // zenoh now, not when the bridges start
+            zenoh_config: match f.zenoh.config {
+                Some(c) => {
+                    let p = base.join(&c);
+                    let p = std::fs::canonicalize(&p).map_err(|e| {
+                        at(format!(
+                            "[zenoh] config = {c:?}: {} (a path is relative to this file's \
+                             folder; without the key, the project's own settings are used): {e}",
+                            p.display()
+                        ))
+                    })?;
+                    let none = memas_bridge::Links::Peer {
+                        listen: vec![],
+                        connect: vec![],
+                    };
+                    memas_bridge::zenoh_config(Some(&p), "000000000000", &none)
+                        .map_err(|e| at(format!("[zenoh] config: {e}")))?;
+                    Some(p)
+                }
+                None => None,
+            },
+            router: f.zenoh.router,
+        })
+        // names, the first host's own, ports (what every source of hosts is checked for)
+        .and_then(|h: Hosts| {
+            h.validate(navigators, predators).map_err(at)?;
+            Ok(h)
+        })
+    }
+
+    /// Choose a free port for every listen endpoint on port 0 (bound, read, released: the
+    /// bridge binds it again at once).
+    pub fn bind(&mut self) -> Result<(), Failure> {
+        for h in &mut self.hosts {
+            for e in &mut h.listen {
+                // QUIC runs over UDP: its free port is a free UDP port
+                let Some((proto, addr)) = ["tcp/", "quic/"]
+                    .iter()
+                    .find_map(|p| e.strip_prefix(p).map(|a| (*p, a)))
+                else {
+                    continue;
+                };
+                let Some(ip) = addr.strip_suffix(":0") else {
+                    continue;
+                };
+                let ip = ip.trim_start_matches('[').trim_end_matches(']');
+                let err = |err: std::io::Error| {
+                    Failure::Io(format!("host {:?}: listen on {e}: {err}", h.name))
+                };
+                let port = if proto == "tcp/" {
+                    std::net::TcpListener::bind((ip, 0)).and_then(|l| l.local_addr())
+                } else {
+                    std::net::UdpSocket::bind((ip, 0)).and_then(|l| l.local_addr())
+                }
+                .map_err(err)?
+                .port();
+                *e = if ip.contains(':') {
+                    format!("{proto}[{ip}]:{port}")
+                } else {
+                    format!("{proto}{ip}:{port}")
+                };
+            }
+        }
+        Ok(())
+    }
+
+    /// The endpoints the bridge of domain `d` connects to: its `connect` entries, each host's
+    /// name replaced by that host's listen endpoints.
+    pub fn connect_of(&self, d: usize) -> Vec<String> {
+        let mut v = Vec::new();
+        for c in &self.hosts[d].connect {
+            match self.hosts.iter().find(|h| &h.name == c) {
+                Some(h) => v.extend(h.listen.iter().cloned()),
+                None => v.push(c.clone()),
+            }
+        }
+        v
+    }
+
+    /// The command of the bridge of domain `d` (the binary `bridge`), or `None` when nothing
+    /// crosses that domain's border (a file of one host) and it needs none.
+    pub fn bridge_command(
+        &self,
+        d: usize,
+        bridge: &Path,
+        run_id: &str,
+        iox_config: &Path,
+        navigators: usize,
+    ) -> Option<std::process::Command> {
+        let placement = memas_bridge::Placement {
+            world: self.placement[0],
+            agents: self.placement[1..].to_vec(),
+            navigators,
+        };
+        if placement.crossing(d) == Default::default() {
+            return None;
+        }
+        let mut c = std::process::Command::new(bridge);
+        c.arg("--run-id")
+            .arg(run_id)
+            .arg("--iox-config")
+            .arg(iox_config)
+            .arg("--domain")
+            .arg(d.to_string())
+            .arg("--navigators")
+            .arg(navigators.to_string())
+            .arg("--placement")
+            .arg(
+                self.placement
+                    .iter()
+                    .map(|p| p.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            );
+        if let Some(z) = &self.zenoh_config {
+            c.arg("--zenoh-config").arg(z);
+        }
+        let names: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
+        c.arg("--host-names").arg(names.join(","));
+        for e in &self.router {
+            c.arg("--router").arg(e);
+        }
+        for e in &self.hosts[d].listen {
+            c.arg("--listen").arg(e);
+        }
+        for e in self.connect_of(d) {
+            c.arg("--connect").arg(e);
+        }
+        Some(c)
+    }
+
+    /// Keep these hosts (before [`Hosts::bind`]) in `path`, the run folder's
+    /// `config/hosts.json`: `memas launch --resume` goes on over them.
+    pub fn keep(&self, path: &Path) -> Result<(), Failure> {
+        let bytes = serde_json::to_vec_pretty(self).map_err(|e| Failure::Io(e.to_string()))?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| Failure::Io(format!("{}: {e}", dir.display())))?;
+        }
+        crate::files::write_atomic(path, &bytes)
+            .map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+    }
+
+    /// The hosts a run ran over, kept in its folder ([`Hosts::keep`]), checked against its
+    /// scenario.
+    pub fn kept(path: &Path, sc: &crate::scenario::Scenario) -> Result<Hosts, Failure> {
+        let at = |m: String| Failure::Config(format!("{}: {m}", path.display()));
+        let bytes = std::fs::read(path).map_err(|e| at(e.to_string()))?;
+        let h: Hosts = serde_json::from_slice(&bytes).map_err(|e| at(e.to_string()))?;
+        h.validate(sc.navigators, sc.predators).map_err(at)?;
+        Ok(h)
+    }
+
+    /// The agents (indices, navigators first) on host `d`.
+    pub fn agents_on(&self, d: usize) -> Vec<usize> {
+        (0..self.placement.len().saturating_sub(1))
+            .filter(|&i| self.placement[1 + i] == d)
+            .collect()
+    }
+
+    /// Check what a hosts file guarantees, for hosts that did not come from one (kept in a run
+    /// folder, or in a join's ticket): names of letters, digits and '-', each once; every
+    /// process of a run of `navigators` + `predators` agents placed on a host, the world on
+    /// the first, which the launcher runs itself; no joined host listening on port 0 (that
+    /// port would be chosen on the launcher's machine).
+    pub fn validate(&self, navigators: usize, predators: usize) -> Result<(), String> {
+        // a heartbeat echoes every other host's newest nonce, and holds at most MAX_ECHOES
+        if self.hosts.len() > MAX_ECHOES + 1 {
+            return Err(format!(
+                "{} hosts: a run spans at most {} (each bridge's heartbeat answers every other \
+                 host's)",
+                self.hosts.len(),
+                MAX_ECHOES + 1
+            ));
+        }
+        for (d, h) in self.hosts.iter().enumerate() {
+            let name_ok = !h.name.is_empty()
+                && h.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-');
+            if !name_ok {
+                return Err(format!(
+                    "host {:?}: a host's name is letters, digits and '-' (no spaces, not empty)",
+                    h.name
+                ));
+            }
+            if self.hosts[..d].iter().any(|o| o.name == h.name) {
+                return Err(format!(
+                    "host {:?}: two hosts have this name (hosts {} and {}); each needs its own",
+                    h.name,
+                    self.hosts[..d]
+                        .iter()
+                        .position(|o| o.name == h.name)
+                        .expect("found")
+                        + 1,
+                    d + 1
+                ));
+            }
+            if !h.start.is_empty() {
+                if d == 0 {
+                    return Err(format!(
+                        "host {:?}: start: the first host is the launcher's own (it runs the \
+                         world)",
+                        h.name
+                    ));
+                }
+                if let Some(e) = h.listen.iter().find(|e| e.ends_with(":0")) {
+                    return Err(format!(
+                        "host {:?}: listen {e:?}: a host started by its own command listens on \
+                         a port given here (port 0 would be chosen on the launcher's machine)",
+                        h.name
+                    ));
+                }
+            }
+        }
+        let n = 1 + navigators + predators;
+        if self.placement.len() != n || self.placement.iter().any(|&p| p >= self.hosts.len()) {
+            return Err(format!(
+                "places {} processes on {} hosts; the run has {n}",
+                self.placement.len(),
+                self.hosts.len()
+            ));
+        }
+        if self.placement[0] != 0 {
+            return Err("the world runs on the first host".into());
+        }
+        Ok(())
+    }
+
+    /// Is domain `d` started by a command of its own (`memas join`), not by the launcher?
+    pub fn joined(&self, d: usize) -> bool {
+        !self.hosts[d].start.is_empty()
+    }
+
+    /// The host name of the process at `index` in the placement (0: the world).
+    pub fn host_of(&self, index: usize) -> &str {
+        &self.hosts[self.placement[index]].name
+    }
+}
+
+/// `memas router`: a zenoh router on `listen` until Ctrl-C or SIGTERM, which the bridges of
+/// every run whose hosts file names it in `[zenoh] router` meet through.
+pub fn router(zenoh_config: Option<&Path>, listen: &[String]) -> Result<(), Failure> {
+    let stop = crate::signals::interrupted();
+    memas_bridge::serve_router(zenoh_config, listen, &stop, |zid| {
+        // the line a script or a test waits for
+        println!("router {zid} listening on {}", listen.join(" "));
+    })
+    .map_err(|e| Failure::Config(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<Hosts, Failure> {
+        // a file of its own per call: the tests run at once
+        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let d = std::env::temp_dir().join(format!("memas-hosts-{}-{n}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("hosts.toml");
+        std::fs::write(&p, text).unwrap();
+        let loaded = Hosts::load(&p, 3, 3);
+        // nothing of a loaded file is read again: leave no folder behind in the temp dir
+        std::fs::remove_dir_all(&d).unwrap();
+        loaded
+    }
+
+    /// The error that loading `text` gives.
+    fn refusal(text: &str) -> String {
+        load(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn the_shipped_two_local_file_splits_the_world_and_navigators_from_the_predators() {
+        let h = Hosts::load(&shipped_two_local(), 3, 3).unwrap();
+        assert_eq!(h.placement, vec![0, 0, 0, 0, 1, 1, 1]);
+        assert_eq!(
+            h.zenoh_config, None,
+            "the built-in settings: a copy works anywhere"
+        );
+        assert_eq!(h.host_of(4), "b");
+    }
+
+    #[test]
+    fn a_run_spans_no_more_hosts_than_a_heartbeat_answers() {
+        let file = |hosts: usize| {
+            let mut t = "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n".to_string();
+            for i in 1..hosts {
+                t += &format!(
+                    "[[host]]\nname = \"h{i}\"\nruns = [\"predator-{}\"]\n",
+                    i - 1
+                );
+            }
+            let p = std::env::temp_dir()
+                .join(format!("memas-hosts-{}-{hosts}.toml", std::process::id()));
+            std::fs::write(&p, t).unwrap();
+            let r = Hosts::load(&p, 1, hosts - 1).map_err(|e| e.to_string());
+            std::fs::remove_file(&p).unwrap();
+            r
+        };
+        assert!(file(MAX_ECHOES + 1).is_ok());
+        let e = file(MAX_ECHOES + 2).unwrap_err();
+        assert!(e.contains("66 hosts: a run spans at most 65"), "{e}");
+    }
+
+    #[test]
+    fn every_process_is_placed_once_and_errors_name_the_host_and_key() {
+        let e = refusal("[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n");
+        assert!(e.contains("predator-0 is on no host"), "{e}");
+        let e = refusal(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"predator-1\"]\n",
+        );
+        assert!(
+            e.contains("host \"b\"") && e.contains("predator-1 is already on host \"a\""),
+            "{e}"
+        );
+        let e = refusal("[[host]]\nname = \"a\"\nruns = [\"wrold\"]\n");
+        assert!(e.contains("\"wrold\" is no process"), "{e}");
+        let e = refusal("[[host]]\nname = \"a\"\nrun = [\"world\"]\n");
+        assert!(e.contains("unknown field `run`"), "{e}");
+        let e = refusal(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\nconnect = [\"c\"]\n",
+        );
+        assert!(e.contains("neither a host"), "{e}");
+        let e = refusal(
+            "[[host]]\nname = \"a\"\nruns = [\"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"world\"]\n",
+        );
+        assert!(e.contains("the world runs on the first host"), "{e}");
+        let e = refusal(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\", \"predators\"]\n\
+             [[host]]\nname = \"b\"\nruns = []\n",
+        );
+        assert!(e.contains("host \"b\": runs no process"), "{e}");
+        let e = refusal(
+            "[[host]]\nname = \"a b\"\nruns = [\"world\", \"navigators\", \"predators\"]\n",
+        );
+        assert!(
+            e.contains("host \"a b\": a host's name is letters, digits and '-'"),
+            "{e}"
+        );
+        let e = refusal(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\n\
+             [[host]]\nname = \"a\"\nruns = [\"predators\"]\n",
+        );
+        assert!(
+            e.contains("host \"a\": two hosts have this name (hosts 1 and 2)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn port_zero_becomes_a_free_port_and_names_become_endpoints() {
+        let mut h = load(
+            "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n\
+             [[host]]\nname = \"b\"\nruns = [\"predators\"]\nconnect = [\"a\"]\n",
+        )
+        .unwrap();
+        h.bind().unwrap();
+        let ep = &h.hosts[0].listen[0];
+        assert!(
+            ep.starts_with("tcp/127.0.0.1:") && !ep.ends_with(":0"),
+            "{ep}"
+        );
+        assert_eq!(h.connect_of(1), vec![ep.clone()]);
+    }
+
+    #[test]
+    fn a_quic_endpoint_gets_a_free_port_or_without_tls_a_refusal_and_tls_is_refused() {
+        let file = |proto: &str| {
+            format!(
+                "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = \
+                 [\"{proto}/127.0.0.1:0\"]\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n\
+                 connect = [\"a\"]\n"
+            )
+        };
+        if memas_bridge::TLS {
+            let mut h = load(&file("quic")).unwrap();
+            h.bind().unwrap();
+            let ep = &h.hosts[0].listen[0];
+            assert!(
+                ep.starts_with("quic/127.0.0.1:") && !ep.ends_with(":0"),
+                "{ep}"
+            );
+        } else {
+            let e = refusal(&file("quic"));
+            assert!(
+                e.contains("host \"a\": listen: quic/127.0.0.1:0: this build has no QUIC")
+                    && e.contains("--features memas-bridge/tls"),
+                "{e}"
+            );
+            let e = refusal(
+                "[zenoh]\nrouter = [\"quic/127.0.0.1:7447\"]\n[[host]]\nname = \"a\"\nruns = \
+                 [\"world\", \"navigators\", \"predators\"]\n",
+            );
+            assert!(
+                e.contains("[zenoh] router: quic/127.0.0.1:7447: this build"),
+                "{e}"
+            );
+        }
+        // zenoh's tls/ link, in any build
+        let e = refusal(&file("tls"));
+        assert!(e.contains("eclipse-zenoh/zenoh#2557"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_port_or_a_zenoh_file_that_is_not_there_is_refused_before_anything_starts() {
+        let two = "[[host]]\nname = \"a\"\nruns = [\"world\", \"navigators\"]\nlisten = \
+                   [\"tcp/127.0.0.1:99999\"]\n[[host]]\nname = \"b\"\nruns = [\"predators\"]\n\
+                   connect = [\"a\"]\n";
+        let e = refusal(two);
+        assert!(
+            e.contains("host \"a\": listen: tcp/127.0.0.1:99999: port \"99999\" is no port"),
+            "{e}"
+        );
+        let e = refusal(&two.replace("connect = [\"a\"]", "connect = [\"tcp/127.0.0.1\"]"));
+        assert!(e.contains("host \"a\": listen:"), "{e}");
+        let ok = two.replace("99999", "0");
+        let e = refusal(&ok.replace("connect = [\"a\"]", "connect = [\"tcp/127.0.0.1\"]"));
+        assert!(
+            e.contains("host \"b\": connect: tcp/127.0.0.1: no PROTOCOL/HOST:PORT"),
+            "{e}"
+        );
+        // a copied hosts file whose zenoh file is not where its relative path says
+        let e = refusal(&format!("[zenoh]\nconfig = \"nothere.json5\"\n{ok}"));
+        assert!(
+            e.contains("[zenoh] config = \"nothere.json5\"") && e.contains("relative to this file"),
+            "{e}"
+        );
+        assert!(!e.contains(".rs:"), "zenoh's source location: {e}");
+    }
+
+    #[test]
+    fn with_a_router_every_bridge_goes_through_it_and_nowhere_else() {
+        let shipped = shipped_two_local().with_file_name("two-local-router.toml");
+        let h = Hosts::load(&shipped, 3, 3).unwrap();
+        assert_eq!(h.router, vec!["tcp/127.0.0.1:7447".to_string()]);
+        let c = h
+            .bridge_command(1, Path::new("bridge"), "r", Path::new("i.toml"), 3)
+            .unwrap();
+        let args: Vec<String> = c.get_args().map(|a| a.to_string_lossy().into()).collect();
+        let at = args.iter().position(|a| a == "--router").unwrap();
+        assert_eq!(args[at + 1], "tcp/127.0.0.1:7447");
+        assert!(
+            !args.iter().any(|a| a == "--listen" || a == "--connect"),
+            "{args:?}"
+        );
+        let e = refusal(
+            "[zenoh]\nrouter = [\"tcp/127.0.0.1:7447\"]\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\", \"predators\"]\nlisten = [\"tcp/127.0.0.1:0\"]\n",
+        );
+        assert!(e.contains("host \"a\": listen and connect"), "{e}");
+        let e = refusal(
+            "[zenoh]\nrouter = [\"localhost\"]\n[[host]]\nname = \"a\"\nruns = \
+             [\"world\", \"navigators\", \"predators\"]\n",
+        );
+        assert!(
+            e.contains("[zenoh] router: \"localhost\" is no endpoint"),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,622 @@
+//! `memas launch`'s processes: spawn the world and one process per agent over iceoryx2, hand
+//! each the run key, supervise them (a dead agent: exit 3, or a restart of every process from
+//! the checkpoints), stop them (Ctrl-C, SIGTERM, the end), and clean up the run's files; and
+//! what the world wrote when the run ended, early or not.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use memas_world::process::{agent_label, WorldResult};
+use serde_json::json;
+
+use crate::files::write_atomic;
+use crate::run::hosts::Hosts;
+use crate::run::iceoryx_files::{clean_dead_runs, owner_only, write_run_config};
+use crate::run::in_process::OnMission;
+pub use crate::run::procs::{bin_dir, hand_key, log_path};
+use crate::run::procs::{
+    clean_domains, describe_status, ended_on_ctrl_c, last_line, reap, stop_all, Proc, PssPeaks,
+    Share,
+};
+use crate::scenario::Scenario;
+use crate::Failure;
+
+/// Outcome of a launch.
+pub struct LaunchEnd {
+    /// The world's result: of the whole run, or of the missions done when it stopped early
+    /// (the world writes it when it is stopped, issue 13); `None` if it wrote none.
+    pub result: Option<Box<WorldResult>>,
+    /// Why the run stopped before its last mission, if it did.
+    pub stop: Option<Stop>,
+}
+
+/// Why a launch stopped before its last mission.
+#[derive(Debug, Clone)]
+pub enum Stop {
+    /// An agent died (exit 3): the message names it.
+    AgentDied(String),
+    /// Another failure (the world's own error: a missed deadline, …).
+    Failed(String),
+    /// Ctrl-C, SIGTERM or SIGHUP: every process was stopped.
+    Interrupted,
+}
+
+impl Stop {
+    /// What `summary.json` says in `stopped_by`.
+    pub fn reason(&self) -> String {
+        match self {
+            Stop::AgentDied(m) | Stop::Failed(m) => m.clone(),
+            Stop::Interrupted => {
+                "interrupted (Ctrl-C, SIGTERM or SIGHUP): the run was stopped".into()
+            }
+        }
+    }
+
+    pub fn failure(&self) -> Failure {
+        match self {
+            Stop::AgentDied(m) => Failure::AgentDied(m.clone()),
+            Stop::Failed(m) => Failure::Io(m.clone()),
+            Stop::Interrupted => Failure::Interrupted(self.reason()),
+        }
+    }
+}
+
+impl LaunchEnd {
+    /// The result of a run that went to its last mission; any early stop is the failure.
+    pub fn finished(self) -> Result<WorldResult, Failure> {
+        match (self.stop, self.result) {
+            (None, Some(r)) => Ok(*r),
+            (Some(s), _) => Err(s.failure()),
+            (None, None) => Err(Failure::Io("the world wrote no result".into())),
+        }
+    }
+}
+
+/// How one start of a launch ended (`supervise`).
+enum Ended {
+    Finished(Box<WorldResult>),
+    Stopped(Stop),
+}
+
+/// The labels of a run's processes, in node order: `world`, then every agent
+/// (`navigator-0`, …, `predator-0`, …) — the names of their logs, message logs and
+/// checkpoints.
+pub fn process_labels(sc: &Scenario) -> Vec<String> {
+    std::iter::once("world".to_string())
+        .chain((0..sc.agents()).map(|i| agent_label(sc.navigators, i)))
+        .collect()
+}
+
+/// Launch every node of `sc` as its own process in `dir` and supervise them (issue 3 item 4);
+/// with `record`, every process writes the frames it publishes to [`log_path`].
+pub fn launch(
+    sc: &Scenario,
+    dir: &Path,
+    run_id: &str,
+    on_mission: Option<OnMission>,
+    record: bool,
+    resume_from: Option<u64>,
+    hosts: Option<&Hosts>,
+) -> Result<LaunchEnd, Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let cfg_dir = dir.join("config");
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&cfg_dir).map_err(io)?;
+    std::fs::create_dir_all(&logs).map_err(io)?;
+    if record {
+        std::fs::create_dir_all(dir.join("record")).map_err(io)?;
+    }
+    let scenario_path = cfg_dir.join("scenario.toml");
+    let mut sc = sc.clone();
+    if hosts.is_some() {
+        // a bridge relays the frames that wake it, and a quiet one wakes no one
+        sc.runtime.quiet_frames = false;
+    }
+    let sc = &sc;
+    write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
+    let (cleaned, files) = clean_dead_runs(run_id);
+    if !cleaned.is_empty() {
+        eprintln!(
+            "removed {files} stale iceoryx2 files of {} dead run(s): {}",
+            cleaned.len(),
+            cleaned.join(", ")
+        );
+    }
+    let (cfg, iox_path) = write_run_config(dir, run_id)?;
+    let prefix = memas_bus::ipc::prefix_of(run_id);
+    // every domain's config (one, on one host): each is cleaned of what its dead left
+    // (of the domains this machine runs: a joined host's are its own)
+    let domains = (0..hosts.map_or(1, |h| h.hosts.len()))
+        .filter(|&d| !hosts.is_some_and(|h| h.joined(d)))
+        .map(|d| memas_bus::ipc::load_domain_config(&iox_path, run_id, d).map(|c| (d, c)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::Config(e.to_string()))?;
+    if resume_from.is_some() {
+        // a resumed run keeps its run id: what its dead processes left goes first, as before
+        // a restart
+        clean_domains(&domains, &prefix);
+    }
+    let bins = bin_dir()?;
+    let result_path = dir.join("world-result.json");
+    let ckpt_dir = dir.join("ckpt");
+    let every = sc.runtime.checkpoint_every;
+    let labels = process_labels(sc);
+    // every process of the run, going on from the checkpoints of mission `resume` if given,
+    // with a key of their own: a key per start, so that no frame from before a restart can be
+    // replayed after it
+    let spawn_all =
+        |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
+            let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+            // a result left by an earlier start is not this start's
+            match std::fs::remove_file(&result_path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(Failure::Io(format!("{}: {e}", result_path.display())))
+                }
+                _ => {}
+            }
+            let share = Share {
+                bins: bins.clone(),
+                scenario: scenario_path.clone(),
+                run_id,
+                iox_config: iox_path.clone(),
+                logs: logs.clone(),
+                record: record.then(|| dir.to_path_buf()),
+                checkpoints: (every > 0).then(|| (ckpt_dir.clone(), every)),
+                resume,
+                navigators: sc.navigators,
+                hosts,
+                external: sc.external.commands(sc.navigators, sc.predators),
+            };
+            // the world first: it creates every service with QoS sized for the run
+            let (world, world_out) = share.world(&result_path, &key)?;
+            let mut procs = vec![world];
+            // the rest; a failure half-way stops what was started
+            let rest = (|| -> Result<(), Failure> {
+                // over hosts, each domain's bridge, before the agents: it creates its
+                // domain's services (a joined host's share, bridge too, is started by its own
+                // `memas join`)
+                if let Some(h) = hosts {
+                    for d in 0..h.hosts.len() {
+                        if h.joined(d) {
+                            procs.extend(crate::run::join::start(
+                                h, d, sc, run_id, &key, &logs, resume,
+                            )?);
+                        } else {
+                            procs.extend(share.bridge(d, &key)?);
+                        }
+                    }
+                }
+                let here = |index: usize| !hosts.is_some_and(|h| h.joined(h.placement[index]));
+                for i in (0..sc.agents()).filter(|&i| here(1 + i)) {
+                    procs.push(share.agent(i, &key)?);
+                }
+                Ok(())
+            })();
+            if let Err(e) = rest {
+                stop_all(&mut procs);
+                return Err(e);
+            }
+            Ok((procs, world_out))
+        };
+    let interrupted = crate::signals::interrupted();
+    let mut restarts = 0u32;
+    let mut resume: Option<u64> = resume_from;
+    let mut pss = PssPeaks::new(1 + sc.agents() + hosts.map_or(0, |h| h.hosts.len()));
+    let (end, mut procs) = loop {
+        // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
+        // let that node be the launcher's, and make the file owner-only before any child
+        // starts (the supervisor's poll below stays as a second line)
+        // (in every domain of a run over hosts)
+        let _first_nodes = domains
+            .iter()
+            .map(|(_, c)| {
+                memas_bus::ipc::IpcTransport::new(
+                    c,
+                    run_id,
+                    "launcher",
+                    sc.agents(),
+                    memas_bus::LoopTiming::default(),
+                    memas_bus::ipc::Membership::Observer,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| Failure::Io(e.to_string()))?;
+        let tight = owner_only(&prefix);
+        tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
+        let (mut procs, world_out) = match spawn_all(resume) {
+            Ok(started) => started,
+            Err(e) => {
+                clean_domains(&domains, &prefix);
+                return Err(e);
+            }
+        };
+        let listing: Vec<serde_json::Value> = procs
+            .iter()
+            .map(|p| {
+                json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid,
+                            "host": p.host, "remote": !p.is_here()})
+            })
+            .collect();
+        write_atomic(
+            &dir.join("processes.json"),
+            &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+                "restarts": restarts, "processes": listing}))
+            .map_err(|e| Failure::Io(e.to_string()))?,
+        )
+        .map_err(io)?;
+        // the world's progress lines drive the bar
+        let bar = on_mission.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+                if let (Some(p), Some(cb)) = (parse_progress(&line), &bar) {
+                    cb(&p);
+                }
+            }
+        });
+        let end = supervise(
+            &mut procs,
+            &mut pss,
+            &interrupted,
+            &prefix,
+            &result_path,
+            &cfg,
+            &logs,
+        )?;
+        if let Ended::Stopped(Stop::AgentDied(why)) = &end {
+            if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
+                if restarts < sc.max_restarts {
+                    stop_all(&mut procs);
+                    clean_domains(&domains, &prefix);
+                    resume = newest_common(labels.iter().map(|l| {
+                        match procs.iter().find(|p| &p.label == l) {
+                            Some(p) => p.checkpoint_missions(&ckpt_dir),
+                            None => memas_bus::files::checkpoint_missions(&ckpt_dir, l),
+                        }
+                    }));
+                    restarts += 1;
+                    eprintln!(
+                        "{why}: restarting every process from {} (restart {restarts} of at most {})",
+                        resume.map_or("the start".to_string(), |m| format!("the checkpoint of mission {m}")),
+                        sc.max_restarts
+                    );
+                    continue;
+                }
+                let msg = format!(
+                    "{why}; no restart left (max_restarts = {})",
+                    sc.max_restarts
+                );
+                break (Ended::Stopped(Stop::AgentDied(msg)), procs);
+            }
+        }
+        break (end, procs);
+    };
+    stop_all(&mut procs);
+    let statuses: Vec<serde_json::Value> = procs
+        .iter()
+        .zip(&pss.each)
+        .map(|(p, peak)| {
+            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid, "host": p.host,
+                   "remote": !p.is_here(),
+                   // a joined host's processes' checkpoints, as its join said: a resumption
+                   // goes on from a mission every host has
+                   "checkpoints": (!p.is_here()).then(|| p.checkpoint_missions(&ckpt_dir)),
+                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
+        })
+        .collect();
+    let _ = write_atomic(
+        &dir.join("processes.json"),
+        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
+            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses,
+            "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
+        .unwrap_or_default(),
+    );
+    let removed = clean_domains(&domains, &prefix);
+    if removed > 0 {
+        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+    }
+    Ok(match end {
+        Ended::Finished(r) => LaunchEnd {
+            result: Some(r),
+            stop: None,
+        },
+        // the world wrote what it had done when it was stopped (stop_all waited for it)
+        Ended::Stopped(stop) => LaunchEnd {
+            result: read_result(&result_path).ok().map(Box::new),
+            stop: Some(stop),
+        },
+    })
+}
+
+/// The world's last line with each agent it names given its pid, and its host in a run
+/// over hosts ("waiting for predator-1 (pid 4242, host b)"), so that whoever reads it knows
+/// which process to look at (issue 29: the start barrier names the agents not heard from).
+fn with_pid_and_host(line: &str, procs: &[Proc]) -> String {
+    let mut out = line.to_string();
+    for p in procs
+        .iter()
+        .filter(|p| p.role != "bridge" && p.role != "world")
+    {
+        let named = match &p.host {
+            Some(h) => format!("{} (pid {}, host {h})", p.label, p.pid),
+            None => format!("{} (pid {})", p.label, p.pid),
+        };
+        // whole labels only: navigator-1 is not the start of navigator-10
+        let at: Vec<(usize, usize)> = out
+            .match_indices(&p.label)
+            .filter(|(i, m)| {
+                !out[i + m.len()..]
+                    .chars()
+                    .next()
+                    .is_some_and(|c| c.is_ascii_alphanumeric())
+            })
+            .map(|(i, m)| (i, m.len()))
+            .collect();
+        for (i, n) in at.into_iter().rev() {
+            out.replace_range(i..i + n, &named);
+        }
+    }
+    out
+}
+
+fn read_result(path: &Path) -> Result<WorldResult, Failure> {
+    let bytes = std::fs::read(path).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))?;
+    serde_json::from_slice(&bytes).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+}
+
+/// A bridge, or a host's join: it serves until it is stopped, and one that ends before is a
+/// link lost.
+fn serves_until_stopped(p: &Proc) -> bool {
+    p.role == "bridge" || p.role == "join"
+}
+
+/// Watch the processes of one start of a launch until the run ends, a process dies, or
+/// Ctrl-C; samples memory and tightens file modes on the way.
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    procs: &mut [Proc],
+    pss: &mut PssPeaks,
+    interrupted: &std::sync::atomic::AtomicBool,
+    prefix: &str,
+    result_path: &Path,
+    cfg: &memas_bus::ipc::Config,
+    logs: &Path,
+) -> Result<Ended, Failure> {
+    let mut tightened = false;
+    loop {
+        std::thread::sleep(Duration::from_millis(20));
+        pss.sample(procs);
+        if !tightened {
+            tightened = owner_only(prefix) > 0;
+        }
+        if interrupted.load(Ordering::Relaxed) {
+            return Ok(Ended::Stopped(Stop::Interrupted));
+        }
+        reap(procs);
+        // Ctrl-C reaches every process of the job at once: a child that has ended on it may
+        // be seen before this process's own handler has set the flag
+        if procs.iter().any(|p| p.exited.is_some_and(ended_on_ctrl_c)) {
+            let t0 = Instant::now();
+            while !interrupted.load(Ordering::Relaxed) && t0.elapsed() < Duration::from_millis(300)
+            {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if interrupted.load(Ordering::Relaxed) {
+                return Ok(Ended::Stopped(Stop::Interrupted));
+            }
+        }
+        let world_st = procs[0].exited;
+        // an agent that died before the world finished (a bridge serves until it is stopped:
+        // one that ends, however, is a link lost)
+        if let Some(dead) = procs[1..].iter().find(|p| {
+            p.exited
+                .is_some_and(|s| !s.success() || serves_until_stopped(p))
+        }) {
+            let st = dead.exited.expect("exited");
+            // its own last words, when it said why (a deadline names whom it waited for)
+            let why = dead.last_words(logs);
+            let why = if why.starts_with("error:") {
+                format!(" ({why})")
+            } else {
+                String::new()
+            };
+            let said = if serves_until_stopped(dead) {
+                format!(
+                    "lost a link between hosts: {} ended with {}{why}",
+                    dead.who(),
+                    describe_status(st)
+                )
+            } else {
+                format!("{} died: {}{why}", dead.who(), describe_status(st))
+            };
+            return Ok(Ended::Stopped(Stop::AgentDied(said)));
+        }
+        match world_st {
+            Some(st) if st.success() => {
+                // wait for the agents to read the shutdown
+                let t0 = Instant::now();
+                // (a bridge serves until it is stopped)
+                while procs[1..]
+                    .iter()
+                    .any(|p| p.exited.is_none() && !serves_until_stopped(p))
+                    && t0.elapsed() < Duration::from_secs(10)
+                {
+                    reap(procs);
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                let r = read_result(result_path)?;
+                return Ok(Ended::Finished(Box::new(r)));
+            }
+            Some(st) => {
+                // the world failed (a missed deadline, or it was killed): find out whether a
+                // process of the run died
+                let ours: Vec<(String, u32)> =
+                    procs.iter().map(|p| (p.label.clone(), p.pid)).collect();
+                let nodes = memas_bus::ipc::list_nodes(cfg, false).unwrap_or_default();
+                let mut dead = dead_of_run(&nodes, &ours);
+                use std::os::unix::process::ExitStatusExt;
+                if st.signal().is_some() && dead.is_empty() {
+                    dead.push(format!("world (pid {})", procs[0].pid));
+                }
+                let last = with_pid_and_host(&last_line(&logs.join("world.log")), procs);
+                if dead.is_empty() {
+                    return Ok(Ended::Stopped(Stop::Failed(format!(
+                        "world exited with {}: {last}",
+                        describe_status(st)
+                    ))));
+                }
+                return Ok(Ended::Stopped(Stop::AgentDied(format!(
+                    "dead: {} ({last})",
+                    dead.join(", ")
+                ))));
+            }
+            None => {}
+        }
+    }
+}
+
+/// The dead among a domain's `nodes` that are processes of this run: a node counts only when
+/// its name and pid are those of a process the launcher started (`ours`: label, pid). A
+/// SIGKILLed inspector's node (`memas top`), or a stranger's named like an agent, is nobody's
+/// death (issue 29).
+fn dead_of_run(nodes: &[memas_bus::ipc::NodeInfo], ours: &[(String, u32)]) -> Vec<String> {
+    nodes
+        .iter()
+        .filter(|n| !n.alive)
+        .filter(|n| {
+            ours.iter()
+                .any(|(label, pid)| *label == n.name && n.pid == Some(*pid))
+        })
+        .map(|n| format!("{} (pid {})", n.name, n.pid.unwrap_or(0)))
+        .collect()
+}
+
+/// A progress line of the world process (`world::process::main`), or `None`.
+fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
+    let f: Vec<&str> = line.split_whitespace().collect();
+    if f.first() != Some(&"progress") || !(f.len() == 4 || f.len() == 9) {
+        return None;
+    }
+    let mut block = [0.0; 5];
+    for (v, t) in block.iter_mut().zip(f.iter().skip(4)) {
+        *v = t.parse().ok()?;
+    }
+    Some(memas_world::process::Progress {
+        missions_done: f[1].parse().ok()?,
+        missions: f[2].parse().ok()?,
+        recent_success: f[3].parse().ok()?,
+        block: (f.len() == 9).then_some(block),
+    })
+}
+
+/// The newest mission for which every process of the run (`labels`) has a checkpoint in
+/// `dir`: a crash between two processes' writes leaves an incomplete newest set.
+/// Where `memas launch --resume` of the run folder `dir` goes on: the newest mission every
+/// process has a checkpoint of — in `dir/ckpt` for the launcher's own, as the folder's
+/// `processes.json` says for those of a joined host (one not said there is left to its join,
+/// which refuses a mission it lacks).
+pub fn resume_point(dir: &Path, labels: &[String]) -> Option<u64> {
+    // each process of a joined host, with the missions its join said (if it said them)
+    let listed = crate::files::read_json(&dir.join("processes.json"));
+    let remote: std::collections::HashMap<&str, Option<std::collections::BTreeSet<u64>>> = listed
+        .as_ref()
+        .and_then(|p| p["processes"].as_array())
+        .into_iter()
+        .flatten()
+        .filter(|p| p["remote"] == true)
+        .filter_map(|p| {
+            let said = p["checkpoints"]
+                .as_array()
+                .map(|m| m.iter().filter_map(|m| m.as_u64()).collect());
+            Some((p["name"].as_str()?, said))
+        })
+        .collect();
+    let ckpt = dir.join("ckpt");
+    newest_common(labels.iter().filter_map(|l| match remote.get(l.as_str()) {
+        Some(said) => said.clone(),
+        None => Some(memas_bus::files::checkpoint_missions(&ckpt, l)),
+    }))
+}
+
+pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
+    newest_common(
+        labels
+            .iter()
+            .map(|l| memas_bus::files::checkpoint_missions(dir, l)),
+    )
+}
+
+/// The newest mission in every one of `sets` (each process's checkpoints).
+fn newest_common(mut sets: impl Iterator<Item = std::collections::BTreeSet<u64>>) -> Option<u64> {
+    let mut common = sets.next()?;
+    for m in sets {
+        common.retain(|x| m.contains(x));
+    }
+    common.into_iter().next_back()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dead_of_run;
+    use memas_bus::ipc::NodeInfo;
+
+    #[test]
+    fn only_the_runs_own_processes_count_as_its_dead() {
+        let node = |name: &str, pid: u32, alive: bool| NodeInfo {
+            name: name.into(),
+            pid: Some(pid),
+            alive,
+        };
+        let ours = vec![("world".to_string(), 10), ("navigator-1".to_string(), 12)];
+        let nodes = [
+            node("world", 10, true),
+            // a SIGKILLed `memas top`, and a stranger's node named like our agent
+            node("inspector-99", 99, false),
+            node("navigator-1", 4242, false),
+            NodeInfo {
+                name: "navigator-1".into(),
+                pid: None,
+                alive: false,
+            },
+        ];
+        assert!(dead_of_run(&nodes, &ours).is_empty());
+        let nodes = [
+            node("navigator-1", 12, false),
+            node("inspector-99", 99, false),
+        ];
+        assert_eq!(dead_of_run(&nodes, &ours), ["navigator-1 (pid 12)"]);
+    }
+
+    use super::*;
+
+    fn proc(label: &str, role: &'static str, pid: u32, host: Option<&str>) -> Proc {
+        Proc {
+            label: label.into(),
+            role,
+            id: 0,
+            pid,
+            run: crate::run::procs::Running::There(Default::default()),
+            exited: None,
+            host: host.map(str::to_string),
+        }
+    }
+
+    #[test]
+    fn the_worlds_error_names_each_agent_with_its_pid_and_host() {
+        let procs = [
+            proc("world", "world", 10, None),
+            proc("navigator-1", "navigator", 11, None),
+            proc("navigator-10", "navigator", 20, None),
+            proc("predator-0", "predator", 12, Some("b")),
+        ];
+        let line = "error: deadline of 4 s missed at mission 0 step 0 (the start barrier: every agent's hello): waiting for \
+                    navigator-1 (still setting up: 3 signs of life), navigator-10, predator-0";
+        assert_eq!(
+            with_pid_and_host(line, &procs),
+            "error: deadline of 4 s missed at mission 0 step 0 (the start barrier: every agent's hello): waiting for \
+             navigator-1 (pid 11) (still setting up: 3 signs of life), navigator-10 (pid 20), \
+             predator-0 (pid 12, host b)"
+        );
+    }
+}
