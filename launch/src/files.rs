@@ -3,7 +3,7 @@
 //! other module of it.
 
 use std::fs;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 pub use memas_bus::files::write_atomic;
@@ -36,6 +36,13 @@ pub fn utc_stamp() -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+/// The folder of the running binary, where its sibling binaries (the world, the agents, the
+/// bridge) are.
+pub fn bin_dir() -> Result<PathBuf, crate::Failure> {
+    let exe = std::env::current_exe().map_err(|e| crate::Failure::Io(format!("own path: {e}")))?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
 
 /// The output folder of a command given no `--out`: `runs/<command>-<UTC timestamp>/`.

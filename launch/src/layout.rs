@@ -1,15 +1,21 @@
 //! Architecture Invariant, checked: the crate's folders (and its files at the top) use each
-//! other one way only — no circle of `crate::` paths between two of them (issue 31). The
-//! paths are read from the sources, comments left out; `bin/` is the `memas` binary, which
-//! uses the library and is used by nothing.
+//! other one way only — no circle of `crate::` paths between two of them — and so do the
+//! files inside each folder (issue 31). The paths are read from the sources, comments left
+//! out; `bin/` is the `memas` binary, which uses the library and is used by nothing.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-/// Each top-level part of the crate (a folder, or a file at the top) and the parts its code
-/// names by a `crate::` path.
-fn uses() -> BTreeMap<String, BTreeSet<String>> {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// Each part of the folder `folder` of the crate (a folder in it, or a file; `""`: the crate's
+/// top) and the parts of the same folder its code names by a `crate::` path.
+fn uses(folder: &str) -> BTreeMap<String, BTreeSet<String>> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("src")
+        .join(folder);
+    let prefix = match folder {
+        "" => "crate::".to_string(),
+        f => format!("crate::{}::", f.replace('/', "::")),
+    };
     let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let mut stack = vec![src.clone()];
     while let Some(dir) = stack.pop() {
@@ -23,7 +29,7 @@ fn uses() -> BTreeMap<String, BTreeSet<String>> {
                 .as_os_str()
                 .to_string_lossy();
             let part = part.trim_end_matches(".rs").to_string();
-            if part == "bin" || part == "lib" {
+            if ["bin", "lib", "mod"].contains(&part.as_str()) {
                 continue;
             }
             if p.is_dir() {
@@ -33,7 +39,7 @@ fn uses() -> BTreeMap<String, BTreeSet<String>> {
             let used = uses.entry(part.clone()).or_default();
             for line in std::fs::read_to_string(&p).unwrap().lines() {
                 let code = line.split("//").next().unwrap_or("");
-                for named in crate_paths(code) {
+                for named in crate_paths(code, &prefix) {
                     if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
                         used.insert(named);
                     }
@@ -44,9 +50,9 @@ fn uses() -> BTreeMap<String, BTreeSet<String>> {
     uses
 }
 
-/// The first segment of every `crate::` path in `code`: `crate::run::spawn` names `run`,
-/// `crate::{files, run::hosts}` names `files` and `run`.
-fn crate_paths(code: &str) -> Vec<String> {
+/// The segment after `prefix` of every such path in `code`: with `crate::`, `crate::run::spawn`
+/// names `run`, `crate::{files, run::hosts}` names `files` and `run`.
+fn crate_paths(code: &str, prefix: &str) -> Vec<String> {
     let ident = |s: &str| -> String {
         s.trim_start()
             .chars()
@@ -54,8 +60,8 @@ fn crate_paths(code: &str) -> Vec<String> {
             .collect()
     };
     let mut out = Vec::new();
-    for (i, _) in code.match_indices("crate::") {
-        let rest = &code[i + "crate::".len()..];
+    for (i, _) in code.match_indices(prefix) {
+        let rest = &code[i + prefix.len()..];
         match rest.strip_prefix('{') {
             Some(group) => {
                 let group = group.split('}').next().unwrap_or("");
@@ -96,9 +102,23 @@ fn circle(uses: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
         .find_map(|k| visit(k, uses, &mut Vec::new(), &mut done))
 }
 
+/// Panic naming the circle, if the parts of `folder` have one.
+fn assert_one_way(folder: &str) {
+    let uses = uses(folder);
+    if let Some(c) = circle(&uses) {
+        let edges: Vec<String> = c.iter().map(|p| format!("{p} → {:?}", uses[p])).collect();
+        panic!(
+            "a circle between the parts of {folder:?}: {} → {}\n{}",
+            c.join(" → "),
+            c[0],
+            edges.join("\n")
+        );
+    }
+}
+
 #[test]
 fn no_circle_between_folders() {
-    let uses = uses();
+    let uses = uses("");
     for part in [
         "run",
         "report",
@@ -109,22 +129,37 @@ fn no_circle_between_folders() {
     ] {
         assert!(uses.contains_key(part), "{part} not read: {uses:?}");
     }
-    if let Some(c) = circle(&uses) {
-        let edges: Vec<String> = c.iter().map(|p| format!("{p} → {:?}", uses[p])).collect();
-        panic!(
-            "a circle between the crate's parts: {} → {}\n{}",
-            c.join(" → "),
-            c[0],
-            edges.join("\n")
-        );
+    assert_one_way("");
+}
+
+#[test]
+fn no_circle_inside_a_folder() {
+    for folder in [
+        "report",
+        "run",
+        "run/join",
+        "experiments",
+        "inspect",
+        "bench",
+    ] {
+        let uses = uses(folder);
+        assert!(uses.len() > 1, "{folder}: {uses:?}");
+        assert_one_way(folder);
     }
 }
 
 #[test]
 fn a_circle_is_found_and_paths_are_read_as_written() {
     assert_eq!(
-        crate_paths("use crate::{files, run::hosts}; crate::report::x(crate::Failure)"),
+        crate_paths(
+            "use crate::{files, run::hosts}; crate::report::x(crate::Failure)",
+            "crate::"
+        ),
         ["files", "run", "report", "Failure"]
+    );
+    assert_eq!(
+        crate_paths("crate::run::spawn::launch(crate::files::x)", "crate::run::"),
+        ["spawn"]
     );
     let mut u: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     u.entry("a".into()).or_default().insert("b".into());

@@ -13,10 +13,10 @@ use memas_bus::{LoopTiming, Node, Outbox, Topic, Transport};
 use memas_world::process::percentiles;
 use serde_json::{json, Value};
 
+use crate::files::bin_dir;
 use crate::run::iceoryx_files::remove_stale;
 use crate::run::iceoryx_files::write_run_config;
 use crate::run::in_process::{new_run_id, run_in_process};
-use crate::run::spawn::bin_dir;
 use crate::run::spawn::launch;
 use crate::scenario::resolve;
 use crate::Failure;
@@ -201,7 +201,7 @@ fn ping_pong(n: usize, rounds: usize, tmp: &std::path::Path) -> Result<[f64; 5],
                 .stdout(Stdio::null())
                 .stdin(Stdio::piped())
                 .spawn()
-                .and_then(|mut c| crate::run::spawn::hand_key(&mut c, &key).map(|()| c))
+                .and_then(|mut c| crate::run::procs::hand_key(&mut c, &key).map(|()| c))
                 .map_err(|e| Failure::Io(format!("spawn echo: {e}")))
         })
         .collect::<Result<_, _>>()?;

@@ -18,4 +18,5 @@ pub mod report;
 pub mod reproduce;
 pub mod reproduce_report;
 pub mod scaling;
+pub mod task;
 pub mod verdicts;

@@ -21,14 +21,14 @@ use memas_world::process::WorldResult;
 use serde_json::Value;
 
 use crate::experiments::experiment::{
-    check_reuse, finished, predator_folder, recipe, run_dir, run_one, scenario_for, Experiment,
-    Options, RunDone, SeedPredators, SWITCH_SEED,
+    check_reuse, predator_folder, recipe, run_dir, scenario_for, Experiment, Options, RunDone,
+    SeedPredators, SWITCH_SEED,
 };
 use crate::experiments::predators::{self, PredatorSet};
+use crate::experiments::task::{finished, run_one, write_done};
 use crate::files::write_atomic;
 use crate::report::blocks::blocks;
 use crate::report::progress::Progress;
-use crate::run::in_process;
 use crate::Failure;
 
 /// One (experiment, run, seed) of a plan.
@@ -123,7 +123,7 @@ fn share(
     std::fs::create_dir_all(dir).map_err(io)?;
     let bytes = serde_json::to_vec(r).map_err(|e| Failure::Io(e.to_string()))?;
     write_atomic(&dir.join("world-result.json"), &bytes).map_err(io)?;
-    crate::experiments::experiment::write_done(dir, sc, wall_s, in_process, Some(from))
+    write_done(dir, sc, wall_s, in_process, Some(from))
 }
 
 /// The core each worker's runs are kept on (empty: any core). Multi-process with a worker for
@@ -186,7 +186,7 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
             return Ok(p.clone());
         }
         let b = progress.clone();
-        let on: in_process::OnMission = Arc::new(move |_| b.inc(1));
+        let on: crate::run::end::OnMission = Arc::new(move |_| b.inc(1));
         let p = predators::prepare(
             &folder.join(format!("seed-{seed}")),
             &recipe(e, o, seed),
@@ -244,7 +244,7 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
             }
             None => {
                 let b = progress.clone();
-                let on: in_process::OnMission = Arc::new(move |_| b.inc(1));
+                let on: crate::run::end::OnMission = Arc::new(move |_| b.inc(1));
                 let (r, w, at) = run_one(&scs[0], &dirs[0], o0.in_process, on)?;
                 if let Some(at) = at {
                     progress.say(&format!(
@@ -357,6 +357,14 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
         groups: groups.len(),
         tasks: n_tasks,
     })
+}
+
+/// Run (or resume) experiment `e`; write its outputs; return the summary.
+pub fn experiment(e: &Experiment, o: Options) -> Result<Value, Failure> {
+    let jobs = o.jobs;
+    let label = format!("experiment {}", e.name);
+    let mut out = run(&[(e.clone(), o)], jobs, &label)?;
+    Ok(out.summaries.remove(0))
 }
 
 #[cfg(test)]

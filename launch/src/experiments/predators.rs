@@ -10,10 +10,9 @@ use std::path::{Path, PathBuf};
 use memas_agents::store;
 use serde_json::{json, Value};
 
-use crate::experiments::experiment::{finished, run_one};
+use crate::experiments::task::{finished, run_one, SKIPPED};
 use crate::files::write_atomic;
 use crate::report::blocks::blocks;
-use crate::run::in_process;
 use crate::scenario::{resolve, Scenario};
 use crate::Failure;
 
@@ -104,18 +103,14 @@ pub fn missions(r: &Recipe) -> u64 {
     r.train_missions + r.record_missions
 }
 
-/// A mission already done by an earlier command: moves a bar, writes nothing.
-pub(crate) const SKIPPED: memas_world::process::Progress = memas_world::process::Progress {
-    missions_done: 0,
-    missions: 0,
-    recent_success: 0.0,
-    block: None,
-};
-
 /// Make (or reuse) the predator set of `r` in `dir`. `on` is called once per mission (also
 /// for the missions of reused runs). The set is named by its canonical path (as the
 /// scenarios that use it name it).
-pub fn prepare(dir: &Path, r: &Recipe, on: in_process::OnMission) -> Result<PredatorSet, Failure> {
+pub fn prepare(
+    dir: &Path,
+    r: &Recipe,
+    on: crate::run::end::OnMission,
+) -> Result<PredatorSet, Failure> {
     let io = |e: std::io::Error| Failure::Io(format!("{}: {e}", dir.display()));
     std::fs::create_dir_all(dir).map_err(io)?;
     let dir = dir.canonicalize().map_err(io)?;

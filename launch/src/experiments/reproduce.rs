@@ -156,7 +156,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Vec<crate::experiments::claims::Teste
         o.min_seeds,
     );
     let wall = t0.elapsed().as_secs_f64();
-    let meta = Meta {
+    let meta = crate::experiments::reproduce_report::Meta {
         seeds: o.seeds,
         missions: o.missions,
         transport: if o.in_process {
@@ -233,16 +233,4 @@ fn claim_json(t: &crate::experiments::claims::Tested) -> Value {
             "size": r.size.as_ref().map(test),
         })).collect::<Vec<_>>(),
     })
-}
-
-/// What the report says of the call that made it.
-pub struct Meta {
-    pub seeds: u64,
-    pub missions: u64,
-    pub transport: &'static str,
-    pub wall_s: f64,
-    pub runs: usize,
-    pub shared: usize,
-    pub set: Vec<String>,
-    pub min_seeds: usize,
 }

@@ -7,7 +7,6 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::experiments::claims::{counts, Claim, How, Kind, Row, Tested, Verdict};
-use crate::experiments::reproduce::Meta;
 use crate::experiments::verdicts::{Outcome, Test};
 use crate::files::{read_json, write_atomic};
 use crate::Failure;
@@ -292,6 +291,18 @@ fn headline(tested: &[Tested]) -> String {
         c.not_run,
         c.judged,
     )
+}
+
+/// What the report says of the call that made it.
+pub struct Meta {
+    pub seeds: u64,
+    pub missions: u64,
+    pub transport: &'static str,
+    pub wall_s: f64,
+    pub runs: usize,
+    pub shared: usize,
+    pub set: Vec<String>,
+    pub min_seeds: usize,
 }
 
 fn document(out: &Path, names: &[&str], tested: &[Tested], m: &Meta) -> Vec<Block> {

@@ -18,7 +18,7 @@ use serde_json::Value;
 
 use crate::report::blocks::blocks;
 use crate::run::in_process::run_in_process_recorded;
-use crate::run::spawn::log_path;
+use crate::run::procs::log_path;
 use crate::run::spawn::process_labels;
 use crate::scenario::{check_files, load_run_scenario};
 use crate::Failure;

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::report::progress::Progress;
+use crate::run::end::Stop;
 use crate::run::folder::{self, Reuse};
 use crate::run::in_process;
-use crate::run::spawn::Stop;
 use crate::scenario::{CrashPolicy, Scenario};
 use crate::{files, Failure};
 
@@ -123,7 +123,7 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
     progress.set(resume_from.unwrap_or(0), "");
     let csv = crate::report::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
-    let bar = Some(in_process::bar_callback(&progress, csv));
+    let bar = Some(crate::run::end::bar_callback(&progress, csv));
     let t0 = Instant::now();
     let end = if multi_process {
         crate::run::spawn::launch(
@@ -255,9 +255,9 @@ fn in_process(
     sc: &Scenario,
     dir: &Path,
     run_id: &str,
-    bar: Option<in_process::OnMission>,
+    bar: Option<crate::run::end::OnMission>,
     record: bool,
-) -> Result<crate::run::spawn::LaunchEnd, Failure> {
+) -> Result<crate::run::end::LaunchEnd, Failure> {
     let io = |p: &Path, e: std::io::Error| Failure::Io(format!("{}: {e}", p.display()));
     let id = memas_bus::process::parse_run_id(run_id).map_err(|e| Failure::Io(e.to_string()))?;
     let cfg = dir.join("config");
@@ -274,7 +274,7 @@ fn in_process(
     let mut sinks = crate::run::spawn::process_labels(sc)
         .iter()
         .map(|label| {
-            let p = crate::run::spawn::log_path(dir, label);
+            let p = crate::run::procs::log_path(dir, label);
             memas_bus::record::LogWriter::create(
                 &p,
                 &memas_bus::record::LogHeader::new(run_id, label),

@@ -172,7 +172,7 @@ pub fn broker_config() -> Result<PathBuf, Failure> {
         env!("CARGO_MANIFEST_DIR"),
         "/../broker-config/iceoryx2.toml"
     ))];
-    if let Ok(b) = crate::run::spawn::bin_dir() {
+    if let Ok(b) = crate::files::bin_dir() {
         candidates.push(b.join("broker-config/iceoryx2.toml"));
     }
     candidates.push(PathBuf::from("broker-config/iceoryx2.toml"));

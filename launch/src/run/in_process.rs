@@ -10,8 +10,7 @@ use memas_bus::record::{FrameSink, Recorded};
 use memas_bus::{Node, Transport};
 use memas_world::process::{WorldNode, WorldResult};
 
-use crate::report::progress::Progress;
-use crate::run::spawn::{LaunchEnd, Stop};
+use crate::run::end::{LaunchEnd, OnMission, Stop};
 use crate::scenario::Scenario;
 use crate::Failure;
 
@@ -22,27 +21,6 @@ pub fn new_run_id() -> String {
         .map_or(0, |d| d.as_nanos() as u64);
     let mixed = t ^ ((std::process::id() as u64) << 40) ^ t.rotate_left(17);
     format!("{:012x}", mixed & 0xffff_ffff_ffff)
-}
-
-/// Called at every mission end with the world's progress (missions done, recent success %,
-/// at a block's end the block).
-pub type OnMission = std::sync::Arc<dyn Fn(&memas_world::process::Progress) + Send + Sync>;
-
-/// A mission callback that moves `p`'s bar and grows the run's `blocks.csv`.
-pub fn bar_callback(
-    p: &std::sync::Arc<Progress>,
-    csv: crate::report::blocks::LiveCsv,
-) -> OnMission {
-    let h = p.clone();
-    std::sync::Arc::new(move |pr| {
-        h.set(
-            pr.missions_done,
-            &format!("success {:.1} %", pr.recent_success),
-        );
-        if let Some(v) = &pr.block {
-            csv.append(pr.missions_done, v);
-        }
-    })
 }
 
 /// Run every node of `sc` in this process over the in-memory transport (in turns on this thread,

@@ -8,6 +8,7 @@
 //! are built on runs.
 
 pub mod command;
+pub mod end;
 pub mod folder;
 pub mod hosts;
 pub mod iceoryx_files;

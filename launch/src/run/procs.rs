@@ -128,11 +128,6 @@ impl Proc {
     }
 }
 
-pub fn bin_dir() -> Result<PathBuf, Failure> {
-    let exe = std::env::current_exe().map_err(|e| Failure::Io(format!("own path: {e}")))?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
-}
-
 /// The message log of process `label` in a run folder (`memas launch --record`).
 pub fn log_path(dir: &Path, label: &str) -> PathBuf {
     dir.join("record").join(format!("{label}.log"))

@@ -11,68 +11,17 @@ use std::time::{Duration, Instant};
 use memas_world::process::{agent_label, WorldResult};
 use serde_json::json;
 
+use crate::files::bin_dir;
 use crate::files::write_atomic;
+use crate::run::end::{LaunchEnd, OnMission, Stop};
 use crate::run::hosts::Hosts;
 use crate::run::iceoryx_files::{clean_dead_runs, owner_only, write_run_config};
-use crate::run::in_process::OnMission;
-pub use crate::run::procs::{bin_dir, hand_key, log_path};
 use crate::run::procs::{
     clean_domains, describe_status, ended_on_ctrl_c, last_line, reap, stop_all, Proc, PssPeaks,
     Share,
 };
 use crate::scenario::Scenario;
 use crate::Failure;
-
-/// Outcome of a launch.
-pub struct LaunchEnd {
-    /// The world's result: of the whole run, or of the missions done when it stopped early
-    /// (the world writes it when it is stopped, issue 13); `None` if it wrote none.
-    pub result: Option<Box<WorldResult>>,
-    /// Why the run stopped before its last mission, if it did.
-    pub stop: Option<Stop>,
-}
-
-/// Why a launch stopped before its last mission.
-#[derive(Debug, Clone)]
-pub enum Stop {
-    /// An agent died (exit 3): the message names it.
-    AgentDied(String),
-    /// Another failure (the world's own error: a missed deadline, …).
-    Failed(String),
-    /// Ctrl-C, SIGTERM or SIGHUP: every process was stopped.
-    Interrupted,
-}
-
-impl Stop {
-    /// What `summary.json` says in `stopped_by`.
-    pub fn reason(&self) -> String {
-        match self {
-            Stop::AgentDied(m) | Stop::Failed(m) => m.clone(),
-            Stop::Interrupted => {
-                "interrupted (Ctrl-C, SIGTERM or SIGHUP): the run was stopped".into()
-            }
-        }
-    }
-
-    pub fn failure(&self) -> Failure {
-        match self {
-            Stop::AgentDied(m) => Failure::AgentDied(m.clone()),
-            Stop::Failed(m) => Failure::Io(m.clone()),
-            Stop::Interrupted => Failure::Interrupted(self.reason()),
-        }
-    }
-}
-
-impl LaunchEnd {
-    /// The result of a run that went to its last mission; any early stop is the failure.
-    pub fn finished(self) -> Result<WorldResult, Failure> {
-        match (self.stop, self.result) {
-            (None, Some(r)) => Ok(*r),
-            (Some(s), _) => Err(s.failure()),
-            (None, None) => Err(Failure::Io("the world wrote no result".into())),
-        }
-    }
-}
 
 /// How one start of a launch ended (`supervise`).
 enum Ended {

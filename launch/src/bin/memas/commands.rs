@@ -130,7 +130,7 @@ pub(crate) fn run_train(a: TrainArgs) -> Result<(), Failure> {
     );
     let progress = std::sync::Arc::new(Progress::new(predators::missions(&r), "train-predators"));
     let bar = progress.clone();
-    let on: memas_launch::run::in_process::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
+    let on: memas_launch::run::end::OnMission = std::sync::Arc::new(move |_| bar.inc(1));
     let set = predators::prepare(&out, &r, on)?;
     progress.finish();
     let s = &set.summary;
@@ -246,7 +246,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
     // refused (changed runs listed) before anything in the folder is written
     let _folder =
         memas_launch::run::folder::lock_checked(&out, "--out", || experiment::check_reuse(&e, &o))?;
-    let s = experiment::run(&e, o)?;
+    let s = memas_launch::experiments::plan::experiment(&e, o)?;
     for (name, v) in s["methods"].as_object().into_iter().flatten() {
         println!(
             "{name}: final success rate {:.1} % ± {:.1}",

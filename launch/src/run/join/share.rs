@@ -8,7 +8,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::{check, Ticket, SHIPPED_KEYS, TICKET_MAX, TICKET_VERSION};
-use crate::run::procs::{bin_dir, clean_domains, describe_status, reap, stop_all, Proc, Share};
+use crate::files::bin_dir;
+use crate::run::procs::{clean_domains, describe_status, reap, stop_all, Proc, Share};
 use crate::Failure;
 
 /// `memas join [--dir DIR]`: take a ticket on standard input, run this host's share of the
