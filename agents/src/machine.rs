@@ -467,7 +467,6 @@ impl Navigator {
                 .committed_moves(asker)
                 .into_iter()
                 .map(|(b, a)| (b as u32, a.index() as u8))
-                .take(memas_bus::messages::MAX_TAUGHT_MOVES)
                 .collect(),
             _ => Vec::new(),
         }

@@ -168,3 +168,50 @@ fn a_circle_is_found_and_paths_are_read_as_written() {
     u.entry("c".into()).or_default().insert("a".into());
     assert_eq!(circle(&u).unwrap(), ["a", "b", "c"]);
 }
+
+/// The files under `crate_dir/src` whose code (comments left out) names `memas_bus`.
+fn naming_the_bus(crate_dir: &str) -> BTreeSet<String> {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(crate_dir)
+        .join("src");
+    let mut found = BTreeSet::new();
+    let mut stack = vec![src.clone()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            if text
+                .lines()
+                .any(|l| l.split("//").next().unwrap_or("").contains("memas_bus"))
+            {
+                let rel = p.strip_prefix(&src).unwrap().to_string_lossy().to_string();
+                found.insert(rel);
+            }
+        }
+    }
+    found
+}
+
+#[test]
+fn the_rules_and_the_state_machine_import_no_bus() {
+    // Architecture Invariant (ARCHITECTURE.md): in world/ and agents/, only the process
+    // layer, the store and the scenarios (the protocol's bounds) name the bus
+    let allowed = |f: &str| f.starts_with("process/") || f == "scenario.rs" || f == "store.rs";
+    for c in ["world", "agents"] {
+        let named = naming_the_bus(c);
+        assert!(
+            named.iter().any(|f| f.starts_with("process/")),
+            "{c}: {named:?}"
+        );
+        let stray: Vec<_> = named.iter().filter(|f| !allowed(f)).collect();
+        assert!(
+            stray.is_empty(),
+            "{c}/src files that import the bus: {stray:?}"
+        );
+    }
+}

@@ -102,14 +102,6 @@ impl TaskConfig {
         if self.max_steps == 0 {
             return Err(ConfigError::new("max_steps", "must be at least 1"));
         }
-        // an observation carries the rounds since the agent's last one: at most a mission's
-        // steps, which admission bounds (memas_bus::admit::MAX_ROUNDS)
-        if self.max_steps as usize + 2 > memas_bus::admit::MAX_ROUNDS {
-            return Err(ConfigError::new(
-                "max_steps",
-                format!("at most {}", memas_bus::admit::MAX_ROUNDS - 2),
-            ));
-        }
         let cells = (self.width as usize) * (self.height as usize);
         // agents on distinct cells, a flag on a free cell, mines on the rest
         if self.agents() + 1 > cells {

@@ -168,9 +168,33 @@ impl WorldScenario {
             return Err(ConfigError::new("missions", "must be at least 1"));
         }
         self.runtime.validate()?;
+        // an observation carries the rounds since the agent's last one: at most a mission's
+        // steps, which admission bounds (a bound of the protocol, so checked here, not by the
+        // rules in `mission`)
+        if self.field.max_steps as usize + 2 > memas_bus::admit::MAX_ROUNDS {
+            return Err(ConfigError::new(
+                "max_steps",
+                format!("at most {}", memas_bus::admit::MAX_ROUNDS - 2),
+            ));
+        }
         self.task().validate().map_err(|e| match e.key.as_str() {
             "field.width" | "field.height" => ConfigError::new("field.size", e.message),
             _ => e,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn more_steps_than_an_observation_may_carry_rounds_of_are_refused() {
+        let mut sc = WorldScenario::default();
+        assert!(sc.validate().is_ok());
+        sc.field.max_steps = memas_bus::admit::MAX_ROUNDS as u32;
+        assert_eq!(sc.validate().unwrap_err().key, "max_steps");
+        sc.field.max_steps = memas_bus::admit::MAX_ROUNDS as u32 - 2;
+        assert!(sc.validate().is_ok());
     }
 }

@@ -195,12 +195,9 @@ fn config_validation_names_the_key() {
     c.mines = 0;
     c.navigators = 200;
     assert_eq!(c.validate().unwrap_err().key, "navigators");
-    // more steps than an observation may carry rounds of (admission's bound)
     c.navigators = 3;
-    c.max_steps = memas_bus::admit::MAX_ROUNDS as u32;
+    c.max_steps = 0;
     assert_eq!(c.validate().unwrap_err().key, "max_steps");
-    c.max_steps = memas_bus::admit::MAX_ROUNDS as u32 - 2;
-    assert!(c.validate().is_ok());
 }
 
 fn play(seed: u64, task: &TaskConfig, missions: u64) -> (String, u64) {

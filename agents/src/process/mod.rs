@@ -517,7 +517,12 @@ impl AgentNode {
             corr: req.corr,
             action: a.index() as u8,
             allowed: allowed.bits(),
-            predicted: n.demonstrated_moves(asker),
+            // as many as a demonstration may carry (the protocol's bound, not the machine's)
+            predicted: {
+                let mut moves = n.demonstrated_moves(asker);
+                moves.truncate(messages::MAX_TAUGHT_MOVES);
+                moves
+            },
         };
         out.send(
             Topic::Demo(student),
