@@ -1,6 +1,6 @@
 //! A run's iceoryx2 configuration, loaded explicitly and checked key by key: the run's own
 //! prefix, each domain's prefix and root path in a run over hosts, and the node list of a
-//! prefix (who is alive, whose resources are stale). The transport itself is `ipc.rs`.
+//! prefix (who is alive, whose resources are stale). The transport itself is `ipc/`.
 
 use std::path::Path;
 

@@ -15,6 +15,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::waitset::WaitSetRunResult;
 
+#[cfg(feature = "faults")]
+mod faults;
+
 use crate::auth::RunKey;
 use crate::topic::Topic;
 use crate::transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};
@@ -59,7 +62,8 @@ pub struct IpcTransport {
     /// Services kept open for the whole run (a service vanishes with its last owner).
     services: HashMap<Topic, (PubSub, Event)>,
     pubs: HashMap<Topic, Sender>,
-    /// Publishers of long frames, for fault tests ([`IpcTransport::send_long`]).
+    /// Publishers of long frames, for fault tests (`faults.rs`).
+    #[cfg(feature = "faults")]
     long: HashMap<Topic, Sender>,
     /// A bridge's publishers, one per service and far sender ([`IpcTransport::open_relay`]).
     relays: HashMap<(Topic, u32), Sender>,
@@ -187,6 +191,7 @@ impl IpcTransport {
             timing,
             services: HashMap::new(),
             pubs: HashMap::new(),
+            #[cfg(feature = "faults")]
             long: HashMap::new(),
             relays: HashMap::new(),
             attributes,
@@ -441,44 +446,11 @@ impl IpcTransport {
         }
     }
 
-    /// Like [`IpcTransport::watch`] on services of any kind (no history asked for), keeping
-    /// each frame as it came, tag and all (the fault tests' replays of genuine frames).
-    pub fn watch_wire(&mut self, topics: &[Topic]) -> Latest {
-        self.latest_of(topics, 0, true)
-    }
-
-    /// Publish `wire` on `t` as it is, without a tag of this process (a fault test replaying
-    /// a genuine frame); returns the number of subscribers reached.
-    pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
-        self.open_publisher(t)?;
-        send_on(&self.pubs[&t], wire, true)
-    }
-
     /// Publish one frame on `t` outside a node's loop, tagged with this process's key, and
     /// notify (an agent's signs of life while it sets up, [`crate::process::setting_up`]);
     /// returns the number of subscribers reached.
     pub fn send(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
         self.publish(t, frame)
-    }
-
-    /// Publish a frame of `len` bytes of nothing on `t` through a publisher of its own whose
-    /// slice is that long, as any process of the same user can open one (fault tests: a flood
-    /// of long frames on a service of fixed-size frames); returns the subscribers reached.
-    pub fn send_long(&mut self, t: Topic, len: usize) -> Result<usize, BusError> {
-        if !self.long.contains_key(&t) {
-            let s = self.sender_with(t, len, AllocationStrategy::Static)?;
-            self.long.insert(t, s);
-        }
-        self.wire.clear();
-        self.wire.resize(len, 0xa5);
-        send_on(&self.long[&t], &self.wire, true)
-    }
-
-    /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection
-    /// tools: with a key of their own, every frame they send fails its tag); returns the
-    /// number of subscribers reached.
-    pub fn send_raw(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
-        self.send(t, frame)
     }
 
     fn flush(&mut self, out: &mut Outbox) -> Result<(), BusError> {
@@ -722,7 +694,7 @@ mod tests {
 
     #[test]
     fn the_shipped_config_is_valid_and_misspelt_keys_are_named() {
-        let shipped = include_str!("../../broker-config/iceoryx2.toml");
+        let shipped = include_str!("../../../broker-config/iceoryx2.toml");
         validate_config_text(shipped).unwrap();
         let e = validate_config_text("[global]\nprefx = \"x\"\n").unwrap_err();
         assert!(e.contains("global.prefx"), "{e}");
