@@ -1,4 +1,5 @@
-//! Candidate opponent models (spec §5.1): one trait, and the models a navigator holds — FALCON
+//! Candidate opponent models (spec §5.1): the models a navigator holds (their trait and names
+//! are in [`crate::model`]) — FALCON
 //! candidates trained on the recorded opponent data D with Table 2's vigilances, read out by
 //! value (spec §5.2's Q readout), by direct code access, or as supervised ART (ARAM), the BP-Q
 //! candidate, and the predators' own networks (the actual model). A candidate models all
@@ -13,64 +14,11 @@ use rand::Rng;
 
 use crate::falcon::{Falcon, FalconParams};
 use crate::mlp::{BpQ, MlpParams};
+use crate::model::{ModelName, OpponentModel};
 use crate::online::OnlineModel;
 use crate::predator::Instance;
 use crate::scenario::{OnlineFallback, Readout};
 use crate::td::greedy;
-
-/// A candidate model's name, as written in `navigator.prediction.models`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ModelName {
-    /// A FALCON candidate trained on D with this vigilance (Table 2).
-    Falcon(&'static str, [f64; 3]),
-    /// The BP-Q candidate (spec §2.1).
-    Mlp,
-    /// The predators' own pre-trained networks (Fig. 5's "actual model").
-    Actual,
-    /// The online model's structure (an exact-state table of D's recorded moves, supervised ART
-    /// for unseen views) trained on D and frozen: what D can teach at best
-    /// (docs/results/opponents.md).
-    Table,
-}
-
-/// Table 2's six FALCON candidates: Low, Medium and High pairs.
-pub const FALCON_CANDIDATES: [(&str, [f64; 3]); 6] = [
-    ("L1", [0.05, 0.05, 0.05]),
-    ("L2", [0.05, 0.05, 0.1]),
-    ("M1", [0.2, 0.2, 0.5]),
-    ("M2", [0.5, 0.5, 0.5]),
-    ("H1", [0.5, 0.5, 0.9]),
-    ("H2", [0.9, 0.9, 0.9]),
-];
-
-impl ModelName {
-    pub fn parse(s: &str) -> Option<ModelName> {
-        match s {
-            "mlp" => Some(ModelName::Mlp),
-            "actual" => Some(ModelName::Actual),
-            "table" => Some(ModelName::Table),
-            _ => FALCON_CANDIDATES
-                .iter()
-                .find(|(n, _)| *n == s)
-                .map(|(n, v)| ModelName::Falcon(n, *v)),
-        }
-    }
-
-    /// Does this model need the opponent data D?
-    pub fn needs_data(self) -> bool {
-        !matches!(self, ModelName::Actual)
-    }
-}
-
-/// A model of the opponents' policy (spec §5.1).
-pub trait OpponentModel: Send {
-    fn name(&self) -> &str;
-    /// The action predator `opponent` (its index among the predators) takes in `state` among
-    /// `valid`: the model's greedy choice, ties to the lowest index.
-    fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action>;
-    /// The model's size (committed F2 nodes, or hidden units).
-    fn codes(&self) -> usize;
-}
 
 /// A FALCON candidate: one LEARN-mode presentation of every ⟨S, A, R⟩ with its own vigilance.
 pub struct FalconModel {

@@ -15,6 +15,7 @@ pub mod learner;
 pub mod machine;
 pub mod memetic;
 pub mod mlp;
+pub mod model;
 pub mod online;
 pub mod predator;
 pub mod prediction;

@@ -23,12 +23,9 @@ use memas_world::snapshot::{BEARING_LEN, SONAR_GROUP_LEN};
 use memas_world::{Action, ActionSet, SonarKind, StateLayout, ACTIONS};
 use serde::{Deserialize, Serialize};
 
-use crate::candidates::OpponentModel;
 use crate::falcon::{Falcon, FalconParams};
+use crate::model::{OpponentModel, ONLINE};
 use crate::scenario::{OnlineFallback, OnlineForget};
-
-/// The name the online model goes by among a navigator's candidates.
-pub const ONLINE: &str = "online";
 
 /// A stable 64-bit key of the entries `parts` of a state vector (FNV-1a over the values'
 /// bits): a table compares states exactly. Two different states share a key with probability

@@ -157,7 +157,7 @@ impl NavigatorSpec {
         }
         // how candidates are trained on D matters only where one is; the readout only for
         // FALCON candidates
-        use crate::prediction::ModelName;
+        use crate::model::ModelName;
         let named = |f: &dyn Fn(ModelName) -> bool| {
             self.prediction
                 .models
@@ -481,7 +481,7 @@ impl PredictionSpec {
         }
         let mut v = self.models_of(i).to_vec();
         if self.online {
-            v.push(crate::online::ONLINE.to_string());
+            v.push(crate::model::ONLINE.to_string());
         }
         v
     }
@@ -489,7 +489,7 @@ impl PredictionSpec {
     /// What navigators `navigators` need from disk for their models (unknown names are
     /// [`PredictionSpec::validate`]'s to report): nothing when prediction is off.
     pub fn needs(&self, navigators: impl IntoIterator<Item = usize>) -> ModelFiles {
-        use crate::prediction::ModelName;
+        use crate::model::ModelName;
         let mut need = ModelFiles::default();
         if !self.enabled {
             return need;
@@ -552,7 +552,7 @@ impl PredictionSpec {
             ));
         }
         for m in self.models.iter().flatten() {
-            if crate::prediction::ModelName::parse(m).is_none() {
+            if crate::model::ModelName::parse(m).is_none() {
                 return Err((
                     key("models"),
                     format!("unknown model `{m}` (L1 L2 M1 M2 H1 H2 mlp table actual)"),

@@ -9,7 +9,14 @@ use std::path::Path;
 /// Each part of the folder `folder` of the crate (a folder in it, or a file; `""`: the crate's
 /// top) and the parts of the same folder its code names by a `crate::` path.
 fn uses(folder: &str) -> BTreeMap<String, BTreeSet<String>> {
+    uses_in("launch", folder)
+}
+
+/// [`uses`] in the crate at `crate_dir` of the workspace.
+fn uses_in(crate_dir: &str, folder: &str) -> BTreeMap<String, BTreeSet<String>> {
     let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(crate_dir)
         .join("src")
         .join(folder);
     let prefix = match folder {
@@ -104,11 +111,16 @@ fn circle(uses: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
 
 /// Panic naming the circle, if the parts of `folder` have one.
 fn assert_one_way(folder: &str) {
-    let uses = uses(folder);
+    assert_one_way_in("launch", folder)
+}
+
+/// [`assert_one_way`] in the crate at `crate_dir` of the workspace.
+fn assert_one_way_in(crate_dir: &str, folder: &str) {
+    let uses = uses_in(crate_dir, folder);
     if let Some(c) = circle(&uses) {
         let edges: Vec<String> = c.iter().map(|p| format!("{p} → {:?}", uses[p])).collect();
         panic!(
-            "a circle between the parts of {folder:?}: {} → {}\n{}",
+            "a circle between the parts of {crate_dir}/src/{folder}: {} → {}\n{}",
             c.join(" → "),
             c[0],
             edges.join("\n")
@@ -145,6 +157,15 @@ fn no_circle_inside_a_folder() {
         let uses = uses(folder);
         assert!(uses.len() > 1, "{folder}: {uses:?}");
         assert_one_way(folder);
+    }
+}
+
+#[test]
+fn no_circle_between_the_modules_of_the_agents_and_the_world() {
+    // the agents' scenario named the models' names, and the models the scenario (issue 31)
+    for c in ["agents", "world"] {
+        assert!(uses_in(c, "").contains_key("scenario"));
+        assert_one_way_in(c, "");
     }
 }
 

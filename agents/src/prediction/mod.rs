@@ -21,10 +21,8 @@ use memas_world::rng::{stream, StreamRng};
 use memas_world::{Action, ActionSet, Cell, Role, Snapshot, StateLayout, ACTIONS};
 use rand::Rng;
 
-pub use crate::candidates::{
-    accuracy, build_models, ActualModel, FalconModel, MlpModel, ModelName, OpponentModel, Training,
-    FALCON_CANDIDATES,
-};
+pub use crate::candidates::{accuracy, build_models, ActualModel, FalconModel, MlpModel, Training};
+use crate::model::OpponentModel;
 use crate::online::{OnlineModel, Part};
 use crate::scenario::{AfterEnd, PredictionScore, PredictionSpec, TeacherChoice};
 use crate::td::EpsSchedule;

@@ -7,8 +7,8 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use memas_agents::bench_support::random_adapted_state;
+use memas_agents::model::OpponentModel;
 use memas_agents::online::OnlineModel;
-use memas_agents::prediction::OpponentModel;
 use memas_agents::scenario::OnlineFallback;
 use memas_agents::{Falcon, FalconParams};
 use memas_world::{Action, ActionSet, StateLayout, ACTIONS};

@@ -6,9 +6,10 @@
 
 use std::path::PathBuf;
 
-use memas_agents::online::{OnlineModel, ONLINE};
+use memas_agents::model::{ModelName, OpponentModel, ONLINE};
+use memas_agents::online::OnlineModel;
 use memas_agents::predator::Instance;
-use memas_agents::prediction::{accuracy, build_models, ModelName, OpponentModel, Training};
+use memas_agents::prediction::{accuracy, build_models, Training};
 use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, OpponentData};
 use memas_world::{Action, ActionSet, StateLayout};
