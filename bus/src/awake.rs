@@ -22,7 +22,7 @@
 //! eight.
 //!
 //! Architecture Invariant: every deadline a node keeps (the world's, a navigator's wait for
-//! reports, tuples or a demonstration, the drain) is measured with [`Instant`], never with
+//! reports, tuples or a demonstration, the drain) is measured with [`AwakeInstant`], never with
 //! `std::time::Instant`. Rates and timings reported in results stay on the wall clock.
 
 use std::cell::Cell;
@@ -132,15 +132,15 @@ fn observe(now: std::time::Instant) -> Duration {
 
 /// A moment on this thread's awake clock.
 #[derive(Clone, Copy, Debug)]
-pub struct Instant {
+pub struct AwakeInstant {
     wall: std::time::Instant,
     stopped: Duration,
 }
 
-impl Instant {
+impl AwakeInstant {
     pub fn now() -> Self {
         let wall = std::time::Instant::now();
-        Instant {
+        AwakeInstant {
             wall,
             stopped: observe(wall),
         }
@@ -160,10 +160,10 @@ impl Instant {
     }
 }
 
-impl std::ops::Sub<Duration> for Instant {
-    type Output = Instant;
-    fn sub(self, d: Duration) -> Instant {
-        Instant {
+impl std::ops::Sub<Duration> for AwakeInstant {
+    type Output = AwakeInstant;
+    fn sub(self, d: Duration) -> AwakeInstant {
+        AwakeInstant {
             wall: self.wall - d,
             stopped: self.stopped,
         }
@@ -185,7 +185,7 @@ mod tests {
         std::thread::spawn(move || {
             let t0 = std::time::Instant::now() - Duration::from_millis(30_950);
             woke_at(t0, tick);
-            let since = Instant {
+            let since = AwakeInstant {
                 wall: t0,
                 stopped: stopped(),
             };
@@ -208,7 +208,7 @@ mod tests {
             );
             assert!(since.wall_elapsed() >= Duration::from_millis(30_950));
             // a moment taken after the stop does not lose it again
-            assert!(Instant::now().elapsed() < Duration::from_secs(1));
+            assert!(AwakeInstant::now().elapsed() < Duration::from_secs(1));
         })
         .join()
         .unwrap();
@@ -222,7 +222,7 @@ mod tests {
             // handled a frame; continued, it reads the deadline before it waits again
             let t0 = std::time::Instant::now() - Duration::from_secs(20);
             woke_at(t0, tick);
-            let since = Instant {
+            let since = AwakeInstant {
                 wall: t0,
                 stopped: stopped(),
             };
@@ -240,7 +240,7 @@ mod tests {
         std::thread::spawn(move || {
             began();
             woke(tick);
-            let since = Instant::now();
+            let since = AwakeInstant::now();
             // busy, not stopped, for 1.5 s of this thread's CPU (a flood of frames to verify)
             let cpu0 = crate::process::thread_cpu_time();
             let mut x = 0u64;
@@ -259,7 +259,7 @@ mod tests {
     #[test]
     fn a_thread_that_runs_no_loop_keeps_the_wall_clock() {
         std::thread::spawn(|| {
-            let since = Instant {
+            let since = AwakeInstant {
                 wall: std::time::Instant::now() - Duration::from_secs(5),
                 stopped: Duration::ZERO,
             };

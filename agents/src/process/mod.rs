@@ -52,10 +52,10 @@ pub struct AgentNode {
     /// world's deadline. It asked before the other navigators' actions reached the world, so
     /// its wait ends first and its error names the teacher, not the student blocked behind it
     /// (issue 16); a slow teacher gets the tolerance the world gives any agent.
-    asked: Option<(memas_bus::awake::Instant, u32)>,
+    asked: Option<(memas_bus::awake::AwakeInstant, u32)>,
     /// When the waiting observation arrived: it waits at most the deadline for the others'
     /// reports and tuples, then fails naming whose are missing.
-    waiting_since: memas_bus::awake::Instant,
+    waiting_since: memas_bus::awake::AwakeInstant,
     deadline_s: f64,
     awaiting: Option<(u64, Header)>,
     next_corr: u64,
@@ -154,7 +154,7 @@ impl AgentNode {
             queued: Vec::new(),
             answered: BTreeMap::new(),
             asked: None,
-            waiting_since: memas_bus::awake::Instant::now(),
+            waiting_since: memas_bus::awake::AwakeInstant::now(),
             deadline_s: sc.runtime.deadline_s,
             awaiting: None,
             next_corr: 1,
@@ -313,7 +313,7 @@ impl AgentNode {
         }
         self.greeted = true;
         self.waiting = Some((h, m));
-        self.waiting_since = memas_bus::awake::Instant::now();
+        self.waiting_since = memas_bus::awake::AwakeInstant::now();
         self.progress(out);
     }
 
@@ -426,7 +426,7 @@ impl AgentNode {
                             frame(self.header(Kind::DemoRequest, h.mission, h.step), &req),
                         );
                         self.awaiting = Some((corr, h));
-                        self.asked = Some((memas_bus::awake::Instant::now(), teacher as u32));
+                        self.asked = Some((memas_bus::awake::AwakeInstant::now(), teacher as u32));
                         self.last_asked = Some((h.mission, h.step));
                     }
                 }

@@ -112,7 +112,7 @@ fn navigator_0_of_3_with_a_deadline_of(deadline_s: f64) -> (AgentNode, Outbox) {
 fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
     let (mut a, mut out) = navigator_0_of_3_with_a_deadline_of(0.2);
     a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
-    a.asked = Some((memas_bus::awake::Instant::now(), 2));
+    a.asked = Some((memas_bus::awake::AwakeInstant::now(), 2));
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
     std::thread::sleep(Duration::from_millis(250));
     let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();

@@ -111,15 +111,15 @@ pub(super) struct Beats {
     own: usize,
     /// This session's nonces are `base + index`: unique in the run, since `base` is random.
     base: u64,
-    issued: VecDeque<(u64, awake::Instant)>,
+    issued: VecDeque<(u64, awake::AwakeInstant)>,
     /// Beats issued so far.
     count: u64,
     /// Each domain's newest proof: the index of the nonce it echoed, and when that was issued.
-    proven: HashMap<usize, (u64, awake::Instant)>,
+    proven: HashMap<usize, (u64, awake::AwakeInstant)>,
     /// The nonce and `seq` of the newest beat heard from each domain: the nonce is echoed in
     /// this bridge's beats.
     heard: HashMap<usize, (u64, u64)>,
-    last: Option<awake::Instant>,
+    last: Option<awake::AwakeInstant>,
 }
 
 impl Beats {
@@ -145,7 +145,7 @@ impl Beats {
     /// The next beat, tagged, ready for zenoh: a fresh nonce, remembered with the moment it
     /// was issued, and the echoes (on the out node's thread).
     pub fn beat(&mut self, run_key: &RunKey, run_id: u64) -> Result<Vec<u8>, BusError> {
-        let now = awake::Instant::now();
+        let now = awake::AwakeInstant::now();
         let nonce = self.base.wrapping_add(self.count);
         self.count += 1;
         if self.issued.len() == REMEMBERED {

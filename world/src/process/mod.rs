@@ -157,7 +157,7 @@ pub struct WorldNode {
     /// When the world last took a frame it was waiting for (a hello, an action, a report):
     /// the deadline runs from there, so frames it drops — a flood of them, replays — never
     /// hide an agent that has stopped answering (issue 16).
-    progressed: memas_bus::awake::Instant,
+    progressed: memas_bus::awake::AwakeInstant,
 }
 
 /// Longest wait for the agents' byes after the shutdown: a lost bye must not fail a finished
@@ -216,7 +216,7 @@ impl WorldNode {
             checkpoints: None,
             restored_at: None,
             fatal: None,
-            progressed: memas_bus::awake::Instant::now(),
+            progressed: memas_bus::awake::AwakeInstant::now(),
             sc,
         }
     }
@@ -452,7 +452,7 @@ impl WorldNode {
             // wait for every agent's bye (bounded: DRAIN), so that no agent misses the
             // shutdown because this process's services went away first
             self.state = State::Draining;
-            self.progressed = memas_bus::awake::Instant::now();
+            self.progressed = memas_bus::awake::AwakeInstant::now();
         } else {
             self.begin_mission(out);
         }
@@ -476,7 +476,7 @@ impl WorldNode {
                 // an agent's first hello, or a sign of life of one still setting up with a
                 // larger count than its last. A repeated hello, or one replayed by another
                 // process, is nothing new (issue 29: they kept a run waiting for ever).
-                let now = memas_bus::awake::Instant::now();
+                let now = memas_bus::awake::AwakeInstant::now();
                 if hello.setting_up > 0 {
                     if self.state == State::Hello
                         && self.hello[i].is_none()
@@ -532,7 +532,7 @@ impl WorldNode {
                     return self.reject(topic, "action"); // admission checked it already
                 };
                 self.awaiting[i] = false;
-                self.progressed = memas_bus::awake::Instant::now();
+                self.progressed = memas_bus::awake::AwakeInstant::now();
                 self.acts.push((i, a));
                 if !self.awaiting.iter().any(|a| *a) {
                     self.finish_phase(phase, out);
@@ -558,7 +558,7 @@ impl WorldNode {
             return self.reject(topic, "duplicate");
         }
         self.reports[i] = Some(r);
-        self.progressed = memas_bus::awake::Instant::now();
+        self.progressed = memas_bus::awake::AwakeInstant::now();
         self.maybe_next_mission(out);
     }
 
@@ -619,7 +619,7 @@ impl Node for WorldNode {
     fn start(&mut self, _out: &mut Outbox) {
         // the deadlines run from here, not from the node's construction (a restore, creating
         // every service)
-        self.progressed = memas_bus::awake::Instant::now();
+        self.progressed = memas_bus::awake::AwakeInstant::now();
     }
 
     fn reject_frame(&mut self, topic: Topic, reason: &'static str) {

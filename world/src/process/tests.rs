@@ -150,7 +150,7 @@ fn after_the_shutdown_the_world_waits_for_every_bye() {
     w.on_frame(Topic::Act(0), &bye(0), &mut out);
     assert_eq!(w.admission.rejected.total(), 1, "a bye before the shutdown");
     w.state = State::Draining;
-    w.progressed = memas_bus::awake::Instant::now();
+    w.progressed = memas_bus::awake::AwakeInstant::now();
     w.on_frame(Topic::Act(0), &bye(0), &mut out);
     w.on_frame(Topic::Act(1), &bye(1), &mut out);
     assert!(!w.done());
@@ -165,7 +165,7 @@ fn after_the_shutdown_the_world_waits_for_every_bye() {
     // a lost bye ends the wait after DRAIN
     let mut w = world();
     w.state = State::Draining;
-    w.progressed = memas_bus::awake::Instant::now() - DRAIN - Duration::from_millis(1);
+    w.progressed = memas_bus::awake::AwakeInstant::now() - DRAIN - Duration::from_millis(1);
     assert_eq!(w.on_idle(Duration::ZERO, &mut out), Ok(()));
     assert!(w.done());
 }
