@@ -17,9 +17,11 @@
 //! receive loop, and the whole stretch was forgiven as if the world had been stopped). Time
 //! the thread was runnable but given no CPU (a starved machine) is left out with the stops.
 //! The thread's CPU clock is a system call, so it is read at most every [`CPU_EVERY`] and at
-//! each long gap, never per read. Each node's loop runs on its own thread, so the count is
-//! kept per thread: one stop seen by eight in-process nodes is one stop to each of them, not
-//! eight.
+//! each long gap, never per read. The count is kept per thread: a node's loop runs on a thread
+//! of its own (a process's, or one of `runtime.in_process_threads`), or shares one with the
+//! other nodes driven in turns (`memory::run_in_turns`), which then read one clock; either way
+//! one stop seen by eight in-process nodes counts once against each of their deadlines, not
+//! eight times.
 //!
 //! Architecture Invariant: every deadline a node keeps (the world's, a navigator's wait for
 //! reports, tuples or a demonstration, the drain) is measured with [`AwakeInstant`], never with
