@@ -44,12 +44,10 @@ fn uses_in(crate_dir: &str, folder: &str) -> BTreeMap<String, BTreeSet<String>> 
                 continue;
             }
             let used = uses.entry(part.clone()).or_default();
-            for line in std::fs::read_to_string(&p).unwrap().lines() {
-                let code = line.split("//").next().unwrap_or("");
-                for named in crate_paths(code, &prefix) {
-                    if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
-                        used.insert(named);
-                    }
+            let code = without_comments(&std::fs::read_to_string(&p).unwrap());
+            for named in crate_paths(&code, &prefix) {
+                if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
+                    used.insert(named);
                 }
             }
         }
@@ -71,13 +69,72 @@ fn crate_paths(code: &str, prefix: &str) -> Vec<String> {
         let rest = &code[i + prefix.len()..];
         match rest.strip_prefix('{') {
             Some(group) => {
-                let group = group.split('}').next().unwrap_or("");
-                out.extend(group.split(',').map(ident));
+                // the group's items at its own depth, each named by its first segment
+                let (mut depth, mut item) = (0usize, String::new());
+                for c in group.chars() {
+                    match c {
+                        '{' => depth += 1,
+                        '}' if depth == 0 => break,
+                        '}' => depth -= 1,
+                        ',' if depth == 0 => out.push(ident(&std::mem::take(&mut item))),
+                        _ if depth == 0 => item.push(c),
+                        _ => {}
+                    }
+                }
+                out.push(ident(&item));
             }
             None => out.push(ident(rest)),
         }
     }
     out.retain(|s| !s.is_empty() && s != "self");
+    out
+}
+
+/// `text` without its `//` and `/* */` comments (string and char literals kept, so a `"//"`
+/// or a `'"'` does not hide the code after it).
+fn without_comments(text: &str) -> String {
+    let c: Vec<char> = text.chars().collect();
+    let (mut out, mut i) = (String::new(), 0);
+    let at = |i: usize| c.get(i).copied().unwrap_or('\0');
+    while i < c.len() {
+        match (c[i], at(i + 1)) {
+            ('"', _) => {
+                // a string, its escapes included, to its closing quote
+                let start = i;
+                i += 1;
+                while i < c.len() && c[i] != '"' {
+                    i += if c[i] == '\\' { 2 } else { 1 };
+                }
+                out.extend(&c[start..(i + 1).min(c.len())]);
+                i += 1;
+            }
+            ('\'', _) if at(i + 1) == '\\' || at(i + 2) == '\'' => {
+                // a char literal ('x', '\'', '\\'); a lifetime has no closing quote here
+                let end = if at(i + 1) == '\\' { i + 3 } else { i + 2 };
+                let end = (end..c.len())
+                    .find(|&j| c[j] == '\'')
+                    .unwrap_or(c.len() - 1);
+                out.extend(&c[i..=end]);
+                i = end + 1;
+            }
+            ('/', '/') => {
+                while i < c.len() && c[i] != '\n' {
+                    i += 1;
+                }
+            }
+            ('/', '*') => {
+                i += 2;
+                while i < c.len() && !(c[i] == '*' && at(i + 1) == '/') {
+                    i += 1;
+                }
+                i += 2;
+            }
+            (x, _) => {
+                out.push(x);
+                i += 1;
+            }
+        }
+    }
     out
 }
 
@@ -182,6 +239,18 @@ fn a_circle_is_found_and_paths_are_read_as_written() {
         crate_paths("crate::run::spawn::launch(crate::files::x)", "crate::run::"),
         ["spawn"]
     );
+    assert_eq!(
+        crate_paths("use crate::{a::{b, c},\n    d};", "crate::"),
+        ["a", "d"]
+    );
+    assert_eq!(
+        without_comments("a // crate::x\nb /* crate::y */ \"//\" crate::z"),
+        "a \nb  \"//\" crate::z"
+    );
+    assert_eq!(
+        without_comments("f('\"', '\\\\', '\\''); crate::w // x\n&'a str \"\\\"\" crate::v"),
+        "f('\"', '\\\\', '\\''); crate::w \n&'a str \"\\\"\" crate::v"
+    );
     let mut u: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     u.entry("a".into()).or_default().insert("b".into());
     u.entry("b".into()).or_default().insert("c".into());
@@ -206,10 +275,7 @@ fn naming_the_bus(crate_dir: &str) -> BTreeSet<String> {
                 continue;
             }
             let text = std::fs::read_to_string(&p).unwrap();
-            if text
-                .lines()
-                .any(|l| l.split("//").next().unwrap_or("").contains("memas_bus"))
-            {
+            if without_comments(&text).contains("memas_bus") {
                 let rel = p.strip_prefix(&src).unwrap().to_string_lossy().to_string();
                 found.insert(rel);
             }

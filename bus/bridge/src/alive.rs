@@ -105,7 +105,7 @@ pub(super) fn admit(
 }
 
 /// One bridge's side of the heartbeats: the nonces it issued, the newest proof from each other
-/// domain, and the newest nonce of each to echo. Shared by the out node (which beats and
+/// domain, and the newest nonce of each to echo. Shared by the heart (which beats and
 /// judges, on its own thread and awake clock) and zenoh's callback (which hands in beats).
 pub(super) struct Beats {
     own: usize,
@@ -137,13 +137,13 @@ impl Beats {
         })
     }
 
-    /// Is a beat due (on the out node's thread)?
+    /// Is a beat due (on the heart's thread)?
     pub fn due(&self) -> bool {
         self.last.is_none_or(|t| t.elapsed() >= BEAT_EVERY)
     }
 
     /// The next beat, tagged, ready for zenoh: a fresh nonce, remembered with the moment it
-    /// was issued, and the echoes (on the out node's thread).
+    /// was issued, and the echoes (on the heart's thread).
     pub fn beat(&mut self, run_key: &RunKey, run_id: u64) -> Result<Vec<u8>, BusError> {
         let now = awake::AwakeInstant::now();
         let nonce = self.base.wrapping_add(self.count);
@@ -192,7 +192,7 @@ impl Beats {
     }
 
     /// A domain that proved itself alive once and has not for longer than [`LEASE`], and how
-    /// long ago its newest proof was (on the out node's thread).
+    /// long ago its newest proof was (on the heart's thread).
     pub fn lost(&self) -> Option<(usize, Duration)> {
         self.proven
             .iter()

@@ -18,7 +18,7 @@
 //! its domain, so a frame crosses each border once — with both export and import of the
 //! mission reports, an echo loop grew to 80 000 duplicates in a few missions before this.
 //!
-//! **Two directions, two threads.** Out: a node of the domain subscribed to the services that
+//! **Two directions, two threads, and a heart.** Out: a node of the domain subscribed to the services that
 //! go out ([`IpcTransport`] with its tag checks), putting each frame of a process of this
 //! domain on zenoh — a frame on a service that also comes in (the mission reports) whose sender
 //! is elsewhere was brought in by this bridge and is not sent back. In: zenoh's arrivals,
@@ -33,6 +33,8 @@
 //! **Alive or lost.** Every bridge beats on zenoh with the run key, and a beat proves its host
 //! alive only by echoing a nonce the receiver issued within the lease (`alive.rs`); a host
 //! silent for a lease is lost and the bridge stops, which the launcher reports as a lost link.
+//! The heart ([`heart`]) does it on a thread of its own, its beats at a zenoh priority of their
+//! own, so a data put blocked on a congested link neither delays them nor hides a loss.
 //!
 //! The rooms: `placement.rs` (who runs where, so what crosses), `config.rs` (zenoh's settings
 //! and `memas router`), `alive.rs` (the heartbeats), and here the two directions.
@@ -190,8 +192,17 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
     let heart = {
         let (session, key, shared) = (session.clone(), key.clone(), shared.clone());
         let (domain, host_names) = (spec.domain, spec.host_names.clone());
-        std::thread::spawn(move || heart(&session, &key, run_id, domain, &host_names, &shared))
+        std::thread::spawn(move || {
+            let beat = || heart(&session, &key, run_id, domain, &host_names, &shared);
+            // a heart that panicked judges no host any more: the bridge stops with it
+            if std::panic::catch_unwind(std::panic::AssertUnwindSafe(beat)).is_err() {
+                shared.fail("the bridge's heartbeat thread panicked".into());
+            }
+        })
     };
+    // whatever ends this function (an error setting up the out node included) stops the
+    // in-thread and the heart
+    let _stopping = Stopping(shared.clone());
     let mut out = RelayOut {
         label: format!("bridge-{}-out", spec.domain),
         topics: crossing.out.clone(),
@@ -268,7 +279,7 @@ fn longest_from_zenoh(t: Topic, agents: usize) -> usize {
     }
 }
 
-/// What a bridge's threads (its out node, its in-thread, zenoh's callbacks) share.
+/// What a bridge's threads (its out node, its in-thread, its heart, zenoh's callbacks) share.
 struct Shared {
     /// The out node is subscribed to everything that goes out: until then nothing comes in
     /// (an agent's hello brought in could be answered before the out node hears the answer).
@@ -285,6 +296,15 @@ struct Shared {
     /// Bytes of frames from zenoh waiting for the publishing thread, and frames dropped.
     queued: std::sync::atomic::AtomicUsize,
     dropped: AtomicU64,
+}
+
+/// Sets `stop` when dropped.
+struct Stopping(Arc<Shared>);
+
+impl Drop for Stopping {
+    fn drop(&mut self) {
+        self.0.stop.store(true, Ordering::SeqCst);
+    }
 }
 
 impl Shared {
@@ -346,9 +366,11 @@ fn beat_and_judge(
     };
     if let Some(wire) = beat {
         // dropped, never waited for, when the link is congested: a beat late by a lease is a
-        // lost host either way
+        // lost host either way; at a priority of its own, so it never queues behind a data
+        // put blocked on a congested link (zenoh holds a lock per priority while a put waits)
         session
             .put(alive::key(domain), wire)
+            .priority(zenoh::qos::Priority::InteractiveHigh)
             .congestion_control(zenoh::qos::CongestionControl::Drop)
             .express(true)
             .allowed_destination(zenoh::sample::Locality::Remote)

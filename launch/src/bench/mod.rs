@@ -4,6 +4,10 @@
 //! `falcon`: decisions per second (Q readout of all five actions + one learn) at 100, 1 000 and
 //! 5 000 committed F2 nodes, with the one-pass readout against the 2008 code's five scans;
 //! and whole-trial throughput of the classic task against the bare world with a random policy.
+//! `ipc.rs`, `opponents.rs` and `world.rs` are `memas bench ipc`, `opponents` and `world`.
+//!
+//! May use: everything below it — [`crate::experiments`] (the classic task), [`crate::run`],
+//! the scenario, [`crate::report`]. Nothing uses a bench.
 
 pub mod ipc;
 pub mod opponents;
