@@ -45,7 +45,7 @@ pub fn observer(dir: &Path, procs: &Value) -> Result<(IpcTransport, usize), Fail
 }
 
 /// The agents among a run's processes (`processes.json`; not the world, nor a bridge).
-fn agents_of(procs: &Value) -> usize {
+pub(crate) fn agents_of(procs: &Value) -> usize {
     procs["processes"].as_array().map_or(0, |l| {
         l.iter()
             .filter(|p| p["role"] == "navigator" || p["role"] == "predator")

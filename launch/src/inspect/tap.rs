@@ -11,19 +11,33 @@ use memas_bus::Topic;
 
 use crate::Failure;
 
-/// The service named `name` in a run of `agents` agents, or an error listing them.
+/// The service named `name` in a run of `agents` agents, or an error listing them, one per
+/// line.
 fn service(name: &str, agents: usize) -> Result<Topic, Failure> {
     let all = Topic::all(agents);
     all.iter()
         .copied()
         .find(|t| t.name() == name)
         .ok_or_else(|| {
-            let names: Vec<String> = all.iter().map(Topic::name).collect();
             Failure::Config(format!(
-                "no service {name:?} in this run; its services: {}",
-                names.join(", ")
+                "no service {name:?} in this run (`memas echo RUN_DIR` lists them); its \
+                 services:\n{}",
+                service_lines(agents)
             ))
         })
+}
+
+/// The services of a run of `agents` agents, one per line.
+fn service_lines(agents: usize) -> String {
+    let names: Vec<String> = Topic::all(agents).iter().map(Topic::name).collect();
+    names.join("\n")
+}
+
+/// `memas echo RUN_DIR` without a service: the run's services, one per line.
+pub fn services(dir: &Path) -> Result<(), Failure> {
+    let procs = crate::inspect::ps::processes(dir)?;
+    println!("{}", service_lines(crate::inspect::ps::agents_of(&procs)));
+    Ok(())
 }
 
 /// An inspector's node in the run of `dir` (kept alive by the caller) and its tap on the
@@ -112,4 +126,20 @@ pub fn hz(dir: &Path, name: &str, seconds: f64) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_unknown_service_is_named_and_the_services_listed_one_per_line() {
+        let e = super::service("?", 1).unwrap_err().to_string();
+        assert!(e.starts_with("no service \"?\" in this run"), "{e}");
+        let lines: Vec<&str> = e.lines().skip(1).collect();
+        assert!(lines.contains(&"sim/agent/0/obs"), "{e}");
+        assert!(lines.iter().all(|l| !l.contains(", ")), "{e}");
+        assert_eq!(
+            super::service("sim/agent/0/obs", 1).unwrap().name(),
+            "sim/agent/0/obs"
+        );
+    }
 }

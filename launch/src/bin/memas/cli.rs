@@ -98,8 +98,9 @@ pub(crate) struct LogsArgs {
 pub(crate) struct TapArgs {
     /// The run folder of a live `memas launch`.
     pub(crate) run_dir: PathBuf,
-    /// The service, as `memas echo RUN_DIR ?` lists them (e.g. `sim/agent/0/obs`).
-    pub(crate) service: String,
+    /// The service (e.g. `sim/agent/0/obs`); without one, `memas echo` lists the run's
+    /// services, one per line.
+    pub(crate) service: Option<String>,
     /// Stop after this many frames (echo).
     #[arg(long)]
     pub(crate) count: Option<u64>,

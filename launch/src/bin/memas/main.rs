@@ -54,10 +54,14 @@ fn main() -> ExitCode {
         Cmd::Logs(a) => {
             memas_launch::inspect::runs::logs(&a.run_dir, a.process.as_deref(), a.follow)
         }
-        Cmd::Echo(a) => {
-            memas_launch::inspect::tap::echo(&a.run_dir, &a.service, a.count, a.seconds)
-        }
-        Cmd::Hz(a) => memas_launch::inspect::tap::hz(&a.run_dir, &a.service, a.seconds),
+        Cmd::Echo(a) => match &a.service {
+            Some(s) => memas_launch::inspect::tap::echo(&a.run_dir, s, a.count, a.seconds),
+            None => memas_launch::inspect::tap::services(&a.run_dir),
+        },
+        Cmd::Hz(a) => match &a.service {
+            Some(s) => memas_launch::inspect::tap::hz(&a.run_dir, s, a.seconds),
+            None => memas_launch::inspect::tap::services(&a.run_dir),
+        },
         Cmd::Stop(a) => memas_launch::inspect::runs::stop(&a.run_dir, Duration::from_secs(a.wait)),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
