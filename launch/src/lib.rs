@@ -25,6 +25,8 @@ pub mod scenario;
 pub mod signals;
 
 #[cfg(test)]
+mod doc_links;
+#[cfg(test)]
 mod layout;
 
 /// A failure of a command, with its exit code (CONTRACT.md "Exit codes").
