@@ -1,25 +1,9 @@
 //! Every relative link of every Markdown file in the checkout leads to a file that is there
 //! (issue 34: fifteen image links of stored reports pointed to plots never committed).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// The Markdown files under `dir`; `target/`, `runs/` (commands' default output) and hidden
-/// folders left out.
-fn markdown(dir: &Path, out: &mut Vec<PathBuf>) {
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        let name = p.file_name().unwrap().to_string_lossy().to_string();
-        if p.is_dir() {
-            if !name.starts_with('.')
-                && !["target", "runs", "node_modules"].contains(&name.as_str())
-            {
-                markdown(&p, out);
-            }
-        } else if name.ends_with(".md") {
-            out.push(p);
-        }
-    }
-}
+use crate::layout::files_under;
 
 /// The targets of the links `[text](target)` and `![alt](target)` in `text` that name a file
 /// of the checkout (no scheme, not only an anchor), without their anchors.
@@ -43,8 +27,7 @@ fn relative_links(text: &str) -> Vec<String> {
 #[test]
 fn every_relative_link_of_the_docs_leads_to_a_file() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let mut files = Vec::new();
-    markdown(&root, &mut files);
+    let files = files_under(&root, ".md");
     assert!(files.len() > 20, "{} Markdown files", files.len());
     let mut dead = Vec::new();
     let mut seen = 0;

@@ -24,35 +24,48 @@ fn uses_in(crate_dir: &str, folder: &str) -> BTreeMap<String, BTreeSet<String>> 
         f => format!("crate::{}::", f.replace('/', "::")),
     };
     let mut uses: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    let mut stack = vec![src.clone()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap() {
-            let p = e.unwrap().path();
-            let rel = p.strip_prefix(&src).unwrap();
-            let part = rel
-                .components()
-                .next()
-                .unwrap()
-                .as_os_str()
-                .to_string_lossy();
-            let part = part.trim_end_matches(".rs").to_string();
-            if ["bin", "lib", "mod"].contains(&part.as_str()) {
-                continue;
-            }
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let used = uses.entry(part.clone()).or_default();
-            let code = without_comments(&std::fs::read_to_string(&p).unwrap());
-            for named in crate_paths(&code, &prefix) {
-                if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
-                    used.insert(named);
-                }
+    for p in files_under(&src, ".rs") {
+        let rel = p.strip_prefix(&src).unwrap();
+        let part = rel
+            .components()
+            .next()
+            .unwrap()
+            .as_os_str()
+            .to_string_lossy();
+        let part = part.trim_end_matches(".rs").to_string();
+        if ["bin", "lib", "mod"].contains(&part.as_str()) {
+            continue;
+        }
+        let used = uses.entry(part.clone()).or_default();
+        let code = without_comments(&std::fs::read_to_string(&p).unwrap());
+        for named in crate_paths(&code, &prefix) {
+            if named != part && named.chars().next().is_some_and(|c| c.is_lowercase()) {
+                used.insert(named);
             }
         }
     }
     uses
+}
+
+/// Every file under `dir` whose name ends with `ends`; `target/`, `runs/` (commands' default
+/// output), `node_modules/` and hidden folders left out.
+pub(crate) fn files_under(dir: &Path, ends: &str) -> Vec<std::path::PathBuf> {
+    let (mut found, mut stack) = (Vec::new(), vec![dir.to_path_buf()]);
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if p.is_dir() {
+                let skipped = ["target", "runs", "node_modules"].contains(&name.as_str());
+                if !name.starts_with('.') && !skipped {
+                    stack.push(p);
+                }
+            } else if name.ends_with(ends) {
+                found.push(p);
+            }
+        }
+    }
+    found
 }
 
 /// The segment after `prefix` of every such path in `code`: with `crate::`, `crate::run::spawn`
@@ -266,19 +279,11 @@ fn naming_the_bus(crate_dir: &str) -> BTreeSet<String> {
         .join(crate_dir)
         .join("src");
     let mut found = BTreeSet::new();
-    let mut stack = vec![src.clone()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let text = std::fs::read_to_string(&p).unwrap();
-            if without_comments(&text).contains("memas_bus") {
-                let rel = p.strip_prefix(&src).unwrap().to_string_lossy().to_string();
-                found.insert(rel);
-            }
+    for p in files_under(&src, ".rs") {
+        let text = std::fs::read_to_string(&p).unwrap();
+        if without_comments(&text).contains("memas_bus") {
+            let rel = p.strip_prefix(&src).unwrap().to_string_lossy().to_string();
+            found.insert(rel);
         }
     }
     found

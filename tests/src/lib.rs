@@ -174,6 +174,17 @@ pub fn launch_in_background(args: &[&str]) -> (std::process::Child, serde_json::
     (child, procs)
 }
 
+/// The pid of process `name` of a launch's `processes.json`.
+pub fn pid_of(procs: &serde_json::Value, name: &str) -> u64 {
+    procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .and_then(|p| p["pid"].as_u64())
+        .unwrap_or_else(|| panic!("no {name} in {procs}"))
+}
+
 /// Wait until the world of the launch in `dir` has reached mission `m` (its status service
 /// says so; `memas ps --json`), failing after a minute, or at once if the run has ended.
 pub fn wait_for_mission(dir: &Path, m: u64) {

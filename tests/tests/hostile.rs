@@ -7,7 +7,9 @@
 use std::process::Command;
 use std::sync::Mutex;
 
-use memas_tests::{bin, launch_in_background, memas_ok, scratch, summary, wait_for_mission};
+use memas_tests::{
+    bin, launch_in_background, memas_ok, pid_of, scratch, summary, wait_for_mission,
+};
 
 /// Held by each test for its whole length: one live run at a time on the machine's cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -193,17 +195,6 @@ fn a_process_of_another_run_cannot_open_its_services() {
     assert_eq!(summary(&d)["rejected_frames_total"], 0);
 }
 
-/// The pid of process `name` of a launch's `processes.json`.
-fn pid_of(procs: &serde_json::Value, name: &str) -> u64 {
-    procs["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == name)
-        .and_then(|p| p["pid"].as_u64())
-        .unwrap()
-}
-
 /// `kill -SIG pid`.
 fn signal(sig: &str, pid: u64) -> std::process::ExitStatus {
     Command::new("kill")
@@ -359,14 +350,7 @@ fn a_frozen_navigator_is_named_by_whoever_waits_for_it() {
     let d = scratch("frozen-teacher");
     let (child, procs) = long_launch_with_a_2s_deadline(&d);
     wait_for_mission(&d, 50);
-    let frozen = procs["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "navigator-0")
-        .and_then(|p| p["pid"].as_u64())
-        .unwrap()
-        .to_string();
+    let frozen = pid_of(&procs, "navigator-0").to_string();
     assert!(Command::new("kill")
         .args(["-STOP", &frozen])
         .status()

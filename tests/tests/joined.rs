@@ -5,8 +5,8 @@
 
 use memas_tests::hosts::*;
 use memas_tests::{
-    memas, memas_ok, run_summary, scratch, shm_entries, small_predator_set, summary, wait_exit,
-    wait_for_file, wait_for_mission,
+    memas, memas_ok, pid_of, run_summary, scratch, shm_entries, small_predator_set, summary,
+    wait_exit, wait_for_file, wait_for_mission,
 };
 
 #[test]
@@ -280,15 +280,7 @@ fn a_flood_and_a_replay_flood_from_a_network_namespace_are_bounded_and_hide_no_l
     let (mut job, procs) = endless_over(&hosts, &d, &["--set", "runtime.deadline_s=600"]);
     wait_for_mission(&d, 2);
     let run_id = procs["run_id"].as_str().unwrap().to_string();
-    let pid_of = |name: &str| {
-        procs["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|p| p["name"] == name)
-            .and_then(|p| p["pid"].as_u64())
-            .unwrap_or_else(|| panic!("no {name} in {procs}"))
-    };
+    let pid_of = |name: &str| pid_of(&procs, name);
     let bridge_a = pid_of("bridge-a");
     // the port chosen at launch, on bridge a's command line
     let cmdline = std::fs::read(format!("/proc/{bridge_a}/cmdline")).unwrap();

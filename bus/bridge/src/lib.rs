@@ -33,7 +33,7 @@
 //! **Alive or lost.** Every bridge beats on zenoh with the run key, and a beat proves its host
 //! alive only by echoing a nonce the receiver issued within the lease (`alive.rs`); a host
 //! silent for a lease is lost and the bridge stops, which the launcher reports as a lost link.
-//! The heart ([`heart`]) does it on a thread of its own, its beats at a zenoh priority of their
+//! The heart ([`Heart`]) does it on a thread of its own, its beats at a zenoh priority of their
 //! own, so a data put blocked on a congested link neither delays them nor hides a loss.
 //!
 //! The rooms: `placement.rs` (who runs where, so what crosses), `config.rs` (zenoh's settings
@@ -190,10 +190,16 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         })
     };
     let heart = {
-        let (session, key, shared) = (session.clone(), key.clone(), shared.clone());
-        let (domain, host_names) = (spec.domain, spec.host_names.clone());
+        let shared = shared.clone();
+        let heart = Heart {
+            session: session.clone(),
+            key: key.clone(),
+            run_id,
+            domain: spec.domain,
+            host_names: spec.host_names.clone(),
+        };
         std::thread::spawn(move || {
-            let beat = || heart(&session, &key, run_id, domain, &host_names, &shared);
+            let beat = || heart.run(&shared);
             // a heart that panicked judges no host any more: the bridge stops with it
             if std::panic::catch_unwind(std::panic::AssertUnwindSafe(beat)).is_err() {
                 shared.fail("the bridge's heartbeat thread panicked".into());
@@ -329,67 +335,67 @@ const HEART_TICK: Duration = Duration::from_millis(100);
 /// there, and the block, once over, would be forgiven as a stop of the loop that judges
 /// (issue 29). The heart's awake clock is its own ([`memas_bus::awake`]): the bridge stopped
 /// (Ctrl-Z) finds no host lost when it continues.
-fn heart(
-    session: &zenoh::Session,
-    key: &RunKey,
+struct Heart {
+    session: zenoh::Session,
+    key: RunKey,
     run_id: u64,
     domain: usize,
-    host_names: &[String],
-    shared: &Shared,
-) {
-    memas_bus::awake::began();
-    while !shared.stop.load(Ordering::SeqCst) {
-        memas_bus::awake::woke(HEART_TICK);
-        if let Err(why) = beat_and_judge(session, key, run_id, domain, host_names, shared) {
-            shared.fail(why);
-            return;
-        }
-        std::thread::sleep(HEART_TICK);
-    }
+    /// The name of each domain's host, for the messages.
+    host_names: Vec<String>,
 }
 
-/// One wake of the heart: a beat if one is due, then the verdict on the other domains.
-fn beat_and_judge(
-    session: &zenoh::Session,
-    key: &RunKey,
-    run_id: u64,
-    domain: usize,
-    host_names: &[String],
-    shared: &Shared,
-) -> Result<(), String> {
-    let beat = {
-        let mut beats = shared.beats();
-        match beats.due().then(|| beats.beat(key, run_id)) {
-            Some(b) => Some(b.map_err(|e| e.to_string())?),
-            None => None,
+impl Heart {
+    /// Beat and judge until `stop`, or until a domain is lost.
+    fn run(&self, shared: &Shared) {
+        memas_bus::awake::began();
+        while !shared.stop.load(Ordering::SeqCst) {
+            memas_bus::awake::woke(HEART_TICK);
+            if let Err(why) = self.beat_and_judge(shared) {
+                shared.fail(why);
+                return;
+            }
+            std::thread::sleep(HEART_TICK);
         }
-    };
-    if let Some(wire) = beat {
-        // dropped, never waited for, when the link is congested: a beat late by a lease is a
-        // lost host either way; at a priority of its own, so it never queues behind a data
-        // put blocked on a congested link (zenoh holds a lock per priority while a put waits)
-        session
-            .put(alive::key(domain), wire)
-            .priority(zenoh::qos::Priority::InteractiveHigh)
-            .congestion_control(zenoh::qos::CongestionControl::Drop)
-            .express(true)
-            .allowed_destination(zenoh::sample::Locality::Remote)
-            .wait()
-            .map_err(|e| format!("zenoh put of a heartbeat: {e}"))?;
     }
-    let lost = shared.beats().lost();
-    match lost {
-        Some((d, ago)) => {
-            let host = host_names
-                .get(d)
-                .map_or(format!("domain {d}"), |h| format!("host {h}"));
-            Err(format!(
-                "the link to {host} is lost: its bridge has answered no heartbeat for {} s \
-                 (the host gone, a network cut, or its bridge stopped)",
-                ago.as_secs()
-            ))
+
+    /// One wake of the heart: a beat if one is due, then the verdict on the other domains.
+    fn beat_and_judge(&self, shared: &Shared) -> Result<(), String> {
+        let beat = {
+            let mut beats = shared.beats();
+            match beats.due().then(|| beats.beat(&self.key, self.run_id)) {
+                Some(b) => Some(b.map_err(|e| e.to_string())?),
+                None => None,
+            }
+        };
+        if let Some(wire) = beat {
+            // dropped, never waited for, when the link is congested: a beat late by a lease is
+            // a lost host either way; at a priority of its own, so it never queues behind a
+            // data put blocked on a congested link (zenoh holds a lock per priority while a put
+            // waits)
+            self.session
+                .put(alive::key(self.domain), wire)
+                .priority(zenoh::qos::Priority::InteractiveHigh)
+                .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .express(true)
+                .allowed_destination(zenoh::sample::Locality::Remote)
+                .wait()
+                .map_err(|e| format!("zenoh put of a heartbeat: {e}"))?;
         }
-        None => Ok(()),
+        let lost = shared.beats().lost();
+        match lost {
+            Some((d, ago)) => {
+                let host = self
+                    .host_names
+                    .get(d)
+                    .map_or(format!("domain {d}"), |h| format!("host {h}"));
+                Err(format!(
+                    "the link to {host} is lost: its bridge has answered no heartbeat for {} s \
+                     (the host gone, a network cut, or its bridge stopped)",
+                    ago.as_secs()
+                ))
+            }
+            None => Ok(()),
+        }
     }
 }
 
