@@ -3,6 +3,7 @@
 
 pub mod hosts;
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Once;
@@ -18,16 +19,22 @@ fn profile_dir() -> PathBuf {
 }
 
 /// Path of the workspace binary `name`, built with the same profile as the tests when
-/// missing or stale (cargo decides). Building happens once per test process.
+/// missing or stale (cargo decides). Building happens once per test process, and visibly: a
+/// line and cargo's own progress on the terminal's standard error (not the test harness's
+/// captured output), since on a fresh clone it takes minutes.
 pub fn bin(name: &str) -> PathBuf {
     static BUILD: Once = Once::new();
     let dir = profile_dir();
     BUILD.call_once(|| {
         let profile = dir.file_name().and_then(|s| s.to_str()).unwrap_or("debug");
+        // `std::io::stderr()` itself, not `eprintln!`, which the harness captures
+        let _ = writeln!(
+            std::io::stderr(),
+            "memas-tests: building the binaries the whole-system tests start ({profile}), once"
+        );
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
         c.args([
             "build",
-            "--quiet",
             "--bins",
             "-p",
             "memas-bus",
@@ -75,9 +82,12 @@ pub fn memas_ok(args: &[&str]) -> Output {
     out
 }
 
-/// A fresh, empty scratch folder named after the test.
+/// A fresh, empty scratch folder named after the test, and numbered: the tests of one binary
+/// share its pid, and two of them may pick one name.
 pub fn scratch(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("memas-test-{test}-{}", std::process::id()));
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("memas-test-{test}-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).expect("scratch dir");
     d

@@ -103,8 +103,8 @@ fn main() {
             }
             2 => {
                 let (f, _) = split(wire).expect("a tagged frame");
-                let mut w = f.to_vec();
-                w.extend_from_slice(&stranger.tag(key, f));
+                let mut w = Vec::new();
+                stranger.seal_into(key, f, &mut w);
                 w
             }
             _ => wire.clone(),

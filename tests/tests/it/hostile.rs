@@ -1,8 +1,9 @@
 //! Hostile processes on a live run (issue 7): a stranger spraying malformed frames on every
-//! service, and a process of another run trying to open the run's services. In their own test
-//! binary, so that no other test's processes compete for the cores: the spray's count is exact
-//! because the spray waits, every few rounds, until the run has counted what it delivered (see
-//! docs/reliability.md); and the tests take turns, so that two live runs never compete either.
+//! service, and a process of another run trying to open the run's services. The spray's count
+//! is exact however busy the cores are, because the spray waits, every few rounds, until the
+//! run has counted what it delivered (see docs/reliability.md); the tests of this module take
+//! turns, so that two sprayed runs never compete; the two long ones are ignored, and `.ci/run`
+//! runs them alone on the machine (`--release … --test it -- --ignored hostile::`).
 
 use std::process::Command;
 use std::sync::Mutex;
@@ -160,7 +161,7 @@ fn forged_and_replayed_frames_of_the_run_are_counted_and_change_nothing() {
 }
 
 /// The issue's figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round). `cargo test --release -p
-/// memas-tests --test hostile -- --ignored`.
+/// memas-tests --test it -- --ignored hostile::`.
 #[test]
 #[ignore = "a stress run of ≈ 2 min; run with --ignored"]
 fn a_hundred_thousand_foreign_frames_change_nothing() {
