@@ -3,7 +3,7 @@
 use super::*;
 use crate::learner::QLearner;
 use memas_bus::codec::decode;
-use memas_world::Transition;
+use memas_world::{ActionSet, Transition};
 
 /// The world's observation (mission 0, `step`) for agent 0 of a run of `run`.
 fn obs_frame(step: u32, state: &[f64], valid: ActionSet, end: bool) -> Vec<u8> {
@@ -111,8 +111,12 @@ fn navigator_0_of_3_with_a_deadline_of(deadline_s: f64) -> (AgentNode, Outbox) {
 #[test]
 fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
     let (mut a, mut out) = navigator_0_of_3_with_a_deadline_of(0.2);
-    a.awaiting = Some((1, Header::new(7, WORLD, Kind::Obs as u16, 4, 2)));
-    a.asked = Some((memas_bus::awake::AwakeInstant::now(), 2));
+    a.pending = Pending::Teacher {
+        teacher: 2,
+        corr: 1,
+        obs: Header::new(7, WORLD, Kind::Obs as u16, 4, 2),
+        since: memas_bus::awake::AwakeInstant::now(),
+    };
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
     std::thread::sleep(Duration::from_millis(250));
     let e = a.on_idle(Duration::ZERO, &mut out).unwrap_err();
@@ -121,7 +125,7 @@ fn a_student_whose_teacher_never_answers_fails_naming_the_teacher() {
         "{e}"
     );
     // answered in time: no error
-    a.awaiting = None;
+    a.pending = Pending::Nothing;
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
 }
 
@@ -136,7 +140,7 @@ fn an_observation_waiting_for_reports_fails_naming_whose_are_missing() {
     // the first observation of mission 1: it needs navigator 1's and 2's reports of mission 0
     f[20..28].copy_from_slice(&1u64.to_le_bytes());
     a.on_frame(Topic::Obs(0), &f, &mut out);
-    assert!(a.waiting.is_some());
+    assert!(matches!(a.pending, Pending::Peers { .. }));
     let report = |j: u32| {
         let r = messages::Report::default();
         frame(Header::new(7, j, Kind::Report as u16, 0, 0), &r)
@@ -151,7 +155,7 @@ fn an_observation_waiting_for_reports_fails_naming_whose_are_missing() {
     );
     // the report comes: the observation is acted on, no error
     a.on_frame(Topic::Reports, &report(1), &mut out);
-    assert!(a.waiting.is_none());
+    assert!(matches!(a.pending, Pending::Nothing));
     assert_eq!(a.on_idle(Duration::ZERO, &mut out), Ok(()));
 }
 
