@@ -293,7 +293,12 @@ fn naming_the_bus(crate_dir: &str) -> BTreeSet<String> {
 fn the_rules_and_the_state_machine_import_no_bus() {
     // Architecture Invariant (ARCHITECTURE.md): in world/ and agents/, only the process
     // layer, the store and the scenarios (the protocol's bounds) name the bus
-    let allowed = |f: &str| f.starts_with("process/") || f == "scenario.rs" || f == "store.rs";
+    let allowed = |f: &str| {
+        f.starts_with("process/")
+            || f == "scenario.rs"
+            || f.starts_with("scenario/")
+            || f == "store.rs"
+    };
     for c in ["world", "agents"] {
         let named = naming_the_bus(c);
         assert!(

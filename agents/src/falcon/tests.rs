@@ -1,5 +1,6 @@
 //! FALCON's unit tests.
 
+use super::search::{node_of, TOP};
 use super::*;
 
 /// A classic 18-entry state: 5 sonar values complement coded + bearing one-hot.

@@ -17,6 +17,9 @@ use iceoryx2::waitset::WaitSetRunResult;
 
 #[cfg(feature = "faults")]
 mod faults;
+mod inspect;
+
+pub use inspect::{Latest, DRAIN_CAP};
 
 use crate::auth::RunKey;
 use crate::topic::Topic;
@@ -99,72 +102,6 @@ fn run_attributes(run_id: &str) -> Result<AttributeVerifier, BusError> {
         .require(&rk, &rv)
         .and_then(|v| v.require(&pk, &pv))
         .map_err(|e| ipc_err("attributes", e))
-}
-
-/// Subscribers kept on some services, each holding the latest frame it has seen
-/// ([`IpcTransport::watch`]).
-pub struct Latest {
-    /// Each with its service's port factory, which keeps the service open.
-    subs: Vec<(Topic, PubSub, Receiver)>,
-    latest: HashMap<Topic, Vec<u8>>,
-    /// Keep each frame as it came, with its tag ([`IpcTransport::watch_wire`]).
-    wire: bool,
-}
-
-/// The most frames [`Latest::drain`] takes from one service in one call.
-pub const DRAIN_CAP: usize = 4096;
-
-impl Latest {
-    /// Take what has arrived; the latest frame of every service that has sent one.
-    pub fn poll(&mut self) -> &HashMap<Topic, Vec<u8>> {
-        for (t, _, s) in &self.subs {
-            // at most DRAIN_CAP a call, as `drain`: a spray cannot hold `memas ps` here
-            for _ in 0..DRAIN_CAP {
-                let Ok(Some(sample)) = s.receive() else {
-                    break;
-                };
-                // unchecked: an inspector holds no key (docs/reliability.md)
-                if self.wire {
-                    self.latest.insert(*t, sample.payload().to_vec());
-                } else if let Some((frame, _tag)) = crate::auth::split(sample.payload()) {
-                    self.latest.insert(*t, frame.to_vec());
-                }
-            }
-        }
-        &self.latest
-    }
-
-    /// The frames that have arrived since the last call, in arrival order per service
-    /// (without tags unless the subscribers keep the wire form): at most [`DRAIN_CAP`] per
-    /// service, so that a service published faster than it is read (a spray) cannot hold the
-    /// caller in one call; the rest waits for the next.
-    pub fn drain(&mut self) -> Vec<(Topic, Vec<u8>)> {
-        let mut out = Vec::new();
-        for (t, _, s) in &self.subs {
-            for _ in 0..DRAIN_CAP {
-                let Ok(Some(sample)) = s.receive() else {
-                    break;
-                };
-                let f = if self.wire {
-                    Some(sample.payload())
-                } else {
-                    crate::auth::split(sample.payload()).map(|(frame, _)| frame)
-                };
-                if let Some(f) = f {
-                    out.push((*t, f.to_vec()));
-                }
-            }
-        }
-        for (t, f) in &out {
-            self.latest.insert(*t, f.clone());
-        }
-        out
-    }
-
-    /// How many of the asked-for services exist and are watched.
-    pub fn watched(&self) -> usize {
-        self.subs.len()
-    }
 }
 
 impl IpcTransport {
@@ -342,9 +279,7 @@ impl IpcTransport {
                 t.name()
             )));
         };
-        self.wire.clear();
-        self.wire.extend_from_slice(frame);
-        self.wire.extend_from_slice(&key.tag(&s.2, frame));
+        key.seal_into(&s.2, frame, &mut self.wire);
         send_on(s, &self.wire, true)
     }
 
@@ -366,84 +301,8 @@ impl IpcTransport {
         let (Membership::Member(key), sender) = (&self.membership, &self.pubs[&t]) else {
             unreachable!("checked above");
         };
-        self.wire.clear();
-        self.wire.extend_from_slice(frame);
-        self.wire.extend_from_slice(&key.tag(&sender.2, frame));
+        key.seal_into(&sender.2, frame, &mut self.wire);
         send_on(sender, &self.wire, notify)
-    }
-
-    /// Read the latest frame of each existing service in `topics` (status services keep one
-    /// sample of history), waiting up to `wait` for publishers to deliver it. Services that do
-    /// not exist are skipped and never created.
-    pub fn peek(&mut self, topics: &[Topic], wait: Duration) -> Vec<(Topic, Vec<u8>)> {
-        let mut w = self.watch(topics);
-        let t0 = Instant::now();
-        while t0.elapsed() < wait && w.poll().len() < w.watched() {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let mut v: Vec<(Topic, Vec<u8>)> = w.latest.into_iter().collect();
-        v.sort_by_key(|(t, _)| *t);
-        v
-    }
-
-    /// Keep a subscriber on each existing service in `topics` (skipping, never creating, the
-    /// others), for reading their latest frames again and again (an inspector or a test
-    /// following a live run's status services).
-    pub fn watch(&mut self, topics: &[Topic]) -> Latest {
-        self.latest_of(topics, 1, false)
-    }
-
-    /// Subscribers on `topics` with the largest queue each service allows, for inspectors
-    /// that read every frame (`memas echo`, `memas hz`) with [`Latest::drain`]; frames come
-    /// without their tags, unchecked. A slow reader loses its oldest frames (the services
-    /// overflow safely), it never holds up the run.
-    pub fn tap(&mut self, topics: &[Topic]) -> Latest {
-        self.subscribers(topics, 0, false, None)
-    }
-
-    /// Subscribers on `topics` asking for `history` past samples (at most the service's),
-    /// keeping frames with their tags if `wire`.
-    fn latest_of(&mut self, topics: &[Topic], history: usize, wire: bool) -> Latest {
-        self.subscribers(topics, history, wire, Some(1))
-    }
-
-    /// Subscribers on `topics` with a queue of `buffer` frames (`None`: the service's most).
-    fn subscribers(
-        &mut self,
-        topics: &[Topic],
-        history: usize,
-        wire: bool,
-        buffer: Option<usize>,
-    ) -> Latest {
-        let mut subs = Vec::new();
-        for &t in topics {
-            let Ok(name) = ServiceName::new(&t.name()) else {
-                continue;
-            };
-            let Ok(ps) = self
-                .node
-                .service_builder(&name)
-                .publish_subscribe::<[u8]>()
-                .open_with_attributes(&self.attributes)
-            else {
-                continue;
-            };
-            let most = ps.static_config().subscriber_max_buffer_size();
-            let Ok(s) = ps
-                .subscriber_builder()
-                .history_request(history)
-                .buffer_size(buffer.unwrap_or(most).min(most))
-                .create()
-            else {
-                continue;
-            };
-            subs.push((t, ps, s));
-        }
-        Latest {
-            subs,
-            latest: HashMap::new(),
-            wire,
-        }
     }
 
     /// Publish one frame on `t` outside a node's loop, tagged with this process's key, and
@@ -689,74 +548,6 @@ impl Transport for IpcTransport {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_shipped_config_is_valid_and_misspelt_keys_are_named() {
-        let shipped = include_str!("../../../broker-config/iceoryx2.toml");
-        validate_config_text(shipped).unwrap();
-        let e = validate_config_text("[global]\nprefx = \"x\"\n").unwrap_err();
-        assert!(e.contains("global.prefx"), "{e}");
-        let e =
-            validate_config_text("[defaults.publish-subscribe]\nhistory-size = 7\n").unwrap_err();
-        assert!(e.contains("defaults.publish-subscribe.history-size"), "{e}");
-        assert!(
-            validate_config_text("[defaults.publish-subscribe]\npublisher-history-size = 7\n")
-                .is_ok()
-        );
-    }
-}
+mod node_id_counter;
 #[cfg(test)]
-mod node_id_counter {
-    use super::*;
-    use std::os::unix::fs::PermissionsExt;
-
-    /// What the launcher relies on to make a run's node-id counter owner-only before any child
-    /// starts (launch/src/run/in_process.rs): iceoryx2 0.10 creates it, 0666, with the prefix's first
-    /// node, and a later node leaves its mode alone.
-    #[test]
-    fn the_first_node_creates_the_counter_and_later_nodes_leave_its_mode() {
-        let run = format!("{:x}", 0x5eed_0000 + std::process::id() as u64);
-        let mut cfg = Config::default();
-        set_prefix(&mut cfg, &run).unwrap();
-        let prefix = prefix_of(&run);
-        let counters = || -> Vec<std::path::PathBuf> {
-            std::fs::read_dir("/dev/shm")
-                .unwrap()
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| {
-                    let n = p.file_name().unwrap().to_string_lossy();
-                    n.starts_with(&prefix) && n.ends_with("global_mgmt")
-                })
-                .collect()
-        };
-        assert!(counters().is_empty());
-        let node = |label: &str| {
-            IpcTransport::new(
-                &cfg,
-                &run,
-                label,
-                2,
-                LoopTiming::default(),
-                Membership::Observer,
-            )
-            .unwrap()
-        };
-        let first = node("first");
-        let found = counters();
-        assert_eq!(found.len(), 1, "{found:?}");
-        let mode = || std::fs::metadata(&found[0]).unwrap().permissions().mode() & 0o777;
-        assert_eq!(
-            mode(),
-            0o666,
-            "iceoryx2 changed: revisit launch/src/run/iceoryx_files.rs owner_only"
-        );
-        std::fs::set_permissions(&found[0], std::fs::Permissions::from_mode(0o600)).unwrap();
-        let second = node("second");
-        assert_eq!(mode(), 0o600);
-        drop((first, second));
-        let _ = std::fs::remove_file(&found[0]);
-    }
-}
+mod tests;
