@@ -131,6 +131,16 @@ impl RunKey {
         t
     }
 
+    /// `wire` made the wire form of `frame` on `service`: the frame, then its tag — the one
+    /// place a frame is sealed ([`RunKey::open`] is its inverse). `wire` is cleared first, and
+    /// keeps its capacity.
+    pub fn seal_into(&self, service: &str, frame: &[u8], wire: &mut Vec<u8>) {
+        wire.clear();
+        wire.reserve(frame.len() + TAG_LEN);
+        wire.extend_from_slice(frame);
+        wire.extend_from_slice(&self.tag(service, frame));
+    }
+
     /// The frame of `wire` (a frame and its tag) received on `service`, if its tag verifies
     /// (in constant time).
     pub fn open<'a>(&self, service: &str, wire: &'a [u8]) -> Result<&'a [u8], AuthError> {
@@ -154,8 +164,8 @@ mod tests {
     use proptest::prelude::*;
 
     fn wire(k: &RunKey, service: &str, frame: &[u8]) -> Vec<u8> {
-        let mut w = frame.to_vec();
-        w.extend_from_slice(&k.tag(service, frame));
+        let mut w = Vec::new();
+        k.seal_into(service, frame, &mut w);
         w
     }
 

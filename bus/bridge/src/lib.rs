@@ -106,10 +106,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         crossing.into.iter().map(Topic::name).collect::<Vec<_>>(),
         session.zid()
     );
-    // in: zenoh's callback threads hand each arrival, in order, to the publishing thread,
-    // through a queue bounded in bytes: a frame longer than its service allows is dropped
-    // before it is copied, and past IN_BYTES waiting every arrival is dropped, each counted
-    // (issue 29: the channel was unbounded and filled before any check)
+    // in: zenoh's callback threads hand each arrival to the publishing thread
     let (tx, rx) = mpsc::channel::<(Topic, Vec<u8>)>();
     let shared = Arc::new(Shared {
         ready: AtomicBool::new(false),
@@ -120,62 +117,9 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         queued: Default::default(),
         dropped: AtomicU64::new(0),
     });
-    let names: Vec<(String, Topic, usize)> = crossing
-        .into
-        .iter()
-        .map(|t| (t.name(), *t, longest_from_zenoh(*t, agents)))
-        .collect();
-    // only other sessions' samples: this bridge's own puts are not brought back in
-    let _sub = {
-        let shared = shared.clone();
-        session
-            .declare_subscriber("sim/**")
-            .allowed_origin(zenoh::sample::Locality::Remote)
-            .callback(move |s| {
-                let k = s.key_expr().as_str();
-                let Some((_, t, longest)) = names.iter().find(|(n, ..)| n == k) else {
-                    return;
-                };
-                let len = s.payload().len();
-                if len > *longest || shared.queued.fetch_add(len, Ordering::SeqCst) + len > IN_BYTES
-                {
-                    if len <= *longest {
-                        shared.queued.fetch_sub(len, Ordering::SeqCst);
-                    }
-                    shared.dropped.fetch_add(1, Ordering::SeqCst);
-                    return;
-                }
-                let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
-            })
-            .wait()
-            .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))?
-    };
-    // liveliness: every bridge beats on zenoh with the run key, and a beat proves its domain
-    // alive only by echoing one of this bridge's recent nonces (alive.rs); a beat of anyone
-    // else, or a replay, is refused or changes nothing (issue 29: a stranger's liveliness token
-    // hid a lost host)
-    let _alive = {
-        let (shared, own, key) = (shared.clone(), spec.domain, key.clone());
-        session
-            .declare_subscriber("alive/*")
-            .allowed_origin(zenoh::sample::Locality::Remote)
-            .callback(move |s| {
-                let wire = s.payload();
-                if wire.len() > alive::LONGEST {
-                    shared.dropped.fetch_add(1, Ordering::SeqCst);
-                    return;
-                }
-                let wire = wire.to_bytes();
-                match alive::admit(&key, run_id, own, s.key_expr().as_str(), &wire) {
-                    Ok(b) => shared.beats().heard(b),
-                    Err(_) => {
-                        shared.refused_beats.fetch_add(1, Ordering::SeqCst);
-                    }
-                }
-            })
-            .wait()
-            .map_err(|e| BusError::Config(format!("zenoh heartbeat subscriber: {e}")))?
-    };
+    // only other sessions' samples, and a heartbeat subscriber (liveliness)
+    let _sub = subscribe_frames(&session, &crossing.into, agents, shared.clone(), tx)?;
+    let _alive = subscribe_beats(&session, &key, run_id, spec.domain, shared.clone())?;
     let into = {
         let (cfg, key, shared) = (cfg.clone(), key.clone(), shared.clone());
         let (run_id, placement, domain) =
@@ -198,13 +142,7 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
             domain: spec.domain,
             host_names: spec.host_names.clone(),
         };
-        std::thread::spawn(move || {
-            let beat = || heart.run(&shared);
-            // a heart that panicked judges no host any more: the bridge stops with it
-            if std::panic::catch_unwind(std::panic::AssertUnwindSafe(beat)).is_err() {
-                shared.fail("the bridge's heartbeat thread panicked".into());
-            }
-        })
+        heart.spawn(shared)
     };
     // whatever ends this function (an error setting up the out node included) stops the
     // in-thread and the heart
@@ -266,6 +204,76 @@ pub fn run(spec: BridgeSpec, cfg: &Config, key: RunKey) -> Result<Relayed, BusEr
         refused,
         dropped,
     })
+}
+
+/// The subscriber that hands other sessions' frames on `into`, in order, to the publishing
+/// thread through `tx` — bounded in bytes: a frame longer than its service allows is dropped
+/// before it is copied, and past [`IN_BYTES`] waiting every arrival is dropped, each counted
+/// (issue 29: the channel was unbounded and filled before any check). This bridge's own puts
+/// are not brought back in.
+fn subscribe_frames(
+    session: &zenoh::Session,
+    into: &[Topic],
+    agents: usize,
+    shared: Arc<Shared>,
+    tx: mpsc::Sender<(Topic, Vec<u8>)>,
+) -> Result<zenoh::pubsub::Subscriber<()>, BusError> {
+    let names: Vec<(String, Topic, usize)> = into
+        .iter()
+        .map(|t| (t.name(), *t, longest_from_zenoh(*t, agents)))
+        .collect();
+    session
+        .declare_subscriber("sim/**")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .callback(move |s| {
+            let k = s.key_expr().as_str();
+            let Some((_, t, longest)) = names.iter().find(|(n, ..)| n == k) else {
+                return;
+            };
+            let len = s.payload().len();
+            if len > *longest || shared.queued.fetch_add(len, Ordering::SeqCst) + len > IN_BYTES {
+                if len <= *longest {
+                    shared.queued.fetch_sub(len, Ordering::SeqCst);
+                }
+                shared.dropped.fetch_add(1, Ordering::SeqCst);
+                return;
+            }
+            let _ = tx.send((*t, s.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh subscriber: {e}")))
+}
+
+/// The subscriber of the other bridges' heartbeats: a beat proves its domain alive only by
+/// echoing one of this bridge's recent nonces (alive.rs); a beat of anyone else, or a replay,
+/// is refused or changes nothing (issue 29: a stranger's liveliness token hid a lost host).
+fn subscribe_beats(
+    session: &zenoh::Session,
+    key: &RunKey,
+    run_id: u64,
+    own: usize,
+    shared: Arc<Shared>,
+) -> Result<zenoh::pubsub::Subscriber<()>, BusError> {
+    let key = key.clone();
+    session
+        .declare_subscriber("alive/*")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .callback(move |s| {
+            let wire = s.payload();
+            if wire.len() > alive::LONGEST {
+                shared.dropped.fetch_add(1, Ordering::SeqCst);
+                return;
+            }
+            let wire = wire.to_bytes();
+            match alive::admit(&key, run_id, own, s.key_expr().as_str(), &wire) {
+                Ok(b) => shared.beats().heard(b),
+                Err(_) => {
+                    shared.refused_beats.fetch_add(1, Ordering::SeqCst);
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| BusError::Config(format!("zenoh heartbeat subscriber: {e}")))
 }
 
 /// How long a stopping bridge waits for zenoh to close its session.
@@ -345,6 +353,17 @@ struct Heart {
 }
 
 impl Heart {
+    /// Beat and judge on a thread of its own; a heart that panicked judges no host any more,
+    /// and the bridge stops with it.
+    fn spawn(self, shared: Arc<Shared>) -> std::thread::JoinHandle<()> {
+        std::thread::spawn(move || {
+            let beat = || self.run(&shared);
+            if std::panic::catch_unwind(std::panic::AssertUnwindSafe(beat)).is_err() {
+                shared.fail("the bridge's heartbeat thread panicked".into());
+            }
+        })
+    }
+
     /// Beat and judge until `stop`, or until a domain is lost.
     fn run(&self, shared: &Shared) {
         memas_bus::awake::began();
@@ -503,8 +522,8 @@ impl Node for RelayOut {
             return;
         }
         let name = topic.name();
-        let mut wire = frame.to_vec();
-        wire.extend_from_slice(&self.key.tag(&name, frame));
+        let mut wire = Vec::new();
+        self.key.seal_into(&name, frame, &mut wire);
         let put = self
             .session
             .put(name.as_str(), wire)

@@ -139,6 +139,30 @@ fn worker_cores(workers: usize, multi_process: bool) -> Vec<usize> {
     (0..workers).map(|w| cpus[w % cpus.len()]).collect()
 }
 
+/// The seeds of experiment `e`'s predator sets: each seed's own, and with a switch the set
+/// its predators switch to.
+fn predator_seeds(e: &Experiment, o: &Options) -> Vec<u64> {
+    if !e.predators {
+        return Vec::new();
+    }
+    (0..o.seeds)
+        .flat_map(|k| {
+            let s = o.first_seed + k;
+            std::iter::once(s).chain(e.switch.then_some(s + SWITCH_SEED))
+        })
+        .collect()
+}
+
+/// A plan while it runs: what its workers share.
+struct Running<'a> {
+    jobs: &'a Jobs,
+    sets: Sets,
+    progress: Arc<Progress>,
+    /// Per experiment, its runs done.
+    results: Vec<Mutex<Vec<RunDone>>>,
+    resumed: AtomicUsize,
+}
+
 /// Run (or resume) every experiment of `jobs` on `workers` workers under one bar labelled
 /// `label`; write each experiment's outputs; return their summaries.
 pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure> {
@@ -154,17 +178,13 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
     // every predator set of the plan, made once, by whichever group needs it first
     let mut sets: Sets = BTreeMap::new();
     let mut prep_missions = 0;
-    for (e, o) in jobs.iter().filter(|(e, _)| e.predators) {
-        for k in 0..o.seeds {
-            let s = o.first_seed + k;
-            let seeds = std::iter::once(s).chain(e.switch.then_some(s + SWITCH_SEED));
-            for s in seeds {
-                if sets
-                    .insert((predator_folder(o), s), Mutex::new(None))
-                    .is_none()
-                {
-                    prep_missions += predators::missions(&recipe(e, o, s));
-                }
+    for (e, o) in jobs {
+        for s in predator_seeds(e, o) {
+            if sets
+                .insert((predator_folder(o), s), Mutex::new(None))
+                .is_none()
+            {
+                prep_missions += predators::missions(&recipe(e, o, s));
             }
         }
     }
@@ -173,41 +193,99 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
         .map(|g| jobs[g.tasks[0].job].1.missions)
         .sum::<u64>()
         + prep_missions;
-    let progress = Arc::new(Progress::new(total, label));
-    let next = AtomicUsize::new(0);
-    let results: Vec<Mutex<Vec<RunDone>>> = jobs.iter().map(|_| Mutex::new(Vec::new())).collect();
-    let failure: Mutex<Option<Failure>> = Mutex::new(None);
-    let resumed = AtomicUsize::new(0);
+    let plan = Running {
+        jobs,
+        sets,
+        progress: Arc::new(Progress::new(total, label)),
+        results: jobs.iter().map(|_| Mutex::new(Vec::new())).collect(),
+        resumed: AtomicUsize::new(0),
+    };
     let t0 = Instant::now();
-    let prepare = |e: &Experiment, o: &Options, seed: u64| -> Result<PredatorSet, Failure> {
+    let failure = plan.run_groups(&groups, workers);
+    plan.progress.finish();
+    if let Some(f) = failure {
+        return Err(plan.kept_on(f));
+    }
+    let n_resumed = plan.resumed.load(Ordering::Relaxed);
+    if n_resumed > 0 {
+        eprintln!("resumed {n_resumed} finished run(s)");
+    }
+    let summaries = plan.write_outputs(t0.elapsed().as_secs_f64())?;
+    Ok(Outcome {
+        summaries,
+        groups: groups.len(),
+        tasks: n_tasks,
+    })
+}
+
+impl Running<'_> {
+    /// Run `groups` on `workers` workers, each taking the next group until none is left or
+    /// one fails; the first failure.
+    fn run_groups(&self, groups: &[Group], workers: usize) -> Option<Failure> {
+        let next = AtomicUsize::new(0);
+        let failure: Mutex<Option<Failure>> = Mutex::new(None);
+        let workers = workers.max(1).min(groups.len().max(1));
+        let cores = worker_cores(workers, self.jobs.iter().any(|(_, o)| !o.in_process));
+        std::thread::scope(|s| {
+            for w in 0..workers {
+                let core = cores.get(w).copied();
+                let (failure, next) = (&failure, &next);
+                s.spawn(move || {
+                    if let Some(c) = core {
+                        if let Err(e) = memas_bus::process::pin_this_thread(c) {
+                            tracing::warn!("{e}: this worker's runs go on any core");
+                        }
+                    }
+                    loop {
+                        if failure.lock().unwrap().is_some() {
+                            break;
+                        }
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(g) = groups.get(k) else {
+                            break;
+                        };
+                        if let Err(err) = self.run_group(g) {
+                            *failure.lock().unwrap() = Some(err);
+                            break;
+                        }
+                    }
+                });
+            }
+        });
+        failure.into_inner().unwrap()
+    }
+
+    /// The predator set of `seed` for experiment `e`: made by the first task that needs it.
+    fn prepare(&self, e: &Experiment, o: &Options, seed: u64) -> Result<PredatorSet, Failure> {
         let folder = predator_folder(o);
-        let mut slot = sets[&(folder.clone(), seed)].lock().unwrap();
+        let mut slot = self.sets[&(folder.clone(), seed)].lock().unwrap();
         if let Some(p) = slot.as_ref() {
             return Ok(p.clone());
         }
-        let b = progress.clone();
+        let b = self.progress.clone();
         let on: crate::run::end::OnMission = Arc::new(move |_| b.inc(1));
         let p = predators::prepare(
             &folder.join(format!("seed-{seed}")),
             &recipe(e, o, seed),
             on,
         )?;
-        progress.note(&format!(
+        self.progress.note(&format!(
             "predators of seed {seed}: {} F2 nodes, {} instances",
             p.summary["predator_f2_nodes"], p.summary["instances"]
         ));
         *slot = Some(p.clone());
         Ok(p)
-    };
-    let run_group = |g: &Group| -> Result<(), Failure> {
-        // each task's own scenario, with the predator sets made
+    }
+
+    /// Each task's own scenario, with the predator sets it reads made.
+    fn scenarios(&self, g: &Group) -> Result<Vec<crate::scenario::Scenario>, Failure> {
         let mut scs = Vec::with_capacity(g.tasks.len());
         for t in &g.tasks {
-            let (e, o) = &jobs[t.job];
+            let (e, o) = &self.jobs[t.job];
             let pset: Option<SeedPredators> = if e.predators {
-                let own = prepare(e, o, t.seed)?;
+                let own = self.prepare(e, o, t.seed)?;
                 let next = if e.switch {
-                    Some(prepare(e, o, t.seed + SWITCH_SEED)?)
+                    Some(self.prepare(e, o, t.seed + SWITCH_SEED)?)
                 } else {
                     None
                 };
@@ -219,6 +297,14 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
             crate::scenario::check_files(&sc)?;
             scs.push(sc);
         }
+        Ok(scs)
+    }
+
+    /// Run group `g` once (or take its run finished in any of its folders) and give every
+    /// task of it the result.
+    fn run_group(&self, g: &Group) -> Result<(), Failure> {
+        let (jobs, progress) = (self.jobs, &self.progress);
+        let scs = self.scenarios(g)?;
         let dirs: Vec<PathBuf> = g
             .tasks
             .iter()
@@ -238,7 +324,7 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
         let (result, wall_s, from, was_resumed) = match done.iter().position(Option::is_some) {
             Some(k) => {
                 let (r, w) = done[k].clone().expect("found");
-                resumed.fetch_add(1, Ordering::Relaxed);
+                self.resumed.fetch_add(1, Ordering::Relaxed);
                 progress.skip(o0.missions);
                 (r, w, dirs[k].clone(), true)
             }
@@ -265,7 +351,7 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
             if done[k].is_none() && dirs[k] != from {
                 share(&dirs[k], &scs[k], &result, wall_s, &from, o.in_process)?;
             }
-            results[t.job].lock().unwrap().push(RunDone {
+            self.results[t.job].lock().unwrap().push(RunDone {
                 run: t.run,
                 seed: t.seed,
                 result: result.clone(),
@@ -277,44 +363,18 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
             });
         }
         Ok(())
-    };
-    let workers = workers.max(1).min(groups.len().max(1));
-    let cores = worker_cores(workers, jobs.iter().any(|(_, o)| !o.in_process));
-    std::thread::scope(|s| {
-        for w in 0..workers {
-            let core = cores.get(w).copied();
-            let (run_group, failure, next, groups) = (&run_group, &failure, &next, &groups);
-            s.spawn(move || {
-                if let Some(c) = core {
-                    if let Err(e) = memas_bus::process::pin_this_thread(c) {
-                        tracing::warn!("{e}: this worker's runs go on any core");
-                    }
-                }
-                loop {
-                    if failure.lock().unwrap().is_some() {
-                        break;
-                    }
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(g) = groups.get(k) else {
-                        break;
-                    };
-                    if let Err(err) = run_group(g) {
-                        *failure.lock().unwrap() = Some(err);
-                        break;
-                    }
-                }
-            });
-        }
-    });
-    progress.finish();
-    let kept: usize = results.iter().map(|r| r.lock().unwrap().len()).sum();
-    if let Some(f) = failure.into_inner().unwrap() {
-        let outs: Vec<String> = jobs
+    }
+
+    /// The failure that stopped the plan, saying what of it is kept (an interruption).
+    fn kept_on(&self, f: Failure) -> Failure {
+        let kept: usize = self.results.iter().map(|r| r.lock().unwrap().len()).sum();
+        let outs: Vec<String> = self
+            .jobs
             .iter()
             .map(|(_, o)| o.out.display().to_string())
             .collect();
-        let in_process = jobs.iter().all(|(_, o)| o.in_process);
-        return Err(match f {
+        let in_process = self.jobs.iter().all(|(_, o)| o.in_process);
+        match f {
             Failure::Interrupted(why) => Failure::Interrupted(format!(
                 "{why}; {kept} run(s) of this command finished and are kept in {}: the same \
                  command goes on from them{}",
@@ -326,37 +386,25 @@ pub fn run(jobs: &Jobs, workers: usize, label: &str) -> Result<Outcome, Failure>
                 }
             )),
             f => f,
-        });
-    }
-    let n_resumed = resumed.load(Ordering::Relaxed);
-    if n_resumed > 0 {
-        eprintln!("resumed {n_resumed} finished run(s)");
-    }
-    let wall = t0.elapsed().as_secs_f64();
-    let mut summaries = Vec::new();
-    for ((e, o), rs) in jobs.iter().zip(results) {
-        let mut rs = rs.into_inner().unwrap();
-        rs.sort_by_key(|r| (r.run, r.seed));
-        let mut own: Vec<PredatorSet> = Vec::new();
-        if e.predators {
-            for k in 0..o.seeds {
-                let s = o.first_seed + k;
-                for s in std::iter::once(s).chain(e.switch.then_some(s + SWITCH_SEED)) {
-                    if let Some(p) = sets[&(predator_folder(o), s)].lock().unwrap().clone() {
-                        own.push(p);
-                    }
-                }
-            }
         }
-        summaries.push(crate::experiments::report::write_outputs(
-            e, o, &rs, &own, wall,
-        )?);
     }
-    Ok(Outcome {
-        summaries,
-        groups: groups.len(),
-        tasks: n_tasks,
-    })
+
+    /// Every experiment's outputs from its own runs and predator sets: their summaries.
+    fn write_outputs(self, wall: f64) -> Result<Vec<Value>, Failure> {
+        let mut summaries = Vec::new();
+        for ((e, o), rs) in self.jobs.iter().zip(self.results) {
+            let mut rs = rs.into_inner().unwrap();
+            rs.sort_by_key(|r| (r.run, r.seed));
+            let own: Vec<PredatorSet> = predator_seeds(e, o)
+                .into_iter()
+                .filter_map(|s| self.sets[&(predator_folder(o), s)].lock().unwrap().clone())
+                .collect();
+            summaries.push(crate::experiments::report::write_outputs(
+                e, o, &rs, &own, wall,
+            )?);
+        }
+        Ok(summaries)
+    }
 }
 
 /// Run (or resume) experiment `e`; write its outputs; return the summary.

@@ -10,7 +10,7 @@ use crate::experiments::predators::PredatorSet;
 use crate::report::blocks::blocks;
 use crate::report::outputs::Outputs;
 use crate::report::plot::{Chart, Series};
-use crate::report::stats::summarize;
+use crate::report::stats::{summarize, Summary};
 use crate::Failure;
 
 /// Per seed, per block: (block end, outcome percentages).
@@ -46,6 +46,40 @@ fn per_navigator(
         .collect()
 }
 
+/// One method's figures over its seeds: what its `summary.json` entry, its row of
+/// `report.md`'s table and its curve are made of.
+struct MethodFigures<'a> {
+    m: &'a Method,
+    /// The method's runs, one per seed (none for a derived method, `combine`).
+    mine: Vec<&'a RunDone>,
+    per_seed: SeedBlocks,
+    /// Block ends, and the success rate's summary over seeds at each.
+    x: Vec<f64>,
+    sr: Vec<Summary>,
+    final_sr: Option<Summary>,
+    /// Learning speed: each seed's success rate averaged over all its blocks.
+    mean_sr: Option<Summary>,
+    /// The last block's collision, captured, mine and timeout shares (NaN without blocks).
+    outcomes: [f64; 4],
+    demos: f64,
+    tuples: f64,
+    codes: f64,
+    wall: f64,
+    prediction: Option<Prediction>,
+    accuracy: Option<Value>,
+}
+
+/// Table 3's figures per navigator, mean over seeds.
+struct Prediction {
+    navigators: Vec<usize>,
+    mt: Vec<f64>,
+    pn: Vec<f64>,
+    pt: Vec<f64>,
+    hit: Vec<f64>,
+    /// MT, PN and PT per seed (in the order of `seeds`), for the claims' intervals.
+    by_seed: Value,
+}
+
 pub(crate) fn write_outputs(
     e: &Experiment,
     o: &Options,
@@ -53,10 +87,58 @@ pub(crate) fn write_outputs(
     sets: &[PredatorSet],
     wall_s: f64,
 ) -> Result<Value, Failure> {
-    let mut by_method = serde_json::Map::new();
     let mut digest = memas_world::digest::RunDigest::new();
     // the predators are part of the result: their training and recording runs enter the digest
-    let mut predator_rows = Vec::new();
+    let predators = predator_rows(sets, &mut digest);
+    let mut steps = 0u64;
+    for (ri, run) in e.runs.iter().enumerate() {
+        for r in rs.iter().filter(|r| r.run == ri) {
+            digest.absorb_bytes(run.name.as_bytes(), r.result.digest.as_bytes());
+            steps += r.result.steps;
+        }
+    }
+    let mut per_method: std::collections::HashMap<&str, SeedBlocks> = Default::default();
+    let mut figures = Vec::new();
+    for m in &e.methods {
+        let ri = e.runs.iter().position(|r| r.name == m.run);
+        let mine: Vec<&RunDone> = rs.iter().filter(|r| Some(r.run) == ri).collect();
+        let per_seed = seed_blocks(m, &mine, &per_method);
+        per_method.insert(m.name.as_str(), per_seed.clone());
+        figures.push(method_figures(m, mine, per_seed, o));
+    }
+    let by_method: serde_json::Map<String, Value> = figures
+        .iter()
+        .map(|f| (f.m.name.clone(), f.json()))
+        .collect();
+    let accuracy_rows: Vec<(&str, Value)> = figures
+        .iter()
+        .filter_map(|f| Some((f.m.label.as_str(), f.accuracy.clone()?)))
+        .collect();
+    let drift = e
+        .switch
+        .then(|| crate::experiments::opponents::drift_json(&by_method, switch_mission(o)));
+    let md = report_md(
+        e,
+        o,
+        rs,
+        wall_s,
+        &figures,
+        &predators,
+        &accuracy_rows,
+        &drift,
+    );
+    let series: Vec<Series> = figures.iter().map(MethodFigures::series).collect();
+    let csv = blocks_csv(&figures, o);
+    let summary = summary_json(e, o, rs, by_method, steps, digest, wall_s, predators, drift);
+    let outputs = Outputs::new(summary)
+        .file("blocks.csv", csv)
+        .file("report.md", md);
+    with_charts(outputs, e, o, series, &accuracy_rows).write(&o.out)
+}
+
+/// Each predator set's row (its training and recording runs), their digests absorbed.
+fn predator_rows(sets: &[PredatorSet], digest: &mut memas_world::digest::RunDigest) -> Vec<Value> {
+    let mut rows = Vec::new();
     for p in sets {
         let s = &p.summary;
         for phase in ["train", "record"] {
@@ -65,7 +147,7 @@ pub(crate) fn write_outputs(
                 s[phase]["digest"].as_str().unwrap_or("").as_bytes(),
             );
         }
-        predator_rows.push(json!({
+        rows.push(json!({
             "seed": s["seed"],
             "predator_f2_nodes": s["predator_f2_nodes"],
             "instances": s["instances"],
@@ -76,210 +158,237 @@ pub(crate) fn write_outputs(
             "record_digest": s["record"]["digest"],
         }));
     }
-    let mut series = Vec::new();
-    let mut csv = String::from("method,seed,block_end,success,collision,captured,mine,timeout\n");
-    let mut steps = 0u64;
-    let mut rows = Vec::new();
-    for (ri, run) in e.runs.iter().enumerate() {
-        for r in rs.iter().filter(|r| r.run == ri) {
-            digest.absorb_bytes(run.name.as_bytes(), r.result.digest.as_bytes());
-            steps += r.result.steps;
-        }
+    rows
+}
+
+/// A method's blocks per seed: its runs' own, or the mean of the methods it combines.
+fn seed_blocks(
+    m: &Method,
+    mine: &[&RunDone],
+    per_method: &std::collections::HashMap<&str, SeedBlocks>,
+) -> SeedBlocks {
+    if m.combine.is_empty() {
+        return mine
+            .iter()
+            .map(|r| blocks(&method_results(m, &r.result)))
+            .collect();
     }
-    let mut per_method: std::collections::HashMap<&str, SeedBlocks> = Default::default();
-    let mut prediction_rows = Vec::new();
-    let mut accuracy_rows: Vec<(&str, Value)> = Vec::new();
-    for m in e.methods.iter() {
-        let ri = e.runs.iter().position(|r| r.name == m.run);
-        let mine: Vec<&RunDone> = rs.iter().filter(|r| Some(r.run) == ri).collect();
-        let per_seed: Vec<Vec<(usize, [f64; 5])>> = if m.combine.is_empty() {
-            mine.iter()
-                .map(|r| blocks(&method_results(m, &r.result)))
-                .collect()
-        } else {
-            let parts: Vec<&SeedBlocks> = m
-                .combine
-                .iter()
-                .filter_map(|c| per_method.get(c.as_str()))
-                .collect();
-            let n_seeds = parts.iter().map(|p| p.len()).min().unwrap_or(0);
-            (0..n_seeds)
-                .map(|k| {
-                    let nb = parts.iter().map(|p| p[k].len()).min().unwrap_or(0);
-                    (0..nb)
-                        .map(|b| {
-                            let mut v = [0.0; 5];
-                            for p in &parts {
-                                for (j, x) in p[k][b].1.iter().enumerate() {
-                                    v[j] += x / parts.len() as f64;
-                                }
-                            }
-                            (parts[0][k][b].0, v)
-                        })
-                        .collect()
+    let parts: Vec<&SeedBlocks> = m
+        .combine
+        .iter()
+        .filter_map(|c| per_method.get(c.as_str()))
+        .collect();
+    let n_seeds = parts.iter().map(|p| p.len()).min().unwrap_or(0);
+    (0..n_seeds)
+        .map(|k| {
+            let nb = parts.iter().map(|p| p[k].len()).min().unwrap_or(0);
+            (0..nb)
+                .map(|b| {
+                    let mut v = [0.0; 5];
+                    for p in &parts {
+                        for (j, x) in p[k][b].1.iter().enumerate() {
+                            v[j] += x / parts.len() as f64;
+                        }
+                    }
+                    (parts[0][k][b].0, v)
                 })
                 .collect()
-        };
-        for (k, b) in per_seed.iter().enumerate() {
-            let seed = mine.get(k).map_or(o.first_seed + k as u64, |r| r.seed);
+        })
+        .collect()
+}
+
+/// `blocks.csv`: every method's blocks, seed by seed.
+fn blocks_csv(figures: &[MethodFigures], o: &Options) -> String {
+    let mut csv = String::from("method,seed,block_end,success,collision,captured,mine,timeout\n");
+    for f in figures {
+        for (k, b) in f.per_seed.iter().enumerate() {
+            let seed = f.mine.get(k).map_or(o.first_seed + k as u64, |r| r.seed);
             for (end, v) in b {
                 csv.push_str(&format!(
                     "{},{},{end},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
-                    m.name, seed, v[0], v[1], v[2], v[3], v[4]
+                    f.m.name, seed, v[0], v[1], v[2], v[3], v[4]
                 ));
             }
         }
-        let navs: Vec<usize> = m.navigators.clone().unwrap_or_else(|| {
-            (0..mine
-                .first()
-                .map_or(0, |r| r.result.results.first().map_or(0, |x| x.len())))
-                .collect()
-        });
-        let prediction = if mine
-            .iter()
-            .any(|r| r.result.reports.iter().flatten().any(|x| x.predictions > 0))
-        {
-            let pn = per_navigator(&mine, &navs, &|x| x.predictions as f64);
-            let pt = per_navigator(&mine, &navs, &|x| x.prediction_s);
-            let mt = per_navigator(&mine, &navs, &|x| x.train_s);
-            let hit = per_navigator(&mine, &navs, &|x| {
-                x.prediction_hits as f64 / (x.prediction_hits + x.prediction_misses).max(1) as f64
-            });
-            prediction_rows.push((
-                m.label.clone(),
-                navs.clone(),
-                mt.clone(),
-                pn.clone(),
-                pt.clone(),
-                hit.clone(),
-            ));
-            json!({"mt_s": mt, "pn": pn, "pt_s": pt, "hit_rate": hit})
-        } else {
-            Value::Null
-        };
-        // the same figures per seed (in the order of `seeds`), for the claims' intervals
-        let prediction_by_seed = (!prediction.is_null()).then(|| {
-            let by_seed = |f: &dyn Fn(&memas_bus::messages::Report) -> f64| -> Vec<Vec<f64>> {
-                mine.iter()
-                    .map(|r| per_navigator(&[*r], &navs, f))
-                    .collect()
-            };
-            json!({
-                "mt_s": by_seed(&|x| x.train_s),
-                "pn": by_seed(&|x| x.predictions as f64),
-                "pt_s": by_seed(&|x| x.prediction_s),
-            })
-        });
-        let nb = per_seed.iter().map(|b| b.len()).min().unwrap_or(0);
-        let stat =
-            |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
-        let sr: Vec<_> = (0..nb).map(|b| stat(0, b)).collect();
-        let x: Vec<f64> = (0..nb).map(|b| per_seed[0][b].0 as f64).collect();
-        series.push(Series {
-            name: m.label.clone(),
-            x: x.clone(),
-            mean: sr.iter().map(|s| s.mean).collect(),
-            lo: sr.iter().map(|s| (s.mean - s.ci95).max(0.0)).collect(),
-            hi: sr.iter().map(|s| (s.mean + s.ci95).min(100.0)).collect(),
-        });
-        let last = nb.saturating_sub(1);
-        let final_sr = sr.last().copied();
-        // learning speed: each seed's success rate averaged over all its blocks
-        let mean_sr = (nb > 0).then(|| {
-            summarize(
-                &per_seed
-                    .iter()
-                    .map(|s| s[..nb].iter().map(|b| b.1[0]).sum::<f64>() / nb as f64)
-                    .collect::<Vec<_>>(),
-            )
-        });
-        let outcome = |k: usize| if nb > 0 { stat(k, last).mean } else { f64::NAN };
-        let sum_over = |f: &dyn Fn(&memas_bus::messages::Report) -> u64| -> f64 {
-            let per_run: Vec<f64> = mine
+    }
+    csv
+}
+
+/// Table 3's figures of a method's navigators, when they predicted.
+fn prediction_figures(mine: &[&RunDone], navigators: &[usize]) -> Option<Prediction> {
+    if !mine
+        .iter()
+        .any(|r| r.result.reports.iter().flatten().any(|x| x.predictions > 0))
+    {
+        return None;
+    }
+    type Field<'f> = &'f dyn Fn(&memas_bus::messages::Report) -> f64;
+    let by_seed = |f: Field| -> Vec<Vec<f64>> {
+        mine.iter()
+            .map(|r| per_navigator(&[*r], navigators, f))
+            .collect()
+    };
+    Some(Prediction {
+        navigators: navigators.to_vec(),
+        mt: per_navigator(mine, navigators, &|x| x.train_s),
+        pn: per_navigator(mine, navigators, &|x| x.predictions as f64),
+        pt: per_navigator(mine, navigators, &|x| x.prediction_s),
+        hit: per_navigator(mine, navigators, &|x| {
+            x.prediction_hits as f64 / (x.prediction_hits + x.prediction_misses).max(1) as f64
+        }),
+        by_seed: json!({
+            "mt_s": by_seed(&|x| x.train_s),
+            "pn": by_seed(&|x| x.predictions as f64),
+            "pt_s": by_seed(&|x| x.prediction_s),
+        }),
+    })
+}
+
+/// A method's figures from its runs and its blocks per seed.
+fn method_figures<'a>(
+    m: &'a Method,
+    mine: Vec<&'a RunDone>,
+    per_seed: SeedBlocks,
+    o: &Options,
+) -> MethodFigures<'a> {
+    let navs: Vec<usize> = m.navigators.clone().unwrap_or_else(|| {
+        (0..mine
+            .first()
+            .map_or(0, |r| r.result.results.first().map_or(0, |x| x.len())))
+            .collect()
+    });
+    let nb = per_seed.iter().map(|b| b.len()).min().unwrap_or(0);
+    let stat =
+        |k: usize, b: usize| summarize(&per_seed.iter().map(|s| s[b].1[k]).collect::<Vec<_>>());
+    let sr: Vec<_> = (0..nb).map(|b| stat(0, b)).collect();
+    let x: Vec<f64> = (0..nb).map(|b| per_seed[0][b].0 as f64).collect();
+    let last = nb.saturating_sub(1);
+    let mean_sr = (nb > 0).then(|| {
+        summarize(
+            &per_seed
                 .iter()
-                .map(|r| {
-                    r.result.reports.iter().flatten().map(f).sum::<u64>() as f64
-                        / r.result.missions.max(1) as f64
-                })
-                .collect();
-            summarize(&per_run).mean
-        };
-        let demos = sum_over(&|x| x.demos_received);
-        let tuples = sum_over(&|x| x.tuples_merged);
-        let codes = summarize(
-            &mine
-                .iter()
-                .map(|r| {
-                    let navs: Vec<f64> = r
-                        .result
-                        .reports
-                        .iter()
-                        .flatten()
-                        .map(|x| x.codes as f64)
-                        .collect();
-                    navs.iter().sum::<f64>() / navs.len().max(1) as f64
-                })
+                .map(|s| s[..nb].iter().map(|b| b.1[0]).sum::<f64>() / nb as f64)
                 .collect::<Vec<_>>(),
         )
-        .mean;
-        let wall = summarize(&mine.iter().map(|r| r.wall_s).collect::<Vec<_>>()).mean;
-        let accuracy: Vec<crate::report::accuracy::RunAccuracy> = mine
+    });
+    let outcome = |k: usize| if nb > 0 { stat(k, last).mean } else { f64::NAN };
+    let per_mission = |f: &dyn Fn(&memas_bus::messages::Report) -> u64| -> f64 {
+        let per_run: Vec<f64> = mine
             .iter()
-            .map(|r| crate::report::accuracy::RunAccuracy::of(&r.result, &navs, &r.models))
+            .map(|r| {
+                r.result.reports.iter().flatten().map(f).sum::<u64>() as f64
+                    / r.result.missions.max(1) as f64
+            })
             .collect();
-        let accuracy = (m.combine.is_empty() && accuracy.iter().any(|a| a.any())).then(|| {
-            crate::report::accuracy::method_json(
-                &accuracy,
-                crate::report::blocks::BLOCK,
-                o.missions as usize / 3,
-            )
-        });
-        if let Some(a) = &accuracy {
-            accuracy_rows.push((m.label.as_str(), a.clone()));
-        }
-        by_method.insert(
-            m.name.clone(),
-            json!({
-                "label": m.label,
-                "block_end": x,
-                "success_rate_by_block": sr.iter().map(|s| s.mean).collect::<Vec<_>>(),
-                "ci95_by_block": sr.iter().map(|s| s.ci95).collect::<Vec<_>>(),
-                "final_success_rate": final_sr.map(|s| s.mean),
-                "mean_success_rate": mean_sr.map(|s| s.mean),
-                "mean_success_rate_ci95": mean_sr.map(|s| s.ci95),
-                "ci95": final_sr.map(|s| s.ci95),
-                "final_collision": outcome(1),
-                "final_captured": outcome(2),
-                "final_mine": outcome(3),
-                "final_timeout": outcome(4),
-                "demonstrations_per_mission": demos,
-                "tuples_merged_per_mission": tuples,
-                "f2_nodes": codes,
-                "wall_s_per_run": wall,
-                "seeds": mine.iter().map(|r| r.seed).collect::<Vec<_>>(),
-                "digests": mine.iter().map(|r| r.result.digest.clone()).collect::<Vec<_>>(),
-                "run": m.run,
-                "navigators": m.navigators,
-                "combine": m.combine,
-                "prediction_per_navigator": prediction,
-                "prediction_by_seed": prediction_by_seed,
-                "prediction_accuracy": accuracy,
-            }),
-        );
-        per_method.insert(m.name.as_str(), per_seed.clone());
-        rows.push((
-            m,
-            final_sr,
-            mean_sr,
-            outcome(1),
-            outcome(2),
-            outcome(3),
-            outcome(4),
-            demos,
-            tuples,
-            wall,
-        ));
+        summarize(&per_run).mean
+    };
+    let codes = mine
+        .iter()
+        .map(|r| {
+            let navs: Vec<f64> = r
+                .result
+                .reports
+                .iter()
+                .flatten()
+                .map(|x| x.codes as f64)
+                .collect();
+            navs.iter().sum::<f64>() / navs.len().max(1) as f64
+        })
+        .collect::<Vec<_>>();
+    let accuracy: Vec<crate::report::accuracy::RunAccuracy> = mine
+        .iter()
+        .map(|r| crate::report::accuracy::RunAccuracy::of(&r.result, &navs, &r.models))
+        .collect();
+    let accuracy = (m.combine.is_empty() && accuracy.iter().any(|a| a.any())).then(|| {
+        crate::report::accuracy::method_json(
+            &accuracy,
+            crate::report::blocks::BLOCK,
+            o.missions as usize / 3,
+        )
+    });
+    MethodFigures {
+        m,
+        final_sr: sr.last().copied(),
+        mean_sr,
+        outcomes: [outcome(1), outcome(2), outcome(3), outcome(4)],
+        demos: per_mission(&|x| x.demos_received),
+        tuples: per_mission(&|x| x.tuples_merged),
+        codes: summarize(&codes).mean,
+        wall: summarize(&mine.iter().map(|r| r.wall_s).collect::<Vec<_>>()).mean,
+        prediction: prediction_figures(&mine, &navs),
+        accuracy,
+        x,
+        sr,
+        per_seed,
+        mine,
     }
+}
+
+impl MethodFigures<'_> {
+    /// Its entry under `methods` in `summary.json`.
+    fn json(&self) -> Value {
+        let m = self.m;
+        let prediction = self.prediction.as_ref().map_or(
+            Value::Null,
+            |p| json!({"mt_s": p.mt, "pn": p.pn, "pt_s": p.pt, "hit_rate": p.hit}),
+        );
+        json!({
+            "label": m.label,
+            "block_end": self.x,
+            "success_rate_by_block": self.sr.iter().map(|s| s.mean).collect::<Vec<_>>(),
+            "ci95_by_block": self.sr.iter().map(|s| s.ci95).collect::<Vec<_>>(),
+            "final_success_rate": self.final_sr.map(|s| s.mean),
+            "mean_success_rate": self.mean_sr.map(|s| s.mean),
+            "mean_success_rate_ci95": self.mean_sr.map(|s| s.ci95),
+            "ci95": self.final_sr.map(|s| s.ci95),
+            "final_collision": self.outcomes[0],
+            "final_captured": self.outcomes[1],
+            "final_mine": self.outcomes[2],
+            "final_timeout": self.outcomes[3],
+            "demonstrations_per_mission": self.demos,
+            "tuples_merged_per_mission": self.tuples,
+            "f2_nodes": self.codes,
+            "wall_s_per_run": self.wall,
+            "seeds": self.mine.iter().map(|r| r.seed).collect::<Vec<_>>(),
+            "digests": self.mine.iter().map(|r| r.result.digest.clone()).collect::<Vec<_>>(),
+            "run": m.run,
+            "navigators": m.navigators,
+            "combine": m.combine,
+            "prediction_per_navigator": prediction,
+            "prediction_by_seed": self.prediction.as_ref().map(|p| p.by_seed.clone()),
+            "prediction_accuracy": self.accuracy,
+        })
+    }
+
+    /// Its success curve with the 95 % band, clipped to [0, 100].
+    fn series(&self) -> Series {
+        Series {
+            name: self.m.label.clone(),
+            x: self.x.clone(),
+            mean: self.sr.iter().map(|s| s.mean).collect(),
+            lo: self.sr.iter().map(|s| (s.mean - s.ci95).max(0.0)).collect(),
+            hi: self
+                .sr
+                .iter()
+                .map(|s| (s.mean + s.ci95).min(100.0))
+                .collect(),
+        }
+    }
+}
+
+/// `summary.json`: the experiment's figures by method and the figures side by side.
+#[allow(clippy::too_many_arguments)]
+fn summary_json(
+    e: &Experiment,
+    o: &Options,
+    rs: &[RunDone],
+    by_method: serde_json::Map<String, Value>,
+    steps: u64,
+    digest: memas_world::digest::RunDigest,
+    wall_s: f64,
+    predators: Vec<Value>,
+    drift: Option<Value>,
+) -> Value {
     let pick = |k: &str| {
         Value::Object(
             by_method
@@ -298,10 +407,7 @@ pub(crate) fn write_outputs(
                 .collect(),
         )
     };
-    let drift = e
-        .switch
-        .then(|| crate::experiments::opponents::drift_json(&by_method, switch_mission(o)));
-    let summary = json!({
+    json!({
         "experiment": e.name,
         "transport": if o.in_process { "in-process" } else { "multi-process" },
         "seeds": (0..o.seeds).map(|k| o.first_seed + k).collect::<Vec<_>>(),
@@ -321,8 +427,23 @@ pub(crate) fn write_outputs(
         "wall_s": wall_s,
         "runs_wall_s_total": rs.iter().map(|r| r.wall_s).sum::<f64>(),
         "resumed_runs": rs.iter().filter(|r| r.resumed).count(),
-        "predators": predator_rows,
-    });
+        "predators": predators,
+    })
+}
+
+/// `report.md`: the methods' table, the predators, Table 3's figures, the prediction
+/// accuracy, the drift, and the plot.
+#[allow(clippy::too_many_arguments)]
+fn report_md(
+    e: &Experiment,
+    o: &Options,
+    rs: &[RunDone],
+    wall_s: f64,
+    figures: &[MethodFigures],
+    predators: &[Value],
+    accuracy_rows: &[(&str, Value)],
+    drift: &Option<Value>,
+) -> String {
     let mut md = format!(
         "# {}\n\n{} seeds × {} missions per method, {} transport; the runs took {:.0} s of wall time added up ({} resumed from an earlier invocation, this one took {:.0} s).\n\n| method | final success % (± 95 % CI) | mean over all missions % | collision % | captured % | mine % | timeout % | demonstrations / mission | tuples merged / mission | wall s / run |\n|---|---|---|---|---|---|---|---|---|---|\n",
         e.title,
@@ -341,85 +462,110 @@ pub(crate) fn write_outputs(
             "-".to_string()
         }
     };
-    let pm = |f: Option<crate::report::stats::Summary>| {
-        f.map_or("-".into(), |s| format!("{:.1} ± {:.1}", s.mean, s.ci95))
-    };
-    for (m, f, avg, col, cap, mine, to, demos, tuples, wall) in rows {
+    let mean_ci =
+        |f: Option<Summary>| f.map_or("-".into(), |s| format!("{:.1} ± {:.1}", s.mean, s.ci95));
+    for f in figures {
+        let [col, cap, mine, to] = f.outcomes;
         md.push_str(&format!(
             "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} |\n",
-            m.label,
-            pm(f),
-            pm(avg),
+            f.m.label,
+            mean_ci(f.final_sr),
+            mean_ci(f.mean_sr),
             col,
             cap,
             mine,
             to,
-            num(demos, 2),
-            num(tuples, 2),
-            num(wall, 1)
+            num(f.demos, 2),
+            num(f.tuples, 2),
+            num(f.wall, 1)
         ));
     }
-    if !predator_rows.is_empty() {
-        let mean = |k: &str| {
-            summarize(
-                &predator_rows
-                    .iter()
-                    .filter_map(|r| r[k].as_f64())
-                    .collect::<Vec<_>>(),
-            )
-        };
-        let nodes = summarize(
-            &predator_rows
-                .iter()
-                .flat_map(|r| {
-                    r["predator_f2_nodes"]
-                        .as_array()
-                        .cloned()
-                        .unwrap_or_default()
-                })
-                .filter_map(|v| v.as_f64())
-                .collect::<Vec<_>>(),
-        );
-        let (tc, ts, rc, inst) = (
-            mean("train_captured"),
-            mean("train_navigator_success"),
-            mean("record_captured"),
-            mean("instances"),
-        );
-        md.push_str(&format!(
-            "\nPredators (one set per seed, {} training + {} recording missions): {:.0} ± {:.0} F2 nodes each; in the last 100 training missions they caught {:.1} % of the conventional navigators (which succeeded {:.1} %); {:.1} % while recording against fresh navigators; D holds {:.0} instances.\n",
-            o.train_missions, o.record_missions, nodes.mean, nodes.ci95, tc.mean, ts.mean, rc.mean, inst.mean
-        ));
-    }
-    if !prediction_rows.is_empty() {
-        md.push_str("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that came true (`navigator.prediction.score`: with `survival` the navigator was not caught at the next step, with `cell` the predator went to the predicted cell).\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
-        for (label, navs, mt, pn, pt, hit) in &prediction_rows {
-            for k in 0..mt.len() {
-                md.push_str(&format!(
-                    "| {label} | {} | {:.3} | {:.0} | {:.3} | {:.1} |\n",
-                    navs[k],
-                    mt[k],
-                    pn[k],
-                    pt[k],
-                    100.0 * hit[k]
-                ));
-            }
-        }
-    }
-    md.push_str(&crate::report::accuracy::report_section(&accuracy_rows));
+    md.push_str(&predators_paragraph(o, predators));
+    md.push_str(&prediction_table(figures));
+    md.push_str(&crate::report::accuracy::report_section(accuracy_rows));
     if !accuracy_rows.is_empty() {
         md.push_str(&format!(
             "\n![prediction accuracy]({}-accuracy.png)\n",
             e.name
         ));
     }
-    if let Some(d) = &drift {
+    if let Some(d) = drift {
         md.push_str(&crate::experiments::opponents::drift_section(d));
     }
     md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", crate::report::blocks::BLOCK, e.name, e.name));
-    let mut outputs = Outputs::new(summary)
-        .file("blocks.csv", csv)
-        .file("report.md", md);
+    md
+}
+
+/// The predator sets in a sentence (empty without predators).
+fn predators_paragraph(o: &Options, predators: &[Value]) -> String {
+    if predators.is_empty() {
+        return String::new();
+    }
+    let mean = |k: &str| {
+        summarize(
+            &predators
+                .iter()
+                .filter_map(|r| r[k].as_f64())
+                .collect::<Vec<_>>(),
+        )
+    };
+    let nodes = summarize(
+        &predators
+            .iter()
+            .flat_map(|r| {
+                r["predator_f2_nodes"]
+                    .as_array()
+                    .cloned()
+                    .unwrap_or_default()
+            })
+            .filter_map(|v| v.as_f64())
+            .collect::<Vec<_>>(),
+    );
+    let (tc, ts, rc, inst) = (
+        mean("train_captured"),
+        mean("train_navigator_success"),
+        mean("record_captured"),
+        mean("instances"),
+    );
+    format!(
+        "\nPredators (one set per seed, {} training + {} recording missions): {:.0} ± {:.0} F2 nodes each; in the last 100 training missions they caught {:.1} % of the conventional navigators (which succeeded {:.1} %); {:.1} % while recording against fresh navigators; D holds {:.0} instances.\n",
+        o.train_missions, o.record_missions, nodes.mean, nodes.ci95, tc.mean, ts.mean, rc.mean, inst.mean
+    )
+}
+
+/// Table 3's figures per method and navigator (empty when no method predicted).
+fn prediction_table(figures: &[MethodFigures]) -> String {
+    let rows: Vec<(&str, &Prediction)> = figures
+        .iter()
+        .filter_map(|f| Some((f.m.label.as_str(), f.prediction.as_ref()?)))
+        .collect();
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from("\nBehaviour prediction per simulation, per navigator (mean over seeds): MT = candidate training s, PN = prediction events (own and as a teacher), PT = s in the prediction loop, hit = share of scored predictions that came true (`navigator.prediction.score`: with `survival` the navigator was not caught at the next step, with `cell` the predator went to the predicted cell).\n\n| method | navigator | MT s | PN | PT s | hit % |\n|---|---|---|---|---|---|\n");
+    for (label, p) in rows {
+        for k in 0..p.mt.len() {
+            md.push_str(&format!(
+                "| {label} | {} | {:.3} | {:.0} | {:.3} | {:.1} |\n",
+                p.navigators[k],
+                p.mt[k],
+                p.pn[k],
+                p.pt[k],
+                100.0 * p.hit[k]
+            ));
+        }
+    }
+    md
+}
+
+/// The success chart, one per panel of methods, and the prediction accuracy's.
+fn with_charts(
+    mut outputs: Outputs,
+    e: &Experiment,
+    o: &Options,
+    series: Vec<Series>,
+    accuracy_rows: &[(&str, Value)],
+) -> Outputs {
     let chart = Chart {
         title: format!("{} ({} seeds)", e.title, o.seeds),
         x_label: "missions".into(),
@@ -433,7 +579,7 @@ pub(crate) fn write_outputs(
     };
     if let Some(c) = crate::report::accuracy::chart(
         &format!("{}: prediction accuracy ({} seeds)", e.name, o.seeds),
-        &accuracy_rows,
+        accuracy_rows,
         crate::report::blocks::BLOCK,
     ) {
         outputs = outputs.chart(format!("{}-accuracy", e.name), c);
@@ -454,5 +600,5 @@ pub(crate) fn write_outputs(
         };
         outputs = outputs.chart(format!("{}-{}", e.name, p.suffix), c);
     }
-    outputs.chart(e.name.clone(), chart).write(&o.out)
+    outputs.chart(e.name.clone(), chart)
 }

@@ -14,5 +14,6 @@ pub mod hosts;
 pub mod iceoryx_files;
 pub mod in_process;
 pub mod join;
+pub(crate) mod local;
 pub(crate) mod procs;
 pub mod spawn;

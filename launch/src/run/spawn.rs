@@ -15,10 +15,10 @@ use crate::files::bin_dir;
 use crate::files::write_atomic;
 use crate::run::end::{LaunchEnd, OnMission, Stop};
 use crate::run::hosts::Hosts;
-use crate::run::iceoryx_files::{clean_dead_runs, owner_only, write_run_config};
+use crate::run::iceoryx_files::owner_only;
+use crate::run::local::LocalRun;
 use crate::run::procs::{
-    clean_domains, describe_status, ended_on_ctrl_c, last_line, reap, stop_all, Proc, PssPeaks,
-    Share,
+    describe_status, ended_on_ctrl_c, last_line, reap, stop_all, Proc, PssPeaks, Share,
 };
 use crate::scenario::Scenario;
 use crate::Failure;
@@ -49,221 +49,117 @@ pub fn launch(
     resume_from: Option<u64>,
     hosts: Option<&Hosts>,
 ) -> Result<LaunchEnd, Failure> {
-    let io = |e: std::io::Error| Failure::Io(e.to_string());
-    let cfg_dir = dir.join("config");
-    let logs = dir.join("logs");
-    std::fs::create_dir_all(&cfg_dir).map_err(io)?;
-    std::fs::create_dir_all(&logs).map_err(io)?;
-    if record {
-        std::fs::create_dir_all(dir.join("record")).map_err(io)?;
-    }
-    let scenario_path = cfg_dir.join("scenario.toml");
     let mut sc = sc.clone();
     if hosts.is_some() {
         // a bridge relays the frames that wake it, and a quiet one wakes no one
         sc.runtime.quiet_frames = false;
     }
     let sc = &sc;
-    write_atomic(&scenario_path, sc.to_toml().as_bytes()).map_err(io)?;
-    let (cleaned, files) = clean_dead_runs(run_id);
-    if !cleaned.is_empty() {
-        eprintln!(
-            "removed {files} stale iceoryx2 files of {} dead run(s): {}",
-            cleaned.len(),
-            cleaned.join(", ")
-        );
-    }
-    let (cfg, iox_path) = write_run_config(dir, run_id)?;
-    let prefix = memas_bus::ipc::prefix_of(run_id);
-    // every domain's config (one, on one host): each is cleaned of what its dead left
-    // (of the domains this machine runs: a joined host's are its own)
-    let domains = (0..hosts.map_or(1, |h| h.hosts.len()))
+    // every domain this machine runs (one, on one host; a joined host's are its own)
+    let here: Vec<usize> = (0..hosts.map_or(1, |h| h.hosts.len()))
         .filter(|&d| !hosts.is_some_and(|h| h.joined(d)))
-        .map(|d| memas_bus::ipc::load_domain_config(&iox_path, run_id, d).map(|c| (d, c)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| Failure::Config(e.to_string()))?;
+        .collect();
+    let local = LocalRun::prepare(dir, sc, run_id, &here, memas_bus::ipc::prefix_of(run_id))?;
+    if record {
+        let r = dir.join("record");
+        std::fs::create_dir_all(&r).map_err(|e| Failure::Io(format!("{}: {e}", r.display())))?;
+    }
     if resume_from.is_some() {
         // a resumed run keeps its run id: what its dead processes left goes first, as before
         // a restart
-        clean_domains(&domains, &prefix);
+        local.clean();
     }
-    let bins = bin_dir()?;
-    let result_path = dir.join("world-result.json");
-    let ckpt_dir = dir.join("ckpt");
-    let every = sc.runtime.checkpoint_every;
-    let labels = process_labels(sc);
-    // every process of the run, going on from the checkpoints of mission `resume` if given,
-    // with a key of their own: a key per start, so that no frame from before a restart can be
-    // replayed after it
-    let spawn_all =
-        |resume: Option<u64>| -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
-            let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
-            // a result left by an earlier start is not this start's
-            match std::fs::remove_file(&result_path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                    return Err(Failure::Io(format!("{}: {e}", result_path.display())))
-                }
-                _ => {}
-            }
-            let share = Share {
-                bins: bins.clone(),
-                scenario: scenario_path.clone(),
-                run_id,
-                iox_config: iox_path.clone(),
-                logs: logs.clone(),
-                record: record.then(|| dir.to_path_buf()),
-                checkpoints: (every > 0).then(|| (ckpt_dir.clone(), every)),
-                resume,
-                navigators: sc.navigators,
-                hosts,
-                external: sc.external.commands(sc.navigators, sc.predators),
-            };
-            // the world first: it creates every service with QoS sized for the run
-            let (world, world_out) = share.world(&result_path, &key)?;
-            let mut procs = vec![world];
-            // the rest; a failure half-way stops what was started
-            let rest = (|| -> Result<(), Failure> {
-                // over hosts, each domain's bridge, before the agents: it creates its
-                // domain's services (a joined host's share, bridge too, is started by its own
-                // `memas join`)
-                if let Some(h) = hosts {
-                    for d in 0..h.hosts.len() {
-                        if h.joined(d) {
-                            procs.extend(crate::run::join::start(
-                                h, d, sc, run_id, &key, &logs, resume,
-                            )?);
-                        } else {
-                            procs.extend(share.bridge(d, &key)?);
-                        }
-                    }
-                }
-                let here = |index: usize| !hosts.is_some_and(|h| h.joined(h.placement[index]));
-                for i in (0..sc.agents()).filter(|&i| here(1 + i)) {
-                    procs.push(share.agent(i, &key)?);
-                }
-                Ok(())
-            })();
-            if let Err(e) = rest {
-                stop_all(&mut procs);
-                return Err(e);
-            }
-            Ok((procs, world_out))
-        };
+    let starts = Starts {
+        sc,
+        dir,
+        run_id,
+        local: &local,
+        bins: bin_dir()?,
+        record,
+        hosts,
+        result_path: dir.join("world-result.json"),
+        ckpt_dir: dir.join("ckpt"),
+    };
     let interrupted = crate::signals::interrupted();
     let mut restarts = 0u32;
     let mut resume: Option<u64> = resume_from;
     let mut pss = PssPeaks::new(1 + sc.agents() + hosts.map_or(0, |h| h.hosts.len()));
     let (end, mut procs) = loop {
-        // iceoryx2 creates the prefix's node-id counter 0666 with the prefix's first node:
-        // let that node be the launcher's, and make the file owner-only before any child
-        // starts (the supervisor's poll below stays as a second line)
-        // (in every domain of a run over hosts)
-        let _first_nodes = domains
-            .iter()
-            .map(|(_, c)| {
-                memas_bus::ipc::IpcTransport::new(
-                    c,
-                    run_id,
-                    "launcher",
-                    sc.agents(),
-                    memas_bus::LoopTiming::default(),
-                    memas_bus::ipc::Membership::Observer,
-                )
-            })
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| Failure::Io(e.to_string()))?;
-        let tight = owner_only(&prefix);
-        tracing::debug!("node-id counter made owner-only before the children: {tight} file(s)");
-        let (mut procs, world_out) = match spawn_all(resume) {
-            Ok(started) => started,
-            Err(e) => {
-                clean_domains(&domains, &prefix);
-                return Err(e);
-            }
-        };
-        let listing: Vec<serde_json::Value> = procs
-            .iter()
-            .map(|p| {
-                json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid,
-                            "host": p.host, "remote": !p.is_here()})
-            })
-            .collect();
-        write_atomic(
-            &dir.join("processes.json"),
-            &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
-                "restarts": restarts, "processes": listing}))
-            .map_err(|e| Failure::Io(e.to_string()))?,
-        )
-        .map_err(io)?;
-        // the world's progress lines drive the bar
-        let bar = on_mission.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(world_out).lines().map_while(Result::ok) {
-                if let (Some(p), Some(cb)) = (parse_progress(&line), &bar) {
-                    cb(&p);
-                }
-            }
-        });
+        // (again at every start: a restart removed the run's files)
+        let _first_nodes = local.first_nodes("launcher", sc.agents())?;
+        let (mut procs, world_out) = starts.start(resume).inspect_err(|_| {
+            local.clean();
+        })?;
+        let listing: Vec<serde_json::Value> = procs.iter().map(listed).collect();
+        write_processes(
+            dir,
+            json!({"run_id": run_id, "prefix": local.prefix, "restarts": restarts,
+                   "processes": listing}),
+        )?;
+        follow_progress(world_out, on_mission.clone());
         let end = supervise(
             &mut procs,
             &mut pss,
             &interrupted,
-            &prefix,
-            &result_path,
-            &cfg,
-            &logs,
+            &local.prefix,
+            &starts.result_path,
+            &local.config,
+            &local.logs,
         )?;
-        if let Ended::Stopped(Stop::AgentDied(why)) = &end {
-            if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
-                if restarts < sc.max_restarts {
-                    stop_all(&mut procs);
-                    clean_domains(&domains, &prefix);
-                    resume = newest_common(labels.iter().map(|l| {
-                        match procs.iter().find(|p| &p.label == l) {
-                            Some(p) => p.checkpoint_missions(&ckpt_dir),
-                            None => memas_bus::files::checkpoint_missions(&ckpt_dir, l),
-                        }
-                    }));
-                    restarts += 1;
-                    eprintln!(
-                        "{why}: restarting every process from {} (restart {restarts} of at most {})",
-                        resume.map_or("the start".to_string(), |m| format!("the checkpoint of mission {m}")),
+        match end {
+            Ended::Stopped(Stop::AgentDied(why))
+                if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart =>
+            {
+                if restarts >= sc.max_restarts {
+                    let msg = format!(
+                        "{why}; no restart left (max_restarts = {})",
                         sc.max_restarts
                     );
-                    continue;
+                    break (Ended::Stopped(Stop::AgentDied(msg)), procs);
                 }
-                let msg = format!(
-                    "{why}; no restart left (max_restarts = {})",
+                stop_all(&mut procs);
+                local.clean();
+                // (after the stop: a joined host's processes say their checkpoints then)
+                resume = starts.newest_checkpoint(&procs);
+                restarts += 1;
+                eprintln!(
+                    "{why}: restarting every process from {} (restart {restarts} of at most {})",
+                    resume.map_or("the start".to_string(), |m| format!(
+                        "the checkpoint of mission {m}"
+                    )),
                     sc.max_restarts
                 );
-                break (Ended::Stopped(Stop::AgentDied(msg)), procs);
             }
+            end => break (end, procs),
         }
-        break (end, procs);
     };
     stop_all(&mut procs);
     let statuses: Vec<serde_json::Value> = procs
         .iter()
         .zip(&pss.each)
         .map(|(p, peak)| {
-            json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid, "host": p.host,
-                   "remote": !p.is_here(),
-                   // a joined host's processes' checkpoints, as its join said: a resumption
-                   // goes on from a mission every host has
-                   "checkpoints": (!p.is_here()).then(|| p.checkpoint_missions(&ckpt_dir)),
-                   "exit": p.exited.map(describe_status), "peak_pss_kib": peak})
+            let mut v = listed(p);
+            // a joined host's processes' checkpoints, as its join said: a resumption goes on
+            // from a mission every host has
+            v["checkpoints"] =
+                json!((!p.is_here()).then(|| p.checkpoint_missions(&starts.ckpt_dir)));
+            v["exit"] = json!(p.exited.map(describe_status));
+            v["peak_pss_kib"] = json!(peak);
+            v
         })
         .collect();
-    let _ = write_atomic(
-        &dir.join("processes.json"),
-        &serde_json::to_vec_pretty(&json!({"run_id": run_id, "prefix": prefix,
-            "restarts": restarts, "peak_pss_total_kib": pss.total, "processes": statuses,
-            "stopped_by": match &end { Ended::Stopped(s) => Some(s.reason()), Ended::Finished(_) => None }}))
-        .unwrap_or_default(),
+    let stopped_by = match &end {
+        Ended::Stopped(s) => Some(s.reason()),
+        Ended::Finished(_) => None,
+    };
+    let _ = write_processes(
+        dir,
+        json!({"run_id": run_id, "prefix": local.prefix, "restarts": restarts,
+               "peak_pss_total_kib": pss.total, "processes": statuses, "stopped_by": stopped_by}),
     );
-    let removed = clean_domains(&domains, &prefix);
+    let removed = local.clean();
     if removed > 0 {
-        tracing::debug!("removed {removed} stale iceoryx2 files of {prefix}");
+        tracing::debug!("removed {removed} stale iceoryx2 files of {}", local.prefix);
     }
     Ok(match end {
         Ended::Finished(r) => LaunchEnd {
@@ -272,10 +168,126 @@ pub fn launch(
         },
         // the world wrote what it had done when it was stopped (stop_all waited for it)
         Ended::Stopped(stop) => LaunchEnd {
-            result: read_result(&result_path).ok().map(Box::new),
+            result: read_result(&starts.result_path).ok().map(Box::new),
             stop: Some(stop),
         },
     })
+}
+
+/// What every start of a launch starts from.
+struct Starts<'a> {
+    sc: &'a Scenario,
+    dir: &'a Path,
+    run_id: &'a str,
+    local: &'a LocalRun,
+    bins: std::path::PathBuf,
+    record: bool,
+    hosts: Option<&'a Hosts>,
+    result_path: std::path::PathBuf,
+    ckpt_dir: std::path::PathBuf,
+}
+
+impl Starts<'_> {
+    /// Every process of the run, going on from the checkpoints of mission `resume` if given,
+    /// with a key of their own: a key per start, so that no frame from before a restart can
+    /// be replayed after it. The world's standard output comes with them (its progress).
+    fn start(
+        &self,
+        resume: Option<u64>,
+    ) -> Result<(Vec<Proc>, std::process::ChildStdout), Failure> {
+        let (sc, hosts) = (self.sc, self.hosts);
+        let key = memas_bus::auth::RunKey::generate().map_err(Failure::Io)?;
+        // a result left by an earlier start is not this start's
+        match std::fs::remove_file(&self.result_path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(Failure::Io(format!("{}: {e}", self.result_path.display())))
+            }
+            _ => {}
+        }
+        let every = sc.runtime.checkpoint_every;
+        let share = Share {
+            bins: self.bins.clone(),
+            scenario: self.local.scenario.clone(),
+            run_id: self.run_id,
+            iox_config: self.local.iox_config.clone(),
+            logs: self.local.logs.clone(),
+            record: self.record.then(|| self.dir.to_path_buf()),
+            checkpoints: (every > 0).then(|| (self.ckpt_dir.clone(), every)),
+            resume,
+            navigators: sc.navigators,
+            hosts,
+            external: sc.external.commands(sc.navigators, sc.predators),
+        };
+        // the world first: it creates every service with QoS sized for the run
+        let (world, world_out) = share.world(&self.result_path, &key)?;
+        let mut procs = vec![world];
+        // the rest; a failure half-way stops what was started
+        let rest = (|| -> Result<(), Failure> {
+            // over hosts, each domain's bridge, before the agents: it creates its domain's
+            // services (a joined host's share, bridge too, is started by its own `memas join`)
+            if let Some(h) = hosts {
+                for d in 0..h.hosts.len() {
+                    if h.joined(d) {
+                        procs.extend(crate::run::join::start(
+                            h,
+                            d,
+                            sc,
+                            self.run_id,
+                            &key,
+                            &self.local.logs,
+                            resume,
+                        )?);
+                    } else {
+                        procs.extend(share.bridge(d, &key)?);
+                    }
+                }
+            }
+            let here = |index: usize| !hosts.is_some_and(|h| h.joined(h.placement[index]));
+            for i in (0..sc.agents()).filter(|&i| here(1 + i)) {
+                procs.push(share.agent(i, &key)?);
+            }
+            Ok(())
+        })();
+        if let Err(e) = rest {
+            stop_all(&mut procs);
+            return Err(e);
+        }
+        Ok((procs, world_out))
+    }
+
+    /// The newest mission every process of the run has a checkpoint of (a joined host's, as
+    /// its join said): where a restart goes on.
+    fn newest_checkpoint(&self, procs: &[Proc]) -> Option<u64> {
+        newest_common(process_labels(self.sc).iter().map(|l| {
+            match procs.iter().find(|p| &p.label == l) {
+                Some(p) => p.checkpoint_missions(&self.ckpt_dir),
+                None => memas_bus::files::checkpoint_missions(&self.ckpt_dir, l),
+            }
+        }))
+    }
+}
+
+/// A process as `processes.json` lists it.
+fn listed(p: &Proc) -> serde_json::Value {
+    json!({"name": p.label, "role": p.role, "id": p.id, "pid": p.pid, "host": p.host,
+           "remote": !p.is_here()})
+}
+
+fn write_processes(dir: &Path, v: serde_json::Value) -> Result<(), Failure> {
+    let path = dir.join("processes.json");
+    let bytes = serde_json::to_vec_pretty(&v).map_err(|e| Failure::Io(e.to_string()))?;
+    write_atomic(&path, &bytes).map_err(|e| Failure::Io(format!("{}: {e}", path.display())))
+}
+
+/// The world's progress lines drive the bar.
+fn follow_progress(world_out: std::process::ChildStdout, on_mission: Option<OnMission>) {
+    std::thread::spawn(move || {
+        for line in BufReader::new(world_out).lines().map_while(Result::ok) {
+            if let (Some(p), Some(cb)) = (parse_progress(&line), &on_mission) {
+                cb(&p);
+            }
+        }
+    });
 }
 
 /// The world's last line with each agent it names given its pid, and its host in a run
@@ -459,8 +471,6 @@ fn parse_progress(line: &str) -> Option<memas_world::process::Progress> {
     })
 }
 
-/// The newest mission for which every process of the run (`labels`) has a checkpoint in
-/// `dir`: a crash between two processes' writes leaves an incomplete newest set.
 /// Where `memas launch --resume` of the run folder `dir` goes on: the newest mission every
 /// process has a checkpoint of — in `dir/ckpt` for the launcher's own, as the folder's
 /// `processes.json` says for those of a joined host (one not said there is left to its join,
@@ -488,6 +498,8 @@ pub fn resume_point(dir: &Path, labels: &[String]) -> Option<u64> {
     }))
 }
 
+/// The newest mission for which every process of the run (`labels`) has a checkpoint in
+/// `dir`: a crash between two processes' writes leaves an incomplete newest set.
 pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
     newest_common(
         labels

@@ -9,7 +9,8 @@ use std::time::Duration;
 
 use super::{check, Ticket, SHIPPED_KEYS, TICKET_MAX, TICKET_VERSION};
 use crate::files::bin_dir;
-use crate::run::procs::{clean_domains, describe_status, reap, stop_all, Proc, Share};
+use crate::run::local::LocalRun;
+use crate::run::procs::{describe_status, reap, stop_all, Proc, Share};
 use crate::Failure;
 
 /// `memas join [--dir DIR]`: take a ticket on standard input, run this host's share of the
@@ -139,41 +140,16 @@ fn run_share(
     let key = memas_bus::auth::RunKey::from_hex(&t.key)
         .map_err(|e| Failure::Config(format!("the ticket's key: {e}")))?;
     let d = t.domain;
-    // the scenario, and the hosts checked as a hosts file is (a host's name names a folder)
-    let mut sc = crate::scenario::parse_stored(&t.scenario)
-        .map_err(|e| Failure::Config(format!("the ticket's scenario: {e}")))?;
-    t.hosts
-        .validate(sc.navigators, sc.predators)
-        .map_err(|e| Failure::Config(format!("the ticket's hosts: {e}")))?;
-    check(&t.hosts, &sc, false)?;
     let host = t.hosts.hosts[d].name.clone();
-    let dir = match dir {
-        Some(p) => p.to_path_buf(),
-        None => own_parent()?.join(format!("{}-{host}", t.run_id)),
-    };
-    for sub in ["config", "logs", "files"] {
-        std::fs::create_dir_all(dir.join(sub)).map_err(io)?;
-    }
-    {
-        // the share's folder is this user's alone (a shared temporary folder)
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).map_err(io)?;
-    }
-    // each file the scenario reads, here
-    for (f, b) in t.files.iter().zip(&bytes) {
-        let folder = dir.join("files").join(&f.key);
-        std::fs::create_dir_all(&folder).map_err(io)?;
-        crate::files::write_atomic(&folder.join(&f.name), b).map_err(io)?;
-        let at = folder.to_string_lossy().to_string();
-        match f.key.as_str() {
-            k if k == SHIPPED_KEYS[0] => sc.predator.checkpoints = at,
-            k if k == SHIPPED_KEYS[1] => sc.predator.switch_to = at,
-            _ => sc.navigator.prediction.data = folder.join(&f.name).to_string_lossy().into(),
-        }
-    }
-    crate::scenario::check_files(&sc)?;
-    let scenario = dir.join("config").join("scenario.toml");
-    crate::files::write_atomic(&scenario, sc.to_toml().as_bytes()).map_err(io)?;
+    let (sc, dir) = unpack(&t, &bytes, dir)?;
+    let run_id = t.run_id.as_str();
+    let local = LocalRun::prepare(
+        &dir,
+        &sc,
+        run_id,
+        &[d],
+        memas_bus::ipc::domain_prefix(run_id, d),
+    )?;
     let mut hosts = t.hosts.clone();
     hosts.zenoh_config = match &t.zenoh_config {
         Some(text) => {
@@ -186,58 +162,17 @@ fn run_share(
     let mine = hosts.agents_on(d);
     let every = sc.runtime.checkpoint_every;
     let ckpt = dir.join("ckpt");
-    match t.resume {
-        // a fresh start: checkpoints left in this folder are of another run, or of none
-        None => match std::fs::remove_dir_all(&ckpt) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
-            _ => {}
-        },
-        // the run goes on from mission m: this host's processes must have it
-        Some(m) => {
-            for &i in &mine {
-                let label = memas_world::process::agent_label(sc.navigators, i);
-                if !memas_bus::files::checkpoint_missions(&ckpt, &label).contains(&m) {
-                    return Err(Failure::Config(format!(
-                        "host {host} has no checkpoint of mission {m} for {label} in {} (the \
-                         run goes on from there; was this host's share in another folder?)",
-                        ckpt.display()
-                    )));
-                }
-            }
-        }
-    }
+    check_checkpoints(t.resume, &sc, &mine, &ckpt, &host)?;
     let bins = bin_dir()?;
-    let run_id = t.run_id.as_str();
-    crate::run::iceoryx_files::clean_dead_runs(run_id);
-    let (_, iox_config) = crate::run::iceoryx_files::write_run_config(&dir, run_id)?;
-    let cfg = memas_bus::ipc::load_domain_config(&iox_config, run_id, d)
-        .map_err(|e| Failure::Config(e.to_string()))?;
-    let prefix = memas_bus::ipc::domain_prefix(run_id, d);
-    // the domain's first node is this one's, so its node-id counter is made owner-only
-    // before any child starts (as the launcher does for its own); from here on, every way
-    // out goes through the clean-up at the end
-    let first = memas_bus::ipc::IpcTransport::new(
-        &cfg,
-        run_id,
-        &format!("join-{host}"),
-        sc.agents(),
-        memas_bus::LoopTiming::default(),
-        memas_bus::ipc::Membership::Observer,
-    );
-    let _first = match first {
-        Ok(f) => f,
-        Err(e) => {
-            clean_domains(&[(d, cfg)], &prefix);
-            return Err(Failure::Io(e.to_string()));
-        }
-    };
-    crate::run::iceoryx_files::owner_only(&prefix);
+    // the domain's first node is this one's (as the launcher's are for its own); from here
+    // on, every way out goes through the clean-up at the end
+    let first = local.first_nodes(&format!("join-{host}"), sc.agents())?;
     let share = Share {
         bins,
-        scenario,
+        scenario: local.scenario.clone(),
         run_id,
-        iox_config,
-        logs: dir.join("logs"),
+        iox_config: local.iox_config.clone(),
+        logs: local.logs.clone(),
         record: None,
         checkpoints: (every > 0).then(|| (ckpt.clone(), every)),
         resume: t.resume,
@@ -304,8 +239,8 @@ fn run_share(
             .collect();
         say(&format!("checkpoints {} {}", p.label, m.join(" ")));
     }
-    drop(_first);
-    clean_domains(&[(d, cfg)], &prefix);
+    drop(first);
+    local.clean();
     started?;
     if interrupted.load(Ordering::Relaxed) {
         return Err(Failure::Interrupted(
@@ -313,6 +248,82 @@ fn run_share(
         ));
     }
     Ok(())
+}
+
+/// The ticket's scenario in this host's folder (`dir`, or one of the run and host under
+/// [`own_parent`]), with the files it reads placed there: the scenario and the folder.
+fn unpack(
+    t: &Ticket,
+    bytes: &[Vec<u8>],
+    dir: Option<&Path>,
+) -> Result<(crate::scenario::Scenario, PathBuf), Failure> {
+    let io = |e: std::io::Error| Failure::Io(e.to_string());
+    let host = &t.hosts.hosts[t.domain].name;
+    // the scenario, and the hosts checked as a hosts file is (a host's name names a folder)
+    let mut sc = crate::scenario::parse_stored(&t.scenario)
+        .map_err(|e| Failure::Config(format!("the ticket's scenario: {e}")))?;
+    t.hosts
+        .validate(sc.navigators, sc.predators)
+        .map_err(|e| Failure::Config(format!("the ticket's hosts: {e}")))?;
+    check(&t.hosts, &sc, false)?;
+    let dir = match dir {
+        Some(p) => p.to_path_buf(),
+        None => own_parent()?.join(format!("{}-{host}", t.run_id)),
+    };
+    for sub in ["config", "files"] {
+        std::fs::create_dir_all(dir.join(sub)).map_err(io)?;
+    }
+    {
+        // the share's folder is this user's alone (a shared temporary folder)
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).map_err(io)?;
+    }
+    // each file the scenario reads, here
+    for (f, b) in t.files.iter().zip(bytes) {
+        let folder = dir.join("files").join(&f.key);
+        std::fs::create_dir_all(&folder).map_err(io)?;
+        crate::files::write_atomic(&folder.join(&f.name), b).map_err(io)?;
+        let at = folder.to_string_lossy().to_string();
+        match f.key.as_str() {
+            k if k == SHIPPED_KEYS[0] => sc.predator.checkpoints = at,
+            k if k == SHIPPED_KEYS[1] => sc.predator.switch_to = at,
+            _ => sc.navigator.prediction.data = folder.join(&f.name).to_string_lossy().into(),
+        }
+    }
+    crate::scenario::check_files(&sc)?;
+    Ok((sc, dir))
+}
+
+/// A fresh start removes the checkpoints left in the share's folder (of another run, or of
+/// none); a run that goes on from mission `resume` needs this host's processes to have it.
+fn check_checkpoints(
+    resume: Option<u64>,
+    sc: &crate::scenario::Scenario,
+    mine: &[usize],
+    ckpt: &Path,
+    host: &str,
+) -> Result<(), Failure> {
+    match resume {
+        None => match std::fs::remove_dir_all(ckpt) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(Failure::Io(format!("{}: {e}", ckpt.display())))
+            }
+            _ => Ok(()),
+        },
+        Some(m) => {
+            for &i in mine {
+                let label = memas_world::process::agent_label(sc.navigators, i);
+                if !memas_bus::files::checkpoint_missions(ckpt, &label).contains(&m) {
+                    return Err(Failure::Config(format!(
+                        "host {host} has no checkpoint of mission {m} for {label} in {} (the \
+                         run goes on from there; was this host's share in another folder?)",
+                        ckpt.display()
+                    )));
+                }
+            }
+            Ok(())
+        }
+    }
 }
 
 #[cfg(test)]
