@@ -336,9 +336,16 @@ pub fn write_outputs(
                 "norm_steps_by_block": (0..nb).map(|b| metric(|x| x.norm_steps, b)).collect::<Vec<_>>(),
                 "codes_by_block": (0..nb).map(|b| metric(|x| x.codes as f64, b)).collect::<Vec<_>>(),
                 "f2_nodes": codes_at_end,
-                "digests": mine.iter().map(|r| r.digest.clone()).collect::<Vec<_>>(),
             }),
         );
+        if let Some(entry) = by_learner.get_mut(lc.kind.name()) {
+            crate::experiments::evidence::Evidence {
+                digests: mine.iter().map(|r| r.digest.clone()).collect(),
+                seeds: mine.iter().map(|r| r.seed).collect(),
+                ..Default::default()
+            }
+            .put_into(entry);
+        }
         series.push(s);
     }
     let single = cfg.learners.len() == 1;

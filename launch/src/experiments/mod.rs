@@ -9,6 +9,7 @@
 
 pub mod claims;
 pub mod classic;
+pub mod evidence;
 pub mod experiment;
 pub mod models;
 pub mod opponents;

@@ -49,77 +49,13 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
             (folder, sc, run_id, resume_from, None)
         }
         None => {
-            let sc = resolve(&o)?;
-            refuse_record_with_restart(o.record, &sc)?;
-            // the hosts file is checked before the folder is taken: a refused one leaves
-            // nothing behind (issue 34: a lone memas.lock, which `memas runs` listed)
-            let given = match &o.hosts {
-                Some(p) => {
-                    let h = crate::run::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
-                    crate::run::join::check(&h, &sc, o.record)?;
-                    Some(h)
-                }
-                None => None,
-            };
-            let dir = o.out.clone().unwrap_or_else(|| files::default_out(command));
-            let reuse = if o.force {
-                Reuse::Replace
-            } else {
-                Reuse::Refuse
-            };
-            let folder = folder::claim(&dir, reuse, "--out")?;
+            let (folder, sc, given) = fresh(&o, command)?;
             (folder, sc, in_process::new_run_id(), None, given)
         }
     };
     let dir = folder.dir();
-    let kept = dir.join("config").join(crate::run::hosts::KEPT);
-    let hosts = match (given, o.resume.is_some()) {
-        (Some(h), _) => Some(h),
-        (None, true) if kept.exists() => {
-            let h = crate::run::hosts::Hosts::kept(&kept, &sc)?;
-            crate::run::join::check(&h, &sc, o.record)?;
-            Some(h)
-        }
-        (None, _) => None,
-    };
-    let hosts = match hosts {
-        None => None,
-        Some(mut h) => {
-            // kept as given (ports 0 still 0): a resumption binds them again
-            h.keep(&kept)?;
-            h.bind()?;
-            Some(h)
-        }
-    };
-    let predators = match sc.predator.policy {
-        memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
-        memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
-        memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
-    };
-    let from = resume_from.map_or(String::new(), |m| format!(", resumed at mission {m}"));
-    // the slots that run a command of the user's (`external.*`)
-    let external: String = sc
-        .external
-        .commands(sc.navigators, sc.predators)
-        .iter()
-        .enumerate()
-        .filter_map(|(i, c)| {
-            let c = c.as_ref()?;
-            Some(format!(
-                " ({} runs `{}`)",
-                memas_world::process::agent_label(sc.navigators, i),
-                c.join(" ")
-            ))
-        })
-        .collect();
-    eprintln!(
-        "memas {command}: {} navigators + {} {predators}{external}, {} missions, seed {}, run {run_id}{from}; writing {}",
-        sc.navigators,
-        sc.predators,
-        sc.missions,
-        sc.seed,
-        dir.display()
-    );
+    let hosts = hosts_of(given, dir, &o, &sc)?;
+    banner(command, &sc, &run_id, resume_from, dir);
     let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
     progress.set(resume_from.unwrap_or(0), "");
     let csv = crate::report::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
@@ -171,6 +107,99 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         return Err(stop.failure());
     }
     Ok(())
+}
+
+/// A fresh run's scenario, its hosts (checked before the folder is taken: a refused hosts
+/// file leaves nothing behind, issue 34: a lone memas.lock, which `memas runs` listed), and
+/// its folder claimed.
+fn fresh(
+    o: &LiveOptions,
+    command: &str,
+) -> Result<
+    (
+        folder::RunFolder,
+        Scenario,
+        Option<crate::run::hosts::Hosts>,
+    ),
+    Failure,
+> {
+    let sc = resolve(o)?;
+    refuse_record_with_restart(o.record, &sc)?;
+    let given = match &o.hosts {
+        Some(p) => {
+            let h = crate::run::hosts::Hosts::load(p, sc.navigators, sc.predators)?;
+            crate::run::join::check(&h, &sc, o.record)?;
+            Some(h)
+        }
+        None => None,
+    };
+    let dir = o.out.clone().unwrap_or_else(|| files::default_out(command));
+    let reuse = if o.force {
+        Reuse::Replace
+    } else {
+        Reuse::Refuse
+    };
+    let folder = folder::claim(&dir, reuse, "--out")?;
+    Ok((folder, sc, given))
+}
+
+/// The run's hosts: those given, or on `--resume` those kept in its folder; kept as given
+/// (ports 0 still 0: a resumption binds them again), then bound.
+fn hosts_of(
+    given: Option<crate::run::hosts::Hosts>,
+    dir: &Path,
+    o: &LiveOptions,
+    sc: &Scenario,
+) -> Result<Option<crate::run::hosts::Hosts>, Failure> {
+    let kept = dir.join("config").join(crate::run::hosts::KEPT);
+    let hosts = match (given, o.resume.is_some()) {
+        (Some(h), _) => Some(h),
+        (None, true) if kept.exists() => {
+            let h = crate::run::hosts::Hosts::kept(&kept, sc)?;
+            crate::run::join::check(&h, sc, o.record)?;
+            Some(h)
+        }
+        (None, _) => None,
+    };
+    let Some(mut h) = hosts else {
+        return Ok(None);
+    };
+    h.keep(&kept)?;
+    h.bind()?;
+    Ok(Some(h))
+}
+
+/// The line a launch or run starts with: what runs, which run, where it writes.
+fn banner(command: &str, sc: &Scenario, run_id: &str, resume_from: Option<u64>, dir: &Path) {
+    let predators = match sc.predator.policy {
+        memas_agents::scenario::PredatorPolicy::Chase => "scripted chase predators",
+        memas_agents::scenario::PredatorPolicy::Learn => "learning predators",
+        memas_agents::scenario::PredatorPolicy::Frozen => "pre-trained predators",
+    };
+    let from = resume_from.map_or(String::new(), |m| format!(", resumed at mission {m}"));
+    // the slots that run a command of the user's (`external.*`)
+    let external: String = sc
+        .external
+        .commands(sc.navigators, sc.predators)
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let c = c.as_ref()?;
+            Some(format!(
+                " ({} runs `{}`)",
+                memas_world::process::agent_label(sc.navigators, i),
+                c.join(" ")
+            ))
+        })
+        .collect();
+    eprintln!(
+        "memas {command}: {} navigators + {} {predators}{external}, {} missions, seed {}, run {run_id}{from}; writing {}",
+        sc.navigators,
+        sc.predators,
+        sc.missions,
+        sc.seed,
+        dir.display()
+    );
 }
 
 /// Decided before the folder is claimed (a `--force` would already have removed the old run).

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use super::How;
+use crate::experiments::evidence::{Cost, Evidence, Figure};
 use crate::experiments::verdicts::Estimate;
 
 /// What a quantity reads.
@@ -16,7 +17,7 @@ pub(super) enum Read {
     Success(Option<usize>),
     Mean,
     /// Table 3's per-navigator figure (`mt`, `pn`, `pt`), one navigator's or their mean.
-    Cost(&'static str, Option<usize>),
+    Cost(Cost, Option<usize>),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -48,13 +49,8 @@ impl Quantity {
                 ),
                 None => (field, None),
             };
-            let name = match name {
-                "mt" => "mt_s",
-                "pn" => "pn",
-                "pt" => "pt_s",
-                _ => return Err(bad()),
-            };
-            (m, Read::Cost(name, k))
+            let cost = Cost::parse(name).ok_or_else(bad)?;
+            (m, Read::Cost(cost, k))
         } else {
             (rest, Read::Success(None))
         };
@@ -152,20 +148,25 @@ impl Results {
         if matches!(q.read, Read::Cost(..)) {
             return own;
         }
-        let Some(s) = self.summary(&q.experiment) else {
+        let Some(ev) = self.evidence_of(&q.experiment, &q.method) else {
             return own;
         };
-        let m = if s["methods"].is_object() {
-            &s["methods"][&q.method]
-        } else {
-            &s["learners"][&q.method]
-        };
-        match m["digests"].as_array() {
-            Some(d) if !d.is_empty() => {
-                format!("{}|{}|{read}", Value::Array(d.clone()), m["navigators"])
-            }
-            _ => own,
+        if ev.digests.is_empty() {
+            return own;
         }
+        format!("{:?}|{:?}|{read}", ev.digests, ev.navigators)
+    }
+
+    /// The evidence of `method` in experiment `exp`'s summary (the classic task keeps its
+    /// methods under `learners`).
+    fn evidence_of(&mut self, exp: &str, method: &str) -> Option<Evidence> {
+        let s = self.summary(exp)?;
+        let m = if s["methods"].is_object() {
+            &s["methods"][method]
+        } else {
+            &s["learners"][method]
+        };
+        Some(Evidence::of(m))
     }
 
     pub(super) fn read(&mut self, q: &Quantity) -> Result<Evidenced, String> {
@@ -175,18 +176,17 @@ impl Results {
     }
 
     fn ours(&mut self, q: &Quantity) -> Result<Ours, String> {
-        if let Read::Cost(field, k) = &q.read {
+        if let Read::Cost(cost, k) = q.read {
             let (exp, method) = (&q.experiment, &q.method);
-            let s = self
-                .summary(exp)
+            let ev = self
+                .evidence_of(exp, method)
                 .ok_or_else(|| format!("{exp} has no summary.json"))?;
-            let m = &s["methods"][method];
             // a navigator without a figure (null) is not skipped: `.pt[2]` is navigator 2's
-            let pick = |navs: &[Value]| -> Option<f64> {
+            let pick = |navs: &[Figure]| -> Option<f64> {
                 match k {
-                    Some(k) => navs.get(*k).and_then(Value::as_f64),
+                    Some(k) => navs.get(k).copied().flatten(),
                     None => {
-                        let v: Option<Vec<f64>> = navs.iter().map(Value::as_f64).collect();
+                        let v: Option<Vec<f64>> = navs.iter().copied().collect();
                         v.filter(|v| !v.is_empty())
                             .map(|v| v.iter().sum::<f64>() / v.len() as f64)
                     }
@@ -194,22 +194,22 @@ impl Results {
             };
             let no_nav = || format!("{exp}/{method}: no navigator {}", k.unwrap_or(0));
             // per seed, each navigator's figure (this build's summaries)
-            if let (Some(by_seed), Some(seeds)) = (
-                m["prediction_by_seed"][field].as_array(),
-                m["seeds"].as_array(),
-            ) {
+            if let Some(by_seed) = ev
+                .prediction_by_seed
+                .as_ref()
+                .filter(|_| !ev.seeds.is_empty())
+            {
                 let mut out = BTreeMap::new();
-                for (seed, navs) in seeds.iter().zip(by_seed) {
-                    let (Some(seed), Some(navs)) = (seed.as_u64(), navs.as_array()) else {
-                        continue;
-                    };
-                    out.insert(seed, pick(navs).ok_or_else(no_nav)?);
+                for (seed, navs) in ev.seeds.iter().zip(cost.of(by_seed)) {
+                    out.insert(*seed, pick(navs).ok_or_else(no_nav)?);
                 }
                 return Ok(Ours::Seeds(out));
             }
-            let navs = m["prediction_per_navigator"][field]
-                .as_array()
-                .ok_or_else(|| format!("{exp}/{method} has no {field}"))?;
+            let navs = ev
+                .prediction_per_navigator
+                .as_ref()
+                .map(|p| cost.of(p))
+                .ok_or_else(|| format!("{exp}/{method} has no {}", cost.field()))?;
             return pick(navs).map(Ours::Scalar).ok_or_else(no_nav);
         }
         let exp = q.experiment.clone();
@@ -285,7 +285,7 @@ pub(super) fn name(q: &Quantity) -> String {
         Read::Success(None) => format!("{}/{m}", q.experiment),
         Read::Success(Some(k)) => format!("{}/{m} at {k}", q.experiment),
         Read::Mean => format!("{}/{m} (mean over missions)", q.experiment),
-        Read::Cost(f, None) => format!("{}/{m} {f}", q.experiment),
-        Read::Cost(f, Some(k)) => format!("{}/{m} {f}[{k}]", q.experiment),
+        Read::Cost(f, None) => format!("{}/{m} {}", q.experiment, f.field()),
+        Read::Cost(f, Some(k)) => format!("{}/{m} {}[{k}]", q.experiment, f.field()),
     }
 }
