@@ -103,6 +103,24 @@ pub(crate) fn figures(v: &[f64]) -> Vec<Figure> {
 mod tests {
     use super::*;
 
+    /// Each cost a claim names reads its own field, the one the writer names.
+    #[test]
+    fn each_cost_reads_its_own_field() {
+        let c = Costs {
+            mt_s: 1,
+            pn: 2,
+            pt_s: 3,
+            hit_rate: None,
+        };
+        let written = serde_json::to_value(&c).unwrap();
+        for (name, field, v) in [("mt", "mt_s", 1), ("pn", "pn", 2), ("pt", "pt_s", 3)] {
+            let k = Cost::parse(name).unwrap();
+            assert_eq!((*k.of(&c), k.field()), (v, field));
+            assert_eq!(written[k.field()], v);
+        }
+        assert_eq!(Cost::parse("hit"), None);
+    }
+
     /// What the writer puts is what the reader gets back, a number that is none (NaN) too.
     #[test]
     fn an_entry_reads_back_as_it_was_written() {

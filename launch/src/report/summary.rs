@@ -41,50 +41,7 @@ pub fn write_run_outputs(
         r.reports[..sc.navigators].iter().flatten().collect();
     let f2 =
         nav_reports.iter().map(|x| x.codes as f64).sum::<f64>() / nav_reports.len().max(1) as f64;
-    // each navigator's own success per block (an external one's learning curve)
-    let own_blocks = |i: usize| -> Vec<f64> {
-        let own: Vec<Vec<memas_world::NavigatorResult>> = r.results[..done]
-            .iter()
-            .map(|m| m[i..=i].to_vec())
-            .collect();
-        blocks(&own).iter().map(|(_, v)| v[0]).collect()
-    };
-    let external = sc.external.commands(sc.navigators, sc.predators);
-    let per_agent: Vec<serde_json::Value> = r
-        .reports
-        .iter()
-        .enumerate()
-        .map(|(i, rep)| {
-            let rep = rep.as_ref();
-            json!({
-                "agent": agent_label(sc.navigators, i),
-                "external": external.get(i).cloned().flatten().map(|w| w.join(" ")),
-                "success_rate_by_block": (i < sc.navigators).then(|| own_blocks(i)),
-                "pid": r.pids.get(i).copied().unwrap_or(0),
-                "fitness": rep.map(|x| x.fitness),
-                "f2_nodes": rep.map(|x| x.codes),
-                "demos_requested": rep.map(|x| x.demos_requested),
-                "demos_received": rep.map(|x| x.demos_received),
-                "demos_served": rep.map(|x| x.demos_served),
-                "rejected_frames": rep.map(|x| x.rejected_frames),
-                "rejected_by": rep.map(|x| rejected_json(&x.rejected_by)),
-                "tuples_merged": rep.map(|x| x.tuples_merged),
-                "aq": rep.map(|x| x.aq),
-                "predictions": rep.map(|x| x.predictions),
-                "prediction_s": rep.map(|x| x.prediction_s),
-                "train_s": rep.map(|x| x.train_s),
-                "prediction_hits": rep.map(|x| x.prediction_hits),
-                "prediction_misses": rep.map(|x| x.prediction_misses),
-                "confidences": rep.map(|x| x.confidences.clone()),
-                "models": (i < sc.navigators).then(|| sc.navigator.prediction.candidates_of(i)),
-                "moves_checked": rep.map(|x| x.moves_checked),
-                "moves_hit": rep.map(|x| x.moves_hit),
-                "taught_moves": rep.map(|x| x.taught_moves),
-                "online_resets": rep.map(|x| x.online_resets),
-                "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
-            })
-        })
-        .collect();
+    let per_agent = per_agent(sc, r, done);
     let last = bl.last().map(|(_, v)| *v).unwrap_or([f64::NAN; 5]);
     let names: Vec<Vec<String>> = (0..sc.navigators)
         .map(|i| sc.navigator.prediction.candidates_of(i))
@@ -130,7 +87,65 @@ pub fn write_run_outputs(
     for (end, v) in &bl {
         csv.push_str(&crate::report::blocks::line(r.seed, *end, v));
     }
-    let chart = Chart {
+    let chart = success_chart(sc, &bl);
+    Outputs::new(summary)
+        .file("blocks.csv", csv)
+        .chart("success", chart)
+        .write(dir)
+}
+
+/// Each agent's entry of `summary.json`: its last report, and a navigator's own success per
+/// block over the first `done` missions (an external one's learning curve).
+fn per_agent(sc: &Scenario, r: &WorldResult, done: usize) -> Vec<serde_json::Value> {
+    // each navigator's own success per block (an external one's learning curve)
+    let own_blocks = |i: usize| -> Vec<f64> {
+        let own: Vec<Vec<memas_world::NavigatorResult>> = r.results[..done]
+            .iter()
+            .map(|m| m[i..=i].to_vec())
+            .collect();
+        blocks(&own).iter().map(|(_, v)| v[0]).collect()
+    };
+    let external = sc.external.commands(sc.navigators, sc.predators);
+    r.reports
+        .iter()
+        .enumerate()
+        .map(|(i, rep)| {
+            let rep = rep.as_ref();
+            json!({
+                "agent": agent_label(sc.navigators, i),
+                "external": external.get(i).cloned().flatten().map(|w| w.join(" ")),
+                "success_rate_by_block": (i < sc.navigators).then(|| own_blocks(i)),
+                "pid": r.pids.get(i).copied().unwrap_or(0),
+                "fitness": rep.map(|x| x.fitness),
+                "f2_nodes": rep.map(|x| x.codes),
+                "demos_requested": rep.map(|x| x.demos_requested),
+                "demos_received": rep.map(|x| x.demos_received),
+                "demos_served": rep.map(|x| x.demos_served),
+                "rejected_frames": rep.map(|x| x.rejected_frames),
+                "rejected_by": rep.map(|x| rejected_json(&x.rejected_by)),
+                "tuples_merged": rep.map(|x| x.tuples_merged),
+                "aq": rep.map(|x| x.aq),
+                "predictions": rep.map(|x| x.predictions),
+                "prediction_s": rep.map(|x| x.prediction_s),
+                "train_s": rep.map(|x| x.train_s),
+                "prediction_hits": rep.map(|x| x.prediction_hits),
+                "prediction_misses": rep.map(|x| x.prediction_misses),
+                "confidences": rep.map(|x| x.confidences.clone()),
+                "models": (i < sc.navigators).then(|| sc.navigator.prediction.candidates_of(i)),
+                "moves_checked": rep.map(|x| x.moves_checked),
+                "moves_hit": rep.map(|x| x.moves_hit),
+                "taught_moves": rep.map(|x| x.taught_moves),
+                "online_resets": rep.map(|x| x.online_resets),
+                "peak_rss_kib": rep.map(|x| x.peak_rss_kib),
+            })
+        })
+        .collect()
+}
+
+/// The run's success per block, one curve.
+fn success_chart(sc: &Scenario, bl: &[(usize, [f64; 5])]) -> Chart {
+    let sr: Vec<f64> = bl.iter().map(|(_, v)| v[0]).collect();
+    Chart {
         title: format!(
             "{}: {} navigators vs {} predators, {}×{}, seed {}",
             sc.name, sc.navigators, sc.predators, sc.field.size, sc.field.size, sc.seed
@@ -149,9 +164,5 @@ pub fn write_run_outputs(
             hi: sr.clone(),
         }],
         log_x: false,
-    };
-    Outputs::new(summary)
-        .file("blocks.csv", csv)
-        .chart("success", chart)
-        .write(dir)
+    }
 }

@@ -107,80 +107,9 @@ impl Hosts {
         if f.host.is_empty() {
             return Err(at("no [[host]]".into()));
         }
-        let labels: Vec<String> = std::iter::once("world".to_string())
-            .chain((0..navigators).map(|i| format!("navigator-{i}")))
-            .chain((0..predators).map(|i| format!("predator-{i}")))
-            .collect();
-        let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
-        for (d, h) in f.host.iter().enumerate() {
-            let here = |m: String| at(format!("host {:?}: {m}", h.name));
-            for sel in &h.runs {
-                let picked: Vec<usize> = match sel.as_str() {
-                    "navigators" => (1..=navigators).collect(),
-                    "predators" => (1 + navigators..labels.len()).collect(),
-                    one => labels.iter().position(|l| l == one).into_iter().collect(),
-                };
-                if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
-                    return Err(here(format!(
-                        "runs: {sel:?} is no process of this run (world, navigators, predators, \
-                         navigator-N or predator-N)"
-                    )));
-                }
-                for p in picked {
-                    if let Some(o) = placement[p] {
-                        return Err(here(format!(
-                            "runs: {} is already on host {:?}",
-                            labels[p], f.host[o].name
-                        )));
-                    }
-                    placement[p] = Some(d);
-                }
-            }
-            if !placement.contains(&Some(d)) {
-                return Err(here("runs no process of this run".into()));
-            }
-            for e in h.listen.iter().chain(&h.connect) {
-                if e.contains(['"', '\\']) {
-                    return Err(here(format!("endpoint {e:?}")));
-                }
-            }
-            for e in &h.listen {
-                memas_bridge::endpoint_supported(e).map_err(|w| here(format!("listen: {w}")))?;
-            }
-            let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
-            if !f.zenoh.router.is_empty() && links_of_its_own {
-                return Err(here(
-                    "listen and connect: with [zenoh] router every bridge meets the others \
-                     through the router, and listens and connects nowhere else"
-                        .into(),
-                ));
-            }
-            for c in &h.connect {
-                if c.contains('/') {
-                    memas_bridge::endpoint_supported(c)
-                        .map_err(|w| here(format!("connect: {w}")))?;
-                }
-                if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
-                    return Err(here(format!(
-                        "connect: {c:?} is neither a host of this file nor an endpoint"
-                    )));
-                }
-            }
-        }
-        let placement = placement
-            .iter()
-            .zip(&labels)
-            .map(|(p, l)| {
-                p.ok_or_else(|| at(format!("{l} is on no host (add it to a host's runs)")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        // the launcher's inspectors (`memas ps`, `top`, the node list it supervises) read the
-        // world's domain, the first
-        if placement[0] != 0 {
-            return Err(at(format!(
-                "the world runs on the first host ({:?}), not {:?}",
-                f.host[0].name, f.host[placement[0]].name
-            )));
+        let placement = place(&f, navigators, predators).map_err(at)?;
+        for h in &f.host {
+            check_links(&f, h).map_err(|m| at(format!("host {:?}: {m}", h.name)))?;
         }
         for e in &f.zenoh.router {
             if !e.contains('/') || e.contains(['"', '\\']) {
@@ -192,7 +121,13 @@ impl Hosts {
                 .map_err(|why| at(format!("[zenoh] router: {why}")))?;
         }
         let base = path.parent().unwrap_or(Path::new("."));
-        Ok(Hosts {
+        // absolute: a resumed run reads it from wherever it is started; read and checked by
+        // zenoh now, not when the bridges start
+        let zenoh_config = match &f.zenoh.config {
+            Some(c) => Some(zenoh_file(base, c).map_err(at)?),
+            None => None,
+        };
+        let h = Hosts {
             file: path.to_path_buf(),
             hosts: f
                 .host
@@ -205,35 +140,12 @@ impl Hosts {
                 })
                 .collect(),
             placement,
-            // absolute: a resumed run reads it from wherever it is started; read and checked by
-            // zenoh now, not when the bridges start
-            zenoh_config: match f.zenoh.config {
-                Some(c) => {
-                    let p = base.join(&c);
-                    let p = std::fs::canonicalize(&p).map_err(|e| {
-                        at(format!(
-                            "[zenoh] config = {c:?}: {} (a path is relative to this file's \
-                             folder; without the key, the project's own settings are used): {e}",
-                            p.display()
-                        ))
-                    })?;
-                    let none = memas_bridge::Links::Peer {
-                        listen: vec![],
-                        connect: vec![],
-                    };
-                    memas_bridge::zenoh_config(Some(&p), "000000000000", &none)
-                        .map_err(|e| at(format!("[zenoh] config: {e}")))?;
-                    Some(p)
-                }
-                None => None,
-            },
+            zenoh_config,
             router: f.zenoh.router,
-        })
+        };
         // names, the first host's own, ports (what every source of hosts is checked for)
-        .and_then(|h: Hosts| {
-            h.validate(navigators, predators).map_err(at)?;
-            Ok(h)
-        })
+        h.validate(navigators, predators).map_err(at)?;
+        Ok(h)
     }
 
     /// Choose a free port for every listen endpoint on port 0 (bound, read, released: the
@@ -455,6 +367,110 @@ pub fn router(zenoh_config: Option<&Path>, listen: &[String]) -> Result<(), Fail
         println!("router {zid} listening on {}", listen.join(" "));
     })
     .map_err(|e| Failure::Config(e.to_string()))
+}
+
+/// The host (index) of every process of the run (world, navigators, predators), from each
+/// host's `runs`: every process on exactly one host, the world on the first.
+fn place(f: &File, navigators: usize, predators: usize) -> Result<Vec<usize>, String> {
+    let labels: Vec<String> = std::iter::once("world".to_string())
+        .chain((0..navigators).map(|i| format!("navigator-{i}")))
+        .chain((0..predators).map(|i| format!("predator-{i}")))
+        .collect();
+    let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
+    for (d, h) in f.host.iter().enumerate() {
+        let here = |m: String| format!("host {:?}: {m}", h.name);
+        for sel in &h.runs {
+            let picked: Vec<usize> = match sel.as_str() {
+                "navigators" => (1..=navigators).collect(),
+                "predators" => (1 + navigators..labels.len()).collect(),
+                one => labels.iter().position(|l| l == one).into_iter().collect(),
+            };
+            if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
+                return Err(here(format!(
+                    "runs: {sel:?} is no process of this run (world, navigators, predators, \
+                     navigator-N or predator-N)"
+                )));
+            }
+            for p in picked {
+                if let Some(o) = placement[p] {
+                    return Err(here(format!(
+                        "runs: {} is already on host {:?}",
+                        labels[p], f.host[o].name
+                    )));
+                }
+                placement[p] = Some(d);
+            }
+        }
+        if !placement.contains(&Some(d)) {
+            return Err(here("runs no process of this run".into()));
+        }
+    }
+    let placement = placement
+        .iter()
+        .zip(&labels)
+        .map(|(p, l)| p.ok_or_else(|| format!("{l} is on no host (add it to a host's runs)")))
+        .collect::<Result<Vec<_>, _>>()?;
+    // the launcher's inspectors (`memas ps`, `top`, the node list it supervises) read the
+    // world's domain, the first
+    if placement[0] != 0 {
+        return Err(format!(
+            "the world runs on the first host ({:?}), not {:?}",
+            f.host[0].name, f.host[placement[0]].name
+        ));
+    }
+    Ok(placement)
+}
+
+/// A host's `listen` and `connect`: endpoints zenoh takes (or, to connect, another host of the
+/// file), and none of their own when every bridge meets the others through a router.
+fn check_links(f: &File, h: &HostEntry) -> Result<(), String> {
+    for e in h.listen.iter().chain(&h.connect) {
+        if e.contains(['"', '\\']) {
+            return Err(format!("endpoint {e:?}"));
+        }
+    }
+    for e in &h.listen {
+        memas_bridge::endpoint_supported(e).map_err(|w| format!("listen: {w}"))?;
+    }
+    let links_of_its_own = !(h.listen.is_empty() && h.connect.is_empty());
+    if !f.zenoh.router.is_empty() && links_of_its_own {
+        return Err(
+            "listen and connect: with [zenoh] router every bridge meets the others \
+                    through the router, and listens and connects nowhere else"
+                .into(),
+        );
+    }
+    for c in &h.connect {
+        if c.contains('/') {
+            memas_bridge::endpoint_supported(c).map_err(|w| format!("connect: {w}"))?;
+        }
+        if !c.contains('/') && !f.host.iter().any(|o| &o.name == c) {
+            return Err(format!(
+                "connect: {c:?} is neither a host of this file nor an endpoint"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `[zenoh] config = c`, relative to the hosts file's folder `base`: its absolute path, once
+/// zenoh has read and checked it.
+fn zenoh_file(base: &Path, c: &Path) -> Result<PathBuf, String> {
+    let p = base.join(c);
+    let p = std::fs::canonicalize(&p).map_err(|e| {
+        format!(
+            "[zenoh] config = {c:?}: {} (a path is relative to this file's folder; without the \
+             key, the project's own settings are used): {e}",
+            p.display()
+        )
+    })?;
+    let none = memas_bridge::Links::Peer {
+        listen: vec![],
+        connect: vec![],
+    };
+    memas_bridge::zenoh_config(Some(&p), "000000000000", &none)
+        .map_err(|e| format!("[zenoh] config: {e}"))?;
+    Ok(p)
 }
 
 #[cfg(test)]
