@@ -254,6 +254,13 @@ impl AgentNode {
                 None => return self.reject(topic, "invalid"),
             },
         };
+        if !self.greeted {
+            tracing::debug!(
+                "first observation (mission {} step {}): the world has this agent's hello",
+                h.mission,
+                h.step
+            );
+        }
         self.greeted = true;
         self.pending = Pending::Peers {
             arrived: Box::new(Arrived {
@@ -310,6 +317,20 @@ impl AgentNode {
                 }
             }
             if h.step == 0 {
+                if h.mission.is_multiple_of(memas_world::mission::BLOCK as u64) {
+                    // once a block: a rate a person can read
+                    let c = &n.counters;
+                    tracing::debug!(
+                        "mission {}: fitness {:.2}, demonstrations asked {}, received {}, \
+                         served {}, PTL tuples merged {}",
+                        h.mission,
+                        n.fitness(),
+                        c.demos_requested,
+                        c.demos_received,
+                        c.demos_served,
+                        c.tuples_merged
+                    );
+                }
                 let peers = self.coord.peers(h.mission, n.as_peer());
                 n.begin_mission(h.mission, &peers);
             }
@@ -446,6 +467,9 @@ impl AgentNode {
         if c != Control::Shutdown {
             return self.reject(Topic::Control, "body");
         }
+        if !self.shutdown {
+            tracing::debug!("shutdown at mission {}: saying bye", h.mission);
+        }
         self.shutdown = true;
         if !self.saved {
             self.saved = true;
@@ -546,6 +570,7 @@ impl Node for AgentNode {
     }
 
     fn start(&mut self, out: &mut Outbox) {
+        tracing::debug!("hello sent: every subscription of this agent exists");
         self.hello(out);
     }
 

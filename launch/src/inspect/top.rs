@@ -15,7 +15,7 @@ use crate::Failure;
 pub const TOP_COLUMNS: &[Column] = &[
     col("NAME", 12, true, |r| text(&r["name"])),
     col("PID", 7, false, |r| text(&r["pid"])),
-    col("STATE", 5, true, |r| text(&r["state"])),
+    col("STATE", 8, true, |r| short_state(&text(&r["state"]))),
     col("CPU%", 5, false, |r| {
         r["cpu_pct"]
             .as_f64()
@@ -41,6 +41,24 @@ pub const TOP_COLUMNS: &[Column] = &[
         }
     }),
 ];
+
+/// `memas ps`'s state in at most 8 characters, for `top`'s narrow column: `running`,
+/// `stopped` (interrupted: the launcher stopped it), `exit N`, `sig N` (killed), `gone`.
+fn short_state(s: &str) -> String {
+    if s == "interrupted" {
+        return "stopped".into();
+    }
+    if let Some(c) = s.strip_prefix("exited ") {
+        return format!("exit {c}");
+    }
+    if let Some(sig) = s
+        .strip_prefix("killed (signal ")
+        .and_then(|x| x.strip_suffix(')'))
+    {
+        return format!("sig {sig}");
+    }
+    s.to_string()
+}
 
 /// Refresh every `every` until the run's processes are all gone, Ctrl-C, or `frames`
 /// refreshes. On a terminal the screen is redrawn; otherwise the frames follow each other.
@@ -110,5 +128,34 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
         while Instant::now() < until && !interrupted.load(Ordering::Relaxed) {
             std::thread::sleep(Duration::from_millis(50));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every state `memas ps` names fits `top`'s STATE column.
+    #[test]
+    fn every_state_fits_its_column() {
+        let width = TOP_COLUMNS
+            .iter()
+            .find(|c| c.header == "STATE")
+            .unwrap()
+            .width;
+        let exit = |e: &str| serde_json::Value::String(e.into());
+        let states = [
+            ps::state(true, &serde_json::Value::Null),
+            ps::state(false, &serde_json::Value::Null),
+            ps::state(false, &exit("exit code 130")),
+            ps::state(false, &exit("exit code 255")),
+            ps::state(false, &exit("signal 15")),
+        ];
+        for s in &states {
+            let short = short_state(s);
+            assert!(short.len() <= width, "{s:?} as {short:?}");
+        }
+        assert_eq!(short_state(&states[4]), "sig 15");
+        assert_eq!(short_state(&states[2]), "stopped");
     }
 }

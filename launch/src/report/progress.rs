@@ -75,6 +75,19 @@ impl Progress {
         }
     }
 
+    /// Start from `pos` units already done by an earlier command (a resumed run's missions):
+    /// shown, but the estimate of what is left counts only this command's rate (before, the
+    /// jump to `pos` counted as done at once, and the estimate after a resume was off by 25×).
+    pub fn resume_at(&self, pos: u64) {
+        self.done.store(pos, Ordering::Relaxed);
+        if let Some(b) = &self.bar {
+            b.set_position(pos);
+            // the estimator takes `pos` as where it stands, then forgets the rate it saw
+            b.tick();
+            b.reset_eta();
+        }
+    }
+
     /// Without a terminal: a plain line each time the work passes a tenth of its total.
     fn plain_line(&self, before: u64, now: u64) {
         let total = self.total.load(Ordering::Relaxed);
@@ -121,5 +134,36 @@ impl Progress {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// After a resume at mission 6 000 of 8 000, the rate is this command's own: a few
+    /// missions at 10 ms each, not the 6 000 of the earlier command as if done at once.
+    #[test]
+    fn a_resumed_bar_estimates_from_its_own_rate() {
+        let p = Progress {
+            bar: Some(ProgressBar::with_draw_target(
+                Some(8000),
+                indicatif::ProgressDrawTarget::hidden(),
+            )),
+            total: AtomicU64::new(8000),
+            done: AtomicU64::new(0),
+            label: "run".into(),
+            last_note: Mutex::new(String::new()),
+        };
+        p.resume_at(6000);
+        for _ in 0..5 {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            p.inc(1);
+            p.bar.as_ref().unwrap().tick();
+        }
+        let b = p.bar.as_ref().unwrap();
+        assert_eq!(b.position(), 6005);
+        // at most one mission per 10 ms: 100 a second (a slower machine only lowers it)
+        assert!(b.per_sec() < 1_000.0, "{} missions/s", b.per_sec());
     }
 }

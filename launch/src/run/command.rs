@@ -57,7 +57,9 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
     let hosts = hosts_of(given, dir, &o, &sc)?;
     banner(command, &sc, &run_id, resume_from, dir);
     let progress = std::sync::Arc::new(Progress::new(sc.missions, command));
-    progress.set(resume_from.unwrap_or(0), "");
+    if let Some(m) = resume_from {
+        progress.resume_at(m);
+    }
     let csv = crate::report::blocks::LiveCsv::start(dir, sc.seed, resume_from)?;
     let bar = Some(crate::run::end::bar_callback(&progress, csv));
     let t0 = Instant::now();
@@ -318,19 +320,26 @@ fn in_process(
 fn print_outcome(summary: &serde_json::Value, dir: &Path) {
     let f = &summary["final_outcomes"];
     let pct = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
-    println!(
-        "final success rate {:.1} % (last {} missions: captured {:.1} %, mine {:.1} %, \
-         collision {:.1} %, timeout {:.1} %), {} steps, {} demonstrations served, {} frames rejected",
-        pct("success"),
-        crate::report::blocks::BLOCK,
-        pct("captured"),
-        pct("mine"),
-        pct("collision"),
-        pct("timeout"),
-        summary["steps"],
-        summary["demos_served"],
-        summary["rejected_frames_total"],
+    let counts = format!(
+        "{} steps, {} demonstrations served, {} frames rejected",
+        summary["steps"], summary["demos_served"], summary["rejected_frames_total"],
     );
+    match last_window(summary) {
+        None => println!(
+            "no block of missions finished ({} missions), so no success rate; {counts}",
+            summary["missions"]
+        ),
+        Some(w) => println!(
+            "final success rate {:.1} % (the last {w} mission{}: captured {:.1} %, mine {:.1} %, \
+             collision {:.1} %, timeout {:.1} %), {counts}",
+            pct("success"),
+            if w == 1 { "" } else { "s" },
+            pct("captured"),
+            pct("mine"),
+            pct("collision"),
+            pct("timeout"),
+        ),
+    }
     if let Some(acc) = summary["prediction_accuracy"].as_f64() {
         println!(
             "prediction accuracy {acc:.1} % of {} predator moves predicted",
@@ -347,4 +356,39 @@ fn print_outcome(summary: &serde_json::Value, dir: &Path) {
         println!("digest {}", summary["digest"].as_str().unwrap_or(""));
     }
     println!("results in {}", dir.display());
+}
+
+/// How many missions the final outcomes of a run's summary cover: its last block (a finished
+/// run's may be a part of one; a stopped run reports whole blocks only), `None` without one.
+fn last_window(summary: &serde_json::Value) -> Option<u64> {
+    let block = crate::report::blocks::BLOCK as u64;
+    let n = summary["success_rate_by_block"].as_array()?.len() as u64;
+    if n == 0 {
+        return None;
+    }
+    if summary["complete"] != true {
+        return Some(block);
+    }
+    let missions = summary["missions"].as_u64()?;
+    Some(missions.saturating_sub((n - 1) * block).clamp(1, block))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::last_window;
+    use serde_json::json;
+
+    #[test]
+    fn the_final_line_names_the_missions_it_sums_up() {
+        let s = |missions: u64, blocks: usize, complete: bool| {
+            json!({"missions": missions, "complete": complete,
+                   "success_rate_by_block": vec![0.0; blocks]})
+        };
+        assert_eq!(last_window(&s(10, 1, true)), Some(10));
+        assert_eq!(last_window(&s(300, 3, true)), Some(100));
+        assert_eq!(last_window(&s(250, 3, true)), Some(50));
+        // stopped at 6 949: the blocks finished, the last a whole one
+        assert_eq!(last_window(&s(6949, 69, false)), Some(100));
+        assert_eq!(last_window(&s(0, 0, true)), None);
+    }
 }

@@ -3,7 +3,7 @@
 //! digest of a run never stopped; an experiment refuses to redo finished runs silently.
 
 use memas_tests::{
-    memas, memas_ok, scratch, spawn_job, summary, tree_digest, wait_exit, wait_for_file,
+    bin, memas, memas_ok, scratch, spawn_job, summary, tree_digest, wait_exit, wait_for_file,
     wait_for_mission,
 };
 
@@ -194,6 +194,53 @@ fn an_experiment_with_a_changed_config_lists_the_runs_it_would_redo_and_changes_
     assert_eq!(summary(&d)["resumed_runs"], runs);
     memas_ok(&with(&["--missions", "30", "--force"]));
     assert_eq!(summary(&d)["missions"], 30);
+}
+
+/// `RUST_LOG=debug` shows each process's protocol events at a rate a person can read: the
+/// world's hellos, start barrier, blocks and byes; an agent's hello, first observation, blocks
+/// and shutdown — a few lines a block, none a step (issue 34: it added nothing).
+#[test]
+fn rust_log_debug_shows_the_protocol_at_a_rate_a_person_can_read() {
+    let d = scratch("debug-log");
+    let out = std::process::Command::new(bin("memas"))
+        .env("RUST_LOG", "debug")
+        .args(["launch", "--missions", "200", "--out", d.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = |n: &str| std::fs::read_to_string(d.join("logs").join(format!("{n}.log"))).unwrap();
+    let (world, nav) = (log("world"), log("navigator-0"));
+    for said in [
+        "hello from navigator-0",
+        "hello from predator-0",
+        "start barrier passed",
+        "mission 100: the last 100 missions",
+        "every agent said bye",
+    ] {
+        assert!(
+            world.contains(said),
+            "{said:?} not in the world's log:\n{world}"
+        );
+    }
+    for said in [
+        "hello sent",
+        "first observation",
+        "mission 100: fitness",
+        "shutdown at mission 200",
+    ] {
+        assert!(
+            nav.contains(said),
+            "{said:?} not in navigator-0's log:\n{nav}"
+        );
+    }
+    // ours, not iceoryx2's: a few lines a block
+    let ours = |t: &str| t.lines().filter(|l| l.contains("memas_")).count();
+    assert!(ours(&world) < 40, "{} lines:\n{world}", ours(&world));
+    assert!(ours(&nav) < 40, "{} lines:\n{nav}", ours(&nav));
 }
 
 #[test]

@@ -350,6 +350,19 @@ impl WorldNode {
             .len()
             .is_multiple_of(BLOCK)
             .then(|| outcome_shares(&self.results[self.results.len() - BLOCK..]));
+        if let Some(b) = &block {
+            // once a block: a rate a person can read
+            tracing::debug!(
+                "mission {}: the last {BLOCK} missions' outcomes (%): success {:.1}, collision \
+                 {:.1}, captured {:.1}, mine {:.1}, timeout {:.1}; every report in",
+                self.mission_index,
+                b[0],
+                b[1],
+                b[2],
+                b[3],
+                b[4]
+            );
+        }
         if let Some(f) = self.on_progress.as_mut() {
             f(Progress {
                 missions_done: self.mission_index,
@@ -360,6 +373,10 @@ impl WorldNode {
         }
         if self.mission_index >= self.sc.missions {
             self.loop_clock.1 = Some(std::time::Instant::now());
+            tracing::debug!(
+                "mission {}: the last; shutdown sent, waiting for every agent's bye",
+                self.mission_index
+            );
             out.send(
                 Topic::Control,
                 frame(self.header(Kind::Control, 0), &Control::Shutdown),
@@ -399,14 +416,24 @@ impl WorldNode {
                     {
                         self.beats[i] = hello.setting_up;
                         self.progressed = now;
+                        tracing::debug!(
+                            "{} still setting up: sign of life {}",
+                            Self::label(self, i),
+                            hello.setting_up
+                        );
                     }
                     return;
                 }
                 if self.hello[i].is_none() {
                     self.hello[i] = Some(hello.pid);
+                    tracing::debug!("hello from {} (pid {})", Self::label(self, i), hello.pid);
                     if self.state == State::Hello {
                         self.progressed = now;
                         if self.hello.iter().all(|h| h.is_some()) {
+                            tracing::debug!(
+                                "start barrier passed: every agent's hello; mission {} begins",
+                                self.mission_index
+                            );
                             self.begin_mission(out);
                         }
                     }
@@ -424,8 +451,12 @@ impl WorldNode {
                 if !matches!(self.state, State::Draining | State::Done) {
                     return self.reject(topic, "unexpected");
                 }
+                if !self.byes[i] {
+                    tracing::debug!("bye from {}", Self::label(self, i));
+                }
                 self.byes[i] = true;
                 if self.byes.iter().all(|b| *b) {
+                    tracing::debug!("every agent said bye: the run is over");
                     self.state = State::Done;
                 }
             }
