@@ -33,13 +33,15 @@ pub fn bin(name: &str) -> PathBuf {
             "memas-tests: building the binaries the whole-system tests start ({profile}), once"
         );
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        // `--tests` too: a build with test targets resolves the dependencies' features as
-        // `cargo test` does (dev-dependencies included), so the libraries `cargo test` built
-        // are reused, not built again with other features (four minutes on a fresh clone)
+        // and this binary's own test target: a build with a test target resolves the
+        // dependencies' features as `cargo test` does (dev-dependencies included), so the
+        // libraries `cargo test` built are reused, not built again with other features (four
+        // minutes on a fresh clone); the other test targets are not built
         c.args([
             "build",
             "--bins",
-            "--tests",
+            "--test",
+            "it",
             "-p",
             "memas-bus",
             "-p",
