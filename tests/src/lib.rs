@@ -60,7 +60,7 @@ pub fn bin(name: &str) -> PathBuf {
         }
         if cfg!(feature = "tls") {
             // the binaries of the tests' own build, or cargo would build them without TLS
-            c.args(["--features", "memas-bridge/tls"]);
+            c.args(["--features", "memas-tests/tls"]);
         }
         let st = c.status().expect("run cargo build");
         assert!(st.success(), "building the binaries failed");
