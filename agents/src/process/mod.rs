@@ -27,11 +27,13 @@ use crate::store;
 mod checkpoint;
 mod coordinator;
 mod demos;
+mod pending;
 mod report;
 mod run;
 
 use coordinator::Coordinator;
 use demos::Requests;
+use pending::{Arrived, Pending};
 
 pub use checkpoint::{AGENT_CKPT_TAG, AGENT_CKPT_VERSION};
 pub use run::{load_scenario, main, run_agent, AgentArgs};
@@ -85,42 +87,6 @@ pub struct AgentNode {
     /// An observation has come since this process started: the world has its hello (until
     /// then the hello is repeated; a restored agent has an `at` but no observation yet).
     greeted: bool,
-}
-
-/// What an agent's own step waits for, one thing at a time: the world sends an agent its next
-/// observation only after its action, so a held observation and an awaited demonstration never
-/// meet. Every wait lasts at most the deadline from `since`, then fails naming whom it waits for.
-#[derive(Debug)]
-enum Pending {
-    /// Nothing: the next frame this agent's step needs is the world's observation.
-    Nothing,
-    /// The world's observation `obs`, held until what must come first is in: the other
-    /// navigators' reports of the previous mission (at a mission start), and their PTL tuples
-    /// of the previous round.
-    Peers {
-        arrived: Box<Arrived>,
-        since: AwakeInstant,
-    },
-    /// The demonstration this student asked navigator `teacher` for (request `corr`) for the
-    /// step of observation `obs`. It asked before the other navigators' actions reached the
-    /// world, so its wait ends first and its error names the teacher, not the student blocked
-    /// behind it (issue 16).
-    Teacher {
-        teacher: u32,
-        corr: u64,
-        obs: Header,
-        since: AwakeInstant,
-    },
-}
-
-/// An observation as it arrived, converted once (on arrival: one that does not convert is
-/// refused there).
-#[derive(Debug)]
-struct Arrived {
-    header: Header,
-    msg: messages::Obs,
-    observation: Observation,
-    snapshot: Option<Snapshot>,
 }
 
 /// The hello of agent `index` (global) of run `run_id`: ready (`setting_up` 0), or the k-th
@@ -481,49 +447,6 @@ impl AgentNode {
             Topic::Act(self.index as u32),
             frame(self.header(Kind::Control, h.mission, 0), &Control::Bye),
         );
-    }
-
-    /// The error of a wait past the deadline, naming whom it waits for.
-    fn overdue(&self) -> Option<String> {
-        let (what, h) = match &self.pending {
-            Pending::Nothing => return None,
-            Pending::Peers { arrived, since } => {
-                let (obs, msg) = (&arrived.header, &arrived.msg);
-                if since.elapsed().as_secs_f64() <= self.deadline_s {
-                    return None;
-                }
-                let Brain::Navigator(n) = &self.brain else {
-                    return None; // a predator waits for no one
-                };
-                let ptl = n.social() == Social::Ptl;
-                let missing = self
-                    .coord
-                    .missing(obs.mission, obs.step, ptl, &msg.prev_rounds);
-                let names: Vec<String> = missing
-                    .iter()
-                    .map(|(j, what)| {
-                        format!("{}'s {what}", agent_label(self.navigators, *j as usize))
-                    })
-                    .collect();
-                (names.join(", "), obs)
-            }
-            Pending::Teacher {
-                teacher,
-                obs,
-                since,
-                ..
-            } => {
-                if since.elapsed().as_secs_f64() <= self.deadline_s {
-                    return None;
-                }
-                let name = agent_label(self.navigators, *teacher as usize);
-                (format!("{name}'s demonstration"), obs)
-            }
-        };
-        Some(format!(
-            "deadline of {} s missed at mission {} step {}: waiting for {what}",
-            self.deadline_s, h.mission, h.step
-        ))
     }
 
     /// Count a dropped frame under its service and reason (DESIGN.md invariant 5).

@@ -13,15 +13,31 @@ use serde_json::Value;
 #[serde(default)]
 pub(crate) struct Evidence {
     /// Each seed's run digest, in the order of `seeds` (none for a method combined of others).
+    #[serde(deserialize_with = "lenient")]
     pub digests: Vec<String>,
     /// The navigators the method reports (`None`: every one).
+    #[serde(deserialize_with = "lenient")]
     pub navigators: Option<Vec<usize>>,
+    #[serde(deserialize_with = "lenient")]
     pub seeds: Vec<u64>,
     /// Table 3's figures per seed (in the order of `seeds`), each navigator's (`null` for a
     /// method that predicted nothing).
+    #[serde(deserialize_with = "lenient")]
     pub prediction_by_seed: Option<Costs<Vec<Vec<Figure>>>>,
     /// Table 3's figures, mean over seeds, each navigator's.
+    #[serde(deserialize_with = "lenient")]
     pub prediction_per_navigator: Option<Costs<Vec<Figure>>>,
+}
+
+/// A field as its type, or its default where it is not of it: a damaged field of an older or
+/// foreign summary costs that field, not the method's whole evidence.
+fn lenient<'de, D, T>(d: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned + Default,
+{
+    let v = Value::deserialize(d)?;
+    Ok(serde_json::from_value(v).unwrap_or_default())
 }
 
 /// A figure that may be missing: written as a number (`null` when it is no number), read
@@ -78,8 +94,8 @@ impl Cost {
 }
 
 impl Evidence {
-    /// The evidence of a method's entry; an entry whose fields are not of their types (a
-    /// foreign or damaged file) has none.
+    /// The evidence of a method's entry; a field not of its type (a foreign or damaged file)
+    /// is read as missing.
     pub fn of(entry: &Value) -> Evidence {
         serde_json::from_value(entry.clone()).unwrap_or_default()
     }

@@ -57,6 +57,10 @@ fn short_state(s: &str) -> String {
     {
         return format!("sig {sig}");
     }
+    // (a status no other line names: "unknown status")
+    if s.len() > 8 {
+        return "?".into();
+    }
     s.to_string()
 }
 
@@ -150,6 +154,7 @@ mod tests {
             ps::state(false, &exit("exit code 130")),
             ps::state(false, &exit("exit code 255")),
             ps::state(false, &exit("signal 15")),
+            ps::state(false, &exit("unknown status")),
         ];
         for s in &states {
             let short = short_state(s);

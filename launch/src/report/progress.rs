@@ -79,12 +79,16 @@ impl Progress {
     /// shown, but the estimate of what is left counts only this command's rate (before, the
     /// jump to `pos` counted as done at once, and the estimate after a resume was off by 25×).
     pub fn resume_at(&self, pos: u64) {
-        self.done.store(pos, Ordering::Relaxed);
-        if let Some(b) = &self.bar {
-            b.set_position(pos);
-            // the estimator takes `pos` as where it stands, then forgets the rate it saw
-            b.tick();
-            b.reset_eta();
+        let before = self.done.swap(pos, Ordering::Relaxed);
+        match &self.bar {
+            Some(b) => {
+                b.set_position(pos);
+                // the estimator takes `pos` as where it stands, then forgets the rate it saw
+                b.tick();
+                b.reset_eta();
+            }
+            // without a terminal, the plain line says where the resumed run stands
+            None => self.plain_line(before, pos),
         }
     }
 

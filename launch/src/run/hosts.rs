@@ -107,10 +107,19 @@ impl Hosts {
         if f.host.is_empty() {
             return Err(at("no [[host]]".into()));
         }
-        let placement = place(&f, navigators, predators).map_err(at)?;
-        for h in &f.host {
-            check_links(&f, h).map_err(|m| at(format!("host {:?}: {m}", h.name)))?;
+        // host by host, its processes then its links (the first error a file has is the one
+        // it is told)
+        let labels: Vec<String> = std::iter::once("world".to_string())
+            .chain((0..navigators).map(|i| format!("navigator-{i}")))
+            .chain((0..predators).map(|i| format!("predator-{i}")))
+            .collect();
+        let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
+        for (d, h) in f.host.iter().enumerate() {
+            let here = |m: String| at(format!("host {:?}: {m}", h.name));
+            place(&f, d, navigators, &labels, &mut placement).map_err(here)?;
+            check_links(&f, h).map_err(here)?;
         }
+        let placement = placed(&f, &labels, &placement).map_err(at)?;
         for e in &f.zenoh.router {
             if !e.contains('/') || e.contains(['"', '\\']) {
                 return Err(at(format!(
@@ -369,45 +378,50 @@ pub fn router(zenoh_config: Option<&Path>, listen: &[String]) -> Result<(), Fail
     .map_err(|e| Failure::Config(e.to_string()))
 }
 
-/// The host (index) of every process of the run (world, navigators, predators), from each
-/// host's `runs`: every process on exactly one host, the world on the first.
-fn place(f: &File, navigators: usize, predators: usize) -> Result<Vec<usize>, String> {
-    let labels: Vec<String> = std::iter::once("world".to_string())
-        .chain((0..navigators).map(|i| format!("navigator-{i}")))
-        .chain((0..predators).map(|i| format!("predator-{i}")))
-        .collect();
-    let mut placement: Vec<Option<usize>> = vec![None; labels.len()];
-    for (d, h) in f.host.iter().enumerate() {
-        let here = |m: String| format!("host {:?}: {m}", h.name);
-        for sel in &h.runs {
-            let picked: Vec<usize> = match sel.as_str() {
-                "navigators" => (1..=navigators).collect(),
-                "predators" => (1 + navigators..labels.len()).collect(),
-                one => labels.iter().position(|l| l == one).into_iter().collect(),
-            };
-            if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
-                return Err(here(format!(
-                    "runs: {sel:?} is no process of this run (world, navigators, predators, \
-                     navigator-N or predator-N)"
-                )));
-            }
-            for p in picked {
-                if let Some(o) = placement[p] {
-                    return Err(here(format!(
-                        "runs: {} is already on host {:?}",
-                        labels[p], f.host[o].name
-                    )));
-                }
-                placement[p] = Some(d);
-            }
+/// Host `d`'s processes (its `runs`) put into `placement` (per process of `labels`: world,
+/// navigators, predators), each on one host only.
+fn place(
+    f: &File,
+    d: usize,
+    navigators: usize,
+    labels: &[String],
+    placement: &mut [Option<usize>],
+) -> Result<(), String> {
+    let h = &f.host[d];
+    for sel in &h.runs {
+        let picked: Vec<usize> = match sel.as_str() {
+            "navigators" => (1..=navigators).collect(),
+            "predators" => (1 + navigators..labels.len()).collect(),
+            one => labels.iter().position(|l| l == one).into_iter().collect(),
+        };
+        if picked.is_empty() && !matches!(sel.as_str(), "navigators" | "predators") {
+            return Err(format!(
+                "runs: {sel:?} is no process of this run (world, navigators, predators, \
+                 navigator-N or predator-N)"
+            ));
         }
-        if !placement.contains(&Some(d)) {
-            return Err(here("runs no process of this run".into()));
+        for p in picked {
+            if let Some(o) = placement[p] {
+                return Err(format!(
+                    "runs: {} is already on host {:?}",
+                    labels[p], f.host[o].name
+                ));
+            }
+            placement[p] = Some(d);
         }
     }
+    if !placement.contains(&Some(d)) {
+        return Err("runs no process of this run".into());
+    }
+    Ok(())
+}
+
+/// Every process's host, once every host has placed its own: none left out, the world on the
+/// first host.
+fn placed(f: &File, labels: &[String], placement: &[Option<usize>]) -> Result<Vec<usize>, String> {
     let placement = placement
         .iter()
-        .zip(&labels)
+        .zip(labels)
         .map(|(p, l)| p.ok_or_else(|| format!("{l} is on no host (add it to a host's runs)")))
         .collect::<Result<Vec<_>, _>>()?;
     // the launcher's inspectors (`memas ps`, `top`, the node list it supervises) read the

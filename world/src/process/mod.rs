@@ -28,8 +28,10 @@ mod account;
 mod checkpoint;
 mod convert;
 mod main;
+mod waits;
 
 pub use account::{Progress, WorldResult};
+use waits::State;
 
 pub use checkpoint::{
     WorldCheckpoint, DIGEST_LOG, RESULTS_LOG, WORLD_CKPT_TAG, WORLD_CKPT_VERSION,
@@ -42,30 +44,6 @@ pub use convert::{
     agent_label, frame, observation_from_msg, percentiles, snapshot_from_msg, snapshot_to_msg,
 };
 pub use main::{load_scenario, main};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum State {
-    Hello,
-    Phase(Phase),
-    Reports,
-    /// Shutdown sent; waiting for every agent's bye.
-    Draining,
-    Done,
-}
-
-impl State {
-    /// What the world waits for in this state, for its messages.
-    fn waits_for(self) -> &'static str {
-        match self {
-            State::Hello => "the start barrier: every agent's hello",
-            State::Phase(Phase::Navigators) => "the navigators' actions",
-            State::Phase(Phase::Predators) => "the predators' actions",
-            State::Reports => "the reports at the mission's end",
-            State::Draining => "the byes after the shutdown",
-            State::Done => "nothing",
-        }
-    }
-}
 
 /// The world process's node.
 pub struct WorldNode {
@@ -507,32 +485,6 @@ impl WorldNode {
         self.progressed = memas_bus::awake::AwakeInstant::now();
         self.maybe_next_mission(out);
     }
-
-    fn waiting_for(&self) -> Vec<String> {
-        match self.state {
-            State::Hello => (0..self.n())
-                .filter(|&i| self.hello[i].is_none())
-                .map(|i| match self.beats[i] {
-                    0 => self.label(i),
-                    1 => format!("{} (still setting up: 1 sign of life)", self.label(i)),
-                    k => format!("{} (still setting up: {k} signs of life)", self.label(i)),
-                })
-                .collect(),
-            State::Phase(_) => (0..self.n())
-                .filter(|&i| self.awaiting[i])
-                .map(|i| self.label(i))
-                .collect(),
-            State::Reports => (0..self.n())
-                .filter(|&i| self.reports[i].is_none())
-                .map(|i| self.label(i))
-                .collect(),
-            State::Draining => (0..self.n())
-                .filter(|&i| !self.byes[i])
-                .map(|i| self.label(i))
-                .collect(),
-            State::Done => vec![],
-        }
-    }
 }
 
 impl Node for WorldNode {
@@ -571,51 +523,7 @@ impl Node for WorldNode {
     }
 
     fn on_idle(&mut self, _idle: Duration, out: &mut Outbox) -> Result<(), String> {
-        // deadlines run from `progressed`, not from the last frame of any kind (`_idle`)
-        if let Some(e) = &self.fatal {
-            return Err(e.clone());
-        }
-        if self.state == State::Draining {
-            // repeat the shutdown every 250 ms for agents that have not said bye; a lost bye
-            // must not fail a finished run, so stop waiting after DRAIN
-            let due = Duration::from_millis(250) * (self.drain_ticks as u32 + 1);
-            if self.progressed.elapsed() >= due {
-                self.drain_ticks += 1;
-                out.send(
-                    Topic::Control,
-                    frame(self.header(Kind::Control, 0), &Control::Shutdown),
-                );
-            }
-            if self.progressed.elapsed() > DRAIN {
-                self.state = State::Done;
-            }
-            return Ok(());
-        }
-        let limit = if self.state == State::Hello {
-            self.sc.runtime.startup_s
-        } else {
-            self.sc.runtime.deadline_s
-        };
-        let waited = self.progressed.elapsed();
-        if self.state != State::Done && waited.as_secs_f64() > limit {
-            let step = self.mission.as_ref().map_or(0, |m| m.step());
-            let wall = self.progressed.wall_elapsed();
-            let stops = if wall > waited + Duration::from_secs(1) {
-                format!(
-                    " ({:.1} s on the wall clock, stops left out)",
-                    wall.as_secs_f64()
-                )
-            } else {
-                String::new()
-            };
-            return Err(format!(
-                "deadline of {limit} s missed at mission {} step {step} ({}): waiting for {}{stops}",
-                self.mission_index,
-                self.state.waits_for(),
-                self.waiting_for().join(", ")
-            ));
-        }
-        Ok(())
+        self.check_waits(out)
     }
 
     fn status(&self) -> Option<(Topic, Vec<u8>)> {

@@ -143,13 +143,6 @@ fn run_share(
     let host = t.hosts.hosts[d].name.clone();
     let (sc, dir) = unpack(&t, &bytes, dir)?;
     let run_id = t.run_id.as_str();
-    let local = LocalRun::prepare(
-        &dir,
-        &sc,
-        run_id,
-        &[d],
-        memas_bus::ipc::domain_prefix(run_id, d),
-    )?;
     let mut hosts = t.hosts.clone();
     hosts.zenoh_config = match &t.zenoh_config {
         Some(text) => {
@@ -163,6 +156,13 @@ fn run_share(
     let every = sc.runtime.checkpoint_every;
     let ckpt = dir.join("ckpt");
     check_checkpoints(t.resume, &sc, &mine, &ckpt, &host)?;
+    let local = LocalRun::prepare(
+        &dir,
+        &sc,
+        run_id,
+        &[d],
+        memas_bus::ipc::domain_prefix(run_id, d),
+    )?;
     let bins = bin_dir()?;
     // the domain's first node is this one's (as the launcher's are for its own); from here
     // on, every way out goes through the clean-up at the end
