@@ -91,21 +91,32 @@ pub fn launch(
             local.clean();
         })?;
         let listing: Vec<serde_json::Value> = procs.iter().map(listed).collect();
-        write_processes(
+        let listed = write_processes(
             dir,
             json!({"run_id": run_id, "prefix": local.prefix, "restarts": restarts,
                    "processes": listing}),
-        )?;
-        follow_progress(world_out, on_mission.clone());
-        let end = supervise(
-            &mut procs,
-            &mut pss,
-            &interrupted,
-            &local.prefix,
-            &starts.result_path,
-            &local.config,
-            &local.logs,
-        )?;
+        );
+        let end = listed.and_then(|()| {
+            follow_progress(world_out, on_mission.clone());
+            supervise(
+                &mut procs,
+                &mut pss,
+                &interrupted,
+                &local.prefix,
+                &starts.result_path,
+                &local.config,
+                &local.logs,
+            )
+        });
+        // a failure here (a file it could not write or read) leaves nothing running
+        let end = match end {
+            Ok(end) => end,
+            Err(e) => {
+                stop_all(&mut procs);
+                local.clean();
+                return Err(e);
+            }
+        };
         match end {
             Ended::Stopped(Stop::AgentDied(why))
                 if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart =>
