@@ -321,9 +321,7 @@ pub fn write_outputs(
                 .collect::<Vec<_>>(),
         );
         let codes_at_end = summarize(&mine.iter().map(|r| r.codes).collect::<Vec<_>>()).mean;
-        by_learner.insert(
-            lc.kind.name().into(),
-            json!({
+        let mut entry = json!({
                 "success_rate_by_block": s.mean,
                 "block_end": s.x,
                 "ci95_by_block": s.mean.iter().zip(&s.hi).map(|(m, h)| h - m).collect::<Vec<_>>(),
@@ -336,16 +334,14 @@ pub fn write_outputs(
                 "norm_steps_by_block": (0..nb).map(|b| metric(|x| x.norm_steps, b)).collect::<Vec<_>>(),
                 "codes_by_block": (0..nb).map(|b| metric(|x| x.codes as f64, b)).collect::<Vec<_>>(),
                 "f2_nodes": codes_at_end,
-            }),
-        );
-        if let Some(entry) = by_learner.get_mut(lc.kind.name()) {
-            crate::experiments::evidence::Evidence {
-                digests: mine.iter().map(|r| r.digest.clone()).collect(),
-                seeds: mine.iter().map(|r| r.seed).collect(),
-                ..Default::default()
-            }
-            .put_into(entry);
+        });
+        crate::experiments::evidence::Evidence {
+            digests: mine.iter().map(|r| r.digest.clone()).collect(),
+            seeds: mine.iter().map(|r| r.seed).collect(),
+            ..Default::default()
         }
+        .put_into(&mut entry);
+        by_learner.insert(lc.kind.name().into(), entry);
         series.push(s);
     }
     let single = cfg.learners.len() == 1;

@@ -97,7 +97,8 @@ impl Evidence {
     /// The evidence of a method's entry; a field not of its type (a foreign or damaged file)
     /// is read as missing.
     pub fn of(entry: &Value) -> Evidence {
-        serde_json::from_value(entry.clone()).unwrap_or_default()
+        // from the borrowed entry: only the evidence's own fields are copied
+        Evidence::deserialize(entry).unwrap_or_default()
     }
 
     /// Its fields put into a method's `entry` (an object).

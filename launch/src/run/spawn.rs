@@ -91,12 +91,12 @@ pub fn launch(
             local.clean();
         })?;
         let listing: Vec<serde_json::Value> = procs.iter().map(listed).collect();
-        let listed = write_processes(
+        let written = write_processes(
             dir,
             json!({"run_id": run_id, "prefix": local.prefix, "restarts": restarts,
                    "processes": listing}),
         );
-        let end = listed.and_then(|()| {
+        let end = written.and_then(|()| {
             follow_progress(world_out, on_mission.clone());
             supervise(
                 &mut procs,
