@@ -20,6 +20,7 @@ pub mod online;
 pub mod predator;
 pub mod prediction;
 pub mod process;
+pub mod queries;
 pub mod scenario;
 pub mod store;
 pub mod td;

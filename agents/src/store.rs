@@ -9,6 +9,7 @@ use memas_bus::{seal, unseal, FileError};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::predator::{Instance, Predator, PredatorCheckpoint};
+use crate::queries::QueryLog;
 use crate::scenario::{AgentScenario, Opponents, PredatorPolicy};
 
 /// How a setting that trains on each predator's instances is spelled (error messages).
@@ -23,6 +24,9 @@ fn split_name(o: Opponents) -> &'static str {
 /// Sealed-file tag and version of a predator checkpoint.
 pub const PREDATOR_TAG: [u8; 4] = *b"PRED";
 pub const PREDATOR_VERSION: u16 = 1;
+/// Sealed-file tag and version of a navigator's query log.
+pub const QUERIES_TAG: [u8; 4] = *b"QLOG";
+pub const QUERIES_VERSION: u16 = 1;
 /// Sealed-file tag and version of opponent data.
 pub const OPPONENT_TAG: [u8; 4] = *b"OPPD";
 pub const OPPONENT_VERSION: u16 = 2;
@@ -104,6 +108,19 @@ pub fn predator_path(dir: &Path, id: usize) -> PathBuf {
 /// Predator `id`'s recorded instances in `dir`.
 pub fn instances_path(dir: &Path, id: usize) -> PathBuf {
     dir.join(format!("predator-{id}.instances"))
+}
+
+/// Navigator `index`'s query log in `dir`.
+pub fn queries_path(dir: &Path, index: usize) -> PathBuf {
+    dir.join(format!("navigator-{index}.queries"))
+}
+
+pub fn save_queries(path: &Path, log: &QueryLog) -> Result<(), String> {
+    save(path, QUERIES_TAG, QUERIES_VERSION, log)
+}
+
+pub fn load_queries(path: &Path) -> Result<QueryLog, String> {
+    load(path, QUERIES_TAG, QUERIES_VERSION)
 }
 
 fn save<T: Serialize>(path: &Path, tag: [u8; 4], version: u16, body: &T) -> Result<(), String> {

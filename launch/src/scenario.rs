@@ -206,11 +206,45 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
         store::load_predators(Path::new(&sc.predator.switch_to), sc.predators)
             .map_err(|e| Failure::Config(format!("predator.switch_to: {e}")))?;
     }
+    if !p.queries.is_empty() {
+        check_queries(sc)?;
+    }
     if need.data {
         let d = store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
             .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
         d.segments(p.opponents, sc.predators, &p.data)
             .map_err(Failure::Config)?;
+    }
+    Ok(())
+}
+
+/// `sc` as run in the folder `dir`: a relative `navigator.prediction.queries` is a folder of
+/// the run's (each run of an experiment writes its own logs).
+pub fn in_run_folder(sc: &Scenario, dir: &Path) -> Scenario {
+    let mut sc = sc.clone();
+    let q = &mut sc.navigator.prediction.queries;
+    if !q.is_empty() && Path::new(q.as_str()).is_relative() {
+        *q = dir.join(q.as_str()).display().to_string();
+    }
+    sc
+}
+
+/// `navigator.prediction.queries`: a folder (or none yet) that the logs can go into when the
+/// run ends, and a run that is not restarted from a checkpoint (its logs would start there).
+fn check_queries(sc: &Scenario) -> Result<(), Failure> {
+    let dir = Path::new(&sc.navigator.prediction.queries);
+    let key = "navigator.prediction.queries";
+    if sc.on_agent_crash == crate::scenario::CrashPolicy::Restart {
+        return Err(Failure::Config(format!(
+            "{key} with on_agent_crash = \"restart\": not supported (a restarted navigator's \
+             query log would start at its checkpoint)"
+        )));
+    }
+    if dir.exists() && !dir.is_dir() {
+        return Err(Failure::Config(format!(
+            "{key}: {} is not a folder",
+            dir.display()
+        )));
     }
     Ok(())
 }

@@ -24,6 +24,7 @@ use rand::Rng;
 pub use crate::candidates::{accuracy, build_models, ActualModel, FalconModel, MlpModel, Training};
 use crate::model::OpponentModel;
 use crate::online::{OnlineModel, Part};
+use crate::queries::{QueryEvent, QueryLog};
 use crate::scenario::{AfterEnd, PredictionScore, PredictionSpec, TeacherChoice};
 use crate::td::EpsSchedule;
 
@@ -104,13 +105,17 @@ pub struct Filtered {
 
 /// One detected opponent's predicted move: its body index, its move (`None`: the model had
 /// none, the opponent is taken to stay) and the cell it leads to.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Predicted {
     body: usize,
     action: Option<Action>,
     cell: Cell,
     /// The part of the online model that answered (`None` for an offline model).
     part: Option<Part>,
+    /// The opponent's view and valid moves the prediction was made from, kept only while a
+    /// query log is written (never in a checkpoint: a run with a query log is not resumed).
+    #[serde(skip)]
+    view: Option<(Vec<f64>, ActionSet)>,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -170,6 +175,8 @@ pub struct Predictor {
     layout: StateLayout,
     teacher_choice: TeacherChoice,
     after_end: AfterEnd,
+    /// What the predictor was asked and learnt, when `navigator.prediction.queries` is set.
+    queries: Option<QueryLog>,
     pub counters: PredictionCounters,
 }
 
@@ -215,6 +222,11 @@ impl Predictor {
             layout,
             teacher_choice: spec.teacher_choice,
             after_end: spec.after_end,
+            queries: (!spec.queries.is_empty()).then(|| QueryLog {
+                seed,
+                navigator: index as u32,
+                events: Vec::new(),
+            }),
             counters: PredictionCounters {
                 train,
                 ..PredictionCounters::default()
@@ -268,6 +280,11 @@ impl Predictor {
         self.online.as_ref()
     }
 
+    /// The query log, when `navigator.prediction.queries` is set.
+    pub fn queries(&self) -> Option<&QueryLog> {
+        self.queries.as_ref()
+    }
+
     /// The agent's observation of (mission, step) arrived with `snap` (the predators have
     /// moved): reconstruct the predators' moves since the previous step's snapshot; score the
     /// predictions made for the previous step (own first, then by student), by the
@@ -302,23 +319,45 @@ impl Predictor {
                 self.score(&p, &after, &late);
             }
         }
+        // a prediction is asked for when a navigator is within the radius and moves one cell:
+        // the predator's view then has a navigator within radius + 1
+        let radius = self.radius;
+        let near = |m: &memas_world::observed::ObservedMove| {
+            m.nearest_navigator.is_some_and(|d| d <= radius + 1)
+        };
+        let first = first_predator(snap);
+        if let Some(log) = self.queries.as_mut() {
+            let taught = self.taught.iter().map(|t| QueryEvent::Learnt {
+                opponent: t.opponent as u32,
+                state: t.state.clone(),
+                valid: ActionSet::ALL,
+                action: t.action,
+                near: true,
+                taught: true,
+            });
+            let observed = moves.iter().map(|m| QueryEvent::Learnt {
+                opponent: (m.body - first) as u32,
+                state: m.view.state.clone(),
+                valid: m.view.valid,
+                action: m.action,
+                near: near(m),
+                taught: false,
+            });
+            log.events.extend(taught.chain(observed));
+        }
         if let Some(online) = self.online.as_mut() {
             // the moves demonstrations taught since the last step, in the order they came
             // (a student gets one demonstration per step)
             for t in std::mem::take(&mut self.taught) {
                 online.learn(t.opponent, &t.state, t.action, true);
             }
-            let first = first_predator(snap);
             for m in &moves {
                 let o = m.body - first;
                 let hit = online.predict(o, &m.view.state, m.view.valid) == Some(m.action);
                 self.counters.online_checked += 1;
                 self.counters.online_hits += hit as u64;
                 online.track(o, hit);
-                // a prediction is asked for when a navigator is within the radius and moves
-                // one cell: the predator's view then has a navigator within radius + 1
-                let near = m.nearest_navigator.is_some_and(|d| d <= self.radius + 1);
-                online.learn(o, &m.view.state, m.action, near);
+                online.learn(o, &m.view.state, m.action, near(m));
             }
         }
         self.last = Some(((mission, step), snap.clone()));
@@ -460,6 +499,7 @@ impl Predictor {
                     action,
                     cell: q,
                     part,
+                    view: self.queries.is_some().then_some((view.state, view.valid)),
                 });
             }
             if ok {

@@ -9,6 +9,7 @@ use memas_world::observed::ObservedMove;
 use memas_world::{Action, Outcome, Snapshot};
 
 use super::{Pending, Predicted, Predictor};
+use crate::queries::QueryEvent;
 use crate::scenario::PredictionScore;
 
 /// The `rate` score keeps its confidences in thousandths of a point, so that a step of
@@ -73,6 +74,23 @@ impl Predictor {
                 self.counters.hits += 1;
             } else {
                 self.counters.misses += 1;
+            }
+        }
+        if let Some(log) = self.queries.as_mut() {
+            let first = super::first_predator(snap);
+            let online = p.model == self.models.len();
+            for (q, a) in &checked {
+                if let Some((state, valid)) = &q.view {
+                    log.events.push(QueryEvent::Asked {
+                        mission: p.at.0,
+                        opponent: (q.body - first) as u32,
+                        state: state.clone(),
+                        valid: *valid,
+                        answered: q.action,
+                        actual: *a,
+                        online,
+                    });
+                }
             }
         }
         for (q, a) in checked {

@@ -14,9 +14,11 @@ use crate::prediction::PredictorState;
 use crate::store;
 
 /// Sealed-file tag of an agent checkpoint, and its format version (5: the navigator's spec
-/// holds `[navigator.ptl]`; a checkpoint of an earlier version is refused, never misread).
+/// holds `[navigator.ptl]`; 6: the online model's tree fallback, and
+/// `navigator.prediction.queries`; a checkpoint of an earlier version is refused, never
+/// misread).
 pub const AGENT_CKPT_TAG: [u8; 4] = *b"ACKP";
-pub const AGENT_CKPT_VERSION: u16 = 5;
+pub const AGENT_CKPT_VERSION: u16 = 6;
 
 /// An agent's checkpoint as written: its state at the start of mission `mission`, before the
 /// mission's first observation (nothing of that mission in it; the world and the other
@@ -187,8 +189,9 @@ impl AgentNode {
 
     /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.
     pub(super) fn save_files(&mut self) -> Result<(), String> {
-        let Brain::Predator(p) = &self.brain else {
-            return Ok(());
+        let p = match &self.brain {
+            Brain::Navigator(n) => return self.save_queries(n),
+            Brain::Predator(p) => p,
         };
         let (ck_dir, rec_dir) = &self.predator_files;
         if let Some(ck) = p.checkpoint(self.seed) {
@@ -210,5 +213,16 @@ impl AgentNode {
             )?;
         }
         Ok(())
+    }
+
+    /// A navigator with a query log writes it into `navigator.prediction.queries`.
+    fn save_queries(&self, n: &Navigator) -> Result<(), String> {
+        match n.predictor.as_ref().and_then(|p| p.queries()) {
+            Some(log) => store::save_queries(
+                &store::queries_path(std::path::Path::new(&self.queries_dir), self.index),
+                log,
+            ),
+            None => Ok(()),
+        }
     }
 }

@@ -78,6 +78,8 @@ pub struct AgentNode {
     seed: u64,
     /// Where the predator's files go at shutdown (checkpoint folder, recording folder).
     predator_files: (String, String),
+    /// Where a navigator's query log goes at shutdown (`navigator.prediction.queries`).
+    queries_dir: String,
     /// A failure that must end this process with an error (e.g. a file it could not write).
     fatal: Option<String>,
     saved: bool,
@@ -150,6 +152,7 @@ impl AgentNode {
             snapshot: None,
             seed: sc.world.seed,
             predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
+            queries_dir: sc.navigator.prediction.queries.clone(),
             fatal: None,
             saved: false,
             checkpoints: None,

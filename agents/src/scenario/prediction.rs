@@ -99,6 +99,11 @@ pub enum OnlineFallback {
     /// Tables of coarser views: the state without the mine sonar, then without the other
     /// predators' sonar, then the bearing alone.
     Backoff,
+    /// A classification tree (CART, Gini) over the raw inputs of the learnt views, retrained
+    /// as they grow.
+    Tree,
+    /// A forest of such trees, each on part of the views and of the inputs, by majority.
+    Forest,
 }
 
 /// Whether the online model forgets a predator that changed.
@@ -188,6 +193,11 @@ pub struct PredictionSpec {
     /// teacher's model predicted for the detected predators after the demonstrated move go
     /// with the demonstration, and the student's online model learns them as if observed.
     pub teach_models: bool,
+    /// Write each navigator's query log ([`crate::queries`]: every checked prediction's view,
+    /// valid moves, answer and the predator's move, and every move the online model learnt)
+    /// into this folder when the run ends, as `navigator-N.queries`; empty: none. `memas
+    /// models --queries FILE` scores online models on it.
+    pub queries: String,
 }
 
 impl Default for PredictionSpec {
@@ -211,6 +221,7 @@ impl Default for PredictionSpec {
             teacher_choice: TeacherChoice::Explore,
             after_end: AfterEnd::Score,
             teach_models: false,
+            queries: String::new(),
         }
     }
 }

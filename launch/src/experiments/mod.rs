@@ -16,6 +16,7 @@ pub mod models;
 pub mod opponents;
 pub mod plan;
 pub mod predators;
+pub mod queries;
 pub mod readings;
 pub mod report;
 pub mod reproduce;

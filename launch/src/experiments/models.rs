@@ -93,13 +93,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
     };
     let mut rows = Vec::new();
     for name in &o.models {
-        let kind = ModelName::parse(name)
-            .filter(|m| m.needs_data())
-            .ok_or_else(|| {
-                Failure::Config(format!(
-                    "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp table)"
-                ))
-            })?;
+        let kind = model_name(name)?;
         for &readout in &o.readouts {
             // the MLP has one readout
             if matches!(kind, ModelName::Mlp | ModelName::Table) && readout != o.readouts[0] {
@@ -134,6 +128,52 @@ struct Split<'a> {
     seed: u64,
 }
 
+/// Candidate `name` trained on `train` (each predator's instances; `pooled`: all of them) with
+/// this readout and these opponents, and its training time.
+pub fn candidate(
+    train: &[&[Instance]],
+    pooled: &[Instance],
+    seed: u64,
+    name: &str,
+    readout: Readout,
+    opponents: Opponents,
+) -> Result<(Box<dyn OpponentModel>, std::time::Duration), Failure> {
+    let segments = match opponents {
+        Opponents::Pooled => vec![pooled],
+        Opponents::Apart | Opponents::Indexed => train.to_vec(),
+    };
+    let t = Training {
+        segments,
+        indexed: opponents == Opponents::Indexed,
+        readout,
+        actual: None,
+        mlp: &memas_agents::MlpParams::default(),
+        mlp_epochs: 1,
+        seed,
+        table_vigilance: 0.95,
+    };
+    let (mut models, mt) = build_models(&[name.to_string()], &t, 0).map_err(Failure::Config)?;
+    Ok((models.remove(0), mt))
+}
+
+/// A model name of `--models`: a candidate trained on D.
+pub fn model_name(name: &str) -> Result<ModelName, Failure> {
+    ModelName::parse(name)
+        .filter(|m| m.needs_data())
+        .ok_or_else(|| {
+            Failure::Config(format!(
+                "--models: unknown model `{name}` (L1 L2 M1 M2 H1 H2 mlp table)"
+            ))
+        })
+}
+
+/// Each predator's instances of `d`, and all of them pooled.
+pub fn training(d: &OpponentData) -> (Vec<&[Instance]>, Vec<Instance>) {
+    let train = segments(d);
+    let pooled = train.iter().flat_map(|s| s.iter().cloned()).collect();
+    (train, pooled)
+}
+
 /// Does model `m` name the action of instance `d` of predator `k`?
 fn names(m: &dyn OpponentModel, k: usize, d: &Instance) -> bool {
     m.predict(k, &d.state, ActionSet::ALL)
@@ -151,22 +191,8 @@ impl Split<'_> {
         readout: Readout,
         opponents: Opponents,
     ) -> Result<Value, Failure> {
-        let segments = match opponents {
-            Opponents::Pooled => vec![self.pooled],
-            Opponents::Apart | Opponents::Indexed => self.train.to_vec(),
-        };
-        let t = Training {
-            segments,
-            indexed: opponents == Opponents::Indexed,
-            readout,
-            actual: None,
-            mlp: &memas_agents::MlpParams::default(),
-            mlp_epochs: 1,
-            seed: self.seed,
-            table_vigilance: 0.95,
-        };
-        let (models, mt) = build_models(&[name.to_string()], &t, 0).map_err(Failure::Config)?;
-        let m: &dyn OpponentModel = models[0].as_ref();
+        let (model, mt) = candidate(self.train, self.pooled, self.seed, name, readout, opponents)?;
+        let m: &dyn OpponentModel = model.as_ref();
         let n: usize = self.train.iter().map(|s| s.len()).sum();
         let train_acc = self
             .train
@@ -228,12 +254,14 @@ impl Split<'_> {
     }
 }
 
+/// A share as a table cell: in % to one decimal, `-` when there is none.
+pub fn pct(x: &Value) -> String {
+    x.as_f64()
+        .map_or("-".to_string(), |f| format!("{:.1}", 100.0 * f))
+}
+
 /// The table `memas models` prints.
 pub fn table(v: &Value) -> String {
-    let pct = |x: &Value| {
-        x.as_f64()
-            .map_or("-".to_string(), |f| format!("{:.1}", 100.0 * f))
-    };
     let mut s = format!(
         "{} instances of {} predator(s) ({} for training, {} held out: the last part of each predator's){}\n",
         v["instances"],

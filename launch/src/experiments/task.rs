@@ -44,6 +44,7 @@ pub(crate) fn run_one(
     on: crate::run::end::OnMission,
 ) -> Result<(WorldResult, f64, Option<u64>), Failure> {
     std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
+    let sc = &crate::scenario::in_run_folder(sc, dir);
     // whatever ran here before is not finished until this run says so
     let done = dir.join("done.json");
     match std::fs::remove_file(&done) {
@@ -76,8 +77,12 @@ pub(crate) fn run_one(
         // checkpoints there are of another run and go, or a crash would restart from them
         let stored = std::fs::read_to_string(dir.join("config").join("scenario.toml"));
         let ckpt = dir.join("ckpt");
+        // (a run writing query logs starts again: its logs would start at the checkpoint)
         let resume_from = match stored {
-            Ok(s) if crate::scenario::same_scenario(&s, sc) => {
+            Ok(s)
+                if crate::scenario::same_scenario(&s, sc)
+                    && sc.navigator.prediction.queries.is_empty() =>
+            {
                 crate::run::spawn::latest_checkpoint(&ckpt, &crate::run::spawn::process_labels(sc))
             }
             _ => None,

@@ -50,6 +50,7 @@ pub fn run(o: LiveOptions, multi_process: bool) -> Result<(), Failure> {
         }
         None => {
             let (folder, sc, given) = fresh(&o, command)?;
+            let sc = crate::scenario::in_run_folder(&sc, folder.dir());
             (folder, sc, in_process::new_run_id(), None, given)
         }
     };
@@ -277,6 +278,13 @@ fn resumed(
     }
     let folder = folder::claim(dir, Reuse::Resume, "--resume", &[])?;
     let sc = crate::scenario::load_run_scenario(dir)?;
+    if !sc.navigator.prediction.queries.is_empty() {
+        return Err(Failure::Config(format!(
+            "--resume {}: a run that writes query logs (navigator.prediction.queries) cannot be \
+             resumed (the logs would start at the checkpoint); run it again with --force",
+            dir.display()
+        )));
+    }
     crate::scenario::check_files(&sc)?;
     // (a joined host's processes' checkpoints are its own: processes.json says which)
     let resume_from = crate::run::spawn::resume_point(dir, &crate::run::spawn::process_labels(&sc));

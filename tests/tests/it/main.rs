@@ -24,6 +24,7 @@ mod joined;
 mod live;
 mod multihost;
 mod predators_cli;
+mod queries_cli;
 mod reliability;
 mod render_cli;
 mod replay_cli;

@@ -313,8 +313,19 @@ pub(crate) struct ReplayArgs {
 
 #[derive(clap::Args)]
 pub(crate) struct ModelsArgs {
-    /// The opponent data file (opponent-data.bin of `memas train-predators`).
-    pub(crate) data: PathBuf,
+    /// The opponent data file (opponent-data.bin of `memas train-predators`); optional with
+    /// --queries when no offline candidate is asked for (--models "").
+    pub(crate) data: Option<PathBuf>,
+    /// Score on query logs instead of held-out instances: the files (comma-separated, or the
+    /// flag again) a run with `navigator.prediction.queries = DIR` wrote
+    /// (DIR/navigator-N.queries). Online settings replay each log; candidates are trained on
+    /// DATA and asked its queries.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) queries: Vec<PathBuf>,
+    /// With --queries: score only the queries of missions from this one on (0-based; every
+    /// move is still learnt from).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) from_mission: u64,
     /// Comma-separated model names.
     #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
     pub(crate) models: String,
@@ -329,7 +340,8 @@ pub(crate) struct ModelsArgs {
     pub(crate) opponents: String,
     /// Also the online model learning the same instances in order (predict, then update),
     /// for each DECAY:VIGILANCE[:FALLBACK] given, comma-separated (e.g. 0.5:0.95,1:0.95:backoff;
-    /// FALLBACK aram, the default, or backoff).
+    /// FALLBACK aram, the default, backoff or tree). With --queries, default
+    /// 0.5:0.95:aram,0.5:0.95:tree.
     #[arg(long)]
     pub(crate) online: Option<String>,
     /// Share of each predator's instances (its last) held out of training.

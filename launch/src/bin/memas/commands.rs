@@ -67,14 +67,15 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
     if !(0.0..1.0).contains(&a.holdout) {
         return Err(Failure::Config("--holdout: must be within [0, 1)".into()));
     }
-    let o = memas_launch::experiments::models::Options {
-        data: a.data,
-        models: list("--models", &a.models, |s| Some(s.to_string()))?,
-        readouts: list("--readout", &a.readout, parse_spelled)?,
-        opponents: list("--opponents", &a.opponents, parse_spelled)?,
-        holdout: a.holdout,
-        test: a.test,
-        online: list("--online", a.online.as_deref().unwrap_or(""), |s| {
+    let default_online = if a.queries.is_empty() {
+        ""
+    } else {
+        "0.5:0.95:aram,0.5:0.95:tree"
+    };
+    let online = list(
+        "--online",
+        a.online.as_deref().unwrap_or(default_online),
+        |s| {
             let mut it = s.split(':');
             let (d, v) = (
                 it.next()?.parse::<f64>().ok()?,
@@ -82,13 +83,49 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
             );
             let f = it.next().map_or(Some(Default::default()), parse_spelled)?;
             (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v, f))
-        })?,
-    };
-    if o.readouts.is_empty() || o.opponents.is_empty() {
+        },
+    )?;
+    let models = list("--models", &a.models, |s| Some(s.to_string()))?;
+    let readouts = list("--readout", &a.readout, parse_spelled)?;
+    let opponents = list("--opponents", &a.opponents, parse_spelled)?;
+    if readouts.is_empty() || opponents.is_empty() {
         return Err(Failure::Config(
             "--readout and --opponents need at least one value".into(),
         ));
     }
+    if !a.queries.is_empty() {
+        use memas_launch::experiments::queries;
+        let o = queries::Options {
+            logs: a.queries,
+            data: a.data,
+            models,
+            readouts,
+            opponents,
+            online,
+            from_mission: a.from_mission,
+        };
+        let v = queries::evaluate(&o)?;
+        if a.json {
+            println!("{v}");
+        } else {
+            print!("{}", queries::table(&v));
+        }
+        return Ok(());
+    }
+    let Some(data) = a.data else {
+        return Err(Failure::Config(
+            "memas models: give DATA (opponent-data.bin), or --queries FILE".into(),
+        ));
+    };
+    let o = memas_launch::experiments::models::Options {
+        data,
+        models,
+        readouts,
+        opponents,
+        holdout: a.holdout,
+        test: a.test,
+        online,
+    };
     let v = memas_launch::experiments::models::evaluate(&o)?;
     if a.json {
         println!("{v}");

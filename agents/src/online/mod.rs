@@ -12,7 +12,8 @@
 //!   action channels, the action label must match, match tracking on a conflict) over the
 //!   observed moves, read out as the label of the best committed node among the valid
 //!   actions (`aram`); or tables of coarser views of the state, each leaving out one more
-//!   sonar group, down to the bearing alone (`backoff`);
+//!   sonar group, down to the bearing alone (`backoff`); or a classification tree over the raw
+//!   inputs of the learnt views (`tree`), or a forest of them (`forest`; `tree.rs`);
 //! - last, the predator's decayed action frequencies.
 //!
 //! Predict-then-update: a prediction made at a step uses only the moves observed before it.
@@ -24,6 +25,13 @@ use memas_world::{Action, ActionSet, SonarKind, StateLayout, ACTIONS};
 use serde::{Deserialize, Serialize};
 
 use crate::falcon::{Falcon, FalconParams};
+use tree::Tree;
+
+/// Trees of the `forest` fallback: on seed 1's query logs (missions 1000–3000) 9 trees gave
+/// 71.2 %, 25 gave 72.6 % at 4.5× the cost of a prediction (docs/results/opponents.md).
+const FOREST: usize = 25;
+
+mod tree;
 use crate::model::{OpponentModel, ONLINE};
 use crate::scenario::{OnlineFallback, OnlineForget};
 
@@ -78,6 +86,19 @@ fn levels(layout: &StateLayout) -> Vec<Vec<(usize, usize)>> {
     out
 }
 
+/// The raw inputs of a complement-coded state (its sonar readings and bearing): the first
+/// half of each sonar group, then the bearing, as [`StateLayout::raw_inputs`] for the state's
+/// own number of groups.
+fn raw_inputs(state: &[f64]) -> Vec<f64> {
+    let groups = state.len().saturating_sub(BEARING_LEN) / SONAR_GROUP_LEN;
+    let layout = StateLayout {
+        sonars: vec![SonarKind::Mines; groups],
+    };
+    let mut out = Vec::with_capacity(layout.raw_len());
+    layout.raw_inputs(state, &mut out);
+    out
+}
+
 /// The valid action with the largest positive count (ties to the lowest index).
 fn most_counted(counts: &[f64; ACTIONS], valid: ActionSet) -> Option<Action> {
     let mut best: Option<Action> = None;
@@ -110,6 +131,8 @@ struct Opponent {
     prior: [f64; ACTIONS],
     /// The drift detector over its predict-then-update outcomes (`online_forget = "ddm"`).
     drift: Drift,
+    /// The classification tree over the learnt views, for unseen states (`fallback = "tree"`).
+    tree: Tree,
 }
 
 /// A drift detector over one predator's predict-then-update outcomes (DDM: Gama, Medas,
@@ -249,12 +272,16 @@ impl OnlineModel {
         Opponent {
             table: BTreeMap::new(),
             backoff: match self.fallback {
-                OnlineFallback::Aram => Vec::new(),
+                OnlineFallback::Aram | OnlineFallback::Tree | OnlineFallback::Forest => Vec::new(),
                 OnlineFallback::Backoff => vec![BTreeMap::new(); self.levels.len() - 1],
             },
             fallback: Falcon::new(self.state_len, params),
             prior: [0.0; ACTIONS],
             drift: Drift::default(),
+            tree: Tree::new(match self.fallback {
+                OnlineFallback::Forest => FOREST,
+                _ => 1,
+            }),
         }
     }
 
@@ -278,10 +305,8 @@ impl OnlineModel {
             counts[action.index()] += 1.0;
         };
         let o = &mut self.opponents[opponent];
-        let e = o
-            .table
-            .entry(state_key(state, &self.levels[0]))
-            .or_default();
+        let key = state_key(state, &self.levels[0]);
+        let e = o.table.entry(key).or_default();
         count(&mut e.counts);
         let answer = most_counted(&e.counts, ActionSet::ALL);
         match self.fallback {
@@ -294,6 +319,17 @@ impl OnlineModel {
                 }
             }
             OnlineFallback::Aram => {}
+            // the trees learn every state's new answer, near a navigator or not: the views
+            // far from one teach how the predator reads its bearing and sonar too (+4 points
+            // on the query benchmark over near ones alone, docs/results/opponents.md), and a
+            // tree's cost grows slowly with its views
+            OnlineFallback::Tree | OnlineFallback::Forest if e.taught != answer => {
+                e.taught = answer;
+                if let Some(a) = answer {
+                    o.tree.learn(key, &raw_inputs(state), a);
+                }
+            }
+            OnlineFallback::Tree | OnlineFallback::Forest => {}
             OnlineFallback::Backoff => {
                 for (t, parts) in o.backoff.iter_mut().zip(&self.levels[1..]) {
                     count(t.entry(state_key(state, parts)).or_insert([0.0; ACTIONS]));
@@ -327,7 +363,13 @@ impl OnlineModel {
                 return Some((a, Part::Fallback));
             }
         }
-        if let Some(a) = o.fallback.label_within(state, valid) {
+        let fallback = match self.fallback {
+            OnlineFallback::Tree | OnlineFallback::Forest => {
+                o.tree.predict(&raw_inputs(state), valid)
+            }
+            _ => o.fallback.label_within(state, valid),
+        };
+        if let Some(a) = fallback {
             return Some((a, Part::Fallback));
         }
         most_counted(&o.prior, valid).map(|a| (a, Part::Prior))
@@ -346,155 +388,16 @@ impl OpponentModel for OnlineModel {
     fn predict(&self, opponent: usize, state: &[f64], valid: ActionSet) -> Option<Action> {
         self.predict_part(opponent, state, valid).map(|(a, _)| a)
     }
-    /// Table entries plus the fallback's committed nodes.
+    /// Table entries plus the fallback's committed nodes (or the tree's nodes).
     fn codes(&self) -> usize {
         self.states()
             + self
                 .opponents
                 .iter()
-                .map(|o| o.fallback.committed())
+                .map(|o| o.fallback.committed() + o.tree.nodes())
                 .sum::<usize>()
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn state(k: usize) -> Vec<f64> {
-        let mut s = vec![0.0; 18];
-        s[k % 5] = 1.0 / (1 + k) as f64;
-        s[10 + k % 8] = 1.0;
-        s
-    }
-
-    #[test]
-    fn a_seen_state_is_answered_from_the_table_an_unseen_one_by_the_fallback() {
-        let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
-        assert_eq!(
-            m.predict(0, &state(1), ActionSet::ALL),
-            None,
-            "knows nothing yet"
-        );
-        m.learn(0, &state(1), Action::LEFT, true);
-        m.learn(0, &state(2), Action::RIGHT, true);
-        assert_eq!(
-            m.predict_part(0, &state(1), ActionSet::ALL),
-            Some((Action::LEFT, Part::Table))
-        );
-        assert_eq!(
-            m.predict_part(0, &state(2), ActionSet::ALL),
-            Some((Action::RIGHT, Part::Table))
-        );
-        // an unseen state: the fallback's nearest label
-        assert_eq!(
-            m.predict_part(0, &state(7), ActionSet::ALL).map(|x| x.1),
-            Some(Part::Fallback)
-        );
-        // another predator is modelled apart
-        assert_eq!(m.predict(1, &state(1), ActionSet::ALL), None);
-        m.learn(1, &state(1), Action::FRONT, true);
-        assert_eq!(m.predict(1, &state(1), ActionSet::ALL), Some(Action::FRONT));
-        assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
-    }
-
-    #[test]
-    fn only_valid_actions_are_answered() {
-        let mut m = OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram);
-        m.learn(0, &state(1), Action::LEFT, true);
-        m.learn(0, &state(1), Action::LEFT, true);
-        m.learn(0, &state(1), Action::FRONT, true);
-        let no_left = ActionSet::from_bits(ActionSet::ALL.bits() & !1);
-        assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
-        assert_eq!(m.predict(0, &state(1), no_left), Some(Action::FRONT));
-    }
-
-    #[test]
-    fn decayed_counts_follow_a_predator_that_changes() {
-        // with plain counts three old moves outvote two new ones; decayed by 0.5 they do not
-        for (decay, after_two) in [(1.0, Action::LEFT), (0.5, Action::RIGHT)] {
-            let mut m = OnlineModel::new(&StateLayout::classic(), decay, 0.9, OnlineFallback::Aram);
-            for _ in 0..3 {
-                m.learn(0, &state(3), Action::LEFT, true);
-            }
-            m.learn(0, &state(3), Action::RIGHT, true);
-            m.learn(0, &state(3), Action::RIGHT, true);
-            assert_eq!(
-                m.predict(0, &state(3), ActionSet::ALL),
-                Some(after_two),
-                "decay {decay}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_backoff_answers_an_unseen_state_from_a_coarser_view() {
-        let layout = StateLayout::adapted();
-        let mut m = OnlineModel::new(&layout, 1.0, 0.95, OnlineFallback::Backoff);
-        let mut s = vec![0.0; layout.len()];
-        s[0] = 0.5; // a mine reading
-        s[layout.len() - 8] = 1.0; // bearing 0
-        m.learn(0, &s, Action::RIGHT, true);
-        // the same view but another mine reading: unseen, answered without the mine sonar
-        let mut t = s.clone();
-        t[0] = 0.25;
-        assert_eq!(
-            m.predict_part(0, &t, ActionSet::ALL),
-            Some((Action::RIGHT, Part::Fallback))
-        );
-        // another bearing: nothing at any level but the frequencies
-        let mut u = t.clone();
-        u[layout.len() - 8] = 0.0;
-        u[layout.len() - 7] = 1.0;
-        assert_eq!(
-            m.predict_part(0, &u, ActionSet::ALL),
-            Some((Action::RIGHT, Part::Prior))
-        );
-    }
-
-    #[test]
-    fn a_state_of_the_wrong_length_is_ignored() {
-        let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
-        m.learn(0, &[0.5; 7], Action::LEFT, true);
-        assert_eq!(m.counters.updates, 0);
-        assert_eq!(m.predict(0, &[0.5; 7], ActionSet::ALL), None);
-    }
-
-    /// A predator that answers 40 views one way, again and again, then the other way: the
-    /// drift detector resets its model soon after the change (and never before it), after
-    /// which the new answers are learnt; without forgetting, the old answers linger.
-    #[test]
-    fn a_predator_that_changes_is_forgotten_and_learnt_anew() {
-        let run = |forget: OnlineForget| {
-            let mut m = OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram)
-                .with_forget(forget);
-            let mut reset_at = Vec::new();
-            let mut hits_late = 0;
-            for t in 0..4000usize {
-                let k = t % 40;
-                let a = if t < 2000 {
-                    Action::LEFT
-                } else {
-                    Action::RIGHT
-                };
-                let hit = m.predict(0, &state(k), ActionSet::ALL) == Some(a);
-                if m.track(0, hit) {
-                    reset_at.push(t);
-                }
-                if t >= 3000 {
-                    hits_late += hit as usize;
-                }
-                m.learn(0, &state(k), a, true);
-            }
-            (reset_at, hits_late, m.counters.resets)
-        };
-        let (at, late, resets) = run(OnlineForget::Ddm);
-        assert_eq!(at.len(), 1, "resets at {at:?}");
-        assert!((2000..2100).contains(&at[0]), "reset at {}", at[0]);
-        assert_eq!((late, resets), (1000, 1));
-        // plain counts (decay 1) never forget 2000 LEFTs in 2000 RIGHTs
-        let (at, late, _) = run(OnlineForget::None);
-        assert!(at.is_empty());
-        assert_eq!(late, 0);
-    }
-}
+mod tests;

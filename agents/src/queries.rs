@@ -1,0 +1,154 @@
+//! What a navigator's predictor was asked, and what the predators then did: the query log
+//! (`navigator.prediction.queries = DIR`), and the replay that scores an online model on it
+//! (`memas models --queries FILE`).
+//!
+//! The log holds, in the order the predictor met them, every checked prediction — a detected
+//! predator's view after the navigator's virtual move, its valid moves, the move the live model
+//! answered and the move the predator then made — and every predator move the online model
+//! learnt from (observed, or taught by a demonstration). Replaying it through an
+//! [`OnlineModel`] asks the model each query with exactly the moves the live model had learnt
+//! before it (predict, then update): the benchmark a fallback for unseen views must win on,
+//! measured on the views that are asked about rather than on D's own distribution.
+
+use std::time::{Duration, Instant};
+
+use memas_world::{Action, ActionSet};
+use serde::{Deserialize, Serialize};
+
+use crate::model::OpponentModel;
+use crate::online::{OnlineModel, Part};
+
+/// One event of a query log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum QueryEvent {
+    /// A checked prediction: predator `opponent` seeing `state` with `valid` moves, the move
+    /// the live model answered (`None`: it had none), and the move the predator made.
+    Asked {
+        /// The mission the prediction was made in.
+        mission: u64,
+        opponent: u32,
+        state: Vec<f64>,
+        valid: ActionSet,
+        answered: Option<Action>,
+        actual: Action,
+        /// Whether the live model was the online model.
+        online: bool,
+    },
+    /// A predator move the online model learns: observed (`near`: a navigator was within the
+    /// radius + 1 of the predator) or taught by a demonstration.
+    Learnt {
+        opponent: u32,
+        state: Vec<f64>,
+        /// The predator's valid moves (observed moves: the drift detector's check uses them).
+        valid: ActionSet,
+        action: Action,
+        near: bool,
+        taught: bool,
+    },
+}
+
+/// A navigator's query log over a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct QueryLog {
+    pub seed: u64,
+    pub navigator: u32,
+    pub events: Vec<QueryEvent>,
+}
+
+impl QueryLog {
+    /// Checked predictions of missions `from` on, and those the live model got right.
+    pub fn live(&self, from: u64) -> (u64, u64) {
+        self.events.iter().fold((0, 0), |(n, h), e| match e {
+            QueryEvent::Asked {
+                mission,
+                answered,
+                actual,
+                ..
+            } if *mission >= from => (n + 1, h + u64::from(*answered == Some(*actual))),
+            _ => (n, h),
+        })
+    }
+}
+
+/// An online model's score on a query log.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Replay {
+    /// Queries asked, and answered right.
+    pub asked: u64,
+    pub hits: u64,
+    /// Per part that answered ([`Part::ALL`]'s order): (asked, hit).
+    pub parts: [(u64, u64); 3],
+    /// Wall time of the predictions, and of the learning.
+    pub predict: Duration,
+    pub learn: Duration,
+    /// Moves learnt.
+    pub learnt: u64,
+}
+
+impl Replay {
+    pub fn accuracy(&self) -> f64 {
+        self.hits as f64 / self.asked.max(1) as f64
+    }
+
+    /// Mean wall time of one prediction.
+    pub fn per_prediction(&self) -> Duration {
+        self.predict / self.asked.max(1) as u32
+    }
+
+    /// Mean wall time of learning one move.
+    pub fn per_move(&self) -> Duration {
+        self.learn / self.learnt.max(1) as u32
+    }
+}
+
+/// Replay `log` through `model` as the live predictor did: a query is predicted with what the
+/// model had learnt before it; an observed move is first tracked (the drift detector's
+/// predict-then-update outcome) and then learnt; a taught move is learnt. Only the queries of
+/// missions `from` on are scored (all are learnt from).
+pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
+    let mut r = Replay::default();
+    for e in &log.events {
+        match e {
+            QueryEvent::Asked {
+                mission,
+                opponent,
+                state,
+                valid,
+                actual,
+                ..
+            } => {
+                if *mission < from {
+                    continue;
+                }
+                let t0 = Instant::now();
+                let got = model.predict_part(*opponent as usize, state, *valid);
+                r.predict += t0.elapsed();
+                let hit = got.map(|g| g.0) == Some(*actual);
+                r.asked += 1;
+                r.hits += u64::from(hit);
+                let k = got.map_or(Part::Prior, |g| g.1) as usize;
+                r.parts[k].0 += 1;
+                r.parts[k].1 += u64::from(hit);
+            }
+            QueryEvent::Learnt {
+                opponent,
+                state,
+                valid,
+                action,
+                near,
+                taught,
+            } => {
+                let o = *opponent as usize;
+                let t0 = Instant::now();
+                if !taught {
+                    let hit = model.predict(o, state, *valid) == Some(*action);
+                    model.track(o, hit);
+                }
+                model.learn(o, state, *action, *near);
+                r.learn += t0.elapsed();
+                r.learnt += 1;
+            }
+        }
+    }
+    r
+}
