@@ -12,7 +12,8 @@
 
 use std::time::{Duration, Instant};
 
-use memas_world::{Action, ActionSet};
+use memas_world::observed::ObservedMove;
+use memas_world::{Action, ActionSet, Cell, PhaseView};
 use serde::{Deserialize, Serialize};
 
 use crate::model::OpponentModel;
@@ -31,8 +32,25 @@ pub enum QueryEvent {
         valid: ActionSet,
         answered: Option<Action>,
         actual: Action,
+        /// Whether the predator's move took it to the cell the navigator moved to: a capture
+        /// threat, the move the filter exists for.
+        threat: bool,
         /// Whether the live model was the online model.
         online: bool,
+    },
+    /// A prediction for one of the navigator's virtual moves (Alg. 2's filter; the move made
+    /// or not): predator `opponent`'s view after the virtual move, the move the live model
+    /// answered, and the predator's moves that would reach the navigator's cell (`capture`;
+    /// empty when none can). Whether a model calls the move dangerous is whether its answer is
+    /// in `capture`; with the predators' own networks as the live model (`actual`) its answer
+    /// is the reference a fallback is judged against.
+    Virtual {
+        mission: u64,
+        opponent: u32,
+        state: Vec<f64>,
+        valid: ActionSet,
+        answered: Option<Action>,
+        capture: ActionSet,
     },
     /// A predator move the online model learns: observed (`near`: a navigator was within the
     /// radius + 1 of the predator) or taught by a demonstration.
@@ -56,6 +74,58 @@ pub struct QueryLog {
 }
 
 impl QueryLog {
+    /// A predator move observed, `near` a navigator or not.
+    pub fn observed(&mut self, opponent: usize, m: &ObservedMove, near: bool) {
+        self.events.push(QueryEvent::Learnt {
+            opponent: opponent as u32,
+            state: m.view.state.clone(),
+            valid: m.view.valid,
+            action: m.action,
+            near,
+            taught: false,
+        });
+    }
+
+    /// A predator move a demonstration taught.
+    pub fn taught(&mut self, opponent: usize, state: &[f64], action: Action) {
+        self.events.push(QueryEvent::Learnt {
+            opponent: opponent as u32,
+            state: state.to_vec(),
+            valid: ActionSet::ALL,
+            action,
+            near: true,
+            taught: true,
+        });
+    }
+
+    /// The live model `answered` for predator `opponent`'s `view` after the navigator's
+    /// virtual move to `to` in `mission`. A move into the predator's own cell is not kept:
+    /// it fails whatever any model says.
+    pub fn virtual_move(
+        &mut self,
+        mission: u64,
+        opponent: usize,
+        view: &PhaseView,
+        answered: Option<Action>,
+        to: Cell,
+    ) {
+        if to == view.cell {
+            return;
+        }
+        let mut capture = ActionSet::EMPTY;
+        for a in view.valid.iter().filter(|a| view.destination(*a) == to) {
+            capture.insert(a);
+        }
+        self.events.push(QueryEvent::Virtual {
+            mission,
+            opponent: opponent as u32,
+            state: view.state.clone(),
+            valid: view.valid,
+            answered,
+            capture,
+        });
+    }
+
     /// Checked predictions of missions `from` on, and those the live model got right.
     pub fn live(&self, from: u64) -> (u64, u64) {
         self.events.iter().fold((0, 0), |(n, h), e| match e {
@@ -78,11 +148,18 @@ pub struct Replay {
     pub hits: u64,
     /// Per part that answered ([`Part::ALL`]'s order): (asked, hit).
     pub parts: [(u64, u64); 3],
+    /// The capture threats among the queries: (asked, hit).
+    pub threats: (u64, u64),
+    /// Over the virtual moves: the live model's answer a capture, and the model's too; the
+    /// live model's not, and the model's not.
+    pub dangers: (u64, u64),
+    pub safe: (u64, u64),
     /// Wall time of the predictions, and of the learning.
     pub predict: Duration,
     pub learn: Duration,
-    /// Moves learnt.
+    /// Moves learnt, and virtual moves asked.
     pub learnt: u64,
+    pub virtual_moves: u64,
 }
 
 impl Replay {
@@ -92,7 +169,7 @@ impl Replay {
 
     /// Mean wall time of one prediction.
     pub fn per_prediction(&self) -> Duration {
-        self.predict / self.asked.max(1) as u32
+        self.predict / (self.asked + self.virtual_moves).max(1) as u32
     }
 
     /// Mean wall time of learning one move.
@@ -115,6 +192,7 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 state,
                 valid,
                 actual,
+                threat,
                 ..
             } => {
                 if *mission < from {
@@ -129,7 +207,29 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 let k = got.map_or(Part::Prior, |g| g.1) as usize;
                 r.parts[k].0 += 1;
                 r.parts[k].1 += u64::from(hit);
+                if *threat {
+                    r.threats.0 += 1;
+                    r.threats.1 += u64::from(hit);
+                }
             }
+            QueryEvent::Virtual {
+                mission,
+                opponent,
+                state,
+                valid,
+                answered,
+                capture,
+            } if *mission >= from => {
+                let t0 = Instant::now();
+                let got = model.predict(*opponent as usize, state, *valid);
+                r.predict += t0.elapsed();
+                r.virtual_moves += 1;
+                let (live, got) = (danger(*capture, *answered), danger(*capture, got));
+                let k = if live { &mut r.dangers } else { &mut r.safe };
+                k.0 += 1;
+                k.1 += u64::from(got == live);
+            }
+            QueryEvent::Virtual { .. } => {}
             QueryEvent::Learnt {
                 opponent,
                 state,
@@ -151,4 +251,9 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
         }
     }
     r
+}
+
+/// Whether a predicted move is one of the moves that capture.
+pub fn danger(capture: ActionSet, a: Option<Action>) -> bool {
+    a.is_some_and(|a| capture.contains(a))
 }

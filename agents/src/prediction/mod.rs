@@ -24,7 +24,7 @@ use rand::Rng;
 pub use crate::candidates::{accuracy, build_models, ActualModel, FalconModel, MlpModel, Training};
 use crate::model::OpponentModel;
 use crate::online::{OnlineModel, Part};
-use crate::queries::{QueryEvent, QueryLog};
+use crate::queries::QueryLog;
 use crate::scenario::{AfterEnd, PredictionScore, PredictionSpec, TeacherChoice};
 use crate::td::EpsSchedule;
 
@@ -327,23 +327,12 @@ impl Predictor {
         };
         let first = first_predator(snap);
         if let Some(log) = self.queries.as_mut() {
-            let taught = self.taught.iter().map(|t| QueryEvent::Learnt {
-                opponent: t.opponent as u32,
-                state: t.state.clone(),
-                valid: ActionSet::ALL,
-                action: t.action,
-                near: true,
-                taught: true,
-            });
-            let observed = moves.iter().map(|m| QueryEvent::Learnt {
-                opponent: (m.body - first) as u32,
-                state: m.view.state.clone(),
-                valid: m.view.valid,
-                action: m.action,
-                near: near(m),
-                taught: false,
-            });
-            log.events.extend(taught.chain(observed));
+            for t in &self.taught {
+                log.taught(t.opponent, &t.state, t.action);
+            }
+            for m in &moves {
+                log.observed(m.body - first, m, near(m));
+            }
         }
         if let Some(online) = self.online.as_mut() {
             // the moves demonstrations taught since the last step, in the order they came
@@ -493,6 +482,13 @@ impl Predictor {
                 let q = action.map_or(view.cell, |ao| view.destination(ao));
                 if q == p || p == view.cell {
                     ok = false;
+                }
+                if let Some(log) = self.queries.as_mut() {
+                    let mission = match asker {
+                        Asker::Own => self.now.0,
+                        Asker::Student { mission, .. } => mission,
+                    };
+                    log.virtual_move(mission, o - first, &view, action, p);
                 }
                 predicted[a.index()].push(Predicted {
                     body: o,

@@ -88,6 +88,10 @@ impl Predictor {
                         valid: *valid,
                         answered: q.action,
                         actual: *a,
+                        threat: snap
+                            .bodies
+                            .get(q.body)
+                            .is_some_and(|b| b.cell == p.destination),
                         online,
                     });
                 }

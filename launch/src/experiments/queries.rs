@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use memas_agents::model::OpponentModel;
 use memas_agents::online::OnlineModel;
-use memas_agents::queries::{replay, QueryEvent, QueryLog};
+use memas_agents::queries::{danger, replay, QueryEvent, QueryLog};
 use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, load_queries};
 use memas_world::StateLayout;
@@ -37,15 +37,39 @@ pub struct Options {
 
 /// One row: a model's hits on the queries, by whether the online table had seen the view
 /// (online settings only), and its cost.
-fn row(name: String, asked: u64, hits: u64, us: f64, extra: Value) -> Value {
+fn row(name: String, score: &Score, us: f64, extra: Value) -> Value {
+    // none: NaN, written as null and shown as -
+    let share = |(n, h): (u64, u64)| h as f64 / n as f64;
     json!({
         "model": name,
-        "asked": asked,
-        "hits": hits,
-        "accuracy": hits as f64 / asked.max(1) as f64,
+        "asked": score.asked.0,
+        "hits": score.asked.1,
+        "accuracy": share(score.asked),
+        "threats": score.threats.0,
+        "threat_accuracy": share(score.threats),
+        "virtual_dangers": score.dangers.0,
+        "danger_recall": share(score.dangers),
+        "virtual_safe": score.safe.0,
+        "false_alarms": 1.0 - share(score.safe),
         "us_per_prediction": us,
         "detail": extra,
     })
+}
+
+/// A model's counts on the logs: (asked, right) of the queries, of the capture threats among
+/// them, of the virtual moves the live model called dangerous (right: so did this model) and
+/// of those it called safe.
+#[derive(Default)]
+struct Score {
+    asked: (u64, u64),
+    threats: (u64, u64),
+    dangers: (u64, u64),
+    safe: (u64, u64),
+}
+
+fn add(a: &mut (u64, u64), b: (u64, u64)) {
+    a.0 += b.0;
+    a.1 += b.1;
 }
 
 /// Score every requested model on the logs; one JSON row each.
@@ -59,6 +83,19 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         .iter()
         .map(|l| l.live(o.from_mission))
         .fold((0, 0), |s, l| (s.0 + l.0, s.1 + l.1));
+    let live_threats = logs
+        .iter()
+        .flat_map(|l| &l.events)
+        .fold((0, 0), |(n, h), e| match e {
+            QueryEvent::Asked {
+                mission,
+                threat: true,
+                answered,
+                actual,
+                ..
+            } if *mission >= o.from_mission => (n + 1, h + u64::from(*answered == Some(*actual))),
+            _ => (n, h),
+        });
     let online_asked: u64 = logs
         .iter()
         .flat_map(|l| &l.events)
@@ -66,10 +103,14 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
             matches!(e, QueryEvent::Asked { online: true, mission, .. } if *mission >= o.from_mission)
         })
         .count() as u64;
+    let live = Score {
+        asked: (asked, hits),
+        threats: live_threats,
+        ..Score::default()
+    };
     let mut rows = vec![row(
         "live".into(),
-        asked,
-        hits,
+        &live,
         f64::NAN,
         json!({"answered_by_online": online_asked}),
     )];
@@ -127,18 +168,20 @@ fn online_row(
     fallback: OnlineFallback,
     from: u64,
 ) -> Value {
-    let (mut asked, mut hits, mut parts) = (0, 0, [(0u64, 0u64); 3]);
-    let (mut predict, mut learn, mut learnt) = (0.0, 0.0, 0u64);
+    let (mut score, mut parts) = (Score::default(), [(0u64, 0u64); 3]);
+    let (mut predict, mut learn, mut learnt, mut predictions) = (0.0, 0.0, 0u64, 0u64);
     for log in logs {
         let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback);
         let r = replay(log, &mut m, from);
-        asked += r.asked;
-        hits += r.hits;
+        add(&mut score.asked, (r.asked, r.hits));
+        add(&mut score.threats, r.threats);
+        add(&mut score.dangers, r.dangers);
+        add(&mut score.safe, r.safe);
         for (p, q) in parts.iter_mut().zip(r.parts) {
-            p.0 += q.0;
-            p.1 += q.1;
+            add(p, q);
         }
         predict += r.predict.as_secs_f64();
+        predictions += r.asked + r.virtual_moves;
         learn += r.learn.as_secs_f64();
         learnt += r.learnt;
     }
@@ -148,9 +191,8 @@ fn online_row(
             "online {}, decay {decay}, vigilance {vigilance}",
             spelled(fallback)
         ),
-        asked,
-        hits,
-        1e6 * predict / asked.max(1) as f64,
+        &score,
+        1e6 * predict / predictions.max(1) as f64,
         json!({
             "seen": share(parts[0]),
             "unseen": share(parts[1]),
@@ -168,30 +210,53 @@ fn offline_row(
     (readout, opponents): (Readout, Opponents),
     from: u64,
 ) -> Value {
-    let (mut asked, mut hits) = (0u64, 0u64);
+    let mut score = Score::default();
     let t0 = Instant::now();
+    let mut predictions = 0u64;
     for e in logs.iter().flat_map(|l| &l.events) {
-        if let QueryEvent::Asked {
-            mission,
-            opponent,
-            state,
-            valid,
-            actual,
-            ..
-        } = e
-        {
-            if *mission < from {
-                continue;
+        match e {
+            QueryEvent::Asked {
+                mission,
+                opponent,
+                state,
+                valid,
+                actual,
+                threat,
+                ..
+            } if *mission >= from => {
+                let hit = u64::from(m.predict(*opponent as usize, state, *valid) == Some(*actual));
+                add(&mut score.asked, (1, hit));
+                if *threat {
+                    add(&mut score.threats, (1, hit));
+                }
             }
-            asked += 1;
-            hits += u64::from(m.predict(*opponent as usize, state, *valid) == Some(*actual));
+            QueryEvent::Virtual {
+                mission,
+                opponent,
+                state,
+                valid,
+                answered,
+                capture,
+            } if *mission >= from => {
+                let got = danger(*capture, m.predict(*opponent as usize, state, *valid));
+                let live = danger(*capture, *answered);
+                add(
+                    if live {
+                        &mut score.dangers
+                    } else {
+                        &mut score.safe
+                    },
+                    (1, u64::from(got == live)),
+                );
+            }
+            _ => continue,
         }
+        predictions += 1;
     }
-    let us = 1e6 * t0.elapsed().as_secs_f64() / asked.max(1) as f64;
+    let us = 1e6 * t0.elapsed().as_secs_f64() / predictions.max(1) as f64;
     row(
         format!("{} {} {}", m.name(), spelled(readout), spelled(opponents)),
-        asked,
-        hits,
+        &score,
         us,
         Value::Null,
     )
@@ -207,18 +272,29 @@ pub fn table(v: &Value) -> String {
         v["logs"].as_array().map_or(0, Vec::len)
     );
     s.push_str(&format!(
-        "{:<44} {:>8} {:>7} {:>7} {:>9} {:>9}\n",
-        "model", "asked", "hit %", "seen %", "unseen %", "µs/pred"
+        "{:<44} {:>8} {:>7} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "model",
+        "asked",
+        "hit %",
+        "seen %",
+        "unseen %",
+        "threats %",
+        "danger %",
+        "alarm %",
+        "µs/pred"
     ));
     for r in v["rows"].as_array().into_iter().flatten() {
         let d = &r["detail"];
         s.push_str(&format!(
-            "{:<44} {:>8} {:>7} {:>7} {:>9} {:>9}\n",
+            "{:<44} {:>8} {:>7} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
             r["model"].as_str().unwrap_or(""),
             r["asked"],
             pct(&r["accuracy"]),
             pct(&d["seen"]["accuracy"]),
             pct(&d["unseen"]["accuracy"]),
+            pct(&r["threat_accuracy"]),
+            pct(&r["danger_recall"]),
+            pct(&r["false_alarms"]),
             r["us_per_prediction"]
                 .as_f64()
                 .map_or("-".into(), |u| format!("{u:.2}")),

@@ -1,6 +1,7 @@
 //! The query log (`navigator.prediction.queries`) and the benchmark that reads it (`memas
 //! models --queries`): written by every navigator process, it changes no digest, and replaying
-//! it through the live settings gives the live answers, query for query.
+//! it through the live settings gives the live answers, query for query and virtual move for
+//! virtual move.
 
 use memas_tests::{memas_ok, scratch, summary, ONLINE_ALONE};
 
@@ -56,6 +57,13 @@ fn a_query_log_replayed_gives_the_live_answers_and_changes_no_digest() {
         assert_eq!(replayed["asked"], live["asked"], "navigator {i}");
         assert_eq!(replayed["hits"], live["hits"], "navigator {i}: {replayed}");
         assert_eq!(forest["asked"], live["asked"], "navigator {i}");
+        // every virtual move of the filter too: the replayed model calls the same moves
+        // dangerous as the live one did (the live model is the reference there)
+        assert!(replayed["virtual_safe"].as_u64().unwrap() > 0, "{replayed}");
+        if replayed["virtual_dangers"].as_u64().unwrap() > 0 {
+            assert_eq!(replayed["danger_recall"], 1.0, "navigator {i}: {replayed}");
+        }
+        assert_eq!(replayed["false_alarms"], 0.0, "navigator {i}: {replayed}");
         asked_total += live["asked"].as_u64().unwrap();
     }
     assert!(asked_total > 100, "only {asked_total} queries");
