@@ -340,6 +340,18 @@ impl OnlineModel {
         self.counters.updates += 1;
     }
 
+    /// Learn each predator's recorded moves (D's instances, predator k's in `by_predator[k]`),
+    /// in order, as if observed near a navigator (`online_prime`).
+    pub fn prime(&mut self, by_predator: &[&[crate::predator::Instance]]) {
+        for (k, segment) in by_predator.iter().enumerate() {
+            for i in segment.iter() {
+                if let Some(a) = Action::new(i.action) {
+                    self.learn(k, &i.state, a, true);
+                }
+            }
+        }
+    }
+
     /// [`OpponentModel::predict`], with the part of the model that answered.
     pub fn predict_part(
         &self,

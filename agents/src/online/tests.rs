@@ -220,3 +220,21 @@ fn the_trees_answer_only_valid_moves_and_grow_the_same_every_time() {
         assert!(got.is_none() || got == Some(Action::FRONT), "{got:?}");
     }
 }
+
+#[test]
+fn priming_learns_each_predators_recorded_moves_as_its_own() {
+    use crate::predator::Instance;
+    let inst = |k: usize, a: Action| Instance {
+        state: state(k),
+        action: a.index() as u8,
+        q: 0.0,
+    };
+    let zero = [inst(1, Action::LEFT), inst(2, Action::RIGHT)];
+    let one = [inst(1, Action::FRONT)];
+    let mut m = OnlineModel::new(&StateLayout::classic(), 0.5, 0.9, OnlineFallback::Aram);
+    m.prime(&[&zero, &one]);
+    assert_eq!(m.counters.updates, 3);
+    assert_eq!(m.predict(0, &state(1), ActionSet::ALL), Some(Action::LEFT));
+    assert_eq!(m.predict(0, &state(2), ActionSet::ALL), Some(Action::RIGHT));
+    assert_eq!(m.predict(1, &state(1), ActionSet::ALL), Some(Action::FRONT));
+}

@@ -29,6 +29,7 @@ use crate::scenario::{AfterEnd, PredictionScore, PredictionSpec, TeacherChoice};
 use crate::td::EpsSchedule;
 
 mod checkpoint;
+mod learning;
 mod score;
 
 pub use checkpoint::PredictorState;
@@ -388,45 +389,6 @@ impl Predictor {
                     .filter_map(|q| Some((q.body, q.action?)))
                     .collect()
             })
-    }
-
-    /// A teacher's demonstration of `demo` for body `subject` of `snap` came with its model's
-    /// predicted moves of the detected predators (`teach_models`): the online model learns
-    /// each on the predator's view after the demonstrated move, as if observed, at this
-    /// agent's next step — so that what it answers its own students within this step never
-    /// depends on when the demonstration came. A body that is not a predator, or a move its
-    /// view does not allow, is refused and counted.
-    pub fn learn_taught(
-        &mut self,
-        snap: &Snapshot,
-        subject: usize,
-        demo: Action,
-        moves: &[(u32, u8)],
-    ) {
-        if self.online.is_none() || subject >= snap.bodies.len() {
-            return;
-        }
-        let first = first_predator(snap);
-        let moved = snap.with_move(subject, demo);
-        for &(body, a) in moves {
-            let body = body as usize;
-            let ok = snap
-                .bodies
-                .get(body)
-                .is_some_and(|b| b.role == Role::Predator);
-            let view = ok.then(|| moved.phase_view(body, &self.layout));
-            match (view, Action::new(a)) {
-                (Some(v), Some(a)) if v.valid.contains(a) => {
-                    self.taught.push(Taught {
-                        opponent: body - first,
-                        state: v.state,
-                        action: a,
-                    });
-                    self.counters.taught_moves += 1;
-                }
-                _ => self.counters.taught_refused += 1,
-            }
-        }
     }
 
     /// The detected opponents of body `subject`: predators within the radius (spec §9 #1).

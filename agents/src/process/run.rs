@@ -55,13 +55,18 @@ pub(super) fn predictor(sc: &AgentScenario, index: usize) -> Result<Option<Predi
         table_vigilance: spec.online_vigilance,
     };
     let (models, train) = build_models(names, &training, index)?;
-    Ok(Some(Predictor::new(
-        index,
-        sc.world.seed,
-        spec,
-        models,
-        train,
-    )))
+    let mut p = Predictor::new(index, sc.world.seed, spec, models, train);
+    if let (true, Some(d)) = (spec.online && spec.online_prime, &data) {
+        let by = d.by_predator().filter(|s| s.len() == sc.world.predators);
+        let by = by.ok_or_else(|| {
+            format!(
+                "navigator.prediction.online_prime: {} does not hold the moves of each of the {} predators apart",
+                spec.data, sc.world.predators
+            )
+        })?;
+        p.prime_online(&by);
+    }
+    Ok(Some(p))
 }
 
 /// An agent process's command line: ours (the `navigator` and `predator` binaries) and an

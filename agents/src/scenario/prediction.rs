@@ -185,6 +185,10 @@ pub struct PredictionSpec {
     pub online_fallback: OnlineFallback,
     /// Whether the online model forgets a predator that changed.
     pub online_forget: OnlineForget,
+    /// The online model first learns the opponent data D (`data`, each predator's recorded
+    /// moves), then goes on learning online: D's views include the captures that navigators
+    /// which predict rarely let the predators make.
+    pub online_prime: bool,
     /// How a teacher chooses its model for a student's prediction.
     pub teacher_choice: TeacherChoice,
     /// A teacher's predictions for a student after its own mission ended: scored or dropped.
@@ -218,6 +222,7 @@ impl Default for PredictionSpec {
             online_vigilance: 0.95,
             online_fallback: OnlineFallback::Aram,
             online_forget: OnlineForget::None,
+            online_prime: false,
             teacher_choice: TeacherChoice::Explore,
             after_end: AfterEnd::Score,
             teach_models: false,
@@ -257,6 +262,7 @@ impl PredictionSpec {
         if !self.enabled {
             return need;
         }
+        need.data |= self.online && self.online_prime;
         for i in navigators {
             for m in self.models_of(i).iter().filter_map(|n| ModelName::parse(n)) {
                 need.data |= m.needs_data();

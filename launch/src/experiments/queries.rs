@@ -15,6 +15,7 @@ use memas_agents::online::OnlineModel;
 use memas_agents::queries::{danger, replay, QueryEvent, QueryLog};
 use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, load_queries};
+use memas_agents::predator::Instance;
 use memas_world::StateLayout;
 use serde_json::{json, Value};
 
@@ -33,6 +34,8 @@ pub struct Options {
     pub online: Vec<(f64, f64, OnlineFallback)>,
     /// Score the queries of missions from this one on (every move is learnt from).
     pub from_mission: u64,
+    /// Also each online setting primed with D: it learns D's moves before the log's.
+    pub prime: bool,
 }
 
 /// One row: a model's hits on the queries, by whether the online table had seen the view
@@ -114,24 +117,26 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         f64::NAN,
         json!({"answered_by_online": online_asked}),
     )];
-    for &(decay, vigilance, fallback) in &o.online {
-        rows.push(online_row(
-            &logs,
-            decay,
-            vigilance,
-            fallback,
-            o.from_mission,
-        ));
-    }
-    if !o.models.is_empty() {
-        let Some(data) = &o.data else {
+    let d = match &o.data {
+        Some(p) => Some(load_opponent_data(p).map_err(Failure::Config)?),
+        None if !o.models.is_empty() || o.prime => {
             return Err(Failure::Config(
-                "--models with --queries: the candidates are trained on D; give DATA (or --models \"\")"
+                "--models or --prime with --queries: the candidates are trained on D, a primed model learns it; give DATA (or --models \"\")"
                     .into(),
-            ));
-        };
-        let d = load_opponent_data(data).map_err(Failure::Config)?;
-        let (train, pooled) = training(&d);
+            ))
+        }
+        None => None,
+    };
+    let primes: &[bool] = if o.prime { &[false, true] } else { &[false] };
+    for &(decay, vigilance, fallback) in &o.online {
+        for &primed in primes {
+            let prime = d.as_ref().filter(|_| primed).map(training);
+            let prime = prime.as_ref().map(|p| &p.0[..]);
+            rows.push(online_row(&logs, (decay, vigilance, fallback), prime, o.from_mission));
+        }
+    }
+    if let Some(d) = d.as_ref().filter(|_| !o.models.is_empty()) {
+        let (train, pooled) = training(d);
         for name in &o.models {
             model_name(name)?;
             for &readout in &o.readouts {
@@ -163,15 +168,17 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
 /// An online setting replayed over every log, each from an empty model.
 fn online_row(
     logs: &[QueryLog],
-    decay: f64,
-    vigilance: f64,
-    fallback: OnlineFallback,
+    (decay, vigilance, fallback): (f64, f64, OnlineFallback),
+    prime: Option<&[&[Instance]]>,
     from: u64,
 ) -> Value {
     let (mut score, mut parts) = (Score::default(), [(0u64, 0u64); 3]);
     let (mut predict, mut learn, mut learnt, mut predictions) = (0.0, 0.0, 0u64, 0u64);
     for log in logs {
         let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback);
+        if let Some(by_predator) = prime {
+            m.prime(by_predator);
+        }
         let r = replay(log, &mut m, from);
         add(&mut score.asked, (r.asked, r.hits));
         add(&mut score.threats, r.threats);
@@ -188,8 +195,9 @@ fn online_row(
     let share = |(n, h): (u64, u64)| json!({"asked": n, "accuracy": h as f64 / n.max(1) as f64});
     row(
         format!(
-            "online {}, decay {decay}, vigilance {vigilance}",
-            spelled(fallback)
+            "online {}, decay {decay}, vigilance {vigilance}{}",
+            spelled(fallback),
+            if prime.is_some() { ", primed with D" } else { "" }
         ),
         &score,
         1e6 * predict / predictions.max(1) as f64,

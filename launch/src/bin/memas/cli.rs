@@ -326,6 +326,10 @@ pub(crate) struct ModelsArgs {
     /// move is still learnt from).
     #[arg(long, default_value_t = 0)]
     pub(crate) from_mission: u64,
+    /// With --queries: also each online setting primed with DATA (it learns D's moves, each
+    /// predator's, before the log's).
+    #[arg(long)]
+    pub(crate) prime: bool,
     /// Comma-separated model names.
     #[arg(long, default_value = "L1,L2,M1,M2,H1,H2,mlp")]
     pub(crate) models: String,

@@ -103,6 +103,7 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
             opponents,
             online,
             from_mission: a.from_mission,
+            prime: a.prime,
         };
         let v = queries::evaluate(&o)?;
         if a.json {
