@@ -17,7 +17,7 @@ use memas_world::{Action, ActionSet, Cell, PhaseView};
 use serde::{Deserialize, Serialize};
 
 use crate::model::OpponentModel;
-use crate::online::{OnlineModel, Part};
+use crate::online::OnlineModel;
 
 /// One event of a query log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,6 +74,32 @@ pub struct QueryLog {
 }
 
 impl QueryLog {
+    /// A log another build or a hand wrote can hold anything the codec can: every event must
+    /// name one of `predators` and hold a state of `state_len` entries, or the log is refused
+    /// (an index of 4·10⁹ would make a model of as many predators).
+    pub fn check(&self, predators: usize, state_len: usize) -> Result<(), String> {
+        for (k, e) in self.events.iter().enumerate() {
+            let (opponent, state) = match e {
+                QueryEvent::Asked {
+                    opponent, state, ..
+                }
+                | QueryEvent::Virtual {
+                    opponent, state, ..
+                }
+                | QueryEvent::Learnt {
+                    opponent, state, ..
+                } => (*opponent as usize, state),
+            };
+            if opponent >= predators || state.len() != state_len {
+                return Err(format!(
+                    "event {k}: predator {opponent} with a state of {} entries (a log of at most {predators} predators and states of {state_len})",
+                    state.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// A predator move observed, `near` a navigator or not.
     pub fn observed(&mut self, opponent: usize, m: &ObservedMove, near: bool) {
         self.events.push(QueryEvent::Learnt {
@@ -146,7 +172,7 @@ pub struct Replay {
     /// Queries asked, and answered right.
     pub asked: u64,
     pub hits: u64,
-    /// Per part that answered ([`Part::ALL`]'s order): (asked, hit).
+    /// Per part that answered ([`crate::online::Part::ALL`]'s order): (asked, hit).
     pub parts: [(u64, u64); 3],
     /// The capture threats among the queries: (asked, hit).
     pub threats: (u64, u64),
@@ -160,6 +186,9 @@ pub struct Replay {
     /// Moves learnt, and virtual moves asked.
     pub learnt: u64,
     pub virtual_moves: u64,
+    /// Queries and virtual moves answered otherwise than the live model did (0 when the live
+    /// model was this online model with these settings).
+    pub disagreements: u64,
 }
 
 impl Replay {
@@ -193,6 +222,7 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 valid,
                 actual,
                 threat,
+                answered,
                 ..
             } => {
                 if *mission < from {
@@ -204,9 +234,12 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 let hit = got.map(|g| g.0) == Some(*actual);
                 r.asked += 1;
                 r.hits += u64::from(hit);
-                let k = got.map_or(Part::Prior, |g| g.1) as usize;
-                r.parts[k].0 += 1;
-                r.parts[k].1 += u64::from(hit);
+                r.disagreements += u64::from(got.map(|g| g.0) != *answered);
+                // (as live: an answer of none is counted under no part)
+                if let Some((_, part)) = got {
+                    r.parts[part as usize].0 += 1;
+                    r.parts[part as usize].1 += u64::from(hit);
+                }
                 if *threat {
                     r.threats.0 += 1;
                     r.threats.1 += u64::from(hit);
@@ -224,6 +257,7 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 let got = model.predict(*opponent as usize, state, *valid);
                 r.predict += t0.elapsed();
                 r.virtual_moves += 1;
+                r.disagreements += u64::from(got != *answered);
                 let (live, got) = (danger(*capture, *answered), danger(*capture, got));
                 let k = if live { &mut r.dangers } else { &mut r.safe };
                 k.0 += 1;
@@ -256,4 +290,75 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
 /// Whether a predicted move is one of the moves that capture.
 pub fn danger(capture: ActionSet, a: Option<Action>) -> bool {
     a.is_some_and(|a| capture.contains(a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{OnlineFallback, OnlineForget};
+    use memas_world::StateLayout;
+
+    fn state(k: usize) -> Vec<f64> {
+        let mut s = vec![0.0; 18];
+        s[k % 5] = 1.0 / (1 + k) as f64;
+        s[10 + k % 8] = 1.0;
+        s
+    }
+
+    /// A log made as the live predictor makes one — each step a query answered by the live
+    /// model, then the observed move tracked and learnt — of a predator that changes its
+    /// moves half-way: the replay with the live settings answers as the live model did, the
+    /// drift detector's reset included; without forgetting it does not.
+    #[test]
+    fn a_replay_with_the_live_settings_answers_as_the_live_model_did() {
+        let model = |forget| {
+            OnlineModel::new(&StateLayout::classic(), 1.0, 0.9, OnlineFallback::Aram)
+                .with_forget(forget)
+        };
+        let mut live = model(OnlineForget::Ddm);
+        let mut log = QueryLog::default();
+        for t in 0..4000usize {
+            let (k, a) = (
+                t % 40,
+                if t < 2000 {
+                    Action::LEFT
+                } else {
+                    Action::RIGHT
+                },
+            );
+            let answered = live.predict(0, &state(k), ActionSet::ALL);
+            log.events.push(QueryEvent::Asked {
+                mission: t as u64 / 10,
+                opponent: 0,
+                state: state(k),
+                valid: ActionSet::ALL,
+                answered,
+                actual: a,
+                threat: false,
+                online: true,
+            });
+            live.track(0, answered == Some(a));
+            live.learn(0, &state(k), a, true);
+            log.events.push(QueryEvent::Learnt {
+                opponent: 0,
+                state: state(k),
+                valid: ActionSet::ALL,
+                action: a,
+                near: true,
+                taught: false,
+            });
+        }
+        assert_eq!(
+            live.counters.resets, 1,
+            "the predator's change was detected"
+        );
+        let same = replay(&log, &mut model(OnlineForget::Ddm), 0);
+        assert_eq!((same.disagreements, same.hits), (0, log.live(0).1));
+        let other = replay(&log, &mut model(OnlineForget::None), 0);
+        assert!(other.disagreements > 0);
+        // queries before mission 200 are learnt from, not scored
+        assert_eq!(replay(&log, &mut model(OnlineForget::Ddm), 200).asked, 2000);
+        assert!(log.check(1, 18).is_ok());
+        assert!(log.check(1, 38).is_err() && QueryLog::default().check(0, 38).is_ok());
+    }
 }

@@ -244,6 +244,7 @@ impl NavigatorSpec {
             self.prediction.online_decay = d.prediction.online_decay;
             self.prediction.online_fallback = d.prediction.online_fallback;
             self.prediction.online_forget = d.prediction.online_forget;
+            self.prediction.online_prime = d.prediction.online_prime;
             // the `table` candidate's ART has the online model's vigilance
             if !named(&|m| m == ModelName::Table) {
                 self.prediction.online_vigilance = d.prediction.online_vigilance;

@@ -10,12 +10,15 @@ use memas_agents::model::{ModelName, OpponentModel, ONLINE};
 use memas_agents::online::OnlineModel;
 use memas_agents::predator::Instance;
 use memas_agents::prediction::{accuracy, build_models, Training};
-use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
+use memas_agents::scenario::{OnlineFallback, OnlineForget, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, OpponentData};
 use memas_world::{Action, ActionSet, StateLayout};
 use serde_json::{json, Value};
 
 use crate::Failure;
+
+/// An online model's settings: decay, vigilance, fallback, forgetting.
+pub type OnlineSetting = (f64, f64, OnlineFallback, OnlineForget);
 
 /// What to evaluate.
 pub struct Options {
@@ -27,8 +30,8 @@ pub struct Options {
     pub holdout: f64,
     /// Train on all of `data`, test on this file instead.
     pub test: Option<PathBuf>,
-    /// The online model's (decay, vigilance, fallback) settings to evaluate.
-    pub online: Vec<(f64, f64, OnlineFallback)>,
+    /// The online model's (decay, vigilance, fallback, forgetting) settings to evaluate.
+    pub online: Vec<OnlineSetting>,
 }
 
 /// Each predator's instances of `d` (all of D as one when the file does not say whose).
@@ -104,7 +107,7 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
             }
         }
     }
-    for &(decay, vigilance, fallback) in &o.online {
+    for &(decay, vigilance, fallback, _) in &o.online {
         rows.extend(split.online(decay, vigilance, fallback));
     }
     Ok(json!({

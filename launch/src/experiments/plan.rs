@@ -294,6 +294,15 @@ impl Running<'_> {
                 None
             };
             let sc = scenario_for(e, &e.runs[t.run], o, t.seed, pset.as_ref())?;
+            // each run writes its query logs into its own folder: an absolute folder would
+            // be written by every run of the experiment
+            let q = &sc.navigator.prediction.queries;
+            if std::path::Path::new(q).is_absolute() {
+                return Err(Failure::Config(format!(
+                    "navigator.prediction.queries = {q:?}: in an experiment, a folder relative to each run's folder"
+                )));
+            }
+            let sc = crate::scenario::in_run_folder(&sc, &run_dir(&o.out, &e.runs[t.run], t.seed));
             crate::scenario::check_files(&sc)?;
             scs.push(sc);
         }

@@ -12,15 +12,18 @@ use std::time::Instant;
 
 use memas_agents::model::OpponentModel;
 use memas_agents::online::OnlineModel;
-use memas_agents::queries::{danger, replay, QueryEvent, QueryLog};
-use memas_agents::scenario::{OnlineFallback, Opponents, Readout};
-use memas_agents::store::{load_opponent_data, load_queries};
 use memas_agents::predator::Instance;
+use memas_agents::queries::{danger, replay, QueryEvent, QueryLog};
+use memas_agents::scenario::{OnlineForget, Opponents, Readout};
+use memas_agents::store::{load_opponent_data, load_queries};
 use memas_world::StateLayout;
 use serde_json::{json, Value};
 
-use super::models::{candidate, model_name, pct, spelled, training};
+use super::models::{candidate, model_name, pct, spelled, training, OnlineSetting};
 use crate::Failure;
+
+/// Most predators a log may name (a scenario's field holds far fewer).
+const MAX_PREDATORS: usize = 1024;
 
 /// What to score on the logs.
 pub struct Options {
@@ -30,8 +33,8 @@ pub struct Options {
     pub models: Vec<String>,
     pub readouts: Vec<Readout>,
     pub opponents: Vec<Opponents>,
-    /// (decay, vigilance, fallback) of each online setting.
-    pub online: Vec<(f64, f64, OnlineFallback)>,
+    /// Each online setting.
+    pub online: Vec<OnlineSetting>,
     /// Score the queries of missions from this one on (every move is learnt from).
     pub from_mission: u64,
     /// Also each online setting primed with D: it learns D's moves before the log's.
@@ -77,11 +80,17 @@ fn add(a: &mut (u64, u64), b: (u64, u64)) {
 
 /// Score every requested model on the logs; one JSON row each.
 pub fn evaluate(o: &Options) -> Result<Value, Failure> {
+    let state_len = StateLayout::adapted().len();
     let logs: Vec<QueryLog> = o
         .logs
         .iter()
-        .map(|p| load_queries(p).map_err(Failure::Config))
-        .collect::<Result<_, _>>()?;
+        .map(|p| {
+            let log = load_queries(p).map_err(Failure::Config)?;
+            log.check(MAX_PREDATORS, state_len)
+                .map_err(|e| Failure::Config(format!("{}: {e}", p.display())))?;
+            Ok(log)
+        })
+        .collect::<Result<_, Failure>>()?;
     let (asked, hits) = logs
         .iter()
         .map(|l| l.live(o.from_mission))
@@ -128,11 +137,21 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
         None => None,
     };
     let primes: &[bool] = if o.prime { &[false, true] } else { &[false] };
-    for &(decay, vigilance, fallback) in &o.online {
+    let by_predator = match &d {
+        Some(d) if o.prime => Some(d.by_predator().ok_or_else(|| {
+            Failure::Config(format!(
+                "--prime: {} does not hold each predator's moves apart",
+                o.data
+                    .as_ref()
+                    .map_or(String::new(), |p| p.display().to_string())
+            ))
+        })?),
+        _ => None,
+    };
+    for &setting in &o.online {
         for &primed in primes {
-            let prime = d.as_ref().filter(|_| primed).map(training);
-            let prime = prime.as_ref().map(|p| &p.0[..]);
-            rows.push(online_row(&logs, (decay, vigilance, fallback), prime, o.from_mission));
+            let prime = by_predator.as_deref().filter(|_| primed);
+            rows.push(online_row(&logs, setting, prime, o.from_mission));
         }
     }
     if let Some(d) = d.as_ref().filter(|_| !o.models.is_empty()) {
@@ -168,14 +187,16 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
 /// An online setting replayed over every log, each from an empty model.
 fn online_row(
     logs: &[QueryLog],
-    (decay, vigilance, fallback): (f64, f64, OnlineFallback),
+    (decay, vigilance, fallback, forget): OnlineSetting,
     prime: Option<&[&[Instance]]>,
     from: u64,
 ) -> Value {
     let (mut score, mut parts) = (Score::default(), [(0u64, 0u64); 3]);
     let (mut predict, mut learn, mut learnt, mut predictions) = (0.0, 0.0, 0u64, 0u64);
+    let mut disagreements = 0u64;
     for log in logs {
-        let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback);
+        let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback)
+            .with_forget(forget);
         if let Some(by_predator) = prime {
             m.prime(by_predator);
         }
@@ -189,15 +210,25 @@ fn online_row(
         }
         predict += r.predict.as_secs_f64();
         predictions += r.asked + r.virtual_moves;
+        disagreements += r.disagreements;
         learn += r.learn.as_secs_f64();
         learnt += r.learnt;
     }
     let share = |(n, h): (u64, u64)| json!({"asked": n, "accuracy": h as f64 / n.max(1) as f64});
     row(
         format!(
-            "online {}, decay {decay}, vigilance {vigilance}{}",
+            "online {}, decay {decay}, vigilance {vigilance}{}{}",
             spelled(fallback),
-            if prime.is_some() { ", primed with D" } else { "" }
+            if forget == OnlineForget::None {
+                ""
+            } else {
+                ", forgets"
+            },
+            if prime.is_some() {
+                ", primed with D"
+            } else {
+                ""
+            }
         ),
         &score,
         1e6 * predict / predictions.max(1) as f64,
@@ -207,6 +238,7 @@ fn online_row(
             "frequencies": share(parts[2]),
             "us_per_learnt_move": 1e6 * learn / learnt.max(1) as f64,
             "learn_s": learn,
+            "disagreements_with_live": disagreements,
         }),
     )
 }

@@ -14,7 +14,7 @@ fn scored(file: &std::path::Path) -> Vec<serde_json::Value> {
         "--models",
         "",
         "--online",
-        "0.5:0.95:aram,0.5:0.95:forest",
+        "0.5:0.95:aram:ddm,0.5:0.95:forest",
         "--json",
     ]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -27,8 +27,10 @@ fn a_query_log_replayed_gives_the_live_answers_and_changes_no_digest() {
     let common = [
         &["--missions", "150", "--seed", "5"][..],
         ONLINE_ALONE,
-        // demonstrations teach the students' models: the log keeps those moves too
+        // demonstrations teach the students' models: the log keeps those moves too; and a
+        // drift detector watches each predator (the replay's setting forgets as well)
         &["--set", "navigator.prediction.teach_models=true"],
+        &["--set", "navigator.prediction.online_forget=ddm"],
     ]
     .concat();
     let mut la = vec!["launch", "--out", a.to_str().unwrap()];
@@ -56,6 +58,17 @@ fn a_query_log_replayed_gives_the_live_answers_and_changes_no_digest() {
         assert_eq!(live["hits"], n["moves_hit"], "navigator {i}: {live}");
         assert_eq!(replayed["asked"], live["asked"], "navigator {i}");
         assert_eq!(replayed["hits"], live["hits"], "navigator {i}: {replayed}");
+        // answer for answer, queries and virtual moves alike
+        assert_eq!(
+            replayed["detail"]["disagreements_with_live"], 0,
+            "navigator {i}: {replayed}"
+        );
+        assert!(
+            forest["detail"]["disagreements_with_live"]
+                .as_u64()
+                .unwrap()
+                > 0
+        );
         assert_eq!(forest["asked"], live["asked"], "navigator {i}");
         // every virtual move of the filter too: the replayed model calls the same moves
         // dangerous as the live one did (the live model is the reference there)

@@ -343,9 +343,9 @@ pub(crate) struct ModelsArgs {
     #[arg(long, default_value = "pooled,apart")]
     pub(crate) opponents: String,
     /// Also the online model learning the same instances in order (predict, then update),
-    /// for each DECAY:VIGILANCE[:FALLBACK] given, comma-separated (e.g. 0.5:0.95,1:0.95:backoff;
-    /// FALLBACK aram, the default, backoff or tree). With --queries, default
-    /// 0.5:0.95:aram,0.5:0.95:tree.
+    /// for each DECAY:VIGILANCE[:FALLBACK[:FORGET]] given, comma-separated (e.g.
+    /// 0.5:0.95,1:0.95:backoff; FALLBACK aram, the default, backoff, tree or forest; FORGET
+    /// none, the default, or ddm). With --queries, default 0.5:0.95:aram,0.5:0.95:tree.
     #[arg(long)]
     pub(crate) online: Option<String>,
     /// Share of each predator's instances (its last) held out of training.

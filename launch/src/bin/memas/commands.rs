@@ -82,7 +82,9 @@ pub(crate) fn run_models(a: ModelsArgs) -> Result<(), Failure> {
                 it.next()?.parse::<f64>().ok()?,
             );
             let f = it.next().map_or(Some(Default::default()), parse_spelled)?;
-            (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v)).then_some((d, v, f))
+            let forget = it.next().map_or(Some(Default::default()), parse_spelled)?;
+            (d > 0.0 && d <= 1.0 && (0.0..=1.0).contains(&v) && it.next().is_none())
+                .then_some((d, v, f, forget))
         },
     )?;
     let models = list("--models", &a.models, |s| Some(s.to_string()))?;
