@@ -78,11 +78,10 @@ fn add(a: &mut (u64, u64), b: (u64, u64)) {
     a.1 += b.1;
 }
 
-/// Score every requested model on the logs; one JSON row each.
-pub fn evaluate(o: &Options) -> Result<Value, Failure> {
+/// The logs of `paths`, each checked.
+fn load_logs(paths: &[PathBuf]) -> Result<Vec<QueryLog>, Failure> {
     let state_len = StateLayout::adapted().len();
-    let logs: Vec<QueryLog> = o
-        .logs
+    paths
         .iter()
         .map(|p| {
             let log = load_queries(p).map_err(Failure::Config)?;
@@ -90,42 +89,55 @@ pub fn evaluate(o: &Options) -> Result<Value, Failure> {
                 .map_err(|e| Failure::Config(format!("{}: {e}", p.display())))?;
             Ok(log)
         })
-        .collect::<Result<_, Failure>>()?;
-    let (asked, hits) = logs
+        .collect()
+}
+
+/// The live answers' row: their hits on the queries of missions `from` on, and on the
+/// capture threats among them.
+fn live_row(logs: &[QueryLog], from: u64) -> Value {
+    let asked = logs
         .iter()
-        .map(|l| l.live(o.from_mission))
+        .map(|l| l.live(from))
         .fold((0, 0), |s, l| (s.0 + l.0, s.1 + l.1));
-    let live_threats = logs
-        .iter()
-        .flat_map(|l| &l.events)
-        .fold((0, 0), |(n, h), e| match e {
-            QueryEvent::Asked {
-                mission,
-                threat: true,
-                answered,
-                actual,
-                ..
-            } if *mission >= o.from_mission => (n + 1, h + u64::from(*answered == Some(*actual))),
-            _ => (n, h),
-        });
-    let online_asked: u64 = logs
-        .iter()
-        .flat_map(|l| &l.events)
-        .filter(|e| {
-            matches!(e, QueryEvent::Asked { online: true, mission, .. } if *mission >= o.from_mission)
-        })
-        .count() as u64;
+    let (mut threats, mut online) = ((0, 0), 0u64);
+    for e in logs.iter().flat_map(|l| &l.events) {
+        if let QueryEvent::Asked {
+            mission,
+            threat,
+            answered,
+            actual,
+            online: by_online,
+            ..
+        } = e
+        {
+            if *mission < from {
+                continue;
+            }
+            online += u64::from(*by_online);
+            if *threat {
+                add(&mut threats, (1, u64::from(*answered == Some(*actual))));
+            }
+        }
+    }
     let live = Score {
-        asked: (asked, hits),
-        threats: live_threats,
+        asked,
+        threats,
         ..Score::default()
     };
-    let mut rows = vec![row(
+    row(
         "live".into(),
         &live,
         f64::NAN,
-        json!({"answered_by_online": online_asked}),
-    )];
+        json!({"answered_by_online": online}),
+    )
+}
+
+/// Score every requested model on the logs; one JSON row each.
+pub fn evaluate(o: &Options) -> Result<Value, Failure> {
+    let logs = load_logs(&o.logs)?;
+    let live = live_row(&logs, o.from_mission);
+    let asked = live["asked"].clone();
+    let mut rows = vec![live];
     let d = match &o.data {
         Some(p) => Some(load_opponent_data(p).map_err(Failure::Config)?),
         None if !o.models.is_empty() || o.prime => {
