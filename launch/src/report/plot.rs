@@ -44,6 +44,18 @@ pub(crate) const PALETTE: [RGBColor; 10] = [
     RGBColor(150, 150, 0),
 ];
 
+/// Series `k`'s look: its colour from the palette, and which round of the palette it is in
+/// (0: solid line, circles; 1: dashed, triangles; 2 on: dashed more widely, crosses), so no two
+/// series of a plot look alike however many it has.
+fn look(k: usize) -> (RGBAColor, usize) {
+    (PALETTE[k % PALETTE.len()].to_rgba(), k / PALETTE.len())
+}
+
+/// A dashed line's dash and gap, in pixels, for round `round` of the palette.
+fn dashes(round: usize) -> (u32, u32) {
+    (8, 2 + 3 * round as u32)
+}
+
 const FONT_CANDIDATES: [&str; 4] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
     "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
@@ -179,7 +191,7 @@ fn draw_chart<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Dr
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
     for (k, s) in c.series.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()].to_rgba();
+        let (color, round) = look(k);
         let x: Vec<f64> = s.x.iter().map(|x| axis.at(*x)).collect();
         let mut band: Vec<(f64, f64)> = x.iter().copied().zip(s.hi.iter().copied()).collect();
         band.extend(x.iter().rev().copied().zip(s.lo.iter().rev().copied()));
@@ -187,15 +199,24 @@ fn draw_chart<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Dr
             band,
             color.mix(0.18).filled(),
         )))?;
-        chart.draw_series(LineSeries::new(
-            x.iter().copied().zip(s.mean.iter().copied()),
-            color.stroke_width(2),
-        ))?;
-        chart.draw_series(
-            x.iter()
-                .zip(&s.mean)
-                .map(|(x, y)| Circle::new((*x, *y), 3, color.filled())),
-        )?;
+        let points = x.iter().copied().zip(s.mean.iter().copied());
+        if round == 0 {
+            chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?;
+        } else {
+            let (dash, gap) = dashes(round);
+            chart.draw_series(DashedLineSeries::new(
+                points,
+                dash,
+                gap,
+                color.stroke_width(2),
+            ))?;
+        }
+        let at = x.iter().zip(&s.mean).map(|(x, y)| (*x, *y));
+        match round {
+            0 => chart.draw_series(at.map(|p| Circle::new(p, 3, color.filled())))?,
+            1 => chart.draw_series(at.map(|p| TriangleMarker::new(p, 4, color.filled())))?,
+            _ => chart.draw_series(at.map(|p| Cross::new(p, 4, color.stroke_width(2))))?,
+        };
     }
     draw_legend(&side, c, legend_w, &legend_font)?;
     root.present()
@@ -212,12 +233,22 @@ fn draw_legend<DB: DrawingBackend>(
     let room = width.saturating_sub(40);
     let width_of = |t: &str| side.estimate_text_size(t, font).map_or(0, |(w, _)| w);
     for (k, s) in c.series.iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()].to_rgba();
+        let (color, round) = look(k);
         let y = 24 + 22 * k as i32;
-        side.draw(&PathElement::new(
-            vec![(4, y), (26, y)],
-            color.stroke_width(3),
-        ))?;
+        if round == 0 {
+            side.draw(&PathElement::new(
+                vec![(4, y), (26, y)],
+                color.stroke_width(3),
+            ))?;
+        } else {
+            let (dash, gap) = dashes(round);
+            side.draw(&plotters::element::DashedPathElement::new(
+                vec![(4, y), (26, y)],
+                dash / 2,
+                gap,
+                color.stroke_width(3),
+            ))?;
+        }
         let chars: Vec<char> = s.name.chars().collect();
         let mut name = s.name.clone();
         let mut keep = chars.len();
@@ -282,6 +313,18 @@ pub fn write_chart(dir: &Path, stem: &str, c: &Chart) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    /// However many series a plot has (Fig. 7's and the opponents' have up to 15), no two
+    /// share a colour and a line.
+    #[test]
+    fn no_two_series_of_a_plot_look_alike() {
+        let n = 3 * super::PALETTE.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                assert_ne!(super::look(a), super::look(b), "series {a} and {b}");
+            }
+        }
+    }
+
     use super::*;
 
     fn attr(tag: &str, name: &str) -> Option<f64> {
@@ -347,6 +390,22 @@ mod tests {
                 .unwrap_or_else(|| panic!("no legend entry {name}"));
             assert!(x > right, "{name} at x {x}, a point at {right}");
         }
+    }
+
+    #[test]
+    fn series_past_the_palette_are_drawn_with_other_markers_and_dashed() {
+        ensure_font().unwrap();
+        let names: Vec<String> = (0..14).map(|k| format!("method {k}")).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let c = chart((1..=5).map(|i| 100.0 * i as f64).collect(), &names);
+        let svg = svg_string((900, 560), |root| draw(root, &c)).unwrap();
+        // circles for the palette's first round only; the last four series have triangles
+        assert_eq!(elements(&svg, "circle", "cx").len(), 10 * 5);
+        let dir = std::env::temp_dir().join(format!("memas-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        write_chart(&dir, "fourteen", &c).unwrap();
+        assert!(dir.join("fourteen.png").is_file());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
