@@ -24,3 +24,12 @@ pub(crate) fn obs(
         valid,
     }
 }
+
+/// The `k`-th of a family of distinct classic-layout states (18 entries): one sonar reading
+/// of 1/(1 + k) and bearing k mod 8; the online model's tests learn and ask these.
+pub(crate) fn classic_state(k: usize) -> Vec<f64> {
+    let mut s = vec![0.0; 18];
+    s[k % 5] = 1.0 / (1 + k) as f64;
+    s[10 + k % 8] = 1.0;
+    s
+}

@@ -17,7 +17,7 @@ use memas_world::{Action, ActionSet, Cell, PhaseView};
 use serde::{Deserialize, Serialize};
 
 use crate::model::OpponentModel;
-use crate::online::OnlineModel;
+use crate::online::{OnlineModel, Part};
 
 /// One event of a query log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -166,13 +166,14 @@ impl QueryLog {
     }
 }
 
-/// An online model's score on a query log.
+/// A model's score on a query log.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Replay {
     /// Queries asked, and answered right.
     pub asked: u64,
     pub hits: u64,
-    /// Per part that answered ([`crate::online::Part::ALL`]'s order): (asked, hit).
+    /// Per part of an online model that answered ([`crate::online::Part::ALL`]'s order):
+    /// (asked, hit).
     pub parts: [(u64, u64); 3],
     /// The capture threats among the queries: (asked, hit).
     pub threats: (u64, u64),
@@ -191,6 +192,11 @@ pub struct Replay {
     pub disagreements: u64,
 }
 
+fn add(a: &mut (u64, u64), b: (u64, u64)) {
+    a.0 += b.0;
+    a.1 += b.1;
+}
+
 impl Replay {
     pub fn accuracy(&self) -> f64 {
         self.hits as f64 / self.asked.max(1) as f64
@@ -205,13 +211,95 @@ impl Replay {
     pub fn per_move(&self) -> Duration {
         self.learn / self.learnt.max(1) as u32
     }
+
+    /// The score over this log and another's.
+    pub fn add(&mut self, o: &Replay) {
+        self.asked += o.asked;
+        self.hits += o.hits;
+        for (p, q) in self.parts.iter_mut().zip(o.parts) {
+            add(p, q);
+        }
+        add(&mut self.threats, o.threats);
+        add(&mut self.dangers, o.dangers);
+        add(&mut self.safe, o.safe);
+        self.predict += o.predict;
+        self.learn += o.learn;
+        self.learnt += o.learnt;
+        self.virtual_moves += o.virtual_moves;
+        self.disagreements += o.disagreements;
+    }
+}
+
+/// A model a log is replayed through: how it answers, and what it learns from the log's moves.
+pub trait Replayed {
+    /// Its answer for predator `opponent` seeing `state` among `valid`, and the part of an
+    /// online model that gave it.
+    fn answer(
+        &self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+    ) -> Option<(Action, Option<Part>)>;
+    /// A move the live online model learnt: observed (`taught` false: tracked by the drift
+    /// detector first, as live) or taught by a demonstration. A frozen model learns nothing.
+    fn learnt(
+        &mut self,
+        _opponent: usize,
+        _state: &[f64],
+        _valid: ActionSet,
+        _action: Action,
+        _near: bool,
+        _taught: bool,
+    ) {
+    }
+}
+
+impl Replayed for OnlineModel {
+    fn answer(
+        &self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+    ) -> Option<(Action, Option<Part>)> {
+        self.predict_part(opponent, state, valid)
+            .map(|(a, part)| (a, Some(part)))
+    }
+    fn learnt(
+        &mut self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+        action: Action,
+        near: bool,
+        taught: bool,
+    ) {
+        if !taught {
+            let hit = self.predict(opponent, state, valid) == Some(action);
+            self.track(opponent, hit);
+        }
+        self.learn(opponent, state, action, near);
+    }
+}
+
+/// An offline candidate, asked the log's queries and learning nothing.
+pub struct Frozen<'a>(pub &'a dyn OpponentModel);
+
+impl Replayed for Frozen<'_> {
+    fn answer(
+        &self,
+        opponent: usize,
+        state: &[f64],
+        valid: ActionSet,
+    ) -> Option<(Action, Option<Part>)> {
+        self.0.predict(opponent, state, valid).map(|a| (a, None))
+    }
 }
 
 /// Replay `log` through `model` as the live predictor did: a query is predicted with what the
 /// model had learnt before it; an observed move is first tracked (the drift detector's
 /// predict-then-update outcome) and then learnt; a taught move is learnt. Only the queries of
 /// missions `from` on are scored (all are learnt from).
-pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
+pub fn replay(log: &QueryLog, model: &mut impl Replayed, from: u64) -> Replay {
     let mut r = Replay::default();
     for e in &log.events {
         match e {
@@ -224,25 +312,20 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 threat,
                 answered,
                 ..
-            } => {
-                if *mission < from {
-                    continue;
-                }
+            } if *mission >= from => {
                 let t0 = Instant::now();
-                let got = model.predict_part(*opponent as usize, state, *valid);
+                let got = model.answer(*opponent as usize, state, *valid);
                 r.predict += t0.elapsed();
                 let hit = got.map(|g| g.0) == Some(*actual);
                 r.asked += 1;
                 r.hits += u64::from(hit);
                 r.disagreements += u64::from(got.map(|g| g.0) != *answered);
                 // (as live: an answer of none is counted under no part)
-                if let Some((_, part)) = got {
-                    r.parts[part as usize].0 += 1;
-                    r.parts[part as usize].1 += u64::from(hit);
+                if let Some((_, Some(part))) = got {
+                    add(&mut r.parts[part as usize], (1, u64::from(hit)));
                 }
                 if *threat {
-                    r.threats.0 += 1;
-                    r.threats.1 += u64::from(hit);
+                    add(&mut r.threats, (1, u64::from(hit)));
                 }
             }
             QueryEvent::Virtual {
@@ -254,16 +337,17 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 capture,
             } if *mission >= from => {
                 let t0 = Instant::now();
-                let got = model.predict(*opponent as usize, state, *valid);
+                let got = model.answer(*opponent as usize, state, *valid).map(|g| g.0);
                 r.predict += t0.elapsed();
                 r.virtual_moves += 1;
                 r.disagreements += u64::from(got != *answered);
                 let (live, got) = (danger(*capture, *answered), danger(*capture, got));
-                let k = if live { &mut r.dangers } else { &mut r.safe };
-                k.0 += 1;
-                k.1 += u64::from(got == live);
+                add(
+                    if live { &mut r.dangers } else { &mut r.safe },
+                    (1, u64::from(got == live)),
+                );
             }
-            QueryEvent::Virtual { .. } => {}
+            QueryEvent::Asked { .. } | QueryEvent::Virtual { .. } => {}
             QueryEvent::Learnt {
                 opponent,
                 state,
@@ -272,13 +356,8 @@ pub fn replay(log: &QueryLog, model: &mut OnlineModel, from: u64) -> Replay {
                 near,
                 taught,
             } => {
-                let o = *opponent as usize;
                 let t0 = Instant::now();
-                if !taught {
-                    let hit = model.predict(o, state, *valid) == Some(*action);
-                    model.track(o, hit);
-                }
-                model.learn(o, state, *action, *near);
+                model.learnt(*opponent as usize, state, *valid, *action, *near, *taught);
                 r.learn += t0.elapsed();
                 r.learnt += 1;
             }
@@ -295,15 +374,9 @@ pub fn danger(capture: ActionSet, a: Option<Action>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fixtures::classic_state as state;
     use crate::scenario::{OnlineFallback, OnlineForget};
     use memas_world::StateLayout;
-
-    fn state(k: usize) -> Vec<f64> {
-        let mut s = vec![0.0; 18];
-        s[k % 5] = 1.0 / (1 + k) as f64;
-        s[10 + k % 8] = 1.0;
-        s
-    }
 
     /// A log made as the live predictor makes one — each step a query answered by the live
     /// model, then the observed move tracked and learnt — of a predator that changes its

@@ -1,11 +1,5 @@
 use super::*;
-
-fn state(k: usize) -> Vec<f64> {
-    let mut s = vec![0.0; 18];
-    s[k % 5] = 1.0 / (1 + k) as f64;
-    s[10 + k % 8] = 1.0;
-    s
-}
+use crate::fixtures::classic_state as state;
 
 #[test]
 fn a_seen_state_is_answered_from_the_table_an_unseen_one_by_the_fallback() {

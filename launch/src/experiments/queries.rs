@@ -8,12 +8,11 @@
 //! to the live one reproduces them exactly.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use memas_agents::model::OpponentModel;
 use memas_agents::online::OnlineModel;
 use memas_agents::predator::Instance;
-use memas_agents::queries::{danger, replay, QueryEvent, QueryLog};
+use memas_agents::queries::{replay, Frozen, QueryEvent, QueryLog, Replay};
 use memas_agents::scenario::{OnlineForget, Opponents, Readout};
 use memas_agents::store::{load_opponent_data, load_queries};
 use memas_world::StateLayout;
@@ -41,41 +40,26 @@ pub struct Options {
     pub prime: bool,
 }
 
-/// One row: a model's hits on the queries, by whether the online table had seen the view
-/// (online settings only), and its cost.
-fn row(name: String, score: &Score, us: f64, extra: Value) -> Value {
+/// One row: a model's hits on the queries, on the capture threats among them and on the
+/// filter's virtual moves, and its cost.
+fn row(name: String, r: &Replay, extra: Value) -> Value {
     // none: NaN, written as null and shown as -
     let share = |(n, h): (u64, u64)| h as f64 / n as f64;
+    let predictions = r.asked + r.virtual_moves;
     json!({
         "model": name,
-        "asked": score.asked.0,
-        "hits": score.asked.1,
-        "accuracy": share(score.asked),
-        "threats": score.threats.0,
-        "threat_accuracy": share(score.threats),
-        "virtual_dangers": score.dangers.0,
-        "danger_recall": share(score.dangers),
-        "virtual_safe": score.safe.0,
-        "false_alarms": 1.0 - share(score.safe),
-        "us_per_prediction": us,
+        "asked": r.asked,
+        "hits": r.hits,
+        "accuracy": share((r.asked, r.hits)),
+        "threats": r.threats.0,
+        "threat_accuracy": share(r.threats),
+        "virtual_dangers": r.dangers.0,
+        "danger_recall": share(r.dangers),
+        "virtual_safe": r.safe.0,
+        "false_alarms": 1.0 - share(r.safe),
+        "us_per_prediction": 1e6 * r.predict.as_secs_f64() / predictions as f64,
         "detail": extra,
     })
-}
-
-/// A model's counts on the logs: (asked, right) of the queries, of the capture threats among
-/// them, of the virtual moves the live model called dangerous (right: so did this model) and
-/// of those it called safe.
-#[derive(Default)]
-struct Score {
-    asked: (u64, u64),
-    threats: (u64, u64),
-    dangers: (u64, u64),
-    safe: (u64, u64),
-}
-
-fn add(a: &mut (u64, u64), b: (u64, u64)) {
-    a.0 += b.0;
-    a.1 += b.1;
 }
 
 /// The logs of `paths`, each checked.
@@ -99,7 +83,12 @@ fn live_row(logs: &[QueryLog], from: u64) -> Value {
         .iter()
         .map(|l| l.live(from))
         .fold((0, 0), |s, l| (s.0 + l.0, s.1 + l.1));
-    let (mut threats, mut online) = ((0, 0), 0u64);
+    let mut live = Replay {
+        asked: asked.0,
+        hits: asked.1,
+        ..Replay::default()
+    };
+    let mut online = 0u64;
     for e in logs.iter().flat_map(|l| &l.events) {
         if let QueryEvent::Asked {
             mission,
@@ -115,21 +104,15 @@ fn live_row(logs: &[QueryLog], from: u64) -> Value {
             }
             online += u64::from(*by_online);
             if *threat {
-                add(&mut threats, (1, u64::from(*answered == Some(*actual))));
+                live.threats.0 += 1;
+                live.threats.1 += u64::from(*answered == Some(*actual));
             }
         }
     }
-    let live = Score {
-        asked,
-        threats,
-        ..Score::default()
-    };
-    row(
-        "live".into(),
-        &live,
-        f64::NAN,
-        json!({"answered_by_online": online}),
-    )
+    let mut v = row("live".into(), &live, json!({"answered_by_online": online}));
+    // the live answers were not timed
+    v["us_per_prediction"] = Value::Null;
+    v
 }
 
 /// Score every requested model on the logs; one JSON row each.
@@ -203,30 +186,17 @@ fn online_row(
     prime: Option<&[&[Instance]]>,
     from: u64,
 ) -> Value {
-    let (mut score, mut parts) = (Score::default(), [(0u64, 0u64); 3]);
-    let (mut predict, mut learn, mut learnt, mut predictions) = (0.0, 0.0, 0u64, 0u64);
-    let mut disagreements = 0u64;
+    let mut r = Replay::default();
     for log in logs {
         let mut m = OnlineModel::new(&StateLayout::adapted(), decay, vigilance, fallback)
             .with_forget(forget);
         if let Some(by_predator) = prime {
             m.prime(by_predator);
         }
-        let r = replay(log, &mut m, from);
-        add(&mut score.asked, (r.asked, r.hits));
-        add(&mut score.threats, r.threats);
-        add(&mut score.dangers, r.dangers);
-        add(&mut score.safe, r.safe);
-        for (p, q) in parts.iter_mut().zip(r.parts) {
-            add(p, q);
-        }
-        predict += r.predict.as_secs_f64();
-        predictions += r.asked + r.virtual_moves;
-        disagreements += r.disagreements;
-        learn += r.learn.as_secs_f64();
-        learnt += r.learnt;
+        r.add(&replay(log, &mut m, from));
     }
     let share = |(n, h): (u64, u64)| json!({"asked": n, "accuracy": h as f64 / n.max(1) as f64});
+    let learn = r.learn.as_secs_f64();
     row(
         format!(
             "online {}, decay {decay}, vigilance {vigilance}{}{}",
@@ -242,74 +212,32 @@ fn online_row(
                 ""
             }
         ),
-        &score,
-        1e6 * predict / predictions.max(1) as f64,
+        &r,
         json!({
-            "seen": share(parts[0]),
-            "unseen": share(parts[1]),
-            "frequencies": share(parts[2]),
-            "us_per_learnt_move": 1e6 * learn / learnt.max(1) as f64,
+            "seen": share(r.parts[0]),
+            "unseen": share(r.parts[1]),
+            "frequencies": share(r.parts[2]),
+            "us_per_learnt_move": 1e6 * learn / r.learnt.max(1) as f64,
             "learn_s": learn,
-            "disagreements_with_live": disagreements,
+            "disagreements_with_live": r.disagreements,
         }),
     )
 }
 
-/// An offline candidate asked every query of the logs.
+/// An offline candidate asked every query of the logs, frozen.
 fn offline_row(
     logs: &[QueryLog],
     m: &dyn OpponentModel,
     (readout, opponents): (Readout, Opponents),
     from: u64,
 ) -> Value {
-    let mut score = Score::default();
-    let t0 = Instant::now();
-    let mut predictions = 0u64;
-    for e in logs.iter().flat_map(|l| &l.events) {
-        match e {
-            QueryEvent::Asked {
-                mission,
-                opponent,
-                state,
-                valid,
-                actual,
-                threat,
-                ..
-            } if *mission >= from => {
-                let hit = u64::from(m.predict(*opponent as usize, state, *valid) == Some(*actual));
-                add(&mut score.asked, (1, hit));
-                if *threat {
-                    add(&mut score.threats, (1, hit));
-                }
-            }
-            QueryEvent::Virtual {
-                mission,
-                opponent,
-                state,
-                valid,
-                answered,
-                capture,
-            } if *mission >= from => {
-                let got = danger(*capture, m.predict(*opponent as usize, state, *valid));
-                let live = danger(*capture, *answered);
-                add(
-                    if live {
-                        &mut score.dangers
-                    } else {
-                        &mut score.safe
-                    },
-                    (1, u64::from(got == live)),
-                );
-            }
-            _ => continue,
-        }
-        predictions += 1;
+    let mut r = Replay::default();
+    for log in logs {
+        r.add(&replay(log, &mut Frozen(m), from));
     }
-    let us = 1e6 * t0.elapsed().as_secs_f64() / predictions.max(1) as f64;
     row(
         format!("{} {} {}", m.name(), spelled(readout), spelled(opponents)),
-        &score,
-        us,
+        &r,
         Value::Null,
     )
 }
