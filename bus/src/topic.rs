@@ -27,6 +27,45 @@ pub enum Topic {
     Ptl,
 }
 
+/// A process of a run as a reader of its services: the one whose doorbell a publisher rings
+/// (`crate::ipc::door`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reader {
+    World,
+    Agent(u32),
+}
+
+impl Reader {
+    /// A dense index: the world 0, agent i i + 1.
+    pub fn index(self) -> usize {
+        match self {
+            Reader::World => 0,
+            Reader::Agent(i) => i as usize + 1,
+        }
+    }
+
+    /// The reader a node subscribing to `topics` is: agent i if it reads agent i's
+    /// observations, else the world if it reads an agent's actions — and only if every
+    /// service it reads rings that reader's door. `None` for any other (a bridge reading for
+    /// several far processes, a test's node), which waits on the services' own events.
+    pub fn of(topics: &[Topic], agents: usize) -> Option<Reader> {
+        let agent = topics.iter().find_map(|t| match t {
+            Topic::Obs(i) => Some(Reader::Agent(*i)),
+            _ => None,
+        });
+        let reader = agent.or_else(|| {
+            topics
+                .iter()
+                .any(|t| matches!(t, Topic::Act(_)))
+                .then_some(Reader::World)
+        })?;
+        topics
+            .iter()
+            .all(|t| t.slot(agents).is_some() && t.readers(agents).any(|r| r == reader))
+            .then_some(reader)
+    }
+}
+
 /// Subscriber and node slots left free for inspectors (`memas ps`, `iox2`, tests).
 pub const SPARE: usize = 4;
 
@@ -120,6 +159,49 @@ impl Topic {
         v
     }
 
+    /// The number of doorbell slots of a run with `agents` agents: one per service
+    /// ([`Topic::slot`]).
+    pub fn slots(agents: usize) -> usize {
+        5 * agents + 4
+    }
+
+    /// This service's slot on a doorbell (`crate::ipc::door`), its place in [`Topic::all`];
+    /// `None` for an agent the run does not have.
+    pub fn slot(&self, agents: usize) -> Option<usize> {
+        let n = agents;
+        let each = |i: u32, k: usize| ((i as usize) < n).then_some(5 * i as usize + k);
+        match *self {
+            Topic::Obs(i) => each(i, 0),
+            Topic::Act(i) => each(i, 1),
+            Topic::DemoReq(i) => each(i, 2),
+            Topic::Demo(i) => each(i, 3),
+            Topic::Status(i) => each(i, 4),
+            Topic::Reports => Some(5 * n),
+            Topic::Control => Some(5 * n + 1),
+            Topic::WorldStatus => Some(5 * n + 2),
+            Topic::Ptl => Some(5 * n + 3),
+        }
+    }
+
+    /// The processes of the run that may read this service, whose doorbells its publishers
+    /// ring (each door's mask keeps only the services its process reads). The status
+    /// services' readers are inspectors, which poll.
+    /// (An iterator, for a publisher asks at every send.)
+    pub fn readers(&self, agents: usize) -> impl Iterator<Item = Reader> {
+        let every = 0..agents as u32;
+        let (world, agents) = match *self {
+            Topic::Obs(i) | Topic::DemoReq(i) | Topic::Demo(i) => (false, i..i.saturating_add(1)),
+            Topic::Act(_) => (true, 0..0),
+            Topic::Reports => (true, every),
+            Topic::Control | Topic::Ptl => (false, every),
+            Topic::Status(_) | Topic::WorldStatus => (false, 0..0),
+        };
+        world
+            .then_some(Reader::World)
+            .into_iter()
+            .chain(agents.map(Reader::Agent))
+    }
+
     /// Whether frames on this service may come without a notification
     /// ([`crate::Outbox::send_quiet`]): PTL's tuple sets and the mission reports. A reader
     /// drains such a service at every wake, whichever service woke it.
@@ -184,6 +266,39 @@ impl std::fmt::Display for Topic {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_service_has_its_own_slot_and_its_readers_read_it() {
+        let all = Topic::all(6);
+        let slots: Vec<usize> = all.iter().map(|t| t.slot(6).unwrap()).collect();
+        assert_eq!(slots, (0..Topic::slots(6)).collect::<Vec<_>>());
+        assert_eq!(Topic::Obs(6).slot(6), None);
+        assert_eq!(
+            Topic::Obs(2).readers(6).collect::<Vec<_>>(),
+            [Reader::Agent(2)]
+        );
+        assert_eq!(
+            Topic::Reports.readers(3).collect::<Vec<_>>(),
+            [
+                Reader::World,
+                Reader::Agent(0),
+                Reader::Agent(1),
+                Reader::Agent(2)
+            ]
+        );
+        assert_eq!(Topic::Ptl.readers(2).count(), 2);
+        assert_eq!(Topic::Status(1).readers(2).count(), 0);
+        let of = |t: &[Topic]| Reader::of(t, 6);
+        assert_eq!(of(&[Topic::Control, Topic::Obs(3)]), Some(Reader::Agent(3)));
+        assert_eq!(
+            of(&[Topic::Act(0), Topic::Act(5), Topic::Reports]),
+            Some(Reader::World)
+        );
+        assert_eq!(of(&[Topic::Control]), None);
+        // a bridge reading for two far agents has no one door
+        assert_eq!(of(&[Topic::Obs(1), Topic::Obs(2)]), None);
+        assert_eq!(of(&[Topic::Obs(1), Topic::Act(2)]), None);
+    }
 
     #[test]
     fn names_are_distinct_and_qos_grows_with_agents() {

@@ -138,6 +138,10 @@ pub struct LoopTiming {
     /// notification. Off in a run over hosts: a bridge relays what wakes it, and the frame
     /// that follows a quiet one may go to a reader on its own host, never waking the bridge.
     pub quiet: bool,
+    /// Each process that is one reader of the run (the world, an agent) waits on a doorbell
+    /// of its own that every publisher to it rings (`crate::ipc::door`), instead of a WaitSet
+    /// over one listener per service. Every process of a run must agree (`runtime.doorbell`).
+    pub doorbell: bool,
 }
 
 impl Default for LoopTiming {
@@ -147,6 +151,7 @@ impl Default for LoopTiming {
             status_every: Duration::from_millis(250),
             spin: Duration::ZERO,
             quiet: true,
+            doorbell: true,
         }
     }
 }

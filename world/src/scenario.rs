@@ -71,6 +71,12 @@ pub struct RuntimeSpec {
     /// one (`memas_bus::Outbox::send_quiet`). Never changes a result. A launch over hosts
     /// turns it off: its bridges relay only the frames that wake them.
     pub quiet_frames: bool,
+    /// Each process of a launch waits on a doorbell of its own, a futex word in the run's
+    /// shared memory that every publisher to it rings, instead of an event service's
+    /// listener per service it reads (`memas_bus::ipc::door`, docs/results/ipc.md). Never
+    /// changes a result. On by default; `false` is the WaitSet of before. A launch over
+    /// hosts turns it off: its bridges wait on listeners.
+    pub doorbell: bool,
     /// A run in one process (`memas run`, `--in-process`) drives every node from one thread,
     /// in turns (false), or gives each node a thread of its own (true). The same digest
     /// either way; in turns no message costs a thread switch (docs/results/ipc.md).
@@ -87,6 +93,7 @@ impl Default for RuntimeSpec {
             status_ms: 250,
             spin_us: 0,
             quiet_frames: true,
+            doorbell: true,
             in_process_threads: false,
         }
     }
@@ -119,6 +126,7 @@ impl RuntimeSpec {
             status_every: std::time::Duration::from_millis(self.status_ms),
             spin: std::time::Duration::from_micros(self.spin_us),
             quiet: self.quiet_frames,
+            doorbell: self.doorbell,
             ..Default::default()
         }
     }
@@ -135,8 +143,34 @@ pub struct WorldScenario {
     pub predators: usize,
     pub field: FieldSpec,
     pub runtime: RuntimeSpec,
-    /// Send every agent the snapshot with its observation (behaviour prediction needs it).
+    /// Send the snapshot with each observation (behaviour prediction needs it) — to every
+    /// navigator, and to the predators that are external commands ([`WorldScenario::external`]):
+    /// ours never read it.
     pub snapshot_in_obs: bool,
+    /// The scenario's external agents, as far as the world needs them.
+    pub external: ExternalAgents,
+}
+
+/// Which agents' places external commands take (the scenario's `external`, docs/python.md):
+/// the world sends them the snapshot their predictions may want.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExternalAgents {
+    /// `predators[i]`: the command in predator i's place; empty keeps ours.
+    pub predators: Vec<String>,
+}
+
+impl WorldScenario {
+    /// Whether agent `i`'s observations carry the snapshot.
+    pub fn snapshot_for(&self, i: usize) -> bool {
+        self.snapshot_in_obs
+            && (i < self.navigators
+                || self
+                    .external
+                    .predators
+                    .get(i - self.navigators)
+                    .is_some_and(|c| !c.trim().is_empty()))
+    }
 }
 
 impl Default for WorldScenario {
@@ -149,6 +183,7 @@ impl Default for WorldScenario {
             field: FieldSpec::default(),
             runtime: RuntimeSpec::default(),
             snapshot_in_obs: false,
+            external: ExternalAgents::default(),
         }
     }
 }

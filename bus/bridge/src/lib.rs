@@ -460,7 +460,11 @@ fn relay_in(
         run_id,
         &format!("bridge-{domain}-in"),
         placement.agents.len(),
-        LoopTiming::default(),
+        // it rings no doorbell: a launch over hosts waits on listeners
+        LoopTiming {
+            doorbell: false,
+            ..LoopTiming::default()
+        },
         Membership::Member(key.clone()),
     )?;
     // each service's name (under every tag) and far senders, once

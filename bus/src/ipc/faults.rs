@@ -18,7 +18,7 @@ impl IpcTransport {
     /// a genuine frame); returns the number of subscribers reached.
     pub fn send_wire(&mut self, t: Topic, wire: &[u8]) -> Result<usize, BusError> {
         self.open_publisher(t)?;
-        send_on(&self.pubs[&t], wire, true)
+        send_on(&self.pubs[&t], t, wire, true, &mut self.bells)
     }
 
     /// Publish a frame of `len` bytes of nothing on `t` through a publisher of its own whose
@@ -31,7 +31,7 @@ impl IpcTransport {
         }
         self.wire.clear();
         self.wire.resize(len, 0xa5);
-        send_on(&self.long[&t], &self.wire, true)
+        send_on(&self.long[&t], t, &self.wire, true, &mut self.bells)
     }
 
     /// Publish bytes of any content on `t`, tagged with this process's key (fault-injection

@@ -4,7 +4,7 @@
 //! nothing is not a timeout; spec/iceoryx2-0.10.md §2.3).
 
 use std::collections::HashMap;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The iceoryx2 configuration type, for crates that must not name iceoryx2.
 pub use iceoryx2::config::Config;
@@ -13,17 +13,20 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
-use iceoryx2::waitset::WaitSetRunResult;
 
+pub mod door;
 #[cfg(feature = "faults")]
 mod faults;
 mod inspect;
+mod receive;
 
 pub use inspect::{Latest, DRAIN_CAP};
+pub use receive::{WAKE_BYTES, WAKE_FRAMES, WAKE_LONG};
 
 use crate::auth::RunKey;
 use crate::topic::Topic;
-use crate::transport::{BusError, LoopTiming, Node, Outbox, RunEnd, Transport};
+use crate::transport::{BusError, LoopTiming, Outbox};
+use door::Bells;
 
 /// What a process is to a run's frames (crate::auth).
 #[derive(Debug, Clone)]
@@ -77,6 +80,11 @@ pub struct IpcTransport {
     membership: Membership,
     /// A frame and its tag, assembled before a send.
     wire: Vec<u8>,
+    /// The doorbells this process rings after each notifying send, when the run's processes
+    /// wait on doorbells ([`LoopTiming::doorbell`]; `door.rs`).
+    bells: Option<Bells>,
+    /// The run's iceoryx2 prefix, which names its doorbells.
+    prefix: String,
 }
 
 /// The attribute keys of a run's services.
@@ -122,6 +130,9 @@ impl IpcTransport {
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<ipc::Service>()
             .map_err(|e| ipc_err("node", e))?;
+        let prefix = String::from_utf8_lossy(cfg.global.prefix.as_bytes()).to_string();
+        let bells = (timing.doorbell && matches!(membership, Membership::Member(_)))
+            .then(|| Bells::new(&prefix, agents));
         Ok(IpcTransport {
             node,
             agents,
@@ -134,6 +145,8 @@ impl IpcTransport {
             attributes,
             membership,
             wire: Vec::new(),
+            bells,
+            prefix,
         })
     }
 
@@ -280,7 +293,7 @@ impl IpcTransport {
             )));
         };
         key.seal_into(&s.2, frame, &mut self.wire);
-        send_on(s, &self.wire, true)
+        send_on(s, t, &self.wire, true, &mut self.bells)
     }
 
     /// Publish `frame` on `t` with its tag, and notify; returns the number of subscribers
@@ -302,7 +315,7 @@ impl IpcTransport {
             unreachable!("checked above");
         };
         key.seal_into(&sender.2, frame, &mut self.wire);
-        send_on(sender, &self.wire, notify)
+        send_on(sender, t, &self.wire, notify, &mut self.bells)
     }
 
     /// Publish one frame on `t` outside a node's loop, tagged with this process's key, and
@@ -321,6 +334,7 @@ impl IpcTransport {
             if self.timing.quiet {
                 self.open_publisher(t)?;
                 self.pubs[&t].1.notify().map_err(|e| ipc_err("notify", e))?;
+                tell_doors(&mut self.bells, t, true);
             }
         }
         Ok(())
@@ -329,39 +343,28 @@ impl IpcTransport {
     pub fn config(&self) -> &Config {
         self.node.config()
     }
+}
 
-    /// Subscribe to `t` (with its QoS) and to its event service.
-    fn subscribe(&mut self, t: Topic) -> Result<Subscription, BusError> {
-        let q = t.qos(self.agents);
-        let (ps, ev) = self.service(t)?;
-        let sub = ps
-            .subscriber_builder()
-            .buffer_size(q.buffer)
-            .create()
-            .map_err(|e| ipc_err("subscriber", e))?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(|e| ipc_err("listener", e))?;
-        Ok(Subscription {
-            topic: t,
-            name: t.name(),
-            sub,
-            listener,
-            // a publisher of the run's own on a static service cannot loan more than its
-            // slice; on the others no frame decodes past the codec's limit
-            longest: if q.grows {
-                crate::codec::MAX_FRAME + crate::auth::TAG_LEN
-            } else {
-                q.initial_slice
-            },
-        })
+/// Tell the doorbells of `t`'s readers of a frame sent on it, if the run's processes wait on
+/// doorbells: rung if the frame was notified, marked if it went quiet (`door.rs`).
+fn tell_doors(bells: &mut Option<Bells>, t: Topic, notified: bool) {
+    match bells {
+        Some(b) if notified => b.ring(t),
+        Some(b) => b.mark(t),
+        None => {}
     }
 }
 
-/// Send `wire` as it is on `sender`'s service and, if `notify`, notify its listeners; returns
-/// the number of subscribers reached.
-fn send_on(sender: &Sender, wire: &[u8], notify: bool) -> Result<usize, BusError> {
+/// Send `wire` as it is on `sender`'s service `t` and, if `notify`, notify its listeners; tell
+/// the doorbells of its readers either way ([`tell_doors`]). Returns the number of
+/// subscribers reached. Every frame a process publishes goes through here.
+fn send_on(
+    sender: &Sender,
+    t: Topic,
+    wire: &[u8],
+    notify: bool,
+    bells: &mut Option<Bells>,
+) -> Result<usize, BusError> {
     let (p, n, _) = sender;
     let s = p
         .loan_slice_uninit(wire.len())
@@ -373,218 +376,8 @@ fn send_on(sender: &Sender, wire: &[u8], notify: bool) -> Result<usize, BusError
     if notify {
         n.notify().map_err(|e| ipc_err("notify", e))?;
     }
+    tell_doors(bells, t, notify);
     Ok(reached)
-}
-
-/// One service a node receives from.
-struct Subscription {
-    topic: Topic,
-    /// The service's name, under every tag.
-    name: String,
-    sub: Receiver,
-    listener: iceoryx2::port::listener::Listener<ipc::Service>,
-    /// The longest frame (with its tag) a process of the run can publish here — a static
-    /// service's slice, else the codec's limit: a longer one is refused before its tag is
-    /// computed.
-    longest: usize,
-}
-
-/// The most frames a node's loop takes from one service in one wake: past it the deadlines
-/// are checked ([`Node::on_idle`]) and the loop goes round again without blocking, so that a
-/// flood keeps no node in its drain.
-pub const WAKE_FRAMES: usize = 64;
-
-/// The most bytes a node's loop verifies from one service in one wake (at least one frame
-/// is taken, of at most the codec's limit): the tag's cost is linear in a frame's length,
-/// and a stranger chooses it on the services whose slices grow.
-pub const WAKE_BYTES: usize = 1 << 20;
-
-/// The most frames refused by their length that a node's loop takes from one service in one
-/// wake (each costs a comparison).
-pub const WAKE_LONG: usize = 4096;
-
-impl Transport for IpcTransport {
-    fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
-        let Membership::Member(key) = self.membership.clone() else {
-            return Err(BusError::Config(
-                "an inspector cannot run a node of the run".into(),
-            ));
-        };
-        let subs: Vec<Subscription> = node
-            .subscriptions()
-            .into_iter()
-            .map(|t| self.subscribe(t))
-            .collect::<Result<_, _>>()?;
-        let ws = WaitSetBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(|e| ipc_err("waitset", e))?;
-        let mut guards = Vec::new();
-        for s in &subs {
-            guards.push(
-                ws.attach_notification(&s.listener)
-                    .map_err(|e| ipc_err("attach", e))?,
-            );
-        }
-        for t in node.publications() {
-            self.open_publisher(t)?;
-        }
-        crate::awake::began();
-        let mut out = Outbox::default();
-        node.start(&mut out);
-        self.flush(&mut out)?;
-        let mut last_frame = Instant::now();
-        let mut last_status: Option<Instant> = None;
-        // the subscriptions whose listener fired in this wake, in subscription order
-        let mut fired: Vec<usize> = Vec::with_capacity(subs.len());
-        // those whose frames may come without a notification (Outbox::send_quiet): drained
-        // at every wake, first, for they were sent before the frame that woke this one
-        let quiet: Vec<usize> = (0..subs.len())
-            .filter(|&k| subs[k].topic.may_be_quiet())
-            .collect();
-        let mut drain: Vec<usize> = Vec::with_capacity(subs.len());
-        // a service was left with frames at its cap in the last wake: look again at once
-        let mut more = false;
-        while !node.done() {
-            fired.clear();
-            let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
-            if more {
-                fired.extend((0..subs.len()).filter(with_samples));
-            }
-            // a frame that comes within the spin is taken without blocking (its notification
-            // is drained below, or wakes the next wait for nothing)
-            if fired.is_empty() && !self.timing.spin.is_zero() {
-                spin_for_samples(&subs, &mut fired, self.timing.spin);
-            }
-            // after a capped drain the wait does not block, but it is still made: it is where
-            // a Ctrl-C shows, and a flood must not hide one
-            let r = if !fired.is_empty() && !more {
-                WaitSetRunResult::AllEventsHandled
-            } else {
-                ws.wait_and_process_once_with_timeout(
-                    |id| {
-                        fired.extend((0..guards.len()).filter(|&k| id.has_event_from(&guards[k])));
-                        CallbackProgression::Continue
-                    },
-                    if more {
-                        Duration::ZERO
-                    } else {
-                        self.timing.tick
-                    },
-                )
-                .map_err(|e| ipc_err("wait", e))?
-            };
-            crate::awake::woke(self.timing.tick);
-            // `Interrupt` is any EINTR, not only SIGINT: a continue after Ctrl-Z or
-            // SIGSTOP gives one too, and that must not end the run. A SIGINT or SIGTERM is
-            // caught by iceoryx2's handler and shows as a `TerminationRequest` on the next
-            // wait.
-            if r == WaitSetRunResult::TerminationRequest {
-                return Ok(RunEnd::Interrupted);
-            }
-            drain_order(&subs, &mut fired, &quiet, &mut drain);
-            more = false;
-            for s in drain.iter().map(|&k| &subs[k]) {
-                more |= self.drain_service(s, &key, node, &mut out, &mut last_frame)?;
-            }
-            node.on_idle(last_frame.elapsed(), &mut out)
-                .map_err(BusError::Node)?;
-            self.flush(&mut out)?;
-            if last_status.is_none_or(|t| t.elapsed() >= self.timing.status_every) || node.done() {
-                self.publish_status(node)?;
-                last_status = Some(Instant::now());
-            }
-        }
-        drop(guards);
-        Ok(RunEnd::Done)
-    }
-}
-
-/// The services to drain in this wake, into `drain` in order: those whose frames may come
-/// without a notification (`quiet`) first, for they were sent before the frame that woke
-/// this one, then those that `fired` — every service on a wake of the tick alone, so that a
-/// sample that came without a notification (a service's history on connecting) waits at
-/// most a tick. The fired listeners' notifications are taken.
-fn drain_order(
-    subs: &[Subscription],
-    fired: &mut Vec<usize>,
-    quiet: &[usize],
-    drain: &mut Vec<usize>,
-) {
-    fired.sort_unstable();
-    fired.dedup();
-    if fired.is_empty() {
-        fired.extend(0..subs.len());
-    }
-    for &k in fired.iter() {
-        let _ = subs[k].listener.try_wait(|_| {});
-    }
-    drain.clear();
-    drain.extend(quiet);
-    drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
-}
-
-/// Watch every subscription for a sample for at most `spin`, without blocking: the first
-/// that has one goes into `fired`.
-fn spin_for_samples(subs: &[Subscription], fired: &mut Vec<usize>, spin: Duration) {
-    let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
-    let until = Instant::now() + spin;
-    while fired.is_empty() && Instant::now() < until {
-        fired.extend((0..subs.len()).filter(with_samples));
-        std::hint::spin_loop();
-    }
-}
-
-impl IpcTransport {
-    /// Publish the node's status, if it has one (for `memas ps` and `memas top`).
-    fn publish_status(&mut self, node: &dyn Node) -> Result<(), BusError> {
-        if let Some((t, f)) = node.status() {
-            self.publish(t, &f)?;
-        }
-        Ok(())
-    }
-
-    /// Take the frames waiting on `s`, each checked (its length, then its tag) and handed to
-    /// `node`, what it sends flushed after each — at most the caps of one wake
-    /// ([`WAKE_FRAMES`], [`WAKE_BYTES`], [`WAKE_LONG`]): true when a cap stopped it.
-    #[inline]
-    fn drain_service(
-        &mut self,
-        s: &Subscription,
-        key: &RunKey,
-        node: &mut dyn Node,
-        out: &mut Outbox,
-        last_frame: &mut Instant,
-    ) -> Result<bool, BusError> {
-        // refused by length, a frame costs a comparison: those count apart, so that a flood
-        // of them crowds no frame of the run out of the caps
-        let (mut frames, mut bytes, mut long) = (0, 0, 0);
-        loop {
-            if frames == WAKE_FRAMES || bytes >= WAKE_BYTES || long == WAKE_LONG {
-                return Ok(true);
-            }
-            let sample = match s.sub.receive() {
-                Ok(Some(x)) => x,
-                Ok(None) => return Ok(false),
-                Err(e) => return Err(ipc_err("receive", e)),
-            };
-            if sample.payload().len() > s.longest {
-                long += 1;
-                node.reject_frame(s.topic, "too_long");
-                continue;
-            }
-            frames += 1;
-            bytes += sample.payload().len();
-            match key.open(&s.name, sample.payload()) {
-                Ok(frame) => {
-                    *last_frame = Instant::now();
-                    node.on_frame(s.topic, frame, out);
-                }
-                Err(e) => node.reject_frame(s.topic, e.reason()),
-            }
-            drop(sample);
-            self.flush(out)?;
-        }
-    }
 }
 
 #[cfg(test)]

@@ -41,8 +41,10 @@ pub fn launch(
 ) -> Result<LaunchEnd, Failure> {
     let mut sc = sc.clone();
     if hosts.is_some() {
-        // a bridge relays the frames that wake it, and a quiet one wakes no one
+        // a bridge relays the frames that wake it, and a quiet one wakes no one;
         sc.runtime.quiet_frames = false;
+        // and waits on listeners, which a doorbell does not ring
+        sc.runtime.doorbell = false;
     }
     let sc = &sc;
     // every domain this machine runs (one, on one host; a joined host's are its own)

@@ -85,6 +85,28 @@ fn a_launch_that_spins_before_blocking_gives_the_same_digest() {
 }
 
 #[test]
+fn a_launch_whose_processes_wait_on_doorbells_gives_the_same_digest_without_waiting_for_ticks() {
+    // every process blocks on a futex word of its own that its publishers ring
+    // (runtime.doorbell, the default), with demonstrations, reports and control all ringing: a ring
+    // lost would leave its step to the loop's 50 ms tick, so the median step tells
+    let (l, r) = run_pair(
+        "doorbell",
+        &[
+            "--missions",
+            "60",
+            "--seed",
+            "3",
+            "--set",
+            "runtime.measure_steps=true",
+        ],
+    );
+    assert!(l["steps"].as_u64().unwrap() > 200);
+    assert_eq!(l["digest"], r["digest"]);
+    let p50 = l["step_us"]["p50"].as_f64().unwrap();
+    assert!(p50 < 20_000.0, "median world step {p50} µs: rings lost");
+}
+
+#[test]
 fn two_launches_at_once_keep_to_themselves() {
     let a = scratch("twin-a");
     let b = scratch("twin-b");

@@ -17,11 +17,22 @@ fn a_run_over_two_domains_gives_the_digest_of_the_run_in_one_process() {
     let (h, r, _) = over_hosts_and_in_one(
         "two-local",
         &two_local(),
-        &["--missions", "400", "--seed", "7"],
+        &[
+            "--missions",
+            "400",
+            "--seed",
+            "7",
+            "--set",
+            "runtime.measure_steps=true",
+        ],
         &[],
     );
     let steps = h["steps"].as_u64().unwrap();
     assert!(steps >= 2000, "compared only {steps} steps");
+    // no process waits out its 50 ms tick for a frame that has come (a bridge that took a
+    // doorbell no one rings did, every step)
+    let p50 = h["step_us"]["p50"].as_f64().unwrap();
+    assert!(p50 < 20_000.0, "median world step {p50} µs");
     assert_eq!(h["steps"], r["steps"]);
     assert_eq!(h["digest"], r["digest"]);
     assert_eq!(h["success_rate_by_block"], r["success_rate_by_block"]);

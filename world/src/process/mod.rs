@@ -198,7 +198,7 @@ impl WorldNode {
             prev_rounds: prev,
             snapshot: self
                 .sc
-                .snapshot_in_obs
+                .snapshot_for(obs.agent)
                 .then(|| snapshot_to_msg(m.snapshot())),
         };
         let i = obs.agent;

@@ -344,3 +344,50 @@ fn the_results_log_grows_by_each_checkpoints_missions_and_a_restore_takes_its_pa
     assert!(e.contains(RESULTS_LOG), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_snapshot_goes_to_navigators_and_external_predators_only() {
+    let mut sc = WorldScenario {
+        navigators: 2,
+        predators: 2,
+        snapshot_in_obs: true,
+        ..WorldScenario::default()
+    };
+    assert!(sc.snapshot_for(0) && sc.snapshot_for(1));
+    // our predators never read it
+    assert!(!sc.snapshot_for(2) && !sc.snapshot_for(3));
+    sc.external.predators = vec!["".into(), "python3 my_predator.py".into()];
+    assert!(!sc.snapshot_for(2) && sc.snapshot_for(3));
+    sc.snapshot_in_obs = false;
+    assert!(!sc.snapshot_for(0) && !sc.snapshot_for(3));
+    // the observations of the first steps: the navigators' and predator 3's carry it
+    sc.snapshot_in_obs = true;
+    let mut w = WorldNode::new(sc, 7);
+    let mut out = Outbox::default();
+    for i in 0..4 {
+        w.on_frame(Topic::Act(i), &hello_of(i, 0), &mut out);
+    }
+    let mut seen = [false; 4];
+    for _ in 0..20 {
+        for (t, f) in out.take() {
+            let Topic::Obs(i) = t else { continue };
+            let (h, o) = memas_bus::decode::<messages::Obs>(&f).unwrap();
+            assert_eq!(o.snapshot.is_some(), i < 2 || i == 3, "agent {i}");
+            seen[i as usize] = true;
+            if o.active {
+                let action = o.valid.trailing_zeros() as u8;
+                let act = Header::new(7, i, Kind::Act as u16, h.mission, h.step);
+                let mut more = Outbox::default();
+                w.on_frame(
+                    Topic::Act(i),
+                    &frame(act, &messages::Act { action }),
+                    &mut more,
+                );
+                for (t, f) in more.take() {
+                    out.send(t, f);
+                }
+            }
+        }
+    }
+    assert_eq!(seen, [true; 4], "every agent observed");
+}

@@ -1,0 +1,339 @@
+//! A node's loop over iceoryx2: it blocks on its doorbell (`door.rs`) or on a WaitSet over
+//! its services' listeners, with a tick so that deadlines are measured by a clock, then
+//! drains what woke it — quiet services first, each within the caps of one wake — and hands
+//! every frame whose tag verifies to the node.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunResult};
+
+use super::door::Door;
+use super::{ipc_err, IpcTransport, Membership, Receiver};
+use crate::auth::RunKey;
+use crate::topic::{Reader, Topic};
+use crate::transport::{BusError, Node, Outbox, RunEnd, Transport};
+
+impl IpcTransport {
+    /// Subscribe to `t` (with its QoS) and, unless the process waits on its doorbell
+    /// (`listen` false), to its event service.
+    fn subscribe(&mut self, t: Topic, listen: bool) -> Result<Subscription, BusError> {
+        let q = t.qos(self.agents);
+        let (ps, ev) = self.service(t)?;
+        let sub = ps
+            .subscriber_builder()
+            .buffer_size(q.buffer)
+            .create()
+            .map_err(|e| ipc_err("subscriber", e))?;
+        let listener = if listen {
+            Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| ipc_err("listener", e))?,
+            )
+        } else {
+            None
+        };
+        Ok(Subscription {
+            topic: t,
+            name: t.name(),
+            sub,
+            listener,
+            // a publisher of the run's own on a static service cannot loan more than its
+            // slice; on the others no frame decodes past the codec's limit
+            longest: if q.grows {
+                crate::codec::MAX_FRAME + crate::auth::TAG_LEN
+            } else {
+                q.initial_slice
+            },
+        })
+    }
+}
+
+/// A process's own doorbell with what its slots stand for in the loop.
+struct Doorbell {
+    door: Door,
+    /// The subscription of each doorbell slot.
+    sub_of_slot: Vec<Option<usize>>,
+    rung: Vec<usize>,
+}
+
+impl Doorbell {
+    /// The doorbell of the node reading `subs`, if it is one reader of the run and the run's
+    /// processes ring doorbells; else `None`, and it waits on its listeners.
+    fn open(t: &IpcTransport, topics: &[Topic]) -> Result<Option<Doorbell>, BusError> {
+        let Some(reader) = Reader::of(topics, t.agents).filter(|_| t.bells.is_some()) else {
+            return Ok(None);
+        };
+        let door = Door::create(&t.prefix, reader, t.agents, topics)?;
+        let mut sub_of_slot = vec![None; Topic::slots(t.agents)];
+        for (k, topic) in topics.iter().enumerate() {
+            if let Some(slot) = topic.slot(t.agents) {
+                sub_of_slot[slot] = Some(k);
+            }
+        }
+        Ok(Some(Doorbell {
+            door,
+            sub_of_slot,
+            rung: Vec::with_capacity(topics.len()),
+        }))
+    }
+
+    /// Wait for a ring (for at most `tick` if `block`, else not at all), taking the rings of
+    /// what is already `fired` too, and add the subscriptions rung to `fired`.
+    fn wait(&mut self, fired: &mut Vec<usize>, block: bool, tick: Duration) -> WaitSetRunResult {
+        let timeout = if block { tick } else { Duration::ZERO };
+        self.door.wait(timeout, &mut self.rung);
+        fired.extend(self.rung.iter().filter_map(|&slot| self.sub_of_slot[slot]));
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            WaitSetRunResult::TerminationRequest
+        } else {
+            WaitSetRunResult::AllEventsHandled
+        }
+    }
+}
+
+/// One service a node receives from.
+struct Subscription {
+    topic: Topic,
+    /// The service's name, under every tag.
+    name: String,
+    sub: Receiver,
+    /// The event service's listener; none when the process waits on its doorbell.
+    listener: Option<iceoryx2::port::listener::Listener<ipc::Service>>,
+    /// The longest frame (with its tag) a process of the run can publish here — a static
+    /// service's slice, else the codec's limit: a longer one is refused before its tag is
+    /// computed.
+    longest: usize,
+}
+
+/// The most frames a node's loop takes from one service in one wake: past it the deadlines
+/// are checked ([`Node::on_idle`]) and the loop goes round again without blocking, so that a
+/// flood keeps no node in its drain.
+pub const WAKE_FRAMES: usize = 64;
+
+/// The most bytes a node's loop verifies from one service in one wake (at least one frame
+/// is taken, of at most the codec's limit): the tag's cost is linear in a frame's length,
+/// and a stranger chooses it on the services whose slices grow.
+pub const WAKE_BYTES: usize = 1 << 20;
+
+/// The most frames refused by their length that a node's loop takes from one service in one
+/// wake (each costs a comparison).
+pub const WAKE_LONG: usize = 4096;
+
+impl Transport for IpcTransport {
+    fn run(&mut self, node: &mut dyn Node) -> Result<RunEnd, BusError> {
+        let Membership::Member(key) = self.membership.clone() else {
+            return Err(BusError::Config(
+                "an inspector cannot run a node of the run".into(),
+            ));
+        };
+        let topics = node.subscriptions();
+        // a process that is one reader of the run waits on its doorbell, when the run's
+        // processes ring them; any other on a WaitSet over its services' listeners
+        let mut door = Doorbell::open(self, &topics)?;
+        let subs: Vec<Subscription> = topics
+            .iter()
+            .map(|&t| self.subscribe(t, door.is_none()))
+            .collect::<Result<_, _>>()?;
+        let ws = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|e| ipc_err("waitset", e))?;
+        let mut guards = Vec::new();
+        for l in subs.iter().filter_map(|s| s.listener.as_ref()) {
+            guards.push(
+                ws.attach_notification(l)
+                    .map_err(|e| ipc_err("attach", e))?,
+            );
+        }
+        for t in node.publications() {
+            self.open_publisher(t)?;
+        }
+        crate::awake::began();
+        let mut out = Outbox::default();
+        node.start(&mut out);
+        self.flush(&mut out)?;
+        let mut last_frame = Instant::now();
+        let mut last_status: Option<Instant> = None;
+        // the subscriptions whose listener fired in this wake, in subscription order
+        let mut fired: Vec<usize> = Vec::with_capacity(subs.len());
+        // those whose frames may come without a notification (Outbox::send_quiet): drained
+        // at every wake, first, for they were sent before the frame that woke this one
+        let quiet: Vec<usize> = (0..subs.len())
+            .filter(|&k| subs[k].topic.may_be_quiet())
+            .collect();
+        let mut drain: Vec<usize> = Vec::with_capacity(subs.len());
+        // a service was left with frames at its cap in the last wake: look again at once
+        let mut more = false;
+        let mut last_full = Instant::now();
+        while !node.done() {
+            fired.clear();
+            let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
+            if more {
+                fired.extend((0..subs.len()).filter(with_samples));
+            }
+            // a frame that comes within the spin is taken without blocking (its notification
+            // is drained below, or wakes the next wait for nothing)
+            if fired.is_empty() && !self.timing.spin.is_zero() {
+                spin_for_samples(&subs, &mut fired, self.timing.spin);
+            }
+            // after a capped drain the wait does not block, but it is still made: it is where
+            // a Ctrl-C shows, and a flood must not hide one
+            let r = if let Some(door) = &mut door {
+                // the rings of what the spin found are taken too
+                let block = fired.is_empty() && !more;
+                door.wait(&mut fired, block, self.timing.tick)
+            } else {
+                wait_on_listeners(&ws, &guards, &mut fired, more, self.timing.tick)?
+            };
+            crate::awake::woke(self.timing.tick);
+            // `Interrupt` is any EINTR, not only SIGINT: a continue after Ctrl-Z or
+            // SIGSTOP gives one too, and that must not end the run. A SIGINT or SIGTERM is
+            // caught by iceoryx2's handler and shows as a `TerminationRequest` on the next
+            // wait.
+            if r == WaitSetRunResult::TerminationRequest {
+                return Ok(RunEnd::Interrupted);
+            }
+            // every service at least once a tick, whatever rings: a ring lost (a stranger's,
+            // or one rung before its door was open) holds its frame back a tick at most
+            if last_full.elapsed() >= self.timing.tick {
+                fired.clear();
+            }
+            if fired.is_empty() {
+                last_full = Instant::now();
+            }
+            // a reader with a doorbell is told of its quiet frames too (`Bells::mark`)
+            drain_order(&subs, &mut fired, &quiet, door.is_none(), &mut drain);
+            more = false;
+            for s in drain.iter().map(|&k| &subs[k]) {
+                more |= self.drain_service(s, &key, node, &mut out, &mut last_frame)?;
+            }
+            node.on_idle(last_frame.elapsed(), &mut out)
+                .map_err(BusError::Node)?;
+            self.flush(&mut out)?;
+            if last_status.is_none_or(|t| t.elapsed() >= self.timing.status_every) || node.done() {
+                self.publish_status(node)?;
+                last_status = Some(Instant::now());
+            }
+        }
+        drop(guards);
+        Ok(RunEnd::Done)
+    }
+}
+
+/// The WaitSet's wait of a node's loop (a process without a doorbell): none if the spin found
+/// something, with a zero timeout after a capped drain, else for at most `tick`; the
+/// subscriptions whose listener fired go into `fired`.
+fn wait_on_listeners(
+    ws: &WaitSet<ipc::Service>,
+    guards: &[WaitSetGuard<'_, '_, ipc::Service>],
+    fired: &mut Vec<usize>,
+    more: bool,
+    tick: Duration,
+) -> Result<WaitSetRunResult, BusError> {
+    if !fired.is_empty() && !more {
+        return Ok(WaitSetRunResult::AllEventsHandled);
+    }
+    ws.wait_and_process_once_with_timeout(
+        |id| {
+            fired.extend((0..guards.len()).filter(|&k| id.has_event_from(&guards[k])));
+            CallbackProgression::Continue
+        },
+        if more { Duration::ZERO } else { tick },
+    )
+    .map_err(|e| ipc_err("wait", e))
+}
+
+/// The services to drain in this wake, into `drain` in order: those whose frames may come
+/// without a notification (`quiet`) first, for they were sent before the frame that woke
+/// this one, then those that `fired` — every service when none fired (a wake of the tick
+/// alone, or a tick since the last such drain), so that a sample that came without a
+/// notification (a service's history on connecting) waits at most a tick. The fired
+/// listeners' notifications are taken.
+fn drain_order(
+    subs: &[Subscription],
+    fired: &mut Vec<usize>,
+    quiet: &[usize],
+    quiet_always: bool,
+    drain: &mut Vec<usize>,
+) {
+    fired.sort_unstable();
+    fired.dedup();
+    if fired.is_empty() {
+        fired.extend(0..subs.len());
+    }
+    for l in fired.iter().filter_map(|&k| subs[k].listener.as_ref()) {
+        let _ = l.try_wait(|_| {});
+    }
+    drain.clear();
+    drain.extend(
+        quiet
+            .iter()
+            .filter(|k| quiet_always || fired.binary_search(k).is_ok()),
+    );
+    drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
+}
+
+/// Watch every subscription for a sample for at most `spin`, without blocking: the first
+/// that has one goes into `fired`.
+fn spin_for_samples(subs: &[Subscription], fired: &mut Vec<usize>, spin: Duration) {
+    let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
+    let until = Instant::now() + spin;
+    while fired.is_empty() && Instant::now() < until {
+        fired.extend((0..subs.len()).filter(with_samples));
+        std::hint::spin_loop();
+    }
+}
+
+impl IpcTransport {
+    /// Publish the node's status, if it has one (for `memas ps` and `memas top`).
+    fn publish_status(&mut self, node: &dyn Node) -> Result<(), BusError> {
+        if let Some((t, f)) = node.status() {
+            self.publish(t, &f)?;
+        }
+        Ok(())
+    }
+
+    /// Take the frames waiting on `s`, each checked (its length, then its tag) and handed to
+    /// `node`, what it sends flushed after each — at most the caps of one wake
+    /// ([`WAKE_FRAMES`], [`WAKE_BYTES`], [`WAKE_LONG`]): true when a cap stopped it.
+    #[inline]
+    fn drain_service(
+        &mut self,
+        s: &Subscription,
+        key: &RunKey,
+        node: &mut dyn Node,
+        out: &mut Outbox,
+        last_frame: &mut Instant,
+    ) -> Result<bool, BusError> {
+        // refused by length, a frame costs a comparison: those count apart, so that a flood
+        // of them crowds no frame of the run out of the caps
+        let (mut frames, mut bytes, mut long) = (0, 0, 0);
+        loop {
+            if frames == WAKE_FRAMES || bytes >= WAKE_BYTES || long == WAKE_LONG {
+                return Ok(true);
+            }
+            let sample = match s.sub.receive() {
+                Ok(Some(x)) => x,
+                Ok(None) => return Ok(false),
+                Err(e) => return Err(ipc_err("receive", e)),
+            };
+            if sample.payload().len() > s.longest {
+                long += 1;
+                node.reject_frame(s.topic, "too_long");
+                continue;
+            }
+            frames += 1;
+            bytes += sample.payload().len();
+            match key.open(&s.name, sample.payload()) {
+                Ok(frame) => {
+                    *last_frame = Instant::now();
+                    node.on_frame(s.topic, frame, out);
+                }
+                Err(e) => node.reject_frame(s.topic, e.reason()),
+            }
+            drop(sample);
+            self.flush(out)?;
+        }
+    }
+}
