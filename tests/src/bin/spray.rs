@@ -82,34 +82,75 @@ impl Counted {
         }
     }
 
-    /// The rejections counted so far; `None` until every process (the world and each agent)
-    /// has published a status.
-    fn now(&mut self) -> Option<u64> {
+    /// The rejections counted so far, and whether every process of the run is done (none
+    /// drains anything more); `None` until every process (the world and each agent) has
+    /// published a status.
+    fn now(&mut self) -> Option<(u64, bool)> {
         let latest = self.statuses.poll();
         if latest.len() < self.processes {
             return None;
         }
-        let mut sum = 0;
+        let (mut sum, mut done) = (0, true);
         for f in latest.values() {
-            sum += decode::<Status>(f).ok()?.1.rejected_frames;
+            let st = decode::<Status>(f).ok()?.1;
+            sum += st.rejected_frames;
+            done &= st.done;
         }
-        Some(sum)
+        Some((sum, done))
+    }
+
+    /// The rejections counted so far on each service, over every process.
+    fn by_service(&mut self) -> std::collections::BTreeMap<String, u64> {
+        let mut by = std::collections::BTreeMap::new();
+        for f in self.statuses.poll().values() {
+            let Ok((_, st)) = decode::<Status>(f) else {
+                continue;
+            };
+            for (k, n) in st.rejected_by {
+                let service = k.split(": ").next().unwrap_or(&k).to_string();
+                *by.entry(service).or_insert(0) += n;
+            }
+        }
+        by
     }
 
     /// Wait until the run has counted `delivered` rejections (counts only grow); past
-    /// `timeout`, fail naming the counts.
-    fn wait_for(&mut self, delivered: usize, timeout: Duration) {
+    /// `timeout`, fail naming the counts, and the services where they fall short of
+    /// `delivered_by`.
+    fn wait_for(
+        &mut self,
+        delivered: usize,
+        delivered_by: &std::collections::BTreeMap<String, u64>,
+        timeout: Duration,
+    ) {
         let t0 = Instant::now();
         let mut last = None;
         while t0.elapsed() < timeout {
-            last = self.now();
-            if last.is_some_and(|n| n >= delivered as u64) {
-                return;
+            let now = self.now();
+            last = now.map(|(n, _)| n);
+            match now {
+                Some((n, _)) if n >= delivered as u64 => return,
+                // what is still unread went to processes that read no more
+                Some((n, true)) => {
+                    eprintln!(
+                        "the run ended before it counted every delivery ({n} of {delivered}): \
+                         make it longer than the spray"
+                    );
+                    std::process::exit(1);
+                }
+                _ => {}
             }
             std::thread::sleep(Duration::from_millis(5));
         }
+        let counted = self.by_service();
+        let short: Vec<String> = delivered_by
+            .iter()
+            .filter(|(k, n)| counted.get(*k).copied().unwrap_or(0) != **n)
+            .map(|(k, n)| format!("{k}: {} of {n}", counted.get(k).copied().unwrap_or(0)))
+            .collect();
         eprintln!(
-            "the run counted {last:?} rejections of {delivered} deliveries after {} s",
+            "the run counted {last:?} rejections of {delivered} deliveries after {} s; \
+             services counted otherwise than delivered: {short:?}",
             timeout.as_secs()
         );
         std::process::exit(1);
@@ -244,6 +285,7 @@ fn main() {
     let genuine = genuine_frames(&mut t, &topics, a.forged);
     eprintln!("genuine frames to replay: {} services", genuine.len());
     let mut delivered = 0usize;
+    let mut delivered_by = std::collections::BTreeMap::<String, u64>::new();
     let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
     let mut k = 0usize;
     let mut rounds = 0u32;
@@ -258,7 +300,10 @@ fn main() {
                 Spray::Raw(f) => t.send_raw(topic, &f),
             };
             match sent {
-                Ok(n) => delivered += n,
+                Ok(n) => {
+                    delivered += n;
+                    *delivered_by.entry(topic.name()).or_insert(0) += n as u64;
+                }
                 Err(e) => refused.get_or_insert((0, e.to_string())).0 += 1,
             }
             k += 1;
@@ -268,14 +313,14 @@ fn main() {
             .as_mut()
             .filter(|_| rounds.is_multiple_of(a.confirm_every))
         {
-            c.wait_for(delivered, timeout);
+            c.wait_for(delivered, &delivered_by, timeout);
         }
         if a.pace_us > 0 {
             std::thread::sleep(Duration::from_micros(a.pace_us));
         }
     }
     if let Some(c) = confirm.as_mut() {
-        c.wait_for(delivered, timeout);
+        c.wait_for(delivered, &delivered_by, timeout);
     }
     if let Some((n, first)) = refused {
         eprintln!("{n} sends refused, the first: {first}");

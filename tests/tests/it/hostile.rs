@@ -160,12 +160,15 @@ fn forged_and_replayed_frames_of_the_run_are_counted_and_change_nothing() {
     spray_every_service("spray-forged", "3000", 1_750, 10_000, 4, true);
 }
 
-/// The figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round). `cargo test --release -p
-/// memas-tests --test it -- --ignored hostile::`.
+/// The figure: 100 000 frames (≈ 20 s of spraying at 5 ms a round, 25–60 s with the
+/// confirmations). The run must outlast the spray: 25 000 missions once took 29 s with
+/// doorbells, and the spray's last frames then went to processes that had ended (the spray
+/// now says so when a process reports itself done). `cargo test --release -p memas-tests
+/// --test it -- --ignored hostile::`.
 #[test]
 #[ignore = "a stress run of ≈ 2 min; run with --ignored"]
 fn a_hundred_thousand_foreign_frames_change_nothing() {
-    spray_every_service("spray-100k", "25000", 100_000, 5_000, 6, true);
+    spray_every_service("spray-100k", "60000", 100_000, 5_000, 6, true);
 }
 
 #[test]
