@@ -346,10 +346,12 @@ pub const BEAT: std::time::Duration = std::time::Duration::from_secs(1);
 /// under the run's key whose count only this process can raise, so the world's barrier
 /// takes a larger count for progress and a replayed one for nothing. Without a transport
 /// (a bad config) the work runs all the same and the barrier's deadline decides.
+#[allow(clippy::too_many_arguments)]
 pub fn setting_up<T>(
     args: &ProcessArgs,
     key: &RunKey,
     agents: usize,
+    timing: LoopTiming,
     label: &str,
     topic: crate::Topic,
     beat: impl Fn(u64) -> Vec<u8> + Sync,
@@ -367,7 +369,8 @@ pub fn setting_up<T>(
                             &args.run_id,
                             &format!("{label}-setup"),
                             agents,
-                            LoopTiming::default(),
+                            // the run's own: a run without doorbells rings none
+                            timing,
                             Membership::Member(key.clone()),
                         )
                     });

@@ -27,6 +27,11 @@ pub enum Topic {
     Ptl,
 }
 
+/// The doorbell slots of each agent's own services (obs, act, demo_req, demo, status) and of
+/// the run's shared ones (reports, control, the world's status, PTL): [`Topic::slot`].
+const PER_AGENT: usize = 5;
+const SHARED: usize = 4;
+
 /// A process of a run as a reader of its services: the one whose doorbell a publisher rings
 /// (`crate::ipc::door`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -162,24 +167,24 @@ impl Topic {
     /// The number of doorbell slots of a run with `agents` agents: one per service
     /// ([`Topic::slot`]).
     pub fn slots(agents: usize) -> usize {
-        5 * agents + 4
+        PER_AGENT * agents + SHARED
     }
 
     /// This service's slot on a doorbell (`crate::ipc::door`), its place in [`Topic::all`];
     /// `None` for an agent the run does not have.
     pub fn slot(&self, agents: usize) -> Option<usize> {
         let n = agents;
-        let each = |i: u32, k: usize| ((i as usize) < n).then_some(5 * i as usize + k);
+        let each = |i: u32, k: usize| ((i as usize) < n).then_some(PER_AGENT * i as usize + k);
         match *self {
             Topic::Obs(i) => each(i, 0),
             Topic::Act(i) => each(i, 1),
             Topic::DemoReq(i) => each(i, 2),
             Topic::Demo(i) => each(i, 3),
             Topic::Status(i) => each(i, 4),
-            Topic::Reports => Some(5 * n),
-            Topic::Control => Some(5 * n + 1),
-            Topic::WorldStatus => Some(5 * n + 2),
-            Topic::Ptl => Some(5 * n + 3),
+            Topic::Reports => Some(PER_AGENT * n),
+            Topic::Control => Some(PER_AGENT * n + 1),
+            Topic::WorldStatus => Some(PER_AGENT * n + 2),
+            Topic::Ptl => Some(PER_AGENT * n + 3),
         }
     }
 

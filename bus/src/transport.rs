@@ -132,7 +132,8 @@ pub struct LoopTiming {
     /// Longest block before `on_idle` is called.
     pub tick: Duration,
     pub status_every: Duration,
-    /// Spin this long watching the subscriptions before blocking (0: block at once).
+    /// Spin this long before blocking (0: block at once): watching the doorbell's word, or
+    /// without one the subscriptions.
     pub spin: Duration,
     /// Publish the frames a node sends quiet ([`Outbox::send_quiet`]) without a
     /// notification. Off in a run over hosts: a bridge relays what wakes it, and the frame
@@ -152,6 +153,17 @@ impl Default for LoopTiming {
             spin: Duration::ZERO,
             quiet: true,
             doorbell: true,
+        }
+    }
+}
+
+impl LoopTiming {
+    /// A bridge's timing: a launch over hosts waits on listeners (launch/src/run/spawn.rs),
+    /// and a bridge reads for far processes, so it rings no doorbell.
+    pub fn bridge() -> Self {
+        LoopTiming {
+            doorbell: false,
+            ..LoopTiming::default()
         }
     }
 }

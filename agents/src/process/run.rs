@@ -125,6 +125,7 @@ pub fn run_agent(
         &args.common,
         &key,
         sc.agents(),
+        sc.world.runtime.loop_timing(),
         &label,
         memas_bus::Topic::Act(global as u32),
         |k| super::hello_frame(run_id, global, role != "predator", k),

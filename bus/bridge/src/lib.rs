@@ -460,11 +460,7 @@ fn relay_in(
         run_id,
         &format!("bridge-{domain}-in"),
         placement.agents.len(),
-        // it rings no doorbell: a launch over hosts waits on listeners
-        LoopTiming {
-            doorbell: false,
-            ..LoopTiming::default()
-        },
+        LoopTiming::bridge(),
         Membership::Member(key.clone()),
     )?;
     // each service's name (under every tag) and far senders, once

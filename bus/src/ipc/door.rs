@@ -95,6 +95,11 @@ impl Mapping {
         if st.st_mode & 0o077 != 0 {
             return close(format!("mode {:o}, not owner-only", st.st_mode & 0o777));
         }
+        // a umask without the owner's write bit must not leave the door unringable
+        // SAFETY: `fd` is open; fchmod changes only its file's mode.
+        if create && st.st_mode & 0o600 != 0o600 && unsafe { libc::fchmod(fd, 0o600) } != 0 {
+            return close(std::io::Error::last_os_error().to_string());
+        }
         if create && st.st_size as usize != len {
             // SAFETY: `fd` is open for writing.
             if unsafe { libc::ftruncate(fd, len as libc::off_t) } != 0 {
@@ -136,22 +141,21 @@ impl Mapping {
         unsafe { &*self.base.add(offset).cast::<AtomicU32>() }
     }
 
+    /// Word `i` past the header: the mask's words, then the rung slots' words.
+    fn word(&self, i: usize) -> &AtomicU64 {
+        assert!(i < 2 * self.words);
+        // SAFETY: the mapping's length counts `words` words twice past the header, so word `i`
+        // lies within it, 8-aligned (the mapping is page-aligned and the header 64 bytes);
+        // shared memory is only ever accessed through atomics.
+        unsafe { &*self.base.add(HEADER + 8 * i).cast::<AtomicU64>() }
+    }
+
     fn mask(&self, w: usize) -> &AtomicU64 {
-        assert!(w < self.words);
-        // SAFETY: word `w` of the mask lies within the mapping (its length counts `words`
-        // words twice past the header), 8-aligned; accessed only through atomics.
-        unsafe { &*self.base.add(HEADER + 8 * w).cast::<AtomicU64>() }
+        self.word(w)
     }
 
     fn rung(&self, w: usize) -> &AtomicU64 {
-        assert!(w < self.words);
-        // SAFETY: as `mask`, in the second half of the mapping.
-        unsafe {
-            &*self
-                .base
-                .add(HEADER + 8 * (self.words + w))
-                .cast::<AtomicU64>()
-        }
+        self.word(self.words + w)
     }
 
     /// Whether the header is a finished door's for `slots` slots (its reader writes the magic
@@ -211,6 +215,8 @@ fn futex_wake(word: &AtomicU32) {
 pub struct Door {
     map: Mapping,
     path: PathBuf,
+    /// The reader's own copy of its mask: a slot rung past it (a stranger's bit) is dropped.
+    mask: Vec<u64>,
     /// The words holding the slots of quiet services ([`Topic::may_be_quiet`]), taken once
     /// more after the others ([`Door::take`]).
     quiet_words: Vec<usize>,
@@ -229,14 +235,13 @@ impl Door {
         let slots = Topic::slots(agents);
         let map = Mapping::map(&path, slots, true)
             .map_err(|e| BusError::Ipc(format!("door {}: {e}", path.display())))?;
-        for w in 0..map.words {
-            map.mask(w).store(0, Ordering::SeqCst);
-            map.rung(w).store(0, Ordering::SeqCst);
+        let mut mask = vec![0u64; map.words];
+        for s in topics.iter().filter_map(|t| t.slot(agents)) {
+            mask[s / 64] |= 1 << (s % 64);
         }
-        for t in topics {
-            if let Some(s) = t.slot(agents) {
-                map.mask(s / 64).fetch_or(1 << (s % 64), Ordering::SeqCst);
-            }
+        for (w, bits) in mask.iter().enumerate() {
+            map.mask(w).store(*bits, Ordering::SeqCst);
+            map.rung(w).store(0, Ordering::SeqCst);
         }
         // a crashed process of this place may have left itself counted as waiting
         map.waiters().store(0, Ordering::SeqCst);
@@ -254,6 +259,7 @@ impl Door {
         Ok(Door {
             map,
             path,
+            mask,
             quiet_words,
         })
     }
@@ -265,21 +271,43 @@ impl Door {
     /// Block until the door is rung or `timeout` passes (not at all if something was rung since
     /// the slots were last taken, or `timeout` is zero); then put the slots rung into `rung`
     /// (cleared first). A return with `rung` empty is a timeout, a signal or a stranger's ring.
-    pub fn wait(&self, timeout: Duration, rung: &mut Vec<usize>) {
+    ///
+    /// With a `spin`, the reader first watches the word for that long (at most `timeout`)
+    /// before it counts itself as waiting: a ring within the spin costs neither side a system
+    /// call, for a publisher wakes only a counted waiter (issue 33 item 4; it needs a core to
+    /// spin on: docs/results/doorbell.md). The reader is counted only while it may block, so
+    /// that no publisher makes a `FUTEX_WAKE` for a reader that is not going to sleep.
+    pub fn wait(&self, timeout: Duration, spin: Duration, rung: &mut Vec<usize>) {
         let m = &self.map;
-        m.waiters().fetch_add(1, Ordering::SeqCst);
-        let seen = m.seq().load(Ordering::SeqCst);
-        let pending = (0..m.words).any(|w| m.rung(w).load(Ordering::SeqCst) != 0);
-        if !pending && !timeout.is_zero() {
-            futex_wait(m.seq(), seen, timeout);
+        if !timeout.is_zero() && !self.pending() {
+            if !spin.is_zero() {
+                let seen = m.seq().load(Ordering::SeqCst);
+                let until = Instant::now() + spin.min(timeout);
+                while m.seq().load(Ordering::SeqCst) == seen && Instant::now() < until {
+                    std::hint::spin_loop();
+                }
+            }
+            // counted first, then the word read and the slots looked at: a ring after the
+            // count wakes the futex, one before it shows in the slots or in the word
+            m.waiters().fetch_add(1, Ordering::SeqCst);
+            let seen = m.seq().load(Ordering::SeqCst);
+            if !self.pending() {
+                futex_wait(m.seq(), seen, timeout);
+            }
+            // saturating: a stranger's reset of the count must not make it wrap
+            let _ = m
+                .waiters()
+                .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |w| {
+                    Some(w.saturating_sub(1))
+                });
         }
-        // saturating: a stranger's reset of the count must not make it wrap
-        let _ = m
-            .waiters()
-            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |w| {
-                Some(w.saturating_sub(1))
-            });
         self.take(rung);
+    }
+
+    /// Whether a slot was rung or marked since the last take.
+    fn pending(&self) -> bool {
+        let m = &self.map;
+        (0..m.words).any(|w| m.rung(w).load(Ordering::SeqCst) != 0)
     }
 
     /// The slots rung since the last take, into `rung` (cleared first), in slot order.
@@ -297,14 +325,32 @@ impl Door {
                 bits &= bits - 1;
             }
         };
+        // a bit past the reader's own mask is a stranger's: dropped
         for w in 0..m.words {
-            push(w, m.rung(w).swap(0, Ordering::SeqCst));
+            push(w, m.rung(w).swap(0, Ordering::SeqCst) & self.mask[w]);
         }
         for &w in &self.quiet_words {
-            push(w, m.rung(w).swap(0, Ordering::SeqCst));
+            push(w, m.rung(w).swap(0, Ordering::SeqCst) & self.mask[w]);
         }
         rung.sort_unstable();
         rung.dedup();
+    }
+}
+
+/// Clear every slot rung or marked on `reader`'s door in the run of prefix `prefix`, as a
+/// same-user stranger can (fault tests: a quiet frame whose mark is lost); false if there is
+/// no door to clear.
+#[cfg(feature = "faults")]
+pub fn clear(prefix: &str, reader: Reader, agents: usize) -> bool {
+    let slots = Topic::slots(agents);
+    match Mapping::map(&door_path(prefix, reader), slots, false) {
+        Ok(m) => {
+            for w in 0..m.words {
+                m.rung(w).store(0, Ordering::SeqCst);
+            }
+            true
+        }
+        Err(_) => false,
     }
 }
 
@@ -390,20 +436,30 @@ mod tests {
         format!("iox2_doortest{}_", std::process::id())
     }
 
+    /// Removes a test's door file however the test ends.
+    struct Removed(PathBuf);
+
+    impl Drop for Removed {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+
     #[test]
     fn a_ring_wakes_the_reader_with_its_slot_and_a_topic_it_does_not_read_rings_nothing() {
         let p = prefix();
         let door = Door::create(&p, Reader::World, 4, &[Topic::Act(2), Topic::Reports]).unwrap();
+        let _removed = Removed(door.path().to_path_buf());
         let mut bells = Bells::new(&p, 4);
         let mut rung = Vec::new();
         // nothing rung: the wait times out
         let t0 = Instant::now();
-        door.wait(Duration::from_millis(20), &mut rung);
+        door.wait(Duration::from_millis(20), Duration::ZERO, &mut rung);
         assert!(rung.is_empty() && t0.elapsed() >= Duration::from_millis(15));
         // the world does not read the control service: ringing it leaves the door quiet
         bells.ring(Topic::Control);
         bells.ring(Topic::Act(2));
-        door.wait(Duration::from_secs(5), &mut rung);
+        door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
         assert_eq!(rung, vec![Topic::Act(2).slot(4).unwrap()]);
         // a ring from another thread wakes a blocked wait at once
         let p2 = p.clone();
@@ -412,17 +468,53 @@ mod tests {
             Bells::new(&p2, 4).ring(Topic::Reports);
         });
         let t0 = Instant::now();
-        door.wait(Duration::from_secs(5), &mut rung);
+        door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
         ringer.join().unwrap();
         assert_eq!(rung, vec![Topic::Reports.slot(4).unwrap()]);
         assert!(t0.elapsed() < Duration::from_secs(4));
         // a quiet frame is marked, not rung: the next wait does not block, and takes it
         bells.mark(Topic::Reports);
         let t0 = Instant::now();
-        door.wait(Duration::from_secs(5), &mut rung);
+        door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
         assert_eq!(rung, vec![Topic::Reports.slot(4).unwrap()]);
         assert!(t0.elapsed() < Duration::from_secs(4));
-        let _ = std::fs::remove_file(door.path());
+    }
+
+    #[test]
+    fn a_bit_rung_past_the_readers_mask_is_dropped() {
+        let p = prefix() + "m_";
+        let door = Door::create(&p, Reader::Agent(1), 4, &[Topic::Obs(1)]).unwrap();
+        let _removed = Removed(door.path().to_path_buf());
+        // a stranger sets every bit of every rung word, the last slot's word past the slots
+        let m = Mapping::map(door.path(), Topic::slots(4), false).unwrap();
+        for w in 0..m.words {
+            m.rung(w).store(u64::MAX, Ordering::SeqCst);
+        }
+        let mut rung = Vec::new();
+        door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
+        assert_eq!(rung, vec![Topic::Obs(1).slot(4).unwrap()]);
+    }
+
+    #[test]
+    fn a_ring_within_the_spin_is_taken_with_the_reader_not_counted_as_waiting() {
+        let p = prefix() + "s_";
+        let door = Door::create(&p, Reader::World, 4, &[Topic::Act(0)]).unwrap();
+        let _removed = Removed(door.path().to_path_buf());
+        let path = door.path().to_path_buf();
+        let ringer = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            let m = Mapping::map(&path, Topic::slots(4), false).unwrap();
+            // the reader spins (for 3 s): not counted, so the ring makes no FUTEX_WAKE
+            let counted = m.waiters().load(Ordering::SeqCst);
+            Bells::new(&p, 4).ring(Topic::Act(0));
+            counted
+        });
+        let t0 = Instant::now();
+        let mut rung = Vec::new();
+        door.wait(Duration::from_secs(10), Duration::from_secs(3), &mut rung);
+        assert_eq!(ringer.join().unwrap(), 0);
+        assert_eq!(rung, vec![Topic::Act(0).slot(4).unwrap()]);
+        assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
     }
 
     #[test]
@@ -432,11 +524,11 @@ mod tests {
         std::fs::write(&path, [0u8; 7]).unwrap();
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+        let _removed = Removed(path.clone());
         let e = Mapping::map(&path, Topic::slots(4), false).err().unwrap();
         assert!(e.contains("7 bytes"), "{e}");
         std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
         let e = Mapping::map(&path, Topic::slots(4), true).err().unwrap();
         assert!(e.contains("owner-only"), "{e}");
-        let _ = std::fs::remove_file(&path);
     }
 }

@@ -4,7 +4,7 @@
 //! than a service's slice. No product binary turns the feature on.
 
 use super::{send_on, AllocationStrategy, IpcTransport, Latest};
-use crate::topic::Topic;
+use crate::topic::{Reader, Topic};
 use crate::transport::BusError;
 
 impl IpcTransport {
@@ -39,5 +39,11 @@ impl IpcTransport {
     /// number of subscribers reached.
     pub fn send_raw(&mut self, t: Topic, frame: &[u8]) -> Result<usize, BusError> {
         self.send(t, frame)
+    }
+
+    /// Clear every slot rung or marked on `reader`'s doorbell, as a same-user stranger can
+    /// (the tests of a quiet frame whose mark is lost); false if the door is not there.
+    pub fn clear_door(&self, reader: Reader) -> bool {
+        super::door::clear(&self.prefix, reader, self.agents)
     }
 }

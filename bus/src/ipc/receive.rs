@@ -79,12 +79,17 @@ impl Doorbell {
         }))
     }
 
-    /// Wait for a ring (for at most `tick` if `block`, else not at all), taking the rings of
-    /// what is already `fired` too, and add the subscriptions rung to `fired`.
-    fn wait(&mut self, fired: &mut Vec<usize>, block: bool, tick: Duration) -> WaitSetRunResult {
-        let timeout = if block { tick } else { Duration::ZERO };
-        self.door.wait(timeout, &mut self.rung);
-        fired.extend(self.rung.iter().filter_map(|&slot| self.sub_of_slot[slot]));
+    /// Wait for a ring (for at most `timeout`, after a spin of `spin`: [`Door::wait`]), taking
+    /// the rings of what is already `fired` too, and add the subscriptions rung to `fired`.
+    fn wait(
+        &mut self,
+        fired: &mut Vec<usize>,
+        timeout: Duration,
+        spin: Duration,
+    ) -> WaitSetRunResult {
+        self.door.wait(timeout, spin, &mut self.rung);
+        let of_slot = |slot: &usize| self.sub_of_slot.get(*slot).copied().flatten();
+        fired.extend(self.rung.iter().filter_map(of_slot));
         if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
             WaitSetRunResult::TerminationRequest
         } else {
@@ -131,21 +136,21 @@ impl Transport for IpcTransport {
         let topics = node.subscriptions();
         // a process that is one reader of the run waits on its doorbell, when the run's
         // processes ring them; any other on a WaitSet over its services' listeners
-        let mut door = Doorbell::open(self, &topics)?;
+        let door = Doorbell::open(self, &topics)?;
         let subs: Vec<Subscription> = topics
             .iter()
             .map(|&t| self.subscribe(t, door.is_none()))
             .collect::<Result<_, _>>()?;
-        let ws = WaitSetBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(|e| ipc_err("waitset", e))?;
-        let mut guards = Vec::new();
-        for l in subs.iter().filter_map(|s| s.listener.as_ref()) {
-            guards.push(
-                ws.attach_notification(l)
-                    .map_err(|e| ipc_err("attach", e))?,
-            );
-        }
+        // a process with a doorbell has no listeners, and so no WaitSet
+        let ws = match door {
+            None => Some(
+                WaitSetBuilder::new()
+                    .create::<ipc::Service>()
+                    .map_err(|e| ipc_err("waitset", e))?,
+            ),
+            Some(_) => None,
+        };
+        let mut waits = Waits::new(door, ws.as_ref(), &subs)?;
         for t in node.publications() {
             self.open_publisher(t)?;
         }
@@ -168,24 +173,15 @@ impl Transport for IpcTransport {
         let mut last_full = Instant::now();
         while !node.done() {
             fired.clear();
-            let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
             if more {
-                fired.extend((0..subs.len()).filter(with_samples));
+                fired.extend((0..subs.len()).filter(|&k| has_samples(&subs[k])));
             }
-            // a frame that comes within the spin is taken without blocking (its notification
-            // is drained below, or wakes the next wait for nothing)
-            if fired.is_empty() && !self.timing.spin.is_zero() {
-                spin_for_samples(&subs, &mut fired, self.timing.spin);
-            }
+            // the wait's timeout is what is left of the tick since the last full drain, so
+            // that a frame no ring told of waits a tick at most
+            let left = self.timing.tick.saturating_sub(last_full.elapsed());
             // after a capped drain the wait does not block, but it is still made: it is where
             // a Ctrl-C shows, and a flood must not hide one
-            let r = if let Some(door) = &mut door {
-                // the rings of what the spin found are taken too
-                let block = fired.is_empty() && !more;
-                door.wait(&mut fired, block, self.timing.tick)
-            } else {
-                wait_on_listeners(&ws, &guards, &mut fired, more, self.timing.tick)?
-            };
+            let r = waits.wait(&subs, &mut fired, more, left, self.timing.spin)?;
             crate::awake::woke(self.timing.tick);
             // `Interrupt` is any EINTR, not only SIGINT: a continue after Ctrl-Z or
             // SIGSTOP gives one too, and that must not end the run. A SIGINT or SIGTERM is
@@ -203,10 +199,16 @@ impl Transport for IpcTransport {
                 last_full = Instant::now();
             }
             // a reader with a doorbell is told of its quiet frames too (`Bells::mark`)
-            drain_order(&subs, &mut fired, &quiet, door.is_none(), &mut drain);
+            drain_order(&subs, &mut fired, &quiet, waits.door.is_none(), &mut drain);
             more = false;
-            for s in drain.iter().map(|&k| &subs[k]) {
-                more |= self.drain_service(s, &key, node, &mut out, &mut last_frame)?;
+            let mut cx = Drain {
+                subs: &subs,
+                quiet: &quiet,
+                key: &key,
+                last_frame: &mut last_frame,
+            };
+            for &k in &drain {
+                more |= self.drain_service(k, &mut cx, node, &mut out)?;
             }
             node.on_idle(last_frame.elapsed(), &mut out)
                 .map_err(BusError::Node)?;
@@ -216,8 +218,66 @@ impl Transport for IpcTransport {
                 last_status = Some(Instant::now());
             }
         }
-        drop(guards);
+        drop(waits);
         Ok(RunEnd::Done)
+    }
+}
+
+/// How a node's loop waits: on its doorbell, or (without one) on a WaitSet over its
+/// services' listeners.
+struct Waits<'ws, 'l> {
+    door: Option<Doorbell>,
+    ws: Option<&'ws WaitSet<ipc::Service>>,
+    guards: Vec<WaitSetGuard<'ws, 'l, ipc::Service>>,
+}
+
+impl<'ws, 'l> Waits<'ws, 'l> {
+    /// The waits of a loop over `subs`: its doorbell if it has one, else `ws` with every
+    /// listener of `subs` attached.
+    fn new(
+        door: Option<Doorbell>,
+        ws: Option<&'ws WaitSet<ipc::Service>>,
+        subs: &'l [Subscription],
+    ) -> Result<Self, BusError> {
+        let mut guards = Vec::new();
+        if let (None, Some(ws)) = (&door, ws) {
+            for l in subs.iter().filter_map(|s| s.listener.as_ref()) {
+                guards.push(
+                    ws.attach_notification(l)
+                        .map_err(|e| ipc_err("attach", e))?,
+                );
+            }
+        }
+        Ok(Waits { door, ws, guards })
+    }
+
+    /// One wait of the loop, for at most `left` (not at all after a capped drain, `more`),
+    /// after a spin of `spin`; what woke it goes into `fired`.
+    fn wait(
+        &mut self,
+        subs: &[Subscription],
+        fired: &mut Vec<usize>,
+        more: bool,
+        left: Duration,
+        spin: Duration,
+    ) -> Result<WaitSetRunResult, BusError> {
+        match (&mut self.door, self.ws) {
+            (Some(door), _) => {
+                // a doorbell spins on its own word (`Door::wait`)
+                let block = fired.is_empty() && !more;
+                let timeout = if block { left } else { Duration::ZERO };
+                Ok(door.wait(fired, timeout, spin))
+            }
+            (None, Some(ws)) => {
+                // a frame that comes within the spin is taken without blocking (its
+                // notification is drained below, or wakes the next wait for nothing)
+                if fired.is_empty() && !spin.is_zero() {
+                    spin_for_samples(subs, fired, spin);
+                }
+                wait_on_listeners(ws, &self.guards, fired, more, left)
+            }
+            (None, None) => unreachable!("a node without a doorbell has a WaitSet"),
+        }
     }
 }
 
@@ -274,15 +334,28 @@ fn drain_order(
     drain.extend(fired.iter().filter(|k| !quiet.contains(k)));
 }
 
+/// Whether `s` has a sample waiting (a failed connection counts as none: its receive fails).
+fn has_samples(s: &Subscription) -> bool {
+    s.sub.has_samples().unwrap_or(false)
+}
+
 /// Watch every subscription for a sample for at most `spin`, without blocking: the first
 /// that has one goes into `fired`.
 fn spin_for_samples(subs: &[Subscription], fired: &mut Vec<usize>, spin: Duration) {
-    let with_samples = |k: &usize| subs[*k].sub.has_samples().unwrap_or(false);
     let until = Instant::now() + spin;
     while fired.is_empty() && Instant::now() < until {
-        fired.extend((0..subs.len()).filter(with_samples));
+        fired.extend((0..subs.len()).filter(|&k| has_samples(&subs[k])));
         std::hint::spin_loop();
     }
+}
+
+/// What a node's drains share in one wake.
+struct Drain<'a> {
+    subs: &'a [Subscription],
+    /// The subscriptions whose frames may come without a notification.
+    quiet: &'a [usize],
+    key: &'a RunKey,
+    last_frame: &'a mut Instant,
 }
 
 impl IpcTransport {
@@ -294,28 +367,36 @@ impl IpcTransport {
         Ok(())
     }
 
-    /// Take the frames waiting on `s`, each checked (its length, then its tag) and handed to
-    /// `node`, what it sends flushed after each — at most the caps of one wake
+    /// Take the frames waiting on subscription `k`, each checked (its length, then its tag)
+    /// and handed to `node`, what it sends flushed after each — at most the caps of one wake
     /// ([`WAKE_FRAMES`], [`WAKE_BYTES`], [`WAKE_LONG`]): true when a cap stopped it.
+    ///
+    /// Before a frame of a notified service is handed over, the quiet services' queues are
+    /// drained: whatever a sender sent quietly before that frame is in them already, so a quiet
+    /// frame is never handled after a frame its sender sent after it, whatever became of its
+    /// mark on the doorbell (a stranger may clear one; a door not yet open when it was sent
+    /// takes none) and whatever woke this drain.
     #[inline]
     fn drain_service(
         &mut self,
-        s: &Subscription,
-        key: &RunKey,
+        k: usize,
+        cx: &mut Drain<'_>,
         node: &mut dyn Node,
         out: &mut Outbox,
-        last_frame: &mut Instant,
     ) -> Result<bool, BusError> {
+        let s = &cx.subs[k];
+        let quiet_first = !s.topic.may_be_quiet();
         // refused by length, a frame costs a comparison: those count apart, so that a flood
         // of them crowds no frame of the run out of the caps
         let (mut frames, mut bytes, mut long) = (0, 0, 0);
+        let mut more = false;
         loop {
             if frames == WAKE_FRAMES || bytes >= WAKE_BYTES || long == WAKE_LONG {
                 return Ok(true);
             }
             let sample = match s.sub.receive() {
                 Ok(Some(x)) => x,
-                Ok(None) => return Ok(false),
+                Ok(None) => return Ok(more),
                 Err(e) => return Err(ipc_err("receive", e)),
             };
             if sample.payload().len() > s.longest {
@@ -325,9 +406,16 @@ impl IpcTransport {
             }
             frames += 1;
             bytes += sample.payload().len();
-            match key.open(&s.name, sample.payload()) {
+            match cx.key.open(&s.name, sample.payload()) {
                 Ok(frame) => {
-                    *last_frame = Instant::now();
+                    if quiet_first {
+                        for q in 0..cx.quiet.len() {
+                            if has_samples(&cx.subs[cx.quiet[q]]) {
+                                more |= self.drain_service(cx.quiet[q], cx, node, out)?;
+                            }
+                        }
+                    }
+                    *cx.last_frame = Instant::now();
                     node.on_frame(s.topic, frame, out);
                 }
                 Err(e) => node.reject_frame(s.topic, e.reason()),

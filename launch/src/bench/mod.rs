@@ -4,8 +4,8 @@
 //! `memas bench falcon`: decisions per second (Q readout of all five actions + one learn) at 100, 1 000 and
 //! 5 000 committed F2 nodes, with the one-pass readout against the 2008 code's five scans;
 //! and whole-trial throughput of the classic task against the bare world with a random policy.
-//! `falcon.rs` is that benchmark; `ipc.rs`, `opponents.rs` and `world.rs` are `memas bench
-//! ipc`, `opponents` and `world`; each prints its own figures.
+//! `falcon.rs` is that benchmark; `ipc.rs`, `opponents.rs`, `spin.rs` and `world.rs` are
+//! `memas bench ipc`, `opponents`, `spin` and `world`; each prints its own figures.
 //!
 //! May use: everything below it — [`crate::experiments`] (the classic task), [`crate::run`],
 //! the scenario, [`crate::report`]. Nothing uses a bench.
@@ -13,6 +13,7 @@
 pub mod falcon;
 pub mod ipc;
 pub mod opponents;
+pub mod spin;
 pub mod world;
 
 use std::time::{Duration, Instant};
@@ -26,11 +27,12 @@ pub fn run(what: &str, json_out: bool, scale: f64) -> Result<(), Failure> {
         "falcon" => falcon::falcon(scale),
         "ipc" => crate::bench::ipc::ipc(scale)?,
         "opponents" => crate::bench::opponents::opponents(scale),
+        "spin" => crate::bench::spin::spin(scale)?,
         "world" => crate::bench::world::world(scale)?,
         other => {
             return Err(Failure::Config(format!(
-                "bench: unknown benchmark '{other}' (available: falcon, ipc, world, opponents)"
-            )))
+            "bench: unknown benchmark '{other}' (available: falcon, ipc, world, opponents, spin)"
+        )))
         }
     };
     if json_out {
@@ -92,6 +94,7 @@ fn print_human(r: &Value) {
         Some("opponents") => opponents::print(r),
         Some("world") => world::print(r),
         Some("ipc") => ipc::print(r),
+        Some("spin") => spin::print(r),
         _ => falcon::print(r),
     }
 }

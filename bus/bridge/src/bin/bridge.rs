@@ -81,11 +81,7 @@ fn run(a: &Args) -> Result<bridge::Relayed, String> {
         domain: a.domain,
         zenoh: bridge::zenoh_config(a.zenoh_config.as_deref(), &a.run_id, &links)
             .map_err(|e| e.to_string())?,
-        // a launch over hosts waits on listeners (launch/src/run/spawn.rs): no doorbells
-        timing: LoopTiming {
-            doorbell: false,
-            ..LoopTiming::default()
-        },
+        timing: LoopTiming::bridge(),
         host_names: a.host_names.clone(),
     };
     let cfg = memas_bus::ipc::load_domain_config(&a.iox_config, &a.run_id, a.domain)

@@ -450,7 +450,8 @@ pub(crate) struct BenchArgs {
     /// What to measure: falcon (decisions/s by F2 size, whole-trial throughput), ipc (step
     /// latency against a raw ping-pong), world (world steps/s of the rules alone against the
     /// in-process system step), opponents (the online opponent model per update and
-    /// prediction against the actual model's readout).
+    /// prediction against the actual model's readout), spin (the live step with a spin before
+    /// blocking, `runtime.spin_us`, against none, at 2, 7 and 13 processes).
     pub(crate) what: String,
     /// Print JSON on standard output.
     #[arg(long)]
