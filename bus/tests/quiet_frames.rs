@@ -17,7 +17,8 @@ struct Sender {
     frames: Vec<(Topic, Vec<u8>, bool)>,
     reader_up: mpsc::Receiver<()>,
     reader_done: Arc<AtomicBool>,
-    /// Frames sent only once `go` says so, after `frames`; `sent` is told when `frames` are.
+    /// Frames sent only once `go` says so, after `frames`; `sent` is told once `frames` are
+    /// published.
     later: Vec<(Topic, Vec<u8>)>,
     sent: Option<mpsc::Sender<()>>,
     go: Option<mpsc::Receiver<()>>,
@@ -46,13 +47,14 @@ impl Node for Sender {
                 out.send(t, f);
             }
         }
-        if let Some(sent) = self.sent.take() {
-            let _ = sent.send(());
-        }
     }
     fn on_frame(&mut self, _: Topic, _: &[u8], _: &mut Outbox) {}
     fn reject_frame(&mut self, _: Topic, _: &'static str) {}
     fn on_idle(&mut self, _: Duration, out: &mut Outbox) -> Result<(), String> {
+        // the loop has published what `start` sent (and marked the door) by its first idle
+        if let Some(sent) = self.sent.take() {
+            let _ = sent.send(());
+        }
         if self.go.as_ref().is_some_and(|g| g.try_recv().is_ok()) {
             self.go = None;
             for (t, f) in self.later.drain(..) {

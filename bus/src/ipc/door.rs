@@ -217,6 +217,8 @@ pub struct Door {
     path: PathBuf,
     /// The reader's own copy of its mask: a slot rung past it (a stranger's bit) is dropped.
     mask: Vec<u64>,
+    /// The run's number of slots, in the header.
+    slots: usize,
     /// The words holding the slots of quiet services ([`Topic::may_be_quiet`]), taken once
     /// more after the others ([`Door::take`]).
     quiet_words: Vec<usize>,
@@ -260,6 +262,7 @@ impl Door {
             map,
             path,
             mask,
+            slots,
             quiet_words,
         })
     }
@@ -279,20 +282,24 @@ impl Door {
     /// that no publisher makes a `FUTEX_WAKE` for a reader that is not going to sleep.
     pub fn wait(&self, timeout: Duration, spin: Duration, rung: &mut Vec<usize>) {
         let m = &self.map;
-        if !timeout.is_zero() && !self.pending() {
-            if !spin.is_zero() {
-                let seen = m.seq().load(Ordering::SeqCst);
-                let until = Instant::now() + spin.min(timeout);
-                while m.seq().load(Ordering::SeqCst) == seen && Instant::now() < until {
-                    std::hint::spin_loop();
-                }
-            }
+        let seen = m.seq().load(Ordering::SeqCst);
+        if !timeout.is_zero() && !self.pending() && !self.spun_into_a_ring(seen, spin, timeout) {
             // counted first, then the word read and the slots looked at: a ring after the
-            // count wakes the futex, one before it shows in the slots or in the word
-            m.waiters().fetch_add(1, Ordering::SeqCst);
+            // count wakes the futex or moves the word; one before it shows in the slots
+            let t0 = Instant::now();
+            let _ = m
+                .waiters()
+                .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |w| {
+                    Some(w.saturating_add(1))
+                });
             let seen = m.seq().load(Ordering::SeqCst);
             if !self.pending() {
-                futex_wait(m.seq(), seen, timeout);
+                // the spin counts against the timeout
+                futex_wait(
+                    m.seq(),
+                    seen,
+                    timeout.saturating_sub(t0.elapsed().min(spin)),
+                );
             }
             // saturating: a stranger's reset of the count must not make it wrap
             let _ = m
@@ -302,6 +309,39 @@ impl Door {
                 });
         }
         self.take(rung);
+    }
+
+    /// Watch the word for at most `spin` (and `timeout`) while it holds `seen`: true if a ring
+    /// moved it, and the reader need not count itself as waiting at all.
+    fn spun_into_a_ring(&self, seen: u32, spin: Duration, timeout: Duration) -> bool {
+        if spin.is_zero() {
+            return false;
+        }
+        let until = Instant::now() + spin.min(timeout);
+        while Instant::now() < until {
+            if self.map.seq().load(Ordering::SeqCst) != seen {
+                return true;
+            }
+            std::hint::spin_loop();
+        }
+        false
+    }
+
+    /// Write the reader's mask and header back into its door, as [`Door::create`] left them: a
+    /// stranger who cleared them would otherwise drop every ring for good (called at each full
+    /// drain, so that such a clear costs a tick at most).
+    pub fn restore(&self) {
+        let m = &self.map;
+        for (w, bits) in self.mask.iter().enumerate() {
+            if m.mask(w).load(Ordering::Relaxed) != *bits {
+                m.mask(w).store(*bits, Ordering::SeqCst);
+            }
+        }
+        if !m.header_is(self.slots) {
+            m.u32_at(8).store(self.slots as u32, Ordering::SeqCst);
+            m.u32_at(4).store(VERSION, Ordering::SeqCst);
+            m.u32_at(0).store(MAGIC, Ordering::SeqCst);
+        }
     }
 
     /// Whether a slot was rung or marked since the last take.
@@ -493,6 +533,30 @@ mod tests {
         let mut rung = Vec::new();
         door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
         assert_eq!(rung, vec![Topic::Obs(1).slot(4).unwrap()]);
+    }
+
+    #[test]
+    fn a_mask_a_stranger_cleared_drops_rings_until_the_reader_restores_it() {
+        let p = prefix() + "r_";
+        let door = Door::create(&p, Reader::Agent(2), 4, &[Topic::Obs(2)]).unwrap();
+        let _removed = Removed(door.path().to_path_buf());
+        let m = Mapping::map(door.path(), Topic::slots(4), false).unwrap();
+        for w in 0..m.words {
+            m.mask(w).store(0, Ordering::SeqCst);
+        }
+        let mut bells = Bells::new(&p, 4);
+        let mut rung = Vec::new();
+        bells.ring(Topic::Obs(2));
+        door.wait(Duration::from_millis(20), Duration::ZERO, &mut rung);
+        assert!(rung.is_empty(), "a cleared mask drops the ring");
+        m.u32_at(0).store(0, Ordering::SeqCst);
+        door.restore();
+        assert!(m.header_is(Topic::slots(4)));
+        // a publisher that found no finished header tries again after RETRY
+        std::thread::sleep(RETRY);
+        bells.ring(Topic::Obs(2));
+        door.wait(Duration::from_secs(5), Duration::ZERO, &mut rung);
+        assert_eq!(rung, vec![Topic::Obs(2).slot(4).unwrap()]);
     }
 
     #[test]

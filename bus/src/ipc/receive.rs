@@ -168,6 +168,7 @@ impl Transport for IpcTransport {
             .filter(|&k| subs[k].topic.may_be_quiet())
             .collect();
         let mut drain: Vec<usize> = Vec::with_capacity(subs.len());
+        let mut spent = vec![Spent::default(); subs.len()];
         // a service was left with frames at its cap in the last wake: look again at once
         let mut more = false;
         let mut last_full = Instant::now();
@@ -197,15 +198,18 @@ impl Transport for IpcTransport {
             }
             if fired.is_empty() {
                 last_full = Instant::now();
+                waits.restore();
             }
             // a reader with a doorbell is told of its quiet frames too (`Bells::mark`)
             drain_order(&subs, &mut fired, &quiet, waits.door.is_none(), &mut drain);
             more = false;
+            spent.fill(Spent::default());
             let mut cx = Drain {
                 subs: &subs,
                 quiet: &quiet,
                 key: &key,
                 last_frame: &mut last_frame,
+                spent: &mut spent,
             };
             for &k in &drain {
                 more |= self.drain_service(k, &mut cx, node, &mut out)?;
@@ -249,6 +253,14 @@ impl<'ws, 'l> Waits<'ws, 'l> {
             }
         }
         Ok(Waits { door, ws, guards })
+    }
+
+    /// At a full drain: what a stranger may have cleared of the door's mask or header, back
+    /// ([`Door::restore`]).
+    fn restore(&self) {
+        if let Some(door) = &self.door {
+            door.door.restore();
+        }
     }
 
     /// One wait of the loop, for at most `left` (not at all after a capped drain, `more`),
@@ -356,6 +368,25 @@ struct Drain<'a> {
     quiet: &'a [usize],
     key: &'a RunKey,
     last_frame: &'a mut Instant,
+    /// What this wake has taken from each subscription, against the caps: shared by a quiet
+    /// service's drains before each notified frame, so that they stay within one wake's caps.
+    spent: &'a mut [Spent],
+}
+
+/// What one wake has taken from a service.
+#[derive(Debug, Clone, Copy, Default)]
+struct Spent {
+    frames: usize,
+    bytes: usize,
+    /// Frames refused by their length: each costs a comparison, so they count apart and a
+    /// flood of them crowds no frame of the run out of the caps.
+    long: usize,
+}
+
+impl Spent {
+    fn capped(&self) -> bool {
+        self.frames == WAKE_FRAMES || self.bytes >= WAKE_BYTES || self.long == WAKE_LONG
+    }
 }
 
 impl IpcTransport {
@@ -386,12 +417,9 @@ impl IpcTransport {
     ) -> Result<bool, BusError> {
         let s = &cx.subs[k];
         let quiet_first = !s.topic.may_be_quiet();
-        // refused by length, a frame costs a comparison: those count apart, so that a flood
-        // of them crowds no frame of the run out of the caps
-        let (mut frames, mut bytes, mut long) = (0, 0, 0);
         let mut more = false;
         loop {
-            if frames == WAKE_FRAMES || bytes >= WAKE_BYTES || long == WAKE_LONG {
+            if cx.spent[k].capped() {
                 return Ok(true);
             }
             let sample = match s.sub.receive() {
@@ -400,12 +428,12 @@ impl IpcTransport {
                 Err(e) => return Err(ipc_err("receive", e)),
             };
             if sample.payload().len() > s.longest {
-                long += 1;
+                cx.spent[k].long += 1;
                 node.reject_frame(s.topic, "too_long");
                 continue;
             }
-            frames += 1;
-            bytes += sample.payload().len();
+            cx.spent[k].frames += 1;
+            cx.spent[k].bytes += sample.payload().len();
             match cx.key.open(&s.name, sample.payload()) {
                 Ok(frame) => {
                     if quiet_first {

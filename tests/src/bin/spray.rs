@@ -67,6 +67,11 @@ struct Args {
     confirm_timeout_s: u64,
 }
 
+/// How long every process of the run must have said it is done, its count still short, before
+/// the spray says the run ended before it: past the world's drain at the end (3 s) and its
+/// statuses' period.
+const ENDED: Duration = Duration::from_secs(5);
+
 /// The run's counted rejections, from the latest sample of each process's status service.
 struct Counted {
     statuses: Latest,
@@ -125,20 +130,24 @@ impl Counted {
     ) {
         let t0 = Instant::now();
         let mut last = None;
+        // since when every process has said it is done: the world says so while it drains
+        // (for up to 3 s, still counting), so only a count short for longer is final
+        let mut all_done: Option<Instant> = None;
         while t0.elapsed() < timeout {
             let now = self.now();
             last = now.map(|(n, _)| n);
             match now {
                 Some((n, _)) if n >= delivered as u64 => return,
-                // what is still unread went to processes that read no more
                 Some((n, true)) => {
-                    eprintln!(
-                        "the run ended before it counted every delivery ({n} of {delivered}): \
-                         make it longer than the spray"
-                    );
-                    std::process::exit(1);
+                    if all_done.get_or_insert_with(Instant::now).elapsed() > ENDED {
+                        eprintln!(
+                            "the run ended before it counted every delivery ({n} of \
+                             {delivered}): make it longer than the spray"
+                        );
+                        std::process::exit(1);
+                    }
                 }
-                _ => {}
+                _ => all_done = None,
             }
             std::thread::sleep(Duration::from_millis(5));
         }
