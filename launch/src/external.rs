@@ -2,6 +2,7 @@
 //! of the user's in an agent's slot, which `memas launch` starts in place of our process
 //! (`procs::Share::command`) — the Python package's `memas.agent.run(policy)` (docs/python.md).
 
+use memas_world::scenario::is_external_command;
 use serde::{Deserialize, Serialize};
 
 use crate::Failure;
@@ -24,14 +25,14 @@ impl ExternalSpec {
         self.navigators
             .iter()
             .chain(&self.predators)
-            .all(|c| c.trim().is_empty())
+            .all(|c| !is_external_command(c))
     }
 
     /// Per agent (navigators first), the words of its external command, if it has one.
     pub fn commands(&self, navigators: usize, predators: usize) -> Vec<Option<Vec<String>>> {
         let slot = |list: &[String], i: usize| {
             list.get(i)
-                .filter(|c| !c.trim().is_empty())
+                .filter(|c| is_external_command(c))
                 .and_then(|c| shlex::split(c))
         };
         (0..navigators)
@@ -53,7 +54,7 @@ impl ExternalSpec {
                 )));
             }
             for (i, c) in list.iter().enumerate() {
-                if !c.trim().is_empty() && shlex::split(c).is_none_or(|w| w.is_empty()) {
+                if is_external_command(c) && shlex::split(c).is_none_or(|w| w.is_empty()) {
                     return Err(Failure::Config(format!(
                         "{key}[{i}]: {c:?} does not split into words (an unclosed quote?)"
                     )));

@@ -73,7 +73,7 @@ pub struct RuntimeSpec {
     pub quiet_frames: bool,
     /// Each process of a launch waits on a doorbell of its own, a futex word in the run's
     /// shared memory that every publisher to it rings, instead of an event service's
-    /// listener per service it reads (`memas_bus::ipc::door`, docs/results/ipc.md). Never
+    /// listener per service it reads (`memas_bus::ipc::door`, docs/results/doorbell.md). Never
     /// changes a result. On by default; `false` is the WaitSet of before. A launch over
     /// hosts turns it off: its bridges wait on listeners.
     pub doorbell: bool,
@@ -160,6 +160,12 @@ pub struct ExternalAgents {
     pub predators: Vec<String>,
 }
 
+/// Whether `command`, in an agent's slot of the scenario's `external`, takes the slot: `""`
+/// (or blanks) keeps ours. The launcher starts what it names; the world sends it the snapshot.
+pub fn is_external_command(command: &str) -> bool {
+    !command.trim().is_empty()
+}
+
 impl WorldScenario {
     /// Whether agent `i`'s observations carry the snapshot.
     pub fn snapshot_for(&self, i: usize) -> bool {
@@ -169,7 +175,7 @@ impl WorldScenario {
                     .external
                     .predators
                     .get(i - self.navigators)
-                    .is_some_and(|c| !c.trim().is_empty()))
+                    .is_some_and(|c| is_external_command(c)))
     }
 }
 

@@ -365,11 +365,9 @@ impl Door {
                 bits &= bits - 1;
             }
         };
-        // a bit past the reader's own mask is a stranger's: dropped
-        for w in 0..m.words {
-            push(w, m.rung(w).swap(0, Ordering::SeqCst) & self.mask[w]);
-        }
-        for &w in &self.quiet_words {
+        // every word, then the quiet slots' words again; a bit past the reader's own mask is
+        // a stranger's: dropped
+        for w in (0..m.words).chain(self.quiet_words.iter().copied()) {
             push(w, m.rung(w).swap(0, Ordering::SeqCst) & self.mask[w]);
         }
         rung.sort_unstable();

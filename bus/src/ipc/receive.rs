@@ -175,7 +175,7 @@ impl Transport for IpcTransport {
         while !node.done() {
             fired.clear();
             if more {
-                fired.extend((0..subs.len()).filter(|&k| has_samples(&subs[k])));
+                with_samples(&subs, &mut fired);
             }
             // the wait's timeout is what is left of the tick since the last full drain, so
             // that a frame no ring told of waits a tick at most
@@ -351,12 +351,17 @@ fn has_samples(s: &Subscription) -> bool {
     s.sub.has_samples().unwrap_or(false)
 }
 
+/// Every subscription that has a sample waiting, into `fired`.
+fn with_samples(subs: &[Subscription], fired: &mut Vec<usize>) {
+    fired.extend((0..subs.len()).filter(|&k| has_samples(&subs[k])));
+}
+
 /// Watch every subscription for a sample for at most `spin`, without blocking: the first
 /// that has one goes into `fired`.
 fn spin_for_samples(subs: &[Subscription], fired: &mut Vec<usize>, spin: Duration) {
     let until = Instant::now() + spin;
     while fired.is_empty() && Instant::now() < until {
-        fired.extend((0..subs.len()).filter(|&k| has_samples(&subs[k])));
+        with_samples(subs, fired);
         std::hint::spin_loop();
     }
 }

@@ -13,11 +13,11 @@ use memas_bus::{LoopTiming, Node, Outbox, Topic, Transport};
 use memas_world::process::percentiles;
 use serde_json::{json, Value};
 
+use crate::bench::timed_launch;
 use crate::files::bin_dir;
 use crate::run::iceoryx_files::remove_stale;
 use crate::run::iceoryx_files::write_run_config;
 use crate::run::in_process::{new_run_id, run_in_process};
-use crate::run::spawn::launch;
 use crate::scenario::resolve;
 use crate::Failure;
 
@@ -405,13 +405,9 @@ fn over_hosts(missions: u64, tmp: &std::path::Path) -> Result<Value, Failure> {
     let mut one = None;
     let mut two = None;
     for (name, hosts) in [("one-host", None), ("two-hosts", Some(&h))] {
-        let dir = tmp.join(name);
-        std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
-        let t0 = Instant::now();
-        let r = launch(&sc, &dir, &new_run_id(), None, false, None, hosts)?.finished()?;
-        let wall = t0.elapsed().as_secs_f64();
+        let run = timed_launch(&sc, &tmp.join(name), hosts)?;
         let slot = if hosts.is_none() { &mut one } else { &mut two };
-        *slot = Some((r, wall));
+        *slot = Some(run);
     }
     let ((a, wa), (b, wb)) = (one.expect("ran"), two.expect("ran"));
     let (sa, sb) = (
@@ -453,11 +449,7 @@ pub fn ipc(scale: f64) -> Result<Value, Failure> {
                 "runtime.measure_steps=true".into(),
             ],
         )?;
-        let dir = tmp.join(format!("launch-{n}"));
-        std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
-        let t0 = Instant::now();
-        let multi = launch(&sc, &dir, &new_run_id(), None, false, None, None)?.finished()?;
-        let multi_s = t0.elapsed().as_secs_f64();
+        let (multi, multi_s) = timed_launch(&sc, &tmp.join(format!("launch-{n}")), None)?;
         let mut in_sc = sc.clone();
         in_sc.runtime.measure_steps = true;
         let t1 = Instant::now();

@@ -70,6 +70,20 @@ pub fn machine() -> Value {
     })
 }
 
+/// Launch `sc` as its processes into `dir` (made first), over `hosts` if given, and wait for
+/// its end: its result and its wall time in seconds, start-up included.
+pub(crate) fn timed_launch(
+    sc: &crate::scenario::Scenario,
+    dir: &std::path::Path,
+    hosts: Option<&crate::run::hosts::Hosts>,
+) -> Result<(memas_world::process::WorldResult, f64), Failure> {
+    std::fs::create_dir_all(dir).map_err(|e| Failure::Io(e.to_string()))?;
+    let t0 = Instant::now();
+    let id = crate::run::in_process::new_run_id();
+    let r = crate::run::spawn::launch(sc, dir, &id, None, false, None, hosts)?.finished()?;
+    Ok((r, t0.elapsed().as_secs_f64()))
+}
+
 /// Run `f` in growing batches until `min` has passed; returns calls per second.
 pub(crate) fn rate(min: Duration, mut f: impl FnMut()) -> f64 {
     let mut n = 0u64;

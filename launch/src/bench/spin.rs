@@ -5,12 +5,9 @@
 //! system call (`bus/src/ipc/door.rs`, `Door::wait`); with fewer cores than processes a
 //! spinning process holds the core its peer needs (docs/results/ipc.md).
 
-use std::time::Instant;
-
 use serde_json::{json, Value};
 
-use crate::run::in_process::new_run_id;
-use crate::run::spawn::launch;
+use crate::bench::timed_launch;
 use crate::scenario::resolve;
 use crate::Failure;
 
@@ -46,10 +43,7 @@ pub fn spin(scale: f64) -> Result<Value, Failure> {
                     ],
                 )?;
                 let dir = tmp.join(format!("{navigators}-{predators}-{doorbell}-{us}-{round}"));
-                std::fs::create_dir_all(&dir).map_err(|e| Failure::Io(e.to_string()))?;
-                let t0 = Instant::now();
-                let end = launch(&sc, &dir, &new_run_id(), None, false, None, None)?.finished()?;
-                let wall = t0.elapsed().as_secs_f64();
+                let (end, wall) = timed_launch(&sc, &dir, None)?;
                 let step = end.step_us.unwrap_or([f64::NAN; 5]);
                 by_spin[k].0.push(step[0]);
                 by_spin[k].1.push(step[2]);
