@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use memas_world::process::WorldResult;
 use serde::Deserialize;
 
-use crate::experiments::predators::{PredatorSet, Recipe};
+use crate::experiments::predators::{self, PredatorSet, Recipe};
 use crate::scenario::{resolve, Scenario};
 use crate::Failure;
 
@@ -205,6 +205,9 @@ pub struct Options {
     /// Redo finished runs made with another configuration (else they are listed and the
     /// experiment is refused).
     pub force: bool,
+    /// Train the sets `predators` lacks (without it, a missing set there is an error; the
+    /// default folder always makes what it lacks).
+    pub make_predators: bool,
 }
 
 /// One finished (run, seed) run.
@@ -290,6 +293,104 @@ pub(crate) fn predator_folder(o: &Options) -> PathBuf {
         .unwrap_or_else(|| o.out.join("predators"))
 }
 
+/// The folder of seed `seed`'s predator set: `--predators DIR` itself when DIR holds one
+/// set (what `memas train-predators --out DIR` makes), else DIR's (or the default folder's)
+/// `seed-<seed>`.
+pub(crate) fn set_dir(o: &Options, seed: u64) -> PathBuf {
+    match &o.predators {
+        Some(dir) if predators::is_set(dir) => dir.clone(),
+        _ => predator_folder(o).join(format!("seed-{seed}")),
+    }
+}
+
+/// The set seed `seed`'s scenarios name before it is made: by its canonical path, as
+/// `predators::prepare` names it.
+pub(crate) fn set_at(o: &Options, seed: u64) -> PredatorSet {
+    let d = set_dir(o, seed);
+    PredatorSet::at(d.canonicalize().unwrap_or(d))
+}
+
+/// The seeds of experiment `e`'s predator sets: each seed's own, and with a switch the set
+/// its predators switch to.
+pub(crate) fn predator_seeds(e: &Experiment, o: &Options) -> Vec<u64> {
+    if !e.predators {
+        return Vec::new();
+    }
+    (0..o.seeds)
+        .flat_map(|k| {
+            let s = o.first_seed + k;
+            std::iter::once(s).chain(e.switch.then_some(s + SWITCH_SEED))
+        })
+        .collect()
+}
+
+/// `seed 3` or `seeds 3, 1003`.
+fn seeds_named(seeds: &[u64]) -> String {
+    let v: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    format!(
+        "seed{} {}",
+        if v.len() == 1 { "" } else { "s" },
+        v.join(", ")
+    )
+}
+
+/// Refuse, before anything runs, a `--predators DIR` that is not there or lacks a set the
+/// experiment needs (unless `--make-predators` asks to train them), a DIR of one set when the
+/// experiment needs others, and a stored set another recipe made. The default folder
+/// (`OUT/predators`) makes what it lacks.
+fn check_predators(e: &Experiment, o: &Options) -> Result<(), Failure> {
+    let seeds = predator_seeds(e, o);
+    let Some(dir) = o.predators.as_ref().filter(|_| !seeds.is_empty()) else {
+        return Ok(());
+    };
+    let ask = "--make-predators trains the missing ones there";
+    if !dir.is_dir() && !o.make_predators {
+        return Err(Failure::Config(format!(
+            "--predators {}: no such folder. It is read, not made: a folder of `memas \
+             train-predators --out` (one set), or of sets seed-<S>/ (one per seed); {ask}",
+            dir.display()
+        )));
+    }
+    if predators::is_set(dir) {
+        let own = predators::seed_of(dir).map_or("?".into(), |s| s.to_string());
+        if seeds.len() != 1 || own != seeds[0].to_string() {
+            let fix = if e.switch {
+                "Its predators switch, so each seed needs two sets: give".to_string()
+            } else {
+                format!("Give `--seeds 1 --seed {own}`, or")
+            };
+            return Err(Failure::Config(format!(
+                "--predators {}: holds one predator set (seed {own}), and this experiment \
+                 needs the sets of {}. {fix} a folder of sets seed-<S>/ (`memas \
+                 train-predators --seed S --out DIR/seed-S` each)",
+                dir.display(),
+                seeds_named(&seeds)
+            )));
+        }
+    } else if !o.make_predators {
+        let missing: Vec<u64> = seeds
+            .iter()
+            .copied()
+            .filter(|&s| !predators::is_set(&set_dir(o, s)))
+            .collect();
+        if !missing.is_empty() {
+            return Err(Failure::Config(format!(
+                "--predators {}: no predator set for {} (looked for {}); {ask} ({} + {} \
+                 missions each)",
+                dir.display(),
+                seeds_named(&missing),
+                set_dir(o, missing[0]).display(),
+                o.train_missions,
+                o.record_missions
+            )));
+        }
+    }
+    for &s in &seeds {
+        predators::check_stored(&set_dir(o, s), &recipe(e, o, s))?;
+    }
+    Ok(())
+}
+
 /// The tasks of `e`: every (run, seed).
 fn tasks(e: &Experiment, o: &Options) -> Vec<(usize, u64)> {
     (0..e.runs.len())
@@ -300,6 +401,7 @@ fn tasks(e: &Experiment, o: &Options) -> Vec<(usize, u64)> {
 /// Refuse (exit 2, listing them) to redo the finished runs in `o.out` that were made with
 /// another configuration, unless `o.force`; decided before anything is written.
 pub fn check_reuse(e: &Experiment, o: &Options) -> Result<(), Failure> {
+    check_predators(e, o)?;
     let stale = made_otherwise(e, o, &tasks(e, o));
     if stale.is_empty() || o.force {
         return Ok(());
@@ -317,21 +419,18 @@ pub fn check_reuse(e: &Experiment, o: &Options) -> Result<(), Failure> {
 /// each as `run/seed-S: key: old → new, …` — decided before anything runs, from the predator
 /// sets' folders (which name them in the scenario) whether or not they are made yet.
 fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<String> {
-    let folder = predator_folder(o);
     tasks
         .iter()
         .filter_map(|&(mi, seed)| {
             let m = &e.runs[mi];
             let done = crate::files::read_json(&run_dir(&o.out, m, seed).join("done.json"))?;
             let stored = done["scenario"].as_str()?;
-            // named as `predators::prepare` names a set: by its canonical path
-            let set = |s: u64| {
-                let d = folder.join(format!("seed-{s}"));
-                PredatorSet::at(d.canonicalize().unwrap_or(d))
-            };
-            let pset = e
-                .predators
-                .then(|| (set(seed), e.switch.then(|| set(seed + SWITCH_SEED))));
+            let pset = e.predators.then(|| {
+                (
+                    set_at(o, seed),
+                    e.switch.then(|| set_at(o, seed + SWITCH_SEED)),
+                )
+            });
             let sc = scenario_for(e, m, o, seed, pset.as_ref()).ok()?;
             (!crate::scenario::same_scenario(stored, &sc)).then(|| {
                 format!(

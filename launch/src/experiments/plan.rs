@@ -21,8 +21,8 @@ use memas_world::process::WorldResult;
 use serde_json::Value;
 
 use crate::experiments::experiment::{
-    check_reuse, predator_folder, recipe, run_dir, scenario_for, Experiment, Options, RunDone,
-    SeedPredators, SWITCH_SEED,
+    check_reuse, predator_folder, predator_seeds, recipe, run_dir, scenario_for, set_at, set_dir,
+    Experiment, Options, RunDone, SeedPredators, SWITCH_SEED,
 };
 use crate::experiments::predators::{self, PredatorSet};
 use crate::experiments::task::{finished, run_one, write_done};
@@ -57,21 +57,13 @@ pub struct Outcome {
     pub tasks: usize,
 }
 
-/// The set a task's scenario names before the set is made (by its canonical path, as
-/// `predators::prepare` names it).
-fn set_at(folder: &Path, seed: u64) -> PredatorSet {
-    let d = folder.join(format!("seed-{seed}"));
-    PredatorSet::at(d.canonicalize().unwrap_or(d))
-}
-
 /// What makes two tasks the same run: the scenario without its label, and the transport.
 fn identity(jobs: &Jobs, t: Task) -> Result<String, Failure> {
     let (e, o) = &jobs[t.job];
-    let folder = predator_folder(o);
     let pset = e.predators.then(|| {
         (
-            set_at(&folder, t.seed),
-            e.switch.then(|| set_at(&folder, t.seed + SWITCH_SEED)),
+            set_at(o, t.seed),
+            e.switch.then(|| set_at(o, t.seed + SWITCH_SEED)),
         )
     });
     let sc = scenario_for(e, &e.runs[t.run], o, t.seed, pset.as_ref())?;
@@ -137,20 +129,6 @@ fn worker_cores(workers: usize, multi_process: bool) -> Vec<usize> {
         return Vec::new();
     }
     (0..workers).map(|w| cpus[w % cpus.len()]).collect()
-}
-
-/// The seeds of experiment `e`'s predator sets: each seed's own, and with a switch the set
-/// its predators switch to.
-fn predator_seeds(e: &Experiment, o: &Options) -> Vec<u64> {
-    if !e.predators {
-        return Vec::new();
-    }
-    (0..o.seeds)
-        .flat_map(|k| {
-            let s = o.first_seed + k;
-            std::iter::once(s).chain(e.switch.then_some(s + SWITCH_SEED))
-        })
-        .collect()
 }
 
 /// A plan while it runs: what its workers share.
@@ -264,11 +242,7 @@ impl Running<'_> {
         }
         let b = self.progress.clone();
         let on: crate::run::end::OnMission = Arc::new(move |_| b.inc(1));
-        let p = predators::prepare(
-            &folder.join(format!("seed-{seed}")),
-            &recipe(e, o, seed),
-            on,
-        )?;
+        let p = predators::prepare(&set_dir(o, seed), &recipe(e, o, seed), on)?;
         self.progress.note(&format!(
             "predators of seed {seed}: {} F2 nodes, {} instances",
             p.summary["predator_f2_nodes"], p.summary["instances"]

@@ -204,27 +204,7 @@ fn reuse(
     let rec_dir = set.dir.join("instances");
     if let Ok(done) = std::fs::read(set.dir.join("summary.json")) {
         if let Ok(v) = serde_json::from_slice::<Value>(&done) {
-            // the stored training and recording scenarios
-            let stored = v["recipe"].as_str().and_then(|r| r.split_once("\n---\n"));
-            let same = stored.is_some_and(|(t, rec)| {
-                crate::scenario::same_scenario(t, train)
-                    && crate::scenario::same_scenario(rec, record)
-            });
-            if !same {
-                // runs finished against these predators would be mixed with new ones
-                return Err(Failure::Config(format!(
-                    "{}: holds a predator set of another recipe ({}); its runs would no \
-                     longer match it. Use another folder, or remove this one to retrain{}",
-                    set.dir.display(),
-                    recipe_difference(stored, train, record),
-                    if stored.is_some_and(|(t, _)| !t.contains("stream =")) {
-                        "; a set made before the predators had streams of their own is \
-                         reused with --set field.stream=\\\"missions\\\""
-                    } else {
-                        ""
-                    }
-                )));
-            }
+            refuse_another_recipe(&set.dir, &v, train, record)?;
             let data = store::load_opponent_data(&set.data());
             if crate::scenario::check_files(record).is_ok() && data.is_ok() {
                 // D from before the predators were told apart: rebuilt from their own files
@@ -244,6 +224,72 @@ fn reuse(
         }
     }
     Ok(None)
+}
+
+/// Whether `dir` holds a finished predator set: a `summary.json` naming its recipe, as
+/// `memas train-predators --out DIR` and [`prepare`] leave it.
+pub fn is_set(dir: &Path) -> bool {
+    crate::files::read_json(&dir.join("summary.json")).is_some_and(|v| v["recipe"].is_string())
+}
+
+/// The seed a finished set in `dir` was made with, if `dir` holds one.
+pub fn seed_of(dir: &Path) -> Option<u64> {
+    crate::files::read_json(&dir.join("summary.json")).and_then(|v| v["seed"].as_u64())
+}
+
+/// Refuse, before anything runs, a set stored in `dir` that recipe `r` did not make (`Ok`
+/// when `dir` holds none): the same check [`prepare`] makes when it comes to the set.
+pub(crate) fn check_stored(dir: &Path, r: &Recipe) -> Result<(), Failure> {
+    let Some(v) = crate::files::read_json(&dir.join("summary.json")) else {
+        return Ok(());
+    };
+    let made = (v["train_missions"].as_u64(), v["record_missions"].as_u64());
+    if let (Some(t), Some(rec)) = made {
+        if (t, rec) != (r.train_missions, r.record_missions) {
+            return Err(Failure::Config(format!(
+                "{}: its predators were trained {t} missions and recorded {rec}, and this call \
+                 asks for {} and {}: give --train-missions {t} --record-missions {rec} to use \
+                 them, or another folder to train new ones",
+                dir.display(),
+                r.train_missions,
+                r.record_missions
+            )));
+        }
+    }
+    // named as `prepare` names it: by its canonical path
+    let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    let (train, record) = scenarios(&dir, r)?;
+    refuse_another_recipe(&dir, &v, &train, &record)
+}
+
+/// An error when the set whose summary is `v` was made by other training and recording
+/// scenarios than `train` and `record`: runs finished against its predators would be mixed
+/// with runs against new ones.
+fn refuse_another_recipe(
+    dir: &Path,
+    v: &Value,
+    train: &Scenario,
+    record: &Scenario,
+) -> Result<(), Failure> {
+    let stored = v["recipe"].as_str().and_then(|r| r.split_once("\n---\n"));
+    let same = stored.is_some_and(|(t, rec)| {
+        crate::scenario::same_scenario(t, train) && crate::scenario::same_scenario(rec, record)
+    });
+    if same {
+        return Ok(());
+    }
+    Err(Failure::Config(format!(
+        "{}: holds a predator set of another recipe ({}); its runs would no longer match \
+         it. Use another folder, or remove this one to retrain{}",
+        dir.display(),
+        recipe_difference(stored, train, record),
+        if stored.is_some_and(|(t, _)| !t.contains("stream =")) {
+            "; a set made before the predators had streams of their own is reused with \
+             --set field.stream=\\\"missions\\\""
+        } else {
+            ""
+        }
+    )))
 }
 
 /// The set's `summary.json`: its recipe, each run's digest, steps and wall time, and what

@@ -122,6 +122,7 @@ pub(crate) fn jobs_in(
                     record_missions: o.record_missions,
                     predators: Some(o.out.join("predators")),
                     force: o.force,
+                    make_predators: true,
                 },
             ))
         })

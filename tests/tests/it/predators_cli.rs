@@ -359,3 +359,92 @@ fn memas_models_scores_each_predator_apart_and_the_behavioural_readout_beats_the
     assert!(online("learning") >= online("frozen"));
     let _ = std::fs::remove_dir_all(d.parent().unwrap());
 }
+
+/// `memas experiment --predators DIR` with the folder `memas train-predators --out DIR` made:
+/// its set is used as it is (nothing trained, nothing written into it), and what it cannot
+/// serve is refused before anything runs, as are a folder that is not there and one that lacks
+/// a seed's set, unless `--make-predators` asks to train it (issue 34).
+#[test]
+fn an_experiment_uses_the_set_train_predators_made_and_trains_only_when_asked() {
+    let p = predators("experiment");
+    let before = summary(&p);
+    let listing = |d: &Path| {
+        let mut v: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        v.sort();
+        v
+    };
+    let files = listing(&p);
+    let d = scratch("experiment-uses-set");
+    // (seeds, training missions)
+    let exp = |out: &Path, predators: &Path, (seeds, train): (&str, &str), extra: &[&str]| {
+        let mut a = vec![
+            "experiment",
+            "fig5",
+            "--seeds",
+            seeds,
+            "--seed",
+            "3",
+            "--missions",
+            "6",
+            "--train-missions",
+            train,
+            "--record-missions",
+            "20",
+            "--in-process",
+            "--only",
+            "bp",
+            "--predators",
+            predators.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        memas(&a)
+    };
+    let out = d.join("used");
+    let o = exp(&out, &p, ("1", "60"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // the run read the set's own checkpoints; the set is as it was
+    let done = summary_of(&out.join("runs/bp/seed-3"), "done.json");
+    let sc = done["scenario"].as_str().unwrap();
+    let named = p.canonicalize().unwrap().display().to_string();
+    assert!(sc.contains(&format!("checkpoints = {named:?}")), "{sc}");
+    assert_eq!(summary(&p), before);
+    assert_eq!(listing(&p), files);
+
+    let refused = |out: &Path, o: std::process::Output, says: &str| {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(says), "{err}");
+        assert!(!out.exists(), "{} was made", out.display());
+    };
+    // one set cannot serve two seeds
+    let two = d.join("two");
+    let o = exp(&two, &p, ("2", "60"), &[]);
+    refused(&two, o, "holds one predator set (seed 3)");
+    // its recipe is not this call's
+    let other = d.join("other");
+    let o = exp(&other, &p, ("1", "61"), &[]);
+    refused(&other, o, "--train-missions 60 --record-missions 20");
+    // a folder that is not there
+    let gone = d.join("gone");
+    let o = exp(&gone, &d.join("no-such-folder"), ("1", "60"), &[]);
+    refused(&gone, o, "no such folder");
+    assert!(!d.join("no-such-folder").exists());
+    // an empty folder of sets is not trained into unless asked
+    let sets = d.join("sets");
+    std::fs::create_dir_all(&sets).unwrap();
+    let o = exp(&d.join("empty"), &sets, ("1", "60"), &[]);
+    refused(&d.join("empty"), o, "--make-predators");
+    assert!(listing(&sets).is_empty());
+    let o = exp(&d.join("made"), &sets, ("1", "60"), &["--make-predators"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(summary(&sets.join("seed-3"))["recipe"].is_string());
+}
+
+fn summary_of(dir: &Path, file: &str) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join(file)).unwrap()).unwrap()
+}

@@ -196,11 +196,16 @@ pub(crate) struct ExperimentArgs {
     /// Run only these runs of the experiment (comma-separated, e.g. `conv,memas`).
     #[arg(long, value_delimiter = ',')]
     pub(crate) only: Vec<String>,
-    /// Predator experiments: folder of the per-seed predator sets (default OUT/predators);
-    /// experiments with the same field and missions can share one, a set is made only once
-    /// (one experiment at a time: two running at once would both make a missing set).
+    /// Predator experiments: the predators to use — a folder of `memas train-predators
+    /// --out` (one set, for one seed), or a folder of per-seed sets seed-<S>/ (default
+    /// OUT/predators, where the missing sets are made). Experiments with the same field and
+    /// missions can share one (one experiment at a time: two running at once would both
+    /// make a missing set). A set it lacks is an error, unless --make-predators.
     #[arg(long)]
     pub(crate) predators: Option<PathBuf>,
+    /// With --predators: train the sets that folder lacks (seed-<S>/ each).
+    #[arg(long, requires = "predators")]
+    pub(crate) make_predators: bool,
     /// Output folder (default runs/experiment-<name>-<UTC timestamp>/); reuse it to resume.
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,

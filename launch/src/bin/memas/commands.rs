@@ -282,6 +282,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         record_missions: a.record_missions,
         predators: a.predators.clone(),
         force: a.force,
+        make_predators: a.make_predators,
     };
     // refused (changed runs listed) before anything in the folder is written
     let _folder =
