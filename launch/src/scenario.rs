@@ -38,6 +38,8 @@ pub struct Scenario {
     pub on_agent_crash: CrashPolicy,
     /// Restarts allowed with `on_agent_crash = "restart"` before the run stops with exit 3.
     pub max_restarts: u32,
+    /// Missions per block of the reports (the world's `block`).
+    pub block: u64,
     pub field: FieldSpec,
     pub runtime: RuntimeSpec,
     pub navigator: NavigatorSpec,
@@ -59,6 +61,7 @@ impl Default for Scenario {
             snapshot_in_obs: false,
             on_agent_crash: CrashPolicy::Stop,
             max_restarts: 3,
+            block: w.block,
             field: w.field,
             runtime: w.runtime,
             navigator: NavigatorSpec::default(),
@@ -353,10 +356,12 @@ pub fn identity(sc: &Scenario) -> String {
 impl Scenario {
     /// The scenario with the settings that have no effect on this run's result reset to their
     /// defaults: the navigator's ([`NavigatorSpec::without_inert_settings`]) and the runtime's
-    /// waits, cadences and checkpoints — but not `runtime.measure_steps`, which adds the step
+    /// waits, cadences and checkpoints, and the reports' `block` — but not `runtime.measure_steps`, which adds the step
     /// times to what the run reports.
     fn without_inert_settings(mut self) -> Scenario {
         self.navigator = self.navigator.without_inert_settings();
+        // what a run reports, not what it does
+        self.block = Scenario::default().block;
         self.runtime = RuntimeSpec {
             measure_steps: self.runtime.measure_steps,
             ..RuntimeSpec::default()

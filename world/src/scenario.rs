@@ -143,6 +143,9 @@ pub struct WorldScenario {
     pub predators: usize,
     pub field: FieldSpec,
     pub runtime: RuntimeSpec,
+    /// Missions per block of what a run reports: the success rate per block (the summary,
+    /// `blocks.csv`, the plot, the final line). Changes no result (spec §3.5: 100).
+    pub block: u64,
     /// Send the snapshot with each observation (behaviour prediction needs it) — to every
     /// navigator, and to the predators that are external commands ([`WorldScenario::external`]):
     /// ours never read it.
@@ -188,6 +191,7 @@ impl Default for WorldScenario {
             predators: 3,
             field: FieldSpec::default(),
             runtime: RuntimeSpec::default(),
+            block: crate::mission::BLOCK as u64,
             snapshot_in_obs: false,
             external: ExternalAgents::default(),
         }
@@ -219,6 +223,9 @@ impl WorldScenario {
         }
         if self.missions == 0 {
             return Err(ConfigError::new("missions", "must be at least 1"));
+        }
+        if self.block == 0 {
+            return Err(ConfigError::new("block", "must be at least 1"));
         }
         self.runtime.validate()?;
         // an observation carries the rounds since the agent's last one: at most a mission's

@@ -210,6 +210,13 @@ pub struct Options {
     pub make_predators: bool,
 }
 
+impl Options {
+    /// Missions per block of the experiment's reports: the `block` of its `--set`s.
+    pub(crate) fn block(&self) -> u64 {
+        resolve(None, &self.set).map_or(crate::report::blocks::BLOCK as u64, |s| s.block)
+    }
+}
+
 /// One finished (run, seed) run.
 pub(crate) struct RunDone {
     pub run: usize,

@@ -324,7 +324,9 @@ impl Running<'_> {
                 (r, w, dirs[0].clone(), false)
             }
         };
-        let last = blocks(&result.results).last().map_or(0.0, |(_, v)| v[0]);
+        let last = blocks(&result.results, scs[0].block)
+            .last()
+            .map_or(0.0, |(_, v)| v[0]);
         progress.note(&format!(
             "{} {} seed {}: {last:.1} %",
             e0.name, e0.runs[first.run].name, first.seed

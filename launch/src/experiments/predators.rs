@@ -303,7 +303,7 @@ fn set_summary(
     n_instances: usize,
 ) -> Value {
     let last = |res: &memas_world::process::WorldResult| {
-        blocks(&res.results)
+        blocks(&res.results, train.block)
             .last()
             .map(|(_, v)| *v)
             .unwrap_or([f64::NAN; 5])

@@ -112,7 +112,7 @@ pub(crate) fn write_outputs(
     for m in &e.methods {
         let ri = e.runs.iter().position(|r| r.name == m.run);
         let mine: Vec<&RunDone> = rs.iter().filter(|r| Some(r.run) == ri).collect();
-        let per_seed = seed_blocks(m, &mine, &per_method);
+        let per_seed = seed_blocks(o.block(), m, &mine, &per_method);
         per_method.insert(m.name.as_str(), per_seed.clone());
         figures.push(method_figures(m, mine, per_seed, o));
     }
@@ -176,6 +176,7 @@ fn predator_rows(sets: &[PredatorSet], digest: &mut memas_world::digest::RunDige
 
 /// A method's blocks per seed: its runs' own, or the mean of the methods it combines.
 fn seed_blocks(
+    block: u64,
     m: &Method,
     mine: &[&RunDone],
     per_method: &std::collections::HashMap<&str, SeedBlocks>,
@@ -183,7 +184,7 @@ fn seed_blocks(
     if m.combine.is_empty() {
         return mine
             .iter()
-            .map(|r| blocks(&method_results(m, &r.result)))
+            .map(|r| blocks(&method_results(m, &r.result), block))
             .collect();
     }
     let parts: Vec<&SeedBlocks> = m
@@ -310,11 +311,7 @@ fn method_figures<'a>(
         .map(|r| crate::report::accuracy::RunAccuracy::of(&r.result, &navs, &r.models))
         .collect();
     let accuracy = (m.combine.is_empty() && accuracy.iter().any(|a| a.any())).then(|| {
-        crate::report::accuracy::method_json(
-            &accuracy,
-            crate::report::blocks::BLOCK,
-            o.missions as usize / 3,
-        )
+        crate::report::accuracy::method_json(&accuracy, o.block() as usize, o.missions as usize / 3)
     });
     MethodFigures {
         m,
@@ -446,6 +443,7 @@ fn summary_json(
         "transport": if o.in_process { "in-process" } else { "multi-process" },
         "seeds": (0..o.seeds).map(|k| o.first_seed + k).collect::<Vec<_>>(),
         "missions": o.missions,
+        "block": o.block(),
         "config": {"base": e.base, "set": o.set, "runs": e.runs.iter().map(|m| json!({"name": m.name, "set": m.set})).collect::<Vec<_>>(),
                    "predators": e.predators.then(|| json!({"train_missions": o.train_missions, "record_missions": o.record_missions}))},
         "success_rate_by_block": pick("success_rate_by_block"),
@@ -478,7 +476,7 @@ fn with_charts(
         x_label: "missions".into(),
         y_label: format!(
             "success rate per {} missions (%), mean ± 95 % CI",
-            crate::report::blocks::BLOCK
+            o.block()
         ),
         y_range: (0.0, 100.0),
         series,
@@ -487,7 +485,7 @@ fn with_charts(
     if let Some(c) = crate::report::accuracy::chart(
         &format!("{}: prediction accuracy ({} seeds)", e.name, o.seeds),
         accuracy_rows,
-        crate::report::blocks::BLOCK,
+        o.block() as usize,
     ) {
         outputs = outputs.chart(format!("{}-accuracy", e.name), c);
     }

@@ -462,7 +462,10 @@ fn metrics_from_logs(
                 .collect()
         })
         .collect();
-    let sr: Vec<f64> = blocks(&results).iter().map(|(_, v)| v[0]).collect();
+    let sr: Vec<f64> = blocks(&results, sc.block)
+        .iter()
+        .map(|(_, v)| v[0])
+        .collect();
     let steps: u64 = last_step.values().map(|s| *s as u64).sum();
     let codes: Vec<f64> = logs[1..=navs]
         .iter()

@@ -10,13 +10,15 @@ use memas_world::mission::{outcome_shares, NavigatorResult};
 
 use crate::Failure;
 
-/// Per-block percentages of each outcome, over the navigators: (missions at the block's
-/// end, shares); a last, shorter block too.
-pub fn blocks(results: &[Vec<NavigatorResult>]) -> Vec<(usize, [f64; 5])> {
+/// Per-block percentages of each outcome, over the navigators, in blocks of `size` missions
+/// (the scenario's `block`; [`BLOCK`] the paper's): (missions at the block's end, shares); a
+/// last, shorter block too.
+pub fn blocks(results: &[Vec<NavigatorResult>], size: u64) -> Vec<(usize, [f64; 5])> {
+    let size = size.max(1) as usize;
     results
-        .chunks(BLOCK)
+        .chunks(size)
         .enumerate()
-        .map(|(b, c)| (b * BLOCK + c.len(), outcome_shares(c)))
+        .map(|(b, c)| (b * size + c.len(), outcome_shares(c)))
         .collect()
 }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use memas_world::process::{agent_label, WorldResult};
 use serde_json::json;
 
-use crate::report::blocks::{blocks, BLOCK};
+use crate::report::blocks::blocks;
 use crate::report::outputs::Outputs;
 use crate::report::plot::{Chart, Series};
 use crate::scenario::Scenario;
@@ -31,11 +31,12 @@ pub fn write_run_outputs(
     stopped_by: Option<&str>,
 ) -> Result<serde_json::Value, Failure> {
     // a run stopped early reports the blocks it finished, not a part of one
+    let size = sc.block as usize;
     let done = match stopped_by {
-        Some(_) => r.results.len() / BLOCK * BLOCK,
+        Some(_) => r.results.len() / size * size,
         None => r.results.len(),
     };
-    let bl = blocks(&r.results[..done]);
+    let bl = blocks(&r.results[..done], sc.block);
     let sr: Vec<f64> = bl.iter().map(|(_, v)| v[0]).collect();
     let nav_reports: Vec<&memas_bus::messages::Report> =
         r.reports[..sc.navigators].iter().flatten().collect();
@@ -59,7 +60,7 @@ pub fn write_run_outputs(
         "missions": r.missions,
         "config": sc,
         "success_rate_by_block": sr,
-        "block": BLOCK,
+        "block": sc.block,
         "final_success_rate": last[0],
         "ci95": serde_json::Value::Null,
         "final_outcomes": {
@@ -67,7 +68,7 @@ pub fn write_run_outputs(
         },
         "f2_nodes": f2,
         "prediction_accuracy": accuracy.all(),
-        "prediction": accuracy.any().then(|| accuracy.json(BLOCK)),
+        "prediction": accuracy.any().then(|| accuracy.json(size)),
         "steps": r.steps,
         "agent_steps": r.agent_steps,
         "loop_s": r.loop_s,
@@ -103,7 +104,7 @@ fn per_agent(sc: &Scenario, r: &WorldResult, done: usize) -> Vec<serde_json::Val
             .iter()
             .map(|m| m[i..=i].to_vec())
             .collect();
-        blocks(&own).iter().map(|(_, v)| v[0]).collect()
+        blocks(&own, sc.block).iter().map(|(_, v)| v[0]).collect()
     };
     let external = sc.external.commands(sc.navigators, sc.predators);
     r.reports
@@ -151,9 +152,12 @@ fn success_chart(sc: &Scenario, bl: &[(usize, [f64; 5])]) -> Chart {
             sc.name, sc.navigators, sc.predators, sc.field.size, sc.field.size, sc.seed
         ),
         x_label: "missions".into(),
-        y_label: match bl.last().map_or(0, |(end, _)| *end % BLOCK) {
-            0 => format!("navigator success rate per {BLOCK} missions (%)"),
-            part => format!("navigator success rate per {BLOCK} missions (%; the last: {part})"),
+        y_label: match bl.last().map_or(0, |(end, _)| *end as u64 % sc.block) {
+            0 => format!("navigator success rate per {} missions (%)", sc.block),
+            part => format!(
+                "navigator success rate per {} missions (%; the last: {part})",
+                sc.block
+            ),
         },
         y_range: (0.0, 100.0),
         series: vec![Series {

@@ -18,6 +18,8 @@ pub struct LiveOptions {
     pub config: Option<PathBuf>,
     pub seed: Option<u64>,
     pub missions: Option<u64>,
+    /// Missions per reported block (the scenario's `block`).
+    pub block: Option<u64>,
     pub set: Vec<String>,
     pub out: Option<PathBuf>,
     pub record: bool,
@@ -209,6 +211,28 @@ fn banner(command: &str, sc: &Scenario, run_id: &str, resume_from: Option<u64>, 
         sc.seed,
         dir.display()
     );
+    if let Some(what) = default_expectation(sc) {
+        eprintln!("{what}");
+    }
+}
+
+/// What the shipped default scenario is and what success to expect of it, for a scenario that
+/// is the default but for its seed, missions and block; `None` for any other. The range was
+/// measured: `memas run --seed S` for S = 1…8 ended at 4.0–9.7 % (docs/results/README.md).
+fn default_expectation(sc: &Scenario) -> Option<String> {
+    let mut d = crate::scenario::resolve(None, &[]).ok()?;
+    (d.seed, d.missions) = (sc.seed, sc.missions);
+    if crate::scenario::identity(&d) != crate::scenario::identity(sc) {
+        return None;
+    }
+    Some(format!(
+        "the default scenario: a {0}×{0} minefield of {1} mines, {2} TD-FALCON navigators \
+         learning with MeMAS against {3} predators that chase them. After 300 missions expect \
+         4–10 % success: the navigators are just starting, and most are caught. The paper's \
+         experiments run 3000 missions against pre-trained predators: `memas experiment fig5`, \
+         or every one with `memas reproduce` (docs/results/README.md).",
+        sc.field.size, sc.field.mines, sc.navigators, sc.predators
+    ))
 }
 
 /// Decided before the folder is claimed (a `--force` would already have removed the old run).
@@ -231,6 +255,9 @@ fn resolve(o: &LiveOptions) -> Result<Scenario, Failure> {
     if let Some(m) = o.missions {
         set.push(format!("missions={m}"));
     }
+    if let Some(b) = o.block {
+        set.push(format!("block={b}"));
+    }
     let sc = crate::scenario::resolve(o.config.as_deref(), &set)?;
     crate::scenario::check_files(&sc)?;
     Ok(sc)
@@ -248,9 +275,15 @@ fn resumed(
             "--resume: only a `memas launch` keeps checkpoints to resume from".into(),
         ));
     }
-    if o.config.is_some() || o.seed.is_some() || o.missions.is_some() || !o.set.is_empty() {
+    if o.config.is_some()
+        || o.seed.is_some()
+        || o.missions.is_some()
+        || o.block.is_some()
+        || !o.set.is_empty()
+    {
         return Err(Failure::Config(
-            "--resume continues a run as it was configured: no CONFIG, --seed, --missions or --set"
+            "--resume continues a run as it was configured: no CONFIG, --seed, --missions, \
+             --block or --set"
                 .into(),
         ));
     }
@@ -375,7 +408,9 @@ fn print_outcome(summary: &serde_json::Value, dir: &Path) {
 /// How many missions the final outcomes of a run's summary cover: its last block (a finished
 /// run's may be a part of one; a stopped run reports whole blocks only), `None` without one.
 fn last_window(summary: &serde_json::Value) -> Option<u64> {
-    let block = crate::report::blocks::BLOCK as u64;
+    let block = summary["block"]
+        .as_u64()
+        .unwrap_or(crate::report::blocks::BLOCK as u64);
     let n = summary["success_rate_by_block"].as_array()?.len() as u64;
     if n == 0 {
         return None;

@@ -360,6 +360,7 @@ fn an_experiment_with_predators_given_by_a_relative_path_resumes_its_runs() {
         "5",
         "--predators",
         "sets",
+        "--make-predators",
         "--out",
         "out",
     ];
@@ -524,4 +525,61 @@ fn a_process_of_a_run_that_gets_ctrl_c_while_it_starts_still_ends_by_itself() {
         assert_eq!(st.signal(), None, "{role}: {err}");
         assert!(err.contains("key"), "{role}: {err}");
     }
+}
+
+/// `--block N` (the scenario's `block`) sets what a run reports per block — the summary,
+/// blocks.csv, the final line — and changes nothing of the run itself (issue 34); the default
+/// scenario's banner says what it is and what to expect of it, and only the default's does.
+#[test]
+fn a_block_changes_the_reports_and_not_the_run_and_the_default_says_what_to_expect() {
+    let d = scratch("block");
+    let run = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut a = vec!["run", "--missions", "20", "--out", out.to_str().unwrap()];
+        a.extend_from_slice(extra);
+        let o = memas_tests::memas_ok(&a);
+        (
+            summary(&out),
+            format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stderr),
+                String::from_utf8_lossy(&o.stdout)
+            ),
+            out,
+        )
+    };
+    let (hundred, said, _) = run("hundred", &[]);
+    let (five, said5, out5) = run("five", &["--block", "5"]);
+    assert_eq!(five["digest"], hundred["digest"]);
+    assert_eq!(
+        (hundred["block"].as_u64(), five["block"].as_u64()),
+        (Some(100), Some(5))
+    );
+    assert_eq!(
+        hundred["success_rate_by_block"].as_array().unwrap().len(),
+        1
+    );
+    assert_eq!(five["success_rate_by_block"].as_array().unwrap().len(), 4);
+    let csv = std::fs::read_to_string(out5.join("blocks.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4, "{csv}");
+    assert!(said5.contains("(the last 5 missions:"), "{said5}");
+    assert!(said.contains("(the last 20 missions:"), "{said}");
+    for s in [&said, &said5] {
+        assert!(s.contains("the default scenario: a 12×12 minefield"), "{s}");
+        assert!(
+            s.contains("After 300 missions expect 4–10 % success"),
+            "{s}"
+        );
+    }
+    let (_, other, _) = run("other", &["--set", "field.mines=5"]);
+    assert!(!other.contains("the default scenario"), "{other}");
+    let bad = memas_tests::memas(&[
+        "run",
+        "--block",
+        "0",
+        "--out",
+        d.join("zero").to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("block: must be at least 1"));
 }

@@ -17,9 +17,7 @@ use memas_bus::{Node, Outbox, Topic};
 
 use crate::digest::RunDigest;
 use crate::geom::Action;
-use crate::mission::{
-    outcome_shares, Mission, NavigatorResult, Observation, Phase, TaskConfig, BLOCK,
-};
+use crate::mission::{outcome_shares, Mission, NavigatorResult, Observation, Phase, TaskConfig};
 use crate::rng::{stream, StreamRng};
 use crate::scenario::WorldScenario;
 use crate::snapshot::Snapshot;
@@ -323,15 +321,16 @@ impl WorldNode {
         self.last_reports = std::mem::take(&mut self.reports);
         self.mission_index += 1;
         let recent_success = 100.0 * self.recent_success();
+        let size = self.sc.block as usize;
         let block = self
             .results
             .len()
-            .is_multiple_of(BLOCK)
-            .then(|| outcome_shares(&self.results[self.results.len() - BLOCK..]));
+            .is_multiple_of(size)
+            .then(|| outcome_shares(&self.results[self.results.len() - size..]));
         if let Some(b) = &block {
             // once a block: a rate a person can read
             tracing::debug!(
-                "mission {}: the last {BLOCK} missions' outcomes (%): success {:.1}, collision \
+                "mission {}: the last {size} missions' outcomes (%): success {:.1}, collision \
                  {:.1}, captured {:.1}, mine {:.1}, timeout {:.1}; every report in",
                 self.mission_index,
                 b[0],

@@ -187,6 +187,10 @@ pub(crate) struct ExperimentArgs {
     /// Override any scenario key of every run (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
+    /// Missions per reported block of every run and of the experiment's curves (the
+    /// scenario's `block`, 100; changes no result).
+    #[arg(long)]
+    pub(crate) block: Option<u64>,
     /// Predator experiments: pre-training missions of each seed's predators.
     #[arg(long, default_value_t = 3000)]
     pub(crate) train_missions: u64,
@@ -383,6 +387,10 @@ pub(crate) struct LiveArgs {
     /// Missions (overrides the scenario's `missions`).
     #[arg(long)]
     pub(crate) missions: Option<u64>,
+    /// Missions per reported block: the success rate per block, blocks.csv, the plot and the
+    /// final line (overrides the scenario's `block`, 100; changes no result).
+    #[arg(long)]
+    pub(crate) block: Option<u64>,
     /// Override any scenario key: KEY=VALUE, dotted for nested tables (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,

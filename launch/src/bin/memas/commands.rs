@@ -249,8 +249,10 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         ));
     }
     seeds_fit(a.seed, a.seeds.saturating_add(experiment::SWITCH_SEED))?;
+    let mut set = a.set.clone();
+    set.extend(a.block.map(|b| format!("block={b}")));
     // check the overrides once, before anything runs
-    memas_launch::scenario::resolve(None, &a.set)?;
+    memas_launch::scenario::resolve(None, &set)?;
     let out = a
         .out
         .clone()
@@ -276,7 +278,7 @@ pub(crate) fn run_experiment(a: ExperimentArgs) -> Result<(), Failure> {
         missions,
         jobs,
         in_process: a.in_process,
-        set: a.set.clone(),
+        set,
         out: out.clone(),
         train_missions: a.train_missions,
         record_missions: a.record_missions,
@@ -486,6 +488,7 @@ pub(crate) fn run_live(a: LiveArgs, multi_process: bool) -> Result<(), Failure> 
             config: a.config,
             seed: a.seed,
             missions: a.missions,
+            block: a.block,
             set: a.set,
             out: a.out,
             record: a.record,

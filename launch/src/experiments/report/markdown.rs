@@ -71,7 +71,7 @@ pub(super) fn report_md(
     if let Some(d) = drift {
         md.push_str(&crate::experiments::opponents::drift_section(d));
     }
-    md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", crate::report::blocks::BLOCK, e.name, e.name));
+    md.push_str(&format!("\nSuccess rate per {} missions, mean over the navigators and seeds; the interval is the 95 % interval of the mean over seeds (Student t). *Final* is the last block; *mean over all missions* averages every block of a seed (the area under its learning curve: learning speed) before taking the mean over seeds. The outcome columns are the last block's.\n\n![{}]({}.png)\n", o.block(), e.name, e.name));
     md
 }
 
