@@ -275,15 +275,10 @@ fn resumed(
             "--resume: only a `memas launch` keeps checkpoints to resume from".into(),
         ));
     }
-    if o.config.is_some()
-        || o.seed.is_some()
-        || o.missions.is_some()
-        || o.block.is_some()
-        || !o.set.is_empty()
-    {
+    if o.config.is_some() || o.seed.is_some() || o.block.is_some() || !o.set.is_empty() {
         return Err(Failure::Config(
-            "--resume continues a run as it was configured: no CONFIG, --seed, --missions, \
-             --block or --set"
+            "--resume continues a run as it was configured: no CONFIG, --seed, --block or --set \
+             (--missions M extends it to M missions)"
                 .into(),
         ));
     }
@@ -301,16 +296,9 @@ fn resumed(
             dir.display()
         )));
     }
-    if let Some(s) = files::read_json(&dir.join("summary.json")) {
-        if s["complete"] != false {
-            return Err(Failure::Config(format!(
-                "--resume {}: this run is finished; nothing to continue",
-                dir.display()
-            )));
-        }
-    }
     let folder = folder::claim(dir, Reuse::Resume, "--resume", &[])?;
-    let sc = crate::scenario::load_run_scenario(dir)?;
+    let mut sc = crate::scenario::load_run_scenario(dir)?;
+    sc.missions = missions_to_resume_to(dir, &sc, o.missions)?;
     if !sc.navigator.prediction.queries.is_empty() {
         return Err(Failure::Config(format!(
             "--resume {}: a run that writes query logs (navigator.prediction.queries) cannot be \
@@ -325,6 +313,40 @@ fn resumed(
         .and_then(|p| p["run_id"].as_str().map(str::to_string))
         .unwrap_or_else(in_process::new_run_id);
     Ok((folder, sc, run_id, resume_from))
+}
+
+/// The missions a resumed run goes on to: its own, or `--missions M`, which extends it (a
+/// finished run too: its checkpoints are those of a longer run, whose first missions it ran).
+/// A finished run without `--missions`, and an `M` that would cut a run short, are refused.
+fn missions_to_resume_to(dir: &Path, sc: &Scenario, given: Option<u64>) -> Result<u64, Failure> {
+    // the missions a finished run ended at (an extension stopped before its end leaves the
+    // old summary, complete, of fewer missions than its scenario's)
+    let finished = files::read_json(&dir.join("summary.json"))
+        .filter(|s| s["complete"] != false)
+        .map(|s| s["missions"].as_u64().unwrap_or(sc.missions));
+    match given {
+        None if finished == Some(sc.missions) => Err(Failure::Config(format!(
+            "--resume {}: this run is finished ({} missions); nothing to continue. \
+             `--missions M` extends it to M missions",
+            dir.display(),
+            sc.missions
+        ))),
+        None => Ok(sc.missions),
+        Some(m) if m < sc.missions || finished.is_some_and(|f| m <= f) => {
+            Err(Failure::Config(format!(
+                "--resume {} --missions {m}: the run {} {} missions; --missions only extends \
+                 a run, to more",
+                dir.display(),
+                if finished.is_some() {
+                    "has"
+                } else {
+                    "goes on to"
+                },
+                finished.unwrap_or(sc.missions).max(sc.missions)
+            )))
+        }
+        Some(m) => Ok(m),
+    }
 }
 
 /// The run in this process, the resolved scenario kept as a launch keeps it (`memas render`

@@ -583,3 +583,57 @@ fn a_block_changes_the_reports_and_not_the_run_and_the_default_says_what_to_expe
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("block: must be at least 1"));
 }
+
+/// `memas launch --resume RUN_DIR --missions M` extends a finished run to M missions, to the
+/// digest, blocks and outcomes of a run of M missions from the start (issue 34); without
+/// `--missions` a finished run is refused, and an `M` that would not extend it too.
+#[test]
+fn resume_with_missions_extends_a_finished_run_to_the_digest_of_the_longer_run() {
+    let d = scratch("extend");
+    let out = d.to_str().unwrap();
+    memas_ok(&["launch", "--missions", "200", "--seed", "4", "--out", out]);
+    assert_eq!(summary(&d)["missions"], 200);
+    for (extra, says) in [
+        (&[][..], "this run is finished (200 missions)"),
+        (&["--missions", "200"][..], "--missions only extends"),
+        (&["--missions", "150"][..], "--missions only extends"),
+        (
+            &["--missions", "300", "--seed", "4"][..],
+            "no CONFIG, --seed",
+        ),
+    ] {
+        let mut a = vec!["launch", "--resume", out];
+        a.extend_from_slice(extra);
+        let o = memas(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(says), "{extra:?}: {err}");
+        assert_eq!(summary(&d)["missions"], 200, "{extra:?} changed the run");
+    }
+    let o = memas_ok(&["launch", "--resume", out, "--missions", "300"]);
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        said.contains("300 missions") && said.contains("resumed at mission"),
+        "{said}"
+    );
+    let longer = scratch("extend-longer");
+    memas_ok(&[
+        "run",
+        "--missions",
+        "300",
+        "--seed",
+        "4",
+        "--out",
+        longer.to_str().unwrap(),
+    ]);
+    let (a, b) = (summary(&d), summary(&longer));
+    assert_eq!(
+        (a["complete"].clone(), a["missions"].clone()),
+        (true.into(), 300.into())
+    );
+    assert_eq!(a["digest"], b["digest"]);
+    assert_eq!(a["steps"], b["steps"]);
+    assert_eq!(a["success_rate_by_block"], b["success_rate_by_block"]);
+    let csv = |p: &std::path::Path| std::fs::read_to_string(p.join("blocks.csv")).unwrap();
+    assert_eq!(csv(&d), csv(&longer));
+}
