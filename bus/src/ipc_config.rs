@@ -120,6 +120,8 @@ pub struct NodeInfo {
     pub name: String,
     pub pid: Option<u32>,
     pub alive: bool,
+    /// iceoryx2's id of the node, as [`Latest::ports`](crate::ipc::Latest::ports) names it.
+    pub id: String,
 }
 
 /// Every node of the config's prefix; dead ones are listed (and, with `clean`, their stale
@@ -127,13 +129,18 @@ pub struct NodeInfo {
 pub fn list_nodes(cfg: &Config, clean: bool) -> Result<Vec<NodeInfo>, BusError> {
     let mut out = Vec::new();
     iceoryx2::node::Node::<ipc::Service>::list(cfg, |state| {
-        let (details, alive) = match &state {
-            NodeState::Alive(v) => (v.details(), true),
-            NodeState::Dead(v) => (v.details(), false),
+        let (details, alive, id) = match &state {
+            NodeState::Alive(v) => (v.details(), true, v.id().to_string()),
+            NodeState::Dead(v) => (v.details(), false, v.id().to_string()),
             _ => return CallbackProgression::Continue,
         };
         let (name, pid) = describe(details);
-        out.push(NodeInfo { name, pid, alive });
+        out.push(NodeInfo {
+            name,
+            pid,
+            alive,
+            id,
+        });
         if let (NodeState::Dead(v), true) = (state, clean) {
             let _ = v.try_remove_stale_resources();
         }

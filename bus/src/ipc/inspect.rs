@@ -17,6 +17,8 @@ pub struct Latest {
     /// Each with its service's port factory, which keeps the service open.
     subs: Vec<(Topic, PubSub, Receiver)>,
     latest: HashMap<Topic, Vec<u8>>,
+    /// The id of the inspector's own node, whose subscribers [`Latest::ports`] leaves out.
+    own: String,
     /// Keep each frame as it came, with its tag ([`IpcTransport::watch_wire`]).
     wire: bool,
 }
@@ -75,6 +77,43 @@ impl Latest {
     pub fn watched(&self) -> usize {
         self.subs.len()
     }
+
+    /// Who is on each watched service now: the ids of the nodes of its publishers and of its
+    /// subscribers (as [`list_nodes`](crate::ipc::list_nodes) names them), one per port,
+    /// this inspector's own subscriber left out.
+    pub fn ports(&self) -> Vec<Ports> {
+        self.subs
+            .iter()
+            .map(|(t, ps, _)| {
+                let d = ps.dynamic_config();
+                let mut p = Ports {
+                    topic: *t,
+                    publishers: Vec::new(),
+                    subscribers: Vec::new(),
+                };
+                d.list_publishers(|x| {
+                    p.publishers.push(x.node_id.to_string());
+                    CallbackProgression::Continue
+                });
+                d.list_subscribers(|x| {
+                    let id = x.node_id.to_string();
+                    if id != self.own {
+                        p.subscribers.push(id);
+                    }
+                    CallbackProgression::Continue
+                });
+                p
+            })
+            .collect()
+    }
+}
+
+/// The ports on one service ([`Latest::ports`]): by node id, one entry per port.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ports {
+    pub topic: Topic,
+    pub publishers: Vec<String>,
+    pub subscribers: Vec<String>,
 }
 
 impl IpcTransport {
@@ -148,6 +187,7 @@ impl IpcTransport {
         Latest {
             subs,
             latest: HashMap::new(),
+            own: self.node.id().to_string(),
             wire,
         }
     }

@@ -20,7 +20,7 @@ mod faults;
 mod inspect;
 mod receive;
 
-pub use inspect::{Latest, DRAIN_CAP};
+pub use inspect::{Latest, Ports, DRAIN_CAP};
 pub use receive::{WAKE_BYTES, WAKE_FRAMES, WAKE_LONG};
 
 use crate::auth::RunKey;

@@ -210,6 +210,7 @@ mod tests {
             name: name.into(),
             pid: Some(pid),
             alive,
+            id: String::new(),
         };
         let ours = vec![("world".to_string(), 10), ("navigator-1".to_string(), 12)];
         let nodes = [
@@ -221,6 +222,7 @@ mod tests {
                 name: "navigator-1".into(),
                 pid: None,
                 alive: false,
+                id: String::new(),
             },
         ];
         assert!(dead_of_run(&nodes, &ours).is_empty());

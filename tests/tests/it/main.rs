@@ -18,6 +18,7 @@
 mod classic_cli;
 mod digests;
 mod experiment_cli;
+mod first_hour;
 mod full_disk;
 mod hostile;
 mod joined;

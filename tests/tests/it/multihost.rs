@@ -346,6 +346,29 @@ fn a_predator_killed_on_the_second_host_stops_the_run_naming_it_and_leaves_nothi
             .any(|l| l.starts_with("NAME") && l.contains(" HOST ")),
         "{table}"
     );
+    // the graph over hosts: each host's services, the bridges relaying between them
+    let g = memas_ok(&["graph", d.to_str().unwrap(), "--seconds", "0.5"]);
+    let g = String::from_utf8_lossy(&g.stdout).to_string();
+    let line = |s: &str| {
+        g.lines()
+            .find(|l| l.starts_with(s))
+            .unwrap_or("")
+            .to_string()
+    };
+    assert!(
+        line("sim/agent/3/obs@b ").ends_with(" -> predator-0"),
+        "{g}"
+    );
+    assert!(line("sim/agent/3/obs@b ").contains("bridge-"), "{g}");
+    assert!(
+        line("sim/agent/3/obs@a ").contains("world -> bridge-"),
+        "{g}"
+    );
+    assert!(
+        line("sim/agent/0/obs@a ").ends_with("world -> navigator-0"),
+        "{g}"
+    );
+    assert!(g.contains("predator-1@b"), "{g}");
     kill_and_see_the_run_stop(&mut job, &procs, pid);
     // and `--hosts` is a launch's: a run in one process says so
     let e = memas(&["run", "--hosts", hosts.to_str().unwrap(), "--missions", "1"]);

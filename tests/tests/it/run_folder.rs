@@ -321,6 +321,47 @@ fn runs_logs_echo_hz_and_stop_on_a_live_run() {
         .and_then(|r| r.parse().ok())
         .unwrap_or(0.0);
     assert!(rate > 10.0 && hz.contains("frames/s"), "{hz}");
+    // the live graph: every process, and each service with who is on it and its rate
+    let picture = scratch("stop-graph").join("graph.svg");
+    let g = text(memas_ok(&[
+        "graph",
+        out,
+        "--seconds",
+        "1",
+        "--out",
+        picture.to_str().unwrap(),
+    ]));
+    for p in ["world", "navigator-0", "predator-2", "launcher"] {
+        assert!(
+            g.lines()
+                .any(|l| l.trim_start().starts_with(&format!("{p} "))),
+            "{p}: {g}"
+        );
+    }
+    let obs = g
+        .lines()
+        .find(|l| l.starts_with("sim/agent/0/obs "))
+        .unwrap_or("");
+    assert!(obs.ends_with("world -> navigator-0"), "{g}");
+    let rate: f64 = obs
+        .split_whitespace()
+        .nth(1)
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(0.0);
+    assert!(rate > 10.0, "{g}");
+    let demo = g
+        .lines()
+        .find(|l| l.starts_with("sim/agent/1/demo_req "))
+        .unwrap_or("");
+    assert!(
+        demo.ends_with("navigator-0, navigator-2 -> navigator-1"),
+        "{g}"
+    );
+    let svg = std::fs::read_to_string(&picture).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("sim/agent/0/obs"),
+        "{svg:.200}"
+    );
     let stopped = text(memas_ok(&["stop", out]));
     assert!(stopped.contains("stopped after"), "{stopped}");
     let (st, err) = wait_exit(&mut job.child, 30);
@@ -525,115 +566,4 @@ fn a_process_of_a_run_that_gets_ctrl_c_while_it_starts_still_ends_by_itself() {
         assert_eq!(st.signal(), None, "{role}: {err}");
         assert!(err.contains("key"), "{role}: {err}");
     }
-}
-
-/// `--block N` (the scenario's `block`) sets what a run reports per block — the summary,
-/// blocks.csv, the final line — and changes nothing of the run itself (issue 34); the default
-/// scenario's banner says what it is and what to expect of it, and only the default's does.
-#[test]
-fn a_block_changes_the_reports_and_not_the_run_and_the_default_says_what_to_expect() {
-    let d = scratch("block");
-    let run = |name: &str, extra: &[&str]| {
-        let out = d.join(name);
-        let mut a = vec!["run", "--missions", "20", "--out", out.to_str().unwrap()];
-        a.extend_from_slice(extra);
-        let o = memas_tests::memas_ok(&a);
-        (
-            summary(&out),
-            format!(
-                "{}{}",
-                String::from_utf8_lossy(&o.stderr),
-                String::from_utf8_lossy(&o.stdout)
-            ),
-            out,
-        )
-    };
-    let (hundred, said, _) = run("hundred", &[]);
-    let (five, said5, out5) = run("five", &["--block", "5"]);
-    assert_eq!(five["digest"], hundred["digest"]);
-    assert_eq!(
-        (hundred["block"].as_u64(), five["block"].as_u64()),
-        (Some(100), Some(5))
-    );
-    assert_eq!(
-        hundred["success_rate_by_block"].as_array().unwrap().len(),
-        1
-    );
-    assert_eq!(five["success_rate_by_block"].as_array().unwrap().len(), 4);
-    let csv = std::fs::read_to_string(out5.join("blocks.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 4, "{csv}");
-    assert!(said5.contains("(the last 5 missions:"), "{said5}");
-    assert!(said.contains("(the last 20 missions:"), "{said}");
-    for s in [&said, &said5] {
-        assert!(s.contains("the default scenario: a 12×12 minefield"), "{s}");
-        assert!(
-            s.contains("After 300 missions expect 4–10 % success"),
-            "{s}"
-        );
-    }
-    let (_, other, _) = run("other", &["--set", "field.mines=5"]);
-    assert!(!other.contains("the default scenario"), "{other}");
-    let bad = memas_tests::memas(&[
-        "run",
-        "--block",
-        "0",
-        "--out",
-        d.join("zero").to_str().unwrap(),
-    ]);
-    assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("block: must be at least 1"));
-}
-
-/// `memas launch --resume RUN_DIR --missions M` extends a finished run to M missions, to the
-/// digest, blocks and outcomes of a run of M missions from the start (issue 34); without
-/// `--missions` a finished run is refused, and an `M` that would not extend it too.
-#[test]
-fn resume_with_missions_extends_a_finished_run_to_the_digest_of_the_longer_run() {
-    let d = scratch("extend");
-    let out = d.to_str().unwrap();
-    memas_ok(&["launch", "--missions", "200", "--seed", "4", "--out", out]);
-    assert_eq!(summary(&d)["missions"], 200);
-    for (extra, says) in [
-        (&[][..], "this run is finished (200 missions)"),
-        (&["--missions", "200"][..], "--missions only extends"),
-        (&["--missions", "150"][..], "--missions only extends"),
-        (
-            &["--missions", "300", "--seed", "4"][..],
-            "no CONFIG, --seed",
-        ),
-    ] {
-        let mut a = vec!["launch", "--resume", out];
-        a.extend_from_slice(extra);
-        let o = memas(&a);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
-        assert!(err.contains(says), "{extra:?}: {err}");
-        assert_eq!(summary(&d)["missions"], 200, "{extra:?} changed the run");
-    }
-    let o = memas_ok(&["launch", "--resume", out, "--missions", "300"]);
-    let said = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        said.contains("300 missions") && said.contains("resumed at mission"),
-        "{said}"
-    );
-    let longer = scratch("extend-longer");
-    memas_ok(&[
-        "run",
-        "--missions",
-        "300",
-        "--seed",
-        "4",
-        "--out",
-        longer.to_str().unwrap(),
-    ]);
-    let (a, b) = (summary(&d), summary(&longer));
-    assert_eq!(
-        (a["complete"].clone(), a["missions"].clone()),
-        (true.into(), 300.into())
-    );
-    assert_eq!(a["digest"], b["digest"]);
-    assert_eq!(a["steps"], b["steps"]);
-    assert_eq!(a["success_rate_by_block"], b["success_rate_by_block"]);
-    let csv = |p: &std::path::Path| std::fs::read_to_string(p.join("blocks.csv")).unwrap();
-    assert_eq!(csv(&d), csv(&longer));
 }

@@ -60,6 +60,9 @@ pub(crate) enum Cmd {
     Echo(TapArgs),
     /// Frames per second on a live service of a launch, and their size, a line a second.
     Hz(TapArgs),
+    /// The live launch as a graph: its processes and services, and on each service who
+    /// publishes, who subscribes and at what rate; as text, and as a picture with --out.
+    Graph(GraphArgs),
     /// Stop the command running in a run folder (SIGTERM: a launch stops every process and
     /// keeps what was done), and wait until it has.
     Stop(StopArgs),
@@ -108,6 +111,18 @@ pub(crate) struct TapArgs {
     /// Stop after this many seconds.
     #[arg(long, default_value_t = 10.0)]
     pub(crate) seconds: f64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct GraphArgs {
+    /// The run folder of a live `memas launch` (also over hosts).
+    pub(crate) run_dir: PathBuf,
+    /// Count each service's frames for this many seconds.
+    #[arg(long, default_value_t = 2.0)]
+    pub(crate) seconds: f64,
+    /// Also draw the graph: FILE.svg or FILE.png.
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]

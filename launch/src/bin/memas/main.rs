@@ -62,6 +62,14 @@ fn main() -> ExitCode {
             Some(s) => memas_launch::inspect::tap::hz(&a.run_dir, s, a.seconds),
             None => memas_launch::inspect::tap::services(&a.run_dir),
         },
+        Cmd::Graph(a) => memas_launch::inspect::graph::graph(&a.run_dir, a.seconds).and_then(|g| {
+            print!("{}", memas_launch::inspect::graph::text(&g));
+            match &a.out {
+                Some(out) => memas_launch::inspect::graph::picture(&g, out)
+                    .map(|()| println!("picture in {}", out.display())),
+                None => Ok(()),
+            }
+        }),
         Cmd::Stop(a) => memas_launch::inspect::runs::stop(&a.run_dir, Duration::from_secs(a.wait)),
         Cmd::Classic(a) => run_classic(a),
         Cmd::Bench(b) => bench::run(&b.what, b.json, b.time_scale),
