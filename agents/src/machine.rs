@@ -173,6 +173,17 @@ impl Navigator {
     }
 
     /// Give the navigator its behaviour predictor (its candidate models).
+    /// This navigator as `memas evaluate` runs it: greedy, learning nothing, asking and
+    /// teaching no one (its learner frozen; behaviour prediction, if it predicts, goes on
+    /// choosing its models as it did).
+    pub fn frozen(mut self) -> Navigator {
+        self.td.freeze();
+        self.spec.social = Social::None;
+        // what it counts from now on is the evaluation's
+        self.counters = Counters::default();
+        self
+    }
+
     pub fn with_predictor(mut self, p: Predictor) -> Navigator {
         self.predictor = Some(p);
         self

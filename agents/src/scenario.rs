@@ -364,6 +364,23 @@ impl Default for PredatorSpec {
     }
 }
 
+/// `[evaluate]` (`memas evaluate`): the navigators start as a run's were at one of its
+/// checkpoints, and play greedily, learning nothing, asking and teaching no one.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvaluateSpec {
+    /// A run's checkpoint folder (`RUN_DIR/ckpt`); empty: the navigators learn from scratch.
+    pub from: String,
+    /// The mission of its checkpoints to start from (`navigator-<i>-<mission>.ckpt`).
+    pub mission: u64,
+}
+
+impl EvaluateSpec {
+    pub fn is_empty(&self) -> bool {
+        self.from.is_empty()
+    }
+}
+
 /// What an agent reads of a scenario: the world's part (the population, the field, the
 /// runtime), read as the world reads it, and the agents' own sections.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -373,6 +390,7 @@ pub struct AgentScenario {
     pub world: WorldScenario,
     pub navigator: NavigatorSpec,
     pub predator: PredatorSpec,
+    pub evaluate: EvaluateSpec,
 }
 
 impl AgentScenario {

@@ -160,6 +160,9 @@ pub struct TdAgent<L> {
     eps: f64,
     rng: StreamRng,
     pending: Option<Pending>,
+    /// Greedy and learning nothing ([`TdAgent::freeze`]); not kept in a checkpoint.
+    #[serde(skip)]
+    frozen: bool,
 }
 
 impl<L: QLearner> TdAgent<L> {
@@ -171,7 +174,16 @@ impl<L: QLearner> TdAgent<L> {
             params,
             rng,
             pending: None,
+            frozen: false,
         }
+    }
+
+    /// From now on greedy (ε = 0) and learning nothing: `memas evaluate`'s
+    /// navigators, as they were at a checkpoint.
+    pub fn freeze(&mut self) {
+        self.frozen = true;
+        self.eps = 0.0;
+        self.pending = None;
     }
 
     /// The current action exploration rate.
@@ -185,6 +197,9 @@ impl<L: QLearner> TdAgent<L> {
     /// Returns the tuple (s, a, Qnew) it presented to the learner, if any.
     pub fn learn_from(&mut self, obs: &Observation) -> Option<(Vec<f64>, Action, f64)> {
         let p = self.pending.take()?;
+        if self.frozen {
+            return None;
+        }
         let mut q = [0.0; ACTIONS];
         self.learner.q_values_mut(&p.state, &mut q);
         let q_sa = q[p.action.index()];
@@ -236,6 +251,7 @@ impl<L: QLearner> TdAgent<L> {
     /// Close a mission: drop any pending transition, decay ε once (spec §2, fix 3).
     pub fn end_mission(&mut self) {
         self.pending = None;
+        // (a frozen agent's ε is 0, below every schedule's floor: it stays 0)
         self.eps = self.params.eps_action.next(self.eps);
     }
 }

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use memas_agents::scenario::{NavigatorSpec, PredatorSpec};
+use memas_agents::scenario::{EvaluateSpec, NavigatorSpec, PredatorSpec};
 use memas_world::scenario::{ChangedDefault, FieldSpec, RuntimeSpec, WorldScenario};
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +47,9 @@ pub struct Scenario {
     /// Commands outside MeMAS-P that take agents' places (docs/python.md).
     #[serde(skip_serializing_if = "ExternalSpec::is_empty")]
     pub external: ExternalSpec,
+    /// The navigators of a run, frozen at one of its checkpoints (`memas evaluate`).
+    #[serde(skip_serializing_if = "EvaluateSpec::is_empty")]
+    pub evaluate: EvaluateSpec,
 }
 
 impl Default for Scenario {
@@ -67,6 +70,7 @@ impl Default for Scenario {
             navigator: NavigatorSpec::default(),
             predator: PredatorSpec::default(),
             external: ExternalSpec::default(),
+            evaluate: EvaluateSpec::default(),
         }
     }
 }
@@ -145,10 +149,14 @@ pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Fa
         .expect("defaults serialise")
         .parse()
         .expect("defaults parse");
-    // a table the resolved file leaves out while it is empty
+    // the tables the resolved file leaves out while they are empty
     known.insert(
         "external".into(),
         toml::Value::try_from(ExternalSpec::default()).expect("defaults serialise"),
+    );
+    known.insert(
+        "evaluate".into(),
+        toml::Value::try_from(EvaluateSpec::default()).expect("defaults serialise"),
     );
     // apply the overrides one by one, so that a value of the wrong type or an unknown
     // variant is reported with the key that brought it
@@ -212,11 +220,43 @@ pub fn check_files(sc: &Scenario) -> Result<(), Failure> {
     if !p.queries.is_empty() {
         check_queries(sc)?;
     }
+    if !sc.evaluate.is_empty() {
+        check_evaluate(sc)?;
+    }
     if need.data {
         let d = store::load_opponent_data(p.data_path().map_err(Failure::Config)?)
             .map_err(|e| Failure::Config(format!("navigator.prediction.data: {e}")))?;
         d.segments(p.opponents, sc.predators, &p.data)
             .map_err(Failure::Config)?;
+    }
+    Ok(())
+}
+
+/// `[evaluate]`: every navigator's checkpoint there, and no navigator of the user's (an
+/// external policy keeps its own state).
+fn check_evaluate(sc: &Scenario) -> Result<(), Failure> {
+    let e = &sc.evaluate;
+    let external = sc.external.commands(sc.navigators, sc.predators);
+    if external[..sc.navigators].iter().any(Option::is_some) {
+        return Err(Failure::Config(
+            "evaluate: an external navigator (external.navigators) keeps its own state; only \
+             ours are frozen from a checkpoint"
+                .into(),
+        ));
+    }
+    for i in 0..sc.navigators {
+        let f = memas_bus::files::checkpoint_path(
+            Path::new(&e.from),
+            &format!("navigator-{i}"),
+            e.mission,
+        );
+        if !f.is_file() {
+            return Err(Failure::Config(format!(
+                "evaluate.from: no checkpoint of navigator-{i} at mission {} ({})",
+                e.mission,
+                f.display()
+            )));
+        }
     }
     Ok(())
 }

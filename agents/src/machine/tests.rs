@@ -264,3 +264,23 @@ fn ptl_shares_every_tuple_the_outcome_only_or_nothing_after_its_period() {
     n.observe(&obs(true, ActionSet::ALL), None);
     assert!(n.observe(&obs(true, ActionSet::ALL), None).1.is_none());
 }
+
+#[test]
+fn a_frozen_navigator_is_greedy_asks_no_one_and_learns_nothing() {
+    // a weaker navigator that would ask the fittest, frozen: it acts on its own, greedily
+    // (ε 0 across missions), and its learner takes nothing in
+    let mut n = Navigator::new(2, 1, &StateLayout::adapted(), NavigatorSpec::default()).frozen();
+    let codes = n.codes();
+    for m in 1..4 {
+        n.begin_mission(m, &peers([0.5, 0.2, 0.1]));
+        for _ in 0..5 {
+            let (d, learned) = n.observe(&obs(true, ActionSet::ALL), None);
+            assert!(matches!(d, Decision::Act(_)), "{d:?}");
+            assert!(learned.is_none());
+        }
+        n.observe(&obs(false, ActionSet::ALL), None);
+        assert_eq!(n.td.eps_action(), 0.0, "mission {m}");
+    }
+    assert_eq!(n.codes(), codes, "it learnt");
+    assert_eq!(n.counters, Counters::default());
+}

@@ -63,6 +63,27 @@ enum BrainIn {
     Predator(Predator),
 }
 
+/// Navigator `index` as it was at the checkpoint `[evaluate]` names, with its behaviour
+/// prediction's state if it predicted (`memas evaluate`).
+pub(super) fn learnt_navigator(
+    e: &crate::scenario::EvaluateSpec,
+    index: usize,
+) -> Result<(Navigator, Option<Box<PredictorState>>), String> {
+    let path = memas_bus::files::checkpoint_path(
+        std::path::Path::new(&e.from),
+        &format!("navigator-{index}"),
+        e.mission,
+    );
+    let at = |m: String| format!("evaluate.from: {}: {m}", path.display());
+    let bytes = std::fs::read(&path).map_err(|err| at(err.to_string()))?;
+    let c: CheckpointIn = memas_bus::unseal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &bytes)
+        .map_err(|err| at(err.to_string()))?;
+    match c.brain {
+        BrainIn::Navigator(n, state) if c.index == index => Ok((*n, state)),
+        _ => Err(at(format!("not navigator {index}'s checkpoint"))),
+    }
+}
+
 impl AgentNode {
     /// Checkpoint into `dir` at the start of every `every`-th mission (0: never).
     pub fn with_checkpoints(mut self, dir: std::path::PathBuf, every: u64) -> Self {
@@ -132,13 +153,30 @@ impl AgentNode {
 
     /// Write the checkpoint of mission `m` (about to start) when one is due.
     pub(super) fn checkpoint(&mut self, m: u64) {
-        let Some(plan) = self
+        if let Some(plan) = self
             .checkpoints
-            .as_ref()
+            .clone()
             .filter(|p| p.due(m, self.restored_at))
-        else {
-            return;
+        {
+            self.write_checkpoint(&plan, m);
+        }
+    }
+
+    /// At the run's end (mission `m`, the last done): a checkpoint of what the agent learnt,
+    /// as if mission `m` were about to start (`memas evaluate` reads a navigator's; the world
+    /// keeps none of its end, so no resumption starts from it).
+    pub(super) fn checkpoint_at_end(&mut self, m: u64) {
+        // an external policy is asked for its state only where a run may go on from it
+        let external = match &self.brain {
+            Brain::Navigator(n) => n.policy.is_some(),
+            Brain::Predator(p) => p.policy.is_some(),
         };
+        if let Some(plan) = self.checkpoints.clone().filter(|_| m > 0 && !external) {
+            self.write_checkpoint(&plan, m);
+        }
+    }
+
+    fn write_checkpoint(&mut self, plan: &memas_bus::files::CheckpointPlan, m: u64) {
         let policy = match &mut self.brain {
             Brain::Navigator(n) => n.policy.as_mut(),
             Brain::Predator(p) => p.policy.as_mut(),

@@ -76,6 +76,8 @@ pub struct AgentNode {
     /// converted.
     snapshot: Option<(messages::SnapshotMsg, Snapshot)>,
     seed: u64,
+    /// The run's missions: a shutdown at the last one is the run's end, checkpointed.
+    missions: u64,
     /// Where the predator's files go at shutdown (checkpoint folder, recording folder).
     predator_files: (String, String),
     /// Where a navigator's query log goes at shutdown (`navigator.prediction.queries`).
@@ -110,13 +112,25 @@ impl AgentNode {
     /// file it needs (predator checkpoint, opponent data) is missing or damaged.
     pub fn new(sc: &AgentScenario, index: usize, run_id: u64) -> Result<AgentNode, String> {
         let brain = if index < sc.world.navigators {
-            let mut n = Navigator::new(
-                index,
-                sc.world.seed,
-                &StateLayout::adapted(),
-                sc.navigator.clone(),
-            );
-            if let Some(p) = run::predictor(sc, index)? {
+            let (learnt, state) = match sc.evaluate.is_empty() {
+                true => (None, None),
+                false => {
+                    let (n, s) = checkpoint::learnt_navigator(&sc.evaluate, index)?;
+                    (Some(n.frozen()), s)
+                }
+            };
+            let mut n = learnt.unwrap_or_else(|| {
+                Navigator::new(
+                    index,
+                    sc.world.seed,
+                    &StateLayout::adapted(),
+                    sc.navigator.clone(),
+                )
+            });
+            if let Some(mut p) = run::predictor(sc, index)? {
+                if let Some(s) = state {
+                    p.set_state(*s)?;
+                }
                 n = n.with_predictor(p);
             }
             Brain::Navigator(Box::new(n))
@@ -151,6 +165,7 @@ impl AgentNode {
             coord: Coordinator::new(index, sc.world.navigators, sc.agents()),
             snapshot: None,
             seed: sc.world.seed,
+            missions: sc.world.missions,
             predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
             queries_dir: sc.navigator.prediction.queries.clone(),
             fatal: None,
@@ -442,6 +457,10 @@ impl AgentNode {
         self.shutdown = true;
         if !self.saved {
             self.saved = true;
+            if h.mission == self.missions {
+                // the run's end: what the agent learnt, for `memas evaluate`
+                self.checkpoint_at_end(h.mission);
+            }
             if let Err(e) = self.save_files() {
                 self.fatal = Some(e);
             }

@@ -114,3 +114,72 @@ fn resume_with_missions_extends_a_finished_run_to_the_digest_of_the_longer_run()
     let csv = |p: &std::path::Path| std::fs::read_to_string(p.join("blocks.csv")).unwrap();
     assert_eq!(csv(&d), csv(&longer));
 }
+
+/// `memas evaluate RUN_DIR`: a launch's navigators as they ended, greedy and frozen, on fresh
+/// missions (issue 34): they start from the checkpoint of the run's end, learn nothing (their
+/// F2 nodes stay those of the end), ask for no demonstration, and give the same digest in one
+/// process and over processes; a run that kept no checkpoint is refused, saying why.
+#[test]
+fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
+    let d = scratch("evaluate");
+    let run = d.join("run");
+    memas_ok(&[
+        "launch",
+        "--missions",
+        "200",
+        "--seed",
+        "6",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let ev = |name: &str, extra: &[&str]| {
+        let out = d.join(name);
+        let mut a = vec![
+            "evaluate",
+            run.to_str().unwrap(),
+            "--missions",
+            "40",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        let o = memas_ok(&a);
+        (
+            summary(&out),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (one, said) = ev("in-process", &[]);
+    assert!(said.contains("at the run's end, mission 200"), "{said}");
+    let (many, _) = ev("launched", &["--launch"]);
+    assert_eq!(one["digest"], many["digest"]);
+    assert_eq!(one["missions"], 40);
+    assert_eq!(one["config"]["evaluate"]["mission"], 200);
+    assert_eq!(one["config"]["field"]["stream"], "evaluate");
+    assert_eq!(one["demos_served"], 0);
+    let trained = summary(&run);
+    let f2 = |s: &serde_json::Value| -> Vec<serde_json::Value> {
+        s["agents"].as_array().unwrap()[..3]
+            .iter()
+            .map(|a| a["f2_nodes"].clone())
+            .collect()
+    };
+    assert_eq!(
+        f2(&one),
+        f2(&trained),
+        "the navigators learnt while evaluated"
+    );
+    // a run in one process keeps no checkpoint to evaluate
+    let inproc = d.join("in-one");
+    memas_ok(&["run", "--missions", "5", "--out", inproc.to_str().unwrap()]);
+    let o = memas(&[
+        "evaluate",
+        inproc.to_str().unwrap(),
+        "--out",
+        d.join("no").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no checkpoint of its navigators"), "{err}");
+    assert!(!d.join("no").exists());
+}

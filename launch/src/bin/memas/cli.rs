@@ -26,6 +26,9 @@ pub(crate) enum Cmd {
     Launch(LiveArgs),
     /// The same scenario with the same code in one process (in-memory transport).
     Run(LiveArgs),
+    /// A launch's learnt navigators, greedy and frozen (learning nothing, no demonstrations),
+    /// against fresh missions and the run's predators: a run of its own, in one process.
+    Evaluate(EvaluateArgs),
     /// The paper's experiments over many seeds (fig4, fig5, table2, table3, fig6, fig7), the
     /// opponent-model experiments (opponents, drift), PTL under its readings (ptl) and scaling.
     Experiment(ExperimentArgs),
@@ -111,6 +114,24 @@ pub(crate) struct TapArgs {
     /// Stop after this many seconds.
     #[arg(long, default_value_t = 10.0)]
     pub(crate) seconds: f64,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct EvaluateArgs {
+    /// The run folder of a `memas launch` (its navigators' checkpoints are in RUN_DIR/ckpt).
+    pub(crate) run_dir: PathBuf,
+    /// Fresh missions to evaluate on (the field's stream `evaluate`, never the run's).
+    #[arg(long, default_value_t = 100)]
+    pub(crate) missions: u64,
+    /// Output folder (default runs/evaluate-<UTC timestamp>/).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Replace the evaluation already in --out.
+    #[arg(long)]
+    pub(crate) force: bool,
+    /// One process per navigator and predator (as `memas launch`), not one process.
+    #[arg(long)]
+    pub(crate) launch: bool,
 }
 
 #[derive(clap::Args)]

@@ -62,6 +62,15 @@ fn main() -> ExitCode {
             Some(s) => memas_launch::inspect::tap::hz(&a.run_dir, s, a.seconds),
             None => memas_launch::inspect::tap::services(&a.run_dir),
         },
+        Cmd::Evaluate(a) => {
+            memas_launch::run::evaluate::evaluate(memas_launch::run::evaluate::EvaluateOptions {
+                run_dir: a.run_dir,
+                missions: a.missions,
+                out: a.out,
+                force: a.force,
+                launch: a.launch,
+            })
+        }
         Cmd::Graph(a) => memas_launch::inspect::graph::graph(&a.run_dir, a.seconds).and_then(|g| {
             print!("{}", memas_launch::inspect::graph::text(&g));
             match &a.out {
