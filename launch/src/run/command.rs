@@ -296,9 +296,18 @@ fn resumed(
             dir.display()
         )));
     }
+    // decided before the folder is claimed: a refused folder is left as it was, its lock too
+    // (without a scenario the claim says the folder holds no run)
+    let missions = match dir.join("config").join("scenario.toml").exists() {
+        true => {
+            let sc = crate::scenario::load_run_scenario(dir)?;
+            Some(missions_to_resume_to(dir, &sc, o.missions)?)
+        }
+        false => None,
+    };
     let folder = folder::claim(dir, Reuse::Resume, "--resume", &[])?;
     let mut sc = crate::scenario::load_run_scenario(dir)?;
-    sc.missions = missions_to_resume_to(dir, &sc, o.missions)?;
+    sc.missions = missions.unwrap_or(sc.missions);
     if !sc.navigator.prediction.queries.is_empty() {
         return Err(Failure::Config(format!(
             "--resume {}: a run that writes query logs (navigator.prediction.queries) cannot be \
