@@ -17,6 +17,7 @@ pub mod process;
 pub mod record;
 pub mod refusals;
 pub mod seed;
+pub mod terminal;
 pub mod topic;
 pub mod transport;
 

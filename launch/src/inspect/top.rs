@@ -64,13 +64,16 @@ fn short_state(s: &str) -> String {
     s.to_string()
 }
 
-/// Refresh every `every` until the run's processes are all gone, Ctrl-C, or `frames`
-/// refreshes. On a terminal the screen is redrawn; otherwise the frames follow each other.
+/// Refresh every `every` until the run's processes are all gone, Ctrl-C, `q` (on a terminal)
+/// or `frames` refreshes. On a terminal the screen is redrawn; otherwise the frames follow
+/// each other.
 pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failure> {
     let missions = crate::scenario::load_run_scenario(dir)
         .ok()
         .map(|s| s.missions);
     let tty = std::io::stdout().is_terminal();
+    // `q` quits on a terminal (the terminal's mode is put back when `keys` drops)
+    let keys = tty.then(memas_bus::terminal::Keys::new).flatten();
     let ticks = memas_bus::process::clock_ticks_per_second() as f64;
     let interrupted = crate::signals::interrupted();
     let mut last: HashMap<String, (u64, Instant)> = HashMap::new();
@@ -99,7 +102,7 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
             screen.push_str("\x1b[H\x1b[2J");
         }
         screen.push_str(&format!(
-            "memas top  {}  {}  mission {}{}  {} of {} processes running{}\n\n",
+            "memas top  {}  {}  mission {}{}  {} of {} processes running{}{}\n\n",
             dir.display(),
             crate::files::utc_stamp(),
             world_mission.map_or("-".into(), |m| m.to_string()),
@@ -110,6 +113,7 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
                 .iter()
                 .map(|l| format!("  {l}"))
                 .collect::<String>(),
+            if keys.is_some() { "  (q quits)" } else { "" },
         ));
         screen.push_str(&ps::table(&rows, TOP_COLUMNS));
         if !tty {
@@ -130,7 +134,15 @@ pub fn top(dir: &Path, every: Duration, frames: Option<u64>) -> Result<(), Failu
         let rest = every.saturating_sub(t0.elapsed());
         let until = Instant::now() + rest;
         while Instant::now() < until && !interrupted.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(50));
+            match &keys {
+                Some(k) => {
+                    if matches!(k.key(Duration::from_millis(50)), Some(b'q' | b'Q')) {
+                        println!();
+                        return Ok(());
+                    }
+                }
+                None => std::thread::sleep(Duration::from_millis(50)),
+            }
         }
     }
 }

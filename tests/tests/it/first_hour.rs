@@ -183,3 +183,56 @@ fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
     assert!(err.contains("no checkpoint of its navigators"), "{err}");
     assert!(!d.join("no").exists());
 }
+
+/// `memas top` on a terminal quits on `q`, and gives the terminal back as it found it (line
+/// editing and echo on): run under `script`, which gives it a terminal of its own (issue 34).
+#[test]
+fn top_quits_on_q_and_gives_the_terminal_back() {
+    use std::io::Write;
+    let d = scratch("top-q");
+    let out = d.join("run");
+    let mut job = memas_tests::spawn_job(&[
+        "launch",
+        "--missions",
+        "1000000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(memas_tests::wait_for_file(&out.join("processes.json"), 60));
+    let screen = d.join("screen.txt");
+    let cmd = format!(
+        "{} top {}; stty -a",
+        memas_tests::bin("memas").display(),
+        out.display()
+    );
+    let mut top = std::process::Command::new("script")
+        .args(["-qfec", &cmd, "/dev/null"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::fs::File::create(&screen).unwrap())
+        .spawn()
+        .expect("`script` (util-linux) runs the view on a terminal of its own");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    top.stdin.as_mut().unwrap().write_all(b"q").unwrap();
+    let t0 = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = top.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed().as_secs() > 20 {
+            let _ = top.kill();
+            panic!("top did not quit on q within 20 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let seen = String::from_utf8_lossy(&std::fs::read(&screen).unwrap()).to_string();
+    assert!(status.success(), "{seen}");
+    assert!(seen.contains("(q quits)"), "{seen}");
+    let flags: Vec<&str> = seen.split_whitespace().collect();
+    assert!(
+        flags.contains(&"icanon") && flags.contains(&"echo"),
+        "{seen}"
+    );
+    job.signal("-INT");
+    let (st, err) = memas_tests::wait_exit(&mut job.child, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+}
