@@ -172,10 +172,9 @@ impl Navigator {
         self.policy.as_ref().is_none_or(|p| p.teaches())
     }
 
-    /// Give the navigator its behaviour predictor (its candidate models).
-    /// This navigator as `memas evaluate` runs it: greedy, learning nothing, asking and
-    /// teaching no one (its learner frozen; behaviour prediction, if it predicts, goes on
-    /// choosing its models as it did).
+    /// This navigator as `memas evaluate` runs it: its learner frozen (greedy, taking nothing
+    /// in), asking and teaching no one. Behaviour prediction, if it predicts, goes on as in a
+    /// run: its confidences move, an online opponent model keeps learning the predators.
     pub fn frozen(mut self) -> Navigator {
         self.td.freeze();
         self.spec.social = Social::None;
@@ -184,6 +183,7 @@ impl Navigator {
         self
     }
 
+    /// Give the navigator its behaviour predictor (its candidate models).
     pub fn with_predictor(mut self, p: Predictor) -> Navigator {
         self.predictor = Some(p);
         self

@@ -178,6 +178,11 @@ impl<L: QLearner> TdAgent<L> {
         }
     }
 
+    /// Whether [`TdAgent::freeze`] froze it.
+    pub fn is_frozen(&self) -> bool {
+        self.frozen
+    }
+
     /// From now on greedy (ε = 0) and learning nothing: `memas evaluate`'s
     /// navigators, as they were at a checkpoint.
     pub fn freeze(&mut self) {

@@ -57,6 +57,18 @@ pub fn checkpoint_path(dir: &Path, label: &str, mission: u64) -> std::path::Path
     dir.join(format!("{label}-{mission:08}.ckpt"))
 }
 
+/// The checkpoint a process writes at a run's end (`<label>-end-<mission>.ckpt`,
+/// `memas evaluate` reads a navigator's): a name [`checkpoint_missions`] does not read, so
+/// no restart or resumption starts from it, and [`write_checkpoint`]'s keep rule leaves it.
+pub fn end_checkpoint_path(dir: &Path, label: &str, mission: u64) -> std::path::PathBuf {
+    dir.join(format!("{label}-end-{mission:08}.ckpt"))
+}
+
+/// The missions process `label` has an end checkpoint of in `dir`.
+pub fn end_checkpoint_missions(dir: &Path, label: &str) -> std::collections::BTreeSet<u64> {
+    checkpoint_missions(dir, &format!("{label}-end"))
+}
+
 /// Write a process's checkpoint of mission `mission` atomically and remove its checkpoints
 /// older than `keep_from` (the set before the newest is kept: a crash between two processes'
 /// writes leaves the older complete set to restart from).
@@ -113,6 +125,13 @@ impl CheckpointPlan {
     /// mission the process was restored from.
     pub fn due(&self, m: u64, restored_at: Option<u64>) -> bool {
         m > 0 && m.is_multiple_of(self.every) && restored_at != Some(m)
+    }
+
+    /// Write `sealed` (a checkpoint already sealed) as `label`'s of mission `m`, keeping the
+    /// set before it.
+    pub fn write_sealed(&self, label: &str, m: u64, sealed: &[u8]) -> Result<(), String> {
+        write_checkpoint(&self.dir, label, m, m.saturating_sub(self.every), sealed)
+            .map_err(|e| format!("checkpoint of mission {m}: {}: {e}", self.dir.display()))
     }
 
     /// Seal `state` (tag, version) and write it as `label`'s checkpoint of mission `m`,

@@ -1,7 +1,10 @@
 //! A terminal read a key at a time, for the live views (`memas top` quits on `q`): standard
 //! input without line buffering and echo while a [`Keys`] lives, put back as it was when it
 //! drops — on every way out that unwinds, and on Ctrl-C, which stays a signal (the views
-//! stop on it and drop the guard). Nothing here when standard input is not a terminal.
+//! stop on it and drop the guard; so do SIGTERM and SIGHUP, which the views catch as they do
+//! Ctrl-C). Nothing here when standard input is not a terminal, or the view runs in the
+//! background. (A view stopped with Ctrl-Z comes back in the shell's mode: `q` then needs
+//! Enter.)
 
 use std::time::Duration;
 
@@ -14,11 +17,15 @@ impl Keys {
     /// Switch standard input to key-at-a-time (no canonical mode, no echo; signals kept), or
     /// `None` when it is not a terminal.
     pub fn new() -> Option<Keys> {
-        // SAFETY: isatty takes a descriptor; tcgetattr writes the `termios` we own (zeroed,
+        // SAFETY: isatty and tcgetpgrp take a descriptor, getpgrp nothing; tcgetattr writes the `termios` we own (zeroed,
         // a valid value of the plain C struct) and tcsetattr reads one; neither keeps a
         // pointer past the call.
         unsafe {
-            if libc::isatty(libc::STDIN_FILENO) != 1 {
+            // a view in the background (`memas top &`) leaves the terminal alone: changing
+            // its mode from there would stop the view (SIGTTOU)
+            if libc::isatty(libc::STDIN_FILENO) != 1
+                || libc::tcgetpgrp(libc::STDIN_FILENO) != libc::getpgrp()
+            {
                 return None;
             }
             let mut saved: libc::termios = std::mem::zeroed();

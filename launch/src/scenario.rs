@@ -245,11 +245,7 @@ fn check_evaluate(sc: &Scenario) -> Result<(), Failure> {
         ));
     }
     for i in 0..sc.navigators {
-        let f = memas_bus::files::checkpoint_path(
-            Path::new(&e.from),
-            &format!("navigator-{i}"),
-            e.mission,
-        );
+        let f = memas_agents::process::learnt_path(e, i);
         if !f.is_file() {
             return Err(Failure::Config(format!(
                 "evaluate.from: no checkpoint of navigator-{i} at mission {} ({})",

@@ -11,7 +11,12 @@ use crate::external::Policy;
 use crate::machine::Navigator;
 use crate::predator::Predator;
 use crate::prediction::PredictorState;
+use crate::scenario::Social;
 use crate::store;
+
+/// How long an agent that was told the run ended waits for the last reports its end
+/// checkpoint needs (they were all sent before the shutdown).
+const END_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Sealed-file tag of an agent checkpoint, and its format version (5: the navigator's spec
 /// holds `[navigator.ptl]`; 6: the online model's tree fallback, and
@@ -63,17 +68,25 @@ enum BrainIn {
     Predator(Predator),
 }
 
+/// The checkpoint `[evaluate]` names for navigator `index`: the one of the run's end at that
+/// mission, else the run's checkpoint of that mission's start.
+pub fn learnt_path(e: &crate::scenario::EvaluateSpec, index: usize) -> std::path::PathBuf {
+    let (dir, label) = (std::path::Path::new(&e.from), format!("navigator-{index}"));
+    let end = memas_bus::files::end_checkpoint_path(dir, &label, e.mission);
+    if end.is_file() {
+        end
+    } else {
+        memas_bus::files::checkpoint_path(dir, &label, e.mission)
+    }
+}
+
 /// Navigator `index` as it was at the checkpoint `[evaluate]` names, with its behaviour
 /// prediction's state if it predicted (`memas evaluate`).
 pub(super) fn learnt_navigator(
     e: &crate::scenario::EvaluateSpec,
     index: usize,
 ) -> Result<(Navigator, Option<Box<PredictorState>>), String> {
-    let path = memas_bus::files::checkpoint_path(
-        std::path::Path::new(&e.from),
-        &format!("navigator-{index}"),
-        e.mission,
-    );
+    let path = learnt_path(e, index);
     let at = |m: String| format!("evaluate.from: {}: {m}", path.display());
     let bytes = std::fs::read(&path).map_err(|err| at(err.to_string()))?;
     let c: CheckpointIn = memas_bus::unseal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &bytes)
@@ -124,6 +137,10 @@ impl AgentNode {
                 (Brain::Navigator(fresh), BrainIn::Navigator(mut n, state)) => {
                     n.predictor = fresh.predictor;
                     n.policy = fresh.policy;
+                    if fresh.td.is_frozen() {
+                        // an evaluation's navigator, restarted or resumed: frozen still
+                        n.td.freeze();
+                    }
                     restore_policy(&mut n.policy)?;
                     match (n.predictor.as_mut(), state) {
                         (Some(p), Some(s)) => p.set_state(*s)?,
@@ -162,21 +179,61 @@ impl AgentNode {
         }
     }
 
-    /// At the run's end (mission `m`, the last done): a checkpoint of what the agent learnt,
-    /// as if mission `m` were about to start (`memas evaluate` reads a navigator's; the world
-    /// keeps none of its end, so no resumption starts from it).
-    pub(super) fn checkpoint_at_end(&mut self, m: u64) {
-        // an external policy is asked for its state only where a run may go on from it
-        let external = match &self.brain {
-            Brain::Navigator(n) => n.policy.is_some(),
-            Brain::Predator(p) => p.policy.is_some(),
+    /// The run ended after mission `m`: a navigator of ours writes what it learnt, once it
+    /// holds what a checkpoint of mission `m`'s start would ([`AgentNode::end_checkpoint_when_ready`]).
+    pub(super) fn end_due(&mut self, m: u64) {
+        let ours = matches!(&self.brain, Brain::Navigator(n) if n.policy.is_none());
+        if ours && m > 0 && self.checkpoints.is_some() {
+            self.end_due = Some((m, memas_bus::awake::AwakeInstant::now()));
+            self.end_checkpoint_when_ready();
+        }
+    }
+
+    /// The end checkpoint, once every navigator's report (and PTL tuples) of the last mission
+    /// is in — the frames come in any order, so before that the file would depend on timing:
+    /// `<label>-end-<m>.ckpt` (`memas evaluate` reads it; no restart or resumption does). A
+    /// failed write, or reports that never come (given [`END_WAIT`]), is logged, not fatal:
+    /// the run is done, and `memas evaluate` says it takes an older checkpoint.
+    pub(super) fn end_checkpoint_when_ready(&mut self) {
+        let Some((m, since)) = self.end_due else {
+            return;
         };
-        if let Some(plan) = self.checkpoints.clone().filter(|_| m > 0 && !external) {
-            self.write_checkpoint(&plan, m);
+        let Brain::Navigator(n) = &self.brain else {
+            return;
+        };
+        if !self.coord.ready(m, 0, n.social() == Social::Ptl, &[]) {
+            if since.elapsed() > END_WAIT {
+                self.end_due = None;
+                tracing::warn!("mission {m}: no end checkpoint (the last reports never came)");
+            }
+            return;
+        }
+        self.end_due = None;
+        let Some(plan) = self.checkpoints.clone() else {
+            return;
+        };
+        let label = agent_label(self.navigators, self.index);
+        let path = memas_bus::files::end_checkpoint_path(&plan.dir, &label, m);
+        let written = self
+            .sealed_checkpoint(m)
+            .and_then(|b| memas_bus::files::write_atomic(&path, &b).map_err(|e| e.to_string()));
+        if let Err(e) = written {
+            tracing::warn!("{}: no end checkpoint: {e}", path.display());
         }
     }
 
     fn write_checkpoint(&mut self, plan: &memas_bus::files::CheckpointPlan, m: u64) {
+        let label = agent_label(self.navigators, self.index);
+        let written = self
+            .sealed_checkpoint(m)
+            .and_then(|b| plan.write_sealed(&label, m, &b));
+        if let Err(e) = written {
+            self.fatal = Some(e);
+        }
+    }
+
+    /// This agent's state at the start of mission `m`, sealed.
+    fn sealed_checkpoint(&mut self, m: u64) -> Result<Vec<u8>, String> {
         let policy = match &mut self.brain {
             Brain::Navigator(n) => n.policy.as_mut(),
             Brain::Predator(p) => p.policy.as_mut(),
@@ -185,10 +242,7 @@ impl AgentNode {
         let policy = match policy {
             None | Some(Ok(None)) => None,
             Some(Ok(Some(bytes))) => Some(bytes),
-            Some(Err(e)) => {
-                self.fatal = Some(format!("mission {m}: checkpoint failed: {e}"));
-                return;
-            }
+            Some(Err(e)) => return Err(format!("mission {m}: checkpoint failed: {e}")),
         };
         let brain = match &self.brain {
             Brain::Navigator(n) => {
@@ -219,10 +273,8 @@ impl AgentNode {
                 .collect(),
             policy,
         };
-        let label = agent_label(self.navigators, self.index);
-        if let Err(e) = plan.write(&label, m, AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c) {
-            self.fatal = Some(e);
-        }
+        memas_bus::seal(AGENT_CKPT_TAG, AGENT_CKPT_VERSION, &c)
+            .map_err(|e| format!("checkpoint of mission {m}: {e}"))
     }
 
     /// At shutdown: a learning predator saves its checkpoint, a recording one its instances.

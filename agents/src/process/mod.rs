@@ -35,7 +35,7 @@ use coordinator::Coordinator;
 use demos::Requests;
 use pending::{Arrived, Pending};
 
-pub use checkpoint::{AGENT_CKPT_TAG, AGENT_CKPT_VERSION};
+pub use checkpoint::{learnt_path, AGENT_CKPT_TAG, AGENT_CKPT_VERSION};
 pub use run::{load_scenario, main, run_agent, AgentArgs};
 
 enum Brain {
@@ -78,6 +78,8 @@ pub struct AgentNode {
     seed: u64,
     /// The run's missions: a shutdown at the last one is the run's end, checkpointed.
     missions: u64,
+    /// The end checkpoint still to write: the last mission, and since when it waits.
+    end_due: Option<(u64, AwakeInstant)>,
     /// Where the predator's files go at shutdown (checkpoint folder, recording folder).
     predator_files: (String, String),
     /// Where a navigator's query log goes at shutdown (`navigator.prediction.queries`).
@@ -166,6 +168,7 @@ impl AgentNode {
             snapshot: None,
             seed: sc.world.seed,
             missions: sc.world.missions,
+            end_due: None,
             predator_files: (sc.predator.checkpoints.clone(), sc.predator.record.clone()),
             queries_dir: sc.navigator.prediction.queries.clone(),
             fatal: None,
@@ -458,8 +461,8 @@ impl AgentNode {
         if !self.saved {
             self.saved = true;
             if h.mission == self.missions {
-                // the run's end: what the agent learnt, for `memas evaluate`
-                self.checkpoint_at_end(h.mission);
+                // the run's end: what a navigator learnt, for `memas evaluate`
+                self.end_due(h.mission);
             }
             if let Err(e) = self.save_files() {
                 self.fatal = Some(e);
@@ -534,6 +537,7 @@ impl Node for AgentNode {
             Topic::Ptl => self.on_tuples(bytes, out),
             _ => self.reject(topic, "service"),
         }
+        self.end_checkpoint_when_ready();
     }
 
     fn on_idle(&mut self, _idle: Duration, out: &mut Outbox) -> Result<(), String> {
@@ -543,6 +547,7 @@ impl Node for AgentNode {
             return Err(e.clone());
         }
         self.idle_ticks += 1;
+        self.end_checkpoint_when_ready();
         if !self.greeted && self.idle_ticks.is_multiple_of(4) {
             self.hello(out);
         }
@@ -554,7 +559,8 @@ impl Node for AgentNode {
     }
 
     fn done(&self) -> bool {
-        self.shutdown && self.fatal.is_none()
+        // (an end checkpoint still due is waited for, at most `END_WAIT`)
+        self.shutdown && self.fatal.is_none() && self.end_due.is_none()
     }
 }
 

@@ -351,14 +351,29 @@ fn check_predators(e: &Experiment, o: &Options) -> Result<(), Failure> {
         return Ok(());
     };
     let ask = "--make-predators trains the missing ones there";
-    if !dir.is_dir() && !o.make_predators {
+    if !dir.is_dir() && (dir.exists() || !o.make_predators) {
         return Err(Failure::Config(format!(
-            "--predators {}: no such folder. It is read, not made: a folder of `memas \
-             train-predators --out` (one set), or of sets seed-<S>/ (one per seed); {ask}",
-            dir.display()
+            "--predators {}: {}. It is read, not made: a folder of `memas train-predators \
+             --out` (one set), or of sets seed-<S>/ (one per seed); {ask}",
+            dir.display(),
+            if dir.exists() {
+                "not a folder"
+            } else {
+                "no such folder"
+            }
         )));
     }
+    // how many predators a set of this experiment has
+    let n = scenario_for(e, &e.runs[0], o, seeds[0], None).map_or(3, |s| s.predators);
     if predators::is_set(dir) {
+        if !predators::is_whole(dir, n) {
+            return Err(Failure::Config(format!(
+                "--predators {}: its predator set is damaged (a checkpoint or its \
+                 opponent-data.bin is missing or unreadable); it is not trained again in \
+                 place: make it again with `memas train-predators --out`",
+                dir.display()
+            )));
+        }
         let own = predators::seed_of(dir).map_or("?".into(), |s| s.to_string());
         if seeds.len() != 1 || own != seeds[0].to_string() {
             let fix = if e.switch {
@@ -378,12 +393,12 @@ fn check_predators(e: &Experiment, o: &Options) -> Result<(), Failure> {
         let missing: Vec<u64> = seeds
             .iter()
             .copied()
-            .filter(|&s| !predators::is_set(&set_dir(o, s)))
+            .filter(|&s| !predators::is_whole(&set_dir(o, s), n))
             .collect();
         if !missing.is_empty() {
             return Err(Failure::Config(format!(
-                "--predators {}: no predator set for {} (looked for {}); {ask} ({} + {} \
-                 missions each)",
+                "--predators {}: no whole predator set for {} (looked for {}); {ask} ({} + \
+                 {} missions each)",
                 dir.display(),
                 seeds_named(&missing),
                 set_dir(o, missing[0]).display(),

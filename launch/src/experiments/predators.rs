@@ -232,6 +232,14 @@ pub fn is_set(dir: &Path) -> bool {
     crate::files::read_json(&dir.join("summary.json")).is_some_and(|v| v["recipe"].is_string())
 }
 
+/// Whether the set in `dir` is whole: its summary, each of its `predators` checkpoints and
+/// its opponent data there and readable (what [`prepare`] reuses without training again).
+pub fn is_whole(dir: &Path, predators: usize) -> bool {
+    is_set(dir)
+        && store::load_predators(dir, predators).is_ok()
+        && store::load_opponent_data(&dir.join("opponent-data.bin")).is_ok()
+}
+
 /// The seed a finished set in `dir` was made with, if `dir` holds one.
 pub fn seed_of(dir: &Path) -> Option<u64> {
     crate::files::read_json(&dir.join("summary.json")).and_then(|v| v["seed"].as_u64())

@@ -342,16 +342,16 @@ fn missions_to_resume_to(dir: &Path, sc: &Scenario, given: Option<u64>) -> Resul
         ))),
         None => Ok(sc.missions),
         Some(m) if m < sc.missions || finished.is_some_and(|f| m <= f) => {
+            let has = match finished {
+                Some(f) if f < sc.missions => {
+                    format!("the run has {f} missions and goes on to {}", sc.missions)
+                }
+                Some(f) => format!("the run has {f} missions"),
+                None => format!("the run goes on to {} missions", sc.missions),
+            };
             Err(Failure::Config(format!(
-                "--resume {} --missions {m}: the run {} {} missions; --missions only extends \
-                 a run, to more",
-                dir.display(),
-                if finished.is_some() {
-                    "has"
-                } else {
-                    "goes on to"
-                },
-                finished.unwrap_or(sc.missions).max(sc.missions)
+                "--resume {} --missions {m}: {has}; --missions only extends a run, to more",
+                dir.display()
             )))
         }
         Some(m) => Ok(m),

@@ -30,14 +30,9 @@ pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failur
     let labels: Vec<String> = (0..sc.navigators)
         .map(|i| format!("navigator-{i}"))
         .collect();
-    let mut sets = labels
-        .iter()
-        .map(|l| memas_bus::files::checkpoint_missions(&ckpt, l));
-    let mut common = sets.next().unwrap_or_default();
-    for s in sets {
-        common.retain(|m| s.contains(m));
-    }
-    let Some(&at) = common.iter().next_back() else {
+    let end = crate::run::spawn::latest_end_checkpoint(&ckpt, &labels);
+    let mid = crate::run::spawn::latest_checkpoint(&ckpt, &labels);
+    let Some(at) = end.max(mid) else {
         return Err(Failure::Config(format!(
             "{}: no checkpoint of its navigators in {} (a `memas launch` keeps them, every \
              runtime.checkpoint_every missions and at its end; `memas run` keeps none)",
@@ -48,22 +43,22 @@ pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failur
     let ended = crate::files::read_json(&dir.join("summary.json"))
         .filter(|s| s["complete"] == true)
         .and_then(|s| s["missions"].as_u64());
-    if ended == Some(at) {
-        eprintln!(
-            "evaluating the navigators of {} at the run's end, mission {at}",
-            dir.display()
-        );
+    let which = if end == Some(at) && ended == Some(at) {
+        format!("at the run's end, mission {at}")
+    } else if end == Some(at) {
+        format!(
+            "at the end of its first {at} missions (the run went on, to {})",
+            sc.missions
+        )
+    } else if at < sc.missions && ended != Some(sc.missions) {
+        format!("at mission {at}, their newest checkpoint: the run stopped before its end")
     } else {
-        eprintln!(
-            "evaluating the navigators of {} at mission {at}, their newest checkpoint ({})",
-            dir.display(),
-            match ended {
-                Some(m) =>
-                    format!("the run ended at {m}: a build before the end's checkpoint made it"),
-                None => "the run did not finish".into(),
-            }
-        );
-    }
+        format!(
+            "at mission {at}, their newest checkpoint: no checkpoint of the run's end was kept \
+             (an older build's run, or its last reports never came)"
+        )
+    };
+    eprintln!("evaluating the navigators of {} {which}", dir.display());
     let mut set = vec![
         format!("name={:?}", format!("{}-evaluate", sc.name)),
         format!(

@@ -371,6 +371,16 @@ pub fn latest_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
     )
 }
 
+/// The newest mission for which every process of `labels` has an end checkpoint in `dir`
+/// (`memas_bus::files::end_checkpoint_path`: what a navigator learnt by the run's end).
+pub fn latest_end_checkpoint(dir: &Path, labels: &[String]) -> Option<u64> {
+    newest_common(
+        labels
+            .iter()
+            .map(|l| memas_bus::files::end_checkpoint_missions(dir, l)),
+    )
+}
+
 /// The newest mission in every one of `sets` (each process's checkpoints).
 fn newest_common(mut sets: impl Iterator<Item = std::collections::BTreeSet<u64>>) -> Option<u64> {
     let mut common = sets.next()?;

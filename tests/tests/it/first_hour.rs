@@ -169,6 +169,41 @@ fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
         f2(&trained),
         "the navigators learnt while evaluated"
     );
+    // read from the checkpoint of the run's end, a file no restart or resumption reads
+    assert!(run.join("ckpt/navigator-0-end-00000200.ckpt").is_file());
+    // an evaluation stopped and resumed from its own checkpoints stays frozen: the digest and
+    // F2 nodes of one never stopped
+    let long = |out: &std::path::Path| {
+        vec![
+            "evaluate".to_string(),
+            run.display().to_string(),
+            "--missions".into(),
+            "3000".into(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
+    let whole = d.join("whole");
+    let args = long(&whole);
+    memas_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let stopped = d.join("stopped");
+    let mut args = long(&stopped);
+    args.push("--launch".into());
+    let mut job = memas_tests::spawn_job(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(memas_tests::wait_for_file(
+        &stopped.join("processes.json"),
+        60
+    ));
+    memas_tests::wait_for_mission(&stopped, 400);
+    job.signal("-INT");
+    let (st, err) = memas_tests::wait_exit(&mut job.child, 60);
+    assert_eq!(st.code(), Some(130), "{err}");
+    let resumed = memas_ok(&["launch", "--resume", stopped.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&resumed.stderr);
+    assert!(said.contains("resumed at mission"), "{said}");
+    let (a, b) = (summary(&stopped), summary(&whole));
+    assert_eq!(a["digest"], b["digest"]);
+    assert_eq!(f2(&a), f2(&trained), "a resumed evaluation learnt");
     // a run in one process keeps no checkpoint to evaluate
     let inproc = d.join("in-one");
     memas_ok(&["run", "--missions", "5", "--out", inproc.to_str().unwrap()]);

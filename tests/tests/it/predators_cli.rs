@@ -434,6 +434,15 @@ fn an_experiment_uses_the_set_train_predators_made_and_trains_only_when_asked() 
     let o = exp(&gone, &d.join("no-such-folder"), ("1", "60"), &[]);
     refused(&gone, o, "no such folder");
     assert!(!d.join("no-such-folder").exists());
+    // a damaged set is not trained again in place
+    let damaged = d.join("damaged");
+    std::fs::create_dir_all(&damaged).unwrap();
+    for f in ["summary.json", "predator-0.ckpt", "predator-2.ckpt", "opponent-data.bin"] {
+        std::fs::copy(p.join(f), damaged.join(f)).unwrap();
+    }
+    let o = exp(&d.join("on-damaged"), &damaged, ("1", "60"), &[]);
+    refused(&d.join("on-damaged"), o, "is damaged");
+    assert!(!damaged.join("predator-1.ckpt").exists());
     // an empty folder of sets is not trained into unless asked
     let sets = d.join("sets");
     std::fs::create_dir_all(&sets).unwrap();

@@ -438,8 +438,9 @@ pub(crate) struct LiveArgs {
     #[arg(long)]
     pub(crate) record: bool,
     /// Continue the stopped run in RUN_DIR from its newest checkpoints, to the digest of a run
-    /// never stopped (a launch only; no CONFIG, --seed, --set or --out). With --missions M:
-    /// extend the run, finished or not, to M missions, to the digest of a run of M missions.
+    /// never stopped (a launch only; no CONFIG, --seed, --block, --set or --out). With
+    /// --missions M: extend the run, finished or not, to M missions, to the digest of a run of
+    /// M missions.
     #[arg(long, value_name = "RUN_DIR")]
     pub(crate) resume: Option<PathBuf>,
     /// Replace the run already in --out (only its own files are removed).
