@@ -119,10 +119,18 @@ fn located(origin: &str, text: &str, e: &toml::de::Error) -> String {
 pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Failure> {
     let (text, origin) = match path {
         Some(p) if p.is_dir() => {
-            let hint = if p.join("config").join("scenario.toml").is_file() {
-                format!("; it holds a run: `--resume {}` continues it", p.display())
-            } else {
-                String::new()
+            let finished = crate::files::read_json(&p.join("summary.json"))
+                .is_some_and(|s| s["complete"] == true);
+            let hint = match (p.join("config").join("scenario.toml").is_file(), finished) {
+                (true, true) => format!(
+                    "; it holds a finished run: `memas launch --resume {0} --missions M` extends \
+                     it to M missions, `memas evaluate {0}` evaluates its navigators",
+                    p.display()
+                ),
+                (true, false) => {
+                    format!("; it holds a run: `--resume {}` continues it", p.display())
+                }
+                (false, _) => String::new(),
             };
             return Err(Failure::Config(format!(
                 "{}: a folder, not a scenario file (a .toml like launch/scenarios/default.toml){hint}",

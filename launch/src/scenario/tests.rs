@@ -349,3 +349,24 @@ fn every_changed_default_names_a_key_and_a_value_of_the_schema() {
 fn the_shipped_default_file_states_the_declared_defaults() {
     assert_eq!(resolve(None, &[]).unwrap(), Scenario::default());
 }
+
+#[test]
+fn a_run_folder_given_as_the_scenario_says_what_can_be_done_with_its_run() {
+    let dir = std::env::temp_dir().join(format!("memas-sc-folder-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("config")).unwrap();
+    let said = |d: &std::path::Path| resolve(Some(d), &[]).unwrap_err().to_string();
+    assert!(!said(&dir).contains("it holds"), "{}", said(&dir));
+    std::fs::write(dir.join("config/scenario.toml"), "").unwrap();
+    assert!(
+        said(&dir).contains("it holds a run: `--resume"),
+        "{}",
+        said(&dir)
+    );
+    std::fs::write(dir.join("summary.json"), r#"{"complete": true}"#).unwrap();
+    let s = said(&dir);
+    assert!(
+        s.contains("finished run") && s.contains("--missions M") && s.contains("memas evaluate"),
+        "{s}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -437,7 +437,12 @@ fn an_experiment_uses_the_set_train_predators_made_and_trains_only_when_asked() 
     // a damaged set is not trained again in place
     let damaged = d.join("damaged");
     std::fs::create_dir_all(&damaged).unwrap();
-    for f in ["summary.json", "predator-0.ckpt", "predator-2.ckpt", "opponent-data.bin"] {
+    for f in [
+        "summary.json",
+        "predator-0.ckpt",
+        "predator-2.ckpt",
+        "opponent-data.bin",
+    ] {
         std::fs::copy(p.join(f), damaged.join(f)).unwrap();
     }
     let o = exp(&d.join("on-damaged"), &damaged, ("1", "60"), &[]);
