@@ -15,11 +15,11 @@ pub struct Keys {
 
 impl Keys {
     /// Switch standard input to key-at-a-time (no canonical mode, no echo; signals kept), or
-    /// `None` when it is not a terminal.
+    /// `None` when it is not a terminal or this process is not in its foreground.
     pub fn new() -> Option<Keys> {
-        // SAFETY: isatty and tcgetpgrp take a descriptor, getpgrp nothing; tcgetattr writes the `termios` we own (zeroed,
-        // a valid value of the plain C struct) and tcsetattr reads one; neither keeps a
-        // pointer past the call.
+        // SAFETY: isatty and tcgetpgrp take a descriptor, getpgrp nothing; tcgetattr writes
+        // the `termios` we own (zeroed, a valid value of the plain C struct) and tcsetattr
+        // reads one; neither keeps a pointer past the call.
         unsafe {
             // a view in the background (`memas top &`) leaves the terminal alone: changing
             // its mode from there would stop the view (SIGTTOU)

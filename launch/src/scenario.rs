@@ -119,8 +119,9 @@ fn located(origin: &str, text: &str, e: &toml::de::Error) -> String {
 pub fn resolve(path: Option<&Path>, overrides: &[String]) -> Result<Scenario, Failure> {
     let (text, origin) = match path {
         Some(p) if p.is_dir() => {
+            // (as `--resume` judges it: a summary that does not say it stopped is finished)
             let finished = crate::files::read_json(&p.join("summary.json"))
-                .is_some_and(|s| s["complete"] == true);
+                .is_some_and(|s| s["complete"] != false);
             let hint = match (p.join("config").join("scenario.toml").is_file(), finished) {
                 (true, true) => format!(
                     "; it holds a finished run: `memas launch --resume {0} --missions M` extends \

@@ -189,8 +189,9 @@ impl AgentNode {
         }
     }
 
-    /// The end checkpoint, once every navigator's report (and PTL tuples) of the last mission
-    /// is in — the frames come in any order, so before that the file would depend on timing:
+    /// The end checkpoint, once every navigator's report of the last mission is in (the
+    /// brain's last inputs; PTL tuples wait in the coordinator, which `memas evaluate` does not
+    /// read) — the frames come in any order, so before that the file would depend on timing:
     /// `<label>-end-<m>.ckpt` (`memas evaluate` reads it; no restart or resumption does). A
     /// failed write, or reports that never come (given [`END_WAIT`]), is logged, not fatal:
     /// the run is done, and `memas evaluate` says it takes an older checkpoint.
@@ -214,9 +215,12 @@ impl AgentNode {
         };
         let label = agent_label(self.navigators, self.index);
         let path = memas_bus::files::end_checkpoint_path(&plan.dir, &label, m);
-        let written = self
-            .sealed_checkpoint(m)
-            .and_then(|b| memas_bus::files::write_atomic(&path, &b).map_err(|e| e.to_string()));
+        // (a run of no more missions than `checkpoint_every` made no folder yet)
+        let written = self.sealed_checkpoint(m).and_then(|b| {
+            std::fs::create_dir_all(&plan.dir)
+                .and_then(|()| memas_bus::files::write_atomic(&path, &b))
+                .map_err(|e| e.to_string())
+        });
         if let Err(e) = written {
             tracing::warn!("{}: no end checkpoint: {e}", path.display());
         }

@@ -364,7 +364,7 @@ fn check_predators(e: &Experiment, o: &Options) -> Result<(), Failure> {
         )));
     }
     // how many predators a set of this experiment has
-    let n = scenario_for(e, &e.runs[0], o, seeds[0], None).map_or(3, |s| s.predators);
+    let n = scenario_for(e, &e.runs[0], o, seeds[0], None)?.predators;
     if predators::is_set(dir) {
         if !predators::is_whole(dir, n) {
             return Err(Failure::Config(format!(

@@ -45,6 +45,8 @@ pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failur
         .and_then(|s| s["missions"].as_u64());
     let which = if end == Some(at) && ended == Some(at) {
         format!("at the run's end, mission {at}")
+    } else if end == Some(at) && at >= sc.missions {
+        format!("at the run's end, mission {at} (its summary is not of a finished run)")
     } else if end == Some(at) {
         format!(
             "at the end of its first {at} missions (the run went on, to {})",
@@ -55,7 +57,8 @@ pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failur
     } else {
         format!(
             "at mission {at}, their newest checkpoint: no checkpoint of the run's end was kept \
-             (an older build's run, or its last reports never came)"
+             (an older build's run, its last reports never came, or it could not be written: \
+             see logs/navigator-<i>.log)"
         )
     };
     eprintln!("evaluating the navigators of {} {which}", dir.display());

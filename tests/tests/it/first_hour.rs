@@ -123,10 +123,12 @@ fn resume_with_missions_extends_a_finished_run_to_the_digest_of_the_longer_run()
 fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
     let d = scratch("evaluate");
     let run = d.join("run");
+    // as many missions as `runtime.checkpoint_every`: no checkpoint of a mission's start, so
+    // the end's is the first in ckpt/
     memas_ok(&[
         "launch",
         "--missions",
-        "200",
+        "100",
         "--seed",
         "6",
         "--out",
@@ -150,11 +152,11 @@ fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
         )
     };
     let (one, said) = ev("in-process", &[]);
-    assert!(said.contains("at the run's end, mission 200"), "{said}");
+    assert!(said.contains("at the run's end, mission 100"), "{said}");
     let (many, _) = ev("launched", &["--launch"]);
     assert_eq!(one["digest"], many["digest"]);
     assert_eq!(one["missions"], 40);
-    assert_eq!(one["config"]["evaluate"]["mission"], 200);
+    assert_eq!(one["config"]["evaluate"]["mission"], 100);
     assert_eq!(one["config"]["field"]["stream"], "evaluate");
     assert_eq!(one["demos_served"], 0);
     let trained = summary(&run);
@@ -170,7 +172,7 @@ fn evaluate_runs_the_learnt_navigators_frozen_on_fresh_missions() {
         "the navigators learnt while evaluated"
     );
     // read from the checkpoint of the run's end, a file no restart or resumption reads
-    assert!(run.join("ckpt/navigator-0-end-00000200.ckpt").is_file());
+    assert!(run.join("ckpt/navigator-0-end-00000100.ckpt").is_file());
     // an evaluation stopped and resumed from its own checkpoints stays frozen: the digest and
     // F2 nodes of one never stopped
     let long = |out: &std::path::Path| {
