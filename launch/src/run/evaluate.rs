@@ -1,9 +1,9 @@
-//! `memas evaluate RUN_DIR`: a launch's navigators as they learnt, greedy and frozen (learning
-//! nothing, asking and teaching no one), against missions they never saw (the field's own
-//! stream `evaluate`), against the run's predators. It is a run of its own, in one process
-//! (`--launch`: a process each), from the run's scenario with `[evaluate]` naming the
-//! checkpoints its navigators start from: those of the run's end (a launch checkpoints every
-//! agent there), or of its newest checkpoint when the run stopped or an older build made it.
+//! `memas evaluate RUN_DIR`: a launch's navigators as they learnt, greedy and frozen (their
+//! learners take nothing in; they ask and teach no one), against missions they never saw (the
+//! field's own stream `evaluate`), against the run's predators. It is a run of its own, in one
+//! process (`--launch`: a process each), from the run's scenario with `[evaluate]` naming the
+//! checkpoints its navigators start from: those of the run's end (each navigator of a launch
+//! writes one there), or their newest checkpoint when the run stopped or has no end's.
 
 use std::path::{Path, PathBuf};
 
