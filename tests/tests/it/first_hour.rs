@@ -249,8 +249,10 @@ fn top_quits_on_q_and_gives_the_terminal_back() {
         .spawn()
         .expect("`script` (util-linux) runs the view on a terminal of its own");
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    top.stdin.as_mut().unwrap().write_all(b"q").unwrap();
+    // q, and again every half second: a key typed before the view switched the terminal to
+    // key-at-a-time waits in the line buffer
     let t0 = std::time::Instant::now();
+    let mut typed = std::time::Instant::now() - std::time::Duration::from_secs(1);
     let status = loop {
         if let Some(s) = top.try_wait().unwrap() {
             break s;
@@ -258,6 +260,10 @@ fn top_quits_on_q_and_gives_the_terminal_back() {
         if t0.elapsed().as_secs() > 20 {
             let _ = top.kill();
             panic!("top did not quit on q within 20 s");
+        }
+        if typed.elapsed() >= std::time::Duration::from_millis(500) {
+            let _ = top.stdin.as_mut().unwrap().write_all(b"q");
+            typed = std::time::Instant::now();
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
