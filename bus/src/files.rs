@@ -64,6 +64,19 @@ pub fn end_checkpoint_path(dir: &Path, label: &str, mission: u64) -> std::path::
     dir.join(format!("{label}-end-{mission:08}.ckpt"))
 }
 
+/// Write a process's end checkpoint of mission `mission` atomically (the folder made if the
+/// run had none yet: a run of no more missions than it checkpoints every has none); no other
+/// checkpoint is removed.
+pub fn write_end_checkpoint(
+    dir: &Path,
+    label: &str,
+    mission: u64,
+    bytes: &[u8],
+) -> std::io::Result<()> {
+    fs::create_dir_all(dir)?;
+    write_atomic(&end_checkpoint_path(dir, label, mission), bytes)
+}
+
 /// The missions process `label` has an end checkpoint of in `dir`.
 pub fn end_checkpoint_missions(dir: &Path, label: &str) -> std::collections::BTreeSet<u64> {
     checkpoint_missions(dir, &format!("{label}-end"))
@@ -146,7 +159,6 @@ impl CheckpointPlan {
     ) -> Result<(), String> {
         let b = crate::codec::seal(tag, version, state)
             .map_err(|e| format!("checkpoint of mission {m}: {e}"))?;
-        write_checkpoint(&self.dir, label, m, m.saturating_sub(self.every), &b)
-            .map_err(|e| format!("checkpoint of mission {m}: {}: {e}", self.dir.display()))
+        self.write_sealed(label, m, &b)
     }
 }

@@ -180,7 +180,8 @@ impl AgentNode {
     }
 
     /// The run ended after mission `m`: a navigator of ours writes what it learnt, once it
-    /// holds what a checkpoint of mission `m`'s start would ([`AgentNode::end_checkpoint_when_ready`]).
+    /// holds what a checkpoint of mission `m`'s start would
+    /// ([`AgentNode::end_checkpoint_when_ready`]).
     pub(super) fn end_due(&mut self, m: u64) {
         let ours = matches!(&self.brain, Brain::Navigator(n) if n.policy.is_none());
         if ours && m > 0 && self.checkpoints.is_some() {
@@ -214,15 +215,12 @@ impl AgentNode {
             return;
         };
         let label = agent_label(self.navigators, self.index);
-        let path = memas_bus::files::end_checkpoint_path(&plan.dir, &label, m);
-        // (a run of no more missions than `checkpoint_every` made no folder yet)
         let written = self.sealed_checkpoint(m).and_then(|b| {
-            std::fs::create_dir_all(&plan.dir)
-                .and_then(|()| memas_bus::files::write_atomic(&path, &b))
+            memas_bus::files::write_end_checkpoint(&plan.dir, &label, m, &b)
                 .map_err(|e| e.to_string())
         });
         if let Err(e) = written {
-            tracing::warn!("{}: no end checkpoint: {e}", path.display());
+            tracing::warn!("{}: no end checkpoint: {e}", plan.dir.display());
         }
     }
 

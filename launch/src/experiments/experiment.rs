@@ -310,11 +310,16 @@ pub(crate) fn set_dir(o: &Options, seed: u64) -> PathBuf {
     }
 }
 
-/// The set seed `seed`'s scenarios name before it is made: by its canonical path, as
-/// `predators::prepare` names it.
-pub(crate) fn set_at(o: &Options, seed: u64) -> PredatorSet {
-    let d = set_dir(o, seed);
-    PredatorSet::at(d.canonicalize().unwrap_or(d))
+/// The sets seed `seed`'s scenarios name before they are made (its own, and with a switch
+/// the one its predators switch to), each by its canonical path, as `predators::prepare`
+/// names it; `None` for an experiment without predator sets.
+pub(crate) fn seed_sets_at(e: &Experiment, o: &Options, seed: u64) -> Option<SeedPredators> {
+    let at = |s: u64| {
+        let d = set_dir(o, s);
+        PredatorSet::at(d.canonicalize().unwrap_or(d))
+    };
+    e.predators
+        .then(|| (at(seed), e.switch.then(|| at(seed + SWITCH_SEED))))
 }
 
 /// The seeds of experiment `e`'s predator sets: each seed's own, and with a switch the set
@@ -374,8 +379,9 @@ fn check_predators(e: &Experiment, o: &Options) -> Result<(), Failure> {
                 dir.display()
             )));
         }
-        let own = predators::seed_of(dir).map_or("?".into(), |s| s.to_string());
-        if seeds.len() != 1 || own != seeds[0].to_string() {
+        let own = predators::seed_of(dir);
+        if own.is_none_or(|s| seeds != [s]) {
+            let own = own.map_or("?".into(), |s| s.to_string());
             let fix = if e.switch {
                 "Its predators switch, so each seed needs two sets: give".to_string()
             } else {
@@ -447,13 +453,7 @@ fn made_otherwise(e: &Experiment, o: &Options, tasks: &[(usize, u64)]) -> Vec<St
             let m = &e.runs[mi];
             let done = crate::files::read_json(&run_dir(&o.out, m, seed).join("done.json"))?;
             let stored = done["scenario"].as_str()?;
-            let pset = e.predators.then(|| {
-                (
-                    set_at(o, seed),
-                    e.switch.then(|| set_at(o, seed + SWITCH_SEED)),
-                )
-            });
-            let sc = scenario_for(e, m, o, seed, pset.as_ref()).ok()?;
+            let sc = scenario_for(e, m, o, seed, seed_sets_at(e, o, seed).as_ref()).ok()?;
             (!crate::scenario::same_scenario(stored, &sc)).then(|| {
                 format!(
                     "{}/seed-{seed}: {}",

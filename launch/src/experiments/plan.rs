@@ -21,8 +21,8 @@ use memas_world::process::WorldResult;
 use serde_json::Value;
 
 use crate::experiments::experiment::{
-    check_reuse, predator_folder, predator_seeds, recipe, run_dir, scenario_for, set_at, set_dir,
-    Experiment, Options, RunDone, SeedPredators, SWITCH_SEED,
+    check_reuse, predator_folder, predator_seeds, recipe, run_dir, scenario_for, seed_sets_at,
+    set_dir, Experiment, Options, RunDone, SeedPredators, SWITCH_SEED,
 };
 use crate::experiments::predators::{self, PredatorSet};
 use crate::experiments::task::{finished, run_one, write_done};
@@ -60,13 +60,13 @@ pub struct Outcome {
 /// What makes two tasks the same run: the scenario without its label, and the transport.
 fn identity(jobs: &Jobs, t: Task) -> Result<String, Failure> {
     let (e, o) = &jobs[t.job];
-    let pset = e.predators.then(|| {
-        (
-            set_at(o, t.seed),
-            e.switch.then(|| set_at(o, t.seed + SWITCH_SEED)),
-        )
-    });
-    let sc = scenario_for(e, &e.runs[t.run], o, t.seed, pset.as_ref())?;
+    let sc = scenario_for(
+        e,
+        &e.runs[t.run],
+        o,
+        t.seed,
+        seed_sets_at(e, o, t.seed).as_ref(),
+    )?;
     Ok(format!(
         "{}\n{}",
         o.in_process,

@@ -9,8 +9,8 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use memas_bus::ipc::{list_nodes, load_domain_config, IpcTransport, Membership};
-use memas_bus::{LoopTiming, Topic};
+use memas_bus::ipc::{list_nodes, IpcTransport};
+use memas_bus::Topic;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -51,12 +51,11 @@ pub struct Graph {
     pub unused: usize,
 }
 
-/// One domain being watched: its host, config, the inspector's node and its tap, and the
+/// One domain being watched: its host, the inspector's node there and its tap, and the
 /// frames and bytes counted per service.
 struct Watched {
     host: Option<String>,
-    cfg: memas_bus::ipc::Config,
-    _node: IpcTransport,
+    node: IpcTransport,
     tap: memas_bus::ipc::Latest,
     counts: HashMap<Topic, (u64, usize)>,
 }
@@ -66,25 +65,15 @@ pub fn graph(dir: &Path, seconds: f64) -> Result<Graph, Failure> {
     let procs = crate::inspect::ps::processes(dir)?;
     let agents = crate::inspect::ps::agents_of(&procs);
     let run_id = procs["run_id"].as_str().unwrap_or("").to_string();
-    let iox = dir.join("config").join("iceoryx2.toml");
+    // (the name `ps::observer` gives this inspector's nodes)
     let me = format!("inspector-{}", std::process::id());
     let mut watched = Vec::new();
     for (d, host) in domains(dir) {
-        let cfg = load_domain_config(&iox, &run_id, d).map_err(|e| Failure::Io(e.to_string()))?;
-        let mut node = IpcTransport::new(
-            &cfg,
-            &run_id,
-            &me,
-            agents,
-            LoopTiming::default(),
-            Membership::Observer,
-        )
-        .map_err(|e| Failure::Io(e.to_string()))?;
+        let (mut node, _) = crate::inspect::ps::observer_in(dir, &procs, d)?;
         let tap = node.tap(&Topic::all(agents));
         watched.push(Watched {
             host,
-            cfg,
-            _node: node,
+            node,
             tap,
             counts: HashMap::new(),
         });
@@ -117,7 +106,7 @@ pub fn graph(dir: &Path, seconds: f64) -> Result<Graph, Failure> {
         unused: 0,
     };
     for w in &watched {
-        let nodes = list_nodes(&w.cfg, false).unwrap_or_default();
+        let nodes = list_nodes(w.node.config(), false).unwrap_or_default();
         let name_of = |id: &String| {
             nodes
                 .iter()
@@ -163,13 +152,13 @@ pub fn graph(dir: &Path, seconds: f64) -> Result<Graph, Failure> {
 fn domains(dir: &Path) -> Vec<(usize, Option<String>)> {
     let kept = dir.join("config").join(crate::run::hosts::KEPT);
     crate::files::read_json(&kept)
-        .and_then(|h| {
-            let names: Vec<Option<String>> = h["hosts"]
-                .as_array()?
-                .iter()
-                .map(|x| x["name"].as_str().map(str::to_string))
-                .collect();
-            Some(names.into_iter().enumerate().collect())
+        .and_then(|v| serde_json::from_value::<crate::run::hosts::Hosts>(v).ok())
+        .map(|h| {
+            h.hosts
+                .into_iter()
+                .map(|x| Some(x.name))
+                .enumerate()
+                .collect()
         })
         .filter(|v: &Vec<_>| !v.is_empty())
         .unwrap_or_else(|| vec![(0, None)])

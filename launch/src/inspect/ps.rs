@@ -29,9 +29,23 @@ pub fn processes(dir: &Path) -> Result<Value, Failure> {
 /// An inspector's node in the run of a launch folder: no run key, so it reads (unchecked)
 /// and cannot publish (docs/reliability.md); and the run's number of agents.
 pub fn observer(dir: &Path, procs: &Value) -> Result<(IpcTransport, usize), Failure> {
+    observer_in(dir, procs, 0)
+}
+
+/// [`observer`] in iceoryx2 domain `domain` of the run (a host's, in a run over hosts; 0: the
+/// run's own).
+pub fn observer_in(
+    dir: &Path,
+    procs: &Value,
+    domain: usize,
+) -> Result<(IpcTransport, usize), Failure> {
     let agents = agents_of(procs);
-    let cfg = load_run_config(&dir.join("config/iceoryx2.toml"))
-        .map_err(|e| Failure::Io(e.to_string()))?;
+    let file = dir.join("config/iceoryx2.toml");
+    let cfg = match domain {
+        0 => load_run_config(&file),
+        d => memas_bus::ipc::load_domain_config(&file, procs["run_id"].as_str().unwrap_or(""), d),
+    }
+    .map_err(|e| Failure::Io(e.to_string()))?;
     let t = IpcTransport::new(
         &cfg,
         procs["run_id"].as_str().unwrap_or(""),

@@ -23,8 +23,8 @@ pub struct EvaluateOptions {
 }
 
 /// The overrides that make the scenario of the run in `dir` its evaluation over `missions`
-/// missions, and the checkpoint mission its navigators start from (said on standard error).
-pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failure> {
+/// missions (the checkpoint its navigators start from said on standard error).
+pub fn overrides(dir: &Path, missions: u64) -> Result<Vec<String>, Failure> {
     let sc = crate::scenario::load_run_scenario(dir)?;
     let ckpt = dir.join("ckpt");
     let labels: Vec<String> = (0..sc.navigators)
@@ -85,7 +85,7 @@ pub fn overrides(dir: &Path, missions: u64) -> Result<(Vec<String>, u64), Failur
         }
         set.push("predator.policy=\"frozen\"".into());
     }
-    Ok((set, at))
+    Ok(set)
 }
 
 /// Evaluate the navigators of the run in `o.run_dir` (a run folder of its own).
@@ -93,7 +93,7 @@ pub fn evaluate(o: EvaluateOptions) -> Result<(), Failure> {
     if o.missions == 0 {
         return Err(Failure::Config("--missions must be at least 1".into()));
     }
-    let (set, _) = overrides(&o.run_dir, o.missions)?;
+    let set = overrides(&o.run_dir, o.missions)?;
     crate::run::command::run(
         LiveOptions {
             config: Some(o.run_dir.join("config").join("scenario.toml")),
